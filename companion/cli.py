@@ -1,0 +1,27 @@
+"""companion: the onboard tracking process (frames -> tracker -> PVT++ -> MAVLink setpoints)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from companion import __version__
+from pvtpp.cliutil import add_subcommands, make_parser, run
+
+#: modules that add sub-commands; each must import its heavy dependencies lazily
+SUBCOMMAND_MODULES: list[str] = []
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser, sub = make_parser("companion", __doc__.splitlines()[0], __version__)
+    add_subcommands(sub, SUBCOMMAND_MODULES)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run(build_parser(), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

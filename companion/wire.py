@@ -1,0 +1,315 @@
+"""Wire formats between processes: defined once, imported by both sides (companion and flight_sim).
+
+Zenoh carries camera frames (a small binary header + pixels), simulation ground truth (its own key,
+read only by loggers and metrics, never by the tracker) and the lockstep clock topics. Every
+message starts with a 4-byte magic and a version byte, is little-endian and fixed-layout, and
+decoding names what was wrong with a bad payload (:class:`WireError`).
+
+Times on the wire are integer nanoseconds of the sender's clock (virtual time in lockstep runs).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from dataclasses import dataclass, fields
+from enum import IntEnum
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_NAMESPACE",
+    "DEFAULT_ZENOH_ENDPOINT",
+    "CameraIntrinsics",
+    "FrameEncoding",
+    "FrameHeader",
+    "GroundTruth",
+    "LockstepDone",
+    "LockstepTick",
+    "Visibility",
+    "WireError",
+    "decode_frame",
+    "encode_frame",
+    "keys",
+    "zenoh_config",
+]
+
+WIRE_VERSION = 1
+DEFAULT_NAMESPACE = "pvtpp"
+DEFAULT_ZENOH_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class WireError(ValueError):
+    """A payload that does not decode; the message says which message type and what was wrong."""
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Zenoh key expressions for one namespace (one simulated vehicle / one camera)."""
+
+    namespace: str = DEFAULT_NAMESPACE
+
+    @property
+    def frames(self) -> str:
+        return f"{self.namespace}/camera/frame"
+
+    @property
+    def ground_truth(self) -> str:
+        return f"{self.namespace}/sim/ground_truth"
+
+    @property
+    def tick(self) -> str:
+        return f"{self.namespace}/lockstep/tick"
+
+    def done(self, participant: str) -> str:
+        return f"{self.namespace}/lockstep/done/{participant}"
+
+    @property
+    def done_any(self) -> str:
+        return f"{self.namespace}/lockstep/done/*"
+
+
+def keys(namespace: str = DEFAULT_NAMESPACE) -> Keys:
+    return Keys(namespace)
+
+
+def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = None) -> Any:
+    """A zenoh peer config bound to explicit endpoints with multicast and gossip scouting off.
+
+    By default nothing listens on a public interface: pass ``listen=["tcp/127.0.0.1:7447"]`` on one
+    side and ``connect=[...]`` on the other. For hardware-in-the-loop, listen on the chosen
+    interface's address instead.
+    """
+    import zenoh  # lazy: zenoh is only needed by processes that talk over it
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    return cfg
+
+
+class _Packed:
+    """Mixin for fixed-layout messages: ``_MAGIC`` + version byte + ``struct`` body of the fields."""
+
+    _MAGIC: ClassVar[bytes]
+    _BODY: ClassVar[struct.Struct]
+
+    def pack(self) -> bytes:
+        values = [getattr(self, f.name) for f in fields(self)]  # type: ignore[arg-type]
+        values = [int(v) if isinstance(v, IntEnum) else v for v in values]
+        return self._MAGIC + bytes([WIRE_VERSION]) + self._BODY.pack(*values)
+
+    @classmethod
+    def _unpack_body(cls, payload: bytes | bytearray | memoryview) -> tuple[Any, ...]:
+        data = bytes(payload)
+        name = cls.__name__
+        if len(data) < 5 or data[:4] != cls._MAGIC:
+            raise WireError(f"{name}: bad magic {data[:4]!r} (expected {cls._MAGIC!r}); not a {name} payload")
+        if data[4] != WIRE_VERSION:
+            raise WireError(
+                f"{name}: wire version {data[4]} is not supported (this side speaks {WIRE_VERSION})"
+            )
+        body = data[5:]
+        if len(body) < cls._BODY.size:
+            raise WireError(f"{name}: truncated payload ({len(body)} of {cls._BODY.size} body bytes)")
+        return cls._BODY.unpack_from(body)
+
+    @classmethod
+    def unpack(cls, payload: bytes | bytearray | memoryview):
+        return cls(*cls._unpack_body(payload))  # type: ignore[call-arg]
+
+
+class FrameEncoding(IntEnum):
+    BGR8 = 0  # raw H x W x 3 uint8, OpenCV's channel order
+    JPEG = 1  # JPEG bytes (decoded with cv2)
+    GRAY8 = 2  # raw H x W uint8
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels."""
+
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+
+    @classmethod
+    def from_hfov(cls, width_px: int, height_px: int, hfov_deg: float) -> CameraIntrinsics:
+        fx = (width_px / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width_px, height_px, fx, fx, width_px / 2.0, height_px / 2.0)
+
+
+@dataclass(frozen=True)
+class FrameHeader(_Packed):
+    """Everything a consumer needs to know about one camera frame, except the pixels.
+
+    Angles are degrees. Gimbal angles are relative to the vehicle body (pitch negative = down);
+    vehicle attitude and position are in the local NED frame at the time of exposure.
+    """
+
+    frame_index: int
+    t_capture_ns: int
+    encoding: FrameEncoding
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    gimbal_roll_deg: float
+    gimbal_pitch_deg: float
+    gimbal_yaw_deg: float
+    vehicle_roll_deg: float
+    vehicle_pitch_deg: float
+    vehicle_yaw_deg: float
+    vehicle_north_m: float
+    vehicle_east_m: float
+    vehicle_down_m: float
+    payload_len: int
+
+    _MAGIC: ClassVar[bytes] = b"PVTF"
+    _BODY: ClassVar[struct.Struct] = struct.Struct("<qqBII" + "d" * 13 + "I")
+
+    @property
+    def t_capture_s(self) -> float:
+        return self.t_capture_ns / 1e9
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics(self.width_px, self.height_px, self.fx_px, self.fy_px, self.cx_px, self.cy_px)
+
+    @classmethod
+    def unpack(cls, payload: bytes | bytearray | memoryview) -> FrameHeader:
+        vals = list(cls._unpack_body(payload))
+        try:
+            vals[2] = FrameEncoding(vals[2])
+        except ValueError:
+            raise WireError(f"FrameHeader: unknown frame encoding {vals[2]}") from None
+        return cls(*vals)
+
+    @classmethod
+    def packed_size(cls) -> int:
+        return 5 + cls._BODY.size
+
+
+def encode_frame(header: FrameHeader, image: np.ndarray | bytes) -> bytes:
+    """Header + pixels. ``header.payload_len`` is recomputed from the image."""
+    if header.encoding == FrameEncoding.JPEG:
+        data = bytes(image) if not isinstance(image, np.ndarray) else image.tobytes()
+    else:
+        arr = np.ascontiguousarray(image)
+        want = (
+            (header.height_px, header.width_px, 3)
+            if header.encoding == FrameEncoding.BGR8
+            else (
+                header.height_px,
+                header.width_px,
+            )
+        )
+        if arr.dtype != np.uint8 or arr.shape != want:
+            raise WireError(f"encode_frame: image is {arr.dtype} {arr.shape}, header says uint8 {want}")
+        data = arr.tobytes()
+    hdr = FrameHeader(
+        **{**{f.name: getattr(header, f.name) for f in fields(header)}, "payload_len": len(data)}
+    )
+    return hdr.pack() + data
+
+
+def decode_frame(payload: bytes | bytearray | memoryview) -> tuple[FrameHeader, np.ndarray]:
+    """Split a frame payload into its header and an image array (BGR8 for JPEG too)."""
+    data = bytes(payload)
+    header = FrameHeader.unpack(data)
+    start = FrameHeader.packed_size()
+    pixels = data[start:]
+    if len(pixels) != header.payload_len:
+        raise WireError(
+            f"frame {header.frame_index}: payload is {len(pixels)} bytes, header says {header.payload_len}"
+        )
+    if header.encoding == FrameEncoding.JPEG:
+        import cv2
+
+        img = cv2.imdecode(np.frombuffer(pixels, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise WireError(f"frame {header.frame_index}: JPEG payload does not decode")
+        return header, img
+    shape = (
+        (header.height_px, header.width_px, 3)
+        if header.encoding == FrameEncoding.BGR8
+        else (
+            header.height_px,
+            header.width_px,
+        )
+    )
+    if int(np.prod(shape)) != len(pixels):
+        raise WireError(
+            f"frame {header.frame_index}: {len(pixels)} pixel bytes do not fill {header.encoding.name} {shape}"
+        )
+    return header, np.frombuffer(pixels, np.uint8).reshape(shape)
+
+
+class Visibility(IntEnum):
+    IN_VIEW = 0
+    PARTIAL = 1  # partly occluded or partly outside the image
+    OUT_OF_VIEW = 2  # not visible at all (box is NaN)
+
+
+@dataclass(frozen=True)
+class GroundTruth(_Packed):
+    """The target's ground truth for one frame (simulation only; never given to the tracker)."""
+
+    frame_index: int
+    t_capture_ns: int
+    x_px: float
+    y_px: float
+    w_px: float
+    h_px: float
+    visibility: Visibility
+    visible_fraction: float
+    target_north_m: float
+    target_east_m: float
+    target_down_m: float
+    target_speed_m_s: float
+
+    _MAGIC: ClassVar[bytes] = b"PVTG"
+    _BODY: ClassVar[struct.Struct] = struct.Struct("<qqddddBddddd")
+
+    @classmethod
+    def unpack(cls, payload: bytes | bytearray | memoryview) -> GroundTruth:
+        vals = list(cls._unpack_body(payload))
+        try:
+            vals[6] = Visibility(vals[6])
+        except ValueError:
+            raise WireError(f"GroundTruth: unknown visibility {vals[6]}") from None
+        return cls(*vals)
+
+
+@dataclass(frozen=True)
+class LockstepTick(_Packed):
+    """The sim's virtual clock reached ``t_ns``; participants handle tick ``tick_index`` and answer."""
+
+    tick_index: int
+    t_ns: int
+    frames_in_tick: int  # camera frames published for (t_prev, t]
+
+    _MAGIC: ClassVar[bytes] = b"PVTT"
+    _BODY: ClassVar[struct.Struct] = struct.Struct("<qqI")
+
+
+@dataclass(frozen=True)
+class LockstepDone(_Packed):
+    """A participant finished tick ``tick_index`` after sending ``n_mavlink`` MAVLink messages at it."""
+
+    tick_index: int
+    n_mavlink: int
+    participant_id: int
+
+    _MAGIC: ClassVar[bytes] = b"PVTD"
+    _BODY: ClassVar[struct.Struct] = struct.Struct("<qIi")

@@ -1,0 +1,38 @@
+"""Helpers shared by the project's command-line tools (logging set-up, sub-command plumbing)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+from collections.abc import Sequence
+
+
+def setup_logging(verbose: int = 0) -> None:
+    """INFO by default, DEBUG with -v; only CLIs call this."""
+    level = logging.DEBUG if verbose > 0 else logging.INFO
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def make_parser(prog: str, description: str, version: str) -> tuple[argparse.ArgumentParser, object]:
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--version", action="version", version=f"{prog} {version}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    return parser, sub
+
+
+def add_subcommands(sub: object, modules: Sequence[str]) -> None:
+    """Each module exposes ``add_parser(subparsers)`` and sets ``func`` on its parser."""
+    for name in modules:
+        importlib.import_module(name).add_parser(sub)
+
+
+def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+    args = parser.parse_args(argv)
+    setup_logging(args.verbose)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    return int(func(args) or 0)

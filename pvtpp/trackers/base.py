@@ -1,0 +1,50 @@
+"""The tracker contract (pysot / pytracking style): ``init(frame, box)`` then ``track(frame)``.
+
+A tracker never reads a clock and never sees ground truth after ``init``. Trackers that produce
+the features PVT++'s visual predictors consume (template of the last neck level, 256x7x7, and the
+search feature of the last neck level, 256x31x31, from the tracker's own forward pass) return
+them from :meth:`Tracker.features` after each ``init`` / ``track``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pvtpp.types import Box, TrackerOutput
+
+
+@dataclass(frozen=True)
+class TrackerFeatures:
+    """Features of the last ``init``/``track`` call (torch tensors or numpy arrays, batch of 1).
+
+    ``template``: 1 x C x 7 x 7 (set at init, constant afterwards); ``search``: 1 x C x 31 x 31 for
+    the frame just tracked (None right after init).
+    """
+
+    template: Any
+    search: Any | None
+
+
+class Tracker(ABC):
+    """Single-object tracker. Frames are H x W x 3 uint8 arrays in BGR order (OpenCV's)."""
+
+    #: registry id of this tracker kind (set by subclasses)
+    name: ClassVar[str] = ""
+    #: True when :meth:`features` returns predictor features
+    provides_features: ClassVar[bool] = False
+
+    @abstractmethod
+    def init(self, frame: np.ndarray, box: Box) -> None:
+        """Start tracking ``box`` (top-left x, y, w, h in pixels) in ``frame``."""
+
+    @abstractmethod
+    def track(self, frame: np.ndarray) -> TrackerOutput:
+        """Locate the target in ``frame``; return its box and a confidence score."""
+
+    def features(self) -> TrackerFeatures | None:
+        """Predictor features of the last call, or None for trackers without them."""
+        return None

@@ -1,0 +1,70 @@
+from dataclasses import dataclass, field
+from typing import Literal
+
+import pytest
+
+from pvtpp.config import ConfigError, load_config, to_dict
+
+
+@dataclass(frozen=True)
+class Control:
+    standoff_m: float = 20.0
+    altitude_m: float = 25.0
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    seed: int = 0
+    clock: Literal["lockstep", "realtime"] = "lockstep"
+    control: Control = field(default_factory=Control)
+    sigmas: list[float] = field(default_factory=list)
+    checkpoint: str | None = None
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "spec.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_loads_nested_and_overrides(tmp_path):
+    p = _write(tmp_path, "name: a\nseed: 7\ncontrol: {standoff_m: 12}\nsigmas: [0, 0.5]\n")
+    s = load_config(Spec, p, ["control.altitude_m=30", "clock=realtime"])
+    assert s == Spec("a", 7, "realtime", Control(12.0, 30.0), [0.0, 0.5], None)
+    assert to_dict(s)["control"] == {"standoff_m": 12.0, "altitude_m": 30.0}
+
+
+def test_unknown_key_names_key_and_file(tmp_path):
+    p = _write(tmp_path, "name: a\ncontrol: {standof_m: 12}\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(Spec, p)
+    msg = str(err.value)
+    assert str(p) in msg and "control.standof_m" in msg and "unknown key" in msg and "standoff_m" in msg
+
+
+def test_mistyped_values(tmp_path):
+    for text, key in [
+        ("name: a\nseed: seven\n", "seed"),
+        ("name: a\nseed: 1.5\n", "seed"),
+        ("name: a\nclock: fast\n", "clock"),
+        ("name: a\ncontrol: 3\n", "control"),
+        ("name: a\nsigmas: [0, x]\n", "sigmas[1]"),
+        ("name: a\ncontrol: {altitude_m: .nan}\n", "control.altitude_m"),
+        ("seed: 1\n", "name"),
+    ]:
+        with pytest.raises(ConfigError) as err:
+            load_config(Spec, _write(tmp_path, text))
+        assert f"key '{key}'" in str(err.value), (text, str(err.value))
+
+
+def test_bad_override_and_bad_yaml(tmp_path):
+    p = _write(tmp_path, "name: a\n")
+    with pytest.raises(ConfigError, match="control.nope"):
+        load_config(Spec, p, ["control.nope=1"])
+    with pytest.raises(ConfigError, match="a.b=value"):
+        load_config(Spec, p, ["justakey"])
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(Spec, _write(tmp_path, "name: [unclosed\n"))
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(Spec, tmp_path / "missing.yaml")

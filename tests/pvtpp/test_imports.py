@@ -1,0 +1,19 @@
+import subprocess
+import sys
+
+
+def test_import_pvtpp_is_light():
+    code = (
+        "import sys, pvtpp, pvtpp.cli, pvtpp.registries, companion.wire;"
+        "heavy = [m for m in ('torch', 'cv2', 'jsbsim', 'zenoh', 'pymavlink') if m in sys.modules];"
+        "assert not heavy, heavy"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_clis_have_help():
+    for mod in ("pvtpp.cli", "companion.cli", "flight_sim.cli", "missions.cli"):
+        out = subprocess.run(
+            [sys.executable, "-m", mod, "--help"], capture_output=True, text=True, check=True
+        )
+        assert "usage:" in out.stdout
