@@ -293,14 +293,20 @@ class GroundTruth(_Packed):
 
 @dataclass(frozen=True)
 class LockstepTick(_Packed):
-    """The sim's virtual clock reached ``t_ns``; participants handle tick ``tick_index`` and answer."""
+    """The sim's virtual clock reached ``t_ns``; participants handle tick ``tick_index`` and answer.
+
+    Before handling the tick a participant waits until it holds the ``frames_in_tick`` camera
+    frames published for ``(t_prev, t]`` and the ``n_mavlink`` MAVLink messages the sim sent on the
+    participant's MAVLink link since the previous tick, so its inputs never depend on wall time.
+    """
 
     tick_index: int
     t_ns: int
     frames_in_tick: int  # camera frames published for (t_prev, t]
+    n_mavlink: int  # MAVLink messages sent to the participant's link for (t_prev, t]
 
     _MAGIC: ClassVar[bytes] = b"PVTT"
-    _BODY: ClassVar[struct.Struct] = struct.Struct("<qqI")
+    _BODY: ClassVar[struct.Struct] = struct.Struct("<qqII")
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,7 @@ def test_bad_frames_are_named():
 def test_small_messages_round_trip():
     gt = GroundTruth(3, 100, 1.0, 2.0, 3.0, 4.0, Visibility.PARTIAL, 0.5, 10.0, 20.0, 0.0, 8.0)
     assert GroundTruth.unpack(gt.pack()) == gt
-    tick = LockstepTick(42, 840_000_000, 1)
+    tick = LockstepTick(42, 840_000_000, 1, 7)
     assert LockstepTick.unpack(tick.pack()) == tick
     done = LockstepDone(42, 3, 1)
     assert LockstepDone.unpack(done.pack()) == done
