@@ -9,6 +9,17 @@ from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackR
 
 __version__ = "0.1.0"
 
+
+def load_tracker(name: str, checkpoint=None, **kw):
+    """Build a registered tracker by id, e.g. ``load_tracker("siamrpn-mobilev2", checkpoint="model.pth")``.
+
+    See :func:`pvtpp.trackers.load_tracker`.
+    """
+    from pvtpp.trackers import load_tracker as _load
+
+    return _load(name, checkpoint=checkpoint, **kw)
+
+
 __all__ = [
     "Box",
     "Clock",
@@ -19,4 +30,5 @@ __all__ = [
     "TrackerOutput",
     "VirtualClock",
     "__version__",
+    "load_tracker",
 ]

@@ -1,5 +1,30 @@
-"""Visual trackers: the contract is in :mod:`pvtpp.trackers.base`."""
+"""Visual trackers: the contract is in :mod:`pvtpp.trackers.base`; build one with :func:`load_tracker`.
+
+Registered ids (``pvtpp list trackers``): ``siamrpn-mobilev2-v1``, ``siamrpn-r50-v1`` (pysot
+checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``opencv-mil-v1``
+and, with the contrib wheel, ``opencv-kcf-v1``, ``opencv-csrt-v1``, ``opencv-mosse-v1``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
 
 from pvtpp.trackers.base import Tracker, TrackerFeatures
 
-__all__ = ["Tracker", "TrackerFeatures"]
+__all__ = ["Tracker", "TrackerFeatures", "load_tracker"]
+
+
+def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> Tracker:
+    """Build the registered tracker ``name`` (a bare name picks its newest version).
+
+    ``checkpoint`` is a weights file for learned trackers (pysot / PVT++ ``.pth`` for the
+    ``siamrpn-mobilev2`` / ``siamrpn-r50`` ids; a project checkpoint for ``siamrpn-tiny``).
+    """
+    from pvtpp.registries import TRACKERS
+
+    factory = TRACKERS.load(name)
+    tracker = factory(checkpoint=checkpoint, **kw)
+    if not isinstance(tracker, Tracker):
+        raise TypeError(f"tracker {name!r} built a {type(tracker).__name__}, not a Tracker")
+    return tracker

@@ -36,6 +36,9 @@ class Tracker(ABC):
     name: ClassVar[str] = ""
     #: True when :meth:`features` returns predictor features
     provides_features: ClassVar[bool] = False
+    #: True when the same frames and init box always give the same outputs (a fresh instance
+    #: per run); trackers whose library seeds its own randomness say False and why in their docs
+    deterministic: ClassVar[bool] = True
 
     @abstractmethod
     def init(self, frame: np.ndarray, box: Box) -> None:

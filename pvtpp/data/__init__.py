@@ -1,0 +1,1 @@
+"""Sequence data sets (benchmark readers and synthetic generators)."""

@@ -1,0 +1,87 @@
+"""``pvtpp tracker``: train the default tracker and evaluate trackers offline on synthetic sequences."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("tracker", help="train / evaluate visual trackers")
+    sub = p.add_subparsers(dest="tracker_command", metavar="ACTION")
+    sub.required = True
+
+    t = sub.add_parser(
+        "train", help="train the default SiamRPN++-style tracker on synthetic aerial sequences"
+    )
+    t.add_argument("--config", type=Path, help="YAML TrainConfig (pvtpp.trackers.training.TrainConfig)")
+    t.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set steps=600 (repeatable)",
+    )
+    t.add_argument(
+        "--out", type=Path, default=Path(DEFAULT_OUT), help=f"checkpoint path (default {DEFAULT_OUT})"
+    )
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser("eval", help="offline OPE success AUC / precision DP on held-out synthetic sequences")
+    e.add_argument(
+        "trackers", nargs="+", help="tracker ids (pvtpp list trackers), e.g. siamrpn-tiny opencv-mil"
+    )
+    e.add_argument("--checkpoint", type=Path, help="checkpoint for the (single) tracker")
+    e.add_argument("--sequences", type=int, default=8, help="number of held-out sequences (seeds 0..N-1)")
+    e.add_argument("--frames", type=int, default=150, help="frames per sequence")
+    e.add_argument("--seed-offset", type=int, default=0, help="first sequence seed")
+    e.add_argument("--json", type=Path, help="write the results here as JSON")
+    e.add_argument("--plot", type=Path, help="write success / precision plots (PNG) here")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=_cmd_eval)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pvtpp.clock import MonotonicClock
+    from pvtpp.config import load_config
+    from pvtpp.trackers.training import TrainConfig, train
+
+    cfg = load_config(TrainConfig, args.config, args.overrides)
+    res = train(cfg, args.out, MonotonicClock(), progress=not args.no_progress)
+    print(
+        f"wrote {res.checkpoint}: {res.steps_done} steps, final loss {res.final_loss:.4f}, {res.elapsed_s:.0f} s"
+    )
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from pvtpp.data.aerial import AerialConfig
+    from pvtpp.trackers.evaluate import evaluate_trackers, plot_curves
+
+    if args.checkpoint is not None and len(args.trackers) != 1:
+        print("--checkpoint needs exactly one tracker id")
+        return 2
+    seeds = list(range(args.seed_offset, args.seed_offset + args.sequences))
+    results = evaluate_trackers(
+        args.trackers,
+        seeds,
+        AerialConfig(n_frames=args.frames),
+        checkpoint=args.checkpoint,
+        progress=not args.no_progress,
+    )
+    print(
+        f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'FPS':>6}  ({len(seeds)} sequences x {args.frames} frames)"
+    )
+    for r in results:
+        print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.fps:6.1f}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps([r.to_json() for r in results], indent=2))
+    if args.plot:
+        plot_curves(results, args.plot)
+    return 0

@@ -1,0 +1,39 @@
+import json
+
+from pvtpp.cli import main
+
+
+def test_tracker_eval_writes_auc_and_dp(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    rc = main(
+        [
+            "tracker",
+            "eval",
+            "opencv-mil",
+            "--sequences",
+            "1",
+            "--frames",
+            "8",
+            "--json",
+            str(out),
+            "--plot",
+            str(tmp_path / "p.png"),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res[0]["tracker"] == "opencv-mil" and res[0]["n_frames"] == 7
+    assert 0.0 <= res[0]["auc"] <= 1.0 and 0.0 <= res[0]["dp"] <= 1.0
+    assert len(res[0]["success"]) == 21 and res[0]["success"][0] >= res[0]["success"][-1]
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert "opencv-mil" in capsys.readouterr().out
+
+
+def test_tracker_train_rejects_unknown_config_keys(tmp_path, capsys):
+    import pytest
+
+    from pvtpp.config import ConfigError
+
+    with pytest.raises(ConfigError, match="stepz"):
+        main(["tracker", "train", "--set", "stepz=3", "--out", str(tmp_path / "x.pt")])
