@@ -18,3 +18,45 @@ ALL = {
     "datasets": DATASETS,
     "latency-profiles": LATENCY_PROFILES,
 }
+
+# ----- trackers: gt-noise oracle (bench) --------------------------------------------------------
+TRACKERS.register(
+    "gt-noise-v1",
+    "pvtpp.trackers.gt_noise:GtNoiseTracker",
+    "oracle: ground truth + seeded noise, drift, scale error, dropouts (takes the GT in its constructor)",
+)
+
+# ----- datasets (bench) -------------------------------------------------------------------------
+DATASETS.register("uav123-v1", "pvtpp.data.uav:load_uav123", "UAV123 annotations (loader: root -> Dataset)")
+DATASETS.register("uav20l-v1", "pvtpp.data.uav:load_uav20l", "UAV20L annotations (loader: root -> Dataset)")
+DATASETS.register("dtb70-v1", "pvtpp.data.dtb:load_dtb70", "DTB70 annotations (loader: root -> Dataset)")
+DATASETS.register(
+    "uavdt-v1", "pvtpp.data.uavdt:load_uavdt", "UAVDT SOT annotations (loader: root -> Dataset)"
+)
+DATASETS.register(
+    "folder-v1", "pvtpp.data.folder:load_folder", "plain folder of <video>.txt (loader: root -> Dataset)"
+)
+DATASETS.register(
+    "synthetic-v1",
+    "pvtpp.data.synthetic:make_synthetic",
+    "seeded synthetic trajectories (make(**config) -> Dataset)",
+)
+
+# ----- latency profiles (bench) -----------------------------------------------------------------
+LATENCY_PROFILES.register(
+    "xavier-siamrpn-mobile-v1",
+    "pvtpp.bench.latency:XAVIER_SIAMRPN_MOBILE",
+    "Jetson AGX Xavier, SiamRPN++ Mobile ~45 ms",
+)
+LATENCY_PROFILES.register(
+    "xavier-siammask-v1", "pvtpp.bench.latency:XAVIER_SIAMMASK", "Jetson AGX Xavier, SiamMask ~71 ms"
+)
+LATENCY_PROFILES.register(
+    "xavier-siamrpn-r50-v1",
+    "pvtpp.bench.latency:XAVIER_SIAMRPN_R50",
+    "Jetson AGX Xavier, SiamRPN++ ResNet50 ~166 ms",
+)
+LATENCY_PROFILES.register("ideal-v1", "pvtpp.bench.latency:IDEAL", "zero latency (offline upper bound)")
+LATENCY_PROFILES.register(
+    "fixed-10ms-v1", "pvtpp.bench.latency:FAST_10MS", "10 ms per frame (faster than 30 fps)"
+)

@@ -1,0 +1,141 @@
+"""``gt-noise``: an oracle tracker that reports the ground truth with configurable, seeded errors.
+
+It stands in for a real tracker in benchmarks and tests where what matters is the timing (latency,
+skipped frames, prediction), not the appearance model. It implements the :class:`Tracker` contract
+and ignores the image content.
+
+Side channel (documented, the only way it sees ground truth): the constructor takes the sequence's
+ground truth, either an ``(N, 4)`` array of ``x, y, w, h`` rows or a callable
+``frame_index -> Box | None``, and whoever runs it calls :meth:`GtNoiseTracker.set_frame_index`
+with the index of the frame it is about to pass to ``init`` / ``track`` (the class attribute
+``needs_frame_index = True`` tells runners to do so; the bench runner and the companion do).
+
+Errors, all drawn from ``numpy.random.default_rng([seed, frame_index])`` so the output for a
+frame depends only on the seed, the frame and the frames processed before it:
+
+* ``center_noise``: centre jitter, std as a fraction of the box size (per axis);
+* ``size_noise``: log-normal size jitter, std of ``log(w)`` / ``log(h)``;
+* ``drift``: a random walk of the centre, std per processed frame as a fraction of the box size,
+  accumulated over the frames processed (scaled by the square root of the frame gap);
+* ``scale_error``: a constant multiplicative size bias (1.0: none), about the true centre;
+* ``dropout_prob`` / ``dropout_frames``: chance per processed frame of losing the target; while
+  lost (for ``dropout_frames`` frames) the tracker repeats its last box with score 0 and the
+  drift is reset when it recovers.
+
+Frames whose ground truth is missing or invalid (NaN, non-positive size) also repeat the last box
+with score 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from pvtpp.trackers.base import Tracker
+from pvtpp.types import Box, TrackerOutput
+
+__all__ = ["GtNoiseConfig", "GtNoiseTracker"]
+
+
+@dataclass(frozen=True)
+class GtNoiseConfig:
+    center_noise: float = 0.03
+    size_noise: float = 0.03
+    drift: float = 0.01
+    scale_error: float = 1.0
+    dropout_prob: float = 0.0
+    dropout_frames: int = 15
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("center_noise", "size_noise", "drift"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"gt-noise {name} must be finite and >= 0, got {v}")
+        if not (math.isfinite(self.scale_error) and self.scale_error > 0):
+            raise ValueError(f"gt-noise scale_error must be > 0, got {self.scale_error}")
+        if not 0 <= self.dropout_prob <= 1:
+            raise ValueError(f"gt-noise dropout_prob must be in [0, 1], got {self.dropout_prob}")
+        if self.dropout_frames < 1:
+            raise ValueError(f"gt-noise dropout_frames must be >= 1, got {self.dropout_frames}")
+
+
+GroundTruth = np.ndarray | Callable[[int], Box | None]
+
+
+class GtNoiseTracker(Tracker):
+    name: ClassVar[str] = "gt-noise"
+    provides_features: ClassVar[bool] = False
+    #: runners must call set_frame_index(i) before init/track of frame i
+    needs_frame_index: ClassVar[bool] = True
+    #: runners construct it with the sequence's ground truth (the side channel)
+    needs_ground_truth: ClassVar[bool] = True
+
+    def __init__(self, ground_truth: GroundTruth, config: GtNoiseConfig | None = None) -> None:
+        self.config = config or GtNoiseConfig()
+        if callable(ground_truth):
+            self._gt_fn: Callable[[int], Box | None] = ground_truth
+        else:
+            gt = np.asarray(ground_truth, dtype=np.float64)
+            if gt.ndim != 2 or gt.shape[1] != 4:
+                raise ValueError(f"gt-noise ground truth must be N x 4, got shape {gt.shape}")
+            self._gt_fn = lambda i, gt=gt: Box.from_xywh(gt[i]) if 0 <= i < len(gt) else None
+        self._frame: int | None = None
+        self._last_frame = -1
+        self._last_box: Box | None = None
+        self._drift = np.zeros(2)
+        self._lost_until = -1
+
+    def set_frame_index(self, frame_index: int) -> None:
+        """The side channel: the index of the frame passed to the next init/track call."""
+        if frame_index < 0:
+            raise ValueError(f"frame_index must be >= 0, got {frame_index}")
+        self._frame = int(frame_index)
+
+    def _take_frame(self, what: str) -> int:
+        if self._frame is None:
+            raise RuntimeError(f"gt-noise: call set_frame_index() before {what}()")
+        f = self._frame
+        self._frame = None
+        return f
+
+    def init(self, frame: np.ndarray, box: Box) -> None:
+        f = self._take_frame("init")
+        self._last_box = box.validated("gt-noise init box")
+        self._last_frame = f
+        self._drift = np.zeros(2)
+        self._lost_until = -1
+
+    def track(self, frame: np.ndarray) -> TrackerOutput:
+        f = self._take_frame("track")
+        if self._last_box is None:
+            raise RuntimeError("gt-noise: track() before init()")
+        if f <= self._last_frame:
+            raise ValueError(f"gt-noise: frame {f} is not after the last processed frame {self._last_frame}")
+        cfg = self.config
+        gap = f - self._last_frame
+        self._last_frame = f
+        rng = np.random.default_rng([cfg.seed, f])
+        draws = rng.standard_normal(6)
+        u = rng.random()
+        if f < self._lost_until:
+            return TrackerOutput(self._last_box, 0.0)
+        gt = self._gt_fn(f)
+        if gt is None or not gt.is_valid():
+            return TrackerOutput(self._last_box, 0.0)
+        if cfg.dropout_prob > 0 and u < cfg.dropout_prob:
+            self._lost_until = f + cfg.dropout_frames
+            self._drift = np.zeros(2)
+            return TrackerOutput(self._last_box, 0.0)
+        size = np.array([gt.w_px, gt.h_px])
+        self._drift = self._drift + cfg.drift * math.sqrt(gap) * draws[0:2] * size
+        centre = np.array([gt.cx_px, gt.cy_px]) + self._drift + cfg.center_noise * draws[2:4] * size
+        wh = size * cfg.scale_error * np.exp(cfg.size_noise * draws[4:6])
+        box = Box.from_center((centre[0], centre[1], wh[0], wh[1]))
+        err = float(np.hypot(*(centre - [gt.cx_px, gt.cy_px])) / max(float(np.hypot(*size)), 1e-9))
+        self._last_box = box
+        return TrackerOutput(box, float(math.exp(-4.0 * err)))
