@@ -1,0 +1,192 @@
+"""The scenario library (registered in :mod:`flight_sim.scene.scenarios`).
+
+Every scenario starts the vehicle ``BEHIND_M`` behind the target's start (along its initial heading) at
+``ALTITUDE_M``, yawed along the target's heading, with the gimbal pitched to look at the target.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flight_sim.scene.scenarios import CameraSpec, LightingSpec, OccluderSpec, Scenario
+from flight_sim.scene.targets import TargetPath, TargetSpec
+
+ALTITUDE_M = 25.0
+BEHIND_M = 20.0
+RED = (40, 40, 200)
+
+
+def _follow(
+    id: str, description: str, target: TargetSpec, seed: int, duration_s: float = 60.0, **kw
+) -> Scenario:
+    path = target.path
+    if path.type == "waypoints":
+        p0 = np.asarray(path.points_ne_m[0], dtype=float)
+        d = np.asarray(path.points_ne_m[1], dtype=float) - p0
+        heading = math.atan2(d[1], d[0])
+    else:
+        p0 = np.asarray(path.start_ne_m, dtype=float)
+        heading = math.radians(path.heading_deg)
+    start = p0 - BEHIND_M * np.array([math.cos(heading), math.sin(heading)])
+    pitch = -math.degrees(math.atan2(ALTITUDE_M, BEHIND_M))
+    return Scenario(
+        id=id,
+        description=description,
+        seed=seed,
+        duration_s=duration_s,
+        vehicle_start_ned_m=(float(start[0]), float(start[1]), -ALTITUDE_M),
+        vehicle_start_yaw_deg=math.degrees(heading),
+        gimbal_start_pitch_deg=round(pitch, 3),
+        target=target,
+        **kw,
+    )
+
+
+FOLLOW_CAR = _follow(
+    "follow-car-v0",
+    "a car on a straight country road at 8 m/s",
+    TargetSpec(kind="car", color_bgr=RED, path=TargetPath(type="straight", length_m=600.0, speed_m_s=8.0)),
+    seed=1,
+)
+
+FOLLOW_CAR_SCURVE = _follow(
+    "follow-car-scurve-v0",
+    "a car on an S-curve road (15 m amplitude, 120 m wavelength) at 8 m/s",
+    TargetSpec(
+        kind="car",
+        color_bgr=(200, 120, 30),
+        path=TargetPath(type="scurve", length_m=600.0, amplitude_m=15.0, wavelength_m=120.0, speed_m_s=8.0),
+    ),
+    seed=2,
+)
+
+FOLLOW_CAR_UTURN = _follow(
+    "follow-car-uturn-v0",
+    "a car drives 150 m out, makes a tight U-turn (10 m radius) and comes back",
+    TargetSpec(
+        kind="car",
+        color_bgr=(230, 230, 235),
+        path=TargetPath(type="uturn", length_m=150.0, turn_radius_m=10.0, speed_m_s=7.0, heading_deg=30.0),
+    ),
+    seed=3,
+)
+
+FOLLOW_CAR_STOPGO = _follow(
+    "follow-car-stopgo-v0",
+    "stop-and-go traffic: drives 6 s, stops 3 s, pulls away hard (4.5 m/s^2) to 10 m/s",
+    TargetSpec(
+        kind="car",
+        color_bgr=(30, 160, 230),
+        path=TargetPath(
+            type="straight",
+            length_m=600.0,
+            speed_m_s=10.0,
+            accel_m_s2=4.5,
+            decel_m_s2=6.0,
+            stop_every_s=6.0,
+            stop_duration_s=3.0,
+            heading_deg=-60.0,
+        ),
+    ),
+    seed=4,
+)
+
+FOLLOW_PERSON = _follow(
+    "follow-person-v0",
+    "a person walking at 1.4 m/s along footpaths with right-angle corners",
+    TargetSpec(
+        kind="person",
+        length_m=0.35,
+        width_m=0.55,
+        height_m=1.75,
+        color_bgr=(160, 60, 40),
+        path=TargetPath(
+            type="waypoints",
+            points_ne_m=((0.0, 0.0), (30.0, 0.0), (30.0, 25.0), (70.0, 25.0), (70.0, -10.0)),
+            speed_m_s=1.4,
+            accel_m_s2=1.0,
+            decel_m_s2=1.5,
+            corner_radius_m=1.5,
+        ),
+    ),
+    seed=5,
+    duration_s=90.0,
+)
+
+
+def _occluders() -> tuple[OccluderSpec, ...]:
+    out = []
+    # trees whose canopies overhang the road (heading east along east = 0..500, road on north = 0)
+    for i, e in enumerate((45.0, 60.0, 120.0, 190.0, 200.0, 290.0)):
+        side = 1.0 if i % 2 == 0 else -1.0
+        out.append(
+            OccluderSpec(
+                kind="tree",
+                north_m=side * 3.0,
+                east_m=e,
+                length_m=8.0,
+                width_m=8.0,
+                height_m=9.0,
+                canopy_base_m=3.5,
+            )
+        )
+    # buildings along the road
+    for e, n, h in ((80.0, 11.0, 12.0), (150.0, -12.0, 18.0), (240.0, 10.0, 9.0), (330.0, -11.0, 15.0)):
+        out.append(
+            OccluderSpec(
+                kind="building", north_m=n, east_m=e, length_m=14.0, width_m=10.0, height_m=h, yaw_deg=90.0
+            )
+        )
+    return tuple(out)
+
+
+FOLLOW_CAR_OCCLUSION = _follow(
+    "follow-car-occlusion-v0",
+    "a car under roadside trees and past buildings: partial and full occlusion",
+    TargetSpec(
+        kind="car",
+        color_bgr=(60, 140, 60),
+        path=TargetPath(type="straight", length_m=500.0, speed_m_s=7.0, heading_deg=90.0),
+    ),
+    seed=6,
+    occluders=_occluders(),
+)
+
+FOLLOW_CAR_DISTRACTORS = _follow(
+    "follow-car-distractors-v0",
+    "a red car with look-alike red cars: one overtaking, one oncoming, one parked",
+    TargetSpec(kind="car", color_bgr=RED, path=TargetPath(type="straight", length_m=600.0, speed_m_s=7.0)),
+    seed=7,
+    distractors=(
+        TargetSpec(
+            kind="car",
+            color_bgr=(45, 35, 195),
+            path=TargetPath(type="straight", start_ne_m=(-30.0, -3.5), length_m=600.0, speed_m_s=11.0),
+        ),
+        TargetSpec(
+            kind="car",
+            color_bgr=(35, 45, 205),
+            path=TargetPath(
+                type="straight", start_ne_m=(350.0, -3.5), heading_deg=180.0, length_m=600.0, speed_m_s=9.0
+            ),
+        ),
+        TargetSpec(
+            kind="car",
+            color_bgr=(40, 40, 190),
+            path=TargetPath(
+                type="straight", start_ne_m=(150.0, 4.5), length_m=10.0, speed_m_s=1.0, start_delay_s=300.0
+            ),
+        ),
+    ),
+)
+
+FOLLOW_CAR_RANDOM = _follow(
+    "follow-car-random-v0",
+    "seeded random manoeuvres: legs, turns of 20-120 degrees, speed changes and stops",
+    TargetSpec(kind="car", color_bgr=(20, 200, 220), path=TargetPath(type="random", speed_m_s=8.0, seed=11)),
+    seed=8,
+    lighting=LightingSpec(gain_variation=0.25, variation_period_s=12.0),
+    camera=CameraSpec(jpeg_quality=70),
+)

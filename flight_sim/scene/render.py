@@ -1,0 +1,609 @@
+"""CPU renderer of the synthetic gimbal camera (numpy + OpenCV only).
+
+Per frame:
+
+1. the flat ground: a precomputed, seeded ground texture (fields with crop rows and hedges, water with
+   shores, roads with markings under every car path, footpaths under people) mapped into the image with
+   the ground-plane homography (``cv2.warpPerspective``), from a mip level chosen for the view, times a
+   fine tiled detail layer (a second, single-channel warp with wrap-around);
+2. the sky above the horizon line;
+3. sun shadows of every object (darkened ground polygons);
+4. the objects as textured 3D bodies: each is a set of boxes whose faces are clipped against the near
+   plane, back-face culled, sorted far to near (painter's order) and filled with Lambert shading from
+   the sun (``cv2.fillConvexPoly``);
+5. global lighting changes (slow brightness and colour-temperature drift) through a lookup table;
+6. motion blur along the image motion of the camera during the exposure (when the pose at the start of
+   the exposure is given);
+7. sensor noise (a seeded bank of noise fields picked per frame) and optional JPEG artefacts.
+
+Everything random is drawn from the world seed and the exposure time, so the same (scenario, seed, time,
+pose) gives a bit-identical image.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from companion.wire import CameraIntrinsics
+from flight_sim.scene.camera import (
+    NEAR_PLANE_M,
+    CameraPose,
+    ground_homography,
+    project_points,
+    world_to_camera,
+)
+from flight_sim.scene.scenarios import GroundSpec, LightingSpec, OccluderSpec
+
+__all__ = [
+    "Body",
+    "GroundTexture",
+    "Renderer",
+    "body_faces",
+    "box_corners",
+    "build_ground_texture",
+    "occluder_body",
+]
+
+# faces of a box whose corners are indexed by bits (x: 1, y: 2, z: 4); each face ordered as a loop
+_FACES = (
+    ((0, 2, 6, 4), (-1.0, 0.0, 0.0)),  # back (x0)
+    ((1, 5, 7, 3), (1.0, 0.0, 0.0)),  # front (x1)
+    ((0, 4, 5, 1), (0.0, -1.0, 0.0)),  # left (y0)
+    ((2, 3, 7, 6), (0.0, 1.0, 0.0)),  # right (y1)
+    ((0, 1, 3, 2), (0.0, 0.0, -1.0)),  # top (z0, up)
+    ((4, 6, 7, 5), (0.0, 0.0, 1.0)),  # bottom (z1)
+)
+#: the 12 edges of a box (pairs of corner indices)
+BOX_EDGES = tuple((a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit)
+
+
+def box_corners(
+    center_ne_m: tuple[float, float],
+    ground_down_m: float,
+    yaw_deg: float,
+    extent: tuple[float, float, float, float, float, float],
+) -> np.ndarray:
+    """8x3 NED corners of a box given in a local frame (x forward, y right, z down) placed at a ground point."""
+    x0, x1, y0, y1, z0, z1 = extent
+    idx = np.arange(8)
+    local = np.column_stack(
+        [np.where(idx & 1, x1, x0), np.where(idx & 2, y1, y0), np.where(idx & 4, z1, z0)]
+    ).astype(np.float64)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
+
+
+@dataclass(frozen=True)
+class Body:
+    """A drawable object: boxes (8x3 NED corners each) with colours; ``is_target`` marks the tracked one."""
+
+    boxes: tuple[np.ndarray, ...]
+    colors: tuple[tuple[int, int, int], ...]
+    casts_shadow: bool = True
+
+    @property
+    def center_ned_m(self) -> np.ndarray:
+        return np.mean(np.vstack(self.boxes), axis=0)
+
+
+def occluder_body(spec: OccluderSpec, seed: int) -> Body:
+    rng = np.random.default_rng([seed, int(abs(spec.north_m) * 100), int(abs(spec.east_m) * 100)])
+    c = (spec.north_m, spec.east_m)
+    if spec.kind == "tree":
+        trunk_r = max(0.15, 0.04 * spec.length_m)
+        trunk = box_corners(
+            c, 0.0, spec.yaw_deg, (-trunk_r, trunk_r, -trunk_r, trunk_r, -spec.canopy_base_m - 0.5, 0.0)
+        )
+        L, W = spec.length_m / 2, spec.width_m / 2
+        green = (int(rng.integers(30, 60)), int(rng.integers(90, 130)), int(rng.integers(40, 70)))
+        # two stacked, turned canopy boxes read as a rounded crown
+        lower = box_corners(c, 0.0, spec.yaw_deg, (-L, L, -W, W, -spec.height_m * 0.85, -spec.canopy_base_m))
+        top = box_corners(
+            c,
+            0.0,
+            spec.yaw_deg + 45.0,
+            (-0.7 * L, 0.7 * L, -0.7 * W, 0.7 * W, -spec.height_m, -spec.height_m * 0.7),
+        )
+        return Body((trunk, lower, top), ((40, 60, 90), green, tuple(min(255, g + 15) for g in green)))
+    L, W = spec.length_m / 2, spec.width_m / 2
+    wall = tuple(int(v) for v in rng.integers(120, 200, size=3))
+    roof = tuple(int(v) for v in rng.integers(60, 110, size=3))
+    body = box_corners(c, 0.0, spec.yaw_deg, (-L, L, -W, W, -spec.height_m, 0.0))
+    cap = box_corners(
+        c, 0.0, spec.yaw_deg, (-0.9 * L, 0.9 * L, -0.9 * W, 0.9 * W, -spec.height_m - 0.6, -spec.height_m)
+    )
+    return Body((body, cap), (wall, roof))
+
+
+# ---------------------------------------------------------------------------------------------- ground
+@dataclass(frozen=True)
+class GroundTexture:
+    """The ground image: mip levels of a texture whose pixel (col, row) is (east, north) on a grid."""
+
+    levels: tuple[np.ndarray, ...]  # level 0 at res_m, each next one half the resolution
+    north_max_m: float
+    east_min_m: float
+    res_m: float
+    detail: np.ndarray | None  # tileable single-channel modulation, 128 = neutral
+    detail_res_m: float
+
+    def tex_from_ground(self, level: int) -> np.ndarray:
+        """3x3: (north, east, 1) -> (col, row, 1) on mip ``level``."""
+        r = self.res_m * (2**level)
+        return np.array(
+            [[0.0, 1.0 / r, -self.east_min_m / r], [-1.0 / r, 0.0, self.north_max_m / r], [0, 0, 1.0]]
+        )
+
+    def detail_from_ground(self) -> np.ndarray:
+        r = self.detail_res_m
+        return np.array([[0.0, 1.0 / r, 0.0], [-1.0 / r, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+_FIELD_COLORS = np.array(
+    [
+        (60, 140, 90),
+        (50, 120, 70),
+        (70, 160, 120),
+        (80, 170, 180),
+        (60, 110, 140),
+        (90, 150, 150),
+        (45, 100, 60),
+        (100, 180, 200),
+    ],
+    dtype=np.float32,
+)
+
+
+def _split_fields(rng: np.random.Generator, x0: float, y0: float, x1: float, y1: float, out: list) -> None:
+    w, h = x1 - x0, y1 - y0
+    if max(w, h) < 90.0 or (max(w, h) < 200.0 and rng.random() < 0.3):
+        out.append((x0, y0, x1, y1))
+        return
+    if w > h:
+        cut = x0 + w * float(rng.uniform(0.3, 0.7))
+        _split_fields(rng, x0, y0, cut, y1, out)
+        _split_fields(rng, cut, y0, x1, y1, out)
+    else:
+        cut = y0 + h * float(rng.uniform(0.3, 0.7))
+        _split_fields(rng, x0, y0, x1, cut, out)
+        _split_fields(rng, x0, cut, x1, y1, out)
+
+
+def _dist_to_polylines(p: np.ndarray, polylines: list[np.ndarray]) -> float:
+    best = math.inf
+    for pl in polylines:
+        best = min(best, float(np.min(np.hypot(pl[:, 0] - p[0], pl[:, 1] - p[1]))))
+    return best
+
+
+def build_ground_texture(
+    spec: GroundSpec,
+    roads_ne_m: list[np.ndarray],
+    footpaths_ne_m: list[np.ndarray],
+    keep_clear_ne_m: list[np.ndarray],
+    seed: int,
+) -> GroundTexture:
+    """Generate the seeded ground texture covering every path plus ``spec.margin_m``."""
+    rng = np.random.default_rng([seed, 0x6E0])
+    allpts = np.vstack([*roads_ne_m, *footpaths_ne_m, *keep_clear_ne_m, np.zeros((1, 2))])
+    n_min, e_min = allpts.min(axis=0) - spec.margin_m
+    n_max, e_max = allpts.max(axis=0) + spec.margin_m
+    res = max(
+        spec.texture_res_m, (n_max - n_min) / spec.max_texture_px, (e_max - e_min) / spec.max_texture_px
+    )
+    rows = math.ceil((n_max - n_min) / res)
+    cols = math.ceil((e_max - e_min) / res)
+    tex = np.empty((rows, cols, 3), np.uint8)
+
+    def px(ne: np.ndarray) -> np.ndarray:
+        ne = np.asarray(ne, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack([(ne[:, 1] - e_min) / res, (n_max - ne[:, 0]) / res])
+
+    def ipx(ne: np.ndarray, shift: int = 2) -> np.ndarray:
+        return np.round(px(ne) * (1 << shift)).astype(np.int32)
+
+    # fields: a recursive split of the area, each with a colour, crop rows and a hedge border
+    fields: list[tuple[float, float, float, float]] = []
+    _split_fields(rng, 0.0, 0.0, cols * res, rows * res, fields)
+    for x0, y0, x1, y1 in fields:
+        col = _FIELD_COLORS[rng.integers(len(_FIELD_COLORS))] * float(rng.uniform(0.85, 1.1))
+        c = tuple(int(v) for v in np.clip(col, 0, 255))
+        p0 = (int(x0 / res), int(y0 / res))
+        p1 = (int(x1 / res), int(y1 / res))
+        cv2.rectangle(tex, p0, p1, c, thickness=-1)
+        if rng.random() < 0.7:  # crop rows
+            dark = tuple(int(v * 0.82) for v in c)
+            spacing = float(rng.uniform(1.2, 3.0)) / res
+            sub = tex[p0[1] : p1[1] + 1, p0[0] : p1[0] + 1]
+            if rng.random() < 0.5:
+                for x in np.arange(0, sub.shape[1], spacing):
+                    cv2.line(sub, (int(x), 0), (int(x), sub.shape[0]), dark, max(1, int(spacing / 3)))
+            else:
+                for y in np.arange(0, sub.shape[0], spacing):
+                    cv2.line(sub, (0, int(y)), (sub.shape[1], int(y)), dark, max(1, int(spacing / 3)))
+        cv2.rectangle(tex, p0, p1, (30, 75, 40), thickness=max(1, int(1.5 / res)))
+    # low-frequency brightness variation
+    low = rng.normal(1.0, 0.08, size=(max(2, rows // 64), max(2, cols // 64), 1)).astype(np.float32)
+    low = cv2.resize(low, (cols, rows), interpolation=cv2.INTER_CUBIC)[..., None]
+    tex = np.clip(tex.astype(np.float32) * low, 0, 255).astype(np.uint8)
+
+    # water: lakes kept clear of every path, with a sandy shore
+    for _ in range(spec.n_water):
+        for _attempt in range(20):
+            center = np.array([rng.uniform(n_min, n_max), rng.uniform(e_min, e_max)])
+            radius = float(rng.uniform(15.0, 45.0))
+            if (
+                _dist_to_polylines(center, [*roads_ne_m, *footpaths_ne_m, *keep_clear_ne_m])
+                > radius * 1.6 + 10
+            ):
+                break
+        else:
+            continue
+        ang = np.sort(rng.uniform(0, 2 * math.pi, 14))
+        rad = radius * rng.uniform(0.65, 1.0, 14)
+        poly = center + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+        shore = center + np.column_stack([(rad + 3.0) * np.cos(ang), (rad + 3.0) * np.sin(ang)])
+        cv2.fillPoly(tex, [ipx(shore)], (120, 170, 190), lineType=cv2.LINE_AA, shift=2)
+        cv2.fillPoly(tex, [ipx(poly)], (110, 80, 40), lineType=cv2.LINE_AA, shift=2)
+
+    # extra straight roads across the area
+    extra = []
+    for _ in range(spec.n_extra_roads):
+        a = np.array([rng.uniform(n_min, n_max), e_min])
+        b = np.array([rng.uniform(n_min, n_max), e_max])
+        if rng.random() < 0.5:
+            a, b = np.array([n_min, rng.uniform(e_min, e_max)]), np.array([n_max, rng.uniform(e_min, e_max)])
+        extra.append(np.stack([a, b]))
+
+    def draw_road(pl: np.ndarray, width_m: float, marking: bool) -> None:
+        pts = ipx(pl)
+        cv2.polylines(tex, [pts], False, (70, 75, 78), max(1, int(width_m / res)), cv2.LINE_AA, shift=2)
+        cv2.polylines(
+            tex, [pts], False, (95, 98, 100), max(1, int((width_m - 0.6) / res)), cv2.LINE_AA, shift=2
+        )
+        if not marking:
+            return
+        seg = np.hypot(*np.diff(pl, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        for d0 in np.arange(0.0, s[-1] - 3.0, 9.0):  # dashes 3 m long every 9 m
+            ss = np.linspace(d0, d0 + 3.0, 4)
+            dash = np.column_stack([np.interp(ss, s, pl[:, 0]), np.interp(ss, s, pl[:, 1])])
+            cv2.polylines(
+                tex, [ipx(dash)], False, (225, 230, 230), max(1, int(0.15 / res)), cv2.LINE_AA, shift=2
+            )
+
+    for pl in extra:
+        draw_road(pl, spec.road_width_m, True)
+    for pl in roads_ne_m:
+        draw_road(pl, spec.road_width_m, True)
+    for pl in footpaths_ne_m:
+        cv2.polylines(
+            tex,
+            [ipx(pl)],
+            False,
+            (120, 165, 185),
+            max(1, int(spec.footpath_width_m / res)),
+            cv2.LINE_AA,
+            shift=2,
+        )
+
+    # fine per-texel grain
+    grain = rng.integers(-6, 7, size=(rows, cols, 1), dtype=np.int16)
+    tex = np.clip(tex.astype(np.int16) + grain, 0, 255).astype(np.uint8)
+
+    levels = [tex]
+    while min(levels[-1].shape[:2]) > 64 and len(levels) < 6:
+        levels.append(cv2.pyrDown(levels[-1]))
+
+    detail = None
+    detail_res = 0.05
+    if spec.detail:
+        pad = 32
+        d = np.pad(rng.normal(0.0, 1.0, size=(512, 512)).astype(np.float32), pad, mode="wrap")
+        fine = cv2.GaussianBlur(d, (0, 0), 0.8)[pad:-pad, pad:-pad]  # blurred with wrap-around: tileable
+        mid = cv2.GaussianBlur(d, (0, 0), 5.0)[pad:-pad, pad:-pad]
+        fine /= fine.std() + 1e-6
+        mid /= mid.std() + 1e-6
+        detail = np.clip(128.0 + 6.0 * fine + 7.0 * mid, 0, 255).astype(np.uint8)
+    return GroundTexture(tuple(levels), float(n_max), float(e_min), float(res), detail, detail_res)
+
+
+# --------------------------------------------------------------------------------------------- renderer
+def _clip_near(poly_cam: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman clip of a 3D polygon (camera coordinates) to z >= NEAR_PLANE_M."""
+    out = []
+    n = len(poly_cam)
+    for i in range(n):
+        a, b = poly_cam[i], poly_cam[(i + 1) % n]
+        ina, inb = a[2] >= NEAR_PLANE_M, b[2] >= NEAR_PLANE_M
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (NEAR_PLANE_M - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.asarray(out).reshape(-1, 3)
+
+
+def _to_px(cam_pts: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
+    z = cam_pts[:, 2]
+    return np.column_stack(
+        [intr.fx_px * cam_pts[:, 0] / z + intr.cx_px, intr.fy_px * cam_pts[:, 1] / z + intr.cy_px]
+    )
+
+
+_SHIFT = 4
+_LIM = 2.0**26 / (1 << _SHIFT)  # keep fixed-point coordinates well inside int32
+
+
+def _fixed(px: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(px, -_LIM, _LIM) * (1 << _SHIFT)).astype(np.int32)
+
+
+def body_faces(
+    pose: CameraPose,
+    intr: CameraIntrinsics,
+    body: Body,
+    to_sun: np.ndarray | None = None,
+    ambient: float = 1.0,
+) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
+    """Visible, near-clipped, shaded faces of a body as (distance, Nx2 pixel polygon, colour).
+
+    Faces turned away from the camera are culled; ``to_sun`` (unit vector towards the sun, NED) and
+    ``ambient`` give Lambert shading (no sun: unshaded colours).
+    """
+    faces = []
+    cam_pos = pose.position_ned_m
+    for corners, color in zip(body.boxes, body.colors):
+        cam = world_to_camera(pose, corners)
+        if np.all(cam[:, 2] < NEAR_PLANE_M):
+            continue
+        ex = corners[1] - corners[0]
+        ey = corners[2] - corners[0]
+        ez = corners[4] - corners[0]
+        axes = (ex / np.linalg.norm(ex), ey / np.linalg.norm(ey), ez / np.linalg.norm(ez))
+        for idx, (nx, ny, nz) in _FACES:
+            normal = nx * axes[0] + ny * axes[1] + nz * axes[2]
+            fc = corners[list(idx)].mean(axis=0)
+            if float(normal @ (cam_pos - fc)) <= 0:
+                continue  # back face
+            poly = cam[list(idx)]
+            if np.any(poly[:, 2] < NEAR_PLANE_M):
+                poly = _clip_near(poly)
+                if len(poly) < 3:
+                    continue
+            if to_sun is None:
+                col = color
+            else:
+                shade = ambient + (1.0 - ambient) * max(0.0, float(normal @ to_sun))
+                col = tuple(int(min(255, c * shade)) for c in color)
+            faces.append((float(np.linalg.norm(fc - cam_pos)), _to_px(poly, intr), col))
+    return faces
+
+
+class Renderer:
+    """Renders frames of one world (ground texture, bodies, lighting) for a camera."""
+
+    def __init__(
+        self,
+        intrinsics: CameraIntrinsics,
+        ground: GroundTexture,
+        lighting: LightingSpec,
+        sky_bgr: tuple[int, int, int],
+        seed: int,
+        noise_std: float,
+        exposure_s: float,
+        motion_blur: bool,
+        jpeg_quality: int,
+        n_noise: int = 8,
+    ) -> None:
+        self.intr = intrinsics
+        self.ground = ground
+        self.lighting = lighting
+        self.sky_bgr = sky_bgr
+        self.seed = seed
+        self.exposure_s = exposure_s
+        self.motion_blur = motion_blur
+        self.jpeg_quality = jpeg_quality
+        el, az = math.radians(lighting.sun_elevation_deg), math.radians(lighting.sun_azimuth_deg)
+        self.to_sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
+        rng = np.random.default_rng([seed, 0x401])
+        self._light_phase = rng.uniform(0, 2 * math.pi, size=3)
+        shape = (intrinsics.height_px, intrinsics.width_px, 3)
+        self._noise: list[tuple[np.ndarray, np.ndarray]] = []
+        if noise_std > 0:
+            for _ in range(n_noise):
+                z = rng.normal(0.0, noise_std, size=shape)
+                self._noise.append(
+                    (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
+                )
+        self._kernels: dict[tuple[int, int], np.ndarray] = {}
+
+    # -- lighting -------------------------------------------------------------------------------------
+    def light_gains(self, t_s: float) -> tuple[float, float, float]:
+        """Per-channel (B, G, R) brightness gains at time ``t_s`` (slow clouds + colour temperature)."""
+        li = self.lighting
+        w = 2 * math.pi / li.variation_period_s
+        p = self._light_phase
+        g = 1.0 + li.gain_variation * (
+            0.65 * math.sin(w * t_s + p[0]) + 0.35 * math.sin(2.7 * w * t_s + p[1])
+        )
+        tint = li.tint_variation * math.sin(0.5 * w * t_s + p[2])
+        return g * (1.0 + tint), g, g * (1.0 - tint)
+
+    def _lut(self, t_s: float) -> np.ndarray:
+        x = np.arange(256, dtype=np.float32)
+        cols = [np.clip(x * gain, 0, 255) for gain in self.light_gains(t_s)]
+        return np.stack(cols, axis=1).astype(np.uint8).reshape(256, 1, 3)
+
+    # -- layers ---------------------------------------------------------------------------------------
+    def _draw_ground(self, pose: CameraPose) -> np.ndarray:
+        intr = self.intr
+        h_img = ground_homography(pose, intr)
+        # pick the mip level whose texel matches the ground footprint of a pixel at the image centre
+        centre = np.linalg.solve(h_img, np.array([intr.cx_px, intr.cy_px, 1.0]))
+        fp = 1.0
+        if centre[2] != 0:
+            n0, e0 = centre[0] / centre[2], centre[1] / centre[2]
+            q = h_img @ np.array([n0 + 1.0, e0, 1.0])
+            r = h_img @ np.array([n0, e0 + 1.0, 1.0])
+            p0 = np.array([intr.cx_px, intr.cy_px])
+            if q[2] > 0 and r[2] > 0:
+                pxm = max(np.hypot(*(q[:2] / q[2] - p0)), np.hypot(*(r[:2] / r[2] - p0)))
+                fp = 1.0 / max(pxm, 1e-9)  # metres per pixel
+        g = self.ground
+        level = int(np.clip(math.floor(math.log2(max(fp / g.res_m, 1.0))), 0, len(g.levels) - 1))
+        size = (intr.width_px, intr.height_px)
+        h_tex = h_img @ np.linalg.inv(g.tex_from_ground(level))
+        img = cv2.warpPerspective(
+            g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+        )
+        if g.detail is not None and fp < 4 * g.detail_res_m:
+            h_det = h_img @ np.linalg.inv(g.detail_from_ground())
+            det = cv2.warpPerspective(
+                g.detail, h_det, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP
+            )
+            img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+        self._draw_sky(img, pose)
+        return img
+
+    def _draw_sky(self, img: np.ndarray, pose: CameraPose) -> None:
+        intr = self.intr
+        kinv = np.array(
+            [
+                [1 / intr.fx_px, 0, -intr.cx_px / intr.fx_px],
+                [0, 1 / intr.fy_px, -intr.cy_px / intr.fy_px],
+                [0, 0, 1],
+            ]
+        )
+        down_cam = pose.world_to_optical @ np.array([0.0, 0.0, 1.0])
+        line = kinv.T @ down_cam  # l . (u, v, 1) > 0 on the ground side
+        # horizon margin: a pixel whose ray is within ~0.3 deg of horizontal counts as sky
+        w, h = intr.width_px, intr.height_px
+        corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=np.float64)
+        vals = corners @ line[:2] + line[2] - 0.005 * np.linalg.norm(line[:2]) * intr.fx_px
+        if np.all(vals > 0):
+            return
+        poly = []
+        for i in range(4):
+            a, b, va, vb = corners[i], corners[(i + 1) % 4], vals[i], vals[(i + 1) % 4]
+            if va <= 0:
+                poly.append(a)
+            if (va <= 0) != (vb <= 0):
+                poly.append(a + (va / (va - vb)) * (b - a))
+        if len(poly) >= 3:
+            cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), self.sky_bgr, cv2.LINE_8, _SHIFT)
+
+    def _shadow(self, img: np.ndarray, pose: CameraPose, body: Body) -> None:
+        if not body.casts_shadow or self.to_sun[2] >= -1e-3:
+            return
+        pts = np.vstack(body.boxes)
+        height = -pts[:, 2]
+        ground = pts + (height / -self.to_sun[2])[:, None] * -self.to_sun
+        ground[:, 2] = 0.0
+        uv, in_front = project_points(pose, self.intr, ground)
+        if not np.all(in_front):
+            return
+        hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2)
+        x0, y0 = np.floor(hull.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(hull.max(axis=0)).astype(int) + 1
+        h, w = img.shape[:2]
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        roi = img[y0:y1, x0:x1]
+        mask = np.zeros(roi.shape[:2], np.uint8)
+        cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 1, cv2.LINE_AA, _SHIFT)
+        sel = mask > 0
+        roi[sel] = (roi[sel] * 0.55).astype(np.uint8)
+
+    def body_faces(
+        self, pose: CameraPose, body: Body
+    ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
+        return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient)
+
+    def _draw_bodies(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+        cam_pos = pose.position_ned_m
+        order = sorted(
+            range(len(bodies)), key=lambda i: -float(np.linalg.norm(bodies[i].center_ned_m - cam_pos))
+        )
+        w, h = self.intr.width_px, self.intr.height_px
+        for i in order:
+            faces = self.body_faces(pose, bodies[i])
+            for _, poly, col in sorted(faces, key=lambda f: -f[0]):
+                if (
+                    poly[:, 0].max() < 0
+                    or poly[:, 1].max() < 0
+                    or poly[:, 0].min() > w
+                    or poly[:, 1].min() > h
+                ):
+                    continue
+                cv2.fillConvexPoly(img, _fixed(poly), col, cv2.LINE_AA, _SHIFT)
+
+    def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:
+        """Blur along the image motion of the scene point at the image centre during the exposure."""
+        intr = self.intr
+        h_now = ground_homography(pose, intr)
+        h_start = ground_homography(pose_start, intr)
+        c = np.linalg.solve(h_now, np.array([intr.cx_px, intr.cy_px, 1.0]))
+        if c[2] == 0:
+            return img
+        p = h_start @ c
+        if p[2] == 0:
+            return img
+        d = p[:2] / p[2] - np.array([intr.cx_px, intr.cy_px])
+        length = float(np.hypot(*d))
+        if not math.isfinite(length) or length < 1.5:
+            return img
+        k = int(min(31, round(length)))
+        ang = round(math.degrees(math.atan2(d[1], d[0])) / 5.0) % 36  # 5-degree bins, 0..180
+        kern = self._kernels.get((k, ang))
+        if kern is None:
+            size = k | 1
+            kern = np.zeros((size, size), np.float32)
+            a = math.radians(ang * 5.0)
+            half = (k - 1) / 2.0
+            cx = cy = size // 2
+            p0 = (cx - half * math.cos(a), cy - half * math.sin(a))
+            p1 = (cx + half * math.cos(a), cy + half * math.sin(a))
+            cv2.line(
+                kern,
+                (round(p0[0] * 16), round(p0[1] * 16)),
+                (round(p1[0] * 16), round(p1[1] * 16)),
+                1.0,
+                1,
+                cv2.LINE_AA,
+                4,
+            )
+            kern /= kern.sum()
+            self._kernels[(k, ang)] = kern
+        return cv2.filter2D(img, -1, kern, borderType=cv2.BORDER_REFLECT)
+
+    def render(
+        self,
+        pose: CameraPose,
+        t_s: float,
+        bodies: list[Body],
+        pose_exposure_start: CameraPose | None = None,
+    ) -> np.ndarray:
+        img = self._draw_ground(pose)
+        for b in bodies:
+            self._shadow(img, pose, b)
+        self._draw_bodies(img, pose, bodies)
+        img = cv2.LUT(img, self._lut(t_s))
+        if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
+            img = self._blur(img, pose, pose_exposure_start)
+        if self._noise:
+            rng = np.random.default_rng([self.seed, round(t_s * 1e9) & 0xFFFFFFFFFFFF])
+            a, b = rng.integers(len(self._noise), size=2)
+            img = cv2.subtract(cv2.add(img, self._noise[a][0]), self._noise[b][1])
+        if self.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+            if not ok:
+                raise RuntimeError("JPEG encoding failed")
+            img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return img

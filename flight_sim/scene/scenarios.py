@@ -1,0 +1,262 @@
+"""Named, versioned scenarios: world, vehicle start, target behaviour, camera, wind and seed.
+
+A :class:`Scenario` is a frozen dataclass tree built only from config-friendly types, so a mission can
+override any part of it, either with :func:`dataclasses.replace` or from a mapping with
+:meth:`Scenario.override` (which goes through ``pvtpp.config`` and rejects unknown keys)::
+
+    sc = get_scenario("follow-car-v0")
+    sc = sc.override({"target": {"path": {"type": "waypoints", "points_ne_m": [[0, 0], [80, 0]], "speed_m_s": 8}}})
+
+Scenarios live in :data:`SCENARIOS` (a :class:`pvtpp.registry.Registry` with versioned ids; a bare
+name such as ``follow-car`` picks the highest version). The library itself is
+:mod:`flight_sim.scene.library`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from flight_sim.scene.targets import TargetSpec
+from pvtpp.config import from_dict, to_dict
+from pvtpp.registry import Registry, UnknownEntryError
+
+__all__ = [
+    "SCENARIOS",
+    "CameraSpec",
+    "GroundSpec",
+    "LightingSpec",
+    "OccluderSpec",
+    "Scenario",
+    "UnknownEntryError",
+    "WindSpec",
+    "get_scenario",
+    "list_scenarios",
+]
+
+
+def _check_finite(where: str, **values: float) -> None:
+    for name, v in values.items():
+        if not math.isfinite(v):
+            raise ValueError(f"{where}.{name} must be finite, got {v!r}")
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The synthetic gimbal camera: intrinsics, frame rate and image-formation effects."""
+
+    width_px: int = 640
+    height_px: int = 480
+    hfov_deg: float = 80.0
+    fps: float = 30.0
+    exposure_s: float = 0.008  # open-shutter time; motion blur integrates camera motion over it
+    noise_std: float = 2.5  # sensor noise (grey levels, Gaussian)
+    motion_blur: bool = True
+    jpeg_quality: int = 0  # 0 = no compression artefacts; 1..100 = JPEG round trip at that quality
+
+    def __post_init__(self) -> None:
+        _check_finite("CameraSpec", hfov_deg=self.hfov_deg, fps=self.fps, exposure_s=self.exposure_s)
+        if self.width_px < 16 or self.height_px < 16:
+            raise ValueError(f"CameraSpec: image {self.width_px}x{self.height_px} is too small (min 16x16)")
+        if not 1.0 <= self.hfov_deg <= 170.0:
+            raise ValueError(f"CameraSpec.hfov_deg must be in [1, 170], got {self.hfov_deg}")
+        if self.fps <= 0:
+            raise ValueError(f"CameraSpec.fps must be > 0, got {self.fps}")
+        if not 0.0 <= self.exposure_s <= 1.0 / self.fps:
+            raise ValueError(f"CameraSpec.exposure_s must be in [0, 1/fps], got {self.exposure_s}")
+        if not 0.0 <= self.noise_std <= 64.0:
+            raise ValueError(f"CameraSpec.noise_std must be in [0, 64], got {self.noise_std}")
+        if not 0 <= self.jpeg_quality <= 100:
+            raise ValueError(f"CameraSpec.jpeg_quality must be 0 (off) or 1..100, got {self.jpeg_quality}")
+
+
+@dataclass(frozen=True)
+class WindSpec:
+    """Wind acting on the vehicle (used by the dynamics, not by the renderer)."""
+
+    mean_ne_m_s: tuple[float, float] = (0.0, 0.0)
+    gust_std_m_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_finite("WindSpec", n=self.mean_ne_m_s[0], e=self.mean_ne_m_s[1], gust=self.gust_std_m_s)
+        if self.gust_std_m_s < 0:
+            raise ValueError(f"WindSpec.gust_std_m_s must be >= 0, got {self.gust_std_m_s}")
+
+
+@dataclass(frozen=True)
+class OccluderSpec:
+    """A static occluder standing on the ground: a tree (trunk + canopy) or a building (box)."""
+
+    kind: Literal["tree", "building"] = "tree"
+    north_m: float = 0.0
+    east_m: float = 0.0
+    length_m: float = 6.0  # building footprint along yaw / canopy diameter
+    width_m: float = 6.0
+    height_m: float = 8.0
+    yaw_deg: float = 0.0
+    canopy_base_m: float = 3.0  # trees: height of the canopy's underside (a car fits below it)
+
+    def __post_init__(self) -> None:
+        _check_finite(
+            "OccluderSpec", n=self.north_m, e=self.east_m, l=self.length_m, w=self.width_m, h=self.height_m
+        )
+        if min(self.length_m, self.width_m, self.height_m) <= 0:
+            raise ValueError("OccluderSpec: length_m, width_m and height_m must be > 0")
+        if self.kind == "tree" and not 0 <= self.canopy_base_m < self.height_m:
+            raise ValueError("OccluderSpec: a tree's canopy_base_m must be in [0, height_m)")
+
+
+@dataclass(frozen=True)
+class GroundSpec:
+    """The flat textured ground: fields, roads (under every car path, plus extra ones) and water."""
+
+    texture_res_m: float = 0.25  # metres per ground-texture pixel
+    margin_m: float = 120.0  # texture extends this far beyond every path
+    max_texture_px: int = 4096
+    n_water: int = 2
+    n_extra_roads: int = 3
+    road_width_m: float = 7.0
+    footpath_width_m: float = 2.5
+    detail: bool = True  # a fine tiled detail layer on top of the coarse texture
+    sky_bgr: tuple[int, int, int] = (235, 200, 160)
+
+    def __post_init__(self) -> None:
+        if not 0.02 <= self.texture_res_m <= 5.0:
+            raise ValueError(f"GroundSpec.texture_res_m must be in [0.02, 5], got {self.texture_res_m}")
+        if not 256 <= self.max_texture_px <= 8192:
+            raise ValueError(f"GroundSpec.max_texture_px must be in [256, 8192], got {self.max_texture_px}")
+        if self.margin_m < 0 or self.road_width_m <= 0 or self.footpath_width_m <= 0:
+            raise ValueError("GroundSpec: margin_m >= 0, road_width_m > 0 and footpath_width_m > 0 required")
+        if self.n_water < 0 or self.n_extra_roads < 0:
+            raise ValueError("GroundSpec: n_water and n_extra_roads must be >= 0")
+
+
+@dataclass(frozen=True)
+class LightingSpec:
+    """Sun direction, ambient light and slow global brightness changes (clouds)."""
+
+    sun_azimuth_deg: float = 135.0
+    sun_elevation_deg: float = 50.0
+    ambient: float = 0.45
+    gain_variation: float = 0.15  # peak relative brightness change over time
+    variation_period_s: float = 20.0
+    tint_variation: float = 0.04  # colour-temperature wobble (relative, blue vs red)
+
+    def __post_init__(self) -> None:
+        _check_finite("LightingSpec", az=self.sun_azimuth_deg, el=self.sun_elevation_deg, amb=self.ambient)
+        if not 5.0 <= self.sun_elevation_deg <= 90.0:
+            raise ValueError(
+                f"LightingSpec.sun_elevation_deg must be in [5, 90], got {self.sun_elevation_deg}"
+            )
+        if not 0.0 <= self.ambient <= 1.0 or not 0.0 <= self.gain_variation < 1.0:
+            raise ValueError("LightingSpec: ambient must be in [0, 1] and gain_variation in [0, 1)")
+        if self.variation_period_s <= 0 or not 0.0 <= self.tint_variation < 0.5:
+            raise ValueError("LightingSpec: variation_period_s > 0 and tint_variation in [0, 0.5) required")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines one simulated follow-target run (except the companion)."""
+
+    id: str
+    description: str
+    seed: int = 0
+    duration_s: float = 60.0
+    vehicle_start_ned_m: tuple[float, float, float] = (-20.0, 0.0, -25.0)
+    vehicle_start_yaw_deg: float = 0.0
+    gimbal_start_pitch_deg: float = -51.3
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    wind: WindSpec = field(default_factory=WindSpec)
+    target: TargetSpec = field(default_factory=TargetSpec)
+    distractors: tuple[TargetSpec, ...] = ()
+    occluders: tuple[OccluderSpec, ...] = ()
+    ground: GroundSpec = field(default_factory=GroundSpec)
+    lighting: LightingSpec = field(default_factory=LightingSpec)
+
+    def __post_init__(self) -> None:
+        _check_finite("Scenario", duration_s=self.duration_s, yaw=self.vehicle_start_yaw_deg)
+        _check_finite("Scenario", gimbal_pitch=self.gimbal_start_pitch_deg)
+        for i, v in enumerate(self.vehicle_start_ned_m):
+            _check_finite("Scenario", **{f"vehicle_start_ned_m[{i}]": v})
+        if self.duration_s <= 0:
+            raise ValueError(f"Scenario {self.id!r}: duration_s must be > 0, got {self.duration_s}")
+        if self.vehicle_start_ned_m[2] > 0:
+            raise ValueError(f"Scenario {self.id!r}: the vehicle starts below the ground (down > 0)")
+        if not -90.0 <= self.gimbal_start_pitch_deg <= 30.0:
+            raise ValueError(f"Scenario {self.id!r}: gimbal_start_pitch_deg must be in [-90, 30]")
+
+    @property
+    def n_frames(self) -> int:
+        """Camera frames in ``duration_s`` (frame f is exposed at ``f / fps``)."""
+        return math.floor(self.duration_s * self.camera.fps + 1e-9)
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+        return from_dict(cls, data, source=source)
+
+    def override(self, changes: Mapping[str, Any], source: str = "<override>") -> Scenario:
+        """A copy with ``changes`` deep-merged in; a mapping holding a ``type`` key (a path) replaces whole."""
+        return Scenario.from_dict(_merge(self.to_dict(), changes), source=source)
+
+
+def _merge(base: Any, changes: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in changes.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict) and "type" not in v:
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+SCENARIOS = Registry("scenario")
+
+_LIB = "flight_sim.scene.library"
+SCENARIOS.register("follow-car-v0", f"{_LIB}:FOLLOW_CAR", "a car on a straight country road at 8 m/s")
+SCENARIOS.register("follow-car-scurve-v0", f"{_LIB}:FOLLOW_CAR_SCURVE", "a car on an S-curve road")
+SCENARIOS.register(
+    "follow-car-uturn-v0", f"{_LIB}:FOLLOW_CAR_UTURN", "a car drives out, makes a tight U-turn and comes back"
+)
+SCENARIOS.register(
+    "follow-car-stopgo-v0", f"{_LIB}:FOLLOW_CAR_STOPGO", "stop-and-go traffic: stops and sudden accelerations"
+)
+SCENARIOS.register(
+    "follow-person-v0", f"{_LIB}:FOLLOW_PERSON", "a person walking along footpaths with corners"
+)
+SCENARIOS.register(
+    "follow-car-occlusion-v0",
+    f"{_LIB}:FOLLOW_CAR_OCCLUSION",
+    "a car under roadside trees and past buildings: partial and full occlusion",
+)
+SCENARIOS.register(
+    "follow-car-distractors-v0",
+    f"{_LIB}:FOLLOW_CAR_DISTRACTORS",
+    "a red car with look-alike red cars overtaking and oncoming",
+)
+SCENARIOS.register(
+    "follow-car-random-v0",
+    f"{_LIB}:FOLLOW_CAR_RANDOM",
+    "seeded random manoeuvres: turns, speed changes, stops",
+)
+
+
+def get_scenario(id: str) -> Scenario:
+    """The scenario registered as ``id`` (a bare name picks its highest version).
+
+    Raises :class:`pvtpp.registry.UnknownEntryError` (a ``KeyError``) listing the known ids.
+    """
+    entry = SCENARIOS.resolve(id)
+    sc = entry.load()
+    if not isinstance(sc, Scenario):
+        raise TypeError(f"scenario {entry.id!r} -> {entry.target} is a {type(sc).__name__}, not a Scenario")
+    return sc
+
+
+def list_scenarios() -> list[Scenario]:
+    """Every registered scenario, sorted by id."""
+    return [get_scenario(i) for i in SCENARIOS.ids()]
