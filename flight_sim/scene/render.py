@@ -23,7 +23,7 @@ pose) gives a bit-identical image.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -34,7 +34,6 @@ from flight_sim.scene.camera import (
     CameraPose,
     ground_homography,
     project_points,
-    world_to_camera,
 )
 from flight_sim.scene.scenarios import GroundSpec, LightingSpec, OccluderSpec
 
@@ -57,6 +56,8 @@ _FACES = (
     ((0, 1, 3, 2), (0.0, 0.0, -1.0)),  # top (z0, up)
     ((4, 6, 7, 5), (0.0, 0.0, 1.0)),  # bottom (z1)
 )
+_FACE_IDX = np.array([f[0] for f in _FACES])  # (6, 4) corner indices
+_FACE_N = np.array([f[1] for f in _FACES])  # (6, 3) normal in the box's local axes
 #: the 12 edges of a box (pairs of corner indices)
 BOX_EDGES = tuple((a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit)
 
@@ -85,10 +86,15 @@ class Body:
     boxes: tuple[np.ndarray, ...]
     colors: tuple[tuple[int, int, int], ...]
     casts_shadow: bool = True
+    corners: np.ndarray = field(init=False, repr=False, compare=False)  # (B, 8, 3)
+    center_ned_m: np.ndarray = field(init=False, repr=False, compare=False)
 
-    @property
-    def center_ned_m(self) -> np.ndarray:
-        return np.mean(np.vstack(self.boxes), axis=0)
+    def __post_init__(self) -> None:
+        if len(self.boxes) != len(self.colors) or not self.boxes:
+            raise ValueError(f"Body: {len(self.boxes)} boxes but {len(self.colors)} colours")
+        corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
+        object.__setattr__(self, "corners", corners)
+        object.__setattr__(self, "center_ned_m", corners.reshape(-1, 3).mean(axis=0))
 
 
 def occluder_body(spec: OccluderSpec, seed: int) -> Body:
@@ -121,6 +127,10 @@ def occluder_body(spec: OccluderSpec, seed: int) -> Body:
 
 
 # ---------------------------------------------------------------------------------------------- ground
+DETAIL_PERIOD_PX = 512  # the fine detail pattern repeats every 512 texels (25.6 m at 5 cm)
+DETAIL_REPEATS = 4  # the stored detail tile holds 4x4 periods
+
+
 @dataclass(frozen=True)
 class GroundTexture:
     """The ground image: mip levels of a texture whose pixel (col, row) is (east, north) on a grid."""
@@ -129,8 +139,9 @@ class GroundTexture:
     north_max_m: float
     east_min_m: float
     res_m: float
-    detail: np.ndarray | None  # tileable single-channel modulation, 128 = neutral
+    detail: np.ndarray | None  # tiled single-channel modulation, 128 = neutral
     detail_res_m: float
+    border_bgr: tuple[int, int, int] = (60, 130, 90)  # ground colour beyond the texture
 
     def tex_from_ground(self, level: int) -> np.ndarray:
         """3x3: (north, east, 1) -> (col, row, 1) on mip ``level``."""
@@ -304,13 +315,19 @@ def build_ground_texture(
     detail_res = 0.05
     if spec.detail:
         pad = 32
-        d = np.pad(rng.normal(0.0, 1.0, size=(512, 512)).astype(np.float32), pad, mode="wrap")
+        d = np.pad(
+            rng.normal(0.0, 1.0, size=(DETAIL_PERIOD_PX, DETAIL_PERIOD_PX)).astype(np.float32),
+            pad,
+            mode="wrap",
+        )
         fine = cv2.GaussianBlur(d, (0, 0), 0.8)[pad:-pad, pad:-pad]  # blurred with wrap-around: tileable
         mid = cv2.GaussianBlur(d, (0, 0), 5.0)[pad:-pad, pad:-pad]
         fine /= fine.std() + 1e-6
         mid /= mid.std() + 1e-6
-        detail = np.clip(128.0 + 6.0 * fine + 7.0 * mid, 0, 255).astype(np.uint8)
-    return GroundTexture(tuple(levels), float(n_max), float(e_min), float(res), detail, detail_res)
+        tile = np.clip(128.0 + 6.0 * fine + 7.0 * mid, 0, 255).astype(np.uint8)
+        detail = np.tile(tile, (DETAIL_REPEATS, DETAIL_REPEATS))
+    border = tuple(int(v) for v in np.median(levels[-1].reshape(-1, 3), axis=0))
+    return GroundTexture(tuple(levels), float(n_max), float(e_min), float(res), detail, detail_res, border)
 
 
 # --------------------------------------------------------------------------------------------- renderer
@@ -356,32 +373,45 @@ def body_faces(
     Faces turned away from the camera are culled; ``to_sun`` (unit vector towards the sun, NED) and
     ``ambient`` give Lambert shading (no sun: unshaded colours).
     """
+    corners = body.corners
+    c = pose.position_ned_m
+    cam = (corners - c) @ pose.world_to_optical.T  # (B, 8, 3)
+    z_all = cam[..., 2]
+    if not np.any(z_all >= NEAR_PLANE_M):
+        return []
+    if np.all(z_all >= NEAR_PLANE_M):  # whole body in front: cull it when it is entirely off-image
+        u = intr.fx_px * cam[..., 0] / z_all + intr.cx_px
+        v = intr.fy_px * cam[..., 1] / z_all + intr.cy_px
+        if u.max() < 0 or v.max() < 0 or u.min() > intr.width_px or v.min() > intr.height_px:
+            return []
+    axes = np.stack(
+        [corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], corners[:, 4] - corners[:, 0]], 1
+    )
+    axes /= np.linalg.norm(axes, axis=2, keepdims=True)
+    normals = np.einsum("fk,bkj->bfj", _FACE_N, axes)  # (B, 6, 3)
+    fc = corners[:, _FACE_IDX].mean(axis=2)  # (B, 6, 3) face centres
+    to_cam = c - fc
+    front = np.einsum("bfj,bfj->bf", normals, to_cam) > 0
+    fcam = cam[:, _FACE_IDX]  # (B, 6, 4, 3)
+    zin = fcam[..., 2] >= NEAR_PLANE_M
+    use = front & zin.any(axis=2)
+    if not np.any(use):
+        return []
+    dist = np.linalg.norm(to_cam, axis=2)
+    if to_sun is None:
+        shade = np.ones(use.shape)
+    else:
+        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
+    colors = np.asarray(body.colors, dtype=np.float64)
     faces = []
-    cam_pos = pose.position_ned_m
-    for corners, color in zip(body.boxes, body.colors):
-        cam = world_to_camera(pose, corners)
-        if np.all(cam[:, 2] < NEAR_PLANE_M):
-            continue
-        ex = corners[1] - corners[0]
-        ey = corners[2] - corners[0]
-        ez = corners[4] - corners[0]
-        axes = (ex / np.linalg.norm(ex), ey / np.linalg.norm(ey), ez / np.linalg.norm(ez))
-        for idx, (nx, ny, nz) in _FACES:
-            normal = nx * axes[0] + ny * axes[1] + nz * axes[2]
-            fc = corners[list(idx)].mean(axis=0)
-            if float(normal @ (cam_pos - fc)) <= 0:
-                continue  # back face
-            poly = cam[list(idx)]
-            if np.any(poly[:, 2] < NEAR_PLANE_M):
-                poly = _clip_near(poly)
-                if len(poly) < 3:
-                    continue
-            if to_sun is None:
-                col = color
-            else:
-                shade = ambient + (1.0 - ambient) * max(0.0, float(normal @ to_sun))
-                col = tuple(int(min(255, c * shade)) for c in color)
-            faces.append((float(np.linalg.norm(fc - cam_pos)), _to_px(poly, intr), col))
+    for b, f in zip(*np.nonzero(use)):
+        poly = fcam[b, f]
+        if not zin[b, f].all():
+            poly = _clip_near(poly)
+            if len(poly) < 3:
+                continue
+        col = np.minimum(255.0, colors[b] * shade[b, f]).astype(int)
+        faces.append((float(dist[b, f]), _to_px(poly, intr), (int(col[0]), int(col[1]), int(col[2]))))
     return faces
 
 
@@ -447,6 +477,7 @@ class Renderer:
         # pick the mip level whose texel matches the ground footprint of a pixel at the image centre
         centre = np.linalg.solve(h_img, np.array([intr.cx_px, intr.cy_px, 1.0]))
         fp = 1.0
+        n0 = e0 = 0.0
         if centre[2] != 0:
             n0, e0 = centre[0] / centre[2], centre[1] / centre[2]
             q = h_img @ np.array([n0 + 1.0, e0, 1.0])
@@ -459,13 +490,35 @@ class Renderer:
         level = int(np.clip(math.floor(math.log2(max(fp / g.res_m, 1.0))), 0, len(g.levels) - 1))
         size = (intr.width_px, intr.height_px)
         h_tex = h_img @ np.linalg.inv(g.tex_from_ground(level))
-        img = cv2.warpPerspective(
-            g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
-        )
+        # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
+        border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
+        if fp * 2.0 <= g.res_m * (2**level):
+            # the texture is magnified at least 2x: warp at half resolution and upsample (4x fewer samples)
+            half = (intr.width_px // 2, intr.height_px // 2)
+            sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
+            small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
+            img = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)
+        else:
+            img = cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border)
         if g.detail is not None and fp < 4 * g.detail_res_m:
-            h_det = h_img @ np.linalg.inv(g.detail_from_ground())
+            # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
+            # point at the image centre lands in its middle (beyond its edges: neutral, i.e. no detail)
+            t_from_g = g.detail_from_ground()
+            cpx = t_from_g @ np.array([n0, e0, 1.0])
+            period = DETAIL_PERIOD_PX
+            half_tile = g.detail.shape[0] // 2
+            shift = np.array(
+                [half_tile - period * round(cpx[0] / period), half_tile - period * round(cpx[1] / period)]
+            )
+            t_from_g = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]) @ t_from_g
+            h_det = h_img @ np.linalg.inv(t_from_g)
             det = cv2.warpPerspective(
-                g.detail, h_det, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP
+                g.detail,
+                h_det,
+                size,
+                flags=cv2.INTER_NEAREST,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=128,
             )
             img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
         self._draw_sky(img, pose)
@@ -583,17 +636,10 @@ class Renderer:
             self._kernels[(k, ang)] = kern
         return cv2.filter2D(img, -1, kern, borderType=cv2.BORDER_REFLECT)
 
-    def render(
-        self,
-        pose: CameraPose,
-        t_s: float,
-        bodies: list[Body],
-        pose_exposure_start: CameraPose | None = None,
+    def post(
+        self, img: np.ndarray, pose: CameraPose, t_s: float, pose_exposure_start: CameraPose | None = None
     ) -> np.ndarray:
-        img = self._draw_ground(pose)
-        for b in bodies:
-            self._shadow(img, pose, b)
-        self._draw_bodies(img, pose, bodies)
+        """Image formation after the scene: lighting, motion blur, sensor noise, compression."""
         img = cv2.LUT(img, self._lut(t_s))
         if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
             img = self._blur(img, pose, pose_exposure_start)
@@ -607,3 +653,17 @@ class Renderer:
                 raise RuntimeError("JPEG encoding failed")
             img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
         return img
+
+    def render(
+        self,
+        pose: CameraPose,
+        t_s: float,
+        bodies: list[Body],
+        pose_exposure_start: CameraPose | None = None,
+    ) -> np.ndarray:
+        """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
+        img = self._draw_ground(pose)
+        for b in bodies:
+            self._shadow(img, pose, b)
+        self._draw_bodies(img, pose, bodies)
+        return self.post(img, pose, t_s, pose_exposure_start)
