@@ -1,0 +1,297 @@
+"""The MAVLink camera component (component 100, MAV_TYPE_CAMERA) that lets a GCS drive tracking.
+
+QGroundControl / MAVProxy find it by its heartbeat and its CAMERA_INFORMATION (sent on
+MAV_CMD_REQUEST_MESSAGE(259), flags HAS_TRACKING_POINT | HAS_TRACKING_RECTANGLE). Commands:
+
+* MAV_CMD_CAMERA_TRACK_RECTANGLE (p1, p2 top-left; p3, p4 bottom-right, normalised 0..1 with the
+  origin top-left; p5 camera id) and MAV_CMD_CAMERA_TRACK_POINT (p1 x, p2 y, p3 radius; p4 camera
+  id) start tracking; MAV_CMD_CAMERA_STOP_TRACKING (p1 camera id) stops it.
+* MAV_CMD_SET_MESSAGE_INTERVAL(275, interval_us) sets the CAMERA_TRACKING_IMAGE_STATUS rate
+  (0 or -1 stops it); MAV_CMD_REQUEST_MESSAGE(275) sends one now.
+
+Invalid commands (a coordinate outside 0..1 or not finite, a zero-area or inverted rectangle, a
+radius outside 0..1, a camera id that is not ours) are answered MAV_RESULT_DENIED plus a
+STATUSTEXT saying why. The component never reads a clock: the owner passes ``now_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+from companion.vehicle.mavlink import _mavutil
+from pvtpp.types import Box
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CameraComponent", "StopRequest", "TrackPointRequest", "TrackRectRequest", "TrackingReport"]
+
+COMPONENT_CAMERA = 100
+
+
+@dataclass(frozen=True)
+class TrackRectRequest:
+    top_x: float
+    top_y: float
+    bottom_x: float
+    bottom_y: float
+
+    def to_box(self, width_px: int, height_px: int) -> Box:
+        return Box.from_corners(
+            (
+                self.top_x * width_px,
+                self.top_y * height_px,
+                self.bottom_x * width_px,
+                self.bottom_y * height_px,
+            )
+        )
+
+
+@dataclass(frozen=True)
+class TrackPointRequest:
+    x: float
+    y: float
+    radius: float  # normalised to the image width
+
+    def to_box(self, width_px: int, height_px: int, min_size_px: float = 24.0) -> Box:
+        r = max(self.radius * width_px, min_size_px / 2.0)
+        return Box.from_center((self.x * width_px, self.y * height_px, 2 * r, 2 * r))
+
+
+@dataclass(frozen=True)
+class StopRequest:
+    pass
+
+
+@dataclass(frozen=True)
+class TrackingReport:
+    """What CAMERA_TRACKING_IMAGE_STATUS reports. ``status``: IDLE / ACTIVE / COASTING / ERROR."""
+
+    status: str
+    mode: str = "none"  # none / point / rectangle
+    box: Box | None = None
+    width_px: int = 0
+    height_px: int = 0
+
+
+class CameraComponent:
+    def __init__(
+        self,
+        url: str,
+        *,
+        system_id: int = 1,
+        component_id: int = COMPONENT_CAMERA,
+        camera_device_id: int = 0,
+        status_interval_s: float = 0.0,
+        width_px: int = 640,
+        height_px: int = 480,
+        focal_length_mm: float = 4.0,
+        sensor_width_mm: float = 6.17,
+        vendor: str = "pvtpp",
+        model: str = "pvtpp-companion",
+    ) -> None:
+        mavutil = _mavutil()
+        self._m = mavutil.mavlink
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
+        )
+        self.url = url
+        self.component_id = component_id
+        self.camera_device_id = int(camera_device_id)
+        self.status_interval_s = float(status_interval_s)
+        self.width_px, self.height_px = width_px, height_px
+        self.focal_length_mm = focal_length_mm
+        self.sensor_width_mm = sensor_width_mm
+        self.vendor, self.model = vendor, model
+        self._t_next_status: float | None = None
+        self._t_next_heartbeat: float | None = None
+        self.n_sent = 0
+        self.n_bad = 0
+        self.denied: list[str] = []
+        log.info("camera component %d on %s", component_id, url)
+
+    # ----- helpers -----------------------------------------------------------------------------------
+    def _ack(self, msg, result: int) -> None:
+        self.conn.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self.n_sent += 1
+
+    def statustext(self, text: str, severity: int | None = None) -> None:
+        sev = self._m.MAV_SEVERITY_WARNING if severity is None else severity
+        self.conn.mav.statustext_send(sev, text.encode("ascii", "replace")[:50])
+        self.n_sent += 1
+
+    def _deny(self, msg, why: str) -> None:
+        log.warning("camera: command %d denied: %s", msg.command, why)
+        self.denied.append(why)
+        self._ack(msg, self._m.MAV_RESULT_DENIED)
+        self.statustext(f"track denied: {why}")
+
+    def _camera_id_ok(self, value: float) -> bool:
+        return math.isfinite(value) and int(value) == value and int(value) in (0, self.camera_device_id)
+
+    def set_image_size(self, width_px: int, height_px: int) -> None:
+        self.width_px, self.height_px = int(width_px), int(height_px)
+
+    # ----- receive ----------------------------------------------------------------------------------
+    def poll(self, now_s: float, report: TrackingReport | None = None) -> list[object]:
+        """Handle everything that arrived; return the tracking requests, oldest first."""
+        requests: list[object] = []
+        while True:
+            msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                return requests
+            mtype = msg.get_type()
+            if mtype == "BAD_DATA":
+                self.n_bad += 1
+                continue
+            if mtype != "COMMAND_LONG":
+                continue
+            if msg.target_component not in (0, self.component_id):
+                continue
+            req = self._command(msg, now_s, report)
+            if req is not None:
+                requests.append(req)
+
+    def _command(self, msg, now_s: float, report: TrackingReport | None) -> object | None:
+        m = self._m
+        cmd = msg.command
+        p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        if cmd == m.MAV_CMD_REQUEST_MESSAGE:
+            if int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_INFORMATION:
+                self._ack(msg, m.MAV_RESULT_ACCEPTED)
+                self.send_camera_information(now_s)
+            elif int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
+                self._ack(msg, m.MAV_RESULT_ACCEPTED)
+                self.send_status(report or TrackingReport("IDLE"))
+            else:
+                self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+            return None
+        if cmd == m.MAV_CMD_REQUEST_CAMERA_INFORMATION:
+            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self.send_camera_information(now_s)
+            return None
+        if cmd == m.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if int(p[0]) != m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
+                self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+                return None
+            if not math.isfinite(p[1]):
+                self._deny(msg, "interval is not finite")
+                return None
+            self.status_interval_s = p[1] / 1e6 if p[1] > 0 else 0.0
+            self._t_next_status = now_s
+            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            return None
+        if cmd == m.MAV_CMD_CAMERA_TRACK_RECTANGLE:
+            if not self._camera_id_ok(p[4]):
+                self._deny(msg, f"camera id {p[4]:g} is not {self.camera_device_id}")
+                return None
+            coords = p[:4]
+            if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in coords):
+                self._deny(msg, "rectangle outside 0..1")
+                return None
+            if coords[2] <= coords[0] or coords[3] <= coords[1]:
+                self._deny(msg, "rectangle has zero or negative area")
+                return None
+            w_px = (coords[2] - coords[0]) * self.width_px
+            h_px = (coords[3] - coords[1]) * self.height_px
+            if w_px < 2.0 or h_px < 2.0:
+                self._deny(msg, f"rectangle too small ({w_px:.1f}x{h_px:.1f} px)")
+                return None
+            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._t_next_status = now_s
+            return TrackRectRequest(*coords)
+        if cmd == m.MAV_CMD_CAMERA_TRACK_POINT:
+            if not self._camera_id_ok(p[3]):
+                self._deny(msg, f"camera id {p[3]:g} is not {self.camera_device_id}")
+                return None
+            if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:3]):
+                self._deny(msg, "point or radius outside 0..1")
+                return None
+            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._t_next_status = now_s
+            return TrackPointRequest(p[0], p[1], p[2])
+        if cmd == m.MAV_CMD_CAMERA_STOP_TRACKING:
+            if not self._camera_id_ok(p[0]):
+                self._deny(msg, f"camera id {p[0]:g} is not {self.camera_device_id}")
+                return None
+            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._t_next_status = now_s
+            return StopRequest()
+        self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+        return None
+
+    # ----- send --------------------------------------------------------------------------------------
+    def heartbeat(self) -> None:
+        m = self._m
+        self.conn.mav.heartbeat_send(m.MAV_TYPE_CAMERA, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE)
+        self.n_sent += 1
+
+    def send_camera_information(self, now_s: float) -> None:
+        m = self._m
+        flags = m.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT | m.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE
+        sensor_h = self.sensor_width_mm * self.height_px / max(self.width_px, 1)
+        self.conn.mav.camera_information_send(
+            int(now_s * 1000) & 0xFFFFFFFF,
+            list(self.vendor.encode()[:32].ljust(32, b"\0")),
+            list(self.model.encode()[:32].ljust(32, b"\0")),
+            1,
+            self.focal_length_mm,
+            self.sensor_width_mm,
+            sensor_h,
+            self.width_px,
+            self.height_px,
+            0,
+            flags,
+            0,
+            b"",
+            0,
+            self.camera_device_id,
+        )
+        self.n_sent += 1
+
+    def send_status(self, report: TrackingReport) -> None:
+        m = self._m
+        status = {
+            "IDLE": m.CAMERA_TRACKING_STATUS_FLAGS_IDLE,
+            "ACTIVE": m.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE,
+            "COASTING": m.CAMERA_TRACKING_STATUS_FLAGS_COASTING,
+            "ERROR": m.CAMERA_TRACKING_STATUS_FLAGS_ERROR,
+        }[report.status]
+        mode = {
+            "none": m.CAMERA_TRACKING_MODE_NONE,
+            "point": m.CAMERA_TRACKING_MODE_POINT,
+            "rectangle": m.CAMERA_TRACKING_MODE_RECTANGLE,
+        }[report.mode]
+        nan = math.nan
+        px = py = rad = tx = ty = bx = by = nan
+        data = 0
+        b = report.box
+        if b is not None and b.is_finite() and report.width_px > 0 and report.height_px > 0:
+            w, h = float(report.width_px), float(report.height_px)
+            tx, ty, bx, by = b.x_px / w, b.y_px / h, (b.x_px + b.w_px) / w, (b.y_px + b.h_px) / h
+            px, py = b.cx_px / w, b.cy_px / h
+            rad = max(b.w_px, b.h_px) / 2.0 / w
+            data = m.CAMERA_TRACKING_TARGET_DATA_IN_STATUS
+        self.conn.mav.camera_tracking_image_status_send(
+            status, mode, data, px, py, rad, tx, ty, bx, by, self.camera_device_id
+        )
+        self.n_sent += 1
+
+    def tick(self, now_s: float, report: TrackingReport) -> None:
+        """Heartbeat at 1 Hz and the tracking status at the requested interval."""
+        if self._t_next_heartbeat is None or now_s >= self._t_next_heartbeat:
+            self.heartbeat()
+            self._t_next_heartbeat = (
+                now_s + 1.0 if self._t_next_heartbeat is None else self._t_next_heartbeat + 1.0
+            )
+            if self._t_next_heartbeat <= now_s:
+                self._t_next_heartbeat = now_s + 1.0
+        due = self._t_next_status is None or now_s >= self._t_next_status
+        if self.status_interval_s > 0 and due:
+            self.send_status(report)
+            nxt = (self._t_next_status or now_s) + self.status_interval_s
+            self._t_next_status = nxt if nxt > now_s else now_s + self.status_interval_s
+
+    def close(self) -> None:
+        self.conn.close()

@@ -1,0 +1,210 @@
+"""Control laws: gimbal visual servoing and vehicle following, from a predicted box.
+
+Conventions: angles in the body frame, gimbal pitch negative = down, yaw positive = right
+(clockwise seen from above, like NED yaw). Velocities are MAV_FRAME_BODY_NED: forward, right, down.
+
+Gimbal servoing
+    The pixel error of the predicted box centre becomes an angular error through the intrinsics:
+    ``e_yaw = atan((u - cx) / fx)``, ``e_pitch = -atan((v - cy) / fy)``. In ``rate`` mode the gimbal
+    rate is ``Kp e + Ki ∫e + Kff ω``, where ``ω`` is the target's angular velocity in the image
+    forecast by the predictor (the difference of two forecasts ``ff_dt_s`` apart); rates and the
+    integral are limited and a rate that pushes past an angle limit is zeroed. In ``angle`` mode the
+    setpoint is the current angle plus ``Ka e`` (plus ``Kff ω`` times the lead), clamped to the
+    angle limits.
+
+Vehicle following
+    Range to the target from the camera's depression below the horizon and the height above ground
+    (``d = h / tan δ``) when the depression is large enough, else from the box height and an
+    assumed target height (``d = fy H / h_px``). Forward speed ``Kd (d - d*)`` holds the stand-off
+    distance; yaw rate ``Kψ (gimbal yaw + e_yaw)`` turns the body onto the target's bearing. The
+    vertical speed only acts to keep the altitude inside the band. Limits are applied afterwards by
+    :class:`companion.safety.Limiter`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from companion.wire import CameraIntrinsics
+from pvtpp.types import Box
+
+__all__ = [
+    "FollowConfig",
+    "GimbalConfig",
+    "GimbalController",
+    "GimbalSetpoint",
+    "GimbalState",
+    "TargetEstimate",
+    "VehicleFollower",
+    "VelocitySetpoint",
+    "angular_error_rad",
+]
+
+
+@dataclass(frozen=True)
+class GimbalSetpoint:
+    """``mode='rate'``: rates used, angles ignored; ``mode='angle'``: angles used, rates ignored."""
+
+    mode: Literal["rate", "angle"]
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    pitch_rate_rad_s: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+    def used_values(self) -> tuple[float, ...]:
+        if self.mode == "rate":
+            return (self.pitch_rate_rad_s, self.yaw_rate_rad_s)
+        return (self.pitch_rad, self.yaw_rad)
+
+
+@dataclass(frozen=True)
+class VelocitySetpoint:
+    """Body-frame velocity (MAV_FRAME_BODY_NED) and yaw rate."""
+
+    forward_m_s: float
+    right_m_s: float
+    down_m_s: float
+    yaw_rate_rad_s: float
+
+    @classmethod
+    def zero(cls) -> VelocitySetpoint:
+        return cls(0.0, 0.0, 0.0, 0.0)
+
+    def values(self) -> tuple[float, float, float, float]:
+        return (self.forward_m_s, self.right_m_s, self.down_m_s, self.yaw_rate_rad_s)
+
+
+@dataclass(frozen=True)
+class GimbalState:
+    """Gimbal angles relative to the vehicle body, degrees."""
+
+    pitch_deg: float
+    yaw_deg: float
+
+
+@dataclass
+class GimbalConfig:
+    mode: Literal["rate", "angle"] = "rate"
+    kp_per_s: float = 3.0  # rate mode: rad/s per rad of error
+    ki_per_s2: float = 0.3
+    kff: float = 1.0  # feed-forward gain on the forecast image angular velocity
+    k_angle: float = 0.8  # angle mode: fraction of the error added per setpoint
+    ff_dt_s: float = 0.05  # spacing of the two forecasts used for the feed-forward
+    max_rate_deg_s: float = 60.0
+    integral_limit_deg: float = 10.0
+    pitch_min_deg: float = -90.0
+    pitch_max_deg: float = 20.0
+    yaw_min_deg: float = -170.0
+    yaw_max_deg: float = 170.0
+
+
+def angular_error_rad(box: Box, intr: CameraIntrinsics) -> tuple[float, float]:
+    """(pitch error, yaw error) of the box centre from the optical axis, radians."""
+    e_yaw = math.atan((box.cx_px - intr.cx_px) / intr.fx_px)
+    e_pitch = -math.atan((box.cy_px - intr.cy_px) / intr.fy_px)
+    return e_pitch, e_yaw
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return min(max(v, lo), hi)
+
+
+class GimbalController:
+    def __init__(self, config: GimbalConfig | None = None) -> None:
+        self.config = config or GimbalConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._i_pitch = 0.0
+        self._i_yaw = 0.0
+
+    def update(
+        self, box: Box, box_later: Box | None, intr: CameraIntrinsics, state: GimbalState, dt_s: float
+    ) -> GimbalSetpoint:
+        c = self.config
+        e_p, e_y = angular_error_rad(box, intr)
+        w_p = w_y = 0.0
+        if box_later is not None and c.ff_dt_s > 0:
+            l_p, l_y = angular_error_rad(box_later, intr)
+            w_p, w_y = (l_p - e_p) / c.ff_dt_s, (l_y - e_y) / c.ff_dt_s
+        pitch = math.radians(state.pitch_deg)
+        yaw = math.radians(state.yaw_deg)
+        p_lo, p_hi = math.radians(c.pitch_min_deg), math.radians(c.pitch_max_deg)
+        y_lo, y_hi = math.radians(c.yaw_min_deg), math.radians(c.yaw_max_deg)
+        if c.mode == "angle":
+            lead = c.ff_dt_s
+            return GimbalSetpoint(
+                "angle",
+                pitch_rad=_clamp(pitch + c.k_angle * e_p + c.kff * w_p * lead, p_lo, p_hi),
+                yaw_rad=_clamp(yaw + c.k_angle * e_y + c.kff * w_y * lead, y_lo, y_hi),
+            )
+        i_lim = math.radians(c.integral_limit_deg)
+        self._i_pitch = _clamp(self._i_pitch + e_p * dt_s, -i_lim, i_lim)
+        self._i_yaw = _clamp(self._i_yaw + e_y * dt_s, -i_lim, i_lim)
+        r_max = math.radians(c.max_rate_deg_s)
+        r_p = _clamp(c.kp_per_s * e_p + c.ki_per_s2 * self._i_pitch + c.kff * w_p, -r_max, r_max)
+        r_y = _clamp(c.kp_per_s * e_y + c.ki_per_s2 * self._i_yaw + c.kff * w_y, -r_max, r_max)
+        if (pitch <= p_lo and r_p < 0) or (pitch >= p_hi and r_p > 0):
+            r_p = 0.0
+        if (yaw <= y_lo and r_y < 0) or (yaw >= y_hi and r_y > 0):
+            r_y = 0.0
+        return GimbalSetpoint("rate", pitch_rate_rad_s=r_p, yaw_rate_rad_s=r_y)
+
+
+@dataclass
+class FollowConfig:
+    enabled: bool = True
+    standoff_m: float = 12.0
+    range_method: Literal["auto", "depression", "box"] = "auto"
+    min_depression_deg: float = 8.0  # below this, "auto" uses the box size
+    target_height_m: float = 1.7  # assumed real height of the target, for the box method
+    kp_range_per_s: float = 0.4
+    kp_yaw_per_s: float = 1.2
+    target_speed_ff: float = 0.0  # gain on the range rate (0 = off)
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """Where the controller thinks the target is, relative to the vehicle (horizontal)."""
+
+    range_m: float
+    bearing_body_rad: float  # from the body's forward axis, positive right
+    method: str
+
+
+class VehicleFollower:
+    def __init__(self, config: FollowConfig | None = None) -> None:
+        self.config = config or FollowConfig()
+
+    def estimate(
+        self,
+        box: Box,
+        intr: CameraIntrinsics,
+        gimbal: GimbalState,
+        height_agl_m: float,
+        vehicle_pitch_deg: float = 0.0,
+    ) -> TargetEstimate | None:
+        c = self.config
+        e_p, e_y = angular_error_rad(box, intr)
+        depression = -(math.radians(gimbal.pitch_deg + vehicle_pitch_deg) + e_p)
+        bearing = math.radians(gimbal.yaw_deg) + e_y
+        use_depr = c.range_method == "depression" or (
+            c.range_method == "auto" and depression > math.radians(c.min_depression_deg)
+        )
+        if use_depr:
+            if depression <= 1e-3 or not math.isfinite(height_agl_m) or height_agl_m <= 0:
+                return None
+            return TargetEstimate(height_agl_m / math.tan(depression), bearing, "depression")
+        if box.h_px <= 0:
+            return None
+        return TargetEstimate(intr.fy_px * c.target_height_m / box.h_px, bearing, "box")
+
+    def update(self, estimate: TargetEstimate | None) -> VelocitySetpoint:
+        c = self.config
+        if not c.enabled or estimate is None:
+            return VelocitySetpoint.zero()
+        fwd = c.kp_range_per_s * (estimate.range_m - c.standoff_m)
+        yaw_rate = c.kp_yaw_per_s * estimate.bearing_body_rad
+        return VelocitySetpoint(fwd, 0.0, 0.0, yaw_rate)

@@ -1,0 +1,55 @@
+"""Simulation ground truth for the flight log's live CLE (read only by the logger, never the tracker)."""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+from typing import Any
+
+from companion.wire import GroundTruth, Visibility, WireError, keys
+
+log = logging.getLogger(__name__)
+
+
+class GroundTruthFeed:
+    """Keeps the latest ``capacity`` GroundTruth messages by frame index (zenoh subscriber)."""
+
+    def __init__(self, session: Any, key: str | None = None, capacity: int = 4096) -> None:
+        self._lock = threading.Lock()
+        self._by_frame: collections.OrderedDict[int, GroundTruth] = collections.OrderedDict()
+        self.capacity = capacity
+        self.n_bad = 0
+        self.n_received = 0
+        self._sub = session.declare_subscriber(key or keys().ground_truth, self._on_sample)
+
+    def _on_sample(self, sample: Any) -> None:
+        try:
+            gt = GroundTruth.unpack(sample.payload.to_bytes())
+        except WireError as exc:
+            self.n_bad += 1
+            if self.n_bad <= 3:
+                log.warning("ground truth payload skipped: %s", exc)
+            return
+        self.add(gt)
+
+    def add(self, gt: GroundTruth) -> None:
+        with self._lock:
+            self.n_received += 1
+            self._by_frame[gt.frame_index] = gt
+            while len(self._by_frame) > self.capacity:
+                self._by_frame.popitem(last=False)
+
+    def box_xywh(self, frame_index: int | float | None) -> list[float] | None:
+        """The ground-truth box of a frame (nearest integer index), None if unknown or out of view."""
+        if frame_index is None:
+            return None
+        with self._lock:
+            gt = self._by_frame.get(round(frame_index))
+        if gt is None or gt.visibility == Visibility.OUT_OF_VIEW:
+            return None
+        vals = [gt.x_px, gt.y_px, gt.w_px, gt.h_px]
+        return vals if all(v == v for v in vals) else None
+
+    def close(self) -> None:
+        self._sub.undeclare()

@@ -1,0 +1,366 @@
+"""The latency-aware tracking loop: newest frame when the tracker is free, stale frames dropped.
+
+:class:`TrackingPipeline` is stepped by its owner once per control tick (``step(now_s)``). It
+keeps the frames that arrived and, whenever the tracker is free, starts it on the **newest** frame
+captured by then; every older frame that was never processed is dropped and counted
+(``stats.dropped_stale``). Each result records the frame's capture time and the times the tracker
+started and finished.
+
+Two timing modes, one code path:
+
+* **measured** (``latency=None``): the tracker runs in a worker thread; start and done times are
+  read from the clock (a :class:`~pvtpp.clock.MonotonicClock` in a real flight).
+* **emulated** (a :class:`LatencyModel`): the tracker computes at once, but its result becomes
+  *available* only at ``t_start + latency (+ predictor cost)``, with the latency drawn from the
+  model. The tracker becomes free at that instant and takes the newest frame captured by then.
+  On a :class:`~pvtpp.clock.VirtualClock` in lockstep this reproduces an onboard computer's timing
+  bit for bit.
+
+Times: the pipeline works in the companion's clock seconds. The predictor works in world time
+(frame ``f`` at ``f / fps``): the offset between the two is fixed when tracking starts, and the
+pipeline converts both ways (:meth:`predict_at` takes clock seconds).
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+from companion.sources.base import Frame
+from pvtpp.clock import Clock
+from pvtpp.predictors.base import Predictor
+from pvtpp.trackers.base import Tracker, TrackerFeatures
+from pvtpp.types import Box, Prediction, TrackerOutput, TrackResult
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "FixedLatency",
+    "LatencyModel",
+    "Observation",
+    "PipelineStats",
+    "TrackingPipeline",
+    "resolve_latency",
+]
+
+
+@runtime_checkable
+class LatencyModel(Protocol):
+    """Per-frame emulated tracker latency in seconds (deterministic for a given seed)."""
+
+    def sample_s(self, frame_index: int) -> float: ...
+
+
+@dataclass(frozen=True)
+class FixedLatency:
+    latency_s: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0):
+            raise ValueError(f"latency must be finite and >= 0 s, got {self.latency_s}")
+
+    def sample_s(self, frame_index: int) -> float:
+        return self.latency_s
+
+
+def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
+    """``"measured"`` -> None (measure on the clock); ``"45ms"`` / ``"fixed:45ms"`` -> fixed;
+    anything else is a LATENCY_PROFILES registry id, built with the run's seed.
+
+    A registry entry may be a class/factory taking ``seed=`` or an object; it must provide
+    ``sample_s(frame_index)`` (or be adapted by the bench's latency module).
+    """
+    s = spec.strip()
+    if s == "measured":
+        return None
+    body = s[len("fixed:") :] if s.startswith("fixed:") else s
+    if body.endswith("ms"):
+        try:
+            return FixedLatency(float(body[:-2]) / 1000.0)
+        except ValueError:
+            pass
+    from pvtpp.registries import LATENCY_PROFILES
+
+    entry = LATENCY_PROFILES.load(s)
+    model = entry(seed=seed) if callable(entry) else entry
+    if not hasattr(model, "sample_s"):
+        raise TypeError(f"latency profile {s!r} gives {type(model).__name__}, which has no sample_s()")
+    return model
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One tracker result, available to the controller from ``t_done_s`` on.
+
+    ``valid`` is False when the tracker raised, returned a non-finite or empty box, a score below
+    the threshold, or a box outside the image; ``reason`` says which. Invalid observations are
+    never fed to the predictor.
+    """
+
+    frame_index: int
+    t_capture_s: float
+    t_start_s: float
+    t_done_s: float
+    output: TrackerOutput | None
+    valid: bool
+    reason: str = ""
+
+    @property
+    def box(self) -> Box | None:
+        return self.output.box if self.output is not None else None
+
+
+@dataclass
+class PipelineStats:
+    frames_in: int = 0
+    processed: int = 0
+    dropped_stale: int = 0
+    invalid: dict[str, int] = field(default_factory=dict)
+    prediction_failures: int = 0
+
+
+@dataclass
+class _Job:
+    frame: Frame
+    t_start_s: float
+    t_done_s: float | None  # known at once when emulated
+    output: TrackerOutput | None
+    features: TrackerFeatures | None
+    error: str
+    future: concurrent.futures.Future | None = None
+
+
+class TrackingPipeline:
+    def __init__(
+        self,
+        tracker: Tracker,
+        predictor: Predictor,
+        clock: Clock,
+        *,
+        latency: LatencyModel | None = None,
+        predictor_latency_s: float = 0.0,
+        min_score: float = 0.0,
+        max_buffer: int = 64,
+    ) -> None:
+        self.tracker = tracker
+        self.predictor = predictor
+        self.clock = clock
+        self.latency = latency
+        self.predictor_latency_s = float(predictor_latency_s)
+        self.min_score = float(min_score)
+        self.stats = PipelineStats()
+        self._buffer: collections.deque[Frame] = collections.deque(maxlen=max_buffer)
+        self._last_seen: int | None = None
+        self._last_started: int | None = None
+        self._job: _Job | None = None
+        self._free_at_s: float | None = None
+        self._offset_s = 0.0  # clock seconds minus world seconds
+        self._image_hw: tuple[int, int] | None = None
+        self.active = False
+        self.last_valid: Observation | None = None
+        self._executor: concurrent.futures.ThreadPoolExecutor | None = None
+
+    # ----- frames ----------------------------------------------------------------------------------
+    def feed(self, frames: list[Frame]) -> None:
+        for f in frames:
+            self.stats.frames_in += 1
+            self._last_seen = f.frame_index
+            if self.active and len(self._buffer) == self._buffer.maxlen:
+                self.stats.dropped_stale += 1
+            self._buffer.append(f)
+
+    @property
+    def newest_frame(self) -> Frame | None:
+        return self._buffer[-1] if self._buffer else None
+
+    # ----- start / stop ----------------------------------------------------------------------------
+    def start(self, frame: Frame, box: Box) -> None:
+        """(Re)start tracking ``box`` in ``frame`` (normally the newest frame)."""
+        box = box.validated("initial box")
+        self._abandon_job()
+        self.tracker.init(frame.image, box)
+        self._image_hw = (frame.height_px, frame.width_px)
+        self.predictor.reset(box, frame.frame_index, (frame.width_px, frame.height_px))
+        self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
+        self._last_started = frame.frame_index
+        self._free_at_s = frame.t_capture_s
+        # frames up to the init frame are consumed by the init
+        while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
+            self._buffer.popleft()
+        self.active = True
+        self.last_valid = Observation(
+            frame.frame_index,
+            frame.t_capture_s,
+            frame.t_capture_s,
+            frame.t_capture_s,
+            TrackerOutput(box, 1.0),
+            True,
+            "init",
+        )
+        log.info("tracking started on frame %d with box %s", frame.frame_index, box.to_xywh())
+
+    def stop(self) -> None:
+        self._abandon_job()
+        self.active = False
+
+    def _abandon_job(self) -> None:
+        if self._job is not None and self._job.future is not None:
+            self._job.future.cancel()
+        self._job = None
+
+    def close(self) -> None:
+        self.stop()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    # ----- time mapping ------------------------------------------------------------------------------
+    def world_s(self, t_clock_s: float) -> float:
+        return t_clock_s - self._offset_s
+
+    def frame_at(self, t_clock_s: float) -> float:
+        """The (fractional) frame index shown at clock time ``t_clock_s``."""
+        return self.world_s(t_clock_s) * self.predictor.fps
+
+    # ----- the loop ----------------------------------------------------------------------------------
+    def step(self, now_s: float) -> list[Observation]:
+        """Deliver the results available by ``now_s`` and start the tracker on the newest frame."""
+        out: list[Observation] = []
+        if not self.active:
+            return out
+        for _ in range(10_000):  # bounded: each pass delivers a result or starts a job
+            if self._job is not None:
+                obs = self._collect(now_s)
+                if obs is None:
+                    break
+                out.append(obs)
+                if not self.active:
+                    break
+                continue
+            if not self._start_next(now_s):
+                break
+        return out
+
+    def _start_next(self, now_s: float) -> bool:
+        assert self._free_at_s is not None
+        pending = [
+            f for f in self._buffer if self._last_started is None or f.frame_index > self._last_started
+        ]
+        if not pending:
+            return False
+        if self.latency is None:
+            t_start = now_s  # measured: the tracker starts now
+        else:
+            t_start = max(self._free_at_s, pending[0].t_capture_s)
+            if t_start > now_s:
+                return False
+        candidates = [f for f in pending if f.t_capture_s <= t_start + 1e-12]
+        if not candidates:
+            return False
+        frame = candidates[-1]
+        self.stats.dropped_stale += len(candidates) - 1
+        while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
+            self._buffer.popleft()
+        self._last_started = frame.frame_index
+        if self.latency is None:
+            if self._executor is None:
+                self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
+            job = _Job(frame, self.clock.now_s(), None, None, None, "")
+            job.future = self._executor.submit(self._run_tracker, frame)
+        else:
+            output, features, error = self._run_tracker(frame)[:3]
+            lat = float(self.latency.sample_s(frame.frame_index))
+            if not (math.isfinite(lat) and lat >= 0):
+                raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
+            job = _Job(frame, t_start, t_start + lat + self.predictor_latency_s, output, features, error)
+        self._job = job
+        return True
+
+    def _run_tracker(self, frame: Frame) -> tuple[TrackerOutput | None, TrackerFeatures | None, str, float]:
+        try:
+            output = self.tracker.track(frame.image)
+            features = (
+                self.tracker.features() if getattr(self.predictor, "requires_features", False) else None
+            )
+            return output, features, "", self.clock.now_s()
+        except Exception as exc:  # a tracker failure must not stop the loop; it is reported
+            log.warning("tracker failed on frame %d: %s: %s", frame.frame_index, type(exc).__name__, exc)
+            return None, None, f"tracker_error: {type(exc).__name__}", self.clock.now_s()
+
+    def _collect(self, now_s: float) -> Observation | None:
+        job = self._job
+        assert job is not None
+        if job.future is not None:
+            if not job.future.done():
+                return None
+            job.output, job.features, job.error, t_done = job.future.result()
+            job.t_done_s = max(t_done, job.t_start_s)
+        elif job.t_done_s is None or job.t_done_s > now_s:
+            return None
+        self._job = None
+        self._free_at_s = job.t_done_s
+        obs = self._judge(job)
+        self.stats.processed += 1
+        if obs.valid:
+            self.last_valid = obs
+            try:
+                self.predictor.update(
+                    TrackResult(
+                        obs.frame_index,
+                        obs.output.box,  # type: ignore[union-attr]
+                        float(obs.output.score),  # type: ignore[union-attr]
+                        self.world_s(obs.t_start_s),
+                        self.world_s(obs.t_done_s),
+                    ),
+                    job.features,
+                )
+            except Exception as exc:  # a predictor failure is reported, tracking goes on
+                log.warning("predictor update failed on frame %d: %s", obs.frame_index, exc)
+                self.stats.prediction_failures += 1
+        else:
+            self.stats.invalid[obs.reason] = self.stats.invalid.get(obs.reason, 0) + 1
+        return obs
+
+    def _judge(self, job: _Job) -> Observation:
+        f = job.frame
+        assert job.t_done_s is not None
+
+        def make(valid: bool, reason: str) -> Observation:
+            return Observation(
+                f.frame_index, f.t_capture_s, job.t_start_s, job.t_done_s, job.output, valid, reason
+            )  # type: ignore[arg-type]
+
+        if job.output is None:
+            return make(False, job.error or "no_output")
+        box, score = job.output.box, job.output.score
+        if not box.is_finite() or not math.isfinite(score):
+            return make(False, "non_finite")
+        if not box.is_valid():
+            return make(False, "empty_box")
+        if score < self.min_score:
+            return make(False, "low_score")
+        if self._image_hw is not None:
+            h, w = self._image_hw
+            if box.clipped(w, h).area_px2 <= 0.0:
+                return make(False, "out_of_view")
+        return make(True, "")
+
+    # ----- prediction ----------------------------------------------------------------------------------
+    def predict_at(self, t_clock_s: float) -> Prediction | None:
+        """The predictor's box at clock time ``t_clock_s``; None if not tracking or not finite."""
+        if not self.active:
+            return None
+        try:
+            p = self.predictor.predict([self.frame_at(t_clock_s)])[0]
+        except Exception as exc:  # reported and counted; the controller sends nothing this tick
+            log.warning("predictor failed: %s: %s", type(exc).__name__, exc)
+            self.stats.prediction_failures += 1
+            return None
+        if not p.box.is_finite():
+            self.stats.prediction_failures += 1
+            return None
+        return p

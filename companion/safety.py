@@ -1,0 +1,213 @@
+"""Failsafes and limits: the last stage before anything reaches MAVLink.
+
+* :class:`Supervisor` is the tracking state machine: IDLE -> ACTIVE (track command) -> COASTING
+  (no usable observation: low score, out of view, NaN, tracker error; the predictor drives) ->
+  LOST after ``coast_s`` (hold position with the gimbal held, report it; a new track command
+  re-acquires). A stop command returns to IDLE and asks for zero velocity at once.
+* :class:`HeartbeatWatchdog`: the autopilot's heartbeat unseen for ``timeout_s`` -> stop
+  commanding (nothing but our own heartbeat is sent) and say so; resume when it is back.
+* :class:`Limiter` applies the speed, acceleration, yaw-rate, altitude-band and geofence limits
+  after every other stage, and :func:`all_finite` guards the wire: a setpoint with a NaN or
+  infinite value is never sent.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from companion.control import VelocitySetpoint
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "HeartbeatWatchdog",
+    "LimitConfig",
+    "Limiter",
+    "SafetyConfig",
+    "Supervisor",
+    "TrackState",
+    "all_finite",
+]
+
+
+def all_finite(values: Iterable[float]) -> bool:
+    return all(math.isfinite(float(v)) for v in values)
+
+
+class TrackState(StrEnum):
+    IDLE = "IDLE"
+    ACTIVE = "ACTIVE"
+    COASTING = "COASTING"
+    LOST = "LOST"
+
+
+@dataclass
+class LimitConfig:
+    max_speed_m_s: float = 5.0  # horizontal
+    max_climb_m_s: float = 2.0  # vertical, either way
+    max_accel_m_s2: float = 3.0
+    max_yaw_rate_deg_s: float = 45.0
+    altitude_min_m: float = 5.0  # above the local origin (home)
+    altitude_max_m: float = 60.0
+    kp_altitude_per_s: float = 0.5  # how hard to push back into the band
+    geofence_radius_m: float = 150.0  # horizontal, around the local origin
+
+
+@dataclass
+class SafetyConfig:
+    coast_s: float = 2.0
+    heartbeat_timeout_s: float = 3.0
+    limits: LimitConfig = field(default_factory=LimitConfig)
+
+    def __post_init__(self) -> None:
+        if not self.coast_s >= 0:
+            raise ValueError(f"coast_s must be >= 0, got {self.coast_s}")
+        if not self.heartbeat_timeout_s > 0:
+            raise ValueError(f"heartbeat_timeout_s must be > 0, got {self.heartbeat_timeout_s}")
+
+
+@dataclass(frozen=True)
+class StateChange:
+    t_s: float
+    old: TrackState
+    new: TrackState
+    why: str
+
+
+class Supervisor:
+    def __init__(self, coast_s: float = 2.0) -> None:
+        self.coast_s = float(coast_s)
+        self.state = TrackState.IDLE
+        self.t_last_valid_s: float | None = None
+        self.changes: list[StateChange] = []
+        self.stop_pending = False  # a stop was commanded: send zero velocity at once
+
+    def _go(self, t_s: float, new: TrackState, why: str) -> StateChange | None:
+        if new == self.state:
+            return None
+        ch = StateChange(t_s, self.state, new, why)
+        log.info("tracking %s -> %s at t=%.3f s: %s", ch.old, ch.new, t_s, why)
+        self.state = new
+        self.changes.append(ch)
+        return ch
+
+    def start(self, t_s: float) -> StateChange | None:
+        self.t_last_valid_s = t_s
+        return self._go(t_s, TrackState.ACTIVE, "track command")
+
+    def stop(self, t_s: float, why: str = "stop command") -> StateChange | None:
+        self.stop_pending = True
+        return self._go(t_s, TrackState.IDLE, why)
+
+    def observe(self, t_s: float, valid: bool, reason: str = "") -> StateChange | None:
+        if self.state not in (TrackState.ACTIVE, TrackState.COASTING):
+            return None
+        if valid:
+            self.t_last_valid_s = t_s
+            return self._go(t_s, TrackState.ACTIVE, "target observed")
+        return self._go(t_s, TrackState.COASTING, f"no usable observation ({reason})")
+
+    def update(self, t_s: float) -> StateChange | None:
+        if (
+            self.state == TrackState.COASTING
+            and self.t_last_valid_s is not None
+            and t_s - self.t_last_valid_s > self.coast_s
+        ):
+            return self._go(t_s, TrackState.LOST, f"target lost for more than {self.coast_s:g} s")
+        return None
+
+    @property
+    def following(self) -> bool:
+        """True while the predicted box drives the controller."""
+        return self.state in (TrackState.ACTIVE, TrackState.COASTING)
+
+
+class HeartbeatWatchdog:
+    def __init__(self, timeout_s: float = 3.0) -> None:
+        self.timeout_s = float(timeout_s)
+        self.ok = False
+        self.lost_events = 0
+
+    def check(self, now_s: float, t_last_heartbeat_s: float | None) -> tuple[bool, str | None]:
+        """(commanding allowed, a message when the state changed)."""
+        ok = t_last_heartbeat_s is not None and now_s - t_last_heartbeat_s <= self.timeout_s
+        msg = None
+        if ok != self.ok:
+            if ok:
+                msg = "autopilot heartbeat received: commanding"
+            elif t_last_heartbeat_s is not None:
+                self.lost_events += 1
+                msg = f"autopilot heartbeat lost for {now_s - t_last_heartbeat_s:.1f} s: stopped commanding"
+            self.ok = ok
+            if msg:
+                (log.info if ok else log.warning)(msg)
+        return ok, msg
+
+
+@dataclass(frozen=True)
+class VehicleKinematics:
+    """What the limiter needs from telemetry (local NED about the home/origin)."""
+
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: float
+
+
+class Limiter:
+    def __init__(self, config: LimitConfig | None = None) -> None:
+        self.config = config or LimitConfig()
+        self._prev: VelocitySetpoint | None = None
+
+    def reset(self, previous: VelocitySetpoint | None = None) -> None:
+        self._prev = previous
+
+    def apply(self, sp: VelocitySetpoint, kin: VehicleKinematics | None, dt_s: float) -> VelocitySetpoint:
+        c = self.config
+        fwd, right, down, yaw_rate = sp.values()
+        # altitude band: push back inside, never further out
+        if kin is not None and all_finite((kin.down_m,)):
+            alt = -kin.down_m
+            if alt < c.altitude_min_m:
+                down = min(down, -c.kp_altitude_per_s * (c.altitude_min_m - alt))
+            elif alt > c.altitude_max_m:
+                down = max(down, c.kp_altitude_per_s * (alt - c.altitude_max_m))
+            if alt <= c.altitude_min_m:
+                down = min(down, 0.0)
+            if alt >= c.altitude_max_m:
+                down = max(down, 0.0)
+        # geofence: no outward horizontal component at or beyond the radius
+        if kin is not None and all_finite((kin.north_m, kin.east_m, kin.yaw_rad)):
+            r = math.hypot(kin.north_m, kin.east_m)
+            if r >= c.geofence_radius_m and r > 0:
+                cy, sy = math.cos(kin.yaw_rad), math.sin(kin.yaw_rad)
+                vn, ve = fwd * cy - right * sy, fwd * sy + right * cy
+                un, ue = kin.north_m / r, kin.east_m / r
+                out = vn * un + ve * ue
+                if out > 0:
+                    vn, ve = vn - out * un, ve - out * ue
+                    fwd, right = vn * cy + ve * sy, -vn * sy + ve * cy
+        # speed
+        h = math.hypot(fwd, right)
+        if h > c.max_speed_m_s:
+            fwd, right = fwd * c.max_speed_m_s / h, right * c.max_speed_m_s / h
+        down = min(max(down, -c.max_climb_m_s), c.max_climb_m_s)
+        yr_max = math.radians(c.max_yaw_rate_deg_s)
+        yaw_rate = min(max(yaw_rate, -yr_max), yr_max)
+        # acceleration (vector change per step), against the previous limited setpoint
+        if self._prev is not None and dt_s > 0:
+            p = self._prev
+            dv = (fwd - p.forward_m_s, right - p.right_m_s, down - p.down_m_s)
+            n = math.sqrt(sum(d * d for d in dv))
+            lim = c.max_accel_m_s2 * dt_s
+            if n > lim:
+                k = lim / n
+                fwd, right, down = p.forward_m_s + dv[0] * k, p.right_m_s + dv[1] * k, p.down_m_s + dv[2] * k
+        out_sp = VelocitySetpoint(fwd, right, down, yaw_rate)
+        if all_finite(out_sp.values()):
+            self._prev = out_sp
+        return out_sp

@@ -1,0 +1,113 @@
+"""OpenCV ``VideoCapture`` sources: a video file, a V4L2 device, an RTSP stream, a GStreamer pipeline.
+
+URL forms: ``file:clip.mp4`` (or a bare path ending in a video extension), ``device:0`` or
+``/dev/video0``, ``rtsp://...``, ``gst:<pipeline ending in appsink>``.
+
+A video file is read on the clock's schedule: frame ``i`` becomes available at
+``t0 + i / fps`` (``t0`` is the clock at the first poll), so a file replays like a camera and, on a
+virtual clock, deterministically. Live devices are read by a grab thread and stamped with the clock
+when each frame is grabbed.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from pathlib import Path
+
+from companion.sources.base import FrameSource, RawFrame, SourceError
+from pvtpp.clock import Clock
+
+log = logging.getLogger(__name__)
+
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mts", ".mpg", ".mpeg")
+
+
+class VideoFileSource(FrameSource):
+    live = False
+
+    def __init__(self, path: str | Path, clock: Clock, *, fps: float | None = None, expected_hw=None) -> None:
+        super().__init__(expected_hw)
+        import cv2
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise SourceError(f"video file {self.path} does not exist")
+        self._cap = cv2.VideoCapture(str(self.path))
+        if not self._cap.isOpened():
+            raise SourceError(f"video file {self.path}: OpenCV cannot open it")
+        file_fps = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = float(fps) if fps else (file_fps if file_fps > 0 else 30.0)
+        self.clock = clock
+        self._t0: float | None = None
+        self._next = 0
+        self._done = False
+
+    def _poll_raw(self) -> list[RawFrame]:
+        now = self.clock.now_s()
+        if self._t0 is None:
+            self._t0 = now
+        out = []
+        while not self._done and self._t0 + self._next / self.fps <= now + 1e-9:
+            ok, img = self._cap.read()
+            if not ok:
+                self._done = True
+                break
+            out.append(RawFrame(self._next, self._t0 + self._next / self.fps, img))
+            self._next += 1
+        return out
+
+    def exhausted(self) -> bool:
+        return self._done
+
+    def close(self) -> None:
+        self._cap.release()
+
+
+class LiveCaptureSource(FrameSource):
+    """A device, RTSP stream or GStreamer pipeline read by a background grab thread."""
+
+    def __init__(self, target: str | int, clock: Clock, *, gstreamer: bool = False, expected_hw=None) -> None:
+        super().__init__(expected_hw)
+        import cv2
+
+        self.target = target
+        self._cap = cv2.VideoCapture(target, cv2.CAP_GSTREAMER) if gstreamer else cv2.VideoCapture(target)
+        if not self._cap.isOpened():
+            raise SourceError(f"camera {target!r}: OpenCV cannot open it")
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._pending: list[RawFrame] = []
+        self._stop = threading.Event()
+        self._index = 0
+        self._failed = False
+        self._thread = threading.Thread(target=self._grab_loop, name="capture-grab", daemon=True)
+        self._thread.start()
+
+    def _grab_loop(self) -> None:
+        while not self._stop.is_set():
+            ok, img = self._cap.read()
+            t = self.clock.now_s()
+            if not ok:
+                log.warning("camera %r: read failed; stopping the grab thread", self.target)
+                self._failed = True
+                return
+            with self._lock:
+                self._pending.append(RawFrame(self._index, t, img))
+                if len(self._pending) > 64:  # the pipeline only wants the newest anyway
+                    self._pending.pop(0)
+                    self.stats.skip("queue_overflow")
+            self._index += 1
+
+    def _poll_raw(self) -> list[RawFrame]:
+        with self._lock:
+            out, self._pending = self._pending, []
+        return out
+
+    def exhausted(self) -> bool:
+        return self._failed
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._cap.release()

@@ -1,0 +1,139 @@
+"""Frames from a zenoh key (``flight-sim serve`` or a camera process), in companion.wire format.
+
+URL forms: ``zenoh:`` (defaults: connect ``tcp/127.0.0.1:7447``, key ``pvtpp/camera/frame``),
+``zenoh://HOST:PORT`` and ``zenoh://HOST:PORT/some/key``. Add ``?listen=1`` to listen on the
+endpoint instead of connecting to it.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+from dataclasses import dataclass
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+from companion.sources.base import FrameSource, RawFrame, SourceError
+from companion.wire import DEFAULT_ZENOH_ENDPOINT, WireError, decode_frame, keys, zenoh_config
+from pvtpp.clock import Clock
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ZenohUrl:
+    endpoint: str
+    key: str
+    listen: bool
+
+
+def parse_zenoh_url(url: str) -> ZenohUrl:
+    if not url.startswith("zenoh:"):
+        raise SourceError(f"not a zenoh URL: {url!r}")
+    rest = url[len("zenoh:") :]
+    if rest in ("", "//"):
+        return ZenohUrl(DEFAULT_ZENOH_ENDPOINT, keys().frames, False)
+    parts = urlsplit(url)
+    if not parts.netloc:
+        raise SourceError(f"zenoh URL {url!r}: expected zenoh://HOST:PORT[/key]")
+    host, _, port = parts.netloc.rpartition(":")
+    if not host or not port.isdigit():
+        raise SourceError(f"zenoh URL {url!r}: '{parts.netloc}' is not HOST:PORT")
+    key = parts.path.strip("/") or keys().frames
+    q = parse_qs(parts.query)
+    listen = q.get("listen", ["0"])[0] in ("1", "true", "yes")
+    return ZenohUrl(f"tcp/{host}:{port}", key, listen)
+
+
+class ZenohFrameSource(FrameSource):
+    """Subscribes to the frame key; frames are decoded in :meth:`poll` (bad payloads are counted).
+
+    ``stamp="sender"`` uses the capture time in the frame header (the sim's virtual clock in
+    lockstep, where it is the companion's clock too); ``stamp="arrival"`` stamps frames with the
+    companion's clock when they arrive (real-time runs against another machine's clock).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        clock: Clock,
+        *,
+        stamp: str = "arrival",
+        expected_hw: tuple[int, int] | None = None,
+        max_queue: int = 256,
+        session: Any = None,
+    ) -> None:
+        super().__init__(expected_hw)
+        if stamp not in ("sender", "arrival"):
+            raise SourceError(f"zenoh source: stamp must be 'sender' or 'arrival', got {stamp!r}")
+        self.url = parse_zenoh_url(url)
+        self.clock = clock
+        self.stamp = stamp
+        self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
+        self._max_queue = max_queue
+        self._overflow = 0
+        self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)
+        self._n_arrived = 0
+        import zenoh
+
+        self._own_session = session is None
+        if session is None:
+            cfg = (
+                zenoh_config(listen=[self.url.endpoint])
+                if self.url.listen
+                else zenoh_config(connect=[self.url.endpoint])
+            )
+            session = zenoh.open(cfg)
+        self.session = session
+        self._sub = session.declare_subscriber(self.url.key, self._on_sample)
+        log.info("zenoh frame source on %s key %s", self.url.endpoint, self.url.key)
+
+    def _on_sample(self, sample: Any) -> None:
+        data = sample.payload.to_bytes()
+        t = self.clock.now_s()
+        with self._arrived:
+            if len(self._queue) >= self._max_queue:
+                self._queue.popleft()
+                self._overflow += 1
+            self._queue.append((t, data))
+            self._n_arrived += 1
+            self._arrived.notify_all()
+
+    @property
+    def n_arrived(self) -> int:
+        """Payloads received so far (including ones that will not decode); used by lockstep."""
+        with self._lock:
+            return self._n_arrived
+
+    def wait_arrived(self, n: int, timeout_s: float) -> bool:
+        """Block (wall time) until ``n`` payloads have arrived in total."""
+        with self._arrived:
+            return self._arrived.wait_for(lambda: self._n_arrived >= n, timeout=timeout_s)
+
+    def _poll_raw(self) -> list[RawFrame]:
+        with self._lock:
+            items = list(self._queue)
+            self._queue.clear()
+            overflow, self._overflow = self._overflow, 0
+        for _ in range(overflow):
+            self.stats.received += 1
+            self.stats.skip("queue_overflow")
+        out = []
+        for t_arrival, data in items:
+            try:
+                header, image = decode_frame(data)
+            except WireError as exc:
+                self.count_undecodable("?", exc)
+                continue
+            t = header.t_capture_s if self.stamp == "sender" else t_arrival
+            out.append(RawFrame(header.frame_index, t, image, header))
+        return out
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        finally:
+            if self._own_session:
+                self.session.close()

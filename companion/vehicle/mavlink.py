@@ -1,0 +1,313 @@
+"""The pymavlink vehicle link (PX4 or ArduPilot, real or simulated).
+
+* Heartbeat as an onboard controller: component 191, MAV_TYPE_ONBOARD_CONTROLLER,
+  MAV_AUTOPILOT_INVALID, at the rate the owner calls :meth:`heartbeat` (1 Hz).
+* SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED with type_mask 1479 (velocity + yaw rate).
+* Mode handshake in :meth:`engage`: PX4 needs the setpoint stream first (``stream_before_mode``
+  setpoints, i.e. at least 1 s at 10 Hz) and then MAV_CMD_DO_SET_MODE to OFFBOARD (main mode 6);
+  ArduPilot gets MAV_CMD_DO_SET_MODE to GUIDED (custom mode 4). Repeated once a second until the
+  autopilot's heartbeat shows the mode.
+* Gimbal: MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE to take primary control, then
+  GIMBAL_MANAGER_SET_PITCHYAW (rates with NaN angles, or angles with NaN rates; yaw in the vehicle
+  frame); GIMBAL_DEVICE_ATTITUDE_STATUS requested at 50 Hz.
+* FOLLOW_TARGET under its own system id (ArduPilot drops messages carrying its own sysid).
+
+Garbage on the link is counted (``n_bad``), logged, and never stops the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+
+from companion.control import GimbalSetpoint, VelocitySetpoint
+from companion.safety import all_finite
+from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
+
+log = logging.getLogger(__name__)
+
+TYPE_MASK_VELOCITY_YAW_RATE = 1479  # 0x05C7: ignore position, acceleration, yaw; use velocity + yaw rate
+PX4_MAIN_MODE_OFFBOARD = 6
+ARDUPILOT_COPTER_GUIDED = 4
+COMPONENT_ONBOARD_COMPUTER = 191
+
+
+def _mavutil():
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    if not hasattr(mavutil.mavlink, "MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_PITCHYAW"):
+        raise LinkError("pymavlink loaded a MAVLink 1 dialect: set MAVLINK20=1 before importing pymavlink")
+    return mavutil
+
+
+def quat_to_euler_deg(q: list[float]) -> tuple[float, float, float]:
+    w, x, y, z = (float(v) for v in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    s = max(-1.0, min(1.0, 2 * (w * y - z * x)))
+    pitch = math.asin(s)
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
+
+
+class MavlinkVehicleLink(VehicleLink):
+    def __init__(
+        self,
+        url: str,
+        *,
+        system_id: int = 1,
+        component_id: int = COMPONENT_ONBOARD_COMPUTER,
+        autopilot: str = "auto",
+        stream_before_mode: int = 10,
+        follow_system_id: int | None = None,
+        gimbal_status_hz: float = 50.0,
+    ) -> None:
+        super().__init__()
+        mavutil = _mavutil()
+        self._m = mavutil.mavlink
+        if autopilot not in ("auto", "px4", "ardupilot", "generic"):
+            raise LinkError(f"autopilot must be auto, px4, ardupilot or generic, got {autopilot!r}")
+        try:
+            self.conn = mavutil.mavlink_connection(
+                url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
+            )
+        except OSError as exc:
+            raise LinkError(f"vehicle link {url!r}: {exc}") from exc
+        self.url = url
+        self.system_id = system_id
+        self.component_id = component_id
+        self._autopilot_cfg = autopilot
+        self.stream_before_mode = int(stream_before_mode)
+        self.gimbal_status_hz = gimbal_status_hz
+        self.n_bad = 0
+        self.n_velocity = 0
+        self._streamed_since_engage = 0
+        self._engaging = False
+        self._t_last_mode_cmd: float | None = None
+        self._gimbal_requested = False
+        self._follow_mav = None
+        if follow_system_id is not None:
+            if follow_system_id == system_id:
+                raise LinkError("FOLLOW_TARGET needs its own system id (the autopilot drops its own sysid)")
+            self._follow_mav = self._m.MAVLink(
+                self.conn, srcSystem=follow_system_id, srcComponent=component_id
+            )
+        self.received_types: dict[str, int] = {}
+        log.info("vehicle link %s as %d/%d", url, system_id, component_id)
+
+    # ----- receive ---------------------------------------------------------------------------------
+    @property
+    def target_system(self) -> int:
+        return self.state.system_id or self.system_id
+
+    def poll(self, now_s: float) -> None:
+        while True:
+            msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                return
+            self._handle(msg, now_s)
+
+    def wait_received(self, n_total: int, now_s: float, timeout_s: float) -> bool:
+        """Block (wall time, as a stall guard) until ``n_total`` messages were received in all."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while self.n_received < n_total:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.5))
+            if msg is not None:
+                self._handle(msg, now_s)
+        return True
+
+    def _handle(self, msg, now_s: float) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.n_bad += 1
+            if self.n_bad <= 3:
+                log.warning("vehicle link: %d bad bytes skipped", len(msg.get_msgbuf() or b""))
+            return
+        self.n_received += 1
+        self.received_types[mtype] = self.received_types.get(mtype, 0) + 1
+        st = self.state
+        m = self._m
+        if mtype == "HEARTBEAT":
+            if (
+                msg.get_srcComponent() == m.MAV_COMP_ID_AUTOPILOT1
+                and msg.type != m.MAV_TYPE_GCS
+                and msg.autopilot != m.MAV_AUTOPILOT_INVALID
+            ):
+                st.t_last_heartbeat_s = now_s
+                st.system_id = msg.get_srcSystem()
+                st.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                st.custom_mode = int(msg.custom_mode)
+                if self._autopilot_cfg != "auto":
+                    st.autopilot = self._autopilot_cfg
+                elif msg.autopilot == m.MAV_AUTOPILOT_PX4:
+                    st.autopilot = "px4"
+                elif msg.autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA:
+                    st.autopilot = "ardupilot"
+                else:
+                    st.autopilot = "generic"
+                if not self._gimbal_requested and self.gimbal_status_hz > 0:
+                    self._gimbal_requested = True
+                    self._command_long(
+                        m.MAV_CMD_SET_MESSAGE_INTERVAL,
+                        m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
+                        1e6 / self.gimbal_status_hz,
+                    )
+        elif mtype == "LOCAL_POSITION_NED":
+            st.north_m, st.east_m, st.down_m = float(msg.x), float(msg.y), float(msg.z)
+            st.vn_m_s, st.ve_m_s, st.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
+        elif mtype == "ATTITUDE":
+            st.roll_deg, st.pitch_deg, st.yaw_deg = (
+                math.degrees(float(v)) for v in (msg.roll, msg.pitch, msg.yaw)
+            )
+        elif mtype == "GLOBAL_POSITION_INT":
+            st.lat_deg, st.lon_deg = msg.lat / 1e7, msg.lon / 1e7
+            st.alt_amsl_m, st.alt_rel_m = msg.alt / 1000.0, msg.relative_alt / 1000.0
+        elif mtype == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            _, pitch, yaw = quat_to_euler_deg(list(msg.q))
+            if msg.flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):
+                yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
+            st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
+        elif mtype == "COMMAND_ACK" and msg.result != m.MAV_RESULT_ACCEPTED:
+            log.warning("autopilot refused command %d: result %d", msg.command, msg.result)
+
+    # ----- send ------------------------------------------------------------------------------------
+    def _command_long(self, command: int, *params: float) -> None:
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.target_system, self._m.MAV_COMP_ID_AUTOPILOT1, command, 0, *p)
+        self.n_sent += 1
+
+    def heartbeat(self, now_s: float) -> None:
+        m = self._m
+        self.conn.mav.heartbeat_send(
+            m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE
+        )
+        self.n_sent += 1
+
+    def send_velocity(self, sp: VelocitySetpoint, now_s: float) -> None:
+        if not all_finite(sp.values()):
+            raise LinkError(f"refusing to send a non-finite velocity setpoint {sp}")
+        self.conn.mav.set_position_target_local_ned_send(
+            int(now_s * 1000) & 0xFFFFFFFF,
+            self.target_system,
+            self._m.MAV_COMP_ID_AUTOPILOT1,
+            self._m.MAV_FRAME_BODY_NED,
+            TYPE_MASK_VELOCITY_YAW_RATE,
+            0.0,
+            0.0,
+            0.0,
+            sp.forward_m_s,
+            sp.right_m_s,
+            sp.down_m_s,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            sp.yaw_rate_rad_s,
+        )
+        self.n_sent += 1
+        self.n_velocity += 1
+        if self._engaging:
+            self._streamed_since_engage += 1
+
+    def send_gimbal(self, sp: GimbalSetpoint, now_s: float) -> None:
+        if not all_finite(sp.used_values()):
+            raise LinkError(f"refusing to send a non-finite gimbal setpoint {sp}")
+        nan = math.nan
+        if sp.mode == "rate":
+            pitch, yaw, pr, yr = nan, nan, sp.pitch_rate_rad_s, sp.yaw_rate_rad_s
+        else:
+            pitch, yaw, pr, yr = sp.pitch_rad, sp.yaw_rad, nan, nan
+        self.conn.mav.gimbal_manager_set_pitchyaw_send(
+            self.target_system,
+            self._m.MAV_COMP_ID_AUTOPILOT1,
+            self._m.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
+            0,
+            pitch,
+            yaw,
+            pr,
+            yr,
+        )
+        self.n_sent += 1
+
+    def take_gimbal_control(self, now_s: float) -> None:
+        self._command_long(
+            self._m.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, self.system_id, self.component_id, -1, -1, 0, 0, 0
+        )
+
+    @property
+    def in_control_mode(self) -> bool:
+        st = self.state
+        if st.autopilot == "px4":
+            return (st.custom_mode >> 16) & 0xFF == PX4_MAIN_MODE_OFFBOARD
+        if st.autopilot == "ardupilot":
+            return st.custom_mode == ARDUPILOT_COPTER_GUIDED
+        return st.autopilot == "generic"
+
+    @property
+    def engaged(self) -> bool:
+        return self.in_control_mode
+
+    def engage(self, now_s: float) -> None:
+        if not self._engaging:
+            self._engaging = True
+            self._streamed_since_engage = 0
+        if self.in_control_mode or self.state.autopilot in ("unknown", "generic"):
+            return
+        if self._t_last_mode_cmd is not None and now_s - self._t_last_mode_cmd < 1.0:
+            return
+        m = self._m
+        if self.state.autopilot == "px4":
+            if self._streamed_since_engage < self.stream_before_mode:
+                return  # PX4 rejects OFFBOARD without a setpoint stream
+            self._command_long(
+                m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_MODE_OFFBOARD, 0
+            )
+            log.info("PX4: requesting OFFBOARD after %d setpoints", self._streamed_since_engage)
+        elif self.state.autopilot == "ardupilot":
+            self._command_long(
+                m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ARDUPILOT_COPTER_GUIDED
+            )
+            log.info("ArduPilot: requesting GUIDED")
+        self._t_last_mode_cmd = now_s
+
+    def disengage(self) -> None:
+        self._engaging = False
+
+    def send_follow_target(self, fix: FollowTargetFix, now_s: float) -> None:
+        if self._follow_mav is None:
+            raise LinkError("FOLLOW_TARGET is off (no follow system id configured)")
+        if not all_finite((fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
+            raise LinkError(f"refusing to send a non-finite FOLLOW_TARGET {fix}")
+        vel = [fix.vn_m_s, fix.ve_m_s, fix.vd_m_s]
+        caps = 1  # POS
+        if all_finite(vel):
+            caps |= 2  # VEL
+        else:
+            vel = [0.0, 0.0, 0.0]
+        self._follow_mav.follow_target_send(
+            int(now_s * 1000),
+            caps,
+            round(fix.lat_deg * 1e7),
+            round(fix.lon_deg * 1e7),
+            float(fix.alt_amsl_m),
+            vel,
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            0,
+        )
+        self.n_sent += 1
+
+    def send_statustext(self, text: str, severity: int = 4) -> None:
+        self.conn.mav.statustext_send(severity, text.encode("ascii", "replace")[:50])
+        self.n_sent += 1
+
+    def close(self) -> None:
+        self.conn.close()

@@ -1,0 +1,117 @@
+"""Acceptance: a GCS drives tracking through the MAVLink camera component (real pymavlink on loopback)."""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink import mavutil
+
+from tests.companion.harness import gcs_command, make_rig, wait_for
+
+m = mavutil.mavlink
+
+
+@pytest.fixture
+def rig():
+    r = make_rig(14711, 14712)
+    # the GCS learns the camera's address from its heartbeat
+    assert wait_for(r, lambda: r.gcs_of_type("HEARTBEAT"), max_steps=50)
+    yield r
+    r.close()
+
+
+def acks(rig, command):
+    return [msg for _, msg in rig.gcs_of_type("COMMAND_ACK") if msg.command == command]
+
+
+def test_camera_heartbeat_and_information(rig):
+    hb = rig.gcs_of_type("HEARTBEAT")[0][1]
+    assert hb.get_srcComponent() == 100 and hb.type == m.MAV_TYPE_CAMERA
+    gcs_command(rig, m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_CAMERA_INFORMATION)
+    info = wait_for(rig, lambda: rig.gcs_of_type("CAMERA_INFORMATION"))
+    assert info, "no CAMERA_INFORMATION in reply to REQUEST_MESSAGE(259)"
+    flags = info[0][1].flags
+    assert flags & m.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE and flags & m.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT
+    assert acks(rig, m.MAV_CMD_REQUEST_MESSAGE)[0].result == m.MAV_RESULT_ACCEPTED
+
+
+def test_track_rectangle_active_then_stop_idle(rig):
+    gcs_command(rig, m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS, 50_000)
+    rig.step(n=5)
+    t = rig.clock.now_s()
+    box = rig.camera_src.true_box(t).to_corners()
+    # a loose rectangle around the target, normalised
+    x1, y1, x2, y2 = (box[0] - 4) / 320, (box[1] - 4) / 240, (box[2] + 4) / 320, (box[3] + 4) / 240
+    gcs_command(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, x1, y1, x2, y2, 0)
+    assert wait_for(rig, lambda: acks(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE))
+    assert acks(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE)[0].result == m.MAV_RESULT_ACCEPTED
+    rig.step(n=100)  # 1 s of tracking a moving target
+    statuses = rig.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")
+    assert len(statuses) >= 15, "status not streamed at the requested 20 Hz"
+    t_last, last = statuses[-1]
+    assert last.tracking_status == m.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
+    assert last.tracking_mode == m.CAMERA_TRACKING_MODE_RECTANGLE
+    assert last.target_data == m.CAMERA_TRACKING_TARGET_DATA_IN_STATUS
+    true = rig.camera_src.true_box(t_last)
+    assert abs(last.point_x * 320 - true.cx_px) < 8.0 and abs(last.point_y * 240 - true.cy_px) < 8.0
+    assert abs((last.rec_bottom_x - last.rec_top_x) * 320 - 24) < 6
+    # the target moved ~60 px during the second: the box followed it
+    assert true.cx_px - (box[0] + box[2]) / 2 > 40
+
+    gcs_command(rig, m.MAV_CMD_CAMERA_STOP_TRACKING, 0)
+    assert wait_for(rig, lambda: acks(rig, m.MAV_CMD_CAMERA_STOP_TRACKING))
+    rig.step(n=10)
+    last = rig.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")[-1][1]
+    assert last.tracking_status == m.CAMERA_TRACKING_STATUS_FLAGS_IDLE
+    assert last.tracking_mode == m.CAMERA_TRACKING_MODE_NONE
+
+
+def test_track_point_starts_tracking(rig):
+    rig.step(n=3)
+    true = rig.camera_src.true_box(rig.clock.now_s())
+    gcs_command(rig, m.MAV_CMD_CAMERA_TRACK_POINT, true.cx_px / 320, true.cy_px / 240, 0.05, 0)
+    assert wait_for(rig, lambda: acks(rig, m.MAV_CMD_CAMERA_TRACK_POINT))
+    assert acks(rig, m.MAV_CMD_CAMERA_TRACK_POINT)[0].result == m.MAV_RESULT_ACCEPTED
+    rig.step(n=20)
+    assert rig.companion.supervisor.state.value == "ACTIVE"
+    assert rig.companion.pipeline.stats.processed > 3
+
+
+@pytest.mark.parametrize(
+    ("params", "why"),
+    [
+        ((0.2, 0.2, 1.3, 0.5, 0), "outside 0..1"),
+        ((-0.1, 0.2, 0.3, 0.5, 0), "outside 0..1"),
+        ((0.4, 0.4, 0.4, 0.6, 0), "zero or negative area"),
+        ((0.5, 0.5, 0.3, 0.6, 0), "zero or negative area"),
+        ((0.2, 0.2, 0.4, 0.4, 3), "camera id"),
+        ((float("nan"), 0.2, 0.4, 0.4, 0), "outside 0..1"),
+    ],
+)
+def test_bad_rectangles_denied_with_statustext(rig, params, why):
+    rig.step(n=3)
+    gcs_command(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, *params)
+    got = wait_for(rig, lambda: acks(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE))
+    assert got and got[0].result == m.MAV_RESULT_DENIED
+    texts = [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")]
+    assert any(why in t for t in texts), texts
+    assert rig.companion.supervisor.state.value == "IDLE"
+    assert rig.companion.pipeline.stats.processed == 0
+
+
+def test_bad_point_and_stop_with_wrong_camera_denied(rig):
+    rig.step(n=3)
+    gcs_command(rig, m.MAV_CMD_CAMERA_TRACK_POINT, 0.5, 1.5, 0.1, 0)
+    gcs_command(rig, m.MAV_CMD_CAMERA_STOP_TRACKING, 7)
+    got = wait_for(rig, lambda: len(rig.gcs_of_type("COMMAND_ACK")) >= 2)
+    assert got
+    results = {msg.command: msg.result for _, msg in rig.gcs_of_type("COMMAND_ACK")}
+    assert results[m.MAV_CMD_CAMERA_TRACK_POINT] == m.MAV_RESULT_DENIED
+    assert results[m.MAV_CMD_CAMERA_STOP_TRACKING] == m.MAV_RESULT_DENIED
+
+
+def test_commands_for_other_components_ignored(rig):
+    rig.step(n=3)
+    gcs_command(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, 0.2, 0.2, 0.4, 0.4, 0, target_component=101)
+    rig.step(n=20)
+    assert not acks(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE)
+    assert rig.companion.supervisor.state.value == "IDLE"

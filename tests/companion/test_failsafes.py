@@ -1,0 +1,185 @@
+"""Acceptance: failsafes with a real pymavlink autopilot endpoint on loopback."""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink import mavutil
+
+from companion.app import CompanionConfig
+from companion.pipeline import FixedLatency
+from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor
+from tests.companion.harness import make_rig
+
+m = mavutil.mavlink
+
+
+def start_tracking(rig):
+    rig.step(n=3)
+    rig.companion.request_track(rig.camera_src.true_box(rig.clock.now_s()), rig.clock.now_s())
+
+
+def setpoints(rig, t0=-1.0, t1=1e9):
+    return [msg for t, msg in rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED") if t0 <= t < t1]
+
+
+def test_setpoint_stream_format_rate_and_px4_handshake():
+    rig = make_rig(14721, 14722)
+    try:
+        start_tracking(rig)
+        rig.step(n=200)  # 2 s
+        sps = setpoints(rig, 1.0, 2.0)
+        assert len(sps) >= 19, f"{len(sps)} setpoints in 1 s, want >= 10 Hz (20 configured)"
+        for sp in sps:
+            assert sp.coordinate_frame == m.MAV_FRAME_BODY_NED and sp.type_mask == 1479
+            assert sp.get_srcComponent() == 191
+        hb = [msg for _, msg in rig.autopilot.of_type("HEARTBEAT")]
+        assert hb and hb[0].type == m.MAV_TYPE_ONBOARD_CONTROLLER
+        # PX4: OFFBOARD requested only after streaming; then the heartbeat shows it
+        modes = [
+            (t, msg)
+            for t, msg in rig.autopilot.of_type("COMMAND_LONG")
+            if msg.command == m.MAV_CMD_DO_SET_MODE
+        ]
+        assert modes and modes[0][1].param2 == 6
+        first_sp_t = rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")[0][0]
+        n_before = len(setpoints(rig, 0, modes[0][0]))
+        assert n_before >= 10 and modes[0][0] > first_sp_t
+        assert rig.companion.vehicle.engaged
+        # the gimbal manager was asked for control before the first gimbal setpoint
+        cfg = [
+            t
+            for t, msg in rig.autopilot.of_type("COMMAND_LONG")
+            if msg.command == m.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE
+        ]
+        gim = rig.autopilot.of_type("GIMBAL_MANAGER_SET_PITCHYAW")
+        assert cfg and gim and cfg[0] <= gim[0][0]
+        g = gim[-1][1]
+        assert math.isnan(g.pitch) and math.isnan(g.yaw) and math.isfinite(g.yaw_rate)
+        # the target sweeps right: the gimbal yaws right
+        assert sum(msg.yaw_rate for _, msg in gim) > 0
+    finally:
+        rig.close()
+
+
+def test_heartbeat_lost_stops_setpoints_and_says_so():
+    rig = make_rig(14723, 14724)
+    try:
+        start_tracking(rig)
+        rig.step(n=150)
+        assert len(setpoints(rig, 0.5, 1.5)) >= 19
+        rig.autopilot.heartbeats_on = False
+        t_off = rig.clock.now_s()
+        rig.step(n=500)  # 5 s without heartbeats
+        late = setpoints(rig, t_off + 3.0 + 0.1)
+        assert late == [], f"{len(late)} setpoints sent after the heartbeat was lost"
+        assert len(setpoints(rig, t_off, t_off + 2.0)) >= 30  # still commanding within the timeout
+        texts = [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")]
+        assert any("heartbeat lost" in t for t in texts), texts
+        assert rig.companion.stats.suppressed_no_heartbeat > 0
+        # our own heartbeat goes on
+        hbs = [t for t, msg in rig.autopilot.of_type("HEARTBEAT") if t > t_off + 3.5]
+        assert len(hbs) >= 1
+        # heartbeat back -> commanding resumes
+        rig.autopilot.heartbeats_on = True
+        t_on = rig.clock.now_s()
+        rig.step(n=100)
+        assert len(setpoints(rig, t_on)) > 5
+    finally:
+        rig.close()
+
+
+def test_tracker_nan_never_reaches_mavlink_nor_predictor():
+    pred = ConstantVelocityPredictor()
+    cfg = CompanionConfig()
+    cfg.safety.coast_s = 0.5
+    rig = make_rig(14725, 14726, tracker=BlobTracker(nan_after_init=True), predictor=pred, config=cfg)
+    try:
+        start_tracking(rig)
+        rig.step(n=200)
+        assert rig.companion.pipeline.stats.invalid.get("non_finite", 0) > 10
+        assert pred.n_updates == 0
+        for sp in setpoints(rig):
+            assert all(math.isfinite(v) for v in (sp.vx, sp.vy, sp.vz, sp.yaw_rate))
+        for _, g in rig.autopilot.of_type("GIMBAL_MANAGER_SET_PITCHYAW"):
+            assert math.isfinite(g.pitch_rate) and math.isfinite(g.yaw_rate)
+        # coasted, then lost: holding (zero velocity) and reported
+        states = [c.new.value for c in rig.companion.supervisor.changes]
+        assert states[:3] == ["ACTIVE", "COASTING", "LOST"]
+        last = setpoints(rig)[-1]
+        assert (last.vx, last.vy, last.vz, last.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+        assert any("target lost" in msg.text for _, msg in rig.gcs_of_type("STATUSTEXT"))
+        st = rig.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")
+        assert not st or st[-1][1].tracking_status == m.CAMERA_TRACKING_STATUS_FLAGS_ERROR
+    finally:
+        rig.close()
+
+
+def test_predictor_nan_means_nothing_is_sent():
+    pred = ConstantVelocityPredictor()
+    pred.return_nan = True
+    rig = make_rig(14727, 14728, predictor=pred)
+    try:
+        start_tracking(rig)
+        rig.step(n=100)
+        assert setpoints(rig) == []
+        assert rig.autopilot.of_type("GIMBAL_MANAGER_SET_PITCHYAW") == []
+        assert rig.companion.stats.suppressed_non_finite >= 15
+        assert rig.autopilot.of_type("HEARTBEAT")  # the link itself stays up
+    finally:
+        rig.close()
+
+
+def test_stop_sends_zero_velocity_at_once():
+    rig = make_rig(14729, 14730)
+    try:
+        start_tracking(rig)
+        rig.step(n=100)
+        assert any(abs(sp.yaw_rate) > 0.01 for sp in setpoints(rig))
+        n_before = len(setpoints(rig))
+        t = rig.clock.now_s()
+        rig.companion.request_stop(t)
+        rig.autopilot.pump(t)
+        import time
+
+        time.sleep(0.01)
+        rig.autopilot.pump(t)
+        sps = setpoints(rig)
+        assert len(sps) == n_before + 1, "stop did not send a setpoint at once"
+        assert (sps[-1].vx, sps[-1].vy, sps[-1].vz, sps[-1].yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+        rig.step(n=50)  # hold: keeps streaming zeros so the autopilot stays in OFFBOARD
+        assert all((sp.vx, sp.yaw_rate) == (0.0, 0.0) for sp in setpoints(rig)[n_before:])
+    finally:
+        rig.close()
+
+
+def test_bad_frames_skipped_and_counted():
+    import numpy as np
+
+    bad = {
+        5: np.zeros((0, 0, 3), np.uint8),
+        6: np.zeros((100, 100, 3), np.uint8),
+        7: np.zeros((240, 320), np.uint8),
+    }
+    rig = make_rig(14731, 14732, bad_frames=bad)
+    try:
+        start_tracking(rig)
+        rig.step(n=50)
+        sk = rig.companion.source.stats.skipped
+        assert sk == {"empty": 1, "wrong_shape": 2}
+        assert rig.companion.supervisor.state.value == "ACTIVE"
+    finally:
+        rig.close()
+
+
+def test_emulated_latency_model_is_used():
+    rig = make_rig(14733, 14734, latency_s=0.1)
+    try:
+        start_tracking(rig)
+        rig.step(n=100)
+        p = rig.companion.pipeline
+        assert isinstance(p.latency, FixedLatency)
+        assert p.stats.processed in (9, 10)  # 100 ms per frame for 1 s
+        assert p.stats.dropped_stale >= 15
+    finally:
+        rig.close()
