@@ -1,0 +1,196 @@
+"""Process supervision for the mission runner: start children, notice crashes, stop them for sure.
+
+Each child runs in its own process group (``start_new_session``), so stopping it also stops
+anything it started; on Linux each child also gets ``PR_SET_PDEATHSIG`` so it dies with the
+runner even if the runner itself is killed with SIGKILL. Stopping escalates SIGINT -> SIGTERM ->
+SIGKILL with a timeout per step. All signals go to process ids this module started, never by name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import logging
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from pvtpp.clock import Clock, MonotonicClock
+
+__all__ = ["ChildExited", "ManagedProcess", "StopResult", "Supervisor", "wait_until"]
+
+log = logging.getLogger(__name__)
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+@dataclass(frozen=True)
+class StopResult:
+    name: str
+    pid: int
+    returncode: int | None
+    #: how it ended: "exited" (before stop was asked), "sigint", "sigterm" or "sigkill" (the signal that ended it)
+    how: str
+    #: it exited on its own, before the supervisor asked it to stop
+    unexpected: bool
+
+
+class ChildExited(RuntimeError):
+    """A supervised child ended while the mission still needed it."""
+
+    def __init__(self, name: str, returncode: int | None, log_tail: str) -> None:
+        self.name = name
+        self.returncode = returncode
+        self.log_tail = log_tail
+        super().__init__(f"{name} exited unexpectedly with code {returncode}; last output:\n{log_tail}")
+
+
+class ManagedProcess:
+    """One child process with its output in ``log_path``."""
+
+    def __init__(
+        self,
+        name: str,
+        argv: Sequence[str],
+        log_path: Path,
+        env: Mapping[str, str] | None = None,
+        cwd: Path | None = None,
+    ) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self.log_path = Path(log_path)
+        self.env = dict(env) if env is not None else None
+        self.cwd = cwd
+        self._popen: subprocess.Popen[bytes] | None = None
+        self._stopping = False
+        self.result: StopResult | None = None
+
+    def start(self) -> ManagedProcess:
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "wb") as out:
+            self._popen = subprocess.Popen(
+                self.argv,
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                env=self.env,
+                cwd=self.cwd,
+                start_new_session=True,
+                preexec_fn=_die_with_parent,
+            )
+        log.info("started %s (pid %d): %s", self.name, self._popen.pid, " ".join(self.argv))
+        return self
+
+    @property
+    def pid(self) -> int:
+        if self._popen is None:
+            raise RuntimeError(f"{self.name} was not started")
+        return self._popen.pid
+
+    def poll(self) -> int | None:
+        return None if self._popen is None else self._popen.poll()
+
+    @property
+    def running(self) -> bool:
+        return self._popen is not None and self._popen.poll() is None
+
+    def exited_unexpectedly(self) -> bool:
+        return self._popen is not None and not self._stopping and self._popen.poll() is not None
+
+    def log_tail(self, n_chars: int = 2000) -> str:
+        try:
+            data = self.log_path.read_bytes()
+        except OSError:
+            return ""
+        return data[-n_chars:].decode("utf-8", "replace")
+
+    def _signal_group(self, sig: int) -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.pid, sig)
+
+    def stop(self, timeout_s: float = 10.0) -> StopResult:
+        """SIGINT, then SIGTERM, then SIGKILL to the child's group, ``timeout_s`` for each step."""
+        if self.result is not None:
+            return self.result
+        if self._popen is None:
+            raise RuntimeError(f"{self.name} was not started")
+        unexpected = self._popen.poll() is not None and not self._stopping
+        self._stopping = True
+        how = "exited"
+        if self._popen.poll() is None:
+            for sig, name in (
+                (signal.SIGINT, "sigint"),
+                (signal.SIGTERM, "sigterm"),
+                (signal.SIGKILL, "sigkill"),
+            ):
+                self._signal_group(sig)
+                try:
+                    self._popen.wait(timeout=timeout_s)
+                    how = name
+                    break
+                except subprocess.TimeoutExpired:
+                    log.warning(
+                        "%s (pid %d) still running %.1f s after %s", self.name, self.pid, timeout_s, name
+                    )
+            else:
+                self._popen.wait()
+                how = "sigkill"
+        # anything the child left behind in its group goes too
+        self._signal_group(signal.SIGKILL)
+        self.result = StopResult(self.name, self.pid, self._popen.returncode, how, unexpected)
+        log.info("%s (pid %d) ended: code %s (%s)", self.name, self.pid, self._popen.returncode, how)
+        return self.result
+
+
+class Supervisor:
+    """A set of children started in order and stopped in reverse order, also on errors and Ctrl-C."""
+
+    def __init__(self, stop_timeout_s: float = 10.0) -> None:
+        self.stop_timeout_s = stop_timeout_s
+        self.children: list[ManagedProcess] = []
+
+    def start(self, child: ManagedProcess) -> ManagedProcess:
+        self.children.append(child)
+        return child.start()
+
+    def check(self) -> None:
+        """Raise :class:`ChildExited` for the first child that ended on its own."""
+        for child in self.children:
+            if child.exited_unexpectedly():
+                raise ChildExited(child.name, child.poll(), child.log_tail())
+
+    def stop_all(self) -> list[StopResult]:
+        results = []
+        for child in reversed(self.children):
+            try:
+                results.append(child.stop(self.stop_timeout_s))
+            except RuntimeError as exc:  # never started
+                log.debug("%s", exc)
+        return results[::-1]
+
+    def __enter__(self) -> Supervisor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop_all()
+
+
+def wait_until(predicate, timeout_s: float, clock: Clock | None = None, poll_s: float = 0.01) -> bool:
+    """Poll ``predicate`` until true or ``timeout_s`` of ``clock`` time passed (supervision only)."""
+    clock = clock or MonotonicClock()
+    deadline = clock.now_s() + timeout_s
+    while clock.now_s() < deadline:
+        if predicate():
+            return True
+        clock.wait_until(clock.now_s() + poll_s)
+    return bool(predicate())

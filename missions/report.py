@@ -1,0 +1,284 @@
+"""Mission summaries: metrics from the flight log + ground truth, plots, summary.json.
+
+How each number is computed (also in docs/missions.md):
+
+* The evaluated frames are the camera frames from the acquisition frame (the one whose
+  ground-truth box was sent with TRACK_RECTANGLE) to the end of the follow phase, inclusive.
+* For each evaluated frame ``i`` exposed at ``t_i`` the system's estimate is paired exactly as the
+  e-LAE benchmark does at σ = 0: a forecast made for frame ``i`` (``target_frame`` within half a
+  frame of ``i``) and available by ``t_i`` wins; otherwise the latest raw tracker output whose
+  ``t_done_s <= t_i``; before the first output, the box sent with TRACK_RECTANGLE.
+* CLE is the distance between estimate and ground-truth box centres (px). ``cle_mean_px`` and
+  ``cle_median_px`` are over frames with the target in view (IN_VIEW or PARTIAL) and an estimate.
+* ``dp20``: fraction of in-view frames with CLE <= 20 px; ``auc``: mean over the 21 IoU thresholds
+  0, 0.05, ..., 1 of the fraction of in-view frames with IoU strictly above it. A frame without an
+  estimate counts as a failure in both (CLE infinite, IoU 0).
+* ``target_in_view_ratio``: fraction of evaluated frames whose ground truth is not OUT_OF_VIEW.
+* ``lost_events``: runs of at least ``lost_min_frames`` consecutive evaluated frames in which the
+  target is out of view or the estimate does not overlap it (IoU 0), each counted once.
+* ``follow_distance_rmse_m``: RMSE of (horizontal vehicle-target distance - standoff_m) over the
+  evaluated frames with a known vehicle position.
+* ``latency_ms``: median and 90th percentile of tracker + predictor time (``t_done_s - t_start_s``
+  plus any separately logged predictor time) of the flight-log records in the evaluated window.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from missions.records import FrameTruth, LogRecord
+from pvtpp.types import Box
+
+__all__ = [
+    "DP_THRESHOLD_PX",
+    "FramePairing",
+    "compute_summary",
+    "pair_frames",
+    "plot_cle",
+    "plot_trajectories",
+    "write_json",
+]
+
+log = logging.getLogger(__name__)
+
+DP_THRESHOLD_PX = 20.0
+IOU_THRESHOLDS = np.linspace(0.0, 1.0, 21)
+_EPS_S = 1e-9
+
+
+@dataclass(frozen=True)
+class FramePairing:
+    """The estimate paired with one evaluated frame."""
+
+    frame_index: int
+    t_s: float
+    truth: FrameTruth
+    estimate: Box | None
+    source: str  # "forecast" | "raw" | "init" | "none"
+    cle_px: float  # NaN when the target is out of view, inf when there is no estimate
+    iou: float
+
+
+def pair_frames(
+    truth: Sequence[FrameTruth],
+    records: Sequence[LogRecord],
+    init_box: Box | None,
+) -> list[FramePairing]:
+    """Pair every ground-truth frame with the estimate available at its exposure time (σ = 0)."""
+    by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
+    done_times = [r.t_done_s for r in by_done]
+    forecasts: dict[int, list[tuple[float, Box | None]]] = {}
+    for r in records:
+        for p in r.predictions:
+            if not math.isfinite(p.target_frame):
+                continue
+            made = p.t_made_s if math.isfinite(p.t_made_s) else r.t_done_s
+            forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
+    for v in forecasts.values():
+        v.sort(key=lambda mb: mb[0])
+    out = []
+    for gt in truth:
+        est: Box | None = None
+        source = "none"
+        cands = [b for made, b in forecasts.get(gt.frame_index, ()) if made <= gt.t_s + _EPS_S]
+        if cands and cands[-1] is not None:
+            est, source = cands[-1], "forecast"
+        else:
+            k = bisect.bisect_right(done_times, gt.t_s + _EPS_S)
+            if k > 0:
+                est, source = by_done[k - 1].box, "raw"
+                if est is None:
+                    source = "none"
+            elif init_box is not None:
+                est, source = init_box, "init"
+        if not gt.in_view:
+            cle, iou = math.nan, math.nan
+        elif est is None:
+            cle, iou = math.inf, 0.0
+        else:
+            assert gt.box is not None
+            cle = math.hypot(est.cx_px - gt.box.cx_px, est.cy_px - gt.box.cy_px)
+            iou = est.iou(gt.box)
+        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est, source, cle, iou))
+    return out
+
+
+def _lost_events(pairs: Sequence[FramePairing], min_frames: int) -> int:
+    events = 0
+    run = 0
+    for p in pairs:
+        lost = (not p.truth.in_view) or not (p.iou > 0.0)
+        run = run + 1 if lost else 0
+        if run == min_frames:
+            events += 1
+    return events
+
+
+def _stat(values: Sequence[float], fn) -> float | None:
+    return float(fn(np.asarray(values, dtype=float))) if len(values) else None
+
+
+def compute_summary(
+    truth: Sequence[FrameTruth],
+    records: Sequence[LogRecord],
+    *,
+    init_box: Box | None,
+    eval_frames: tuple[int, int] | None,
+    standoff_m: float,
+    lost_min_frames: int = 5,
+    meta: Mapping[str, Any] | None = None,
+) -> tuple[dict[str, Any], list[FramePairing]]:
+    """The summary dict (JSON-ready, deterministic) and the per-frame pairing it came from.
+
+    ``eval_frames`` is the inclusive frame range of the follow phase; None means nothing was
+    evaluated (e.g. the mission failed before acquisition): the metrics are then null.
+    """
+    truth = sorted(truth, key=lambda t: t.frame_index)
+    if eval_frames is not None:
+        lo, hi = eval_frames
+        window = [t for t in truth if lo <= t.frame_index <= hi]
+    else:
+        lo = hi = None
+        window = []
+    pairs = pair_frames(window, records, init_box)
+    in_view = [p for p in pairs if p.truth.in_view]
+    cles = [p.cle_px for p in in_view if math.isfinite(p.cle_px)]
+    n_in_view = len(in_view)
+    dp20 = sum(1 for p in in_view if p.cle_px <= DP_THRESHOLD_PX) / n_in_view if n_in_view else None
+    if n_in_view:
+        ious = np.array([p.iou for p in in_view], dtype=float)
+        auc = float(np.mean([(ious > thr).mean() for thr in IOU_THRESHOLDS]))
+    else:
+        auc = None
+    dists = []
+    for p in pairs:
+        v = p.truth.vehicle_ned_m
+        if v is None or not all(math.isfinite(x) for x in v[:2]):
+            continue
+        tn, te, _ = p.truth.target_ned_m
+        dists.append(math.hypot(tn - v[0], te - v[1]) - standoff_m)
+    rmse = math.sqrt(sum(d * d for d in dists) / len(dists)) if dists else None
+    if lo is not None:
+        t_lo = window[0].t_s if window else -math.inf
+        t_hi = window[-1].t_s if window else math.inf
+        lat_recs = [r for r in records if t_lo - _EPS_S <= r.t_start_s <= t_hi + _EPS_S]
+    else:
+        lat_recs = []
+    lat_ms = [r.latency_s * 1000.0 for r in lat_recs if math.isfinite(r.latency_s)]
+    summary: dict[str, Any] = {
+        "cle_mean_px": _stat(cles, np.mean),
+        "cle_median_px": _stat(cles, np.median),
+        "dp20": dp20,
+        "auc": auc,
+        "target_in_view_ratio": (n_in_view / len(pairs)) if pairs else None,
+        "lost_events": _lost_events(pairs, lost_min_frames) if pairs else None,
+        "follow_distance_rmse_m": rmse,
+        "latency_ms": {
+            "median": _stat(lat_ms, np.median),
+            "p90": _stat(lat_ms, lambda a: np.percentile(a, 90)),
+        },
+        "frames": {
+            "eval_first": lo,
+            "eval_last": hi,
+            "evaluated": len(pairs),
+            "in_view": n_in_view,
+            "without_estimate": sum(1 for p in in_view if p.estimate is None),
+            "from_forecast": sum(1 for p in pairs if p.source == "forecast"),
+            "processed": len(lat_recs),
+            "ground_truth_total": len(truth),
+        },
+    }
+    if meta:
+        summary = {**dict(meta), **summary}
+    return summary, pairs
+
+
+def _clean(obj: Any) -> Any:
+    """JSON has no NaN: non-finite floats become null; numpy scalars become Python numbers."""
+    if isinstance(obj, Mapping):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Atomic, sorted-key JSON (identical inputs give identical bytes)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(_clean(data), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_cle(pairs: Sequence[FramePairing], path: str | Path, title: str = "") -> Path:
+    """CLE over mission time, with the 20 px line and out-of-view frames marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    t = np.array([p.t_s for p in pairs])
+    cle = np.array([p.cle_px for p in pairs], dtype=float)
+    finite = np.isfinite(cle)
+    ax.plot(t[finite], cle[finite], lw=1.0, label="CLE")
+    oov = np.array([not p.truth.in_view for p in pairs], dtype=bool)
+    if oov.any():
+        ax.scatter(t[oov], np.zeros(oov.sum()), marker="|", color="red", label="out of view")
+    noest = np.isinf(cle)
+    if noest.any():
+        ax.scatter(t[noest], np.zeros(noest.sum()), marker="x", color="black", label="no estimate")
+    ax.axhline(DP_THRESHOLD_PX, color="grey", ls="--", lw=0.8, label="20 px")
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("centre-location error (px)")
+    ax.set_title(title or "CLE over time")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str = "") -> Path:
+    """Top view (east right, north up) of the vehicle and target tracks."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 6))
+    tn = [t.target_ned_m[0] for t in truth]
+    te = [t.target_ned_m[1] for t in truth]
+    ax.plot(te, tn, label="target", color="tab:red")
+    veh = [t.vehicle_ned_m for t in truth if t.vehicle_ned_m is not None]
+    if veh:
+        ax.plot([v[1] for v in veh], [v[0] for v in veh], label="vehicle", color="tab:blue")
+        ax.scatter([veh[0][1]], [veh[0][0]], color="tab:blue", marker="o", s=20)
+    if tn:
+        ax.scatter([te[0]], [tn[0]], color="tab:red", marker="o", s=20)
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(title or "top view")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

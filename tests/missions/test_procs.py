@@ -1,0 +1,108 @@
+import os
+import sys
+import time
+
+import pytest
+
+from missions.procs import ChildExited, ManagedProcess, Supervisor, wait_until
+
+CLEAN = """
+import signal, sys, time
+def stop(*a):
+    print("clean stop", flush=True); sys.exit(0)
+signal.signal(signal.SIGINT, stop)
+print("ready", flush=True)
+while True: time.sleep(0.01)
+"""
+
+STUBBORN = """
+import signal, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+print("ready", flush=True)
+while True: time.sleep(0.01)
+"""
+
+CRASH = """
+import sys, time
+print("about to fail", flush=True)
+time.sleep(0.2)
+sys.exit(3)
+"""
+
+PARENT_OF_GRANDCHILD = """
+import signal, subprocess, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+child = subprocess.Popen([sys.executable, "-c", "import signal,time; signal.signal(signal.SIGINT, signal.SIG_IGN); time.sleep(60)"])
+print(child.pid, flush=True)
+while True: time.sleep(0.01)
+"""
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0); check its state
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _start(tmp_path, name, code):
+    p = ManagedProcess(name, [sys.executable, "-c", code], tmp_path / f"{name}.log").start()
+    assert wait_until(lambda: p.log_tail() != "", 10.0), f"{name} printed nothing"
+    return p
+
+
+def test_clean_stop_with_sigint(tmp_path):
+    p = _start(tmp_path, "clean", CLEAN)
+    res = p.stop(timeout_s=5.0)
+    assert res.how == "sigint" and res.returncode == 0 and not res.unexpected
+    assert "clean stop" in p.log_tail()
+    assert not _alive(p.pid)
+
+
+def test_stubborn_child_is_killed_after_timeouts(tmp_path):
+    p = _start(tmp_path, "stubborn", STUBBORN)
+    t0 = time.monotonic()
+    res = p.stop(timeout_s=0.3)
+    assert res.how == "sigkill" and res.returncode == -9
+    assert 0.5 <= time.monotonic() - t0 < 5.0
+    assert not _alive(p.pid)
+
+
+def test_crash_is_detected_and_reported(tmp_path):
+    sup = Supervisor(stop_timeout_s=1.0)
+    with sup:
+        sup.start(ManagedProcess("companion", [sys.executable, "-c", CRASH], tmp_path / "c.log"))
+        sup.check()  # still running
+        with pytest.raises(ChildExited) as exc:
+            assert wait_until(lambda: sup.children[0].poll() is not None, 10.0)
+            sup.check()
+    assert exc.value.name == "companion" and exc.value.returncode == 3
+    assert "about to fail" in exc.value.log_tail
+    res = sup.children[0].result
+    assert res is not None and res.unexpected and res.how == "exited"
+
+
+def test_no_orphans_grandchildren_are_stopped_too(tmp_path):
+    p = _start(tmp_path, "parent", PARENT_OF_GRANDCHILD)
+    assert wait_until(lambda: p.log_tail().strip().isdigit(), 10.0)
+    grandchild = int(p.log_tail().strip())
+    assert _alive(grandchild)
+    p.stop(timeout_s=0.3)
+    assert wait_until(lambda: not _alive(grandchild), 5.0), "grandchild survived its parent's stop"
+
+
+def test_supervisor_stops_everything_on_an_exception(tmp_path):
+    with pytest.raises(KeyboardInterrupt), Supervisor(stop_timeout_s=0.3) as sup:
+        a = sup.start(ManagedProcess("a", [sys.executable, "-c", CLEAN], tmp_path / "a.log"))
+        b = sup.start(ManagedProcess("b", [sys.executable, "-c", STUBBORN], tmp_path / "b.log"))
+        assert wait_until(lambda: "ready" in a.log_tail() and "ready" in b.log_tail(), 10.0)
+        raise KeyboardInterrupt  # what Ctrl-C does inside the runner
+    assert not _alive(a.pid) and not _alive(b.pid)
+    assert a.result.how == "sigint" and b.result.how == "sigkill"

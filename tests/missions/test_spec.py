@@ -1,0 +1,123 @@
+import pytest
+
+from missions.spec import LatencySpec, MissionSpec, load_spec, spec_to_dict, validate_spec, with_predictor
+from pvtpp.config import ConfigError, from_dict
+from pvtpp.registry import Registry
+
+GOOD = """
+name: follow-car-s-curve
+seed: 7
+duration_s: 60
+scenario: follow-car-scurve-v0
+target: {path: {type: waypoints, points_ne_m: [[0, 0], [80, 0], [120, 40]], speed_m_s: 8}}
+tracker: {name: siam-mobile, checkpoint: null}
+latency: {profile: xavier-mobile-v0}
+predictor: {name: pvtpp-m}
+control: {standoff_m: 20, altitude_m: 25}
+clock: lockstep
+"""
+
+
+def _write(tmp_path, text, name="m.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _registries():
+    trk, pred, prof = Registry("tracker"), Registry("predictor"), Registry("latency profile")
+    trk.register("siam-mobile-v0", "os:getcwd")
+    for p in ("none", "kf", "pvtpp-m"):
+        pred.register(p, "os:getcwd")
+    prof.register("xavier-mobile-v0", "os:getcwd")
+    return {"trackers": trk, "predictors": pred, "profiles": prof}
+
+
+def test_issue_example_loads_with_every_field(tmp_path):
+    spec = load_spec(_write(tmp_path, GOOD))
+    assert spec.name == "follow-car-s-curve" and spec.seed == 7 and spec.duration_s == 60.0
+    assert spec.target.path["points_ne_m"][2] == [120, 40]
+    assert spec.latency_spec.profile == "xavier-mobile-v0" and not spec.latency_spec.measured
+    assert spec.predictor.name == "pvtpp-m" and spec.control.standoff_m == 20.0
+    assert spec.clock == "lockstep"
+    # round trip through plain data gives the same spec
+    assert from_dict(MissionSpec, spec_to_dict(spec)) == spec
+
+
+def test_unknown_key_names_key_and_file(tmp_path):
+    p = _write(tmp_path, GOOD.replace("standoff_m: 20", "standof_m: 20"))
+    with pytest.raises(ConfigError) as exc:
+        load_spec(p)
+    msg = str(exc.value)
+    assert str(p) in msg and "control.standof_m" in msg and "unknown key" in msg
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("duration_s: 60", "duration_s: -1", "duration_s"),
+        ("clock: lockstep", "clock: fast", "clock"),
+        ("seed: 7", "seed: seven", "seed"),
+        ("latency: {profile: xavier-mobile-v0}", "latency: {profile: a, fixed_ms: 45}", "exactly one"),
+        ("latency: {profile: xavier-mobile-v0}", "latency: {fixed_ms: -3}", "fixed_ms"),
+    ],
+)
+def test_bad_values_are_rejected_with_a_clear_message(tmp_path, old, new, key):
+    with pytest.raises(ConfigError, match=key):
+        load_spec(_write(tmp_path, GOOD.replace(old, new)))
+
+
+def test_measured_latency_forms(tmp_path):
+    text = GOOD.replace("latency: {profile: xavier-mobile-v0}", "latency: measured").replace(
+        "clock: lockstep", "clock: realtime"
+    )
+    spec = load_spec(_write(tmp_path, text))
+    assert spec.latency_spec == LatencySpec(profile="measured") and spec.latency_spec.measured
+    with pytest.raises(ConfigError, match="realtime"):
+        load_spec(_write(tmp_path, text.replace("clock: realtime", "clock: lockstep")))
+
+
+def test_fixed_latency_and_cli_parse():
+    assert LatencySpec.parse("45ms") == LatencySpec(fixed_ms=45.0)
+    assert LatencySpec.parse("12.5") == LatencySpec(fixed_ms=12.5)
+    assert LatencySpec.parse("xavier-mobile-v0") == LatencySpec(profile="xavier-mobile-v0")
+    assert LatencySpec(fixed_ms=45).label == "45ms"
+
+
+def test_validate_checks_every_id(tmp_path):
+    spec = load_spec(_write(tmp_path, GOOD))
+    seen = []
+    ok = validate_spec(
+        spec,
+        "m.yaml",
+        scenario_check=seen.append,
+        path_check=lambda d: seen.append(d["type"]),
+        **_registries(),
+    )
+    assert ok is spec and seen == ["follow-car-scurve-v0", "waypoints"]
+    bad = with_predictor(spec, "pvtpp-x")
+    with pytest.raises(ConfigError) as exc:
+        validate_spec(bad, "m.yaml", scenario_check=None, path_check=None, **_registries())
+    assert "predictor.name" in str(exc.value) and "pvtpp-m" in str(exc.value)
+
+    def no_such_scenario(name):
+        raise KeyError(f"unknown scenario {name!r}. Known: follow-car-v0")
+
+    with pytest.raises(ConfigError, match="scenario.*follow-car-v0"):
+        validate_spec(spec, "m.yaml", scenario_check=no_such_scenario, path_check=None, **_registries())
+    with pytest.raises(ConfigError, match="latency.profile"):
+        validate_spec(
+            load_spec(_write(tmp_path, GOOD.replace("xavier-mobile-v0", "jetson-nano"))),
+            "m.yaml",
+            scenario_check=None,
+            path_check=None,
+            **_registries(),
+        )
+    with pytest.raises(ConfigError, match="tracker.checkpoint"):
+        validate_spec(
+            load_spec(_write(tmp_path, GOOD.replace("checkpoint: null", "checkpoint: /nonexistent.pt"))),
+            "m.yaml",
+            scenario_check=None,
+            path_check=None,
+            **_registries(),
+        )
