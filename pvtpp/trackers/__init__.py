@@ -19,12 +19,15 @@ def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> 
     """Build the registered tracker ``name`` (a bare name picks its newest version).
 
     ``checkpoint`` is a weights file for learned trackers (pysot / PVT++ ``.pth`` for the
-    ``siamrpn-mobilev2`` / ``siamrpn-r50`` ids; a project checkpoint for ``siamrpn-tiny``).
+    ``siamrpn-mobilev2`` / ``siamrpn-r50`` ids; a project checkpoint for ``siamrpn-tiny``). Other
+    keywords go to the tracker's factory (``gt-noise`` takes ``ground_truth=``).
     """
     from pvtpp.registries import TRACKERS
 
     factory = TRACKERS.load(name)
-    tracker = factory(checkpoint=checkpoint, **kw)
+    if checkpoint is not None:
+        kw["checkpoint"] = checkpoint
+    tracker = factory(**kw)
     if not isinstance(tracker, Tracker):
         raise TypeError(f"tracker {name!r} built a {type(tracker).__name__}, not a Tracker")
     return tracker

@@ -1,4 +1,4 @@
-"""``pvtpp tracker``: train the default tracker and evaluate trackers offline on synthetic sequences."""
+"""``pvtpp tracker train|eval`` (the default tracker; offline AUC / DP) and ``pvtpp profile``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    add_profile_parser(subparsers)
     p = subparsers.add_parser("tracker", help="train / evaluate visual trackers")
     sub = p.add_subparsers(dest="tracker_command", metavar="ACTION")
     sub.required = True
@@ -44,6 +45,52 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--plot", type=Path, help="write success / precision plots (PNG) here")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_eval)
+
+
+def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "profile", help="measure a tracker (+ predictor) here and write a latency profile (YAML)"
+    )
+    p.add_argument("tracker", help="tracker id, e.g. siamrpn-tiny")
+    p.add_argument("--checkpoint", type=Path, help="weights for the tracker")
+    p.add_argument("--predictor", help="predictor id (pvtpp list predictors) to time per frame as well")
+    p.add_argument("--out", type=Path, required=True, help="profile file to write (.yaml)")
+    p.add_argument("--id", help="profile id (default <platform>-<tracker>)")
+    p.add_argument("--platform", help="platform name (default: this machine's OS-arch-cpus)")
+    p.add_argument(
+        "--kind",
+        choices=["trace", "normal"],
+        default="trace",
+        help="replay the measured calls (trace) or fit a clipped normal (normal)",
+    )
+    p.add_argument("--frames", type=int, default=60, help="frames to track (default 60)")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: leave as is)")
+    p.set_defaults(func=_cmd_profile)
+
+
+def _cmd_profile(args: argparse.Namespace) -> int:
+    from pvtpp.bench.latency import save_profile
+    from pvtpp.clock import MonotonicClock
+    from pvtpp.trackers import load_tracker
+    from pvtpp.trackers.profiling import build_predictor, machine_name, measure, to_profile
+
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    tracker = load_tracker(args.tracker, checkpoint=args.checkpoint)
+    predictor = build_predictor(args.predictor, 30.0) if args.predictor else None
+    m = measure(tracker, MonotonicClock(), args.frames, args.width, args.height, predictor=predictor)
+    plat = args.platform or machine_name()
+    model = args.tracker + (f"+{args.predictor}" if args.predictor else "")
+    pid = args.id or f"{plat}-{model}".lower().replace("_", "-").replace("+", "-")
+    prof = to_profile(m, pid, model, plat, args.kind)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    save_profile(prof, args.out)
+    print(f"wrote {args.out}: {prof.description}")
+    return 0
 
 
 def _cmd_train(args: argparse.Namespace) -> int:

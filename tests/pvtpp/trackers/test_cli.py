@@ -37,3 +37,32 @@ def test_tracker_train_rejects_unknown_config_keys(tmp_path, capsys):
 
     with pytest.raises(ConfigError, match="stepz"):
         main(["tracker", "train", "--set", "stepz=3", "--out", str(tmp_path / "x.pt")])
+
+
+def test_profile_writes_a_loadable_latency_profile(tmp_path, capsys):
+    from pvtpp.bench.latency import load_profile
+
+    out = tmp_path / "here.yaml"
+    rc = main(
+        [
+            "profile",
+            "opencv-mil",
+            "--frames",
+            "5",
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--out",
+            str(out),
+            "--platform",
+            "ci-box",
+        ]
+    )
+    assert rc == 0
+    prof = load_profile(out)
+    assert prof.platform == "ci-box" and prof.model == "opencv-mil" and prof.id == "ci-box-opencv-mil"
+    assert prof.track.kind == "trace" and len(prof.track.trace_ms) == 4
+    assert all(v > 0 for v in prof.track.trace_ms) and prof.init.ms > 0
+    s = prof.sampler(0)
+    assert s.track_s() == prof.track.trace_ms[0] / 1000.0

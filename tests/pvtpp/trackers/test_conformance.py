@@ -19,24 +19,37 @@ def seq():
     return generate_sequence(21, AerialConfig(n_frames=N_FRAMES))
 
 
-def _build(tid):
+def _build(tid, seq):
     import torch
 
+    from pvtpp.registries import TRACKERS
+
     torch.manual_seed(0)  # untrained pysot ids (no checkpoint) are randomly initialised
+    kw = {}
+    if getattr(TRACKERS.load(tid), "needs_ground_truth", False):  # oracle trackers (gt-noise)
+        kw["ground_truth"] = np.array([b.to_xywh() for b in seq.boxes])
     try:
-        return load_tracker(tid)
+        return load_tracker(tid, **kw)
     except TrackerUnavailableError as exc:
         pytest.skip(str(exc))
 
 
 def _run(tracker, seq):
+    indexed = getattr(tracker, "needs_frame_index", False)
+    if indexed:
+        tracker.set_frame_index(0)
     tracker.init(seq.frames[0], seq.boxes[0])
-    return [tracker.track(f) for f in seq.frames[1:]]
+    outs = []
+    for i, f in enumerate(seq.frames[1:], start=1):
+        if indexed:
+            tracker.set_frame_index(i)
+        outs.append(tracker.track(f))
+    return outs
 
 
 @pytest.mark.parametrize("tid", TRACKERS.ids())
 def test_tracker_conformance(tid, seq):
-    tracker = _build(tid)
+    tracker = _build(tid, seq)
     assert isinstance(tracker, Tracker)
     h, w = seq.frames[0].shape[:2]
     outs = _run(tracker, seq)
@@ -56,7 +69,7 @@ def test_tracker_conformance(tid, seq):
     else:
         assert feats is None
     # determinism: a fresh tracker on the same input gives the same boxes
-    again = _run(_build(tid), seq)
+    again = _run(_build(tid, seq), seq)
     if tracker.deterministic:
         assert [o.box for o in again] == [o.box for o in outs]
         assert [o.score for o in again] == [o.score for o in outs]
@@ -70,7 +83,7 @@ def test_unknown_tracker_id_lists_known_ids():
 
 
 def test_frames_are_not_modified(seq):
-    tracker = _build("opencv-mil")
+    tracker = _build("opencv-mil", seq)
     frames = [f.copy() for f in seq.frames]
     _run(tracker, seq)
     assert all(np.array_equal(a, b) for a, b in zip(frames, seq.frames))
