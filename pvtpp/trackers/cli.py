@@ -43,6 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--seed-offset", type=int, default=0, help="first sequence seed")
     e.add_argument("--json", type=Path, help="write the results here as JSON")
     e.add_argument("--plot", type=Path, help="write success / precision plots (PNG) here")
+    e.add_argument("--threads", type=int, default=1, help="torch / OpenCV threads (default 1)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_eval)
 
@@ -107,9 +108,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    import cv2
+    import torch
+
     from pvtpp.data.aerial import AerialConfig
     from pvtpp.trackers.evaluate import evaluate_trackers, plot_curves
 
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
     if args.checkpoint is not None and len(args.trackers) != 1:
         print("--checkpoint needs exactly one tracker id")
         return 2

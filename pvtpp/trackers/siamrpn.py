@@ -159,9 +159,16 @@ class SiamRPNTracker(Tracker):
         return cls.from_preset("siamrpn_r50_l234_dwxcorr", checkpoint, **kw)
 
     @classmethod
-    def tiny(cls, checkpoint: str | Path | None = None, **kw: Any) -> SiamRPNTracker:
-        """The project's trained default; ``checkpoint`` defaults to the shipped weights."""
-        return cls.from_checkpoint(checkpoint or DEFAULT_TINY_WEIGHTS, **kw)
+    def tiny(
+        cls, checkpoint: str | Path | None = None, num_threads: int | None = 1, **kw: Any
+    ) -> SiamRPNTracker:
+        """The project's trained default; ``checkpoint`` defaults to the shipped weights.
+
+        It runs single-threaded by default: the network is small, and on a busy 2-core CPU torch's
+        intra-op threads cost far more in contention than they gain (35 ms vs 700 ms per frame
+        measured at load average 8).
+        """
+        return cls.from_checkpoint(checkpoint or DEFAULT_TINY_WEIGHTS, num_threads=num_threads, **kw)
 
     # ----- tracking ------------------------------------------------------------------------------
     def _z_size(self) -> float:

@@ -58,6 +58,9 @@ class TrainConfig:
     threads: int = 1
     #: stop early (saving what is trained) once this much clock time has passed; 0 = no limit
     time_budget_s: float = 0.0
+    #: stop after this many steps (the schedule still spans ``steps``); 0 = run all ``steps``.
+    #: Reproduces a run that the time budget cut short (its checkpoint records ``steps_done``).
+    stop_at_step: int = 0
     sequences: AerialConfig = field(default_factory=lambda: AerialConfig(n_frames=40))
 
 
@@ -287,6 +290,8 @@ def train(cfg: TrainConfig, out: str | Path, clock: Clock, progress: bool = True
                 parts["cls"],
                 parts["loc"],
             )
+        if cfg.stop_at_step and step + 1 >= cfg.stop_at_step:
+            break
         if cfg.time_budget_s and clock.now_s() - t0 > cfg.time_budget_s:
             log.warning("time budget %.0f s reached after %d steps; saving", cfg.time_budget_s, step + 1)
             break

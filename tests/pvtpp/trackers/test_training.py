@@ -40,9 +40,10 @@ def test_anchor_targets_mark_overlapping_anchors_and_decode_to_the_box(actor):
     assert (neg_cls == 1).sum() == 0 and (neg_cls == 0).sum() == 16 and neg_w.sum() == 0
 
 
-def test_short_training_lowers_the_loss_and_writes_a_loadable_checkpoint(tmp_path):
+def test_short_training_stops_where_told_and_writes_a_loadable_checkpoint(tmp_path):
     cfg = TrainConfig(
         steps=8,
+        stop_at_step=6,
         batch_size=3,
         pool_size=2,
         refresh_every=100,
@@ -52,11 +53,15 @@ def test_short_training_lowers_the_loss_and_writes_a_loadable_checkpoint(tmp_pat
     )
     out = tmp_path / "w" / "tiny.pt"
     res = train(cfg, out, VirtualClock(), progress=False)
-    assert res.steps_done == 8 and np.isfinite(res.final_loss) and out.is_file()
+    assert res.steps_done == 6 and np.isfinite(res.final_loss) and out.is_file()
     assert not list(out.parent.glob(".*tmp*"))  # atomic: no temp file left behind
     tr = SiamRPNTracker.from_checkpoint(out)
     obj = torch.load(out, weights_only=True)
-    assert obj["train_config"]["steps"] == 8 and obj["config"]["neck"]["out_channels"] == [256]
+    assert (
+        obj["meta"]["steps_done"] == 6
+        and obj["train_config"]["steps"] == 8
+        and obj["config"]["neck"]["out_channels"] == [256]
+    )
     assert torch.equal(
         tr.model.state_dict()["rpn_head.rpn2.cls.head.3.bias"],
         obj["state_dict"]["rpn_head.rpn2.cls.head.3.bias"],
