@@ -2,8 +2,9 @@
 
     nice -n 10 /tmp/venvprobe/bin/python benchmarks/bench_trackers.py [--frames 40] [--threads 1]
 
-All trackers run on the same synthetic aerial sequence in one process; untrained pysot ids
-(no checkpoint) are randomly initialised, which does not change their cost.
+All trackers run on the same synthetic aerial sequence in one process, frame by frame in turn
+(round robin); untrained pysot ids (no checkpoint) are randomly initialised, which does not change
+their cost.
 """
 
 from __future__ import annotations
@@ -50,23 +51,28 @@ def main() -> int:
         f"640x480, {args.frames} frames, {args.threads} thread(s), torch {torch.__version__}, cv2 {cv2.__version__}"
     )
     print(f"{'tracker':<20} {'median ms':>10} {'p90 ms':>8} {'FPS':>7} {'init ms':>8}")
+    trackers, init_ms = {}, {}
     for tid in args.trackers:
         try:
-            tr = load_tracker(tid)
+            trackers[tid] = load_tracker(tid)
         except TrackerUnavailableError:
             print(f"{tid:<20} {'(not in this cv2 build)':>36}")
             continue
         t0 = clock.now_s()
-        tr.init(seq.frames[0], seq.boxes[0])
-        t_init = clock.now_s() - t0
-        times = []
-        for f in seq.frames[1:]:
+        trackers[tid].init(seq.frames[0], seq.boxes[0])
+        init_ms[tid] = (clock.now_s() - t0) * 1000
+    # round robin: every tracker tracks frame i before any tracks frame i + 1, so load changes on
+    # a shared machine hit all trackers alike and the ratios stay comparable
+    times: dict[str, list[float]] = {tid: [] for tid in trackers}
+    for f in seq.frames[1:]:
+        for tid, tr in trackers.items():
             t0 = clock.now_s()
             tr.track(f)
-            times.append(clock.now_s() - t0)
-        ms = np.array(times[2:] if len(times) > 4 else times) * 1000  # drop warm-up frames
+            times[tid].append(clock.now_s() - t0)
+    for tid, t in times.items():
+        ms = np.array(t[2:] if len(t) > 4 else t) * 1000  # drop warm-up frames
         med, p90 = float(np.median(ms)), float(np.percentile(ms, 90))
-        print(f"{tid:<20} {med:10.1f} {p90:8.1f} {1000 / med:7.1f} {t_init * 1000:8.1f}")
+        print(f"{tid:<20} {med:10.1f} {p90:8.1f} {1000 / med:7.1f} {init_ms[tid]:8.1f}")
     return 0
 
 
