@@ -1,0 +1,528 @@
+"""A simulated multirotor autopilot: flight modes, arming, takeoff/land/hold and a control cascade.
+
+Control runs every physics step: position P -> velocity PI -> acceleration -> thrust vector and
+attitude -> attitude P -> body-rate P -> quad-X mixer -> four rotor thrusts for
+:class:`flight_sim.dynamics.MultirotorDynamics`. Speed and tilt limits are applied in the cascade.
+
+Two mode profiles present the vehicle the way the real stacks do over MAVLink:
+
+* ``px4``: HEARTBEAT.autopilot = MAV_AUTOPILOT_PX4, ``custom_mode = main << 16 | sub << 24``
+  (OFFBOARD = main 6; AUTO.TAKEOFF/LOITER/LAND/RTL = main 4 with sub 2/3/6/5). OFFBOARD is
+  accepted only while setpoints are streaming (one within ``offboard_loss_timeout_s``); when they
+  stop for that long the vehicle falls back to AUTO.LOITER (hold).
+* ``ardupilot``: MAV_AUTOPILOT_ARDUPILOTMEGA, ``custom_mode`` = Copter mode number (GUIDED 4,
+  LOITER 5, RTL 6, LAND 9, BRAKE 17). Takeoff needs GUIDED; a velocity setpoint that is not
+  renewed for ``guided_timeout_s`` (3 s) stops the vehicle, which stays in GUIDED.
+
+The autopilot reads time only from the ``t_ns`` of the states it is given.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+
+from flight_sim.dynamics import GRAVITY_M_S2, AirframeParams, RotorCommand, VehicleState
+
+__all__ = [
+    "Autopilot",
+    "AutopilotLimits",
+    "CommandRejected",
+    "FlightMode",
+    "ModeProfile",
+    "Setpoint",
+    "SetpointFrame",
+    "profile",
+]
+
+log = logging.getLogger(__name__)
+
+
+class CommandRejected(Exception):
+    """A request the autopilot refuses; ``result`` is the MAV_RESULT to acknowledge with."""
+
+    def __init__(self, message: str, result: int = 2) -> None:  # 2 = MAV_RESULT_DENIED
+        super().__init__(message)
+        self.result = result
+
+
+class FlightMode(Enum):
+    """Internal navigation modes (each profile maps them to its own custom_mode numbers)."""
+
+    MANUAL = "manual"  # disarmed / idle default
+    POSCTL = "posctl"
+    HOLD = "hold"
+    TAKEOFF = "takeoff"
+    LAND = "land"
+    RTL = "rtl"
+    OFFBOARD = "offboard"  # PX4 OFFBOARD or ArduPilot GUIDED
+
+
+@dataclass(frozen=True)
+class ModeProfile:
+    """How one autopilot family names its modes on the wire."""
+
+    name: str
+    mav_autopilot: int
+    modes: dict  # FlightMode -> custom_mode
+    setpoint_timeout_s: float
+    offboard_needs_stream: bool
+    takeoff_needs_guided: bool
+    gimbal_needs_primary_control: bool
+
+    def custom_mode(self, mode: FlightMode) -> int:
+        return self.modes[mode]
+
+    def mode_for(self, custom_mode: int) -> FlightMode | None:
+        for m, c in self.modes.items():
+            if c == custom_mode:
+                return m
+        return None
+
+
+def _px4(main: int, sub: int = 0) -> int:
+    return (main << 16) | (sub << 24)
+
+
+PX4 = ModeProfile(
+    name="px4",
+    mav_autopilot=12,  # MAV_AUTOPILOT_PX4
+    modes={
+        FlightMode.MANUAL: _px4(1),
+        FlightMode.POSCTL: _px4(3),
+        FlightMode.HOLD: _px4(4, 3),
+        FlightMode.TAKEOFF: _px4(4, 2),
+        FlightMode.LAND: _px4(4, 6),
+        FlightMode.RTL: _px4(4, 5),
+        FlightMode.OFFBOARD: _px4(6),
+    },
+    setpoint_timeout_s=1.0,  # COM_OF_LOSS_T
+    offboard_needs_stream=True,
+    takeoff_needs_guided=False,
+    gimbal_needs_primary_control=True,
+)
+
+ARDUPILOT = ModeProfile(
+    name="ardupilot",
+    mav_autopilot=3,  # MAV_AUTOPILOT_ARDUPILOTMEGA
+    modes={
+        FlightMode.MANUAL: 0,  # STABILIZE
+        FlightMode.POSCTL: 2,  # ALT_HOLD
+        FlightMode.HOLD: 5,  # LOITER
+        FlightMode.TAKEOFF: 4,  # takeoff happens inside GUIDED
+        FlightMode.LAND: 9,
+        FlightMode.RTL: 6,
+        FlightMode.OFFBOARD: 4,  # GUIDED
+    },
+    setpoint_timeout_s=3.0,  # GUID_TIMEOUT
+    offboard_needs_stream=False,
+    takeoff_needs_guided=True,
+    gimbal_needs_primary_control=False,
+)
+
+_PROFILES = {"px4": PX4, "ardupilot": ARDUPILOT}
+
+
+def profile(name: str) -> ModeProfile:
+    try:
+        return _PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown autopilot profile {name!r} (known: {', '.join(_PROFILES)})") from None
+
+
+@dataclass(frozen=True)
+class AutopilotLimits:
+    max_speed_xy_m_s: float = 12.0  # MPC_XY_VEL_MAX / WPNAV_SPEED
+    max_speed_up_m_s: float = 3.0
+    max_speed_down_m_s: float = 1.5
+    max_tilt_deg: float = 35.0
+    max_yaw_rate_deg_s: float = 90.0
+    takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT
+    takeoff_speed_m_s: float = 1.5
+    land_speed_m_s: float = 0.7
+    rtl_alt_m: float = 15.0
+
+
+class SetpointFrame(Enum):
+    LOCAL_NED = 1
+    LOCAL_OFFSET_NED = 7
+    BODY_NED = 8
+    BODY_OFFSET_NED = 9
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """A guidance setpoint already resolved to the local NED frame (None = not controlled)."""
+
+    t_ns: int
+    position_ned_m: tuple[float, float, float] | None = None
+    velocity_ned_m_s: tuple[float, float, float] | None = None
+    yaw_rad: float | None = None
+    yaw_rate_rad_s: float | None = None
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+@dataclass
+class _Gains:
+    pos_p: float = 1.0
+    vel_p: float = 2.5
+    vel_i: float = 0.6
+    vel_i_max: float = 3.0
+    att_p: float = 7.0
+    yaw_p: float = 2.5
+    rate_p: float = 14.0
+    max_rate_rad_s: float = 3.5
+
+
+class Autopilot:
+    """Mode logic + control cascade for one vehicle."""
+
+    def __init__(
+        self,
+        profile_name: str = "px4",
+        *,
+        airframe: AirframeParams | None = None,
+        limits: AutopilotLimits | None = None,
+        home_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.profile = profile(profile_name)
+        self.airframe = airframe or AirframeParams()
+        self.limits = limits or AutopilotLimits()
+        self.gains = _Gains()
+        self.home_ned_m = home_ned_m
+        self.armed = False
+        self.mode = FlightMode.HOLD  # both stacks boot into a position-holding mode here
+        self.setpoint: Setpoint | None = None
+        self.last_setpoint_ns: int | None = None
+        self.setpoints_received = 0
+        self.setpoints_rejected = 0
+        self._hold_ned: tuple[float, float, float] | None = None
+        self._hold_yaw: float | None = None
+        self._target_down: float = 0.0
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._state: VehicleState | None = None
+        self._landed_since_ns: int | None = None
+        self._airborne = False
+        self.events: list[str] = []  # human-readable notices (sent as STATUSTEXT by the server)
+        a = self.airframe
+        rows = [[1.0] * 4, [], [], []]
+        for x, y, spin in a.rotors:
+            rows[1].append(-y * a.arm_xy_m)
+            rows[2].append(x * a.arm_xy_m)
+            rows[3].append(spin * a.yaw_torque_per_thrust_m)
+        self._mix = np.linalg.inv(np.array(rows)).tolist()
+
+    # ------------------------------------------------------------------ status
+    @property
+    def custom_mode(self) -> int:
+        return self.profile.custom_mode(self.mode)
+
+    @property
+    def in_air(self) -> bool:
+        return self._airborne
+
+    @property
+    def landed_state(self) -> int:
+        """MAV_LANDED_STATE: ON_GROUND 1, IN_AIR 2, TAKEOFF 3, LANDING 4."""
+        if not self._airborne:
+            return 3 if self.armed and self.mode is FlightMode.TAKEOFF else 1
+        if self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self._rtl_phase == 2):
+            return 4
+        if self.mode is FlightMode.TAKEOFF:
+            return 3
+        return 2
+
+    def start_airborne(self, state: VehicleState) -> None:
+        """For scenarios that start in the air: armed and holding where the vehicle is."""
+        self.armed = True
+        self._airborne = True
+        self._enter_hold(state)
+
+    # ------------------------------------------------------------------ commands
+    def arm(self, state: VehicleState) -> None:
+        if self.armed:
+            return
+        if not state.on_ground:
+            raise CommandRejected("arming refused: vehicle is not on the ground")
+        self.armed = True
+        self._landed_since_ns = state.t_ns
+        self._vel_int = [0.0, 0.0, 0.0]
+        if self.mode not in (FlightMode.OFFBOARD, FlightMode.POSCTL):
+            self.mode = FlightMode.HOLD
+        self._hold_ned = (state.north_m, state.east_m, state.down_m)
+        self._hold_yaw = state.yaw_rad
+        self.events.append("Armed")
+
+    def disarm(self, state: VehicleState, force: bool = False) -> None:
+        if not self.armed:
+            return
+        if self._airborne and not force:
+            raise CommandRejected("disarming refused: vehicle is in the air (use force)")
+        self.armed = False
+        self._airborne = False
+        self.events.append("Disarmed")
+
+    def takeoff(self, state: VehicleState, rel_alt_m: float | None) -> None:
+        if not self.armed:
+            raise CommandRejected("takeoff refused: not armed")
+        if self.profile.takeoff_needs_guided and self.mode is not FlightMode.OFFBOARD:
+            raise CommandRejected("takeoff refused: switch to GUIDED first")
+        alt = self.limits.takeoff_alt_m if rel_alt_m is None else rel_alt_m
+        if not math.isfinite(alt) or not 0.5 <= alt <= 500.0:
+            raise CommandRejected(f"takeoff refused: altitude {alt!r} m out of range 0.5..500")
+        self._target_down = self.home_ned_m[2] - alt
+        self._hold_ned = (state.north_m, state.east_m, self._target_down)
+        self._hold_yaw = state.yaw_rad
+        self._vel_int = [0.0, 0.0, 0.0]
+        if self.profile.takeoff_needs_guided:
+            self.setpoint = Setpoint(state.t_ns, position_ned_m=self._hold_ned, yaw_rad=state.yaw_rad)
+            self.last_setpoint_ns = state.t_ns
+            self._guided_takeoff = True
+        self.mode = FlightMode.TAKEOFF if not self.profile.takeoff_needs_guided else FlightMode.OFFBOARD
+        self._airborne = True
+        self.events.append(f"Takeoff to {alt:.1f} m")
+
+    def land(self, state: VehicleState) -> None:
+        if not self.armed:
+            raise CommandRejected("land refused: not armed")
+        self.mode = FlightMode.LAND
+        self._hold_ned = (state.north_m, state.east_m, state.down_m)
+        self._hold_yaw = state.yaw_rad
+        self.events.append("Landing")
+
+    def set_mode(self, mode: FlightMode, state: VehicleState) -> None:
+        if mode is FlightMode.OFFBOARD and self.profile.offboard_needs_stream:
+            fresh = (
+                self.last_setpoint_ns is not None
+                and state.t_ns - self.last_setpoint_ns <= self.profile.setpoint_timeout_s * 1e9
+            )
+            if not fresh:
+                raise CommandRejected("OFFBOARD refused: no setpoint stream (send setpoints first)", 1)
+        if mode is FlightMode.TAKEOFF:
+            self.takeoff(state, None)
+            return
+        if mode is FlightMode.LAND:
+            self.land(state)
+            return
+        if mode is FlightMode.RTL:
+            if not self._airborne:
+                raise CommandRejected("RTL refused: vehicle is on the ground")
+            self._rtl_phase = 0
+        if mode in (FlightMode.HOLD, FlightMode.POSCTL) or (
+            mode is FlightMode.OFFBOARD and self.setpoint is None
+        ):
+            self._enter_hold(state, keep_mode=True)
+        self.mode = mode
+        self.events.append(f"Mode {mode.name}")
+
+    def set_max_speed(self, speed_m_s: float) -> None:
+        if not math.isfinite(speed_m_s) or not 0.1 <= speed_m_s <= 30.0:
+            raise CommandRejected(f"speed {speed_m_s!r} m/s out of range 0.1..30")
+        self.limits = replace(self.limits, max_speed_xy_m_s=float(speed_m_s))
+
+    def reposition(self, state: VehicleState, north_m: float, east_m: float, down_m: float) -> None:
+        if not self._airborne:
+            raise CommandRejected("reposition refused: vehicle is on the ground")
+        self._hold_ned = (north_m, east_m, down_m)
+        self.mode = FlightMode.HOLD
+        self._hold_set_by_user = True
+
+    def submit_setpoint(self, sp: Setpoint) -> None:
+        """A validated setpoint (already in local NED) from SET_POSITION_TARGET_LOCAL_NED."""
+        self.setpoint = sp
+        self.last_setpoint_ns = sp.t_ns
+        self.setpoints_received += 1
+
+    def _enter_hold(self, state: VehicleState, keep_mode: bool = False) -> None:
+        self._hold_ned = (state.north_m, state.east_m, state.down_m)
+        self._hold_yaw = state.yaw_rad
+        if not keep_mode:
+            self.mode = FlightMode.HOLD
+
+    # ------------------------------------------------------------------ control
+    _rtl_phase = 0
+    _guided_takeoff = False
+    _hold_set_by_user = False
+
+    def update(self, state: VehicleState) -> RotorCommand:
+        """One control step at ``state.t_ns``: returns the rotor thrusts for the next physics step."""
+        self._state = state
+        lim = self.limits
+        dt = 1.0 / 300.0 if self._last_t_ns is None else max(1e-6, (state.t_ns - self._last_t_ns) / 1e9)
+        self._last_t_ns = state.t_ns
+        if not self.armed:
+            self._vel_int = [0.0, 0.0, 0.0]
+            return RotorCommand((0.0, 0.0, 0.0, 0.0))
+
+        # setpoint timeout (failsafe)
+        if self.mode is FlightMode.OFFBOARD and self.last_setpoint_ns is not None:
+            silent_s = (state.t_ns - self.last_setpoint_ns) / 1e9
+            if silent_s > self.profile.setpoint_timeout_s:
+                if self.profile.name == "px4":
+                    self.events.append("Offboard setpoints lost: holding position")
+                    self._enter_hold(state)
+                elif self.setpoint is not None and self.setpoint.velocity_ned_m_s is not None:
+                    self.events.append("Guided velocity timeout: stopping")
+                    self._hold_ned = (state.north_m, state.east_m, state.down_m)
+                    self._hold_yaw = state.yaw_rad
+                    self.setpoint = Setpoint(state.t_ns, position_ned_m=self._hold_ned, yaw_rad=state.yaw_rad)
+
+        pos_sp: tuple[float, float, float] | None = None
+        vel_ff = (0.0, 0.0, 0.0)
+        vel_sp: list[float] | None = None
+        yaw_sp: float | None = self._hold_yaw
+        yaw_rate_sp: float | None = None
+        mode = self.mode
+
+        if mode is FlightMode.OFFBOARD and self.setpoint is not None:
+            sp = self.setpoint
+            if sp.position_ned_m is not None:
+                pos_sp = sp.position_ned_m
+                if sp.velocity_ned_m_s is not None:
+                    vel_ff = sp.velocity_ned_m_s
+            elif sp.velocity_ned_m_s is not None:
+                vel_sp = list(sp.velocity_ned_m_s)
+            if sp.yaw_rate_rad_s is not None:
+                yaw_rate_sp = sp.yaw_rate_rad_s
+                yaw_sp = None
+            elif sp.yaw_rad is not None:
+                yaw_sp = sp.yaw_rad
+            else:
+                yaw_sp = None
+                yaw_rate_sp = 0.0
+            if self._guided_takeoff and pos_sp is not None and abs(state.down_m - pos_sp[2]) < 0.3:
+                self._guided_takeoff = False
+        elif mode is FlightMode.TAKEOFF:
+            pos_sp = self._hold_ned
+            if abs(state.down_m - self._target_down) < 0.2:
+                self.mode = FlightMode.HOLD
+                self.events.append("Takeoff complete")
+        elif mode is FlightMode.LAND:
+            h = self._hold_ned or (state.north_m, state.east_m, state.down_m)
+            pos_sp = (h[0], h[1], state.down_m)
+            vel_ff = (0.0, 0.0, lim.land_speed_m_s)
+        elif mode is FlightMode.RTL:
+            hn, he, hd = self.home_ned_m
+            rtl_down = min(state.down_m, hd - lim.rtl_alt_m)
+            if self._rtl_phase == 0:
+                pos_sp = (state.north_m, state.east_m, rtl_down)
+                self._rtl_down = rtl_down
+                self._rtl_phase = 1
+            if self._rtl_phase == 1:
+                pos_sp = (hn, he, self._rtl_down)
+                if math.hypot(state.north_m - hn, state.east_m - he) < 0.5:
+                    self._rtl_phase = 2
+            if self._rtl_phase == 2:
+                pos_sp = (hn, he, state.down_m)
+                vel_ff = (0.0, 0.0, lim.land_speed_m_s)
+        else:  # HOLD / POSCTL / OFFBOARD without a setpoint
+            pos_sp = self._hold_ned
+
+        if not self._airborne:
+            # armed on the ground: spin at idle until something asks to climb
+            climbing = (pos_sp is not None and pos_sp[2] < state.down_m - 0.3) or (
+                vel_sp is not None and vel_sp[2] < -0.1
+            )
+            if not climbing:
+                self._vel_int = [0.0, 0.0, 0.0]
+                if self._landed_since_ns is None:
+                    self._landed_since_ns = state.t_ns
+                idle = 0.05 * self.airframe.max_thrust_per_rotor_n
+                return RotorCommand((idle, idle, idle, idle))
+            self._airborne = True
+
+        # --- position -> velocity
+        if vel_sp is None:
+            assert pos_sp is not None
+            vel_sp = [
+                vel_ff[0] + self.gains.pos_p * (pos_sp[0] - state.north_m),
+                vel_ff[1] + self.gains.pos_p * (pos_sp[1] - state.east_m),
+                vel_ff[2] + self.gains.pos_p * (pos_sp[2] - state.down_m),
+            ]
+        vxy = math.hypot(vel_sp[0], vel_sp[1])
+        vmax = lim.max_speed_xy_m_s
+        if vxy > vmax:
+            vel_sp[0] *= vmax / vxy
+            vel_sp[1] *= vmax / vxy
+        vel_sp[2] = _clamp(vel_sp[2], -lim.max_speed_up_m_s, lim.max_speed_down_m_s)
+        if mode is FlightMode.TAKEOFF:
+            vel_sp[2] = max(vel_sp[2], -lim.takeoff_speed_m_s)
+        if mode in (FlightMode.LAND,) or (mode is FlightMode.RTL and self._rtl_phase == 2):
+            vel_sp[2] = lim.land_speed_m_s
+
+        # --- velocity -> acceleration (PI)
+        g = self.gains
+        v = (state.v_north_m_s, state.v_east_m_s, state.v_down_m_s)
+        acc = [0.0, 0.0, 0.0]
+        for a in range(3):
+            err = vel_sp[a] - v[a]
+            self._vel_int[a] = _clamp(self._vel_int[a] + err * dt * g.vel_i, -g.vel_i_max, g.vel_i_max)
+            acc[a] = g.vel_p * err + self._vel_int[a]
+        # --- acceleration -> thrust vector and attitude
+        max_tilt = math.radians(lim.max_tilt_deg)
+        fz = acc[2] - GRAVITY_M_S2  # desired specific force, down component (negative = up)
+        fz = min(fz, -0.3 * GRAVITY_M_S2)
+        max_h = -fz * math.tan(max_tilt)
+        ah = math.hypot(acc[0], acc[1])
+        if ah > max_h:
+            acc[0] *= max_h / ah
+            acc[1] *= max_h / ah
+        yaw = state.yaw_rad
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        fwd = cy * acc[0] + sy * acc[1]
+        right = -sy * acc[0] + cy * acc[1]
+        f_norm = math.sqrt(fwd * fwd + right * right + fz * fz)
+        roll_sp = math.asin(_clamp(right / f_norm, -1.0, 1.0))
+        pitch_sp = math.atan2(-fwd, -fz)
+        thrust_total = self.airframe.mass_kg * f_norm
+        # tilt compensation: the body z axis is not yet where we want it
+        tilt_cos = math.cos(state.roll_rad) * math.cos(state.pitch_rad)
+        thrust_total /= max(tilt_cos, 0.6) / max(math.cos(roll_sp) * math.cos(pitch_sp), 0.6)
+
+        # --- attitude -> body rates
+        if yaw_rate_sp is None:
+            assert yaw_sp is not None
+            yaw_rate_sp = g.yaw_p * _wrap_pi(yaw_sp - yaw)
+        max_yr = math.radians(lim.max_yaw_rate_deg_s)
+        yaw_rate_sp = _clamp(yaw_rate_sp, -max_yr, max_yr)
+        droll = g.att_p * (roll_sp - state.roll_rad)
+        dpitch = g.att_p * (pitch_sp - state.pitch_rad)
+        sphi, cphi = math.sin(state.roll_rad), math.cos(state.roll_rad)
+        sth, cth = math.sin(state.pitch_rad), math.cos(state.pitch_rad)
+        p_sp = droll - sth * yaw_rate_sp
+        q_sp = cphi * dpitch + sphi * cth * yaw_rate_sp
+        r_sp = -sphi * dpitch + cphi * cth * yaw_rate_sp
+        mr = g.max_rate_rad_s
+        p_sp, q_sp, r_sp = _clamp(p_sp, -mr, mr), _clamp(q_sp, -mr, mr), _clamp(r_sp, -mr, mr)
+        # --- rates -> torques
+        af = self.airframe
+        tx = af.ixx_kg_m2 * g.rate_p * (p_sp - state.roll_rate_rad_s)
+        ty = af.iyy_kg_m2 * g.rate_p * (q_sp - state.pitch_rate_rad_s)
+        tz = af.izz_kg_m2 * g.rate_p * 0.5 * (r_sp - state.yaw_rate_rad_s)
+        # --- mixer
+        u = (thrust_total, tx, ty, tz)
+        m = self._mix
+        thrusts = tuple(m[i][0] * u[0] + m[i][1] * u[1] + m[i][2] * u[2] + m[i][3] * u[3] for i in range(4))
+
+        # landing detection
+        landing = mode is FlightMode.LAND or (mode is FlightMode.RTL and self._rtl_phase == 2)
+        if landing and state.on_ground:
+            self._airborne = False
+            self.armed = False
+            self.mode = FlightMode.HOLD
+            self.events.append("Landed: disarmed")
+            return RotorCommand((0.0, 0.0, 0.0, 0.0))
+        return RotorCommand(thrusts)  # type: ignore[arg-type]
+
+    _last_t_ns: int | None = None

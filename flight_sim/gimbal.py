@@ -1,0 +1,185 @@
+"""A two-axis (pitch, yaw) stabilised camera gimbal with limits and a first-order response.
+
+The gimbal device is MAVLink component 154; the gimbal *manager* (Gimbal Protocol v2) runs in the
+autopilot (component 1), as in PX4. Conventions (those of GIMBAL_DEVICE_ATTITUDE_STATUS):
+
+* pitch is relative to the horizon (roll and pitch are stabilised), negative = looking down;
+* yaw is relative to the vehicle heading (``YAW_IN_VEHICLE_FRAME``), positive = to the right,
+  unless a setpoint asks for an earth-frame yaw (``YAW_LOCK`` / ``YAW_IN_EARTH_FRAME``), which the
+  gimbal then holds while the vehicle turns.
+
+Each axis is either in angle mode (tracks a target angle) or rate mode (the target moves at the
+commanded rate); the actual angle follows the target through a first-order lag of ``tau_s``,
+saturated at ``max_rate_deg_s``, and stays within the mechanical limits.
+
+Setpoints follow the MAVLink NaN semantics: a NaN angle or rate is "not set"; per axis, a finite
+angle wins over a finite rate (as ArduPilot does); an axis with neither keeps what it was doing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits"]
+
+GIMBAL_MANAGER_FLAGS_YAW_LOCK = 16
+GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME = 32
+GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME = 64
+
+
+@dataclass(frozen=True)
+class GimbalLimits:
+    pitch_min_deg: float = -90.0
+    pitch_max_deg: float = 30.0
+    yaw_min_deg: float = -170.0
+    yaw_max_deg: float = 170.0
+    max_rate_deg_s: float = 120.0
+    tau_s: float = 0.06
+
+
+@dataclass(frozen=True)
+class GimbalAttitude:
+    """Gimbal angles (pitch from the horizon, yaw from the vehicle heading) and their rates."""
+
+    pitch_deg: float
+    yaw_deg: float
+    pitch_rate_deg_s: float
+    yaw_rate_deg_s: float
+    yaw_earth_deg: float  # vehicle heading + gimbal yaw, wrapped to [-180, 180)
+
+
+def _wrap180(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+class Gimbal:
+    """The gimbal device model plus its manager's setpoint handling."""
+
+    def __init__(self, limits: GimbalLimits | None = None, pitch_deg: float = 0.0, yaw_deg: float = 0.0):
+        self.limits = limits or GimbalLimits()
+        lim = self.limits
+        self.pitch_deg = _clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
+        self.yaw_deg = _clamp(yaw_deg, lim.yaw_min_deg, lim.yaw_max_deg)
+        self.pitch_rate_deg_s = 0.0
+        self.yaw_rate_deg_s = 0.0
+        self._pitch_target = self.pitch_deg
+        self._yaw_target = self.yaw_deg  # vehicle frame
+        self._pitch_cmd_rate: float | None = None
+        self._yaw_cmd_rate: float | None = None
+        self._yaw_earth_target: float | None = None  # set while yaw is locked to the earth frame
+        self._vehicle_yaw_deg = 0.0
+        self.setpoints_applied = 0
+
+    # ------------------------------------------------------------------ setpoints
+    def set_pitchyaw(
+        self,
+        pitch_deg: float,
+        yaw_deg: float,
+        pitch_rate_deg_s: float,
+        yaw_rate_deg_s: float,
+        flags: int = 0,
+    ) -> None:
+        """Apply one Gimbal Protocol v2 setpoint (degrees; NaN = not set). Raises ValueError on inf."""
+        for name, v in (
+            ("pitch", pitch_deg),
+            ("yaw", yaw_deg),
+            ("pitch_rate", pitch_rate_deg_s),
+            ("yaw_rate", yaw_rate_deg_s),
+        ):
+            if math.isinf(v):
+                raise ValueError(f"gimbal {name} is infinite")
+        lim = self.limits
+        if not math.isnan(pitch_deg):
+            self._pitch_target = _clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
+            self._pitch_cmd_rate = None
+        elif not math.isnan(pitch_rate_deg_s):
+            self._pitch_cmd_rate = _clamp(pitch_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+        earth = bool(
+            flags & (GIMBAL_MANAGER_FLAGS_YAW_LOCK | GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME)
+        ) and not (flags & GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME)
+        if not math.isnan(yaw_deg):
+            self._yaw_cmd_rate = None
+            if earth:
+                self._yaw_earth_target = _wrap180(yaw_deg)
+            else:
+                self._yaw_earth_target = None
+                self._yaw_target = _clamp(_wrap180(yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg)
+        elif not math.isnan(yaw_rate_deg_s):
+            self._yaw_earth_target = None
+            self._yaw_cmd_rate = _clamp(yaw_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+        self.setpoints_applied += 1
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, dt_s: float, vehicle_yaw_deg: float) -> None:
+        lim = self.limits
+        self._vehicle_yaw_deg = vehicle_yaw_deg
+        if self._pitch_cmd_rate is not None:
+            self._pitch_target = _clamp(
+                self._pitch_target + self._pitch_cmd_rate * dt_s, lim.pitch_min_deg, lim.pitch_max_deg
+            )
+        if self._yaw_cmd_rate is not None:
+            self._yaw_target = _clamp(
+                self._yaw_target + self._yaw_cmd_rate * dt_s, lim.yaw_min_deg, lim.yaw_max_deg
+            )
+        if self._yaw_earth_target is not None:
+            self._yaw_target = _clamp(
+                _wrap180(self._yaw_earth_target - vehicle_yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg
+            )
+        alpha = dt_s / lim.tau_s
+        for axis in ("pitch", "yaw"):
+            angle = getattr(self, f"{axis}_deg")
+            target = self._pitch_target if axis == "pitch" else self._yaw_target
+            rate = _clamp((target - angle) / lim.tau_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+            if abs(rate * dt_s) > abs(target - angle) or alpha >= 1.0:
+                new = target
+            else:
+                new = angle + rate * dt_s
+            lo, hi = (
+                (lim.pitch_min_deg, lim.pitch_max_deg)
+                if axis == "pitch"
+                else (lim.yaw_min_deg, lim.yaw_max_deg)
+            )
+            new = _clamp(new, lo, hi)
+            setattr(self, f"{axis}_rate_deg_s", (new - angle) / dt_s)
+            setattr(self, f"{axis}_deg", new)
+
+    @property
+    def attitude(self) -> GimbalAttitude:
+        return GimbalAttitude(
+            pitch_deg=self.pitch_deg,
+            yaw_deg=self.yaw_deg,
+            pitch_rate_deg_s=self.pitch_rate_deg_s,
+            yaw_rate_deg_s=self.yaw_rate_deg_s,
+            yaw_earth_deg=_wrap180(self._vehicle_yaw_deg + self.yaw_deg),
+        )
+
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """(w, x, y, z) for roll 0, pitch, yaw (vehicle frame) — what GIMBAL_DEVICE_ATTITUDE_STATUS carries."""
+        return euler_to_quaternion(0.0, math.radians(self.pitch_deg), math.radians(self.yaw_deg))
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """ZYX (yaw, pitch, roll) Euler angles in radians to a (w, x, y, z) quaternion."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """(w, x, y, z) to ZYX Euler (roll, pitch, yaw) in radians."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw

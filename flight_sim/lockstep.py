@@ -1,0 +1,203 @@
+"""The sim side of the lockstep protocol (see docs/flight_sim.md, "Lockstep protocol").
+
+Per control tick ``k`` at simulated time ``t``: the sim has already sent, on the virtual-time grid,
+every telemetry message and camera frame (+ ground truth) for ``(t_prev, t]``; it publishes
+``LockstepTick(k, t_ns, frames_in_tick, n_mavlink)`` where ``n_mavlink`` counts the MAVLink messages
+it sent on the companion link (link 0) since the previous tick. Each participant, once it holds
+those frames and messages, handles the tick, sends its MAVLink messages "at" ``t`` and answers
+``LockstepDone(k, n_mavlink, participant_id)`` on ``keys().done(name)``. :meth:`Lockstep.wait`
+returns, in MAVLink sequence order, exactly the messages each participant announced, once it holds
+all of them; the sim applies them at ``t`` and steps on. A participant that does not answer within
+the wall-clock timeout fails the run with a message naming it, the tick and what is missing.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+
+from companion.wire import LockstepDone, LockstepTick, WireError, keys
+
+__all__ = ["Lockstep", "LockstepTimeout", "Participant", "parse_participant"]
+
+log = logging.getLogger(__name__)
+
+_OWN = {(1, 1), (1, 154)}
+
+
+class LockstepTimeout(RuntimeError):
+    """A participant did not finish a tick within the wall-clock timeout."""
+
+
+@dataclass(frozen=True)
+class Participant:
+    """A lockstep participant: its zenoh name and (optionally) its MAVLink system/component."""
+
+    name: str
+    sysid: int | None = None
+    compid: int | None = None
+
+    def owns(self, src: tuple[int, int]) -> bool:
+        if self.sysid is None:
+            return src not in _OWN
+        return src[0] == self.sysid and (self.compid is None or src[1] == self.compid)
+
+
+def parse_participant(text: str) -> Participant:
+    """``NAME``, ``NAME=SYSID`` or ``NAME=SYSID:COMPID``."""
+    name, _, ids = text.partition("=")
+    if not name or "/" in name or "*" in name:
+        raise ValueError(f"lockstep participant {text!r}: name must be non-empty without '/' or '*'")
+    if not ids:
+        return Participant(name)
+    sys_s, _, comp_s = ids.partition(":")
+    try:
+        sysid = int(sys_s)
+        compid = int(comp_s) if comp_s else None
+    except ValueError:
+        raise ValueError(
+            f"lockstep participant {text!r}: expected NAME=SYSID[:COMPID] with integers"
+        ) from None
+    if not 1 <= sysid <= 255 or (compid is not None and not 0 <= compid <= 255):
+        raise ValueError(f"lockstep participant {text!r}: ids out of range")
+    return Participant(name, sysid, compid)
+
+
+@dataclass
+class _Inbox:
+    msgs: list = field(default_factory=list)
+    last_seq: int | None = None
+
+
+class Lockstep:
+    """Publishes ticks and collects every participant's done + MAVLink messages for each tick."""
+
+    def __init__(
+        self,
+        session,
+        participants: list[Participant],
+        *,
+        namespace: str = "pvtpp",
+        timeout_s: float = 60.0,
+    ) -> None:
+        import zenoh
+
+        if len({p.name for p in participants}) != len(participants):
+            raise ValueError("lockstep participant names must be unique")
+        if sum(p.sysid is None for p in participants) > 0 and len(participants) > 1:
+            raise ValueError("with several lockstep participants each needs NAME=SYSID[:COMPID]")
+        self.participants = participants
+        self.timeout_s = timeout_s
+        self.keys = keys(namespace)
+        self._pub = session.declare_publisher(
+            self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._cond = threading.Condition()
+        self._done: dict[tuple[str, int], LockstepDone] = {}
+        self._errors: list[str] = []
+        self._inbox = {p.name: _Inbox() for p in participants}
+        self.others: list = []
+        prefix = self.keys.done("")
+        self._sub = session.declare_subscriber(self.keys.done_any, self._on_done) if participants else None
+        self._prefix = prefix
+
+    # zenoh callback thread
+    def _on_done(self, sample) -> None:
+        name = str(sample.key_expr)[len(self._prefix) :]
+        try:
+            done = LockstepDone.unpack(sample.payload.to_bytes())
+        except WireError as exc:
+            with self._cond:
+                self._errors.append(f"participant {name!r}: {exc}")
+                self._cond.notify_all()
+            return
+        with self._cond:
+            self._done[(name, done.tick_index)] = done
+            self._cond.notify_all()
+
+    def wait_for_participants(self, timeout_s: float | None = None) -> None:
+        """Block until someone subscribes to the tick key (every participant must, before tick 0)."""
+        if not self.participants:
+            return
+        limit = self.timeout_s if timeout_s is None else timeout_s
+        t_end = time.monotonic() + limit
+        while not self._pub.matching_status.matching:
+            if time.monotonic() > t_end:
+                names = ", ".join(p.name for p in self.participants)
+                raise LockstepTimeout(
+                    f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
+                    f"(expected: {names})"
+                )
+            time.sleep(0.01)
+        time.sleep(0.05)  # let the participant's other declarations (frames, ground truth) propagate
+
+    def publish_tick(self, tick: LockstepTick) -> None:
+        self._pub.put(tick.pack())
+
+    def sort_incoming(self, msgs: list) -> None:
+        for m in msgs:
+            src = (m.get_srcSystem(), m.get_srcComponent())
+            for p in self.participants:
+                if p.owns(src):
+                    self._inbox[p.name].msgs.append(m)
+                    break
+            else:
+                self.others.append(m)
+
+    def wait(self, tick_index: int, link) -> list:
+        """Messages of every participant for ``tick_index`` in (participant, sequence) order."""
+        if not self.participants:
+            return []
+        t_end = time.monotonic() + self.timeout_s
+        while True:
+            with self._cond:
+                if self._errors:
+                    raise LockstepTimeout("; ".join(self._errors))
+                missing = []
+                for p in self.participants:
+                    d = self._done.get((p.name, tick_index))
+                    have = len(self._inbox[p.name].msgs)
+                    if d is None:
+                        missing.append(
+                            f"{p.name}: no done for tick {tick_index} ({have} MAVLink messages so far)"
+                        )
+                    elif have < d.n_mavlink:
+                        missing.append(
+                            f"{p.name}: {have} of {d.n_mavlink} MAVLink messages for tick {tick_index}"
+                        )
+                if not missing:
+                    break
+            if time.monotonic() > t_end:
+                raise LockstepTimeout(f"lockstep stalled after {self.timeout_s:.0f} s: " + "; ".join(missing))
+            self.sort_incoming(link.poll(0.0005))
+            with self._cond:
+                if not missing:
+                    break
+                self._cond.wait(0.0)
+        out = []
+        for p in self.participants:
+            with self._cond:
+                d = self._done.pop((p.name, tick_index))
+            inbox = self._inbox[p.name]
+            base = 0 if inbox.last_seq is None else (inbox.last_seq + 1) % 256
+            msgs = sorted(inbox.msgs, key=lambda m: (m.get_seq() - base) % 256)
+            take, rest = msgs[: d.n_mavlink], msgs[d.n_mavlink :]
+            if rest:
+                log.warning(
+                    "%s sent %d more MAVLink messages than announced for tick %d",
+                    p.name,
+                    len(rest),
+                    tick_index,
+                )
+            inbox.msgs = rest
+            if take:
+                inbox.last_seq = take[-1].get_seq()
+            out.extend(take)
+        return out
+
+    def close(self) -> None:
+        if self._sub is not None:
+            self._sub.undeclare()
+        self._pub.undeclare()
