@@ -113,10 +113,10 @@ ARDUPILOT = ModeProfile(
         FlightMode.MANUAL: 0,  # STABILIZE
         FlightMode.POSCTL: 2,  # ALT_HOLD
         FlightMode.HOLD: 5,  # LOITER
+        FlightMode.OFFBOARD: 4,  # GUIDED (listed before TAKEOFF: custom_mode 4 decodes to GUIDED)
         FlightMode.TAKEOFF: 4,  # takeoff happens inside GUIDED
         FlightMode.LAND: 9,
         FlightMode.RTL: 6,
-        FlightMode.OFFBOARD: 4,  # GUIDED
     },
     setpoint_timeout_s=3.0,  # GUID_TIMEOUT
     offboard_needs_stream=False,

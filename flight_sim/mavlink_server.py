@@ -625,7 +625,7 @@ class VehicleMavlink:
             self.rejected_setpoints += 1
             self.ap.setpoints_rejected += 1
             log.warning("SET_POSITION_TARGET_LOCAL_NED from %s/%s rejected: %s", *src, exc)
-            self.statustext(f"setpoint rejected: {exc}", key="setpoint-rejected")
+            self.statustext(f"setpoint rejected: {exc}", key=f"setpoint-{exc}")
             return
         self.ap.submit_setpoint(sp)
 
@@ -697,9 +697,7 @@ class VehicleMavlink:
             return
         if not self._gimbal_allowed(src):
             self.ignored_gimbal_setpoints += 1
-            self.statustext(
-                f"gimbal: ignoring setpoint from {src[0]}/{src[1]} (take control first)", key="gimbal-control"
-            )
+            self.statustext(f"gimbal: {src[0]}/{src[1]} not in control, ignored", key="gimbal-control")
             return
         vals = [msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate]
         self.gimbal.set_pitchyaw(*(math.degrees(v) for v in vals), flags=msg.flags)

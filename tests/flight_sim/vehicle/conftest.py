@@ -1,0 +1,63 @@
+import os
+import threading
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+class Client:
+    """A pymavlink GCS-side client (sysid 245, compid 190) on a loopback udpin port."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{port}", source_system=245, source_component=190, dialect="common"
+        )
+        self.mav = self.conn.mav
+
+    def recv(self, mtype, timeout_s=3.0, cond=None):
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            m = self.conn.recv_match(type=mtype, blocking=True, timeout=0.1)
+            if m is not None and (cond is None or cond(m)):
+                return m
+        raise AssertionError(f"no {mtype} within {timeout_s} s")
+
+    def command(self, cmd, *params, target_component=1, timeout_s=3.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.command_long_send(1, target_component, cmd, 0, *p)
+        return self.recv("COMMAND_ACK", timeout_s, cond=lambda m: m.command == cmd)
+
+    def close(self):
+        self.conn.close()
+
+
+@pytest.fixture
+def realtime_sim():
+    """Start a real-time SimServer (no camera) in a thread on the given port; yields (server, client)."""
+    from flight_sim.serve import ServeConfig, SimServer
+
+    made = []
+
+    def start(port: int, autopilot: str = "px4"):
+        srv = SimServer(
+            ServeConfig(
+                mavlink=(f"udpout:127.0.0.1:{port}",), camera=False, autopilot=autopilot, duration_s=120
+            )
+        )
+        client = Client(port)
+        th = threading.Thread(target=srv.run, daemon=True)
+        th.start()
+        made.append((srv, client, th))
+        client.recv("HEARTBEAT", 5.0)
+        return srv, client
+
+    yield start
+    for srv, client, th in made:
+        srv.stop()
+        th.join(timeout=5)
+        srv.close()
+        client.close()
