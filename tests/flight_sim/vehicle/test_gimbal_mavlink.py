@@ -26,7 +26,7 @@ def _settle(client, s=0.8):
 
 
 def test_gimbal_angle_and_rate_setpoints(realtime_sim):
-    srv, c = realtime_sim(PORT, "px4")
+    _, c = realtime_sim(PORT, "px4")
     pitch0, yaw0 = _gimbal_deg(c)
     assert abs(pitch0 - -30.0) < 0.5 and abs(yaw0) < 0.5
 
@@ -79,7 +79,7 @@ def test_gimbal_angle_and_rate_setpoints(realtime_sim):
 
 
 def test_gimbal_ardupilot_needs_no_control_and_reports_info(realtime_sim):
-    srv, c = realtime_sim(PORT + 1, "ardupilot")
+    _, c = realtime_sim(PORT + 1, "ardupilot")
     c.mav.gimbal_manager_set_pitchyaw_send(1, 1, 0, 0, math.radians(-70), NAN, NAN, NAN)
     _settle(c, 1.0)
     assert abs(_gimbal_deg(c)[0] - -70.0) < 1.0

@@ -62,7 +62,7 @@ def test_nan_setpoint_rejected_and_not_proof_of_life(realtime_sim):
 
 
 def test_bad_commands_get_failing_acks(realtime_sim):
-    srv, c = realtime_sim(PORT + 2)
+    _, c = realtime_sim(PORT + 2)
     M = mavlink
     assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 7).result == M.MAV_RESULT_DENIED
     assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, NAN).result == M.MAV_RESULT_DENIED  # not armed
@@ -120,7 +120,7 @@ def test_message_interval_params_home(realtime_sim):
 
 
 def test_ardupilot_profile_guided_takeoff(realtime_sim):
-    srv, c = realtime_sim(PORT + 4, "ardupilot")
+    _, c = realtime_sim(PORT + 4, "ardupilot")
     M = mavlink
     hb = c.recv("HEARTBEAT", 2.0, cond=lambda m: m.get_srcComponent() == 1)
     assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
