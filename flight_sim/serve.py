@@ -78,23 +78,14 @@ class RunStats:
         return self.sim_s / self.wall_s if self.wall_s > 0 else math.inf
 
 
+DEFAULT_SCENARIO = "follow-car-v0"
+
+
 def _load_scenario(name: str | None):
-    """The scenario object, or None when no name is given and the scene package is absent."""
-    try:
-        from flight_sim.scene.scenarios import get_scenario, list_scenarios
-    except ImportError:
-        if name is not None:
-            raise ValueError(
-                f"scenario {name!r}: the scenario registry (flight_sim.scene) is not installed"
-            ) from None
-        return None
-    if name is None:
-        ids = list_scenarios()
-        ids = [getattr(s, "id", s) for s in ids]
-        name = ids[0] if ids else None
-        if name is None:
-            return None
-    return get_scenario(name)
+    """The scenario (``DEFAULT_SCENARIO`` when no name is given); unknown ids raise listing the known ones."""
+    from flight_sim.scene.scenarios import get_scenario
+
+    return get_scenario(name or DEFAULT_SCENARIO)
 
 
 class SimServer:
@@ -115,7 +106,7 @@ class SimServer:
         from flight_sim.vehicle import SimVehicle, VehicleConfig
 
         self.config = config
-        if scenario is None and world is None and (config.scenario is not None or config.camera):
+        if scenario is None and (config.scenario is not None or config.camera):
             scenario = _load_scenario(config.scenario)
         self.scenario = scenario
         seed = config.seed if config.seed is not None else int(getattr(scenario, "seed", 0) or 0)
@@ -127,8 +118,11 @@ class SimServer:
 
             world = World(scenario, seed)
         self.world = world if config.camera else None
-        fps = int(getattr(getattr(scenario, "camera", None), "fps", 30) or 30)
-        self.tb = choose_rates(fps, config.control_hz, config.physics_hz)
+        fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
+        if fps != int(fps):
+            raise ValueError(f"camera fps {fps} is not an integer: the frame grid must fall on physics steps")
+        self.tb = choose_rates(int(fps), config.control_hz, config.physics_hz)
+        self.exposure_s = float(getattr(getattr(scenario, "camera", None), "exposure_s", 0.0))
         vcfg = VehicleConfig(autopilot=config.autopilot, seed=seed)
         if scenario is not None:
             wind = getattr(scenario, "wind", None)
@@ -136,6 +130,7 @@ class SimServer:
                 vcfg,
                 start_ned_m=tuple(float(v) for v in scenario.vehicle_start_ned_m),
                 start_yaw_deg=float(scenario.vehicle_start_yaw_deg),
+                gimbal_start_pitch_deg=float(getattr(scenario, "gimbal_start_pitch_deg", -30.0)),
                 wind=WindConfig(
                     mean_ne_m_s=tuple(float(v) for v in getattr(wind, "mean_ne_m_s", (0.0, 0.0))),
                     gust_std_m_s=float(getattr(wind, "gust_std_m_s", 0.0)),
@@ -161,6 +156,8 @@ class SimServer:
         self.lockstep = None
         self._frames_since_tick = 0
         self._sent_at_tick = 0
+        self._mounts: dict = {}
+        self._mount_history = max(2, round(self.exposure_s * self.tb.physics_hz) + 2)
         if self.world is not None or config.mode == "lockstep":
             self._open_zenoh()
 
@@ -186,20 +183,16 @@ class SimServer:
             )
 
     # ------------------------------------------------------------------ camera
-    def _camera_pose(self):
-        m = self.vehicle.camera_mount()
-        try:
-            from flight_sim.scene.camera import CameraPose
-        except ImportError:
-            return m  # same field names; only test worlds run without the scene package
-        return CameraPose(
-            north_m=m.north_m,
-            east_m=m.east_m,
-            down_m=m.down_m,
-            roll_deg=m.roll_deg,
-            pitch_deg=m.pitch_deg,
-            yaw_deg=m.yaw_deg,
-        )
+    @staticmethod
+    def _as_pose(m):
+        from flight_sim.scene.camera import CameraPose
+
+        return CameraPose(m.north_m, m.east_m, m.down_m, m.roll_deg, m.pitch_deg, m.yaw_deg)
+
+    def _record_mount(self, step: int) -> None:
+        """Keep the last few camera poses: motion blur needs the pose at the start of the exposure."""
+        self._mounts[step] = self.vehicle.camera_mount()
+        self._mounts.pop(step - self._mount_history, None)
 
     def _publish_frame(self, step: int) -> None:
         from companion.wire import FrameEncoding, FrameHeader, encode_frame
@@ -208,7 +201,14 @@ class SimServer:
         t_ns = self.tb.t_ns(step)
         t_s = t_ns / 1e9
         self.world.step_to(t_s)
-        image, gt = self.world.render(self._camera_pose(), t_s)
+        start_step = step - round(self.exposure_s * self.tb.physics_hz)
+        start = self._mounts.get(start_step) if start_step != step else None
+        image, gt = self.world.render(
+            self._as_pose(self._mounts[step]),
+            t_s,
+            frame_index,
+            None if start is None else self._as_pose(start),
+        )
         gt = dataclasses.replace(gt, frame_index=frame_index, t_capture_ns=t_ns)
         intr = self.world.intrinsics
         s = self.vehicle.state
@@ -255,8 +255,10 @@ class SimServer:
 
     def _emit(self, step: int) -> None:
         self.mav.emit_due(step)
-        if self.world is not None and self.tb.is_frame_step(step):
-            self._publish_frame(step)
+        if self.world is not None:
+            self._record_mount(step)
+            if self.tb.is_frame_step(step):
+                self._publish_frame(step)
 
     def _apply(self, msgs: list, link) -> None:
         for m in msgs:

@@ -1,0 +1,205 @@
+"""Lockstep: a scripted participant drives the sim tick by tick; two runs with one seed are identical."""
+
+import hashlib
+import math
+import queue
+import threading
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from companion.wire import LockstepDone, LockstepTick, decode_frame, keys, zenoh_config
+
+from .conftest import Client
+
+NAN = float("nan")
+
+
+class Participant:
+    """The companion side of the protocol, scripted: a fixed MAVLink message schedule per tick."""
+
+    def __init__(self, mav_port: int, zenoh_endpoint: str, name: str = "companion") -> None:
+        import zenoh
+
+        self.client = Client(mav_port)  # bind the MAVLink socket before subscribing to ticks
+        self.session = zenoh.open(zenoh_config(connect=[zenoh_endpoint]))
+        k = keys()
+        self.frames: list[tuple[int, int, str]] = []
+        self.gts: list[bytes] = []
+        self.ticks: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self.session.declare_subscriber(k.frames, self._on_frame)
+        self.session.declare_subscriber(k.ground_truth, self._on_gt)
+        self.session.declare_subscriber(
+            k.tick, lambda s: self.ticks.put(LockstepTick.unpack(s.payload.to_bytes()))
+        )
+        self.done_pub = self.session.declare_publisher(k.done(name))
+        self.mav_log = hashlib.sha256()
+        self.n_mav = 0
+        self.telemetry: list = []
+        self.errors: list[str] = []
+
+    def _on_frame(self, sample) -> None:
+        header, img = decode_frame(sample.payload.to_bytes())
+        with self._lock:
+            self.frames.append(
+                (header.frame_index, header.t_capture_ns, hashlib.sha256(img.tobytes()).hexdigest())
+            )
+
+    def _on_gt(self, sample) -> None:
+        with self._lock:
+            self.gts.append(sample.payload.to_bytes())
+
+    def _collect(self, n_frames_total: int, n_mav_total: int, timeout_s: float = 20.0) -> None:
+        t_end = time.monotonic() + timeout_s
+        pending = []
+        while True:
+            with self._lock:
+                have_frames = len(self.frames)
+            if have_frames >= n_frames_total and self.n_mav + len(pending) >= n_mav_total:
+                break
+            if time.monotonic() > t_end:
+                raise AssertionError(
+                    f"participant starved: frames {have_frames}/{n_frames_total}, mav {self.n_mav}"
+                )
+            m = self.client.conn.recv_msg()
+            if m is None:
+                time.sleep(0.0002)
+                continue
+            pending.append(m)
+        for m in sorted(pending, key=lambda m: (m.get_seq() - pending[0].get_seq()) % 256):
+            self.mav_log.update(m.get_msgbuf())
+            self.telemetry.append(m)
+        self.n_mav += len(pending)
+
+    def messages_for(self, tick: int, t_ns: int) -> list:
+        """What the scripted companion sends at ``tick`` (a function of the tick only)."""
+        mav = self.client.mav
+        tb = t_ns // 1_000_000
+        out = []
+        if tick == 2:
+            out.append(
+                mav.command_long_encode(
+                    1, 1, mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, 0, -2, -2, -1, -1, 0, 0, 0
+                )
+            )
+        if tick >= 5:
+            out.append(
+                mav.set_position_target_local_ned_encode(
+                    tb, 1, 1, 8, 1479, 0, 0, 0, 3.0, 0.0, -0.5, 0, 0, 0, 0, 0.2
+                )
+            )
+        if tick == 8:
+            out.append(mav.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
+        if tick >= 10 and tick % 2 == 0:
+            out.append(
+                mav.gimbal_manager_set_pitchyaw_encode(
+                    1, 1, 0, 0, NAN, NAN, math.radians(-5), math.radians(12)
+                )
+            )
+        return out
+
+    def run(self, n_ticks: int) -> None:
+        frames_total = mav_total = 0
+        try:
+            for _ in range(n_ticks):
+                tick = self.ticks.get(timeout=30)
+                frames_total += tick.frames_in_tick
+                mav_total += tick.n_mavlink
+                self._collect(frames_total, mav_total)
+                msgs = self.messages_for(tick.tick_index, tick.t_ns)
+                for m in msgs:
+                    self.client.mav.send(m)
+                self.done_pub.put(LockstepDone(tick.tick_index, len(msgs), 245 * 256 + 190).pack())
+        except Exception as exc:  # reported by the test thread
+            self.errors.append(repr(exc))
+
+    def close(self) -> None:
+        self.session.close()
+        self.client.close()
+
+
+def _run(tmp_path, tag: str, mav_port: int, zenoh_port: int, seed: int, duration_s: float = 3.0):
+    from flight_sim.serve import ServeConfig, SimServer
+
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    tlog = tmp_path / f"{tag}.tlog"
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            seed=seed,
+            mode="lockstep",
+            mavlink=(f"udpout:127.0.0.1:{mav_port}",),
+            zenoh_listen=(endpoint,),
+            participants=("companion",),
+            lockstep_timeout_s=20.0,
+            duration_s=duration_s,
+            tlog=str(tlog),
+        )
+    )
+    part = Participant(mav_port, endpoint)
+    n_ticks = round(duration_s * srv.tb.rates.control_hz) + 1
+    th = threading.Thread(target=part.run, args=(n_ticks,), daemon=True)
+    th.start()
+    try:
+        stats = srv.run()
+    finally:
+        srv.close()
+    th.join(timeout=30)
+    part.close()
+    assert not part.errors, part.errors
+    state = srv.vehicle.state
+    return {
+        "stats": stats,
+        "mav": part.mav_log.hexdigest(),
+        "frames": part.frames,
+        "gt": hashlib.sha256(b"".join(part.gts)).hexdigest(),
+        "tlog": hashlib.sha256(tlog.read_bytes()).hexdigest(),
+        "telemetry": part.telemetry,
+        "final": (state.north_m, state.east_m, state.down_m, state.yaw_rad),
+        "gimbal": (srv.vehicle.gimbal.pitch_deg, srv.vehicle.gimbal.yaw_deg),
+        "mode": srv.vehicle.autopilot.mode.name,
+    }
+
+
+def test_lockstep_two_runs_same_seed_are_bit_identical(tmp_path):
+    a = _run(tmp_path, "a", 14640, 17501, seed=3)
+    b = _run(tmp_path, "b", 14641, 17502, seed=3)
+    # the participant's commands were applied at their ticks: offboard flight north-east-ish, gimbal moved
+    assert a["mode"] == "OFFBOARD"
+    assert a["stats"].frames == 91 and len(a["frames"]) == 91
+    assert [f[0] for f in a["frames"]] == list(range(91))
+    assert a["frames"][30][1] == 1_000_000_000  # frame 30 exposed at t = 1 s exactly
+    assert a["gimbal"][0] < -51.3 - 5.0 and a["gimbal"][1] > 12.0
+    acks = [m for m in a["telemetry"] if m.get_type() == "COMMAND_ACK"]
+    assert [(m.command, m.result) for m in acks] == [(1001, 0), (176, 0)]
+    # ... and everything is identical between the two runs
+    for key in ("mav", "gt", "tlog", "final", "gimbal"):
+        assert a[key] == b[key], key
+    assert a["frames"] == b["frames"]
+    # another seed gives other frames (the test can tell runs apart)
+    c = _run(tmp_path, "c", 14642, 17503, seed=4, duration_s=0.5)
+    assert c["frames"][:10] != a["frames"][:10]
+
+
+def test_lockstep_stalled_participant_fails_loudly():
+    from flight_sim.lockstep import LockstepTimeout
+    from flight_sim.serve import ServeConfig, SimServer
+
+    srv = SimServer(
+        ServeConfig(
+            mode="lockstep",
+            camera=False,
+            mavlink=("udpout:127.0.0.1:14643",),
+            zenoh_listen=("tcp/127.0.0.1:17504",),
+            participants=("ghost",),
+            lockstep_timeout_s=1.0,
+            duration_s=1.0,
+        )
+    )
+    try:
+        with pytest.raises(LockstepTimeout, match="ghost"):
+            srv.run()
+    finally:
+        srv.close()
