@@ -149,6 +149,10 @@ class Gimbal:
             setattr(self, f"{axis}_deg", new)
 
     @property
+    def yaw_locked_to_earth(self) -> bool:
+        return self._yaw_earth_target is not None
+
+    @property
     def attitude(self) -> GimbalAttitude:
         return GimbalAttitude(
             pitch_deg=self.pitch_deg,

@@ -376,12 +376,14 @@ class VehicleMavlink:
             return mav.vfr_hud_encode(gs, gs, hdg, thr, s.alt_amsl_m, -s.v_down_m_s)
         if msg_id == M.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS:
             g = self.gimbal
-            flags = M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
-            flags |= (
-                M.GIMBAL_DEVICE_FLAGS_YAW_LOCK
-                if g._yaw_earth_target is not None
-                else M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+            # q's yaw is always relative to the vehicle heading; YAW_LOCK says it is held in the earth frame
+            flags = (
+                M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+                | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
+                | M.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
             )
+            if g.yaw_locked_to_earth:
+                flags |= M.GIMBAL_DEVICE_FLAGS_YAW_LOCK
             return mav.gimbal_device_attitude_status_encode(
                 0,
                 0,

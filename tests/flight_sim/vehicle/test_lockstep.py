@@ -9,7 +9,15 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from companion.wire import LockstepDone, LockstepTick, decode_frame, keys, zenoh_config
+from companion.wire import (
+    GroundTruth,
+    LockstepDone,
+    LockstepTick,
+    Visibility,
+    decode_frame,
+    keys,
+    zenoh_config,
+)
 
 from .conftest import Client
 
@@ -27,6 +35,7 @@ class Participant:
         k = keys()
         self.frames: list[tuple[int, int, str]] = []
         self.gts: list[bytes] = []
+        self.headers: list = []
         self.ticks: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
         self.session.declare_subscriber(k.frames, self._on_frame)
@@ -43,6 +52,7 @@ class Participant:
     def _on_frame(self, sample) -> None:
         header, img = decode_frame(sample.payload.to_bytes())
         with self._lock:
+            self.headers.append(header)
             self.frames.append(
                 (header.frame_index, header.t_capture_ns, hashlib.sha256(img.tobytes()).hexdigest())
             )
@@ -160,6 +170,8 @@ def _run(tmp_path, tag: str, mav_port: int, zenoh_port: int, seed: int, duration
         "final": (state.north_m, state.east_m, state.down_m, state.yaw_rad),
         "gimbal": (srv.vehicle.gimbal.pitch_deg, srv.vehicle.gimbal.yaw_deg),
         "mode": srv.vehicle.autopilot.mode.name,
+        "headers": part.headers,
+        "gt0": GroundTruth.unpack(part.gts[0]),
     }
 
 
@@ -172,6 +184,18 @@ def test_lockstep_two_runs_same_seed_are_bit_identical(tmp_path):
     assert [f[0] for f in a["frames"]] == list(range(91))
     assert a["frames"][30][1] == 1_000_000_000  # frame 30 exposed at t = 1 s exactly
     assert a["gimbal"][0] < -51.3 - 5.0 and a["gimbal"][1] > 12.0
+    # frame headers: intrinsics of the scenario camera, the pose the frame was taken from
+    h0 = a["headers"][0]
+    assert (h0.width_px, h0.height_px) == (640, 480)
+    assert abs(h0.fx_px - 320.0 / math.tan(math.radians(40.0))) < 1e-6
+    assert abs(h0.vehicle_down_m - -25.0) < 0.2 and abs(h0.vehicle_north_m - -20.0) < 0.2
+    assert abs(h0.gimbal_pitch_deg + h0.vehicle_pitch_deg - -51.3) < 0.5  # body-relative + body = horizon
+    # the scenario aims the camera at the target: frame 0 sees it near the image centre
+    gt0 = a["gt0"]
+    assert gt0.frame_index == 0 and gt0.t_capture_ns == 0
+    assert gt0.visibility == Visibility.IN_VIEW
+    cx, cy = gt0.x_px + gt0.w_px / 2, gt0.y_px + gt0.h_px / 2
+    assert abs(cx - 320) < 80 and abs(cy - 240) < 80, (cx, cy)
     acks = [m for m in a["telemetry"] if m.get_type() == "COMMAND_ACK"]
     assert [(m.command, m.result) for m in acks] == [(1001, 0), (176, 0)]
     # ... and everything is identical between the two runs
