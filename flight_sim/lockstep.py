@@ -99,9 +99,10 @@ class Lockstep:
         self._errors: list[str] = []
         self._inbox = {p.name: _Inbox() for p in participants}
         self.others: list = []
-        prefix = self.keys.done("")
+        self._prefix = self.keys.done("")
+        self._names = {p.name for p in participants}
+        self._strangers: set[str] = set()
         self._sub = session.declare_subscriber(self.keys.done_any, self._on_done) if participants else None
-        self._prefix = prefix
 
     # zenoh callback thread
     def _on_done(self, sample) -> None:
@@ -112,6 +113,11 @@ class Lockstep:
             with self._cond:
                 self._errors.append(f"participant {name!r}: {exc}")
                 self._cond.notify_all()
+            return
+        if name not in self._names:
+            if name not in self._strangers:
+                self._strangers.add(name)
+                log.warning("lockstep: done from undeclared participant %r ignored", name)
             return
         with self._cond:
             self._done[(name, done.tick_index)] = done
@@ -171,11 +177,7 @@ class Lockstep:
                     break
             if time.monotonic() > t_end:
                 raise LockstepTimeout(f"lockstep stalled after {self.timeout_s:.0f} s: " + "; ".join(missing))
-            self.sort_incoming(link.poll(0.0005))
-            with self._cond:
-                if not missing:
-                    break
-                self._cond.wait(0.0)
+            self.sort_incoming(link.poll(0.0005))  # waits up to 0.5 ms for MAVLink bytes
         out = []
         for p in self.participants:
             with self._cond:

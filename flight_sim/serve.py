@@ -118,6 +118,8 @@ class SimServer:
 
             world = World(scenario, seed)
         self.world = world if config.camera else None
+        if self.world is not None and hasattr(self.world, "renderer"):
+            _ = self.world.renderer  # build textures now, not inside the first tick
         fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
         if fps != int(fps):
             raise ValueError(f"camera fps {fps} is not an integer: the frame grid must fall on physics steps")
