@@ -158,6 +158,8 @@ class SimServer:
         self.lockstep = None
         self._frames_since_tick = 0
         self._sent_at_tick = 0
+        self._t0_ns = 0
+        self._next_lag_warning_ns = 0
         self._mounts: dict = {}
         self._mount_history = max(2, round(self.exposure_s * self.tb.physics_hz) + 2)
         if self.world is not None or config.mode == "lockstep":
@@ -276,10 +278,13 @@ class SimServer:
 
     def _realtime_wait(self, t_ns: int) -> None:
         while not self._stop.is_set():
-            remaining = (t_ns - self.clock.now_ns()) / 1e9
+            remaining = (self._t0_ns + t_ns - self.clock.now_ns()) / 1e9
             if remaining <= 0:
-                if remaining < -0.25:
-                    log.debug("real-time mode is %.0f ms behind", -remaining * 1e3)
+                if remaining < -0.5 and t_ns >= self._next_lag_warning_ns:
+                    log.warning(
+                        "real time: the simulation is %.1f s behind the wall clock (CPU too slow)", -remaining
+                    )
+                    self._next_lag_warning_ns = t_ns + 10_000_000_000
                 self._poll_all()
                 return
             self._poll_all(min(remaining, 0.005))
@@ -295,6 +300,7 @@ class SimServer:
         if self.lockstep is not None:
             self.lockstep.wait_for_participants()
         wall0 = self.wall.now_s()
+        self._t0_ns = self.clock.now_ns() - tb.t_ns(self.vehicle.step_index)  # sim time 0 on the clock
         step = self.vehicle.step_index
         tick = step // tb.steps_per_tick
         link0 = self.links[0]
