@@ -60,6 +60,7 @@ class FlightMode(Enum):
     LAND = "land"
     RTL = "rtl"
     OFFBOARD = "offboard"  # PX4 OFFBOARD or ArduPilot GUIDED
+    FOLLOW = "follow"  # PX4 AUTO.FOLLOW_TARGET or ArduPilot FOLLOW, driven by FOLLOW_TARGET
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,7 @@ PX4 = ModeProfile(
         FlightMode.LAND: _px4(4, 6),
         FlightMode.RTL: _px4(4, 5),
         FlightMode.OFFBOARD: _px4(6),
+        FlightMode.FOLLOW: _px4(4, 8),
     },
     setpoint_timeout_s=1.0,  # COM_OF_LOSS_T
     offboard_needs_stream=True,
@@ -117,6 +119,7 @@ ARDUPILOT = ModeProfile(
         FlightMode.TAKEOFF: 4,  # takeoff happens inside GUIDED
         FlightMode.LAND: 9,
         FlightMode.RTL: 6,
+        FlightMode.FOLLOW: 23,
     },
     setpoint_timeout_s=3.0,  # GUID_TIMEOUT
     offboard_needs_stream=False,
@@ -145,6 +148,22 @@ class AutopilotLimits:
     takeoff_speed_m_s: float = 1.5
     land_speed_m_s: float = 0.7
     rtl_alt_m: float = 15.0
+    follow_distance_m: float = 8.0  # PX4 FLW_TGT_DST: behind the target
+    follow_height_m: float = 8.0  # PX4 FLW_TGT_HT: above the target
+    #: ArduPilot FOLL_OFS_X/Y/Z (NED, m); all zero = keep the offset found when FOLLOW starts
+    follow_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    follow_timeout_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class TargetFix:
+    """A FOLLOW_TARGET report resolved to local NED (velocity None when the sender gave none)."""
+
+    t_ns: int
+    north_m: float
+    east_m: float
+    down_m: float
+    velocity_ned_m_s: tuple[float, float, float] | None = None
 
 
 class SetpointFrame(Enum):
@@ -319,6 +338,17 @@ class Autopilot:
             if not self._airborne:
                 raise CommandRejected("RTL refused: vehicle is on the ground")
             self._rtl_phase = 0
+        if mode is FlightMode.FOLLOW:
+            if not self._airborne:
+                raise CommandRejected("FOLLOW refused: take off first")
+            fix = self.target_fix
+            if fix is None or state.t_ns - fix.t_ns > self.limits.follow_timeout_s * 1e9:
+                raise CommandRejected("FOLLOW refused: no recent FOLLOW_TARGET", 1)
+            off = self.limits.follow_offset_ned_m
+            if self.profile.name == "ardupilot" and off == (0.0, 0.0, 0.0):
+                off = (state.north_m - fix.north_m, state.east_m - fix.east_m, state.down_m - fix.down_m)
+            self._follow_offset = off
+            self._enter_hold(state, keep_mode=True)
         if mode in (FlightMode.HOLD, FlightMode.POSCTL) or (
             mode is FlightMode.OFFBOARD and self.setpoint is None
         ):
@@ -337,6 +367,39 @@ class Autopilot:
         self._hold_ned = (north_m, east_m, down_m)
         self.mode = FlightMode.HOLD
         self._hold_set_by_user = True
+
+    target_fix: TargetFix | None = None
+    _follow_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def submit_target_fix(self, fix: TargetFix) -> None:
+        """A FOLLOW_TARGET report (already validated and in local NED)."""
+        self.target_fix = fix
+
+    def _follow_setpoint(self, state: VehicleState):
+        """(position, velocity feed-forward, yaw) for FOLLOW, or None to hold when the target is stale."""
+        fix = self.target_fix
+        lim = self.limits
+        if fix is None or state.t_ns - fix.t_ns > lim.follow_timeout_s * 1e9:
+            return None
+        dt = (state.t_ns - fix.t_ns) / 1e9
+        vel = fix.velocity_ned_m_s or (0.0, 0.0, 0.0)
+        tn, te, td = fix.north_m + vel[0] * dt, fix.east_m + vel[1] * dt, fix.down_m + vel[2] * dt
+        if self.profile.name == "px4":
+            speed = math.hypot(vel[0], vel[1])
+            if speed > 0.5:
+                bn, be = -vel[0] / speed, -vel[1] / speed  # behind the target's motion
+            else:
+                dn, de = state.north_m - tn, state.east_m - te
+                d = math.hypot(dn, de) or 1.0
+                bn, be = dn / d, de / d
+            pos = (tn + bn * lim.follow_distance_m, te + be * lim.follow_distance_m, td - lim.follow_height_m)
+        else:
+            off = self._follow_offset
+            pos = (tn + off[0], te + off[1], td + off[2])
+        yaw = math.atan2(te - state.east_m, tn - state.north_m)
+        if math.hypot(te - state.east_m, tn - state.north_m) < 1.0:
+            yaw = state.yaw_rad
+        return pos, (vel[0], vel[1], 0.0), yaw
 
     def submit_setpoint(self, sp: Setpoint) -> None:
         """A validated setpoint (already in local NED) from SET_POSITION_TARGET_LOCAL_NED."""
@@ -426,6 +489,14 @@ class Autopilot:
             if self._rtl_phase == 2:
                 pos_sp = (hn, he, state.down_m)
                 vel_ff = (0.0, 0.0, lim.land_speed_m_s)
+        elif mode is FlightMode.FOLLOW:
+            follow = self._follow_setpoint(state)
+            if follow is None:
+                pos_sp = self._hold_ned
+            else:
+                pos_sp, vel_ff, yaw_sp = follow
+                self._hold_ned = (state.north_m, state.east_m, state.down_m)
+                self._hold_yaw = state.yaw_rad
         else:  # HOLD / POSCTL / OFFBOARD without a setpoint
             pos_sp = self._hold_ned
 

@@ -262,6 +262,7 @@ class VehicleMavlink:
             FlightMode.LAND,
             FlightMode.RTL,
             FlightMode.OFFBOARD,
+            FlightMode.FOLLOW,
         ):
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if ap.armed:
@@ -540,6 +541,17 @@ class VehicleMavlink:
                     3,
                 ),
                 _Param("RTL_RETURN_ALT", R, lambda: ap.limits.rtl_alt_m, lim_setter("rtl_alt_m"), 0, 150),
+                _Param(
+                    "FLW_TGT_DST",
+                    R,
+                    lambda: ap.limits.follow_distance_m,
+                    lim_setter("follow_distance_m"),
+                    1,
+                    100,
+                ),
+                _Param(
+                    "FLW_TGT_HT", R, lambda: ap.limits.follow_height_m, lim_setter("follow_height_m"), 1, 100
+                ),
                 _Param("COM_OF_LOSS_T", R, lambda: ap.profile.setpoint_timeout_s, None),
                 _Param("MNT_MODE_IN", INT, lambda: 4, None),
                 _Param("SYS_HITL", INT, lambda: 0, None),
@@ -558,6 +570,12 @@ class VehicleMavlink:
                 _Param("GUID_TIMEOUT", R, lambda: ap.profile.setpoint_timeout_s, None),
                 _Param("SYSID_THISMAV", INT, lambda: SYSID, None),
                 _Param("MNT1_TYPE", INT, lambda: 6, None),
+                _Param("FOLL_ENABLE", INT, lambda: self.follow_enabled, self._set_foll_enable, 0, 1),
+                _Param("FOLL_SYSID", INT, lambda: self.follow_sysid, self._set_foll_sysid, 0, 255),
+                *(
+                    _Param(f"FOLL_OFS_{ax}", R, (lambda i=i: ap.limits.follow_offset_ned_m[i]), self._ofs_setter(i), -100, 100)
+                    for i, ax in enumerate("XYZ")
+                ),
             ]  # fmt: skip
         return {p.name: p for p in ps}
 
@@ -685,6 +703,59 @@ class VehicleMavlink:
         return Setpoint(
             s.t_ns, position_ned_m=pos, velocity_ned_m_s=vel, yaw_rad=yaw, yaw_rate_rad_s=yaw_rate
         )
+
+    # --- follow target
+    follow_enabled = 1  # ArduPilot FOLL_ENABLE (1 here so that Follow works out of the box)
+    follow_sysid = 0  # ArduPilot FOLL_SYSID: 0 = the first system that sends FOLLOW_TARGET
+    _follow_auto_sysid: int | None = None
+    _follow_last_ns = 0
+
+    def _set_foll_enable(self, v: float) -> None:
+        self.follow_enabled = int(v)
+
+    def _set_foll_sysid(self, v: float) -> None:
+        self.follow_sysid = int(v)
+        self._follow_auto_sysid = None
+
+    def _ofs_setter(self, i: int):
+        def _set(v: float) -> None:
+            from dataclasses import replace
+
+            off = list(self.ap.limits.follow_offset_ned_m)
+            off[i] = float(v)
+            self.ap.limits = replace(self.ap.limits, follow_offset_ned_m=tuple(off))
+
+        return _set
+
+    def _on_follow_target(self, msg, link, src) -> None:
+        from flight_sim.autopilot import TargetFix
+
+        now = self.state.t_ns
+        if self.profile.name == "ardupilot":
+            if src[0] == SYSID:
+                return  # ArduPilot drops FOLLOW_TARGET carrying its own sysid
+            want = self.follow_sysid or self._follow_auto_sysid
+            if want is None or (self.follow_sysid == 0 and now - self._follow_last_ns > 10_000_000_000):
+                want = self._follow_auto_sysid = src[0]
+            if src[0] != want:
+                return
+        if not msg.est_capabilities & 1:
+            raise ValueError("FOLLOW_TARGET without the POS capability bit")
+        lat, lon, alt = msg.lat / 1e7, msg.lon / 1e7, float(msg.alt)
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+            raise ValueError(f"FOLLOW_TARGET position {lat}, {lon}, {alt} is invalid")
+        vel = None
+        if msg.est_capabilities & 2:
+            vel = tuple(float(v) for v in msg.vel)
+            if not all(math.isfinite(v) for v in vel):
+                raise ValueError(f"FOLLOW_TARGET velocity {vel} is not finite")
+        h = self.vehicle.config.home
+        north = math.radians(lat - h.lat_deg) * 6_378_137.0
+        east = math.radians(lon - h.lon_deg) * 6_378_137.0 * math.cos(math.radians(h.lat_deg))
+        if abs(north) > 1e5 or abs(east) > 1e5:
+            raise ValueError(f"FOLLOW_TARGET is {math.hypot(north, east) / 1000:.0f} km away")
+        self._follow_last_ns = now
+        self.ap.submit_target_fix(TargetFix(now, north, east, h.alt_amsl_m - alt, vel))
 
     # --- gimbal protocol v2
     def _gimbal_allowed(self, src) -> bool:
@@ -884,6 +955,8 @@ class VehicleMavlink:
                 raise CommandRejected(f"DO_SET_MODE: bad ArduPilot mode {p[1]}")
             custom = int(p[1])
         mode = self.profile.mode_for(custom)
+        if mode is FlightMode.FOLLOW and self.profile.name == "ardupilot" and not self.follow_enabled:
+            raise CommandRejected("FOLLOW refused: FOLL_ENABLE is 0")
         if mode is None:
             raise CommandRejected(f"DO_SET_MODE: mode {custom:#x} is not supported by this simulator")
         if mode is FlightMode.TAKEOFF and self.profile.name == "px4":

@@ -26,6 +26,11 @@ class Client:
                 return m
         raise AssertionError(f"no {mtype} within {timeout_s} s")
 
+    def drain(self):
+        """Drop everything buffered so that the next recv() sees fresh messages."""
+        while self.conn.recv_msg() is not None:
+            pass
+
     def command(self, cmd, *params, target_component=1, timeout_s=3.0):
         p = list(params) + [0.0] * (7 - len(params))
         self.mav.command_long_send(1, target_component, cmd, 0, *p)
@@ -42,10 +47,14 @@ def realtime_sim():
 
     made = []
 
-    def start(port: int, autopilot: str = "px4"):
+    def start(port: int, autopilot: str = "px4", scenario: str | None = None):
         srv = SimServer(
             ServeConfig(
-                mavlink=(f"udpout:127.0.0.1:{port}",), camera=False, autopilot=autopilot, duration_s=120
+                scenario=scenario,
+                mavlink=(f"udpout:127.0.0.1:{port}",),
+                camera=False,
+                autopilot=autopilot,
+                duration_s=120,
             )
         )
         client = Client(port)
