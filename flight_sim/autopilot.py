@@ -56,6 +56,7 @@ class FlightMode(Enum):
     MANUAL = "manual"  # disarmed / idle default
     POSCTL = "posctl"
     HOLD = "hold"
+    BRAKE = "brake"  # ArduPilot BRAKE (what MAVSDK's hold() asks ArduPilot for): stop and hold
     TAKEOFF = "takeoff"
     LAND = "land"
     RTL = "rtl"
@@ -120,6 +121,7 @@ ARDUPILOT = ModeProfile(
         FlightMode.LAND: 9,
         FlightMode.RTL: 6,
         FlightMode.FOLLOW: 23,
+        FlightMode.BRAKE: 17,
     },
     setpoint_timeout_s=3.0,  # GUID_TIMEOUT
     offboard_needs_stream=False,
@@ -349,7 +351,7 @@ class Autopilot:
                 off = (state.north_m - fix.north_m, state.east_m - fix.east_m, state.down_m - fix.down_m)
             self._follow_offset = off
             self._enter_hold(state, keep_mode=True)
-        if mode in (FlightMode.HOLD, FlightMode.POSCTL) or (
+        if mode in (FlightMode.HOLD, FlightMode.BRAKE, FlightMode.POSCTL) or (
             mode is FlightMode.OFFBOARD and self.setpoint is None
         ):
             self._enter_hold(state, keep_mode=True)

@@ -258,6 +258,7 @@ class VehicleMavlink:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
         if ap.mode in (
             FlightMode.HOLD,
+            FlightMode.BRAKE,
             FlightMode.TAKEOFF,
             FlightMode.LAND,
             FlightMode.RTL,

@@ -38,7 +38,7 @@ def test_px4_follow_keeps_distance_behind_and_height_above():
 def test_ardupilot_follow_over_mavlink(realtime_sim):
     from pymavlink.dialects.v20.common import MAVLink
 
-    srv, c = realtime_sim(14670, "ardupilot", scenario="follow-car-v0")  # airborne start at (-20, 0, -25)
+    _, c = realtime_sim(14670, "ardupilot", scenario="follow-car-v0")  # airborne start at (-20, 0, -25)
     M = mavlink
     tgt = MAVLink(c.conn, srcSystem=2, srcComponent=1)  # FOLLOW_TARGET under its own sysid
     own = MAVLink(c.conn, srcSystem=1, srcComponent=191)

@@ -9,19 +9,20 @@ import pytest
 PORT = 14601
 
 
-@pytest.fixture
-def serve_process():
+@pytest.fixture(params=["px4", "ardupilot"])
+def serve_process(request):
+    port = PORT if request.param == "px4" else PORT + 100
     proc = subprocess.Popen(
         [
             sys.executable, "-m", "flight_sim.cli", "serve", "--realtime", "--no-camera",
-            "--autopilot", "px4", "--mavlink", f"udpout:127.0.0.1:{PORT}", "--duration", "90",
+            "--autopilot", request.param, "--mavlink", f"udpout:127.0.0.1:{port}", "--duration", "90",
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )  # fmt: skip
     try:
-        yield proc
+        yield request.param, port, proc
     finally:
         proc.terminate()
         try:
@@ -47,12 +48,13 @@ def test_mavsdk_arm_takeoff_offboard_forward_land(serve_process):
     from mavsdk.plugins.offboard.offboard import Offboard, VelocityBodyYawspeed
     from mavsdk.plugins.telemetry.telemetry import Telemetry
 
+    autopilot, port, _ = serve_process
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
-        sdk.add_any_connection(f"udpin://127.0.0.1:{PORT}")
+        sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
         system = sdk.first_autopilot(20.0)
         assert system is not None, "MAVSDK found no autopilot"
-        assert system.autopilot_type().name == "PX4"
+        assert system.autopilot_type().name == {"px4": "PX4", "ardupilot": "ARDUPILOT"}[autopilot]
         action, tel, offboard = Action(system), Telemetry(system), Offboard(system)
         _wait(lambda: tel.health_all_ok() if hasattr(tel, "health_all_ok") else True, 10, "health ok")
         action.set_takeoff_altitude(5.0)
