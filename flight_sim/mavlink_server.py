@@ -226,7 +226,11 @@ class VehicleMavlink:
         if last is not None and now - last < 1_000_000_000:
             return
         self._last_statustext_ns[k] = now
-        log.info("STATUSTEXT: %s", text)
+        log.log(
+            logging.WARNING if severity <= mavlink.MAV_SEVERITY_WARNING else logging.INFO,
+            "STATUSTEXT: %s",
+            text,
+        )
         msg = self._mav().statustext_encode(severity, text[:50].encode(), 0, 0)
         for link in self.links:
             link.send(msg)
@@ -464,7 +468,7 @@ class VehicleMavlink:
         try:
             handler(msg, link, src)
         except (ValueError, TypeError, struct.error) as exc:
-            log.warning("malformed %s from %s/%s: %s", mtype, *src, exc)
+            log.debug("malformed %s from %s/%s: %s", mtype, *src, exc)
             self.statustext(f"{mtype} rejected: {exc}", key=f"bad-{mtype}")
 
     def _for_us(self, target_system: int, target_component: int, comps=(0, COMP_AUTOPILOT)) -> bool:
@@ -645,7 +649,7 @@ class VehicleMavlink:
         except ValueError as exc:
             self.rejected_setpoints += 1
             self.ap.setpoints_rejected += 1
-            log.warning("SET_POSITION_TARGET_LOCAL_NED from %s/%s rejected: %s", *src, exc)
+            log.debug("SET_POSITION_TARGET_LOCAL_NED from %s/%s rejected: %s", *src, exc)
             self.statustext(f"setpoint rejected: {exc}", key=f"setpoint-{exc}")
             return
         self.ap.submit_setpoint(sp)
