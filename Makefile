@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	MAVLINK20=1 $(VENV)/bin/pvtpp list
+	MAVLINK20=1 $(VENV)/bin/pvtpp bench demo --out $(OUT)
 
 test: $(STAMP)
 	MAVLINK20=1 $(PY) -m pytest -q

@@ -100,7 +100,7 @@ class LatencyProfile:
     track: LatencySpec = field(default_factory=LatencySpec)
     predictor: LatencySpec = field(default_factory=LatencySpec)
 
-    def sampler(self, seed: int = 0) -> LatencySampler:
+    def sampler(self, seed: int | Sequence[int] = 0) -> LatencySampler:
         return LatencySampler(self, seed)
 
 
@@ -131,12 +131,13 @@ class _Stream:
 class LatencySampler:
     """Draws per-call latencies (seconds) for one run; independent streams per role, seeded."""
 
-    def __init__(self, profile: LatencyProfile, seed: int = 0) -> None:
+    def __init__(self, profile: LatencyProfile, seed: int | Sequence[int] = 0) -> None:
         self.profile = profile
+        base = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(v) for v in seed]
         init = profile.init if profile.init is not None else profile.track
-        self._init = _Stream(init, np.random.default_rng([seed, 0]))
-        self._track = _Stream(profile.track, np.random.default_rng([seed, 1]))
-        self._pred = _Stream(profile.predictor, np.random.default_rng([seed, 2]))
+        self._init = _Stream(init, np.random.default_rng([*base, 0]))
+        self._track = _Stream(profile.track, np.random.default_rng([*base, 1]))
+        self._pred = _Stream(profile.predictor, np.random.default_rng([*base, 2]))
 
     def init_s(self) -> float:
         return self._init.next_s()

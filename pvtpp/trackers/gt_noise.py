@@ -15,8 +15,8 @@ frame depends only on the seed, the frame and the frames processed before it:
 
 * ``center_noise``: centre jitter, std as a fraction of the box size (per axis);
 * ``size_noise``: log-normal size jitter, std of ``log(w)`` / ``log(h)``;
-* ``drift``: a random walk of the centre, std per processed frame as a fraction of the box size,
-  accumulated over the frames processed (scaled by the square root of the frame gap);
+* ``drift``: a mean-reverting random walk of the centre (Ornstein-Uhlenbeck): std of its step per
+  frame as a fraction of the box size, pulled back with time constant ``drift_frames`` frames;
 * ``scale_error``: a constant multiplicative size bias (1.0: none), about the true centre;
 * ``dropout_prob`` / ``dropout_frames``: chance per processed frame of losing the target; while
   lost (for ``dropout_frames`` frames) the tracker repeats its last box with score 0 and the
@@ -46,6 +46,7 @@ class GtNoiseConfig:
     center_noise: float = 0.03
     size_noise: float = 0.03
     drift: float = 0.01
+    drift_frames: float = 30.0
     scale_error: float = 1.0
     dropout_prob: float = 0.0
     dropout_frames: int = 15
@@ -56,6 +57,8 @@ class GtNoiseConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"gt-noise {name} must be finite and >= 0, got {v}")
+        if not (math.isfinite(self.drift_frames) and self.drift_frames > 0):
+            raise ValueError(f"gt-noise drift_frames must be > 0, got {self.drift_frames}")
         if not (math.isfinite(self.scale_error) and self.scale_error > 0):
             raise ValueError(f"gt-noise scale_error must be > 0, got {self.scale_error}")
         if not 0 <= self.dropout_prob <= 1:
@@ -74,6 +77,8 @@ class GtNoiseTracker(Tracker):
     needs_frame_index: ClassVar[bool] = True
     #: runners construct it with the sequence's ground truth (the side channel)
     needs_ground_truth: ClassVar[bool] = True
+    #: the dataclass its YAML config loads into
+    config_class: ClassVar[type] = GtNoiseConfig
 
     def __init__(self, ground_truth: GroundTruth, config: GtNoiseConfig | None = None) -> None:
         self.config = config or GtNoiseConfig()
@@ -132,7 +137,8 @@ class GtNoiseTracker(Tracker):
             self._drift = np.zeros(2)
             return TrackerOutput(self._last_box, 0.0)
         size = np.array([gt.w_px, gt.h_px])
-        self._drift = self._drift + cfg.drift * math.sqrt(gap) * draws[0:2] * size
+        keep = math.exp(-gap / cfg.drift_frames)
+        self._drift = keep * self._drift + cfg.drift * math.sqrt(gap) * draws[0:2] * size
         centre = np.array([gt.cx_px, gt.cy_px]) + self._drift + cfg.center_noise * draws[2:4] * size
         wh = size * cfg.scale_error * np.exp(cfg.size_noise * draws[4:6])
         box = Box.from_center((centre[0], centre[1], wh[0], wh[1]))

@@ -1,0 +1,143 @@
+"""``pvtpp bench``: run trackers online (``run``), score raw results (``eval``), and the e-LAE demo."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, demo")
+    sub = p.add_subparsers(dest="bench_command", metavar="BENCH_COMMAND")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    e = sub.add_parser("eval", help="score raw results (<raw>/<tracker>/<video>.pkl|.jsonl) with e-LAE")
+    e.add_argument("--gt", required=True, help="dataset root (format detected) or a folder of <video>.txt")
+    e.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
+    e.add_argument("--out", required=True, help="report JSON file")
+    e.add_argument("--fps", type=float, default=30.0)
+    e.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
+    e.add_argument("--plot", help="write the e-LAE figure (PNG) here")
+    e.add_argument("--csv", help="CSV table (default: the JSON path with .csv)")
+    e.add_argument("--format", help="dataset format: uav123, uav20l, dtb70, uavdt, folder")
+    e.add_argument(
+        "--strict-precision",
+        action="store_true",
+        help="count frames with an invalid ground-truth centre as precision misses (the toolkit counts them as hits)",
+    )
+    e.set_defaults(func=_cmd_eval)
+
+    r = sub.add_parser("run", help="run a tracker (+ predictor) online over a dataset, write raw results")
+    r.add_argument("--dataset", required=True, help="a dataset root, or 'synthetic'")
+    r.add_argument("--format", help="dataset format (detected by default)")
+    r.add_argument("--synthetic-sequences", type=int, default=8)
+    r.add_argument("--synthetic-frames", type=int, default=300)
+    r.add_argument("--sequences", help="comma list of video names (default: all)")
+    r.add_argument("--tracker", default="gt-noise", help="tracker registry id")
+    r.add_argument("--tracker-config", help="YAML config for the tracker")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tracker config override")
+    r.add_argument("--predictor", default="none", help="predictor registry id, or none")
+    r.add_argument(
+        "--latency",
+        default="measured",
+        help="'measured' (wall clock), a latency profile id, a profile YAML, or fixed:<ms>",
+    )
+    r.add_argument("--fps", type=float, default=30.0)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--name", help="result folder name (default: tracker+predictor@latency)")
+    r.add_argument("--raw-format", choices=("jsonl", "pkl"), default="jsonl")
+    r.add_argument("--out", required=True, help="raw-results root; files go to OUT/<name>/<video>.<fmt>")
+    r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser(
+        "demo", help="synthetic dataset + gt-noise tracker + latency profiles -> report and plot"
+    )
+    d.add_argument("--out", required=True, help="output folder")
+    d.add_argument("--sequences", type=int, default=8)
+    d.add_argument("--frames", type=int, default=300)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=_cmd_demo)
+
+
+def _errors() -> tuple[type[BaseException], ...]:
+    from pvtpp.bench.evaluate import EvalError
+    from pvtpp.bench.rawio import RawFormatError
+    from pvtpp.config import ConfigError
+    from pvtpp.data.base import DatasetError
+    from pvtpp.registry import UnknownEntryError
+
+    return (EvalError, RawFormatError, DatasetError, ConfigError, UnknownEntryError, ValueError, OSError)
+
+
+def _fail(exc: BaseException) -> int:
+    print(f"error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    try:
+        from pvtpp.bench.workflow import evaluate_dirs
+
+        report = evaluate_dirs(
+            args.gt,
+            args.raw,
+            args.out,
+            fps=args.fps,
+            sigmas=args.sigmas,
+            plot=args.plot,
+            csv_path=args.csv,
+            dataset_format=args.format,
+            strict_precision=args.strict_precision,
+        )
+    except _errors() as exc:
+        return _fail(exc)
+    from pvtpp.bench.report import format_table
+
+    print(format_table(report))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    try:
+        from pvtpp.bench.workflow import run_to_dir
+
+        out = run_to_dir(
+            dataset=args.dataset,
+            dataset_format=args.format,
+            tracker=args.tracker,
+            tracker_config=args.tracker_config,
+            overrides=args.set,
+            predictor=args.predictor,
+            latency=args.latency,
+            fps=args.fps,
+            seed=args.seed,
+            out_root=args.out,
+            name=args.name,
+            raw_format=args.raw_format,
+            sequences=args.sequences.split(",") if args.sequences else None,
+            synthetic_sequences=args.synthetic_sequences,
+            synthetic_frames=args.synthetic_frames,
+        )
+    except _errors() as exc:
+        return _fail(exc)
+    print(f"wrote raw results to {out}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    try:
+        from pvtpp.bench.workflow import demo
+
+        report = demo(Path(args.out), n_sequences=args.sequences, n_frames=args.frames, seed=args.seed)
+    except _errors() as exc:
+        return _fail(exc)
+    from pvtpp.bench.report import format_table
+
+    print(format_table(report))
+    print(f"wrote {args.out}/elae.json, elae.csv and elae.png")
+    return 0

@@ -1,0 +1,108 @@
+"""Success and precision exactly as the e-LAE toolkit (``pysot/utils/statistics.py``) computes them.
+
+* success: fraction of frames with IoU strictly greater than each of 21 thresholds
+  ``np.arange(0, 1.05, 0.05)``; AUC = the mean of those 21 values. A frame whose ground truth has
+  any value <= 0 (or NaN) gets IoU -1, i.e. it fails at every threshold;
+* precision: fraction of frames whose centre distance is <= each threshold ``np.arange(0, 51, 1)``
+  px, with centres ``x + (w - 1) / 2``; DP = precision at 20 px. A frame whose ground-truth centre has
+  a coordinate <= 0 (or NaN) gets distance -1, which the toolkit counts as *within* every threshold;
+  ``strict=True`` counts it as a miss instead;
+* every frame stays in the denominator; frames flagged absent are removed from both trajectories
+  while the denominator stays the full frame count.
+
+Curves for all σ at once: ``pred`` is ``(S, N, 4)``. Counting per threshold uses ``searchsorted``
+on the threshold array (the same float thresholds the toolkit compares against) and a histogram,
+not an (S, N, thresholds) comparison.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "DP_INDEX",
+    "PRECISION_THRESHOLDS",
+    "SUCCESS_THRESHOLDS",
+    "centers",
+    "iou_xywh",
+    "precision_curves",
+    "success_curves",
+]
+
+SUCCESS_THRESHOLDS = np.arange(0, 1.05, 0.05)  # 21 values, as the toolkit
+PRECISION_THRESHOLDS = np.arange(0, 51, 1)  # 51 values
+DP_INDEX = 20  # precision at 20 px
+
+
+def iou_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU of ``x, y, w, h`` boxes (broadcasting), clipped to [0, 1] like the toolkit's overlap_ratio."""
+    left = np.maximum(a[..., 0], b[..., 0])
+    right = np.minimum(a[..., 0] + a[..., 2], b[..., 0] + b[..., 2])
+    top = np.maximum(a[..., 1], b[..., 1])
+    bottom = np.minimum(a[..., 1] + a[..., 3], b[..., 1] + b[..., 3])
+    inter = np.maximum(0.0, right - left) * np.maximum(0.0, bottom - top)
+    union = a[..., 2] * a[..., 3] + b[..., 2] * b[..., 3] - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = inter / union
+    return np.clip(iou, 0.0, 1.0)
+
+
+def centers(boxes: np.ndarray) -> np.ndarray:
+    """The toolkit's pixel centre ``x + (w - 1) / 2``, ``y + (h - 1) / 2``."""
+    return np.stack(
+        [boxes[..., 0] + (boxes[..., 2] - 1) / 2, boxes[..., 1] + (boxes[..., 3] - 1) / 2], axis=-1
+    )
+
+
+def _visible(gt: np.ndarray, pred: np.ndarray, visible: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    if visible is None:
+        return gt, pred
+    return gt[visible], pred[:, visible]
+
+
+def _count_greater(values: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """``out[s, k] = #(values[s] > thresholds[k])`` for a (S, N) array."""
+    s, _ = values.shape
+    nt = thresholds.size
+    idx = np.searchsorted(thresholds, values, side="left")  # number of thresholds < value
+    hist = np.bincount((idx + (nt + 1) * np.arange(s)[:, None]).ravel(), minlength=s * (nt + 1)).reshape(
+        s, nt + 1
+    )
+    # value > thr[k]  <=>  idx > k
+    return hist[:, ::-1].cumsum(axis=1)[:, ::-1][:, 1:]
+
+
+def _count_at_most(values: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """``out[s, k] = #(values[s] <= thresholds[k])`` for a (S, N) array (NaN/inf never counted)."""
+    s, _ = values.shape
+    nt = thresholds.size
+    idx = np.searchsorted(thresholds, values, side="left")  # value <= thr[k]  <=>  idx <= k
+    idx = np.where(np.isnan(values), nt, idx)
+    hist = np.bincount((idx + (nt + 1) * np.arange(s)[:, None]).ravel(), minlength=s * (nt + 1)).reshape(
+        s, nt + 1
+    )
+    return hist.cumsum(axis=1)[:, :nt]
+
+
+def success_curves(gt: np.ndarray, pred: np.ndarray, visible: np.ndarray | None = None) -> np.ndarray:
+    """``(S, 21)`` success rates of ``pred`` ``(S, N, 4)`` against ``gt`` ``(N, 4)``."""
+    n_frame = gt.shape[0]
+    gt, pred = _visible(gt, pred, visible)
+    valid = np.sum(gt > 0, axis=1) == 4
+    iou = np.where(valid[None, :], iou_xywh(gt[None], pred), -1.0)
+    iou = np.where(np.isnan(iou), -1.0, iou)
+    return _count_greater(iou, SUCCESS_THRESHOLDS) / float(n_frame)
+
+
+def precision_curves(
+    gt: np.ndarray, pred: np.ndarray, visible: np.ndarray | None = None, strict: bool = False
+) -> np.ndarray:
+    """``(S, 51)`` precision rates; ``strict`` counts frames with an invalid GT centre as misses."""
+    n_frame = gt.shape[0]
+    gt, pred = _visible(gt, pred, visible)
+    gc, pc = centers(gt), centers(pred)
+    valid = np.sum(gc > 0, axis=1) == 2
+    with np.errstate(invalid="ignore"):
+        dist = np.sqrt(np.sum((gc[None] - pc) ** 2, axis=-1))
+    dist = np.where(valid[None, :], dist, np.inf if strict else -1.0)
+    return _count_at_most(dist, PRECISION_THRESHOLDS) / float(n_frame)

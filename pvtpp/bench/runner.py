@@ -1,0 +1,315 @@
+"""The online, any-speed runner: a tracker (and optionally a predictor) on a sequence in world time.
+
+Frame ``f`` is shown at ``f / fps``. Frame 0 is the init frame (the tracker gets the ground-truth
+box). Whenever the tracker is free it takes the newest frame shown and skips the ones it missed; a
+tracker faster than the frame rate waits for the next frame (the official simulated loop hangs in
+that case; this one does not). With a predictor, after every tracker output the predictor is
+updated and forecasts the frames up to the expected next output; its compute time sits on the same
+timeline (serially, as onboard), so the next frame is grabbed only after it finishes.
+
+Two timings:
+
+* :class:`MeasuredTiming`: real compute on this machine, timed with an injected clock
+  (``MonotonicClock`` in the CLI); waiting for a frame really waits;
+* :class:`EmulatedTiming`: per-call latency drawn from a :class:`LatencyProfile` on a
+  :class:`VirtualClock` (integer ns), so a run is bit-for-bit the same on every machine for the
+  same seed.
+
+Trackers that declare ``needs_frame_index`` (the ``gt-noise`` oracle) are told the index of each
+frame through ``set_frame_index`` before ``init`` / ``track``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Literal, Protocol, TypeVar
+
+import numpy as np
+
+from pvtpp.bench.latency import LatencyProfile, LatencySampler
+from pvtpp.bench.rawio import RawSequence, write_official_pickle, write_raw_jsonl
+from pvtpp.clock import Clock, VirtualClock
+from pvtpp.data.base import Dataset, Sequence
+from pvtpp.predictors.base import Predictor
+from pvtpp.trackers.base import Tracker
+from pvtpp.types import Box, Prediction, TrackResult
+
+__all__ = [
+    "EmulatedTiming",
+    "MeasuredTiming",
+    "OnlineRunner",
+    "RunConfig",
+    "Timing",
+    "predictor_factory_for",
+    "run_dataset",
+    "sequence_seed",
+    "tracker_factory_for",
+]
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+NS = 1_000_000_000
+Role = Literal["init", "track", "predictor"]
+
+
+class Timing(Protocol):
+    """How the runner's timeline advances."""
+
+    def start(self, seed: list[int]) -> None: ...
+
+    def now_ns(self) -> int: ...
+
+    def wait_until_ns(self, t_ns: int) -> None: ...
+
+    def run(self, role: Role, fn: Callable[[], T]) -> tuple[T, int, int]:
+        """Call ``fn``; return its value and the start and end times (ns) on the timeline."""
+        ...
+
+
+class EmulatedTiming:
+    """Latency from a profile, on a virtual clock; ``fn`` runs but its real duration is ignored."""
+
+    def __init__(self, profile: LatencyProfile) -> None:
+        self.profile = profile
+        self._clock = VirtualClock()
+        self._sampler: LatencySampler | None = None
+
+    def start(self, seed: list[int]) -> None:
+        self._clock = VirtualClock()
+        self._sampler = self.profile.sampler(seed)
+
+    def now_ns(self) -> int:
+        return self._clock.now_ns()
+
+    def wait_until_ns(self, t_ns: int) -> None:
+        if t_ns > self._clock.now_ns():
+            self._clock.set_ns(t_ns)
+
+    def run(self, role: Role, fn: Callable[[], T]) -> tuple[T, int, int]:
+        if self._sampler is None:
+            raise RuntimeError("EmulatedTiming.run before start")
+        t0 = self._clock.now_ns()
+        value = fn()
+        dt_s = {
+            "init": self._sampler.init_s,
+            "track": self._sampler.track_s,
+            "predictor": self._sampler.predictor_s,
+        }[role]()
+        self._clock.advance_ns(round(dt_s * NS))
+        return value, t0, self._clock.now_ns()
+
+
+class MeasuredTiming:
+    """Real compute, timed with a clock made fresh for each sequence (frame 0 is shown at its epoch)."""
+
+    def __init__(self, clock_factory: Callable[[], Clock], wait_timeout_s: float = 60.0) -> None:
+        self._factory = clock_factory
+        self._clock: Clock = clock_factory()
+        self._timeout_s = wait_timeout_s
+
+    def start(self, seed: list[int]) -> None:
+        self._clock = self._factory()
+
+    def now_ns(self) -> int:
+        return self._clock.now_ns()
+
+    def wait_until_ns(self, t_ns: int) -> None:
+        if not self._clock.wait_until(t_ns / NS, timeout_s=self._timeout_s):
+            raise TimeoutError(f"clock did not reach {t_ns / NS:.3f} s within {self._timeout_s} s")
+
+    def run(self, role: Role, fn: Callable[[], T]) -> tuple[T, int, int]:
+        t0 = self._clock.now_ns()
+        value = fn()
+        return value, t0, self._clock.now_ns()
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    fps: float = 30.0
+    seed: int = 0
+    #: most frames a predictor forecasts after one tracker output
+    max_forecast_frames: int = 8
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"fps must be > 0, got {self.fps}")
+        if self.max_forecast_frames < 1:
+            raise ValueError("max_forecast_frames must be >= 1")
+
+
+def sequence_seed(seed: int, name: str) -> list[int]:
+    """A per-sequence seed: the run seed plus a stable hash of the sequence name."""
+    return [int(seed), zlib.crc32(name.encode())]
+
+
+class OnlineRunner:
+    """Runs one tracker (+ optional predictor) over sequences, producing :class:`RawSequence` s."""
+
+    def __init__(
+        self,
+        tracker_factory: Callable[[Sequence, list[int]], Tracker],
+        timing: Timing,
+        predictor_factory: Callable[[float], Predictor] | None = None,
+        config: RunConfig | None = None,
+        name: str = "tracker",
+    ) -> None:
+        self.tracker_factory = tracker_factory
+        self.predictor_factory = predictor_factory
+        self.timing = timing
+        self.config = config or RunConfig()
+        self.name = name
+        fr = Fraction(self.config.fps).limit_denominator(1_000_000)
+        self._num, self._den = fr.numerator, fr.denominator
+
+    # frame f is shown at ceil(f / fps) ns; the newest frame at t is floor(t * fps)
+    def frame_time_ns(self, f: int) -> int:
+        return -((-f * NS * self._den) // self._num)
+
+    def newest_frame(self, t_ns: int) -> int:
+        return (t_ns * self._num) // (NS * self._den)
+
+    def run_sequence(self, seq: Sequence) -> RawSequence:
+        cfg = self.config
+        seed = sequence_seed(cfg.seed, seq.name)
+        tracker = self.tracker_factory(seq, seed)
+        predictor = self.predictor_factory(cfg.fps) if self.predictor_factory else None
+        tell = bool(getattr(tracker, "needs_frame_index", False))
+        n = seq.n_frames
+        init_box = Box.from_xywh(seq.gt_xywh[0]).validated(f"sequence {seq.name!r}: ground truth of frame 0")
+
+        def image(f: int) -> np.ndarray | None:
+            return seq.frame(f) if seq.has_frames else None
+
+        if not seq.has_frames and not tell:
+            raise ValueError(
+                f"sequence {seq.name!r} has no images; only an oracle tracker (gt-noise) can run on it"
+            )
+        self.timing.start(seed)
+        results: list[TrackResult] = []
+        preds: list[Prediction] = []
+        frame0 = image(0)
+        if tell:
+            tracker.set_frame_index(0)  # type: ignore[attr-defined]
+        _, t0, t1 = self.timing.run("init", lambda: tracker.init(frame0, init_box))
+        res = TrackResult(0, init_box, 1.0, t0 / NS, t1 / NS)
+        results.append(res)
+        pred_dur_ns = 0
+        if predictor is not None:
+            predictor.reset(init_box, 0, seq.image_size_px)
+            predictor.update(res, tracker.features() if predictor.requires_features else None)
+        last = 0
+        while True:
+            f = self.newest_frame(self.timing.now_ns())
+            if f <= last:
+                f = last + 1
+                if f >= n:
+                    break
+                self.timing.wait_until_ns(self.frame_time_ns(f))
+            if f >= n:
+                break
+            frame = image(f)
+            if tell:
+                tracker.set_frame_index(f)  # type: ignore[attr-defined]
+            out, ts, td = self.timing.run("track", lambda frame=frame: tracker.track(frame))
+            res = TrackResult(f, out.box, float(out.score), ts / NS, td / NS)
+            results.append(res)
+            if predictor is not None:
+                predictor.update(res, tracker.features() if predictor.requires_features else None)
+                targets = self._targets(f, td - ts + pred_dur_ns, td + pred_dur_ns, n)
+                if targets:
+                    made, ps, pd = self.timing.run(
+                        "predictor", lambda targets=targets: predictor.predict(targets)
+                    )
+                    pred_dur_ns = pd - ps
+                    if len(made) != len(targets):
+                        raise ValueError(
+                            f"predictor returned {len(made)} forecasts for {len(targets)} target frames"
+                        )
+                    preds.extend(
+                        dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS)
+                        for p, t in zip(made, targets)
+                    )
+            last = f
+        return RawSequence.from_results(
+            seq.name,
+            self.name,
+            cfg.fps,
+            results,
+            preds,
+            meta={"seed": cfg.seed, "n_frames": n},
+        )
+
+    def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:
+        """Frames worth forecasting: from the first whose σ=1 deadline is after the forecasts are
+        ready, to the frame the next tracker output is expected for."""
+        lo = max(f + 1, self.newest_frame(t_avail_ns))
+        span = self.newest_frame(step_ns) + 2
+        hi = min(lo + min(span, self.config.max_forecast_frames) - 1, n - 1)
+        return list(range(lo, hi + 1))
+
+
+def run_dataset(
+    runner: OnlineRunner,
+    dataset: Dataset,
+    out_dir: str | Path | None = None,
+    raw_format: Literal["jsonl", "pkl"] = "jsonl",
+    progress: bool = True,
+) -> dict[str, RawSequence]:
+    """Run every sequence; write ``out_dir/<video>.jsonl`` (or ``.pkl``) when ``out_dir`` is given."""
+    from tqdm import tqdm
+
+    out: dict[str, RawSequence] = {}
+    for seq in tqdm(
+        dataset.sequences, desc=f"run {runner.name}", unit="seq", disable=not progress, leave=False
+    ):
+        raw = runner.run_sequence(seq)
+        out[seq.name] = raw
+        if out_dir is not None:
+            d = Path(out_dir)
+            if raw_format == "jsonl":
+                write_raw_jsonl(raw, d / f"{seq.name}.jsonl")
+            else:
+                write_official_pickle(raw, d / f"{seq.name}.pkl")
+    return out
+
+
+def tracker_factory_for(
+    tracker_id: str, tracker_config: Any = None
+) -> Callable[[Sequence, list[int]], Tracker]:
+    """A factory for a registered tracker; ``gt-noise`` gets the sequence's ground truth and a
+    per-sequence seed (``config.seed`` mixed with the sequence-name hash)."""
+    from pvtpp.registries import TRACKERS
+
+    cls = TRACKERS.load(tracker_id)
+
+    def make(seq: Sequence, seed: list[int]) -> Tracker:
+        if getattr(cls, "needs_ground_truth", False):
+            cfg = tracker_config
+            if cfg is not None and hasattr(cfg, "seed"):
+                cfg = dataclasses.replace(cfg, seed=(int(cfg.seed) * 1_000_003 + seed[1]) % (2**31))
+            elif cfg is None:
+                from pvtpp.trackers.gt_noise import GtNoiseConfig
+
+                cfg = GtNoiseConfig(seed=seed[1] % (2**31))
+            return cls(seq.gt_xywh, cfg)
+        return cls(tracker_config) if tracker_config is not None else cls()
+
+    return make
+
+
+def predictor_factory_for(predictor_id: str | None) -> Callable[[float], Predictor] | None:
+    """A factory for a registered predictor, or None for ``none``."""
+    if predictor_id in (None, "", "none"):
+        return None
+    from pvtpp.registries import PREDICTORS
+
+    cls = PREDICTORS.load(predictor_id)
+    return lambda fps: cls(fps=fps)

@@ -1,0 +1,192 @@
+"""The benchmark's end-to-end jobs, shared by the CLI and the demo: run to a folder, evaluate folders."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from pvtpp.bench.evaluate import evaluate_raw, load_raw_dir
+from pvtpp.bench.pairing import parse_sigmas
+from pvtpp.bench.report import build_report, write_csv, write_json
+from pvtpp.bench.runner import (
+    EmulatedTiming,
+    MeasuredTiming,
+    OnlineRunner,
+    RunConfig,
+    Timing,
+    predictor_factory_for,
+    run_dataset,
+    tracker_factory_for,
+)
+from pvtpp.data.base import Dataset
+
+__all__ = ["demo", "evaluate_dirs", "open_any_dataset", "run_to_dir", "write_gt_folder"]
+
+log = logging.getLogger(__name__)
+
+
+def open_any_dataset(
+    spec: str,
+    dataset_format: str | None = None,
+    synthetic_sequences: int = 8,
+    synthetic_frames: int = 300,
+    seed: int = 0,
+) -> Dataset:
+    """``synthetic`` (seeded), or a dataset root on disk."""
+    if spec in ("synthetic", "synthetic-v1"):
+        from pvtpp.data.synthetic import make_synthetic
+
+        return make_synthetic(n_sequences=synthetic_sequences, n_frames=synthetic_frames, seed=seed)
+    from pvtpp.data.formats import open_dataset
+
+    return open_dataset(spec, dataset_format)
+
+
+def evaluate_dirs(
+    gt: str | Path,
+    raw: str | Path,
+    out: str | Path,
+    fps: float = 30.0,
+    sigmas: str | np.ndarray = "0:1:0.02",
+    plot: str | Path | None = None,
+    csv_path: str | Path | None = None,
+    dataset_format: str | None = None,
+    strict_precision: bool = False,
+) -> dict[str, Any]:
+    """Score every tracker under ``raw`` against the dataset at ``gt``; write JSON, CSV (and plot)."""
+    from tqdm import tqdm
+
+    from pvtpp.data.formats import open_dataset
+
+    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
+    dataset = open_dataset(gt, dataset_format)
+    raws = load_raw_dir(raw, fps=fps)
+    scores = [
+        evaluate_raw(dataset, name, videos, sig, fps, strict_precision)
+        for name, videos in tqdm(sorted(raws.items()), desc="eval", unit="tracker", leave=False)
+    ]
+    for s in scores:
+        for w in s.warnings:
+            log.warning("%s", w)
+    report = build_report(scores, fps, dataset.name, strict_precision)
+    write_json(report, out)
+    write_csv(report, csv_path or Path(out).with_suffix(".csv"))
+    if plot:
+        from pvtpp.bench.plots import plot_elae
+
+        plot_elae(report, plot)
+    return report
+
+
+def _timing(latency: str) -> tuple[Timing, str]:
+    if latency == "measured":
+        from pvtpp.clock import MonotonicClock
+
+        return MeasuredTiming(MonotonicClock), "measured"
+    from pvtpp.bench.latency import resolve_profile
+
+    prof = resolve_profile(latency)
+    return EmulatedTiming(prof), prof.id or latency
+
+
+def run_to_dir(
+    dataset: str,
+    tracker: str,
+    out_root: str | Path,
+    predictor: str = "none",
+    latency: str = "measured",
+    fps: float = 30.0,
+    seed: int = 0,
+    name: str | None = None,
+    raw_format: Literal["jsonl", "pkl"] = "jsonl",
+    sequences: Sequence[str] | None = None,
+    tracker_config: str | None = None,
+    overrides: Sequence[str] = (),
+    dataset_format: str | None = None,
+    synthetic_sequences: int = 8,
+    synthetic_frames: int = 300,
+) -> Path:
+    from pvtpp.config import load_config
+    from pvtpp.registries import TRACKERS
+
+    ds = open_any_dataset(dataset, dataset_format, synthetic_sequences, synthetic_frames, seed)
+    if sequences:
+        ds = ds.subset(sequences)
+    cls = TRACKERS.load(tracker)
+    cfg = None
+    config_class = getattr(cls, "config_class", None)
+    if config_class is not None:
+        cfg = load_config(config_class, tracker_config, overrides)
+    elif tracker_config or overrides:
+        raise ValueError(f"tracker {tracker!r} takes no config (--tracker-config / --set)")
+    timing, latency_name = _timing(latency)
+    name = name or f"{tracker}+{predictor}@{latency_name}"
+    runner = OnlineRunner(
+        tracker_factory_for(tracker, cfg),
+        timing,
+        predictor_factory_for(predictor),
+        RunConfig(fps=fps, seed=seed),
+        name=name,
+    )
+    out = Path(out_root) / name
+    run_dataset(runner, ds, out, raw_format)
+    return out
+
+
+def write_gt_folder(dataset: Dataset, folder: str | Path) -> Path:
+    """Write the dataset's annotations as a plain ``<video>.txt`` folder (what ``--gt`` accepts)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for s in dataset:
+        np.savetxt(folder / f"{s.name}.txt", s.gt_xywh, fmt="%.17g", delimiter=",")
+    if dataset.attribute_names:
+        import json
+
+        (folder / "attributes.json").write_text(json.dumps({s.name: sorted(s.attributes) for s in dataset}))
+    return folder
+
+
+#: (latency profile, predictors) combinations the demo runs with the gt-noise tracker
+DEMO_PROFILES = ("fixed-10ms", "xavier-siamrpn-mobile", "xavier-siammask", "xavier-siamrpn-r50")
+DEMO_PREDICTORS = ("none", "kf", "pvtpp-m")
+
+
+def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) -> dict[str, Any]:
+    """The e-LAE demo: synthetic dataset, gt-noise tracker under several latency profiles, each
+    without and with every demo predictor that is registered; raw results on disk; report + plot."""
+    from pvtpp.bench.latency import resolve_profile
+    from pvtpp.data.synthetic import make_synthetic
+    from pvtpp.registries import PREDICTORS
+    from pvtpp.trackers.gt_noise import GtNoiseConfig
+
+    out = Path(out)
+    ds = make_synthetic(n_sequences=n_sequences, n_frames=n_frames, seed=seed)
+    gt_dir = write_gt_folder(ds, out / "gt")
+    raw_root = out / "raw"
+    predictors = []
+    for p in DEMO_PREDICTORS:
+        if p == "none" or p in PREDICTORS:
+            predictors.append(p)
+        else:
+            log.info("demo: predictor %r is not registered; skipped", p)
+    cfg = GtNoiseConfig(center_noise=0.03, size_noise=0.03, drift=0.01, dropout_prob=0.002, seed=seed)
+    for prof_id in DEMO_PROFILES:
+        prof = resolve_profile(prof_id)
+        for pred in predictors:
+            name = f"gt-noise+{pred}@{prof.id}"
+            runner = OnlineRunner(
+                tracker_factory_for("gt-noise", cfg),
+                EmulatedTiming(prof),
+                predictor_factory_for(pred),
+                RunConfig(fps=ds.sequences[0].fps, seed=seed),
+                name=name,
+            )
+            run_dataset(runner, ds, raw_root / name, "jsonl")
+    report = evaluate_dirs(
+        gt_dir, raw_root, out / "elae.json", plot=out / "elae.png", csv_path=out / "elae.csv"
+    )
+    return report
