@@ -103,7 +103,7 @@ class RawSequence:
             not np.all(np.isfinite(fi)) or not np.all(fi == np.round(fi))
         ):
             bad = int(np.flatnonzero(~np.isfinite(fi) | (fi != np.round(fi)))[0])
-            raise RawFormatError(f"{where}: row {bad}: frame index {fi[bad]!r} is not an integer")
+            raise RawFormatError(f"{where}: row {bad}: frame index {fi[bad].item()!r} is not an integer")
         fi = fi.astype(np.int64).reshape(-1)
         ts, td = _f64(self.t_start_s).reshape(-1), _f64(self.t_done_s).reshape(-1)
         boxes, scores = _f64(self.boxes_xywh, (4,)), _f64(self.scores).reshape(-1)
@@ -119,7 +119,7 @@ class RawSequence:
         for name, arr in (("t_start_s", ts), ("t_done_s", td)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise RawFormatError(f"{where}: row {bad[0]}: {name} is {arr[bad[0]]!r}")
+                raise RawFormatError(f"{where}: row {bad[0]}: {name} is {arr[bad[0]].item()!r}")
         if fi[0] < 0:
             raise RawFormatError(f"{where}: row 0: negative frame index {fi[0]}")
         back = np.flatnonzero(np.diff(fi) <= 0)
@@ -132,12 +132,14 @@ class RawSequence:
         if back.size:
             k = int(back[0]) + 1
             raise RawFormatError(
-                f"{where}: row {k}: timestamp {td[k]!r} s goes backwards (previous {td[k - 1]!r} s)"
+                f"{where}: row {k}: timestamp {td[k].item()!r} s goes backwards (previous {td[k - 1].item()!r} s)"
             )
         early = np.flatnonzero(td < ts)
         if early.size:
             k = int(early[0])
-            raise RawFormatError(f"{where}: row {k}: t_done_s {td[k]!r} is before t_start_s {ts[k]!r}")
+            raise RawFormatError(
+                f"{where}: row {k}: t_done_s {td[k].item()!r} is before t_start_s {ts[k].item()!r}"
+            )
         tgt = np.asarray(self.forecast_target).reshape(-1)
         fb = _f64(self.forecast_boxes_xywh, (4,))
         ft = _f64(self.forecast_t_made_s).reshape(-1)
@@ -149,12 +151,12 @@ class RawSequence:
             if not np.all(tgt == np.round(tgt)) or np.any(tgt < 0):
                 bad = int(np.flatnonzero((tgt != np.round(tgt)) | (tgt < 0))[0])
                 raise RawFormatError(
-                    f"{where}: forecast {bad}: target frame {tgt[bad]!r} is not a frame index"
+                    f"{where}: forecast {bad}: target frame {tgt[bad].item()!r} is not a frame index"
                 )
             _check_boxes(fb, where, "forecast")
             bad = np.flatnonzero(~np.isfinite(ft))
             if bad.size:
-                raise RawFormatError(f"{where}: forecast {bad[0]}: t_made_s is {ft[bad[0]]!r}")
+                raise RawFormatError(f"{where}: forecast {bad[0]}: t_made_s is {ft[bad[0]].item()!r}")
         for name, arr in (
             ("frame_index", fi),
             ("t_start_s", ts),
@@ -616,7 +618,7 @@ def read_official_pickle(
         runtime = np.zeros(m)
     bad = np.flatnonzero(~np.isfinite(runtime) | (runtime < 0))
     if bad.size:
-        raise RawFormatError(f"{where}: row {bad[0]}: runtime {runtime[bad[0]]!r} is not a duration")
+        raise RawFormatError(f"{where}: row {bad[0]}: runtime {runtime[bad[0]].item()!r} is not a duration")
     ftgt: list[int] = []
     fbox: list[list[float]] = []
     ftm: list[float] = []

@@ -165,7 +165,7 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
 
     out = Path(out)
     ds = make_synthetic(n_sequences=n_sequences, n_frames=n_frames, seed=seed)
-    gt_dir = write_gt_folder(ds, out / "gt")
+    gt_dir = write_gt_folder(ds, out / "synthetic")
     raw_root = out / "raw"
     predictors = []
     for p in DEMO_PREDICTORS:
