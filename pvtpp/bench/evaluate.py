@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from pvtpp.bench.metrics import DP_INDEX, precision_curves, success_curves
-from pvtpp.bench.pairing import default_sigmas, pair
+from pvtpp.bench.metrics import DP_INDEX, batch_curves
+from pvtpp.bench.pairing import default_sigmas, pair_changes, query_times
 from pvtpp.bench.rawio import RawSequence, read_raw
 from pvtpp.data.base import Dataset
 
@@ -105,8 +105,9 @@ def evaluate_raw(
         raise EvalError(
             f"tracker {tracker!r}: raw results for videos not in {dataset.name}: {', '.join(extra[:10])}"
         )
-    scores: dict[str, SequenceScore] = {}
     warnings: list[str] = []
+    items = []
+    query = query_times(max(s.n_frames for s in dataset), sig, fps)
     for seq in dataset:
         raw = raws[seq.name]
         if raw.truncated_tail:
@@ -115,12 +116,11 @@ def evaluate_raw(
             raise EvalError(
                 f"{raw.source}: video {seq.name!r}: results recorded at {raw.fps} fps, evaluating at {fps}"
             )
-        boxes = pair(raw, seq.n_frames, sig, fps, use_forecasts)
-        scores[seq.name] = SequenceScore(
-            seq.name,
-            success_curves(seq.gt_xywh, boxes, seq.visible),
-            precision_curves(seq.gt_xywh, boxes, seq.visible, strict=strict_precision),
+        items.append(
+            (seq.gt_xywh, pair_changes(raw, seq.n_frames, sig, fps, use_forecasts, query), seq.visible)
         )
+    curves = batch_curves(items, strict=strict_precision)
+    scores = {seq.name: SequenceScore(seq.name, s, p) for seq, (s, p) in zip(dataset, curves)}
     attrs = {a: [s.name for s in dataset.with_attribute(a)] for a in dataset.attribute_names}
     return TrackerScore(tracker, sig, scores, attrs, warnings)
 

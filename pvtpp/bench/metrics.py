@@ -17,12 +17,19 @@ not an (S, N, thresholds) comparison.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from pvtpp.bench.pairing import Pairing
 
 __all__ = [
     "DP_INDEX",
     "PRECISION_THRESHOLDS",
     "SUCCESS_THRESHOLDS",
+    "batch_curves",
     "centers",
     "iou_xywh",
     "precision_curves",
@@ -106,3 +113,68 @@ def precision_curves(
         dist = np.sqrt(np.sum((gc[None] - pc) ** 2, axis=-1))
     dist = np.where(valid[None, :], dist, np.inf if strict else -1.0)
     return _count_at_most(dist, PRECISION_THRESHOLDS) / float(n_frame)
+
+
+def _frame_bins(gt: np.ndarray, boxes: np.ndarray, strict: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Success and precision threshold bins for paired (ground-truth row, box) arrays."""
+    valid = np.sum(gt > 0, axis=1) == 4
+    iou = np.where(valid, iou_xywh(gt, boxes), -1.0)
+    iou[np.isnan(iou)] = -1.0
+    sbin = np.searchsorted(SUCCESS_THRESHOLDS, iou, side="left")  # iou > thr[k]  <=>  sbin > k
+    gc, pc = centers(gt), centers(boxes)
+    validc = np.sum(gc > 0, axis=1) == 2
+    dist = np.hypot(gc[:, 0] - pc[:, 0], gc[:, 1] - pc[:, 1])
+    dist = np.where(validc, dist, np.inf if strict else -1.0)
+    pbin = np.searchsorted(PRECISION_THRESHOLDS, dist, side="left")  # dist <= thr[k]  <=>  pbin <= k
+    pbin[np.isnan(dist)] = PRECISION_THRESHOLDS.size
+    return sbin, pbin
+
+
+def batch_curves(
+    items: Sequence[tuple[np.ndarray, Pairing, np.ndarray | None]], strict: bool = False
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Success ``(S, 21)`` and precision ``(S, 51)`` curves for many sequences at once.
+
+    Each item is ``(gt (N, 4), pairing, visible (N,) | None)`` with the pairing from
+    :func:`pvtpp.bench.pairing.pair_changes`; the result equals :func:`success_curves` /
+    :func:`precision_curves` on ``pairing.chosen_boxes()``.
+
+    A frame's chosen box changes with σ only a few times, so the per-frame metric is computed only
+    at the change points (for all sequences in one go), and each σ's histogram of threshold bins
+    is the previous σ's, updated by those changes.
+    """
+    if not items:
+        return []
+    ns, npr = SUCCESS_THRESHOLDS.size + 1, PRECISION_THRESHOLDS.size + 1
+    n_sig = items[0][1].n_sigmas
+    gts, bxs, rows, firsts, n_frames = [], [], [], [], []
+    for q, (gt, pr, visible) in enumerate(items):
+        if pr.n_sigmas != n_sig or pr.n_frames != gt.shape[0]:
+            raise ValueError("pairing does not match the ground truth or the other items' σ count")
+        n_frames.append(gt.shape[0])
+        frames, sig_idx, box_idx = pr.frames, pr.sigma_idx, pr.box_idx
+        if visible is not None:
+            keep = visible[frames]
+            frames, sig_idx, box_idx = frames[keep], sig_idx[keep], box_idx[keep]
+        gts.append(gt[frames])
+        bxs.append(pr.boxes[box_idx])
+        rows.append(sig_idx + q * n_sig)
+        firsts.append(sig_idx == 0)
+    sbin, pbin = _frame_bins(np.concatenate(gts), np.concatenate(bxs), strict)
+    row = np.concatenate(rows)
+    later = np.flatnonzero(~np.concatenate(firsts))  # a frame's change after σ index 0 ...
+    prev = later - 1  # ... replaces its previous entry (same frame, smaller σ)
+    r = np.concatenate([row, row[later]])
+    w = np.concatenate([np.ones(row.size), -np.ones(later.size)])
+    n_rows = len(items) * n_sig
+    d_s = np.bincount(r * ns + np.concatenate([sbin, sbin[prev]]), w, n_rows * ns).reshape(
+        len(items), n_sig, ns
+    )
+    d_p = np.bincount(r * npr + np.concatenate([pbin, pbin[prev]]), w, n_rows * npr).reshape(
+        len(items), n_sig, npr
+    )
+    hist_s = np.rint(np.cumsum(d_s, axis=1))
+    hist_p = np.rint(np.cumsum(d_p, axis=1))
+    succ = hist_s[:, :, ::-1].cumsum(axis=2)[:, :, ::-1][:, :, 1:]
+    prec = hist_p.cumsum(axis=2)[:, :, : PRECISION_THRESHOLDS.size]
+    return [(succ[q] / float(n), prec[q] / float(n)) for q, n in enumerate(n_frames)]

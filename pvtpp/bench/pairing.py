@@ -14,11 +14,13 @@ cumulative count per target frame for the forecasts).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pvtpp.bench.rawio import RawFormatError, RawSequence
 
-__all__ = ["default_sigmas", "pair", "pair_loop", "parse_sigmas"]
+__all__ = ["Pairing", "default_sigmas", "pair", "pair_changes", "pair_loop", "parse_sigmas", "query_times"]
 
 
 def _grid(start: float, stop: float, step: float) -> np.ndarray:
@@ -62,33 +64,131 @@ def _check(raw: RawSequence, n_frames: int) -> None:
         )
 
 
+@dataclass(frozen=True, eq=False)
+class Pairing:
+    """The chosen box for every (σ, frame), stored as the points where the choice changes along σ.
+
+    ``frames``, ``sigma_idx`` and ``box_idx`` list, frame-major then by σ, every point where the
+    chosen box of a frame changes (σ index 0 of every frame included); between two points of a
+    frame the choice stays. ``boxes`` stacks the raw outputs, then the forecasts.
+    """
+
+    frames: np.ndarray
+    sigma_idx: np.ndarray
+    box_idx: np.ndarray
+    boxes: np.ndarray
+    n_frames: int
+    n_sigmas: int
+
+    @classmethod
+    def from_selection(cls, selection: np.ndarray, boxes: np.ndarray) -> Pairing:
+        n_sig, n = selection.shape
+        flat = np.ascontiguousarray(selection.T).ravel()
+        changed = np.empty(flat.size, dtype=bool)
+        changed[0] = True
+        np.not_equal(flat[1:], flat[:-1], out=changed[1:])
+        changed[::n_sig] = True
+        pos = np.flatnonzero(changed)
+        frames, sig_idx = np.divmod(pos, n_sig)
+        return cls(frames, sig_idx, flat[pos], boxes, n, n_sig)
+
+    def selection(self) -> np.ndarray:
+        """``(S, N)`` box indices (forward-filled from the change points)."""
+        fill = np.full(self.n_frames * self.n_sigmas, -1, np.int64)
+        fill[self.frames * self.n_sigmas + self.sigma_idx] = np.arange(self.frames.size)
+        fill = np.maximum.accumulate(fill)
+        return self.box_idx[fill].reshape(self.n_frames, self.n_sigmas).T
+
+    def chosen_boxes(self) -> np.ndarray:
+        """``(S, N, 4)``."""
+        return self.boxes[self.selection()]
+
+
+def query_times(n_frames: int, sigmas: np.ndarray, fps: float) -> np.ndarray:
+    """``(N, S)`` query times ``(i + σ) / fps``, the official formula, frame-major."""
+    return (np.arange(n_frames, dtype=np.float64)[:, None] + np.asarray(sigmas, np.float64)[None, :]) / fps
+
+
+def _monotone(sig: np.ndarray) -> bool:
+    return bool(sig.size == 1 or (np.all(np.diff(sig) > 0) and sig[-1] - sig[0] <= 1.0))
+
+
+def pair_changes(
+    raw: RawSequence,
+    n_frames: int,
+    sigmas: np.ndarray,
+    fps: float,
+    use_forecasts: bool = True,
+    query: np.ndarray | None = None,
+) -> Pairing:
+    """The e-LAE pairing of ``raw`` for every σ and ground-truth frame, as change points.
+
+    With σ ascending and spanning at most one frame interval the query times, frame-major, form
+    one non-decreasing array; then each output's (and forecast's) first query at or after its time
+    is found by one search of the few outputs among the queries, and only the points where a
+    choice changes are ever materialised. Other σ lists take the direct route. ``query`` may pass
+    a precomputed :func:`query_times` for at least ``n_frames`` frames.
+    """
+    _check(raw, n_frames)
+    sig = np.asarray(sigmas, dtype=np.float64)
+    n_sig = sig.size
+    if query is None or query.shape[0] < n_frames or query.shape[1] != n_sig:
+        query = query_times(n_frames, sig, fps)
+    if not _monotone(sig):
+        return _pair_direct(raw, n_frames, query[:n_frames], use_forecasts)
+    flat = query[:n_frames].ravel()
+    total = flat.size
+    stamps = np.array(raw.t_done_s, dtype=np.float64)
+    stamps[0] = 0.0
+    first = np.searchsorted(flat, stamps, side="left")  # output k counts from query first[k] on
+    cand = [np.arange(n_frames, dtype=np.int64) * n_sig, first[(first < total) & (first % n_sig != 0)]]
+    boxes = raw.boxes_xywh
+    fc = None
+    keep = np.flatnonzero(raw.forecast_target < n_frames) if use_forecasts else np.zeros(0, np.int64)
+    if keep.size:
+        boxes = np.concatenate([raw.boxes_xywh, raw.forecast_boxes_xywh])
+        tgt, tm = raw.forecast_target[keep], raw.forecast_t_made_s[keep]
+        order = np.lexsort((tm, tgt))  # by target, then time made (fresher later)
+        tgt, tm, ids = tgt[order], tm[order], keep[order] + raw.n_results
+        # first σ index from which each forecast is available: t_made <= (target + σ) / fps
+        avail = np.clip(np.searchsorted(flat, tm, side="left") - tgt * n_sig, 0, n_sig)
+        inside = avail < n_sig
+        cand.append(tgt[inside] * n_sig + avail[inside])
+        fc = (tgt * (n_sig + 1) + avail, tgt, ids)
+    pos = np.unique(np.concatenate(cand))
+    sel = np.searchsorted(first, pos, side="right") - 1
+    frames, sig_idx = np.divmod(pos, n_sig)
+    if fc is not None:
+        keys, tgt, ids = fc
+        c = np.searchsorted(keys, frames * (n_sig + 1) + sig_idx, side="right") - 1
+        hit = c >= 0
+        hit[hit] = tgt[c[hit]] == frames[hit]
+        sel = np.where(hit, ids[np.maximum(c, 0)], sel)
+    return Pairing(frames, sig_idx, sel, boxes, n_frames, n_sig)
+
+
+def _pair_direct(raw: RawSequence, n_frames: int, query: np.ndarray, use_forecasts: bool) -> Pairing:
+    stamps = np.array(raw.t_done_s, dtype=np.float64)
+    stamps[0] = 0.0
+    sel = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
+    boxes = raw.boxes_xywh
+    keep = np.flatnonzero(raw.forecast_target < n_frames) if use_forecasts else np.zeros(0, np.int64)
+    if keep.size:
+        boxes = np.concatenate([raw.boxes_xywh, raw.forecast_boxes_xywh])
+        tgt, tm = raw.forecast_target[keep], raw.forecast_t_made_s[keep]
+        order = np.lexsort((tm, tgt))
+        tgt, tm, ids = tgt[order], tm[order], keep[order] + raw.n_results
+        for k in range(tgt.size):  # fresher forecasts of a target come later and overwrite
+            ok = tm[k] <= query[tgt[k]]
+            sel[tgt[k], ok] = ids[k]
+    return Pairing.from_selection(sel.T, boxes)
+
+
 def pair(
     raw: RawSequence, n_frames: int, sigmas: np.ndarray, fps: float, use_forecasts: bool = True
 ) -> np.ndarray:
     """Boxes ``(len(sigmas), n_frames, 4)`` chosen for every σ and ground-truth frame."""
-    _check(raw, n_frames)
-    sig = np.asarray(sigmas, dtype=np.float64)
-    stamps = np.array(raw.t_done_s, dtype=np.float64)
-    stamps[0] = 0.0
-    query = (np.arange(n_frames, dtype=np.float64)[None, :] + sig[:, None]) / fps  # (S, N)
-    j = np.searchsorted(stamps, query, side="right") - 1
-    out = raw.boxes_xywh[j]  # (S, N, 4)
-    if use_forecasts and raw.has_forecasts:
-        tgt = raw.forecast_target
-        keep = tgt < n_frames
-        tgt, tm, fb = tgt[keep], raw.forecast_t_made_s[keep], raw.forecast_boxes_xywh[keep]
-        if tgt.size:
-            order = np.lexsort((tm, tgt))
-            tgt, tm, fb = tgt[order], tm[order], fb[order]
-            targets, starts = np.unique(tgt, return_index=True)
-            ends = np.append(starts[1:], tgt.size)
-            avail = tm[None, :] <= (tgt[None, :] + sig[:, None]) / fps  # (S, K)
-            csum = np.concatenate([np.zeros((sig.size, 1), np.int64), np.cumsum(avail, axis=1)], axis=1)
-            count = csum[:, ends] - csum[:, starts]  # (S, G); available forecasts form a prefix per target
-            s_idx, g_idx = np.nonzero(count > 0)
-            out = out.copy()
-            out[s_idx, targets[g_idx]] = fb[starts[g_idx] + count[s_idx, g_idx] - 1]
-    return out
+    return pair_changes(raw, n_frames, sigmas, fps, use_forecasts).chosen_boxes()
 
 
 def pair_loop(

@@ -193,3 +193,55 @@ def test_vectorised_metrics_equal_the_toolkit_loop():
     for k in range(4):
         assert np.array_equal(s[k], _toolkit_success(gt, pred[k]))
         assert np.array_equal(p[k], _toolkit_precision(gt, pred[k]))
+
+
+def _random_raw(rng, n, k=80):
+    frames = np.unique(np.concatenate([[0], rng.integers(1, n, 60)]))
+    # some outputs exactly on query times (ties), the rest anywhere
+    done = frames / FPS + rng.choice([0.01, 0.5 / FPS, 1 / FPS], frames.size)
+    done = np.maximum.accumulate(done + rng.uniform(0, 0.05, frames.size) * (rng.random(frames.size) < 0.5))
+    return raw_of(
+        frames.tolist(),
+        done.tolist(),
+        boxes=rng.uniform(1, 50, (frames.size, 4)).tolist(),
+        forecast_target=rng.integers(0, n + 5, k),
+        forecast_boxes_xywh=rng.uniform(1, 50, (k, 4)),
+        forecast_t_made_s=np.where(rng.random(k) < 0.3, rng.integers(0, n, k) / FPS, rng.uniform(0, n / FPS, k)),
+        forecast_based_on=np.zeros(k, int),
+    )
+
+
+@pytest.mark.parametrize("sigmas", [None, [0.5, 0.0, 1.0, 0.25], [0.0, 0.7, 1.9, 3.0], [0.3]])
+def test_change_point_pairing_equals_the_loop_for_any_sigma_list(sigmas):
+    rng = np.random.default_rng(11)
+    sig = default_sigmas() if sigmas is None else np.array(sigmas)
+    for _ in range(4):
+        raw = _random_raw(rng, 150)
+        assert np.array_equal(pair(raw, 150, sig, FPS), pair_loop(raw, 150, sig, FPS))
+        assert np.array_equal(
+            pair(raw, 150, sig, FPS, use_forecasts=False), pair_loop(raw, 150, sig, FPS, use_forecasts=False)
+        )
+
+
+def test_batched_curves_equal_direct_metrics_with_invalid_gt_and_absent_frames():
+    from pvtpp.bench.metrics import batch_curves
+    from pvtpp.bench.pairing import pair_changes
+
+    rng = np.random.default_rng(3)
+    sig = default_sigmas()
+    items, expected = [], []
+    for q in range(3):
+        n = 120 + 10 * q
+        gt = rng.uniform(1, 50, (n, 4))
+        gt[::9] = np.nan
+        gt[4::13, 1] = -2.0
+        vis = rng.random(n) > 0.2 if q != 1 else None
+        raw = _random_raw(rng, n)
+        pr = pair_changes(raw, n, sig, FPS)
+        items.append((gt, pr, vis))
+        expected.append((pr.chosen_boxes(), gt, vis))
+    for strict in (False, True):
+        got = batch_curves(items, strict)
+        for (s, p), (boxes, gt, vis) in zip(got, expected):
+            assert np.array_equal(s, success_curves(gt, boxes, vis))
+            assert np.array_equal(p, precision_curves(gt, boxes, vis, strict))
