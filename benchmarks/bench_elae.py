@@ -110,7 +110,7 @@ def main() -> None:
     vec_sub = _median_time(lambda: [evaluate_raw(sub, k, r, sig) for k, r in sub_raws.items()], args.repeats)
     loop_sub = _median_time(lambda: [loop_eval(sub, r, sig) for r in sub_raws.values()], 1)
     vec_pair = _median_time(
-        lambda: [pair(r[v], sub[v].n_frames, sig, 30.0) for r in sub_raws.values() for v in sub.names()],
+        lambda: [pair_changes(r[v], sub[v].n_frames, sig, 30.0) for r in sub_raws.values() for v in sub.names()],
         args.repeats,
     )
     loop_pair = _median_time(
