@@ -96,8 +96,8 @@ def main() -> None:
     ap.add_argument("--trackers", type=int, default=10)
     ap.add_argument("--sequences", type=int, default=100)
     ap.add_argument("--frames", type=int, default=1000)
-    ap.add_argument("--loop-sequences", type=int, default=3, help="sequences per tracker kind for the loop")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--loop-sequences", type=int, default=5, help="sequences per tracker kind for the loop")
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     sig = default_sigmas()
     ds, raws = make_workload(args.trackers, args.sequences, args.frames)
@@ -110,7 +110,9 @@ def main() -> None:
     vec_sub = _median_time(lambda: [evaluate_raw(sub, k, r, sig) for k, r in sub_raws.items()], args.repeats)
     loop_sub = _median_time(lambda: [loop_eval(sub, r, sig) for r in sub_raws.values()], 1)
     vec_pair = _median_time(
-        lambda: [pair_changes(r[v], sub[v].n_frames, sig, 30.0) for r in sub_raws.values() for v in sub.names()],
+        lambda: [
+            pair_changes(r[v], sub[v].n_frames, sig, 30.0) for r in sub_raws.values() for v in sub.names()
+        ],
         args.repeats,
     )
     loop_pair = _median_time(
@@ -132,10 +134,15 @@ def main() -> None:
             f"{args.trackers} trackers x {args.sequences} seq x {args.frames} frames x {sig.size} σ",
         ),
         ("vectorised eval, full workload [s]", f"{full:.2f}"),
-        ("vectorised eval per sequence [ms]", f"{1000 * vec_sub / n_sub:.2f}"),
+        ("vectorised eval per sequence, full workload [ms]", f"{1000 * full / n_full:.2f}"),
+        ("vectorised eval per sequence, loop subset [ms]", f"{1000 * vec_sub / n_sub:.2f}"),
         ("per-frame loop eval per sequence [ms]", f"{1000 * loop_sub / n_sub:.1f}"),
         ("loop eval, full workload (extrapolated) [s]", f"{loop_sub / n_sub * n_full:.0f}"),
-        ("speed-up, pairing + metrics", f"{loop_sub / vec_sub:.0f}x"),
+        (
+            "speed-up, pairing + metrics (per sequence, full workload)",
+            f"{(loop_sub / n_sub) / (full / n_full):.0f}x",
+        ),
+        ("speed-up, pairing + metrics (same subset)", f"{loop_sub / vec_sub:.0f}x"),
         ("speed-up, pairing only (change points vs loop)", f"{loop_pair / vec_pair:.0f}x"),
     ]
     w = max(len(r[0]) for r in rows)
