@@ -10,7 +10,11 @@ from flight_sim import __version__
 from pvtpp.cliutil import add_subcommands, make_parser, run
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = []
+SUBCOMMAND_MODULES: list[str] = [
+    "flight_sim.scene.cli_list",
+    "flight_sim.scene.cli_render",
+    "flight_sim.scene.cli_dataset",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -177,7 +177,7 @@ class World:
         cx0, cy0, cx1, cy1 = max(x0, 0.0), max(y0, 0.0), min(x1, float(w)), min(y1, float(h))
         if cx1 <= cx0 or cy1 <= cy0:
             return out_of_view()
-        frac = self._visible_fraction(cam, t_s, uv)
+        _, frac = self._fractions(cam, t_s, uv)
         if frac <= 0.0:
             return out_of_view()
         vis = Visibility.IN_VIEW if frac >= IN_VIEW_FRACTION else Visibility.PARTIAL
@@ -186,8 +186,22 @@ class World:
             state.north_m, state.east_m, state.down_m, state.speed_m_s,
         )  # fmt: skip
 
-    def _visible_fraction(self, cam: CameraPose, t_s: float, uv: np.ndarray) -> float:
-        """Share of the target's silhouette inside the image and not covered by nearer bodies."""
+    def visibility_detail(self, cam: CameraPose, t_s: float) -> tuple[np.ndarray | None, float, float]:
+        """(unclipped extent box ``[x, y, w, h]`` or None, share inside the image, share visible).
+
+        "Visible" is inside the image and not covered by nearer bodies; the difference between the two
+        shares is what occluders hide (dataset attributes tell occlusion from leaving the frame by it).
+        """
+        uv = self.projected_extent(cam, t_s)
+        if uv is None or len(uv) < 3:
+            return None, 0.0, 0.0
+        x0, y0 = uv.min(axis=0)
+        x1, y1 = uv.max(axis=0)
+        inside, visible = self._fractions(cam, t_s, uv)
+        return np.array([x0, y0, x1 - x0, y1 - y0]), inside, visible
+
+    def _fractions(self, cam: CameraPose, t_s: float, uv: np.ndarray) -> tuple[float, float]:
+        """Shares of the target's silhouette inside the image, and inside and not covered by nearer bodies."""
         hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
         x0, y0 = hull.min(axis=0)
         x1, y1 = hull.max(axis=0)
@@ -201,13 +215,16 @@ class World:
         cv2.fillConvexPoly(sil, to_mask(hull), 1, cv2.LINE_8, 4)
         total = int(sil.sum())
         if total == 0:
-            return 0.0
+            return 0.0, 0.0
         # the image rectangle
         w, h = self.intrinsics.width_px, self.intrinsics.height_px
         inside = np.zeros_like(sil)
         r = to_mask(np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]))
         cv2.fillConvexPoly(inside, r, 1, cv2.LINE_8, 4)
         vis = sil & inside
+        n_inside = int(vis.sum())
+        if n_inside == 0:
+            return 0.0, 0.0
         # nearer bodies
         target, others = self.bodies(t_s)
         cam_pos = cam.position_ned_m
@@ -224,7 +241,7 @@ class World:
                 ):
                     continue
                 cv2.fillConvexPoly(vis, np.clip(to_mask(poly), -(2**26), 2**26), 0, cv2.LINE_8, 4)
-        return float(min(1.0, vis.sum() / total))
+        return float(min(1.0, n_inside / total)), float(min(1.0, vis.sum() / total))
 
     # -- rendering ------------------------------------------------------------------------------------
     def render(

@@ -1,0 +1,39 @@
+"""``flight-sim dataset``: render sequences in the UAV123 / DTB70 layout (see flight_sim.scene.dataset)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("dataset", help="render sequences in the UAV123/DTB70 layout with attributes")
+    p.add_argument("--scenario", required=True, help="scenario id (see flight-sim list)")
+    p.add_argument("--sequences", type=int, required=True, help="number of sequences")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=int, default=None, help="export seed (default: the scenario's)")
+    p.add_argument("--frames", type=int, default=None, help="frames per sequence (default: the scenario's)")
+    p.add_argument("--jpeg-quality", type=int, default=95, help="quality of the written JPEG frames (1..100)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from flight_sim.scene.dataset import ATTRIBUTES, export_dataset
+    from flight_sim.scene.scenarios import get_scenario
+    from pvtpp.registry import UnknownEntryError
+
+    try:
+        scenario = get_scenario(args.scenario)
+    except UnknownEntryError as exc:
+        print(f"flight-sim dataset: {exc}", file=sys.stderr)
+        return 2
+    try:
+        infos = export_dataset(scenario, args.sequences, args.out, args.seed, args.frames, args.jpeg_quality)
+    except ValueError as exc:
+        print(f"flight-sim dataset: {exc}", file=sys.stderr)
+        return 2
+    for info in infos:
+        flags = " ".join(a for a in ATTRIBUTES if info.attributes[a]) or "-"
+        print(f"{info.name}\t{info.n_frames} frames\t{flags}")
+    print(f"wrote {len(infos)} sequences to {args.out}")
+    return 0

@@ -1,0 +1,290 @@
+"""Export rendered sequences in the UAV123 / DTB70 folder layout (for training and e-LAE).
+
+Layout written by :func:`export_dataset` (``flight-sim dataset``)::
+
+    DIR/dataset.json                 what was rendered: scenario, seeds, camera intrinsics, fps, chase set-ups
+    DIR/attributes.csv               one row per sequence: name, frames, then the attribute flags (0/1)
+    DIR/<seq>/img/00001.jpg ...      the frames, 1-based file names (DTB70 style)
+    DIR/<seq>/groundtruth_rect.txt   one line per frame: x,y,w,h (0-based pixels, top-left corner and size,
+                                     clipped to the image); NaN,NaN,NaN,NaN when the target is out of view
+                                     or fully occluded (UAV123 convention)
+    DIR/<seq>/attributes.txt         the sequence's flags as one comma-separated 0/1 line, in ATTRIBUTES order
+    DIR/<seq>/frames.csv             per frame: frame,t_s,visibility (0 in view, 1 partial, 2 out of view),
+                                     visible_fraction,inside_fraction,cx_px,cy_px,motion_px
+    DIR/<seq>/camera.csv             per frame: the camera pose (north_m,east_m,down_m,roll_deg,pitch_deg,yaw_deg)
+
+Sequence ``i`` of ``N`` is named ``<scenario>_<i:03d>`` and differs from the others by its world seed
+(ground texture, noise, lighting), its chase camera (distance, altitude, side offset, lag, pointing
+jitter), its start time within the scenario and, for random-manoeuvre paths, the path seed; all drawn
+from the export seed, so an export is reproducible.
+
+Attributes (after UAV123's definitions, computed from the ground truth):
+
+- ``SV`` scale variation: the extent's size (sqrt of area) leaves [0.5, 2] x the first frame's
+- ``ARC`` aspect ratio change: the extent's aspect ratio leaves [0.5, 2] x the first frame's
+- ``LR`` low resolution: some frame's visible box has fewer than 400 pixels
+- ``FM`` fast motion: the box centre moves more than 20 px between consecutive frames
+- ``POC`` partial occlusion: some frame has between 2 % and 98 % of the in-image target hidden
+- ``FOC`` full occlusion: some frame has the target inside the image but entirely hidden
+- ``OV`` out of view: some part of the target leaves the image
+- ``IV`` illumination variation: the scene brightness changes by more than 15 % over the sequence
+- ``SOB`` similar object: look-alike distractors are in the scenario
+- ``CM`` camera motion: always 1 (the camera flies)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from companion.wire import Visibility
+from flight_sim.scene.chase import ChaseCamera, ChaseSpec
+from flight_sim.scene.scenarios import Scenario
+from flight_sim.scene.world import IN_VIEW_FRACTION, World
+from pvtpp.config import to_dict
+
+__all__ = [
+    "ATTRIBUTES",
+    "SequenceInfo",
+    "export_dataset",
+    "read_groundtruth",
+    "render_sequence",
+    "sequence_attributes",
+]
+
+log = logging.getLogger(__name__)
+
+ATTRIBUTES = ("SV", "ARC", "LR", "FM", "POC", "FOC", "OV", "IV", "SOB", "CM")
+
+
+@dataclass(frozen=True)
+class SequenceInfo:
+    name: str
+    n_frames: int
+    world_seed: int
+    start_s: float
+    chase: ChaseSpec
+    attributes: dict[str, int]
+
+
+def sequence_attributes(
+    extents: np.ndarray,
+    boxes: np.ndarray,
+    inside: np.ndarray,
+    visible: np.ndarray,
+    gains: np.ndarray,
+    sob: bool,
+) -> dict[str, int]:
+    """UAV123-style flags from per-frame unclipped extents, GT boxes, inside/visible shares and light gains."""
+    ok = ~np.isnan(extents[:, 2])
+    flags = dict.fromkeys(ATTRIBUTES, 0)
+    if ok.any():
+        size = np.sqrt(np.maximum(extents[ok, 2] * extents[ok, 3], 1e-9))
+        ratio = size / size[0]
+        flags["SV"] = int(np.any((ratio < 0.5) | (ratio > 2.0)))
+        ar = extents[ok, 2] / np.maximum(extents[ok, 3], 1e-9)
+        ar_ratio = ar / ar[0]
+        flags["ARC"] = int(np.any((ar_ratio < 0.5) | (ar_ratio > 2.0)))
+    seen = ~np.isnan(boxes[:, 0])
+    if seen.any():
+        flags["LR"] = int(np.any(boxes[seen, 2] * boxes[seen, 3] < 400.0))
+        centres = boxes[:, :2] + boxes[:, 2:] / 2
+        step = np.hypot(*np.diff(centres, axis=0).T)
+        flags["FM"] = int(np.nanmax(step, initial=0.0) > 20.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        hidden = np.where(inside > 0, 1.0 - visible / inside, 0.0)
+    flags["POC"] = int(np.any((hidden > 1.0 - IN_VIEW_FRACTION) & (hidden < 1.0 - 1e-6) & (inside > 0)))
+    flags["FOC"] = int(np.any((inside > 0.5) & (visible <= 0.0)))
+    flags["OV"] = int(np.any(inside < IN_VIEW_FRACTION))
+    flags["IV"] = int(gains.max() / max(gains.min(), 1e-9) > 1.15)
+    flags["SOB"] = int(sob)
+    flags["CM"] = 1
+    return flags
+
+
+def render_sequence(
+    world: World,
+    chase: ChaseCamera,
+    out_dir: Path,
+    n_frames: int,
+    start_s: float,
+    jpeg_quality: int,
+    progress=None,
+) -> dict[str, int]:
+    """Render ``n_frames`` frames from ``start_s`` into ``out_dir`` (UAV123/DTB70 layout); returns the flags."""
+    import cv2
+
+    img_dir = out_dir / "img"
+    img_dir.mkdir(parents=True, exist_ok=True)
+    fps = world.fps
+    exposure = world.scenario.camera.exposure_s
+    boxes = np.full((n_frames, 4), np.nan)
+    extents = np.full((n_frames, 4), np.nan)
+    inside = np.zeros(n_frames)
+    visible = np.zeros(n_frames)
+    gains = np.zeros(n_frames)
+    rows, poses = [], []
+    for i in range(n_frames):
+        t = start_s + i / fps
+        pose = chase.pose(t)
+        img, gt = world.render(pose, t, i, chase.pose(t - exposure))
+        ok = cv2.imwrite(str(img_dir / f"{i + 1:05d}.jpg"), img, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
+        if not ok:
+            raise OSError(f"cannot write {img_dir / f'{i + 1:05d}.jpg'}")
+        ext, inside[i], visible[i] = world.visibility_detail(pose, t)
+        if ext is not None:
+            extents[i] = ext
+        if gt.visibility != Visibility.OUT_OF_VIEW:
+            boxes[i] = (gt.x_px, gt.y_px, gt.w_px, gt.h_px)
+        gains[i] = world.renderer.light_gains(t)[1]
+        rows.append((i, t, int(gt.visibility), gt.visible_fraction, inside[i]))
+        poses.append((i, pose.north_m, pose.east_m, pose.down_m, pose.roll_deg, pose.pitch_deg, pose.yaw_deg))
+        if progress is not None:
+            progress.update(1)
+    with open(out_dir / "groundtruth_rect.txt", "w") as f:
+        for b in boxes:
+            f.write("NaN,NaN,NaN,NaN\n" if np.isnan(b[0]) else ",".join(f"{v:.2f}" for v in b) + "\n")
+    centres = boxes[:, :2] + boxes[:, 2:] / 2
+    motion = np.concatenate([[np.nan], np.hypot(*np.diff(centres, axis=0).T)])
+    with open(out_dir / "frames.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "frame",
+                "t_s",
+                "visibility",
+                "visible_fraction",
+                "inside_fraction",
+                "cx_px",
+                "cy_px",
+                "motion_px",
+            ]
+        )
+        for (i, t, vis, vf, inf), c, m in zip(rows, centres, motion):
+            w.writerow(
+                [i + 1, f"{t:.6f}", vis, f"{vf:.4f}", f"{inf:.4f}", f"{c[0]:.2f}", f"{c[1]:.2f}", f"{m:.2f}"]
+            )
+    with open(out_dir / "camera.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", "north_m", "east_m", "down_m", "roll_deg", "pitch_deg", "yaw_deg"])
+        for p in poses:
+            w.writerow([p[0] + 1, *(f"{v:.4f}" for v in p[1:])])
+    flags = sequence_attributes(extents, boxes, inside, visible, gains, bool(world.scenario.distractors))
+    (out_dir / "attributes.txt").write_text(",".join(str(flags[a]) for a in ATTRIBUTES) + "\n")
+    return flags
+
+
+def _sequence_setup(
+    scenario: Scenario, seed: int, i: int, n_frames: int
+) -> tuple[Scenario, int, float, ChaseSpec]:
+    rng = np.random.default_rng([seed, i, 0xDA7A])
+    world_seed = int(rng.integers(0, 2**31 - 1))
+    sc = scenario
+    if sc.target.path.type == "random":
+        sc = replace(
+            sc, target=replace(sc.target, path=replace(sc.target.path, seed=int(rng.integers(0, 2**31 - 1))))
+        )
+    seq_s = n_frames / sc.camera.fps
+    start = float(rng.uniform(0.0, max(0.0, sc.duration_s - seq_s))) if i > 0 else 0.0
+    chase = ChaseSpec(
+        behind_m=float(rng.uniform(12.0, 30.0)),
+        altitude_m=float(rng.uniform(15.0, 40.0)),
+        lateral_m=float(rng.uniform(-8.0, 8.0)),
+        lag_s=float(rng.uniform(0.2, 1.0)),
+        jitter_deg=float(rng.uniform(0.5, 3.0)),
+        jitter_period_s=float(rng.uniform(3.0, 10.0)),
+        seed=world_seed,
+    )
+    if i == 0:  # the first sequence is the scenario as specified
+        chase = ChaseSpec(seed=world_seed)
+    return sc, world_seed, round(start, 3), chase
+
+
+def export_dataset(
+    scenario: Scenario,
+    n_sequences: int,
+    out_dir: str | Path,
+    seed: int | None = None,
+    n_frames: int | None = None,
+    jpeg_quality: int = 95,
+    show_progress: bool = True,
+) -> list[SequenceInfo]:
+    """Render ``n_sequences`` sequences of ``scenario`` into ``out_dir`` (see the module docstring)."""
+    from tqdm import tqdm
+
+    if n_sequences < 1:
+        raise ValueError(f"export_dataset: n_sequences must be >= 1, got {n_sequences}")
+    if not 1 <= jpeg_quality <= 100:
+        raise ValueError(f"export_dataset: jpeg_quality must be in 1..100, got {jpeg_quality}")
+    n = scenario.n_frames if n_frames is None else int(n_frames)
+    if n < 2:
+        raise ValueError(f"export_dataset: a sequence needs at least 2 frames, got {n}")
+    seed = scenario.seed if seed is None else int(seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    infos: list[SequenceInfo] = []
+    with tqdm(total=n * n_sequences, unit="frame", disable=not show_progress, desc=scenario.id) as bar:
+        for i in range(n_sequences):
+            sc, world_seed, start, chase_spec = _sequence_setup(scenario, seed, i, n)
+            name = f"{scenario.id}_{i:03d}"
+            world = World(sc, world_seed)
+            flags = render_sequence(
+                world, ChaseCamera(world, chase_spec), out / name, n, start, jpeg_quality, bar
+            )
+            infos.append(SequenceInfo(name, n, world_seed, start, chase_spec, flags))
+            log.info(
+                "%s: %d frames, attributes %s", name, n, " ".join(a for a in ATTRIBUTES if flags[a]) or "-"
+            )
+    with open(out / "attributes.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["sequence", "frames", *ATTRIBUTES])
+        for info in infos:
+            w.writerow([info.name, info.n_frames, *(info.attributes[a] for a in ATTRIBUTES)])
+    intr = World(scenario).intrinsics
+    meta = {
+        "format": "uav123-dtb70",
+        "scenario": scenario.id,
+        "seed": seed,
+        "fps": scenario.camera.fps,
+        "intrinsics": to_dict(intr),
+        "box_convention": "x,y,w,h; 0-based pixels; top-left corner; clipped to the image; NaN = not visible",
+        "attributes": list(ATTRIBUTES),
+        "sequences": [
+            {
+                "name": s.name,
+                "frames": s.n_frames,
+                "world_seed": s.world_seed,
+                "start_s": s.start_s,
+                "chase": to_dict(s.chase),
+            }
+            for s in infos
+        ],
+    }
+    (out / "dataset.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return infos
+
+
+def read_groundtruth(path: str | Path) -> np.ndarray:
+    """Read a ``groundtruth_rect.txt`` (comma, tab or space separated) into an Nx4 float array (NaN allowed)."""
+    rows = []
+    for lineno, line in enumerate(Path(path).read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        parts = line.replace("\t", ",").replace(" ", ",").split(",")
+        parts = [p for p in parts if p]
+        if len(parts) != 4:
+            raise ValueError(f"{path}:{lineno}: expected 4 values x,y,w,h, got {len(parts)}: {line!r}")
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            raise ValueError(f"{path}:{lineno}: not numbers: {line!r}") from None
+        if any(math.isinf(v) for v in vals):
+            raise ValueError(f"{path}:{lineno}: infinite value: {line!r}")
+        rows.append(vals)
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 4)
