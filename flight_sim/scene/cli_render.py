@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.no_gt and gt.visibility != Visibility.OUT_OF_VIEW:
                 p0 = (round(gt.x_px), round(gt.y_px))
                 p1 = (round(gt.x_px + gt.w_px), round(gt.y_px + gt.h_px))
-                cv2.rectangle(img, p0, p1, colors[gt.visibility], 1, cv2.LINE_AA)
+                cv2.rectangle(img, p0, p1, colors[gt.visibility], 2, cv2.LINE_AA)
             label = f"{scenario.id} f{i} t={t:6.2f}s {gt.visibility.name} {gt.visible_fraction:.2f}"
             cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
             writer.write(img)
