@@ -115,3 +115,17 @@ def test_bad_inputs(tmp_path):
         export_dataset(sc, 0, tmp_path, show_progress=False)
     with pytest.raises(ValueError, match="at least 2 frames"):
         export_dataset(sc, 1, tmp_path, n_frames=1, show_progress=False)
+
+
+def test_export_loads_with_the_benchmark_dtb70_loader(exported):
+    from pvtpp.data.dtb import load_dtb70
+    from pvtpp.data.formats import detect_format
+
+    sc, out, infos = exported
+    assert detect_format(out) == "dtb70"
+    ds = load_dtb70(out)
+    assert [s.name for s in ds.sequences] == [i.name for i in infos]
+    seq = ds.sequences[0]
+    np.testing.assert_array_equal(seq.gt_xywh, read_groundtruth(out / infos[0].name / "groundtruth_rect.txt"))
+    img = seq.frames.read(0)
+    assert img.shape == (480, 640, 3)
