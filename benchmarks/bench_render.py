@@ -1,9 +1,11 @@
 """Render frames per second of the synthetic camera at the scenario's resolution (default 640x480).
 
 Runs a chase camera along each scenario and times, per frame, the full ``World.render`` (image + ground
-truth) and its stages, side by side in one run. Prints a table of medians.
+truth) and its stages, side by side in one run. Prints a table of medians (FPS from the median frame
+time) plus FPS_p10, from the fastest tenth of the frames (closer to an uncontended core on a shared
+machine). ``*_ms`` columns are the stages of the same frames, rendered again one stage at a time.
 
-    python benchmarks/bench_render.py [--frames 150] [--scenario follow-car-v0 ...]
+    python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...]   (from the repository root)
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
         stages["gt"].append(f - e)
     out = {k: _median_ms(v) for k, v in stages.items()}
     out["fps"] = 1e3 / out["full"]
+    # the fastest tenth: what an uncontended core gives (the machine is shared)
+    out["fps_p10"] = 1.0 / float(sorted(stages["full"])[len(stages["full"]) // 10])
     out["build_s"] = build_s
     return out
 

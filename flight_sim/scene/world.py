@@ -155,7 +155,13 @@ class World:
             [intr.fx_px * p[:, 0] / p[:, 2] + intr.cx_px, intr.fy_px * p[:, 1] / p[:, 2] + intr.cy_px]
         )
 
-    def ground_truth(self, cam: CameraPose, t_s: float, frame_index: int | None = None) -> GroundTruth:
+    def ground_truth(
+        self,
+        cam: CameraPose,
+        t_s: float,
+        frame_index: int | None = None,
+        _bodies: tuple[Body, list[Body]] | None = None,
+    ) -> GroundTruth:
         """The target's ground truth for a frame exposed at ``t_s`` from ``cam`` (no rendering)."""
         intr = self.intrinsics
         fi = round(t_s * self.fps) if frame_index is None else int(frame_index)
@@ -177,7 +183,7 @@ class World:
         cx0, cy0, cx1, cy1 = max(x0, 0.0), max(y0, 0.0), min(x1, float(w)), min(y1, float(h))
         if cx1 <= cx0 or cy1 <= cy0:
             return out_of_view()
-        _, frac = self._fractions(cam, t_s, uv)
+        _, frac = self._fractions(cam, t_s, uv, _bodies)
         if frac <= 0.0:
             return out_of_view()
         vis = Visibility.IN_VIEW if frac >= IN_VIEW_FRACTION else Visibility.PARTIAL
@@ -200,7 +206,9 @@ class World:
         inside, visible = self._fractions(cam, t_s, uv)
         return np.array([x0, y0, x1 - x0, y1 - y0]), inside, visible
 
-    def _fractions(self, cam: CameraPose, t_s: float, uv: np.ndarray) -> tuple[float, float]:
+    def _fractions(
+        self, cam: CameraPose, t_s: float, uv: np.ndarray, bodies: tuple[Body, list[Body]] | None = None
+    ) -> tuple[float, float]:
         """Shares of the target's silhouette inside the image, and inside and not covered by nearer bodies."""
         hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
         x0, y0 = hull.min(axis=0)
@@ -226,7 +234,7 @@ class World:
         if n_inside == 0:
             return 0.0, 0.0
         # nearer bodies
-        target, others = self.bodies(t_s)
+        target, others = self.bodies(t_s) if bodies is None else bodies
         cam_pos = cam.position_ned_m
         d_t = float(np.linalg.norm(target.center_ned_m - cam_pos))
         for b in others:
@@ -258,4 +266,4 @@ class World:
         """
         target, others = self.bodies(t_s)
         img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start)
-        return img, self.ground_truth(cam, t_s, frame_index)
+        return img, self.ground_truth(cam, t_s, frame_index, (target, others))

@@ -121,7 +121,7 @@ def test_export_loads_with_the_benchmark_dtb70_loader(exported):
     from pvtpp.data.dtb import load_dtb70
     from pvtpp.data.formats import detect_format
 
-    sc, out, infos = exported
+    _, out, infos = exported
     assert detect_format(out) == "dtb70"
     ds = load_dtb70(out)
     assert [s.name for s in ds.sequences] == [i.name for i in infos]
