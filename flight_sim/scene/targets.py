@@ -333,29 +333,42 @@ class Trajectory:
 
 
 def body_parts(
-    spec: TargetSpec,
+    spec: TargetSpec, distance_m: float = 0.0
 ) -> list[tuple[tuple[float, float, float, float, float, float], tuple[int, int, int]]]:
     """The target's 3D body as boxes in its own frame (x forward, y right, z down, origin at ground centre).
 
-    Each part is ``((x0, x1, y0, y1, z0, z1), color_bgr)``; the union's extent is the spec's box.
+    Each part is ``((x0, x1, y0, y1, z0, z1), color_bgr)``; the union stays inside the spec's extent box.
+    ``distance_m`` (distance travelled) animates a walking person's legs and arms.
     """
     L, W, H = spec.length_m, spec.width_m, spec.height_m
     c = spec.color_bgr
     dark = (30, 30, 34)
     if spec.kind == "car":
         body_h = 0.6 * H
-        parts = [
+        lamp_h = (-0.5 * H, -0.4 * H)
+        return [
             ((-L / 2, L / 2, -W / 2, W / 2, -body_h, -0.18 * H), c),
             ((-0.42 * L, 0.42 * L, -0.47 * W, 0.47 * W, -0.18 * H, 0.0), dark),  # wheels / underbody
             ((-0.3 * L, 0.18 * L, -0.45 * W, 0.45 * W, -0.95 * H, -body_h), (70, 60, 55)),  # glass
             ((-0.28 * L, 0.16 * L, -0.43 * W, 0.43 * W, -H, -0.95 * H), c),  # roof
+            ((0.49 * L, L / 2, -0.45 * W, -0.25 * W, *lamp_h), (200, 235, 245)),  # headlights
+            ((0.49 * L, L / 2, 0.25 * W, 0.45 * W, *lamp_h), (200, 235, 245)),
+            ((-L / 2, -0.49 * L, -0.45 * W, -0.25 * W, *lamp_h), (40, 30, 190)),  # tail lights
+            ((-L / 2, -0.49 * L, 0.25 * W, 0.45 * W, *lamp_h), (40, 30, 190)),
+            ((0.1 * L, 0.16 * L, -W / 2, -0.45 * W, -0.7 * H, -0.62 * H), dark),  # door handles / mirrors
+            ((0.1 * L, 0.16 * L, 0.45 * W, W / 2, -0.7 * H, -0.62 * H), dark),
         ]
-        return parts
-    # person: legs, torso, head
+    # person: two legs swinging with the stride, torso, two arms, head
     skin = (120, 150, 200)
     trousers = (70, 50, 40)
+    swing = 0.3 * L * math.sin(2 * math.pi * distance_m / 1.4)  # one stride cycle every 1.4 m
+    leg = 0.2 * L
+    arm = 0.15 * L
     return [
-        ((-0.3 * L, 0.3 * L, -0.4 * W, 0.4 * W, -0.47 * H, 0.0), trousers),
-        ((-L / 2, L / 2, -W / 2, W / 2, -0.85 * H, -0.47 * H), c),
-        ((-0.3 * L, 0.3 * L, -0.25 * W, 0.25 * W, -H, -0.85 * H), skin),
+        ((swing - leg, swing + leg, -0.4 * W, -0.05 * W, -0.47 * H, 0.0), trousers),
+        ((-swing - leg, -swing + leg, 0.05 * W, 0.4 * W, -0.47 * H, 0.0), trousers),
+        ((-0.35 * L, 0.35 * L, -0.32 * W, 0.32 * W, -0.83 * H, -0.47 * H), c),
+        ((-0.6 * swing - arm, -0.6 * swing + arm, -W / 2, -0.33 * W, -0.82 * H, -0.5 * H), c),
+        ((0.6 * swing - arm, 0.6 * swing + arm, 0.33 * W, W / 2, -0.82 * H, -0.5 * H), c),
+        ((-0.3 * L, 0.3 * L, -0.2 * W, 0.2 * W, -H, -0.86 * H), skin),
     ]

@@ -71,9 +71,9 @@ def _extent_corners(spec: TargetSpec, state: TargetState) -> np.ndarray:
     )
 
 
-def _target_body(spec: TargetSpec, state: TargetState) -> Body:
+def _target_body(spec: TargetSpec, state: TargetState, distance_m: float = 0.0) -> Body:
     boxes, colors = [], []
-    for extent, color in body_parts(spec):
+    for extent, color in body_parts(spec, distance_m):
         boxes.append(box_corners((state.north_m, state.east_m), state.down_m, state.heading_deg, extent))
         colors.append(color)
     return Body(tuple(boxes), tuple(colors))
@@ -115,8 +115,11 @@ class World:
     # -- bodies ---------------------------------------------------------------------------------------
     def bodies(self, t_s: float) -> tuple[Body, list[Body]]:
         """The target's body and every other body (distractors, occluders) at ``t_s``."""
-        target = _target_body(self.scenario.target, self.target.state(t_s))
-        others = [_target_body(s, d.state(t_s)) for s, d in zip(self.scenario.distractors, self.distractors)]
+        target = _target_body(self.scenario.target, self.target.state(t_s), self.target.distance_m(t_s))
+        others = [
+            _target_body(s, d.state(t_s), d.distance_m(t_s))
+            for s, d in zip(self.scenario.distractors, self.distractors)
+        ]
         return target, others + self._occluder_bodies
 
     @property
