@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from flight_sim.scene.targets import TargetPath, TargetSpec, Trajectory
+from flight_sim.scene.targets import TargetPath, TargetSpec, Trajectory, body_parts
 from pvtpp.config import ConfigError
 
 
@@ -120,3 +120,18 @@ def test_target_spec_validation():
         TargetSpec(length_m=0.0)
     with pytest.raises(ConfigError, match="color_bgr"):
         TargetSpec.from_dict({"color_bgr": [1, 2]})
+
+
+@pytest.mark.parametrize("kind", ["car", "person"])
+def test_body_parts_stay_inside_the_extent(kind):
+    spec = TargetSpec(kind=kind, length_m=0.4 if kind == "person" else 4.5, width_m=0.6, height_m=1.7)
+    for d in np.linspace(0.0, 3.0, 13):
+        for (x0, x1, y0, y1, z0, z1), _ in body_parts(spec, float(d)):
+            assert -spec.length_m / 2 - 1e-9 <= x0 < x1 <= spec.length_m / 2 + 1e-9
+            assert -spec.width_m / 2 - 1e-9 <= y0 < y1 <= spec.width_m / 2 + 1e-9
+            assert -spec.height_m - 1e-9 <= z0 < z1 <= 1e-9
+    moving = [body_parts(spec, d)[0][0] for d in (0.0, 0.35, 0.7)]
+    if kind == "person":
+        assert moving[0] != moving[1]  # the legs swing as the person walks
+    else:
+        assert moving[0] == moving[1]
