@@ -9,6 +9,15 @@ from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackR
 
 __version__ = "0.1.0"
 
+
+def load_predictor(path_or_name, **overrides):
+    """A predictor from a registry id (``kf``, ``pvtpp-m``, ...) or a checkpoint file (the project's
+    own or an official PVT++ release); see :func:`pvtpp.predictors.loading.load_predictor`."""
+    from pvtpp.predictors.loading import load_predictor as _load
+
+    return _load(path_or_name, **overrides)
+
+
 __all__ = [
     "Box",
     "Clock",
@@ -19,4 +28,5 @@ __all__ = [
     "TrackerOutput",
     "VirtualClock",
     "__version__",
+    "load_predictor",
 ]

@@ -11,7 +11,7 @@ from pvtpp.cliutil import add_subcommands, make_parser, run
 from pvtpp.registries import ALL
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = []
+SUBCOMMAND_MODULES: list[str] = ["pvtpp.train.cli"]
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

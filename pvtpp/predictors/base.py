@@ -51,3 +51,23 @@ class Predictor(ABC):
     def predict_at_time(self, t_s: float) -> Prediction:
         """Forecast the box at world time ``t_s`` (fractional frame ``t_s * fps``)."""
         return self.predict([t_s * self.fps])[0]
+
+    def pre_forecast(self, frame_index: int) -> Box | None:
+        """Where the target should be in ``frame_index`` (the frame the tracker is about to process),
+        for trackers that can centre their search region on it (the 2021 PVT "pre-forecaster").
+
+        None (the default) means this predictor gives no such hint.
+        """
+        return None
+
+
+def official_target_offsets(gap_frames: int, num_heads: int, eta_frames: int = 2) -> list[int]:
+    """The official "dynamic" schedule's forecast offsets after a tracker step of ``gap_frames``.
+
+    When the tracker, free again, grabs a frame ``gap_frames`` after the previous one, the learned
+    predictors forecast offsets ``gap … min(2·gap + eta, N)`` from the latest processed frame
+    (empty when ``gap >= N``: that gap is not bridged).
+    """
+    if gap_frames < 1:
+        raise ValueError(f"gap_frames must be >= 1, got {gap_frames}")
+    return list(range(gap_frames, min(2 * gap_frames + eta_frames, num_heads) + 1))

@@ -1,0 +1,1 @@
+"""Neural network modules (pure nn.Module: tensors in, tensors out)."""

@@ -1,0 +1,305 @@
+"""PVT++ predictor networks: motion ``P_M``, visual ``P_V`` and joint ``P_MV`` (late fusion).
+
+Pure modules: tensors in, raw network outputs out. The relative motion factor (multiplying the
+outputs by the mean absolute per-frame motion), the schedule and the box conversion live in
+:mod:`pvtpp.predictors.learned`, not here.
+
+Attribute names, layer order and tensor shapes follow the official release (``LB_v5``,
+``LBv_v5``, ``MV_v16``), so an official ``state_dict`` loads key for key:
+
+* motion: per-step ``Linear(8, h1) + LayerNorm + ReLU`` → ``Conv1d(h1, h1, 3, pad 1) + BN + ReLU``
+  over time → mean over time → ``Linear(h1, h2) + BN + ReLU`` → N heads ``Linear(h2, h3)`` →
+  shared ``LayerNorm + ReLU + Linear(h3, 4)``;
+* visual: ``Conv2d(C, c, 3)`` + BN + ReLU on template and on each search feature → depth-wise
+  cross-correlation → ``1x1 conv + BN + ReLU`` → ``Conv3d(c, c, 3, pad 1) + BN + ReLU`` over
+  (time, H, W) → mean → the same decoder; an auxiliary localisation branch (``1x1 conv + BN +
+  ReLU + 1x1 conv to 4``, spatial mean) used only in training;
+* joint: both encoders, and three decoders (motion, visual, concat(visual, motion)); only the joint
+  one is used at inference, the other two are auxiliary in training.
+
+An unused ``head`` module sits next to the per-offset heads (the official code clones it), so it
+is kept for checkpoint compatibility.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = [
+    "JointPredictorNet",
+    "MotionPredictorNet",
+    "VisualPredictorNet",
+    "count_macs",
+    "xcorr_depthwise",
+]
+
+MOTION_INPUT_DIM = 8  # [dx/w, dy/h, log w ratio, log h ratio] and the same divided by the frame gap
+
+
+def xcorr_depthwise(search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """Channel-wise cross-correlation of ``search`` (B×C×H×W) with ``kernel`` (B×C×h×w)."""
+    b, c = kernel.shape[:2]
+    out = F.conv2d(
+        search.reshape(1, b * c, search.shape[2], search.shape[3]),
+        kernel.reshape(b * c, 1, kernel.shape[2], kernel.shape[3]),
+        groups=b * c,
+    )
+    return out.reshape(b, c, out.shape[2], out.shape[3])
+
+
+def _decoder(hidden_3: int) -> nn.Sequential:
+    return nn.Sequential(nn.LayerNorm(hidden_3), nn.ReLU(), nn.Linear(hidden_3, 4))
+
+
+def _mid(in_dim: int, hidden_2: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_dim, hidden_2), nn.BatchNorm1d(hidden_2), nn.ReLU())
+
+
+def _clones(module: nn.Module, n: int) -> nn.ModuleList:
+    return nn.ModuleList(copy.deepcopy(module) for _ in range(n))
+
+
+def _visual_encoder(in_ch: int, hid: int, k: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(in_ch, hid, kernel_size=k, bias=False), nn.BatchNorm2d(hid), nn.ReLU())
+
+
+def _pointwise(hid: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(hid, hid, kernel_size=1, bias=False), nn.BatchNorm2d(hid), nn.ReLU())
+
+
+def _loc_head(hid: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(hid, hid, kernel_size=1, bias=False),
+        nn.BatchNorm2d(hid),
+        nn.ReLU(),
+        nn.Conv2d(hid, 4, kernel_size=1),
+    )
+
+
+def _init_weights(root: nn.Module, zero_conv1d_bias: bool) -> None:
+    """Kaiming-normal (fan-out, ReLU) on every linear and conv layer, zero linear biases."""
+    for m in root.modules():
+        if isinstance(m, nn.Linear):
+            nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            nn.init.zeros_(m.bias)
+        elif isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Conv3d)):
+            nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            if isinstance(m, nn.Conv1d) and zero_conv1d_bias and m.bias is not None:
+                nn.init.zeros_(m.bias)
+
+
+def _decode(cue: torch.Tensor, heads: nn.ModuleList, decoder: nn.Sequential) -> torch.Tensor:
+    """B×h2 cue -> B×N×4: one linear head per future offset, then the shared decoder."""
+    return decoder(torch.stack([h(cue) for h in heads], dim=1))
+
+
+def _check(name: str, x: torch.Tensor, dims: int) -> None:
+    if x.dim() != dims:
+        raise ValueError(f"{name}: expected a {dims}-D tensor, got shape {tuple(x.shape)}")
+
+
+class MotionPredictorNet(nn.Module):
+    """``P_M``: ``forward(motion: B×k×8) -> B×N×4`` raw motion factors for offsets 1…N."""
+
+    def __init__(
+        self,
+        hidden_1: int = 64,
+        hidden_2: int = 32,
+        hidden_3: int = 32,
+        num_input: int = 3,
+        num_output: int = 3,
+    ) -> None:
+        super().__init__()
+        self.num_input = num_input
+        self.num_output = num_output
+        self.input_encode = nn.Sequential(
+            nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU()
+        )
+        self.temporal = nn.Sequential(
+            nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU()
+        )
+        self.mid_hidden = _mid(hidden_1, hidden_2)
+        self.head = nn.Linear(hidden_2, hidden_3)
+        self.pred_head = _clones(self.head, num_output)
+        self.out_decode = _decoder(hidden_3)
+        _init_weights(self, zero_conv1d_bias=True)
+
+    def forward(self, motion: torch.Tensor) -> torch.Tensor:
+        _check("motion", motion, 3)
+        x = self.input_encode(motion)  # B×k×h1
+        cue = self.temporal(x.transpose(1, 2)).mean(dim=2)  # B×h1
+        return _decode(self.mid_hidden(cue), self.pred_head, self.out_decode)
+
+
+class _VisualEncoder(nn.Module):
+    """Shared by P_V and P_MV: depth-wise correlation of template and search features."""
+
+    conv_kernel: nn.Sequential
+    conv_search: nn.Sequential
+    hidden_conv: nn.Sequential
+    pred_loc_head: nn.Sequential
+
+    def similarity(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
+        """template B×C×7×7, search B×k×C×31×31 -> B×c×k×25×25 (channels, time, H, W)."""
+        _check("template", template, 4)
+        _check("search", search, 5)
+        b, k = search.shape[:2]
+        kern = self.conv_kernel(template)
+        kern = kern.unsqueeze(1).expand(-1, k, -1, -1, -1).reshape(b * k, *kern.shape[1:])
+        srch = self.conv_search(search.reshape(b * k, *search.shape[2:]))
+        sim = self.hidden_conv(xcorr_depthwise(srch, kern))
+        return sim.reshape(b, k, *sim.shape[1:]).transpose(1, 2)
+
+    def auxiliary(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
+        """Auxiliary localisation branch (training only): template B×C×7×7, one search B×C×31×31
+        -> B×4 estimate of the current frame's motion."""
+        _check("template", template, 4)
+        _check("search", search, 4)
+        sim = xcorr_depthwise(self.conv_search(search), self.conv_kernel(template))
+        return self.pred_loc_head(sim).mean(dim=(2, 3))
+
+
+class VisualPredictorNet(_VisualEncoder):
+    """``P_V``: ``forward(template B×C×7×7, search B×k×C×31×31) -> B×N×4``."""
+
+    def __init__(
+        self,
+        dwconv_k: int = 3,
+        dwconv_id: int = 256,
+        dwconv_hd: int = 64,
+        hidden_2: int = 32,
+        hidden_3: int = 32,
+        num_input: int = 3,
+        num_output: int = 3,
+    ) -> None:
+        super().__init__()
+        self.num_input = num_input
+        self.num_output = num_output
+        self.conv_kernel = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.conv_search = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.hidden_conv = _pointwise(dwconv_hd)
+        self.interact = nn.Sequential(
+            nn.Conv3d(dwconv_hd, dwconv_hd, (3, 3, 3), padding=(1, 1, 1)),
+            nn.BatchNorm3d(dwconv_hd),
+            nn.ReLU(),
+        )
+        self.mid_hidden_v = _mid(dwconv_hd, hidden_2)
+        self.head = nn.Linear(hidden_2, hidden_3)
+        self.pred_head_v = _clones(self.head, num_output)
+        self.out_decode_v = _decoder(hidden_3)
+        self.pred_loc_head = _loc_head(dwconv_hd)
+        _init_weights(self, zero_conv1d_bias=False)
+
+    def forward(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
+        cue = self.interact(self.similarity(template, search)).mean(dim=(2, 3, 4))
+        return _decode(self.mid_hidden_v(cue), self.pred_head_v, self.out_decode_v)
+
+
+class JointPredictorNet(_VisualEncoder):
+    """``P_MV``: ``forward(motion B×k×8, template B×C×7×7, search B×k×C×31×31) -> B×N×4``.
+
+    :meth:`forward_all` also returns the motion-only and visual-only decoders' outputs (auxiliary
+    in training).
+    """
+
+    def __init__(
+        self,
+        dwconv_k: int = 3,
+        dwconv_id: int = 256,
+        dwconv_hd: int = 64,
+        hidden_1: int = 64,
+        hidden_2: int = 32,
+        hidden_3: int = 32,
+        num_input: int = 3,
+        num_output: int = 3,
+    ) -> None:
+        super().__init__()
+        self.num_input = num_input
+        self.num_output = num_output
+        self.conv_kernel = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.conv_search = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.hidden_conv = _pointwise(dwconv_hd)
+        self.input_encode = nn.Sequential(
+            nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU()
+        )
+        self.interact_m = nn.Sequential(
+            nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU()
+        )
+        self.interact_v = nn.Sequential(
+            nn.Conv3d(dwconv_hd, dwconv_hd, (3, 3, 3), padding=(1, 1, 1)),
+            nn.BatchNorm3d(dwconv_hd),
+            nn.ReLU(),
+        )
+        self.mid_hidden_m = _mid(hidden_1, hidden_2)
+        self.mid_hidden_v = _mid(dwconv_hd, hidden_2)
+        self.mid_hidden_mv = _mid(hidden_1 + dwconv_hd, hidden_2)
+        self.head = nn.Linear(hidden_2, hidden_3)
+        self.pred_head_v = _clones(self.head, num_output)
+        self.pred_head_m = _clones(self.head, num_output)
+        self.pred_head_mv = _clones(self.head, num_output)
+        self.out_decode_v = _decoder(hidden_3)
+        self.out_decode_m = _decoder(hidden_3)
+        self.out_decode_mv = _decoder(hidden_3)
+        self.pred_loc_head = _loc_head(dwconv_hd)
+        _init_weights(self, zero_conv1d_bias=False)
+
+    def _cues(
+        self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        _check("motion", motion, 3)
+        visual = self.interact_v(self.similarity(template, search)).mean(dim=(2, 3, 4))
+        moving = self.interact_m(self.input_encode(motion).transpose(1, 2)).mean(dim=2)
+        return visual, moving
+
+    def forward(self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
+        visual, moving = self._cues(motion, template, search)
+        return _decode(
+            self.mid_hidden_mv(torch.cat([visual, moving], dim=1)), self.pred_head_mv, self.out_decode_mv
+        )
+
+    def forward_all(
+        self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(motion decoder, visual decoder, joint decoder) outputs, each B×N×4."""
+        visual, moving = self._cues(motion, template, search)
+        out_m = _decode(self.mid_hidden_m(moving), self.pred_head_m, self.out_decode_m)
+        out_v = _decode(self.mid_hidden_v(visual), self.pred_head_v, self.out_decode_v)
+        joint = self.mid_hidden_mv(torch.cat([visual, moving], dim=1))
+        return out_m, out_v, _decode(joint, self.pred_head_mv, self.out_decode_mv)
+
+
+def count_macs(module: nn.Module, *inputs: torch.Tensor) -> int:
+    """Multiply-accumulates of one forward pass, counted from the linear and conv layers' shapes."""
+    total = 0
+
+    def hook(m: nn.Module, args: tuple, out: torch.Tensor) -> None:
+        nonlocal total
+        if isinstance(m, nn.Linear):
+            total += out.numel() * m.in_features
+        elif isinstance(m, (nn.Conv1d, nn.Conv2d, nn.Conv3d)):
+            k = 1
+            for s in m.kernel_size:
+                k *= s
+            total += out.numel() * (m.in_channels // m.groups) * k
+
+    handles = [m.register_forward_hook(hook) for m in module.modules() if not list(m.children())]
+    try:
+        with torch.no_grad():
+            module(*inputs)
+    finally:
+        for h in handles:
+            h.remove()
+    # the depth-wise correlation is a functional conv: count it separately
+    if isinstance(module, _VisualEncoder) and len(inputs) >= 2:
+        search = inputs[-1]
+        b, k = search.shape[:2]
+        hid = module.conv_search[0].out_channels
+        ks = module.conv_kernel[0].kernel_size[0]
+        t_out = inputs[-2].shape[-1] - ks + 1
+        s_out = search.shape[-1] - ks + 1
+        total += b * k * hid * (s_out - t_out + 1) ** 2 * t_out * t_out
+    return total

@@ -1,0 +1,302 @@
+"""The learned PVT++ predictors: ``pvtpp-m`` (motion), ``pvtpp-v`` (visual), ``pvtpp-mv`` (joint).
+
+Each wraps a network from :mod:`pvtpp.models.predictors` with the parts that live outside it:
+the tracker history, the k × 8 motion input, the relative motion factor, the box conversion and
+the schedule (:class:`ScheduleConfig`). One forward pass gives the forecasts for offsets 1…N after
+the latest processed frame; fractional offsets (``predict_at_time``) interpolate linearly between
+neighbouring heads in motion space (offset 0 is the latest box itself).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from pvtpp.predictors.base import Predictor
+from pvtpp.predictors.motion_factor import apply_motion, box_motion, motion_input
+from pvtpp.trackers.base import TrackerFeatures
+from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
+
+__all__ = [
+    "JointPredictor",
+    "LearnedPredictor",
+    "MotionPredictor",
+    "ScheduleConfig",
+    "VisualPredictor",
+]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_MOTION_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m.pt"
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    """When a learned predictor forecasts, and how far.
+
+    ``min_motions``: motions (tracker outputs after the init box) needed first; the official
+    on-board script needs more than 3 tracked frames, i.e. 3 motions.
+    ``max_gap_frames``: the largest frame gap of the latest tracker step that is bridged; None
+    means ``N - 1`` (the official rule: gap < N).
+    ``max_offset_frames``: the farthest target offset; None means N (the last head). Targets beyond
+    it, and all targets when a rule above fails, get the latest tracker box.
+    ``pad``: how missing motions are filled when fewer than k exist (``replicate`` the earliest, as
+    the official motion and visual predictors do, or ``zeros``, as the joint one does).
+    """
+
+    min_motions: int = 3
+    max_gap_frames: int | None = None
+    max_offset_frames: float | None = None
+    pad: Literal["replicate", "zeros"] = "replicate"
+
+    def __post_init__(self) -> None:
+        if self.min_motions < 1:
+            raise ValueError(f"min_motions must be >= 1, got {self.min_motions}")
+        if self.max_gap_frames is not None and self.max_gap_frames < 1:
+            raise ValueError(f"max_gap_frames must be >= 1, got {self.max_gap_frames}")
+        if self.max_offset_frames is not None and not self.max_offset_frames > 0:
+            raise ValueError(f"max_offset_frames must be > 0, got {self.max_offset_frames}")
+        if self.pad not in ("replicate", "zeros"):
+            raise ValueError(f"pad must be 'replicate' or 'zeros', got {self.pad!r}")
+
+
+def _as_tensor(x: Any, where: str, dims: int) -> Any:
+    import torch
+
+    t = torch.as_tensor(x, dtype=torch.float32)
+    if t.dim() == dims + 1 and t.shape[0] == 1:
+        t = t[0]
+    if t.dim() != dims:
+        raise ValueError(f"{where}: expected a (1×){dims}-D feature, got shape {tuple(t.shape)}")
+    if not bool(torch.isfinite(t).all()):
+        raise ValueError(f"{where}: feature contains NaN or infinite values")
+    return t
+
+
+class LearnedPredictor(Predictor):
+    """Shared machinery of the learned predictors; subclasses define :meth:`_raw_output`."""
+
+    kind: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        fps: float = 30.0,
+        checkpoint: str | Path | None = None,
+        network: Any = None,
+        schedule: ScheduleConfig | None = None,
+        motion_factor: bool = True,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__(fps)
+        import torch
+
+        self.device = torch.device(device)
+        self.motion_factor = motion_factor
+        self.checkpoint_path: Path | None = None
+        if network is None:
+            checkpoint = checkpoint if checkpoint is not None else self._default_checkpoint()
+            if checkpoint is None:
+                log.warning("%s: no checkpoint given, using a randomly initialised network", self.name)
+                network = self._build_default_network()
+            else:
+                from pvtpp.predictors.loading import read_predictor_checkpoint
+
+                loaded = read_predictor_checkpoint(checkpoint, expect_kind=self.kind)
+                network = loaded.network
+                self.motion_factor = loaded.motion_factor
+                if schedule is None and loaded.schedule is not None:
+                    schedule = loaded.schedule
+                self.checkpoint_path = Path(checkpoint)
+        self.network = network.to(self.device).eval()
+        self.num_heads = int(network.num_output)
+        self.k = int(network.num_input)
+        self.schedule = schedule or ScheduleConfig(pad="zeros" if self.kind == "joint" else "replicate")
+        self._frames: deque[int] = deque(maxlen=self.k + 1)
+        self._boxes: deque[np.ndarray] = deque(maxlen=self.k + 1)
+        self._search: deque[Any] = deque(maxlen=self.k)
+        self._template: Any = None
+        self._n_motions = 0
+        self._box: Box | None = None
+        self._t_s = float("nan")
+        self._cache: tuple[int, np.ndarray] | None = None
+
+    # ----- construction hooks ----------------------------------------------------------------------
+    def _default_checkpoint(self) -> Path | None:
+        return None
+
+    def _build_default_network(self) -> Any:
+        raise NotImplementedError
+
+    # ----- contract ------------------------------------------------------------------------------------
+    def reset(
+        self, init_box: Box, frame_index: int = 0, image_size_px: tuple[int, int] | None = None
+    ) -> None:
+        self._box = init_box.validated("init_box")
+        self._frames.clear()
+        self._boxes.clear()
+        self._search.clear()
+        self._template = None
+        self._frames.append(int(frame_index))
+        self._boxes.append(np.asarray(self._box.to_center(), dtype=np.float64))
+        self._n_motions = 0
+        self._t_s = float("nan")
+        self._cache = None
+
+    def update(self, result: TrackResult, features: TrackerFeatures | None = None) -> None:
+        if self._box is None:
+            raise RuntimeError("update() before reset()")
+        box = result.box.validated(f"tracker box of frame {result.frame_index}")
+        if result.frame_index <= self._frames[-1]:
+            raise ValueError(f"frame {result.frame_index} is not after the latest frame {self._frames[-1]}")
+        if self.requires_features:
+            self._take_features(result.frame_index, features)
+        self._frames.append(result.frame_index)
+        self._boxes.append(np.asarray(box.to_center(), dtype=np.float64))
+        self._box = box
+        self._t_s = result.t_done_s
+        self._n_motions += 1
+        self._cache = None
+
+    def _take_features(self, frame_index: int, features: TrackerFeatures | None) -> None:
+        where = f"{self.name}: features of frame {frame_index}"
+        if features is None or features.search is None:
+            raise ValueError(f"{where}: this predictor needs the tracker's template and search features")
+        if features.template is not None:
+            self._template = _as_tensor(features.template, f"{where} (template)", 3).to(self.device)
+        if self._template is None:
+            raise ValueError(f"{where}: no template feature was ever given")
+        self._search.append(_as_tensor(features.search, f"{where} (search)", 3).to(self.device))
+
+    def _bridgeable(self) -> bool:
+        if self._n_motions < self.schedule.min_motions:
+            return False
+        gap = self._frames[-1] - self._frames[-2]
+        max_gap = self.schedule.max_gap_frames or (self.num_heads - 1)
+        return gap <= max_gap
+
+    def motion_array(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current network input (k×8, float32) and motion factor (4,), with padding applied."""
+        frames = np.asarray(self._frames, dtype=np.float64)
+        boxes = np.stack(self._boxes)
+        motions = box_motion(boxes[:-1], boxes[1:])
+        gaps = np.diff(frames)
+        n = len(gaps)
+        x = np.zeros((self.k, 8), dtype=np.float64)
+        x[self.k - n :] = motion_input(motions[-self.k :], gaps[-self.k :])
+        if n < self.k and self.schedule.pad == "replicate":
+            x[: self.k - n] = x[self.k - n]
+        # the motion factor is the mean over the k (padded) steps of |m / gap|
+        scale = np.abs(x[:, 4:]).mean(axis=0)
+        return x.astype(np.float32), scale
+
+    def _search_stack(self) -> Any:
+        import torch
+
+        items = list(self._search)
+        if len(items) < self.k:
+            pad = items[0] if self.schedule.pad == "replicate" else torch.zeros_like(items[0])
+            items = [pad] * (self.k - len(items)) + items
+        return torch.stack(items, dim=0).unsqueeze(0)
+
+    def _raw_output(self, motion: Any) -> Any:
+        raise NotImplementedError
+
+    def forecast_motions(self) -> np.ndarray:
+        """The predicted motions (N×4) from the latest box for offsets 1…N."""
+        import torch
+
+        if self._cache is not None and self._cache[0] == self._frames[-1]:
+            return self._cache[1]
+        x, scale = self.motion_array()
+        with torch.no_grad():
+            raw = self._raw_output(torch.from_numpy(x).unsqueeze(0).to(self.device))[0]
+        out = raw.detach().cpu().double().numpy()
+        if self.motion_factor:
+            out = out * scale[None, :]
+        self._cache = (self._frames[-1], out)
+        return out
+
+    def predict(self, target_frames: Sequence[float]) -> list[Prediction]:
+        if self._box is None:
+            raise RuntimeError("predict() before reset()")
+        latest = self._frames[-1]
+        fallback = PredictionSource.INIT if self._n_motions == 0 else PredictionSource.TRACKER
+        max_offset = self.schedule.max_offset_frames or float(self.num_heads)
+        max_offset = min(max_offset, float(self.num_heads))
+        ok = self._bridgeable()
+        motions = self.forecast_motions() if ok and target_frames else None
+        out = []
+        for target in target_frames:
+            target = float(target)
+            d = target - latest
+            if motions is None or not (0.0 < d <= max_offset):
+                out.append(Prediction(target, self._box, fallback, latest, self._t_s))
+                continue
+            lo = math.floor(d)
+            frac = d - lo
+            m_lo = motions[lo - 1] if lo >= 1 else np.zeros(4)
+            m = m_lo if frac == 0.0 else (1.0 - frac) * m_lo + frac * motions[lo]
+            cx, cy, w, h = apply_motion(self._boxes[-1], m)
+            box = Box.from_center((cx, cy, w, h))
+            if not box.is_valid():
+                out.append(Prediction(target, self._box, fallback, latest, self._t_s))
+                continue
+            out.append(Prediction(target, box, PredictionSource.PREDICTOR, latest, self._t_s))
+        return out
+
+
+class MotionPredictor(LearnedPredictor):
+    """``pvtpp-m``: motion-only P_M. Defaults to the shipped ``weights/pvtpp_m.pt``."""
+
+    name = "pvtpp-m"
+    kind = "motion"
+
+    def _default_checkpoint(self) -> Path | None:
+        return DEFAULT_MOTION_CHECKPOINT
+
+    def _build_default_network(self) -> Any:
+        from pvtpp.models.predictors import MotionPredictorNet
+
+        return MotionPredictorNet()
+
+    def _raw_output(self, motion: Any) -> Any:
+        return self.network(motion)
+
+
+class VisualPredictor(LearnedPredictor):
+    """``pvtpp-v``: visual P_V, fed the tracker's template and search features."""
+
+    name = "pvtpp-v"
+    kind = "visual"
+    requires_features = True
+
+    def _build_default_network(self) -> Any:
+        from pvtpp.models.predictors import VisualPredictorNet
+
+        return VisualPredictorNet()
+
+    def _raw_output(self, motion: Any) -> Any:
+        return self.network(self._template.unsqueeze(0), self._search_stack())
+
+
+class JointPredictor(LearnedPredictor):
+    """``pvtpp-mv``: joint P_MV (motion and visual cues, late fusion)."""
+
+    name = "pvtpp-mv"
+    kind = "joint"
+    requires_features = True
+
+    def _build_default_network(self) -> Any:
+        from pvtpp.models.predictors import JointPredictorNet
+
+        return JointPredictorNet()
+
+    def _raw_output(self, motion: Any) -> Any:
+        return self.network(motion, self._template.unsqueeze(0), self._search_stack())

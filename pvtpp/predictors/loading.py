@@ -1,0 +1,279 @@
+"""Loading predictor checkpoints: the project's own and the official PVT++ releases.
+
+Project checkpoints (written by ``pvtpp train``) are dicts with ``format`` = ``pvtpp.predictor``,
+the network ``kind`` (motion / visual / joint) and its constructor arguments, the schedule, the
+training config, and the network tensors under ``predictor.`` in ``state_dict``. Learnable-KF
+checkpoints have ``format`` = ``pvtpp.kalman`` and the noise diagonals.
+
+Official checkpoints are ``{'epoch', 'state_dict', 'optimizer'}`` (or a bare state_dict) with the
+predictor tensors under ``predictor.`` (possibly ``module.predictor.``) next to the tracker's
+``backbone.*`` / ``neck.*`` / ``rpn_head.*``. The layout (motion ``LB_v5``, visual ``LBv_v5``, joint
+``MV_v16``) is detected from the keys and the network sizes from the tensor shapes. Files are read
+with ``torch.load(weights_only=True)``: a pickle that would run code is refused.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pvtpp.config import from_dict
+
+__all__ = [
+    "CheckpointError",
+    "LoadedNetwork",
+    "build_network",
+    "detect_layout",
+    "expected_keys",
+    "extract_predictor_state",
+    "load_predictor",
+    "read_kalman_checkpoint",
+    "read_predictor_checkpoint",
+]
+
+PROJECT_FORMAT = "pvtpp.predictor"
+KALMAN_FORMAT = "pvtpp.kalman"
+KINDS = ("motion", "visual", "joint")
+KIND_TO_ID = {"motion": "pvtpp-m", "visual": "pvtpp-v", "joint": "pvtpp-mv"}
+
+# a key that only that layout has
+_SIGNATURE = {"joint": "interact_m.0.weight", "visual": "interact.0.weight", "motion": "temporal.0.weight"}
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read or does not match a predictor layout."""
+
+
+@dataclass
+class LoadedNetwork:
+    kind: str
+    network: Any
+    net_kwargs: dict
+    motion_factor: bool = True
+    schedule: Any = None
+    config: dict | None = None
+    source: str = "project"  # or "official"
+
+
+def _network_class(kind: str) -> Any:
+    from pvtpp.models import predictors as nets
+
+    return {
+        "motion": nets.MotionPredictorNet,
+        "visual": nets.VisualPredictorNet,
+        "joint": nets.JointPredictorNet,
+    }[kind]
+
+
+def build_network(kind: str, **kwargs: Any) -> Any:
+    if kind not in KINDS:
+        raise ValueError(f"unknown predictor network kind {kind!r} (known: {', '.join(KINDS)})")
+    return _network_class(kind)(**kwargs)
+
+
+def expected_keys(kind: str, **kwargs: Any) -> list[str]:
+    return list(build_network(kind, **kwargs).state_dict().keys())
+
+
+def _torch_load(path: Path) -> Any:
+    import pickle
+
+    import torch
+
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(
+            f"{path}: refused to load: the file is not a plain tensor checkpoint ({exc})"
+        ) from exc
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a readable torch checkpoint ({exc})") from exc
+
+
+def extract_predictor_state(obj: Any, where: str = "checkpoint") -> dict[str, Any]:
+    """The predictor tensors of an official or project checkpoint, with prefixes stripped."""
+    import torch
+
+    state = obj.get("state_dict", obj) if isinstance(obj, dict) else None
+    if not isinstance(state, dict) or not all(isinstance(k, str) for k in state):
+        raise CheckpointError(f"{where}: no state_dict mapping found")
+    out: dict[str, Any] = {}
+    have_prefix = any(re.match(r"^(module\.)?predictor\.", k) for k in state)
+    for key, value in state.items():
+        k = key[len("module.") :] if key.startswith("module.") else key
+        if have_prefix:
+            if not k.startswith("predictor."):
+                continue  # tracker tensors (backbone, neck, rpn_head) of a full model
+            k = k[len("predictor.") :]
+        if not isinstance(value, torch.Tensor):
+            raise CheckpointError(f"{where}: state_dict entry {key!r} is not a tensor")
+        out[k] = value
+    if not out:
+        raise CheckpointError(f"{where}: the state_dict holds no predictor tensors")
+    return out
+
+
+def detect_layout(state: dict[str, Any]) -> str | None:
+    for kind in ("joint", "visual", "motion"):
+        if _SIGNATURE[kind] in state:
+            return kind
+    return None
+
+
+def _count(state: dict[str, Any], prefix: str) -> int:
+    return len({k.split(".")[1] for k in state if k.startswith(prefix + ".") and k.endswith(".weight")})
+
+
+def _infer_kwargs(kind: str, s: dict[str, Any]) -> dict[str, int]:
+    def shape(key: str, dim: int) -> int:
+        if key not in s:
+            raise KeyError(key)
+        return int(s[key].shape[dim])
+
+    if kind == "motion":
+        return {
+            "hidden_1": shape("input_encode.0.weight", 0),
+            "hidden_2": shape("mid_hidden.0.weight", 0),
+            "hidden_3": shape("head.weight", 0),
+            "num_output": _count(s, "pred_head"),
+        }
+    vis = {
+        "dwconv_k": shape("conv_kernel.0.weight", 2),
+        "dwconv_id": shape("conv_kernel.0.weight", 1),
+        "dwconv_hd": shape("conv_kernel.0.weight", 0),
+        "hidden_2": shape("mid_hidden_v.0.weight", 0),
+        "hidden_3": shape("head.weight", 0),
+        "num_output": _count(s, "pred_head_v"),
+    }
+    if kind == "joint":
+        vis["hidden_1"] = shape("input_encode.0.weight", 0)
+    return vis
+
+
+def _key_report(kind: str, state: dict[str, Any], kwargs: dict | None = None) -> str:
+    want = set(expected_keys(kind, **(kwargs or {})))
+    have = set(state)
+    missing = sorted(want - have)
+    unexpected = sorted(have - want)
+    return f"as {kind}: missing keys {missing}; unexpected keys {unexpected}"
+
+
+def network_from_state(
+    state: dict[str, Any], where: str, kind: str | None = None, kwargs: dict | None = None
+):
+    """Build the network matching ``state`` and load it strictly; errors list the key differences."""
+    detected = detect_layout(state)
+    if kind is None:
+        kind = detected
+    if kind is None:
+        reports = "; ".join(_key_report(k, state) for k in KINDS)
+        raise CheckpointError(f"{where}: matches no predictor layout (motion, visual, joint): {reports}")
+    if detected is not None and detected != kind:
+        raise CheckpointError(f"{where}: holds a {detected} predictor, expected {kind}")
+    if kwargs is None:
+        try:
+            kwargs = _infer_kwargs(kind, state)
+        except KeyError as exc:
+            raise CheckpointError(
+                f"{where}: {_key_report(kind, state)} (cannot size the network: {exc})"
+            ) from None
+    net = build_network(kind, **kwargs)
+    want = set(net.state_dict())
+    if want != set(state):
+        raise CheckpointError(f"{where}: {_key_report(kind, state, kwargs)}")
+    try:
+        net.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{where}: tensor shapes do not match the {kind} network: {exc}") from exc
+    return kind, net, kwargs
+
+
+def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) -> LoadedNetwork:
+    """Read a project or official predictor checkpoint into a network (eval mode)."""
+    path = Path(path)
+    obj = _torch_load(path)
+    where = str(path)
+    if isinstance(obj, dict) and obj.get("format") == KALMAN_FORMAT:
+        raise CheckpointError(f"{where}: a Kalman-filter checkpoint, not a network (use kf-learned)")
+    if isinstance(obj, dict) and obj.get("format") == PROJECT_FORMAT:
+        from pvtpp.predictors.learned import ScheduleConfig
+
+        kind = obj.get("kind")
+        if kind not in KINDS:
+            raise CheckpointError(f"{where}: unknown network kind {kind!r}")
+        kwargs = dict(obj.get("net", {}))
+        state = extract_predictor_state(obj, where)
+        kind, net, kwargs = network_from_state(
+            state, where, kind if expect_kind is None else expect_kind, kwargs
+        )
+        sched = obj.get("schedule")
+        schedule = from_dict(ScheduleConfig, sched, source=f"{where} schedule") if sched else None
+        return LoadedNetwork(
+            kind,
+            net.eval(),
+            kwargs,
+            bool(obj.get("motion_factor", True)),
+            schedule,
+            obj.get("config"),
+            "project",
+        )
+    state = extract_predictor_state(obj, where)
+    kind, net, kwargs = network_from_state(state, where, expect_kind)
+    return LoadedNetwork(kind, net.eval(), kwargs, True, None, None, "official")
+
+
+def read_kalman_checkpoint(path: str | Path):
+    from pvtpp.predictors.kalman import KalmanParams
+
+    path = Path(path)
+    obj = _torch_load(path)
+    if not isinstance(obj, dict) or obj.get("format") != KALMAN_FORMAT:
+        raise CheckpointError(f"{path}: not a learnable-KF checkpoint (format {KALMAN_FORMAT!r} expected)")
+    try:
+        return KalmanParams(
+            q_diag=tuple(obj["q_diag"]), r_diag=tuple(obj["r_diag"]), p0_diag=tuple(obj["p0_diag"])
+        )
+    except KeyError as exc:
+        raise CheckpointError(f"{path}: learnable-KF checkpoint lacks {exc}") from None
+    except ValueError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
+
+
+def load_predictor(path_or_name: str | Path, **overrides: Any):
+    """A ready :class:`~pvtpp.predictors.base.Predictor` from a registry id or a checkpoint file.
+
+    Registry ids (``none``, ``kf``, ``pvt-dual-kf``, ``kf-learned``, ``pvtpp-m``, ``pvtpp-v``,
+    ``pvtpp-mv``) are built with ``overrides`` as keyword arguments. A file is read as a project or
+    official checkpoint; the network kind is detected from its keys, and the predictor exposes it
+    as ``predictor.network``.
+    """
+    from pvtpp.registries import PREDICTORS
+
+    text = str(path_or_name)
+    p = Path(text)
+    if not p.suffix and not p.exists() and text in PREDICTORS:
+        return PREDICTORS.load(text)(**overrides)
+    if not p.exists():
+        if text in PREDICTORS:
+            return PREDICTORS.load(text)(**overrides)
+        raise CheckpointError(
+            f"{text}: neither a checkpoint file nor a registered predictor (known: {', '.join(PREDICTORS.ids())})"
+        )
+    obj_kind = None
+    probe = _torch_load(p)
+    if isinstance(probe, dict) and probe.get("format") == KALMAN_FORMAT:
+        return PREDICTORS.load("kf-learned")(checkpoint=p, **overrides)
+    loaded = read_predictor_checkpoint(p)
+    obj_kind = loaded.kind
+    cls = PREDICTORS.load(KIND_TO_ID[obj_kind])
+    kwargs: dict[str, Any] = {"network": loaded.network, "motion_factor": loaded.motion_factor}
+    if loaded.schedule is not None:
+        kwargs["schedule"] = loaded.schedule
+    kwargs.update(overrides)
+    predictor = cls(**kwargs)
+    predictor.checkpoint_path = p
+    return predictor

@@ -1,0 +1,36 @@
+"""``pvtpp train``: train a PVT++ predictor (or the learnable KF) from a YAML config."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train a predictor (P_M, P_V, P_MV or the learnable KF)",
+        description="Train a predictor from a YAML config (see docs/predictors.md). The checkpoint "
+        "(with its config) is rewritten atomically after every epoch; --resume continues it.",
+    )
+    p.add_argument("--config", help="YAML training config (defaults: official P_M settings)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", required=True, help="checkpoint path to write (.pt)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:0 ...")
+    p.add_argument("--resume", action="store_true", help="continue the checkpoint at --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pvtpp.config import ConfigError, load_config
+    from pvtpp.train.config import TrainConfig
+    from pvtpp.train.run import train
+
+    try:
+        cfg = load_config(TrainConfig, args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"error: {exc}")
+        return 2
+    path = train(cfg, args.out, device=args.device, resume=args.resume, progress=not args.no_progress)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,91 @@
+"""The training configuration (YAML -> dataclasses via :mod:`pvtpp.config`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from pvtpp.train.trajectories import TrajectoryConfig
+
+__all__ = ["DataConfig", "LossConfig", "NetConfig", "OptimConfig", "SamplingSection", "TrainConfig"]
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Which model to train: a PVT++ network (``motion``, ``visual``, ``joint``) or the learnable KF."""
+
+    kind: Literal["motion", "visual", "joint", "kalman"] = "motion"
+    hidden_1: int = 64
+    hidden_2: int = 32
+    hidden_3: int = 32
+    num_input: int = 3
+    num_output: int = 3
+    dwconv_k: int = 3
+    dwconv_id: int = 256
+    dwconv_hd: int = 64
+    motion_factor: bool = True  # false: predict raw motion (the paper's ablation)
+
+    def network_kwargs(self) -> dict[str, int]:
+        common = {"hidden_2": self.hidden_2, "hidden_3": self.hidden_3}
+        common |= {"num_input": self.num_input, "num_output": self.num_output}
+        if self.kind == "motion":
+            return {"hidden_1": self.hidden_1, **common}
+        vis = {"dwconv_k": self.dwconv_k, "dwconv_id": self.dwconv_id, "dwconv_hd": self.dwconv_hd, **common}
+        if self.kind == "joint":
+            vis["hidden_1"] = self.hidden_1
+        return vis
+
+
+@dataclass(frozen=True)
+class SamplingSection:
+    latency_frames: int = 3
+    jitter_frames: int = 1
+    template_range_frames: int = 100
+    samples_per_epoch: int = 10000
+    input_noise: float = 0.0
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """``synthetic``: seeded box trajectories; ``pysot-json``: a PySOT ``train.json``;
+    ``got10k`` / ``lasot``: the raw folder layouts (``path`` is the dataset root)."""
+
+    source: Literal["synthetic", "pysot-json", "got10k", "lasot"] = "synthetic"
+    path: str = ""
+    seed: int = 1
+    synthetic: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """AdamW with step decay; official P_M: lr 0.01, ×0.1 at epochs 15, 30, 40, 50, 80 of 100."""
+
+    epochs: int = 100
+    batch_size: int = 128
+    lr: float = 0.01
+    weight_decay: float = 1e-4
+    grad_clip: float = 10.0
+    decay_epochs: list[int] = field(default_factory=lambda: [15, 30, 40, 50, 80])
+    decay_factor: float = 0.1
+    neck_lr: float = 1e-4  # joint training with a tracker (P_V / P_MV)
+    head_lr: float = 1e-5
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    motion: float = 0.1
+    visual: float = 0.1
+    joint: float = 1.0
+    auxiliary: float = 0.09
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    net: NetConfig = field(default_factory=NetConfig)
+    sampling: SamplingSection = field(default_factory=SamplingSection)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    features: Literal["random", "tracker"] = "random"  # P_V / P_MV feature source
+    seed: int = 123456
+    threads: int = 1

@@ -1,0 +1,156 @@
+"""Assemble a training run from a :class:`~pvtpp.train.config.TrainConfig` and run it."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pvtpp.config import to_dict
+from pvtpp.train.config import TrainConfig
+
+__all__ = ["load_trajectories", "train"]
+
+log = logging.getLogger(__name__)
+
+
+def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
+    d = cfg.data
+    if d.source == "synthetic":
+        from pvtpp.train.trajectories import make_trajectories
+
+        return make_trajectories(d.synthetic, d.seed)
+    from pvtpp.data import training_sets as ts
+
+    if not d.path:
+        raise ValueError(f"data.path is required for data.source={d.source!r}")
+    if d.source == "pysot-json":
+        return ts.read_pysot_json(d.path)
+    if d.source == "got10k":
+        return ts.read_got10k(d.path)
+    return ts.read_lasot(d.path)
+
+
+def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]]]:
+    """(model, actor, parameter groups)."""
+    from pvtpp.train import actors
+
+    n = cfg.net
+    if n.kind == "kalman":
+        model = actors.KalmanModule()
+        return (
+            model,
+            actors.KalmanActor(model, device),
+            [{"params": list(model.parameters()), "lr": cfg.optim.lr}],
+        )
+    from pvtpp.predictors.loading import build_network
+
+    model = build_network(n.kind, **n.network_kwargs()).to(device)
+    groups: list[dict[str, Any]] = [{"params": list(model.parameters()), "lr": cfg.optim.lr}]
+    if n.kind == "motion":
+        return model, actors.MotionActor(model, n.motion_factor, device), groups
+    if cfg.features != "random":
+        raise ValueError(
+            "features='tracker' needs a tracker providing SiamRPN++ neck features, which is not wired in yet"
+        )
+    feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
+    groups += feats.param_groups()
+    w = cfg.loss
+    if n.kind == "visual":
+        weights = actors.LossWeights(motion=0.0, visual=1.0, joint=0.0, auxiliary=w.auxiliary)
+        return model, actors.VisualActor(model, feats, weights, n.motion_factor, device), groups
+    weights = actors.LossWeights(w.motion, w.visual, w.joint, w.auxiliary)
+    return model, actors.JointActor(model, feats, weights, n.motion_factor, device), groups
+
+
+def _without_epochs(config: Any) -> Any:
+    if not isinstance(config, dict):
+        return config
+    optim = {k: v for k, v in config.get("optim", {}).items() if k != "epochs"}
+    return {**config, "optim": optim}
+
+
+def train(
+    cfg: TrainConfig,
+    out_path: str | Path,
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = True,
+) -> Path:
+    """Train the configured model; the checkpoint at ``out_path`` is rewritten after every epoch."""
+    import torch
+
+    from pvtpp.predictors.loading import KALMAN_FORMAT, PROJECT_FORMAT, _torch_load
+    from pvtpp.train.sampling import SamplingConfig, TemporalSampler
+    from pvtpp.train.trainer import Trainer
+
+    torch.set_num_threads(max(1, cfg.threads))
+    torch.manual_seed(cfg.seed)
+    out_path = Path(out_path)
+    s = cfg.sampling
+    sampler = TemporalSampler(
+        load_trajectories(cfg),
+        SamplingConfig(
+            num_input=cfg.net.num_input,
+            num_targets=cfg.net.num_output,
+            latency_frames=s.latency_frames,
+            jitter_frames=s.jitter_frames,
+            template_range_frames=s.template_range_frames,
+            samples_per_epoch=s.samples_per_epoch,
+            input_noise=s.input_noise,
+        ),
+    )
+    model, actor, groups = _build(cfg, device)
+    o = cfg.optim
+    trainer = Trainer(
+        actor,
+        groups,
+        sampler,
+        epochs=o.epochs,
+        batch_size=o.batch_size,
+        samples_per_epoch=s.samples_per_epoch,
+        weight_decay=o.weight_decay,
+        grad_clip=o.grad_clip,
+        decay_epochs=o.decay_epochs,
+        decay_factor=o.decay_factor,
+        seed=cfg.seed,
+        checkpoint_path=out_path,
+        progress=progress,
+    )
+    config = to_dict(cfg)
+
+    def make_checkpoint(state: Any) -> dict:
+        common = {
+            "epoch": state.epoch,
+            "history": state.history,
+            "optimizer": trainer.optimizer.state_dict(),
+            "config": config,
+        }
+        if cfg.net.kind == "kalman":
+            return {"format": KALMAN_FORMAT, **model.diagonals(), "state_dict": model.state_dict(), **common}
+        sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
+        return {
+            "format": PROJECT_FORMAT,
+            "kind": cfg.net.kind,
+            "net": cfg.net.network_kwargs(),
+            "motion_factor": cfg.net.motion_factor,
+            "schedule": {"pad": "zeros" if cfg.net.kind == "joint" else "replicate"},
+            "state_dict": sd,
+            **common,
+        }
+
+    trainer.make_checkpoint = make_checkpoint
+    if resume and out_path.exists():
+        ckpt = _torch_load(out_path)
+        if _without_epochs(ckpt.get("config")) != _without_epochs(config):
+            raise ValueError(f"{out_path}: cannot resume: the checkpoint was written with a different config")
+        if cfg.net.kind == "kalman":
+            model.load_state_dict(ckpt["state_dict"])
+        else:
+            model.load_state_dict({k[len("predictor.") :]: v for k, v in ckpt["state_dict"].items()})
+        trainer.load_state(ckpt)
+        log.info("resuming %s after epoch %d", out_path, trainer.state.epoch)
+    trainer.fit()
+    return out_path

@@ -1,0 +1,149 @@
+"""Dynamic temporal sampling (the official latency-aware dataset's rule).
+
+For a trajectory of ground-truth boxes, one training sample takes ``k + 1`` input frames at a
+stride ``L = latency + 1 + U{-jitter…jitter}`` (official: 3 + 1 ± 1, so 3, 4 or 5 frames), giving
+k motions, and targets at ``+1 … +N`` frames after the last input frame. The motion labels are the
+raw normalised motions from the last input box to each target box; the relative motion factor is
+``mean_k |m| / L``. For visual predictors each input frame's search crop is centred on the previous
+sampled frame's box, and the template frame lies within ``template_range_frames`` of the first
+input frame (:class:`Sample` carries those frame indices).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pvtpp.predictors.motion_factor import box_motion, motion_input
+
+__all__ = ["Batch", "Sample", "SamplingConfig", "TemporalSampler", "xywh_to_center"]
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    num_input: int = 3  # k motions (k + 1 input frames)
+    num_targets: int = 3  # N future offsets
+    latency_frames: int = 3  # L = latency + 1 ± jitter
+    jitter_frames: int = 1
+    template_range_frames: int = 100
+    samples_per_epoch: int = 10000
+    input_noise: float = 0.0  # std of box noise added to input boxes, as a fraction of their size
+
+    def __post_init__(self) -> None:
+        if self.num_input < 1 or self.num_targets < 1:
+            raise ValueError("SamplingConfig: num_input and num_targets must be >= 1")
+        if self.latency_frames + 1 - self.jitter_frames < 1:
+            raise ValueError("SamplingConfig: latency_frames + 1 - jitter_frames must be >= 1")
+        if self.samples_per_epoch < 1:
+            raise ValueError("SamplingConfig: samples_per_epoch must be >= 1")
+
+    @property
+    def max_stride(self) -> int:
+        return self.latency_frames + 1 + self.jitter_frames
+
+    def span_frames(self, stride: int) -> int:
+        return self.num_input * stride + self.num_targets + 1
+
+
+def xywh_to_center(b: np.ndarray) -> np.ndarray:
+    b = np.asarray(b, dtype=np.float64)
+    return np.concatenate([b[..., :2] + b[..., 2:] / 2, b[..., 2:]], axis=-1)
+
+
+@dataclass(frozen=True)
+class Sample:
+    sequence: int
+    stride: int
+    input_frames: tuple[int, ...]  # k + 1 frame indices
+    target_frames: tuple[int, ...]  # N frame indices
+    template_frame: int
+    motion: np.ndarray  # k × 8 network input
+    scale: np.ndarray  # 4, relative motion factor
+    target: np.ndarray  # N × 4 motion labels
+    input_boxes: np.ndarray  # (k + 1) × 4 xywh (possibly noised)
+    target_boxes: np.ndarray  # N × 4 xywh
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Stacked samples as float32 arrays (converted to tensors by the actors)."""
+
+    motion: np.ndarray  # B × k × 8
+    scale: np.ndarray  # B × 4
+    target: np.ndarray  # B × N × 4
+    stride: np.ndarray  # B
+    input_boxes: np.ndarray  # B × (k+1) × 4
+    target_boxes: np.ndarray  # B × N × 4
+    samples: tuple[Sample, ...]
+
+
+class TemporalSampler:
+    """Draws :class:`Sample` s from trajectories (``T × 4`` xywh arrays) with a given generator."""
+
+    def __init__(self, trajectories: Sequence[np.ndarray], cfg: SamplingConfig) -> None:
+        self.cfg = cfg
+        self.trajectories = [np.asarray(t, dtype=np.float64) for t in trajectories]
+        for i, t in enumerate(self.trajectories):
+            if t.ndim != 2 or t.shape[1] != 4:
+                raise ValueError(f"trajectory {i}: expected T × 4 boxes, got shape {t.shape}")
+            if not np.all(np.isfinite(t)) or np.any(t[:, 2:] <= 0):
+                raise ValueError(f"trajectory {i}: boxes must be finite with positive size")
+        self.usable = [
+            i for i, t in enumerate(self.trajectories) if len(t) >= cfg.span_frames(cfg.max_stride)
+        ]
+        if not self.usable:
+            raise ValueError(
+                f"no trajectory is long enough: need {cfg.span_frames(cfg.max_stride)} frames "
+                f"(k={cfg.num_input}, N={cfg.num_targets}, max stride {cfg.max_stride})"
+            )
+
+    def sample(self, rng: np.random.Generator) -> Sample:
+        cfg = self.cfg
+        seq = self.usable[int(rng.integers(len(self.usable)))]
+        traj = self.trajectories[seq]
+        stride = cfg.latency_frames + 1 + int(rng.integers(-cfg.jitter_frames, cfg.jitter_frames + 1))
+        span = cfg.span_frames(stride)
+        start = int(rng.integers(0, len(traj) - span + 1))
+        inputs = tuple(start + i * stride for i in range(cfg.num_input + 1))
+        last = inputs[-1]
+        targets = tuple(last + n for n in range(1, cfg.num_targets + 1))
+        lo = max(0, start - cfg.template_range_frames)
+        hi = min(len(traj) - 1, start + cfg.template_range_frames)
+        template = int(rng.integers(lo, hi + 1))
+        boxes = traj[list(inputs)].copy()
+        if cfg.input_noise > 0:
+            sizes = np.repeat(boxes[:, 2:], 2, axis=0).reshape(len(boxes), 4)
+            boxes = boxes + rng.normal(0.0, cfg.input_noise, boxes.shape) * sizes
+            boxes[:, 2:] = np.maximum(boxes[:, 2:], 1.0)
+        centers = xywh_to_center(boxes)
+        motions = box_motion(centers[:-1], centers[1:])
+        gaps = np.full(cfg.num_input, float(stride))
+        tboxes = traj[list(targets)]
+        target = box_motion(centers[-1][None, :], xywh_to_center(tboxes))
+        return Sample(
+            seq,
+            stride,
+            inputs,
+            targets,
+            template,
+            motion_input(motions, gaps),
+            np.abs(motions).mean(axis=0) / stride,
+            target,
+            boxes,
+            tboxes,
+        )
+
+    def batch(self, rng: np.random.Generator, size: int) -> Batch:
+        samples = tuple(self.sample(rng) for _ in range(size))
+        f32 = np.float32
+        return Batch(
+            np.stack([s.motion for s in samples]).astype(f32),
+            np.stack([s.scale for s in samples]).astype(f32),
+            np.stack([s.target for s in samples]).astype(f32),
+            np.array([s.stride for s in samples], dtype=f32),
+            np.stack([s.input_boxes for s in samples]).astype(f32),
+            np.stack([s.target_boxes for s in samples]).astype(f32),
+            samples,
+        )

@@ -1,0 +1,47 @@
+"""Acceptance: a target moving at constant velocity is predicted within a pixel after warm-up."""
+
+import pytest
+
+import pvtpp
+from pvtpp.types import Box, PredictionSource, TrackResult
+
+IMAGE = (1280, 720)
+
+
+def _feed(pred, vx, vy, gap, steps=12, fps=30.0):
+    """Track a 100×70 box moving (vx, vy) px per frame, processing every ``gap``-th frame.
+
+    (The box is large enough for the KF's IoU gate (0.3) to accept a 5-frame step at 6 px/frame.)
+    """
+    x0, y0 = 600.0, 330.0
+    pred.reset(Box(x0, y0, 100, 70), 0, IMAGE)
+    f = 0
+    for _ in range(steps):
+        f += gap
+        box = Box(x0 + vx * f, y0 + vy * f, 100, 70)
+        pred.update(TrackResult(f, box, 1.0, f / fps, (f + gap) / fps))
+    return f, (lambda g: Box(x0 + vx * g, y0 + vy * g, 100, 70))
+
+
+@pytest.mark.parametrize("name", ["kf", "pvt-dual-kf", "kf-learned", "pvtpp-m"])
+@pytest.mark.parametrize("gap", [1, 2, 3, 5])
+@pytest.mark.parametrize("velocity", [(3.0, -2.0), (-6.0, 1.5), (0.8, 0.0)])
+def test_constant_velocity_within_a_pixel(name, gap, velocity):
+    pred = pvtpp.load_predictor(name)
+    last, truth = _feed(pred, *velocity, gap)
+    offsets = [1, 2, 3, gap, 2 * gap, 2 * gap + 1.5]
+    if name == "pvtpp-m":
+        offsets = [o for o in offsets if o <= pred.num_heads]
+    out = pred.predict([last + o for o in offsets])
+    for o, p in zip(offsets, out):
+        assert p.source == PredictionSource.PREDICTOR, (name, o)
+        gt = truth(last + o)
+        err = max(abs(a - b) for a, b in zip(p.box.to_xywh(), gt.to_xywh()))
+        assert err < 1.0, f"{name} gap {gap} offset {o}: {p.box} vs {gt} (error {err:.3f} px)"
+
+
+def test_none_keeps_the_latest_box():
+    pred = pvtpp.load_predictor("none")
+    last, truth = _feed(pred, 3.0, 1.0, 2)
+    (p,) = pred.predict([last + 2])
+    assert p.box == truth(last) and p.source == PredictionSource.TRACKER
