@@ -18,7 +18,7 @@ training) it emulates, on a virtual clock:
   i is after the output's frame; AUC (IoU thresholds 0:0.05:1, "iou > thr") and DP (centre
   error ≤ 20 px, centres ``x + (w - 1) / 2``), averaged over sequences, then over σ (mAUC, mDP).
 
-Run:  nice -n 10 python benchmarks/accuracy_predictors.py [--sequences 40] [--seed 2027]
+Run (from the repository root):  nice -n 10 python -m benchmarks.accuracy_predictors [--sequences 40] [--seed 2027]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Measured side by side in one run, on this machine's CPU with 2 torch threads, ba
 tracker uses the default registered tracker's ``track`` step on a 640×480 frame when a tracker is
 registered (``pvtpp list trackers``); otherwise that column says so.
 
-Run:  nice -n 10 python benchmarks/bench_predictors.py [--repeats 200] [--threads 2]
+Run (from the repository root):  nice -n 10 python -m benchmarks.bench_predictors [--repeats 200] [--threads 2]
 """
 
 from __future__ import annotations

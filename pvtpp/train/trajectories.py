@@ -25,8 +25,8 @@ class TrajectoryConfig:
     speed_max_px: float = 12.0
     size_min_px: float = 20.0
     size_max_px: float = 120.0
-    turn_rate: float = 0.005  # probability per frame of a new cruise direction
-    accel_noise: float = 0.08  # OU noise, as a fraction of the cruise speed
+    turn_rate: float = 0.003  # probability per frame of a new cruise direction
+    accel_noise: float = 0.03  # OU noise, as a fraction of the cruise speed
     scale_noise: float = 0.004  # per-frame std of the log-size random walk
 
     def __post_init__(self) -> None:
