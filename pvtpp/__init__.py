@@ -20,6 +20,14 @@ def load_tracker(name: str, checkpoint=None, **kw):
     return _load(name, checkpoint=checkpoint, **kw)
 
 
+def load_predictor(path_or_name, **overrides):
+    """A predictor from a registry id (``kf``, ``pvtpp-m``, ...) or a checkpoint file (the project's
+    own or an official PVT++ release); see :func:`pvtpp.predictors.loading.load_predictor`."""
+    from pvtpp.predictors.loading import load_predictor as _load
+
+    return _load(path_or_name, **overrides)
+
+
 __all__ = [
     "Box",
     "Clock",
@@ -31,4 +39,5 @@ __all__ = [
     "VirtualClock",
     "__version__",
     "load_tracker",
+    "load_predictor",
 ]

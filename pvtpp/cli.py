@@ -14,6 +14,7 @@ from pvtpp.registries import ALL
 SUBCOMMAND_MODULES: list[str] = [
     "pvtpp.bench.cli",
     "pvtpp.trackers.cli",
+    "pvtpp.train.cli",
 ]
 
 
