@@ -10,7 +10,7 @@ from companion import __version__
 from pvtpp.cliutil import add_subcommands, make_parser, run
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = []
+SUBCOMMAND_MODULES: list[str] = ["companion.run_cmd", "companion.cle_cmd"]
 
 
 def build_parser() -> argparse.ArgumentParser:

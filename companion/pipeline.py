@@ -174,6 +174,16 @@ class TrackingPipeline:
             self._buffer.append(f)
 
     @property
+    def in_flight(self) -> int:
+        """1 while the tracker works on a frame whose result is not yet available."""
+        return 1 if self._job is not None else 0
+
+    @property
+    def waiting(self) -> int:
+        """Frames that arrived and are neither processed nor dropped yet."""
+        return len(self._buffer)
+
+    @property
     def newest_frame(self) -> Frame | None:
         return self._buffer[-1] if self._buffer else None
 

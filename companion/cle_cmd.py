@@ -1,0 +1,62 @@
+"""``companion cle``: centre-location error of a flight log against an annotation file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "cle",
+        help="score a flight log: CLE summary and a CLE-over-time plot",
+        description=(
+            "CLE (px) of a flight log. With --gt, against a UAV123-style annotation file (one x,y,w,h line "
+            "per frame, NaN for absent); without it, the ground truth recorded live in the log (simulation)."
+        ),
+    )
+    p.add_argument("--log", required=True, help="flight log (JSON lines)")
+    p.add_argument("--gt", help="annotation file; frame i is line i (0-based)")
+    p.add_argument("--plot", help="PNG path for the CLE-over-time plot (default: LOG with .cle.png)")
+    p.add_argument("--json", help="write the summary as JSON here")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from companion.flightlog import (
+        FlightLogError,
+        plot_cle,
+        read_annotations,
+        read_flight_log,
+        rescore,
+        summarize_cle,
+    )
+
+    try:
+        flight = read_flight_log(args.log)
+        records = flight.records
+        if args.gt:
+            records = rescore(records, read_annotations(args.gt))
+    except FlightLogError as exc:
+        print(f"companion cle: {exc}")
+        return 2
+    if flight.truncated_tail:
+        print("note: the log's last line was partial (the writer stopped mid-record) and was dropped")
+    s = summarize_cle(records)
+    if s.n_scored == 0:
+        print(f"companion cle: no record of {args.log} has ground truth to score against")
+        return 1
+    print(f"records            {s.n_records}")
+    print(f"scored             {s.n_scored}")
+    print(f"mean CLE (raw)     {s.mean_cle_px:.2f} px")
+    print(f"median CLE (raw)   {s.median_cle_px:.2f} px")
+    print(f"DP@20 (raw)        {s.dp20:.3f}")
+    print(f"mean CLE (used)    {s.mean_cle_pred_px:.2f} px")
+    print(f"DP@20 (used)       {s.dp20_pred:.3f}")
+    plot = Path(args.plot) if args.plot else Path(args.log).with_suffix(".cle.png")
+    plot_cle(records, plot, title=f"CLE over time: {Path(args.log).name}")
+    print(f"plot               {plot}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
+    return 0

@@ -1,0 +1,119 @@
+"""``companion run``: fly the tracking companion (real time, or lockstep with flight_sim)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+
+log = logging.getLogger(__name__)
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run the companion: camera -> tracker -> predictor -> MAVLink setpoints",
+        description=(
+            "Run the companion. With no options it works against `flight-sim serve`: vehicle "
+            "udpin:0.0.0.0:14540, camera from the default zenoh frame key (tcp/127.0.0.1:7447), "
+            "GCS udpout:127.0.0.1:14550."
+        ),
+    )
+    p.add_argument("--config", help="YAML config (unknown keys are rejected)")
+    p.add_argument("--vehicle", help="vehicle MAVLink URL (overrides vehicle.url)")
+    p.add_argument("--camera", help="camera URL: zenoh:, file:, device:N, rtsp://, gst:, replay:")
+    p.add_argument("--gcs", help="GCS MAVLink URL for the camera component (overrides gcs.url)")
+    p.add_argument("--log", help="flight log path (overrides log.path)")
+    p.add_argument("--lockstep", action="store_true", help="lockstep with flight_sim on a virtual clock")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--set", action="append", default=[], metavar="A.B=C", help="override a config key")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    p.set_defaults(func=main)
+
+
+def resolve_config(args: argparse.Namespace):
+    from companion.app import CompanionConfig
+    from pvtpp.config import load_config
+
+    overrides = list(args.set)
+    for flag, key in (
+        ("vehicle", "vehicle.url"),
+        ("camera", "camera.url"),
+        ("gcs", "gcs.url"),
+        ("log", "log.path"),
+    ):
+        value = getattr(args, flag, None)
+        if value is not None:
+            overrides.append(f"{key}={value}")
+    if args.lockstep:
+        overrides.append("lockstep.enabled=true")
+    # URLs contain ':' which YAML would parse as mappings in some forms: quote them
+    fixed = []
+    for o in overrides:
+        k, _, v = o.partition("=")
+        if k.endswith((".url", ".path")) and not v.startswith(("'", '"')):
+            v = "'" + v.replace("'", "''") + "'"
+        fixed.append(f"{k}={v}")
+    return load_config(CompanionConfig, args.config, fixed)
+
+
+def main(args: argparse.Namespace) -> int:
+    from pvtpp.config import ConfigError
+
+    try:
+        config = resolve_config(args)
+    except ConfigError as exc:
+        print(f"companion run: {exc}")
+        return 2
+    if args.print_config:
+        import yaml
+
+        from pvtpp.config import to_dict
+
+        print(yaml.safe_dump(to_dict(config), sort_keys=False))
+        return 0
+    from companion.app import build_companion, run_realtime
+    from pvtpp.clock import MonotonicClock, VirtualClock
+
+    clock = VirtualClock() if config.lockstep.enabled else MonotonicClock()
+    try:
+        companion = build_companion(config, clock)
+    except Exception as exc:  # a CLI reports start-up failures as one line, not a traceback
+        print(f"companion run: cannot start: {type(exc).__name__}: {exc}")
+        return 1
+    stop = threading.Event()
+
+    def _stop(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    try:
+        if config.lockstep.enabled:
+            from companion.lockstep import LockstepDriver
+
+            driver = LockstepDriver(
+                companion,
+                companion.source._zenoh_session,  # type: ignore[attr-defined]
+                clock,  # type: ignore[arg-type]
+                namespace=config.namespace,
+                participant=config.lockstep.participant,
+                participant_id=config.lockstep.participant_id,
+                timeout_s=config.lockstep.timeout_s,
+            )
+            stats = driver.run(stop)
+            driver.close()
+            print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
+        else:
+            run_realtime(companion, stop, args.duration)
+    finally:
+        s = companion.stats
+        p = companion.pipeline.stats
+        companion.close()
+        print(
+            f"frames {p.frames_in}, processed {p.processed}, stale dropped {p.dropped_stale}, "
+            f"skipped {companion.source.stats.skipped}, setpoints {s.velocity_sent}, records {s.records} "
+            f"-> {config.log.path}"
+        )
+    return 0

@@ -1,0 +1,137 @@
+"""Control laws and limits (pure functions of their inputs)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companion.control import (
+    FollowConfig,
+    GimbalConfig,
+    GimbalController,
+    GimbalState,
+    VehicleFollower,
+    VelocitySetpoint,
+    angular_error_rad,
+)
+from companion.safety import (
+    HeartbeatWatchdog,
+    LimitConfig,
+    Limiter,
+    Supervisor,
+    TrackState,
+    VehicleKinematics,
+)
+from companion.wire import CameraIntrinsics
+from pvtpp.types import Box
+
+INTR = CameraIntrinsics.from_hfov(640, 480, 90.0)  # fx = 320
+
+
+def centered(cx: float, cy: float, s: float = 20.0) -> Box:
+    return Box.from_center((cx, cy, s, s))
+
+
+def test_angular_error_through_intrinsics():
+    e_p, e_y = angular_error_rad(centered(640, 240), INTR)  # right edge of a 90 deg camera
+    assert e_y == pytest.approx(math.radians(45.0)) and e_p == pytest.approx(0.0)
+    e_p, e_y = angular_error_rad(centered(320, 480), INTR)  # below centre -> pitch down (negative)
+    assert e_p == pytest.approx(-math.atan(240 / 320))
+
+
+def test_gimbal_rate_pi_feedforward_and_limits():
+    g = GimbalController(GimbalConfig(kp_per_s=2.0, ki_per_s2=0.0, kff=1.0, max_rate_deg_s=30.0))
+    sp = g.update(centered(352, 240), None, INTR, GimbalState(-20, 0), 0.05)
+    assert sp.mode == "rate" and sp.yaw_rate_rad_s == pytest.approx(2.0 * math.atan(32 / 320))
+    # feed-forward: the forecast moves right by 16 px in 0.05 s
+    sp2 = g.update(centered(352, 240), centered(368, 240), INTR, GimbalState(-20, 0), 0.05)
+    ff = (math.atan(48 / 320) - math.atan(32 / 320)) / 0.05
+    assert sp2.yaw_rate_rad_s == pytest.approx(min(2.0 * math.atan(32 / 320) + ff, math.radians(30)))
+    big = g.update(centered(630, 240), None, INTR, GimbalState(-20, 0), 0.05)
+    assert big.yaw_rate_rad_s == pytest.approx(math.radians(30.0))
+    # at the pitch limit a rate pushing further is zeroed
+    down = g.update(centered(320, 470), None, INTR, GimbalState(-90, 0), 0.05)
+    assert down.pitch_rate_rad_s == 0.0
+
+
+def test_gimbal_integral_accumulates_and_is_bounded():
+    g = GimbalController(GimbalConfig(kp_per_s=0.0, ki_per_s2=1.0, kff=0.0, integral_limit_deg=5.0))
+    for _ in range(1000):
+        sp = g.update(centered(400, 240), None, INTR, GimbalState(0, 0), 0.05)
+    assert sp.yaw_rate_rad_s == pytest.approx(math.radians(5.0))
+
+
+def test_gimbal_angle_mode_clamped():
+    g = GimbalController(GimbalConfig(mode="angle", k_angle=1.0, kff=0.0, pitch_min_deg=-90, yaw_max_deg=30))
+    sp = g.update(centered(640, 480), None, INTR, GimbalState(-80, 10), 0.05)
+    assert sp.mode == "angle"
+    assert sp.yaw_rad == pytest.approx(math.radians(30))
+    assert sp.pitch_rad == pytest.approx(math.radians(-90))
+
+
+def test_range_from_depression_and_from_box():
+    f = VehicleFollower(FollowConfig(standoff_m=10.0, kp_range_per_s=0.5, kp_yaw_per_s=1.0))
+    # camera 45 deg down at 20 m: target on the optical axis is 20 m away
+    est = f.estimate(centered(320, 240), INTR, GimbalState(-45, 0), 20.0)
+    assert est.method == "depression" and est.range_m == pytest.approx(20.0)
+    sp = f.update(est)
+    assert sp.forward_m_s == pytest.approx(5.0) and sp.yaw_rate_rad_s == pytest.approx(0.0)
+    # level camera: from box height (1.7 m person, 34 px tall at fy 320 -> 16 m)
+    est = f.estimate(Box.from_center((320, 240, 10, 34)), INTR, GimbalState(0, 10), 20.0)
+    assert est.method == "box" and est.range_m == pytest.approx(320 * 1.7 / 34)
+    assert f.update(est).yaw_rate_rad_s == pytest.approx(math.radians(10))
+    # closer than the stand-off -> back off
+    est = f.estimate(centered(320, 240), INTR, GimbalState(-60, 0), 10.0)
+    assert f.update(est).forward_m_s < 0
+
+
+def test_limiter_speed_yaw_accel():
+    lim = Limiter(LimitConfig(max_speed_m_s=5.0, max_yaw_rate_deg_s=30.0, max_accel_m_s2=2.0))
+    out = lim.apply(VelocitySetpoint(30.0, 40.0, 0.0, 3.0), None, 0.05)
+    assert math.hypot(out.forward_m_s, out.right_m_s) == pytest.approx(5.0)
+    assert out.yaw_rate_rad_s == pytest.approx(math.radians(30))
+    nxt = lim.apply(VelocitySetpoint(-5.0, 0.0, 0.0, 0.0), None, 0.05)
+    dv = math.dist(nxt.values()[:3], out.values()[:3])
+    assert dv == pytest.approx(2.0 * 0.05)
+
+
+def test_limiter_altitude_band_and_geofence():
+    lim = Limiter(LimitConfig(altitude_min_m=5, altitude_max_m=30, geofence_radius_m=100, max_accel_m_s2=1e9))
+    low = VehicleKinematics(0.0, 0.0, -3.0, 0.0)
+    assert lim.apply(VelocitySetpoint(0, 0, 1.0, 0), low, 0.05).down_m_s < 0  # climbs back into the band
+    high = VehicleKinematics(0.0, 0.0, -35.0, 0.0)
+    assert lim.apply(VelocitySetpoint(0, 0, -1.0, 0), high, 0.05).down_m_s > 0
+    # at the fence due north, heading east (yaw 90 deg): forward is east (tangential) and kept,
+    # "left" (negative right) points north (outward) and is removed
+    edge = VehicleKinematics(100.0, 0.0, -10.0, math.radians(90))
+    out = lim.apply(VelocitySetpoint(2.0, -3.0, 0, 0), edge, 0.05)
+    assert out.forward_m_s == pytest.approx(2.0) and out.right_m_s == pytest.approx(0.0, abs=1e-9)
+    inward = lim.apply(VelocitySetpoint(0.0, 3.0, 0, 0), edge, 0.05)
+    assert inward.right_m_s == pytest.approx(3.0)
+
+
+def test_supervisor_coast_then_lost_then_reacquire():
+    s = Supervisor(coast_s=1.0)
+    s.start(0.0)
+    s.observe(0.1, True)
+    s.observe(0.2, False, "low_score")
+    assert s.state == TrackState.COASTING and s.following
+    s.update(1.0)
+    assert s.state == TrackState.COASTING
+    s.update(1.2)
+    assert s.state == TrackState.LOST and not s.following
+    s.observe(1.3, True)  # no automatic re-acquisition: a command is needed
+    assert s.state == TrackState.LOST
+    s.start(2.0)
+    assert s.state == TrackState.ACTIVE
+
+
+def test_heartbeat_watchdog():
+    w = HeartbeatWatchdog(3.0)
+    assert w.check(0.0, None) == (False, None)
+    ok, msg = w.check(1.0, 0.9)
+    assert ok and "received" in msg
+    assert w.check(3.8, 0.9) == (True, None)
+    ok, msg = w.check(4.0, 0.9)
+    assert not ok and "lost" in msg and w.lost_events == 1

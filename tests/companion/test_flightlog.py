@@ -1,0 +1,136 @@
+"""Flight log: schema, crash safety (kill -9), CLE offline, and the cle CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from companion.cli import main as cli_main
+from companion.flightlog import (
+    FlightLogError,
+    FlightLogWriter,
+    FlightRecord,
+    read_annotations,
+    read_flight_log,
+    rescore,
+    summarize_cle,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def rec(i: int, box, pred=None) -> FlightRecord:
+    t = i / 30
+    return FlightRecord(i, t, t, t + 0.04, box, 0.9, "ACTIVE", pred_frame=i + 1, pred_box_xywh=pred)
+
+
+def test_roundtrip_and_truncated_tail(tmp_path):
+    p = tmp_path / "f.jsonl"
+    with FlightLogWriter(p, {"fps": 30}) as w:
+        w.write(rec(0, [10, 10, 20, 20]))
+        w.write(rec(1, None))
+    with open(p, "a") as f:
+        f.write('{"kind":"frame","frame_index":2,"t_capt')  # the writer died here
+    log = read_flight_log(p)
+    assert log.truncated_tail and [r.frame_index for r in log.records] == [0, 1]
+    assert log.records[0].box.cx_px == 20 and log.records[1].box is None
+    assert log.header["fps"] == 30 and log.header["schema"] == "pvtpp-flightlog/1"
+
+
+def test_corrupt_middle_line_is_an_error_naming_the_line(tmp_path):
+    p = tmp_path / "f.jsonl"
+    with FlightLogWriter(p) as w:
+        w.write(rec(0, [1, 1, 2, 2]))
+    with open(p, "a") as f:
+        f.write("not json\n")
+        f.write(rec(1, [1, 1, 2, 2]).to_json() + "\n")
+    with pytest.raises(FlightLogError, match=r"f.jsonl:3: not JSON"):
+        read_flight_log(p)
+
+
+def test_nan_is_never_written(tmp_path):
+    p = tmp_path / "f.jsonl"
+    with FlightLogWriter(p) as w, pytest.raises(ValueError):
+        w.write(FlightRecord(0, 0.0, 0.0, 0.1, [float("nan"), 1, 2, 3], 0.5, "ACTIVE"))
+
+
+def test_annotations_and_cle(tmp_path):
+    gt = tmp_path / "gt.txt"
+    gt.write_text("0,0,10,10\n3,4,10,10\nNaN,NaN,NaN,NaN\n")
+    ann = read_annotations(gt)
+    assert ann[2] is None
+    records = rescore([rec(0, [0, 0, 10, 10], [3, 4, 10, 10]), rec(1, [0, 0, 10, 10], [0, 0, 10, 10])], ann)
+    assert records[0].cle_px == 0.0 and records[0].cle_pred_px == pytest.approx(0.0)
+    assert records[1].cle_px == pytest.approx(5.0) and records[1].cle_pred_px is None  # frame 2 absent
+    s = summarize_cle(records)
+    assert s.n_scored == 2 and s.mean_cle_px == pytest.approx(2.5) and s.dp20 == 1.0
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1,2,3\n")
+    with pytest.raises(FlightLogError, match="bad.txt:1: expected 4 values"):
+        read_annotations(bad)
+
+
+def test_cle_cli_summary_and_plot(tmp_path, capsys):
+    log = tmp_path / "f.jsonl"
+    with FlightLogWriter(log, {"fps": 30}) as w:
+        for i in range(20):
+            w.write(rec(i, [i, 0, 10, 10], [i + 1, 0, 10, 10]))
+    gt = tmp_path / "gt.txt"
+    gt.write_text("".join(f"{i + 3},4,10,10\n" for i in range(25)))
+    out_json = tmp_path / "s.json"
+    rc = cli_main(
+        [
+            "cle",
+            "--log",
+            str(log),
+            "--gt",
+            str(gt),
+            "--plot",
+            str(tmp_path / "c.png"),
+            "--json",
+            str(out_json),
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "mean CLE (raw)     5.00 px" in text
+    assert (tmp_path / "c.png").stat().st_size > 5000
+    s = json.loads(out_json.read_text())
+    assert s["mean_cle_px"] == pytest.approx(5.0) and s["mean_cle_pred_px"] == pytest.approx(5.0)
+
+
+def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
+    log = tmp_path / "flight.jsonl"
+    env = {**os.environ, "MAVLINK20": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.companion.flight_child", str(log), "14741", "14742"], env=env, cwd=ROOT
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_text().count("\n") > 40:
+                break
+            assert proc.poll() is None, "the companion child exited early"
+            time.sleep(0.05)
+        else:
+            pytest.fail("the companion child wrote no records")
+        time.sleep(0.3)
+        size_before_kill = log.stat().st_size
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    flight = read_flight_log(log)
+    assert len(flight.records) > 40
+    idx = [r.frame_index for r in flight.records]
+    assert idx == sorted(idx) and len(set(idx)) == len(idx)
+    assert log.stat().st_size >= size_before_kill  # everything flushed before the kill is there
+    assert any(r.commands for r in flight.records)
+    assert all(r.status in ("ACTIVE", "COASTING") for r in flight.records)

@@ -1,0 +1,136 @@
+"""Frame sources chosen by URL: zenoh stream (real sessions on loopback), video file, replay."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from companion.flightlog import FlightLogWriter, FlightRecord
+from companion.sources import SourceError, open_source
+from companion.sources.zenoh_stream import parse_zenoh_url
+from companion.wire import FrameEncoding, FrameHeader, encode_frame, zenoh_config
+from pvtpp.clock import MonotonicClock, VirtualClock
+
+
+def header(i: int, w: int = 64, h: int = 48, enc=FrameEncoding.BGR8) -> FrameHeader:
+    return FrameHeader(
+        i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
+    )
+
+
+def test_zenoh_url_parsing():
+    u = parse_zenoh_url("zenoh:")
+    assert (u.endpoint, u.key, u.listen) == ("tcp/127.0.0.1:7447", "pvtpp/camera/frame", False)
+    u = parse_zenoh_url("zenoh://127.0.0.1:17601/uav2/camera/frame?listen=1")
+    assert (u.endpoint, u.key, u.listen) == ("tcp/127.0.0.1:17601", "uav2/camera/frame", True)
+    with pytest.raises(SourceError, match="HOST:PORT"):
+        parse_zenoh_url("zenoh://nohostport")
+
+
+def test_zenoh_source_decodes_frames_and_counts_bad_ones():
+    import zenoh
+
+    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17611"]))
+    clock = VirtualClock(5_000_000_000)
+    src = open_source("zenoh://127.0.0.1:17611", clock, stamp="sender")
+    try:
+        pub = pub_session.declare_publisher("pvtpp/camera/frame")
+        deadline = time.monotonic() + 5
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        img = np.full((48, 64, 3), 7, np.uint8)
+        pub.put(encode_frame(header(0), img))
+        pub.put(b"garbage that is not a frame")
+        pub.put(encode_frame(header(1, 32, 24), np.zeros((24, 32, 3), np.uint8)))  # wrong size
+        pub.put(encode_frame(header(2), img))
+        assert src.wait_arrived(4, 5.0)
+        frames = src.poll()
+        assert [f.frame_index for f in frames] == [0, 2]
+        assert frames[1].t_capture_s == pytest.approx(2 * 0.033333333)
+        assert frames[0].header.gimbal_pitch_deg == -30.0
+        assert frames[0].intrinsics.fx_px == 50.0
+        assert int(frames[0].image[0, 0, 0]) == 7
+        assert src.stats.skipped == {"undecodable": 1, "wrong_shape": 1}
+        assert src.stats.received == 4 and src.stats.delivered == 2
+    finally:
+        src.close()
+        pub_session.close()
+
+
+def test_zenoh_arrival_stamps_use_our_clock():
+    import zenoh
+
+    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17612"]))
+    clock = VirtualClock(7_000_000_000)
+    src = open_source("zenoh://127.0.0.1:17612", clock)
+    try:
+        pub = pub_session.declare_publisher("pvtpp/camera/frame")
+        deadline = time.monotonic() + 5
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        pub.put(encode_frame(header(3), np.zeros((48, 64, 3), np.uint8)))
+        assert src.wait_arrived(1, 5.0)
+        (f,) = src.poll()
+        assert f.t_capture_s == 7.0
+    finally:
+        src.close()
+        pub_session.close()
+
+
+@pytest.fixture
+def video(tmp_path):
+    import cv2
+
+    path = tmp_path / "clip.avi"
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for i in range(12):
+        img = np.zeros((48, 64, 3), np.uint8)
+        img[:, : 4 * i + 4] = 200
+        wr.write(img)
+    wr.release()
+    return path
+
+
+def test_video_file_paced_by_the_clock(video):
+    clock = VirtualClock()
+    src = open_source(f"file:{video}", clock)
+    first = src.poll()
+    assert [f.frame_index for f in first] == [0]
+    clock.set_s(0.35)
+    got = src.poll()
+    assert [f.frame_index for f in got] == [1, 2, 3]
+    assert [f.t_capture_s for f in got] == pytest.approx([0.1, 0.2, 0.3])
+    assert got[0].image.shape == (48, 64, 3)
+    clock.set_s(5.0)
+    assert len(src.poll()) == 8 and src.exhausted()
+    src.close()
+
+
+def test_replay_uses_logged_frames_and_times(video, tmp_path):
+    log = tmp_path / "flight.jsonl"
+    with FlightLogWriter(log, {"fps": 10}) as w:
+        for i, t in ((2, 1.0), (5, 1.3), (9, 1.7)):
+            w.write(FlightRecord(i, t, t, t + 0.05, [1, 2, 3, 4], 0.9, "ACTIVE"))
+    clock = VirtualClock(10_000_000_000)
+    src = open_source(f"replay:{log}?video={video}", clock)
+    a = src.poll()
+    assert [(f.frame_index, f.t_capture_s) for f in a] == [(2, 10.0)]
+    clock.set_s(11.0)
+    b = src.poll()
+    assert [f.frame_index for f in b] == [5, 9] and b[1].t_capture_s == pytest.approx(10.7)
+    # frame 9 of the clip has its left 40 columns bright
+    assert b[1].image[10, 38, 0] > 150 and b[1].image[10, 45, 0] < 50
+    assert src.exhausted()
+    src.close()
+
+
+def test_bad_urls_are_named():
+    clock = MonotonicClock()
+    with pytest.raises(SourceError, match="not understood"):
+        open_source("carrier-pigeon://x", clock)
+    with pytest.raises(SourceError, match="does not exist"):
+        open_source("file:/nonexistent/clip.mp4", clock)
+    with pytest.raises(SourceError, match="video="):
+        open_source("replay:/tmp/x.jsonl", clock)
