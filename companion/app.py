@@ -457,29 +457,55 @@ class Companion:
         self._t_next_follow = (self._t_next_follow or now_s) + 1.0 / ft.rate_hz
 
     # ----- flight log --------------------------------------------------------------------------------
+    def _forecasts(self, o: Observation, n: int = 3) -> list[dict[str, Any]]:
+        """rawio forecasts made when ``o`` became available: the next ``n`` frames after t_done."""
+        pipe = self.pipeline
+        if not pipe.active:
+            return []
+        first = math.floor(pipe.frame_at(o.t_done_s)) + 1
+        targets = [float(first + k) for k in range(n)]
+        try:
+            preds = pipe.predictor.predict(targets)
+        except Exception as exc:  # reported; the record is still written
+            log.warning("forecast for the log failed: %s", exc)
+            return []
+        t_made = round(pipe.world_s(o.t_done_s), 9)
+        return [
+            {"target_frame": int(p.target_frame), "box_xywh": box_or_none(p.box), "t_made_s": t_made}
+            for p in preds
+            if p.box.is_finite() and p.box.w_px >= 0 and p.box.h_px >= 0
+        ]
+
     def _write_records(self, observations: list[Observation], now_s: float) -> None:
         if not observations:
             return
+        pipe = self.pipeline
         newest = self.newest
         pred_frame = newest.frame_index if newest is not None else None
-        pred = self.pipeline.predict_at(newest.t_capture_s) if newest is not None else None
+        pred = pipe.predict_at(newest.t_capture_s) if newest is not None else None
         g = self.gimbal_state()
         gimbal = {"pitch_deg": _r(g.pitch_deg), "yaw_deg": _r(g.yaw_deg)}
         vehicle = self.vehicle.state.as_log()
+        offset = pipe.world_s(0.0) * -1.0
         for i, o in enumerate(observations):
             last = i == len(observations) - 1
             box = box_or_none(o.box) if o.output is not None else None
             gt = self.ground_truth.box_xywh(o.frame_index) if self.ground_truth is not None else None
             gtp = self.ground_truth.box_xywh(pred_frame) if (self.ground_truth is not None and last) else None
             pbox = box_or_none(pred.box) if (pred is not None and last) else None
+            score = num_or_none(o.output.score) if o.output is not None else None
             rec = FlightRecord(
                 frame_index=o.frame_index,
-                t_capture_s=round(o.t_capture_s, 9),
-                t_start_s=round(o.t_start_s, 9),
-                t_done_s=round(o.t_done_s, 9),
-                box_xywh=box,
-                score=num_or_none(o.output.score) if o.output is not None else None,
+                t_capture_s=round(pipe.world_s(o.t_capture_s), 9),
+                t_start_s=round(pipe.world_s(o.t_start_s), 9),
+                t_done_s=round(pipe.world_s(o.t_done_s), 9),
+                box_xywh=box if (box is not None and box[2] >= 0 and box[3] >= 0) else None,
+                score=score,
                 status=self.supervisor.state.value,
+                valid=o.valid,
+                reason=o.reason,
+                predictions=self._forecasts(o) if o.valid else [],
+                predictor_latency_s=round(o.predictor_latency_s, 9),
                 pred_frame=pred_frame if last else None,
                 pred_box_xywh=pbox,
                 pred_source=pred.source.value if (pred is not None and last) else None,
@@ -490,6 +516,7 @@ class Companion:
                 gt_pred_xywh=gtp,
                 cle_px=cle_px(box, gt),
                 cle_pred_px=cle_px(pbox, gtp),
+                clock_offset_s=round(offset, 9),
             )
             if self.log_writer is not None:
                 self.log_writer.write(rec)
@@ -595,6 +622,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         latency=latency,
         predictor_latency_s=t.predictor_latency_ms / 1000.0,
         min_score=t.min_score,
+        emulate_predictor_cost=not t.predictor.startswith("none"),
     )
     vehicle = open_vehicle(config.vehicle, clock)
     camera = None
@@ -610,7 +638,10 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
 
     writer = FlightLogWriter(
         config.log.path,
-        {"fps": t.fps, "config": to_dict(config), "clock": type(clock).__name__},
+        {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
+        video="flight",
+        tracker=t.tracker,
+        fps=t.fps,
         fsync=config.log.fsync,
     )
     return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt)

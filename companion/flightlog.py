@@ -1,16 +1,25 @@
 """The flight log: one JSON line per processed frame, append-only and crash-safe.
 
-Format (``pvtpp-flightlog/1``): the first line is a header object (``"kind": "header"``, schema,
-fps, image size, run metadata); every further line is one :class:`FlightRecord` (``"kind":
-"frame"``). Each record is written with a single ``write`` of a complete line and flushed at
-once, so after ``kill -9`` the file holds every record up to the last one written (the kernel
-keeps the page cache); at most the line being written when the process died is partial, and the
-reader reports and drops such a tail. Missing values are JSON ``null`` (never NaN).
+It is a raw-results file of the benchmark (:mod:`pvtpp.bench.rawio`, schema ``pvtpp.raw``), so
+``pvtpp bench eval`` scores a flight and the replay source can re-run one:
 
-CLE (centre-location error, px) is the distance between box centres. Each record carries two
-boxes: ``box_xywh``, the tracker's raw box for ``frame_index``, and ``pred_box_xywh``, the box the
-controller used, forecast for ``pred_frame`` (the newest frame when the result became available,
-i.e. the latency-aware pairing); CLE is computed for both when ground truth is known.
+* line 1, the rawio header (``"type": "header"``, schema, version, video, tracker, fps, meta);
+* one line per processed frame: ``"type": "result"`` when the tracker gave a finite box (the
+  rawio fields ``frame_index``, ``t_start_s``, ``t_done_s``, ``box_xywh``, ``score``,
+  ``predictions`` plus the flight's own fields below), or ``"type": "flight_frame"`` with
+  ``box_xywh: null`` when it did not (NaN, tracker error), which rawio keeps as an other record.
+
+Flight fields: ``t_capture_s``, ``status`` (ACTIVE / COASTING / LOST / IDLE), ``valid`` and
+``reason``, ``pred_frame`` / ``pred_box_xywh`` (the controller's box for the newest frame when the
+result became available: the latency-aware pairing), ``commands`` (everything sent since the
+previous record), ``vehicle`` and ``gimbal`` state, ``gt_xywh`` / ``gt_pred_xywh`` and ``cle_px`` /
+``cle_pred_px`` when ground truth is known, ``predictor_latency_s`` and ``clock_offset_s``.
+
+Times are world seconds (frame ``f`` at ``f / fps``), as rawio wants; ``clock_offset_s`` is the
+companion clock minus world time (0 in lockstep with the sim). Each record is one ``write`` of a
+complete line, flushed at once: after ``kill -9`` the file holds every record written (the kernel
+keeps the page cache); at most a partial last line, which the readers report and drop. Missing
+values are JSON ``null`` (never NaN).
 """
 
 from __future__ import annotations
@@ -24,13 +33,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pvtpp.bench.rawio import SCHEMA, SCHEMA_VERSION
 from pvtpp.types import Box
 
 log = logging.getLogger(__name__)
 
-SCHEMA = "pvtpp-flightlog/1"
+FLIGHT_FORMAT = "pvtpp-flightlog/1"  # the flight fields on top of rawio
 
 __all__ = [
+    "FLIGHT_FORMAT",
     "SCHEMA",
     "CleSummary",
     "FlightLog",
@@ -67,32 +78,40 @@ class FlightRecord:
     t_capture_s: float
     t_start_s: float
     t_done_s: float
-    box_xywh: list[float] | None  # raw tracker box (None when the tracker gave no valid box)
+    box_xywh: list[float] | None  # raw tracker box (None when the tracker gave no finite box)
     score: float | None
     status: str  # tracking state after this frame: ACTIVE / COASTING / LOST / IDLE
-    pred_frame: float | None = None  # (fractional) frame index the predicted box is for
+    valid: bool = True
+    reason: str = ""
+    predictions: list[dict[str, Any]] = field(default_factory=list)  # rawio forecasts
+    predictor_latency_s: float = 0.0
+    pred_frame: float | None = None  # frame index the controller's box is for
     pred_box_xywh: list[float] | None = None
     pred_source: str | None = None
     commands: list[dict[str, Any]] = field(default_factory=list)  # sent since the previous record
     vehicle: dict[str, Any] = field(default_factory=dict)
     gimbal: dict[str, Any] = field(default_factory=dict)
     gt_xywh: list[float] | None = None  # ground truth of frame_index (simulation)
-    gt_pred_xywh: list[float] | None = None  # ground truth of the frame nearest pred_frame
+    gt_pred_xywh: list[float] | None = None  # ground truth of pred_frame
     cle_px: float | None = None
     cle_pred_px: float | None = None
+    clock_offset_s: float = 0.0
 
     def to_json(self) -> str:
-        d = {"kind": "frame", **asdict(self)}
+        kind = "result" if self.box_xywh is not None else "flight_frame"
+        d = {"type": kind, **asdict(self)}
+        if d["score"] is None:
+            d["score"] = 0.0
         return json.dumps(d, allow_nan=False, separators=(",", ":"))
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], where: str) -> FlightRecord:
-        names = {f for f in cls.__dataclass_fields__}
-        unknown = [k for k in d if k not in names and k != "kind"]
+        names = set(cls.__dataclass_fields__)
+        unknown = [k for k in d if k not in names and k != "type"]
         if unknown:
             raise FlightLogError(f"{where}: unknown field {unknown[0]!r}")
         try:
-            return cls(**{k: v for k, v in d.items() if k != "kind"})
+            return cls(**{k: v for k, v in d.items() if k != "type"})
         except TypeError as exc:
             raise FlightLogError(f"{where}: {exc}") from None
 
@@ -116,10 +135,20 @@ def cle_px(a: Sequence[float] | None, b: Sequence[float] | None) -> float | None
 
 
 class FlightLogWriter:
-    """Append-only writer; every :meth:`write` is one line, flushed (and fsynced if asked)."""
+    """Append-only writer; every :meth:`write` is one line, flushed (and fsynced if asked).
+
+    Opening an existing non-empty log appends to it (its header stays the first line).
+    """
 
     def __init__(
-        self, path: str | Path, header: Mapping[str, Any] | None = None, fsync: bool = False
+        self,
+        path: str | Path,
+        meta: Mapping[str, Any] | None = None,
+        *,
+        video: str = "flight",
+        tracker: str = "",
+        fps: float = 30.0,
+        fsync: bool = False,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -128,9 +157,16 @@ class FlightLogWriter:
         self._fsync = fsync
         self.n_records = 0
         if new:
-            self._line(
-                json.dumps({"kind": "header", "schema": SCHEMA, **dict(header or {})}, allow_nan=False)
-            )
+            header = {
+                "type": "header",
+                "schema": SCHEMA,
+                "version": SCHEMA_VERSION,
+                "video": video,
+                "tracker": tracker,
+                "fps": float(fps),
+                "meta": {"format": FLIGHT_FORMAT, **dict(meta or {})},
+            }
+            self._line(json.dumps(header, allow_nan=False, separators=(",", ":")))
 
     def _line(self, text: str) -> None:
         self._f.write(text + "\n")
@@ -183,10 +219,12 @@ def read_flight_log(path: str | Path) -> FlightLog:
         header = json.loads(lines[0])
     except json.JSONDecodeError as exc:
         raise FlightLogError(f"{path}:1: header is not JSON: {exc.msg}") from None
-    if not isinstance(header, dict) or header.get("kind") != "header":
-        raise FlightLogError(f"{path}:1: first line is not a flight-log header")
-    if header.get("schema") != SCHEMA:
-        raise FlightLogError(f"{path}:1: schema {header.get('schema')!r} is not {SCHEMA!r}")
+    if not isinstance(header, dict) or header.get("type") != "header":
+        raise FlightLogError(f"{path}:1: first line is not a {SCHEMA} header")
+    if header.get("schema") != SCHEMA or header.get("version") != SCHEMA_VERSION:
+        raise FlightLogError(
+            f"{path}:1: schema {header.get('schema')!r} v{header.get('version')!r} is not {SCHEMA!r} v{SCHEMA_VERSION}"
+        )
     records = []
     for i, line in enumerate(lines[1:], start=2):
         where = f"{path}:{i}"
@@ -194,8 +232,10 @@ def read_flight_log(path: str | Path) -> FlightLog:
             d = json.loads(line)
         except json.JSONDecodeError as exc:
             raise FlightLogError(f"{where}: not JSON: {exc.msg}") from None
-        if not isinstance(d, dict) or d.get("kind") != "frame":
-            raise FlightLogError(f"{where}: not a frame record")
+        if not isinstance(d, dict) or not isinstance(d.get("type"), str):
+            raise FlightLogError(f"{where}: not a record (a JSON object with a 'type')")
+        if d["type"] not in ("result", "flight_frame"):
+            continue  # other rawio record types (standalone predictions, events)
         records.append(FlightRecord.from_dict(d, where))
     return FlightLog(path, header, records, truncated)
 

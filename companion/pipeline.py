@@ -43,6 +43,7 @@ __all__ = [
     "LatencyModel",
     "Observation",
     "PipelineStats",
+    "ProfileLatency",
     "TrackingPipeline",
     "resolve_latency",
 ]
@@ -67,29 +68,39 @@ class FixedLatency:
         return self.latency_s
 
 
-def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
-    """``"measured"`` -> None (measure on the clock); ``"45ms"`` / ``"fixed:45ms"`` -> fixed;
-    anything else is a LATENCY_PROFILES registry id, built with the run's seed.
+class ProfileLatency:
+    """A bench :class:`~pvtpp.bench.latency.LatencyProfile` drawn with the run's seed.
 
-    A registry entry may be a class/factory taking ``seed=`` or an object; it must provide
-    ``sample_s(frame_index)`` (or be adapted by the bench's latency module).
+    ``sample_s`` gives the tracker's per-frame latency (the profile's ``track`` stream, in frame
+    order); ``predictor_sample_s`` the predictor step's cost (its ``predictor`` stream).
     """
+
+    def __init__(self, profile, seed: int = 0) -> None:
+        self.profile = profile
+        self._sampler = profile.sampler(seed)
+
+    def sample_s(self, frame_index: int) -> float:
+        return self._sampler.track_s()
+
+    def predictor_sample_s(self) -> float:
+        return self._sampler.predictor_s()
+
+
+def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
+    """``"measured"`` -> None (measure on the clock); ``"45ms"`` -> a fixed 45 ms; anything else
+    goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
+    ``xavier-siamrpn-mobile``, a profile YAML, or ``fixed:<ms>``), sampled with ``seed``."""
     s = spec.strip()
     if s == "measured":
         return None
-    body = s[len("fixed:") :] if s.startswith("fixed:") else s
-    if body.endswith("ms"):
+    if s.endswith("ms") and not s.startswith("fixed:"):
         try:
-            return FixedLatency(float(body[:-2]) / 1000.0)
+            return FixedLatency(float(s[:-2]) / 1000.0)
         except ValueError:
             pass
-    from pvtpp.registries import LATENCY_PROFILES
+    from pvtpp.bench.latency import resolve_profile
 
-    entry = LATENCY_PROFILES.load(s)
-    model = entry(seed=seed) if callable(entry) else entry
-    if not hasattr(model, "sample_s"):
-        raise TypeError(f"latency profile {s!r} gives {type(model).__name__}, which has no sample_s()")
-    return model
+    return ProfileLatency(resolve_profile(s), seed)
 
 
 @dataclass(frozen=True)
@@ -108,6 +119,7 @@ class Observation:
     output: TrackerOutput | None
     valid: bool
     reason: str = ""
+    predictor_latency_s: float = 0.0  # emulated predictor cost included in t_done_s
 
     @property
     def box(self) -> Box | None:
@@ -132,6 +144,7 @@ class _Job:
     features: TrackerFeatures | None
     error: str
     future: concurrent.futures.Future | None = None
+    predictor_latency_s: float = 0.0
 
 
 class TrackingPipeline:
@@ -143,6 +156,7 @@ class TrackingPipeline:
         *,
         latency: LatencyModel | None = None,
         predictor_latency_s: float = 0.0,
+        emulate_predictor_cost: bool = True,
         min_score: float = 0.0,
         max_buffer: int = 64,
     ) -> None:
@@ -151,6 +165,7 @@ class TrackingPipeline:
         self.clock = clock
         self.latency = latency
         self.predictor_latency_s = float(predictor_latency_s)
+        self.emulate_predictor_cost = emulate_predictor_cost
         self.min_score = float(min_score)
         self.stats = PipelineStats()
         self._buffer: collections.deque[Frame] = collections.deque(maxlen=max_buffer)
@@ -286,7 +301,12 @@ class TrackingPipeline:
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
-            job = _Job(frame, t_start, t_start + lat + self.predictor_latency_s, output, features, error)
+            pred_lat = self.predictor_latency_s
+            sample_pred = getattr(self.latency, "predictor_sample_s", None)
+            if self.emulate_predictor_cost and sample_pred is not None:
+                pred_lat += float(sample_pred())
+            job = _Job(frame, t_start, t_start + lat + pred_lat, output, features, error)
+            job.predictor_latency_s = pred_lat
         self._job = job
         return True
 
@@ -341,8 +361,15 @@ class TrackingPipeline:
 
         def make(valid: bool, reason: str) -> Observation:
             return Observation(
-                f.frame_index, f.t_capture_s, job.t_start_s, job.t_done_s, job.output, valid, reason
-            )  # type: ignore[arg-type]
+                f.frame_index,
+                f.t_capture_s,
+                job.t_start_s,
+                job.t_done_s,  # type: ignore[arg-type]
+                job.output,
+                valid,
+                reason,
+                job.predictor_latency_s,
+            )
 
         if job.output is None:
             return make(False, job.error or "no_output")

@@ -41,7 +41,8 @@ def test_roundtrip_and_truncated_tail(tmp_path):
     log = read_flight_log(p)
     assert log.truncated_tail and [r.frame_index for r in log.records] == [0, 1]
     assert log.records[0].box.cx_px == 20 and log.records[1].box is None
-    assert log.header["fps"] == 30 and log.header["schema"] == "pvtpp-flightlog/1"
+    assert log.header["meta"]["fps"] == 30 and log.header["schema"] == "pvtpp.raw"
+    assert log.header["meta"]["format"] == "pvtpp-flightlog/1"
 
 
 def test_corrupt_middle_line_is_an_error_naming_the_line(tmp_path):
@@ -134,3 +135,33 @@ def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
     assert log.stat().st_size >= size_before_kill  # everything flushed before the kill is there
     assert any(r.commands for r in flight.records)
     assert all(r.status in ("ACTIVE", "COASTING") for r in flight.records)
+
+
+def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
+    from missions.records import read_flight_log as missions_read
+    from pvtpp.bench.rawio import read_raw_jsonl
+    from tests.companion.harness import make_rig
+
+    log = tmp_path / "flight.jsonl"
+    rig = make_rig(14743, 14744, log_path=log)
+    try:
+        rig.step(n=3)
+        rig.companion.request_track(rig.camera_src.true_box(rig.clock.now_s()), rig.clock.now_s())
+        rig.step(n=150)
+    finally:
+        rig.close()
+    ours = read_flight_log(log)
+    raw = read_raw_jsonl(log)
+    theirs = missions_read(log)
+    n = len(ours.records)
+    assert n > 25 and raw.n_results == n and len(theirs) == n
+    assert raw.frame_index.tolist() == [r.frame_index for r in ours.records]
+    assert raw.t_done_s.tolist() == [r.t_done_s for r in ours.records]
+    assert raw.has_forecasts and raw.forecast_t_made_s.min() >= raw.t_done_s.min()
+    # forecasts are for frames after the result became available
+    assert all(t / 30.0 > m for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
+    r = ours.records[-1]
+    assert r.commands and r.commands[0]["type"] in ("velocity_body", "gimbal_rate")
+    assert r.vehicle["down_m"] == -20.0 and r.status == "ACTIVE"
+    # the replay source can re-run the flight's schedule
+    assert [rec.t_capture_s for rec in ours.records] == sorted(rec.t_capture_s for rec in ours.records)

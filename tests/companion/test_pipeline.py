@@ -141,6 +141,28 @@ def test_tracker_exception_is_an_invalid_observation():
 def test_resolve_latency():
     assert resolve_latency("measured") is None
     assert resolve_latency("45ms").sample_s(3) == pytest.approx(0.045)
-    assert resolve_latency("fixed:12.5ms").sample_s(0) == pytest.approx(0.0125)
+    assert resolve_latency("fixed:12.5").sample_s(0) == pytest.approx(0.0125)
     with pytest.raises(KeyError, match="no-such-profile"):
         resolve_latency("no-such-profile")
+
+
+def test_bench_profiles_are_seeded_and_add_the_predictor_cost():
+    a = resolve_latency("xavier-siamrpn-mobile", seed=3)
+    b = resolve_latency("xavier-siamrpn-mobile", seed=3)
+    c = resolve_latency("xavier-siamrpn-mobile", seed=4)
+    xs = [a.sample_s(i) for i in range(20)]
+    assert xs == [b.sample_s(i) for i in range(20)]
+    assert xs != [c.sample_s(i) for i in range(20)]
+    assert 0.03 < float(np.median(xs)) < 0.06
+    clock = VirtualClock()
+    cam = SyntheticCamera(clock)
+    lat = resolve_latency("xavier-siamrpn-mobile", seed=1)
+    pipe = TrackingPipeline(BlobTracker(), ConstantVelocityPredictor(), clock, latency=lat)
+    f = cam.poll()
+    pipe.feed(f)
+    pipe.start(f[0], cam.true_box(0.0))
+    clock.set_s(0.5)
+    pipe.feed(cam.poll())
+    obs = pipe.step(0.5)
+    assert obs and all(o.predictor_latency_s > 0 for o in obs)
+    assert all(o.t_done_s - o.t_start_s >= o.predictor_latency_s for o in obs)
