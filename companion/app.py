@@ -140,6 +140,7 @@ class LockstepConfig:
     participant: str = "companion"
     participant_id: int = 1
     timeout_s: float = 30.0
+    wait_ground_truth: bool = True  # one GroundTruth per frame before each tick is handled
 
 
 @dataclass

@@ -17,6 +17,7 @@ class GroundTruthFeed:
 
     def __init__(self, session: Any, key: str | None = None, capacity: int = 4096) -> None:
         self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
         self._by_frame: collections.OrderedDict[int, GroundTruth] = collections.OrderedDict()
         self.capacity = capacity
         self.n_bad = 0
@@ -34,11 +35,17 @@ class GroundTruthFeed:
         self.add(gt)
 
     def add(self, gt: GroundTruth) -> None:
-        with self._lock:
+        with self._cv:
             self.n_received += 1
             self._by_frame[gt.frame_index] = gt
             while len(self._by_frame) > self.capacity:
                 self._by_frame.popitem(last=False)
+            self._cv.notify_all()
+
+    def wait_received(self, n: int, timeout_s: float) -> bool:
+        """Block (wall time) until ``n`` messages arrived in all (lockstep: one per frame)."""
+        with self._cv:
+            return self._cv.wait_for(lambda: self.n_received >= n, timeout=timeout_s)
 
     def box_xywh(self, frame_index: int | float | None) -> list[float] | None:
         """The ground-truth box of a frame (nearest integer index), None if unknown or out of view."""

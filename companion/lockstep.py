@@ -2,7 +2,8 @@
 
 Protocol (per tick): the sim publishes the camera frames (and ground truth) with exposure in
 ``(t_prev, t]``, then ``LockstepTick(tick_index, t_ns, frames_in_tick, n_mavlink)``. The companion
-waits until it holds those frames and the ``n_mavlink`` MAVLink messages the sim sent on its link
+waits until it holds those frames (and their ground truth, one message per frame, when the
+flight log records it) and the ``n_mavlink`` MAVLink messages the sim sent on its link
 since the previous tick, sets its :class:`~pvtpp.clock.VirtualClock` to ``t``, runs one
 :meth:`Companion.step` (tracker results become available according to the emulated latency),
 sends the MAVLink messages it issues at ``t`` and publishes ``LockstepDone(tick_index,
@@ -50,6 +51,7 @@ class LockstepDriver:
         participant: str = "companion",
         participant_id: int = 1,
         timeout_s: float = 30.0,
+        wait_ground_truth: bool = True,
     ) -> None:
         if not isinstance(clock, VirtualClock):
             raise TypeError("lockstep needs a VirtualClock")
@@ -58,6 +60,8 @@ class LockstepDriver:
         self.timeout_s = timeout_s
         self.participant_id = participant_id
         self.stats = LockstepStats()
+        self.wait_ground_truth = wait_ground_truth and companion.ground_truth is not None
+        self._gt_base = companion.ground_truth.n_received if self.wait_ground_truth else 0
         self._ticks: queue.Queue[bytes] = queue.Queue()
         k = keys(namespace)
         self._sub = session.declare_subscriber(k.tick, lambda s: self._ticks.put(s.payload.to_bytes()))
@@ -73,12 +77,20 @@ class LockstepDriver:
         self._last_tick = tick.tick_index
         self.stats.frames_expected += tick.frames_in_tick
         self.stats.mavlink_expected += tick.n_mavlink
+        n0 = comp.vehicle.n_sent  # replies sent while reading the tick's messages count too
         src = comp.source
         if hasattr(src, "wait_arrived"):
             want = self._frames_base + self.stats.frames_expected
             if not src.wait_arrived(want, self.timeout_s):
                 raise LockstepError(
                     f"tick {tick.tick_index}: {src.n_arrived} frames arrived, expected {want}"
+                )
+        if self.wait_ground_truth:
+            want = self._gt_base + self.stats.frames_expected  # one GroundTruth per frame
+            if not comp.ground_truth.wait_received(want, self.timeout_s):
+                raise LockstepError(
+                    f"tick {tick.tick_index}: {comp.ground_truth.n_received} ground-truth messages, expected {want} "
+                    "(set lockstep.wait_ground_truth=false for a sim without ground truth)"
                 )
         if tick.n_mavlink:
             wait = getattr(comp.vehicle, "wait_received", None)
@@ -91,7 +103,6 @@ class LockstepDriver:
                     f"received, expected {self.stats.mavlink_expected}"
                 )
         self.clock.set_ns(tick.t_ns)
-        n0 = comp.vehicle.n_sent
         comp.step()
         n = comp.vehicle.n_sent - n0
         self.stats.ticks += 1

@@ -101,6 +101,7 @@ def main(args: argparse.Namespace) -> int:
                 participant=config.lockstep.participant,
                 participant_id=config.lockstep.participant_id,
                 timeout_s=config.lockstep.timeout_s,
+                wait_ground_truth=config.lockstep.wait_ground_truth,
             )
             stats = driver.run(stop)
             driver.close()

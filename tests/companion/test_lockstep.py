@@ -1,0 +1,188 @@
+"""Lockstep: a scripted simulator (real zenoh sessions + a pymavlink autopilot) drives the companion.
+
+The sim side follows the protocol exactly: frames + ground truth for (t_prev, t], then the tick
+with the count of MAVLink messages it sent; it waits for the companion's done and for the number
+of MAVLink messages the done announces. Two runs must give byte-identical flight logs.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from companion.app import Companion, CompanionConfig
+from companion.flightlog import FlightLogWriter, read_flight_log
+from companion.groundtruth import GroundTruthFeed
+from companion.lockstep import LockstepDriver
+from companion.pipeline import TrackingPipeline, resolve_latency
+from companion.sources.zenoh_stream import ZenohFrameSource
+from companion.vehicle.mavlink import MavlinkVehicleLink
+from companion.wire import (
+    FrameEncoding,
+    FrameHeader,
+    GroundTruth,
+    LockstepDone,
+    LockstepTick,
+    Visibility,
+    encode_frame,
+    keys,
+    zenoh_config,
+)
+from pvtpp.clock import VirtualClock
+from tests.companion.doubles import (
+    BlobTracker,
+    ConstantVelocityPredictor,
+    FakeAutopilot,
+    H,
+    SyntheticCamera,
+    W,
+)
+
+TICK_NS = 20_000_000  # 50 Hz control ticks
+FRAME_NS = 1_000_000_000 // 30
+
+
+def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[LockstepDone], FakeAutopilot]:
+    import zenoh
+
+    k = keys()
+    sim = zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{zport}"]))
+    comp_session = zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{zport}"]))
+    clock = VirtualClock()
+    src = ZenohFrameSource(f"zenoh://127.0.0.1:{zport}", clock, stamp="sender", session=comp_session)
+    gt = GroundTruthFeed(comp_session)
+    cfg = CompanionConfig()
+    cfg.tracking.init_from_ground_truth = True
+    pipe = TrackingPipeline(
+        BlobTracker(), ConstantVelocityPredictor(), clock, latency=resolve_latency("xavier-siamrpn-mobile", 7)
+    )
+    vehicle = MavlinkVehicleLink(f"udpin:127.0.0.1:{mport}")
+    writer = FlightLogWriter(log_path, {"test": "lockstep"})
+    comp = Companion(cfg, clock, src, pipe, vehicle, None, writer, gt)
+    driver = LockstepDriver(comp, comp_session, clock, timeout_s=10.0)
+    ap = FakeAutopilot(mport)
+    dones: list[LockstepDone] = []
+    done_cv = threading.Condition()
+
+    def on_done(sample):
+        with done_cv:
+            dones.append(LockstepDone.unpack(sample.payload.to_bytes()))
+            done_cv.notify_all()
+
+    sub = sim.declare_subscriber(k.done("companion"), on_done)
+    frames_pub = sim.declare_publisher(k.frames)
+    gt_pub = sim.declare_publisher(k.ground_truth)
+    tick_pub = sim.declare_publisher(k.tick)
+    deadline = time.monotonic() + 10
+    while not tick_pub.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.02)
+    cam = SyntheticCamera(VirtualClock())
+    errors: list[BaseException] = []
+
+    def run():
+        try:
+            driver.run(max_ticks=n_ticks)
+        except BaseException as exc:
+            errors.append(exc)
+
+    th = threading.Thread(target=run)
+    th.start()
+    try:
+        next_frame = 0
+        received_from_companion = 0
+        for i in range(n_ticks):
+            t_ns = (i + 1) * TICK_NS
+            n_frames = 0
+            while next_frame * FRAME_NS <= t_ns:
+                t_cap = next_frame * FRAME_NS
+                hdr = FrameHeader(
+                    next_frame,
+                    t_cap,
+                    FrameEncoding.BGR8,
+                    W,
+                    H,
+                    160.0,
+                    160.0,
+                    W / 2,
+                    H / 2,
+                    0,
+                    -30.0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    -20.0,
+                    0,
+                )
+                frames_pub.put(encode_frame(hdr, cam.image_at(t_cap / 1e9)))
+                b = cam.true_box(t_cap / 1e9)
+                gt_pub.put(
+                    GroundTruth(
+                        next_frame,
+                        t_cap,
+                        b.x_px,
+                        b.y_px,
+                        b.w_px,
+                        b.h_px,
+                        Visibility.IN_VIEW,
+                        1.0,
+                        0,
+                        0,
+                        0,
+                        2.0,
+                    ).pack()
+                )
+                next_frame += 1
+                n_frames += 1
+            n_mav = 0
+            if i % 25 == 0:
+                ap.heartbeat()
+                ap.telemetry()
+                n_mav = 3
+            tick_pub.put(LockstepTick(i, t_ns, n_frames, n_mav).pack())
+            with done_cv:
+                assert done_cv.wait_for(lambda i=i: len(dones) > i, timeout=10), f"no done for tick {i}"
+            want = received_from_companion + dones[i].n_mavlink
+            t_wait = time.monotonic() + 5
+            while len(ap.received) < want and time.monotonic() < t_wait:
+                ap.pump(t_ns / 1e9)
+                time.sleep(0.0005)
+            assert len(ap.received) == want, f"tick {i}: done says {dones[i].n_mavlink} messages"
+            received_from_companion = want
+    finally:
+        th.join(timeout=20)
+        sub.undeclare()
+        driver.close()
+        comp.close()
+        sim.close()
+        comp_session.close()
+        ap.close()
+    assert not errors, errors
+    return dones, ap
+
+
+@pytest.mark.parametrize("ports", [(17621, 14751)])
+def test_lockstep_protocol_and_bit_for_bit_logs(tmp_path, ports):
+    a, b = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    dones_a, ap_a = fly(a, *ports)
+    dones_b, _ = fly(b, ports[0] + 1, ports[1] + 1)
+    assert [d.tick_index for d in dones_a] == list(range(100))
+    assert sum(d.n_mavlink for d in dones_a) == len(ap_a.received)
+    sps = [t for t, m in ap_a.received if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    assert 35 <= len(sps) <= 41  # 20 Hz for ~2 s on the virtual clock
+    assert [d.n_mavlink for d in dones_a] == [d.n_mavlink for d in dones_b]
+    assert a.read_bytes() == b.read_bytes()
+    log = read_flight_log(a)
+    assert len(log.records) > 30
+    # live CLE from the ground-truth key: the blob tracker is accurate on its own frame, and the
+    # controller's (predicted) box for the newest frame stays close despite ~50 ms latency
+    cle = [r.cle_px for r in log.records if r.cle_px is not None]
+    cle_pred = [r.cle_pred_px for r in log.records if r.cle_pred_px is not None]
+    assert len(cle) == len(log.records) and max(cle) < 1.5
+    assert cle_pred and sum(cle_pred) / len(cle_pred) < 3.0
+    lat = [r.t_done_s - r.t_start_s for r in log.records]
+    assert 0.04 < sorted(lat)[len(lat) // 2] < 0.06
