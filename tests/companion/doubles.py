@@ -175,6 +175,10 @@ class FakeAutopilot:
     def telemetry(self, down_m: float = -20.0) -> None:
         self.conn.mav.local_position_ned_send(0, 0.0, 0.0, down_m, 0.0, 0.0, 0.0)
         self.conn.mav.attitude_send(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        # 47.0 N, 8.0 E, home 400 m AMSL
+        self.conn.mav.global_position_int_send(
+            0, 470_000_000, 80_000_000, round((400 - down_m) * 1000), round(-down_m * 1000), 0, 0, 0, 0
+        )
 
     def pump(self, t_s: float) -> list:
         msgs = drain(self.conn)

@@ -63,6 +63,8 @@ def make_rig(
     config: CompanionConfig | None = None,
     log_path=None,
     bad_frames=None,
+    autopilot: str = "px4",
+    follow_system_id: int | None = None,
 ) -> Rig:
     from pymavlink import mavutil
 
@@ -77,11 +79,13 @@ def make_rig(
         min_score=config.tracking.min_score,
     )
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
-    vehicle = MavlinkVehicleLink(f"udpin:127.0.0.1:{vehicle_port}", system_id=1, autopilot="auto")
+    vehicle = MavlinkVehicleLink(
+        f"udpin:127.0.0.1:{vehicle_port}", system_id=1, autopilot="auto", follow_system_id=follow_system_id
+    )
     camera = CameraComponent(f"udpout:127.0.0.1:{gcs_port}", system_id=1, width_px=320, height_px=240)
     writer = FlightLogWriter(log_path, {"fps": 30.0}) if log_path is not None else None
     comp = Companion(config, clock, src, pipeline, vehicle, camera, writer)
-    ap = FakeAutopilot(vehicle_port)
+    ap = FakeAutopilot(vehicle_port, autopilot)
     return Rig(clock, src, comp, ap, gcs)
 
 
