@@ -11,6 +11,7 @@ from pvtpp.cliutil import add_subcommands, make_parser, run
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
 SUBCOMMAND_MODULES: list[str] = [
+    "flight_sim.serve",
     "flight_sim.scene.cli_list",
     "flight_sim.scene.cli_render",
     "flight_sim.scene.cli_dataset",
