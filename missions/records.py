@@ -166,7 +166,23 @@ def parse_log_record(d: Mapping[str, Any]) -> LogRecord:
     preds = _first(d, _PRED_KEYS) or []
     if isinstance(preds, Mapping):
         preds = [preds]
-    known = {"frame_index", "t_start_s", "t_done_s", "score", "predictor_latency_s", *_BOX_KEYS, *_PRED_KEYS}
+    preds = list(preds)
+    if d.get("pred_frame") is not None and d.get("pred_box_xywh") is not None:
+        # the companion's single forecast: the box the controller used, for frame pred_frame
+        preds.append(
+            {"target_frame": d["pred_frame"], "box_xywh": d["pred_box_xywh"], "t_made_s": d.get("t_done_s")}
+        )
+    known = {
+        "frame_index",
+        "t_start_s",
+        "t_done_s",
+        "score",
+        "predictor_latency_s",
+        "pred_frame",
+        "pred_box_xywh",
+        *_BOX_KEYS,
+        *_PRED_KEYS,
+    }
     return LogRecord(
         frame_index=int(d["frame_index"]),
         t_start_s=float(d["t_start_s"]),

@@ -4,10 +4,11 @@ How each number is computed (also in docs/missions.md):
 
 * The evaluated frames are the camera frames from the acquisition frame (the one whose
   ground-truth box was sent with TRACK_RECTANGLE) to the end of the follow phase, inclusive.
-* For each evaluated frame ``i`` exposed at ``t_i`` the system's estimate is paired exactly as the
-  e-LAE benchmark does at σ = 0: a forecast made for frame ``i`` (``target_frame`` within half a
-  frame of ``i``) and available by ``t_i`` wins; otherwise the latest raw tracker output whose
-  ``t_done_s <= t_i``; before the first output, the box sent with TRACK_RECTANGLE.
+* For each evaluated frame ``i`` the system's estimate is what it knew before the next frame
+  ``i + 1`` was exposed (the e-LAE pairing with σ just under one frame): a forecast made for frame
+  ``i`` (``target_frame`` rounds to ``i``) with ``t_made_s < t_(i+1)`` wins; otherwise the latest
+  raw tracker output with ``t_done_s < t_(i+1)``; before the first output, the box sent with
+  TRACK_RECTANGLE. (For the last frame, ``t_(i+1)`` is ``t_i`` plus the median frame interval.)
 * CLE is the distance between estimate and ground-truth box centres (px). ``cle_mean_px`` and
   ``cle_median_px`` are over frames with the target in view (IN_VIEW or PARTIAL) and an estimate.
 * ``dp20``: fraction of in-view frames with CLE <= 20 px; ``auc``: mean over the 21 IoU thresholds
@@ -73,7 +74,7 @@ def pair_frames(
     records: Sequence[LogRecord],
     init_box: Box | None,
 ) -> list[FramePairing]:
-    """Pair every ground-truth frame with the estimate available at its exposure time (σ = 0)."""
+    """Pair every ground-truth frame with the estimate known before the next frame's exposure."""
     by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
     done_times = [r.t_done_s for r in by_done]
     forecasts: dict[int, list[tuple[float, Box | None]]] = {}
@@ -85,15 +86,19 @@ def pair_frames(
             forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
     for v in forecasts.values():
         v.sort(key=lambda mb: mb[0])
+    truth = sorted(truth, key=lambda t: t.frame_index)
+    times = [t.t_s for t in truth]
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / 30.0
     out = []
-    for gt in truth:
+    for j, gt in enumerate(truth):
+        deadline = times[j + 1] if j + 1 < len(times) else gt.t_s + dt
         est: Box | None = None
         source = "none"
-        cands = [b for made, b in forecasts.get(gt.frame_index, ()) if made <= gt.t_s + _EPS_S]
+        cands = [b for made, b in forecasts.get(gt.frame_index, ()) if made < deadline - _EPS_S]
         if cands and cands[-1] is not None:
             est, source = cands[-1], "forecast"
         else:
-            k = bisect.bisect_right(done_times, gt.t_s + _EPS_S)
+            k = bisect.bisect_left(done_times, deadline - _EPS_S)
             if k > 0:
                 est, source = by_done[k - 1].box, "raw"
                 if est is None:

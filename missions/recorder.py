@@ -1,0 +1,157 @@
+"""Listens to the simulator's zenoh streams: ground truth, frame headers, lockstep ticks.
+
+Ground truth and the frame header of the same frame index are joined into one
+:class:`~missions.records.FrameTruth` (target and vehicle position at exposure time) and appended
+to ``ground_truth.jsonl`` in frame order. Only the frame header is decoded, never the pixels.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from companion import wire
+from missions.records import FrameTruth, TruthWriter
+from pvtpp.types import Box
+
+__all__ = ["SimRecorder"]
+
+log = logging.getLogger(__name__)
+
+
+def truth_from_wire(gt: wire.GroundTruth, header: wire.FrameHeader | None) -> FrameTruth:
+    box = Box(gt.x_px, gt.y_px, gt.w_px, gt.h_px)
+    ok = gt.visibility != wire.Visibility.OUT_OF_VIEW and box.is_valid()
+    vehicle = (
+        None if header is None else (header.vehicle_north_m, header.vehicle_east_m, header.vehicle_down_m)
+    )
+    return FrameTruth(
+        frame_index=int(gt.frame_index),
+        t_s=gt.t_capture_ns / 1e9,
+        box=box if ok else None,
+        visibility=wire.Visibility(gt.visibility).name,
+        visible_fraction=float(gt.visible_fraction) if math.isfinite(gt.visible_fraction) else 0.0,
+        target_ned_m=(gt.target_north_m, gt.target_east_m, gt.target_down_m),
+        vehicle_ned_m=vehicle,
+        image_wh_px=None if header is None else (header.width_px, header.height_px),
+    )
+
+
+@dataclass(frozen=True)
+class TickSeen:
+    tick_index: int
+    t_ns: int
+
+
+class SimRecorder:
+    """Subscribes on an open zenoh session; thread-safe accessors for the runner's loop."""
+
+    def __init__(self, session: Any, out_path: Path, namespace: str = wire.DEFAULT_NAMESPACE) -> None:
+        self.keys = wire.keys(namespace)
+        self._lock = threading.Lock()
+        self._writer = TruthWriter(out_path)
+        self._gt: dict[int, wire.GroundTruth] = {}
+        self._hdr: dict[int, wire.FrameHeader] = {}
+        self._next_write: int | None = None
+        self.latest: FrameTruth | None = None
+        self.latest_header: wire.FrameHeader | None = None
+        self.tick: TickSeen | None = None
+        self.companion_done_tick: int = -1
+        self.n_ground_truth = 0
+        self.errors: list[str] = []
+        self._subs = [
+            session.declare_subscriber(self.keys.ground_truth, self._on_gt),
+            session.declare_subscriber(self.keys.frames, self._on_frame),
+            session.declare_subscriber(self.keys.tick, self._on_tick),
+            session.declare_subscriber(self.keys.done("companion"), self._on_done),
+        ]
+
+    # zenoh callbacks (zenoh's threads) ---------------------------------------------------------
+    def _on_gt(self, sample: Any) -> None:
+        try:
+            gt = wire.GroundTruth.unpack(sample.payload.to_bytes())
+        except wire.WireError as exc:
+            self._error(f"ground truth: {exc}")
+            return
+        with self._lock:
+            self._gt[gt.frame_index] = gt
+            self.n_ground_truth += 1
+            self._flush_locked(final=False)
+
+    def _on_frame(self, sample: Any) -> None:
+        data = sample.payload.to_bytes()
+        try:
+            hdr = wire.FrameHeader.unpack(data[: wire.FrameHeader.packed_size()])
+        except wire.WireError as exc:
+            self._error(f"frame header: {exc}")
+            return
+        with self._lock:
+            self._hdr[hdr.frame_index] = hdr
+            self.latest_header = hdr
+            self._flush_locked(final=False)
+
+    def _on_tick(self, sample: Any) -> None:
+        try:
+            t = wire.LockstepTick.unpack(sample.payload.to_bytes())
+        except wire.WireError as exc:
+            self._error(f"lockstep tick: {exc}")
+            return
+        with self._lock:
+            self.tick = TickSeen(t.tick_index, t.t_ns)
+
+    def _on_done(self, sample: Any) -> None:
+        try:
+            d = wire.LockstepDone.unpack(sample.payload.to_bytes())
+        except wire.WireError as exc:
+            self._error(f"lockstep done: {exc}")
+            return
+        with self._lock:
+            self.companion_done_tick = max(self.companion_done_tick, d.tick_index)
+
+    def _error(self, text: str) -> None:
+        log.error("%s", text)
+        with self._lock:
+            self.errors.append(text)
+
+    # joining -----------------------------------------------------------------------------------
+    def _flush_locked(self, final: bool) -> None:
+        """Write joined frames in index order; a ground truth waits for its header unless final."""
+        while self._gt:
+            idx = min(self._gt)
+            # a ground truth waits for its header, unless later headers show it will not come
+            if idx not in self._hdr and not final and (not self._hdr or max(self._hdr) <= idx):
+                return
+            gt = self._gt.pop(idx)
+            truth = truth_from_wire(gt, self._hdr.get(idx))
+            for k in [k for k in self._hdr if k <= idx]:
+                del self._hdr[k]
+            self._writer.write(truth)
+            self.latest = truth
+
+    # accessors for the runner -------------------------------------------------------------------
+    def sim_time_s(self) -> float:
+        with self._lock:
+            t = -math.inf
+            if self.tick is not None:
+                t = self.tick.t_ns / 1e9
+            if self.latest_header is not None:
+                t = max(t, self.latest_header.t_capture_ns / 1e9)
+            return t
+
+    def snapshot(self) -> tuple[FrameTruth | None, wire.FrameHeader | None, TickSeen | None]:
+        with self._lock:
+            return self.latest, self.latest_header, self.tick
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception as exc:
+                log.debug("undeclare: %s", exc)
+        with self._lock:
+            self._flush_locked(final=True)
+            self._writer.close()
