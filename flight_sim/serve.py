@@ -34,6 +34,7 @@ DEFAULT_MAVLINK = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"]
 @dataclass(frozen=True)
 class ServeConfig:
     scenario: str | None = None
+    scenario_override: str | None = None  # JSON/YAML mapping deep-merged into the scenario
     seed: int | None = None
     mode: Literal["realtime", "lockstep"] = "realtime"
     mavlink: tuple[str, ...] = tuple(DEFAULT_MAVLINK)
@@ -81,11 +82,29 @@ class RunStats:
 DEFAULT_SCENARIO = "follow-car-v0"
 
 
-def _load_scenario(name: str | None):
-    """The scenario (``DEFAULT_SCENARIO`` when no name is given); unknown ids raise listing the known ones."""
+def _load_scenario(name: str | None, override_path: str | None = None):
+    """The scenario (``DEFAULT_SCENARIO`` when no name is given), with an optional override file merged in.
+
+    Unknown ids raise listing the known ones; a bad override file raises naming the file and key.
+    """
+    from collections.abc import Mapping
+    from pathlib import Path
+
+    import yaml
+
     from flight_sim.scene.scenarios import get_scenario
 
-    return get_scenario(name or DEFAULT_SCENARIO)
+    scenario = get_scenario(name or DEFAULT_SCENARIO)
+    if override_path is None:
+        return scenario
+    path = Path(override_path)
+    try:
+        changes = yaml.safe_load(path.read_text())  # JSON is YAML
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the scenario override: {exc}") from None
+    if not isinstance(changes, Mapping):
+        raise ValueError(f"{path}: a scenario override must be a mapping, got {type(changes).__name__}")
+    return scenario.override(changes, source=str(path))
 
 
 class SimServer:
@@ -106,8 +125,8 @@ class SimServer:
         from flight_sim.vehicle import SimVehicle, VehicleConfig
 
         self.config = config
-        if scenario is None and (config.scenario is not None or config.camera):
-            scenario = _load_scenario(config.scenario)
+        if scenario is None and (config.scenario is not None or config.camera or config.scenario_override):
+            scenario = _load_scenario(config.scenario, config.scenario_override)
         self.scenario = scenario
         seed = config.seed if config.seed is not None else int(getattr(scenario, "seed", 0) or 0)
         self.seed = seed
@@ -361,6 +380,9 @@ def add_parser(subparsers) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--scenario", default=None, help="scenario id (see `flight-sim list`)")
+    p.add_argument(
+        "--scenario-override", default=None, metavar="FILE", help="JSON/YAML mapping deep-merged into the scenario"
+    )
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
@@ -425,6 +447,7 @@ def _run_cli(args: argparse.Namespace) -> int:
 
     cfg = ServeConfig(
         scenario=args.scenario,
+        scenario_override=args.scenario_override,
         seed=args.seed,
         mode=args.mode,
         mavlink=tuple(args.mavlink or DEFAULT_MAVLINK),

@@ -50,3 +50,31 @@ def test_free_lockstep_run_reports_real_time_factor():
 def test_lockstep_participant_needs_lockstep():
     out = _cli("--no-camera", "--lockstep-participant", "companion", "--mavlink", "udpout:127.0.0.1:14651")
     assert out.returncode == 2 and "needs --lockstep" in out.stdout
+
+
+def test_scenario_override_file(tmp_path):
+    import json
+
+    import pytest
+
+    from flight_sim.serve import ServeConfig, SimServer
+
+    good = tmp_path / "override.json"
+    good.write_text(json.dumps({"vehicle_start_ned_m": [0.0, 5.0, -30.0], "wind": {"mean_ne_m_s": [1.0, 2.0]}}))
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0", scenario_override=str(good), camera=False, mavlink=("udpout:127.0.0.1:14652",)
+        )
+    )
+    try:
+        s = srv.vehicle.state
+        assert abs(s.east_m - 5.0) < 0.01 and abs(s.down_m - -30.0) < 0.05
+        assert srv.vehicle.config.wind.mean_ne_m_s == (1.0, 2.0)
+    finally:
+        srv.close()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vehicle_start_nde_m: [0, 0, -10]\n")
+    with pytest.raises(ValueError, match="vehicle_start_nde_m"):
+        SimServer(ServeConfig(scenario="follow-car-v0", scenario_override=str(bad), camera=False))
+    out = _cli("--scenario-override", str(bad), "--no-camera", "--mavlink", "udpout:127.0.0.1:14653")
+    assert out.returncode == 2 and str(bad) in out.stdout
