@@ -64,7 +64,7 @@ def _lockstep(seconds: float, repeats: int, scenario: str, camera: bool, port: i
                 camera=camera,
                 duration_s=seconds,
                 mavlink=(f"udpout:127.0.0.1:{port + r}",),
-                zenoh_listen=(f"tcp/127.0.0.1:{17540 + r + (10 if camera else 0)}",),
+                zenoh_listen=(f"tcp/127.0.0.1:{17540 + r + (5 if camera else 0)}",),
             )
         )
         try:

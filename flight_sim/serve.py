@@ -381,7 +381,10 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--scenario", default=None, help="scenario id (see `flight-sim list`)")
     p.add_argument(
-        "--scenario-override", default=None, metavar="FILE", help="JSON/YAML mapping deep-merged into the scenario"
+        "--scenario-override",
+        default=None,
+        metavar="FILE",
+        help="JSON/YAML mapping deep-merged into the scenario",
     )
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     mode = p.add_mutually_exclusive_group()

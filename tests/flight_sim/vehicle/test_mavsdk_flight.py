@@ -11,7 +11,7 @@ PORT = 14601
 
 @pytest.fixture(params=["px4", "ardupilot"])
 def serve_process(request):
-    port = PORT if request.param == "px4" else PORT + 100
+    port = PORT if request.param == "px4" else PORT + 10
     proc = subprocess.Popen(
         [
             sys.executable, "-m", "flight_sim.cli", "serve", "--realtime", "--no-camera",

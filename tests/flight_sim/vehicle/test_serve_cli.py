@@ -60,10 +60,15 @@ def test_scenario_override_file(tmp_path):
     from flight_sim.serve import ServeConfig, SimServer
 
     good = tmp_path / "override.json"
-    good.write_text(json.dumps({"vehicle_start_ned_m": [0.0, 5.0, -30.0], "wind": {"mean_ne_m_s": [1.0, 2.0]}}))
+    good.write_text(
+        json.dumps({"vehicle_start_ned_m": [0.0, 5.0, -30.0], "wind": {"mean_ne_m_s": [1.0, 2.0]}})
+    )
     srv = SimServer(
         ServeConfig(
-            scenario="follow-car-v0", scenario_override=str(good), camera=False, mavlink=("udpout:127.0.0.1:14652",)
+            scenario="follow-car-v0",
+            scenario_override=str(good),
+            camera=False,
+            mavlink=("udpout:127.0.0.1:14652",),
         )
     )
     try:
