@@ -709,6 +709,25 @@ class VehicleMavlink:
             s.t_ns, position_ned_m=pos, velocity_ned_m_s=vel, yaw_rad=yaw, yaw_rate_rad_s=yaw_rate
         )
 
+    # --- mission protocol: an empty vehicle (GCSs download the plan at connect); uploads unsupported
+    def _on_mission_request_list(self, msg, link, src) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            self._send(link, self._mav().mission_count_encode(src[0], src[1], 0, msg.mission_type))
+
+    def _on_mission_clear_all(self, msg, link, src) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            ack = self._mav().mission_ack_encode(
+                src[0], src[1], mavlink.MAV_MISSION_ACCEPTED, msg.mission_type
+            )
+            self._send(link, ack)
+
+    def _on_mission_count(self, msg, link, src) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            result = mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_UNSUPPORTED
+            self._send(link, self._mav().mission_ack_encode(src[0], src[1], result, msg.mission_type))
+            if msg.count:
+                self.statustext("missions are not supported by this simulator", key="mission-upload")
+
     # --- follow target
     follow_enabled = 1  # ArduPilot FOLL_ENABLE (1 here so that Follow works out of the box)
     follow_sysid = 0  # ArduPilot FOLL_SYSID: 0 = the first system that sends FOLLOW_TARGET

@@ -113,3 +113,41 @@ def test_px4_offboard_needs_stream():
     with pytest.raises(CommandRejected) as exc:
         ap.set_mode(FlightMode.OFFBOARD, d.state)
     assert exc.value.result == 1  # TEMPORARILY_REJECTED
+
+
+def test_rtl_climbs_returns_lands_and_disarms():
+    d = MultirotorDynamics(300, start_ned_m=(30.0, -20.0, -6.0))
+    ap = Autopilot("px4")
+    ap.start_airborne(d.state)
+    ap.set_mode(FlightMode.RTL, d.state)
+    s = d.state
+    min_down = 0.0
+    for _ in range(300 * 60):
+        s = d.step(ap.update(s))
+        min_down = min(min_down, s.down_m)
+        if not ap.armed:
+            break
+    assert not ap.armed and s.on_ground
+    assert min_down < -ap.limits.rtl_alt_m + 0.7  # climbed to the return altitude first
+    assert math.hypot(s.north_m, s.east_m) < 1.0  # landed at home
+
+
+def test_reposition_and_takeoff_land_cycle():
+    from flight_sim.autopilot import CommandRejected
+
+    d = MultirotorDynamics(300)
+    ap = Autopilot("px4")
+    with pytest.raises(CommandRejected):
+        ap.takeoff(d.state, 5.0)  # not armed
+    ap.arm(d.state)
+    ap.takeoff(d.state, 5.0)
+    s = _run(d, ap, 6.0)
+    assert ap.mode is FlightMode.HOLD and abs(s.down_m - -5.0) < 0.3
+    with pytest.raises(CommandRejected):
+        ap.disarm(s)  # in the air, not forced
+    ap.reposition(s, 15.0, 5.0, -8.0)
+    s = _run(d, ap, 12.0)
+    assert math.dist((s.north_m, s.east_m, s.down_m), (15.0, 5.0, -8.0)) < 0.5
+    ap.land(s)
+    s = _run(d, ap, 15.0)
+    assert not ap.armed and s.on_ground and math.hypot(s.north_m - 15.0, s.east_m - 5.0) < 0.5

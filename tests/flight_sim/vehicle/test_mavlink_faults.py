@@ -117,6 +117,11 @@ def test_message_interval_params_home(realtime_sim):
     while time.monotonic() < t_end and "SYS_HITL" not in ids:
         ids.add(c.recv("PARAM_VALUE", 2.0).param_id)
     assert {"MIS_TAKEOFF_ALT", "SYS_HITL"} <= ids
+    # a GCS downloads the (empty) plan at connect; uploads are refused with a reason
+    c.mav.mission_request_list_send(1, 1, 0)
+    assert c.recv("MISSION_COUNT", 2.0).count == 0
+    c.mav.mission_count_send(1, 1, 3, 0)
+    assert c.recv("MISSION_ACK", 2.0).type == M.MAV_MISSION_UNSUPPORTED
 
 
 def test_ardupilot_profile_guided_takeoff(realtime_sim):
