@@ -160,14 +160,19 @@ class SimServer:
         self.vehicle = SimVehicle(self.tb, vcfg)
         if not config.mavlink:
             raise ValueError("at least one MAVLink endpoint is needed")
+        self.participants = [parse_participant(p) for p in config.participants]
+        if self.participants and config.mode != "lockstep":
+            raise ValueError("--lockstep-participant needs --lockstep")
+        if self.participants and config.mavlink[0].startswith(("udpin:", "udp:")):
+            raise ValueError(
+                f"lockstep participants need the first --mavlink to send from the start (udpout: or tcp:), "
+                f"not {config.mavlink[0]!r}: a udpin link drops everything until its peer speaks"
+            )
         self.links = [
             MavlinkLink(url, i, tlog_path=config.tlog if i == 0 else None)
             for i, url in enumerate(config.mavlink)
         ]
         self.mav = VehicleMavlink(self.vehicle, self.links, self.tb)
-        self.participants = [parse_participant(p) for p in config.participants]
-        if self.participants and config.mode != "lockstep":
-            raise ValueError("--lockstep-participant needs --lockstep")
         self.clock = clock or MonotonicClock()
         self.wall = wall_clock or (self.clock if config.mode == "realtime" else MonotonicClock())
         self.stats = RunStats()
@@ -182,7 +187,11 @@ class SimServer:
         self._mounts: dict = {}
         self._mount_history = max(2, round(self.exposure_s * self.tb.physics_hz) + 2)
         if self.world is not None or config.mode == "lockstep":
-            self._open_zenoh()
+            try:
+                self._open_zenoh()
+            except RuntimeError:
+                self.close()
+                raise
 
     # ------------------------------------------------------------------ zenoh
     def _open_zenoh(self) -> None:
@@ -192,9 +201,12 @@ class SimServer:
         from flight_sim.lockstep import Lockstep
 
         cfg = self.config
-        self._session = zenoh.open(
-            zenoh_config(listen=list(cfg.zenoh_listen), connect=list(cfg.zenoh_connect))
-        )
+        try:
+            self._session = zenoh.open(
+                zenoh_config(listen=list(cfg.zenoh_listen), connect=list(cfg.zenoh_connect))
+            )
+        except Exception as exc:  # zenoh raises its own ZError (e.g. the port is taken)
+            raise RuntimeError(f"zenoh could not open (listen {list(cfg.zenoh_listen)}): {exc}") from exc
         k = keys(cfg.namespace)
         if self.world is not None:
             block = zenoh.CongestionControl.BLOCK
@@ -469,7 +481,7 @@ def _run_cli(args: argparse.Namespace) -> int:
     )
     try:
         server = SimServer(cfg)
-    except (ValueError, KeyError, RatesError) as exc:
+    except (ValueError, KeyError, RatesError, RuntimeError) as exc:
         print(f"flight-sim serve: {exc}")
         return 2
     print(

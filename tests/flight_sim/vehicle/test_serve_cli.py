@@ -83,3 +83,32 @@ def test_scenario_override_file(tmp_path):
         SimServer(ServeConfig(scenario="follow-car-v0", scenario_override=str(bad), camera=False))
     out = _cli("--scenario-override", str(bad), "--no-camera", "--mavlink", "udpout:127.0.0.1:14653")
     assert out.returncode == 2 and str(bad) in out.stdout
+
+
+def test_busy_zenoh_port_and_udpin_lockstep_link_are_refused():
+    import zenoh
+
+    from companion.wire import zenoh_config
+
+    holder = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17511"]))
+    try:
+        out = _cli(
+            "--lockstep",
+            "--no-camera",
+            "--zenoh-listen",
+            "tcp/127.0.0.1:17511",
+            "--mavlink",
+            "udpout:127.0.0.1:14654",
+        )
+        assert out.returncode == 2 and "zenoh could not open" in out.stdout, out.stdout + out.stderr
+    finally:
+        holder.close()
+    out = _cli(
+        "--lockstep",
+        "--no-camera",
+        "--lockstep-participant",
+        "companion",
+        "--mavlink",
+        "udpin:127.0.0.1:14655",
+    )
+    assert out.returncode == 2 and "udpin" in out.stdout
