@@ -414,7 +414,7 @@ def add_parser(subparsers) -> None:
         const="lockstep",
         help="virtual time, lockstep protocol",
     )
-    p.set_defaults(mode="realtime")
+    p.set_defaults(mode=None)
     p.add_argument(
         "--mavlink",
         action="append",
@@ -424,35 +424,37 @@ def add_parser(subparsers) -> None:
         f"(default: {' '.join(DEFAULT_MAVLINK)})",
     )
     p.add_argument(
-        "--autopilot", choices=["px4", "ardupilot"], default="px4", help="mode profile (default px4)"
+        "--autopilot", choices=["px4", "ardupilot"], default=None, help="mode profile (default px4)"
     )
     p.add_argument(
         "--zenoh-listen", action="append", default=None, metavar="ENDPOINT", help="default tcp/127.0.0.1:7447"
     )
-    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("--namespace", default="pvtpp", help="zenoh key prefix (default pvtpp)")
+    p.add_argument("--zenoh-connect", action="append", default=None, metavar="ENDPOINT")
+    p.add_argument("--namespace", default=None, help="zenoh key prefix (default pvtpp)")
     p.add_argument(
         "--lockstep-participant",
         action="append",
-        default=[],
+        default=None,
         metavar="NAME[=SYSID[:COMPID]]",
         help="wait for this participant every tick (repeatable); none = run free",
     )
     p.add_argument(
         "--lockstep-timeout",
         type=float,
-        default=60.0,
+        default=None,
         metavar="S",
-        help="wall seconds before a stalled tick fails",
+        help="wall seconds before a stalled tick fails (default 60)",
     )
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-camera", action="store_true", help="MAVLink only: render and publish no frames")
-    p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default="bgr8")
+    p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default=None)
     p.add_argument("--physics-hz", type=int, default=None)
-    p.add_argument("--control-hz", type=int, default=50)
+    p.add_argument("--control-hz", type=int, default=None)
     p.add_argument(
         "--tlog", default=None, metavar="FILE", help="write the companion link's traffic (.tlog, sim time)"
     )
+    p.add_argument("--config", default=None, metavar="FILE", help="YAML ServeConfig (unknown keys rejected)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.set_defaults(func=_run_cli)
 
 
@@ -460,25 +462,33 @@ def _run_cli(args: argparse.Namespace) -> int:
     from flight_sim.lockstep import LockstepTimeout
     from flight_sim.timebase import RatesError
 
-    cfg = ServeConfig(
-        scenario=args.scenario,
-        scenario_override=args.scenario_override,
-        seed=args.seed,
-        mode=args.mode,
-        mavlink=tuple(args.mavlink or DEFAULT_MAVLINK),
-        autopilot=args.autopilot,
-        zenoh_listen=tuple(args.zenoh_listen or ["tcp/127.0.0.1:7447"]),
-        zenoh_connect=tuple(args.zenoh_connect),
-        namespace=args.namespace,
-        participants=tuple(args.lockstep_participant),
-        lockstep_timeout_s=args.lockstep_timeout,
-        duration_s=args.duration,
-        camera=not args.no_camera,
-        frame_encoding=args.frame_encoding,
-        physics_hz=args.physics_hz,
-        control_hz=args.control_hz,
-        tlog=args.tlog,
-    )
+    from pvtpp.config import ConfigError, load_config
+
+    try:
+        cfg = load_config(ServeConfig, args.config, args.set)
+    except ConfigError as exc:
+        print(f"flight-sim serve: {exc}")
+        return 2
+    given = {  # command-line options win over the config file
+        "scenario": args.scenario,
+        "scenario_override": args.scenario_override,
+        "seed": args.seed,
+        "mode": args.mode,
+        "mavlink": tuple(args.mavlink) if args.mavlink else None,
+        "autopilot": args.autopilot,
+        "zenoh_listen": tuple(args.zenoh_listen) if args.zenoh_listen else None,
+        "zenoh_connect": tuple(args.zenoh_connect) if args.zenoh_connect else None,
+        "namespace": args.namespace,
+        "participants": tuple(args.lockstep_participant) if args.lockstep_participant else None,
+        "lockstep_timeout_s": args.lockstep_timeout,
+        "duration_s": args.duration,
+        "camera": False if args.no_camera else None,
+        "frame_encoding": args.frame_encoding,
+        "physics_hz": args.physics_hz,
+        "control_hz": args.control_hz,
+        "tlog": args.tlog,
+    }
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
     try:
         server = SimServer(cfg)
     except (ValueError, KeyError, RatesError, RuntimeError) as exc:

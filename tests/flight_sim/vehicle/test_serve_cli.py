@@ -112,3 +112,17 @@ def test_busy_zenoh_port_and_udpin_lockstep_link_are_refused():
         "udpin:127.0.0.1:14655",
     )
     assert out.returncode == 2 and "udpin" in out.stdout
+
+
+def test_yaml_config_with_set_and_cli_precedence(tmp_path):
+    cfg = tmp_path / "serve.yaml"
+    cfg.write_text(
+        "mode: lockstep\ncamera: false\nduration_s: 1.0\nmavlink: ['udpout:127.0.0.1:14656']\nzenoh_listen: ['tcp/127.0.0.1:17512']\n"
+    )
+    out = _cli("--config", str(cfg), "--set", "autopilot=ardupilot", "--duration", "0.5")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "lockstep, autopilot ardupilot" in out.stdout and "0.50 s simulated" in out.stdout
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mode: lockstep\nphysics_hertz: 300\n")
+    out = _cli("--config", str(bad))
+    assert out.returncode == 2 and "physics_hertz" in out.stdout
