@@ -461,7 +461,6 @@ def add_parser(subparsers) -> None:
 def _run_cli(args: argparse.Namespace) -> int:
     from flight_sim.lockstep import LockstepTimeout
     from flight_sim.timebase import RatesError
-
     from pvtpp.config import ConfigError, load_config
 
     try:
