@@ -68,7 +68,19 @@ def parse_participant(text: str) -> Participant:
 @dataclass
 class _Inbox:
     msgs: list = field(default_factory=list)
-    last_seq: int | None = None
+    #: per MAVLink source (sysid, compid): the last sequence number applied
+    last_seq: dict = field(default_factory=dict)
+
+    def order(self, msgs: list) -> list:
+        """Each source's messages in sequence order (mod 256 from its last applied), sources by id."""
+
+        def key(m):
+            src = (m.get_srcSystem(), m.get_srcComponent())
+            last = self.last_seq.get(src)
+            base = 0 if last is None else (last + 1) % 256
+            return (src, (m.get_seq() - base) % 256)
+
+        return sorted(msgs, key=key)
 
 
 class Lockstep:
@@ -183,9 +195,8 @@ class Lockstep:
             with self._cond:
                 d = self._done.pop((p.name, tick_index))
             inbox = self._inbox[p.name]
-            base = 0 if inbox.last_seq is None else (inbox.last_seq + 1) % 256
-            msgs = sorted(inbox.msgs, key=lambda m: (m.get_seq() - base) % 256)
-            take, rest = msgs[: d.n_mavlink], msgs[d.n_mavlink :]
+            # messages from one source arrive in order over loopback UDP: the first n are this tick's
+            take, rest = inbox.msgs[: d.n_mavlink], inbox.msgs[d.n_mavlink :]
             if rest:
                 log.warning(
                     "%s sent %d more MAVLink messages than announced for tick %d",
@@ -193,9 +204,10 @@ class Lockstep:
                     len(rest),
                     tick_index,
                 )
+            take = inbox.order(take)
             inbox.msgs = rest
-            if take:
-                inbox.last_seq = take[-1].get_seq()
+            for m in take:
+                inbox.last_seq[(m.get_srcSystem(), m.get_srcComponent())] = m.get_seq()
             out.extend(take)
         return out
 
