@@ -112,7 +112,7 @@ def evaluate_raw(
         raw = raws[seq.name]
         if raw.truncated_tail:
             warnings.append(f"{raw.source}: truncated last record ignored")
-        if abs(raw.fps - fps) > 1e-9 and raw.meta.get("layout") is None:
+        if abs(raw.fps - fps) > 1e-9 and raw.meta.get("layout") not in ("official", "official-predictive"):
             raise EvalError(
                 f"{raw.source}: video {seq.name!r}: results recorded at {raw.fps} fps, evaluating at {fps}"
             )
