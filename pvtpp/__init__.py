@@ -9,6 +9,25 @@ from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackR
 
 __version__ = "0.1.0"
 
+
+def load_tracker(name: str, checkpoint=None, **kw):
+    """Build a registered tracker by id, e.g. ``load_tracker("siamrpn-mobilev2", checkpoint="model.pth")``.
+
+    See :func:`pvtpp.trackers.load_tracker`.
+    """
+    from pvtpp.trackers import load_tracker as _load
+
+    return _load(name, checkpoint=checkpoint, **kw)
+
+
+def load_predictor(path_or_name, **overrides):
+    """A predictor from a registry id (``kf``, ``pvtpp-m``, ...) or a checkpoint file (the project's
+    own or an official PVT++ release); see :func:`pvtpp.predictors.loading.load_predictor`."""
+    from pvtpp.predictors.loading import load_predictor as _load
+
+    return _load(path_or_name, **overrides)
+
+
 __all__ = [
     "Box",
     "Clock",
@@ -19,4 +38,6 @@ __all__ = [
     "TrackerOutput",
     "VirtualClock",
     "__version__",
+    "load_tracker",
+    "load_predictor",
 ]
