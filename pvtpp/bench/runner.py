@@ -5,7 +5,9 @@ box). Whenever the tracker is free it takes the newest frame shown and skips the
 tracker faster than the frame rate waits for the next frame (the official simulated loop hangs in
 that case; this one does not). With a predictor, after every tracker output the predictor is
 updated and forecasts the frames up to the expected next output; its compute time sits on the same
-timeline (serially, as onboard), so the next frame is grabbed only after it finishes.
+timeline (serially, as onboard), so the next frame is grabbed only after it finishes. Forecasts a
+predictor returns with ``source=TRACKER`` (it could not bridge the gap) are not stored: the pairing
+falls back to the raw outputs there (their number is in the raw file's ``meta``).
 
 Two timings:
 
@@ -39,7 +41,7 @@ from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker
-from pvtpp.types import Box, Prediction, TrackResult
+from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
 __all__ = [
     "EmulatedTiming",
@@ -202,9 +204,9 @@ class OnlineRunner:
         res = TrackResult(0, init_box, 1.0, t0 / NS, t1 / NS)
         results.append(res)
         pred_dur_ns = 0
-        if predictor is not None:
+        if predictor is not None:  # reset() takes the init box of frame 0; updates start at frame 1
             predictor.reset(init_box, 0, seq.image_size_px)
-            predictor.update(res, tracker.features() if predictor.requires_features else None)
+        n_fallback = 0
         last = 0
         while True:
             f = self.newest_frame(self.timing.now_ns())
@@ -233,10 +235,13 @@ class OnlineRunner:
                         raise ValueError(
                             f"predictor returned {len(made)} forecasts for {len(targets)} target frames"
                         )
-                    preds.extend(
-                        dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS)
-                        for p, t in zip(made, targets)
-                    )
+                    for p, t in zip(made, targets):
+                        # a predictor that cannot bridge the gap returns the tracker box: not a forecast,
+                        # the pairing falls back to the raw outputs there
+                        if p.source == PredictionSource.TRACKER:
+                            n_fallback += 1
+                            continue
+                        preds.append(dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS))
             last = f
         return RawSequence.from_results(
             seq.name,
@@ -244,7 +249,7 @@ class OnlineRunner:
             cfg.fps,
             results,
             preds,
-            meta={"seed": cfg.seed, "n_frames": n},
+            meta={"seed": cfg.seed, "n_frames": n, "n_predictor_fallbacks": n_fallback},
         )
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:

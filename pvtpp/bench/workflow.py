@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -23,6 +24,7 @@ from pvtpp.bench.runner import (
     tracker_factory_for,
 )
 from pvtpp.data.base import Dataset
+from pvtpp.predictors.base import Predictor
 
 __all__ = ["demo", "evaluate_dirs", "open_any_dataset", "run_to_dir", "write_gt_folder"]
 
@@ -155,6 +157,23 @@ DEMO_PROFILES = ("fixed-10ms", "xavier-siamrpn-mobile", "xavier-siammask", "xavi
 DEMO_PREDICTORS = ("none", "kf", "pvtpp-m")
 
 
+def _single_threaded(factory: Callable[[float], Predictor] | None) -> Callable[[float], Predictor] | None:
+    """Wrap a predictor factory so that torch (if the predictor pulled it in) runs on one thread:
+    one small network call at a time gains nothing from intra-op threads, and on a loaded 2-core
+    box they make it ~17x slower."""
+    if factory is None:
+        return None
+
+    def make(fps: float) -> Predictor:
+        pred = factory(fps)
+        torch = sys.modules.get("torch")
+        if torch is not None and torch.get_num_threads() != 1:
+            torch.set_num_threads(1)
+        return pred
+
+    return make
+
+
 def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) -> dict[str, Any]:
     """The e-LAE demo: synthetic dataset, gt-noise tracker under several latency profiles, each
     without and with every demo predictor that is registered; raw results on disk; report + plot."""
@@ -174,6 +193,7 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
         else:
             log.info("demo: predictor %r is not registered; skipped", p)
     cfg = GtNoiseConfig(center_noise=0.03, size_noise=0.03, drift=0.01, dropout_prob=0.002, seed=seed)
+    factories = {p: _single_threaded(predictor_factory_for(p)) for p in predictors}
     for prof_id in DEMO_PROFILES:
         prof = resolve_profile(prof_id)
         for pred in predictors:
@@ -181,7 +201,7 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
             runner = OnlineRunner(
                 tracker_factory_for("gt-noise", cfg),
                 EmulatedTiming(prof),
-                predictor_factory_for(pred),
+                factories[pred],
                 RunConfig(fps=ds.sequences[0].fps, seed=seed),
                 name=name,
             )

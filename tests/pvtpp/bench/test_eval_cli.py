@@ -148,4 +148,8 @@ def test_cli_run_and_demo(tmp_path):
     slow = next(v for n, v in rep["trackers"].items() if "r50" in n and "+none@" in n)
     fast = next(v for n, v in rep["trackers"].items() if "fixed-10ms" in n and "+none@" in n)
     assert fast["mAUC"] > slow["mAUC"]
+    # every registered demo predictor runs too, and the Kalman filter helps the slow tracker
+    assert any("+kf@" in n for n in names) and any("+pvtpp-m@" in n for n in names)
+    slow_kf = next(v for n, v in rep["trackers"].items() if "r50" in n and "+kf@" in n)
+    assert slow_kf["mAUC"] > slow["mAUC"]
     assert (tmp_path / "demo" / "elae.png").is_file()

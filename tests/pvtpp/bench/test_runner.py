@@ -132,3 +132,31 @@ def test_sequence_without_images_needs_an_oracle_tracker():
     r = OnlineRunner(lambda s, seed: Blind(), EmulatedTiming(fixed(10.0)))
     with pytest.raises(ValueError, match="has no images"):
         r.run_sequence(seq())
+
+
+def test_tracker_fallbacks_of_a_predictor_are_not_stored_as_forecasts():
+    class Fallback(ConstantVelocity):
+        def predict(self, target_frames):
+            return [
+                Prediction(t, Box.from_xywh(self.hist[-1][1]), PredictionSource.TRACKER, self.hist[-1][0])
+                for t in target_frames
+            ]
+
+    raw = run(fixed(50.0, pred_ms=5.0), predictor=lambda fps: Fallback(fps))
+    assert not raw.has_forecasts
+    assert raw.meta["n_predictor_fallbacks"] > 0
+
+
+def test_registered_kalman_predictor_runs_in_the_loop():
+    from pvtpp.bench.runner import predictor_factory_for
+    from pvtpp.registries import PREDICTORS
+
+    if "kf" not in PREDICTORS:
+        pytest.skip("kf predictor not registered on this branch")
+    raw = run(fixed(50.0, pred_ms=3.0), predictor=predictor_factory_for("kf"))
+    assert raw.has_forecasts
+    gt = seq().gt_xywh
+    # on a constant-velocity trajectory the KF's forecasts converge to the truth
+    late = raw.forecast_based_on > 15
+    err = np.abs(raw.forecast_boxes_xywh[late] - gt[raw.forecast_target[late]]).max()
+    assert err < 3.0
