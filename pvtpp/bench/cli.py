@@ -39,12 +39,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--sequences", help="comma list of video names (default: all)")
     r.add_argument("--tracker", default="gt-noise", help="tracker registry id")
     r.add_argument("--tracker-config", help="YAML config for the tracker")
+    r.add_argument("--tracker-checkpoint", help="weights for the tracker (passed as checkpoint=)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tracker config override")
     r.add_argument("--predictor", default="none", help="predictor registry id, or none")
     r.add_argument(
         "--latency",
         default="measured",
-        help="'measured' (wall clock), a latency profile id, a profile YAML, or fixed:<ms>",
+        help="'measured' (wall clock), a latency profile id, a profile YAML, fixed:<ms>, or trace:<raw .pkl/.jsonl>",
     )
     r.add_argument("--fps", type=float, default=30.0)
     r.add_argument("--seed", type=int, default=0)
@@ -112,6 +113,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             tracker=args.tracker,
             tracker_config=args.tracker_config,
             overrides=args.set,
+            tracker_checkpoint=args.tracker_checkpoint,
             predictor=args.predictor,
             latency=args.latency,
             fps=args.fps,

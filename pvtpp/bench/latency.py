@@ -190,7 +190,8 @@ def profile_from_runtime(
 
 
 def resolve_profile(name: str) -> LatencyProfile:
-    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, or ``fixed:<ms>``."""
+    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, ``fixed:<ms>``, or
+    ``trace:<raw file>`` (the per-frame runtimes of an official pickle or a ``.jsonl`` raw file)."""
     from pvtpp.registries import LATENCY_PROFILES
 
     if name.startswith("fixed:"):
@@ -199,6 +200,13 @@ def resolve_profile(name: str) -> LatencyProfile:
         except ValueError:
             raise ValueError(f"latency {name!r}: expected fixed:<milliseconds>") from None
         return LatencyProfile(id=f"fixed-{ms:g}ms", track=LatencySpec.fixed(ms))
+    if name.startswith("trace:"):
+        from pvtpp.bench.rawio import read_raw
+
+        raw = read_raw(name.split(":", 1)[1])
+        return profile_from_runtime(
+            raw.runtime_s, id=f"trace-{raw.video}", description=f"runtime trace of {raw.source}"
+        )
     p = Path(name)
     if p.suffix in (".yaml", ".yml"):
         return load_profile(p)

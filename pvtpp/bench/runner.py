@@ -287,13 +287,18 @@ def run_dataset(
 
 
 def tracker_factory_for(
-    tracker_id: str, tracker_config: Any = None
+    tracker_id: str, tracker_config: Any = None, checkpoint: str | Path | None = None
 ) -> Callable[[Sequence, list[int]], Tracker]:
-    """A factory for a registered tracker; ``gt-noise`` gets the sequence's ground truth and a
-    per-sequence seed (``config.seed`` mixed with the sequence-name hash)."""
+    """A factory for a registered tracker.
+
+    ``gt-noise`` (``needs_ground_truth``) is built per sequence with the sequence's ground truth and
+    a per-sequence seed (``config.seed`` mixed with the sequence-name hash). Other trackers are
+    built once (``checkpoint=`` passed when given) and re-``init``-ed for every sequence.
+    """
     from pvtpp.registries import TRACKERS
 
     cls = TRACKERS.load(tracker_id)
+    shared: list[Tracker] = []
 
     def make(seq: Sequence, seed: list[int]) -> Tracker:
         if getattr(cls, "needs_ground_truth", False):
@@ -305,7 +310,10 @@ def tracker_factory_for(
 
                 cfg = GtNoiseConfig(seed=seed[1] % (2**31))
             return cls(seq.gt_xywh, cfg)
-        return cls(tracker_config) if tracker_config is not None else cls()
+        if not shared:
+            kwargs: dict[str, Any] = {} if checkpoint is None else {"checkpoint": checkpoint}
+            shared.append(cls(tracker_config, **kwargs) if tracker_config is not None else cls(**kwargs))
+        return shared[0]
 
     return make
 

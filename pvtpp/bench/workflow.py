@@ -108,6 +108,7 @@ def run_to_dir(
     sequences: Sequence[str] | None = None,
     tracker_config: str | None = None,
     overrides: Sequence[str] = (),
+    tracker_checkpoint: str | None = None,
     dataset_format: str | None = None,
     synthetic_sequences: int = 8,
     synthetic_frames: int = 300,
@@ -128,7 +129,7 @@ def run_to_dir(
     timing, latency_name = _timing(latency)
     name = name or f"{tracker}+{predictor}@{latency_name}"
     runner = OnlineRunner(
-        tracker_factory_for(tracker, cfg),
+        tracker_factory_for(tracker, cfg, tracker_checkpoint),
         timing,
         predictor_factory_for(predictor),
         RunConfig(fps=fps, seed=seed),

@@ -66,3 +66,20 @@ def test_fixed_shorthand_and_bad_specs():
         LatencySpec.trace([1.0, float("nan")])
     with pytest.raises(ValueError):
         LatencySpec.fixed(-1)
+
+
+def test_trace_from_an_official_raw_pickle(tmp_path):
+    import pickle
+
+    p = tmp_path / "t" / "v.pkl"
+    p.parent.mkdir()
+    obj = {
+        "results_raw": [[1, 2, 3, 4]] * 3,
+        "timestamps": [0.05, 0.12, 0.2],
+        "input_fidx": [0, 2, 4],
+        "runtime": [0.05, 0.06, 0.07],
+    }
+    p.write_bytes(pickle.dumps(obj))
+    s = resolve_profile(f"trace:{p}").sampler()
+    assert s.init_s() == pytest.approx(0.05)
+    assert [s.track_s() for _ in range(3)] == pytest.approx([0.06, 0.07, 0.06])
