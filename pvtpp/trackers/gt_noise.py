@@ -8,7 +8,11 @@ Side channel (documented, the only way it sees ground truth): the constructor ta
 ground truth, either an ``(N, 4)`` array of ``x, y, w, h`` rows or a callable
 ``frame_index -> Box | None``, and whoever runs it calls :meth:`GtNoiseTracker.set_frame_index`
 with the index of the frame it is about to pass to ``init`` / ``track`` (the class attribute
-``needs_frame_index = True`` tells runners to do so; the bench runner and the companion do).
+``needs_frame_index = True`` tells runners to do so; the bench runner does). Without
+``set_frame_index`` the frames are taken as consecutive (init frame 0, then 1, 2, ...). Built
+without ground truth (``load_tracker("gt-noise")``) it cannot see the target and repeats the init
+box with score 0. ``checkpoint`` (the registry factories' common argument) may name a YAML file of
+:class:`GtNoiseConfig`.
 
 Errors, all drawn from ``numpy.random.default_rng([seed, frame_index])`` so the output for a
 frame depends only on the seed, the frame and the frames processed before it:
@@ -31,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -80,10 +85,23 @@ class GtNoiseTracker(Tracker):
     #: the dataclass its YAML config loads into
     config_class: ClassVar[type] = GtNoiseConfig
 
-    def __init__(self, ground_truth: GroundTruth, config: GtNoiseConfig | None = None) -> None:
+    def __init__(
+        self,
+        ground_truth: GroundTruth | None = None,
+        config: GtNoiseConfig | None = None,
+        checkpoint: str | Path | None = None,
+    ) -> None:
+        if config is not None and checkpoint is not None:
+            raise ValueError("gt-noise: give either config or checkpoint (a config YAML), not both")
+        if checkpoint is not None:
+            from pvtpp.config import load_config
+
+            config = load_config(GtNoiseConfig, checkpoint)
         self.config = config or GtNoiseConfig()
-        if callable(ground_truth):
-            self._gt_fn: Callable[[int], Box | None] = ground_truth
+        if ground_truth is None:
+            self._gt_fn: Callable[[int], Box | None] = lambda i: None
+        elif callable(ground_truth):
+            self._gt_fn = ground_truth
         else:
             gt = np.asarray(ground_truth, dtype=np.float64)
             if gt.ndim != 2 or gt.shape[1] != 4:
@@ -102,8 +120,8 @@ class GtNoiseTracker(Tracker):
         self._frame = int(frame_index)
 
     def _take_frame(self, what: str) -> int:
-        if self._frame is None:
-            raise RuntimeError(f"gt-noise: call set_frame_index() before {what}()")
+        if self._frame is None:  # no side channel: consecutive frames
+            return 0 if what == "init" else self._last_frame + 1
         f = self._frame
         self._frame = None
         return f

@@ -65,8 +65,6 @@ def test_invalid_gt_frame_and_contract_errors():
     t = GtNoiseTracker(gt, GtNoiseConfig(center_noise=0, size_noise=0, drift=0))
     out = _run(t, [1, 2])
     assert out[1].score == 0.0 and out[1].box == out[0].box
-    with pytest.raises(RuntimeError, match="set_frame_index"):
-        t.track(None)
     t.set_frame_index(2)
     with pytest.raises(ValueError, match="not after"):
         t.track(None)
@@ -77,3 +75,15 @@ def test_invalid_gt_frame_and_contract_errors():
     cb.init(None, Box(0, 0, 5, 5))
     cb.set_frame_index(7)
     assert cb.track(None).box.x_px == 7
+
+
+def test_without_side_channel_frames_are_consecutive_and_without_gt_it_holds(tmp_path):
+    t = GtNoiseTracker(GT, GtNoiseConfig(center_noise=0, size_noise=0, drift=0))
+    t.init(None, Box.from_xywh(GT[0]))
+    assert [t.track(None).box.x_px for _ in range(3)] == [GT[1, 0], GT[2, 0], GT[3, 0]]
+    (tmp_path / "noise.yaml").write_text("center_noise: 0.0\nsize_noise: 0.0\ndrift: 0.0\nscale_error: 2.0\n")
+    blind = TRACKERS.load("gt-noise")(checkpoint=tmp_path / "noise.yaml")
+    assert blind.config.scale_error == 2.0
+    blind.init(None, Box(5, 5, 10, 10))
+    out = blind.track(None)
+    assert out.box == Box(5, 5, 10, 10) and out.score == 0.0
