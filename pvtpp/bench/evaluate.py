@@ -95,6 +95,7 @@ def evaluate_raw(
 ) -> TrackerScore:
     """Score one tracker's raw results (``raws[video]``) on every sequence of ``dataset``."""
     sig = default_sigmas() if sigmas is None else np.asarray(sigmas, dtype=np.float64)
+    raws = _official_names(dataset, tracker, raws)
     missing = [s.name for s in dataset if s.name not in raws]
     if missing:
         raise EvalError(
@@ -123,6 +124,31 @@ def evaluate_raw(
     scores = {seq.name: SequenceScore(seq.name, s, p) for seq, (s, p) in zip(dataset, curves)}
     attrs = {a: [s.name for s in dataset.with_attribute(a)] for a in dataset.attribute_names}
     return TrackerScore(tracker, sig, scores, attrs, warnings)
+
+
+def _official_names(
+    dataset: Dataset, tracker: str, raws: Mapping[str, RawSequence]
+) -> Mapping[str, RawSequence]:
+    """The official pairing names a video's pickle after its annotation file's stem, so UAVDT raw
+    results are ``<video>_gt.pkl``; map such names onto the dataset's video names."""
+    names = set(dataset.names())
+    renamed = {
+        k[: -len("_gt")]: k
+        for k in raws
+        if k not in names and k.endswith("_gt") and k[: -len("_gt")] in names
+    }
+    if not renamed:
+        return raws
+    clash = sorted(v for v in renamed if v in raws)
+    if clash:
+        raise EvalError(f"tracker {tracker!r}: raw results for both {clash[0]!r} and {clash[0] + '_gt'!r}")
+    log.info(
+        "tracker %r: %d raw files named <video>_gt (official UAVDT naming) mapped to videos",
+        tracker,
+        len(renamed),
+    )
+    back = {v: k for k, v in renamed.items()}
+    return {back.get(k, k): (r.with_names(video=back[k]) if k in back else r) for k, r in raws.items()}
 
 
 def load_raw_dir(raw_dir: str | Path, fps: float = 30.0) -> dict[str, dict[str, RawSequence]]:

@@ -153,3 +153,11 @@ def test_cli_run_and_demo(tmp_path):
     slow_kf = next(v for n, v in rep["trackers"].items() if "r50" in n and "+kf@" in n)
     assert slow_kf["mAUC"] > slow["mAUC"]
     assert (tmp_path / "demo" / "elae.png").is_file()
+
+
+def test_official_uavdt_pickle_names_map_to_videos(runs):
+    ds, out = runs
+    renamed = {f"{v}_gt": r for v, r in out["plain"].items()}
+    a = evaluate_raw(ds, "plain", renamed)
+    b = evaluate_raw(ds, "plain", out["plain"])
+    assert a.summary() == b.summary()
