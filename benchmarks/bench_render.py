@@ -75,18 +75,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=150)
     parser.add_argument("--scenario", nargs="*", default=None, help="scenario ids (default: all)")
+    parser.add_argument("--threads", type=int, default=None, help="OpenCV threads (default: OpenCV's choice)")
     args = parser.parse_args()
+    if args.threads is not None:
+        cv2.setNumThreads(args.threads)
     ids = args.scenario or SCENARIOS.ids()
     print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads; medians over {args.frames} frames")
     cols = ("full", "ground", "shadows", "bodies", "post", "gt")
-    print(
-        f"{'scenario':28s} {'FPS':>6s} " + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}"
-    )
+    head = f"{'scenario':28s} {'FPS':>6s} {'FPS_p10':>8s} "
+    print(head + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}")
     for sid in ids:
         r = bench(sid, args.frames)
-        print(
-            f"{sid:28s} {r['fps']:6.0f} " + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}"
-        )
+        line = f"{sid:28s} {r['fps']:6.0f} {r['fps_p10']:8.0f} "
+        print(line + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}")
 
 
 if __name__ == "__main__":

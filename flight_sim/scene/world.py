@@ -45,7 +45,7 @@ def _trajectory(path) -> Trajectory:  # TargetPath is frozen and hashable
     return Trajectory(path)
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)
 def _ground(scenario: Scenario, seed: int) -> GroundTexture:
     roads, foot = [], []
     for spec in (scenario.target, *scenario.distractors):

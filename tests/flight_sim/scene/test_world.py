@@ -158,3 +158,17 @@ def test_jpeg_artefacts_and_lighting_changes():
     bright_t = float(np.arange(0, 40, 0.5)[int(np.argmax(gains))])
     p = dataclasses.replace(pose)
     assert plain.render(p, bright_t)[0].mean() > plain.render(p, dark_t)[0].mean() + 5
+
+
+def test_sky_above_the_horizon():
+    sc = dataclasses.replace(get_scenario("follow-car-v0"), camera=CameraSpec(noise_std=0.0))
+    world = World(sc)
+    img, gt = world.render(CameraPose(-30.0, 0.0, -25.0, 0.0, 5.0, 0.0), 0.0)  # looking slightly up
+    top, bottom = img[:100], img[-20:]
+    assert top.reshape(-1, 3).std(axis=0).max() < 1.0  # flat sky
+    b, _, r = top[0, 0].astype(int)
+    assert b > r + 40  # blue
+    assert bottom.std() > 5  # ground below the horizon
+    assert (
+        gt.visibility == Visibility.OUT_OF_VIEW
+    )  # the car is below the image (pitch up, target ahead-below)
