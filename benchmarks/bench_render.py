@@ -47,7 +47,7 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
         target, others = world.bodies(t)
         bodies = [target, *others]
         a = time.perf_counter()
-        img = r._draw_ground(pose)
+        img = r._draw_ground(pose, t)
         b = time.perf_counter()
         for body in bodies:
             r._shadow(img, pose, body)

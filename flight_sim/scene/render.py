@@ -331,6 +331,20 @@ def build_ground_texture(
 
 
 # --------------------------------------------------------------------------------------------- renderer
+CLOUD_RES_M = 2.0  # metres per cloud-map texel
+
+
+def _cloud_map(rng: np.random.Generator, strength: float, period_px: int = 256) -> np.ndarray:
+    """A tileable cloud-shadow map (255 = sunlit, 255 * (1 - strength) = full shadow), 3x3 periods stored."""
+    pad = 64
+    d = np.pad(rng.normal(0.0, 1.0, size=(period_px, period_px)).astype(np.float32), pad, mode="wrap")
+    field_ = cv2.GaussianBlur(d, (0, 0), 14.0)[pad:-pad, pad:-pad]
+    field_ /= field_.std() + 1e-6
+    cover = np.clip((field_ - 0.3) * 1.5, 0.0, 1.0)  # about a third of the sky is cloud, soft edges
+    tile = np.clip(255.0 * (1.0 - strength * cover), 0, 255).astype(np.uint8)
+    return np.tile(tile, (3, 3))
+
+
 def _clip_near(poly_cam: np.ndarray) -> np.ndarray:
     """Sutherland-Hodgman clip of a 3D polygon (camera coordinates) to z >= NEAR_PLANE_M."""
     out = []
@@ -452,6 +466,7 @@ class Renderer:
                     (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
                 )
         self._kernels: dict[tuple[int, int], np.ndarray] = {}
+        self._clouds = _cloud_map(rng, lighting.cloud_shadow) if lighting.cloud_shadow > 0 else None
 
     # -- lighting -------------------------------------------------------------------------------------
     def light_gains(self, t_s: float) -> tuple[float, float, float]:
@@ -471,7 +486,30 @@ class Renderer:
         return np.stack(cols, axis=1).astype(np.uint8).reshape(256, 1, 3)
 
     # -- layers ---------------------------------------------------------------------------------------
-    def _draw_ground(self, pose: CameraPose) -> np.ndarray:
+    def _cloud_shadows(
+        self, img: np.ndarray, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]
+    ):
+        """Darken the ground under cloud shadows drifting with the wind (a quarter-resolution warp)."""
+        intr = self.intr
+        r = CLOUD_RES_M
+        period = self._clouds.shape[0] // 3
+        # the pattern moved by the drift: ground point p shows pattern(p - drift * t)
+        dn, de = (np.asarray(self.lighting.cloud_drift_ne_m_s) * t_s).tolist()
+        col0 = (centre_ne_m[1] - de) / r
+        row0 = -(centre_ne_m[0] - dn) / r
+        # whole periods so that the view centre lands in the middle period of the stored 3x3 tile
+        sc_, sr_ = period * (1 - math.floor(col0 / period)), period * (1 - math.floor(row0 / period))
+        c_from_g = np.array([[0.0, 1.0 / r, -de / r + sc_], [-1.0 / r, 0.0, dn / r + sr_], [0.0, 0.0, 1.0]])
+        q = (intr.width_px // 4, intr.height_px // 4)
+        sc = np.diag([q[0] / intr.width_px, q[1] / intr.height_px, 1.0])
+        small = cv2.warpPerspective(
+            self._clouds, sc @ h_img @ np.linalg.inv(c_from_g), q, flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=255,
+        )  # fmt: skip
+        full = cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
+        return cv2.multiply(img, cv2.cvtColor(full, cv2.COLOR_GRAY2BGR), scale=1.0 / 255.0)
+
+    def _draw_ground(self, pose: CameraPose, t_s: float = 0.0) -> np.ndarray:
         intr = self.intr
         h_img = ground_homography(pose, intr)
         # pick the mip level whose texel matches the ground footprint of a pixel at the image centre
@@ -521,6 +559,8 @@ class Renderer:
                 borderValue=128,
             )
             img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+        if self._clouds is not None:
+            img = self._cloud_shadows(img, h_img, t_s, (n0, e0))
         self._draw_sky(img, pose)
         return img
 
@@ -662,7 +702,7 @@ class Renderer:
         pose_exposure_start: CameraPose | None = None,
     ) -> np.ndarray:
         """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
-        img = self._draw_ground(pose)
+        img = self._draw_ground(pose, t_s)
         for b in bodies:
             self._shadow(img, pose, b)
         self._draw_bodies(img, pose, bodies)

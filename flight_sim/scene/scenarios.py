@@ -143,6 +143,8 @@ class LightingSpec:
     gain_variation: float = 0.15  # peak relative brightness change over time
     variation_period_s: float = 20.0
     tint_variation: float = 0.04  # colour-temperature wobble (relative, blue vs red)
+    cloud_shadow: float = 0.3  # darkening under drifting cloud shadows (0 = none)
+    cloud_drift_ne_m_s: tuple[float, float] = (3.0, 1.5)
 
     def __post_init__(self) -> None:
         _check_finite("LightingSpec", az=self.sun_azimuth_deg, el=self.sun_elevation_deg, amb=self.ambient)
@@ -154,6 +156,9 @@ class LightingSpec:
             raise ValueError("LightingSpec: ambient must be in [0, 1] and gain_variation in [0, 1)")
         if self.variation_period_s <= 0 or not 0.0 <= self.tint_variation < 0.5:
             raise ValueError("LightingSpec: variation_period_s > 0 and tint_variation in [0, 0.5) required")
+        if not 0.0 <= self.cloud_shadow < 1.0:
+            raise ValueError(f"LightingSpec.cloud_shadow must be in [0, 1), got {self.cloud_shadow}")
+        _check_finite("LightingSpec", drift_n=self.cloud_drift_ne_m_s[0], drift_e=self.cloud_drift_ne_m_s[1])
 
 
 @dataclass(frozen=True)
@@ -186,6 +191,11 @@ class Scenario:
             raise ValueError(f"Scenario {self.id!r}: the vehicle starts below the ground (down > 0)")
         if not -90.0 <= self.gimbal_start_pitch_deg <= 30.0:
             raise ValueError(f"Scenario {self.id!r}: gimbal_start_pitch_deg must be in [-90, 30]")
+        if self.target.path.duration_s < self.duration_s:
+            raise ValueError(
+                f"Scenario {self.id!r}: target.path.duration_s ({self.target.path.duration_s} s) is shorter than "
+                f"the scenario's duration_s ({self.duration_s} s)"
+            )
 
     @property
     def n_frames(self) -> int:

@@ -99,3 +99,11 @@ def test_override_with_replace_and_mapping():
         sc.override({"camera": {"hfovv_deg": 60.0}})
     with pytest.raises(ConfigError, match="exposure_s"):
         sc.override({"camera": {"exposure_s": 0.5}})
+
+
+def test_scenario_rejects_a_path_shorter_than_the_run():
+    sc = get_scenario("follow-car-v0")
+    with pytest.raises(ConfigError, match="shorter than"):
+        sc.override({"duration_s": 400.0})
+    with pytest.raises(ConfigError, match="below the ground"):
+        sc.override({"vehicle_start_ned_m": [0.0, 0.0, 5.0]})

@@ -172,3 +172,23 @@ def test_sky_above_the_horizon():
     assert (
         gt.visibility == Visibility.OUT_OF_VIEW
     )  # the car is below the image (pitch up, target ahead-below)
+
+
+def test_cloud_shadows_darken_patches_and_drift():
+    from flight_sim.scene.scenarios import LightingSpec
+
+    base = dataclasses.replace(get_scenario("follow-car-v0"), camera=CameraSpec(noise_std=0.0))
+    flat = LightingSpec(gain_variation=0.0, tint_variation=0.0, cloud_shadow=0.0)
+    cloudy = LightingSpec(
+        gain_variation=0.0, tint_variation=0.0, cloud_shadow=0.5, cloud_drift_ne_m_s=(5.0, 0.0)
+    )
+    pose = CameraPose(0.0, 0.0, -150.0, 0.0, -90.0, 0.0)
+    clear = World(dataclasses.replace(base, lighting=flat)).render(pose, 0.0)[0].astype(float)
+    w = World(dataclasses.replace(base, lighting=cloudy))
+    a = w.render(pose, 0.0)[0].astype(float)
+    b = w.render(pose, 10.0)[0].astype(float)
+    ratio_a = a.mean(axis=2) / np.maximum(clear.mean(axis=2), 1.0)
+    assert ratio_a.max() > 0.97 and ratio_a.min() < 0.7  # sunlit and shadowed ground in one frame
+    assert np.abs(a - b).mean() > 1.0  # the shadows moved with the drift
+    with pytest.raises(ValueError, match="cloud_shadow"):
+        LightingSpec(cloud_shadow=1.0)
