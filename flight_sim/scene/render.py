@@ -486,10 +486,11 @@ class Renderer:
         return np.stack(cols, axis=1).astype(np.uint8).reshape(256, 1, 3)
 
     # -- layers ---------------------------------------------------------------------------------------
-    def _cloud_shadows(
-        self, img: np.ndarray, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]
-    ):
-        """Darken the ground under cloud shadows drifting with the wind (a quarter-resolution warp)."""
+    def _cloud_shadows(self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]) -> np.ndarray:
+        """Cloud shadows drifting with the wind as a full-size single-channel map (255 = sunlit).
+
+        Warped at quarter resolution (shadows are soft) and upsampled.
+        """
         intr = self.intr
         r = CLOUD_RES_M
         period = self._clouds.shape[0] // 3
@@ -506,8 +507,7 @@ class Renderer:
             self._clouds, sc @ h_img @ np.linalg.inv(c_from_g), q, flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT, borderValue=255,
         )  # fmt: skip
-        full = cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
-        return cv2.multiply(img, cv2.cvtColor(full, cv2.COLOR_GRAY2BGR), scale=1.0 / 255.0)
+        return cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
 
     def _draw_ground(self, pose: CameraPose, t_s: float = 0.0) -> np.ndarray:
         intr = self.intr
@@ -558,9 +558,16 @@ class Renderer:
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=128,
             )
+        else:
+            det = None
+        # one 3-channel modulation for detail and cloud shadows together (single-channel products first)
+        clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
+        if det is not None and clouds is not None:
+            det = cv2.multiply(det, clouds, scale=1.0 / 255.0)
+        if det is not None:
             img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
-        if self._clouds is not None:
-            img = self._cloud_shadows(img, h_img, t_s, (n0, e0))
+        elif clouds is not None:
+            img = cv2.multiply(img, cv2.cvtColor(clouds, cv2.COLOR_GRAY2BGR), scale=1.0 / 255.0)
         self._draw_sky(img, pose)
         return img
 
