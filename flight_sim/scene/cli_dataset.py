@@ -11,6 +11,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scenario", required=True, help="scenario id (see flight-sim list)")
     p.add_argument("--sequences", type=int, required=True, help="number of sequences")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a scenario field, e.g. target.path.speed_m_s=12 (repeatable)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=None, help="export seed (default: the scenario's)")
     p.add_argument("--frames", type=int, default=None, help="frames per sequence (default: the scenario's)")
     p.add_argument("--jpeg-quality", type=int, default=95, help="quality of the written JPEG frames (1..100)")
@@ -20,10 +24,14 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flight_sim.scene.dataset import ATTRIBUTES, export_dataset
     from flight_sim.scene.scenarios import get_scenario
+    from pvtpp.config import ConfigError
     from pvtpp.registry import UnknownEntryError
 
     try:
-        scenario = get_scenario(args.scenario)
+        scenario = get_scenario(args.scenario).with_overrides(args.overrides)
+    except ConfigError as exc:
+        print(f"flight-sim {args.command}: {exc}", file=sys.stderr)
+        return 2
     except UnknownEntryError as exc:
         print(f"flight-sim dataset: {exc}", file=sys.stderr)
         return 2

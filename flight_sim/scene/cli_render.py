@@ -13,6 +13,10 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scenario to a video with the ground-truth box drawn")
     p.add_argument("--scenario", required=True, help="scenario id (see flight-sim list)")
     p.add_argument("--out", required=True, help="output video file (.mp4 or .avi)")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a scenario field, e.g. target.path.speed_m_s=12 (repeatable)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
     p.add_argument("--start", type=float, default=0.0, help="start time in seconds")
     p.add_argument("--duration", type=float, default=None, help="seconds to render (default: the scenario's)")
@@ -32,10 +36,14 @@ def run(args: argparse.Namespace) -> int:
     from flight_sim.scene.chase import ChaseCamera, ChaseSpec
     from flight_sim.scene.scenarios import get_scenario
     from flight_sim.scene.world import World
+    from pvtpp.config import ConfigError
     from pvtpp.registry import UnknownEntryError
 
     try:
-        scenario = get_scenario(args.scenario)
+        scenario = get_scenario(args.scenario).with_overrides(args.overrides)
+    except ConfigError as exc:
+        print(f"flight-sim {args.command}: {exc}", file=sys.stderr)
+        return 2
     except UnknownEntryError as exc:
         print(f"flight-sim render: {exc}", file=sys.stderr)
         return 2

@@ -209,6 +209,15 @@ class Scenario:
     def from_dict(cls, data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
         return from_dict(cls, data, source=source)
 
+    def with_overrides(self, overrides: list[str] | tuple[str, ...]) -> Scenario:
+        """A copy with ``a.b=value`` overrides applied (the CLIs' ``--set``); errors name the key."""
+        from pvtpp.config import apply_overrides
+
+        if not overrides:
+            return self
+        data = apply_overrides(self.to_dict(), overrides)
+        return Scenario.from_dict(data, source=f"{self.id} (with --set {', '.join(overrides)})")
+
     def override(self, changes: Mapping[str, Any], source: str = "<override>") -> Scenario:
         """A copy with ``changes`` deep-merged in; a mapping holding a ``type`` key (a path) replaces whole."""
         return Scenario.from_dict(_merge(self.to_dict(), changes), source=source)

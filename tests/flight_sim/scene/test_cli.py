@@ -73,3 +73,33 @@ def test_cli_start_up_stays_light():
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_set_overrides_a_scenario_field(tmp_path, capsys):
+    rc = main(
+        ["dataset", "--scenario", "follow-car-v0", "--sequences", "1", "--frames", "3", "--out", str(tmp_path),
+         "--set", "camera.width_px=320", "--set", "camera.height_px=240"]
+    )  # fmt: skip
+    assert rc == 0
+    meta = json.loads((tmp_path / "dataset.json").read_text())
+    assert meta["intrinsics"]["width_px"] == 320
+    import cv2
+
+    assert cv2.imread(str(tmp_path / "follow-car-v0_000" / "img" / "00001.jpg")).shape == (240, 320, 3)
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "render",
+                "--scenario",
+                "follow-car-v0",
+                "--out",
+                str(tmp_path / "x.avi"),
+                "--set",
+                "camera.fov=3",
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "camera.fov" in err and "unknown key" in err
