@@ -4,8 +4,9 @@ Per frame:
 
 1. the flat ground: a precomputed, seeded ground texture (fields with crop rows and hedges, water with
    shores, roads with markings under every car path, footpaths under people) mapped into the image with
-   the ground-plane homography (``cv2.warpPerspective``), from a mip level chosen for the view, times a
-   fine tiled detail layer (a second, single-channel warp with wrap-around);
+   the ground-plane homography (``cv2.warpPerspective``), from a mip level chosen for the view (at half
+   resolution when the texture is magnified), times a fine tiled detail layer and drifting cloud
+   shadows (single-channel warps, combined before one colour multiply);
 2. the sky above the horizon line;
 3. sun shadows of every object (darkened ground polygons);
 4. the objects as textured 3D bodies: each is a set of boxes whose faces are clipped against the near
@@ -81,7 +82,7 @@ def box_corners(
 
 @dataclass(frozen=True)
 class Body:
-    """A drawable object: boxes (8x3 NED corners each) with colours; ``is_target`` marks the tracked one."""
+    """A drawable object: boxes (8x3 NED corners each), one colour per box."""
 
     boxes: tuple[np.ndarray, ...]
     colors: tuple[tuple[int, int, int], ...]
