@@ -12,7 +12,8 @@ Per frame:
 4. the objects as textured 3D bodies: each is a set of boxes whose faces are clipped against the near
    plane, back-face culled, sorted far to near (painter's order) and filled with Lambert shading from
    the sun (``cv2.fillConvexPoly``);
-5. global lighting changes (slow brightness and colour-temperature drift) through a lookup table;
+5. global lighting changes (slow brightness and colour-temperature drift), folded into the ground
+   modulation and the sky and body colours (no extra full-frame pass);
 6. motion blur along the image motion of the camera during the exposure (when the pose at the start of
    the exposure is given);
 7. sensor noise (a seeded bank of noise fields picked per frame) and optional JPEG artefacts.
@@ -80,6 +81,20 @@ def box_corners(
     return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
 
 
+_CORNER_BITS = np.array([[i & 1, (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], dtype=bool)  # (8, 3)
+
+
+def boxes_corners(
+    center_ne_m: tuple[float, float], ground_down_m: float, yaw_deg: float, extents: np.ndarray
+) -> np.ndarray:
+    """(P, 8, 3) NED corners of P boxes given as rows ``(x0, x1, y0, y1, z0, z1)`` in one local frame."""
+    ext = np.asarray(extents, dtype=np.float64).reshape(-1, 3, 2)  # (P, axis, lo/hi)
+    local = np.where(_CORNER_BITS[None], ext[:, None, :, 1], ext[:, None, :, 0])  # (P, 8, 3)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
+
+
 @dataclass(frozen=True)
 class Body:
     """A drawable object: boxes (8x3 NED corners each), one colour per box."""
@@ -91,9 +106,12 @@ class Body:
     center_ned_m: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.boxes) != len(self.colors) or not self.boxes:
+        if len(self.boxes) != len(self.colors) or not len(self.boxes):
             raise ValueError(f"Body: {len(self.boxes)} boxes but {len(self.colors)} colours")
-        corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
+        if isinstance(self.boxes, np.ndarray):
+            corners = np.asarray(self.boxes, dtype=np.float64).reshape(-1, 8, 3)
+        else:
+            corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
         object.__setattr__(self, "corners", corners)
         object.__setattr__(self, "center_ned_m", corners.reshape(-1, 3).mean(axis=0))
 
@@ -382,11 +400,13 @@ def body_faces(
     body: Body,
     to_sun: np.ndarray | None = None,
     ambient: float = 1.0,
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
     """Visible, near-clipped, shaded faces of a body as (distance, Nx2 pixel polygon, colour).
 
     Faces turned away from the camera are culled; ``to_sun`` (unit vector towards the sun, NED) and
-    ``ambient`` give Lambert shading (no sun: unshaded colours).
+    ``ambient`` give Lambert shading (no sun: unshaded colours); ``gains`` are the scene's per-channel
+    (B, G, R) light gains.
     """
     corners = body.corners
     c = pose.position_ned_m
@@ -417,16 +437,25 @@ def body_faces(
         shade = np.ones(use.shape)
     else:
         shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
-    colors = np.asarray(body.colors, dtype=np.float64)
+    colors = np.asarray(body.colors, dtype=np.float64) * np.asarray(gains)
+    cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zs = np.where(zin, fcam[..., 2], 1.0)
+        px = np.stack(
+            [intr.fx_px * fcam[..., 0] / zs + intr.cx_px, intr.fy_px * fcam[..., 1] / zs + intr.cy_px],
+            axis=-1,
+        )  # (B, 6, 4, 2), valid where the whole face is in front
     faces = []
     for b, f in zip(*np.nonzero(use)):
-        poly = fcam[b, f]
-        if not zin[b, f].all():
-            poly = _clip_near(poly)
+        if zin[b, f].all():
+            poly_px = px[b, f]
+        else:
+            poly = _clip_near(fcam[b, f])
             if len(poly) < 3:
                 continue
-        col = np.minimum(255.0, colors[b] * shade[b, f]).astype(int)
-        faces.append((float(dist[b, f]), _to_px(poly, intr), (int(col[0]), int(col[1]), int(col[2]))))
+            poly_px = _to_px(poly, intr)
+        c = cols[b, f]
+        faces.append((float(dist[b, f]), poly_px, (int(c[0]), int(c[1]), int(c[2]))))
     return faces
 
 
@@ -480,11 +509,6 @@ class Renderer:
         )
         tint = li.tint_variation * math.sin(0.5 * w * t_s + p[2])
         return g * (1.0 + tint), g, g * (1.0 - tint)
-
-    def _lut(self, t_s: float) -> np.ndarray:
-        x = np.arange(256, dtype=np.float32)
-        cols = [np.clip(x * gain, 0, 255) for gain in self.light_gains(t_s)]
-        return np.stack(cols, axis=1).astype(np.uint8).reshape(256, 1, 3)
 
     # -- layers ---------------------------------------------------------------------------------------
     def _cloud_shadows(self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]) -> np.ndarray:
@@ -561,18 +585,27 @@ class Renderer:
             )
         else:
             det = None
-        # one 3-channel modulation for detail and cloud shadows together (single-channel products first)
+        # one colour multiply for detail, cloud shadows and the scene's light gains together: single-channel
+        # products first (128 = neutral), then one per-channel expansion with the gains
+        gains = self.light_gains(t_s)
         clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
         if det is not None and clouds is not None:
-            det = cv2.multiply(det, clouds, scale=1.0 / 255.0)
-        if det is not None:
-            img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+            mod = cv2.multiply(det, clouds, scale=1.0 / 255.0)
         elif clouds is not None:
-            img = cv2.multiply(img, cv2.cvtColor(clouds, cv2.COLOR_GRAY2BGR), scale=1.0 / 255.0)
-        self._draw_sky(img, pose)
+            mod = cv2.multiply(clouds, 128.0 / 255.0)
+        else:
+            mod = det
+        if mod is not None:
+            mod3 = cv2.transform(mod, np.array([[gains[0]], [gains[1]], [gains[2]]]))
+            img = cv2.multiply(img, mod3, scale=1.0 / 128.0)
+        else:
+            img = cv2.multiply(img, (*gains, 0.0))
+        self._draw_sky(img, pose, gains)
         return img
 
-    def _draw_sky(self, img: np.ndarray, pose: CameraPose) -> None:
+    def _draw_sky(
+        self, img: np.ndarray, pose: CameraPose, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ) -> None:
         intr = self.intr
         kinv = np.array(
             [
@@ -597,7 +630,8 @@ class Renderer:
             if (va <= 0) != (vb <= 0):
                 poly.append(a + (va / (va - vb)) * (b - a))
         if len(poly) >= 3:
-            cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), self.sky_bgr, cv2.LINE_8, _SHIFT)
+            sky = tuple(min(255, round(c * g)) for c, g in zip(self.sky_bgr, gains))
+            cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), sky, cv2.LINE_8, _SHIFT)
 
     def _shadow(self, img: np.ndarray, pose: CameraPose, body: Body) -> None:
         if not body.casts_shadow or self.to_sun[2] >= -1e-3:
@@ -623,18 +657,24 @@ class Renderer:
         roi[sel] = (roi[sel] * 0.55).astype(np.uint8)
 
     def body_faces(
-        self, pose: CameraPose, body: Body
+        self, pose: CameraPose, body: Body, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
     ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
-        return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient)
+        return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient, gains)
 
-    def _draw_bodies(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+    def _draw_bodies(
+        self,
+        img: np.ndarray,
+        pose: CameraPose,
+        bodies: list[Body],
+        gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    ) -> None:
         cam_pos = pose.position_ned_m
         order = sorted(
             range(len(bodies)), key=lambda i: -float(np.linalg.norm(bodies[i].center_ned_m - cam_pos))
         )
         w, h = self.intr.width_px, self.intr.height_px
         for i in order:
-            faces = self.body_faces(pose, bodies[i])
+            faces = self.body_faces(pose, bodies[i], gains)
             for _, poly, col in sorted(faces, key=lambda f: -f[0]):
                 if (
                     poly[:, 0].max() < 0
@@ -687,8 +727,10 @@ class Renderer:
     def post(
         self, img: np.ndarray, pose: CameraPose, t_s: float, pose_exposure_start: CameraPose | None = None
     ) -> np.ndarray:
-        """Image formation after the scene: lighting, motion blur, sensor noise, compression."""
-        img = cv2.LUT(img, self._lut(t_s))
+        """Image formation after the scene: motion blur, sensor noise, compression.
+
+        (The light gains are applied while drawing: ground modulation, sky and body colours.)
+        """
         if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
             img = self._blur(img, pose, pose_exposure_start)
         if self._noise:
@@ -713,5 +755,5 @@ class Renderer:
         img = self._draw_ground(pose, t_s)
         for b in bodies:
             self._shadow(img, pose, b)
-        self._draw_bodies(img, pose, bodies)
+        self._draw_bodies(img, pose, bodies, self.light_gains(t_s))
         return self.post(img, pose, t_s, pose_exposure_start)

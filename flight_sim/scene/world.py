@@ -27,6 +27,7 @@ from flight_sim.scene.render import (
     Renderer,
     body_faces,
     box_corners,
+    boxes_corners,
     build_ground_texture,
     occluder_body,
 )
@@ -72,11 +73,11 @@ def _extent_corners(spec: TargetSpec, state: TargetState) -> np.ndarray:
 
 
 def _target_body(spec: TargetSpec, state: TargetState, distance_m: float = 0.0) -> Body:
-    boxes, colors = [], []
-    for extent, color in body_parts(spec, distance_m):
-        boxes.append(box_corners((state.north_m, state.east_m), state.down_m, state.heading_deg, extent))
-        colors.append(color)
-    return Body(tuple(boxes), tuple(colors))
+    parts = body_parts(spec, distance_m)
+    corners = boxes_corners(
+        (state.north_m, state.east_m), state.down_m, state.heading_deg, np.array([p[0] for p in parts])
+    )
+    return Body(corners, tuple(p[1] for p in parts))
 
 
 class World:
