@@ -55,8 +55,7 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
         a = time.perf_counter()
         img = r._draw_ground(pose, t)
         b = time.perf_counter()
-        for body in bodies:
-            r._shadow(img, pose, body)
+        r._shadows(img, pose, bodies)
         c = time.perf_counter()
         r._draw_bodies(img, pose, bodies)
         d = time.perf_counter()

@@ -351,6 +351,7 @@ def build_ground_texture(
 
 # --------------------------------------------------------------------------------------------- renderer
 CLOUD_RES_M = 2.0  # metres per cloud-map texel
+SHADOW_FACTOR = 0.55  # ground brightness in a body's sun shadow
 
 
 def _cloud_map(rng: np.random.Generator, strength: float, period_px: int = 256) -> np.ndarray:
@@ -633,28 +634,40 @@ class Renderer:
             sky = tuple(min(255, round(c * g)) for c, g in zip(self.sky_bgr, gains))
             cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), sky, cv2.LINE_8, _SHIFT)
 
-    def _shadow(self, img: np.ndarray, pose: CameraPose, body: Body) -> None:
+    def _shadow_hull(self, pose: CameraPose, body: Body) -> np.ndarray | None:
+        """Image polygon of a body's sun shadow on the ground (convex hull), or None."""
         if not body.casts_shadow or self.to_sun[2] >= -1e-3:
-            return
-        pts = np.vstack(body.boxes)
+            return None
+        pts = body.corners.reshape(-1, 3)
         height = -pts[:, 2]
         ground = pts + (height / -self.to_sun[2])[:, None] * -self.to_sun
         ground[:, 2] = 0.0
         uv, in_front = project_points(pose, self.intr, ground)
         if not np.all(in_front):
-            return
+            return None
         hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2)
-        x0, y0 = np.floor(hull.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(hull.max(axis=0)).astype(int) + 1
+        w, h = self.intr.width_px, self.intr.height_px
+        if hull[:, 0].max() < 0 or hull[:, 1].max() < 0 or hull[:, 0].min() > w or hull[:, 1].min() > h:
+            return None
+        return hull
+
+    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+        """Darken the ground under every body's shadow (one mask over the shadows' joint bounding box)."""
+        hulls = [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+        if not hulls:
+            return
+        allp = np.vstack(hulls)
         h, w = img.shape[:2]
-        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        x0, y0 = (max(0, int(v)) for v in np.floor(allp.min(axis=0)))
+        x1, y1 = min(w, int(np.ceil(allp[:, 0].max())) + 1), min(h, int(np.ceil(allp[:, 1].max())) + 1)
         if x1 <= x0 or y1 <= y0:
             return
         roi = img[y0:y1, x0:x1]
         mask = np.zeros(roi.shape[:2], np.uint8)
-        cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 1, cv2.LINE_AA, _SHIFT)
-        sel = mask > 0
-        roi[sel] = (roi[sel] * 0.55).astype(np.uint8)
+        for hull in hulls:
+            cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 255, cv2.LINE_8, _SHIFT)
+        dark = cv2.multiply(roi, (SHADOW_FACTOR, SHADOW_FACTOR, SHADOW_FACTOR, 0.0))
+        cv2.copyTo(dark, mask, roi)
 
     def body_faces(
         self, pose: CameraPose, body: Body, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
@@ -753,7 +766,6 @@ class Renderer:
     ) -> np.ndarray:
         """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
         img = self._draw_ground(pose, t_s)
-        for b in bodies:
-            self._shadow(img, pose, b)
+        self._shadows(img, pose, bodies)
         self._draw_bodies(img, pose, bodies, self.light_gains(t_s))
         return self.post(img, pose, t_s, pose_exposure_start)
