@@ -184,8 +184,10 @@ class Companion:
         camera: CameraComponent | None = None,
         log_writer: FlightLogWriter | None = None,
         ground_truth: Any = None,
+        session: Any = None,
     ) -> None:
         self.config = config
+        self.session = session  # the zenoh session (frames, ground truth, lockstep), closed last
         self.clock = clock
         self.source = source
         self.pipeline = pipeline
@@ -585,67 +587,84 @@ def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
 
 
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
-    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up."""
+    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
+
+    The tracker, predictor and latency model are resolved first, so a bad id fails before any
+    socket or session is opened; if opening a later part fails, the parts already open are closed.
+    """
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled
-    session = None
-    gt = None
-    src_kwargs: dict[str, Any] = {}
-    if config.camera.url.startswith("zenoh:"):
-        import zenoh
-
-        from companion.sources.zenoh_stream import parse_zenoh_url
-        from companion.wire import keys, zenoh_config
-
-        zu = parse_zenoh_url(config.camera.url)
-        cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
-        session = zenoh.open(cfg)
-        src_kwargs = {"stamp": "sender" if lockstep else config.camera.stamp, "session": session}
-        if config.log.ground_truth:
-            from companion.groundtruth import GroundTruthFeed
-
-            gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
-    source = open_source(config.camera.url, clock, **src_kwargs)
-    source._zenoh_session = session  # type: ignore[attr-defined]  # kept for lockstep
     t = config.tracking
-    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    pipeline = TrackingPipeline(
-        tracker,
-        predictor,
-        clock,
-        latency=latency,
-        predictor_latency_s=t.predictor_latency_ms / 1000.0,
-        min_score=t.min_score,
-        emulate_predictor_cost=not t.predictor.startswith("none"),
-    )
-    vehicle = open_vehicle(config.vehicle, clock)
-    camera = None
-    if config.gcs.enabled:
-        camera = CameraComponent(
-            config.gcs.url,
-            system_id=config.vehicle.system_id,
-            component_id=config.gcs.component_id,
-            camera_device_id=config.gcs.camera_device_id,
-            status_interval_s=config.gcs.status_interval_s,
-        )
-    from pvtpp.config import to_dict
+    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    opened: list[Any] = []
+    try:
+        session = None
+        gt = None
+        src_kwargs: dict[str, Any] = {}
+        if config.camera.url.startswith("zenoh:"):
+            import zenoh
 
-    writer = FlightLogWriter(
-        config.log.path,
-        {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
-        video="flight",
-        tracker=t.tracker,
-        fps=t.fps,
-        fsync=config.log.fsync,
-    )
-    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt)
+            from companion.sources.zenoh_stream import parse_zenoh_url
+            from companion.wire import keys, zenoh_config
+
+            zu = parse_zenoh_url(config.camera.url, config.namespace)
+            cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
+            session = zenoh.open(cfg)
+            opened.append(session)
+            stamp = "sender" if lockstep else config.camera.stamp
+            src_kwargs = {"stamp": stamp, "session": session, "namespace": config.namespace}
+            if config.log.ground_truth:
+                from companion.groundtruth import GroundTruthFeed
+
+                gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
+        source = open_source(config.camera.url, clock, **src_kwargs)
+        opened.append(source)
+        pipeline = TrackingPipeline(
+            tracker,
+            predictor,
+            clock,
+            latency=latency,
+            predictor_latency_s=t.predictor_latency_ms / 1000.0,
+            min_score=t.min_score,
+            emulate_predictor_cost=not t.predictor.startswith("none"),
+        )
+        vehicle = open_vehicle(config.vehicle, clock)
+        opened.append(vehicle)
+        camera = None
+        if config.gcs.enabled:
+            camera = CameraComponent(
+                config.gcs.url,
+                system_id=config.vehicle.system_id,
+                component_id=config.gcs.component_id,
+                camera_device_id=config.gcs.camera_device_id,
+                status_interval_s=config.gcs.status_interval_s,
+            )
+            opened.append(camera)
+        from pvtpp.config import to_dict
+
+        writer = FlightLogWriter(
+            config.log.path,
+            {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
+            video="flight",
+            tracker=t.tracker,
+            fps=t.fps,
+            fsync=config.log.fsync,
+        )
+    except BaseException:
+        for part in reversed(opened):
+            try:
+                part.close()
+            except Exception as exc:  # already failing: report and go on closing
+                log.warning("closing %s after a start-up failure: %s", type(part).__name__, exc)
+        raise
+    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt, session=session)
 
 
 def open_vehicle(vc: VehicleConfig, clock: Clock) -> VehicleLink:

@@ -93,9 +93,13 @@ def main(args: argparse.Namespace) -> int:
         if config.lockstep.enabled:
             from companion.lockstep import LockstepDriver
 
+            if companion.session is None:
+                print("companion run: --lockstep needs a zenoh camera (camera.url zenoh:...)")
+                return 2
+
             driver = LockstepDriver(
                 companion,
-                companion.source._zenoh_session,  # type: ignore[attr-defined]
+                companion.session,
                 clock,  # type: ignore[arg-type]
                 namespace=config.namespace,
                 participant=config.lockstep.participant,

@@ -28,19 +28,20 @@ class ZenohUrl:
     listen: bool
 
 
-def parse_zenoh_url(url: str) -> ZenohUrl:
+def parse_zenoh_url(url: str, namespace: str = "pvtpp") -> ZenohUrl:
+    """The endpoint, key and mode of a zenoh camera URL; no key means ``keys(namespace).frames``."""
     if not url.startswith("zenoh:"):
         raise SourceError(f"not a zenoh URL: {url!r}")
     rest = url[len("zenoh:") :]
     if rest in ("", "//"):
-        return ZenohUrl(DEFAULT_ZENOH_ENDPOINT, keys().frames, False)
+        return ZenohUrl(DEFAULT_ZENOH_ENDPOINT, keys(namespace).frames, False)
     parts = urlsplit(url)
     if not parts.netloc:
         raise SourceError(f"zenoh URL {url!r}: expected zenoh://HOST:PORT[/key]")
     host, _, port = parts.netloc.rpartition(":")
     if not host or not port.isdigit():
         raise SourceError(f"zenoh URL {url!r}: '{parts.netloc}' is not HOST:PORT")
-    key = parts.path.strip("/") or keys().frames
+    key = parts.path.strip("/") or keys(namespace).frames
     q = parse_qs(parts.query)
     listen = q.get("listen", ["0"])[0] in ("1", "true", "yes")
     return ZenohUrl(f"tcp/{host}:{port}", key, listen)
@@ -63,11 +64,12 @@ class ZenohFrameSource(FrameSource):
         expected_hw: tuple[int, int] | None = None,
         max_queue: int = 256,
         session: Any = None,
+        namespace: str = "pvtpp",
     ) -> None:
         super().__init__(expected_hw)
         if stamp not in ("sender", "arrival"):
             raise SourceError(f"zenoh source: stamp must be 'sender' or 'arrival', got {stamp!r}")
-        self.url = parse_zenoh_url(url)
+        self.url = parse_zenoh_url(url, namespace)
         self.clock = clock
         self.stamp = stamp
         self._queue: collections.deque[tuple[float, bytes]] = collections.deque()

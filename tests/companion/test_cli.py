@@ -46,10 +46,14 @@ def test_yaml_config_unknown_and_bad_keys_rejected(tmp_path, capsys):
     assert main(["run", "--set", "gimbal.mode=sideways"]) == 2
 
 
-def test_unknown_tracker_is_a_clear_start_up_error(tmp_path, capsys):
-    rc = main(["run", "--camera", "file:/nonexistent.mp4", "--log", str(tmp_path / "f.jsonl")])
-    assert rc == 1
-    assert "does not exist" in capsys.readouterr().out
+def test_start_up_errors_are_one_clear_line(tmp_path, capsys):
+    log = str(tmp_path / "f.jsonl")
+    assert main(["run", "--set", "tracking.tracker=no-such-tracker", "--log", log]) == 1
+    out = capsys.readouterr().out
+    assert "unknown tracker 'no-such-tracker'" in out and "Known:" in out
+    assert main(["run", "--set", "tracking.latency=no-such-profile", "--log", log]) == 1
+    assert "no-such-profile" in capsys.readouterr().out
+    assert not (tmp_path / "f.jsonl").exists()  # nothing was opened before the ids resolved
 
 
 def test_companion_run_end_to_end_on_a_video(tmp_path):
