@@ -84,7 +84,8 @@ class VehicleConfig:
 @dataclass
 class CameraConfig:
     url: str = "zenoh:"
-    stamp: Literal["sender", "arrival"] = "arrival"  # lockstep always uses the sender's stamps
+    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
 
 

@@ -50,9 +50,14 @@ def parse_zenoh_url(url: str, namespace: str = "pvtpp") -> ZenohUrl:
 class ZenohFrameSource(FrameSource):
     """Subscribes to the frame key; frames are decoded in :meth:`poll` (bad payloads are counted).
 
-    ``stamp="sender"`` uses the capture time in the frame header (the sim's virtual clock in
-    lockstep, where it is the companion's clock too); ``stamp="arrival"`` stamps frames with the
-    companion's clock when they arrive (real-time runs against another machine's clock).
+    Capture stamps on the companion's clock:
+
+    * ``stamp="sender"``: the capture time in the frame header as it is (lockstep, where the sim's
+      virtual clock is the companion's clock too);
+    * ``stamp="synced"`` (real time): the sender's capture time shifted onto our clock by the
+      smallest ``arrival - capture`` seen so far, so frame intervals stay exactly the sender's
+      while the epoch follows ours (and a stamp is never later than the frame's arrival);
+    * ``stamp="arrival"``: our clock when the payload arrived (senders without capture times).
     """
 
     def __init__(
@@ -60,15 +65,16 @@ class ZenohFrameSource(FrameSource):
         url: str,
         clock: Clock,
         *,
-        stamp: str = "arrival",
+        stamp: str = "synced",
         expected_hw: tuple[int, int] | None = None,
         max_queue: int = 256,
         session: Any = None,
         namespace: str = "pvtpp",
     ) -> None:
         super().__init__(expected_hw)
-        if stamp not in ("sender", "arrival"):
-            raise SourceError(f"zenoh source: stamp must be 'sender' or 'arrival', got {stamp!r}")
+        if stamp not in ("sender", "synced", "arrival"):
+            raise SourceError(f"zenoh source: stamp must be 'sender', 'synced' or 'arrival', got {stamp!r}")
+        self._sync_offset_s: float | None = None
         self.url = parse_zenoh_url(url, namespace)
         self.clock = clock
         self.stamp = stamp
@@ -129,7 +135,15 @@ class ZenohFrameSource(FrameSource):
             except WireError as exc:
                 self.count_undecodable("?", exc)
                 continue
-            t = header.t_capture_s if self.stamp == "sender" else t_arrival
+            if self.stamp == "sender":
+                t = header.t_capture_s
+            elif self.stamp == "arrival":
+                t = t_arrival
+            else:
+                d = t_arrival - header.t_capture_s
+                if self._sync_offset_s is None or d < self._sync_offset_s:
+                    self._sync_offset_s = d
+                t = header.t_capture_s + self._sync_offset_s
             out.append(RawFrame(header.frame_index, t, image, header))
         return out
 

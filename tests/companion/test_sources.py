@@ -59,12 +59,40 @@ def test_zenoh_source_decodes_frames_and_counts_bad_ones():
         pub_session.close()
 
 
+def test_zenoh_synced_stamps_keep_sender_intervals_on_our_clock():
+    import zenoh
+
+    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17613"]))
+    clock = VirtualClock(9_000_000_000)
+    src = open_source("zenoh://127.0.0.1:17613", clock)  # default: synced
+    try:
+        pub = pub_session.declare_publisher("pvtpp/camera/frame")
+        deadline = time.monotonic() + 5
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        img = np.zeros((48, 64, 3), np.uint8)
+        pub.put(encode_frame(header(10), img))  # captured at 0.333 s sender time, arrives at 9.0
+        assert src.wait_arrived(1, 5.0)
+        clock.set_s(9.2)
+        pub.put(encode_frame(header(11), img))  # arrives late (jitter): keeps the sender's interval
+        pub.put(encode_frame(header(12), img))
+        assert src.wait_arrived(3, 5.0)
+        f = src.poll()
+        assert [x.frame_index for x in f] == [10, 11, 12]
+        assert f[0].t_capture_s == pytest.approx(9.0)
+        assert f[1].t_capture_s - f[0].t_capture_s == pytest.approx(1 / 30, abs=1e-6)
+        assert f[2].t_capture_s - f[0].t_capture_s == pytest.approx(2 / 30, abs=1e-6)
+    finally:
+        src.close()
+        pub_session.close()
+
+
 def test_zenoh_arrival_stamps_use_our_clock():
     import zenoh
 
     pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17612"]))
     clock = VirtualClock(7_000_000_000)
-    src = open_source("zenoh://127.0.0.1:17612", clock)
+    src = open_source("zenoh://127.0.0.1:17612", clock, stamp="arrival")
     try:
         pub = pub_session.declare_publisher("pvtpp/camera/frame")
         deadline = time.monotonic() + 5
