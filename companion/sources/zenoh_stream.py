@@ -55,8 +55,9 @@ class ZenohFrameSource(FrameSource):
     * ``stamp="sender"``: the capture time in the frame header as it is (lockstep, where the sim's
       virtual clock is the companion's clock too);
     * ``stamp="synced"`` (real time): the sender's capture time shifted onto our clock by the
-      smallest ``arrival - capture`` seen so far, so frame intervals stay exactly the sender's
-      while the epoch follows ours (and a stamp is never later than the frame's arrival);
+      smallest ``arrival - capture`` of the last ``sync_window`` frames, so delivery jitter does
+      not reach the stamps, a stamp is never later than its frame's arrival, and a sender clock
+      that drifts (a simulator running slower than real time) is followed within the window;
     * ``stamp="arrival"``: our clock when the payload arrived (senders without capture times).
     """
 
@@ -70,11 +71,12 @@ class ZenohFrameSource(FrameSource):
         max_queue: int = 256,
         session: Any = None,
         namespace: str = "pvtpp",
+        sync_window: int = 30,
     ) -> None:
         super().__init__(expected_hw)
         if stamp not in ("sender", "synced", "arrival"):
             raise SourceError(f"zenoh source: stamp must be 'sender', 'synced' or 'arrival', got {stamp!r}")
-        self._sync_offset_s: float | None = None
+        self._sync: collections.deque[float] = collections.deque(maxlen=max(1, int(sync_window)))
         self.url = parse_zenoh_url(url, namespace)
         self.clock = clock
         self.stamp = stamp
@@ -140,10 +142,8 @@ class ZenohFrameSource(FrameSource):
             elif self.stamp == "arrival":
                 t = t_arrival
             else:
-                d = t_arrival - header.t_capture_s
-                if self._sync_offset_s is None or d < self._sync_offset_s:
-                    self._sync_offset_s = d
-                t = header.t_capture_s + self._sync_offset_s
+                self._sync.append(t_arrival - header.t_capture_s)
+                t = header.t_capture_s + min(self._sync)
             out.append(RawFrame(header.frame_index, t, image, header))
         return out
 

@@ -162,3 +162,27 @@ def test_bad_urls_are_named():
         open_source("file:/nonexistent/clip.mp4", clock)
     with pytest.raises(SourceError, match="video="):
         open_source("replay:/tmp/x.jsonl", clock)
+
+
+def test_synced_stamps_follow_a_drifting_sender():
+    from companion.sources.zenoh_stream import ZenohFrameSource
+
+    clock = VirtualClock()
+    src = ZenohFrameSource.__new__(ZenohFrameSource)  # exercise the stamping without a session
+    import collections
+    import threading
+
+    from companion.sources.base import FrameSource
+
+    FrameSource.__init__(src)
+    src.stamp, src.clock = "synced", clock
+    src._sync = collections.deque(maxlen=5)
+    src._queue, src._lock, src._overflow = collections.deque(), threading.Lock(), 0
+    img = np.zeros((48, 64, 3), np.uint8)
+    # the sender's clock runs at half speed: capture i/30 arrives at 2 i/30 on ours
+    for i in range(20):
+        src._queue.append((2 * i / 30, encode_frame(header(i), img)))
+    f = src.poll()
+    lag = [x.t_capture_s - 2 * x.frame_index / 30 for x in f]
+    assert all(v <= 1e-9 for v in lag)  # never after arrival
+    assert lag[-1] > -0.2  # followed within the window (a global min would lag by 0.63 s)
