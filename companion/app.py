@@ -56,7 +56,7 @@ from pvtpp.types import Box
 log = logging.getLogger(__name__)
 
 #: the shipped defaults (registry ids); see docs/companion.md
-DEFAULT_TRACKER = "siamrpn-mobilev2"
+DEFAULT_TRACKER = "default"  # the trackers package's trained default (siamrpn-tiny today)
 DEFAULT_PREDICTOR = "pvtpp-m"
 
 
@@ -566,25 +566,19 @@ def run_realtime(companion: Companion, stop: threading.Event, duration_s: float 
 
 # ----- construction from configuration ------------------------------------------------------------------
 def load_tracker(name: str, checkpoint: str | None = None):
+    """A tracker by registry id (and weights file), through :func:`pvtpp.load_tracker`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_tracker"):
-        return pvtpp.load_tracker(name, checkpoint=checkpoint)
-    from pvtpp.registries import TRACKERS
-
-    factory = TRACKERS.load(name)
-    return factory(checkpoint=checkpoint) if checkpoint else factory()
+    return pvtpp.load_tracker(name, checkpoint=checkpoint)
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
+    """A predictor by registry id, with an optional checkpoint, through :func:`pvtpp.load_predictor`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_predictor"):
+    if checkpoint:
         return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps)
-    from pvtpp.registries import PREDICTORS
-
-    factory = PREDICTORS.load(name)
-    return factory(checkpoint=checkpoint, fps=fps) if checkpoint else factory(fps=fps)
+    return pvtpp.load_predictor(name, fps=fps)
 
 
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:

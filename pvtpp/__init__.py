@@ -38,6 +38,6 @@ __all__ = [
     "TrackerOutput",
     "VirtualClock",
     "__version__",
-    "load_tracker",
     "load_predictor",
+    "load_tracker",
 ]

@@ -206,7 +206,9 @@ def _random_raw(rng, n, k=80):
         boxes=rng.uniform(1, 50, (frames.size, 4)).tolist(),
         forecast_target=rng.integers(0, n + 5, k),
         forecast_boxes_xywh=rng.uniform(1, 50, (k, 4)),
-        forecast_t_made_s=np.where(rng.random(k) < 0.3, rng.integers(0, n, k) / FPS, rng.uniform(0, n / FPS, k)),
+        forecast_t_made_s=np.where(
+            rng.random(k) < 0.3, rng.integers(0, n, k) / FPS, rng.uniform(0, n / FPS, k)
+        ),
         forecast_based_on=np.zeros(k, int),
     )
 
