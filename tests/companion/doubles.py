@@ -69,7 +69,7 @@ class BlobTracker(Tracker):
 
     name = "test-blob"
 
-    def __init__(self, nan_after_init: bool = False) -> None:
+    def __init__(self, nan_after_init: bool = False, checkpoint=None) -> None:
         self.nan_after_init = nan_after_init
         self.box: Box | None = None
         self.n_track = 0

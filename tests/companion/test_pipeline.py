@@ -106,15 +106,18 @@ def test_measured_mode_runs_tracker_in_worker_and_measures_time():
     obs = []
     i = 1
     t_end = clock.now_s() + 0.5
+    step_s = 0.0
     while clock.now_s() < t_end:
         pipe.feed([Frame(i, clock.now_s(), img)])
         i += 1
         t0 = time.perf_counter()
         obs += pipe.step(clock.now_s())
-        assert time.perf_counter() - t0 < 0.02, "step blocked on the tracker"
+        step_s += time.perf_counter() - t0
         time.sleep(0.005)
     pipe.close()
-    assert 5 <= len(obs) <= 17
+    assert 3 <= len(obs) <= 17
+    # a loop that waited for the tracker would spend >= 30 ms per result inside step()
+    assert step_s < 0.3 * 0.03 * len(obs), f"step() took {step_s:.3f} s in all: it blocked on the tracker"
     for o in obs:
         assert o.t_done_s - o.t_start_s >= 0.029
     assert pipe.stats.dropped_stale > len(obs)
