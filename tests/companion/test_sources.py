@@ -59,12 +59,40 @@ def test_zenoh_source_decodes_frames_and_counts_bad_ones():
         pub_session.close()
 
 
+def test_zenoh_synced_stamps_keep_sender_intervals_on_our_clock():
+    import zenoh
+
+    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17613"]))
+    clock = VirtualClock(9_000_000_000)
+    src = open_source("zenoh://127.0.0.1:17613", clock)  # default: synced
+    try:
+        pub = pub_session.declare_publisher("pvtpp/camera/frame")
+        deadline = time.monotonic() + 5
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        img = np.zeros((48, 64, 3), np.uint8)
+        pub.put(encode_frame(header(10), img))  # captured at 0.333 s sender time, arrives at 9.0
+        assert src.wait_arrived(1, 5.0)
+        clock.set_s(9.2)
+        pub.put(encode_frame(header(11), img))  # arrives late (jitter): keeps the sender's interval
+        pub.put(encode_frame(header(12), img))
+        assert src.wait_arrived(3, 5.0)
+        f = src.poll()
+        assert [x.frame_index for x in f] == [10, 11, 12]
+        assert f[0].t_capture_s == pytest.approx(9.0)
+        assert f[1].t_capture_s - f[0].t_capture_s == pytest.approx(1 / 30, abs=1e-6)
+        assert f[2].t_capture_s - f[0].t_capture_s == pytest.approx(2 / 30, abs=1e-6)
+    finally:
+        src.close()
+        pub_session.close()
+
+
 def test_zenoh_arrival_stamps_use_our_clock():
     import zenoh
 
     pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17612"]))
     clock = VirtualClock(7_000_000_000)
-    src = open_source("zenoh://127.0.0.1:17612", clock)
+    src = open_source("zenoh://127.0.0.1:17612", clock, stamp="arrival")
     try:
         pub = pub_session.declare_publisher("pvtpp/camera/frame")
         deadline = time.monotonic() + 5
@@ -134,3 +162,27 @@ def test_bad_urls_are_named():
         open_source("file:/nonexistent/clip.mp4", clock)
     with pytest.raises(SourceError, match="video="):
         open_source("replay:/tmp/x.jsonl", clock)
+
+
+def test_synced_stamps_follow_a_drifting_sender():
+    from companion.sources.zenoh_stream import ZenohFrameSource
+
+    clock = VirtualClock()
+    src = ZenohFrameSource.__new__(ZenohFrameSource)  # exercise the stamping without a session
+    import collections
+    import threading
+
+    from companion.sources.base import FrameSource
+
+    FrameSource.__init__(src)
+    src.stamp, src.clock = "synced", clock
+    src._sync = collections.deque(maxlen=5)
+    src._queue, src._lock, src._overflow = collections.deque(), threading.Lock(), 0
+    img = np.zeros((48, 64, 3), np.uint8)
+    # the sender's clock runs at half speed: capture i/30 arrives at 2 i/30 on ours
+    for i in range(20):
+        src._queue.append((2 * i / 30, encode_frame(header(i), img)))
+    f = src.poll()
+    lag = [x.t_capture_s - 2 * x.frame_index / 30 for x in f]
+    assert all(v <= 1e-9 for v in lag)  # never after arrival
+    assert lag[-1] > -0.2  # followed within the window (a global min would lag by 0.63 s)
