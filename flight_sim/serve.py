@@ -34,6 +34,7 @@ DEFAULT_MAVLINK = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"]
 @dataclass(frozen=True)
 class ServeConfig:
     scenario: str | None = None
+    scenario_override: str | None = None  # JSON/YAML mapping deep-merged into the scenario
     seed: int | None = None
     mode: Literal["realtime", "lockstep"] = "realtime"
     mavlink: tuple[str, ...] = tuple(DEFAULT_MAVLINK)
@@ -81,11 +82,29 @@ class RunStats:
 DEFAULT_SCENARIO = "follow-car-v0"
 
 
-def _load_scenario(name: str | None):
-    """The scenario (``DEFAULT_SCENARIO`` when no name is given); unknown ids raise listing the known ones."""
+def _load_scenario(name: str | None, override_path: str | None = None):
+    """The scenario (``DEFAULT_SCENARIO`` when no name is given), with an optional override file merged in.
+
+    Unknown ids raise listing the known ones; a bad override file raises naming the file and key.
+    """
+    from collections.abc import Mapping
+    from pathlib import Path
+
+    import yaml
+
     from flight_sim.scene.scenarios import get_scenario
 
-    return get_scenario(name or DEFAULT_SCENARIO)
+    scenario = get_scenario(name or DEFAULT_SCENARIO)
+    if override_path is None:
+        return scenario
+    path = Path(override_path)
+    try:
+        changes = yaml.safe_load(path.read_text())  # JSON is YAML
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the scenario override: {exc}") from None
+    if not isinstance(changes, Mapping):
+        raise ValueError(f"{path}: a scenario override must be a mapping, got {type(changes).__name__}")
+    return scenario.override(changes, source=str(path))
 
 
 class SimServer:
@@ -106,8 +125,8 @@ class SimServer:
         from flight_sim.vehicle import SimVehicle, VehicleConfig
 
         self.config = config
-        if scenario is None and (config.scenario is not None or config.camera):
-            scenario = _load_scenario(config.scenario)
+        if scenario is None and (config.scenario is not None or config.camera or config.scenario_override):
+            scenario = _load_scenario(config.scenario, config.scenario_override)
         self.scenario = scenario
         seed = config.seed if config.seed is not None else int(getattr(scenario, "seed", 0) or 0)
         self.seed = seed
@@ -118,6 +137,8 @@ class SimServer:
 
             world = World(scenario, seed)
         self.world = world if config.camera else None
+        if self.world is not None and hasattr(self.world, "renderer"):
+            _ = self.world.renderer  # build textures now, not inside the first tick
         fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
         if fps != int(fps):
             raise ValueError(f"camera fps {fps} is not an integer: the frame grid must fall on physics steps")
@@ -139,14 +160,19 @@ class SimServer:
         self.vehicle = SimVehicle(self.tb, vcfg)
         if not config.mavlink:
             raise ValueError("at least one MAVLink endpoint is needed")
+        self.participants = [parse_participant(p) for p in config.participants]
+        if self.participants and config.mode != "lockstep":
+            raise ValueError("--lockstep-participant needs --lockstep")
+        if self.participants and config.mavlink[0].startswith(("udpin:", "udp:")):
+            raise ValueError(
+                f"lockstep participants need the first --mavlink to send from the start (udpout: or tcp:), "
+                f"not {config.mavlink[0]!r}: a udpin link drops everything until its peer speaks"
+            )
         self.links = [
             MavlinkLink(url, i, tlog_path=config.tlog if i == 0 else None)
             for i, url in enumerate(config.mavlink)
         ]
         self.mav = VehicleMavlink(self.vehicle, self.links, self.tb)
-        self.participants = [parse_participant(p) for p in config.participants]
-        if self.participants and config.mode != "lockstep":
-            raise ValueError("--lockstep-participant needs --lockstep")
         self.clock = clock or MonotonicClock()
         self.wall = wall_clock or (self.clock if config.mode == "realtime" else MonotonicClock())
         self.stats = RunStats()
@@ -156,10 +182,16 @@ class SimServer:
         self.lockstep = None
         self._frames_since_tick = 0
         self._sent_at_tick = 0
+        self._t0_ns = 0
+        self._next_lag_warning_ns = 0
         self._mounts: dict = {}
         self._mount_history = max(2, round(self.exposure_s * self.tb.physics_hz) + 2)
         if self.world is not None or config.mode == "lockstep":
-            self._open_zenoh()
+            try:
+                self._open_zenoh()
+            except RuntimeError:
+                self.close()
+                raise
 
     # ------------------------------------------------------------------ zenoh
     def _open_zenoh(self) -> None:
@@ -169,9 +201,12 @@ class SimServer:
         from flight_sim.lockstep import Lockstep
 
         cfg = self.config
-        self._session = zenoh.open(
-            zenoh_config(listen=list(cfg.zenoh_listen), connect=list(cfg.zenoh_connect))
-        )
+        try:
+            self._session = zenoh.open(
+                zenoh_config(listen=list(cfg.zenoh_listen), connect=list(cfg.zenoh_connect))
+            )
+        except Exception as exc:  # zenoh raises its own ZError (e.g. the port is taken)
+            raise RuntimeError(f"zenoh could not open (listen {list(cfg.zenoh_listen)}): {exc}") from exc
         k = keys(cfg.namespace)
         if self.world is not None:
             block = zenoh.CongestionControl.BLOCK
@@ -274,10 +309,13 @@ class SimServer:
 
     def _realtime_wait(self, t_ns: int) -> None:
         while not self._stop.is_set():
-            remaining = (t_ns - self.clock.now_ns()) / 1e9
+            remaining = (self._t0_ns + t_ns - self.clock.now_ns()) / 1e9
             if remaining <= 0:
-                if remaining < -0.25:
-                    log.debug("real-time mode is %.0f ms behind", -remaining * 1e3)
+                if remaining < -0.5 and t_ns >= self._next_lag_warning_ns:
+                    log.warning(
+                        "real time: the simulation is %.1f s behind the wall clock (CPU too slow)", -remaining
+                    )
+                    self._next_lag_warning_ns = t_ns + 10_000_000_000
                 self._poll_all()
                 return
             self._poll_all(min(remaining, 0.005))
@@ -293,6 +331,7 @@ class SimServer:
         if self.lockstep is not None:
             self.lockstep.wait_for_participants()
         wall0 = self.wall.now_s()
+        self._t0_ns = self.clock.now_ns() - tb.t_ns(self.vehicle.step_index)  # sim time 0 on the clock
         step = self.vehicle.step_index
         tick = step // tb.steps_per_tick
         link0 = self.links[0]
@@ -353,6 +392,12 @@ def add_parser(subparsers) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--scenario", default=None, help="scenario id (see `flight-sim list`)")
+    p.add_argument(
+        "--scenario-override",
+        default=None,
+        metavar="FILE",
+        help="JSON/YAML mapping deep-merged into the scenario",
+    )
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
@@ -369,7 +414,7 @@ def add_parser(subparsers) -> None:
         const="lockstep",
         help="virtual time, lockstep protocol",
     )
-    p.set_defaults(mode="realtime")
+    p.set_defaults(mode=None)
     p.add_argument(
         "--mavlink",
         action="append",
@@ -379,63 +424,73 @@ def add_parser(subparsers) -> None:
         f"(default: {' '.join(DEFAULT_MAVLINK)})",
     )
     p.add_argument(
-        "--autopilot", choices=["px4", "ardupilot"], default="px4", help="mode profile (default px4)"
+        "--autopilot", choices=["px4", "ardupilot"], default=None, help="mode profile (default px4)"
     )
     p.add_argument(
         "--zenoh-listen", action="append", default=None, metavar="ENDPOINT", help="default tcp/127.0.0.1:7447"
     )
-    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("--namespace", default="pvtpp", help="zenoh key prefix (default pvtpp)")
+    p.add_argument("--zenoh-connect", action="append", default=None, metavar="ENDPOINT")
+    p.add_argument("--namespace", default=None, help="zenoh key prefix (default pvtpp)")
     p.add_argument(
         "--lockstep-participant",
         action="append",
-        default=[],
+        default=None,
         metavar="NAME[=SYSID[:COMPID]]",
         help="wait for this participant every tick (repeatable); none = run free",
     )
     p.add_argument(
         "--lockstep-timeout",
         type=float,
-        default=60.0,
+        default=None,
         metavar="S",
-        help="wall seconds before a stalled tick fails",
+        help="wall seconds before a stalled tick fails (default 60)",
     )
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-camera", action="store_true", help="MAVLink only: render and publish no frames")
-    p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default="bgr8")
+    p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default=None)
     p.add_argument("--physics-hz", type=int, default=None)
-    p.add_argument("--control-hz", type=int, default=50)
+    p.add_argument("--control-hz", type=int, default=None)
     p.add_argument(
         "--tlog", default=None, metavar="FILE", help="write the companion link's traffic (.tlog, sim time)"
     )
+    p.add_argument("--config", default=None, metavar="FILE", help="YAML ServeConfig (unknown keys rejected)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.set_defaults(func=_run_cli)
 
 
 def _run_cli(args: argparse.Namespace) -> int:
     from flight_sim.lockstep import LockstepTimeout
     from flight_sim.timebase import RatesError
+    from pvtpp.config import ConfigError, load_config
 
-    cfg = ServeConfig(
-        scenario=args.scenario,
-        seed=args.seed,
-        mode=args.mode,
-        mavlink=tuple(args.mavlink or DEFAULT_MAVLINK),
-        autopilot=args.autopilot,
-        zenoh_listen=tuple(args.zenoh_listen or ["tcp/127.0.0.1:7447"]),
-        zenoh_connect=tuple(args.zenoh_connect),
-        namespace=args.namespace,
-        participants=tuple(args.lockstep_participant),
-        lockstep_timeout_s=args.lockstep_timeout,
-        duration_s=args.duration,
-        camera=not args.no_camera,
-        frame_encoding=args.frame_encoding,
-        physics_hz=args.physics_hz,
-        control_hz=args.control_hz,
-        tlog=args.tlog,
-    )
+    try:
+        cfg = load_config(ServeConfig, args.config, args.set)
+    except ConfigError as exc:
+        print(f"flight-sim serve: {exc}")
+        return 2
+    given = {  # command-line options win over the config file
+        "scenario": args.scenario,
+        "scenario_override": args.scenario_override,
+        "seed": args.seed,
+        "mode": args.mode,
+        "mavlink": tuple(args.mavlink) if args.mavlink else None,
+        "autopilot": args.autopilot,
+        "zenoh_listen": tuple(args.zenoh_listen) if args.zenoh_listen else None,
+        "zenoh_connect": tuple(args.zenoh_connect) if args.zenoh_connect else None,
+        "namespace": args.namespace,
+        "participants": tuple(args.lockstep_participant) if args.lockstep_participant else None,
+        "lockstep_timeout_s": args.lockstep_timeout,
+        "duration_s": args.duration,
+        "camera": False if args.no_camera else None,
+        "frame_encoding": args.frame_encoding,
+        "physics_hz": args.physics_hz,
+        "control_hz": args.control_hz,
+        "tlog": args.tlog,
+    }
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
     try:
         server = SimServer(cfg)
-    except (ValueError, KeyError, RatesError) as exc:
+    except (ValueError, KeyError, RatesError, RuntimeError) as exc:
         print(f"flight-sim serve: {exc}")
         return 2
     print(
