@@ -89,6 +89,9 @@ class GcsLink:
         self.state = LinkState()
         self.sent_to_autopilot = 0
         self._last_hb_s = -math.inf
+        #: send GCS heartbeats on the wall clock from poll(); lockstep sends them on ticks instead
+        self.auto_heartbeat = True
+        self.camera_heartbeats = 0
         self.on_message: Callable[[Any], None] | None = None
 
     # ----- receive -------------------------------------------------------------------------------
@@ -105,14 +108,17 @@ class GcsLink:
                 n += 1
                 self._handle(msg, peer, want_comp)
         now = self.clock.now_s()
-        if now - self._last_hb_s >= 1.0:
+        if self.auto_heartbeat and now - self._last_hb_s >= 1.0:
             self._last_hb_s = now
-            for conn in (self.autopilot, self.camera):
-                if self._peer_known(conn):
-                    conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, active
-                    if conn is self.autopilot:
-                        self.sent_to_autopilot += 1
+            self.heartbeat()
         return n
+
+    def heartbeat(self) -> None:
+        for conn in (self.autopilot, self.camera):
+            if self._peer_known(conn):
+                conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, active
+                if conn is self.autopilot:
+                    self.sent_to_autopilot += 1
 
     def _peer_known(self, conn: Any) -> bool:
         return bool(getattr(conn.port, "clients", None)) or getattr(conn, "last_address", None) is not None
@@ -127,6 +133,8 @@ class GcsLink:
             peer.last_heartbeat_s = self.clock.now_s()
             if want_comp == AUTOPILOT_COMPID:
                 self.state.armed = bool(msg.base_mode & 128)
+            else:
+                self.camera_heartbeats += 1
         elif mtype == "COMMAND_ACK":
             self.state.acks.append(AckResult(int(msg.command), int(msg.result), src))
         elif mtype == "STATUSTEXT":

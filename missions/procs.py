@@ -169,14 +169,16 @@ class Supervisor:
             if child.exited_unexpectedly():
                 raise ChildExited(child.name, child.poll(), child.log_tail())
 
-    def stop_all(self) -> list[StopResult]:
-        results = []
-        for child in reversed(self.children):
+    def stop_all(self, reverse: bool = True) -> list[StopResult]:
+        """Stop every child (last started first, unless ``reverse`` is False); results in start order."""
+        results: dict[int, StopResult] = {}
+        order = list(enumerate(self.children))
+        for i, child in reversed(order) if reverse else order:
             try:
-                results.append(child.stop(self.stop_timeout_s))
+                results[i] = child.stop(self.stop_timeout_s)
             except RuntimeError as exc:  # never started
                 log.debug("%s", exc)
-        return results[::-1]
+        return [results[i] for i in sorted(results)]
 
     def __enter__(self) -> Supervisor:
         return self

@@ -60,14 +60,12 @@ class SimRecorder:
         self.latest: FrameTruth | None = None
         self.latest_header: wire.FrameHeader | None = None
         self.tick: TickSeen | None = None
-        self.companion_done_tick: int = -1
         self.n_ground_truth = 0
+        self._gt_times_ns: list[int] = []
         self.errors: list[str] = []
         self._subs = [
             session.declare_subscriber(self.keys.ground_truth, self._on_gt),
             session.declare_subscriber(self.keys.frames, self._on_frame),
-            session.declare_subscriber(self.keys.tick, self._on_tick),
-            session.declare_subscriber(self.keys.done("companion"), self._on_done),
         ]
 
     # zenoh callbacks (zenoh's threads) ---------------------------------------------------------
@@ -79,6 +77,7 @@ class SimRecorder:
             return
         with self._lock:
             self._gt[gt.frame_index] = gt
+            self._gt_times_ns.append(gt.t_capture_ns)
             self.n_ground_truth += 1
             self._flush_locked(final=False)
 
@@ -94,23 +93,14 @@ class SimRecorder:
             self.latest_header = hdr
             self._flush_locked(final=False)
 
-    def _on_tick(self, sample: Any) -> None:
-        try:
-            t = wire.LockstepTick.unpack(sample.payload.to_bytes())
-        except wire.WireError as exc:
-            self._error(f"lockstep tick: {exc}")
-            return
+    def note_tick(self, tick_index: int, t_ns: int) -> None:
         with self._lock:
-            self.tick = TickSeen(t.tick_index, t.t_ns)
+            self.tick = TickSeen(tick_index, t_ns)
 
-    def _on_done(self, sample: Any) -> None:
-        try:
-            d = wire.LockstepDone.unpack(sample.payload.to_bytes())
-        except wire.WireError as exc:
-            self._error(f"lockstep done: {exc}")
-            return
+    def count_ground_truth(self, after_ns: int, upto_ns: int) -> int:
+        """How many ground truths with capture time in ``(after_ns, upto_ns]`` arrived."""
         with self._lock:
-            self.companion_done_tick = max(self.companion_done_tick, d.tick_index)
+            return sum(1 for t in self._gt_times_ns if after_ns < t <= upto_ns)
 
     def _error(self, text: str) -> None:
         log.error("%s", text)

@@ -34,7 +34,7 @@ from typing import Any
 
 import yaml
 
-from missions.gcs import MissionError
+from missions.gcs import GCS_COMPID, GCS_SYSID, MissionError
 from missions.procs import ChildExited, ManagedProcess, Supervisor
 from missions.spec import MissionSpec, load_spec, spec_to_dict, validate_spec
 from pvtpp.clock import Clock, MonotonicClock
@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+COMPANION_SYSID = 1
+COMPANION_COMPID = 191  # the companion's vehicle link (MAV_COMP_ID_ONBOARD_COMPUTER)
 
 SUMMARY = "summary.json"
 FLIGHT_LOG = "flight_log.jsonl"
@@ -130,49 +133,74 @@ def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerO
         ports.zenoh_endpoint,
     ]
     if spec.clock == "lockstep":
-        argv += ["--lockstep-participant", "companion"]
+        argv += [
+            "--control-hz",
+            "50",
+            "--lockstep-participant",
+            f"companion={COMPANION_SYSID}:{COMPANION_COMPID}",
+            "--lockstep-participant",
+            f"mission={GCS_SYSID}:{GCS_COMPID}",
+        ]
     if spec.target.path is not None:
         override = out_dir / "scenario_override.json"
         override.write_text(json.dumps({"target": {"path": spec.target.path}}, indent=2))
-        argv += ["--scenario-override", str(override)]
+        # the override goes through missions.sim_entry, which registers the changed scenario
+        i = argv.index(opts.sim_module)
+        argv[i : i + 1] = [
+            "missions.sim_entry",
+            "--scenario-override",
+            str(override),
+            "--module",
+            opts.sim_module,
+        ]
     return argv + list(opts.extra_sim_args)
 
 
-def companion_config(spec: MissionSpec, out_dir: Path) -> dict[str, Any]:
-    """The companion's YAML config for this mission (tracker, predictor, latency, control, log)."""
+def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> dict[str, Any]:
+    """The companion's YAML config (``companion.app.CompanionConfig``) for this mission."""
     lat = spec.latency_spec
-    cfg: dict[str, Any] = {
+    latency = lat.profile if lat.profile is not None else f"{lat.fixed_ms:g}ms"
+    host, _, port = ports.zenoh_endpoint.removeprefix("tcp/").rpartition(":")
+    tracking: dict[str, Any] = {
+        "tracker": spec.tracker.name,
+        "predictor": spec.predictor.name,
+        "latency": latency,
         "seed": spec.seed,
-        "tracker": {"name": spec.tracker.name},
-        "predictor": {"name": spec.predictor.name},
-        "latency": {"profile": lat.profile} if lat.profile is not None else {"fixed_ms": lat.fixed_ms},
-        "control": {"standoff_m": spec.control.standoff_m, "altitude_m": spec.control.altitude_m},
-        "log": {"path": str(out_dir / FLIGHT_LOG)},
     }
     if spec.tracker.checkpoint is not None:
-        cfg["tracker"]["checkpoint"] = str(spec.tracker.checkpoint)
+        tracking["tracker_checkpoint"] = str(spec.tracker.checkpoint)
     if spec.predictor.checkpoint is not None:
-        cfg["predictor"]["checkpoint"] = str(spec.predictor.checkpoint)
-    return cfg
+        tracking["predictor_checkpoint"] = str(spec.predictor.checkpoint)
+    return {
+        "vehicle": {"url": _udp(ports.vehicle_port, "udpin")},
+        "camera": {"url": f"zenoh://{host}:{port}"},
+        "gcs": {"url": _udp(ports.camera_port, "udpout")},
+        "tracking": tracking,
+        "control": {"follow": {"standoff_m": spec.control.standoff_m}},
+        "log": {"path": str(out_dir / FLIGHT_LOG)},
+        # short: after the simulator stops, the companion notices within this many wall seconds
+        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 10.0},
+    }
+
+
+def check_companion_config(cfg: dict[str, Any], source: str) -> None:
+    """Type-check the config with the companion's own dataclasses, when it is installed."""
+    try:
+        from companion.app import CompanionConfig
+    except ImportError:
+        log.warning("companion is not installed: its config is not checked before the start")
+        return
+    from pvtpp.config import from_dict
+
+    from_dict(CompanionConfig, cfg, source=source)
 
 
 def companion_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerOptions) -> list[str]:
     cfg_path = out_dir / "companion.yaml"
-    cfg_path.write_text(yaml.safe_dump(companion_config(spec, out_dir), sort_keys=False))
-    argv = [
-        opts.python,
-        "-m",
-        opts.companion_module,
-        "run",
-        "--config",
-        str(cfg_path),
-        "--vehicle",
-        _udp(ports.vehicle_port, "udpin"),
-        "--camera",
-        f"zenoh://{ports.zenoh_endpoint}",
-        "--gcs",
-        _udp(ports.camera_port, "udpout"),
-    ]
+    cfg = companion_config(spec, ports, out_dir)
+    check_companion_config(cfg, str(cfg_path))
+    cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    argv = [opts.python, "-m", opts.companion_module, "run", "--config", str(cfg_path)]
     if spec.clock == "lockstep":
         argv.append("--lockstep")
     return argv + list(opts.extra_companion_args)
@@ -188,6 +216,7 @@ class FlightState:
     follow_end_t_s: float | None = None
     last_frame: int | None = None
     landed: bool | None = None
+    airborne_start: bool = False
     phase_times: list[tuple[str, float]] = field(default_factory=list)
 
     def enter(self, phase: str, t_s: float) -> None:
@@ -196,8 +225,30 @@ class FlightState:
         self.phase_times.append((phase, t_s))
 
 
+@dataclass
+class _AckWait:
+    what: str
+    command: int
+    comp: int
+    since: int
+    tick: int | None  # lockstep: the tick it was sent at
+    t_wall_s: float
+    allow_fail: bool = False
+
+
 class Flight:
-    """The GCS's state machine, stepped by the runner loop."""
+    """The GCS's state machine: one :meth:`step` per lockstep tick (or per loop pass in real time).
+
+    In lockstep every decision depends only on what the simulator sent for ticks up to the current
+    one, so two runs make the same decisions at the same ticks:
+
+    * commands to the autopilot are sent while the simulator waits for this runner's ``done`` and
+      are applied by it at the next tick;
+    * commands to the camera are sent at whole simulated seconds, after the companion's camera
+      heartbeat of that tick arrived (it is sent at the end of the companion's step), so the
+      companion handles them at the next tick;
+    * an ACK is looked at two ticks after its command, when it has certainly arrived.
+    """
 
     def __init__(self, spec: MissionSpec, gcs, recorder, sup: Supervisor, clock: Clock, opts: RunnerOptions):
         self.spec = spec
@@ -206,66 +257,85 @@ class Flight:
         self.sup = sup
         self.clock = clock
         self.opts = opts
+        self.lockstep = spec.clock == "lockstep"
         self.state = FlightState()
         self._t0_wall = clock.now_s()
-        self._last_progress = (-math.inf, clock.now_s())
-        self._ack_wait: tuple[str, int, int, int, float] | None = None
+        self._acks: list[_AckWait] = []
+        self._camera_queue: list[tuple[str, Callable[[], int], int, bool]] = []
+        self.tick_index: int | None = None
+        self.t_s = -math.inf
 
     def _wall(self) -> float:
         return self.clock.now_s()
 
-    def _check_stall(self, sim_t: float) -> None:
-        last_sim, last_wall = self._last_progress
-        if sim_t > last_sim:
-            self._last_progress = (sim_t, self._wall())
-        elif self._wall() - last_wall > self.opts.stall_timeout_s:
-            raise MissionError(
-                f"simulated time stuck at {sim_t:.3f} s for {self.opts.stall_timeout_s:.0f} s (phase {self.state.phase})"
-            )
+    # ----- acknowledgements -----------------------------------------------------------------------
+    def _expect_ack(self, what: str, command: int, comp: int, since: int, allow_fail: bool = False) -> None:
+        self._acks.append(_AckWait(what, command, comp, since, self.tick_index, self._wall(), allow_fail))
 
-    def _expect_ack(self, what: str, command: int, comp: int, since: int) -> None:
-        self._ack_wait = (what, command, comp, since, self._wall())
+    def _check_acks(self) -> None:
+        """Raise for a refused command; in lockstep a missing ACK two ticks later is an error too."""
+        keep = []
+        for w in self._acks:
+            early = self.lockstep and w.tick is not None and self.tick_index is not None
+            if early and self.tick_index < w.tick + 2:
+                keep.append(w)
+                continue
+            ack = self.gcs.ack_for(w.command, w.comp, w.since)
+            if ack is None:
+                if self._wall() - w.t_wall_s > self.opts.ack_timeout_s:
+                    raise MissionError(f"{w.what}: no COMMAND_ACK within {self.opts.ack_timeout_s:.0f} s")
+                keep.append(w)
+                continue
+            if not ack.accepted and not w.allow_fail:
+                texts = "; ".join(self.gcs.state.statustexts[-3:])
+                raise MissionError(f"{w.what} refused (MAV_RESULT {ack.result}). {texts}")
+        self._acks = keep
 
-    def _ack_ok(self, allow_fail: bool = False) -> bool:
-        """True once the awaited ACK arrived (raises if refused, unless allowed)."""
-        if self._ack_wait is None:
-            return True
-        what, command, comp, since, t_sent = self._ack_wait
-        ack = self.gcs.ack_for(command, comp, since)
-        if ack is None:
-            if self._wall() - t_sent > self.opts.ack_timeout_s:
-                raise MissionError(f"{what}: no COMMAND_ACK within {self.opts.ack_timeout_s:.0f} s")
-            return False
-        self._ack_wait = None
-        if not ack.accepted and not allow_fail:
-            texts = "; ".join(self.gcs.state.statustexts[-3:])
-            raise MissionError(f"{what} refused (MAV_RESULT {ack.result}). {texts}")
-        return True
+    def _acked(self, command: int) -> bool:
+        return not any(w.command == command for w in self._acks)
 
-    def step(self) -> bool:
-        """Advance the mission; False when it is over."""
-        from missions.gcs import (
-            AUTOPILOT_COMPID,
-            CAMERA_COMPID,
-            MAV_CMD_CAMERA_TRACK_RECTANGLE,
-            MAV_CMD_COMPONENT_ARM_DISARM,
-            MAV_CMD_NAV_TAKEOFF,
-        )
+    # ----- camera commands -----------------------------------------------------------------------------
+    def _camera(self, what: str, send: Callable[[], int], command: int, allow_fail: bool = False) -> None:
+        self._camera_queue.append((what, send, command, allow_fail))
 
-        self.gcs.poll()
+    def camera_sync_due(self, t_ns: int) -> bool:
+        """Lockstep: camera commands go out at whole simulated seconds (see the class docstring)."""
+        return bool(self._camera_queue) and t_ns % 1_000_000_000 == 0 and t_ns > 0
+
+    def flush_camera(self) -> None:
+        from missions.gcs import CAMERA_COMPID
+
+        for what, send, command, allow_fail in self._camera_queue:
+            since = send()
+            self._expect_ack(what, command, CAMERA_COMPID, since, allow_fail)
+        self._camera_queue = []
+
+    # ----- the state machine ---------------------------------------------------------------------------
+    def step(self, t_s: float, tick_index: int | None = None) -> bool:
+        """Advance the mission at simulated time ``t_s``; False when it is over."""
+        from missions import gcs as g
+
+        self.tick_index = tick_index
+        self.t_s = t_s
         self.sup.check()
+        self._check_acks()
         st = self.state
-        sim_t = self.rec.sim_time_s()
         truth, header, _ = self.rec.snapshot()
         if truth is not None:
             st.last_frame = truth.frame_index
         if st.phase == "start":
-            st.enter("connect", sim_t)
+            st.enter("connect", t_s)
         if st.phase == "connect":
-            if self.gcs.have_autopilot() and self.gcs.have_camera() and truth is not None:
-                since = self.gcs.arm()
-                self._expect_ack("arm", MAV_CMD_COMPONENT_ARM_DISARM, AUTOPILOT_COMPID, since)
-                st.enter("arm", sim_t)
+            cam_ok = self.gcs.have_camera() and (not self.lockstep or (tick_index or 0) >= 1)
+            if self.gcs.have_autopilot() and cam_ok and truth is not None and header is not None:
+                alt = -header.vehicle_down_m
+                if alt >= self.spec.control.altitude_m - 1.5:
+                    st.airborne_start = True
+                    st.enter("acquire", t_s)  # the scenario starts in the air: nothing to take off
+                else:
+                    since = self.gcs.arm()
+                    self._expect_ack("arm", g.MAV_CMD_COMPONENT_ARM_DISARM, g.AUTOPILOT_COMPID, since)
+                    st.enter("arm", t_s)
             elif self._wall() - self._t0_wall > self.opts.connect_timeout_s:
                 missing = [
                     n
@@ -280,21 +350,19 @@ class Flight:
                     f"connect: no {', '.join(missing)} within {self.opts.connect_timeout_s:.0f} s"
                 )
             return True
-        self._check_stall(sim_t)
         if st.phase == "arm":
-            if self._ack_ok():
+            if self._acked(g.MAV_CMD_COMPONENT_ARM_DISARM):
                 since = self.gcs.takeoff(self.spec.control.altitude_m)
-                self._expect_ack("takeoff", MAV_CMD_NAV_TAKEOFF, AUTOPILOT_COMPID, since)
-                st.enter("takeoff", sim_t)
+                self._expect_ack("takeoff", g.MAV_CMD_NAV_TAKEOFF, g.AUTOPILOT_COMPID, since)
+                st.enter("takeoff", t_s)
         elif st.phase == "takeoff":
-            # an autopilot already in the air may refuse a takeoff: the altitude decides
-            self._ack_ok(allow_fail=True)
-            alt = self._altitude_m(header)
+            alt = None if header is None else -header.vehicle_down_m
             if alt is not None and alt >= self.spec.control.altitude_m - 1.5:
-                st.enter("acquire", sim_t)
-            elif sim_t - st.phase_times[-1][1] > self.opts.takeoff_timeout_sim_s:
+                st.enter("acquire", t_s)
+            elif t_s - st.phase_times[-1][1] > self.opts.takeoff_timeout_sim_s:
                 raise MissionError(
-                    f"takeoff: altitude {alt} m after {self.opts.takeoff_timeout_sim_s:.0f} s (wanted {self.spec.control.altitude_m} m)"
+                    f"takeoff: altitude {alt} m after {self.opts.takeoff_timeout_sim_s:.0f} s "
+                    f"(wanted {self.spec.control.altitude_m} m)"
                 )
         elif st.phase == "acquire":
             if (
@@ -307,49 +375,48 @@ class Flight:
                 b = truth.box.clipped(w, h)
                 if b.w_px >= 2.0 and b.h_px >= 2.0:
                     x1, y1, x2, y2 = b.to_corners()
-                    self.gcs.request_tracking_status()
-                    since = self.gcs.track_rectangle(x1 / w, y1 / h, x2 / w, y2 / h)
-                    self._expect_ack("TRACK_RECTANGLE", MAV_CMD_CAMERA_TRACK_RECTANGLE, CAMERA_COMPID, since)
+                    self._camera(
+                        "tracking-status interval",
+                        self.gcs.request_tracking_status,
+                        g.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    )
+                    self._camera(
+                        "TRACK_RECTANGLE",
+                        lambda: self.gcs.track_rectangle(x1 / w, y1 / h, x2 / w, y2 / h),
+                        g.MAV_CMD_CAMERA_TRACK_RECTANGLE,
+                    )
                     st.acquisition_frame = truth.frame_index
                     st.acquisition_box = b
                     st.acquisition_t_s = truth.t_s
-                    st.follow_end_t_s = truth.t_s + self.spec.duration_s
-                    st.enter("follow", sim_t)
+                    st.enter("acquiring", t_s)
+        elif st.phase == "acquiring":
+            if not self._camera_queue:  # sent: the follow phase starts with the acquisition frame
+                assert st.acquisition_t_s is not None
+                st.follow_end_t_s = st.acquisition_t_s + self.spec.duration_s
+                st.enter("follow", t_s)
         elif st.phase == "follow":
-            self._ack_ok()
             assert st.follow_end_t_s is not None
             if truth is not None and truth.t_s >= st.follow_end_t_s:
-                self.gcs.stop_tracking()
+                self._camera("STOP_TRACKING", self.gcs.stop_tracking, g.MAV_CMD_CAMERA_STOP_TRACKING)
                 since = self.gcs.land()
-                from missions.gcs import MAV_CMD_NAV_LAND
-
-                self._expect_ack("land", MAV_CMD_NAV_LAND, AUTOPILOT_COMPID, since)
-                st.enter("land", sim_t)
-                if not self.opts.wait_landed:
-                    st.landed = None
-                    return False
+                self._expect_ack("land", g.MAV_CMD_NAV_LAND, g.AUTOPILOT_COMPID, since, allow_fail=True)
+                st.enter("land", t_s)
         elif st.phase == "land":
-            self._ack_ok(allow_fail=True)
-            alt = self._altitude_m(header)
+            alt = None if header is None else -header.vehicle_down_m
             if alt is not None and alt < 0.5:
                 st.landed = True
-                st.enter("landed", sim_t)
+                st.enter("landed", t_s)
                 return False
-            if sim_t - st.phase_times[-1][1] > self.opts.land_timeout_sim_s:
-                st.landed = False
-                log.warning(
-                    "not landed %.0f s after the land command (altitude %s m)",
-                    self.opts.land_timeout_sim_s,
-                    alt,
-                )
-                return False
+            if not self.opts.wait_landed or t_s - st.phase_times[-1][1] > self.opts.land_timeout_sim_s:
+                if self.opts.wait_landed:
+                    log.warning(
+                        "not landed %.0f s after the land command (altitude %s m)",
+                        self.opts.land_timeout_sim_s,
+                        alt,
+                    )
+                st.landed = False if self.opts.wait_landed else None
+                return bool(self._camera_queue)  # stop tracking still to go out
         return True
-
-    def _altitude_m(self, header) -> float | None:
-        if header is not None:
-            return -float(header.vehicle_down_m)
-        pos = self.gcs.state.local_position_ned_m
-        return None if pos is None else -pos[2]
 
 
 # ----- summaries -----------------------------------------------------------------------------------
@@ -413,6 +480,112 @@ def summarize_run(
     return summary
 
 
+_MISSION_PARTICIPANT = "mission"
+_MISSION_PARTICIPANT_ID = 2
+
+
+def _fly_realtime(flight: Flight) -> None:
+    clock = flight.clock
+    while True:
+        flight.gcs.poll()
+        if not flight.step(flight.rec.sim_time_s()):
+            break
+        flight.flush_camera()
+        clock.wait_until(clock.now_s() + 0.002)
+    flight.flush_camera()
+
+
+def _wait(flight: Flight, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
+    """Wall-bounded wait that keeps checking the children (supervision only, not mission time)."""
+    clock = flight.clock
+    t_end = clock.now_s() + timeout_s
+    while not predicate():
+        flight.sup.check()
+        if clock.now_s() > t_end:
+            raise MissionError(f"{what} (waited {timeout_s:.0f} s, phase {flight.state.phase})")
+        clock.wait_until(clock.now_s() + 0.0005)
+
+
+def _fly_lockstep(flight: Flight, session: Any, out: Path, opts: RunnerOptions) -> None:
+    """Take part in the simulator's lockstep as participant ``mission`` (see :class:`Flight`)."""
+    import queue
+
+    from companion import wire
+
+    k = wire.keys()
+    gcs = flight.gcs
+    gcs.auto_heartbeat = False
+    # the simulator starts ticking as soon as anyone listens to the tick key: let the companion
+    # subscribe first (its flight-log header is written just before), or it would miss tick 0
+    log_path = out / FLIGHT_LOG
+
+    def companion_ready() -> bool:
+        gcs.poll()
+        return log_path.exists() and log_path.stat().st_size > 0
+
+    _wait(
+        flight, "the companion did not start (no flight-log header)", companion_ready, opts.connect_timeout_s
+    )
+    flight.clock.wait_until(flight.clock.now_s() + 0.5)
+    ticks: queue.Queue[bytes] = queue.Queue()
+    sub = session.declare_subscriber(k.tick, lambda sample: ticks.put(sample.payload.to_bytes()))
+    pub = session.declare_publisher(k.done(_MISSION_PARTICIPANT))
+    try:
+        # tick 0 may have gone out before we listened; nothing is ever sent at tick 0, so answer it now
+        pub.put(wire.LockstepDone(0, 0, _MISSION_PARTICIPANT_ID).pack())
+        prev_ns: int | None = None
+        last_wall = flight.clock.now_s()
+        while True:
+            try:
+                payload = ticks.get(timeout=0.05)
+            except queue.Empty:
+                flight.sup.check()
+                if flight.clock.now_s() - last_wall > opts.stall_timeout_s:
+                    raise MissionError(
+                        f"no lockstep tick for {opts.stall_timeout_s:.0f} s (phase {flight.state.phase})"
+                    ) from None
+                continue
+            last_wall = flight.clock.now_s()
+            tick = wire.LockstepTick.unpack(payload)
+            flight.rec.note_tick(tick.tick_index, tick.t_ns)
+            if tick.tick_index == 0:
+                prev_ns = tick.t_ns
+                continue
+            if prev_ns is not None and tick.frames_in_tick:
+                lo = prev_ns
+
+                def frames_in(lo=lo, tick=tick) -> bool:
+                    return flight.rec.count_ground_truth(lo, tick.t_ns) >= tick.frames_in_tick
+
+                _wait(
+                    flight, f"tick {tick.tick_index}: ground truth missing", frames_in, opts.stall_timeout_s
+                )
+            prev_ns = tick.t_ns
+            gcs.poll()
+            going = flight.step(tick.t_ns / 1e9, tick.tick_index)
+            if tick.t_ns % 1_000_000_000 == 0:
+                if flight.camera_sync_due(tick.t_ns):
+                    # the companion's camera heartbeat for this whole second ends its step: after it,
+                    # anything we send is handled at its next tick
+                    want = tick.t_ns // 1_000_000_000 + 1
+
+                    def heartbeat_in(want=want) -> bool:
+                        gcs.poll()
+                        return gcs.camera_heartbeats >= want
+
+                    _wait(
+                        flight, f"no camera heartbeat for t={want - 1} s", heartbeat_in, opts.stall_timeout_s
+                    )
+                    flight.flush_camera()
+                gcs.heartbeat()
+            pub.put(wire.LockstepDone(tick.tick_index, 0, _MISSION_PARTICIPANT_ID).pack())
+            if not going:
+                break
+    finally:
+        sub.undeclare()
+        pub.undeclare()
+
+
 class _Terminated(Exception):
     """SIGTERM to the runner (handled like Ctrl-C)."""
 
@@ -460,8 +633,10 @@ def run_mission(
         if on_started is not None:
             on_started(sup)
         flight = Flight(spec, gcs, recorder, sup, clock, opts)
-        while flight.step():
-            clock.wait_until(clock.now_s() + 0.002)
+        if spec.clock == "lockstep":
+            _fly_lockstep(flight, session, out, opts)
+        else:
+            _fly_realtime(flight)
     except ChildExited as exc:
         failure = {
             "kind": "process-exited",
@@ -486,7 +661,7 @@ def run_mission(
         log.warning("interrupted: stopping the simulator and the companion")
         exit_code = 130
     finally:
-        stops = sup.stop_all()
+        stops = sup.stop_all(reverse=False)  # the simulator first: the companion then sees its clock stop
         if recorder is not None:
             recorder.close()
         if session is not None:

@@ -43,7 +43,7 @@ def sim(argv: list[str]) -> int:
     p.add_argument("--autopilot")
     p.add_argument("--zenoh-listen")
     p.add_argument("--lockstep-participant", action="append")
-    p.add_argument("--scenario-override")
+    p.add_argument("--control-hz")
     a = p.parse_args(argv)
     sess = zenoh.open(wire.zenoh_config(listen=[a.zenoh_listen]))
     k = wire.keys()
@@ -106,19 +106,18 @@ def sim(argv: list[str]) -> int:
 def companion(argv: list[str]) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--config")
-    p.add_argument("--vehicle")
-    p.add_argument("--camera")
-    p.add_argument("--gcs")
     p.add_argument("--lockstep", action="store_true")
     a = p.parse_args(argv)
     with open(a.config) as f:
         cfg = yaml.safe_load(f)
-    latency_s = float(cfg["latency"].get("fixed_ms", 45.0)) / 1000.0
-    offset = 1.0 if cfg["predictor"]["name"] == "good" else 4.0
+    latency_s = float(cfg["tracking"]["latency"].removesuffix("ms")) / 1000.0
+    offset = 1.0 if cfg["tracking"]["predictor"] == "good" else 4.0
     crash_after = int(os.environ.get("FAKE_COMPANION_CRASH_AFTER", "0"))
-    endpoint = a.camera.removeprefix("zenoh://")
+    endpoint = "tcp/" + cfg["camera"]["url"].removeprefix("zenoh://")
     sess = zenoh.open(wire.zenoh_config(connect=[endpoint]))
-    cam = mavutil.mavlink_connection(a.gcs, source_system=1, source_component=100, dialect="common")
+    cam = mavutil.mavlink_connection(
+        cfg["gcs"]["url"], source_system=1, source_component=100, dialect="common"
+    )
     lock = threading.Lock()
     gts: list[wire.GroundTruth] = []
     sub = sess.declare_subscriber(

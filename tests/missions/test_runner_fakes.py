@@ -18,7 +18,7 @@ def _spec(**kw):
         latency=LatencySpec(fixed_ms=70.0),
         predictor=PredictorSpec("none"),
         control=ControlSpec(standoff_m=20.0, altitude_m=3.0),
-        clock="lockstep",
+        clock="realtime",  # the stand-ins do not implement the lockstep protocol
     )
     base.update(kw)
     return MissionSpec(**base)
@@ -63,7 +63,14 @@ def test_full_mission_with_stand_ins(tmp_path):
     for key in ("cle_mean_px", "cle_median_px", "dp20", "auc", "lost_events", "follow_distance_rmse_m"):
         assert again[key] == s[key], key
     run = json.loads((tmp_path / "run.json").read_text())
-    assert [p["phase"] for p in run["phases"]][:5] == ["connect", "arm", "takeoff", "acquire", "follow"]
+    assert [p["phase"] for p in run["phases"]][:6] == [
+        "connect",
+        "arm",
+        "takeoff",
+        "acquire",
+        "acquiring",
+        "follow",
+    ]
     assert all(p["how"] == "sigint" and not p["unexpected"] for p in run["processes"])
     assert (tmp_path / "cle.png").stat().st_size > 1000 and (tmp_path / "trajectory.png").exists()
 

@@ -121,3 +121,24 @@ def test_validate_checks_every_id(tmp_path):
             path_check=None,
             **_registries(),
         )
+
+
+def test_mission_cli_starts_without_heavy_imports():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, missions.cli; missions.cli.build_parser();"
+        "heavy = [m for m in ('torch', 'cv2', 'jsbsim', 'zenoh', 'pymavlink', 'matplotlib') if m in sys.modules];"
+        "assert not heavy, heavy"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_validate_cli_reports_bad_field_before_anything_starts(tmp_path):
+    from missions.cli import main
+
+    p = _write(tmp_path, GOOD.replace("clock: lockstep", "clock: lockstep\nwind: 3"))
+    assert main(["validate", str(p)]) == 1
+    assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()

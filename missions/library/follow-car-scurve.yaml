@@ -1,0 +1,10 @@
+# A car on an S-curve road.
+name: follow-car-scurve
+seed: 2
+duration_s: 30
+scenario: follow-car-scurve-v0
+tracker: {name: siamrpn-tiny-v1}
+latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
+predictor: {name: pvtpp-m}
+control: {standoff_m: 20, altitude_m: 25}
+clock: lockstep

@@ -1,0 +1,10 @@
+# Stop-and-go traffic: stops and sudden accelerations.
+name: follow-car-stopgo
+seed: 4
+duration_s: 30
+scenario: follow-car-stopgo-v0
+tracker: {name: siamrpn-tiny-v1}
+latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
+predictor: {name: pvtpp-m}
+control: {standoff_m: 20, altitude_m: 25}
+clock: lockstep

@@ -1,0 +1,10 @@
+# A car drives out, makes a tight U-turn and comes back.
+name: follow-car-uturn
+seed: 3
+duration_s: 30
+scenario: follow-car-uturn-v0
+tracker: {name: siamrpn-tiny-v1}
+latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
+predictor: {name: pvtpp-m}
+control: {standoff_m: 20, altitude_m: 25}
+clock: lockstep

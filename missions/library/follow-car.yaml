@@ -1,0 +1,10 @@
+# A car on a straight country road at 8 m/s.
+name: follow-car
+seed: 1
+duration_s: 30
+scenario: follow-car-v0
+tracker: {name: siamrpn-tiny-v1}
+latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
+predictor: {name: pvtpp-m}
+control: {standoff_m: 20, altitude_m: 25}
+clock: lockstep

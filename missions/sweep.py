@@ -1,0 +1,210 @@
+"""`mission sweep --specs GLOB --predictors ... --latency ... --out DIR [--workers N] [--address RAY]`.
+
+The grid (every mission file matching GLOB x every predictor x every latency) runs in parallel:
+on Ray when it is installed (the optional ``ray`` extra; a local Ray by default, ``--address``
+joins a cluster), otherwise in local worker processes. Every run gets its own block of MAVLink
+ports and its own zenoh port, so runs on one machine never collide. All summaries end up in one
+table: ``DIR/sweep.csv``, ``DIR/sweep.md`` (and each run's own files under
+``DIR/<mission>/<predictor>@<latency>/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import glob
+import importlib
+import logging
+import sys
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from missions.compare import grid, parse_latencies, parse_list, run_label, table_rows, write_table
+from missions.spec import LatencySpec, MissionSpec
+
+__all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
+
+log = logging.getLogger(__name__)
+
+PORTS_PER_RUN = 10
+
+
+@dataclass(frozen=True)
+class SweepJob:
+    spec: MissionSpec
+    out_dir: str
+    index: int
+    mavlink_base: int
+    zenoh_port: int
+    #: "module:function" taking the job and returning a summary; default flies the real processes
+    run_fn: str = "missions.sweep:fly_job"
+    options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+
+def fly_job(job: SweepJob) -> dict[str, Any]:
+    from missions.runner import RunnerOptions, RunnerPorts, run_mission
+
+    ports = RunnerPorts.block(job.mavlink_base, job.zenoh_port)
+    return run_mission(job.spec, job.out_dir, RunnerOptions(ports=ports, **dict(job.options))).summary
+
+
+def run_job(job: SweepJob) -> dict[str, Any]:
+    """Worker entry point (a local process or a Ray task)."""
+    module, _, attr = job.run_fn.partition(":")
+    fn = getattr(importlib.import_module(module), attr)
+    return dict(fn(job))
+
+
+def build_jobs(
+    specs: Sequence[MissionSpec],
+    predictors: Sequence[str],
+    latencies: Sequence[LatencySpec],
+    out_dir: Path,
+    mavlink_base: int,
+    zenoh_base: int,
+    run_fn: str = "missions.sweep:fly_job",
+    options: Mapping[str, Any] | None = None,
+) -> list[SweepJob]:
+    jobs = []
+    for spec in specs:
+        for s in grid(spec, predictors, latencies):
+            i = len(jobs)
+            jobs.append(
+                SweepJob(
+                    s,
+                    str(out_dir / spec.name / run_label(s)),
+                    i,
+                    mavlink_base + PORTS_PER_RUN * i,
+                    zenoh_base + i,
+                    run_fn,
+                    dict(options or {}),
+                )
+            )
+    names = [j.spec.name for j in jobs]
+    if len({(j.spec.name, run_label(j.spec)) for j in jobs}) != len(jobs):
+        raise ValueError(f"two missions share a name, their outputs would collide: {sorted(names)}")
+    return jobs
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        return None
+    return ray
+
+
+def _run_local(jobs: Sequence[SweepJob], workers: int) -> list[dict[str, Any]]:
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    results: list[dict[str, Any] | None] = [None] * len(jobs)
+    ctx = multiprocessing.get_context("spawn")  # no fork: the parent may hold zenoh / socket threads
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futs = {pool.submit(run_job, j): j.index for j in jobs}
+        for fut in tqdm(as_completed(futs), total=len(futs), desc="sweep", unit="run"):
+            i = futs[fut]
+            try:
+                results[i] = fut.result()
+            except Exception as exc:  # a worker that died is recorded as a failed run, not lost
+                log.error("run %s failed: %s", jobs[i].out_dir, exc)
+                results[i] = {"failure": {"kind": "worker-error", "message": f"{type(exc).__name__}: {exc}"}}
+    return [r or {} for r in results]
+
+
+def _run_ray(ray, jobs: Sequence[SweepJob], workers: int, address: str | None) -> list[dict[str, Any]]:
+    if not ray.is_initialized():
+        ray.init(address=address, num_cpus=None if address else workers, log_to_driver=False)
+    task = ray.remote(run_job)
+    refs = [task.remote(j) for j in jobs]
+    out = []
+    for j, ref in zip(jobs, refs):
+        try:
+            out.append(ray.get(ref))
+        except Exception as exc:  # ray wraps worker errors in its own types
+            log.error("run %s failed: %s", j.out_dir, exc)
+            out.append({"failure": {"kind": "worker-error", "message": f"{type(exc).__name__}: {exc}"}})
+    return out
+
+
+def sweep(
+    specs: Sequence[MissionSpec],
+    predictors: Sequence[str],
+    latencies: Sequence[LatencySpec],
+    out_dir: str | Path,
+    *,
+    workers: int = 1,
+    backend: str = "auto",
+    address: str | None = None,
+    mavlink_base: int = 15000,
+    zenoh_base: int = 17000,
+    run_fn: str = "missions.sweep:fly_job",
+    options: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """Run the grid and write the combined table; returns its rows (grid order)."""
+    out = Path(out_dir)
+    jobs = build_jobs(specs, predictors, latencies, out, mavlink_base, zenoh_base, run_fn, options)
+    ray = _ray() if backend in ("auto", "ray") else None
+    if backend == "ray" and ray is None:
+        raise RuntimeError("backend 'ray' asked for, but ray is not installed (pip install '.[ray]')")
+    if ray is not None:
+        log.info("sweep: %d runs on Ray (%s)", len(jobs), address or "local")
+        summaries = _run_ray(ray, jobs, workers, address)
+    else:
+        log.info("sweep: %d runs in %d local worker processes", len(jobs), workers)
+        summaries = _run_local(jobs, workers)
+    rows = table_rows([(j.spec, s) for j, s in zip(jobs, summaries)])
+    write_table(rows, out / "sweep.csv", out / "sweep.md", f"sweep: {len(jobs)} runs")
+    return rows
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from missions.compare import check_grid
+    from missions.spec import load_spec, validate_spec
+    from pvtpp.config import ConfigError
+
+    paths = sorted(glob.glob(args.specs, recursive=True))
+    if not paths:
+        print(f"error: no mission files match {args.specs!r}", file=sys.stderr)
+        return 2
+    try:
+        specs = [validate_spec(load_spec(p), p) for p in paths]
+        lats = parse_latencies(args.latency)
+        for p, s in zip(paths, specs):
+            check_grid(grid(s, args.predictors, lats), p)
+        rows = sweep(
+            specs,
+            args.predictors,
+            lats,
+            args.out,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            mavlink_base=args.port_base,
+            zenoh_base=args.zenoh_port_base,
+        )
+    except (ConfigError, ValueError, RuntimeError, argparse.ArgumentTypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(Path(args.out, "sweep.md").read_text())
+    return 1 if any(r["failure"] for r in rows) else 0
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("sweep", help="fly a grid of missions x predictors x latencies in parallel")
+    p.add_argument("--specs", required=True, help="glob of mission YAML files (quote it)")
+    p.add_argument("--predictors", type=parse_list, required=True, help="comma-separated predictor ids")
+    p.add_argument("--latency", default=None, help="comma-separated latencies (profile ids or e.g. 45ms)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--workers", type=int, default=1, help="parallel runs (each uses ~2 processes)")
+    p.add_argument(
+        "--backend", choices=["auto", "ray", "local"], default="auto", help="auto: Ray if installed"
+    )
+    p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray)")
+    p.add_argument("--port-base", type=int, default=15000, help="first MAVLink port (10 per run)")
+    p.add_argument("--zenoh-port-base", type=int, default=17000, help="first zenoh port (1 per run)")
+    p.set_defaults(func=_cmd)
