@@ -121,7 +121,7 @@ class GcsLink:
                     self.sent_to_autopilot += 1
 
     def _peer_known(self, conn: Any) -> bool:
-        return bool(getattr(conn.port, "clients", None)) or getattr(conn, "last_address", None) is not None
+        return bool(getattr(conn, "clients", None)) or getattr(conn, "last_address", None) is not None
 
     def _handle(self, msg: Any, peer: _Peer, want_comp: int) -> None:
         mtype = msg.get_type()

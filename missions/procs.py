@@ -65,8 +65,11 @@ class ManagedProcess:
         log_path: Path,
         env: Mapping[str, str] | None = None,
         cwd: Path | None = None,
+        fatal_markers: Sequence[str] = (),
     ) -> None:
         self.name = name
+        #: output lines that mean the child has failed even if it has not exited (yet)
+        self.fatal_markers = tuple(fatal_markers)
         self.argv = list(argv)
         self.log_path = Path(log_path)
         self.env = dict(env) if env is not None else None
@@ -106,6 +109,13 @@ class ManagedProcess:
 
     def exited_unexpectedly(self) -> bool:
         return self._popen is not None and not self._stopping and self._popen.poll() is not None
+
+    def reported_fatal(self) -> str | None:
+        """The first fatal marker found in the child's output, if any."""
+        if not self.fatal_markers or self._popen is None or self._stopping:
+            return None
+        tail = self.log_tail(20000)
+        return next((m for m in self.fatal_markers if m in tail), None)
 
     def log_tail(self, n_chars: int = 2000) -> str:
         try:
@@ -167,6 +177,8 @@ class Supervisor:
         """Raise :class:`ChildExited` for the first child that ended on its own."""
         for child in self.children:
             if child.exited_unexpectedly():
+                raise ChildExited(child.name, child.poll(), child.log_tail())
+            if child.reported_fatal() is not None:
                 raise ChildExited(child.name, child.poll(), child.log_tail())
 
     def stop_all(self, reverse: bool = True) -> list[StopResult]:

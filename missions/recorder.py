@@ -62,6 +62,7 @@ class SimRecorder:
         self.tick: TickSeen | None = None
         self.n_ground_truth = 0
         self._gt_times_ns: list[int] = []
+        self._joined: list[FrameTruth] = []  # written frames, in order
         self.errors: list[str] = []
         self._subs = [
             session.declare_subscriber(self.keys.ground_truth, self._on_gt),
@@ -97,10 +98,26 @@ class SimRecorder:
         with self._lock:
             self.tick = TickSeen(tick_index, t_ns)
 
-    def count_ground_truth(self, after_ns: int, upto_ns: int) -> int:
-        """How many ground truths with capture time in ``(after_ns, upto_ns]`` arrived."""
+    def count_frames(self, after_ns: int, upto_ns: int) -> int:
+        """How many frames (ground truth joined with its header) exposed in ``(after_ns, upto_ns]`` arrived."""
+        lo, hi = after_ns / 1e9, upto_ns / 1e9
         with self._lock:
-            return sum(1 for t in self._gt_times_ns if after_ns < t <= upto_ns)
+            n = 0
+            for t in reversed(self._joined):
+                if t.t_s <= lo:
+                    break
+                if t.t_s <= hi:
+                    n += 1
+            return n
+
+    def truth_at(self, t_ns: int) -> FrameTruth | None:
+        """The newest frame exposed at or before ``t_ns``."""
+        t = t_ns / 1e9
+        with self._lock:
+            for ft in reversed(self._joined):
+                if ft.t_s <= t:
+                    return ft
+            return None
 
     def _error(self, text: str) -> None:
         log.error("%s", text)
@@ -120,6 +137,7 @@ class SimRecorder:
             for k in [k for k in self._hdr if k <= idx]:
                 del self._hdr[k]
             self._writer.write(truth)
+            self._joined.append(truth)
             self.latest = truth
 
     # accessors for the runner -------------------------------------------------------------------

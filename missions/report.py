@@ -199,7 +199,6 @@ def compute_summary(
             "without_estimate": sum(1 for p in in_view if p.estimate is None),
             "from_forecast": sum(1 for p in pairs if p.source == "forecast"),
             "processed": len(lat_recs),
-            "ground_truth_total": len(truth),
         },
     }
     if meta:

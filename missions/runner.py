@@ -179,7 +179,7 @@ def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> di
         "control": {"follow": {"standoff_m": spec.control.standoff_m}},
         "log": {"path": str(out_dir / FLIGHT_LOG)},
         # short: after the simulator stops, the companion notices within this many wall seconds
-        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 10.0},
+        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 3.0},
     }
 
 
@@ -204,6 +204,12 @@ def companion_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: R
     if spec.clock == "lockstep":
         argv.append("--lockstep")
     return argv + list(opts.extra_companion_args)
+
+
+def _altitude(truth) -> float | None:
+    if truth is None or truth.vehicle_ned_m is None:
+        return None
+    return -truth.vehicle_ned_m[2]
 
 
 # ----- the flight --------------------------------------------------------------------------------
@@ -261,9 +267,10 @@ class Flight:
         self.state = FlightState()
         self._t0_wall = clock.now_s()
         self._acks: list[_AckWait] = []
-        self._camera_queue: list[tuple[str, Callable[[], int], int, bool]] = []
+        self._camera_queue: list[tuple[str, Callable[[], int | None], int, bool]] = []
         self.tick_index: int | None = None
         self.t_s = -math.inf
+        self._t_ns: int | None = None
 
     def _wall(self) -> float:
         return self.clock.now_s()
@@ -295,7 +302,9 @@ class Flight:
         return not any(w.command == command for w in self._acks)
 
     # ----- camera commands -----------------------------------------------------------------------------
-    def _camera(self, what: str, send: Callable[[], int], command: int, allow_fail: bool = False) -> None:
+    def _camera(
+        self, what: str, send: Callable[[], int | None], command: int, allow_fail: bool = False
+    ) -> None:
         self._camera_queue.append((what, send, command, allow_fail))
 
     def camera_sync_due(self, t_ns: int) -> bool:
@@ -303,32 +312,66 @@ class Flight:
         return bool(self._camera_queue) and t_ns % 1_000_000_000 == 0 and t_ns > 0
 
     def flush_camera(self) -> None:
+        """Send the queued camera commands in order; one that cannot go out yet stops the flush."""
         from missions.gcs import CAMERA_COMPID
 
-        for what, send, command, allow_fail in self._camera_queue:
+        while self._camera_queue:
+            what, send, command, allow_fail = self._camera_queue[0]
             since = send()
+            if since is None:
+                return
+            self._camera_queue.pop(0)
             self._expect_ack(what, command, CAMERA_COMPID, since, allow_fail)
-        self._camera_queue = []
+
+    @staticmethod
+    def _acquisition_box(truth) -> Box | None:
+        if truth is None or not truth.in_view or truth.box is None or truth.image_wh_px is None:
+            return None
+        b = truth.box.clipped(*truth.image_wh_px)
+        return b if b.w_px >= 2.0 and b.h_px >= 2.0 else None
+
+    def _send_track_rectangle(self) -> int | None:
+        """TRACK_RECTANGLE with the newest in-view ground-truth box (None: not in view now, retry)."""
+        truth = self._truth()
+        b = self._acquisition_box(truth)
+        if b is None:
+            return None
+        w, h = truth.image_wh_px
+        x1, y1, x2, y2 = b.to_corners()
+        since = self.gcs.track_rectangle(x1 / w, y1 / h, x2 / w, y2 / h)
+        st = self.state
+        st.acquisition_frame = truth.frame_index
+        st.acquisition_box = b
+        st.acquisition_t_s = truth.t_s
+        log.info("TRACK_RECTANGLE sent for frame %d: %s", truth.frame_index, b.to_xywh())
+        return since
 
     # ----- the state machine ---------------------------------------------------------------------------
-    def step(self, t_s: float, tick_index: int | None = None) -> bool:
+    def _truth(self):
+        """The newest frame the decisions may use (lockstep: exposed by the current tick)."""
+        if self._t_ns is not None:
+            return self.rec.truth_at(self._t_ns)
+        return self.rec.snapshot()[0]
+
+    def step(self, t_s: float, tick_index: int | None = None, t_ns: int | None = None) -> bool:
         """Advance the mission at simulated time ``t_s``; False when it is over."""
         from missions import gcs as g
 
         self.tick_index = tick_index
         self.t_s = t_s
+        self._t_ns = t_ns
         self.sup.check()
         self._check_acks()
         st = self.state
-        truth, header, _ = self.rec.snapshot()
+        truth = self._truth()
         if truth is not None:
             st.last_frame = truth.frame_index
         if st.phase == "start":
             st.enter("connect", t_s)
         if st.phase == "connect":
             cam_ok = self.gcs.have_camera() and (not self.lockstep or (tick_index or 0) >= 1)
-            if self.gcs.have_autopilot() and cam_ok and truth is not None and header is not None:
-                alt = -header.vehicle_down_m
+            if self.gcs.have_autopilot() and cam_ok and truth is not None and truth.vehicle_ned_m is not None:
+                alt = -truth.vehicle_ned_m[2]
                 if alt >= self.spec.control.altitude_m - 1.5:
                     st.airborne_start = True
                     st.enter("acquire", t_s)  # the scenario starts in the air: nothing to take off
@@ -356,7 +399,7 @@ class Flight:
                 self._expect_ack("takeoff", g.MAV_CMD_NAV_TAKEOFF, g.AUTOPILOT_COMPID, since)
                 st.enter("takeoff", t_s)
         elif st.phase == "takeoff":
-            alt = None if header is None else -header.vehicle_down_m
+            alt = _altitude(truth)
             if alt is not None and alt >= self.spec.control.altitude_m - 1.5:
                 st.enter("acquire", t_s)
             elif t_s - st.phase_times[-1][1] > self.opts.takeoff_timeout_sim_s:
@@ -365,33 +408,18 @@ class Flight:
                     f"(wanted {self.spec.control.altitude_m} m)"
                 )
         elif st.phase == "acquire":
-            if (
-                truth is not None
-                and truth.in_view
-                and truth.box is not None
-                and truth.image_wh_px is not None
-            ):
-                w, h = truth.image_wh_px
-                b = truth.box.clipped(w, h)
-                if b.w_px >= 2.0 and b.h_px >= 2.0:
-                    x1, y1, x2, y2 = b.to_corners()
-                    self._camera(
-                        "tracking-status interval",
-                        self.gcs.request_tracking_status,
-                        g.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    )
-                    self._camera(
-                        "TRACK_RECTANGLE",
-                        lambda: self.gcs.track_rectangle(x1 / w, y1 / h, x2 / w, y2 / h),
-                        g.MAV_CMD_CAMERA_TRACK_RECTANGLE,
-                    )
-                    st.acquisition_frame = truth.frame_index
-                    st.acquisition_box = b
-                    st.acquisition_t_s = truth.t_s
-                    st.enter("acquiring", t_s)
+            if self._acquisition_box(truth) is not None:
+                # the box is taken from the newest ground truth when the command actually goes out
+                self._camera(
+                    "tracking-status interval",
+                    self.gcs.request_tracking_status,
+                    g.MAV_CMD_SET_MESSAGE_INTERVAL,
+                )
+                self._camera("TRACK_RECTANGLE", self._send_track_rectangle, g.MAV_CMD_CAMERA_TRACK_RECTANGLE)
+                st.enter("acquiring", t_s)
         elif st.phase == "acquiring":
-            if not self._camera_queue:  # sent: the follow phase starts with the acquisition frame
-                assert st.acquisition_t_s is not None
+            if st.acquisition_t_s is not None and not self._camera_queue:
+                # sent: the follow phase starts with the frame whose box was sent
                 st.follow_end_t_s = st.acquisition_t_s + self.spec.duration_s
                 st.enter("follow", t_s)
         elif st.phase == "follow":
@@ -402,7 +430,7 @@ class Flight:
                 self._expect_ack("land", g.MAV_CMD_NAV_LAND, g.AUTOPILOT_COMPID, since, allow_fail=True)
                 st.enter("land", t_s)
         elif st.phase == "land":
-            alt = None if header is None else -header.vehicle_down_m
+            alt = _altitude(truth)
             if alt is not None and alt < 0.5:
                 st.landed = True
                 st.enter("landed", t_s)
@@ -555,14 +583,14 @@ def _fly_lockstep(flight: Flight, session: Any, out: Path, opts: RunnerOptions) 
                 lo = prev_ns
 
                 def frames_in(lo=lo, tick=tick) -> bool:
-                    return flight.rec.count_ground_truth(lo, tick.t_ns) >= tick.frames_in_tick
+                    return flight.rec.count_frames(lo, tick.t_ns) >= tick.frames_in_tick
 
                 _wait(
                     flight, f"tick {tick.tick_index}: ground truth missing", frames_in, opts.stall_timeout_s
                 )
             prev_ns = tick.t_ns
             gcs.poll()
-            going = flight.step(tick.t_ns / 1e9, tick.tick_index)
+            going = flight.step(tick.t_ns / 1e9, tick.tick_index, tick.t_ns)
             if tick.t_ns % 1_000_000_000 == 0:
                 if flight.camera_sync_due(tick.t_ns):
                     # the companion's camera heartbeat for this whole second ends its step: after it,
@@ -627,7 +655,11 @@ def run_mission(
         )
         sup.start(
             ManagedProcess(
-                "companion", companion_argv(spec, ports, out, opts), out / "companion.log", env=env
+                "companion",
+                companion_argv(spec, ports, out, opts),
+                out / "companion.log",
+                env=env,
+                fatal_markers=("companion run: cannot start",),
             )
         )
         if on_started is not None:
@@ -695,14 +727,20 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="zenoh endpoint the sim listens on")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
-    p.add_argument("--no-wait-landed", action="store_true", help="stop after the land command is sent")
+    p.add_argument(
+        "--land-wait-s",
+        type=float,
+        default=30.0,
+        help="simulated seconds to wait for touchdown after the land command (0: do not wait)",
+    )
 
 
 def options_from_args(args: argparse.Namespace) -> RunnerOptions:
     return RunnerOptions(
         ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
         autopilot=args.autopilot,
-        wait_landed=not args.no_wait_landed,
+        wait_landed=args.land_wait_s > 0,
+        land_timeout_sim_s=max(args.land_wait_s, 0.0),
     )
 
 
