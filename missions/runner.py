@@ -179,7 +179,7 @@ def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> di
         "control": {"follow": {"standoff_m": spec.control.standoff_m}},
         "log": {"path": str(out_dir / FLIGHT_LOG)},
         # short: after the simulator stops, the companion notices within this many wall seconds
-        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 3.0},
+        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 5.0},
     }
 
 
@@ -543,18 +543,15 @@ def _fly_lockstep(flight: Flight, session: Any, out: Path, opts: RunnerOptions) 
     k = wire.keys()
     gcs = flight.gcs
     gcs.auto_heartbeat = False
-    # the simulator starts ticking as soon as anyone listens to the tick key: let the companion
-    # subscribe first (its flight-log header is written just before), or it would miss tick 0
-    log_path = out / FLIGHT_LOG
-
-    def companion_ready() -> bool:
-        gcs.poll()
-        return log_path.exists() and log_path.stat().st_size > 0
-
+    # the simulator starts ticking as soon as anyone listens to the tick key, and the companion
+    # must hear tick 0: so listen only once the simulator has started, which its first frame's
+    # ground truth (published before tick 0) shows
     _wait(
-        flight, "the companion did not start (no flight-log header)", companion_ready, opts.connect_timeout_s
+        flight,
+        "the simulator did not start (no ground truth on zenoh)",
+        lambda: (gcs.poll() or True) and flight.rec.n_ground_truth > 0,
+        opts.connect_timeout_s,
     )
-    flight.clock.wait_until(flight.clock.now_s() + 0.5)
     ticks: queue.Queue[bytes] = queue.Queue()
     sub = session.declare_subscriber(k.tick, lambda sample: ticks.put(sample.payload.to_bytes()))
     pub = session.declare_publisher(k.done(_MISSION_PARTICIPANT))
@@ -728,6 +725,13 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
     p.add_argument(
+        "--companion-set",
+        action="append",
+        default=[],
+        metavar="A.B=C",
+        help="override a companion config key (passed to `companion run --set`)",
+    )
+    p.add_argument(
         "--land-wait-s",
         type=float,
         default=30.0,
@@ -739,6 +743,7 @@ def options_from_args(args: argparse.Namespace) -> RunnerOptions:
     return RunnerOptions(
         ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
         autopilot=args.autopilot,
+        extra_companion_args=tuple(a for kv in args.companion_set for a in ("--set", kv)),
         wait_landed=args.land_wait_s > 0,
         land_timeout_sim_s=max(args.land_wait_s, 0.0),
     )
