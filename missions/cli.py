@@ -10,7 +10,13 @@ from missions import __version__
 from pvtpp.cliutil import add_subcommands, make_parser, run
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = ["missions.runner", "missions.compare", "missions.sweep", "missions.validate"]
+SUBCOMMAND_MODULES: list[str] = [
+    "missions.runner",
+    "missions.compare",
+    "missions.sweep",
+    "missions.validate",
+    "missions.demo",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

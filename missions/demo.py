@@ -1,0 +1,104 @@
+"""`mission demo --out DIR`: the README's main command.
+
+Flies the library's follow-car mission in lockstep with the emulated Jetson Xavier SiamRPN++ Mobile
+latency profile twice, once without latency compensation (``none``) and once with PVT++'s motion
+predictor (``pvtpp-m``), and writes the comparison (``DIR/comparison.md``, ``.csv``, ``.png``)
+plus each run's summary, flight log and plots. A few minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+from importlib import resources
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: the companion settings the demo flies with (see docs/missions.md, "The demo")
+DEMO_COMPANION_SET = ("control.gimbal.kff=0",)
+FALLBACK_TRACKER = "opencv-mil-v1"
+
+
+def library_spec_path(name: str) -> Path:
+    """A file of the mission library (``missions/library/<name>.yaml``)."""
+    p = Path(str(resources.files("missions") / "library" / f"{name}.yaml"))
+    if not p.is_file():
+        known = sorted(q.stem for q in p.parent.glob("*.yaml"))
+        raise FileNotFoundError(f"no library mission {name!r} (known: {', '.join(known)})")
+    return p
+
+
+def _tracker_usable(name: str) -> str | None:
+    """None if the tracker builds here; otherwise why not (e.g. its weights are not shipped)."""
+    import pvtpp
+
+    try:
+        pvtpp.load_tracker(name)
+    except Exception as exc:  # any failure to build means: not usable for the demo
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from missions.compare import compare, parse_list
+    from missions.runner import RunnerOptions, RunnerPorts, run_mission
+    from missions.spec import load_spec, validate_spec
+    from pvtpp.config import ConfigError
+
+    path = library_spec_path(args.mission)
+    overrides = [f"duration_s={args.duration}", *args.set]
+    try:
+        spec = validate_spec(load_spec(path, overrides), str(path))
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    why = _tracker_usable(spec.tracker.name)
+    if why is not None:
+        print(
+            f"warning: tracker {spec.tracker.name!r} cannot be built here ({why}); "
+            f"the demo flies with {FALLBACK_TRACKER!r} instead",
+            file=sys.stderr,
+        )
+        spec = dataclasses.replace(spec, tracker=dataclasses.replace(spec.tracker, name=FALLBACK_TRACKER))
+    opts = RunnerOptions(
+        ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
+        extra_companion_args=tuple(
+            a for kv in (*DEMO_COMPANION_SET, *args.companion_set) for a in ("--set", kv)
+        ),
+        land_timeout_sim_s=args.land_wait_s,
+        wait_landed=args.land_wait_s > 0,
+    )
+
+    def run(req):
+        return run_mission(req.spec, req.out_dir, opts).summary
+
+    rows = compare(spec, parse_list(args.predictors), args.out, run_fn=run)
+    print(Path(args.out, "comparison.md").read_text())
+    by = {r["predictor"]: r for r in rows}
+    if "none" in by and "pvtpp-m" in by and by["none"]["cle_mean_px"] and by["pvtpp-m"]["cle_mean_px"]:
+        a, b = by["none"]["cle_mean_px"], by["pvtpp-m"]["cle_mean_px"]
+        print(f"mean CLE: none {a:.2f} px -> pvtpp-m {b:.2f} px ({100 * (a - b) / a:+.1f} %)")
+    print(f"report: {Path(args.out).resolve()}/comparison.md, comparison.png, <run>/summary.json")
+    return 1 if any(r["failure"] for r in rows) else 0
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "demo", help="fly follow-car (Xavier SiamRPN++ Mobile latency) with none vs pvtpp-m and compare"
+    )
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--mission", default="follow-car", help="library mission (default follow-car)")
+    p.add_argument("--duration", type=float, default=15.0, help="follow time in simulated seconds")
+    p.add_argument("--predictors", default="none,pvtpp-m", help="comma-separated predictor ids")
+    p.add_argument("--land-wait-s", type=float, default=3.0, help="simulated seconds to wait for touchdown")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
+    p.add_argument("--companion-set", action="append", default=[], metavar="A.B=C", help="companion override")
+    g = p.add_argument_group("ports")
+    g.add_argument("--vehicle-port", type=int, default=14540)
+    g.add_argument("--gcs-port", type=int, default=14550)
+    g.add_argument("--camera-port", type=int, default=14551)
+    g.add_argument("--zenoh", default="tcp/127.0.0.1:7447")
+    p.set_defaults(func=_cmd)
