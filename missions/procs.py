@@ -65,8 +65,11 @@ class ManagedProcess:
         log_path: Path,
         env: Mapping[str, str] | None = None,
         cwd: Path | None = None,
+        fatal_markers: Sequence[str] = (),
     ) -> None:
         self.name = name
+        #: output lines that mean the child has failed even if it has not exited (yet)
+        self.fatal_markers = tuple(fatal_markers)
         self.argv = list(argv)
         self.log_path = Path(log_path)
         self.env = dict(env) if env is not None else None
@@ -106,6 +109,13 @@ class ManagedProcess:
 
     def exited_unexpectedly(self) -> bool:
         return self._popen is not None and not self._stopping and self._popen.poll() is not None
+
+    def reported_fatal(self) -> str | None:
+        """The first fatal marker found in the child's output, if any."""
+        if not self.fatal_markers or self._popen is None or self._stopping:
+            return None
+        tail = self.log_tail(20000)
+        return next((m for m in self.fatal_markers if m in tail), None)
 
     def log_tail(self, n_chars: int = 2000) -> str:
         try:
@@ -168,15 +178,19 @@ class Supervisor:
         for child in self.children:
             if child.exited_unexpectedly():
                 raise ChildExited(child.name, child.poll(), child.log_tail())
+            if child.reported_fatal() is not None:
+                raise ChildExited(child.name, child.poll(), child.log_tail())
 
-    def stop_all(self) -> list[StopResult]:
-        results = []
-        for child in reversed(self.children):
+    def stop_all(self, reverse: bool = True) -> list[StopResult]:
+        """Stop every child (last started first, unless ``reverse`` is False); results in start order."""
+        results: dict[int, StopResult] = {}
+        order = list(enumerate(self.children))
+        for i, child in reversed(order) if reverse else order:
             try:
-                results.append(child.stop(self.stop_timeout_s))
+                results[i] = child.stop(self.stop_timeout_s)
             except RuntimeError as exc:  # never started
                 log.debug("%s", exc)
-        return results[::-1]
+        return [results[i] for i in sorted(results)]
 
     def __enter__(self) -> Supervisor:
         return self
