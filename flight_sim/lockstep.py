@@ -98,8 +98,13 @@ class Lockstep:
 
         if len({p.name for p in participants}) != len(participants):
             raise ValueError("lockstep participant names must be unique")
-        if sum(p.sysid is None for p in participants) > 0 and len(participants) > 1:
-            raise ValueError("with several lockstep participants each needs NAME=SYSID[:COMPID]")
+        if sum(p.sysid is None for p in participants) > 1:
+            raise ValueError(
+                "at most one lockstep participant may be a bare NAME (it owns every MAVLink source the "
+                "others do not); give the rest as NAME=SYSID[:COMPID]"
+            )
+        # explicit identities are matched first, the bare-name participant (if any) takes the rest
+        self._match_order = sorted(participants, key=lambda p: p.sysid is None)
         self.participants = participants
         self.timeout_s = timeout_s
         self.keys = keys(namespace)
@@ -157,7 +162,7 @@ class Lockstep:
     def sort_incoming(self, msgs: list) -> None:
         for m in msgs:
             src = (m.get_srcSystem(), m.get_srcComponent())
-            for p in self.participants:
+            for p in self._match_order:
                 if p.owns(src):
                     self._inbox[p.name].msgs.append(m)
                     break

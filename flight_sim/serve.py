@@ -347,14 +347,18 @@ class SimServer:
                     self._sent_at_tick = link0.sent
                     self.lockstep.publish_tick(LockstepTick(tick, t_ns, self._frames_since_tick, n))
                     self._frames_since_tick = 0
-                    for link in self.links[1:]:
-                        self._apply(link.poll(), link)
+                    # participants' messages for this tick first (all of them are in once each has
+                    # answered done), then whatever else arrived on any link before that point: a
+                    # participant on another link (e.g. a GCS) sends before its done, so its messages
+                    # are applied at this tick too
                     if self.lockstep.participants:
                         self._apply(self.lockstep.wait(tick, link0), link0)
                         others, self.lockstep.others = self.lockstep.others, []
                     else:
                         others = link0.poll()
                     self._apply(others, link0)
+                    for link in self.links[1:]:
+                        self._apply(link.poll(), link)
                 self.stats.ticks += 1
                 if max_step is not None and step >= max_step:
                     break

@@ -227,3 +227,91 @@ def test_lockstep_stalled_participant_fails_loudly():
             srv.run()
     finally:
         srv.close()
+
+
+class MissionParticipant:
+    """A second participant on the GCS link (like the missions runner): never counts, answers done(k, 0)."""
+
+    def __init__(self, mav_port: int, zenoh_endpoint: str) -> None:
+        import zenoh
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{mav_port}", source_system=255, source_component=190, dialect="common"
+        )
+        self.session = zenoh.open(zenoh_config(connect=[zenoh_endpoint]))
+        self.ticks: queue.Queue = queue.Queue()
+        self.session.declare_subscriber(
+            keys().tick, lambda s: self.ticks.put(LockstepTick.unpack(s.payload.to_bytes()))
+        )
+        self.done_pub = self.session.declare_publisher(keys().done("mission"))
+        self.acks: list = []
+        self.errors: list[str] = []
+
+    def run(self, n_ticks: int) -> None:
+        try:
+            for _ in range(n_ticks):
+                tick = self.ticks.get(timeout=30)
+                while (m := self.conn.recv_match(type="COMMAND_ACK", blocking=False)) is not None:
+                    self.acks.append((tick.tick_index, m.command, m.result))
+                if tick.tick_index == 20:  # cap the speed below the companion's 3 m/s setpoint
+                    self.conn.mav.command_long_send(
+                        1, 1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 2.0, -1, 0, 0, 0, 0
+                    )
+                self.done_pub.put(LockstepDone(tick.tick_index, 0, 2).pack())
+        except Exception as exc:
+            self.errors.append(repr(exc))
+
+    def close(self) -> None:
+        self.session.close()
+        self.conn.close()
+
+
+def _run_two(mav_port: int, gcs_port: int, zenoh_port: int):
+    from flight_sim.serve import ServeConfig, SimServer
+
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            seed=3,
+            mode="lockstep",
+            camera=False,
+            mavlink=(f"udpout:127.0.0.1:{mav_port}", f"udpout:127.0.0.1:{gcs_port}"),
+            zenoh_listen=(endpoint,),
+            participants=("companion", "mission=255:190"),
+            lockstep_timeout_s=20.0,
+            duration_s=2.0,
+        )
+    )
+    mission = MissionParticipant(gcs_port, endpoint)  # binds its socket; subscribes to ticks before...
+    part = Participant(mav_port, endpoint)  # ...the companion, whose frames/ticks the sim waits for
+    threads = [threading.Thread(target=p.run, args=(101,), daemon=True) for p in (part, mission)]
+    for th in threads:
+        th.start()
+    try:
+        srv.run()
+    finally:
+        srv.close()
+    for th in threads:
+        th.join(timeout=30)
+    part.close()
+    mission.close()
+    assert not part.errors and not mission.errors, part.errors + mission.errors
+    s = srv.vehicle.state
+    return (
+        mission.acks,
+        srv.vehicle.autopilot.limits.max_speed_xy_m_s,
+        (s.north_m, s.east_m, s.v_north_m_s, s.v_east_m_s),
+        part.mav_log.hexdigest(),
+    )
+
+
+def test_lockstep_bare_and_explicit_participants_on_two_links():
+    a = _run_two(14645, 14647, 17506)
+    b = _run_two(14649, 14657, 17507)
+    acks, vmax, final, _ = a
+    assert acks == [(21, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0)]  # applied at tick 20, ACK seen at 21
+    assert vmax == 2.0
+    assert 1.5 < math.hypot(final[2], final[3]) < 2.3  # the 3 m/s setpoint is capped at 2 m/s
+    assert a == b

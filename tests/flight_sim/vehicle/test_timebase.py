@@ -34,3 +34,17 @@ def test_choose_rates_finds_a_common_grid():
     assert choose_rates(25, control_hz=40).physics_hz == 400
     with pytest.raises(RatesError):
         choose_rates(30, physics_hz=320)
+
+
+def test_participant_specs_and_ownership():
+    from flight_sim.lockstep import Participant, parse_participant
+
+    assert parse_participant("companion") == Participant("companion")
+    assert parse_participant("mission=255:190") == Participant("mission", 255, 190)
+    assert parse_participant("gcs=7") == Participant("gcs", 7, None)
+    for bad in ("", "a/b=1", "x=0", "x=1:999", "x=one"):
+        with pytest.raises(ValueError):
+            parse_participant(bad)
+    bare = Participant("companion")
+    assert bare.owns((1, 191)) and bare.owns((2, 1)) and not bare.owns((1, 1)) and not bare.owns((1, 154))
+    assert Participant("m", 255, 190).owns((255, 190)) and not Participant("m", 255, 190).owns((255, 1))
