@@ -108,6 +108,7 @@ class Lockstep:
         self.participants = participants
         self.timeout_s = timeout_s
         self.keys = keys(namespace)
+        self._session = session
         self._pub = session.declare_publisher(
             self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
         )
@@ -140,8 +141,14 @@ class Lockstep:
             self._done[(name, done.tick_index)] = done
             self._cond.notify_all()
 
-    def wait_for_participants(self, timeout_s: float | None = None) -> None:
-        """Block until someone subscribes to the tick key (every participant must, before tick 0)."""
+    def wait_for_participants(self, timeout_s: float | None = None, peers_grace_s: float = 10.0) -> None:
+        """Block until the participants are there, before anything of tick 0 goes out.
+
+        Required: someone subscribes to the tick key (within ``timeout_s``, else
+        :class:`LockstepTimeout`). Then, for up to ``peers_grace_s``, wait until as many zenoh peer
+        sessions are connected as there are participants (each normally has its own session), so a
+        participant that connects a little later than the first does not miss frame 0.
+        """
         if not self.participants:
             return
         limit = self.timeout_s if timeout_s is None else timeout_s
@@ -154,7 +161,22 @@ class Lockstep:
                     f"(expected: {names})"
                 )
             time.sleep(0.01)
-        time.sleep(0.05)  # let the participant's other declarations (frames, ground truth) propagate
+        want = len(self.participants)
+        t_grace = time.monotonic() + min(peers_grace_s, limit)
+        while (n := self._n_peers()) < want:
+            if time.monotonic() > t_grace:
+                log.warning(
+                    "lockstep: %d zenoh peer(s) connected for %d participants; starting anyway", n, want
+                )
+                break
+            time.sleep(0.01)
+        time.sleep(0.2)  # let the participants' declarations (frames, ground truth, ticks) propagate
+
+    def _n_peers(self) -> int:
+        try:
+            return len(list(self._session.info.peers_zid()))
+        except (AttributeError, RuntimeError):
+            return len(self.participants)  # cannot tell: do not wait
 
     def publish_tick(self, tick: LockstepTick) -> None:
         self._pub.put(tick.pack())
