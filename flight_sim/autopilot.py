@@ -236,6 +236,12 @@ class Autopilot:
         self._landed_since_ns: int | None = None
         self._airborne = False
         self.events: list[str] = []  # human-readable notices (sent as STATUSTEXT by the server)
+        self.target_fix: TargetFix | None = None
+        self._follow_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._rtl_phase = 0  # 0 climb, 1 return, 2 land
+        self._rtl_down = 0.0
+        self._guided_takeoff = False
+        self._last_t_ns: int | None = None
         a = self.airframe
         rows = [[1.0] * 4, [], [], []]
         for x, y, spin in a.rotors:
@@ -368,10 +374,6 @@ class Autopilot:
             raise CommandRejected("reposition refused: vehicle is on the ground")
         self._hold_ned = (north_m, east_m, down_m)
         self.mode = FlightMode.HOLD
-        self._hold_set_by_user = True
-
-    target_fix: TargetFix | None = None
-    _follow_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def submit_target_fix(self, fix: TargetFix) -> None:
         """A FOLLOW_TARGET report (already validated and in local NED)."""
@@ -416,10 +418,6 @@ class Autopilot:
             self.mode = FlightMode.HOLD
 
     # ------------------------------------------------------------------ control
-    _rtl_phase = 0
-    _guided_takeoff = False
-    _hold_set_by_user = False
-
     def update(self, state: VehicleState) -> RotorCommand:
         """One control step at ``state.t_ns``: returns the rotor thrusts for the next physics step."""
         self._state = state
@@ -597,5 +595,3 @@ class Autopilot:
             self.events.append("Landed: disarmed")
             return RotorCommand((0.0, 0.0, 0.0, 0.0))
         return RotorCommand(thrusts)  # type: ignore[arg-type]
-
-    _last_t_ns: int | None = None

@@ -200,7 +200,10 @@ class VehicleMavlink:
                 ls.streams[mid] = _Stream(mid, comp, self.tb.steps_for_interval_us(round(1e6 / hz)))
             ls.streams[GIMBAL_HEARTBEAT] = _Stream(GIMBAL_HEARTBEAT, COMP_GIMBAL, self.tb.physics_hz)
         self._params = self._make_params()
-        self._battery_start_ns = 0
+        self.follow_enabled = 1  # ArduPilot FOLL_ENABLE (1 here so that Follow works out of the box)
+        self.follow_sysid = 0  # ArduPilot FOLL_SYSID: 0 = the first system that sends FOLLOW_TARGET
+        self._follow_auto_sysid: int | None = None
+        self._follow_last_ns = 0
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -729,10 +732,6 @@ class VehicleMavlink:
                 self.statustext("missions are not supported by this simulator", key="mission-upload")
 
     # --- follow target
-    follow_enabled = 1  # ArduPilot FOLL_ENABLE (1 here so that Follow works out of the box)
-    follow_sysid = 0  # ArduPilot FOLL_SYSID: 0 = the first system that sends FOLLOW_TARGET
-    _follow_auto_sysid: int | None = None
-    _follow_last_ns = 0
 
     def _set_foll_enable(self, v: float) -> None:
         self.follow_enabled = int(v)
