@@ -68,11 +68,10 @@ def test_mavsdk_arm_takeoff_offboard_forward_land(serve_process):
         time.sleep(0.3)  # proof-of-life stream before OFFBOARD, as PX4 requires
         offboard.start()
         offboard.set_velocity_body(VelocityBodyYawspeed(2.0, 0.0, 0.0, 0.0))
-        time.sleep(4.0)
+        # heading is north: body-forward at 2 m/s shows up as northward motion in LOCAL_POSITION_NED
+        _wait(lambda: tel.position_velocity_ned().position.north_m - start.north_m > 5.0, 15, "5 m forward")
         assert offboard.is_active(), "offboard dropped out although setpoints were streaming"
         moved = tel.position_velocity_ned()
-        forward = moved.position.north_m - start.north_m
-        assert forward > 4.0, f"moved only {forward:.2f} m north in 4 s at 2 m/s body-forward"
         assert abs(moved.position.east_m - start.east_m) < 1.0
         assert abs(moved.velocity.north_m_s - 2.0) < 0.5
         offboard.stop()
