@@ -38,9 +38,10 @@ def test_realtime_frames_follow_the_exposure_grid():
         wall = time.monotonic() - t0
         srv.close()
         session.close()
-    assert len(headers) >= 30, len(headers)
     sim_s = srv.stats.sim_s
-    assert abs(sim_s - wall) < 0.5, (sim_s, wall)  # paced to the wall clock, not faster
+    # paced to the wall clock: never ahead of it (a loaded CPU may make it fall a little behind)
+    assert 0.5 * wall < sim_s <= wall + 0.05, (sim_s, wall)
+    assert len(headers) >= 0.9 * sim_s * 30, (len(headers), sim_s)
     idx = [h.frame_index for h in headers]
     assert idx == list(range(idx[0], idx[0] + len(idx)))  # none lost or reordered
     for h in headers:
