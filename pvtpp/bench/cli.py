@@ -1,4 +1,5 @@
-"""``pvtpp bench``: run trackers online (``run``), score raw results (``eval``), and the e-LAE demo."""
+"""``pvtpp bench``: run trackers online (``run``), score raw results (``eval``), export the pairing in
+the official layout (``pair``), and the e-LAE demo (``demo``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, demo")
+    p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, pair, demo")
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH_COMMAND")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -30,6 +31,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="count frames with an invalid ground-truth centre as precision misses (the toolkit counts them as hits)",
     )
     e.set_defaults(func=_cmd_eval)
+
+    x = sub.add_parser(
+        "pair", help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt"
+    )
+    x.add_argument("--gt", required=True, help="dataset root or a folder of <video>.txt")
+    x.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
+    x.add_argument("--out", required=True, help="output folder")
+    x.add_argument("--fps", type=float, default=30.0)
+    x.add_argument("--sigmas", default="0:1:0.02")
+    x.add_argument("--format", help="dataset format (detected by default)")
+    x.set_defaults(func=_cmd_pair)
 
     r = sub.add_parser("run", help="run a tracker (+ predictor) online over a dataset, write raw results")
     r.add_argument("--dataset", required=True, help="a dataset root, or 'synthetic'")
@@ -100,6 +112,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     print(format_table(report))
     print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_pair(args: argparse.Namespace) -> int:
+    try:
+        from pvtpp.bench.workflow import export_official_pairs
+
+        n = export_official_pairs(args.gt, args.raw, args.out, args.fps, args.sigmas, args.format)
+    except _errors() as exc:
+        return _fail(exc)
+    print(f"wrote {n} paired result files under {args.out}")
     return 0
 
 

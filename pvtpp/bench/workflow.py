@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from pvtpp.bench.evaluate import evaluate_raw, load_raw_dir
+from pvtpp.bench.evaluate import EvalError, evaluate_raw, load_raw_dir
 from pvtpp.bench.pairing import parse_sigmas
 from pvtpp.bench.report import build_report, write_csv, write_json
 from pvtpp.bench.runner import (
@@ -26,7 +26,14 @@ from pvtpp.bench.runner import (
 from pvtpp.data.base import Dataset
 from pvtpp.predictors.base import Predictor
 
-__all__ = ["demo", "evaluate_dirs", "open_any_dataset", "run_to_dir", "write_gt_folder"]
+__all__ = [
+    "demo",
+    "evaluate_dirs",
+    "export_official_pairs",
+    "open_any_dataset",
+    "run_to_dir",
+    "write_gt_folder",
+]
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +89,38 @@ def evaluate_dirs(
 
         plot_elae(report, plot)
     return report
+
+
+def export_official_pairs(
+    gt: str | Path,
+    raw: str | Path,
+    out: str | Path,
+    fps: float = 30.0,
+    sigmas: str | np.ndarray = "0:1:0.02",
+    dataset_format: str | None = None,
+) -> int:
+    """Write the pairing in the official ``rt_eva_new.py`` layout, ``out/<tracker>/<σ>/<video>.txt``
+    (σ as ``str(round(σ, 2))``, one ``x,y,w,h`` row per ground-truth frame), so that the official
+    e-LAE toolkit can score exactly the pairing used here. Returns the number of files written."""
+    from pvtpp.bench.pairing import pair_changes
+    from pvtpp.data.formats import open_dataset
+
+    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
+    dataset = open_dataset(gt, dataset_format)
+    n = 0
+    for tracker, videos in sorted(load_raw_dir(raw, fps=fps).items()):
+        names = set(dataset.names())
+        missing = sorted(names - set(videos))
+        if missing:
+            raise EvalError(f"tracker {tracker!r}: no raw results for {', '.join(missing[:10])}")
+        for seq in dataset:
+            boxes = pair_changes(videos[seq.name], seq.n_frames, sig, fps).chosen_boxes()
+            for k, s in enumerate(sig):
+                path = Path(out) / tracker / str(round(float(s), 2)) / f"{seq.name}.txt"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text("".join(",".join(repr(float(v)) for v in row) + "\n" for row in boxes[k]))
+                n += 1
+    return n
 
 
 def _timing(latency: str) -> tuple[Timing, str]:

@@ -161,3 +161,31 @@ def test_official_uavdt_pickle_names_map_to_videos(runs):
     a = evaluate_raw(ds, "plain", renamed)
     b = evaluate_raw(ds, "plain", out["plain"])
     assert a.summary() == b.summary()
+
+
+def test_cli_pair_writes_the_official_per_sigma_layout(tmp_path, runs):
+    ds, out = runs
+    gt = write_gt_folder(ds, tmp_path / "gt")
+    for video, raw in out["plain"].items():
+        write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    rc = main(
+        [
+            "bench",
+            "pair",
+            "--gt",
+            str(gt),
+            "--raw",
+            str(tmp_path / "raw"),
+            "--out",
+            str(tmp_path / "p"),
+            "--sigmas",
+            "0,0.5,1",
+        ]
+    )
+    assert rc == 0
+    assert sorted(p.name for p in (tmp_path / "p" / "plain").iterdir()) == ["0.0", "0.5", "1.0"]
+    video = ds.names()[0]
+    rows = np.loadtxt(tmp_path / "p" / "plain" / "0.5" / f"{video}.txt", delimiter=",")
+    from pvtpp.bench.pairing import pair
+
+    assert np.array_equal(rows, pair(out["plain"][video], ds[video].n_frames, np.array([0.5]), 30.0)[0])
