@@ -189,3 +189,15 @@ def test_cli_pair_writes_the_official_per_sigma_layout(tmp_path, runs):
     from pvtpp.bench.pairing import pair
 
     assert np.array_equal(rows, pair(out["plain"][video], ds[video].n_frames, np.array([0.5]), 30.0)[0])
+
+
+def test_emulated_runs_write_identical_files(tmp_path):
+    from pvtpp.bench.workflow import run_to_dir
+
+    kw = dict(dataset="synthetic", tracker="gt-noise", predictor="none", latency="xavier-siammask")
+    a = run_to_dir(out_root=tmp_path / "a", synthetic_sequences=2, synthetic_frames=50, seed=4, **kw)
+    b = run_to_dir(out_root=tmp_path / "b", synthetic_sequences=2, synthetic_frames=50, seed=4, **kw)
+    c = run_to_dir(out_root=tmp_path / "c", synthetic_sequences=2, synthetic_frames=50, seed=5, **kw)
+    for name in ("synth000.jsonl", "synth001.jsonl"):
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+        assert (a / name).read_bytes() != (c / name).read_bytes()
