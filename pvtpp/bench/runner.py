@@ -206,7 +206,7 @@ class OnlineRunner:
         pred_dur_ns = 0
         if predictor is not None:  # reset() takes the init box of frame 0; updates start at frame 1
             predictor.reset(init_box, 0, seq.image_size_px)
-        n_fallback = 0
+        n_fallback = n_invalid = 0
         last = 0
         while True:
             f = self.newest_frame(self.timing.now_ns())
@@ -221,7 +221,12 @@ class OnlineRunner:
             if tell:
                 tracker.set_frame_index(f)  # type: ignore[attr-defined]
             out, ts, td = self.timing.run("track", lambda frame=frame: tracker.track(frame))
-            res = TrackResult(f, out.box, float(out.score), ts / NS, td / NS)
+            box, score = out.box, float(out.score)
+            if not box.is_finite() or box.w_px < 0 or box.h_px < 0 or not math.isfinite(score):
+                # an unusable output (NaN, negative size): the previous box stands, counted in meta
+                n_invalid += 1
+                box, score = results[-1].box, 0.0
+            res = TrackResult(f, box, score, ts / NS, td / NS)
             results.append(res)
             if predictor is not None:
                 predictor.update(res, tracker.features() if predictor.requires_features else None)
@@ -243,13 +248,25 @@ class OnlineRunner:
                             continue
                         preds.append(dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS))
             last = f
+        if n_invalid:
+            log.warning(
+                "%s on %s: %d tracker outputs were not finite boxes; the previous box stands",
+                self.name,
+                seq.name,
+                n_invalid,
+            )
         return RawSequence.from_results(
             seq.name,
             self.name,
             cfg.fps,
             results,
             preds,
-            meta={"seed": cfg.seed, "n_frames": n, "n_predictor_fallbacks": n_fallback},
+            meta={
+                "seed": cfg.seed,
+                "n_frames": n,
+                "n_predictor_fallbacks": n_fallback,
+                "n_invalid_outputs": n_invalid,
+            },
         )
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:

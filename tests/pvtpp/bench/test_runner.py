@@ -160,3 +160,24 @@ def test_registered_kalman_predictor_runs_in_the_loop():
     late = raw.forecast_based_on > 15
     err = np.abs(raw.forecast_boxes_xywh[late] - gt[raw.forecast_target[late]]).max()
     assert err < 3.0
+
+
+def test_unusable_tracker_outputs_keep_the_previous_box_and_are_counted(caplog):
+    from pvtpp.trackers.base import Tracker
+    from pvtpp.types import TrackerOutput
+
+    class Flaky(Tracker):
+        def init(self, frame, box):
+            self.k = 0
+
+        def track(self, frame):
+            self.k += 1
+            if self.k == 2:
+                return TrackerOutput(Box(float("nan"), 0, 5, 5), 0.5)
+            return TrackerOutput(Box(self.k, 0, 5, 5), 1.0)
+
+    s = make_synthetic(n_sequences=1, n_frames=8).sequences[0]
+    raw = OnlineRunner(lambda seq, seed: Flaky(), EmulatedTiming(fixed(10.0))).run_sequence(s)
+    assert raw.boxes_xywh[2].tolist() == raw.boxes_xywh[1].tolist() and raw.scores[2] == 0.0
+    assert raw.meta["n_invalid_outputs"] == 1
+    assert "not finite boxes" in caplog.text
