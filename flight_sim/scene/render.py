@@ -554,6 +554,7 @@ class Renderer:
         level = int(np.clip(math.floor(math.log2(max(fp / g.res_m, 1.0))), 0, len(g.levels) - 1))
         size = (intr.width_px, intr.height_px)
         h_tex = h_img @ np.linalg.inv(g.tex_from_ground(level))
+        gains = self.light_gains(t_s)
         # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
         if fp * 2.0 <= g.res_m * (2**level):
@@ -561,9 +562,13 @@ class Renderer:
             half = (intr.width_px // 2, intr.height_px // 2)
             sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
             small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
-            img = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)
+            # the scene's light gains on a quarter of the pixels
+            img = cv2.resize(cv2.multiply(small, (*gains, 0.0)), size, interpolation=cv2.INTER_LINEAR)
         else:
-            img = cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border)
+            img = cv2.multiply(
+                cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border),
+                (*gains, 0.0),
+            )
         if g.detail is not None and fp < 4 * g.detail_res_m:
             # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
             # point at the image centre lands in its middle (beyond its edges: neutral, i.e. no detail)
@@ -586,9 +591,7 @@ class Renderer:
             )
         else:
             det = None
-        # one colour multiply for detail, cloud shadows and the scene's light gains together: single-channel
-        # products first (128 = neutral), then one per-channel expansion with the gains
-        gains = self.light_gains(t_s)
+        # one colour multiply for detail and cloud shadows together (single-channel products first, 128 = neutral)
         clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
         if det is not None and clouds is not None:
             mod = cv2.multiply(det, clouds, scale=1.0 / 255.0)
@@ -597,10 +600,7 @@ class Renderer:
         else:
             mod = det
         if mod is not None:
-            mod3 = cv2.transform(mod, np.array([[gains[0]], [gains[1]], [gains[2]]]))
-            img = cv2.multiply(img, mod3, scale=1.0 / 128.0)
-        else:
-            img = cv2.multiply(img, (*gains, 0.0))
+            img = cv2.multiply(img, cv2.cvtColor(mod, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
         self._draw_sky(img, pose, gains)
         return img
 
