@@ -43,6 +43,7 @@ __all__ = [
     "Body",
     "GroundTexture",
     "Renderer",
+    "bodies_faces",
     "body_faces",
     "box_corners",
     "build_ground_texture",
@@ -405,21 +406,29 @@ def body_faces(
 ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
     """Visible, near-clipped, shaded faces of a body as (distance, Nx2 pixel polygon, colour).
 
-    Faces turned away from the camera are culled; ``to_sun`` (unit vector towards the sun, NED) and
-    ``ambient`` give Lambert shading (no sun: unshaded colours); ``gains`` are the scene's per-channel
-    (B, G, R) light gains.
+    Faces turned away from the camera or entirely off the image are culled; ``to_sun`` (unit vector
+    towards the sun, NED) and ``ambient`` give Lambert shading (no sun: unshaded colours); ``gains`` are
+    the scene's per-channel (B, G, R) light gains.
     """
-    corners = body.corners
+    return bodies_faces(pose, intr, [body], to_sun, ambient, gains)[0]
+
+
+def bodies_faces(
+    pose: CameraPose,
+    intr: CameraIntrinsics,
+    bodies: list[Body],
+    to_sun: np.ndarray | None = None,
+    ambient: float = 1.0,
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
+) -> list[list[tuple[float, np.ndarray, tuple[int, int, int]]]]:
+    """:func:`body_faces` for many bodies at once (one vectorised pass over all their boxes)."""
+    out: list[list[tuple[float, np.ndarray, tuple[int, int, int]]]] = [[] for _ in bodies]
+    if not bodies:
+        return out
+    corners = np.concatenate([b.corners for b in bodies])  # (B, 8, 3)
+    owner = np.concatenate([np.full(len(b.corners), i) for i, b in enumerate(bodies)])
     c = pose.position_ned_m
     cam = (corners - c) @ pose.world_to_optical.T  # (B, 8, 3)
-    z_all = cam[..., 2]
-    if not np.any(z_all >= NEAR_PLANE_M):
-        return []
-    if np.all(z_all >= NEAR_PLANE_M):  # whole body in front: cull it when it is entirely off-image
-        u = intr.fx_px * cam[..., 0] / z_all + intr.cx_px
-        v = intr.fy_px * cam[..., 1] / z_all + intr.cy_px
-        if u.max() < 0 or v.max() < 0 or u.min() > intr.width_px or v.min() > intr.height_px:
-            return []
     axes = np.stack(
         [corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], corners[:, 4] - corners[:, 0]], 1
     )
@@ -430,34 +439,40 @@ def body_faces(
     front = np.einsum("bfj,bfj->bf", normals, to_cam) > 0
     fcam = cam[:, _FACE_IDX]  # (B, 6, 4, 3)
     zin = fcam[..., 2] >= NEAR_PLANE_M
-    use = front & zin.any(axis=2)
-    if not np.any(use):
-        return []
-    dist = np.linalg.norm(to_cam, axis=2)
-    if to_sun is None:
-        shade = np.ones(use.shape)
-    else:
-        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
-    colors = np.asarray(body.colors, dtype=np.float64) * np.asarray(gains)
-    cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
         zs = np.where(zin, fcam[..., 2], 1.0)
         px = np.stack(
             [intr.fx_px * fcam[..., 0] / zs + intr.cx_px, intr.fy_px * fcam[..., 1] / zs + intr.cy_px],
             axis=-1,
         )  # (B, 6, 4, 2), valid where the whole face is in front
-    faces = []
+    allin = zin.all(axis=2)
+    off = (
+        (px[..., 0].max(axis=2) < 0)
+        | (px[..., 1].max(axis=2) < 0)
+        | (px[..., 0].min(axis=2) > intr.width_px)
+        | (px[..., 1].min(axis=2) > intr.height_px)
+    )
+    use = front & zin.any(axis=2) & ~(allin & off)
+    if not np.any(use):
+        return out
+    dist = np.linalg.norm(to_cam, axis=2)
+    if to_sun is None:
+        shade = np.ones(use.shape)
+    else:
+        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
+    colors = np.concatenate([np.asarray(b.colors, dtype=np.float64) for b in bodies]) * np.asarray(gains)
+    cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
     for b, f in zip(*np.nonzero(use)):
-        if zin[b, f].all():
+        if allin[b, f]:
             poly_px = px[b, f]
         else:
             poly = _clip_near(fcam[b, f])
             if len(poly) < 3:
                 continue
             poly_px = _to_px(poly, intr)
-        c = cols[b, f]
-        faces.append((float(dist[b, f]), poly_px, (int(c[0]), int(c[1]), int(c[2]))))
-    return faces
+        col = cols[b, f]
+        out[owner[b]].append((float(dist[b, f]), poly_px, (int(col[0]), int(col[1]), int(col[2]))))
+    return out
 
 
 class Renderer:
@@ -681,21 +696,14 @@ class Renderer:
         bodies: list[Body],
         gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> None:
+        """Painter's algorithm: bodies far to near, each body's faces far to near."""
         cam_pos = pose.position_ned_m
+        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
         order = sorted(
             range(len(bodies)), key=lambda i: -float(np.linalg.norm(bodies[i].center_ned_m - cam_pos))
         )
-        w, h = self.intr.width_px, self.intr.height_px
         for i in order:
-            faces = self.body_faces(pose, bodies[i], gains)
-            for _, poly, col in sorted(faces, key=lambda f: -f[0]):
-                if (
-                    poly[:, 0].max() < 0
-                    or poly[:, 1].max() < 0
-                    or poly[:, 0].min() > w
-                    or poly[:, 1].min() > h
-                ):
-                    continue
+            for _, poly, col in sorted(faces[i], key=lambda f: -f[0]):
                 cv2.fillConvexPoly(img, _fixed(poly), col, cv2.LINE_AA, _SHIFT)
 
     def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:

@@ -25,7 +25,7 @@ from flight_sim.scene.render import (
     Body,
     GroundTexture,
     Renderer,
-    body_faces,
+    bodies_faces,
     box_corners,
     boxes_corners,
     build_ground_texture,
@@ -241,10 +241,9 @@ class World:
         target, others = self.bodies(t_s) if bodies is None else bodies
         cam_pos = cam.position_ned_m
         d_t = float(np.linalg.norm(target.center_ned_m - cam_pos))
-        for b in others:
-            if float(np.linalg.norm(b.center_ned_m - cam_pos)) >= d_t:
-                continue
-            for _, poly, _ in body_faces(cam, self.intrinsics, b):
+        nearer = [b for b in others if float(np.linalg.norm(b.center_ned_m - cam_pos)) < d_t]
+        for faces in bodies_faces(cam, self.intrinsics, nearer):
+            for _, poly, _ in faces:
                 if (
                     poly[:, 0].max() < x0
                     or poly[:, 0].min() > x1
