@@ -192,3 +192,16 @@ def test_cloud_shadows_darken_patches_and_drift():
     assert np.abs(a - b).mean() > 1.0  # the shadows moved with the drift
     with pytest.raises(ValueError, match="cloud_shadow"):
         LightingSpec(cloud_shadow=1.0)
+
+
+def test_bad_times_and_poses_are_rejected():
+    world = World(parked())
+    pose = look_at((-20.0, 0.0, -25.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="finite"):
+        world.render(pose, float("nan"))
+    with pytest.raises(ValueError, match="finite"):
+        world.step_to(float("inf"))
+    with pytest.raises(ValueError, match="north_m"):
+        CameraPose(float("nan"), 0.0, -25.0)
+    with pytest.raises(ValueError, match="same point"):
+        look_at((0.0, 0.0, -5.0), (0.0, 0.0, -5.0))
