@@ -56,7 +56,7 @@ from pvtpp.types import Box
 log = logging.getLogger(__name__)
 
 #: the shipped defaults (registry ids); see docs/companion.md
-DEFAULT_TRACKER = "siamrpn-mobilev2"
+DEFAULT_TRACKER = "default"  # the trackers package's trained default (siamrpn-tiny today)
 DEFAULT_PREDICTOR = "pvtpp-m"
 
 
@@ -84,7 +84,8 @@ class VehicleConfig:
 @dataclass
 class CameraConfig:
     url: str = "zenoh:"
-    stamp: Literal["sender", "arrival"] = "arrival"  # lockstep always uses the sender's stamps
+    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
 
 
@@ -184,8 +185,10 @@ class Companion:
         camera: CameraComponent | None = None,
         log_writer: FlightLogWriter | None = None,
         ground_truth: Any = None,
+        session: Any = None,
     ) -> None:
         self.config = config
+        self.session = session  # the zenoh session (frames, ground truth, lockstep), closed last
         self.clock = clock
         self.source = source
         self.pipeline = pipeline
@@ -563,89 +566,100 @@ def run_realtime(companion: Companion, stop: threading.Event, duration_s: float 
 
 # ----- construction from configuration ------------------------------------------------------------------
 def load_tracker(name: str, checkpoint: str | None = None):
+    """A tracker by registry id (and weights file), through :func:`pvtpp.load_tracker`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_tracker"):
-        return pvtpp.load_tracker(name, checkpoint=checkpoint)
-    from pvtpp.registries import TRACKERS
-
-    factory = TRACKERS.load(name)
-    return factory(checkpoint=checkpoint) if checkpoint else factory()
+    return pvtpp.load_tracker(name, checkpoint=checkpoint)
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
+    """A predictor by registry id, with an optional checkpoint, through :func:`pvtpp.load_predictor`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_predictor"):
+    if checkpoint:
         return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps)
-    from pvtpp.registries import PREDICTORS
-
-    factory = PREDICTORS.load(name)
-    return factory(checkpoint=checkpoint, fps=fps) if checkpoint else factory(fps=fps)
+    return pvtpp.load_predictor(name, fps=fps)
 
 
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
-    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up."""
+    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
+
+    The tracker, predictor and latency model are resolved first, so a bad id fails before any
+    socket or session is opened; if opening a later part fails, the parts already open are closed.
+    """
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled
-    session = None
-    gt = None
-    src_kwargs: dict[str, Any] = {}
-    if config.camera.url.startswith("zenoh:"):
-        import zenoh
-
-        from companion.sources.zenoh_stream import parse_zenoh_url
-        from companion.wire import keys, zenoh_config
-
-        zu = parse_zenoh_url(config.camera.url)
-        cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
-        session = zenoh.open(cfg)
-        src_kwargs = {"stamp": "sender" if lockstep else config.camera.stamp, "session": session}
-        if config.log.ground_truth:
-            from companion.groundtruth import GroundTruthFeed
-
-            gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
-    source = open_source(config.camera.url, clock, **src_kwargs)
-    source._zenoh_session = session  # type: ignore[attr-defined]  # kept for lockstep
     t = config.tracking
-    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    pipeline = TrackingPipeline(
-        tracker,
-        predictor,
-        clock,
-        latency=latency,
-        predictor_latency_s=t.predictor_latency_ms / 1000.0,
-        min_score=t.min_score,
-        emulate_predictor_cost=not t.predictor.startswith("none"),
-    )
-    vehicle = open_vehicle(config.vehicle, clock)
-    camera = None
-    if config.gcs.enabled:
-        camera = CameraComponent(
-            config.gcs.url,
-            system_id=config.vehicle.system_id,
-            component_id=config.gcs.component_id,
-            camera_device_id=config.gcs.camera_device_id,
-            status_interval_s=config.gcs.status_interval_s,
-        )
-    from pvtpp.config import to_dict
+    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    opened: list[Any] = []
+    try:
+        session = None
+        gt = None
+        src_kwargs: dict[str, Any] = {}
+        if config.camera.url.startswith("zenoh:"):
+            import zenoh
 
-    writer = FlightLogWriter(
-        config.log.path,
-        {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
-        video="flight",
-        tracker=t.tracker,
-        fps=t.fps,
-        fsync=config.log.fsync,
-    )
-    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt)
+            from companion.sources.zenoh_stream import parse_zenoh_url
+            from companion.wire import keys, zenoh_config
+
+            zu = parse_zenoh_url(config.camera.url, config.namespace)
+            cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
+            session = zenoh.open(cfg)
+            opened.append(session)
+            stamp = "sender" if lockstep else config.camera.stamp
+            src_kwargs = {"stamp": stamp, "session": session, "namespace": config.namespace}
+            if config.log.ground_truth:
+                from companion.groundtruth import GroundTruthFeed
+
+                gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
+        source = open_source(config.camera.url, clock, **src_kwargs)
+        opened.append(source)
+        pipeline = TrackingPipeline(
+            tracker,
+            predictor,
+            clock,
+            latency=latency,
+            predictor_latency_s=t.predictor_latency_ms / 1000.0,
+            min_score=t.min_score,
+            emulate_predictor_cost=not t.predictor.startswith("none"),
+        )
+        vehicle = open_vehicle(config.vehicle, clock)
+        opened.append(vehicle)
+        camera = None
+        if config.gcs.enabled:
+            camera = CameraComponent(
+                config.gcs.url,
+                system_id=config.vehicle.system_id,
+                component_id=config.gcs.component_id,
+                camera_device_id=config.gcs.camera_device_id,
+                status_interval_s=config.gcs.status_interval_s,
+            )
+            opened.append(camera)
+        from pvtpp.config import to_dict
+
+        writer = FlightLogWriter(
+            config.log.path,
+            {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
+            video="flight",
+            tracker=t.tracker,
+            fps=t.fps,
+            fsync=config.log.fsync,
+        )
+    except BaseException:
+        for part in reversed(opened):
+            try:
+                part.close()
+            except Exception as exc:  # already failing: report and go on closing
+                log.warning("closing %s after a start-up failure: %s", type(part).__name__, exc)
+        raise
+    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt, session=session)
 
 
 def open_vehicle(vc: VehicleConfig, clock: Clock) -> VehicleLink:

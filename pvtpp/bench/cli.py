@@ -1,4 +1,5 @@
-"""``pvtpp bench``: run trackers online (``run``), score raw results (``eval``), and the e-LAE demo."""
+"""``pvtpp bench``: run trackers online (``run``), score raw results (``eval``), export the pairing in
+the official layout (``pair``), and the e-LAE demo (``demo``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, demo")
+    p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, pair, demo")
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH_COMMAND")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -31,6 +32,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     e.set_defaults(func=_cmd_eval)
 
+    x = sub.add_parser(
+        "pair", help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt"
+    )
+    x.add_argument("--gt", required=True, help="dataset root or a folder of <video>.txt")
+    x.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
+    x.add_argument("--out", required=True, help="output folder")
+    x.add_argument("--fps", type=float, default=30.0)
+    x.add_argument("--sigmas", default="0:1:0.02")
+    x.add_argument("--format", help="dataset format (detected by default)")
+    x.set_defaults(func=_cmd_pair)
+
     r = sub.add_parser("run", help="run a tracker (+ predictor) online over a dataset, write raw results")
     r.add_argument("--dataset", required=True, help="a dataset root, or 'synthetic'")
     r.add_argument("--format", help="dataset format (detected by default)")
@@ -39,12 +51,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--sequences", help="comma list of video names (default: all)")
     r.add_argument("--tracker", default="gt-noise", help="tracker registry id")
     r.add_argument("--tracker-config", help="YAML config for the tracker")
+    r.add_argument("--tracker-checkpoint", help="weights for the tracker (passed as checkpoint=)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tracker config override")
     r.add_argument("--predictor", default="none", help="predictor registry id, or none")
     r.add_argument(
         "--latency",
         default="measured",
-        help="'measured' (wall clock), a latency profile id, a profile YAML, or fixed:<ms>",
+        help="'measured' (wall clock), a latency profile id, a profile YAML, fixed:<ms>, or trace:<raw .pkl/.jsonl>",
     )
     r.add_argument("--fps", type=float, default=30.0)
     r.add_argument("--seed", type=int, default=0)
@@ -102,6 +115,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_pair(args: argparse.Namespace) -> int:
+    try:
+        from pvtpp.bench.workflow import export_official_pairs
+
+        n = export_official_pairs(args.gt, args.raw, args.out, args.fps, args.sigmas, args.format)
+    except _errors() as exc:
+        return _fail(exc)
+    print(f"wrote {n} paired result files under {args.out}")
+    return 0
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     try:
         from pvtpp.bench.workflow import run_to_dir
@@ -112,6 +136,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             tracker=args.tracker,
             tracker_config=args.tracker_config,
             overrides=args.set,
+            tracker_checkpoint=args.tracker_checkpoint,
             predictor=args.predictor,
             latency=args.latency,
             fps=args.fps,

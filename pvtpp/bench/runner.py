@@ -5,7 +5,9 @@ box). Whenever the tracker is free it takes the newest frame shown and skips the
 tracker faster than the frame rate waits for the next frame (the official simulated loop hangs in
 that case; this one does not). With a predictor, after every tracker output the predictor is
 updated and forecasts the frames up to the expected next output; its compute time sits on the same
-timeline (serially, as onboard), so the next frame is grabbed only after it finishes.
+timeline (serially, as onboard), so the next frame is grabbed only after it finishes. Forecasts a
+predictor returns with ``source=TRACKER`` (it could not bridge the gap) are not stored: the pairing
+falls back to the raw outputs there (their number is in the raw file's ``meta``).
 
 Two timings:
 
@@ -39,7 +41,7 @@ from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker
-from pvtpp.types import Box, Prediction, TrackResult
+from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
 __all__ = [
     "EmulatedTiming",
@@ -202,9 +204,9 @@ class OnlineRunner:
         res = TrackResult(0, init_box, 1.0, t0 / NS, t1 / NS)
         results.append(res)
         pred_dur_ns = 0
-        if predictor is not None:
+        if predictor is not None:  # reset() takes the init box of frame 0; updates start at frame 1
             predictor.reset(init_box, 0, seq.image_size_px)
-            predictor.update(res, tracker.features() if predictor.requires_features else None)
+        n_fallback = n_invalid = 0
         last = 0
         while True:
             f = self.newest_frame(self.timing.now_ns())
@@ -219,7 +221,12 @@ class OnlineRunner:
             if tell:
                 tracker.set_frame_index(f)  # type: ignore[attr-defined]
             out, ts, td = self.timing.run("track", lambda frame=frame: tracker.track(frame))
-            res = TrackResult(f, out.box, float(out.score), ts / NS, td / NS)
+            box, score = out.box, float(out.score)
+            if not box.is_finite() or box.w_px < 0 or box.h_px < 0 or not math.isfinite(score):
+                # an unusable output (NaN, negative size): the previous box stands, counted in meta
+                n_invalid += 1
+                box, score = results[-1].box, 0.0
+            res = TrackResult(f, box, score, ts / NS, td / NS)
             results.append(res)
             if predictor is not None:
                 predictor.update(res, tracker.features() if predictor.requires_features else None)
@@ -233,18 +240,33 @@ class OnlineRunner:
                         raise ValueError(
                             f"predictor returned {len(made)} forecasts for {len(targets)} target frames"
                         )
-                    preds.extend(
-                        dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS)
-                        for p, t in zip(made, targets)
-                    )
+                    for p, t in zip(made, targets):
+                        # a predictor that cannot bridge the gap returns the tracker box: not a forecast,
+                        # the pairing falls back to the raw outputs there
+                        if p.source == PredictionSource.TRACKER:
+                            n_fallback += 1
+                            continue
+                        preds.append(dataclasses.replace(p, target_frame=float(t), t_made_s=pd / NS))
             last = f
+        if n_invalid:
+            log.warning(
+                "%s on %s: %d tracker outputs were not finite boxes; the previous box stands",
+                self.name,
+                seq.name,
+                n_invalid,
+            )
         return RawSequence.from_results(
             seq.name,
             self.name,
             cfg.fps,
             results,
             preds,
-            meta={"seed": cfg.seed, "n_frames": n},
+            meta={
+                "seed": cfg.seed,
+                "n_frames": n,
+                "n_predictor_fallbacks": n_fallback,
+                "n_invalid_outputs": n_invalid,
+            },
         )
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:
@@ -282,13 +304,18 @@ def run_dataset(
 
 
 def tracker_factory_for(
-    tracker_id: str, tracker_config: Any = None
+    tracker_id: str, tracker_config: Any = None, checkpoint: str | Path | None = None
 ) -> Callable[[Sequence, list[int]], Tracker]:
-    """A factory for a registered tracker; ``gt-noise`` gets the sequence's ground truth and a
-    per-sequence seed (``config.seed`` mixed with the sequence-name hash)."""
+    """A factory for a registered tracker.
+
+    ``gt-noise`` (``needs_ground_truth``) is built per sequence with the sequence's ground truth and
+    a per-sequence seed (``config.seed`` mixed with the sequence-name hash). Other trackers are
+    built once (``checkpoint=`` passed when given) and re-``init``-ed for every sequence.
+    """
     from pvtpp.registries import TRACKERS
 
     cls = TRACKERS.load(tracker_id)
+    shared: list[Tracker] = []
 
     def make(seq: Sequence, seed: list[int]) -> Tracker:
         if getattr(cls, "needs_ground_truth", False):
@@ -300,7 +327,10 @@ def tracker_factory_for(
 
                 cfg = GtNoiseConfig(seed=seed[1] % (2**31))
             return cls(seq.gt_xywh, cfg)
-        return cls(tracker_config) if tracker_config is not None else cls()
+        if not shared:
+            kwargs: dict[str, Any] = {} if checkpoint is None else {"checkpoint": checkpoint}
+            shared.append(cls(tracker_config, **kwargs) if tracker_config is not None else cls(**kwargs))
+        return shared[0]
 
     return make
 

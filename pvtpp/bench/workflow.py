@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from pvtpp.bench.evaluate import evaluate_raw, load_raw_dir
+from pvtpp.bench.evaluate import EvalError, evaluate_raw, load_raw_dir
 from pvtpp.bench.pairing import parse_sigmas
 from pvtpp.bench.report import build_report, write_csv, write_json
 from pvtpp.bench.runner import (
@@ -23,8 +24,16 @@ from pvtpp.bench.runner import (
     tracker_factory_for,
 )
 from pvtpp.data.base import Dataset
+from pvtpp.predictors.base import Predictor
 
-__all__ = ["demo", "evaluate_dirs", "open_any_dataset", "run_to_dir", "write_gt_folder"]
+__all__ = [
+    "demo",
+    "evaluate_dirs",
+    "export_official_pairs",
+    "open_any_dataset",
+    "run_to_dir",
+    "write_gt_folder",
+]
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +91,38 @@ def evaluate_dirs(
     return report
 
 
+def export_official_pairs(
+    gt: str | Path,
+    raw: str | Path,
+    out: str | Path,
+    fps: float = 30.0,
+    sigmas: str | np.ndarray = "0:1:0.02",
+    dataset_format: str | None = None,
+) -> int:
+    """Write the pairing in the official ``rt_eva_new.py`` layout, ``out/<tracker>/<σ>/<video>.txt``
+    (σ as ``str(round(σ, 2))``, one ``x,y,w,h`` row per ground-truth frame), so that the official
+    e-LAE toolkit can score exactly the pairing used here. Returns the number of files written."""
+    from pvtpp.bench.pairing import pair_changes
+    from pvtpp.data.formats import open_dataset
+
+    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
+    dataset = open_dataset(gt, dataset_format)
+    n = 0
+    for tracker, videos in sorted(load_raw_dir(raw, fps=fps).items()):
+        names = set(dataset.names())
+        missing = sorted(names - set(videos))
+        if missing:
+            raise EvalError(f"tracker {tracker!r}: no raw results for {', '.join(missing[:10])}")
+        for seq in dataset:
+            boxes = pair_changes(videos[seq.name], seq.n_frames, sig, fps).chosen_boxes()
+            for k, s in enumerate(sig):
+                path = Path(out) / tracker / str(round(float(s), 2)) / f"{seq.name}.txt"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text("".join(",".join(repr(float(v)) for v in row) + "\n" for row in boxes[k]))
+                n += 1
+    return n
+
+
 def _timing(latency: str) -> tuple[Timing, str]:
     if latency == "measured":
         from pvtpp.clock import MonotonicClock
@@ -106,6 +147,7 @@ def run_to_dir(
     sequences: Sequence[str] | None = None,
     tracker_config: str | None = None,
     overrides: Sequence[str] = (),
+    tracker_checkpoint: str | None = None,
     dataset_format: str | None = None,
     synthetic_sequences: int = 8,
     synthetic_frames: int = 300,
@@ -126,7 +168,7 @@ def run_to_dir(
     timing, latency_name = _timing(latency)
     name = name or f"{tracker}+{predictor}@{latency_name}"
     runner = OnlineRunner(
-        tracker_factory_for(tracker, cfg),
+        tracker_factory_for(tracker, cfg, tracker_checkpoint),
         timing,
         predictor_factory_for(predictor),
         RunConfig(fps=fps, seed=seed),
@@ -155,6 +197,23 @@ DEMO_PROFILES = ("fixed-10ms", "xavier-siamrpn-mobile", "xavier-siammask", "xavi
 DEMO_PREDICTORS = ("none", "kf", "pvtpp-m")
 
 
+def _single_threaded(factory: Callable[[float], Predictor] | None) -> Callable[[float], Predictor] | None:
+    """Wrap a predictor factory so that torch (if the predictor pulled it in) runs on one thread:
+    one small network call at a time gains nothing from intra-op threads, and on a loaded 2-core
+    box they make it ~17x slower."""
+    if factory is None:
+        return None
+
+    def make(fps: float) -> Predictor:
+        pred = factory(fps)
+        torch = sys.modules.get("torch")
+        if torch is not None and torch.get_num_threads() != 1:
+            torch.set_num_threads(1)
+        return pred
+
+    return make
+
+
 def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) -> dict[str, Any]:
     """The e-LAE demo: synthetic dataset, gt-noise tracker under several latency profiles, each
     without and with every demo predictor that is registered; raw results on disk; report + plot."""
@@ -174,6 +233,7 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
         else:
             log.info("demo: predictor %r is not registered; skipped", p)
     cfg = GtNoiseConfig(center_noise=0.03, size_noise=0.03, drift=0.01, dropout_prob=0.002, seed=seed)
+    factories = {p: _single_threaded(predictor_factory_for(p)) for p in predictors}
     for prof_id in DEMO_PROFILES:
         prof = resolve_profile(prof_id)
         for pred in predictors:
@@ -181,7 +241,7 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
             runner = OnlineRunner(
                 tracker_factory_for("gt-noise", cfg),
                 EmulatedTiming(prof),
-                predictor_factory_for(pred),
+                factories[pred],
                 RunConfig(fps=ds.sequences[0].fps, seed=seed),
                 name=name,
             )

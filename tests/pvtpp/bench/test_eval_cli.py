@@ -148,4 +148,56 @@ def test_cli_run_and_demo(tmp_path):
     slow = next(v for n, v in rep["trackers"].items() if "r50" in n and "+none@" in n)
     fast = next(v for n, v in rep["trackers"].items() if "fixed-10ms" in n and "+none@" in n)
     assert fast["mAUC"] > slow["mAUC"]
+    # every registered demo predictor runs too, and the Kalman filter helps the slow tracker
+    assert any("+kf@" in n for n in names) and any("+pvtpp-m@" in n for n in names)
+    slow_kf = next(v for n, v in rep["trackers"].items() if "r50" in n and "+kf@" in n)
+    assert slow_kf["mAUC"] > slow["mAUC"]
     assert (tmp_path / "demo" / "elae.png").is_file()
+
+
+def test_official_uavdt_pickle_names_map_to_videos(runs):
+    ds, out = runs
+    renamed = {f"{v}_gt": r for v, r in out["plain"].items()}
+    a = evaluate_raw(ds, "plain", renamed)
+    b = evaluate_raw(ds, "plain", out["plain"])
+    assert a.summary() == b.summary()
+
+
+def test_cli_pair_writes_the_official_per_sigma_layout(tmp_path, runs):
+    ds, out = runs
+    gt = write_gt_folder(ds, tmp_path / "gt")
+    for video, raw in out["plain"].items():
+        write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    rc = main(
+        [
+            "bench",
+            "pair",
+            "--gt",
+            str(gt),
+            "--raw",
+            str(tmp_path / "raw"),
+            "--out",
+            str(tmp_path / "p"),
+            "--sigmas",
+            "0,0.5,1",
+        ]
+    )
+    assert rc == 0
+    assert sorted(p.name for p in (tmp_path / "p" / "plain").iterdir()) == ["0.0", "0.5", "1.0"]
+    video = ds.names()[0]
+    rows = np.loadtxt(tmp_path / "p" / "plain" / "0.5" / f"{video}.txt", delimiter=",")
+    from pvtpp.bench.pairing import pair
+
+    assert np.array_equal(rows, pair(out["plain"][video], ds[video].n_frames, np.array([0.5]), 30.0)[0])
+
+
+def test_emulated_runs_write_identical_files(tmp_path):
+    from pvtpp.bench.workflow import run_to_dir
+
+    kw = dict(dataset="synthetic", tracker="gt-noise", predictor="none", latency="xavier-siammask")
+    a = run_to_dir(out_root=tmp_path / "a", synthetic_sequences=2, synthetic_frames=50, seed=4, **kw)
+    b = run_to_dir(out_root=tmp_path / "b", synthetic_sequences=2, synthetic_frames=50, seed=4, **kw)
+    c = run_to_dir(out_root=tmp_path / "c", synthetic_sequences=2, synthetic_frames=50, seed=5, **kw)
+    for name in ("synth000.jsonl", "synth001.jsonl"):
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+        assert (a / name).read_bytes() != (c / name).read_bytes()

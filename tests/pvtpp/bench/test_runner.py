@@ -132,3 +132,52 @@ def test_sequence_without_images_needs_an_oracle_tracker():
     r = OnlineRunner(lambda s, seed: Blind(), EmulatedTiming(fixed(10.0)))
     with pytest.raises(ValueError, match="has no images"):
         r.run_sequence(seq())
+
+
+def test_tracker_fallbacks_of_a_predictor_are_not_stored_as_forecasts():
+    class Fallback(ConstantVelocity):
+        def predict(self, target_frames):
+            return [
+                Prediction(t, Box.from_xywh(self.hist[-1][1]), PredictionSource.TRACKER, self.hist[-1][0])
+                for t in target_frames
+            ]
+
+    raw = run(fixed(50.0, pred_ms=5.0), predictor=lambda fps: Fallback(fps))
+    assert not raw.has_forecasts
+    assert raw.meta["n_predictor_fallbacks"] > 0
+
+
+def test_registered_kalman_predictor_runs_in_the_loop():
+    from pvtpp.bench.runner import predictor_factory_for
+    from pvtpp.registries import PREDICTORS
+
+    if "kf" not in PREDICTORS:
+        pytest.skip("kf predictor not registered on this branch")
+    raw = run(fixed(50.0, pred_ms=3.0), predictor=predictor_factory_for("kf"))
+    assert raw.has_forecasts
+    gt = seq().gt_xywh
+    # on a constant-velocity trajectory the KF's forecasts converge to the truth
+    late = raw.forecast_based_on > 15
+    err = np.abs(raw.forecast_boxes_xywh[late] - gt[raw.forecast_target[late]]).max()
+    assert err < 3.0
+
+
+def test_unusable_tracker_outputs_keep_the_previous_box_and_are_counted(caplog):
+    from pvtpp.trackers.base import Tracker
+    from pvtpp.types import TrackerOutput
+
+    class Flaky(Tracker):
+        def init(self, frame, box):
+            self.k = 0
+
+        def track(self, frame):
+            self.k += 1
+            if self.k == 2:
+                return TrackerOutput(Box(float("nan"), 0, 5, 5), 0.5)
+            return TrackerOutput(Box(self.k, 0, 5, 5), 1.0)
+
+    s = make_synthetic(n_sequences=1, n_frames=8).sequences[0]
+    raw = OnlineRunner(lambda seq, seed: Flaky(), EmulatedTiming(fixed(10.0))).run_sequence(s)
+    assert raw.boxes_xywh[2].tolist() == raw.boxes_xywh[1].tolist() and raw.scores[2] == 0.0
+    assert raw.meta["n_invalid_outputs"] == 1
+    assert "not finite boxes" in caplog.text
