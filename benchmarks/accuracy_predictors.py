@@ -1,24 +1,26 @@
-"""Accuracy of the predictors under e-LAE with an emulated ground-truth-plus-noise tracker.
+"""Accuracy of the predictors under e-LAE with the ground-truth-plus-noise tracker.
 
-This is the predictors' own minimal, self-contained evaluation (the project's ``pvtpp bench`` runner
-had not landed when it was written). On held-out synthetic trajectories (a seed never used for
-training) it emulates, on a virtual clock:
+This is the predictors' own minimal, self-contained evaluation loop (the project's ``pvtpp bench``
+runner had not landed when it was written); it uses the project's pieces: held-out sequences of
+``pvtpp.data.synthetic`` (a seed never used for training), the ``gt-noise`` oracle tracker
+(default noise: centre 0.03, size 0.03, drift 0.01) and the Jetson Xavier latency profiles
+(``xavier-siamrpn-mobile-v1`` ~45 ms, ``xavier-siammask-v1`` ~71 ms, ``xavier-siamrpn-r50-v1``
+~166 ms per frame, 5 % jitter). On a virtual timeline:
 
-* a tracker that always takes the newest frame when free, with a per-frame latency drawn around a
-  mean (45, 71, 166 ms: SiamRPN++ Mobile, SiamMask, SiamRPN++ ResNet on a Jetson Xavier) with
-  ±10 % uniform jitter; frame 0 is the init (its box is the ground truth, available at t = 0);
-* its output: the ground-truth box of the processed frame plus Gaussian noise whose centre part
-  grows with the target's distance from the search centre (the previous output, or the
-  predictor's ``pre_forecast`` for predictors that recentre the search region, i.e. the PVT
-  dual KF);
-* the predictor, updated with every output and asked, when the output is done, for every frame
-  up to one frame past the next output's completion (forecasts cost no time here);
+* the tracker always takes the newest frame when free; frame 0 is the init (its box, the ground
+  truth, counts as available at t = 0);
+* after each output the predictor (any but ``none``) is updated and runs serially, costing the
+  profile's predictor latency (5 ms) on the tracker's timeline, as on board; its forecasts, for
+  every frame up to one past the next output's completion, are available when it finishes;
 * e-LAE pairing for each permitted latency σ ∈ {0, 0.02, …, 1.0}: frame i is scored with the
-  output whose completion time is the latest ≤ (i + σ) / 30, using its forecast for frame i when
-  i is after the output's frame; AUC (IoU thresholds 0:0.05:1, "iou > thr") and DP (centre
-  error ≤ 20 px, centres ``x + (w - 1) / 2``), averaged over sequences, then over σ (mAUC, mDP).
+  latest output available at (i + σ) / 30, using its forecast for frame i when i is after the
+  output's frame; AUC (IoU thresholds 0:0.05:1, "iou > thr") and DP (centre error ≤ 20 px,
+  centres ``x + (w - 1) / 2``), averaged over sequences, then over σ (mAUC, mDP).
 
-Run (from the repository root):  nice -n 10 python -m benchmarks.accuracy_predictors [--sequences 40] [--seed 2027]
+The gt-noise tracker has no search region, so the dual KF's pre-forecaster cannot help it here:
+``pvt-dual-kf`` scores as ``kf``.
+
+Run (from the repository root):  nice -n 10 python -m benchmarks.accuracy_predictors
 """
 
 from __future__ import annotations
@@ -38,47 +40,42 @@ SIGMAS = np.round(np.arange(0.0, 1.0 + 1e-9, 0.02), 2)
 WEIGHTS = Path(__file__).resolve().parent.parent / "pvtpp" / "predictors" / "weights"
 
 
-def emulate(
-    traj: np.ndarray, predictor: Predictor, latency_s: float, rng: np.random.Generator, image_wh=(640, 480)
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[int, np.ndarray]]]:
-    """(frames, boxes, t_done, forecasts) of one emulated run on a trajectory (T×4 xywh)."""
+def emulate(seq, predictor: Predictor, profile, seed: int):
+    """(frames, boxes, t_available, forecasts) of one emulated run on a sequence."""
+    from pvtpp.trackers.gt_noise import GtNoiseConfig, GtNoiseTracker
+
+    traj = seq.gt_xywh
     n = len(traj)
-    lat = latency_s * rng.uniform(0.9, 1.1, size=n + 2)
+    lat = profile.sampler(seed)
+    tracker = GtNoiseTracker(traj, GtNoiseConfig(seed=seed))
     init = Box(*traj[0])
-    predictor.reset(init, 0, image_wh)
-    frames, boxes, done, forecasts = [0], [traj[0].copy()], [0.0], [{}]
-    t = lat[0]
+    tracker.set_frame_index(0)
+    tracker.init(None, init)
+    predictor.reset(init, 0, seq.image_size_px)
+    uses_predictor = predictor.name != "none"
+    frames, boxes, avail, forecasts = [0], [traj[0].copy()], [0.0], [{}]
+    t = lat.init_s()
     last = 0
-    prev_box = init
-    j = 1
     while True:
         f = max(math.floor(t * FPS + 1e-9), last + 1)
         if f >= n:
             break
         t_start = max(t, f / FPS)
-        t_done = t_start + lat[j]
-        gt = Box(*traj[f])
-        hint = predictor.pre_forecast(f) or prev_box
-        dist = hint.center_distance_px(gt) if hint is not None else 0.0
-        size = math.sqrt(gt.w_px * gt.h_px)
-        sc = 0.03 * size + 0.1 * dist
-        cx = gt.cx_px + rng.normal(0, sc)
-        cy = gt.cy_px + rng.normal(0, sc)
-        w = gt.w_px * math.exp(rng.normal(0, 0.03))
-        h = gt.h_px * math.exp(rng.normal(0, 0.03))
-        box = Box.from_center((cx, cy, w, h))
-        predictor.update(TrackResult(f, box, 1.0, t_start, t_done))
-        nxt = max(math.floor(t_done * FPS + 1e-9), f + 1)
-        next_done = max(t_done, nxt / FPS) + lat[j + 1]
+        tracker.set_frame_index(f)
+        out = tracker.track(None)
+        t_done = t_start + lat.track_s()
+        predictor.update(TrackResult(f, out.box, out.score, t_start, t_done))
+        t_ready = t_done + (lat.predictor_s() if uses_predictor else 0.0)
+        nxt = max(math.floor(t_ready * FPS + 1e-9), f + 1)
+        next_done = max(t_ready, nxt / FPS) + 1.2 * profile.track.nominal_ms / 1000.0
         targets = list(range(f + 1, min(n, math.ceil(next_done * FPS) + 2)))
-        fc = {p.target_frame: np.asarray(p.box.to_xywh()) for p in predictor.predict(targets)}
+        fc = {int(p.target_frame): np.asarray(p.box.to_xywh()) for p in predictor.predict(targets)}
         frames.append(f)
-        boxes.append(np.asarray(box.to_xywh()))
-        done.append(t_done)
-        forecasts.append({int(k): v for k, v in fc.items()})
-        prev_box = box
-        last, t, j = f, t_done, j + 1
-    return np.array(frames), np.array(boxes), np.array(done), forecasts
+        boxes.append(np.asarray(out.box.to_xywh()))
+        avail.append(t_ready)
+        forecasts.append(fc)
+        last, t = f, t_ready
+    return np.array(frames), np.array(boxes), np.array(avail), forecasts
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -110,11 +107,10 @@ def score(traj: np.ndarray, frames, boxes, done, forecasts) -> tuple[np.ndarray,
     return np.array(aucs), np.array(dps)
 
 
-def evaluate(make_predictor, trajs, latency_s: float, seed: int) -> tuple[float, float]:
+def evaluate(make_predictor, dataset, profile, seed: int) -> tuple[float, float]:
     auc, dp = [], []
-    for i, traj in enumerate(trajs):
-        rng = np.random.default_rng([seed, i, round(latency_s * 1000)])
-        a, d = score(traj, *emulate(traj, make_predictor(), latency_s, rng))
+    for i, seq in enumerate(dataset):
+        a, d = score(seq.gt_xywh, *emulate(seq, make_predictor(), profile, seed + i))
         auc.append(a)
         dp.append(d)
     return float(np.mean(auc)), float(np.mean(dp))
@@ -136,30 +132,43 @@ def predictors(weights: Path) -> dict[str, object]:
     return table
 
 
+PROFILES = ["xavier-siamrpn-mobile-v1", "xavier-siammask-v1", "xavier-siamrpn-r50-v1"]
+
+
 def main(argv: list[str] | None = None) -> int:
     import torch
     from tqdm import tqdm
 
-    from pvtpp.train.trajectories import TrajectoryConfig, make_trajectories
+    from pvtpp.bench.latency import resolve_profile
+    from pvtpp.data.synthetic import make_synthetic
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sequences", type=int, default=40)
-    ap.add_argument("--length", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=2027, help="held-out trajectory seed (training uses 1)")
-    ap.add_argument("--latencies-ms", type=float, nargs="+", default=[45.0, 71.0, 166.0])
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=2027, help="held-out synthetic seed (training uses others)")
+    ap.add_argument("--profiles", nargs="+", default=PROFILES)
     ap.add_argument("--weights", type=Path, default=WEIGHTS)
+    ap.add_argument("--only", nargs="*", help="evaluate only these predictor names")
+    ap.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH", help="also evaluate")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    trajs = make_trajectories(
-        TrajectoryConfig(num_sequences=args.sequences, length_frames=args.length), args.seed
-    )
+    dataset = make_synthetic(n_sequences=args.sequences, n_frames=args.frames, seed=args.seed)
+    profiles = [resolve_profile(p) for p in args.profiles]
     table = predictors(args.weights)
+    for item in args.checkpoint:
+        label, _, path = item.partition("=")
+        table[label] = lambda path=path: __import__("pvtpp").load_predictor(path)
+    if args.only:
+        table = {k: v for k, v in table.items() if k in args.only}
     results: dict[str, list[tuple[float, float]]] = {}
     for name, make in tqdm(table.items(), desc="predictors"):
-        results[name] = [evaluate(make, trajs, ms / 1000.0, args.seed) for ms in args.latencies_ms]
-    head = " | ".join(f"{ms:.0f} ms mAUC | {ms:.0f} ms mDP" for ms in args.latencies_ms)
+        results[name] = [evaluate(make, dataset, prof, args.seed) for prof in profiles]
+    head = " | ".join(f"{p.track.nominal_ms:.0f} ms mAUC | mDP" for p in profiles)
+    print(
+        f"held-out pvtpp.data.synthetic: {args.sequences} sequences x {args.frames} frames, seed {args.seed}"
+    )
     print(f"| predictor | {head} |")
-    print("|---" * (1 + 2 * len(args.latencies_ms)) + "|")
+    print("|---" * (1 + 2 * len(profiles)) + "|")
     for name, row in results.items():
         cells = " | ".join(f"{a:.3f} | {d:.3f}" for a, d in row)
         print(f"| {name} | {cells} |")

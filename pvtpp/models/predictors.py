@@ -34,6 +34,7 @@ __all__ = [
     "MotionPredictorNet",
     "VisualPredictorNet",
     "count_macs",
+    "joint_from_motion",
     "xcorr_depthwise",
 ]
 
@@ -303,3 +304,32 @@ def count_macs(module: nn.Module, *inputs: torch.Tensor) -> int:
         s_out = search.shape[-1] - ks + 1
         total += b * k * hid * (s_out - t_out + 1) ** 2 * t_out * t_out
     return total
+
+
+def joint_from_motion(motion: MotionPredictorNet, joint: JointPredictorNet) -> JointPredictorNet:
+    """Warm-start ``joint`` from a trained ``motion`` network (in place; returns ``joint``).
+
+    The motion encoder and the motion decoder get P_M's weights; the joint decoder gets P_M's
+    decoder with zero weights on the visual half of its fusion layer, so the joint output equals
+    P_M's output until joint training teaches it to use the visual cue.
+    """
+    m, j = motion, joint
+    pairs = [
+        (m.input_encode, j.input_encode),
+        (m.temporal, j.interact_m),
+        (m.mid_hidden, j.mid_hidden_m),
+        (m.pred_head, j.pred_head_m),
+        (m.out_decode, j.out_decode_m),
+        (m.pred_head, j.pred_head_mv),
+        (m.out_decode, j.out_decode_mv),
+    ]
+    with torch.no_grad():
+        for src, dst in pairs:
+            dst.load_state_dict(src.state_dict())
+        fuse = j.mid_hidden_mv
+        visual = fuse[0].in_features - m.mid_hidden[0].in_features
+        fuse[0].weight.zero_()
+        fuse[0].weight[:, visual:] = m.mid_hidden[0].weight
+        fuse[0].bias.copy_(m.mid_hidden[0].bias)
+        fuse[1].load_state_dict(m.mid_hidden[1].state_dict())
+    return j

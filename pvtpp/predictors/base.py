@@ -70,4 +70,6 @@ def official_target_offsets(gap_frames: int, num_heads: int, eta_frames: int = 2
     """
     if gap_frames < 1:
         raise ValueError(f"gap_frames must be >= 1, got {gap_frames}")
+    if gap_frames >= num_heads:
+        return []
     return list(range(gap_frames, min(2 * gap_frames + eta_frames, num_heads) + 1))

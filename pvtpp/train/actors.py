@@ -193,14 +193,15 @@ class KalmanModule(nn.Module):
         """boxes B×(k+1)×4 xywh at frame gap ``stride`` (B) -> forecasts B×N×4 at +1…+N."""
         boxes = boxes.double()
         b = boxes.shape[0]
-        eye8 = torch.eye(8, dtype=torch.float64)
+        dev = boxes.device
+        eye8 = torch.eye(8, dtype=torch.float64, device=dev)
         q = torch.diag(torch.exp(self.log_q))
         r = torch.diag(torch.exp(self.log_r))
-        x = torch.cat([boxes[:, 0], torch.zeros(b, 4, dtype=torch.float64)], dim=1).unsqueeze(2)
+        x = torch.cat([boxes[:, 0], torch.zeros(b, 4, dtype=torch.float64, device=dev)], dim=1).unsqueeze(2)
         p = torch.diag(torch.exp(self.log_p0)).expand(b, 8, 8)
         dt = stride.double().view(b, 1, 1)
         f = eye8.expand(b, 8, 8).clone()
-        idx = torch.arange(4)
+        idx = torch.arange(4, device=dev)
         f[:, idx, idx + 4] = dt[:, :, 0]
         for i in range(1, boxes.shape[1]):
             x = f @ x
@@ -209,7 +210,7 @@ class KalmanModule(nn.Module):
             k = p[:, :, :4] @ torch.linalg.inv(s)
             x = x + k @ (boxes[:, i].unsqueeze(2) - x[:, :4])
             p = p - k @ p[:, :4]
-        steps = torch.arange(1, num_targets + 1, dtype=torch.float64).view(1, -1, 1)
+        steps = torch.arange(1, num_targets + 1, dtype=torch.float64, device=dev).view(1, -1, 1)
         return x[:, None, :4, 0] + steps * x[:, None, 4:, 0]
 
 

@@ -7,7 +7,15 @@ from typing import Literal
 
 from pvtpp.train.trajectories import TrajectoryConfig
 
-__all__ = ["DataConfig", "LossConfig", "NetConfig", "OptimConfig", "SamplingSection", "TrainConfig"]
+__all__ = [
+    "DataConfig",
+    "LossConfig",
+    "NetConfig",
+    "OptimConfig",
+    "SamplingSection",
+    "SyntheticSection",
+    "TrainConfig",
+]
 
 
 @dataclass(frozen=True)
@@ -42,18 +50,35 @@ class SamplingSection:
     jitter_frames: int = 1
     template_range_frames: int = 100
     samples_per_epoch: int = 10000
-    input_noise: float = 0.0
+    input_noise: float = 0.0  # tracker-like noise on input boxes: centre std (x size), log-size std
+    input_noise_prob: float = 1.0  # fraction of the samples that get the input noise
+
+
+@dataclass(frozen=True)
+class SyntheticSection:
+    """The project's synthetic sequences (:mod:`pvtpp.data.synthetic`), ground-truth boxes only."""
+
+    n_sequences: int = 200
+    n_frames: int = 300
 
 
 @dataclass(frozen=True)
 class DataConfig:
-    """``synthetic``: seeded box trajectories; ``pysot-json``: a PySOT ``train.json``;
-    ``got10k`` / ``lasot``: the raw folder layouts (``path`` is the dataset root)."""
+    """Where the trajectories come from.
 
-    source: Literal["synthetic", "pysot-json", "got10k", "lasot"] = "synthetic"
+    ``synthetic``: the project's seeded synthetic sequences (``pvtpp.data.synthetic``);
+    ``smooth``: the smoother seeded trajectories of :mod:`pvtpp.train.trajectories`;
+    ``pysot-json``: a PySOT ``train.json``; ``got10k`` / ``lasot``: the raw folder layouts
+    (``path`` is the file or dataset root). ``smooth_extra`` smooth trajectories are added to any
+    source.
+    """
+
+    source: Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot"] = "synthetic"
     path: str = ""
     seed: int = 1
-    synthetic: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    synthetic: SyntheticSection = field(default_factory=SyntheticSection)
+    smooth: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    smooth_extra: int = 0
 
 
 @dataclass(frozen=True)

@@ -17,20 +17,32 @@ log = logging.getLogger(__name__)
 
 
 def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
+    from dataclasses import replace
+
+    from pvtpp.train.trajectories import make_trajectories
+
     d = cfg.data
     if d.source == "synthetic":
-        from pvtpp.train.trajectories import make_trajectories
+        from pvtpp.data.synthetic import make_synthetic
 
-        return make_trajectories(d.synthetic, d.seed)
-    from pvtpp.data import training_sets as ts
+        ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
+        trajs = [seq.gt_xywh for seq in ds]
+    elif d.source == "smooth":
+        trajs = make_trajectories(d.smooth, d.seed)
+    else:
+        from pvtpp.data import training_sets as ts
 
-    if not d.path:
-        raise ValueError(f"data.path is required for data.source={d.source!r}")
-    if d.source == "pysot-json":
-        return ts.read_pysot_json(d.path)
-    if d.source == "got10k":
-        return ts.read_got10k(d.path)
-    return ts.read_lasot(d.path)
+        if not d.path:
+            raise ValueError(f"data.path is required for data.source={d.source!r}")
+        if d.source == "pysot-json":
+            trajs = ts.read_pysot_json(d.path)
+        elif d.source == "got10k":
+            trajs = ts.read_got10k(d.path)
+        else:
+            trajs = ts.read_lasot(d.path)
+    if d.smooth_extra > 0:
+        trajs = trajs + make_trajectories(replace(d.smooth, num_sequences=d.smooth_extra), d.seed + 1)
+    return trajs
 
 
 def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]]]:
@@ -100,6 +112,7 @@ def train(
             template_range_frames=s.template_range_frames,
             samples_per_epoch=s.samples_per_epoch,
             input_noise=s.input_noise,
+            input_noise_prob=s.input_noise_prob,
         ),
     )
     model, actor, groups = _build(cfg, device)

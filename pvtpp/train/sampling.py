@@ -29,13 +29,16 @@ class SamplingConfig:
     jitter_frames: int = 1
     template_range_frames: int = 100
     samples_per_epoch: int = 10000
-    input_noise: float = 0.0  # std of box noise added to input boxes, as a fraction of their size
+    input_noise: float = 0.0  # tracker-like noise on input boxes: centre std (x size), log-size std
+    input_noise_prob: float = 1.0  # fraction of the samples that get the input noise
 
     def __post_init__(self) -> None:
         if self.num_input < 1 or self.num_targets < 1:
             raise ValueError("SamplingConfig: num_input and num_targets must be >= 1")
         if self.latency_frames + 1 - self.jitter_frames < 1:
             raise ValueError("SamplingConfig: latency_frames + 1 - jitter_frames must be >= 1")
+        if not 0.0 <= self.input_noise_prob <= 1.0:
+            raise ValueError("SamplingConfig: input_noise_prob must be in [0, 1]")
         if self.samples_per_epoch < 1:
             raise ValueError("SamplingConfig: samples_per_epoch must be >= 1")
 
@@ -113,11 +116,13 @@ class TemporalSampler:
         hi = min(len(traj) - 1, start + cfg.template_range_frames)
         template = int(rng.integers(lo, hi + 1))
         boxes = traj[list(inputs)].copy()
-        if cfg.input_noise > 0:
-            sizes = np.repeat(boxes[:, 2:], 2, axis=0).reshape(len(boxes), 4)
-            boxes = boxes + rng.normal(0.0, cfg.input_noise, boxes.shape) * sizes
-            boxes[:, 2:] = np.maximum(boxes[:, 2:], 1.0)
         centers = xywh_to_center(boxes)
+        if cfg.input_noise > 0 and rng.random() < cfg.input_noise_prob:
+            # tracker-like errors on the input boxes (they are tracker outputs at run time)
+            noise = rng.normal(0.0, cfg.input_noise, (len(boxes), 4))
+            centers[:, :2] += noise[:, :2] * centers[:, 2:]
+            centers[:, 2:] *= np.exp(noise[:, 2:])
+            boxes = np.concatenate([centers[:, :2] - centers[:, 2:] / 2, centers[:, 2:]], axis=1)
         motions = box_motion(centers[:-1], centers[1:])
         gaps = np.full(cfg.num_input, float(stride))
         tboxes = traj[list(targets)]

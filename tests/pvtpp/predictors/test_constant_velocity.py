@@ -45,3 +45,34 @@ def test_none_keeps_the_latest_box():
     last, truth = _feed(pred, 3.0, 1.0, 2)
     (p,) = pred.predict([last + 2])
     assert p.box == truth(last) and p.source == PredictionSource.TRACKER
+
+
+def test_joint_predictor_warm_started_from_pm_tracks_constant_velocity():
+    """P_MV warm-started from the shipped P_M (visual half of the fusion layer zero), fed random
+    features of SiamRPN++'s shapes: the joint output is P_M's, so constant velocity holds too."""
+    import torch
+
+    from pvtpp.models.predictors import JointPredictorNet, joint_from_motion
+    from pvtpp.predictors.learned import JointPredictor, ScheduleConfig
+    from pvtpp.trackers.base import TrackerFeatures
+
+    pm = pvtpp.load_predictor("pvtpp-m")
+    net = joint_from_motion(pm.network, JointPredictorNet(num_output=pm.num_heads)).eval()
+    pmv = JointPredictor(network=net, schedule=ScheduleConfig(pad="replicate"))
+    gen = torch.Generator().manual_seed(0)
+    template = torch.randn(1, 256, 7, 7, generator=gen)
+    x0, y0, vx, vy, gap = 600.0, 330.0, 3.0, -2.0, 2
+    for p in (pm, pmv):
+        p.reset(Box(x0, y0, 100, 70), 0, IMAGE)
+    for step in range(1, 8):
+        f = step * gap
+        r = TrackResult(f, Box(x0 + vx * f, y0 + vy * f, 100, 70), 1.0, f / 30, (f + gap) / 30)
+        pm.update(r)
+        feats = TrackerFeatures(template if step == 1 else None, torch.randn(1, 256, 31, 31, generator=gen))
+        pmv.update(r, feats)
+    targets = [f + o for o in (1, 2, 3, 4, 5)]
+    for a, b in zip(pm.predict(targets), pmv.predict(targets)):
+        assert b.source == PredictionSource.PREDICTOR
+        assert max(abs(u - v) for u, v in zip(a.box.to_xywh(), b.box.to_xywh())) < 1e-3
+        gt = Box(x0 + vx * b.target_frame, y0 + vy * b.target_frame, 100, 70)
+        assert max(abs(u - v) for u, v in zip(b.box.to_xywh(), gt.to_xywh())) < 1.0

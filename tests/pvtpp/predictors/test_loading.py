@@ -105,7 +105,7 @@ class _Evil:
 def test_hostile_pickle_is_refused(tmp_path):
     path = tmp_path / "evil.pth"
     with open(path, "wb") as fh:
-        pickle.dump({"state_dict": _Evil()}, fh)
+        pickle.dump({"state_dict": _Evil()}, fh, protocol=2)
     with pytest.raises(CheckpointError, match="refused to load"):
         pvtpp.load_predictor(path)
 

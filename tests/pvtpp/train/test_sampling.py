@@ -67,3 +67,25 @@ def test_synthetic_trajectories_are_seeded_and_inside_the_image():
         c = xywh_to_center(t)
         assert np.all(c[:, 0] >= 0) and np.all(c[:, 0] <= 640) and np.all(c[:, 1] <= 480)
         assert np.all(t[:, 2:] > 0)
+
+
+def test_input_noise_only_on_the_chosen_fraction_and_labels_from_the_noisy_box():
+    traj = _line(80)
+    clean = TemporalSampler([traj], SamplingConfig())
+    noisy = TemporalSampler([traj], SamplingConfig(input_noise=0.05, input_noise_prob=0.5))
+    rng = np.random.default_rng(3)
+    n_noisy = 0
+    for _ in range(200):
+        smp = noisy.sample(rng)
+        gt = traj[list(smp.input_frames)]
+        if not np.allclose(smp.input_boxes, gt):
+            n_noisy += 1
+            # the labels run from the (noisy) last input box to the true target boxes
+            c = xywh_to_center(smp.input_boxes)
+            want = box_motion(c[-1][None], xywh_to_center(traj[list(smp.target_frames)]))
+            np.testing.assert_allclose(smp.target, want)
+    assert 70 < n_noisy < 130
+    smp = clean.sample(np.random.default_rng(3))
+    np.testing.assert_allclose(smp.input_boxes, traj[list(smp.input_frames)])
+    with pytest.raises(ValueError, match="input_noise_prob"):
+        SamplingConfig(input_noise_prob=1.5)

@@ -18,7 +18,7 @@ from pvtpp.train.trajectories import TrajectoryConfig, make_trajectories
 from pvtpp.types import Box, TrackResult
 
 TINY = {
-    "data": {"synthetic": {"num_sequences": 20, "length_frames": 60}},
+    "data": {"synthetic": {"n_sequences": 20, "n_frames": 60}},
     "sampling": {"samples_per_epoch": 256},
     "optim": {"epochs": 2, "batch_size": 32},
 }
@@ -126,11 +126,25 @@ def test_resume_equals_uninterrupted_run(tmp_path):
 
 def test_cli_trains_a_loadable_checkpoint(tmp_path, capsys):
     out = tmp_path / "m.pt"
-    args = ["train", "--out", str(out), "--no-progress", "--set", "data.synthetic.num_sequences=20"]
-    args += ["--set", "data.synthetic.length_frames=60", "--set", "sampling.samples_per_epoch=128"]
+    args = ["train", "--out", str(out), "--no-progress", "--set", "data.synthetic.n_sequences=20"]
+    args += ["--set", "data.synthetic.n_frames=60", "--set", "sampling.samples_per_epoch=128"]
     args += ["--set", "optim.epochs=1", "--set", "optim.batch_size=32", "--set", "net.num_output=5"]
     assert pvtpp_main(args) == 0
     pred = pvtpp.load_predictor(out)
     assert pred.name == "pvtpp-m" and pred.num_heads == 5
     assert pvtpp_main(["train", "--out", str(out), "--set", "optim.epoch=1"]) == 2
     assert "optim.epoch" in capsys.readouterr().out
+
+
+def test_training_data_sources():
+    from pvtpp.train.run import load_trajectories
+
+    cfg = from_dict(
+        TrainConfig, {"data": {"synthetic": {"n_sequences": 3, "n_frames": 50}, "smooth_extra": 2}}
+    )
+    trajs = load_trajectories(cfg)
+    assert len(trajs) == 5 and trajs[0].shape == (50, 4) and trajs[3].shape == (300, 4)
+    again = load_trajectories(cfg)
+    np.testing.assert_array_equal(trajs[1], again[1])
+    with pytest.raises(ValueError, match="data.path is required"):
+        load_trajectories(from_dict(TrainConfig, {"data": {"source": "got10k"}}))
