@@ -56,7 +56,7 @@ from pvtpp.types import Box
 log = logging.getLogger(__name__)
 
 #: the shipped defaults (registry ids); see docs/companion.md
-DEFAULT_TRACKER = "siamrpn-mobilev2"
+DEFAULT_TRACKER = "default"  # the trackers package's trained default (siamrpn-tiny today)
 DEFAULT_PREDICTOR = "pvtpp-m"
 
 
@@ -84,7 +84,8 @@ class VehicleConfig:
 @dataclass
 class CameraConfig:
     url: str = "zenoh:"
-    stamp: Literal["sender", "arrival"] = "arrival"  # lockstep always uses the sender's stamps
+    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
 
 
@@ -140,6 +141,7 @@ class LockstepConfig:
     participant: str = "companion"
     participant_id: int = 1
     timeout_s: float = 30.0
+    wait_ground_truth: bool = True  # one GroundTruth per frame before each tick is handled
 
 
 @dataclass
@@ -183,8 +185,10 @@ class Companion:
         camera: CameraComponent | None = None,
         log_writer: FlightLogWriter | None = None,
         ground_truth: Any = None,
+        session: Any = None,
     ) -> None:
         self.config = config
+        self.session = session  # the zenoh session (frames, ground truth, lockstep), closed last
         self.clock = clock
         self.source = source
         self.pipeline = pipeline
@@ -457,29 +461,55 @@ class Companion:
         self._t_next_follow = (self._t_next_follow or now_s) + 1.0 / ft.rate_hz
 
     # ----- flight log --------------------------------------------------------------------------------
+    def _forecasts(self, o: Observation, n: int = 3) -> list[dict[str, Any]]:
+        """rawio forecasts made when ``o`` became available: the next ``n`` frames after t_done."""
+        pipe = self.pipeline
+        if not pipe.active:
+            return []
+        first = math.floor(pipe.frame_at(o.t_done_s)) + 1
+        targets = [float(first + k) for k in range(n)]
+        try:
+            preds = pipe.predictor.predict(targets)
+        except Exception as exc:  # reported; the record is still written
+            log.warning("forecast for the log failed: %s", exc)
+            return []
+        t_made = round(pipe.world_s(o.t_done_s), 9)
+        return [
+            {"target_frame": int(p.target_frame), "box_xywh": box_or_none(p.box), "t_made_s": t_made}
+            for p in preds
+            if p.box.is_finite() and p.box.w_px >= 0 and p.box.h_px >= 0
+        ]
+
     def _write_records(self, observations: list[Observation], now_s: float) -> None:
         if not observations:
             return
+        pipe = self.pipeline
         newest = self.newest
         pred_frame = newest.frame_index if newest is not None else None
-        pred = self.pipeline.predict_at(newest.t_capture_s) if newest is not None else None
+        pred = pipe.predict_at(newest.t_capture_s) if newest is not None else None
         g = self.gimbal_state()
         gimbal = {"pitch_deg": _r(g.pitch_deg), "yaw_deg": _r(g.yaw_deg)}
         vehicle = self.vehicle.state.as_log()
+        offset = pipe.world_s(0.0) * -1.0
         for i, o in enumerate(observations):
             last = i == len(observations) - 1
             box = box_or_none(o.box) if o.output is not None else None
             gt = self.ground_truth.box_xywh(o.frame_index) if self.ground_truth is not None else None
             gtp = self.ground_truth.box_xywh(pred_frame) if (self.ground_truth is not None and last) else None
             pbox = box_or_none(pred.box) if (pred is not None and last) else None
+            score = num_or_none(o.output.score) if o.output is not None else None
             rec = FlightRecord(
                 frame_index=o.frame_index,
-                t_capture_s=round(o.t_capture_s, 9),
-                t_start_s=round(o.t_start_s, 9),
-                t_done_s=round(o.t_done_s, 9),
-                box_xywh=box,
-                score=num_or_none(o.output.score) if o.output is not None else None,
+                t_capture_s=round(pipe.world_s(o.t_capture_s), 9),
+                t_start_s=round(pipe.world_s(o.t_start_s), 9),
+                t_done_s=round(pipe.world_s(o.t_done_s), 9),
+                box_xywh=box if (box is not None and box[2] >= 0 and box[3] >= 0) else None,
+                score=score,
                 status=self.supervisor.state.value,
+                valid=o.valid,
+                reason=o.reason,
+                predictions=self._forecasts(o) if o.valid else [],
+                predictor_latency_s=round(o.predictor_latency_s, 9),
                 pred_frame=pred_frame if last else None,
                 pred_box_xywh=pbox,
                 pred_source=pred.source.value if (pred is not None and last) else None,
@@ -490,6 +520,7 @@ class Companion:
                 gt_pred_xywh=gtp,
                 cle_px=cle_px(box, gt),
                 cle_pred_px=cle_px(pbox, gtp),
+                clock_offset_s=round(offset, 9),
             )
             if self.log_writer is not None:
                 self.log_writer.write(rec)
@@ -535,85 +566,100 @@ def run_realtime(companion: Companion, stop: threading.Event, duration_s: float 
 
 # ----- construction from configuration ------------------------------------------------------------------
 def load_tracker(name: str, checkpoint: str | None = None):
+    """A tracker by registry id (and weights file), through :func:`pvtpp.load_tracker`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_tracker"):
-        return pvtpp.load_tracker(name, checkpoint=checkpoint)
-    from pvtpp.registries import TRACKERS
-
-    factory = TRACKERS.load(name)
-    return factory(checkpoint=checkpoint) if checkpoint else factory()
+    return pvtpp.load_tracker(name, checkpoint=checkpoint)
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
+    """A predictor by registry id, with an optional checkpoint, through :func:`pvtpp.load_predictor`."""
     import pvtpp
 
-    if hasattr(pvtpp, "load_predictor"):
+    if checkpoint:
         return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps)
-    from pvtpp.registries import PREDICTORS
-
-    factory = PREDICTORS.load(name)
-    return factory(checkpoint=checkpoint, fps=fps) if checkpoint else factory(fps=fps)
+    return pvtpp.load_predictor(name, fps=fps)
 
 
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
-    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up."""
+    """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
+
+    The tracker, predictor and latency model are resolved first, so a bad id fails before any
+    socket or session is opened; if opening a later part fails, the parts already open are closed.
+    """
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled
-    session = None
-    gt = None
-    src_kwargs: dict[str, Any] = {}
-    if config.camera.url.startswith("zenoh:"):
-        import zenoh
-
-        from companion.sources.zenoh_stream import parse_zenoh_url
-        from companion.wire import keys, zenoh_config
-
-        zu = parse_zenoh_url(config.camera.url)
-        cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
-        session = zenoh.open(cfg)
-        src_kwargs = {"stamp": "sender" if lockstep else config.camera.stamp, "session": session}
-        if config.log.ground_truth:
-            from companion.groundtruth import GroundTruthFeed
-
-            gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
-    source = open_source(config.camera.url, clock, **src_kwargs)
-    source._zenoh_session = session  # type: ignore[attr-defined]  # kept for lockstep
     t = config.tracking
-    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    pipeline = TrackingPipeline(
-        tracker,
-        predictor,
-        clock,
-        latency=latency,
-        predictor_latency_s=t.predictor_latency_ms / 1000.0,
-        min_score=t.min_score,
-    )
-    vehicle = open_vehicle(config.vehicle, clock)
-    camera = None
-    if config.gcs.enabled:
-        camera = CameraComponent(
-            config.gcs.url,
-            system_id=config.vehicle.system_id,
-            component_id=config.gcs.component_id,
-            camera_device_id=config.gcs.camera_device_id,
-            status_interval_s=config.gcs.status_interval_s,
-        )
-    from pvtpp.config import to_dict
+    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    opened: list[Any] = []
+    try:
+        session = None
+        gt = None
+        src_kwargs: dict[str, Any] = {}
+        if config.camera.url.startswith("zenoh:"):
+            import zenoh
 
-    writer = FlightLogWriter(
-        config.log.path,
-        {"fps": t.fps, "config": to_dict(config), "clock": type(clock).__name__},
-        fsync=config.log.fsync,
-    )
-    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt)
+            from companion.sources.zenoh_stream import parse_zenoh_url
+            from companion.wire import keys, zenoh_config
+
+            zu = parse_zenoh_url(config.camera.url, config.namespace)
+            cfg = zenoh_config(listen=[zu.endpoint]) if zu.listen else zenoh_config(connect=[zu.endpoint])
+            session = zenoh.open(cfg)
+            opened.append(session)
+            stamp = "sender" if lockstep else config.camera.stamp
+            src_kwargs = {"stamp": stamp, "session": session, "namespace": config.namespace}
+            if config.log.ground_truth:
+                from companion.groundtruth import GroundTruthFeed
+
+                gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
+        source = open_source(config.camera.url, clock, **src_kwargs)
+        opened.append(source)
+        pipeline = TrackingPipeline(
+            tracker,
+            predictor,
+            clock,
+            latency=latency,
+            predictor_latency_s=t.predictor_latency_ms / 1000.0,
+            min_score=t.min_score,
+            emulate_predictor_cost=not t.predictor.startswith("none"),
+        )
+        vehicle = open_vehicle(config.vehicle, clock)
+        opened.append(vehicle)
+        camera = None
+        if config.gcs.enabled:
+            camera = CameraComponent(
+                config.gcs.url,
+                system_id=config.vehicle.system_id,
+                component_id=config.gcs.component_id,
+                camera_device_id=config.gcs.camera_device_id,
+                status_interval_s=config.gcs.status_interval_s,
+            )
+            opened.append(camera)
+        from pvtpp.config import to_dict
+
+        writer = FlightLogWriter(
+            config.log.path,
+            {"config": to_dict(config), "clock": type(clock).__name__, "predictor": t.predictor},
+            video="flight",
+            tracker=t.tracker,
+            fps=t.fps,
+            fsync=config.log.fsync,
+        )
+    except BaseException:
+        for part in reversed(opened):
+            try:
+                part.close()
+            except Exception as exc:  # already failing: report and go on closing
+                log.warning("closing %s after a start-up failure: %s", type(part).__name__, exc)
+        raise
+    return Companion(config, clock, source, pipeline, vehicle, camera, writer, gt, session=session)
 
 
 def open_vehicle(vc: VehicleConfig, clock: Clock) -> VehicleLink:

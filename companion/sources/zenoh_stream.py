@@ -28,19 +28,20 @@ class ZenohUrl:
     listen: bool
 
 
-def parse_zenoh_url(url: str) -> ZenohUrl:
+def parse_zenoh_url(url: str, namespace: str = "pvtpp") -> ZenohUrl:
+    """The endpoint, key and mode of a zenoh camera URL; no key means ``keys(namespace).frames``."""
     if not url.startswith("zenoh:"):
         raise SourceError(f"not a zenoh URL: {url!r}")
     rest = url[len("zenoh:") :]
     if rest in ("", "//"):
-        return ZenohUrl(DEFAULT_ZENOH_ENDPOINT, keys().frames, False)
+        return ZenohUrl(DEFAULT_ZENOH_ENDPOINT, keys(namespace).frames, False)
     parts = urlsplit(url)
     if not parts.netloc:
         raise SourceError(f"zenoh URL {url!r}: expected zenoh://HOST:PORT[/key]")
     host, _, port = parts.netloc.rpartition(":")
     if not host or not port.isdigit():
         raise SourceError(f"zenoh URL {url!r}: '{parts.netloc}' is not HOST:PORT")
-    key = parts.path.strip("/") or keys().frames
+    key = parts.path.strip("/") or keys(namespace).frames
     q = parse_qs(parts.query)
     listen = q.get("listen", ["0"])[0] in ("1", "true", "yes")
     return ZenohUrl(f"tcp/{host}:{port}", key, listen)
@@ -49,9 +50,15 @@ def parse_zenoh_url(url: str) -> ZenohUrl:
 class ZenohFrameSource(FrameSource):
     """Subscribes to the frame key; frames are decoded in :meth:`poll` (bad payloads are counted).
 
-    ``stamp="sender"`` uses the capture time in the frame header (the sim's virtual clock in
-    lockstep, where it is the companion's clock too); ``stamp="arrival"`` stamps frames with the
-    companion's clock when they arrive (real-time runs against another machine's clock).
+    Capture stamps on the companion's clock:
+
+    * ``stamp="sender"``: the capture time in the frame header as it is (lockstep, where the sim's
+      virtual clock is the companion's clock too);
+    * ``stamp="synced"`` (real time): the sender's capture time shifted onto our clock by the
+      smallest ``arrival - capture`` of the last ``sync_window`` frames, so delivery jitter does
+      not reach the stamps, a stamp is never later than its frame's arrival, and a sender clock
+      that drifts (a simulator running slower than real time) is followed within the window;
+    * ``stamp="arrival"``: our clock when the payload arrived (senders without capture times).
     """
 
     def __init__(
@@ -59,15 +66,18 @@ class ZenohFrameSource(FrameSource):
         url: str,
         clock: Clock,
         *,
-        stamp: str = "arrival",
+        stamp: str = "synced",
         expected_hw: tuple[int, int] | None = None,
         max_queue: int = 256,
         session: Any = None,
+        namespace: str = "pvtpp",
+        sync_window: int = 30,
     ) -> None:
         super().__init__(expected_hw)
-        if stamp not in ("sender", "arrival"):
-            raise SourceError(f"zenoh source: stamp must be 'sender' or 'arrival', got {stamp!r}")
-        self.url = parse_zenoh_url(url)
+        if stamp not in ("sender", "synced", "arrival"):
+            raise SourceError(f"zenoh source: stamp must be 'sender', 'synced' or 'arrival', got {stamp!r}")
+        self._sync: collections.deque[float] = collections.deque(maxlen=max(1, int(sync_window)))
+        self.url = parse_zenoh_url(url, namespace)
         self.clock = clock
         self.stamp = stamp
         self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
@@ -127,7 +137,13 @@ class ZenohFrameSource(FrameSource):
             except WireError as exc:
                 self.count_undecodable("?", exc)
                 continue
-            t = header.t_capture_s if self.stamp == "sender" else t_arrival
+            if self.stamp == "sender":
+                t = header.t_capture_s
+            elif self.stamp == "arrival":
+                t = t_arrival
+            else:
+                self._sync.append(t_arrival - header.t_capture_s)
+                t = header.t_capture_s + min(self._sync)
             out.append(RawFrame(header.frame_index, t, image, header))
         return out
 

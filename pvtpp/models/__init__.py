@@ -1,1 +1,4 @@
-"""Neural network modules (pure nn.Module: tensors in, tensors out)."""
+"""Neural network modules (backbones, necks, heads, Siamese trackers, predictor networks).
+
+Importing this package is light; each submodule imports torch itself.
+"""
