@@ -1,0 +1,73 @@
+"""End to end against ``flight-sim serve`` in lockstep (slow): real sim, real tracker, real predictor.
+
+The sim and the companion run as separate processes, exactly as a user starts them; the flight
+log's live ground truth shows whether the target stayed near the image centre, the telemetry
+whether the vehicle followed, and a second run whether lockstep is bit-for-bit reproducible.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from companion.flightlog import read_flight_log
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.slow
+
+
+def fly(
+    tmp: Path, name: str, zport: int, mport: int, predictor: str = "pvtpp-m", seconds: float = 6.0
+) -> Path:
+    env = {**os.environ, "MAVLINK20": "1"}
+    log = tmp / f"{name}.jsonl"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--scenario", "follow-car-v0",
+         "--mavlink", f"udpout:127.0.0.1:{mport}", "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
+         "--lockstep-participant", "companion", "--duration", str(seconds)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        comp = subprocess.run(
+            [sys.executable, "-m", "companion.cli", "run", "--lockstep",
+             "--vehicle", f"udpin:127.0.0.1:{mport}", "--camera", f"zenoh://127.0.0.1:{zport}",
+             "--gcs", f"udpout:127.0.0.1:{mport + 1}", "--log", str(log),
+             "--set", "tracking.tracker=opencv-mil", "--set", f"tracking.predictor={predictor}",
+             "--set", "tracking.latency=xavier-siamrpn-mobile", "--set", "tracking.init_from_ground_truth=true",
+             "--set", "lockstep.timeout_s=30"],
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        out, _ = sim.communicate(timeout=120)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+    assert comp.returncode == 0, comp.stdout + comp.stderr
+    assert sim.returncode == 0, out
+    return log
+
+
+def test_lockstep_flight_keeps_the_target_centred_follows_and_reproduces(tmp_path):
+    a = fly(tmp_path, "a", 17631, 14765)
+    b = fly(tmp_path, "b", 17632, 14767)
+    # the header holds the run's config (its ports differ); every record must be identical
+    assert a.read_bytes().split(b"\n")[1:] == b.read_bytes().split(b"\n")[1:], "lockstep runs differ"
+    log = read_flight_log(a)
+    rec = [r for r in log.records if r.gt_pred_xywh is not None]
+    assert len(rec) > 100
+    w, h = 640, 480  # the sim's default camera
+    off = [
+        ((g[0] + g[2] / 2 - w / 2) ** 2 + (g[1] + g[3] / 2 - h / 2) ** 2) ** 0.5
+        for g in (r.gt_pred_xywh for r in rec)
+    ]
+    assert sum(off) / len(off) < 30.0, "the target drifted away from the image centre"
+    assert max(off[len(off) // 2 :]) < 80.0
+    assert all(r.status == "ACTIVE" for r in log.records[5:])
+    north = [r.vehicle["north_m"] for r in log.records if r.vehicle.get("north_m") is not None]
+    assert north[-1] - north[0] > 10.0, "the vehicle did not follow the car"
+    cle = [r.cle_pred_px for r in rec if r.cle_pred_px is not None]
+    assert sum(cle) / len(cle) < 15.0
