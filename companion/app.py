@@ -91,7 +91,7 @@ class CameraConfig:
 
 @dataclass
 class GcsConfig:
-    url: str = "udpout:127.0.0.1:14550"
+    url: str = "udpout:127.0.0.1:14550"  # or "vehicle": share the autopilot link (GCS via its routing)
     enabled: bool = True
     component_id: int = 100
     camera_device_id: int = 0
@@ -636,6 +636,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         if config.gcs.enabled:
             camera = CameraComponent(
                 config.gcs.url,
+                shared_link=vehicle if config.gcs.url == "vehicle" else None,
                 system_id=config.vehicle.system_id,
                 component_id=config.gcs.component_id,
                 camera_device_id=config.gcs.camera_device_id,

@@ -11,11 +11,19 @@ MAV_CMD_REQUEST_MESSAGE(259), flags HAS_TRACKING_POINT | HAS_TRACKING_RECTANGLE)
 
 Invalid commands (a coordinate outside 0..1 or not finite, a zero-area or inverted rectangle, a
 radius outside 0..1, a camera id that is not ours) are answered MAV_RESULT_DENIED plus a
-STATUSTEXT saying why. The component never reads a clock: the owner passes ``now_s``.
+STATUSTEXT saying why. Broadcast commands it does not handle are left alone (no ACK). The
+component never reads a clock: the owner passes ``now_s``.
+
+Links: its own connection (``url``, e.g. ``udpout:GCS:14550``), or ``url="vehicle"`` with
+``shared_link=`` the vehicle link, for a GCS that reaches the companion through the autopilot's
+routing (serial telemetry radio): the vehicle link hands it the commands addressed to component
+100 and it sends on the same connection under its own component id (counted in the link's
+``n_sent``, so lockstep stays exact).
 """
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 from dataclasses import dataclass
@@ -80,6 +88,7 @@ class CameraComponent:
         self,
         url: str,
         *,
+        shared_link=None,
         system_id: int = 1,
         component_id: int = COMPONENT_CAMERA,
         camera_device_id: int = 0,
@@ -93,9 +102,20 @@ class CameraComponent:
     ) -> None:
         mavutil = _mavutil()
         self._m = mavutil.mavlink
-        self.conn = mavutil.mavlink_connection(
-            url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
-        )
+        self.system_id = system_id
+        self._shared = shared_link
+        if url == "vehicle":
+            if shared_link is None or not hasattr(shared_link, "conn"):
+                raise ValueError("camera component on 'vehicle' needs the pymavlink vehicle link to share")
+            self.conn = shared_link.conn
+            self.mav = self._m.MAVLink(self.conn, srcSystem=system_id, srcComponent=component_id)
+            shared_link.camera_inbox = collections.deque()
+            shared_link.camera_component_id = component_id
+        else:
+            self.conn = mavutil.mavlink_connection(
+                url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
+            )
+            self.mav = self.conn.mav
         self.url = url
         self.component_id = component_id
         self.camera_device_id = int(camera_device_id)
@@ -112,14 +132,25 @@ class CameraComponent:
         log.info("camera component %d on %s", component_id, url)
 
     # ----- helpers -----------------------------------------------------------------------------------
-    def _ack(self, msg, result: int) -> None:
-        self.conn.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+    def _count(self) -> None:
         self.n_sent += 1
+        if self._shared is not None:
+            self._shared.n_sent += 1
+
+    def _recv(self):
+        if self._shared is not None:
+            box = self._shared.camera_inbox
+            return box.popleft() if box else None
+        return self.conn.recv_match(blocking=False)
+
+    def _ack(self, msg, result: int) -> None:
+        self.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._count()
 
     def statustext(self, text: str, severity: int | None = None) -> None:
         sev = self._m.MAV_SEVERITY_WARNING if severity is None else severity
-        self.conn.mav.statustext_send(sev, text.encode("ascii", "replace")[:50])
-        self.n_sent += 1
+        self.mav.statustext_send(sev, text.encode("ascii", "replace")[:50])
+        self._count()
 
     def _deny(self, msg, why: str) -> None:
         log.warning("camera: command %d denied: %s", msg.command, why)
@@ -138,7 +169,7 @@ class CameraComponent:
         """Handle everything that arrived; return the tracking requests, oldest first."""
         requests: list[object] = []
         while True:
-            msg = self.conn.recv_match(blocking=False)
+            msg = self._recv()
             if msg is None:
                 return requests
             mtype = msg.get_type()
@@ -147,7 +178,10 @@ class CameraComponent:
                 continue
             if mtype != "COMMAND_LONG":
                 continue
-            if msg.target_component not in (0, self.component_id):
+            if msg.target_component not in (0, self.component_id) or msg.target_system not in (
+                0,
+                self.system_id,
+            ):
                 continue
             req = self._command(msg, now_s, report)
             if req is not None:
@@ -218,20 +252,21 @@ class CameraComponent:
             self._ack(msg, m.MAV_RESULT_ACCEPTED)
             self._t_next_status = now_s
             return StopRequest()
-        self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+        if msg.target_component != 0:  # a broadcast we do not handle is someone else's
+            self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
         return None
 
     # ----- send --------------------------------------------------------------------------------------
     def heartbeat(self) -> None:
         m = self._m
-        self.conn.mav.heartbeat_send(m.MAV_TYPE_CAMERA, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE)
-        self.n_sent += 1
+        self.mav.heartbeat_send(m.MAV_TYPE_CAMERA, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE)
+        self._count()
 
     def send_camera_information(self, now_s: float) -> None:
         m = self._m
         flags = m.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT | m.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE
         sensor_h = self.sensor_width_mm * self.height_px / max(self.width_px, 1)
-        self.conn.mav.camera_information_send(
+        self.mav.camera_information_send(
             int(now_s * 1000) & 0xFFFFFFFF,
             list(self.vendor.encode()[:32].ljust(32, b"\0")),
             list(self.model.encode()[:32].ljust(32, b"\0")),
@@ -248,7 +283,7 @@ class CameraComponent:
             0,
             self.camera_device_id,
         )
-        self.n_sent += 1
+        self._count()
 
     def send_status(self, report: TrackingReport) -> None:
         m = self._m
@@ -273,10 +308,10 @@ class CameraComponent:
             px, py = b.cx_px / w, b.cy_px / h
             rad = max(b.w_px, b.h_px) / 2.0 / w
             data = m.CAMERA_TRACKING_TARGET_DATA_IN_STATUS
-        self.conn.mav.camera_tracking_image_status_send(
+        self.mav.camera_tracking_image_status_send(
             status, mode, data, px, py, rad, tx, ty, bx, by, self.camera_device_id
         )
-        self.n_sent += 1
+        self._count()
 
     def tick(self, now_s: float, report: TrackingReport) -> None:
         """Heartbeat at 1 Hz and the tracking status at the requested interval."""
@@ -294,4 +329,5 @@ class CameraComponent:
             self._t_next_status = nxt if nxt > now_s else now_s + self.status_interval_s
 
     def close(self) -> None:
-        self.conn.close()
+        if self._shared is None:
+            self.conn.close()

@@ -94,6 +94,8 @@ class MavlinkVehicleLink(VehicleLink):
                 self.conn, srcSystem=follow_system_id, srcComponent=component_id
             )
         self.received_types: dict[str, int] = {}
+        self.camera_inbox = None  # set by a CameraComponent sharing this link
+        self.camera_component_id = 100
         log.info("vehicle link %s as %d/%d", url, system_id, component_id)
 
     # ----- receive ---------------------------------------------------------------------------------
@@ -131,6 +133,14 @@ class MavlinkVehicleLink(VehicleLink):
             return
         self.n_received += 1
         self.received_types[mtype] = self.received_types.get(mtype, 0) + 1
+        if (
+            self.camera_inbox is not None
+            and mtype == "COMMAND_LONG"
+            and msg.target_component in (0, self.camera_component_id)
+        ):
+            self.camera_inbox.append(msg)  # the camera component answers it
+            if msg.target_component != 0:
+                return
         st = self.state
         m = self._m
         if mtype == "HEARTBEAT":

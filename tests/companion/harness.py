@@ -65,6 +65,7 @@ def make_rig(
     bad_frames=None,
     autopilot: str = "px4",
     follow_system_id: int | None = None,
+    camera_on_vehicle_link: bool = False,
 ) -> Rig:
     from pymavlink import mavutil
 
@@ -82,7 +83,10 @@ def make_rig(
     vehicle = MavlinkVehicleLink(
         f"udpin:127.0.0.1:{vehicle_port}", system_id=1, autopilot="auto", follow_system_id=follow_system_id
     )
-    camera = CameraComponent(f"udpout:127.0.0.1:{gcs_port}", system_id=1, width_px=320, height_px=240)
+    if camera_on_vehicle_link:
+        camera = CameraComponent("vehicle", shared_link=vehicle, system_id=1, width_px=320, height_px=240)
+    else:
+        camera = CameraComponent(f"udpout:127.0.0.1:{gcs_port}", system_id=1, width_px=320, height_px=240)
     writer = FlightLogWriter(log_path, {"fps": 30.0}) if log_path is not None else None
     comp = Companion(config, clock, src, pipeline, vehicle, camera, writer)
     ap = FakeAutopilot(vehicle_port, autopilot)

@@ -115,3 +115,53 @@ def test_commands_for_other_components_ignored(rig):
     rig.step(n=20)
     assert not acks(rig, m.MAV_CMD_CAMERA_TRACK_RECTANGLE)
     assert rig.companion.supervisor.state.value == "IDLE"
+
+
+def test_camera_component_through_the_autopilot_link():
+    """A GCS routed through the autopilot (serial radio): commands arrive on the vehicle link."""
+    r = make_rig(14713, 14714, camera_on_vehicle_link=True)
+    try:
+        # the autopilot forwards the GCS's messages (sysid 255) onto the companion link
+        gcs = m.MAVLink(r.autopilot.conn, srcSystem=255, srcComponent=190)
+        r.step(n=3)
+        n_sent_before = r.companion.vehicle.n_sent
+        gcs.command_long_send(
+            1, 100, m.MAV_CMD_REQUEST_MESSAGE, 0, m.MAVLINK_MSG_ID_CAMERA_INFORMATION, 0, 0, 0, 0, 0, 0
+        )
+        gcs.command_long_send(1, 100, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, 0, 0.2, 0.3, 2.0, 0.5, 0, 0, 0)
+        t = r.clock.now_s()
+        b = r.camera_src.true_box(t).to_corners()
+        gcs.command_long_send(
+            1,
+            100,
+            m.MAV_CMD_CAMERA_TRACK_RECTANGLE,
+            0,
+            b[0] / 320,
+            b[1] / 240,
+            b[2] / 320,
+            b[3] / 240,
+            0,
+            0,
+            0,
+        )
+        gcs.command_long_send(
+            1, 0, m.MAV_CMD_DO_SET_SERVO, 0, 1, 1500, 0, 0, 0, 0, 0
+        )  # a broadcast not for us
+        r.step(n=30)
+        got = {
+            mt: [msg for _, msg in r.autopilot.of_type(mt)]
+            for mt in ("COMMAND_ACK", "CAMERA_INFORMATION", "HEARTBEAT")
+        }
+        acks = [(a.command, a.result) for a in got["COMMAND_ACK"]]
+        assert (m.MAV_CMD_REQUEST_MESSAGE, m.MAV_RESULT_ACCEPTED) in acks
+        assert (m.MAV_CMD_CAMERA_TRACK_RECTANGLE, m.MAV_RESULT_DENIED) in acks
+        assert (m.MAV_CMD_CAMERA_TRACK_RECTANGLE, m.MAV_RESULT_ACCEPTED) in acks
+        assert all(c != m.MAV_CMD_DO_SET_SERVO for c, _ in acks)
+        assert got["CAMERA_INFORMATION"][0].get_srcComponent() == 100
+        assert any(h.get_srcComponent() == 100 and h.type == m.MAV_TYPE_CAMERA for h in got["HEARTBEAT"])
+        assert r.companion.supervisor.state.value == "ACTIVE"
+        # everything sent on the shared link is counted (lockstep relies on it)
+        assert r.companion.vehicle.n_sent > n_sent_before
+        assert r.companion.vehicle.n_sent == len(r.autopilot.received)
+    finally:
+        r.close()
