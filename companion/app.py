@@ -112,6 +112,7 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
+    ego_motion: bool = True  # predict in a camera-rotation-free frame (frames with attitude headers)
 
 
 @dataclass
@@ -468,10 +469,8 @@ class Companion:
             return []
         first = math.floor(pipe.frame_at(o.t_done_s)) + 1
         targets = [float(first + k) for k in range(n)]
-        try:
-            preds = pipe.predictor.predict(targets)
-        except Exception as exc:  # reported; the record is still written
-            log.warning("forecast for the log failed: %s", exc)
+        preds = pipe.predict_frames(targets)
+        if preds is None:
             return []
         t_made = round(pipe.world_s(o.t_done_s), 9)
         return [
@@ -629,6 +628,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             predictor_latency_s=t.predictor_latency_ms / 1000.0,
             min_score=t.min_score,
             emulate_predictor_cost=not t.predictor.startswith("none"),
+            ego_motion=t.ego_motion,
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)

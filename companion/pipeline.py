@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
+from companion.egomotion import CameraPose, EgoMotion
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
@@ -157,6 +159,7 @@ class TrackingPipeline:
         latency: LatencyModel | None = None,
         predictor_latency_s: float = 0.0,
         emulate_predictor_cost: bool = True,
+        ego_motion: bool = False,
         min_score: float = 0.0,
         max_buffer: int = 64,
     ) -> None:
@@ -166,6 +169,9 @@ class TrackingPipeline:
         self.latency = latency
         self.predictor_latency_s = float(predictor_latency_s)
         self.emulate_predictor_cost = emulate_predictor_cost
+        self.ego_motion = ego_motion
+        self._ego: EgoMotion | None = None
+        self._pose_now: CameraPose | None = None
         self.min_score = float(min_score)
         self.stats = PipelineStats()
         self._buffer: collections.deque[Frame] = collections.deque(maxlen=max_buffer)
@@ -182,6 +188,10 @@ class TrackingPipeline:
     # ----- frames ----------------------------------------------------------------------------------
     def feed(self, frames: list[Frame]) -> None:
         for f in frames:
+            if f.header is not None:
+                pose = CameraPose.from_header(f.header)
+                if pose is not None:
+                    self._pose_now = pose
             self.stats.frames_in += 1
             self._last_seen = f.frame_index
             if self.active and len(self._buffer) == self._buffer.maxlen:
@@ -209,7 +219,18 @@ class TrackingPipeline:
         self._abandon_job()
         self.tracker.init(frame.image, box)
         self._image_hw = (frame.height_px, frame.width_px)
-        self.predictor.reset(box, frame.frame_index, (frame.width_px, frame.height_px))
+        self._ego = None
+        if self.ego_motion and frame.header is not None:
+            try:
+                self._ego = EgoMotion(frame.header)
+                self._pose_now = CameraPose.from_header(frame.header)
+            except ValueError as exc:
+                log.warning("ego-motion compensation off for this track: %s", exc)
+        if self._ego is not None:
+            # stabilised coordinates may leave the image: no image size, so nothing clips them
+            self.predictor.reset(self._stable(box, frame), frame.frame_index, None)
+        else:
+            self.predictor.reset(box, frame.frame_index, (frame.width_px, frame.height_px))
         self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
         self._last_started = frame.frame_index
         self._free_at_s = frame.t_capture_s
@@ -341,7 +362,7 @@ class TrackingPipeline:
                 self.predictor.update(
                     TrackResult(
                         obs.frame_index,
-                        obs.output.box,  # type: ignore[union-attr]
+                        self._stable(obs.output.box, job.frame),  # type: ignore[union-attr]
                         float(obs.output.score),  # type: ignore[union-attr]
                         self.world_s(obs.t_start_s),
                         self.world_s(obs.t_done_s),
@@ -387,16 +408,37 @@ class TrackingPipeline:
         return make(True, "")
 
     # ----- prediction ----------------------------------------------------------------------------------
-    def predict_at(self, t_clock_s: float) -> Prediction | None:
-        """The predictor's box at clock time ``t_clock_s``; None if not tracking or not finite."""
+    def _stable(self, box: Box, frame: Frame) -> Box:
+        if self._ego is None:
+            return box
+        pose = CameraPose.from_header(frame.header) if frame.header is not None else None
+        return self._ego.to_stable(box, pose or self._pose_now or self._ego.ref)
+
+    def predict_frames(self, target_frames: list[float]) -> list[Prediction] | None:
+        """Forecasts in image pixels for the camera attitude of the newest frame; None on failure."""
         if not self.active:
             return None
         try:
-            p = self.predictor.predict([self.frame_at(t_clock_s)])[0]
+            preds = self.predictor.predict(target_frames)
         except Exception as exc:  # reported and counted; the controller sends nothing this tick
             log.warning("predictor failed: %s: %s", type(exc).__name__, exc)
             self.stats.prediction_failures += 1
             return None
+        if self._ego is not None:
+            pose = self._pose_now or self._ego.ref
+            out = []
+            for p in preds:
+                box = self._ego.to_image(p.box, pose) if p.box.is_finite() else p.box
+                out.append(dataclasses.replace(p, box=box))
+            preds = out
+        return preds
+
+    def predict_at(self, t_clock_s: float) -> Prediction | None:
+        """The predictor's box at clock time ``t_clock_s``; None if not tracking or not finite."""
+        preds = self.predict_frames([self.frame_at(t_clock_s)])
+        if preds is None:
+            return None
+        p = preds[0]
         if not p.box.is_finite():
             self.stats.prediction_failures += 1
             return None
