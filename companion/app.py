@@ -112,7 +112,9 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
-    ego_motion: bool = True  # predict in a camera-rotation-free frame (frames with attitude headers)
+    # predict in a camera-rotation-free frame (frames with attitude headers); never for "none",
+    # which stays the plain latest tracker box
+    ego_motion: bool = True
 
 
 @dataclass
@@ -628,7 +630,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             predictor_latency_s=t.predictor_latency_ms / 1000.0,
             min_score=t.min_score,
             emulate_predictor_cost=not t.predictor.startswith("none"),
-            ego_motion=t.ego_motion,
+            ego_motion=t.ego_motion and not t.predictor.startswith("none"),  # none: the plain latest box
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)
