@@ -60,14 +60,13 @@ class SimRecorder:
         self.latest: FrameTruth | None = None
         self.latest_header: wire.FrameHeader | None = None
         self.tick: TickSeen | None = None
-        self.companion_done_tick: int = -1
         self.n_ground_truth = 0
+        self._gt_times_ns: list[int] = []
+        self._joined: list[FrameTruth] = []  # written frames, in order
         self.errors: list[str] = []
         self._subs = [
             session.declare_subscriber(self.keys.ground_truth, self._on_gt),
             session.declare_subscriber(self.keys.frames, self._on_frame),
-            session.declare_subscriber(self.keys.tick, self._on_tick),
-            session.declare_subscriber(self.keys.done("companion"), self._on_done),
         ]
 
     # zenoh callbacks (zenoh's threads) ---------------------------------------------------------
@@ -79,6 +78,7 @@ class SimRecorder:
             return
         with self._lock:
             self._gt[gt.frame_index] = gt
+            self._gt_times_ns.append(gt.t_capture_ns)
             self.n_ground_truth += 1
             self._flush_locked(final=False)
 
@@ -94,23 +94,30 @@ class SimRecorder:
             self.latest_header = hdr
             self._flush_locked(final=False)
 
-    def _on_tick(self, sample: Any) -> None:
-        try:
-            t = wire.LockstepTick.unpack(sample.payload.to_bytes())
-        except wire.WireError as exc:
-            self._error(f"lockstep tick: {exc}")
-            return
+    def note_tick(self, tick_index: int, t_ns: int) -> None:
         with self._lock:
-            self.tick = TickSeen(t.tick_index, t.t_ns)
+            self.tick = TickSeen(tick_index, t_ns)
 
-    def _on_done(self, sample: Any) -> None:
-        try:
-            d = wire.LockstepDone.unpack(sample.payload.to_bytes())
-        except wire.WireError as exc:
-            self._error(f"lockstep done: {exc}")
-            return
+    def count_frames(self, after_ns: int, upto_ns: int) -> int:
+        """How many frames (ground truth joined with its header) exposed in ``(after_ns, upto_ns]`` arrived."""
+        lo, hi = after_ns / 1e9, upto_ns / 1e9
         with self._lock:
-            self.companion_done_tick = max(self.companion_done_tick, d.tick_index)
+            n = 0
+            for t in reversed(self._joined):
+                if t.t_s <= lo:
+                    break
+                if t.t_s <= hi:
+                    n += 1
+            return n
+
+    def truth_at(self, t_ns: int) -> FrameTruth | None:
+        """The newest frame exposed at or before ``t_ns``."""
+        t = t_ns / 1e9
+        with self._lock:
+            for ft in reversed(self._joined):
+                if ft.t_s <= t:
+                    return ft
+            return None
 
     def _error(self, text: str) -> None:
         log.error("%s", text)
@@ -130,6 +137,7 @@ class SimRecorder:
             for k in [k for k in self._hdr if k <= idx]:
                 del self._hdr[k]
             self._writer.write(truth)
+            self._joined.append(truth)
             self.latest = truth
 
     # accessors for the runner -------------------------------------------------------------------
