@@ -165,3 +165,47 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     assert r.vehicle["down_m"] == -20.0 and r.status == "ACTIVE"
     # the replay source can re-run the flight's schedule
     assert [rec.t_capture_s for rec in ours.records] == sorted(rec.t_capture_s for rec in ours.records)
+
+
+def test_pvtpp_bench_eval_scores_a_flight(tmp_path, capsys):
+    """The flight log is a raw-results file: ``pvtpp bench eval`` scores it against annotations."""
+    from pvtpp.cli import main as pvtpp_main
+    from tests.companion.doubles import SyntheticCamera
+    from tests.companion.harness import make_rig
+
+    raw = tmp_path / "raw" / "test-blob"
+    raw.mkdir(parents=True)
+    log = raw / "flight.jsonl"
+    rig = make_rig(14745, 14746, log_path=log)
+    try:
+        rig.step(n=3)
+        rig.companion.request_track(rig.camera_src.true_box(0.0), rig.clock.now_s())
+        rig.step(n=200)
+        n_frames = rig.companion.newest.frame_index + 1
+    finally:
+        rig.close()
+    gt = tmp_path / "gt"
+    gt.mkdir()
+    cam = SyntheticCamera(None)
+    (gt / "flight.txt").write_text(
+        "".join("{},{},{},{}\n".format(*cam.true_box(i / 30).to_xywh()) for i in range(n_frames))
+    )
+    out = tmp_path / "report.json"
+    rc = pvtpp_main(
+        [
+            "bench",
+            "eval",
+            "--gt",
+            str(gt),
+            "--raw",
+            str(tmp_path / "raw"),
+            "--out",
+            str(out),
+            "--format",
+            "folder",
+        ]
+    )
+    assert rc == 0, capsys.readouterr()
+    report = json.loads(out.read_text())
+    scores = report["trackers"]["test-blob"]
+    assert min(scores["auc"]) > 0.7 and min(scores["dp"]) > 0.9  # the blob tracker is accurate
