@@ -138,8 +138,8 @@ class LogRecord:
 
     @property
     def latency_s(self) -> float:
-        """Tracker + predictor time for this frame."""
-        return (self.t_done_s - self.t_start_s) + self.predictor_latency_s
+        """Tracker + predictor time for this frame (``t_done_s`` includes the predictor's cost)."""
+        return self.t_done_s - self.t_start_s
 
 
 # field names accepted in a flight-log line (the raw-result schema, plus aliases older writers used)
@@ -167,8 +167,8 @@ def parse_log_record(d: Mapping[str, Any]) -> LogRecord:
     if isinstance(preds, Mapping):
         preds = [preds]
     preds = list(preds)
-    if d.get("pred_frame") is not None and d.get("pred_box_xywh") is not None:
-        # the companion's single forecast: the box the controller used, for frame pred_frame
+    if not preds and d.get("pred_frame") is not None and d.get("pred_box_xywh") is not None:
+        # older companion logs: one forecast, the box the controller used, for frame pred_frame
         preds.append(
             {"target_frame": d["pred_frame"], "box_xywh": d["pred_box_xywh"], "t_made_s": d.get("t_done_s")}
         )

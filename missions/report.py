@@ -19,8 +19,9 @@ How each number is computed (also in docs/missions.md):
   target is out of view or the estimate does not overlap it (IoU 0), each counted once.
 * ``follow_distance_rmse_m``: RMSE of (horizontal vehicle-target distance - standoff_m) over the
   evaluated frames with a known vehicle position.
-* ``latency_ms``: median and 90th percentile of tracker + predictor time (``t_done_s - t_start_s``
-  plus any separately logged predictor time) of the flight-log records in the evaluated window.
+* ``latency_ms``: median and 90th percentile of tracker + predictor time (``t_done_s - t_start_s``;
+  the companion's ``t_done_s`` includes the predictor's cost) of the flight-log records that
+  started within the evaluated window.
 """
 
 from __future__ import annotations

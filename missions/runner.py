@@ -523,18 +523,28 @@ def _fly_realtime(flight: Flight) -> None:
     flight.flush_camera()
 
 
-def _wait(flight: Flight, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
+def _wait_supervised(
+    sup: Supervisor,
+    clock: Clock,
+    what: str,
+    predicate: Callable[[], bool],
+    timeout_s: float,
+    phase: str = "start",
+) -> None:
     """Wall-bounded wait that keeps checking the children (supervision only, not mission time)."""
-    clock = flight.clock
     t_end = clock.now_s() + timeout_s
     while not predicate():
-        flight.sup.check()
+        sup.check()
         if clock.now_s() > t_end:
-            raise MissionError(f"{what} (waited {timeout_s:.0f} s, phase {flight.state.phase})")
+            raise MissionError(f"{what} (waited {timeout_s:.0f} s, phase {phase})")
         clock.wait_until(clock.now_s() + 0.0005)
 
 
-def _fly_lockstep(flight: Flight, session: Any, out: Path, opts: RunnerOptions) -> None:
+def _wait(flight: Flight, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
+    _wait_supervised(flight.sup, flight.clock, what, predicate, timeout_s, flight.state.phase)
+
+
+def _fly_lockstep(flight: Flight, session: Any, pub: Any, opts: RunnerOptions) -> None:
     """Take part in the simulator's lockstep as participant ``mission`` (see :class:`Flight`)."""
     import queue
 
@@ -554,7 +564,6 @@ def _fly_lockstep(flight: Flight, session: Any, out: Path, opts: RunnerOptions) 
     )
     ticks: queue.Queue[bytes] = queue.Queue()
     sub = session.declare_subscriber(k.tick, lambda sample: ticks.put(sample.payload.to_bytes()))
-    pub = session.declare_publisher(k.done(_MISSION_PARTICIPANT))
     try:
         # tick 0 may have gone out before we listened; nothing is ever sent at tick 0, so answer it now
         pub.put(wire.LockstepDone(0, 0, _MISSION_PARTICIPANT_ID).pack())
@@ -650,6 +659,18 @@ def run_mission(
         sup.start(
             ManagedProcess("flight-sim", sim_argv(spec, ports, out, opts), out / "flight_sim.log", env=env)
         )
+        done_pub = None
+        if spec.clock == "lockstep":
+            # start the companion only once we reach the simulator's lockstep (our done publisher
+            # matches its subscriber): then nobody is still connecting when the ticks begin
+            done_pub = session.declare_publisher(wire.keys().done(_MISSION_PARTICIPANT))
+            _wait_supervised(
+                sup,
+                clock,
+                "the simulator's lockstep did not come up on zenoh",
+                lambda: done_pub.matching_status.matching,
+                opts.connect_timeout_s,
+            )
         sup.start(
             ManagedProcess(
                 "companion",
@@ -662,8 +683,8 @@ def run_mission(
         if on_started is not None:
             on_started(sup)
         flight = Flight(spec, gcs, recorder, sup, clock, opts)
-        if spec.clock == "lockstep":
-            _fly_lockstep(flight, session, out, opts)
+        if done_pub is not None:
+            _fly_lockstep(flight, session, done_pub, opts)
         else:
             _fly_realtime(flight)
     except ChildExited as exc:

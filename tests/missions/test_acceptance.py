@@ -1,0 +1,113 @@
+"""Issue 8 acceptance: real `flight-sim serve` and `companion run` processes, lockstep, loopback.
+
+One module-scoped set of flights (three short follow-car missions at the Xavier SiamRPN++ Mobile
+45 ms profile): pvtpp-m twice (determinism) and none once (the comparison).
+"""
+
+import json
+import math
+import statistics
+
+import pytest
+
+from missions.demo import DEMO_COMPANION_SET, library_spec_path
+from missions.records import read_flight_log, read_truth
+from missions.runner import RunnerOptions, RunnerPorts, run_mission
+from missions.spec import load_spec, validate_spec
+
+FOLLOW_S = 8.0
+
+
+def _fly(tmp_path_factory, predictor, i):
+    path = library_spec_path("follow-car")
+    spec = validate_spec(
+        load_spec(
+            path, [f"duration_s={FOLLOW_S}", "tracker.name=opencv-mil-v1", f"predictor.name={predictor}"]
+        ),
+        str(path),
+    )
+    assert spec.latency_spec.profile == "xavier-siamrpn-mobile-v1" and spec.clock == "lockstep"
+    out = tmp_path_factory.mktemp(f"{predictor}-{i}")
+    opts = RunnerOptions(
+        ports=RunnerPorts.block(14870 + 5 * i, 17671 + i),
+        extra_companion_args=tuple(a for kv in DEMO_COMPANION_SET for a in ("--set", kv)),
+        land_timeout_sim_s=1.0,
+    )
+    res = run_mission(spec, out, opts)
+    assert res.exit_code == 0, (res.summary.get("failure"), (out / "companion.log").read_text()[-2000:])
+    return out
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    return {
+        "pvtpp-m": _fly(tmp_path_factory, "pvtpp-m", 0),
+        "pvtpp-m-again": _fly(tmp_path_factory, "pvtpp-m", 1),
+        "none": _fly(tmp_path_factory, "none", 2),
+    }
+
+
+def _summary(d):
+    return json.loads((d / "summary.json").read_text())
+
+
+def test_summary_matches_the_flight_log(flights):
+    d = flights["pvtpp-m"]
+    s = _summary(d)
+    assert s["failure"] is None and s["problems"] == []
+    lo, hi = s["frames"]["eval_first"], s["frames"]["eval_last"]
+    truth = {t.frame_index: t for t in read_truth(d / "ground_truth.jsonl")}
+    recs = read_flight_log(d / "flight_log.jsonl")
+    assert len(recs) > 50 and hi - lo + 1 == pytest.approx(FOLLOW_S * 30, abs=2)
+    # independent recomputation: the estimate for frame i is what the companion knew before frame i+1
+    init = s["acquisition"]["box_xywh"]
+    cles = []
+    forecasts = [
+        (p.t_made_s, k, round(p.target_frame), p.box) for k, r in enumerate(recs) for p in r.predictions
+    ]
+    for i in range(lo, hi + 1):
+        nxt = truth[i + 1].t_s if i + 1 in truth else truth[i].t_s + 1 / 30
+        fc = [f for f in forecasts if f[2] == i and f[0] < nxt - 1e-9 and f[3] is not None]
+        raw = [r for r in recs if r.t_done_s < nxt - 1e-9]
+        if fc:
+            b = sorted(fc, key=lambda f: (f[0], f[1]))[-1][3]
+        elif raw:
+            b = max(raw, key=lambda r: r.t_done_s).box
+        else:
+            b = None
+        g = truth[i].box
+        if b is None:
+            cx, cy = init[0] + init[2] / 2, init[1] + init[3] / 2
+        else:
+            cx, cy = b.cx_px, b.cy_px
+        cles.append(math.hypot(cx - g.cx_px, cy - g.cy_px))
+    assert s["cle_mean_px"] == pytest.approx(statistics.fmean(cles), rel=1e-9)
+    assert s["cle_median_px"] == pytest.approx(statistics.median(cles), rel=1e-9)
+    assert s["dp20"] == pytest.approx(sum(c <= 20 for c in cles) / len(cles))
+    t_lo, t_hi = truth[lo].t_s, truth[hi].t_s
+    lat = [(r.t_done_s - r.t_start_s) * 1000 for r in recs if t_lo - 1e-9 <= r.t_start_s <= t_hi + 1e-9]
+    assert s["frames"]["processed"] == len(lat)
+    assert s["latency_ms"]["median"] == pytest.approx(statistics.median(lat))
+    # the emulated Xavier SiamRPN++ Mobile profile (~45 ms) plus the predictor's cost
+    assert 40.0 < s["latency_ms"]["median"] < 70.0
+    assert 0.0 < s["auc"] <= 1.0 and s["target_in_view_ratio"] == 1.0
+    assert s["follow_distance_rmse_m"] is not None and s["follow_distance_rmse_m"] > 0.0
+    assert (d / "cle.png").exists() and (d / "trajectory.png").exists()
+
+
+def test_same_spec_and_seed_give_identical_summaries(flights):
+    a, b = flights["pvtpp-m"], flights["pvtpp-m-again"]
+    assert _summary(a) == _summary(b)
+    # and the companion's flight logs agree record for record (the header names its own paths)
+    la = (a / "flight_log.jsonl").read_text().splitlines()[1:]
+    lb = (b / "flight_log.jsonl").read_text().splitlines()[1:]
+    assert la == lb and len(la) > 50
+
+
+def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
+    none, pm = _summary(flights["none"]), _summary(flights["pvtpp-m"])
+    assert none["failure"] is None
+    assert pm["cle_mean_px"] < none["cle_mean_px"]
+    # on this short, calm flight DP@20 is saturated (1.0) for both; AUC shows the difference too
+    assert pm["dp20"] >= none["dp20"]
+    assert pm["auc"] > none["auc"]
