@@ -21,7 +21,7 @@ OVERRIDDEN = None
 
 def main(argv: Sequence[str] | None = None) -> int:
     global OVERRIDDEN
-    p = argparse.ArgumentParser(prog="missions.sim_entry", add_help=False)
+    p = argparse.ArgumentParser(prog="missions.sim_entry", add_help=False, allow_abbrev=False)
     p.add_argument("--scenario-override", required=True, help="JSON file with the scenario changes")
     p.add_argument("--module", default="flight_sim.cli", help="the simulator CLI module")
     args, rest = p.parse_known_args(argv)
