@@ -107,3 +107,25 @@ def test_scenario_rejects_a_path_shorter_than_the_run():
         sc.override({"duration_s": 400.0})
     with pytest.raises(ConfigError, match="below the ground"):
         sc.override({"vehicle_start_ned_m": [0.0, 0.0, 5.0]})
+
+
+@pytest.mark.parametrize("sid", SCENARIOS.ids())
+def test_chase_ground_truth_over_the_whole_run(sid):
+    """Over the scenario's duration, from the scripted chase camera, the ground truth stays sane."""
+    from flight_sim.scene.chase import ChaseCamera
+
+    sc = get_scenario(sid)
+    world = World(sc)
+    chase = ChaseCamera(world)
+    seen = 0
+    times = np.arange(0.0, sc.duration_s, 0.25)
+    for t in times:
+        gt = world.ground_truth(chase.pose(float(t)), float(t))
+        if gt.visibility == Visibility.OUT_OF_VIEW:
+            assert math.isnan(gt.x_px) and gt.visible_fraction == 0.0
+            continue
+        seen += 1
+        assert gt.x_px >= 0.0 and gt.x_px + gt.w_px <= 640.0 + 1e-6 and gt.w_px > 0
+        assert gt.y_px >= 0.0 and gt.y_px + gt.h_px <= 480.0 + 1e-6 and gt.h_px > 0
+        assert 0.0 < gt.visible_fraction <= 1.0
+    assert seen / len(times) >= (0.75 if sc.occluders else 0.98)
