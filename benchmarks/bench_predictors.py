@@ -4,7 +4,8 @@ Measured side by side in one run, on this machine's CPU with 2 torch threads, ba
 ``torch.no_grad``: the median over ``--repeats`` timed calls after a warm-up. Also the full
 ``predict`` step of the ``pvtpp-m`` predictor (history to boxes) and of ``kf``. The ratio to the
 tracker uses the default registered tracker's ``track`` step on a 640×480 frame when a tracker is
-registered (``pvtpp list trackers``); otherwise that column says so.
+registered and loadable (``pvtpp list trackers``), else SiamRPN++ MobileNetV2 with random weights
+(the same compute), on a random frame.
 
 Run (from the repository root):  nice -n 10 python -m benchmarks.bench_predictors [--repeats 200] [--threads 2]
 """
@@ -30,10 +31,13 @@ def _median_ms(fn, repeats: int, warmup: int = 10) -> float:
     return 1000.0 * statistics.median(times)
 
 
-def _tracker_step_ms(repeats: int) -> tuple[str, float] | None:
+def _tracker_step_ms(repeats: int, threads: int) -> tuple[str, float] | None:
+    import torch
+
     from pvtpp.registries import TRACKERS
 
-    for tid in ("siamrpn-mobilev2", "siamrpn", "gt-noise"):
+    # the default tracker; SiamRPN++ MobileNetV2 (random weights time the same) if it cannot load
+    for tid in ("default", "siamrpn-mobilev2-v1"):
         if tid in TRACKERS:
             try:
                 tracker = TRACKERS.load(tid)()
@@ -45,6 +49,7 @@ def _tracker_step_ms(repeats: int) -> tuple[str, float] | None:
             rng = np.random.default_rng(0)
             frame = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
             tracker.init(frame, Box(300, 220, 40, 40))
+            torch.set_num_threads(threads)
             return tid, _median_ms(
                 lambda tracker=tracker, frame=frame: tracker.track(frame), max(10, repeats // 10), warmup=3
             )
@@ -91,13 +96,15 @@ def main(argv: list[str] | None = None) -> int:
             pred.predict([f + 1, f + 2, f + 3])
 
         steps[pid] = _median_ms(one, args.repeats)
-    tracker = _tracker_step_ms(args.repeats)
+    tracker = _tracker_step_ms(args.repeats, args.threads)
 
     print(f"threads={args.threads}, batch 1, median of {args.repeats} calls")
-    print("| network | MACs | forward (ms) |")
-    print("|---|---|---|")
+    t_ms = f" ({tracker[0]}: {tracker[1]:.1f} ms per track step)" if tracker else ""
+    print(f"| network | MACs | forward (ms) | share of the tracker step{t_ms} |")
+    print("|---|---|---|---|")
     for name, macs, ms in rows:
-        print(f"| {name} | {macs / 1e6:.3f} M | {ms:.3f} |")
+        share = f"{100 * ms / tracker[1]:.2f} %" if tracker else "no tracker registered"
+        print(f"| {name} | {macs / 1e6:.3f} M | {ms:.3f} | {share} |")
     print()
     print("| predictor step (update + predict 3 offsets) | ms | ratio to tracker step |")
     print("|---|---|---|")

@@ -38,6 +38,9 @@ __all__ = [
     "xcorr_depthwise",
 ]
 
+#: while count_macs runs, the batched head product adds its MACs here
+_MAC_COUNT: list[int] = []
+
 MOTION_INPUT_DIM = 8  # [dx/w, dy/h, log w ratio, log h ratio] and the same divided by the frame gap
 
 
@@ -94,8 +97,13 @@ def _init_weights(root: nn.Module, zero_conv1d_bias: bool) -> None:
 
 
 def _decode(cue: torch.Tensor, heads: nn.ModuleList, decoder: nn.Sequential) -> torch.Tensor:
-    """B×h2 cue -> B×N×4: one linear head per future offset, then the shared decoder."""
-    return decoder(torch.stack([h(cue) for h in heads], dim=1))
+    """B×h2 cue -> B×N×4: one linear head per future offset (applied as one batched product),
+    then the shared decoder."""
+    weight = torch.stack([h.weight for h in heads])  # N×h3×h2
+    bias = torch.stack([h.bias for h in heads])  # N×h3
+    if _MAC_COUNT:
+        _MAC_COUNT[-1] += cue.shape[0] * weight.numel()
+    return decoder(torch.einsum("bi,noi->bno", cue, weight) + bias)
 
 
 def _check(name: str, x: torch.Tensor, dims: int) -> None:
@@ -287,13 +295,20 @@ def count_macs(module: nn.Module, *inputs: torch.Tensor) -> int:
                 k *= s
             total += out.numel() * (m.in_channels // m.groups) * k
 
-    handles = [m.register_forward_hook(hook) for m in module.modules() if not list(m.children())]
+    heads = {id(h) for m in module.modules() if isinstance(m, nn.ModuleList) for h in m}
+    handles = [
+        m.register_forward_hook(hook)
+        for m in module.modules()
+        if not list(m.children()) and id(m) not in heads
+    ]
+    _MAC_COUNT.append(0)
     try:
         with torch.no_grad():
             module(*inputs)
     finally:
         for h in handles:
             h.remove()
+        total += _MAC_COUNT.pop()
     # the depth-wise correlation is a functional conv: count it separately
     if isinstance(module, _VisualEncoder) and len(inputs) >= 2:
         search = inputs[-1]

@@ -1,11 +1,11 @@
-# The motion-factor ablation (raw motion as the target) of the shipped P_M (weights/pvtpp_m_raw.pt). Reproduce (about 3 minutes on 2 cores):
+# The motion-factor ablation (raw motion as the target) of the shipped P_M (weights/pvtpp_m_raw.pt). Reproduce (about 5 minutes on the shared 2-core box):
 #   nice -n 10 python -m pvtpp.cli train --config pvtpp/predictors/weights/pvtpp_m_raw.yaml \
 #       --out pvtpp/predictors/weights/pvtpp_m_raw.pt --no-progress
 # Official P_M settings (LB_v5: AdamW lr 0.01, weight decay 1e-4, grad clip 10, batch 128, 10000
 # samples per epoch, k = 3) except:
 # * N = 12 heads and stride 3 + 1 +- 2 frames, so that it bridges the frame gaps of trackers up to
 #   ~166 ms per frame (the paper sets N from the largest skipped-frame count of its tracker);
-# * 40 epochs, x0.1 at 20/30/35 (the official 100-epoch schedule has decayed to 1e-6 by epoch 50);
+# * lr x0.1 at epochs 50/75/90 of 100 (the official 15/30/40/50/80 has decayed to 1e-6 by epoch 50);
 # * data: the project's synthetic sequences (pvtpp.data.synthetic, seed 1, 200 x 300 frames) plus
 #   200 smooth trajectories (pvtpp.train.trajectories, seed 2); half of the samples get tracker-like
 #   noise on their input boxes (centre 0.03 x size, log-size 0.03), as the gt-noise tracker's.
@@ -23,5 +23,5 @@ data:
   seed: 1
   smooth_extra: 200
 optim:
-  epochs: 40
-  decay_epochs: [20, 30, 35]
+  epochs: 100
+  decay_epochs: [50, 75, 90]
