@@ -111,6 +111,9 @@ class TrainConfig:
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
-    features: Literal["random", "tracker"] = "random"  # P_V / P_MV feature source
+    #: P_V / P_MV feature source: seeded random tensors, or crops through a tracker's backbone + neck
+    features: Literal["random", "tracker"] = "random"
+    tracker: str = "siamrpn-mobilev2-v1"  # registry id (features: tracker)
+    tracker_checkpoint: str = ""
     seed: int = 123456
     threads: int = 1

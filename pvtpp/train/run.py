@@ -45,6 +45,25 @@ def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
     return trajs
 
 
+def _tracker_features(cfg: TrainConfig, device: str) -> Any:
+    """Features from the configured tracker's frozen backbone and trainable neck on the project's
+    synthetic frames (the readers of the real training sets give boxes only)."""
+    from pvtpp.data.synthetic import make_synthetic
+    from pvtpp.registries import TRACKERS
+    from pvtpp.train.features import TrackerFeatureSource
+
+    d = cfg.data
+    if d.source != "synthetic" or d.smooth_extra:
+        raise ValueError("features='tracker' needs images: use data.source=synthetic and data.smooth_extra=0")
+    factory = TRACKERS.load(cfg.tracker)
+    tracker = factory(checkpoint=cfg.tracker_checkpoint) if cfg.tracker_checkpoint else factory()
+    model = getattr(tracker, "model", None)
+    if model is None:
+        raise ValueError(f"tracker {cfg.tracker!r} has no .model with backbone and neck")
+    ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
+    return TrackerFeatureSource(model.to(device), list(ds), neck_lr=cfg.optim.neck_lr)
+
+
 def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]]]:
     """(model, actor, parameter groups)."""
     from pvtpp.train import actors
@@ -63,11 +82,10 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
     groups: list[dict[str, Any]] = [{"params": list(model.parameters()), "lr": cfg.optim.lr}]
     if n.kind == "motion":
         return model, actors.MotionActor(model, n.motion_factor, device), groups
-    if cfg.features != "random":
-        raise ValueError(
-            "features='tracker' needs a tracker providing SiamRPN++ neck features, which is not wired in yet"
-        )
-    feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
+    if cfg.features == "tracker":
+        feats = _tracker_features(cfg, device)
+    else:
+        feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
     groups += feats.param_groups()
     w = cfg.loss
     if n.kind == "visual":
@@ -144,6 +162,13 @@ def train(
         if cfg.net.kind == "kalman":
             return {"format": KALMAN_FORMAT, **model.diagonals(), "state_dict": model.state_dict(), **common}
         sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
+        feats = getattr(actor, "features", None)
+        if feats is not None and hasattr(feats, "model"):
+            # joint training changed the tracker's neck: keep it, in pysot naming (neck.*)
+            common["tracker"] = cfg.tracker
+            common["tracker_state_dict"] = {
+                f"neck.{k}": v.detach().cpu() for k, v in feats.model.neck.state_dict().items()
+            }
         return {
             "format": PROJECT_FORMAT,
             "kind": cfg.net.kind,
@@ -163,6 +188,10 @@ def train(
             model.load_state_dict(ckpt["state_dict"])
         else:
             model.load_state_dict({k[len("predictor.") :]: v for k, v in ckpt["state_dict"].items()})
+            feats = getattr(actor, "features", None)
+            if "tracker_state_dict" in ckpt and feats is not None and hasattr(feats, "model"):
+                neck = {k[len("neck.") :]: v for k, v in ckpt["tracker_state_dict"].items()}
+                feats.model.neck.load_state_dict(neck)
         trainer.load_state(ckpt)
         log.info("resuming %s after epoch %d", out_path, trainer.state.epoch)
     trainer.fit()
