@@ -171,6 +171,7 @@ class CompanionStats:
     track_requests: int = 0
     stop_requests: int = 0
     records: int = 0
+    log_errors: int = 0
 
 
 def _r(v: float) -> float | None:
@@ -524,7 +525,12 @@ class Companion:
                 clock_offset_s=round(offset, 9),
             )
             if self.log_writer is not None:
-                self.log_writer.write(rec)
+                try:
+                    self.log_writer.write(rec)
+                except ValueError as exc:  # a non-finite value slipped into a record: say which
+                    self.stats.log_errors += 1
+                    log.error("flight-log record for frame %d not written: %s", o.frame_index, exc)
+                    continue
             self.stats.records += 1
         self._pending_cmds = []
 
