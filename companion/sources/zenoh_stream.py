@@ -47,6 +47,18 @@ def parse_zenoh_url(url: str, namespace: str = "pvtpp") -> ZenohUrl:
     return ZenohUrl(f"tcp/{host}:{port}", key, listen)
 
 
+class CaptureSync:
+    """Maps a sender's capture times onto our clock: ``t_capture + min(arrival - capture)`` over
+    the last ``window`` frames (never later than arrival; follows a drifting sender clock)."""
+
+    def __init__(self, window: int = 30) -> None:
+        self._d: collections.deque[float] = collections.deque(maxlen=max(1, int(window)))
+
+    def stamp(self, t_arrival_s: float, t_capture_s: float) -> float:
+        self._d.append(t_arrival_s - t_capture_s)
+        return t_capture_s + min(self._d)
+
+
 class ZenohFrameSource(FrameSource):
     """Subscribes to the frame key; frames are decoded in :meth:`poll` (bad payloads are counted).
 
@@ -76,7 +88,7 @@ class ZenohFrameSource(FrameSource):
         super().__init__(expected_hw)
         if stamp not in ("sender", "synced", "arrival"):
             raise SourceError(f"zenoh source: stamp must be 'sender', 'synced' or 'arrival', got {stamp!r}")
-        self._sync: collections.deque[float] = collections.deque(maxlen=max(1, int(sync_window)))
+        self._sync = CaptureSync(sync_window)
         self.url = parse_zenoh_url(url, namespace)
         self.clock = clock
         self.stamp = stamp
@@ -142,8 +154,7 @@ class ZenohFrameSource(FrameSource):
             elif self.stamp == "arrival":
                 t = t_arrival
             else:
-                self._sync.append(t_arrival - header.t_capture_s)
-                t = header.t_capture_s + min(self._sync)
+                t = self._sync.stamp(t_arrival, header.t_capture_s)
             out.append(RawFrame(header.frame_index, t, image, header))
         return out
 

@@ -165,24 +165,12 @@ def test_bad_urls_are_named():
 
 
 def test_synced_stamps_follow_a_drifting_sender():
-    from companion.sources.zenoh_stream import ZenohFrameSource
+    from companion.sources.zenoh_stream import CaptureSync
 
-    clock = VirtualClock()
-    src = ZenohFrameSource.__new__(ZenohFrameSource)  # exercise the stamping without a session
-    import collections
-    import threading
-
-    from companion.sources.base import FrameSource
-
-    FrameSource.__init__(src)
-    src.stamp, src.clock = "synced", clock
-    src._sync = collections.deque(maxlen=5)
-    src._queue, src._lock, src._overflow = collections.deque(), threading.Lock(), 0
-    img = np.zeros((48, 64, 3), np.uint8)
+    sync = CaptureSync(window=5)
     # the sender's clock runs at half speed: capture i/30 arrives at 2 i/30 on ours
-    for i in range(20):
-        src._queue.append((2 * i / 30, encode_frame(header(i), img)))
-    f = src.poll()
-    lag = [x.t_capture_s - 2 * x.frame_index / 30 for x in f]
+    stamps = [sync.stamp(2 * i / 30, i / 30) for i in range(20)]
+    lag = [t - 2 * i / 30 for i, t in enumerate(stamps)]
     assert all(v <= 1e-9 for v in lag)  # never after arrival
     assert lag[-1] > -0.2  # followed within the window (a global min would lag by 0.63 s)
+    assert stamps[1] - stamps[0] == pytest.approx(1 / 30)  # sender intervals kept inside the window
