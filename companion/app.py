@@ -216,7 +216,6 @@ class Companion:
         self._t_next_follow: float | None = None
         self._pending_cmds: list[dict[str, Any]] = []
         self._auto_started = False
-        self._lost_reported = False
 
     # ----- inputs ------------------------------------------------------------------------------------
     def intrinsics(self) -> CameraIntrinsics | None:
@@ -280,7 +279,6 @@ class Companion:
         self.track_mode = mode
         self.gimbal_ctrl.reset()
         self.supervisor.start(now_s)
-        self._lost_reported = False
         return True
 
     def request_stop(self, now_s: float, why: str = "stop command") -> None:
@@ -294,7 +292,8 @@ class Companion:
 
     def _handle_request(self, req: object, now_s: float) -> None:
         if self.newest is None and not isinstance(req, StopRequest):
-            self.request_track(Box(0, 0, 1, 1), now_s)  # reports "no frame"
+            log.warning("track request before any frame arrived: ignored")
+            self._say("track: no video frame yet")
             return
         if isinstance(req, TrackRectRequest):
             self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "rectangle")
