@@ -21,12 +21,18 @@ pytestmark = pytest.mark.slow
 
 
 def fly(
-    tmp: Path, name: str, zport: int, mport: int, predictor: str = "pvtpp-m", seconds: float = 6.0
+    tmp: Path,
+    name: str,
+    zport: int,
+    mport: int,
+    predictor: str = "pvtpp-m",
+    seconds: float = 6.0,
+    scenario: str = "follow-car-v0",
 ) -> Path:
     env = {**os.environ, "MAVLINK20": "1"}
     log = tmp / f"{name}.jsonl"
     sim = subprocess.Popen(
-        [sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--scenario", "follow-car-v0",
+        [sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--scenario", scenario,
          "--mavlink", f"udpout:127.0.0.1:{mport}", "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
          "--lockstep-participant", "companion", "--duration", str(seconds)],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -71,3 +77,19 @@ def test_lockstep_flight_keeps_the_target_centred_follows_and_reproduces(tmp_pat
     assert north[-1] - north[0] > 10.0, "the vehicle did not follow the car"
     cle = [r.cle_pred_px for r in rec if r.cle_pred_px is not None]
     assert sum(cle) / len(cle) < 15.0
+
+
+def mean_used_cle(log: Path) -> float:
+    cle = [r.cle_pred_px for r in read_flight_log(log).records if r.cle_pred_px is not None]
+    assert len(cle) > 100
+    return sum(cle) / len(cle)
+
+
+def test_pvtpp_m_beats_none_through_a_u_turn(tmp_path):
+    """45 ms emulated latency, a car making a tight U-turn: the latency-aware CLE of the box the
+    controller used is lower with pvtpp-m than with none. (Lockstep makes this deterministic. On
+    the straight-road, stop-and-go and walking-person scenarios it does not hold with the MIL
+    tracker: see docs/companion.md.)"""
+    none = mean_used_cle(fly(tmp_path, "none", 17633, 14769, "none", 10.0, "follow-car-uturn-v0"))
+    pvtpp = mean_used_cle(fly(tmp_path, "pvtpp", 17634, 14771, "pvtpp-m", 10.0, "follow-car-uturn-v0"))
+    assert pvtpp < none, f"pvtpp-m {pvtpp:.2f} px vs none {none:.2f} px"
