@@ -68,7 +68,19 @@ def parse_participant(text: str) -> Participant:
 @dataclass
 class _Inbox:
     msgs: list = field(default_factory=list)
-    last_seq: int | None = None
+    #: per MAVLink source (sysid, compid): the last sequence number applied
+    last_seq: dict = field(default_factory=dict)
+
+    def order(self, msgs: list) -> list:
+        """Each source's messages in sequence order (mod 256 from its last applied), sources by id."""
+
+        def key(m):
+            src = (m.get_srcSystem(), m.get_srcComponent())
+            last = self.last_seq.get(src)
+            base = 0 if last is None else (last + 1) % 256
+            return (src, (m.get_seq() - base) % 256)
+
+        return sorted(msgs, key=key)
 
 
 class Lockstep:
@@ -86,11 +98,17 @@ class Lockstep:
 
         if len({p.name for p in participants}) != len(participants):
             raise ValueError("lockstep participant names must be unique")
-        if sum(p.sysid is None for p in participants) > 0 and len(participants) > 1:
-            raise ValueError("with several lockstep participants each needs NAME=SYSID[:COMPID]")
+        if sum(p.sysid is None for p in participants) > 1:
+            raise ValueError(
+                "at most one lockstep participant may be a bare NAME (it owns every MAVLink source the "
+                "others do not); give the rest as NAME=SYSID[:COMPID]"
+            )
+        # explicit identities are matched first, the bare-name participant (if any) takes the rest
+        self._match_order = sorted(participants, key=lambda p: p.sysid is None)
         self.participants = participants
         self.timeout_s = timeout_s
         self.keys = keys(namespace)
+        self._session = session
         self._pub = session.declare_publisher(
             self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
         )
@@ -123,8 +141,14 @@ class Lockstep:
             self._done[(name, done.tick_index)] = done
             self._cond.notify_all()
 
-    def wait_for_participants(self, timeout_s: float | None = None) -> None:
-        """Block until someone subscribes to the tick key (every participant must, before tick 0)."""
+    def wait_for_participants(self, timeout_s: float | None = None, peers_grace_s: float = 10.0) -> None:
+        """Block until the participants are there, before anything of tick 0 goes out.
+
+        Required: someone subscribes to the tick key (within ``timeout_s``, else
+        :class:`LockstepTimeout`). Then, for up to ``peers_grace_s``, wait until as many zenoh peer
+        sessions are connected as there are participants (each normally has its own session), so a
+        participant that connects a little later than the first does not miss frame 0.
+        """
         if not self.participants:
             return
         limit = self.timeout_s if timeout_s is None else timeout_s
@@ -137,7 +161,22 @@ class Lockstep:
                     f"(expected: {names})"
                 )
             time.sleep(0.01)
-        time.sleep(0.05)  # let the participant's other declarations (frames, ground truth) propagate
+        want = len(self.participants)
+        t_grace = time.monotonic() + min(peers_grace_s, limit)
+        while (n := self._n_peers()) < want:
+            if time.monotonic() > t_grace:
+                log.warning(
+                    "lockstep: %d zenoh peer(s) connected for %d participants; starting anyway", n, want
+                )
+                break
+            time.sleep(0.01)
+        time.sleep(0.2)  # let the participants' declarations (frames, ground truth, ticks) propagate
+
+    def _n_peers(self) -> int:
+        try:
+            return len(list(self._session.info.peers_zid()))
+        except (AttributeError, RuntimeError):
+            return len(self.participants)  # cannot tell: do not wait
 
     def publish_tick(self, tick: LockstepTick) -> None:
         self._pub.put(tick.pack())
@@ -145,7 +184,7 @@ class Lockstep:
     def sort_incoming(self, msgs: list) -> None:
         for m in msgs:
             src = (m.get_srcSystem(), m.get_srcComponent())
-            for p in self.participants:
+            for p in self._match_order:
                 if p.owns(src):
                     self._inbox[p.name].msgs.append(m)
                     break
@@ -183,9 +222,8 @@ class Lockstep:
             with self._cond:
                 d = self._done.pop((p.name, tick_index))
             inbox = self._inbox[p.name]
-            base = 0 if inbox.last_seq is None else (inbox.last_seq + 1) % 256
-            msgs = sorted(inbox.msgs, key=lambda m: (m.get_seq() - base) % 256)
-            take, rest = msgs[: d.n_mavlink], msgs[d.n_mavlink :]
+            # messages from one source arrive in order over loopback UDP: the first n are this tick's
+            take, rest = inbox.msgs[: d.n_mavlink], inbox.msgs[d.n_mavlink :]
             if rest:
                 log.warning(
                     "%s sent %d more MAVLink messages than announced for tick %d",
@@ -193,9 +231,10 @@ class Lockstep:
                     len(rest),
                     tick_index,
                 )
+            take = inbox.order(take)
             inbox.msgs = rest
-            if take:
-                inbox.last_seq = take[-1].get_seq()
+            for m in take:
+                inbox.last_seq[(m.get_srcSystem(), m.get_srcComponent())] = m.get_seq()
             out.extend(take)
         return out
 
