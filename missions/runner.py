@@ -85,6 +85,7 @@ class RunnerOptions:
     ack_timeout_s: float = 30.0  # wall: waiting for a COMMAND_ACK
     takeoff_timeout_sim_s: float = 60.0
     land_timeout_sim_s: float = 30.0
+    acquire_timeout_sim_s: float = 30.0
     stop_timeout_s: float = 10.0
     wait_landed: bool = True
     autopilot: str = "px4"
@@ -408,6 +409,10 @@ class Flight:
                     f"(wanted {self.spec.control.altitude_m} m)"
                 )
         elif st.phase == "acquire":
+            if t_s - st.phase_times[-1][1] > self.opts.acquire_timeout_sim_s:
+                raise MissionError(
+                    f"acquire: the target was not in view for {self.opts.acquire_timeout_sim_s:.0f} s"
+                )
             if self._acquisition_box(truth) is not None:
                 # the box is taken from the newest ground truth when the command actually goes out
                 self._camera(
@@ -474,6 +479,8 @@ def summarize_run(
         last = [t.frame_index for t in truth if t.frame_index >= state.acquisition_frame and t.t_s <= end_t]
         if last:
             eval_frames = (state.acquisition_frame, max(last))
+    # paths inside the run directory are given relative to it, so summaries of two runs compare equal
+    problems = [p.replace(f"{out_dir}/", "") for p in problems]
     meta = {
         "mission": spec.name,
         "scenario": spec.scenario,

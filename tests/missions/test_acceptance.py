@@ -111,3 +111,37 @@ def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
     # on this short, calm flight DP@20 is saturated (1.0) for both; AUC shows the difference too
     assert pm["dp20"] >= none["dp20"]
     assert pm["auc"] > none["auc"]
+
+
+def test_companion_killed_mid_mission_is_reported(tmp_path):
+    """kill -9 the real companion during the follow phase of a lockstep flight."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from missions.procs import Supervisor
+
+    path = library_spec_path("follow-car")
+    spec = load_spec(path, ["duration_s=20", "tracker.name=opencv-mil-v1"])
+    log_path = tmp_path / "flight_log.jsonl"
+
+    def killer(sup: Supervisor):
+        def run():
+            t_end = time.monotonic() + 120
+            while time.monotonic() < t_end:
+                if log_path.exists() and len(log_path.read_text().splitlines()) > 30:
+                    os.kill(sup.children[1].pid, signal.SIGKILL)
+                    return
+                time.sleep(0.05)
+
+        threading.Thread(target=run, daemon=True).start()
+
+    opts = RunnerOptions(ports=RunnerPorts.block(14885, 17689), land_timeout_sim_s=1.0)
+    res = run_mission(spec, tmp_path, opts, on_started=killer)
+    assert res.exit_code == 1
+    f = res.summary["failure"]
+    assert f == {"kind": "process-exited", "process": "companion", "returncode": -9, "phase": "follow"}
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["failure"] == f and s["frames"]["processed"] >= 25 and s["cle_mean_px"] is not None
+    assert s["frames"]["evaluated"] < 20 * 30  # scored up to where it was flown
