@@ -91,7 +91,7 @@ class CameraConfig:
 
 @dataclass
 class GcsConfig:
-    url: str = "udpout:127.0.0.1:14550"
+    url: str = "udpout:127.0.0.1:14550"  # or "vehicle": share the autopilot link (GCS via its routing)
     enabled: bool = True
     component_id: int = 100
     camera_device_id: int = 0
@@ -112,6 +112,9 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
+    # predict in a camera-rotation-free frame (frames with attitude headers); never for "none",
+    # which stays the plain latest tracker box
+    ego_motion: bool = True
 
 
 @dataclass
@@ -468,10 +471,8 @@ class Companion:
             return []
         first = math.floor(pipe.frame_at(o.t_done_s)) + 1
         targets = [float(first + k) for k in range(n)]
-        try:
-            preds = pipe.predictor.predict(targets)
-        except Exception as exc:  # reported; the record is still written
-            log.warning("forecast for the log failed: %s", exc)
+        preds = pipe.predict_frames(targets)
+        if preds is None:
             return []
         t_made = round(pipe.world_s(o.t_done_s), 9)
         return [
@@ -629,6 +630,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             predictor_latency_s=t.predictor_latency_ms / 1000.0,
             min_score=t.min_score,
             emulate_predictor_cost=not t.predictor.startswith("none"),
+            ego_motion=t.ego_motion and not t.predictor.startswith("none"),  # none: the plain latest box
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)
@@ -636,6 +638,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         if config.gcs.enabled:
             camera = CameraComponent(
                 config.gcs.url,
+                shared_link=vehicle if config.gcs.url == "vehicle" else None,
                 system_id=config.vehicle.system_id,
                 component_id=config.gcs.component_id,
                 camera_device_id=config.gcs.camera_device_id,
