@@ -183,6 +183,13 @@ def network_from_state(
             ) from None
     net = build_network(kind, **kwargs)
     want = set(net.state_dict())
+    absent_counters = [k for k in want - set(state) if k.endswith(".num_batches_tracked")]
+    if absent_counters:
+        # BatchNorm step counters (unused in eval) are absent from some older releases; PySOT's
+        # loader ignores them too
+        import torch
+
+        state = {**state, **{k: torch.tensor(0, dtype=torch.int64) for k in absent_counters}}
     if want != set(state):
         raise CheckpointError(f"{where}: {_key_report(kind, state, kwargs)}")
     try:

@@ -135,3 +135,15 @@ def test_registry_ids_build_predictors():
         assert p.name == pid
     p = pvtpp.load_predictor("pvtpp-m")
     assert p.checkpoint_path is not None and p.checkpoint_path.name == "pvtpp_m.pt"
+
+
+def test_release_without_batchnorm_counters_loads(tmp_path):
+    _, sd = _official_checkpoint("visual", True)
+    path = tmp_path / "old.pth"
+    torch.save(
+        {"state_dict": {f"module.predictor.{k}": v for k, v in sd.items() if "num_batches" not in k}}, path
+    )
+    loaded = pvtpp.load_predictor(path).network.state_dict()
+    for k, v in sd.items():
+        if "num_batches" not in k:
+            assert torch.equal(loaded[k], v), k
