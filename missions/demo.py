@@ -17,8 +17,8 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-#: the companion settings the demo flies with (see docs/missions.md, "The demo")
-DEMO_COMPANION_SET = ("control.gimbal.kff=0",)
+#: companion overrides the demo flies with (none: the companion's shipped defaults)
+DEMO_COMPANION_SET: tuple[str, ...] = ()
 FALLBACK_TRACKER = "opencv-mil-v1"
 
 

@@ -50,8 +50,19 @@ class TickSeen:
 class SimRecorder:
     """Subscribes on an open zenoh session; thread-safe accessors for the runner's loop."""
 
-    def __init__(self, session: Any, out_path: Path, namespace: str = wire.DEFAULT_NAMESPACE) -> None:
+    def __init__(
+        self,
+        session: Any,
+        out_path: Path,
+        namespace: str = wire.DEFAULT_NAMESPACE,
+        video_path: Path | None = None,
+        fps: float = 30.0,
+    ) -> None:
         self.keys = wire.keys(namespace)
+        self._video_path = video_path
+        self._video = None  # cv2.VideoWriter, opened on the first frame
+        self._fps = fps
+        self.video_frames: list[int] = []  # frame index of each video frame, in order
         self._lock = threading.Lock()
         self._writer = TruthWriter(out_path)
         self._gt: dict[int, wire.GroundTruth] = {}
@@ -89,10 +100,30 @@ class SimRecorder:
         except wire.WireError as exc:
             self._error(f"frame header: {exc}")
             return
+        if self._video_path is not None:
+            self._write_video(data)
         with self._lock:
             self._hdr[hdr.frame_index] = hdr
             self.latest_header = hdr
             self._flush_locked(final=False)
+
+    def _write_video(self, data: bytes) -> None:
+        import cv2
+
+        try:
+            hdr, img = wire.decode_frame(data)
+        except wire.WireError as exc:
+            self._error(f"frame for the video: {exc}")
+            return
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        if self._video is None:
+            h, w = img.shape[:2]
+            self._video = cv2.VideoWriter(
+                str(self._video_path), cv2.VideoWriter_fourcc(*"mp4v"), self._fps, (w, h)
+            )
+        self._video.write(img)
+        self.video_frames.append(hdr.frame_index)
 
     def note_tick(self, tick_index: int, t_ns: int) -> None:
         with self._lock:
@@ -163,3 +194,6 @@ class SimRecorder:
         with self._lock:
             self._flush_locked(final=True)
             self._writer.close()
+            if self._video is not None:
+                self._video.release()
+                self._video = None

@@ -43,6 +43,7 @@ from pvtpp.types import Box
 __all__ = [
     "DP_THRESHOLD_PX",
     "FramePairing",
+    "annotate_video",
     "compute_summary",
     "pair_frames",
     "plot_cle",
@@ -262,6 +263,45 @@ def plot_cle(pairs: Sequence[FramePairing], path: str | Path, title: str = "") -
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def annotate_video(
+    raw_path: str | Path,
+    frame_indices: Sequence[int],
+    pairs: Sequence[FramePairing],
+    out_path: str | Path,
+    fps: float = 30.0,
+) -> Path:
+    """Draw ground truth (green), the paired estimate (red) and the CLE on the recorded frames."""
+    import cv2
+
+    by_frame = {p.frame_index: p for p in pairs}
+    cap = cv2.VideoCapture(str(raw_path))
+    writer = None
+    try:
+        for idx in frame_indices:
+            ok, img = cap.read()
+            if not ok:
+                break
+            if writer is None:
+                h, w = img.shape[:2]
+                writer = cv2.VideoWriter(str(out_path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+            p = by_frame.get(idx)
+            if p is not None:
+                for box, color in ((p.truth.box, (0, 200, 0)), (p.estimate, (0, 0, 255))):
+                    if box is not None and box.is_finite():
+                        x1, y1, x2, y2 = (round(v) for v in box.to_corners())
+                        cv2.rectangle(img, (x1, y1), (x2, y2), color, 2)
+                text = f"frame {idx}  CLE {p.cle_px:.1f} px  ({p.source})"
+            else:
+                text = f"frame {idx}"
+            cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+            writer.write(img)
+    finally:
+        cap.release()
+        if writer is not None:
+            writer.release()
+    return Path(out_path)
 
 
 def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str = "") -> Path:

@@ -58,6 +58,7 @@ COMPANION_SYSID = 1
 COMPANION_COMPID = 191  # the companion's vehicle link (MAV_COMP_ID_ONBOARD_COMPUTER)
 
 SUMMARY = "summary.json"
+RAW_VIDEO = "camera_raw.mp4"
 FLIGHT_LOG = "flight_log.jsonl"
 GROUND_TRUTH = "ground_truth.jsonl"
 
@@ -93,6 +94,8 @@ class RunnerOptions:
     extra_companion_args: tuple[str, ...] = ()
     lost_min_frames: int = 5
     #: the modules run as ``python -m MODULE``; tests substitute small stand-ins
+    #: record the camera stream and write DIR/annotated.mp4 (ground truth, estimate, CLE)
+    video: bool = False
     sim_module: str = "flight_sim.cli"
     companion_module: str = "companion.cli"
 
@@ -459,6 +462,7 @@ def summarize_run(
     state: FlightState,
     failure: dict[str, Any] | None,
     lost_min_frames: int = 5,
+    video_frames: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """Read the run's files back, compute the metrics, write summary.json and the plots."""
     from missions.records import read_flight_log, read_truth
@@ -512,6 +516,12 @@ def summarize_run(
         plot_cle(pairs, out_dir / "cle.png", title)
     if truth:
         plot_trajectories(truth, out_dir / "trajectory.png", title)
+    raw = out_dir / RAW_VIDEO
+    if video_frames and raw.exists():
+        from missions.report import annotate_video
+
+        annotate_video(raw, video_frames, pairs, out_dir / "annotated.mp4")
+        raw.unlink()
     return summary
 
 
@@ -662,7 +672,9 @@ def run_mission(
     try:
         gcs = GcsLink(_udp(ports.gcs_port, "udpin"), _udp(ports.camera_port, "udpin"), clock)
         session = zenoh.open(wire.zenoh_config(connect=[ports.zenoh_endpoint]))
-        recorder = SimRecorder(session, out / GROUND_TRUTH)
+        recorder = SimRecorder(
+            session, out / GROUND_TRUTH, video_path=out / RAW_VIDEO if opts.video else None
+        )
         sup.start(
             ManagedProcess("flight-sim", sim_argv(spec, ports, out, opts), out / "flight_sim.log", env=env)
         )
@@ -726,7 +738,14 @@ def run_mission(
         if gcs is not None:
             gcs.close()
     state = flight.state if flight else FlightState()
-    summary = summarize_run(spec, out, state, failure, opts.lost_min_frames)
+    summary = summarize_run(
+        spec,
+        out,
+        state,
+        failure,
+        opts.lost_min_frames,
+        video_frames=recorder.video_frames if (recorder is not None and opts.video) else None,
+    )
     run_info = {
         "ports": dataclasses.asdict(ports),
         "processes": [dataclasses.asdict(s) for s in stops],
@@ -759,6 +778,7 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
         metavar="A.B=C",
         help="override a companion config key (passed to `companion run --set`)",
     )
+    p.add_argument("--video", action="store_true", help="also write DIR/annotated.mp4 (GT, estimate, CLE)")
     p.add_argument(
         "--land-wait-s",
         type=float,
@@ -772,6 +792,7 @@ def options_from_args(args: argparse.Namespace) -> RunnerOptions:
         ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
         autopilot=args.autopilot,
         extra_companion_args=tuple(a for kv in args.companion_set for a in ("--set", kv)),
+        video=args.video,
         wait_landed=args.land_wait_s > 0,
         land_timeout_sim_s=max(args.land_wait_s, 0.0),
     )

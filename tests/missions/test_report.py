@@ -163,3 +163,28 @@ def test_truth_round_trip_and_outputs(tmp_path):
     assert not math.isnan(s["cle_mean_px"])
     assert plot_cle(pairs, tmp_path / "cle.png").stat().st_size > 1000
     assert plot_trajectories(back, tmp_path / "top.png").stat().st_size > 1000
+
+
+def test_annotated_video_draws_truth_and_estimate(tmp_path):
+    import cv2
+    import numpy as np
+
+    from missions.report import annotate_video
+
+    truth = _truth(12)
+    raw = tmp_path / "raw.mp4"
+    w = cv2.VideoWriter(str(raw), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (320, 240))
+    for _ in truth:
+        w.write(np.full((240, 320, 3), 60, np.uint8))
+    w.release()
+    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 30.0)))
+    pairs = pair_frames(truth, recs, truth[0].box)
+    out = annotate_video(raw, [t.frame_index for t in truth], pairs, tmp_path / "a.mp4")
+    cap = cv2.VideoCapture(str(out))
+    assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == 12
+    cap.set(cv2.CAP_PROP_POS_FRAMES, 6)
+    ok, img = cap.read()
+    assert ok
+    _b, g, r = (img[..., k].astype(int) for k in range(3))
+    assert ((g > 150) & (r < 100)).sum() > 50  # the green ground-truth box
+    assert ((r > 150) & (g < 100)).sum() > 50  # the red estimate, 30 px to the right
