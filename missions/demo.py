@@ -56,7 +56,7 @@ def _cmd(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     why = _tracker_usable(spec.tracker.name)
-    if why is not None:
+    if why is not None:  # e.g. a checkout without the trained weights
         print(
             f"warning: tracker {spec.tracker.name!r} cannot be built here ({why}); "
             f"the demo flies with {FALLBACK_TRACKER!r} instead",
@@ -80,7 +80,8 @@ def _cmd(args: argparse.Namespace) -> int:
     by = {r["predictor"]: r for r in rows}
     if "none" in by and "pvtpp-m" in by and by["none"]["cle_mean_px"] and by["pvtpp-m"]["cle_mean_px"]:
         a, b = by["none"]["cle_mean_px"], by["pvtpp-m"]["cle_mean_px"]
-        print(f"mean CLE: none {a:.2f} px -> pvtpp-m {b:.2f} px ({100 * (a - b) / a:+.1f} %)")
+        word = "lower" if b < a else "higher"
+        print(f"mean CLE: none {a:.2f} px, pvtpp-m {b:.2f} px ({abs(100 * (a - b) / a):.1f} % {word})")
     print(f"report: {Path(args.out).resolve()}/comparison.md, comparison.png, <run>/summary.json")
     return 1 if any(r["failure"] for r in rows) else 0
 
