@@ -12,7 +12,9 @@ from pvtpp.registries import ALL
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
 SUBCOMMAND_MODULES: list[str] = [
+    "pvtpp.bench.cli",
     "pvtpp.trackers.cli",
+    "pvtpp.train.cli",
 ]
 
 

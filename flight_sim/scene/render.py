@@ -4,14 +4,16 @@ Per frame:
 
 1. the flat ground: a precomputed, seeded ground texture (fields with crop rows and hedges, water with
    shores, roads with markings under every car path, footpaths under people) mapped into the image with
-   the ground-plane homography (``cv2.warpPerspective``), from a mip level chosen for the view, times a
-   fine tiled detail layer (a second, single-channel warp with wrap-around);
+   the ground-plane homography (``cv2.warpPerspective``), from a mip level chosen for the view (at half
+   resolution when the texture is magnified), times a fine tiled detail layer and drifting cloud
+   shadows (single-channel warps, combined before one colour multiply);
 2. the sky above the horizon line;
 3. sun shadows of every object (darkened ground polygons);
 4. the objects as textured 3D bodies: each is a set of boxes whose faces are clipped against the near
    plane, back-face culled, sorted far to near (painter's order) and filled with Lambert shading from
    the sun (``cv2.fillConvexPoly``);
-5. global lighting changes (slow brightness and colour-temperature drift) through a lookup table;
+5. global lighting changes (slow brightness and colour-temperature drift), folded into the ground
+   modulation and the sky and body colours (no extra full-frame pass);
 6. motion blur along the image motion of the camera during the exposure (when the pose at the start of
    the exposure is given);
 7. sensor noise (a seeded bank of noise fields picked per frame) and optional JPEG artefacts.
@@ -41,6 +43,7 @@ __all__ = [
     "Body",
     "GroundTexture",
     "Renderer",
+    "bodies_faces",
     "body_faces",
     "box_corners",
     "build_ground_texture",
@@ -79,9 +82,23 @@ def box_corners(
     return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
 
 
+_CORNER_BITS = np.array([[i & 1, (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], dtype=bool)  # (8, 3)
+
+
+def boxes_corners(
+    center_ne_m: tuple[float, float], ground_down_m: float, yaw_deg: float, extents: np.ndarray
+) -> np.ndarray:
+    """(P, 8, 3) NED corners of P boxes given as rows ``(x0, x1, y0, y1, z0, z1)`` in one local frame."""
+    ext = np.asarray(extents, dtype=np.float64).reshape(-1, 3, 2)  # (P, axis, lo/hi)
+    local = np.where(_CORNER_BITS[None], ext[:, None, :, 1], ext[:, None, :, 0])  # (P, 8, 3)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
+
+
 @dataclass(frozen=True)
 class Body:
-    """A drawable object: boxes (8x3 NED corners each) with colours; ``is_target`` marks the tracked one."""
+    """A drawable object: boxes (8x3 NED corners each), one colour per box."""
 
     boxes: tuple[np.ndarray, ...]
     colors: tuple[tuple[int, int, int], ...]
@@ -90,9 +107,12 @@ class Body:
     center_ned_m: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if len(self.boxes) != len(self.colors) or not self.boxes:
+        if len(self.boxes) != len(self.colors) or not len(self.boxes):
             raise ValueError(f"Body: {len(self.boxes)} boxes but {len(self.colors)} colours")
-        corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
+        if isinstance(self.boxes, np.ndarray):
+            corners = np.asarray(self.boxes, dtype=np.float64).reshape(-1, 8, 3)
+        else:
+            corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
         object.__setattr__(self, "corners", corners)
         object.__setattr__(self, "center_ned_m", corners.reshape(-1, 3).mean(axis=0))
 
@@ -331,6 +351,21 @@ def build_ground_texture(
 
 
 # --------------------------------------------------------------------------------------------- renderer
+CLOUD_RES_M = 2.0  # metres per cloud-map texel
+SHADOW_FACTOR = 0.55  # ground brightness in a body's sun shadow
+
+
+def _cloud_map(rng: np.random.Generator, strength: float, period_px: int = 256) -> np.ndarray:
+    """A tileable cloud-shadow map (255 = sunlit, 255 * (1 - strength) = full shadow), 3x3 periods stored."""
+    pad = 64
+    d = np.pad(rng.normal(0.0, 1.0, size=(period_px, period_px)).astype(np.float32), pad, mode="wrap")
+    field_ = cv2.GaussianBlur(d, (0, 0), 14.0)[pad:-pad, pad:-pad]
+    field_ /= field_.std() + 1e-6
+    cover = np.clip((field_ - 0.3) * 1.5, 0.0, 1.0)  # about a third of the sky is cloud, soft edges
+    tile = np.clip(255.0 * (1.0 - strength * cover), 0, 255).astype(np.uint8)
+    return np.tile(tile, (3, 3))
+
+
 def _clip_near(poly_cam: np.ndarray) -> np.ndarray:
     """Sutherland-Hodgman clip of a 3D polygon (camera coordinates) to z >= NEAR_PLANE_M."""
     out = []
@@ -367,23 +402,33 @@ def body_faces(
     body: Body,
     to_sun: np.ndarray | None = None,
     ambient: float = 1.0,
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
     """Visible, near-clipped, shaded faces of a body as (distance, Nx2 pixel polygon, colour).
 
-    Faces turned away from the camera are culled; ``to_sun`` (unit vector towards the sun, NED) and
-    ``ambient`` give Lambert shading (no sun: unshaded colours).
+    Faces turned away from the camera or entirely off the image are culled; ``to_sun`` (unit vector
+    towards the sun, NED) and ``ambient`` give Lambert shading (no sun: unshaded colours); ``gains`` are
+    the scene's per-channel (B, G, R) light gains.
     """
-    corners = body.corners
+    return bodies_faces(pose, intr, [body], to_sun, ambient, gains)[0]
+
+
+def bodies_faces(
+    pose: CameraPose,
+    intr: CameraIntrinsics,
+    bodies: list[Body],
+    to_sun: np.ndarray | None = None,
+    ambient: float = 1.0,
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
+) -> list[list[tuple[float, np.ndarray, tuple[int, int, int]]]]:
+    """:func:`body_faces` for many bodies at once (one vectorised pass over all their boxes)."""
+    out: list[list[tuple[float, np.ndarray, tuple[int, int, int]]]] = [[] for _ in bodies]
+    if not bodies:
+        return out
+    corners = np.concatenate([b.corners for b in bodies])  # (B, 8, 3)
+    owner = np.concatenate([np.full(len(b.corners), i) for i, b in enumerate(bodies)])
     c = pose.position_ned_m
     cam = (corners - c) @ pose.world_to_optical.T  # (B, 8, 3)
-    z_all = cam[..., 2]
-    if not np.any(z_all >= NEAR_PLANE_M):
-        return []
-    if np.all(z_all >= NEAR_PLANE_M):  # whole body in front: cull it when it is entirely off-image
-        u = intr.fx_px * cam[..., 0] / z_all + intr.cx_px
-        v = intr.fy_px * cam[..., 1] / z_all + intr.cy_px
-        if u.max() < 0 or v.max() < 0 or u.min() > intr.width_px or v.min() > intr.height_px:
-            return []
     axes = np.stack(
         [corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], corners[:, 4] - corners[:, 0]], 1
     )
@@ -394,25 +439,40 @@ def body_faces(
     front = np.einsum("bfj,bfj->bf", normals, to_cam) > 0
     fcam = cam[:, _FACE_IDX]  # (B, 6, 4, 3)
     zin = fcam[..., 2] >= NEAR_PLANE_M
-    use = front & zin.any(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zs = np.where(zin, fcam[..., 2], 1.0)
+        px = np.stack(
+            [intr.fx_px * fcam[..., 0] / zs + intr.cx_px, intr.fy_px * fcam[..., 1] / zs + intr.cy_px],
+            axis=-1,
+        )  # (B, 6, 4, 2), valid where the whole face is in front
+    allin = zin.all(axis=2)
+    off = (
+        (px[..., 0].max(axis=2) < 0)
+        | (px[..., 1].max(axis=2) < 0)
+        | (px[..., 0].min(axis=2) > intr.width_px)
+        | (px[..., 1].min(axis=2) > intr.height_px)
+    )
+    use = front & zin.any(axis=2) & ~(allin & off)
     if not np.any(use):
-        return []
+        return out
     dist = np.linalg.norm(to_cam, axis=2)
     if to_sun is None:
         shade = np.ones(use.shape)
     else:
         shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
-    colors = np.asarray(body.colors, dtype=np.float64)
-    faces = []
+    colors = np.concatenate([np.asarray(b.colors, dtype=np.float64) for b in bodies]) * np.asarray(gains)
+    cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
     for b, f in zip(*np.nonzero(use)):
-        poly = fcam[b, f]
-        if not zin[b, f].all():
-            poly = _clip_near(poly)
+        if allin[b, f]:
+            poly_px = px[b, f]
+        else:
+            poly = _clip_near(fcam[b, f])
             if len(poly) < 3:
                 continue
-        col = np.minimum(255.0, colors[b] * shade[b, f]).astype(int)
-        faces.append((float(dist[b, f]), _to_px(poly, intr), (int(col[0]), int(col[1]), int(col[2]))))
-    return faces
+            poly_px = _to_px(poly, intr)
+        col = cols[b, f]
+        out[owner[b]].append((float(dist[b, f]), poly_px, (int(col[0]), int(col[1]), int(col[2]))))
+    return out
 
 
 class Renderer:
@@ -452,6 +512,7 @@ class Renderer:
                     (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
                 )
         self._kernels: dict[tuple[int, int], np.ndarray] = {}
+        self._clouds = _cloud_map(rng, lighting.cloud_shadow) if lighting.cloud_shadow > 0 else None
 
     # -- lighting -------------------------------------------------------------------------------------
     def light_gains(self, t_s: float) -> tuple[float, float, float]:
@@ -465,13 +526,31 @@ class Renderer:
         tint = li.tint_variation * math.sin(0.5 * w * t_s + p[2])
         return g * (1.0 + tint), g, g * (1.0 - tint)
 
-    def _lut(self, t_s: float) -> np.ndarray:
-        x = np.arange(256, dtype=np.float32)
-        cols = [np.clip(x * gain, 0, 255) for gain in self.light_gains(t_s)]
-        return np.stack(cols, axis=1).astype(np.uint8).reshape(256, 1, 3)
-
     # -- layers ---------------------------------------------------------------------------------------
-    def _draw_ground(self, pose: CameraPose) -> np.ndarray:
+    def _cloud_shadows(self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]) -> np.ndarray:
+        """Cloud shadows drifting with the wind as a full-size single-channel map (255 = sunlit).
+
+        Warped at quarter resolution (shadows are soft) and upsampled.
+        """
+        intr = self.intr
+        r = CLOUD_RES_M
+        period = self._clouds.shape[0] // 3
+        # the pattern moved by the drift: ground point p shows pattern(p - drift * t)
+        dn, de = (np.asarray(self.lighting.cloud_drift_ne_m_s) * t_s).tolist()
+        col0 = (centre_ne_m[1] - de) / r
+        row0 = -(centre_ne_m[0] - dn) / r
+        # whole periods so that the view centre lands in the middle period of the stored 3x3 tile
+        sc_, sr_ = period * (1 - math.floor(col0 / period)), period * (1 - math.floor(row0 / period))
+        c_from_g = np.array([[0.0, 1.0 / r, -de / r + sc_], [-1.0 / r, 0.0, dn / r + sr_], [0.0, 0.0, 1.0]])
+        q = (intr.width_px // 4, intr.height_px // 4)
+        sc = np.diag([q[0] / intr.width_px, q[1] / intr.height_px, 1.0])
+        small = cv2.warpPerspective(
+            self._clouds, sc @ h_img @ np.linalg.inv(c_from_g), q, flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=255,
+        )  # fmt: skip
+        return cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
+
+    def _draw_ground(self, pose: CameraPose, t_s: float = 0.0) -> np.ndarray:
         intr = self.intr
         h_img = ground_homography(pose, intr)
         # pick the mip level whose texel matches the ground footprint of a pixel at the image centre
@@ -490,6 +569,7 @@ class Renderer:
         level = int(np.clip(math.floor(math.log2(max(fp / g.res_m, 1.0))), 0, len(g.levels) - 1))
         size = (intr.width_px, intr.height_px)
         h_tex = h_img @ np.linalg.inv(g.tex_from_ground(level))
+        gains = self.light_gains(t_s)
         # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
         if fp * 2.0 <= g.res_m * (2**level):
@@ -497,9 +577,13 @@ class Renderer:
             half = (intr.width_px // 2, intr.height_px // 2)
             sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
             small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
-            img = cv2.resize(small, size, interpolation=cv2.INTER_LINEAR)
+            # the scene's light gains on a quarter of the pixels
+            img = cv2.resize(cv2.multiply(small, (*gains, 0.0)), size, interpolation=cv2.INTER_LINEAR)
         else:
-            img = cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border)
+            img = cv2.multiply(
+                cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border),
+                (*gains, 0.0),
+            )
         if g.detail is not None and fp < 4 * g.detail_res_m:
             # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
             # point at the image centre lands in its middle (beyond its edges: neutral, i.e. no detail)
@@ -520,11 +604,24 @@ class Renderer:
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=128,
             )
-            img = cv2.multiply(img, cv2.cvtColor(det, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
-        self._draw_sky(img, pose)
+        else:
+            det = None
+        # one colour multiply for detail and cloud shadows together (single-channel products first, 128 = neutral)
+        clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
+        if det is not None and clouds is not None:
+            mod = cv2.multiply(det, clouds, scale=1.0 / 255.0)
+        elif clouds is not None:
+            mod = cv2.multiply(clouds, 128.0 / 255.0)
+        else:
+            mod = det
+        if mod is not None:
+            img = cv2.multiply(img, cv2.cvtColor(mod, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+        self._draw_sky(img, pose, gains)
         return img
 
-    def _draw_sky(self, img: np.ndarray, pose: CameraPose) -> None:
+    def _draw_sky(
+        self, img: np.ndarray, pose: CameraPose, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ) -> None:
         intr = self.intr
         kinv = np.array(
             [
@@ -549,52 +646,64 @@ class Renderer:
             if (va <= 0) != (vb <= 0):
                 poly.append(a + (va / (va - vb)) * (b - a))
         if len(poly) >= 3:
-            cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), self.sky_bgr, cv2.LINE_8, _SHIFT)
+            sky = tuple(min(255, round(c * g)) for c, g in zip(self.sky_bgr, gains))
+            cv2.fillConvexPoly(img, _fixed(np.asarray(poly)), sky, cv2.LINE_8, _SHIFT)
 
-    def _shadow(self, img: np.ndarray, pose: CameraPose, body: Body) -> None:
+    def _shadow_hull(self, pose: CameraPose, body: Body) -> np.ndarray | None:
+        """Image polygon of a body's sun shadow on the ground (convex hull), or None."""
         if not body.casts_shadow or self.to_sun[2] >= -1e-3:
-            return
-        pts = np.vstack(body.boxes)
+            return None
+        pts = body.corners.reshape(-1, 3)
         height = -pts[:, 2]
         ground = pts + (height / -self.to_sun[2])[:, None] * -self.to_sun
         ground[:, 2] = 0.0
         uv, in_front = project_points(pose, self.intr, ground)
         if not np.all(in_front):
-            return
+            return None
         hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2)
-        x0, y0 = np.floor(hull.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(hull.max(axis=0)).astype(int) + 1
+        w, h = self.intr.width_px, self.intr.height_px
+        if hull[:, 0].max() < 0 or hull[:, 1].max() < 0 or hull[:, 0].min() > w or hull[:, 1].min() > h:
+            return None
+        return hull
+
+    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+        """Darken the ground under every body's shadow (one mask over the shadows' joint bounding box)."""
+        hulls = [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+        if not hulls:
+            return
+        allp = np.vstack(hulls)
         h, w = img.shape[:2]
-        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        x0, y0 = (max(0, int(v)) for v in np.floor(allp.min(axis=0)))
+        x1, y1 = min(w, int(np.ceil(allp[:, 0].max())) + 1), min(h, int(np.ceil(allp[:, 1].max())) + 1)
         if x1 <= x0 or y1 <= y0:
             return
         roi = img[y0:y1, x0:x1]
         mask = np.zeros(roi.shape[:2], np.uint8)
-        cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 1, cv2.LINE_AA, _SHIFT)
-        sel = mask > 0
-        roi[sel] = (roi[sel] * 0.55).astype(np.uint8)
+        for hull in hulls:
+            cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 255, cv2.LINE_8, _SHIFT)
+        dark = cv2.multiply(roi, (SHADOW_FACTOR, SHADOW_FACTOR, SHADOW_FACTOR, 0.0))
+        cv2.copyTo(dark, mask, roi)
 
     def body_faces(
-        self, pose: CameraPose, body: Body
+        self, pose: CameraPose, body: Body, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
     ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
-        return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient)
+        return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient, gains)
 
-    def _draw_bodies(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+    def _draw_bodies(
+        self,
+        img: np.ndarray,
+        pose: CameraPose,
+        bodies: list[Body],
+        gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    ) -> None:
+        """Painter's algorithm: bodies far to near, each body's faces far to near."""
         cam_pos = pose.position_ned_m
+        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
         order = sorted(
             range(len(bodies)), key=lambda i: -float(np.linalg.norm(bodies[i].center_ned_m - cam_pos))
         )
-        w, h = self.intr.width_px, self.intr.height_px
         for i in order:
-            faces = self.body_faces(pose, bodies[i])
-            for _, poly, col in sorted(faces, key=lambda f: -f[0]):
-                if (
-                    poly[:, 0].max() < 0
-                    or poly[:, 1].max() < 0
-                    or poly[:, 0].min() > w
-                    or poly[:, 1].min() > h
-                ):
-                    continue
+            for _, poly, col in sorted(faces[i], key=lambda f: -f[0]):
                 cv2.fillConvexPoly(img, _fixed(poly), col, cv2.LINE_AA, _SHIFT)
 
     def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:
@@ -639,8 +748,10 @@ class Renderer:
     def post(
         self, img: np.ndarray, pose: CameraPose, t_s: float, pose_exposure_start: CameraPose | None = None
     ) -> np.ndarray:
-        """Image formation after the scene: lighting, motion blur, sensor noise, compression."""
-        img = cv2.LUT(img, self._lut(t_s))
+        """Image formation after the scene: motion blur, sensor noise, compression.
+
+        (The light gains are applied while drawing: ground modulation, sky and body colours.)
+        """
         if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
             img = self._blur(img, pose, pose_exposure_start)
         if self._noise:
@@ -662,8 +773,7 @@ class Renderer:
         pose_exposure_start: CameraPose | None = None,
     ) -> np.ndarray:
         """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
-        img = self._draw_ground(pose)
-        for b in bodies:
-            self._shadow(img, pose, b)
-        self._draw_bodies(img, pose, bodies)
+        img = self._draw_ground(pose, t_s)
+        self._shadows(img, pose, bodies)
+        self._draw_bodies(img, pose, bodies, self.light_gains(t_s))
         return self.post(img, pose, t_s, pose_exposure_start)

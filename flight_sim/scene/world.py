@@ -25,8 +25,9 @@ from flight_sim.scene.render import (
     Body,
     GroundTexture,
     Renderer,
-    body_faces,
+    bodies_faces,
     box_corners,
+    boxes_corners,
     build_ground_texture,
     occluder_body,
 )
@@ -45,7 +46,7 @@ def _trajectory(path) -> Trajectory:  # TargetPath is frozen and hashable
     return Trajectory(path)
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=2)
 def _ground(scenario: Scenario, seed: int) -> GroundTexture:
     roads, foot = [], []
     for spec in (scenario.target, *scenario.distractors):
@@ -71,12 +72,12 @@ def _extent_corners(spec: TargetSpec, state: TargetState) -> np.ndarray:
     )
 
 
-def _target_body(spec: TargetSpec, state: TargetState) -> Body:
-    boxes, colors = [], []
-    for extent, color in body_parts(spec):
-        boxes.append(box_corners((state.north_m, state.east_m), state.down_m, state.heading_deg, extent))
-        colors.append(color)
-    return Body(tuple(boxes), tuple(colors))
+def _target_body(spec: TargetSpec, state: TargetState, distance_m: float = 0.0) -> Body:
+    parts = body_parts(spec, distance_m)
+    corners = boxes_corners(
+        (state.north_m, state.east_m), state.down_m, state.heading_deg, np.array([p[0] for p in parts])
+    )
+    return Body(corners, tuple(p[1] for p in parts))
 
 
 class World:
@@ -115,8 +116,11 @@ class World:
     # -- bodies ---------------------------------------------------------------------------------------
     def bodies(self, t_s: float) -> tuple[Body, list[Body]]:
         """The target's body and every other body (distractors, occluders) at ``t_s``."""
-        target = _target_body(self.scenario.target, self.target.state(t_s))
-        others = [_target_body(s, d.state(t_s)) for s, d in zip(self.scenario.distractors, self.distractors)]
+        target = _target_body(self.scenario.target, self.target.state(t_s), self.target.distance_m(t_s))
+        others = [
+            _target_body(s, d.state(t_s), d.distance_m(t_s))
+            for s, d in zip(self.scenario.distractors, self.distractors)
+        ]
         return target, others + self._occluder_bodies
 
     @property
@@ -155,7 +159,13 @@ class World:
             [intr.fx_px * p[:, 0] / p[:, 2] + intr.cx_px, intr.fy_px * p[:, 1] / p[:, 2] + intr.cy_px]
         )
 
-    def ground_truth(self, cam: CameraPose, t_s: float, frame_index: int | None = None) -> GroundTruth:
+    def ground_truth(
+        self,
+        cam: CameraPose,
+        t_s: float,
+        frame_index: int | None = None,
+        _bodies: tuple[Body, list[Body]] | None = None,
+    ) -> GroundTruth:
         """The target's ground truth for a frame exposed at ``t_s`` from ``cam`` (no rendering)."""
         intr = self.intrinsics
         fi = round(t_s * self.fps) if frame_index is None else int(frame_index)
@@ -177,7 +187,7 @@ class World:
         cx0, cy0, cx1, cy1 = max(x0, 0.0), max(y0, 0.0), min(x1, float(w)), min(y1, float(h))
         if cx1 <= cx0 or cy1 <= cy0:
             return out_of_view()
-        frac = self._visible_fraction(cam, t_s, uv)
+        _, frac = self._fractions(cam, t_s, uv, _bodies)
         if frac <= 0.0:
             return out_of_view()
         vis = Visibility.IN_VIEW if frac >= IN_VIEW_FRACTION else Visibility.PARTIAL
@@ -186,8 +196,24 @@ class World:
             state.north_m, state.east_m, state.down_m, state.speed_m_s,
         )  # fmt: skip
 
-    def _visible_fraction(self, cam: CameraPose, t_s: float, uv: np.ndarray) -> float:
-        """Share of the target's silhouette inside the image and not covered by nearer bodies."""
+    def visibility_detail(self, cam: CameraPose, t_s: float) -> tuple[np.ndarray | None, float, float]:
+        """(unclipped extent box ``[x, y, w, h]`` or None, share inside the image, share visible).
+
+        "Visible" is inside the image and not covered by nearer bodies; the difference between the two
+        shares is what occluders hide (dataset attributes tell occlusion from leaving the frame by it).
+        """
+        uv = self.projected_extent(cam, t_s)
+        if uv is None or len(uv) < 3:
+            return None, 0.0, 0.0
+        x0, y0 = uv.min(axis=0)
+        x1, y1 = uv.max(axis=0)
+        inside, visible = self._fractions(cam, t_s, uv)
+        return np.array([x0, y0, x1 - x0, y1 - y0]), inside, visible
+
+    def _fractions(
+        self, cam: CameraPose, t_s: float, uv: np.ndarray, bodies: tuple[Body, list[Body]] | None = None
+    ) -> tuple[float, float]:
+        """Shares of the target's silhouette inside the image, and inside and not covered by nearer bodies."""
         hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(np.float64)
         x0, y0 = hull.min(axis=0)
         x1, y1 = hull.max(axis=0)
@@ -201,21 +227,23 @@ class World:
         cv2.fillConvexPoly(sil, to_mask(hull), 1, cv2.LINE_8, 4)
         total = int(sil.sum())
         if total == 0:
-            return 0.0
+            return 0.0, 0.0
         # the image rectangle
         w, h = self.intrinsics.width_px, self.intrinsics.height_px
         inside = np.zeros_like(sil)
         r = to_mask(np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]))
         cv2.fillConvexPoly(inside, r, 1, cv2.LINE_8, 4)
         vis = sil & inside
+        n_inside = int(vis.sum())
+        if n_inside == 0:
+            return 0.0, 0.0
         # nearer bodies
-        target, others = self.bodies(t_s)
+        target, others = self.bodies(t_s) if bodies is None else bodies
         cam_pos = cam.position_ned_m
         d_t = float(np.linalg.norm(target.center_ned_m - cam_pos))
-        for b in others:
-            if float(np.linalg.norm(b.center_ned_m - cam_pos)) >= d_t:
-                continue
-            for _, poly, _ in body_faces(cam, self.intrinsics, b):
+        nearer = [b for b in others if float(np.linalg.norm(b.center_ned_m - cam_pos)) < d_t]
+        for faces in bodies_faces(cam, self.intrinsics, nearer):
+            for _, poly, _ in faces:
                 if (
                     poly[:, 0].max() < x0
                     or poly[:, 0].min() > x1
@@ -224,7 +252,7 @@ class World:
                 ):
                     continue
                 cv2.fillConvexPoly(vis, np.clip(to_mask(poly), -(2**26), 2**26), 0, cv2.LINE_8, 4)
-        return float(min(1.0, vis.sum() / total))
+        return float(min(1.0, n_inside / total)), float(min(1.0, vis.sum() / total))
 
     # -- rendering ------------------------------------------------------------------------------------
     def render(
@@ -241,4 +269,4 @@ class World:
         """
         target, others = self.bodies(t_s)
         img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start)
-        return img, self.ground_truth(cam, t_s, frame_index)
+        return img, self.ground_truth(cam, t_s, frame_index, (target, others))

@@ -100,7 +100,7 @@ class LatencyProfile:
     track: LatencySpec = field(default_factory=LatencySpec)
     predictor: LatencySpec = field(default_factory=LatencySpec)
 
-    def sampler(self, seed: int = 0) -> LatencySampler:
+    def sampler(self, seed: int | Sequence[int] = 0) -> LatencySampler:
         return LatencySampler(self, seed)
 
 
@@ -131,12 +131,13 @@ class _Stream:
 class LatencySampler:
     """Draws per-call latencies (seconds) for one run; independent streams per role, seeded."""
 
-    def __init__(self, profile: LatencyProfile, seed: int = 0) -> None:
+    def __init__(self, profile: LatencyProfile, seed: int | Sequence[int] = 0) -> None:
         self.profile = profile
+        base = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(v) for v in seed]
         init = profile.init if profile.init is not None else profile.track
-        self._init = _Stream(init, np.random.default_rng([seed, 0]))
-        self._track = _Stream(profile.track, np.random.default_rng([seed, 1]))
-        self._pred = _Stream(profile.predictor, np.random.default_rng([seed, 2]))
+        self._init = _Stream(init, np.random.default_rng([*base, 0]))
+        self._track = _Stream(profile.track, np.random.default_rng([*base, 1]))
+        self._pred = _Stream(profile.predictor, np.random.default_rng([*base, 2]))
 
     def init_s(self) -> float:
         return self._init.next_s()
@@ -189,7 +190,8 @@ def profile_from_runtime(
 
 
 def resolve_profile(name: str) -> LatencyProfile:
-    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, or ``fixed:<ms>``."""
+    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, ``fixed:<ms>``, or
+    ``trace:<raw file>`` (the per-frame runtimes of an official pickle or a ``.jsonl`` raw file)."""
     from pvtpp.registries import LATENCY_PROFILES
 
     if name.startswith("fixed:"):
@@ -198,6 +200,13 @@ def resolve_profile(name: str) -> LatencyProfile:
         except ValueError:
             raise ValueError(f"latency {name!r}: expected fixed:<milliseconds>") from None
         return LatencyProfile(id=f"fixed-{ms:g}ms", track=LatencySpec.fixed(ms))
+    if name.startswith("trace:"):
+        from pvtpp.bench.rawio import read_raw
+
+        raw = read_raw(name.split(":", 1)[1])
+        return profile_from_runtime(
+            raw.runtime_s, id=f"trace-{raw.video}", description=f"runtime trace of {raw.source}"
+        )
     p = Path(name)
     if p.suffix in (".yaml", ".yml"):
         return load_profile(p)
