@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import sys
 from collections.abc import Sequence
+
+from pvtpp.config import ConfigError
+from pvtpp.registry import UnknownEntryError
 
 
 def setup_logging(verbose: int = 0) -> None:
@@ -35,4 +39,9 @@ def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     if func is None:
         parser.print_help()
         return 2
-    return int(func(args) or 0)
+    try:
+        return int(func(args) or 0)
+    except (ConfigError, UnknownEntryError) as exc:
+        # bad configuration or an unknown registry id: a clear message, not a traceback
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2

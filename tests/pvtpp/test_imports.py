@@ -17,3 +17,24 @@ def test_clis_have_help():
             [sys.executable, "-m", mod, "--help"], capture_output=True, text=True, check=True
         )
         assert "usage:" in out.stdout
+
+
+def test_cli_config_errors_are_messages_not_tracebacks():
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pvtpp.cli",
+            "tracker",
+            "train",
+            "--set",
+            "stepz=3",
+            "--out",
+            "/nonexistent/x.pt",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2
+    assert "stepz" in out.stderr and "unknown key" in out.stderr
+    assert "Traceback" not in out.stderr
