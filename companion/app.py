@@ -278,6 +278,7 @@ class Companion:
         self.stats.track_requests += 1
         self.track_mode = mode
         self.gimbal_ctrl.reset()
+        self.follower.reset()
         self.supervisor.start(now_s)
         return True
 
@@ -435,7 +436,9 @@ class Companion:
         est = self.follower.estimate(
             p.box, intr, g, height, st.pitch_deg if math.isfinite(st.pitch_deg) else 0.0
         )
-        vsp = self.limiter.apply(self.follower.update(est), kin, self.period_s)
+        v_ne = (st.vn_m_s, st.ve_m_s) if all_finite((st.vn_m_s, st.ve_m_s)) else None
+        fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None)
+        vsp = self.limiter.apply(fsp, kin, self.period_s)
         if self._send(vsp, gsp, now_s):
             self._maybe_follow_target(est, kin, now_s)
 

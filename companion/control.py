@@ -19,6 +19,13 @@ Vehicle following
     distance; yaw rate ``Kψ (gimbal yaw + e_yaw)`` turns the body onto the target's bearing. The
     vertical speed only acts to keep the altitude inside the band. Limits are applied afterwards by
     :class:`companion.safety.Limiter`.
+
+    A pure P law on range lags a moving target by ``v / Kd`` (20 m at 8 m/s with ``Kd = 0.4``), so
+    the speed along the line of sight carries a feed-forward of the target's own ground speed along
+    it: ``v_los = Kff_t v_t + Kd (d - d*)`` with ``v_t = v_own · los + ḋ``, the vehicle's velocity
+    component towards the target (telemetry, NED) plus the range rate (finite differences of the
+    range estimate, low-pass filtered with time constant ``range_rate_tau_s``). ``v_los`` is put
+    into the body frame along the target's bearing (forward and right components).
 """
 
 from __future__ import annotations
@@ -162,7 +169,19 @@ class FollowConfig:
     target_height_m: float = 1.7  # assumed real height of the target, for the box method
     kp_range_per_s: float = 0.4
     kp_yaw_per_s: float = 1.2
-    target_speed_ff: float = 0.0  # gain on the range rate (0 = off)
+    # feed-forward gain on the target's ground speed along the line of sight (own velocity towards
+    # the target + filtered range rate); 0 = pure P on range (lags a moving target by v / kp)
+    target_speed_ff: float = 1.0
+    range_rate_tau_s: float = 0.5  # low-pass time constant of the range-rate estimate
+    range_rate_max_gap_s: float = 1.0  # a longer gap between estimates restarts the estimate
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.target_speed_ff) and self.target_speed_ff >= 0):
+            raise ValueError(f"follow.target_speed_ff must be finite and >= 0, got {self.target_speed_ff}")
+        if not (math.isfinite(self.range_rate_tau_s) and self.range_rate_tau_s >= 0):
+            raise ValueError(f"follow.range_rate_tau_s must be finite and >= 0, got {self.range_rate_tau_s}")
+        if not self.range_rate_max_gap_s > 0:
+            raise ValueError(f"follow.range_rate_max_gap_s must be > 0, got {self.range_rate_max_gap_s}")
 
 
 @dataclass(frozen=True)
@@ -177,6 +196,15 @@ class TargetEstimate:
 class VehicleFollower:
     def __init__(self, config: FollowConfig | None = None) -> None:
         self.config = config or FollowConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the range-rate history (a new track, or the estimate was interrupted)."""
+        self._t_prev_s: float | None = None
+        self._range_prev_m = math.nan
+        self._method_prev = ""
+        self.range_rate_m_s: float | None = None  # filtered; None until two estimates were seen
+        self.target_speed_los_m_s: float | None = None  # the last feed-forward speed estimate
 
     def estimate(
         self,
@@ -201,10 +229,55 @@ class VehicleFollower:
             return None
         return TargetEstimate(intr.fy_px * c.target_height_m / box.h_px, bearing, "box")
 
-    def update(self, estimate: TargetEstimate | None) -> VelocitySetpoint:
+    def _update_range_rate(self, est: TargetEstimate, t_s: float) -> None:
         c = self.config
-        if not c.enabled or estimate is None:
+        prev_t, prev_r, prev_m = self._t_prev_s, self._range_prev_m, self._method_prev
+        if prev_t is not None and t_s <= prev_t:
+            return  # same instant (or clock went back): nothing new to differentiate
+        self._t_prev_s, self._range_prev_m, self._method_prev = t_s, est.range_m, est.method
+        # restart after a gap, and across a change of method (the two disagree by a bias)
+        if prev_t is None or t_s - prev_t > c.range_rate_max_gap_s or est.method != prev_m:
+            self.range_rate_m_s = None
+            return
+        dt = t_s - prev_t
+        raw = (est.range_m - prev_r) / dt
+        if self.range_rate_m_s is None:
+            self.range_rate_m_s = raw
+        else:
+            self.range_rate_m_s += dt / (c.range_rate_tau_s + dt) * (raw - self.range_rate_m_s)
+
+    def update(
+        self,
+        estimate: TargetEstimate | None,
+        t_s: float | None = None,
+        own_velocity_ne_m_s: tuple[float, float] | None = None,
+        yaw_rad: float | None = None,
+    ) -> VelocitySetpoint:
+        """The body-frame velocity setpoint for one control step at clock time ``t_s``.
+
+        The target-speed feed-forward needs ``t_s`` (for the range rate), the vehicle's horizontal
+        NED velocity and its yaw; without them (or while the range rate is unknown) only the P term
+        acts.
+        """
+        c = self.config
+        if not c.enabled or estimate is None or not math.isfinite(estimate.range_m):
+            self.reset()
             return VelocitySetpoint.zero()
-        fwd = c.kp_range_per_s * (estimate.range_m - c.standoff_m)
-        yaw_rate = c.kp_yaw_per_s * estimate.bearing_body_rad
-        return VelocitySetpoint(fwd, 0.0, 0.0, yaw_rate)
+        v_los = c.kp_range_per_s * (estimate.range_m - c.standoff_m)
+        self.target_speed_los_m_s = None
+        if t_s is not None and math.isfinite(t_s):
+            self._update_range_rate(estimate, t_s)
+        if (
+            c.target_speed_ff > 0
+            and self.range_rate_m_s is not None
+            and own_velocity_ne_m_s is not None
+            and yaw_rad is not None
+            and all(math.isfinite(v) for v in (*own_velocity_ne_m_s, yaw_rad))
+        ):
+            los = yaw_rad + estimate.bearing_body_rad
+            v_own = own_velocity_ne_m_s[0] * math.cos(los) + own_velocity_ne_m_s[1] * math.sin(los)
+            self.target_speed_los_m_s = v_own + self.range_rate_m_s
+            v_los += c.target_speed_ff * self.target_speed_los_m_s
+        b = estimate.bearing_body_rad
+        yaw_rate = c.kp_yaw_per_s * b
+        return VelocitySetpoint(v_los * math.cos(b), v_los * math.sin(b), 0.0, yaw_rate)

@@ -47,7 +47,7 @@ class TrackState(StrEnum):
 
 @dataclass
 class LimitConfig:
-    max_speed_m_s: float = 5.0  # horizontal
+    max_speed_m_s: float = 12.0  # horizontal (a car at 8 m/s must be followable)
     max_climb_m_s: float = 2.0  # vertical, either way
     max_accel_m_s2: float = 3.0
     max_yaw_rate_deg_s: float = 45.0

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+import statistics
 
 import pytest
 
@@ -11,6 +13,7 @@ from companion.control import (
     GimbalConfig,
     GimbalController,
     GimbalState,
+    TargetEstimate,
     VehicleFollower,
     VelocitySetpoint,
     angular_error_rad,
@@ -135,3 +138,94 @@ def test_heartbeat_watchdog():
     assert w.check(3.8, 0.9) == (True, None)
     ok, msg = w.check(4.0, 0.9)
     assert not ok and "lost" in msg and w.lost_events == 1
+
+
+def _fly_follow(cfg, limits, v_target_m_s=8.0, seconds=40.0, dt=0.05, tau_v_s=0.3):
+    """Closed loop on a kinematic vehicle: velocity follows the limited setpoint with a first-order
+    lag (the autopilot's velocity loop), the body yaws at the commanded rate, the target drives north.
+    The follower sees the exact range and body bearing. Returns (range errors per step, setpoints)."""
+    f, lim = VehicleFollower(cfg), Limiter(limits)
+    tn, te = 30.0, 5.0  # target starts 30 m north, 5 m east of the vehicle
+    vn = ve = yaw = 0.0
+    n = e = 0.0
+    errs, sps = [], []
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        dn, de = tn - n, te - e
+        rng = math.hypot(dn, de)
+        bearing = math.remainder(math.atan2(de, dn) - yaw, math.tau)
+        est = TargetEstimate(rng, bearing, "depression")
+        sp = lim.apply(f.update(est, t, (vn, ve), yaw), VehicleKinematics(n, e, -25.0, yaw), dt)
+        sps.append(sp)
+        errs.append(rng - cfg.standoff_m)
+        cn, ce = (
+            sp.forward_m_s * math.cos(yaw) - sp.right_m_s * math.sin(yaw),
+            (sp.forward_m_s * math.sin(yaw) + sp.right_m_s * math.cos(yaw)),
+        )
+        vn += (cn - vn) * dt / tau_v_s
+        ve += (ce - ve) * dt / tau_v_s
+        n, e, yaw = n + vn * dt, e + ve * dt, yaw + sp.yaw_rate_rad_s * dt
+        tn += v_target_m_s * dt
+    return errs, sps
+
+
+def test_follower_holds_the_standoff_behind_a_target_at_8_m_s():
+    limits = LimitConfig(geofence_radius_m=1e6)
+    errs, sps = _fly_follow(FollowConfig(standoff_m=20.0), limits)
+    tail = errs[-200:]  # the last 10 s
+    assert max(abs(x) for x in tail) < 1.0, (min(tail), max(tail))
+    # the vehicle actually runs at the target's speed, within the speed limit
+    assert statistics.fmean(sp.forward_m_s for sp in sps[-200:]) == pytest.approx(8.0, abs=0.3)
+    assert max(math.hypot(sp.forward_m_s, sp.right_m_s) for sp in sps) <= limits.max_speed_m_s + 1e-9
+    # the acceleration limit holds on every step
+    for a, b in itertools.pairwise(sps):
+        dv = math.dist(a.values()[:3], b.values()[:3])
+        assert dv <= limits.max_accel_m_s2 * 0.05 + 1e-9
+
+
+def test_pure_p_follower_lags_a_moving_target_by_v_over_kp():
+    # the defect that the feed-forward fixes: with it off, the stand-off error settles near v / kp
+    errs, _ = _fly_follow(
+        FollowConfig(standoff_m=20.0, target_speed_ff=0.0), LimitConfig(geofence_radius_m=1e6)
+    )
+    assert statistics.fmean(errs[-200:]) == pytest.approx(8.0 / 0.4, abs=1.0)
+
+
+def test_default_speed_limit_lets_the_vehicle_keep_up_with_a_car():
+    assert LimitConfig().max_speed_m_s >= 8.0 * 1.25
+    errs, _ = _fly_follow(
+        FollowConfig(standoff_m=20.0), LimitConfig(geofence_radius_m=1e6), v_target_m_s=10.0
+    )
+    assert max(abs(x) for x in errs[-200:]) < 1.0
+
+
+def test_range_rate_feed_forward_needs_motion_inputs_and_restarts_after_gaps():
+    f = VehicleFollower(FollowConfig(standoff_m=10.0, kp_range_per_s=0.5, range_rate_tau_s=0.0))
+    # no time, no velocity: P only
+    assert f.update(TargetEstimate(20.0, 0.0, "depression")).forward_m_s == pytest.approx(5.0)
+    f.reset()
+    f.update(TargetEstimate(20.0, 0.0, "depression"), 0.0, (3.0, 0.0), 0.0)
+    # range grows at 2 m/s while the vehicle flies north at 3 m/s: the target does 5 m/s
+    sp = f.update(TargetEstimate(20.2, 0.0, "depression"), 0.1, (3.0, 0.0), 0.0)
+    assert f.range_rate_m_s == pytest.approx(2.0)
+    assert f.target_speed_los_m_s == pytest.approx(5.0)
+    assert sp.forward_m_s == pytest.approx(0.5 * 10.2 + 5.0)
+    # a gap longer than range_rate_max_gap_s: the derivative restarts (P only again)
+    sp = f.update(TargetEstimate(20.2, 0.0, "depression"), 5.0, (3.0, 0.0), 0.0)
+    assert f.range_rate_m_s is None and sp.forward_m_s == pytest.approx(0.5 * 10.2)
+    # a change of range method restarts it too
+    f.update(TargetEstimate(20.4, 0.0, "depression"), 5.1, (3.0, 0.0), 0.0)
+    assert f.range_rate_m_s is not None
+    f.update(TargetEstimate(25.0, 0.0, "box"), 5.2, (3.0, 0.0), 0.0)
+    assert f.range_rate_m_s is None
+    # the speed along the line of sight goes into the body frame along the bearing
+    f.reset()
+    sp = f.update(TargetEstimate(20.0, math.radians(90), "depression"))
+    assert sp.right_m_s == pytest.approx(5.0) and sp.forward_m_s == pytest.approx(0.0, abs=1e-9)
+
+
+def test_follow_config_rejects_bad_feed_forward_values():
+    with pytest.raises(ValueError, match="target_speed_ff"):
+        FollowConfig(target_speed_ff=math.nan)
+    with pytest.raises(ValueError, match="range_rate_tau_s"):
+        FollowConfig(range_rate_tau_s=-1.0)
