@@ -429,7 +429,10 @@ class Companion:
             self.stats.suppressed_non_finite += 1
             return
         g = self.gimbal_state()
-        gsp = self.gimbal_ctrl.update(p.box, p2.box if p2 is not None else None, intr, g, self.period_s)
+        body_yaw_rate = self.limiter.previous.yaw_rate_rad_s if self.limiter.previous is not None else 0.0
+        gsp = self.gimbal_ctrl.update(
+            p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
+        )
         kin = self.kinematics()
         height = -kin.down_m if kin is not None else math.nan
         st = self.vehicle.state
@@ -468,11 +471,16 @@ class Companion:
 
     # ----- flight log --------------------------------------------------------------------------------
     def _forecasts(self, o: Observation, n: int = 3) -> list[dict[str, Any]]:
-        """rawio forecasts made when ``o`` became available: the next ``n`` frames after t_done."""
+        """rawio forecasts made when ``o`` became available, for ``n`` frames from the current one.
+
+        The first is the frame being shown at t_done (the newest exposed by then): under the e-LAE
+        pairing its estimate is whatever is known before the next exposure, so a forecast made now
+        is the freshest one for it; skipping it would score that frame on an older forecast.
+        """
         pipe = self.pipeline
         if not pipe.active:
             return []
-        first = math.floor(pipe.frame_at(o.t_done_s)) + 1
+        first = math.floor(pipe.frame_at(o.t_done_s) + 1e-6)  # a result exactly at an exposure: that frame
         targets = [float(first + k) for k in range(n)]
         preds = pipe.predict_frames(targets)
         if preds is None:

@@ -99,6 +99,7 @@ class GimbalConfig:
     kff: float = 1.0  # feed-forward gain on the forecast image angular velocity
     k_angle: float = 0.8  # angle mode: fraction of the error added per setpoint
     ff_dt_s: float = 0.05  # spacing of the two forecasts used for the feed-forward
+    ff_tau_s: float = 0.1  # low-pass time constant of the feed-forward rate (0 = unfiltered)
     max_rate_deg_s: float = 60.0
     integral_limit_deg: float = 10.0
     pitch_min_deg: float = -90.0
@@ -126,16 +127,34 @@ class GimbalController:
     def reset(self) -> None:
         self._i_pitch = 0.0
         self._i_yaw = 0.0
+        self._w_p: float | None = None  # filtered feed-forward rates (rad/s)
+        self._w_y: float | None = None
 
     def update(
-        self, box: Box, box_later: Box | None, intr: CameraIntrinsics, state: GimbalState, dt_s: float
+        self,
+        box: Box,
+        box_later: Box | None,
+        intr: CameraIntrinsics,
+        state: GimbalState,
+        dt_s: float,
+        body_yaw_rate_rad_s: float = 0.0,
     ) -> GimbalSetpoint:
+        """``body_yaw_rate_rad_s``: how fast the vehicle body itself turns (the yaw rate it was
+        commanded). The gimbal's angles are relative to the body, so the body's own turn already
+        moves the camera and is taken off the target's forecast angular rate."""
         c = self.config
         e_p, e_y = angular_error_rad(box, intr)
         w_p = w_y = 0.0
         if box_later is not None and c.ff_dt_s > 0:
             l_p, l_y = angular_error_rad(box_later, intr)
-            w_p, w_y = (l_p - e_p) / c.ff_dt_s, (l_y - e_y) / c.ff_dt_s
+            raw_p, raw_y = (l_p - e_p) / c.ff_dt_s, (l_y - e_y) / c.ff_dt_s - body_yaw_rate_rad_s
+            if self._w_p is None or self._w_y is None or c.ff_tau_s <= 0:
+                self._w_p, self._w_y = raw_p, raw_y
+            else:
+                a = dt_s / (c.ff_tau_s + dt_s)
+                self._w_p += a * (raw_p - self._w_p)
+                self._w_y += a * (raw_y - self._w_y)
+            w_p, w_y = self._w_p, self._w_y
         pitch = math.radians(state.pitch_deg)
         yaw = math.radians(state.yaw_deg)
         p_lo, p_hi = math.radians(c.pitch_min_deg), math.radians(c.pitch_max_deg)

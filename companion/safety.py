@@ -166,6 +166,11 @@ class Limiter:
     def reset(self, previous: VelocitySetpoint | None = None) -> None:
         self._prev = previous
 
+    @property
+    def previous(self) -> VelocitySetpoint | None:
+        """The last limited (finite) setpoint."""
+        return self._prev
+
     def apply(self, sp: VelocitySetpoint, kin: VehicleKinematics | None, dt_s: float) -> VelocitySetpoint:
         c = self.config
         fwd, right, down, yaw_rate = sp.values()

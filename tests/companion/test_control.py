@@ -229,3 +229,19 @@ def test_follow_config_rejects_bad_feed_forward_values():
         FollowConfig(target_speed_ff=math.nan)
     with pytest.raises(ValueError, match="range_rate_tau_s"):
         FollowConfig(range_rate_tau_s=-1.0)
+
+
+def test_gimbal_feed_forward_is_low_passed_and_discounts_the_body_turn():
+    cfg = GimbalConfig(kp_per_s=0.0, ki_per_s2=0.0, kff=1.0, ff_dt_s=0.05, ff_tau_s=0.2, max_rate_deg_s=1e3)
+    ff = (math.atan(16 / 320) - 0.0) / 0.05  # forecast 16 px right of centre 0.05 s later
+    g = GimbalController(cfg)
+    first = g.update(centered(320, 240), centered(336, 240), INTR, GimbalState(0, 0), 0.05)
+    assert first.yaw_rate_rad_s == pytest.approx(ff)  # the first sample is taken as it is
+    # the forecast rate jumps to zero for one step: the filtered rate moves by dt / (tau + dt) only
+    jolt = g.update(centered(320, 240), centered(320, 240), INTR, GimbalState(0, 0), 0.05)
+    assert jolt.yaw_rate_rad_s == pytest.approx(ff * (1 - 0.05 / 0.25))
+    # the body already turns at 0.1 rad/s: the (body-relative) gimbal needs that much less
+    g.reset()
+    sp = g.update(centered(320, 240), centered(336, 240), INTR, GimbalState(0, 0), 0.05, 0.1)
+    assert sp.yaw_rate_rad_s == pytest.approx(ff - 0.1)
+    assert sp.pitch_rate_rad_s == pytest.approx(0.0)

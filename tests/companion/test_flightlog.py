@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -158,8 +159,13 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     assert raw.frame_index.tolist() == [r.frame_index for r in ours.records]
     assert raw.t_done_s.tolist() == [r.t_done_s for r in ours.records]
     assert raw.has_forecasts and raw.forecast_t_made_s.min() >= raw.t_done_s.min()
-    # forecasts are for frames after the result became available
-    assert all(t / 30.0 > m for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
+    # forecasts are for the frame shown when the result became available and the two after it
+    # (e-LAE: frame i's estimate is whatever is known before frame i + 1 is exposed)
+    for rec in ours.records:
+        if rec.predictions:
+            first = math.floor(rec.predictions[0]["t_made_s"] * 30.0 + 1e-6)
+            assert [p["target_frame"] for p in rec.predictions] == [first, first + 1, first + 2]
+    assert all(m < (t + 1) / 30.0 for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
     r = ours.records[-1]
     assert r.commands and r.commands[0]["type"] in ("velocity_body", "gimbal_rate")
     assert r.vehicle["down_m"] == -20.0 and r.status == "ACTIVE"
