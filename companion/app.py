@@ -429,7 +429,11 @@ class Companion:
             self.stats.suppressed_non_finite += 1
             return
         g = self.gimbal_state()
-        body_yaw_rate = self.limiter.previous.yaw_rate_rad_s if self.limiter.previous is not None else 0.0
+        # a stabilised forecast moves with the target's world angular rate; the gimbal's angles are
+        # body-relative, so the body's own commanded turn is taken off it (a raw-image forecast's
+        # motion is already relative to the camera)
+        prev = self.limiter.previous
+        body_yaw_rate = prev.yaw_rate_rad_s if prev is not None and self.pipeline.stabilised else 0.0
         gsp = self.gimbal_ctrl.update(
             p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
         )

@@ -209,6 +209,12 @@ class TrackingPipeline:
         return len(self._buffer)
 
     @property
+    def stabilised(self) -> bool:
+        """True while forecasts come from ego-motion-compensated boxes: their motion is the
+        target's own angular motion, not its motion in the (turning) camera's image."""
+        return self._ego is not None
+
+    @property
     def newest_frame(self) -> Frame | None:
         return self._buffer[-1] if self._buffer else None
 
