@@ -178,6 +178,14 @@ def _r(v: float) -> float | None:
     return round(v, 6) if math.isfinite(v) else None
 
 
+def forecast_count(latency_s: float, fps: float) -> int:
+    """How many frames a result's logged forecasts cover: through the frame shown when the next
+    result arrives, if that takes as long as this one (+1 for the current frame), at least 3."""
+    if not (math.isfinite(latency_s) and latency_s >= 0):
+        return 3
+    return max(3, math.ceil(latency_s * fps - 1e-6) + 2)
+
+
 class Companion:
     def __init__(
         self,
@@ -474,8 +482,9 @@ class Companion:
         self._t_next_follow = (self._t_next_follow or now_s) + 1.0 / ft.rate_hz
 
     # ----- flight log --------------------------------------------------------------------------------
-    def _forecasts(self, o: Observation, n: int = 3) -> list[dict[str, Any]]:
-        """rawio forecasts made when ``o`` became available, for ``n`` frames from the current one.
+    def _forecasts(self, o: Observation, n: int | None = None) -> list[dict[str, Any]]:
+        """rawio forecasts made when ``o`` became available, for ``n`` frames from the current one
+        (default: enough to reach the next result if it takes as long as this one, at least 3).
 
         The first is the frame being shown at t_done (the newest exposed by then): under the e-LAE
         pairing its estimate is whatever is known before the next exposure, so a forecast made now
@@ -485,6 +494,8 @@ class Companion:
         if not pipe.active:
             return []
         first = math.floor(pipe.frame_at(o.t_done_s) + 1e-6)  # a result exactly at an exposure: that frame
+        if n is None:
+            n = forecast_count(o.t_done_s - o.t_start_s, pipe.predictor.fps)
         targets = [float(first + k) for k in range(n)]
         preds = pipe.predict_frames(targets)
         if preds is None:

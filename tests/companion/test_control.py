@@ -245,3 +245,11 @@ def test_gimbal_feed_forward_is_low_passed_and_discounts_the_body_turn():
     sp = g.update(centered(320, 240), centered(336, 240), INTR, GimbalState(0, 0), 0.05, 0.1)
     assert sp.yaw_rate_rad_s == pytest.approx(ff - 0.1)
     assert sp.pitch_rate_rad_s == pytest.approx(0.0)
+
+
+def test_logged_forecasts_reach_the_next_result():
+    from companion.app import forecast_count
+
+    assert forecast_count(0.045, 30.0) == 4  # 1.35 frames -> the current frame + 2 + 1
+    assert forecast_count(0.166, 30.0) == 7  # ~5 frames between results at the 166 ms profile
+    assert forecast_count(0.0, 30.0) == 3 and forecast_count(math.nan, 30.0) == 3

@@ -139,6 +139,7 @@ def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
 
 
 def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
+    from companion.app import forecast_count
     from missions.records import read_flight_log as missions_read
     from pvtpp.bench.rawio import read_raw_jsonl
     from tests.companion.harness import make_rig
@@ -159,12 +160,13 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     assert raw.frame_index.tolist() == [r.frame_index for r in ours.records]
     assert raw.t_done_s.tolist() == [r.t_done_s for r in ours.records]
     assert raw.has_forecasts and raw.forecast_t_made_s.min() >= raw.t_done_s.min()
-    # forecasts are for the frame shown when the result became available and the two after it
+    # forecasts are for the frame shown when the result became available and the ones after it
     # (e-LAE: frame i's estimate is whatever is known before frame i + 1 is exposed)
     for rec in ours.records:
         if rec.predictions:
             first = math.floor(rec.predictions[0]["t_made_s"] * 30.0 + 1e-6)
-            assert [p["target_frame"] for p in rec.predictions] == [first, first + 1, first + 2]
+            n = forecast_count(rec.t_done_s - rec.t_start_s, 30.0)
+            assert [p["target_frame"] for p in rec.predictions] == [first + k for k in range(n)]
     assert all(m < (t + 1) / 30.0 for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
     r = ours.records[-1]
     assert r.commands and r.commands[0]["type"] in ("velocity_body", "gimbal_rate")
