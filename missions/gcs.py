@@ -135,6 +135,7 @@ class GcsLink:
                 self.state.armed = bool(msg.base_mode & 128)
             else:
                 self.camera_heartbeats += 1
+                log.debug("camera heartbeat %d", self.camera_heartbeats)
         elif mtype == "COMMAND_ACK":
             self.state.acks.append(AckResult(int(msg.command), int(msg.result), src))
         elif mtype == "STATUSTEXT":

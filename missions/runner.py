@@ -87,6 +87,7 @@ class RunnerOptions:
     takeoff_timeout_sim_s: float = 60.0
     land_timeout_sim_s: float = 30.0
     acquire_timeout_sim_s: float = 30.0
+    camera_sync_timeout_s: float = 2.0  # wall: waiting for the companion's camera heartbeat (lockstep)
     stop_timeout_s: float = 10.0
     wait_landed: bool = True
     autopilot: str = "px4"
@@ -227,6 +228,7 @@ class FlightState:
     last_frame: int | None = None
     landed: bool | None = None
     airborne_start: bool = False
+    sync_fallbacks: int = 0  # lockstep camera commands sent without the companion's heartbeat
     phase_times: list[tuple[str, float]] = field(default_factory=list)
 
     def enter(self, phase: str, t_s: float) -> None:
@@ -499,6 +501,8 @@ def summarize_run(
         else {"frame_index": state.acquisition_frame, "box_xywh": list(state.acquisition_box.to_xywh())},
         "landed": state.landed,
         "failure": failure,
+        # > 0: a camera command went out without the lockstep sync, the run may not repeat exactly
+        "lockstep_sync_fallbacks": state.sync_fallbacks,
         "problems": problems,
     }
     summary, pairs = compute_summary(
@@ -555,6 +559,18 @@ def _wait_supervised(
         if clock.now_s() > t_end:
             raise MissionError(f"{what} (waited {timeout_s:.0f} s, phase {phase})")
         clock.wait_until(clock.now_s() + 0.0005)
+
+
+def _wait_quietly(flight: Flight, predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Like :func:`_wait`, but returns False on timeout instead of failing the mission."""
+    clock = flight.clock
+    t_end = clock.now_s() + timeout_s
+    while not predicate():
+        flight.sup.check()
+        if clock.now_s() > t_end:
+            return False
+        clock.wait_until(clock.now_s() + 0.0005)
+    return True
 
 
 def _wait(flight: Flight, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
@@ -624,9 +640,18 @@ def _fly_lockstep(flight: Flight, session: Any, pub: Any, opts: RunnerOptions) -
                         gcs.poll()
                         return gcs.camera_heartbeats >= want
 
-                    _wait(
-                        flight, f"no camera heartbeat for t={want - 1} s", heartbeat_in, opts.stall_timeout_s
-                    )
+                    if not _wait_quietly(flight, heartbeat_in, opts.camera_sync_timeout_s):
+                        # the companion's clock runs on our ticks, so its heartbeat should be here;
+                        # go on rather than stall the run (the companion gives up after its own
+                        # lockstep timeout), and say that this run may not repeat exactly
+                        flight.state.sync_fallbacks += 1
+                        log.warning(
+                            "tick %d: no camera heartbeat for t=%d s within %.1f s (have %d); sending anyway",
+                            tick.tick_index,
+                            want - 1,
+                            opts.camera_sync_timeout_s,
+                            gcs.camera_heartbeats,
+                        )
                     flight.flush_camera()
                 gcs.heartbeat()
             pub.put(wire.LockstepDone(tick.tick_index, 0, _MISSION_PARTICIPANT_ID).pack())
