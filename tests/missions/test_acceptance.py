@@ -52,7 +52,7 @@ def _summary(d):
 def test_summary_matches_the_flight_log(flights):
     d = flights["pvtpp-m"]
     s = _summary(d)
-    assert s["failure"] is None and s["problems"] == []
+    assert s["failure"] is None and s["problems"] == [] and s["lockstep_sync_fallbacks"] == 0
     lo, hi = s["frames"]["eval_first"], s["frames"]["eval_last"]
     truth = {t.frame_index: t for t in read_truth(d / "ground_truth.jsonl")}
     recs = read_flight_log(d / "flight_log.jsonl")
