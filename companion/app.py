@@ -171,6 +171,7 @@ class CompanionStats:
     track_requests: int = 0
     stop_requests: int = 0
     records: int = 0
+    log_errors: int = 0
 
 
 def _r(v: float) -> float | None:
@@ -215,7 +216,6 @@ class Companion:
         self._t_next_follow: float | None = None
         self._pending_cmds: list[dict[str, Any]] = []
         self._auto_started = False
-        self._lost_reported = False
 
     # ----- inputs ------------------------------------------------------------------------------------
     def intrinsics(self) -> CameraIntrinsics | None:
@@ -279,7 +279,6 @@ class Companion:
         self.track_mode = mode
         self.gimbal_ctrl.reset()
         self.supervisor.start(now_s)
-        self._lost_reported = False
         return True
 
     def request_stop(self, now_s: float, why: str = "stop command") -> None:
@@ -293,7 +292,8 @@ class Companion:
 
     def _handle_request(self, req: object, now_s: float) -> None:
         if self.newest is None and not isinstance(req, StopRequest):
-            self.request_track(Box(0, 0, 1, 1), now_s)  # reports "no frame"
+            log.warning("track request before any frame arrived: ignored")
+            self._say("track: no video frame yet")
             return
         if isinstance(req, TrackRectRequest):
             self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "rectangle")
@@ -524,7 +524,12 @@ class Companion:
                 clock_offset_s=round(offset, 9),
             )
             if self.log_writer is not None:
-                self.log_writer.write(rec)
+                try:
+                    self.log_writer.write(rec)
+                except ValueError as exc:  # a non-finite value slipped into a record: say which
+                    self.stats.log_errors += 1
+                    log.error("flight-log record for frame %d not written: %s", o.frame_index, exc)
+                    continue
             self.stats.records += 1
         self._pending_cmds = []
 
