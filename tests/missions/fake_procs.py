@@ -96,7 +96,7 @@ def sim(argv: list[str]) -> int:
             pub_fr.put(wire.encode_frame(hdr, np.zeros((H, W), np.uint8)))
             pub_tick.put(wire.LockstepTick(i, int(t * 1e9), 1, 0).pack())
             i += 1
-            time.sleep(0.012)
+            time.sleep(1.0 / FPS)  # about real time: the stand-in companion keeps up under load
     except KeyboardInterrupt:
         return 0
     finally:

@@ -37,7 +37,7 @@ def _opts(base, zport, **kw):
 
 
 def test_full_mission_with_stand_ins(tmp_path):
-    res = run_mission(_spec(), tmp_path, _opts(14810, 17660))
+    res = run_mission(_spec(duration_s=2.0), tmp_path, _opts(14810, 17660))
     assert res.exit_code == 0, res.summary
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["failure"] is None and s["landed"] is True
@@ -49,7 +49,7 @@ def test_full_mission_with_stand_ins(tmp_path):
     acq = s["acquisition"]["frame_index"]
     assert s["frames"]["eval_first"] == acq
     n_eval = s["frames"]["evaluated"]
-    assert 25 <= n_eval <= 35  # 1 s of 30 fps frames
+    assert 55 <= n_eval <= 65  # 2 s of 30 fps frames
     again, pairs = compute_summary(
         truth,
         recs,
