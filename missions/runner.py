@@ -378,9 +378,11 @@ class Flight:
             cam_ok = self.gcs.have_camera() and (not self.lockstep or (tick_index or 0) >= 1)
             if self.gcs.have_autopilot() and cam_ok and truth is not None and truth.vehicle_ned_m is not None:
                 alt = -truth.vehicle_ned_m[2]
-                if alt >= self.spec.control.altitude_m - 1.5:
+                if alt >= self.spec.control.altitude_m - 1.5 or alt > 2.0:
+                    # the scenario starts in the air: nothing to arm or take off (autopilots refuse
+                    # to arm in flight); the companion holds its own altitude band from here
                     st.airborne_start = True
-                    st.enter("acquire", t_s)  # the scenario starts in the air: nothing to take off
+                    st.enter("acquire", t_s)
                 else:
                     since = self.gcs.arm()
                     self._expect_ack("arm", g.MAV_CMD_COMPONENT_ARM_DISARM, g.AUTOPILOT_COMPID, since)
