@@ -278,6 +278,7 @@ class Companion:
         self.stats.track_requests += 1
         self.track_mode = mode
         self.gimbal_ctrl.reset()
+        self.vehicle.disengage()  # a new tracking session is a new engagement (mode handshake)
         self.supervisor.start(now_s)
         return True
 
@@ -392,7 +393,9 @@ class Companion:
             log.error("setpoint not sent: %s", exc)
             return False
         self.commanding = True
-        if self.config.vehicle.engage:
+        # only an active tracking session asks for the control mode; holding after a stop or a
+        # loss streams zero setpoints in whatever mode the autopilot is in (a GCS may have landed it)
+        if self.config.vehicle.engage and self.supervisor.state in (TrackState.ACTIVE, TrackState.COASTING):
             self.vehicle.engage(now_s)
         return True
 

@@ -109,7 +109,15 @@ class VehicleLink(ABC):
 
     @abstractmethod
     def engage(self, now_s: float) -> None:
-        """Drive the mode handshake (PX4 OFFBOARD after streaming; ArduPilot GUIDED); idempotent."""
+        """Drive the mode handshake (PX4 OFFBOARD after streaming; ArduPilot GUIDED); idempotent.
+
+        Once the autopilot has reached the control mode in this engagement, a later switch away
+        from it (the pilot or a GCS chose LAND, HOLD, RTL...) is respected: the link does not ask
+        for the mode again until :meth:`disengage` ends the engagement.
+        """
+
+    def disengage(self) -> None:  # noqa: B027 - optional
+        """End the current engagement; the next :meth:`engage` starts a new mode handshake."""
 
     def send_follow_target(self, fix: FollowTargetFix, now_s: float) -> None:
         """FOLLOW_TARGET for the autopilot's Follow mode (optional)."""

@@ -84,6 +84,8 @@ class MavlinkVehicleLink(VehicleLink):
         self.n_velocity = 0
         self._streamed_since_engage = 0
         self._engaging = False
+        self._reached_mode = False  # the control mode was reached in this engagement
+        self.yielded_mode = False  # ... and then left by someone else: do not fight the pilot
         self._t_last_mode_cmd: float | None = None
         self._gimbal_requested = False
         self._follow_mav = None
@@ -267,7 +269,21 @@ class MavlinkVehicleLink(VehicleLink):
         if not self._engaging:
             self._engaging = True
             self._streamed_since_engage = 0
-        if self.in_control_mode or self.state.autopilot in ("unknown", "generic"):
+            self._reached_mode = False
+            self.yielded_mode = False
+        if self.in_control_mode:
+            self._reached_mode = True
+            return
+        if self.state.autopilot in ("unknown", "generic") or self.yielded_mode:
+            return
+        if self._reached_mode:
+            self.yielded_mode = True
+            log.warning(
+                "the autopilot left the control mode (custom_mode %d): the pilot or a GCS took over; "
+                "not asking for it again until tracking restarts",
+                self.state.custom_mode,
+            )
+            self.send_statustext("companion: pilot/GCS changed mode, yielding")
             return
         if self._t_last_mode_cmd is not None and now_s - self._t_last_mode_cmd < 1.0:
             return
@@ -288,6 +304,8 @@ class MavlinkVehicleLink(VehicleLink):
 
     def disengage(self) -> None:
         self._engaging = False
+        self._reached_mode = False
+        self.yielded_mode = False
 
     def send_follow_target(self, fix: FollowTargetFix, now_s: float) -> None:
         if self._follow_mav is None:

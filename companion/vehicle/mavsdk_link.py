@@ -182,6 +182,11 @@ class MavsdkVehicleLink(VehicleLink):
         self._offboard.start_async(lambda result, *_: log.info("MAVSDK offboard start: %s", result))
         self.n_sent += 1
 
+    def disengage(self) -> None:
+        # MAVSDK stops streaming by itself when the mode is changed elsewhere; a new engagement
+        # may start offboard again
+        self._offboard_started = False
+
     @property
     def engaged(self) -> bool:
         return bool(self._offboard is not None and self._offboard.is_active())

@@ -183,3 +183,58 @@ def test_emulated_latency_model_is_used():
         assert p.stats.dropped_stale >= 15
     finally:
         rig.close()
+
+
+def test_a_mode_change_by_the_pilot_is_not_fought_until_tracking_restarts():
+    rig = make_rig(14791, 14792)
+    try:
+        start_tracking(rig)
+        rig.step(n=150)  # 1.5 s: streaming, then OFFBOARD requested and reached
+
+        def mode_requests(t0=-1.0):
+            return [
+                t
+                for t, msg in rig.autopilot.of_type("COMMAND_LONG")
+                if msg.command == m.MAV_CMD_DO_SET_MODE and t >= t0
+            ]
+
+        assert mode_requests() and rig.companion.vehicle.engaged
+        # a GCS lands the vehicle (PX4 AUTO.LAND: main mode 4, sub mode 6)
+        rig.autopilot.custom_mode = (4 << 16) | (6 << 24)
+        t_land = rig.clock.now_s()
+        rig.step(n=100)  # 1 s (20 setpoints) while still tracking
+        assert mode_requests(t_land) == [], "the companion asked for OFFBOARD again after a GCS LAND"
+        assert rig.companion.vehicle.yielded_mode
+        texts = [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")] + [
+            msg.text for _, msg in rig.autopilot.of_type("STATUSTEXT")
+        ]
+        assert any("changed mode, yielding" in t for t in texts), texts
+        # a new track request is a new engagement: the handshake runs again
+        t_new = rig.clock.now_s()
+        assert rig.companion.request_track(rig.camera_src.true_box(t_new), t_new)
+        rig.step(n=80)  # the target leaves the 320 px image at t = 3.7 s
+        assert mode_requests(t_new), "a new tracking session did not engage again"
+        assert not rig.companion.vehicle.yielded_mode
+    finally:
+        rig.close()
+
+
+def test_stop_tracking_does_not_request_the_mode_again():
+    rig = make_rig(14793, 14794)
+    try:
+        start_tracking(rig)
+        rig.step(n=150)
+        rig.companion.request_stop(rig.clock.now_s())
+        rig.autopilot.custom_mode = (4 << 16) | (6 << 24)  # then a GCS lands it
+        t_land = rig.clock.now_s()
+        rig.step(n=300)
+        late = [
+            t
+            for t, msg in rig.autopilot.of_type("COMMAND_LONG")
+            if msg.command == m.MAV_CMD_DO_SET_MODE and t >= t_land
+        ]
+        assert late == []
+        # zero-velocity hold setpoints went on being streamed after the stop
+        assert all(abs(sp.vx) < 1e-9 and abs(sp.vy) < 1e-9 for sp in setpoints(rig, t_land))
+    finally:
+        rig.close()
