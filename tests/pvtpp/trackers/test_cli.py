@@ -31,12 +31,10 @@ def test_tracker_eval_writes_auc_and_dp(tmp_path, capsys):
 
 
 def test_tracker_train_rejects_unknown_config_keys(tmp_path, capsys):
-    import pytest
-
-    from pvtpp.config import ConfigError
-
-    with pytest.raises(ConfigError, match="stepz"):
-        main(["tracker", "train", "--set", "stepz=3", "--out", str(tmp_path / "x.pt")])
+    assert main(["tracker", "train", "--set", "stepz=3", "--out", str(tmp_path / "x.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "stepz" in err and "unknown key" in err
+    assert not (tmp_path / "x.pt").exists()
 
 
 def test_profile_writes_a_loadable_latency_profile(tmp_path, capsys):
