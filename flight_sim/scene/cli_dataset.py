@@ -24,17 +24,9 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flight_sim.scene.dataset import ATTRIBUTES, export_dataset
     from flight_sim.scene.scenarios import get_scenario
-    from pvtpp.config import ConfigError
-    from pvtpp.registry import UnknownEntryError
 
-    try:
-        scenario = get_scenario(args.scenario).with_overrides(args.overrides)
-    except ConfigError as exc:
-        print(f"flight-sim {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except UnknownEntryError as exc:
-        print(f"flight-sim dataset: {exc}", file=sys.stderr)
-        return 2
+    # an unknown scenario or a bad --set is reported by the CLI runner (exit 2, the known ids listed)
+    scenario = get_scenario(args.scenario).with_overrides(args.overrides)
     try:
         infos = export_dataset(scenario, args.sequences, args.out, args.seed, args.frames, args.jpeg_quality)
     except ValueError as exc:

@@ -36,17 +36,9 @@ def run(args: argparse.Namespace) -> int:
     from flight_sim.scene.chase import ChaseCamera, ChaseSpec
     from flight_sim.scene.scenarios import get_scenario
     from flight_sim.scene.world import World
-    from pvtpp.config import ConfigError
-    from pvtpp.registry import UnknownEntryError
 
-    try:
-        scenario = get_scenario(args.scenario).with_overrides(args.overrides)
-    except ConfigError as exc:
-        print(f"flight-sim {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except UnknownEntryError as exc:
-        print(f"flight-sim render: {exc}", file=sys.stderr)
-        return 2
+    # an unknown scenario or a bad --set is reported by the CLI runner (exit 2, the known ids listed)
+    scenario = get_scenario(args.scenario).with_overrides(args.overrides)
     duration = scenario.duration_s if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0 and math.isfinite(args.start)):
         print("flight-sim render: --duration must be > 0 and --start finite", file=sys.stderr)
