@@ -90,6 +90,9 @@ def test_summary_matches_the_flight_log(flights):
     assert 40.0 < s["latency_ms"]["median"] < 70.0
     assert 0.0 < s["auc"] <= 1.0 and s["target_in_view_ratio"] == 1.0
     assert s["follow_distance_rmse_m"] is not None and s["follow_distance_rmse_m"] > 0.0
+    # the vehicle keeps up with the 8 m/s car (a pure-P follower lagged ~20 m: RMSE 16.7 m here;
+    # with the target-speed feed-forward 7.6 m, most of it the catch-up while the car accelerates)
+    assert s["follow_distance_rmse_m"] < 10.0
     assert (d / "cle.png").exists() and (d / "trajectory.png").exists()
 
 
@@ -106,9 +109,10 @@ def test_same_spec_and_seed_give_identical_summaries(flights):
     strict=True,
     reason=(
         "issue 8 acceptance not met by the current companion + predictor: on 8 s of follow-car at "
-        "the 45 ms profile the closed loop keeps the target almost still in the image, so the forecast "
-        "gains nothing and pvtpp-m's extra 5 ms costs a little (measured: mean CLE none 3.26 px, "
-        "pvtpp-m 3.28 px, kf 3.11 px; see docs/missions.md). Strict: this fails once pvtpp-m wins."
+        "the 45 ms profile pvtpp-m has the lower mean CLE (4.69 vs 4.79 px) and the same DP@20 (1.0) "
+        "but a lower AUC (0.641 vs 0.645); its forecasts do not beat its own latest raw box on the "
+        "same flight (see docs/companion.md, 'Following a moving target'). Strict: this fails once "
+        "pvtpp-m wins."
     ),
 )
 def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
