@@ -99,7 +99,7 @@ class GimbalConfig:
     kff: float = 1.0  # feed-forward gain on the forecast image angular velocity
     k_angle: float = 0.8  # angle mode: fraction of the error added per setpoint
     ff_dt_s: float = 0.05  # spacing of the two forecasts used for the feed-forward
-    ff_tau_s: float = 0.0  # low-pass time constant of the feed-forward rate (0 = unfiltered)
+    ff_tau_s: float = 0.1  # low-pass time constant of the feed-forward rate (0 = unfiltered)
     max_rate_deg_s: float = 60.0
     integral_limit_deg: float = 10.0
     pitch_min_deg: float = -90.0
