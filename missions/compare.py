@@ -122,7 +122,12 @@ def plot_comparison(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [f"{r['predictor']}\n{r['latency']}" for r in rows]
+    latencies = {r["latency"] for r in rows}
+    if len(latencies) == 1:  # one latency: name it once in the title, keep the bar labels short
+        labels = [str(r["predictor"]) for r in rows]
+        title = f"{title}, latency {next(iter(latencies))}"
+    else:
+        labels = [f"{r['predictor']}\n{r['latency']}" for r in rows]
     metrics = (
         ("cle_mean_px", "mean CLE (px, lower is better)"),
         ("dp20", "DP@20 px"),
@@ -135,7 +140,7 @@ def plot_comparison(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -
         for b, v in zip(bars, vals):
             ax.annotate(f"{v:.3g}", (b.get_x() + b.get_width() / 2, v), ha="center", va="bottom", fontsize=7)
         ax.set_xticks(range(len(rows)))
-        ax.set_xticklabels(labels, fontsize=7)
+        ax.set_xticklabels(labels, fontsize=7, rotation=0 if len(latencies) == 1 else 25, ha="center")
         ax.set_title(name, fontsize=9)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
