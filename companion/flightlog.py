@@ -59,13 +59,13 @@ class FlightLogError(ValueError):
     """A flight log or annotation file that cannot be read; names the file and line."""
 
 
-def _box_list(box: Box | None) -> list[float] | None:
+def box_or_none(box: Box | None) -> list[float] | None:
     if box is None or not box.is_finite():
         return None
     return [float(v) for v in box.to_xywh()]
 
 
-def _num(v: float | None) -> float | None:
+def num_or_none(v: float | None) -> float | None:
     if v is None:
         return None
     v = float(v)
@@ -348,11 +348,3 @@ def plot_cle(records: Sequence[FlightRecord], path: str | Path, title: str = "CL
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def box_or_none(box: Box | None) -> list[float] | None:
-    return _box_list(box)
-
-
-def num_or_none(v: float | None) -> float | None:
-    return _num(v)

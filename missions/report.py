@@ -113,7 +113,7 @@ def pair_frames(
             cle, iou = math.inf, 0.0
         else:
             assert gt.box is not None
-            cle = math.hypot(est.cx_px - gt.box.cx_px, est.cy_px - gt.box.cy_px)
+            cle = est.center_distance_px(gt.box)
             iou = est.iou(gt.box)
         out.append(FramePairing(gt.frame_index, gt.t_s, gt, est, source, cle, iou))
     return out
