@@ -5,6 +5,8 @@ import sys
 def test_import_pvtpp_is_light():
     code = (
         "import sys, pvtpp, pvtpp.cli, pvtpp.registries, companion.wire;"
+        "import companion.cli, flight_sim.cli, missions.cli;"
+        "[m.build_parser() for m in (pvtpp.cli, companion.cli, flight_sim.cli, missions.cli)];"
         "heavy = [m for m in ('torch', 'cv2', 'jsbsim', 'zenoh', 'pymavlink') if m in sys.modules];"
         "assert not heavy, heavy"
     )
