@@ -146,23 +146,31 @@ class SiamRPNActor:
         return cls, delta, weight
 
     def loss(self, batch: dict[str, Any]) -> tuple[Any, dict[str, float]]:
+
+        cls_out, loc_out = self.model(batch["template"], batch["search"])
+        return self.loss_from_outputs(cls_out, loc_out, batch["cls"], batch["delta"], batch["weight"])
+
+    def loss_from_outputs(
+        self, cls_out: Any, loc_out: Any, label: Any, delta: Any, weight: Any
+    ) -> tuple[Any, dict[str, float]]:
+        """The RPN loss of outputs already computed (``label`` / ``delta`` / ``weight`` from
+        :meth:`targets`, stacked over the batch): ``cls_weight * cls + loc_weight * loc``."""
         import torch
         import torch.nn.functional as F
 
-        cls_out, loc_out = self.model(batch["template"], batch["search"])
         logp = self.model.log_softmax(cls_out)  # B x A x S x S x 2
-        label = batch["cls"]
 
         def nll(sel: torch.Tensor, cls_id: int) -> torch.Tensor:
             if sel.sum() == 0:
                 return logp.sum() * 0.0
-            return F.nll_loss(logp[sel], torch.full((int(sel.sum()),), cls_id, dtype=torch.long))
+            target = torch.full((int(sel.sum()),), cls_id, dtype=torch.long, device=logp.device)
+            return F.nll_loss(logp[sel], target)
 
         cls_loss = 0.5 * nll(label == 1, 1) + 0.5 * nll(label == 0, 0)
         b, _, sh, sw = loc_out.size()
         pred = loc_out.view(b, 4, -1, sh, sw)
-        diff = (pred - batch["delta"]).abs().sum(dim=1)
-        loc_loss = (diff * batch["weight"]).sum() / b
+        diff = (pred - delta).abs().sum(dim=1)
+        loc_loss = (diff * weight).sum() / b
         total = self.cfg.cls_weight * cls_loss + self.cfg.loc_weight * loc_loss
         return total, {"cls": cls_loss.item(), "loc": loc_loss.item(), "total": total.item()}
 

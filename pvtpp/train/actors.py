@@ -9,6 +9,8 @@ raw output for the ``motion_factor: false`` ablation, which predicts raw motion)
 * :class:`VisualActor`: P_V, plus the auxiliary localisation loss on the latest input motion.
 * :class:`JointActor`: P_MV with the joint weights (motion 0.1, visual 0.1, joint 1.0) and the
   auxiliary loss (official effective weight 0.3 · 0.3 = 0.09).
+* Both visual actors add the tracker's own RPN loss (official 1.0 · cls + 1.2 · loc) when their
+  feature source trains the tracker (:meth:`FeatureSource.tracker_loss`).
 * :class:`KalmanActor`: the learnable KF (KF†): forecasts from the k + 1 input boxes by a
   differentiable filter, L1 on the boxes divided by the last input box's size.
 
@@ -63,6 +65,9 @@ class FeatureSource(Protocol):
     def param_groups(self) -> list[dict[str, Any]]:
         """Trainable tracker parameters (neck, head) with their learning rates; [] if frozen."""
 
+    def tracker_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]] | None:
+        """The tracker's own (weighted) loss from the latest ``features(batch)``; None if not trained."""
+
 
 class RandomFeatureSource:
     """Features drawn from a seeded generator (tests; shapes of SiamRPN++'s last neck level)."""
@@ -84,6 +89,9 @@ class RandomFeatureSource:
 
     def param_groups(self) -> list[dict[str, Any]]:
         return []
+
+    def tracker_loss(self, batch: Batch) -> None:
+        return None
 
 
 def _tensors(batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -140,7 +148,18 @@ class VisualActor(_NetActor):
         l_v = l1_sum_mean(self._scaled(self.net(template, search), scale), target)
         l_aux = self._aux(template, search, motion)
         loss = self.weights.visual * l_v + self.weights.auxiliary * l_aux
-        return loss, {"loss": _f(loss), "l1_v": _f(l_v), "aux": _f(l_aux)}
+        stats = {"l1_v": _f(l_v), "aux": _f(l_aux)}
+        return self._with_tracker_loss(batch, loss, stats)
+
+    def _with_tracker_loss(
+        self, batch: Batch, loss: torch.Tensor, stats: dict[str, float]
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        """Adds the tracker's RPN loss (joint training) when the feature source provides one."""
+        tracker = self.features.tracker_loss(batch)
+        if tracker is not None:
+            loss = loss + tracker[0]
+            stats.update(tracker[1])
+        return loss, {"loss": _f(loss), **stats}
 
 
 class JointActor(VisualActor):
@@ -164,9 +183,8 @@ class JointActor(VisualActor):
         l_aux = self._aux(template, search, motion)
         w = self.weights
         loss = w.motion * l_m + w.visual * l_v + w.joint * l_mv + w.auxiliary * l_aux
-        stats = {"loss": _f(loss), "l1_m": _f(l_m), "l1_v": _f(l_v), "l1_mv": _f(l_mv)}
-        stats["aux"] = _f(l_aux)
-        return loss, stats
+        stats = {"l1_m": _f(l_m), "l1_v": _f(l_v), "l1_mv": _f(l_mv), "aux": _f(l_aux)}
+        return self._with_tracker_loss(batch, loss, stats)
 
 
 class KalmanModule(nn.Module):

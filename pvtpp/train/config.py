@@ -92,16 +92,24 @@ class OptimConfig:
     grad_clip: float = 10.0
     decay_epochs: list[int] = field(default_factory=lambda: [15, 30, 40, 50, 80])
     decay_factor: float = 0.1
-    neck_lr: float = 1e-4  # joint training with a tracker (P_V / P_MV)
+    #: joint training with a tracker (P_V / P_MV, ``features: tracker``): the neck's learning rate
+    #: (0 freezes it) and the RPN head's (trained only with the RPN losses, ``loss.rpn_cls/rpn_loc``)
+    neck_lr: float = 1e-4
     head_lr: float = 1e-5
 
 
 @dataclass(frozen=True)
 class LossConfig:
+    """Loss weights: P_MV's decoders (motion, visual, joint), the auxiliary branch, and the
+    tracker's RPN losses in joint training (``features: tracker``; official 1.0 · cls + 1.2 · loc;
+    both 0 leaves the RPN head frozen and out of the loss)."""
+
     motion: float = 0.1
     visual: float = 0.1
     joint: float = 1.0
     auxiliary: float = 0.09
+    rpn_cls: float = 1.0
+    rpn_loc: float = 1.2
 
 
 @dataclass(frozen=True)

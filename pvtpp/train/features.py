@@ -6,6 +6,17 @@ each centred on the *previous* sampled frame's ground truth, with the template's
 runs the tracker's frozen backbone and its neck (trainable at ``neck_lr``), and returns the last
 neck level: template B×C×7×7 and search B×k×C×31×31, the tensors the predictors consume at run
 time. Any module with ``backbone`` and ``neck`` attributes works (``pvtpp.models.siamrpn.SiamRPN``).
+
+With ``rpn_weights = (cls, loc)`` (official joint training: 1.0, 1.2) the same forward also gives
+the tracker's own RPN loss (:meth:`TrackerFeatureSource.tracker_loss`): the RPN head (trainable at
+``head_lr``) runs on all neck levels of each of the k search crops against the template, the
+anchors are labelled by IoU with the current frame's ground truth in crop coordinates (pysot's
+``AnchorTarget``: positive > 0.6, negative < 0.3, at most 16 positives of 64 samples, via
+:class:`pvtpp.trackers.training.SiamRPNActor`), and the loss is cross-entropy on the labelled
+anchors plus the weighted L1 on the positives' box deltas, averaged over the k frames. The
+anchor sampling draws from a generator seeded by the sample's frame indices, so a batch's loss
+is reproducible (and a resumed run matches). BatchNorm layers keep their running statistics
+(the backbone, neck and head stay in eval mode; only their weights train).
 """
 
 from __future__ import annotations
@@ -38,6 +49,9 @@ class TrackerFeatureSource:
         context_amount: float = 0.5,
         neck_lr: float = 1e-4,
         train_neck: bool = True,
+        head_lr: float = 1e-5,
+        rpn_weights: tuple[float, float] | None = None,
+        seed: int = 0,
     ) -> None:
         for attr in ("backbone", "neck"):
             if not hasattr(model, attr):
@@ -52,10 +66,30 @@ class TrackerFeatureSource:
         self.context = context_amount
         self.neck_lr = neck_lr
         self.train_neck = train_neck
+        self.head_lr = head_lr
+        self.seed = seed
+        self._anchors: Any = None
+        self._last: tuple[Batch, torch.Tensor, dict[str, float]] | None = None
+        if rpn_weights is not None:
+            for attr in ("rpn_head", "config"):
+                if not hasattr(model, attr):
+                    raise TypeError(f"the tracker's RPN loss needs a '{attr}' attribute (a SiamRPN model)")
+            from pvtpp.trackers.training import SiamRPNActor
+            from pvtpp.trackers.training import TrainConfig as TrackerTrainConfig
+
+            cls_w, loc_w = (float(v) for v in rpn_weights)
+            self._anchors = SiamRPNActor(model, TrackerTrainConfig(cls_weight=cls_w, loc_weight=loc_w))
         for p in model.backbone.parameters():
             p.requires_grad_(False)
         for p in model.neck.parameters():
             p.requires_grad_(train_neck)
+        if hasattr(model, "rpn_head"):
+            for p in model.rpn_head.parameters():
+                p.requires_grad_(self._anchors is not None)
+
+    @property
+    def rpn_loss_enabled(self) -> bool:
+        return self._anchors is not None
 
     def _s_z(self, size: np.ndarray) -> float:
         pad = self.context * float(size.sum())
@@ -82,24 +116,76 @@ class TrackerFeatureSource:
             xs.append(np.stack(row))
         return np.stack(zs), np.stack(xs)
 
-    def _last_level(self, x: torch.Tensor) -> torch.Tensor:
+    def search_boxes(self, batch: Batch) -> np.ndarray:
+        """B×k×4 (cx, cy, w, h): each input frame's ground truth in its search crop's pixels."""
+        out = np.zeros((len(batch.samples), len(batch.samples[0].input_frames) - 1, 4))
+        centre = self.instance_size // 2
+        for i, s in enumerate(batch.samples):
+            gt = self.sequences[s.sequence].gt_xywh
+            for j, (prev, cur) in enumerate(zip(s.input_frames[:-1], s.input_frames[1:])):
+                c_prev, size_prev = _center_size(gt[prev])
+                c_cur, size_cur = _center_size(gt[cur])
+                side = round(self._s_z(size_prev) * self.instance_size / self.exemplar_size)
+                k = side / self.instance_size  # image px per crop px
+                out[i, j, :2] = centre + (c_cur - c_prev) / k
+                out[i, j, 2:] = size_cur / k
+        return out
+
+    def _levels(self, x: torch.Tensor) -> list[torch.Tensor]:
         self.model.backbone.eval()
         with torch.no_grad():
             feats = self.model.backbone(x)
         with torch.set_grad_enabled(self.train_neck and torch.is_grad_enabled()):
             out = self.model.neck(feats)
-        return out[-1] if isinstance(out, (list, tuple)) else out
+        return list(out) if isinstance(out, (list, tuple)) else [out]
 
     def features(self, batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         z, x = self.crops(batch)
         b, k = x.shape[:2]
         zt = torch.from_numpy(z).to(device)
         xt = torch.from_numpy(x.reshape(b * k, *x.shape[2:])).to(device)
-        template = self._last_level(zt)
-        search = self._last_level(xt)
-        return template, search.reshape(b, k, *search.shape[1:])
+        zf = self._levels(zt)
+        xf = self._levels(xt)
+        self._last = None
+        if self._anchors is not None:
+            self._last = (batch, *self._rpn_loss(batch, zf, xf, device))
+        return zf[-1], xf[-1].reshape(b, k, *xf[-1].shape[1:])
+
+    def _rpn_loss(
+        self, batch: Batch, zf: list[torch.Tensor], xf: list[torch.Tensor], device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        boxes = self.search_boxes(batch)
+        k = boxes.shape[1]
+        labels, deltas, weights = [], [], []
+        for i, s in enumerate(batch.samples):
+            rng = np.random.default_rng([self.seed, s.sequence, s.template_frame, *s.input_frames])
+            for j in range(k):
+                cls, delta, weight = self._anchors.targets(boxes[i, j], rng)
+                labels.append(cls)
+                deltas.append(delta)
+                weights.append(weight)
+        cls_out, loc_out = self.model.rpn_head([f.repeat_interleave(k, dim=0) for f in zf], xf)
+        loss, parts = self._anchors.loss_from_outputs(
+            cls_out,
+            loc_out,
+            torch.from_numpy(np.stack(labels)).to(device),
+            torch.from_numpy(np.stack(deltas)).to(device),
+            torch.from_numpy(np.stack(weights)).to(device),
+        )
+        return loss, {"rpn": parts["total"], "rpn_cls": parts["cls"], "rpn_loc": parts["loc"]}
+
+    def tracker_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]] | None:
+        """The RPN loss of the latest :meth:`features` call for ``batch`` (None when disabled)."""
+        if self._anchors is None:
+            return None
+        if self._last is None or self._last[0] is not batch:
+            raise RuntimeError("tracker_loss(batch) must follow features(batch) for the same batch")
+        return self._last[1], self._last[2]
 
     def param_groups(self) -> list[dict[str, Any]]:
-        if not self.train_neck:
-            return []
-        return [{"params": list(self.model.neck.parameters()), "lr": self.neck_lr}]
+        groups = []
+        if self.train_neck:
+            groups.append({"params": list(self.model.neck.parameters()), "lr": self.neck_lr})
+        if self._anchors is not None:
+            groups.append({"params": list(self.model.rpn_head.parameters()), "lr": self.head_lr})
+        return groups

@@ -61,7 +61,17 @@ def _tracker_features(cfg: TrainConfig, device: str) -> Any:
     if model is None:
         raise ValueError(f"tracker {cfg.tracker!r} has no .model with backbone and neck")
     ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
-    return TrackerFeatureSource(model.to(device), list(ds), neck_lr=cfg.optim.neck_lr)
+    w = cfg.loss
+    rpn = (w.rpn_cls, w.rpn_loc) if (w.rpn_cls or w.rpn_loc) else None
+    return TrackerFeatureSource(
+        model.to(device),
+        list(ds),
+        neck_lr=cfg.optim.neck_lr,
+        train_neck=cfg.optim.neck_lr > 0,
+        head_lr=cfg.optim.head_lr,
+        rpn_weights=rpn,
+        seed=cfg.seed,
+    )
 
 
 def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]]]:
@@ -93,6 +103,28 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
         return model, actors.VisualActor(model, feats, weights, n.motion_factor, device), groups
     weights = actors.LossWeights(w.motion, w.visual, w.joint, w.auxiliary)
     return model, actors.JointActor(model, feats, weights, n.motion_factor, device), groups
+
+
+def _tracker_parts(feats: Any) -> dict[str, Any]:
+    """The tracker modules joint training changes: the neck, and the RPN head with its losses."""
+    parts = {"neck": feats.model.neck} if feats.train_neck else {}
+    if getattr(feats, "rpn_loss_enabled", False):
+        parts["rpn_head"] = feats.model.rpn_head
+    return parts
+
+
+def _trained_tracker_state(feats: Any) -> dict[str, Any]:
+    return {
+        f"{name}.{k}": v.detach().cpu()
+        for name, module in _tracker_parts(feats).items()
+        for k, v in module.state_dict().items()
+    }
+
+
+def _load_tracker_state(feats: Any, state: dict[str, Any]) -> None:
+    for name, module in _tracker_parts(feats).items():
+        prefix = f"{name}."
+        module.load_state_dict({k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)})
 
 
 def _without_epochs(config: Any) -> Any:
@@ -164,11 +196,10 @@ def train(
         sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
         feats = getattr(actor, "features", None)
         if feats is not None and hasattr(feats, "model"):
-            # joint training changed the tracker's neck: keep it, in pysot naming (neck.*)
+            # joint training changed the tracker's neck (and RPN head): keep them, in pysot naming
             common["tracker"] = cfg.tracker
-            common["tracker_state_dict"] = {
-                f"neck.{k}": v.detach().cpu() for k, v in feats.model.neck.state_dict().items()
-            }
+            if _tracker_parts(feats):
+                common["tracker_state_dict"] = _trained_tracker_state(feats)
         return {
             "format": PROJECT_FORMAT,
             "kind": cfg.net.kind,
@@ -190,8 +221,7 @@ def train(
             model.load_state_dict({k[len("predictor.") :]: v for k, v in ckpt["state_dict"].items()})
             feats = getattr(actor, "features", None)
             if "tracker_state_dict" in ckpt and feats is not None and hasattr(feats, "model"):
-                neck = {k[len("neck.") :]: v for k, v in ckpt["tracker_state_dict"].items()}
-                feats.model.neck.load_state_dict(neck)
+                _load_tracker_state(feats, ckpt["tracker_state_dict"])
         trainer.load_state(ckpt)
         log.info("resuming %s after epoch %d", out_path, trainer.state.epoch)
     trainer.fit()
