@@ -1,8 +1,10 @@
 """Forward latency and MACs of the PVT++ predictor networks, and their cost relative to the tracker.
 
 Measured side by side in one run, on this machine's CPU with 2 torch threads, batch 1, eval mode,
-``torch.no_grad``: the median over ``--repeats`` timed calls after a warm-up. Also the full
-``predict`` step of the ``pvtpp-m`` predictor (history to boxes) and of ``kf``. The ratio to the
+``torch.no_grad``: the median over ``--repeats`` timed calls after a warm-up. P_M is timed both
+as the ``nn.Module`` and through its fused NumPy evaluation (``pvtpp.models.fused``, what the
+``pvtpp-m`` predictor runs), with their ratio. Also the full ``predict`` step of the ``pvtpp-m``
+predictor (history to boxes; fused path and module path) and of ``kf``. The ratio to the
 tracker uses the default registered tracker's ``track`` step on a 640×480 frame when a tracker is
 registered and loadable (``pvtpp list trackers``), else SiamRPN++ MobileNetV2 with random weights
 (the same compute), on a random frame.
@@ -29,6 +31,29 @@ def _median_ms(fn, repeats: int, warmup: int = 10) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1000.0 * statistics.median(times)
+
+
+def _paired_median_ms(fn_a, fn_b, repeats: int, no_grad: bool = False) -> tuple[float, float]:
+    """Medians of ``fn_a`` and ``fn_b`` timed alternately (the same load conditions for both)."""
+    import contextlib
+
+    import torch
+
+    ctx = torch.no_grad() if no_grad else contextlib.nullcontext()
+    with ctx:
+        for _ in range(20):
+            fn_a()
+            fn_b()
+        ta, tb = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn_a()
+            t1 = time.perf_counter()
+            fn_b()
+            t2 = time.perf_counter()
+            ta.append(t1 - t0)
+            tb.append(t2 - t1)
+    return 1000.0 * statistics.median(ta), 1000.0 * statistics.median(tb)
 
 
 def _tracker_step_ms(repeats: int, threads: int) -> tuple[str, float] | None:
@@ -60,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from pvtpp import load_predictor
+    from pvtpp.models.fused import FusedMotionNet
     from pvtpp.models.predictors import JointPredictorNet, MotionPredictorNet, VisualPredictorNet, count_macs
     from pvtpp.types import Box, TrackResult
 
@@ -76,16 +102,27 @@ def main(argv: list[str] | None = None) -> int:
         "P_M (motion)": (MotionPredictorNet().eval(), (m_in,)),
         "P_V (visual)": (VisualPredictorNet().eval(), (z, x)),
         "P_MV (joint)": (JointPredictorNet().eval(), (m_in, z, x)),
+        # the shipped P_V / P_MV sizes (dwconv_hd 32, N = 12)
+        "P_V, hd 32, N 12": (VisualPredictorNet(dwconv_hd=32, num_output=12).eval(), (z, x)),
+        "P_MV, hd 32, N 12": (JointPredictorNet(dwconv_hd=32, num_output=12).eval(), (m_in, z, x)),
     }
     rows = []
     for name, (net, inputs) in nets.items():
         with torch.no_grad():
             ms = _median_ms(lambda net=net, inputs=inputs: net(*inputs), args.repeats)
         rows.append((name, count_macs(net, *inputs), ms))
+    # P_M: the module and the fused NumPy evaluation of the same weights, interleaved call by call
+    pm_net = nets["P_M (motion)"][0]
+    fused = FusedMotionNet.from_module(pm_net)
+    m_np = m_in[0].numpy()
+    module_ms, fused_ms = _paired_median_ms(
+        lambda: pm_net(m_in), lambda: fused(m_np), args.repeats * 5, no_grad=True
+    )
+    rows.insert(1, ("P_M, fused NumPy path", count_macs(pm_net, m_in), fused_ms))
 
     steps = {}
-    for pid in ("pvtpp-m", "kf"):
-        pred = load_predictor(pid)
+    for pid, kwargs in (("pvtpp-m", {}), ("pvtpp-m, module path", {"fast_path": False}), ("kf", {})):
+        pred = load_predictor(pid.split(",")[0], **kwargs)
         pred.reset(Box(100, 100, 40, 30), 0, (640, 480))
         state = {"f": 0}
 
@@ -99,6 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     tracker = _tracker_step_ms(args.repeats, args.threads)
 
     print(f"threads={args.threads}, batch 1, median of {args.repeats} calls")
+    print(
+        f"P_M module {module_ms * 1000:.1f} us vs fused {fused_ms * 1000:.1f} us "
+        f"(median of {args.repeats * 5} interleaved pairs): {module_ms / fused_ms:.1f}x faster"
+    )
     t_ms = f" ({tracker[0]}: {tracker[1]:.1f} ms per track step)" if tracker else ""
     print(f"| network | MACs | forward (ms) | share of the tracker step{t_ms} |")
     print("|---|---|---|---|")

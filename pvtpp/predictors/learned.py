@@ -93,10 +93,13 @@ class LearnedPredictor(Predictor):
         schedule: ScheduleConfig | None = None,
         motion_factor: bool = True,
         device: str = "cpu",
+        fast_path: bool = True,
     ) -> None:
         super().__init__(fps)
         import torch
 
+        self.fast_path = fast_path
+        self._fused: Any = None
         self.device = torch.device(device)
         self.motion_factor = motion_factor
         self.checkpoint_path: Path | None = None
@@ -208,16 +211,20 @@ class LearnedPredictor(Predictor):
     def _raw_output(self, motion: Any) -> Any:
         raise NotImplementedError
 
-    def forecast_motions(self) -> np.ndarray:
-        """The predicted motions (N×4) from the latest box for offsets 1…N."""
+    def raw_numpy(self, x: np.ndarray) -> np.ndarray:
+        """The network's raw output (N×4, float64) for one k×8 motion input, through the module."""
         import torch
 
+        with torch.no_grad():
+            raw = self._raw_output(torch.from_numpy(x).unsqueeze(0).to(self.device))[0]
+        return raw.detach().cpu().double().numpy()
+
+    def forecast_motions(self) -> np.ndarray:
+        """The predicted motions (N×4) from the latest box for offsets 1…N."""
         if self._cache is not None and self._cache[0] == self._frames[-1]:
             return self._cache[1]
         x, scale = self.motion_array()
-        with torch.no_grad():
-            raw = self._raw_output(torch.from_numpy(x).unsqueeze(0).to(self.device))[0]
-        out = raw.detach().cpu().double().numpy()
+        out = self.raw_numpy(x)
         if self.motion_factor:
             out = out * scale[None, :]
         self._cache = (self._frames[-1], out)
@@ -253,7 +260,14 @@ class LearnedPredictor(Predictor):
 
 
 class MotionPredictor(LearnedPredictor):
-    """``pvtpp-m``: motion-only P_M. Defaults to the shipped ``weights/pvtpp_m.pt``."""
+    """``pvtpp-m``: motion-only P_M. Defaults to the shipped ``weights/pvtpp_m.pt``.
+
+    With ``fast_path`` (the default) an eval-mode ``MotionPredictorNet`` on the CPU is evaluated by
+    :class:`pvtpp.models.fused.FusedMotionNet` (float32 NumPy, BatchNorm folded; the same numbers
+    to float32 rounding, several times faster at batch 1), re-derived from ``network`` whenever the
+    module or its tensors change. A network in training mode, on another device or of another
+    class goes through the module.
+    """
 
     name = "pvtpp-m"
     kind = "motion"
@@ -268,6 +282,26 @@ class MotionPredictor(LearnedPredictor):
 
     def _raw_output(self, motion: Any) -> Any:
         return self.network(motion)
+
+    def fused_network(self) -> Any:
+        """The fused evaluation of ``network`` (current), or None where the module must run."""
+        from pvtpp.models.fused import FusedMotionNet
+        from pvtpp.models.predictors import MotionPredictorNet
+
+        net = self.network
+        if not self.fast_path or net.training or self.device.type != "cpu":
+            return None
+        if type(net) is not MotionPredictorNet:
+            return None
+        if self._fused is None or not self._fused.matches(net):
+            self._fused = FusedMotionNet.from_module(net)
+        return self._fused
+
+    def raw_numpy(self, x: np.ndarray) -> np.ndarray:
+        fused = self.fused_network()
+        if fused is None:
+            return super().raw_numpy(x)
+        return fused(x).astype(np.float64)
 
 
 class VisualPredictor(LearnedPredictor):

@@ -146,7 +146,6 @@ class SiamRPNActor:
         return cls, delta, weight
 
     def loss(self, batch: dict[str, Any]) -> tuple[Any, dict[str, float]]:
-
         cls_out, loc_out = self.model(batch["template"], batch["search"])
         return self.loss_from_outputs(cls_out, loc_out, batch["cls"], batch["delta"], batch["weight"])
 

@@ -123,5 +123,10 @@ class TrainConfig:
     features: Literal["random", "tracker"] = "random"
     tracker: str = "siamrpn-mobilev2-v1"  # registry id (features: tracker)
     tracker_checkpoint: str = ""
+    #: warm start: a predictor checkpoint (project or official) whose network initialises this one;
+    #: the same kind and sizes load as they are, a motion network into a joint one goes through
+    #: ``pvtpp.models.predictors.joint_from_motion`` (P_MV starts as that P_M). Relative paths are
+    #: taken from the working directory.
+    init_checkpoint: str = ""
     seed: int = 123456
     threads: int = 1

@@ -74,6 +74,33 @@ def _tracker_features(cfg: TrainConfig, device: str) -> Any:
     )
 
 
+def _warm_start(model: Any, kind: str, path: str) -> None:
+    """Initialise ``model`` from the predictor checkpoint at ``path`` (see ``init_checkpoint``)."""
+    from pvtpp.models.predictors import joint_from_motion
+    from pvtpp.predictors.loading import CheckpointError, read_predictor_checkpoint
+
+    loaded = read_predictor_checkpoint(path)
+    where = f"init_checkpoint {path}"
+    if loaded.kind == "motion" and kind == "joint":
+        src, dst = loaded.network, model
+        for attr in ("num_input", "num_output"):
+            if getattr(src, attr) != getattr(dst, attr):
+                raise CheckpointError(
+                    f"{where}: {attr} {getattr(src, attr)} != the config's {getattr(dst, attr)}"
+                )
+        if src.input_encode[0].out_features != dst.input_encode[0].out_features:
+            raise CheckpointError(f"{where}: hidden_1 differs from the config's net.hidden_1")
+        joint_from_motion(src, dst)
+    elif loaded.kind == kind:
+        try:
+            model.load_state_dict(loaded.network.state_dict())
+        except RuntimeError as exc:
+            raise CheckpointError(f"{where}: does not fit the configured {kind} network: {exc}") from None
+    else:
+        raise CheckpointError(f"{where}: a {loaded.kind} network cannot initialise a {kind} one")
+    log.info("warm start from %s (%s network)", path, loaded.kind)
+
+
 def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]]]:
     """(model, actor, parameter groups)."""
     from pvtpp.train import actors
@@ -88,7 +115,10 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
         )
     from pvtpp.predictors.loading import build_network
 
-    model = build_network(n.kind, **n.network_kwargs()).to(device)
+    model = build_network(n.kind, **n.network_kwargs())
+    if cfg.init_checkpoint:
+        _warm_start(model, n.kind, cfg.init_checkpoint)
+    model = model.to(device)
     groups: list[dict[str, Any]] = [{"params": list(model.parameters()), "lr": cfg.optim.lr}]
     if n.kind == "motion":
         return model, actors.MotionActor(model, n.motion_factor, device), groups
