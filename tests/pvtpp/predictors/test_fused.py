@@ -46,7 +46,11 @@ def _check_equal(fused, net, x):
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{}, {"num_output": 12}, {"hidden_1": 16, "hidden_2": 24, "hidden_3": 8, "num_output": 5, "num_input": 4}],
+    [
+        {},
+        {"num_output": 12},
+        {"hidden_1": 16, "hidden_2": 24, "hidden_3": 8, "num_output": 5, "num_input": 4},
+    ],
 )
 def test_fused_equals_the_module_on_random_weights(kwargs):
     net = _randomise(MotionPredictorNet(**kwargs), seed=3)
