@@ -45,27 +45,50 @@ def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
     return trajs
 
 
+def _image_sequences(cfg: TrainConfig) -> list[Any]:
+    """Sequences with images, in the order of :func:`load_trajectories`: the synthetic sequences,
+    then the ``smooth_extra`` trajectories rendered the same way (``SyntheticFrames``)."""
+    from dataclasses import replace
+
+    from pvtpp.data.base import Sequence
+    from pvtpp.data.synthetic import SyntheticFrames, make_synthetic
+    from pvtpp.train.trajectories import make_trajectories
+
+    d = cfg.data
+    if d.source != "synthetic":
+        raise ValueError(
+            "features='tracker' needs images: use data.source=synthetic (the readers of the real "
+            "training sets give boxes only)"
+        )
+    seqs = list(
+        make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
+    )
+    if d.smooth_extra > 0:
+        sm = replace(d.smooth, num_sequences=d.smooth_extra)
+        for i, gt in enumerate(make_trajectories(sm, d.seed + 1)):
+            frames = SyntheticFrames(gt, sm.width_px, sm.height_px, seed=(d.seed + 1) * 1000 + 500 + i)
+            seqs.append(
+                Sequence(f"smooth{i:03d}", gt, image_size_px=(sm.width_px, sm.height_px), frames=frames)
+            )
+    return seqs
+
+
 def _tracker_features(cfg: TrainConfig, device: str) -> Any:
     """Features from the configured tracker's frozen backbone and trainable neck on the project's
-    synthetic frames (the readers of the real training sets give boxes only)."""
-    from pvtpp.data.synthetic import make_synthetic
+    synthetic frames (and the rendered smooth trajectories)."""
     from pvtpp.registries import TRACKERS
     from pvtpp.train.features import TrackerFeatureSource
 
-    d = cfg.data
-    if d.source != "synthetic" or d.smooth_extra:
-        raise ValueError("features='tracker' needs images: use data.source=synthetic and data.smooth_extra=0")
     factory = TRACKERS.load(cfg.tracker)
     tracker = factory(checkpoint=cfg.tracker_checkpoint) if cfg.tracker_checkpoint else factory()
     model = getattr(tracker, "model", None)
     if model is None:
         raise ValueError(f"tracker {cfg.tracker!r} has no .model with backbone and neck")
-    ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
     w = cfg.loss
     rpn = (w.rpn_cls, w.rpn_loc) if (w.rpn_cls or w.rpn_loc) else None
     return TrackerFeatureSource(
         model.to(device),
-        list(ds),
+        _image_sequences(cfg),
         neck_lr=cfg.optim.neck_lr,
         train_neck=cfg.optim.neck_lr > 0,
         head_lr=cfg.optim.head_lr,

@@ -4,8 +4,9 @@
 #       --out pvtpp/predictors/weights/pvtpp_mv.pt --no-progress
 # Warm-started from the shipped P_M (init_checkpoint; joint_from_motion: the motion encoder and
 # decoders are P_M's, the visual half of the fusion layer starts at zero), then trained jointly on
-# the default tracker's (siamrpn-tiny-v1) features of the project's synthetic sequences (seed 1,
-# 200 x 300 frames). Official MV loss weights (motion 0.1, visual 0.1, joint 1.0, auxiliary 0.09),
+# the default tracker's (siamrpn-tiny-v1) features of P_M's data: the project's synthetic
+# sequences (seed 1, 200 x 300 frames) and 200 smooth trajectories (seed 2) rendered the same way
+# (SyntheticFrames). Official MV loss weights (motion 0.1, visual 0.1, joint 1.0, auxiliary 0.09),
 # AdamW, weight decay 1e-4, grad clip 10, k = 3, except:
 # * dwconv_hd = 32 (paper default 64), N = 12 heads and stride 3 + 1 +- 2, as the shipped P_M;
 # * lr 0.001 (official 0.01 from scratch; the warm start needs less), 8 epochs of 1024 samples,
@@ -26,6 +27,7 @@ sampling:
 data:
   source: synthetic
   seed: 1
+  smooth_extra: 200
 optim:
   epochs: 8
   batch_size: 32

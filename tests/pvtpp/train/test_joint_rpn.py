@@ -162,3 +162,23 @@ def test_train_command_with_tracker_features_stores_neck_and_head(tmp_path):
     ckpt = _torch_load(train(from_dict(TrainConfig, raw), tmp_path / "pv0.pt", progress=False))
     assert "rpn" not in ckpt["history"][0]
     assert "tracker_state_dict" not in ckpt and ckpt["tracker"] == "siamrpn-tiny-v1"
+
+
+def test_tracker_feature_sequences_follow_the_trajectories_with_rendered_smooth_ones():
+    from pvtpp.config import from_dict
+    from pvtpp.train.config import TrainConfig
+    from pvtpp.train.run import _image_sequences, load_trajectories
+
+    cfg = from_dict(
+        TrainConfig,
+        {"data": {"synthetic": {"n_sequences": 2, "n_frames": 30}, "smooth_extra": 2}, "features": "tracker"},
+    )
+    seqs, trajs = _image_sequences(cfg), load_trajectories(cfg)
+    assert len(seqs) == len(trajs) == 4
+    for seq, traj in zip(seqs, trajs):
+        np.testing.assert_array_equal(seq.gt_xywh, traj)
+    x, y, w, h = trajs[3][10]
+    img = seqs[3].frame(10)
+    # the target's checker colours are drawn inside its box
+    patch = img[int(y) + 2 : int(y + h) - 2, int(x) + 2 : int(x + w) - 2].reshape(-1, 3)
+    assert {(20, 200, 240), (200, 40, 40)} <= {tuple(int(c) for c in px) for px in patch}
