@@ -10,10 +10,14 @@ profiles (``xavier-siamrpn-mobile-v1`` ~45 ms, ``xavier-siammask-v1`` ~71 ms,
 (``pvtpp.bench.evaluate``: σ ∈ {0, 0.02, …, 1.0}, mAUC / mDP the means over σ).
 
 The gt-noise tracker has no search region, so the dual KF's pre-forecaster cannot help it here
-(``pvt-dual-kf`` scores as ``kf``).
+(``pvt-dual-kf`` scores as ``kf``), and no features, so the visual predictors (``pvtpp-v``,
+``pvtpp-mv``) need a real tracker: ``--tracker default`` runs the default tracker
+(``siamrpn-tiny-v1``) on the rendered frames of the same held-out sequences instead (slow on a CPU:
+use fewer ``--sequences``).
 
 Run (from the repository root):  nice -n 10 python -m benchmarks.accuracy_predictors
         [--sequences 40] [--frames 300] [--seed 2027] [--checkpoint NAME=PATH ...] [--only NAME ...]
+        [--tracker gt-noise|default] [--visual]
 """
 
 from __future__ import annotations
@@ -35,22 +39,27 @@ def _factory(spec: str):
     return lambda fps: load_predictor(spec, fps=fps)
 
 
-def predictors(weights: Path) -> dict[str, str]:
+def predictors(weights: Path, visual: bool = False) -> dict[str, str]:
     table = {name: name for name in ("none", "kf", "pvt-dual-kf", "kf-learned", "pvtpp-m")}
     raw = weights / "pvtpp_m_raw.pt"
     if raw.exists():
         table["pvtpp-m, raw motion (ablation)"] = str(raw)
+    if visual:
+        table["pvtpp-v"] = "pvtpp-v"
+        table["pvtpp-mv"] = "pvtpp-mv"
     return table
 
 
-def score(dataset, predictor_spec: str, profile_id: str, seed: int) -> tuple[float, float]:
+def score(
+    dataset, predictor_spec: str, profile_id: str, seed: int, tracker: str = "gt-noise"
+) -> tuple[float, float]:
     from pvtpp.bench.evaluate import evaluate_raw
     from pvtpp.bench.latency import resolve_profile
     from pvtpp.bench.runner import EmulatedTiming, OnlineRunner, RunConfig, run_dataset, tracker_factory_for
 
-    name = f"gt-noise+{predictor_spec}@{profile_id}"
+    name = f"{tracker}+{predictor_spec}@{profile_id}"
     runner = OnlineRunner(
-        tracker_factory_for("gt-noise"),
+        tracker_factory_for(tracker),
         EmulatedTiming(resolve_profile(profile_id)),
         _factory(predictor_spec),
         RunConfig(seed=seed, max_forecast_frames=12),
@@ -75,10 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--weights", type=Path, default=WEIGHTS)
     ap.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH", help="also evaluate")
     ap.add_argument("--only", nargs="*", help="evaluate only these rows")
+    ap.add_argument("--tracker", default="gt-noise", help="tracker registry id (gt-noise, default, ...)")
+    ap.add_argument("--visual", action="store_true", help="add pvtpp-v and pvtpp-mv (need a feature tracker)")
     args = ap.parse_args(argv)
+    if args.visual and args.tracker.startswith("gt-noise"):
+        ap.error("--visual needs a tracker that provides features (e.g. --tracker default)")
     torch.set_num_threads(1)
     dataset = make_synthetic(n_sequences=args.sequences, n_frames=args.frames, seed=args.seed)
-    table = predictors(args.weights)
+    table = predictors(args.weights, args.visual)
     for item in args.checkpoint:
         label, _, path = item.partition("=")
         table[label] = path
@@ -86,9 +99,10 @@ def main(argv: list[str] | None = None) -> int:
         table = {k: v for k, v in table.items() if k in args.only}
     results = {}
     for label, spec in tqdm(table.items(), desc="predictors"):
-        results[label] = [score(dataset, spec, p, args.seed) for p in args.profiles]
+        results[label] = [score(dataset, spec, p, args.seed, args.tracker) for p in args.profiles]
     print(
-        f"held-out pvtpp.data.synthetic: {args.sequences} sequences x {args.frames} frames, seed {args.seed}"
+        f"held-out pvtpp.data.synthetic: {args.sequences} sequences x {args.frames} frames, seed {args.seed},"
+        f" tracker {args.tracker}"
     )
     print("| predictor | " + " | ".join(f"{p} mAUC | mDP" for p in args.profiles) + " |")
     print("|---" * (1 + 2 * len(args.profiles)) + "|")

@@ -35,6 +35,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 DEFAULT_MOTION_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m.pt"
+#: trained on the default tracker's (siamrpn-tiny-v1) features: use them with that tracker
+DEFAULT_VISUAL_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_v.pt"
+DEFAULT_JOINT_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_mv.pt"
 
 
 @dataclass(frozen=True)
@@ -305,11 +308,15 @@ class MotionPredictor(LearnedPredictor):
 
 
 class VisualPredictor(LearnedPredictor):
-    """``pvtpp-v``: visual P_V, fed the tracker's template and search features."""
+    """``pvtpp-v``: visual P_V, fed the tracker's template and search features. Defaults to the
+    shipped ``weights/pvtpp_v.pt`` (trained on the default tracker's features)."""
 
     name = "pvtpp-v"
     kind = "visual"
     requires_features = True
+
+    def _default_checkpoint(self) -> Path | None:
+        return DEFAULT_VISUAL_CHECKPOINT if DEFAULT_VISUAL_CHECKPOINT.exists() else None
 
     def _build_default_network(self) -> Any:
         from pvtpp.models.predictors import VisualPredictorNet
@@ -321,11 +328,15 @@ class VisualPredictor(LearnedPredictor):
 
 
 class JointPredictor(LearnedPredictor):
-    """``pvtpp-mv``: joint P_MV (motion and visual cues, late fusion)."""
+    """``pvtpp-mv``: joint P_MV (motion and visual cues, late fusion). Defaults to the shipped
+    ``weights/pvtpp_mv.pt`` (trained on the default tracker's features)."""
 
     name = "pvtpp-mv"
     kind = "joint"
     requires_features = True
+
+    def _default_checkpoint(self) -> Path | None:
+        return DEFAULT_JOINT_CHECKPOINT if DEFAULT_JOINT_CHECKPOINT.exists() else None
 
     def _build_default_network(self) -> Any:
         from pvtpp.models.predictors import JointPredictorNet

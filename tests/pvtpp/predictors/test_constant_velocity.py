@@ -76,3 +76,59 @@ def test_joint_predictor_warm_started_from_pm_tracks_constant_velocity():
         assert max(abs(u - v) for u, v in zip(a.box.to_xywh(), b.box.to_xywh())) < 1e-3
         gt = Box(x0 + vx * b.target_frame, y0 + vy * b.target_frame, 100, 70)
         assert max(abs(u - v) for u, v in zip(b.box.to_xywh(), gt.to_xywh())) < 1.0
+
+
+# ----- the visual predictors, with the default tracker's real features ------------------------------
+VELOCITIES = [(3.0, -2.0), (-6.0, 1.5), (0.8, 0.0)]
+GAPS = [1, 2, 3, 5]
+
+
+@pytest.fixture(scope="module")
+def rendered_runs():
+    """The default tracker (siamrpn-tiny-v1, shipped weights) run on rendered constant-velocity
+    sequences (a checkered 100×70 box over a noise background, ``pvtpp.data.synthetic``'s
+    renderer), every ``gap``-th frame. The tracker's state is put back on the ground truth after
+    each step, so its search crops are where an exact tracker's would be (the other predictors'
+    acceptance feeds exact boxes too); the features are what the real network computes there."""
+    import numpy as np
+
+    from pvtpp.data.synthetic import SyntheticFrames
+    from pvtpp.trackers.siamrpn import SiamRPNTracker
+
+    tracker = SiamRPNTracker.tiny()
+    x0, y0, steps = 600.0, 330.0, 12
+    runs = {}
+    for v in VELOCITIES:
+        for gap in GAPS:
+            f_all = np.arange(gap * steps + 1)
+            gt = np.column_stack([x0 + v[0] * f_all, y0 + v[1] * f_all, np.full(len(f_all), 100.0), np.full(len(f_all), 70.0)])
+            frames = SyntheticFrames(gt, *IMAGE, seed=7)
+            tracker.init(frames.read(0), Box(*gt[0]))
+            fed = []
+            for step in range(1, steps + 1):
+                f = step * gap
+                tracker.track(frames.read(f))
+                feats = tracker.features()
+                b = gt[f]
+                tracker.center_pos = np.array([b[0] + (b[2] - 1) / 2, b[1] + (b[3] - 1) / 2])
+                tracker.size = b[2:].copy()
+                fed.append((TrackResult(f, Box(*b), 1.0, f / 30, (f + gap) / 30), feats))
+            runs[v, gap] = (Box(*gt[0]), fed)
+    return runs
+
+
+def _visual_errors(pred, runs, v, gap):
+    """Largest box-coordinate error (px) and the target's displacement (px) at each offset."""
+    init, fed = runs[v, gap]
+    pred.reset(init, 0, IMAGE)
+    for result, feats in fed:
+        pred.update(result, feats)
+    last = fed[-1][0].frame_index
+    offsets = [o for o in (1, 2, 3, gap, 2 * gap, 2 * gap + 1.5) if o <= pred.num_heads]
+    errs = []
+    for o, p in zip(offsets, pred.predict([last + o for o in offsets])):
+        assert p.source == PredictionSource.PREDICTOR, (pred.name, gap, o)
+        t = last + o
+        gt = Box(600.0 + v[0] * t, 330.0 + v[1] * t, 100, 70)
+        errs.append(max(abs(a - b) for a, b in zip(p.box.to_xywh(), gt.to_xywh())))
+    return offsets, errs
