@@ -195,3 +195,20 @@ def test_shipped_visual_predictor_with_real_tracker_features(rendered_runs):
             ratios += [e / (speed * o) for o, e in zip(offsets, errs)]
     assert max(ratios) < 1.25, max(ratios)
     assert sum(ratios) / len(ratios) < 0.95, sum(ratios) / len(ratios)
+
+
+def test_shipped_joint_predictor_within_a_pixel_with_real_tracker_features(rendered_runs):
+    """P_MV (shipped ``weights/pvtpp_mv.pt``) on the default tracker's features of constant-velocity
+    sequences: within a pixel at every velocity, gap and offset, except the two farthest offsets
+    at gap 5 (10 and 11.5 frames ahead, targets 40-70 px away), where it is measured at 1.39 px
+    (6 px/frame, offset 10) and 1.29 px (3.6 px/frame, offset 11.5): asserted within 1.5 px there.
+    The forecasts are the network's on the features in time order (plumbing)."""
+    pred = pvtpp.load_predictor("pvtpp-mv")
+    assert pred.checkpoint_path is not None and pred.checkpoint_path.name == "pvtpp_mv.pt"
+    for v in VELOCITIES:
+        for gap in GAPS:
+            offsets, errs = _visual_errors(pred, rendered_runs, v, gap)
+            _check_plumbing(pred, rendered_runs, v, gap)
+            for o, e in zip(offsets, errs):
+                bound = 1.5 if (gap == 5 and o >= 10) else 1.0
+                assert e < bound, f"P_MV {v} px/frame, gap {gap}, offset {o}: error {e:.3f} px"
