@@ -112,9 +112,11 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
-    # predict in a camera-rotation-free frame (frames with attitude headers); never for "none",
-    # which stays the plain latest tracker box
+    # predict in a camera-rotation-free frame (frames with attitude headers); not for "none",
+    # which stays the plain latest tracker box, unless ego_motion_for_none (an ablation: the latest
+    # box held still in the world and redrawn for each frame's camera attitude)
     ego_motion: bool = True
+    ego_motion_for_none: bool = False
 
 
 @dataclass
@@ -323,6 +325,7 @@ class Companion:
             self.newest = frames[-1]
             if self.camera is not None:
                 self.camera.set_image_size(self.newest.width_px, self.newest.height_px)
+            self._redraw_forecast(self.newest, now)
         if self.camera is not None:
             for req in self.camera.poll(now, self.report()):
                 self._handle_request(req, now)
@@ -485,6 +488,31 @@ class Companion:
         self._t_next_follow = (self._t_next_follow or now_s) + 1.0 / ft.rate_hz
 
     # ----- flight log --------------------------------------------------------------------------------
+    def _redraw_forecast(self, frame: Frame, now_s: float) -> None:
+        """Log the forecast for a frame that just arrived, drawn for that frame's camera attitude.
+
+        A stabilised forecast is the target's direction in the world; the pixels it falls on depend
+        on where the camera points. The forecasts logged with the last result used the attitude of
+        the newest frame then; this one uses the frame's own header, which the companion has now,
+        before the next exposure. (Raw-image forecasts gain nothing from it and are not redrawn.)
+        """
+        pipe = self.pipeline
+        if self.log_writer is None or not pipe.active or not pipe.stabilised:
+            return
+        preds = pipe.predict_frames([float(frame.frame_index)])
+        if not preds:
+            return
+        p = preds[0]
+        if not (p.box.is_finite() and p.box.w_px >= 0 and p.box.h_px >= 0):
+            return
+        try:
+            self.log_writer.write_prediction(
+                frame.frame_index, p.box.to_xywh(), pipe.world_s(now_s), p.based_on_frame
+            )
+        except ValueError as exc:
+            self.stats.log_errors += 1
+            log.error("flight-log forecast for frame %d not written: %s", frame.frame_index, exc)
+
     def _forecasts(self, o: Observation, n: int | None = None) -> list[dict[str, Any]]:
         """rawio forecasts made when ``o`` became available, for ``n`` frames from the current one
         (default: enough to reach the next result if it takes as long as this one, at least 3).
@@ -664,7 +692,8 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             predictor_latency_s=t.predictor_latency_ms / 1000.0,
             min_score=t.min_score,
             emulate_predictor_cost=not t.predictor.startswith("none"),
-            ego_motion=t.ego_motion and not t.predictor.startswith("none"),  # none: the plain latest box
+            # none: the plain latest box (unless the ablation asks for it held in the world frame)
+            ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)

@@ -1,17 +1,25 @@
 """Ego-motion compensation: boxes in a camera-rotation-free ("stabilised") image frame.
 
-In a closed loop the gimbal and the vehicle turn to keep the target centred, so most of a box's
-motion in the image is the camera's own rotation. A motion predictor fed raw boxes extrapolates
-that rotation too (and overshoots when the gimbal stops). :class:`EgoMotion` maps a box centre to
-world angles with the camera attitude at its frame's exposure (gimbal angles relative to the body
-plus the vehicle's yaw and pitch, from the frame header; roll is ignored) and back to pixels in an
-equidistant frame anchored at the attitude when tracking started::
+In a closed loop the gimbal and the vehicle turn to keep the target centred, and an imperfect
+gimbal shakes, so much of a box's motion in the image is the camera's own rotation. A motion
+predictor fed raw boxes extrapolates that rotation too (and overshoots when the gimbal stops).
+:class:`EgoMotion` maps a box centre to the *world direction* of its ray, with the camera attitude
+at its frame's exposure (from the frame header: vehicle yaw/pitch/roll plus the body-relative
+gimbal angles), and writes that direction as pixels of a fixed reference view, the attitude when
+tracking started::
 
-    u' = cx + fx * (yaw_cam + atan((u - cx) / fx) - yaw_0)
-    v' = cy - fy * (pitch_cam - atan((v - cy) / fy) - pitch_0)
+    ray_world = R(pose) @ (1, (u - cx) / fx, (v - cy) / fy)        (body axes: forward, right, down)
+    az, el    = azimuth and elevation of ray_world
+    u' = cx + fx * cos(el_0) * wrap(az - az_0)
+    v' = cy - fy * (el - el_0)
 
-Sizes are left as they are. :meth:`to_image` inverts the map for the camera attitude at the time
-of use (the newest frame's).
+``R`` is the aerospace Z-Y-X rotation (yaw, pitch, roll) of the optical axis. Near the reference
+direction one stabilised pixel is one image pixel (the ``cos(el_0)`` factor: a camera looking down
+at ``el_0`` sees a turn in azimuth shortened by it), far from it the frame stays well defined
+(azimuth wraps; it is not a projection that fails behind the camera). Sizes are left as they
+are. :meth:`to_image` inverts the map exactly for the camera attitude of the time of use (the
+newest frame's). Rotation only: the vehicle's translation is part of the target's apparent motion,
+which is what the predictor extrapolates.
 """
 
 from __future__ import annotations
@@ -22,19 +30,43 @@ from dataclasses import dataclass
 from companion.wire import FrameHeader
 from pvtpp.types import Box
 
+__all__ = ["CameraPose", "EgoMotion"]
+
+# azimuth is ill-conditioned straight down: below this cosine of the reference elevation the
+# horizontal scale is held (a gimbal at -84 deg or steeper)
+_MIN_COS_EL = 0.1
+# forward component below which a direction counts as behind the camera
+_MIN_FORWARD = 1e-3
+
 
 @dataclass(frozen=True)
 class CameraPose:
-    yaw_rad: float  # world (NED) yaw of the optical axis
-    pitch_rad: float  # elevation of the optical axis (negative = down)
+    """World (NED) attitude of the optical axis: yaw from north, pitch (elevation, negative = down),
+    roll about the axis."""
+
+    yaw_rad: float
+    pitch_rad: float
+    roll_rad: float = 0.0
 
     @classmethod
     def from_header(cls, h: FrameHeader) -> CameraPose | None:
         yaw = math.radians(h.vehicle_yaw_deg + h.gimbal_yaw_deg)
         pitch = math.radians(h.vehicle_pitch_deg + h.gimbal_pitch_deg)
-        if not (math.isfinite(yaw) and math.isfinite(pitch)):
+        roll = math.radians(h.vehicle_roll_deg + h.gimbal_roll_deg)
+        if not (math.isfinite(yaw) and math.isfinite(pitch) and math.isfinite(roll)):
             return None
-        return cls(yaw, pitch)
+        return cls(yaw, pitch, roll)
+
+    def matrix(self) -> tuple[tuple[float, float, float], ...]:
+        """Body-to-NED rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` as rows."""
+        cr, sr = math.cos(self.roll_rad), math.sin(self.roll_rad)
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        cy, sy = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (
+            (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            (-sp, cp * sr, cp * cr),
+        )
 
 
 def _wrap(a: float) -> float:
@@ -46,25 +78,38 @@ class EgoMotion:
         pose = CameraPose.from_header(header)
         if pose is None:
             raise ValueError(f"frame {header.frame_index}: camera attitude is not finite")
-        self.ref = pose
         self.fx, self.fy, self.cx, self.cy = header.fx_px, header.fy_px, header.cx_px, header.cy_px
         if not (self.fx > 0 and self.fy > 0):
             raise ValueError(f"frame {header.frame_index}: focal lengths must be > 0")
+        self.ref = pose
+        # the reference direction is the optical axis at the start
+        self.az0, self.el0 = self._direction(self.cx, self.cy, pose)
+        self.s_az = self.fx * max(math.cos(self.el0), _MIN_COS_EL)
+
+    def _direction(self, u: float, v: float, pose: CameraPose) -> tuple[float, float]:
+        d = (1.0, (u - self.cx) / self.fx, (v - self.cy) / self.fy)
+        r = pose.matrix()
+        n, e, dn = (r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] for i in range(3))
+        return math.atan2(e, n), math.atan2(-dn, math.hypot(n, e))
 
     def to_stable(self, box: Box, pose: CameraPose) -> Box:
-        yaw = pose.yaw_rad + math.atan((box.cx_px - self.cx) / self.fx)
-        pitch = pose.pitch_rad - math.atan((box.cy_px - self.cy) / self.fy)
-        u = self.cx + self.fx * _wrap(yaw - self.ref.yaw_rad)
-        v = self.cy - self.fy * (pitch - self.ref.pitch_rad)
+        az, el = self._direction(box.cx_px, box.cy_px, pose)
+        u = self.cx + self.s_az * _wrap(az - self.az0)
+        v = self.cy - self.fy * (el - self.el0)
         return Box.from_center((u, v, box.w_px, box.h_px))
 
     def to_image(self, box: Box, pose: CameraPose) -> Box:
-        yaw = self.ref.yaw_rad + (box.cx_px - self.cx) / self.fx
-        pitch = self.ref.pitch_rad - (box.cy_px - self.cy) / self.fy
-        a_y = _wrap(yaw - pose.yaw_rad)
-        a_p = pitch - pose.pitch_rad
-        lim = math.radians(89.0)
-        a_y, a_p = max(-lim, min(lim, a_y)), max(-lim, min(lim, a_p))
-        u = self.cx + self.fx * math.tan(a_y)
-        v = self.cy - self.fy * math.tan(a_p)
+        az = self.az0 + (box.cx_px - self.cx) / self.s_az
+        el = self.el0 - (box.cy_px - self.cy) / self.fy
+        el = max(-math.pi / 2, min(math.pi / 2, el))
+        w = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el))
+        r = pose.matrix()
+        # body = R^T w
+        fwd, right, down = (r[0][j] * w[0] + r[1][j] * w[1] + r[2][j] * w[2] for j in range(3))
+        if fwd < _MIN_FORWARD:
+            # behind the camera: put it far outside the image on the side it lies, never at a
+            # mirrored position inside it
+            fwd = _MIN_FORWARD
+        u = self.cx + self.fx * right / fwd
+        v = self.cy + self.fy * down / fwd
         return Box.from_center((u, v, box.w_px, box.h_px))

@@ -7,7 +7,10 @@ It is a raw-results file of the benchmark (:mod:`pvtpp.bench.rawio`, schema ``pv
 * one line per processed frame: ``"type": "result"`` when the tracker gave a finite box (the
   rawio fields ``frame_index``, ``t_start_s``, ``t_done_s``, ``box_xywh``, ``score``,
   ``predictions`` plus the flight's own fields below), or ``"type": "flight_frame"`` with
-  ``box_xywh: null`` when it did not (NaN, tracker error), which rawio keeps as an other record.
+  ``box_xywh: null`` when it did not (NaN, tracker error), which rawio keeps as an other record;
+* rawio ``"type": "prediction"`` lines (``target_frame``, ``box_xywh``, ``t_made_s``,
+  ``based_on_frame``) for forecasts made between results: with ego-motion compensation, each
+  arriving frame's forecast redrawn for that frame's own camera attitude.
 
 Flight fields: ``t_capture_s``, ``status`` (ACTIVE / COASTING / LOST / IDLE), ``valid`` and
 ``reason``, ``pred_frame`` / ``pred_box_xywh`` (the controller's box for the newest frame when the
@@ -156,6 +159,7 @@ class FlightLogWriter:
         self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open for the run
         self._fsync = fsync
         self.n_records = 0
+        self.n_predictions = 0
         if new:
             header = {
                 "type": "header",
@@ -177,6 +181,25 @@ class FlightLogWriter:
     def write(self, record: FlightRecord) -> None:
         self._line(record.to_json())
         self.n_records += 1
+
+    def write_prediction(
+        self, target_frame: int, box_xywh: Sequence[float], t_made_s: float, based_on_frame: int
+    ) -> None:
+        """One rawio ``prediction`` line: a forecast made outside a result (e.g. when a frame arrived)."""
+        vals = [float(v) for v in box_xywh]
+        if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or not math.isfinite(t_made_s):
+            raise ValueError(
+                f"forecast for frame {target_frame}: box {box_xywh!r} / t_made_s {t_made_s!r} not finite"
+            )
+        rec = {
+            "type": "prediction",
+            "target_frame": int(target_frame),
+            "box_xywh": [round(v, 6) for v in vals],
+            "t_made_s": round(float(t_made_s), 9),
+            "based_on_frame": int(based_on_frame),
+        }
+        self._line(json.dumps(rec, allow_nan=False, separators=(",", ":")))
+        self.n_predictions += 1
 
     def close(self) -> None:
         if not self._f.closed:

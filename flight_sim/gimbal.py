@@ -12,6 +12,10 @@ Each axis is either in angle mode (tracks a target angle) or rate mode (the targ
 commanded rate); the actual angle follows the target through a first-order lag of ``tau_s``,
 saturated at ``max_rate_deg_s``, and stays within the mechanical limits.
 
+Stabilisation can be imperfect: a :class:`GimbalShake` adds a seeded, band-limited residual to the
+*actual* pitch and yaw (what the camera sees, what the device reports); the setpoint dynamics run on
+the stabilised angles underneath and never see it.
+
 Setpoints follow the MAVLink NaN semantics: a NaN angle or rate is "not set"; per axis, a finite
 angle wins over a finite rate (as ArduPilot does); an axis with neither keeps what it was doing.
 """
@@ -21,7 +25,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits"]
+import numpy as np
+
+__all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits", "GimbalShake"]
 
 GIMBAL_MANAGER_FLAGS_YAW_LOCK = 16
 GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME = 32
@@ -57,11 +63,59 @@ def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-class Gimbal:
-    """The gimbal device model plus its manager's setpoint handling."""
+class GimbalShake:
+    """The stabilisation residual on (pitch, yaw): per axis a damped oscillator driven by white noise,
 
-    def __init__(self, limits: GimbalLimits | None = None, pitch_deg: float = 0.0, yaw_deg: float = 0.0):
+        x'' + 2 zeta w x' + w^2 x = s xi(t),   w = 2 pi freq_hz,   s = rms sqrt(4 zeta w^3)
+
+    so that x is stationary with standard deviation ``rms_deg``. Integrated with the exact
+    discretisation of the noise-free oscillator per step plus the step's noise impulse; it starts
+    from a draw of the stationary distribution. Deterministic for a seed and a step size.
+    """
+
+    def __init__(self, rms_deg: float, freq_hz: float = 3.0, damping: float = 0.3, seed: int = 0) -> None:
+        if not (math.isfinite(rms_deg) and rms_deg >= 0):
+            raise ValueError(f"gimbal shake rms_deg must be finite and >= 0, got {rms_deg!r}")
+        if not (math.isfinite(freq_hz) and freq_hz > 0 and math.isfinite(damping) and damping > 0):
+            raise ValueError(f"gimbal shake needs freq_hz > 0 and damping > 0, got {freq_hz!r}, {damping!r}")
+        self.rms_deg = float(rms_deg)
+        self.omega = 2.0 * math.pi * float(freq_hz)
+        self.zeta = float(damping)
+        self._sigma = self.rms_deg * math.sqrt(4.0 * self.zeta * self.omega**3)
+        self._rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x6A5])
+        x0 = self._rng.standard_normal(2) * self.rms_deg
+        v0 = self._rng.standard_normal(2) * self.rms_deg * self.omega
+        self.x = [float(x0[0]), float(x0[1])]  # degrees: pitch, yaw
+        self.v = [float(v0[0]), float(v0[1])]  # degrees per second
+
+    def step(self, dt_s: float) -> None:
+        if self.rms_deg == 0.0:
+            return
+        w, z = self.omega, self.zeta
+        noise = self._rng.standard_normal(2)
+        # semi-implicit (symplectic) Euler: stable for w dt < 2; the physics step is far below that
+        for a in range(2):
+            acc = -2.0 * z * w * self.v[a] - w * w * self.x[a]
+            self.v[a] += acc * dt_s + self._sigma * math.sqrt(dt_s) * float(noise[a])
+            self.x[a] += self.v[a] * dt_s
+
+
+class Gimbal:
+    """The gimbal device model plus its manager's setpoint handling.
+
+    ``pitch_deg`` / ``yaw_deg`` are the stabilised angles the setpoints drive; :attr:`attitude`,
+    :meth:`quaternion` and :attr:`actual_pitch_deg` / :attr:`actual_yaw_deg` include the shake.
+    """
+
+    def __init__(
+        self,
+        limits: GimbalLimits | None = None,
+        pitch_deg: float = 0.0,
+        yaw_deg: float = 0.0,
+        shake: GimbalShake | None = None,
+    ):
         self.limits = limits or GimbalLimits()
+        self.shake = shake
         lim = self.limits
         self.pitch_deg = _clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
         self.yaw_deg = _clamp(yaw_deg, lim.yaw_min_deg, lim.yaw_max_deg)
@@ -118,6 +172,8 @@ class Gimbal:
     def step(self, dt_s: float, vehicle_yaw_deg: float) -> None:
         lim = self.limits
         self._vehicle_yaw_deg = vehicle_yaw_deg
+        if self.shake is not None:
+            self.shake.step(dt_s)
         if self._pitch_cmd_rate is not None:
             self._pitch_target = _clamp(
                 self._pitch_target + self._pitch_cmd_rate * dt_s, lim.pitch_min_deg, lim.pitch_max_deg
@@ -153,18 +209,31 @@ class Gimbal:
         return self._yaw_earth_target is not None
 
     @property
+    def actual_pitch_deg(self) -> float:
+        """Where the camera points in pitch: the stabilised angle plus the shake."""
+        return self.pitch_deg + (self.shake.x[0] if self.shake is not None else 0.0)
+
+    @property
+    def actual_yaw_deg(self) -> float:
+        return self.yaw_deg + (self.shake.x[1] if self.shake is not None else 0.0)
+
+    @property
     def attitude(self) -> GimbalAttitude:
+        """The actual attitude (with the shake), as the device measures and reports it."""
+        sp, sy = (self.shake.v[0], self.shake.v[1]) if self.shake is not None else (0.0, 0.0)
         return GimbalAttitude(
-            pitch_deg=self.pitch_deg,
-            yaw_deg=self.yaw_deg,
-            pitch_rate_deg_s=self.pitch_rate_deg_s,
-            yaw_rate_deg_s=self.yaw_rate_deg_s,
-            yaw_earth_deg=_wrap180(self._vehicle_yaw_deg + self.yaw_deg),
+            pitch_deg=self.actual_pitch_deg,
+            yaw_deg=self.actual_yaw_deg,
+            pitch_rate_deg_s=self.pitch_rate_deg_s + sp,
+            yaw_rate_deg_s=self.yaw_rate_deg_s + sy,
+            yaw_earth_deg=_wrap180(self._vehicle_yaw_deg + self.actual_yaw_deg),
         )
 
     def quaternion(self) -> tuple[float, float, float, float]:
         """(w, x, y, z) for roll 0, pitch, yaw (vehicle frame) — what GIMBAL_DEVICE_ATTITUDE_STATUS carries."""
-        return euler_to_quaternion(0.0, math.radians(self.pitch_deg), math.radians(self.yaw_deg))
+        return euler_to_quaternion(
+            0.0, math.radians(self.actual_pitch_deg), math.radians(self.actual_yaw_deg)
+        )
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:

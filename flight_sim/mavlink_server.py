@@ -393,6 +393,7 @@ class VehicleMavlink:
             )
             if g.yaw_locked_to_earth:
                 flags |= M.GIMBAL_DEVICE_FLAGS_YAW_LOCK
+            a = g.attitude  # the actual attitude, stabilisation residual included
             return mav.gimbal_device_attitude_status_encode(
                 0,
                 0,
@@ -400,11 +401,11 @@ class VehicleMavlink:
                 flags,
                 list(g.quaternion()),
                 0.0,
-                math.radians(g.pitch_rate_deg_s),
-                math.radians(g.yaw_rate_deg_s),
+                math.radians(a.pitch_rate_deg_s),
+                math.radians(a.yaw_rate_deg_s),
                 0,
-                math.radians(g.yaw_deg),
-                math.radians(g.yaw_rate_deg_s),
+                math.radians(a.yaw_deg),
+                math.radians(a.yaw_rate_deg_s),
                 0,
             )
         if msg_id == M.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS:

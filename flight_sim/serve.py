@@ -122,7 +122,7 @@ class SimServer:
         from flight_sim.dynamics import WindConfig
         from flight_sim.lockstep import parse_participant
         from flight_sim.mavlink_server import MavlinkLink, VehicleMavlink
-        from flight_sim.vehicle import SimVehicle, VehicleConfig
+        from flight_sim.vehicle import GimbalShakeConfig, SimVehicle, VehicleConfig
 
         self.config = config
         if scenario is None and (config.scenario is not None or config.camera or config.scenario_override):
@@ -157,6 +157,12 @@ class SimServer:
                     gust_std_m_s=float(getattr(wind, "gust_std_m_s", 0.0)),
                 ),
             )
+            shake = getattr(scenario, "gimbal_shake", None)
+            if shake is not None and shake.rms_deg > 0:
+                vcfg = dataclasses.replace(
+                    vcfg,
+                    gimbal_shake=GimbalShakeConfig(shake.rms_deg, shake.freq_hz, shake.damping),
+                )
         self.vehicle = SimVehicle(self.tb, vcfg)
         if not config.mavlink:
             raise ValueError("at least one MAVLink endpoint is needed")
@@ -269,8 +275,8 @@ class SimServer:
             cy_px=float(intr.cy_px),
             # body-relative gimbal angles (the device itself is horizon-stabilised in roll/pitch)
             gimbal_roll_deg=-math.degrees(s.roll_rad),
-            gimbal_pitch_deg=g.pitch_deg - math.degrees(s.pitch_rad),
-            gimbal_yaw_deg=g.yaw_deg,
+            gimbal_pitch_deg=g.actual_pitch_deg - math.degrees(s.pitch_rad),
+            gimbal_yaw_deg=g.actual_yaw_deg,
             vehicle_roll_deg=math.degrees(s.roll_rad),
             vehicle_pitch_deg=math.degrees(s.pitch_rad),
             vehicle_yaw_deg=math.degrees(s.yaw_rad),

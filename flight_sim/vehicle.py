@@ -7,10 +7,19 @@ from dataclasses import dataclass, field
 
 from flight_sim.autopilot import Autopilot, AutopilotLimits
 from flight_sim.dynamics import HomeLocation, MultirotorDynamics, VehicleState, WindConfig
-from flight_sim.gimbal import Gimbal, GimbalLimits
+from flight_sim.gimbal import Gimbal, GimbalLimits, GimbalShake
 from flight_sim.timebase import Timebase
 
-__all__ = ["CameraMount", "SimVehicle", "VehicleConfig"]
+__all__ = ["CameraMount", "GimbalShakeConfig", "SimVehicle", "VehicleConfig"]
+
+
+@dataclass(frozen=True)
+class GimbalShakeConfig:
+    """The gimbal's stabilisation residual (see :class:`flight_sim.gimbal.GimbalShake`); 0 = none."""
+
+    rms_deg: float = 0.0
+    freq_hz: float = 3.0
+    damping: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -24,6 +33,7 @@ class VehicleConfig:
     limits: AutopilotLimits = field(default_factory=AutopilotLimits)
     gimbal: GimbalLimits = field(default_factory=GimbalLimits)
     gimbal_start_pitch_deg: float = -30.0
+    gimbal_shake: GimbalShakeConfig = field(default_factory=GimbalShakeConfig)
 
 
 @dataclass(frozen=True)
@@ -52,7 +62,9 @@ class SimVehicle:
             seed=cfg.seed,
         )
         self.autopilot = Autopilot(cfg.autopilot, limits=cfg.limits, home_ned_m=(0.0, 0.0, 0.0))
-        self.gimbal = Gimbal(cfg.gimbal, pitch_deg=cfg.gimbal_start_pitch_deg)
+        gs = cfg.gimbal_shake
+        shake = GimbalShake(gs.rms_deg, gs.freq_hz, gs.damping, seed=cfg.seed) if gs.rms_deg > 0 else None
+        self.gimbal = Gimbal(cfg.gimbal, pitch_deg=cfg.gimbal_start_pitch_deg, shake=shake)
         if cfg.start_ned_m[2] < -0.5:
             self.autopilot.start_airborne(self.dynamics.state)
         self._command = self.autopilot.update(self.dynamics.state)
@@ -75,5 +87,5 @@ class SimVehicle:
     def camera_mount(self, offset_down_m: float = 0.08) -> CameraMount:
         s = self.state
         g = self.gimbal
-        yaw = (math.degrees(s.yaw_rad) + g.yaw_deg + 180.0) % 360.0 - 180.0
-        return CameraMount(s.north_m, s.east_m, s.down_m + offset_down_m, 0.0, g.pitch_deg, yaw)
+        yaw = (math.degrees(s.yaw_rad) + g.actual_yaw_deg + 180.0) % 360.0 - 180.0
+        return CameraMount(s.north_m, s.east_m, s.down_m + offset_down_m, 0.0, g.actual_pitch_deg, yaw)

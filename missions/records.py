@@ -6,7 +6,9 @@ Two line-oriented files per run, JSON objects one per line, flushed per record:
   :class:`FrameTruth` per camera frame: the target's ground-truth box and visibility, the target's
   and the vehicle's NED positions at the frame's exposure time.
 * ``flight_log.jsonl`` — written by the companion, one :class:`LogRecord` per processed frame
-  (the benchmark's raw-result schema: frame index, start/done times, raw box, score, forecasts).
+  (the benchmark's raw-result schema: frame index, start/done times, raw box, score, forecasts),
+  plus standalone forecast lines (:class:`LogPrediction`, :func:`read_forecasts`) made between
+  results.
 
 Readers report a truncated last line (a writer killed mid-record) through ``problems`` instead of
 dropping it silently, and raise :class:`RecordError` naming file and line for anything else.
@@ -30,6 +32,7 @@ __all__ = [
     "RecordError",
     "TruthWriter",
     "read_flight_log",
+    "read_forecasts",
     "read_truth",
 ]
 
@@ -233,6 +236,21 @@ def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list
             out.append(parse_log_record(obj))
         except (KeyError, TypeError, ValueError) as exc:
             raise RecordError(f"{path}:{i}: bad flight-log record: {exc!s}") from exc
+    return out
+
+
+def read_forecasts(path: str | Path, problems: list[str] | None = None) -> list[LogPrediction]:
+    """The flight log's standalone forecasts (rawio ``prediction`` lines, made between results)."""
+    path = Path(path)
+    problems = [] if problems is None else problems
+    out = []
+    for i, obj in _iter_json_lines(path, problems):
+        if obj.get("type") != "prediction":
+            continue
+        try:
+            out.append(_parse_prediction(obj))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RecordError(f"{path}:{i}: bad forecast line: {exc!s}") from exc
     return out
 
 

@@ -6,7 +6,8 @@ How each number is computed (also in docs/missions.md):
   ground-truth box was sent with TRACK_RECTANGLE) to the end of the follow phase, inclusive.
 * For each evaluated frame ``i`` the system's estimate is what it knew before the next frame
   ``i + 1`` was exposed (the e-LAE pairing with σ just under one frame): a forecast made for frame
-  ``i`` (``target_frame`` rounds to ``i``) with ``t_made_s < t_(i+1)`` wins; otherwise the latest
+  ``i`` (``target_frame`` rounds to ``i``; from a result record or a standalone ``prediction``
+  line) with ``t_made_s < t_(i+1)`` wins (the latest made); otherwise the latest
   raw tracker output with ``t_done_s < t_(i+1)``; before the first output, the box sent with
   TRACK_RECTANGLE. (For the last frame, ``t_(i+1)`` is ``t_i`` plus the median frame interval.)
 * CLE is the distance between estimate and ground-truth box centres (px). ``cle_mean_px`` and
@@ -37,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from missions.records import FrameTruth, LogRecord
+from missions.records import FrameTruth, LogPrediction, LogRecord
 from pvtpp.types import Box
 
 __all__ = [
@@ -75,17 +76,23 @@ def pair_frames(
     truth: Sequence[FrameTruth],
     records: Sequence[LogRecord],
     init_box: Box | None,
+    standalone: Sequence[LogPrediction] = (),
 ) -> list[FramePairing]:
-    """Pair every ground-truth frame with the estimate known before the next frame's exposure."""
+    """Pair every ground-truth frame with the estimate known before the next frame's exposure.
+
+    ``standalone`` are the log's forecasts made between results (``prediction`` lines)."""
     by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
     done_times = [r.t_done_s for r in by_done]
     forecasts: dict[int, list[tuple[float, Box | None]]] = {}
-    for r in records:
-        for p in r.predictions:
-            if not math.isfinite(p.target_frame):
-                continue
-            made = p.t_made_s if math.isfinite(p.t_made_s) else r.t_done_s
-            forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
+    made_by = [(r.t_done_s, p) for r in records for p in r.predictions]
+    made_by += [(math.nan, p) for p in standalone]
+    for done, p in made_by:
+        if not math.isfinite(p.target_frame):
+            continue
+        made = p.t_made_s if math.isfinite(p.t_made_s) else done
+        if not math.isfinite(made):
+            continue  # a standalone forecast without a time cannot be placed
+        forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
     for v in forecasts.values():
         v.sort(key=lambda mb: mb[0])
     truth = sorted(truth, key=lambda t: t.frame_index)
@@ -143,6 +150,7 @@ def compute_summary(
     standoff_m: float,
     lost_min_frames: int = 5,
     meta: Mapping[str, Any] | None = None,
+    forecasts: Sequence[LogPrediction] = (),
 ) -> tuple[dict[str, Any], list[FramePairing]]:
     """The summary dict (JSON-ready, deterministic) and the per-frame pairing it came from.
 
@@ -156,7 +164,7 @@ def compute_summary(
     else:
         lo = hi = None
         window = []
-    pairs = pair_frames(window, records, init_box)
+    pairs = pair_frames(window, records, init_box, forecasts)
     in_view = [p for p in pairs if p.truth.in_view]
     cles = [p.cle_px for p in in_view if math.isfinite(p.cle_px)]
     n_in_view = len(in_view)

@@ -26,6 +26,7 @@ from pvtpp.registry import Registry, UnknownEntryError
 __all__ = [
     "SCENARIOS",
     "CameraSpec",
+    "GimbalShakeSpec",
     "GroundSpec",
     "LightingSpec",
     "OccluderSpec",
@@ -83,6 +84,31 @@ class WindSpec:
         _check_finite("WindSpec", n=self.mean_ne_m_s[0], e=self.mean_ne_m_s[1], gust=self.gust_std_m_s)
         if self.gust_std_m_s < 0:
             raise ValueError(f"WindSpec.gust_std_m_s must be >= 0, got {self.gust_std_m_s}")
+
+
+@dataclass(frozen=True)
+class GimbalShakeSpec:
+    """What the gimbal's stabilisation leaves of the airframe's motion: a seeded, band-limited
+    residual on the camera's pitch and yaw (a damped oscillator driven by white noise, per axis).
+
+    ``rms_deg`` 0 is a perfect gimbal. A light two-axis gimbal on a small quad in gusty air keeps a
+    few tenths of a degree at a few hertz (vibration, gust-driven attitude changes it cannot cancel
+    fully). The residual is the camera's *actual* attitude: it is rendered, reported in
+    GIMBAL_DEVICE_ATTITUDE_STATUS and in each frame header, as a gimbal IMU would measure it.
+    """
+
+    rms_deg: float = 0.0
+    freq_hz: float = 3.0
+    damping: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check_finite("GimbalShakeSpec", rms=self.rms_deg, f=self.freq_hz, zeta=self.damping)
+        if not 0.0 <= self.rms_deg <= 5.0:
+            raise ValueError(f"GimbalShakeSpec.rms_deg must be in [0, 5], got {self.rms_deg}")
+        if not 0.1 <= self.freq_hz <= 30.0:
+            raise ValueError(f"GimbalShakeSpec.freq_hz must be in [0.1, 30], got {self.freq_hz}")
+        if not 0.05 <= self.damping <= 2.0:
+            raise ValueError(f"GimbalShakeSpec.damping must be in [0.05, 2], got {self.damping}")
 
 
 @dataclass(frozen=True)
@@ -174,6 +200,7 @@ class Scenario:
     gimbal_start_pitch_deg: float = -51.3
     camera: CameraSpec = field(default_factory=CameraSpec)
     wind: WindSpec = field(default_factory=WindSpec)
+    gimbal_shake: GimbalShakeSpec = field(default_factory=GimbalShakeSpec)
     target: TargetSpec = field(default_factory=TargetSpec)
     distractors: tuple[TargetSpec, ...] = ()
     occluders: tuple[OccluderSpec, ...] = ()
@@ -237,6 +264,11 @@ SCENARIOS = Registry("scenario")
 
 _LIB = "flight_sim.scene.library"
 SCENARIOS.register("follow-car-v0", f"{_LIB}:FOLLOW_CAR", "a car on a straight country road at 8 m/s")
+SCENARIOS.register(
+    "follow-car-v1",
+    f"{_LIB}:FOLLOW_CAR_V1",
+    "the same road in gusty crosswind, with 0.4 deg RMS gimbal shake",
+)
 SCENARIOS.register("follow-car-scurve-v0", f"{_LIB}:FOLLOW_CAR_SCURVE", "a car on an S-curve road")
 SCENARIOS.register(
     "follow-car-uturn-v0", f"{_LIB}:FOLLOW_CAR_UTURN", "a car drives out, makes a tight U-turn and comes back"

@@ -45,19 +45,72 @@ def hdr(
     )
 
 
+PITCH = -30.0  # camera elevation in every frame of these tests
+
+
+def project(
+    az_deg: float, el_deg: float, cam_yaw_deg: float, cam_pitch_deg: float = PITCH
+) -> tuple[float, float]:
+    """Pinhole pixel of the world direction (az, el) for a camera at (yaw, pitch), roll 0.
+
+    Written independently of companion.egomotion: rotate the NED direction into the camera's
+    (forward, right, down) axes with numpy and divide by the forward component."""
+    a, e = math.radians(az_deg), math.radians(el_deg)
+    w = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), -math.sin(e)])
+    y, p = math.radians(cam_yaw_deg), math.radians(cam_pitch_deg)
+    rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    f, r, d = (rz @ ry).T @ w
+    assert f > 0
+    return 320 + FX * r / f, 240 + FX * d / f
+
+
 def image_u(target_yaw_deg: float, cam_yaw_deg: float) -> float:
-    return 320 + FX * math.tan(math.radians(target_yaw_deg - cam_yaw_deg))
+    """u of a target at the camera's elevation, ``target_yaw_deg`` in azimuth."""
+    return project(target_yaw_deg, PITCH, cam_yaw_deg)[0]
+
+
+def image_v(target_yaw_deg: float, cam_yaw_deg: float) -> float:
+    return project(target_yaw_deg, PITCH, cam_yaw_deg)[1]
 
 
 def test_roundtrip_and_world_fixed_target():
     ego = EgoMotion(hdr(0, 0.0))
-    for cam in (0.0, 10.0, -25.0):
-        pose = CameraPose.from_header(hdr(1, cam, vehicle_yaw_deg=5.0))
-        box = Box.from_center((image_u(30.0, cam + 5.0), 200, 20, 20))
+    stable = []
+    for cam_yaw, cam_pitch in ((0.0, PITCH), (10.0, PITCH), (-25.0, PITCH), (3.0, -45.0), (-8.0, -12.0)):
+        # the header splits the camera yaw between vehicle (5 deg) and gimbal
+        pose = CameraPose.from_header(hdr(1, cam_yaw - 5.0, vehicle_yaw_deg=5.0, gimbal_pitch_deg=cam_pitch))
+        u, v = project(12.0, -35.0, cam_yaw, cam_pitch)
+        box = Box.from_center((u, v, 20, 20))
         st = ego.to_stable(box, pose)
-        assert st.cx_px == pytest.approx(320 + FX * math.radians(30.0))  # same for every camera yaw
+        stable.append((st.cx_px, st.cy_px))
         back = ego.to_image(st, pose)
-        assert back.cx_px == pytest.approx(box.cx_px) and back.cy_px == pytest.approx(box.cy_px)
+        assert back.cx_px == pytest.approx(u, abs=1e-6) and back.cy_px == pytest.approx(v, abs=1e-6)
+        assert (back.w_px, back.h_px) == (20, 20)
+    # a world-fixed direction has one stabilised position whatever the camera does
+    for su, sv in stable[1:]:
+        assert su == pytest.approx(stable[0][0], abs=1e-6) and sv == pytest.approx(stable[0][1], abs=1e-6)
+    # its scale: 12 deg of azimuth at the reference elevation -30 deg is fx * cos(30 deg) * 12 deg
+    # (a yaw-only model would say fx * 12 deg, 15 % more), 5 deg lower is fy * 5 deg
+    assert stable[0][0] == pytest.approx(320 + FX * math.cos(math.radians(30)) * math.radians(12), abs=1e-6)
+    assert stable[0][1] == pytest.approx(240 + FX * math.radians(5), abs=1e-6)
+
+
+def test_near_the_reference_a_stabilised_pixel_is_an_image_pixel():
+    ego = EgoMotion(hdr(0, 0.0))
+    pose = ego.ref
+    for du, dv in ((3.0, 0.0), (0.0, -4.0), (2.0, 2.0)):
+        st = ego.to_stable(Box.from_center((320 + du, 240 + dv, 10, 10)), pose)
+        assert st.cx_px - 320 == pytest.approx(du, rel=2e-3, abs=0.02)  # second order: 0.01 px
+        assert st.cy_px - 240 == pytest.approx(dv, rel=2e-3, abs=0.02)  # second order: 0.01 px
+
+
+def test_a_direction_behind_the_camera_lands_outside_the_image():
+    ego = EgoMotion(hdr(0, 0.0))
+    st = ego.to_stable(Box.from_center((320, 240, 10, 10)), ego.ref)
+    turned = CameraPose.from_header(hdr(1, 170.0))  # the target is now behind
+    out = ego.to_image(st, turned)
+    assert not (0 <= out.cx_px <= 640 and 0 <= out.cy_px <= 480)
 
 
 class WorldFixedTracker(Tracker):
@@ -73,7 +126,8 @@ class WorldFixedTracker(Tracker):
 
     def track(self, frame):
         i = int(frame[0, 0, 0])
-        return TrackerOutput(Box.from_center((image_u(20.0, self.cam_yaw(i)), 240, 20, 20)), 1.0)
+        c = self.cam_yaw(i)
+        return TrackerOutput(Box.from_center((image_u(20.0, c), image_v(20.0, c), 20, 20)), 1.0)
 
 
 @pytest.mark.parametrize("ego", [True, False])
@@ -96,7 +150,7 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
         img = np.full((480, 640, 3), i, np.uint8)
         frames.append(Frame(i, i / 30, img, hdr(i, cam_yaw(i))))
     pipe.feed(frames[:1])
-    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), 240, 20, 20)))
+    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
     for f in frames[1:]:
         clock.set_s(f.t_capture_s)
         pipe.feed([f])
@@ -115,7 +169,7 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
     c2 = VirtualClock()
     pipe2.clock = c2
     pipe2.feed(frames[:1])
-    pipe2.start(frames[0], Box.from_center((image_u(20.0, 0.0), 240, 20, 20)))
+    pipe2.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
     for f in frames[1:10]:
         c2.set_s(f.t_capture_s)
         pipe2.feed([f])

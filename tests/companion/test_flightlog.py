@@ -217,3 +217,23 @@ def test_pvtpp_bench_eval_scores_a_flight(tmp_path, capsys):
     report = json.loads(out.read_text())
     scores = report["trackers"]["test-blob"]
     assert min(scores["auc"]) > 0.7 and min(scores["dp"]) > 0.9  # the blob tracker is accurate
+
+
+def test_forecasts_between_results_are_rawio_prediction_lines(tmp_path):
+    from missions.records import read_forecasts
+    from pvtpp.bench.rawio import read_raw_jsonl
+
+    path = tmp_path / "f.jsonl"
+    with FlightLogWriter(path) as w:
+        w.write(rec(0, [10.0, 20.0, 30.0, 40.0]))
+        w.write_prediction(2, [12.0, 21.0, 30.0, 40.0], 2 / 30 + 0.001, 0)
+        with pytest.raises(ValueError, match="frame 3.*not finite"):
+            w.write_prediction(3, [math.nan, 21.0, 30.0, 40.0], 0.1, 0)
+        w.write(rec(3, [16.0, 22.0, 30.0, 40.0]))
+        assert w.n_records == 2 and w.n_predictions == 1
+    raw = read_raw_jsonl(path)  # the benchmark scores it as a forecast
+    k = raw.forecast_target.tolist().index(2)
+    assert raw.forecast_t_made_s[k] == pytest.approx(2 / 30 + 0.001) and raw.forecast_boxes_xywh[k][0] == 12.0
+    assert [r.frame_index for r in read_flight_log(path).records] == [0, 3]  # frame records only
+    (p,) = read_forecasts(path)
+    assert p.target_frame == 2 and p.box.x_px == 12.0 and p.t_made_s == pytest.approx(2 / 30 + 0.001)

@@ -11,7 +11,7 @@ import statistics
 import pytest
 
 from missions.demo import library_spec_path
-from missions.records import read_flight_log, read_truth
+from missions.records import read_flight_log, read_forecasts, read_truth
 from missions.runner import RunnerOptions, RunnerPorts, run_mission
 from missions.spec import load_spec, validate_spec
 
@@ -63,6 +63,10 @@ def test_summary_matches_the_flight_log(flights):
     forecasts = [
         (p.t_made_s, k, round(p.target_frame), p.box) for k, r in enumerate(recs) for p in r.predictions
     ]
+    # forecasts redrawn for each arriving frame's camera attitude (ego-motion compensation)
+    standalone = read_forecasts(d / "flight_log.jsonl")
+    assert len(standalone) > 100
+    forecasts += [(p.t_made_s, len(recs) + j, round(p.target_frame), p.box) for j, p in enumerate(standalone)]
     for i in range(lo, hi + 1):
         nxt = truth[i + 1].t_s if i + 1 in truth else truth[i].t_s + 1 / 30
         fc = [f for f in forecasts if f[2] == i and f[0] < nxt - 1e-9 and f[3] is not None]
@@ -105,22 +109,13 @@ def test_same_spec_and_seed_give_identical_summaries(flights):
     assert la == lb and len(la) > 50
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "issue 8 acceptance not met by the current companion + predictor: on 8 s of follow-car at "
-        "the 45 ms profile pvtpp-m has the lower mean CLE (4.69 vs 4.79 px) and the same DP@20 (1.0) "
-        "but a lower AUC (0.641 vs 0.645); its forecasts do not beat its own latest raw box on the "
-        "same flight (see docs/companion.md, 'Following a moving target'). Strict: this fails once "
-        "pvtpp-m wins."
-    ),
-)
 def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
+    """Issue 8: on follow-car (gusty crosswind, a shaky light gimbal) at the 45 ms profile, pvtpp-m
+    has the lower mean CLE and the higher DP@20 than the plain latest tracker box."""
     none, pm = _summary(flights["none"]), _summary(flights["pvtpp-m"])
-    assert none["failure"] is None
+    assert none["failure"] is None and pm["failure"] is None
     assert pm["cle_mean_px"] < none["cle_mean_px"]
-    # on this short, calm flight DP@20 is saturated (1.0) for both; AUC shows the difference too
-    assert pm["dp20"] >= none["dp20"]
+    assert pm["dp20"] > none["dp20"]
     assert pm["auc"] > none["auc"]
 
 
@@ -141,7 +136,8 @@ def test_companion_killed_mid_mission_is_reported(tmp_path):
         def run():
             t_end = time.monotonic() + 120
             while time.monotonic() < t_end:
-                if log_path.exists() and len(log_path.read_text().splitlines()) > 30:
+                # frame records (not the forecast lines between them)
+                if log_path.exists() and log_path.read_text().count('"t_done_s"') > 30:
                     os.kill(sup.children[1].pid, signal.SIGKILL)
                     return
                 time.sleep(0.05)

@@ -39,7 +39,20 @@ def test_unknown_scenario_lists_known_ids():
 
 
 def test_bare_name_picks_highest_version():
-    assert get_scenario("follow-car").id == "follow-car-v0"
+    assert get_scenario("follow-car").id == "follow-car-v1"
+    assert get_scenario("follow-car-v0").gimbal_shake.rms_deg == 0.0  # v0 stays the ideal gimbal
+
+
+def test_gimbal_shake_spec_overrides_and_checks():
+    sc = get_scenario("follow-car-v0")
+    b = sc.override({"gimbal_shake": {"rms_deg": 0.5}})
+    assert b.gimbal_shake.rms_deg == 0.5 and b.gimbal_shake.freq_hz == sc.gimbal_shake.freq_hz
+    with pytest.raises(ConfigError, match="gimbal_shake.rms"):
+        sc.override({"gimbal_shake": {"rms": 0.5}})
+    with pytest.raises(ConfigError, match="rms_deg must be in"):
+        sc.override({"gimbal_shake": {"rms_deg": 9.0}})
+    with pytest.raises(ConfigError, match="freq_hz"):
+        sc.override({"gimbal_shake": {"freq_hz": -1.0}})
 
 
 def start_pose(sc: Scenario):
