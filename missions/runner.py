@@ -176,7 +176,11 @@ def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> di
         tracking["tracker_checkpoint"] = str(spec.tracker.checkpoint)
     if spec.predictor.checkpoint is not None:
         tracking["predictor_checkpoint"] = str(spec.predictor.checkpoint)
+    extra: dict[str, Any] = {}
+    if spec.control.geofence_radius_m is not None:
+        extra["safety"] = {"limits": {"geofence_radius_m": spec.control.geofence_radius_m}}
     return {
+        **extra,
         "vehicle": {"url": _udp(ports.vehicle_port, "udpin")},
         "camera": {"url": f"zenoh://{host}:{port}"},
         "gcs": {"url": _udp(ports.camera_port, "udpout")},

@@ -116,12 +116,21 @@ class TargetSpec:
 class ControlSpec:
     standoff_m: float = 20.0
     altitude_m: float = 25.0
+    # horizontal geofence around home (the companion's safety.limits.geofence_radius_m); None keeps
+    # the companion's conservative default (150 m): a follow that drives farther must say so
+    geofence_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         if not self.standoff_m > 0.0:
             raise ValueError(f"control.standoff_m must be > 0, got {self.standoff_m}")
         if not self.altitude_m > 0.0:
             raise ValueError(f"control.altitude_m must be > 0, got {self.altitude_m}")
+        if self.geofence_radius_m is not None and not (
+            math.isfinite(self.geofence_radius_m) and self.geofence_radius_m > self.standoff_m
+        ):
+            raise ValueError(
+                f"control.geofence_radius_m must be finite and larger than standoff_m, got {self.geofence_radius_m}"
+            )
 
 
 @dataclass(frozen=True)

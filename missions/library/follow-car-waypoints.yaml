@@ -7,5 +7,5 @@ target: {path: {type: waypoints, points_ne_m: [[0, 0], [80, 0], [120, 40]], spee
 tracker: {name: siamrpn-tiny-v1}
 latency: {profile: xavier-siamrpn-mobile-v1}
 predictor: {name: pvtpp-m}
-control: {standoff_m: 20, altitude_m: 25}
+control: {standoff_m: 20, altitude_m: 25, geofence_radius_m: 400}   # the car drives up to 300 m in 30 s
 clock: lockstep

@@ -6,5 +6,5 @@ scenario: follow-car-v1   # gusty crosswind, 0.75 deg RMS gimbal shake (v0: idea
 tracker: {name: siamrpn-tiny-v1}
 latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
 predictor: {name: pvtpp-m}
-control: {standoff_m: 20, altitude_m: 25}
+control: {standoff_m: 20, altitude_m: 25, geofence_radius_m: 400}   # the car drives up to 300 m in 30 s
 clock: lockstep

@@ -142,3 +142,18 @@ def test_validate_cli_reports_bad_field_before_anything_starts(tmp_path):
     assert main(["validate", str(p)]) == 1
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_geofence_radius_reaches_the_companion_config(tmp_path):
+    from missions.runner import RunnerPorts, check_companion_config, companion_config
+
+    spec = load_spec(
+        _write(tmp_path, GOOD.replace("standoff_m: 20", "standoff_m: 20, geofence_radius_m: 400"))
+    )
+    cfg = companion_config(spec, RunnerPorts.block(15000, 17000), tmp_path)
+    assert cfg["safety"] == {"limits": {"geofence_radius_m": 400.0}}
+    check_companion_config(cfg, "test")  # the companion's own dataclasses accept it
+    plain = companion_config(load_spec(_write(tmp_path, GOOD)), RunnerPorts.block(15000, 17000), tmp_path)
+    assert "safety" not in plain  # the companion's conservative default stays
+    with pytest.raises(ConfigError, match="geofence_radius_m"):
+        load_spec(_write(tmp_path, GOOD.replace("standoff_m: 20", "standoff_m: 20, geofence_radius_m: 10")))
