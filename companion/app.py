@@ -112,9 +112,15 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
+    # a track command is TEMPORARILY_REJECTED when the newest frame is older than this
+    max_frame_age_s: float = 1.0
     # predict in a camera-rotation-free frame (frames with attitude headers); never for "none",
     # which stays the plain latest tracker box
     ego_motion: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_frame_age_s) and self.max_frame_age_s > 0):
+            raise ValueError(f"tracking.max_frame_age_s must be > 0, got {self.max_frame_age_s}")
 
 
 @dataclass
@@ -268,28 +274,56 @@ class Companion:
         return TrackingReport(status, self.track_mode if s != TrackState.IDLE else "none", box, w, h)
 
     # ----- commands ------------------------------------------------------------------------------------
-    def request_track(self, box: Box, now_s: float, mode: str = "rectangle") -> bool:
+    def frame_problem(self, now_s: float) -> str | None:
+        """Why tracking cannot start now (no frame yet, the newest one stale), or None."""
+        f = self.newest
+        if f is None:
+            return "no video frame yet"
+        age = now_s - f.t_capture_s
+        if age > self.config.tracking.max_frame_age_s:
+            return f"newest frame is {age:.1f} s old"
+        return None
+
+    def start_track(self, box: Box, now_s: float, mode: str = "rectangle") -> tuple[str, str]:
+        """Start tracking ``box`` on the newest frame: ``(outcome, why)``.
+
+        ``accepted`` once the tracker was initialised on that frame; ``temporarily_rejected``
+        when there is no frame or the newest one is older than ``tracking.max_frame_age_s``
+        (nothing changes); ``failed`` when the tracker's init raised (a track in progress is
+        stopped: its tracker state is gone).
+        """
+        problem = self.frame_problem(now_s)
+        if problem is not None:
+            return "temporarily_rejected", problem
         frame = self.newest
-        if frame is None:
-            log.warning("track request before any frame arrived: ignored")
-            if self.camera is not None:
-                self.camera.statustext("track: no video frame yet")
-            return False
         box = box.clipped(frame.width_px, frame.height_px)
         try:
             self.pipeline.start(frame, box)
-        except ValueError as exc:
-            log.warning("track request refused: %s", exc)
-            if self.camera is not None:
-                self.camera.statustext(f"track refused: {exc}"[:50])
-            return False
+        except Exception as exc:  # a tracker's init may raise anything; the GCS must hear of it
+            log.warning("tracker init on frame %d failed: %s", frame.frame_index, exc, exc_info=True)
+            self.pipeline.stop()
+            if self.supervisor.following:
+                self.supervisor.stop(now_s, "tracker init failed")
+                self.track_mode = "none"
+                if self.commanding and self.watchdog.ok:
+                    self._send_hold(now_s)
+                self.supervisor.stop_pending = False
+            return "failed", f"tracker init: {exc}"
         self.stats.track_requests += 1
         self.track_mode = mode
         self.gimbal_ctrl.reset()
         self.follower.reset()
         self.vehicle.disengage()  # a new tracking session is a new engagement (mode handshake)
         self.supervisor.start(now_s)
-        return True
+        return "accepted", ""
+
+    def request_track(self, box: Box, now_s: float, mode: str = "rectangle") -> bool:
+        """:meth:`start_track`, saying why on the camera link when it did not start."""
+        outcome, why = self.start_track(box, now_s, mode)
+        if outcome != "accepted":
+            log.warning("track request %s: %s", outcome.replace("_", " "), why)
+            self._say(f"track {'rejected' if outcome == 'temporarily_rejected' else 'failed'}: {why}"[:50])
+        return outcome == "accepted"
 
     def request_stop(self, now_s: float, why: str = "stop command") -> None:
         self.stats.stop_requests += 1
@@ -301,16 +335,18 @@ class Companion:
         self.supervisor.stop_pending = False
 
     def _handle_request(self, req: object, now_s: float) -> None:
-        if self.newest is None and not isinstance(req, StopRequest):
-            log.warning("track request before any frame arrived: ignored")
-            self._say("track: no video frame yet")
-            return
-        if isinstance(req, TrackRectRequest):
-            self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "rectangle")
-        elif isinstance(req, TrackPointRequest):
-            self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "point")
-        elif isinstance(req, StopRequest):
+        if isinstance(req, StopRequest):
             self.request_stop(now_s)
+            return
+        if not isinstance(req, (TrackRectRequest, TrackPointRequest)):
+            return
+        frame = self.newest
+        if frame is None:
+            outcome, why = "temporarily_rejected", "no video frame yet"
+        else:
+            mode = "rectangle" if isinstance(req, TrackRectRequest) else "point"
+            outcome, why = self.start_track(req.to_box(frame.width_px, frame.height_px), now_s, mode)
+        self.camera.answer(req, now_s, outcome, why)
 
     # ----- the step ------------------------------------------------------------------------------------
     def step(self) -> list[Observation]:

@@ -11,8 +11,13 @@ MAV_CMD_REQUEST_MESSAGE(259), flags HAS_TRACKING_POINT | HAS_TRACKING_RECTANGLE)
 
 Invalid commands (a coordinate outside 0..1 or not finite, a zero-area or inverted rectangle, a
 radius outside 0..1, a camera id that is not ours) are answered MAV_RESULT_DENIED plus a
-STATUSTEXT saying why. Broadcast commands it does not handle are left alone (no ACK). The
-component never reads a clock: the owner passes ``now_s``.
+STATUSTEXT saying why. A valid TRACK_RECTANGLE / TRACK_POINT is *not* answered here: it is handed
+to the owner, which starts tracking (or cannot) and then calls :meth:`CameraComponent.answer`,
+so the ACK says whether tracking actually started: ACCEPTED, TEMPORARILY_REJECTED (no frame yet,
+the newest frame stale) or FAILED (the tracker's init failed), the last two with a STATUSTEXT.
+A request its owner leaves unanswered is answered FAILED at the next :meth:`poll`, never dropped.
+Broadcast commands it does not handle are left alone (no ACK). The component never reads a
+clock: the owner passes ``now_s``.
 
 Links: its own connection (``url``, e.g. ``udpout:GCS:14550``), or ``url="vehicle"`` with
 ``shared_link=`` the vehicle link, for a GCS that reaches the companion through the autopilot's
@@ -26,16 +31,37 @@ from __future__ import annotations
 import collections
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 from companion.vehicle.mavlink import _mavutil
 from pvtpp.types import Box
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CameraComponent", "StopRequest", "TrackPointRequest", "TrackRectRequest", "TrackingReport"]
+__all__ = [
+    "CameraComponent",
+    "CommandOrigin",
+    "StopRequest",
+    "TrackOutcome",
+    "TrackPointRequest",
+    "TrackRectRequest",
+    "TrackingReport",
+]
 
 COMPONENT_CAMERA = 100
+
+#: how the owner answers a track request (see :meth:`CameraComponent.answer`)
+TrackOutcome = Literal["accepted", "temporarily_rejected", "failed"]
+
+
+@dataclass(frozen=True)
+class CommandOrigin:
+    """Who sent a COMMAND_LONG, so its COMMAND_ACK can be sent once the outcome is known."""
+
+    command: int
+    system_id: int
+    component_id: int
 
 
 @dataclass(frozen=True)
@@ -44,6 +70,7 @@ class TrackRectRequest:
     top_y: float
     bottom_x: float
     bottom_y: float
+    origin: CommandOrigin | None = field(default=None, compare=False)
 
     def to_box(self, width_px: int, height_px: int) -> Box:
         return Box.from_corners(
@@ -61,6 +88,7 @@ class TrackPointRequest:
     x: float
     y: float
     radius: float  # normalised to the image width
+    origin: CommandOrigin | None = field(default=None, compare=False)
 
     def to_box(self, width_px: int, height_px: int, min_size_px: float = 24.0) -> Box:
         r = max(self.radius * width_px, min_size_px / 2.0)
@@ -129,6 +157,8 @@ class CameraComponent:
         self.n_sent = 0
         self.n_bad = 0
         self.denied: list[str] = []
+        self.rejected: list[str] = []  # TEMPORARILY_REJECTED and FAILED track requests, why
+        self._unanswered: list[TrackRectRequest | TrackPointRequest] = []
         log.info("camera component %d on %s", component_id, url)
 
     # ----- helpers -----------------------------------------------------------------------------------
@@ -144,7 +174,10 @@ class CameraComponent:
         return self.conn.recv_match(blocking=False)
 
     def _ack(self, msg, result: int) -> None:
-        self.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._ack_to(CommandOrigin(msg.command, msg.get_srcSystem(), msg.get_srcComponent()), result)
+
+    def _ack_to(self, origin: CommandOrigin, result: int) -> None:
+        self.mav.command_ack_send(origin.command, result, 0, 0, origin.system_id, origin.component_id)
         self._count()
 
     def statustext(self, text: str, severity: int | None = None) -> None:
@@ -166,7 +199,15 @@ class CameraComponent:
 
     # ----- receive ----------------------------------------------------------------------------------
     def poll(self, now_s: float, report: TrackingReport | None = None) -> list[object]:
-        """Handle everything that arrived; return the tracking requests, oldest first."""
+        """Handle everything that arrived; return the tracking requests, oldest first.
+
+        Track requests (:class:`TrackRectRequest`, :class:`TrackPointRequest`) are not ACKed yet:
+        the owner answers each with :meth:`answer` once it knows whether tracking started.
+        """
+        for req in self._unanswered:  # the owner's bug, but the GCS still gets its answer
+            log.error("camera: track request %s was never answered: FAILED", req)
+            self.answer(req, now_s, "failed", "request not handled")
+        self._unanswered = []
         requests: list[object] = []
         while True:
             msg = self._recv()
@@ -232,9 +273,9 @@ class CameraComponent:
             if w_px < 2.0 or h_px < 2.0:
                 self._deny(msg, f"rectangle too small ({w_px:.1f}x{h_px:.1f} px)")
                 return None
-            self._ack(msg, m.MAV_RESULT_ACCEPTED)
-            self._t_next_status = now_s
-            return TrackRectRequest(*coords)
+            req = TrackRectRequest(*coords, origin=self._origin(msg))
+            self._unanswered.append(req)
+            return req
         if cmd == m.MAV_CMD_CAMERA_TRACK_POINT:
             if not self._camera_id_ok(p[3]):
                 self._deny(msg, f"camera id {p[3]:g} is not {self.camera_device_id}")
@@ -242,9 +283,9 @@ class CameraComponent:
             if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:3]):
                 self._deny(msg, "point or radius outside 0..1")
                 return None
-            self._ack(msg, m.MAV_RESULT_ACCEPTED)
-            self._t_next_status = now_s
-            return TrackPointRequest(p[0], p[1], p[2])
+            req = TrackPointRequest(p[0], p[1], p[2], origin=self._origin(msg))
+            self._unanswered.append(req)
+            return req
         if cmd == m.MAV_CMD_CAMERA_STOP_TRACKING:
             if not self._camera_id_ok(p[0]):
                 self._deny(msg, f"camera id {p[0]:g} is not {self.camera_device_id}")
@@ -255,6 +296,41 @@ class CameraComponent:
         if msg.target_component != 0:  # a broadcast we do not handle is someone else's
             self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
         return None
+
+    @staticmethod
+    def _origin(msg) -> CommandOrigin:
+        return CommandOrigin(msg.command, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def answer(
+        self,
+        request: TrackRectRequest | TrackPointRequest,
+        now_s: float,
+        outcome: TrackOutcome,
+        why: str = "",
+    ) -> None:
+        """ACK a track request from :meth:`poll` with what happened to it.
+
+        ``accepted``: tracking started (the status is sent at once); ``temporarily_rejected``:
+        try again later (no frame yet, stale frames); ``failed``: it was tried and failed (the
+        tracker's init raised). The last two send a STATUSTEXT with ``why``.
+        """
+        self._unanswered = [r for r in self._unanswered if r is not request]
+        origin = request.origin
+        m = self._m
+        result = {
+            "accepted": m.MAV_RESULT_ACCEPTED,
+            "temporarily_rejected": m.MAV_RESULT_TEMPORARILY_REJECTED,
+            "failed": m.MAV_RESULT_FAILED,
+        }[outcome]
+        if origin is not None:
+            self._ack_to(origin, result)
+        if outcome == "accepted":
+            self._t_next_status = now_s
+            return
+        log.warning("camera: track request %s: %s", outcome.replace("_", " "), why)
+        self.rejected.append(why)
+        word = "rejected" if outcome == "temporarily_rejected" else "failed"
+        self.statustext(f"track {word}: {why}")
 
     # ----- send --------------------------------------------------------------------------------------
     def heartbeat(self) -> None:

@@ -40,6 +40,7 @@ class SyntheticCamera(FrameSource):
         self.clock, self.fps, self.size = clock, fps, size
         self._next = 0
         self.bad_frames = bad_frames or {}  # frame index -> image to send instead
+        self.paused = False  # a camera that stopped delivering: frames due meanwhile are lost
 
     def image_at(self, t_s: float) -> np.ndarray:
         img = np.full((H, W, 3), 20, np.uint8)
@@ -52,6 +53,9 @@ class SyntheticCamera(FrameSource):
     def _poll_raw(self):
         now = self.clock.now_s()
         out = []
+        if self.paused:
+            self._next = max(self._next, math.floor(now * self.fps + 1e-9) + 1)
+            return out
         while self._next / self.fps <= now + 1e-9:
             t = self._next / self.fps
             img = self.bad_frames.get(self._next, None)

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from pymavlink import mavutil
 
+from companion.app import CompanionConfig
+from tests.companion.doubles import BlobTracker
 from tests.companion.harness import gcs_command, make_rig, wait_for
 
 m = mavutil.mavlink
@@ -165,3 +169,124 @@ def test_camera_component_through_the_autopilot_link():
         assert r.companion.vehicle.n_sent == len(r.autopilot.received)
     finally:
         r.close()
+
+
+# ----- the ACK says whether tracking started ---------------------------------------------------------
+class InitFailsTracker(BlobTracker):
+    """A tracker whose init raises (a model that cannot run on this frame)."""
+
+    def init(self, frame, box):
+        raise RuntimeError("model rejected the template")
+
+
+def statustexts(rig):
+    return [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")]
+
+
+def _track_true_box(rig):
+    b = rig.camera_src.true_box(rig.clock.now_s()).to_corners()
+    gcs_command(
+        rig,
+        m.MAV_CMD_CAMERA_TRACK_RECTANGLE,
+        (b[0] - 4) / 320,
+        (b[1] - 4) / 240,
+        (b[2] + 4) / 320,
+        (b[3] + 4) / 240,
+        0,
+    )
+
+
+def test_track_before_any_frame_is_temporarily_rejected_then_accepted_once_frames_flow():
+    r = make_rig(47201, 47202)
+    try:
+        r.camera_src.paused = True  # no frame has arrived yet
+        assert wait_for(r, lambda: r.gcs_of_type("HEARTBEAT"), max_steps=50)
+        gcs_command(r, m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS, 50_000)
+        gcs_command(r, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, 0.3, 0.4, 0.4, 0.6, 0)
+        got = wait_for(r, lambda: acks(r, m.MAV_CMD_CAMERA_TRACK_RECTANGLE))
+        assert got and [a.result for a in got] == [m.MAV_RESULT_TEMPORARILY_REJECTED]
+        assert any("no video frame yet" in t for t in statustexts(r)), statustexts(r)
+        r.step(n=10)
+        assert r.companion.supervisor.state.value == "IDLE" and not r.companion.pipeline.active
+        status = r.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")
+        assert status and status[-1][1].tracking_status == m.CAMERA_TRACKING_STATUS_FLAGS_IDLE
+
+        r.camera_src.paused = False  # frames flow: the same command is accepted
+        r.step(n=3)
+        _track_true_box(r)
+        got = wait_for(r, lambda: acks(r, m.MAV_CMD_CAMERA_TRACK_RECTANGLE)[1:])
+        assert got and got[0].result == m.MAV_RESULT_ACCEPTED
+        r.step(n=5)
+        assert r.companion.supervisor.state.value == "ACTIVE"
+        assert r.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")[-1][1].tracking_status == (
+            m.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
+        )
+    finally:
+        r.close()
+
+
+def test_track_on_a_stale_frame_is_temporarily_rejected():
+    cfg = CompanionConfig()
+    cfg.tracking.max_frame_age_s = 0.5
+    r = make_rig(47203, 47204, config=cfg)
+    try:
+        assert wait_for(r, lambda: r.gcs_of_type("HEARTBEAT"), max_steps=50)
+        r.camera_src.paused = True  # the video stopped ...
+        r.step(n=60)  # ... 0.6 s ago
+        gcs_command(r, m.MAV_CMD_CAMERA_TRACK_POINT, 0.5, 0.5, 0.05, 0)
+        got = wait_for(r, lambda: acks(r, m.MAV_CMD_CAMERA_TRACK_POINT))
+        assert got and got[0].result == m.MAV_RESULT_TEMPORARILY_REJECTED
+        assert any("s old" in t and "track rejected" in t for t in statustexts(r)), statustexts(r)
+        assert r.companion.supervisor.state.value == "IDLE" and r.companion.stats.track_requests == 0
+        r.camera_src.paused = False
+        r.step(n=3)
+        gcs_command(r, m.MAV_CMD_CAMERA_TRACK_POINT, 0.5, 0.5, 0.05, 0)
+        got = wait_for(r, lambda: acks(r, m.MAV_CMD_CAMERA_TRACK_POINT)[1:])
+        assert got and got[0].result == m.MAV_RESULT_ACCEPTED
+        assert r.companion.supervisor.state.value == "ACTIVE"
+    finally:
+        r.close()
+
+
+def test_tracker_init_failure_is_acked_failed_and_tracking_does_not_start():
+    r = make_rig(47205, 47206, tracker=InitFailsTracker())
+    try:
+        assert wait_for(r, lambda: r.gcs_of_type("HEARTBEAT"), max_steps=50)
+        gcs_command(r, m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS, 50_000)
+        _track_true_box(r)
+        got = wait_for(r, lambda: acks(r, m.MAV_CMD_CAMERA_TRACK_RECTANGLE))
+        assert got and got[0].result == m.MAV_RESULT_FAILED
+        assert any("track failed" in t and "model rejected" in t for t in statustexts(r)), statustexts(r)
+        r.step(n=20)
+        assert r.companion.supervisor.state.value == "IDLE" and not r.companion.pipeline.active
+        assert r.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")[-1][1].tracking_status == (
+            m.CAMERA_TRACKING_STATUS_FLAGS_IDLE
+        )
+        assert not r.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")
+    finally:
+        r.close()
+
+
+def test_an_unanswered_track_request_is_acked_failed_at_the_next_poll():
+    from companion.camera_component import CameraComponent
+
+    cam = CameraComponent("udpout:127.0.0.1:47207", system_id=1, width_px=320, height_px=240)
+    gcs_conn = mavutil.mavlink_connection("udpin:127.0.0.1:47207", source_system=255, source_component=190)
+    try:
+        cam.heartbeat()
+        assert gcs_conn.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
+        gcs_conn.mav.command_long_send(1, 100, m.MAV_CMD_CAMERA_TRACK_POINT, 0, 0.5, 0.5, 0.1, 0, 0, 0, 0)
+        reqs = []
+        for _ in range(200):
+            reqs = cam.poll(0.0)
+            if reqs:
+                break
+            time.sleep(0.005)
+        assert reqs and reqs[0].origin.component_id == 190
+        assert gcs_conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2) is None  # not yet
+        cam.poll(0.1)  # the owner never answered
+        ack = gcs_conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        assert ack is not None and ack.result == m.MAV_RESULT_FAILED and ack.target_system == 255
+    finally:
+        cam.close()
+        gcs_conn.close()
