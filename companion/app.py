@@ -39,6 +39,8 @@ from companion.control import (
 from companion.flightlog import FlightLogWriter, FlightRecord, box_or_none, cle_px, num_or_none
 from companion.pipeline import Observation, TrackingPipeline, resolve_latency
 from companion.safety import (
+    FenceCheck,
+    Geofence,
     HeartbeatWatchdog,
     Limiter,
     SafetyConfig,
@@ -174,6 +176,7 @@ class CompanionStats:
     follow_target_sent: int = 0
     suppressed_no_heartbeat: int = 0
     suppressed_non_finite: int = 0
+    geofence_breaches: int = 0
     track_requests: int = 0
     stop_requests: int = 0
     records: int = 0
@@ -219,6 +222,8 @@ class Companion:
         self.gimbal_ctrl = GimbalController(config.control.gimbal)
         self.follower = VehicleFollower(config.control.follow)
         self.limiter = Limiter(config.safety.limits)
+        self.geofence = Geofence(config.safety.limits)
+        self.fence_hold = False  # the fence was breached: holding, not following, until a new track
         self.period_s = 1.0 / config.control.rate_hz
         self.stats = CompanionStats()
         self.newest: Frame | None = None
@@ -311,6 +316,7 @@ class Companion:
             return "failed", f"tracker init: {exc}"
         self.stats.track_requests += 1
         self.track_mode = mode
+        self.fence_hold = False  # checked again at the next control period
         self.gimbal_ctrl.reset()
         self.follower.reset()
         self.vehicle.disengage()  # a new tracking session is a new engagement (mode handshake)
@@ -485,6 +491,24 @@ class Companion:
             p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
         )
         kin = self.kinematics()
+        fence = self.fence_check(kin)
+        if fence is not None and fence.outside and not self.fence_hold:
+            self.fence_hold = True
+            self.stats.geofence_breaches += 1
+            log.warning(
+                "geofence breached at t=%.3f: %.1f m from %s (radius %.1f m): holding, following stopped",
+                now_s,
+                fence.distance_m,
+                fence.centre,
+                fence.radius_m,
+            )
+            self._say(f"geofence: {fence.distance_m:.0f} m from {fence.centre}, holding"[:50])
+        if self.fence_hold:
+            # hold position (zero velocity, no FOLLOW_TARGET); the gimbal keeps the target in view
+            zero = VelocitySetpoint.zero()
+            self.limiter.reset(zero)
+            self._send(zero, gsp, now_s)
+            return
         height = -kin.down_m if kin is not None else math.nan
         st = self.vehicle.state
         est = self.follower.estimate(
@@ -492,9 +516,24 @@ class Companion:
         )
         v_ne = (st.vn_m_s, st.ve_m_s) if all_finite((st.vn_m_s, st.ve_m_s)) else None
         fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None)
-        vsp = self.limiter.apply(fsp, kin, self.period_s)
+        vsp = self.limiter.apply(fsp, kin, self.period_s, fence)
         if self._send(vsp, gsp, now_s):
             self._maybe_follow_target(est, kin, now_s)
+
+    def fence_check(self, kin: VehicleKinematics | None = None) -> FenceCheck | None:
+        """The vehicle's offset from the geofence centre (home by default), or None if unknown."""
+        kin = kin if kin is not None else self.kinematics()
+        st = self.vehicle.state
+        return self.geofence.check(
+            kin.north_m if kin is not None else math.nan,
+            kin.east_m if kin is not None else math.nan,
+            st.lat_deg,
+            st.lon_deg,
+            home_north_m=st.home_north_m,
+            home_east_m=st.home_east_m,
+            home_lat_deg=st.home_lat_deg,
+            home_lon_deg=st.home_lon_deg,
+        )
 
     def _maybe_follow_target(self, est: Any, kin: VehicleKinematics | None, now_s: float) -> None:
         ft = self.config.vehicle.follow_target

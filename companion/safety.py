@@ -6,6 +6,9 @@
   re-acquires). A stop command returns to IDLE and asks for zero velocity at once.
 * :class:`HeartbeatWatchdog`: the autopilot's heartbeat unseen for ``timeout_s`` -> stop
   commanding (nothing but our own heartbeat is sent) and say so; resume when it is back.
+* :class:`Geofence`: a horizontal radius around home (HOME_POSITION from the autopilot), the
+  local origin or a configured latitude/longitude. The owner (:class:`companion.app.Companion`)
+  holds at a breach: zero velocity, STATUSTEXT, no more following until a new track command.
 * :class:`Limiter` applies the speed, acceleration, yaw-rate, altitude-band and geofence limits
   after every other stage, and :func:`all_finite` guards the wire: a setpoint with a NaN or
   infinite value is never sent.
@@ -18,12 +21,15 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Literal
 
 from companion.control import VelocitySetpoint
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "FenceCheck",
+    "Geofence",
     "HeartbeatWatchdog",
     "LimitConfig",
     "Limiter",
@@ -54,7 +60,36 @@ class LimitConfig:
     altitude_min_m: float = 5.0  # above the local origin (home)
     altitude_max_m: float = 60.0
     kp_altitude_per_s: float = 0.5  # how hard to push back into the band
-    geofence_radius_m: float = 150.0  # horizontal, around the local origin
+    # geofence: horizontal radius around the centre; at or beyond it the companion holds
+    # (zero velocity, STATUSTEXT) and stops following until a new track command
+    geofence_radius_m: float = 150.0
+    # home: HOME_POSITION from the autopilot (the local origin until one arrives);
+    # origin: the local NED origin; latlon: geofence_centre_lat_deg / _lon_deg
+    geofence_centre: Literal["home", "origin", "latlon"] = "home"
+    geofence_centre_lat_deg: float | None = None
+    geofence_centre_lon_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        r = self.geofence_radius_m
+        if not (math.isfinite(r) and r > 0):
+            raise ValueError(f"geofence_radius_m must be > 0, got {r}")
+        if self.geofence_centre not in ("home", "origin", "latlon"):
+            raise ValueError(f"geofence_centre must be home, origin or latlon, got {self.geofence_centre!r}")
+        lat, lon = self.geofence_centre_lat_deg, self.geofence_centre_lon_deg
+        if self.geofence_centre == "latlon":
+            if lat is None or lon is None:
+                raise ValueError(
+                    "geofence_centre: latlon needs geofence_centre_lat_deg and geofence_centre_lon_deg"
+                )
+            if not (
+                math.isfinite(lat) and -90.0 <= lat <= 90.0 and math.isfinite(lon) and -180.0 <= lon <= 180.0
+            ):
+                raise ValueError(f"geofence centre {lat}, {lon} is not a latitude/longitude in degrees")
+        elif lat is not None or lon is not None:
+            raise ValueError(
+                f"geofence_centre_lat_deg / _lon_deg are only used with geofence_centre: latlon "
+                f"(it is {self.geofence_centre!r})"
+            )
 
 
 @dataclass
@@ -158,6 +193,90 @@ class VehicleKinematics:
     yaw_rad: float
 
 
+EARTH_RADIUS_M = 6_378_137.0
+
+
+def _flat_earth_ne(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float) -> tuple[float, float]:
+    """(north, east) metres of a position from a reference (equirectangular; fine over km)."""
+    dn = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
+    dlon = (lon_deg - lon0_deg + 180.0) % 360.0 - 180.0
+    de = math.radians(dlon) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
+    return dn, de
+
+
+@dataclass(frozen=True)
+class FenceCheck:
+    """Where the vehicle is relative to the fence centre."""
+
+    north_m: float  # offset of the vehicle from the centre
+    east_m: float
+    distance_m: float
+    radius_m: float
+    centre: str  # what the distance is measured from: home / origin / fence centre
+
+    @property
+    def outside(self) -> bool:
+        return self.distance_m >= self.radius_m
+
+
+class Geofence:
+    """The horizontal fence of :class:`LimitConfig` (``geofence_radius_m`` around ``geofence_centre``).
+
+    ``check`` takes the local position (NED metres about the autopilot's origin), the global
+    position and home as the autopilot reported it (NaN for what is unknown). ``home`` uses
+    HOME_POSITION's latitude/longitude against the global position (ArduPilot leaves its local
+    x/y at 0), else its local x/y against the local position; until the autopilot has reported
+    home the local origin stands in (said once in the log).
+    """
+
+    def __init__(self, config: LimitConfig | None = None) -> None:
+        self.config = config or LimitConfig()
+        self._warned: set[str] = set()
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            log.warning(text)
+
+    def check(
+        self,
+        north_m: float,
+        east_m: float,
+        lat_deg: float = math.nan,
+        lon_deg: float = math.nan,
+        *,
+        home_north_m: float = math.nan,
+        home_east_m: float = math.nan,
+        home_lat_deg: float = math.nan,
+        home_lon_deg: float = math.nan,
+    ) -> FenceCheck | None:
+        """The vehicle's offset from the centre, or None when its position is not known."""
+        c = self.config
+        local = all_finite((north_m, east_m))
+        glob = all_finite((lat_deg, lon_deg))
+        off: tuple[float, float] | None = None
+        centre = c.geofence_centre
+        if centre == "latlon":
+            if glob:
+                off = _flat_earth_ne(lat_deg, lon_deg, c.geofence_centre_lat_deg, c.geofence_centre_lon_deg)
+                centre = "fence centre"
+            else:
+                self._warn_once("latlon", "geofence: no global position yet, the fence cannot be checked")
+        elif centre == "home" and glob and all_finite((home_lat_deg, home_lon_deg)):
+            # global first: ArduPilot's HOME_POSITION carries x = y = 0 whatever its EKF origin is
+            off = _flat_earth_ne(lat_deg, lon_deg, home_lat_deg, home_lon_deg)
+        elif centre == "home" and local and all_finite((home_north_m, home_east_m)):
+            off = (north_m - home_north_m, east_m - home_east_m)
+        elif local:
+            if centre == "home":
+                self._warn_once("home", "geofence: no HOME_POSITION yet, measuring from the local origin")
+            off = (north_m, east_m)
+            centre = "origin"
+        if off is None:
+            return None
+        return FenceCheck(off[0], off[1], math.hypot(*off), c.geofence_radius_m, centre)
+
+
 class Limiter:
     def __init__(self, config: LimitConfig | None = None) -> None:
         self.config = config or LimitConfig()
@@ -171,7 +290,15 @@ class Limiter:
         """The last limited (finite) setpoint."""
         return self._prev
 
-    def apply(self, sp: VelocitySetpoint, kin: VehicleKinematics | None, dt_s: float) -> VelocitySetpoint:
+    def apply(
+        self,
+        sp: VelocitySetpoint,
+        kin: VehicleKinematics | None,
+        dt_s: float,
+        fence: FenceCheck | None = None,
+    ) -> VelocitySetpoint:
+        """Limit ``sp``. The geofence part uses ``fence`` (the offset from the fence centre) when
+        given, else the local origin and ``geofence_radius_m``."""
         c = self.config
         fwd, right, down, yaw_rate = sp.values()
         # altitude band: push back inside, never further out
@@ -187,11 +314,12 @@ class Limiter:
                 down = max(down, 0.0)
         # geofence: no outward horizontal component at or beyond the radius
         if kin is not None and all_finite((kin.north_m, kin.east_m, kin.yaw_rad)):
-            r = math.hypot(kin.north_m, kin.east_m)
+            on, oe = (fence.north_m, fence.east_m) if fence is not None else (kin.north_m, kin.east_m)
+            r = math.hypot(on, oe)
             if r >= c.geofence_radius_m and r > 0:
                 cy, sy = math.cos(kin.yaw_rad), math.sin(kin.yaw_rad)
                 vn, ve = fwd * cy - right * sy, fwd * sy + right * cy
-                un, ue = kin.north_m / r, kin.east_m / r
+                un, ue = on / r, oe / r
                 out = vn * un + ve * ue
                 if out > 0:
                     vn, ve = vn - out * un, ve - out * ue

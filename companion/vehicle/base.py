@@ -41,6 +41,11 @@ class VehicleState:
     lon_deg: float = math.nan
     alt_amsl_m: float = math.nan
     alt_rel_m: float = math.nan
+    # home as the autopilot reports it (HOME_POSITION): local NED about the origin, and global
+    home_north_m: float = math.nan
+    home_east_m: float = math.nan
+    home_lat_deg: float = math.nan
+    home_lon_deg: float = math.nan
     gimbal_pitch_deg: float = math.nan  # relative to the body
     gimbal_yaw_deg: float = math.nan
     t_gimbal_s: float | None = None

@@ -11,6 +11,8 @@
   GIMBAL_MANAGER_SET_PITCHYAW (rates with NaN angles, or angles with NaN rates; yaw in the vehicle
   frame); GIMBAL_DEVICE_ATTITUDE_STATUS requested at 50 Hz.
 * FOLLOW_TARGET under its own system id (ArduPilot drops messages carrying its own sysid).
+* HOME_POSITION requested once (MAV_CMD_REQUEST_MESSAGE) at the first autopilot heartbeat and read
+  whenever it arrives (the geofence is measured from home).
 
 Garbage on the link is counted (``n_bad``), logged, and never stops the loop.
 """
@@ -88,6 +90,7 @@ class MavlinkVehicleLink(VehicleLink):
         self.yielded_mode = False  # ... and then left by someone else: do not fight the pilot
         self._t_last_mode_cmd: float | None = None
         self._gimbal_requested = False
+        self._home_requested = False
         self._follow_mav = None
         if follow_system_id is not None:
             if follow_system_id == system_id:
@@ -163,6 +166,9 @@ class MavlinkVehicleLink(VehicleLink):
                     st.autopilot = "ardupilot"
                 else:
                     st.autopilot = "generic"
+                if not self._home_requested:
+                    self._home_requested = True
+                    self._command_long(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)
                 if not self._gimbal_requested and self.gimbal_status_hz > 0:
                     self._gimbal_requested = True
                     self._command_long(
@@ -180,6 +186,11 @@ class MavlinkVehicleLink(VehicleLink):
         elif mtype == "GLOBAL_POSITION_INT":
             st.lat_deg, st.lon_deg = msg.lat / 1e7, msg.lon / 1e7
             st.alt_amsl_m, st.alt_rel_m = msg.alt / 1000.0, msg.relative_alt / 1000.0
+        elif mtype == "HOME_POSITION":
+            if all_finite((msg.x, msg.y)):
+                st.home_north_m, st.home_east_m = float(msg.x), float(msg.y)
+            if msg.latitude or msg.longitude:
+                st.home_lat_deg, st.home_lon_deg = msg.latitude / 1e7, msg.longitude / 1e7
         elif mtype == "GIMBAL_DEVICE_ATTITUDE_STATUS":
             _, pitch, yaw = quat_to_euler_deg(list(msg.q))
             if msg.flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):

@@ -72,6 +72,7 @@ class MavsdkVehicleLink(VehicleLink):
             (tel, "unsubscribe_attitude_euler", tel.subscribe_attitude_euler(self._on_att)),
             (tel, "unsubscribe_position", tel.subscribe_position(self._on_pos)),
             (tel, "unsubscribe_armed", tel.subscribe_armed(self._on_armed)),
+            (tel, "unsubscribe_home", tel.subscribe_home(self._on_home)),
         ]
         self._update_autopilot()
         log.info("MAVSDK found an autopilot on %s", self.url)
@@ -106,6 +107,10 @@ class MavsdkVehicleLink(VehicleLink):
             st.lat_deg, st.lon_deg = p.latitude_deg, p.longitude_deg
             st.alt_amsl_m, st.alt_rel_m = p.absolute_altitude_m, p.relative_altitude_m
             self.n_received += 1
+
+    def _on_home(self, p, *_):
+        with self._lock:
+            self.state.home_lat_deg, self.state.home_lon_deg = p.latitude_deg, p.longitude_deg
 
     def _on_armed(self, armed, *_):
         with self._lock:

@@ -165,6 +165,7 @@ class FakeAutopilot:
         self.custom_mode = 0
         self.received: list[tuple[float, object]] = []
         self.heartbeats_on = True
+        self.north_m = self.east_m = 0.0  # where telemetry says the vehicle is (local NED)
 
     def heartbeat(self) -> None:
         if self.heartbeats_on:
@@ -176,12 +177,39 @@ class FakeAutopilot:
                 4,
             )
 
+    #: the local origin: 47.0 N, 8.0 E, 400 m AMSL
+    ORIGIN_LAT_DEG, ORIGIN_LON_DEG = 47.0, 8.0
+
+    @classmethod
+    def latlon(cls, north_m: float, east_m: float) -> tuple[float, float]:
+        r = 6_378_137.0
+        lat = cls.ORIGIN_LAT_DEG + math.degrees(north_m / r)
+        lon = cls.ORIGIN_LON_DEG + math.degrees(east_m / (r * math.cos(math.radians(cls.ORIGIN_LAT_DEG))))
+        return lat, lon
+
     def telemetry(self, down_m: float = -20.0) -> None:
-        self.conn.mav.local_position_ned_send(0, 0.0, 0.0, down_m, 0.0, 0.0, 0.0)
+        n, e = self.north_m, self.east_m
+        self.conn.mav.local_position_ned_send(0, n, e, down_m, 0.0, 0.0, 0.0)
         self.conn.mav.attitude_send(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        # 47.0 N, 8.0 E, home 400 m AMSL
+        lat, lon = self.latlon(n, e)
         self.conn.mav.global_position_int_send(
-            0, 470_000_000, 80_000_000, round((400 - down_m) * 1000), round(-down_m * 1000), 0, 0, 0, 0
+            0,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            round((400 - down_m) * 1000),
+            round(-down_m * 1000),
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def home_position(self, north_m: float, east_m: float, *, local_xy: bool = True) -> None:
+        """HOME_POSITION at (north, east) of the origin; ``local_xy=False``: x = y = 0 (ArduPilot)."""
+        lat, lon = self.latlon(north_m, east_m)
+        x, y = (north_m, east_m) if local_xy else (0.0, 0.0)
+        self.conn.mav.home_position_send(
+            round(lat * 1e7), round(lon * 1e7), 400_000, x, y, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0
         )
 
     def pump(self, t_s: float) -> list:
