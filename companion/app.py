@@ -167,6 +167,20 @@ class CompanionConfig:
     lockstep: LockstepConfig = field(default_factory=LockstepConfig)
     namespace: str = "pvtpp"
 
+    def __post_init__(self) -> None:
+        problem = lockstep_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
+
+
+def lockstep_problem(config: CompanionConfig) -> str | None:
+    """Why this configuration cannot run in lockstep (None: it can, or lockstep is off)."""
+    if config.lockstep.enabled and config.vehicle.backend == "mavsdk":
+        from companion.vehicle.mavsdk_link import LOCKSTEP_UNSUPPORTED
+
+        return f"lockstep.enabled with vehicle.backend mavsdk: {LOCKSTEP_UNSUPPORTED}"
+    return None
+
 
 @dataclass
 class CompanionStats:
@@ -700,6 +714,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled
+    problem = lockstep_problem(config)  # a config changed after it was built skips __post_init__
+    if problem is not None:
+        raise ValueError(problem)
     t = config.tracking
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:
@@ -778,7 +795,13 @@ def open_vehicle(vc: VehicleConfig, clock: Clock) -> VehicleLink:
     if vc.backend == "mavsdk":
         from companion.vehicle.mavsdk_link import MavsdkVehicleLink
 
-        return MavsdkVehicleLink(vc.url, clock)
+        return MavsdkVehicleLink(
+            vc.url,
+            clock,
+            system_id=vc.system_id,
+            component_id=vc.component_id,
+            follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
+        )
     from companion.vehicle.mavlink import MavlinkVehicleLink
 
     return MavlinkVehicleLink(

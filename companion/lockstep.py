@@ -55,6 +55,12 @@ class LockstepDriver:
     ) -> None:
         if not isinstance(clock, VirtualClock):
             raise TypeError("lockstep needs a VirtualClock")
+        if not callable(getattr(companion.vehicle, "wait_received", None)):
+            # fail before the first tick, not at the first tick that carries MAVLink
+            raise LockstepError(
+                f"{type(companion.vehicle).__name__} cannot be a lockstep participant: it does not "
+                "count the MAVLink messages it receives (wait_received); use the pymavlink link"
+            )
         self.companion = companion
         self.clock = clock
         self.timeout_s = timeout_s

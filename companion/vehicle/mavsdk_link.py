@@ -4,22 +4,44 @@ MAVSDK owns the MAVLink details here: it sends the companion's heartbeat itself 
 :meth:`heartbeat` only counts), streams the last offboard setpoint at ~20 Hz (frame 8,
 type_mask 1479 for body velocities) and maps OFFBOARD / GUIDED to the autopilot it found.
 Telemetry arrives on MAVSDK's threads through subscriptions and is stamped with the injected
-clock. Lockstep needs message counts MAVSDK does not expose: use the pymavlink link there.
-FOLLOW_TARGET is not offered (MAVSDK sends it under its own system id only through FollowMe).
+clock.
+
+FOLLOW_TARGET goes out through the MavlinkDirect plugin (any message by name, fields as JSON).
+MAVSDK stamps every message it sends with its own system and component id (the ids in a
+MavlinkDirect message are ignored on sending; the FollowMe plugin is the GCS side of PX4's
+Follow-Me: it switches the autopilot to its follow mode and also sends under MAVSDK's id). So
+with ``follow_system_id`` set, the whole MAVSDK link identifies as that system (heartbeat,
+setpoints, gimbal, FOLLOW_TARGET), which must differ from the autopilot's (ArduPilot drops
+FOLLOW_TARGET carrying its own sysid; ``FOLL_SYSID`` must match).
+
+Lockstep is not possible with this backend: MAVSDK sends heartbeats, repeats the offboard
+setpoint, retries commands and requests messages on its own wall-clock threads, and consumes
+what it receives without a count, so neither side of a tick's message count is known.
+:data:`LOCKSTEP_UNSUPPORTED` says so; ``companion run`` refuses the combination at start-up.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import threading
 
 from companion.control import GimbalSetpoint, VelocitySetpoint
 from companion.safety import all_finite
-from companion.vehicle.base import LinkError, VehicleLink
+from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 from pvtpp.clock import Clock
 
 log = logging.getLogger(__name__)
+
+#: why the MAVSDK backend cannot be a lockstep participant (the start-up error names it)
+LOCKSTEP_UNSUPPORTED = (
+    "the mavsdk vehicle backend cannot run in lockstep: MAVSDK sends heartbeats, offboard setpoint "
+    "repeats (20 Hz), command retries and message requests on its own wall-clock threads and "
+    "consumes received messages without counting them, so the MAVLink counts a lockstep tick "
+    "needs (LockstepTick/LockstepDone n_mavlink) are not deterministic; use vehicle.backend: "
+    "pymavlink with lockstep"
+)
 
 
 def mavsdk_url(url: str) -> str:
@@ -31,13 +53,38 @@ def mavsdk_url(url: str) -> str:
 
 
 class MavsdkVehicleLink(VehicleLink):
-    def __init__(self, url: str, clock: Clock, *, discover_timeout_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        url: str,
+        clock: Clock,
+        *,
+        discover_timeout_s: float = 0.0,
+        system_id: int | None = None,
+        component_id: int | None = None,
+        follow_system_id: int | None = None,
+    ) -> None:
+        """``system_id`` / ``component_id``: our MAVLink identity (MAVSDK's companion-computer
+        default, 1/195, when None); ``follow_system_id`` replaces the system id (see the module
+        docstring) and turns FOLLOW_TARGET on."""
         super().__init__()
         from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 
         self.clock = clock
         self.url = mavsdk_url(url)
-        self._sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+        if follow_system_id is not None:
+            system_id = follow_system_id
+        if system_id is not None:
+            if not 1 <= int(system_id) <= 255:
+                raise LinkError(f"MAVLink system id must be 1..255, got {system_id}")
+            cfg.system_id = int(system_id)
+        if component_id is not None:
+            if not 1 <= int(component_id) <= 255:
+                raise LinkError(f"MAVLink component id must be 1..255, got {component_id}")
+            cfg.component_id = int(component_id)
+        self.system_id, self.component_id = cfg.system_id, cfg.component_id
+        self.follow_system_id = follow_system_id
+        self._sdk = Mavsdk(cfg)
         result = self._sdk.add_any_connection(self.url)
         if result != ConnectionResult.SUCCESS:
             self._sdk.destroy()
@@ -47,8 +94,11 @@ class MavsdkVehicleLink(VehicleLink):
         self._offboard = None
         self._gimbal = None
         self._telemetry = None
+        self._direct = None
+        self._follow_problem: str | None = None
         self._offboard_started = False
         self._streamed = 0
+        self.n_follow_target = 0
         self._handles: list[tuple[object, str, object]] = []
         if discover_timeout_s > 0:
             self._discover(discover_timeout_s)
@@ -74,8 +124,21 @@ class MavsdkVehicleLink(VehicleLink):
             (tel, "unsubscribe_armed", tel.subscribe_armed(self._on_armed)),
             (tel, "unsubscribe_home", tel.subscribe_home(self._on_home)),
         ]
+        if self.follow_system_id is not None:
+            from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirect
+
+            self._direct = MavlinkDirect(system)
+            ap_id = int(system.get_system_id())
+            if ap_id == self.follow_system_id:
+                self._follow_problem = (
+                    f"FOLLOW_TARGET needs a system id other than the autopilot's ({ap_id}): "
+                    "ArduPilot drops its own sysid"
+                )
+                log.error("MAVSDK link: %s", self._follow_problem)
         self._update_autopilot()
-        log.info("MAVSDK found an autopilot on %s", self.url)
+        log.info(
+            "MAVSDK found an autopilot on %s (we are %d/%d)", self.url, self.system_id, self.component_id
+        )
         return True
 
     def _update_autopilot(self) -> None:
@@ -191,6 +254,52 @@ class MavsdkVehicleLink(VehicleLink):
         # MAVSDK stops streaming by itself when the mode is changed elsewhere; a new engagement
         # may start offboard again
         self._offboard_started = False
+
+    def send_follow_target(self, fix: FollowTargetFix, now_s: float) -> None:
+        """FOLLOW_TARGET (position, altitude AMSL, velocity if known) through MavlinkDirect."""
+        if self.follow_system_id is None:
+            raise LinkError("FOLLOW_TARGET is off (no follow system id configured)")
+        if self._follow_problem is not None:
+            raise LinkError(self._follow_problem)
+        if not all_finite((fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
+            raise LinkError(f"refusing to send a non-finite FOLLOW_TARGET {fix}")
+        if not (-90.0 <= fix.lat_deg <= 90.0 and -180.0 <= fix.lon_deg <= 180.0):
+            raise LinkError(
+                f"FOLLOW_TARGET position {fix.lat_deg}, {fix.lon_deg} is not a latitude/longitude"
+            )
+        if self._direct is None:
+            raise LinkError("no autopilot discovered yet")
+        from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirectError, MavlinkMessage
+
+        vel = [fix.vn_m_s, fix.ve_m_s, fix.vd_m_s]
+        caps = 1  # POS
+        if all_finite(vel):
+            caps |= 2  # VEL
+        else:
+            vel = [0.0, 0.0, 0.0]
+        fields = {
+            "timestamp": max(0, int(now_s * 1000)),
+            "est_capabilities": caps,
+            "lat": round(fix.lat_deg * 1e7),
+            "lon": round(fix.lon_deg * 1e7),
+            "alt": float(fix.alt_amsl_m),
+            "vel": [float(v) for v in vel],
+            "acc": [0.0, 0.0, 0.0],
+            "attitude_q": [1.0, 0.0, 0.0, 0.0],
+            "rates": [0.0, 0.0, 0.0],
+            "position_cov": [0.0, 0.0, 0.0],
+            "custom_state": 0,
+        }
+        target = int(self._system.get_system_id())
+        msg = MavlinkMessage(
+            "FOLLOW_TARGET", self.system_id, self.component_id, target, 0, json.dumps(fields)
+        )
+        try:
+            self._direct.send_message(msg)
+        except MavlinkDirectError as exc:
+            raise LinkError(f"MAVSDK did not send FOLLOW_TARGET: {exc}") from exc
+        self.n_sent += 1
+        self.n_follow_target += 1
 
     @property
     def engaged(self) -> bool:

@@ -66,6 +66,7 @@ def make_rig(
     autopilot: str = "px4",
     follow_system_id: int | None = None,
     camera_on_vehicle_link: bool = False,
+    backend: str = "pymavlink",
 ) -> Rig:
     from pymavlink import mavutil
 
@@ -80,9 +81,19 @@ def make_rig(
         min_score=config.tracking.min_score,
     )
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
-    vehicle = MavlinkVehicleLink(
-        f"udpin:127.0.0.1:{vehicle_port}", system_id=1, autopilot="auto", follow_system_id=follow_system_id
-    )
+    if backend == "mavsdk":
+        from companion.vehicle.mavsdk_link import MavsdkVehicleLink
+
+        vehicle = MavsdkVehicleLink(
+            f"udpin:127.0.0.1:{vehicle_port}", clock, component_id=191, follow_system_id=follow_system_id
+        )
+    else:
+        vehicle = MavlinkVehicleLink(
+            f"udpin:127.0.0.1:{vehicle_port}",
+            system_id=1,
+            autopilot="auto",
+            follow_system_id=follow_system_id,
+        )
     if camera_on_vehicle_link:
         camera = CameraComponent("vehicle", shared_link=vehicle, system_id=1, width_px=320, height_px=240)
     else:

@@ -186,3 +186,46 @@ def test_lockstep_protocol_and_bit_for_bit_logs(tmp_path, ports):
     assert cle_pred and sum(cle_pred) / len(cle_pred) < 3.0
     lat = [r.t_done_s - r.t_start_s for r in log.records]
     assert 0.04 < sorted(lat)[len(lat) // 2] < 0.06
+
+
+def test_mavsdk_backend_with_lockstep_fails_at_start_up_saying_why(tmp_path, capsys):
+    """MAVSDK's own wall-clock threads make a tick's message counts unknowable: refused early."""
+    from companion.app import CompanionConfig, build_companion
+    from companion.cli import main
+    from pvtpp.config import ConfigError, from_dict
+
+    log = tmp_path / "f.jsonl"
+    rc = main(
+        [
+            "run",
+            "--lockstep",
+            "--set",
+            "vehicle.backend=mavsdk",
+            "--set",
+            "tracking.latency=45ms",
+            "--log",
+            str(log),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 2
+    assert "mavsdk" in out and "lockstep" in out and "not deterministic" in out and "pymavlink" in out
+    assert not log.exists()  # refused before anything was opened
+    with pytest.raises(ConfigError, match="wall-clock threads"):
+        from_dict(CompanionConfig, {"lockstep": {"enabled": True}, "vehicle": {"backend": "mavsdk"}})
+    cfg = CompanionConfig()  # a config changed in code skips the dataclass check: build refuses it too
+    cfg.lockstep.enabled, cfg.vehicle.backend = True, "mavsdk"
+    with pytest.raises(ValueError, match="cannot run in lockstep"):
+        build_companion(cfg, VirtualClock())
+    assert from_dict(CompanionConfig, {"vehicle": {"backend": "mavsdk"}}).vehicle.backend == "mavsdk"
+
+
+def test_lockstep_driver_refuses_a_link_that_cannot_count_messages():
+    from companion.lockstep import LockstepDriver, LockstepError
+
+    class NoCounts:
+        vehicle = object()
+        ground_truth = None
+
+    with pytest.raises(LockstepError, match="cannot be a lockstep participant"):
+        LockstepDriver(NoCounts(), session=None, clock=VirtualClock())

@@ -64,3 +64,72 @@ def test_mavsdk_link_telemetry_and_body_velocity():
     finally:
         link.close()
         ap.close()
+
+
+def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
+    """FOLLOW_TARGET from the companion over the MAVSDK backend (MavlinkDirect), as the
+    pymavlink link sends it: its own system id, >= 10 Hz, altitude AMSL."""
+    import math
+
+    import pytest
+
+    from companion.app import CompanionConfig
+    from tests.companion.harness import make_rig, wait_for
+
+    cfg = CompanionConfig()
+    cfg.vehicle.follow_target.enabled = True
+    rig = make_rig(47221, 47222, config=cfg, follow_system_id=2, backend="mavsdk")
+    try:
+        link = rig.companion.vehicle
+        st = link.state
+        # MAVSDK discovers the autopilot and its telemetry subscriptions fill the state
+        assert wait_for(
+            rig, lambda: math.isfinite(st.alt_amsl_m) and math.isfinite(st.down_m), max_steps=2000
+        )
+        now = rig.clock.now_s()
+        assert rig.companion.request_track(rig.camera_src.true_box(now), now)
+        t0 = rig.clock.now_s()
+        rig.step(n=200)
+        ft = rig.autopilot.of_type("FOLLOW_TARGET")
+        in_1s = [msg for t, msg in ft if t0 + 1.0 <= t < t0 + 2.0]
+        assert len(in_1s) >= 10, f"{len(in_1s)} FOLLOW_TARGET in 1 s"
+        msg = ft[-1][1]
+        assert msg.get_srcSystem() == 2 and msg.get_srcComponent() == 191 and msg.est_capabilities & 1
+        assert msg.alt == pytest.approx(400.0, abs=0.01)  # the ground under a vehicle 20 m above 400 m AMSL
+        lat, lon = msg.lat / 1e7, msg.lon / 1e7
+        d = math.hypot((lat - 47.0) * 111_320, (lon - 8.0) * 111_320 * math.cos(math.radians(47)))
+        assert 1.0 < d < 200.0
+        assert rig.companion.stats.follow_target_sent == link.n_follow_target >= len(ft)
+        # every message of the MAVSDK link carries the one identity MAVSDK stamps on it
+        sps = rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")
+        assert sps and all(s.get_srcSystem() == 2 for _, s in sps)
+    finally:
+        rig.close()
+
+
+def test_mavsdk_follow_target_refuses_bad_fixes_and_a_link_without_it():
+    import math
+
+    import pytest
+
+    from companion.vehicle.base import FollowTargetFix, LinkError
+
+    plain = MavsdkVehicleLink("udpin:127.0.0.1:47223", MonotonicClock())
+    assert (plain.system_id, plain.component_id) == (1, 195)  # MAVSDK's companion-computer ids
+    try:
+        with pytest.raises(LinkError, match="FOLLOW_TARGET is off"):
+            plain.send_follow_target(FollowTargetFix(47.0, 8.0, 400.0), 0.0)
+    finally:
+        plain.close()
+    link = MavsdkVehicleLink("udpin:127.0.0.1:47224", MonotonicClock(), follow_system_id=2)
+    try:
+        assert link.system_id == 2
+        with pytest.raises(LinkError, match="non-finite"):
+            link.send_follow_target(FollowTargetFix(47.0, math.nan, 400.0), 0.0)
+        with pytest.raises(LinkError, match="not a latitude"):
+            link.send_follow_target(FollowTargetFix(97.0, 8.0, 400.0), 0.0)
+        with pytest.raises(LinkError, match="no autopilot discovered"):
+            link.send_follow_target(FollowTargetFix(47.0, 8.0, 400.0), 0.0)
+        assert link.n_sent == 0
+    finally:
+        link.close()
