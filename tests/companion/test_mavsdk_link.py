@@ -133,3 +133,80 @@ def test_mavsdk_follow_target_refuses_bad_fixes_and_a_link_without_it():
         assert link.n_sent == 0
     finally:
         link.close()
+
+
+def test_mavsdk_follow_target_drives_flight_sim_ardupilot_follow_mode():
+    """Against the real simulator (ArduPilot profile, which drops FOLLOW_TARGET carrying its own
+    sysid): FOLLOW is refused until the MAVSDK link's FOLLOW_TARGETs arrive, then accepted, and
+    the vehicle follows a fix moving north at 3 m/s."""
+    import math
+    import threading
+
+    from companion.vehicle.base import FollowTargetFix
+    from flight_sim.serve import ServeConfig, SimServer
+
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",  # starts airborne
+            mavlink=("udpout:127.0.0.1:47231", "udpout:127.0.0.1:47232"),
+            camera=False,
+            autopilot="ardupilot",
+            zenoh_listen=("tcp/127.0.0.1:47233",),
+            duration_s=60,
+        )
+    )
+    gcs = mavutil.mavlink_connection("udpin:127.0.0.1:47232", source_system=245, source_component=190)
+    clock = MonotonicClock()
+    link = MavsdkVehicleLink("udpin:127.0.0.1:47231", clock, component_id=191, follow_system_id=2)
+    th = threading.Thread(target=srv.run, daemon=True)
+    th.start()
+
+    def set_follow_mode():
+        gcs.mav.command_long_send(1, 1, m.MAV_CMD_DO_SET_MODE, 0, 1, 23, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(
+            type="COMMAND_ACK",
+            blocking=True,
+            timeout=3,
+            condition=f"COMMAND_ACK.command=={m.MAV_CMD_DO_SET_MODE}",
+        )
+        assert ack is not None, "no ACK for DO_SET_MODE(FOLLOW)"
+        return ack.result
+
+    try:
+        st = link.state
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not all(
+            math.isfinite(v) for v in (st.home_lat_deg, st.alt_amsl_m, st.north_m)
+        ):
+            link.poll(clock.now_s())
+            time.sleep(0.05)
+        assert math.isfinite(st.home_lat_deg), "no home / telemetry through MAVSDK"
+        assert st.autopilot == "ardupilot"
+        assert gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)  # the GCS link knows its peer
+        assert set_follow_mode() == m.MAV_RESULT_TEMPORARILY_REJECTED  # no FOLLOW_TARGET yet
+        ground_amsl = st.alt_amsl_m - st.alt_rel_m
+        n0 = st.north_m
+        t0 = time.monotonic()
+        accepted = None
+        while time.monotonic() - t0 < 6.0:
+            t = time.monotonic() - t0
+            north = 3.0 * t
+            lat = st.home_lat_deg + math.degrees(north / 6_378_137.0)
+            link.send_follow_target(
+                FollowTargetFix(lat, st.home_lon_deg, ground_amsl, 3.0, 0.0, 0.0), clock.now_s()
+            )
+            link.poll(clock.now_s())
+            if accepted is None and t > 0.3:
+                accepted = set_follow_mode()
+            time.sleep(0.1)
+        assert accepted == m.MAV_RESULT_ACCEPTED
+        link.poll(clock.now_s())
+        assert st.north_m - n0 > 8.0, (n0, st.north_m)  # ~3 m/s behind the moving fix
+        assert abs(st.vn_m_s - 3.0) < 1.0
+        assert link.n_follow_target >= 55
+    finally:
+        srv.stop()
+        th.join(timeout=5)
+        srv.close()
+        link.close()
+        gcs.close()
