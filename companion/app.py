@@ -39,6 +39,8 @@ from companion.control import (
 from companion.flightlog import FlightLogWriter, FlightRecord, box_or_none, cle_px, num_or_none
 from companion.pipeline import Observation, TrackingPipeline, resolve_latency
 from companion.safety import (
+    FenceCheck,
+    Geofence,
     HeartbeatWatchdog,
     Limiter,
     SafetyConfig,
@@ -112,11 +114,17 @@ class TrackingConfig:
     actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
     init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
     init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
+    # a track command is TEMPORARILY_REJECTED when the newest frame is older than this
+    max_frame_age_s: float = 1.0
     # predict in a camera-rotation-free frame (frames with attitude headers); not for "none",
     # which stays the plain latest tracker box, unless ego_motion_for_none (an ablation: the latest
     # box held still in the world and redrawn for each frame's camera attitude)
     ego_motion: bool = True
     ego_motion_for_none: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_frame_age_s) and self.max_frame_age_s > 0):
+            raise ValueError(f"tracking.max_frame_age_s must be > 0, got {self.max_frame_age_s}")
 
 
 @dataclass
@@ -161,6 +169,20 @@ class CompanionConfig:
     lockstep: LockstepConfig = field(default_factory=LockstepConfig)
     namespace: str = "pvtpp"
 
+    def __post_init__(self) -> None:
+        problem = lockstep_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
+
+
+def lockstep_problem(config: CompanionConfig) -> str | None:
+    """Why this configuration cannot run in lockstep (None: it can, or lockstep is off)."""
+    if config.lockstep.enabled and config.vehicle.backend == "mavsdk":
+        from companion.vehicle.mavsdk_link import LOCKSTEP_UNSUPPORTED
+
+        return f"lockstep.enabled with vehicle.backend mavsdk: {LOCKSTEP_UNSUPPORTED}"
+    return None
+
 
 @dataclass
 class CompanionStats:
@@ -170,6 +192,7 @@ class CompanionStats:
     follow_target_sent: int = 0
     suppressed_no_heartbeat: int = 0
     suppressed_non_finite: int = 0
+    geofence_breaches: int = 0
     track_requests: int = 0
     stop_requests: int = 0
     records: int = 0
@@ -215,6 +238,8 @@ class Companion:
         self.gimbal_ctrl = GimbalController(config.control.gimbal)
         self.follower = VehicleFollower(config.control.follow)
         self.limiter = Limiter(config.safety.limits)
+        self.geofence = Geofence(config.safety.limits)
+        self.fence_hold = False  # the fence was breached: holding, not following, until a new track
         self.period_s = 1.0 / config.control.rate_hz
         self.stats = CompanionStats()
         self.newest: Frame | None = None
@@ -270,28 +295,57 @@ class Companion:
         return TrackingReport(status, self.track_mode if s != TrackState.IDLE else "none", box, w, h)
 
     # ----- commands ------------------------------------------------------------------------------------
-    def request_track(self, box: Box, now_s: float, mode: str = "rectangle") -> bool:
+    def frame_problem(self, now_s: float) -> str | None:
+        """Why tracking cannot start now (no frame yet, the newest one stale), or None."""
+        f = self.newest
+        if f is None:
+            return "no video frame yet"
+        age = now_s - f.t_capture_s
+        if age > self.config.tracking.max_frame_age_s:
+            return f"newest frame is {age:.1f} s old"
+        return None
+
+    def start_track(self, box: Box, now_s: float, mode: str = "rectangle") -> tuple[str, str]:
+        """Start tracking ``box`` on the newest frame: ``(outcome, why)``.
+
+        ``accepted`` once the tracker was initialised on that frame; ``temporarily_rejected``
+        when there is no frame or the newest one is older than ``tracking.max_frame_age_s``
+        (nothing changes); ``failed`` when the tracker's init raised (a track in progress is
+        stopped: its tracker state is gone).
+        """
+        problem = self.frame_problem(now_s)
+        if problem is not None:
+            return "temporarily_rejected", problem
         frame = self.newest
-        if frame is None:
-            log.warning("track request before any frame arrived: ignored")
-            if self.camera is not None:
-                self.camera.statustext("track: no video frame yet")
-            return False
         box = box.clipped(frame.width_px, frame.height_px)
         try:
             self.pipeline.start(frame, box)
-        except ValueError as exc:
-            log.warning("track request refused: %s", exc)
-            if self.camera is not None:
-                self.camera.statustext(f"track refused: {exc}"[:50])
-            return False
+        except Exception as exc:  # a tracker's init may raise anything; the GCS must hear of it
+            log.warning("tracker init on frame %d failed: %s", frame.frame_index, exc, exc_info=True)
+            self.pipeline.stop()
+            if self.supervisor.following:
+                self.supervisor.stop(now_s, "tracker init failed")
+                self.track_mode = "none"
+                if self.commanding and self.watchdog.ok:
+                    self._send_hold(now_s)
+                self.supervisor.stop_pending = False
+            return "failed", f"tracker init: {exc}"
         self.stats.track_requests += 1
         self.track_mode = mode
+        self.fence_hold = False  # checked again at the next control period
         self.gimbal_ctrl.reset()
         self.follower.reset()
         self.vehicle.disengage()  # a new tracking session is a new engagement (mode handshake)
         self.supervisor.start(now_s)
-        return True
+        return "accepted", ""
+
+    def request_track(self, box: Box, now_s: float, mode: str = "rectangle") -> bool:
+        """:meth:`start_track`, saying why on the camera link when it did not start."""
+        outcome, why = self.start_track(box, now_s, mode)
+        if outcome != "accepted":
+            log.warning("track request %s: %s", outcome.replace("_", " "), why)
+            self._say(f"track {'rejected' if outcome == 'temporarily_rejected' else 'failed'}: {why}"[:50])
+        return outcome == "accepted"
 
     def request_stop(self, now_s: float, why: str = "stop command") -> None:
         self.stats.stop_requests += 1
@@ -303,16 +357,18 @@ class Companion:
         self.supervisor.stop_pending = False
 
     def _handle_request(self, req: object, now_s: float) -> None:
-        if self.newest is None and not isinstance(req, StopRequest):
-            log.warning("track request before any frame arrived: ignored")
-            self._say("track: no video frame yet")
-            return
-        if isinstance(req, TrackRectRequest):
-            self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "rectangle")
-        elif isinstance(req, TrackPointRequest):
-            self.request_track(req.to_box(self.newest.width_px, self.newest.height_px), now_s, "point")
-        elif isinstance(req, StopRequest):
+        if isinstance(req, StopRequest):
             self.request_stop(now_s)
+            return
+        if not isinstance(req, (TrackRectRequest, TrackPointRequest)):
+            return
+        frame = self.newest
+        if frame is None:
+            outcome, why = "temporarily_rejected", "no video frame yet"
+        else:
+            mode = "rectangle" if isinstance(req, TrackRectRequest) else "point"
+            outcome, why = self.start_track(req.to_box(frame.width_px, frame.height_px), now_s, mode)
+        self.camera.answer(req, now_s, outcome, why)
 
     # ----- the step ------------------------------------------------------------------------------------
     def step(self) -> list[Observation]:
@@ -452,6 +508,24 @@ class Companion:
             p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
         )
         kin = self.kinematics()
+        fence = self.fence_check(kin)
+        if fence is not None and fence.outside and not self.fence_hold:
+            self.fence_hold = True
+            self.stats.geofence_breaches += 1
+            log.warning(
+                "geofence breached at t=%.3f: %.1f m from %s (radius %.1f m): holding, following stopped",
+                now_s,
+                fence.distance_m,
+                fence.centre,
+                fence.radius_m,
+            )
+            self._say(f"geofence: {fence.distance_m:.0f} m from {fence.centre}, holding"[:50])
+        if self.fence_hold:
+            # hold position (zero velocity, no FOLLOW_TARGET); the gimbal keeps the target in view
+            zero = VelocitySetpoint.zero()
+            self.limiter.reset(zero)
+            self._send(zero, gsp, now_s)
+            return
         height = -kin.down_m if kin is not None else math.nan
         st = self.vehicle.state
         est = self.follower.estimate(
@@ -459,9 +533,24 @@ class Companion:
         )
         v_ne = (st.vn_m_s, st.ve_m_s) if all_finite((st.vn_m_s, st.ve_m_s)) else None
         fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None)
-        vsp = self.limiter.apply(fsp, kin, self.period_s)
+        vsp = self.limiter.apply(fsp, kin, self.period_s, fence)
         if self._send(vsp, gsp, now_s):
             self._maybe_follow_target(est, kin, now_s)
+
+    def fence_check(self, kin: VehicleKinematics | None = None) -> FenceCheck | None:
+        """The vehicle's offset from the geofence centre (home by default), or None if unknown."""
+        kin = kin if kin is not None else self.kinematics()
+        st = self.vehicle.state
+        return self.geofence.check(
+            kin.north_m if kin is not None else math.nan,
+            kin.east_m if kin is not None else math.nan,
+            st.lat_deg,
+            st.lon_deg,
+            home_north_m=st.home_north_m,
+            home_east_m=st.home_east_m,
+            home_lat_deg=st.home_lat_deg,
+            home_lon_deg=st.home_lon_deg,
+        )
 
     def _maybe_follow_target(self, est: Any, kin: VehicleKinematics | None, now_s: float) -> None:
         ft = self.config.vehicle.follow_target
@@ -653,6 +742,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled
+    problem = lockstep_problem(config)  # a config changed after it was built skips __post_init__
+    if problem is not None:
+        raise ValueError(problem)
     t = config.tracking
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:
@@ -732,7 +824,13 @@ def open_vehicle(vc: VehicleConfig, clock: Clock) -> VehicleLink:
     if vc.backend == "mavsdk":
         from companion.vehicle.mavsdk_link import MavsdkVehicleLink
 
-        return MavsdkVehicleLink(vc.url, clock)
+        return MavsdkVehicleLink(
+            vc.url,
+            clock,
+            system_id=vc.system_id,
+            component_id=vc.component_id,
+            follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
+        )
     from companion.vehicle.mavlink import MavlinkVehicleLink
 
     return MavlinkVehicleLink(
