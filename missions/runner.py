@@ -250,6 +250,13 @@ class _AckWait:
     tick: int | None  # lockstep: the tick it was sent at
     t_wall_s: float
     allow_fail: bool = False
+    # camera commands: what to queue again after a TEMPORARILY_REJECTED (e.g. no video frame yet)
+    resend: tuple[str, Callable[[], int | None], int, bool] | None = None
+    tries: int = 1
+
+
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+CAMERA_RETRIES = 5
 
 
 class Flight:
@@ -278,6 +285,7 @@ class Flight:
         self._t0_wall = clock.now_s()
         self._acks: list[_AckWait] = []
         self._camera_queue: list[tuple[str, Callable[[], int | None], int, bool]] = []
+        self._camera_tries: dict[int, int] = {}
         self.tick_index: int | None = None
         self.t_s = -math.inf
         self._t_ns: int | None = None
@@ -302,6 +310,19 @@ class Flight:
                 if self._wall() - w.t_wall_s > self.opts.ack_timeout_s:
                     raise MissionError(f"{w.what}: no COMMAND_ACK within {self.opts.ack_timeout_s:.0f} s")
                 keep.append(w)
+                continue
+            retry = ack.result == MAV_RESULT_TEMPORARILY_REJECTED and w.resend is not None
+            if retry and w.tries < CAMERA_RETRIES:
+                texts = "; ".join(self.gcs.state.statustexts[-1:])
+                log.warning(
+                    "%s temporarily rejected (try %d of %d), sending again: %s",
+                    w.what,
+                    w.tries,
+                    CAMERA_RETRIES,
+                    texts,
+                )
+                self._camera_queue.insert(0, w.resend)
+                self._camera_tries[w.resend[2]] = w.tries + 1
                 continue
             if not ack.accepted and not w.allow_fail:
                 texts = "; ".join(self.gcs.state.statustexts[-3:])
@@ -330,8 +351,10 @@ class Flight:
             since = send()
             if since is None:
                 return
-            self._camera_queue.pop(0)
+            item = self._camera_queue.pop(0)
             self._expect_ack(what, command, CAMERA_COMPID, since, allow_fail)
+            self._acks[-1].resend = item
+            self._acks[-1].tries = self._camera_tries.pop(command, 1)
 
     @staticmethod
     def _acquisition_box(truth) -> Box | None:
@@ -434,8 +457,13 @@ class Flight:
                 self._camera("TRACK_RECTANGLE", self._send_track_rectangle, g.MAV_CMD_CAMERA_TRACK_RECTANGLE)
                 st.enter("acquiring", t_s)
         elif st.phase == "acquiring":
-            if st.acquisition_t_s is not None and not self._camera_queue:
-                # sent: the follow phase starts with the frame whose box was sent
+            if (
+                st.acquisition_t_s is not None
+                and not self._camera_queue
+                and self._acked(g.MAV_CMD_CAMERA_TRACK_RECTANGLE)
+            ):
+                # sent and accepted (a temporary rejection sends it again with a newer box): the
+                # follow phase starts with the frame whose box was sent
                 st.follow_end_t_s = st.acquisition_t_s + self.spec.duration_s
                 st.enter("follow", t_s)
         elif st.phase == "follow":

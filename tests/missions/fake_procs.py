@@ -113,6 +113,7 @@ def companion(argv: list[str]) -> int:
     latency_s = float(cfg["tracking"]["latency"].removesuffix("ms")) / 1000.0
     offset = 1.0 if cfg["tracking"]["predictor"] == "good" else 4.0
     crash_after = int(os.environ.get("FAKE_COMPANION_CRASH_AFTER", "0"))
+    rejects_left = int(os.environ.get("FAKE_COMPANION_REJECT_TRACKS", "0"))
     endpoint = "tcp/" + cfg["camera"]["url"].removeprefix("zenoh://")
     sess = zenoh.open(wire.zenoh_config(connect=[endpoint]))
     cam = mavutil.mavlink_connection(
@@ -137,7 +138,12 @@ def companion(argv: list[str]) -> int:
                 last_hb = now
             while (m := cam.recv_match(blocking=False)) is not None:
                 if m.get_type() == "COMMAND_LONG":
-                    if m.command == 2005:  # STOP_TRACKING is acknowledged but ignored (timing-proof)
+                    if m.command == 2005 and rejects_left > 0:  # TRACK_RECTANGLE: "no frame yet"
+                        rejects_left -= 1
+                        cam.mav.statustext_send(4, b"track rejected: no video frame yet")
+                        cam.mav.command_ack_send(m.command, 1)  # TEMPORARILY_REJECTED
+                        continue
+                    if m.command == 2005:  # TRACK_RECTANGLE (STOP_TRACKING is acknowledged but ignored)
                         tracking = True
                     cam.mav.command_ack_send(m.command, 0)
             with lock:

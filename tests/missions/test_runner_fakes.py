@@ -104,3 +104,20 @@ def test_missing_processes_fail_with_a_clear_message(tmp_path):
     assert res.exit_code == 1 and res.failure["kind"] == "process-exited"
     assert res.failure["process"] in ("flight-sim", "companion")
     assert "No module named" in (tmp_path / "flight_sim.log").read_text()
+
+
+def test_a_temporarily_rejected_track_is_sent_again(tmp_path, monkeypatch):
+    """The companion answers TEMPORARILY_REJECTED until it has video: the GCS sends it again."""
+    monkeypatch.setenv("FAKE_COMPANION_REJECT_TRACKS", "2")
+    res = run_mission(_spec(duration_s=1.0), tmp_path, _opts(14845, 17667))
+    assert res.exit_code == 0, res.summary
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["failure"] is None and s["frames"]["processed"] > 3
+
+
+def test_a_track_rejected_every_time_fails_the_mission(tmp_path, monkeypatch):
+    monkeypatch.setenv("FAKE_COMPANION_REJECT_TRACKS", "99")
+    res = run_mission(_spec(duration_s=1.0), tmp_path, _opts(14850, 17668))
+    assert res.exit_code != 0
+    assert "TRACK_RECTANGLE refused (MAV_RESULT 1)" in res.summary["failure"]["message"]
+    assert "no video frame yet" in res.summary["failure"]["message"]
