@@ -28,6 +28,7 @@ def fly(
     predictor: str = "pvtpp-m",
     seconds: float = 6.0,
     scenario: str = "follow-car-v0",
+    tracker: str = "opencv-mil",
 ) -> Path:
     env = {**os.environ, "MAVLINK20": "1"}
     log = tmp / f"{name}.jsonl"
@@ -42,7 +43,7 @@ def fly(
             [sys.executable, "-m", "companion.cli", "run", "--lockstep",
              "--vehicle", f"udpin:127.0.0.1:{mport}", "--camera", f"zenoh://127.0.0.1:{zport}",
              "--gcs", f"udpout:127.0.0.1:{mport + 1}", "--log", str(log),
-             "--set", "tracking.tracker=opencv-mil", "--set", f"tracking.predictor={predictor}",
+             "--set", f"tracking.tracker={tracker}", "--set", f"tracking.predictor={predictor}",
              "--set", "tracking.latency=xavier-siamrpn-mobile", "--set", "tracking.init_from_ground_truth=true",
              "--set", "lockstep.timeout_s=30"],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
