@@ -318,13 +318,14 @@ class TrackingPipeline:
         while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
             self._buffer.popleft()
         self._last_started = frame.frame_index
+        hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
         if self.latency is None:
             if self._executor is None:
                 self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
             job = _Job(frame, self.clock.now_s(), None, None, None, "")
-            job.future = self._executor.submit(self._run_tracker, frame)
+            job.future = self._executor.submit(self._run_tracker, frame, hint)
         else:
-            output, features, error = self._run_tracker(frame)[:3]
+            output, features, error = self._run_tracker(frame, hint)[:3]
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
@@ -337,8 +338,31 @@ class TrackingPipeline:
         self._job = job
         return True
 
-    def _run_tracker(self, frame: Frame) -> tuple[TrackerOutput | None, TrackerFeatures | None, str, float]:
+    def _search_hint(self, frame: Frame) -> tuple[float, float] | None:
+        """The predictor's pre-forecast for ``frame`` (2021 PVT: where to centre the search region), in
+        that frame's pixels; None when the tracker or the predictor has no use for one."""
+        if not self.tracker.accepts_search_centre:
+            return None
         try:
+            pre = self.predictor.pre_forecast(frame.frame_index)
+        except Exception as exc:  # a hint is optional: the tracker searches around its last box
+            log.warning("pre-forecast failed for frame %d: %s", frame.frame_index, exc)
+            return None
+        if pre is None or not pre.is_finite():
+            return None
+        if self._ego is not None:
+            pose = CameraPose.from_header(frame.header) if frame.header is not None else None
+            pre = self._ego.to_image(pre, pose or self._pose_now or self._ego.ref)
+        if not (math.isfinite(pre.cx_px) and math.isfinite(pre.cy_px)):
+            return None
+        return pre.cx_px, pre.cy_px
+
+    def _run_tracker(
+        self, frame: Frame, hint: tuple[float, float] | None = None
+    ) -> tuple[TrackerOutput | None, TrackerFeatures | None, str, float]:
+        try:
+            if hint is not None:
+                self.tracker.set_search_centre(*hint)
             output = self.tracker.track(frame.image)
             features = (
                 self.tracker.features() if getattr(self.predictor, "requires_features", False) else None

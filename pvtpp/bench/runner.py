@@ -220,7 +220,18 @@ class OnlineRunner:
             frame = image(f)
             if tell:
                 tracker.set_frame_index(f)  # type: ignore[attr-defined]
-            out, ts, td = self.timing.run("track", lambda frame=frame: tracker.track(frame))
+            hint = predictor is not None and tracker.accepts_search_centre
+
+            def step(frame=frame, f=f, hint=hint):
+                # the 2021 PVT pre-forecaster: centre the search region where the target should be
+                # (its cost is the tracker's: it runs before the tracker can start)
+                if hint:
+                    pre = predictor.pre_forecast(f)
+                    if pre is not None and pre.is_finite():
+                        tracker.set_search_centre(pre.cx_px, pre.cy_px)
+                return tracker.track(frame)
+
+            out, ts, td = self.timing.run("track", step)
             box, score = out.box, float(out.score)
             if not box.is_finite() or box.w_px < 0 or box.h_px < 0 or not math.isfinite(score):
                 # an unusable output (NaN, negative size): the previous box stands, counted in meta

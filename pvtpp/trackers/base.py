@@ -39,6 +39,9 @@ class Tracker(ABC):
     #: True when the same frames and init box always give the same outputs (a fresh instance
     #: per run); trackers whose library seeds its own randomness say False and why in their docs
     deterministic: ClassVar[bool] = True
+    #: True when :meth:`set_search_centre` moves the search region of the next :meth:`track`
+    #: (Siamese trackers; what the 2021 PVT pre-forecaster uses)
+    accepts_search_centre: ClassVar[bool] = False
 
     @abstractmethod
     def init(self, frame: np.ndarray, box: Box) -> None:
@@ -47,6 +50,11 @@ class Tracker(ABC):
     @abstractmethod
     def track(self, frame: np.ndarray) -> TrackerOutput:
         """Locate the target in ``frame``; return its box and a confidence score."""
+
+    def set_search_centre(self, cx_px: float, cy_px: float) -> None:
+        """Centre the next :meth:`track`'s search region on (cx, cy) instead of the last box's centre
+        (the target's size is kept). Only for trackers with ``accepts_search_centre``."""
+        raise NotImplementedError(f"tracker {self.name!r} cannot move its search region")
 
     def features(self) -> TrackerFeatures | None:
         """Predictor features of the last call, or None for trackers without them."""

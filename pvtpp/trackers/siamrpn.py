@@ -10,6 +10,7 @@ region just tracked (1 x 256 x 31 x 31) come from that same forward pass (:meth:
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -91,6 +92,7 @@ class SiamRPNTracker(Tracker):
 
     name: ClassVar[str] = "siamrpn"
     provides_features: ClassVar[bool] = True
+    accepts_search_centre: ClassVar[bool] = True
 
     def __init__(self, model: Any, num_threads: int | None = None) -> None:
         import torch
@@ -212,6 +214,13 @@ class SiamRPNTracker(Tracker):
         delta[2, :] = np.exp(delta[2, :]) * a[:, 2]
         delta[3, :] = np.exp(delta[3, :]) * a[:, 3]
         return delta
+
+    def set_search_centre(self, cx_px: float, cy_px: float) -> None:
+        if self.center_pos is None:
+            raise RuntimeError(f"{type(self).__name__}.set_search_centre called before init")
+        if not (math.isfinite(cx_px) and math.isfinite(cy_px)):
+            raise ValueError(f"{type(self).__name__}: search centre ({cx_px}, {cy_px}) is not finite")
+        self.center_pos = np.array([float(cx_px), float(cy_px)])
 
     def track(self, frame: np.ndarray) -> TrackerOutput:
         if self.center_pos is None or self.size is None:

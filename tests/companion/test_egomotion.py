@@ -181,3 +181,52 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
         assert p == pytest.approx(at_pose_9, abs=0.5)  # the world-fixed target, seen with frame 9's attitude
     else:
         assert abs(p - at_pose_9) > 20  # the image-space extrapolation runs on with the pan
+
+
+class HintedWorldFixedTracker(WorldFixedTracker):
+    """Records the search centre it is given before each track."""
+
+    name = "test-hinted"
+    accepts_search_centre = True
+
+    def __init__(self, cam_yaw):
+        super().__init__(cam_yaw)
+        self.hints = []
+
+    def set_search_centre(self, cx, cy):
+        self.hints.append((cx, cy))
+
+    def track(self, frame):
+        self.hints.append(("frame", int(frame[0, 0, 0])))
+        return super().track(frame)
+
+
+@pytest.mark.parametrize("ego", [True, False])
+def test_the_pre_forecast_centres_the_search_in_the_frames_own_pixels(ego):
+    """pvt-dual-kf's pre-forecast reaches the tracker as a search centre in the pixels of the frame
+    it will search; with ego-motion it is exact from the start, without it the image-space filter
+    first has to learn the pan's velocity."""
+    from pvtpp.predictors.kalman import DualKalmanPredictor
+
+    def cam_yaw(i: int) -> float:
+        return 2.0 * i  # a steady pan; the target never moves
+
+    tracker = HintedWorldFixedTracker(cam_yaw)
+    clock = VirtualClock()
+    pipe = TrackingPipeline(
+        tracker, DualKalmanPredictor(30.0), clock, latency=FixedLatency(0.0), ego_motion=ego
+    )
+    frames = [Frame(i, i / 30, np.full((480, 640, 3), i, np.uint8), hdr(i, cam_yaw(i))) for i in range(12)]
+    pipe.feed(frames[:1])
+    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
+    for f in frames[1:]:
+        clock.set_s(f.t_capture_s)
+        pipe.feed([f])
+        pipe.step(clock.now_s())
+    pairs = [(tracker.hints[k - 1], h[1]) for k, h in enumerate(tracker.hints) if h[0] == "frame" and k > 0]
+    assert len(pairs) >= 10 and all(isinstance(h[0], float) for h, _ in pairs)  # a hint before every track
+    errs = [abs(h[0] - image_u(20.0, cam_yaw(i))) for h, i in pairs if i >= 4]
+    if ego:
+        assert max(errs) < 0.01  # the world-fixed target, drawn with the frame's own attitude
+    else:
+        assert max(errs) > 1.0  # the image-space KF is catching up with the pan

@@ -181,3 +181,47 @@ def test_unusable_tracker_outputs_keep_the_previous_box_and_are_counted(caplog):
     assert raw.boxes_xywh[2].tolist() == raw.boxes_xywh[1].tolist() and raw.scores[2] == 0.0
     assert raw.meta["n_invalid_outputs"] == 1
     assert "not finite boxes" in caplog.text
+
+
+def test_pvt_dual_kf_recentres_the_search_of_a_tracker_that_accepts_it():
+    """The pre-forecaster's box for the frame about to be tracked reaches set_search_centre."""
+    from pvtpp.bench.runner import predictor_factory_for
+    from pvtpp.trackers.base import Tracker
+    from pvtpp.types import TrackerOutput
+
+    s = seq(40)  # constant velocity: 3 px/frame right, 1 down
+    gt = s.gt_xywh
+
+    class Hinted(Tracker):
+        accepts_search_centre = True
+        needs_frame_index = True
+
+        def init(self, frame, box):
+            self.hints, self.f = [], 0
+
+        def set_frame_index(self, f):
+            self.f = f
+
+        def set_search_centre(self, cx, cy):
+            self.hints.append((self.f, cx, cy))
+
+        def track(self, frame):
+            return TrackerOutput(Box.from_xywh(gt[self.f]), 1.0)
+
+    made = []
+
+    def factory(seq, seed):
+        made.append(Hinted())
+        return made[-1]
+
+    OnlineRunner(factory, EmulatedTiming(fixed(50.0)), predictor_factory_for("pvt-dual-kf")).run_sequence(s)
+    hints = made[0].hints
+    assert len(hints) > 15
+    # after a few updates the constant-velocity pre-forecast lands on the true centre of that frame,
+    # where the last box's centre (the search centre without a hint) is 2-3 frames behind
+    late = [(f, cx, cy) for f, cx, cy in hints if f > 15]
+    err = [np.hypot(cx - (gt[f, 0] + gt[f, 2] / 2), cy - (gt[f, 1] + gt[f, 3] / 2)) for f, cx, cy in late]
+    assert max(err) < 0.5, err
+    made.clear()
+    OnlineRunner(factory, EmulatedTiming(fixed(50.0)), predictor_factory_for("kf")).run_sequence(s)
+    assert made[0].hints == []  # the plain KF gives no pre-forecast

@@ -26,3 +26,31 @@ def test_default_resolves_to_the_tiny_tracker():
 
     assert TRACKERS.resolve("default").target == TRACKERS.resolve("siamrpn-tiny").target
     assert TRACKERS.resolve("siamrpn-tiny").id == "siamrpn-tiny-v1"
+
+
+@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
+def test_a_search_centre_hint_finds_a_target_that_jumped_out_of_the_search_region():
+    """The camera jerks 170 px between two frames: around its last box the tracker cannot see the
+    target; centred on a pre-forecast of where it went (the 2021 PVT pre-forecaster) it can."""
+    from pvtpp.types import Box
+
+    seq = generate_sequence(3, AerialConfig(n_frames=6))
+    shift = 170
+    frame = np.roll(seq.frames[5], shift, axis=1)
+    g = seq.boxes[5]
+    truth = Box(g.x_px + shift, g.y_px, g.w_px, g.h_px)
+    results = {}
+    for hinted in (False, True):
+        tracker = pvtpp.load_tracker("default")
+        assert tracker.accepts_search_centre
+        tracker.init(seq.frames[0], seq.boxes[0])
+        for f in seq.frames[1:5]:
+            tracker.track(f)
+        if hinted:
+            tracker.set_search_centre(truth.cx_px + 4.0, truth.cy_px - 3.0)  # a few px off, as a forecast is
+        results[hinted] = tracker.track(frame).box.iou(truth)
+    assert results[False] < 0.1 and results[True] > 0.5, results
+    with pytest.raises(ValueError, match="not finite"):
+        tracker.set_search_centre(float("nan"), 1.0)
+    with pytest.raises(NotImplementedError, match="cannot move its search region"):
+        pvtpp.load_tracker("opencv-mil").set_search_centre(1.0, 1.0)
