@@ -121,6 +121,8 @@ class TrackingConfig:
     # box held still in the world and redrawn for each frame's camera attitude)
     ego_motion: bool = True
     ego_motion_for_none: bool = False
+    # where a Siamese tracker searches each frame: pre-forecast | forecast | off (companion.pipeline.SEARCH_HINTS)
+    search_hint: Literal["pre-forecast", "forecast", "off"] = "pre-forecast"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_frame_age_s) and self.max_frame_age_s > 0):
@@ -783,6 +785,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             latency=latency,
             predictor_latency_s=t.predictor_latency_ms / 1000.0,
             min_score=t.min_score,
+            search_hint=t.search_hint,
             emulate_predictor_cost=not t.predictor.startswith("none"),
             # none: the plain latest box (unless the ablation asks for it held in the world frame)
             ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),

@@ -36,9 +36,15 @@ from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker, TrackerFeatures
-from pvtpp.types import Box, Prediction, TrackerOutput, TrackResult
+from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
 
 log = logging.getLogger(__name__)
+
+#: where a tracker that can move its search region (Siamese) is told to search each frame:
+#: "pre-forecast" where the predictor's pre-forecaster says (pvt-dual-kf, as the 2021 PVT does; the
+#: others give none), "forecast" also the post-forecast of any predictor for that frame (beyond the
+#: paper's PVT++, which only post-forecasts), "off" never (around the last box, as pysot does)
+SEARCH_HINTS = ("pre-forecast", "forecast", "off")
 
 __all__ = [
     "FixedLatency",
@@ -160,6 +166,7 @@ class TrackingPipeline:
         predictor_latency_s: float = 0.0,
         emulate_predictor_cost: bool = True,
         ego_motion: bool = False,
+        search_hint: str = "pre-forecast",
         min_score: float = 0.0,
         max_buffer: int = 64,
     ) -> None:
@@ -170,6 +177,9 @@ class TrackingPipeline:
         self.predictor_latency_s = float(predictor_latency_s)
         self.emulate_predictor_cost = emulate_predictor_cost
         self.ego_motion = ego_motion
+        if search_hint not in SEARCH_HINTS:
+            raise ValueError(f"search_hint must be one of {SEARCH_HINTS}, got {search_hint!r}")
+        self.search_hint = search_hint
         self._ego: EgoMotion | None = None
         self._pose_now: CameraPose | None = None
         self.min_score = float(min_score)
@@ -341,10 +351,13 @@ class TrackingPipeline:
     def _search_hint(self, frame: Frame) -> tuple[float, float] | None:
         """The predictor's pre-forecast for ``frame`` (2021 PVT: where to centre the search region), in
         that frame's pixels; None when the tracker or the predictor has no use for one."""
-        if not self.tracker.accepts_search_centre:
+        if self.search_hint == "off" or not self.tracker.accepts_search_centre:
             return None
         try:
             pre = self.predictor.pre_forecast(frame.frame_index)
+            if pre is None and self.search_hint == "forecast":
+                p = self.predictor.predict([float(frame.frame_index)])[0]
+                pre = p.box if p.source != PredictionSource.TRACKER else None
         except Exception as exc:  # a hint is optional: the tracker searches around its last box
             log.warning("pre-forecast failed for frame %d: %s", frame.frame_index, exc)
             return None

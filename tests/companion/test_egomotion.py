@@ -230,3 +230,24 @@ def test_the_pre_forecast_centres_the_search_in_the_frames_own_pixels(ego):
         assert max(errs) < 0.01  # the world-fixed target, drawn with the frame's own attitude
     else:
         assert max(errs) > 1.0  # the image-space KF is catching up with the pan
+
+
+@pytest.mark.parametrize(("mode", "hinted"), [("pre-forecast", False), ("forecast", True), ("off", False)])
+def test_search_hint_modes_for_a_post_forecasting_predictor(mode, hinted):
+    """pvtpp-style predictors have no pre-forecaster: only search_hint="forecast" uses their forecast."""
+    tracker = HintedWorldFixedTracker(lambda i: 2.0 * i)
+    clock = VirtualClock()
+    pipe = TrackingPipeline(
+        tracker, ConstantVelocityPredictor(), clock, latency=FixedLatency(0.0), ego_motion=True, search_hint=mode
+    )
+    frames = [Frame(i, i / 30, np.full((480, 640, 3), i, np.uint8), hdr(i, 2.0 * i)) for i in range(6)]
+    pipe.feed(frames[:1])
+    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
+    for f in frames[1:]:
+        clock.set_s(f.t_capture_s)
+        pipe.feed([f])
+        pipe.step(clock.now_s())
+    n_hints = sum(1 for h in tracker.hints if h[0] != "frame")
+    assert (n_hints >= 4) if hinted else (n_hints == 0)
+    with pytest.raises(ValueError, match="search_hint"):
+        TrackingPipeline(tracker, ConstantVelocityPredictor(), clock, search_hint="sometimes")
