@@ -36,9 +36,15 @@ from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker, TrackerFeatures
-from pvtpp.types import Box, Prediction, TrackerOutput, TrackResult
+from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
 
 log = logging.getLogger(__name__)
+
+#: where a tracker that can move its search region (Siamese) is told to search each frame:
+#: "pre-forecast" where the predictor's pre-forecaster says (pvt-dual-kf, as the 2021 PVT does; the
+#: others give none), "forecast" also the post-forecast of any predictor for that frame (beyond the
+#: paper's PVT++, which only post-forecasts), "off" never (around the last box, as pysot does)
+SEARCH_HINTS = ("pre-forecast", "forecast", "off")
 
 __all__ = [
     "FixedLatency",
@@ -160,6 +166,7 @@ class TrackingPipeline:
         predictor_latency_s: float = 0.0,
         emulate_predictor_cost: bool = True,
         ego_motion: bool = False,
+        search_hint: str = "pre-forecast",
         min_score: float = 0.0,
         max_buffer: int = 64,
     ) -> None:
@@ -170,6 +177,9 @@ class TrackingPipeline:
         self.predictor_latency_s = float(predictor_latency_s)
         self.emulate_predictor_cost = emulate_predictor_cost
         self.ego_motion = ego_motion
+        if search_hint not in SEARCH_HINTS:
+            raise ValueError(f"search_hint must be one of {SEARCH_HINTS}, got {search_hint!r}")
+        self.search_hint = search_hint
         self._ego: EgoMotion | None = None
         self._pose_now: CameraPose | None = None
         self.min_score = float(min_score)
@@ -318,13 +328,14 @@ class TrackingPipeline:
         while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
             self._buffer.popleft()
         self._last_started = frame.frame_index
+        hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
         if self.latency is None:
             if self._executor is None:
                 self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
             job = _Job(frame, self.clock.now_s(), None, None, None, "")
-            job.future = self._executor.submit(self._run_tracker, frame)
+            job.future = self._executor.submit(self._run_tracker, frame, hint)
         else:
-            output, features, error = self._run_tracker(frame)[:3]
+            output, features, error = self._run_tracker(frame, hint)[:3]
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
@@ -337,8 +348,34 @@ class TrackingPipeline:
         self._job = job
         return True
 
-    def _run_tracker(self, frame: Frame) -> tuple[TrackerOutput | None, TrackerFeatures | None, str, float]:
+    def _search_hint(self, frame: Frame) -> tuple[float, float] | None:
+        """The predictor's pre-forecast for ``frame`` (2021 PVT: where to centre the search region), in
+        that frame's pixels; None when the tracker or the predictor has no use for one."""
+        if self.search_hint == "off" or not self.tracker.accepts_search_centre:
+            return None
         try:
+            pre = self.predictor.pre_forecast(frame.frame_index)
+            if pre is None and self.search_hint == "forecast":
+                p = self.predictor.predict([float(frame.frame_index)])[0]
+                pre = p.box if p.source != PredictionSource.TRACKER else None
+        except Exception as exc:  # a hint is optional: the tracker searches around its last box
+            log.warning("pre-forecast failed for frame %d: %s", frame.frame_index, exc)
+            return None
+        if pre is None or not pre.is_finite():
+            return None
+        if self._ego is not None:
+            pose = CameraPose.from_header(frame.header) if frame.header is not None else None
+            pre = self._ego.to_image(pre, pose or self._pose_now or self._ego.ref)
+        if not (math.isfinite(pre.cx_px) and math.isfinite(pre.cy_px)):
+            return None
+        return pre.cx_px, pre.cy_px
+
+    def _run_tracker(
+        self, frame: Frame, hint: tuple[float, float] | None = None
+    ) -> tuple[TrackerOutput | None, TrackerFeatures | None, str, float]:
+        try:
+            if hint is not None:
+                self.tracker.set_search_centre(*hint)
             output = self.tracker.track(frame.image)
             features = (
                 self.tracker.features() if getattr(self.predictor, "requires_features", False) else None
