@@ -1,4 +1,4 @@
-# The shipped default P_V (pvtpp/predictors/weights/pvtpp_v.pt). Reproduce (about 20 minutes on the
+# The shipped default P_V (pvtpp/predictors/weights/pvtpp_v.pt). Reproduce (about 25 minutes on the
 # shared 2-core box, one torch thread):
 #   nice -n 10 python -m pvtpp.cli train --config pvtpp/predictors/weights/pvtpp_v.yaml \
 #       --out pvtpp/predictors/weights/pvtpp_v.pt --no-progress
