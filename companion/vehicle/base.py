@@ -82,6 +82,14 @@ class FollowTargetFix:
     ve_m_s: float = math.nan
     vd_m_s: float = math.nan
 
+    def capabilities_and_velocity(self) -> tuple[int, list[float]]:
+        """FOLLOW_TARGET's ``est_capabilities`` (bit 0 POS, bit 1 VEL) and its ``vel`` field: the
+        velocity only when all three components are finite, else zeros with VEL unset."""
+        vel = [self.vn_m_s, self.ve_m_s, self.vd_m_s]
+        if all(math.isfinite(v) for v in vel):
+            return 1 | 2, vel
+        return 1, [0.0, 0.0, 0.0]
+
 
 class VehicleLink(ABC):
     """One autopilot. Implementations: :mod:`companion.vehicle.mavlink` (pymavlink) and

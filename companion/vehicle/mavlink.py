@@ -323,12 +323,7 @@ class MavlinkVehicleLink(VehicleLink):
             raise LinkError("FOLLOW_TARGET is off (no follow system id configured)")
         if not all_finite((fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)):
             raise LinkError(f"refusing to send a non-finite FOLLOW_TARGET {fix}")
-        vel = [fix.vn_m_s, fix.ve_m_s, fix.vd_m_s]
-        caps = 1  # POS
-        if all_finite(vel):
-            caps |= 2  # VEL
-        else:
-            vel = [0.0, 0.0, 0.0]
+        caps, vel = fix.capabilities_and_velocity()
         self._follow_mav.follow_target_send(
             int(now_s * 1000),
             caps,

@@ -271,12 +271,7 @@ class MavsdkVehicleLink(VehicleLink):
             raise LinkError("no autopilot discovered yet")
         from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirectError, MavlinkMessage
 
-        vel = [fix.vn_m_s, fix.ve_m_s, fix.vd_m_s]
-        caps = 1  # POS
-        if all_finite(vel):
-            caps |= 2  # VEL
-        else:
-            vel = [0.0, 0.0, 0.0]
+        caps, vel = fix.capabilities_and_velocity()
         fields = {
             "timestamp": max(0, int(now_s * 1000)),
             "est_capabilities": caps,

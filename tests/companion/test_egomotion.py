@@ -113,6 +113,20 @@ def test_a_direction_behind_the_camera_lands_outside_the_image():
     assert not (0 <= out.cx_px <= 640 and 0 <= out.cy_px <= 480)
 
 
+def fly_pan(pipe, frames, clock):
+    """Start ``pipe`` on frame 0's world-fixed target and feed the other frames at their times."""
+    pipe.feed(frames[:1])
+    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
+    for f in frames[1:]:
+        clock.set_s(f.t_capture_s)
+        pipe.feed([f])
+        pipe.step(clock.now_s())
+
+
+def pan_frames(n, cam_yaw):
+    return [Frame(i, i / 30, np.full((480, 640, 3), i, np.uint8), hdr(i, cam_yaw(i))) for i in range(n)]
+
+
 class WorldFixedTracker(Tracker):
     """Reports where a world-fixed target (yaw 20 deg) appears for the camera yaw of each frame."""
 
@@ -145,16 +159,8 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
         latency=FixedLatency(0.0),
         ego_motion=ego,
     )
-    frames = []
-    for i in range(16):
-        img = np.full((480, 640, 3), i, np.uint8)
-        frames.append(Frame(i, i / 30, img, hdr(i, cam_yaw(i))))
-    pipe.feed(frames[:1])
-    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
-    for f in frames[1:]:
-        clock.set_s(f.t_capture_s)
-        pipe.feed([f])
-        pipe.step(clock.now_s())
+    frames = pan_frames(16, cam_yaw)
+    fly_pan(pipe, frames, clock)
     # after the stop the forecast sits on the target (in image-space extrapolation too: the last
     # two results are both from the stopped camera), so only the mid-pan check below tells apart
     assert pipe.predict_at(17 / 30).box.cx_px == pytest.approx(image_u(20.0, 30.0), abs=0.5)
@@ -168,12 +174,7 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
     )
     c2 = VirtualClock()
     pipe2.clock = c2
-    pipe2.feed(frames[:1])
-    pipe2.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
-    for f in frames[1:10]:
-        c2.set_s(f.t_capture_s)
-        pipe2.feed([f])
-        pipe2.step(c2.now_s())
+    fly_pan(pipe2, frames[:10], c2)
     # forecast for frame 12 made at frame 9 with the newest attitude (frame 9's, 27 deg)
     p = pipe2.predict_at(12 / 30).box.cx_px
     at_pose_9 = image_u(20.0, 27.0)
@@ -216,13 +217,7 @@ def test_the_pre_forecast_centres_the_search_in_the_frames_own_pixels(ego):
     pipe = TrackingPipeline(
         tracker, DualKalmanPredictor(30.0), clock, latency=FixedLatency(0.0), ego_motion=ego
     )
-    frames = [Frame(i, i / 30, np.full((480, 640, 3), i, np.uint8), hdr(i, cam_yaw(i))) for i in range(12)]
-    pipe.feed(frames[:1])
-    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
-    for f in frames[1:]:
-        clock.set_s(f.t_capture_s)
-        pipe.feed([f])
-        pipe.step(clock.now_s())
+    fly_pan(pipe, pan_frames(12, cam_yaw), clock)
     pairs = [(tracker.hints[k - 1], h[1]) for k, h in enumerate(tracker.hints) if h[0] == "frame" and k > 0]
     assert len(pairs) >= 10 and all(isinstance(h[0], float) for h, _ in pairs)  # a hint before every track
     errs = [abs(h[0] - image_u(20.0, cam_yaw(i))) for h, i in pairs if i >= 4]
@@ -238,15 +233,14 @@ def test_search_hint_modes_for_a_post_forecasting_predictor(mode, hinted):
     tracker = HintedWorldFixedTracker(lambda i: 2.0 * i)
     clock = VirtualClock()
     pipe = TrackingPipeline(
-        tracker, ConstantVelocityPredictor(), clock, latency=FixedLatency(0.0), ego_motion=True, search_hint=mode
+        tracker,
+        ConstantVelocityPredictor(),
+        clock,
+        latency=FixedLatency(0.0),
+        ego_motion=True,
+        search_hint=mode,
     )
-    frames = [Frame(i, i / 30, np.full((480, 640, 3), i, np.uint8), hdr(i, 2.0 * i)) for i in range(6)]
-    pipe.feed(frames[:1])
-    pipe.start(frames[0], Box.from_center((image_u(20.0, 0.0), image_v(20.0, 0.0), 20, 20)))
-    for f in frames[1:]:
-        clock.set_s(f.t_capture_s)
-        pipe.feed([f])
-        pipe.step(clock.now_s())
+    fly_pan(pipe, pan_frames(6, lambda i: 2.0 * i), clock)
     n_hints = sum(1 for h in tracker.hints if h[0] != "frame")
     assert (n_hints >= 4) if hinted else (n_hints == 0)
     with pytest.raises(ValueError, match="search_hint"):
