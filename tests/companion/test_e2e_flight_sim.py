@@ -89,9 +89,10 @@ def mean_used_cle(log: Path) -> float:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "with the gimbal feed-forward fixed (body yaw rate taken off, 0.1 s low-pass) pvtpp-m no longer "
-        "beats none here: used CLE 8.96 vs 8.60 px (unfiltered it wins, 8.10 vs 8.60, but loses the "
-        "target in the 30 s U-turn mission); see docs/companion.md. Strict: this fails once it wins."
+        "on the ideal-gimbal U-turn (follow-car-uturn-v0, MIL tracker) the closed loop keeps the car "
+        "nearly still in the image, so there is little latency error to remove: used CLE pvtpp-m 9.28 "
+        "vs none 8.60 px (measured 2026-12-14). The gain shows where the image moves: "
+        "tests/companion/test_e2e_latency.py (follow-car-v1). Strict: this fails once it wins."
     ),
 )
 def test_pvtpp_m_beats_none_through_a_u_turn(tmp_path):
