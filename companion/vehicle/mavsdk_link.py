@@ -100,6 +100,11 @@ class MavsdkVehicleLink(VehicleLink):
         self._streamed = 0
         self.n_follow_target = 0
         self._handles: list[tuple[object, str, object]] = []
+        # async MAVSDK calls whose result callback has not come yet: MAVSDK 4.1 calls a pending
+        # command's callback into the plugin even after the plugin was destroyed (a segfault in
+        # OffboardImpl::receive_command_result), so close() waits for them first
+        self._pending = 0
+        self._pending_cv = threading.Condition()
         if discover_timeout_s > 0:
             self._discover(discover_timeout_s)
 
@@ -205,6 +210,24 @@ class MavsdkVehicleLink(VehicleLink):
         self.n_sent += 1
         self._streamed += 1
 
+    def _call_async(self, what: str, fn, *args, log_result: bool = False) -> None:
+        """``fn(*args, callback)``, an async MAVSDK call whose result ``close`` waits for."""
+        with self._pending_cv:
+            self._pending += 1
+
+        def done(result=None, *_):
+            if log_result:
+                log.info("MAVSDK %s: %s", what, result)
+            with self._pending_cv:
+                self._pending -= 1
+                self._pending_cv.notify_all()
+
+        try:
+            fn(*args, done)
+        except BaseException:
+            done()  # no callback will come
+            raise
+
     def send_gimbal(self, sp: GimbalSetpoint, now_s: float) -> None:
         if not all_finite(sp.used_values()):
             raise LinkError(f"refusing to send a non-finite gimbal setpoint {sp}")
@@ -212,27 +235,12 @@ class MavsdkVehicleLink(VehicleLink):
             raise LinkError("no autopilot discovered yet")
         from mavsdk.plugins.gimbal.gimbal import GimbalMode, SendMode
 
-        done = lambda *a: None  # noqa: E731 - results are logged by MAVSDK
         if sp.mode == "rate":
-            self._gimbal.set_angular_rates_async(
-                0,
-                0.0,
-                math.degrees(sp.pitch_rate_rad_s),
-                math.degrees(sp.yaw_rate_rad_s),
-                GimbalMode.YAW_FOLLOW,
-                SendMode.STREAM,
-                done,
-            )
+            fn, pitch, yaw = self._gimbal.set_angular_rates_async, sp.pitch_rate_rad_s, sp.yaw_rate_rad_s
         else:
-            self._gimbal.set_angles_async(
-                0,
-                0.0,
-                math.degrees(sp.pitch_rad),
-                math.degrees(sp.yaw_rad),
-                GimbalMode.YAW_FOLLOW,
-                SendMode.STREAM,
-                done,
-            )
+            fn, pitch, yaw = self._gimbal.set_angles_async, sp.pitch_rad, sp.yaw_rad
+        args = (0, 0.0, math.degrees(pitch), math.degrees(yaw), GimbalMode.YAW_FOLLOW, SendMode.STREAM)
+        self._call_async("gimbal setpoint", fn, *args)  # results are logged by MAVSDK
         self.n_sent += 1
 
     def take_gimbal_control(self, now_s: float) -> None:
@@ -240,14 +248,16 @@ class MavsdkVehicleLink(VehicleLink):
             return
         from mavsdk.plugins.gimbal.gimbal import ControlMode
 
-        self._gimbal.take_control_async(0, ControlMode.PRIMARY, lambda *a: None)
+        self._call_async(
+            "gimbal take control", self._gimbal.take_control_async, 0, ControlMode.PRIMARY, log_result=True
+        )
         self.n_sent += 1
 
     def engage(self, now_s: float) -> None:
         if self._offboard is None or self._offboard_started or self._streamed < 1:
             return
         self._offboard_started = True  # MAVSDK streams the setpoint itself and sends the mode change
-        self._offboard.start_async(lambda result, *_: log.info("MAVSDK offboard start: %s", result))
+        self._call_async("offboard start", self._offboard.start_async, log_result=True)
         self.n_sent += 1
 
     def disengage(self) -> None:
@@ -300,7 +310,16 @@ class MavsdkVehicleLink(VehicleLink):
     def engaged(self) -> bool:
         return bool(self._offboard is not None and self._offboard.is_active())
 
-    def close(self) -> None:
+    def close(self, pending_timeout_s: float = 5.0) -> None:
+        # wall time, on purpose: this waits for MAVSDK's own threads (its command timeouts and
+        # retries run on the wall clock), not for anything in the flight's time
+        with self._pending_cv:
+            if not self._pending_cv.wait_for(lambda: self._pending <= 0, timeout=pending_timeout_s):
+                log.warning(
+                    "MAVSDK: %d async command(s) still unanswered after %.1f s; destroying anyway",
+                    self._pending,
+                    pending_timeout_s,
+                )
         for obj, unsub, handle in self._handles:
             try:
                 getattr(obj, unsub)(handle)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import pytest
 from pymavlink import mavutil
 
 from companion.control import VelocitySetpoint
@@ -210,3 +211,33 @@ def test_mavsdk_follow_target_drives_flight_sim_ardupilot_follow_mode():
         srv.close()
         link.close()
         gcs.close()
+
+
+def test_close_waits_for_async_results_before_destroying(caplog):
+    """MAVSDK 4.1 calls a pending command's result callback into a destroyed plugin (a segfault in
+    OffboardImpl::receive_command_result): close() first waits for every async call it made."""
+    import threading
+
+    link = MavsdkVehicleLink("udpin:127.0.0.1:14763", MonotonicClock())
+    callbacks = []
+    link._call_async("test command", lambda cb: callbacks.append(cb))
+    link._call_async("test command", lambda cb: callbacks.append(cb))
+    assert link._pending == 2
+    timer = threading.Timer(0.3, lambda: [cb("SUCCESS") for cb in callbacks])
+    t0 = time.monotonic()
+    timer.start()
+    link.close(pending_timeout_s=5.0)
+    waited = time.monotonic() - t0
+    assert 0.25 < waited < 3.0 and link._pending == 0  # it waited for the answers, not the timeout
+    # a call that raises leaves nothing pending; one never answered is given up on, with a warning
+    link = MavsdkVehicleLink("udpin:127.0.0.1:14764", MonotonicClock())
+
+    def boom(cb):
+        raise RuntimeError("no system")
+
+    with pytest.raises(RuntimeError, match="no system"):
+        link._call_async("test command", boom)
+    assert link._pending == 0
+    link._call_async("test command", lambda cb: None)
+    link.close(pending_timeout_s=0.2)
+    assert "1 async command(s) still unanswered" in caplog.text
