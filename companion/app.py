@@ -586,6 +586,9 @@ class Companion:
         on where the camera points. The forecasts logged with the last result used the attitude of
         the newest frame then; this one uses the frame's own header, which the companion has now,
         before the next exposure. (Raw-image forecasts gain nothing from it and are not redrawn.)
+        The predictor's state is the one the last result left, so this is a reprojection of the
+        same forecast; it is stamped at the frame's arrival (no emulated predictor cost: an
+        implementation keeps the stabilised forecast and only redraws it, microseconds).
         """
         pipe = self.pipeline
         if self.log_writer is None or not pipe.active or not pipe.stabilised:
