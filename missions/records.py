@@ -31,6 +31,7 @@ __all__ = [
     "LogRecord",
     "RecordError",
     "TruthWriter",
+    "read_flight",
     "read_flight_log",
     "read_forecasts",
     "read_truth",
@@ -221,37 +222,40 @@ def _iter_json_lines(path: Path, problems: list[str]) -> Iterator[tuple[int, dic
         yield i, obj
 
 
-def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list[LogRecord]:
-    """All frame records of a flight log (non-frame lines, e.g. headers or events, are skipped).
+def read_flight(
+    path: str | Path, problems: list[str] | None = None
+) -> tuple[list[LogRecord], list[LogPrediction]]:
+    """One pass over a flight log: its frame records and its standalone forecasts (rawio
+    ``prediction`` lines, made between results); header and event lines are skipped.
 
     ``problems`` collects recoverable issues (a truncated last line) for the report.
     """
     path = Path(path)
     problems = [] if problems is None else problems
-    out = []
+    records: list[LogRecord] = []
+    forecasts: list[LogPrediction] = []
     for i, obj in _iter_json_lines(path, problems):
-        if "frame_index" not in obj or "t_done_s" not in obj:
+        if obj.get("type") == "prediction":
+            parse, out, what = _parse_prediction, forecasts, "forecast line"
+        elif "frame_index" in obj and "t_done_s" in obj:
+            parse, out, what = parse_log_record, records, "flight-log record"
+        else:
             continue  # header / event lines
         try:
-            out.append(parse_log_record(obj))
+            out.append(parse(obj))
         except (KeyError, TypeError, ValueError) as exc:
-            raise RecordError(f"{path}:{i}: bad flight-log record: {exc!s}") from exc
-    return out
+            raise RecordError(f"{path}:{i}: bad {what}: {exc!s}") from exc
+    return records, forecasts
+
+
+def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list[LogRecord]:
+    """All frame records of a flight log (see :func:`read_flight`)."""
+    return read_flight(path, problems)[0]
 
 
 def read_forecasts(path: str | Path, problems: list[str] | None = None) -> list[LogPrediction]:
-    """The flight log's standalone forecasts (rawio ``prediction`` lines, made between results)."""
-    path = Path(path)
-    problems = [] if problems is None else problems
-    out = []
-    for i, obj in _iter_json_lines(path, problems):
-        if obj.get("type") != "prediction":
-            continue
-        try:
-            out.append(_parse_prediction(obj))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RecordError(f"{path}:{i}: bad forecast line: {exc!s}") from exc
-    return out
+    """The flight log's standalone forecasts (see :func:`read_flight`)."""
+    return read_flight(path, problems)[1]
 
 
 def read_truth(path: str | Path, problems: list[str] | None = None) -> list[FrameTruth]:

@@ -501,19 +501,17 @@ def summarize_run(
     video_frames: Sequence[int] | None = None,
 ) -> dict[str, Any]:
     """Read the run's files back, compute the metrics, write summary.json and the plots."""
-    from missions.records import read_flight_log, read_forecasts, read_truth
+    from missions.records import read_flight, read_truth
     from missions.report import compute_summary, plot_cle, plot_trajectories, write_json
 
     problems: list[str] = []
     truth_path = out_dir / GROUND_TRUTH
     log_path = out_dir / FLIGHT_LOG
     truth = read_truth(truth_path, problems) if truth_path.exists() else []
-    forecasts = []
     if log_path.exists():
-        records = read_flight_log(log_path, problems)
-        forecasts = read_forecasts(log_path, [])  # the same lines: problems are reported once
+        records, forecasts = read_flight(log_path, problems)
     else:
-        records = []
+        records, forecasts = [], []
         problems.append(f"{log_path}: no flight log was written")
     eval_frames = None
     if state.acquisition_frame is not None:
