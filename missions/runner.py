@@ -251,7 +251,18 @@ class _AckWait:
     t_wall_s: float
     allow_fail: bool = False
     # camera commands: what to queue again after a TEMPORARILY_REJECTED (e.g. no video frame yet)
-    resend: tuple[str, Callable[[], int | None], int, bool] | None = None
+    resend: _CameraCommand | None = None
+
+
+@dataclass(frozen=True)
+class _CameraCommand:
+    """A queued camera command: ``send()`` puts it on the wire and returns the ACK search start
+    (None: cannot go out yet); ``tries`` counts the sends after temporary rejections."""
+
+    what: str
+    send: Callable[[], int | None]
+    command: int
+    allow_fail: bool = False
     tries: int = 1
 
 
@@ -284,8 +295,7 @@ class Flight:
         self.state = FlightState()
         self._t0_wall = clock.now_s()
         self._acks: list[_AckWait] = []
-        self._camera_queue: list[tuple[str, Callable[[], int | None], int, bool]] = []
-        self._camera_tries: dict[int, int] = {}
+        self._camera_queue: list[_CameraCommand] = []
         self.tick_index: int | None = None
         self.t_s = -math.inf
         self._t_ns: int | None = None
@@ -312,17 +322,16 @@ class Flight:
                 keep.append(w)
                 continue
             retry = ack.result == MAV_RESULT_TEMPORARILY_REJECTED and w.resend is not None
-            if retry and w.tries < CAMERA_RETRIES:
+            if retry and w.resend.tries < CAMERA_RETRIES:
                 texts = "; ".join(self.gcs.state.statustexts[-1:])
                 log.warning(
                     "%s temporarily rejected (try %d of %d), sending again: %s",
                     w.what,
-                    w.tries,
+                    w.resend.tries,
                     CAMERA_RETRIES,
                     texts,
                 )
-                self._camera_queue.insert(0, w.resend)
-                self._camera_tries[w.resend[2]] = w.tries + 1
+                self._camera_queue.insert(0, dataclasses.replace(w.resend, tries=w.resend.tries + 1))
                 continue
             if not ack.accepted and not w.allow_fail:
                 texts = "; ".join(self.gcs.state.statustexts[-3:])
@@ -336,7 +345,7 @@ class Flight:
     def _camera(
         self, what: str, send: Callable[[], int | None], command: int, allow_fail: bool = False
     ) -> None:
-        self._camera_queue.append((what, send, command, allow_fail))
+        self._camera_queue.append(_CameraCommand(what, send, command, allow_fail))
 
     def camera_sync_due(self, t_ns: int) -> bool:
         """Lockstep: camera commands go out at whole simulated seconds (see the class docstring)."""
@@ -347,14 +356,13 @@ class Flight:
         from missions.gcs import CAMERA_COMPID
 
         while self._camera_queue:
-            what, send, command, allow_fail = self._camera_queue[0]
-            since = send()
+            cmd = self._camera_queue[0]
+            since = cmd.send()
             if since is None:
                 return
-            item = self._camera_queue.pop(0)
-            self._expect_ack(what, command, CAMERA_COMPID, since, allow_fail)
-            self._acks[-1].resend = item
-            self._acks[-1].tries = self._camera_tries.pop(command, 1)
+            self._camera_queue.pop(0)
+            self._expect_ack(cmd.what, cmd.command, CAMERA_COMPID, since, cmd.allow_fail)
+            self._acks[-1].resend = cmd
 
     @staticmethod
     def _acquisition_box(truth) -> Box | None:
