@@ -205,6 +205,11 @@ def _r(v: float) -> float | None:
     return round(v, 6) if math.isfinite(v) else None
 
 
+def _loggable(box: Box) -> bool:
+    """A forecast box the flight log can hold (finite, sizes not negative)."""
+    return box.is_finite() and box.w_px >= 0 and box.h_px >= 0
+
+
 def forecast_count(latency_s: float, fps: float) -> int:
     """How many frames a result's logged forecasts cover: through the frame shown when the next
     result arrives, if that takes as long as this one (+1 for the current frame), at least 3."""
@@ -597,7 +602,7 @@ class Companion:
         if not preds:
             return
         p = preds[0]
-        if not (p.box.is_finite() and p.box.w_px >= 0 and p.box.h_px >= 0):
+        if not _loggable(p.box):
             return
         try:
             self.log_writer.write_prediction(
@@ -629,7 +634,7 @@ class Companion:
         return [
             {"target_frame": int(p.target_frame), "box_xywh": box_or_none(p.box), "t_made_s": t_made}
             for p in preds
-            if p.box.is_finite() and p.box.w_px >= 0 and p.box.h_px >= 0
+            if _loggable(p.box)
         ]
 
     def _write_records(self, observations: list[Observation], now_s: float) -> None:

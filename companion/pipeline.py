@@ -364,8 +364,7 @@ class TrackingPipeline:
         if pre is None or not pre.is_finite():
             return None
         if self._ego is not None:
-            pose = CameraPose.from_header(frame.header) if frame.header is not None else None
-            pre = self._ego.to_image(pre, pose or self._pose_now or self._ego.ref)
+            pre = self._ego.to_image(pre, self._pose_of(frame))
         if not (math.isfinite(pre.cx_px) and math.isfinite(pre.cy_px)):
             return None
         return pre.cx_px, pre.cy_px
@@ -451,11 +450,16 @@ class TrackingPipeline:
         return make(True, "")
 
     # ----- prediction ----------------------------------------------------------------------------------
+    def _pose_of(self, frame: Frame) -> CameraPose:
+        """The camera attitude at ``frame``'s exposure (its header; else the newest known one)."""
+        assert self._ego is not None
+        pose = CameraPose.from_header(frame.header) if frame.header is not None else None
+        return pose or self._pose_now or self._ego.ref
+
     def _stable(self, box: Box, frame: Frame) -> Box:
         if self._ego is None:
             return box
-        pose = CameraPose.from_header(frame.header) if frame.header is not None else None
-        return self._ego.to_stable(box, pose or self._pose_now or self._ego.ref)
+        return self._ego.to_stable(box, self._pose_of(frame))
 
     def predict_frames(self, target_frames: list[float]) -> list[Prediction] | None:
         """Forecasts in image pixels for the camera attitude of the newest frame; None on failure."""
