@@ -6,6 +6,7 @@ Every scenario starts the vehicle ``BEHIND_M`` behind the target's start (along 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -58,14 +59,13 @@ FOLLOW_CAR = _follow(
     seed=1,
 )
 
-# The same road on a breezy day: 4 m/s of crosswind gusting by 1.5 m/s (1 sigma), and a light
-# two-axis gimbal that keeps 0.4 deg RMS of the airframe's shake at about 3 Hz. Field footage
+# The same road on a gusty day: 4 m/s of crosswind gusting by 1.5 m/s (1 sigma), and a light
+# two-axis gimbal that leaves 0.75 deg RMS of the airframe's shake at about 5 Hz. Field footage
 # looks like this; v0 is the ideal, perfectly stabilised case.
-FOLLOW_CAR_V1 = _follow(
-    "follow-car-v1",
-    "a car on a straight country road at 8 m/s, gusty crosswind, 0.4 deg RMS gimbal shake",
-    TargetSpec(kind="car", color_bgr=RED, path=TargetPath(type="straight", length_m=600.0, speed_m_s=8.0)),
-    seed=1,
+FOLLOW_CAR_V1 = dataclasses.replace(
+    FOLLOW_CAR,
+    id="follow-car-v1",
+    description="a car on a straight country road at 8 m/s, gusty crosswind, 0.75 deg RMS gimbal shake",
     wind=WindSpec(mean_ne_m_s=(0.0, 4.0), gust_std_m_s=1.5),
     gimbal_shake=GimbalShakeSpec(rms_deg=0.75, freq_hz=5.0, damping=0.3),
 )

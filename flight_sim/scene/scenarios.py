@@ -267,7 +267,7 @@ SCENARIOS.register("follow-car-v0", f"{_LIB}:FOLLOW_CAR", "a car on a straight c
 SCENARIOS.register(
     "follow-car-v1",
     f"{_LIB}:FOLLOW_CAR_V1",
-    "the same road in gusty crosswind, with 0.4 deg RMS gimbal shake",
+    "the same road in gusty crosswind, with 0.75 deg RMS gimbal shake",
 )
 SCENARIOS.register("follow-car-scurve-v0", f"{_LIB}:FOLLOW_CAR_SCURVE", "a car on an S-curve road")
 SCENARIOS.register(
