@@ -223,12 +223,21 @@ def test_close_waits_for_async_results_before_destroying(caplog):
     link._call_async("test command", lambda cb: callbacks.append(cb))
     link._call_async("test command", lambda cb: callbacks.append(cb))
     assert link._pending == 2
-    timer = threading.Timer(0.3, lambda: [cb("SUCCESS") for cb in callbacks])
+    order = []
+
+    def answer():
+        order.append("answered")  # before the callbacks: close() may return right after the last one
+        for cb in callbacks:
+            cb("SUCCESS")
+
+    timer = threading.Timer(0.3, answer)
     t0 = time.monotonic()
     timer.start()
-    link.close(pending_timeout_s=5.0)
-    waited = time.monotonic() - t0
-    assert 0.25 < waited < 3.0 and link._pending == 0  # it waited for the answers, not the timeout
+    link.close(pending_timeout_s=30.0)
+    order.append("closed")
+    # it destroyed MAVSDK only after both answers, and as soon as they came (not at the timeout)
+    assert order == ["answered", "closed"] and link._pending == 0
+    assert time.monotonic() - t0 < 30.0
     # a call that raises leaves nothing pending; one never answered is given up on, with a warning
     link = MavsdkVehicleLink("udpin:127.0.0.1:14764", MonotonicClock())
 
