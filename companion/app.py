@@ -37,6 +37,7 @@ from companion.control import (
     VelocitySetpoint,
 )
 from companion.flightlog import FlightLogWriter, FlightRecord, box_or_none, cle_px, num_or_none
+from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.pipeline import Observation, TrackingPipeline, resolve_latency
 from companion.safety import (
     FenceCheck,
@@ -75,7 +76,7 @@ class VehicleConfig:
     url: str = "udpin:0.0.0.0:14540"
     backend: Literal["pymavlink", "mavsdk"] = "pymavlink"
     system_id: int = 1
-    component_id: int = 191
+    component_id: int = COMPONENT_ONBOARD_COMPUTER
     autopilot: Literal["auto", "px4", "ardupilot", "generic"] = "auto"
     engage: bool = True  # switch to OFFBOARD / GUIDED when tracking starts
     stream_before_mode: int = 10
@@ -95,7 +96,7 @@ class CameraConfig:
 class GcsConfig:
     url: str = "udpout:127.0.0.1:14550"  # or "vehicle": share the autopilot link (GCS via its routing)
     enabled: bool = True
-    component_id: int = 100
+    component_id: int = COMPONENT_CAMERA
     camera_device_id: int = 0
     status_interval_s: float = 0.0  # until a GCS asks with SET_MESSAGE_INTERVAL
 

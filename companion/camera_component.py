@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from companion.mavlink_ids import COMPONENT_CAMERA
 from companion.vehicle.mavlink import _mavutil
 from pvtpp.types import Box
 
@@ -49,7 +50,6 @@ __all__ = [
     "TrackingReport",
 ]
 
-COMPONENT_CAMERA = 100
 
 #: how the owner answers a track request (see :meth:`CameraComponent.answer`)
 TrackOutcome = Literal["accepted", "temporarily_rejected", "failed"]

@@ -24,6 +24,7 @@ from enum import StrEnum
 from typing import Literal
 
 from companion.control import VelocitySetpoint
+from pvtpp.geo import ne_from_geodetic
 
 log = logging.getLogger(__name__)
 
@@ -193,17 +194,6 @@ class VehicleKinematics:
     yaw_rad: float
 
 
-EARTH_RADIUS_M = 6_378_137.0
-
-
-def _flat_earth_ne(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float) -> tuple[float, float]:
-    """(north, east) metres of a position from a reference (equirectangular; fine over km)."""
-    dn = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    dlon = (lon_deg - lon0_deg + 180.0) % 360.0 - 180.0
-    de = math.radians(dlon) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return dn, de
-
-
 @dataclass(frozen=True)
 class FenceCheck:
     """Where the vehicle is relative to the fence centre."""
@@ -258,13 +248,13 @@ class Geofence:
         centre = c.geofence_centre
         if centre == "latlon":
             if glob:
-                off = _flat_earth_ne(lat_deg, lon_deg, c.geofence_centre_lat_deg, c.geofence_centre_lon_deg)
+                off = ne_from_geodetic(lat_deg, lon_deg, c.geofence_centre_lat_deg, c.geofence_centre_lon_deg)
                 centre = "fence centre"
             else:
                 self._warn_once("latlon", "geofence: no global position yet, the fence cannot be checked")
         elif centre == "home" and glob and all_finite((home_lat_deg, home_lon_deg)):
             # global first: ArduPilot's HOME_POSITION carries x = y = 0 whatever its EKF origin is
-            off = _flat_earth_ne(lat_deg, lon_deg, home_lat_deg, home_lon_deg)
+            off = ne_from_geodetic(lat_deg, lon_deg, home_lat_deg, home_lon_deg)
         elif centre == "home" and local and all_finite((home_north_m, home_east_m)):
             off = (north_m - home_north_m, east_m - home_east_m)
         elif local:

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from flight_sim import __version__
-from pvtpp.cliutil import add_subcommands, make_parser, run
+from pvtpp.cliutil import make_tool_parser, run
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
 SUBCOMMAND_MODULES: list[str] = [
@@ -19,9 +19,7 @@ SUBCOMMAND_MODULES: list[str] = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser, sub = make_parser("flight-sim", __doc__.splitlines()[0], __version__)
-    add_subcommands(sub, SUBCOMMAND_MODULES)
-    return parser
+    return make_tool_parser("flight-sim", __doc__, __version__, SUBCOMMAND_MODULES)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pvtpp.geo import geodetic_from_ne, ne_from_geodetic
+
 __all__ = [
     "GRAVITY_M_S2",
     "AirframeParams",
@@ -38,7 +40,6 @@ GRAVITY_M_S2 = 9.80665
 FT = 0.3048
 LBF_PER_N = 1.0 / 4.4482216152605
 LBFFT_PER_NM = 1.0 / 1.3558179483314
-EARTH_RADIUS_M = 6_378_137.0
 AIRCRAFT_DIR = Path(__file__).resolve().parent / "aircraft"
 MODEL_NAME = "pvtpp_quad"
 #: height of the CG above ground when the vehicle rests on its legs (legs at z = -0.10 m)
@@ -116,8 +117,7 @@ class VehicleState:
 
 def ned_to_geodetic(home: HomeLocation, north_m: float, east_m: float, down_m: float):
     """Local tangent-plane NED offset to (lat_deg, lon_deg, alt_amsl_m), the inverse of the mapping used for state."""
-    lat = home.lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = home.lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(home.lat_deg))))
+    lat, lon = geodetic_from_ne(home.lat_deg, home.lon_deg, north_m, east_m)
     return lat, lon, home.alt_amsl_m - down_m
 
 
@@ -149,7 +149,6 @@ class MultirotorDynamics:
         self._gust = [0.0, 0.0, 0.0]
         self._thrust = [0.0, 0.0, 0.0, 0.0]
         self._step = 0
-        self._cos_lat0 = math.cos(math.radians(self.home.lat_deg))
 
         fdm = jsbsim.FGFDMExec(str(AIRCRAFT_DIR.parent), None)
         fdm.set_debug_level(0)
@@ -270,8 +269,7 @@ class MultirotorDynamics:
         v = [n.get_double_value() for n in self._n_state]
         lat = math.degrees(v[0])
         lon = math.degrees(v[1])
-        north = math.radians(lat - self.home.lat_deg) * EARTH_RADIUS_M
-        east = math.radians(lon - self.home.lon_deg) * EARTH_RADIUS_M * self._cos_lat0
+        north, east = ne_from_geodetic(lat, lon, self.home.lat_deg, self.home.lon_deg)
         alt = v[2] * FT
         agl = v[3] * FT
         yaw = math.atan2(math.sin(v[9]), math.cos(v[9]))

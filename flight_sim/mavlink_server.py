@@ -29,6 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from companion.mavlink_ids import COMPONENT_AUTOPILOT
 from flight_sim.autopilot import CommandRejected, FlightMode, Setpoint
 from flight_sim.dynamics import VehicleState
 from flight_sim.gimbal import euler_to_quaternion, quaternion_to_euler
@@ -40,7 +41,7 @@ __all__ = ["MavlinkLink", "ReceivedMessage", "VehicleMavlink"]
 log = logging.getLogger(__name__)
 
 SYSID = 1
-COMP_AUTOPILOT = 1
+COMP_AUTOPILOT = COMPONENT_AUTOPILOT
 COMP_GIMBAL = 154
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED

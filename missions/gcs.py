@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from companion.mavlink_ids import COMPONENT_CAMERA
 from pvtpp.clock import Clock
 
 __all__ = ["AckResult", "GcsLink", "MissionError"]
@@ -23,7 +24,6 @@ log = logging.getLogger(__name__)
 GCS_SYSID = 255
 GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER, what ground stations use
 AUTOPILOT_COMPID = 1
-CAMERA_COMPID = 100
 
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
@@ -99,7 +99,7 @@ class GcsLink:
         n = 0
         for conn, peer, want_comp in (
             (self.autopilot, self.ap_peer, AUTOPILOT_COMPID),
-            (self.camera, self.cam_peer, CAMERA_COMPID),
+            (self.camera, self.cam_peer, COMPONENT_CAMERA),
         ):
             while True:
                 msg = conn.recv_match(blocking=False)

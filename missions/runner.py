@@ -34,6 +34,11 @@ from typing import Any
 
 import yaml
 
+from companion.mavlink_ids import (
+    COMPONENT_CAMERA,
+    COMPONENT_ONBOARD_COMPUTER,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+)
 from missions.gcs import GCS_COMPID, GCS_SYSID, MissionError
 from missions.procs import ChildExited, ManagedProcess, Supervisor
 from missions.spec import MissionSpec, load_spec, spec_to_dict, validate_spec
@@ -55,7 +60,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 COMPANION_SYSID = 1
-COMPANION_COMPID = 191  # the companion's vehicle link (MAV_COMP_ID_ONBOARD_COMPUTER)
 
 SUMMARY = "summary.json"
 RAW_VIDEO = "camera_raw.mp4"
@@ -142,7 +146,7 @@ def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerO
             "--control-hz",
             "50",
             "--lockstep-participant",
-            f"companion={COMPANION_SYSID}:{COMPANION_COMPID}",
+            f"companion={COMPANION_SYSID}:{COMPONENT_ONBOARD_COMPUTER}",
             "--lockstep-participant",
             f"mission={GCS_SYSID}:{GCS_COMPID}",
         ]
@@ -266,7 +270,6 @@ class _CameraCommand:
     tries: int = 1
 
 
-MAV_RESULT_TEMPORARILY_REJECTED = 1
 CAMERA_RETRIES = 5
 
 
@@ -353,7 +356,6 @@ class Flight:
 
     def flush_camera(self) -> None:
         """Send the queued camera commands in order; one that cannot go out yet stops the flush."""
-        from missions.gcs import CAMERA_COMPID
 
         while self._camera_queue:
             cmd = self._camera_queue[0]
@@ -361,7 +363,7 @@ class Flight:
             if since is None:
                 return
             self._camera_queue.pop(0)
-            self._expect_ack(cmd.what, cmd.command, CAMERA_COMPID, since, cmd.allow_fail)
+            self._expect_ack(cmd.what, cmd.command, COMPONENT_CAMERA, since, cmd.allow_fail)
             self._acks[-1].resend = cmd
 
     @staticmethod

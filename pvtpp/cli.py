@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from pvtpp import __version__
-from pvtpp.cliutil import add_subcommands, make_parser, run
+from pvtpp.cliutil import make_tool_parser, run
 from pvtpp.registries import ALL
 
 #: modules that add sub-commands; each must import its heavy dependencies lazily
@@ -26,13 +26,14 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser, sub = make_parser("pvtpp", __doc__.splitlines()[0], __version__)
+def _add_list(sub) -> None:
     p = sub.add_parser("list", help="list registered trackers, predictors, datasets and latency profiles")
     p.add_argument("registry", nargs="?", choices=sorted(ALL), help="only this registry")
     p.set_defaults(func=_cmd_list)
-    add_subcommands(sub, SUBCOMMAND_MODULES)
-    return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    return make_tool_parser("pvtpp", __doc__, __version__, SUBCOMMAND_MODULES, extra=_add_list)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,7 +6,8 @@ import argparse
 import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from pvtpp.config import ConfigError
 from pvtpp.registry import UnknownEntryError
@@ -30,6 +31,22 @@ def add_subcommands(sub: object, modules: Sequence[str]) -> None:
     """Each module exposes ``add_parser(subparsers)`` and sets ``func`` on its parser."""
     for name in modules:
         importlib.import_module(name).add_parser(sub)
+
+
+def make_tool_parser(
+    prog: str,
+    doc: str,
+    version: str,
+    modules: Sequence[str],
+    extra: Callable[[Any], None] | None = None,
+) -> argparse.ArgumentParser:
+    """The parser of a tool: its description is ``doc``'s first line, its sub-commands come from
+    ``modules`` (and ``extra(subparsers)``, for a tool's own small commands)."""
+    parser, sub = make_parser(prog, doc.splitlines()[0], version)
+    if extra is not None:
+        extra(sub)
+    add_subcommands(sub, modules)
+    return parser
 
 
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:

@@ -24,6 +24,7 @@ import math
 import os
 
 from companion.control import GimbalSetpoint, VelocitySetpoint
+from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.safety import all_finite
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 
@@ -32,7 +33,6 @@ log = logging.getLogger(__name__)
 TYPE_MASK_VELOCITY_YAW_RATE = 1479  # 0x05C7: ignore position, acceleration, yaw; use velocity + yaw rate
 PX4_MAIN_MODE_OFFBOARD = 6
 ARDUPILOT_COPTER_GUIDED = 4
-COMPONENT_ONBOARD_COMPUTER = 191
 
 
 def _mavutil():
@@ -100,7 +100,7 @@ class MavlinkVehicleLink(VehicleLink):
             )
         self.received_types: dict[str, int] = {}
         self.camera_inbox = None  # set by a CameraComponent sharing this link
-        self.camera_component_id = 100
+        self.camera_component_id = COMPONENT_CAMERA
         log.info("vehicle link %s as %d/%d", url, system_id, component_id)
 
     # ----- receive ---------------------------------------------------------------------------------
