@@ -22,7 +22,12 @@ def setup_logging(verbose: int = 0) -> None:
 def make_parser(prog: str, description: str, version: str) -> tuple[argparse.ArgumentParser, object]:
     parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--version", action="version", version=f"{prog} {version}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="debug logging")
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="debug logging (anywhere on the line)"
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="print the traceback of an error (anywhere on the line)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     return parser, sub
 
@@ -49,16 +54,77 @@ def make_tool_parser(
     return parser
 
 
+#: flags of every tool that may stand anywhere on the command line, not only before the sub-command
+_GLOBAL_FLAGS = {
+    "-v": ("verbose", 1),
+    "-vv": ("verbose", 2),
+    "--verbose": ("verbose", 1),
+    "--debug": ("debug", 1),
+}
+
+#: errors that mean "the input was bad" (a file, a value, a config): one line and exit status 2
+BAD_INPUT_ERRORS: tuple[type[BaseException], ...] = (ConfigError, UnknownEntryError, ValueError, OSError)
+
+
+def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], dict[str, int]]:
+    """Take the global flags out of ``argv`` wherever they stand (up to a ``--``)."""
+    rest: list[str] = []
+    found = {"verbose": 0, "debug": 0}
+    args = list(argv)
+    for i, tok in enumerate(args):
+        if tok == "--":
+            rest.extend(args[i:])
+            break
+        if tok in _GLOBAL_FLAGS:
+            name, n = _GLOBAL_FLAGS[tok]
+            found[name] += n
+        else:
+            rest.append(tok)
+    return rest, found
+
+
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+    """Parse, set up logging, run the sub-command.
+
+    Expected errors (bad input: a config, a file, a value, an unknown id) print one line
+    ``prog: error: ...`` and return 2; anything else prints one line and returns 1. ``--debug``
+    (anywhere on the line) lets the exception through with its traceback.
+    """
+    argv, flags = _split_global_flags(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
-    setup_logging(args.verbose)
+    verbose = args.verbose + flags["verbose"]
+    debug = bool(args.debug or flags["debug"])
+    setup_logging(verbose)
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()
         return 2
     try:
         return int(func(args) or 0)
-    except (ConfigError, UnknownEntryError) as exc:
-        # bad configuration or an unknown registry id: a clear message, not a traceback
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{parser.prog}: interrupted", file=sys.stderr)
+        return 130
+    except BAD_INPUT_ERRORS as exc:
+        if debug:
+            raise
+        print(f"{parser.prog}: error: {_message(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        if debug:
+            raise
+        print(
+            f"{parser.prog}: internal error: {type(exc).__name__}: {_message(exc)} "
+            "(run again with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _message(exc: BaseException) -> str:
+    """The exception's text on one line, at most 500 characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
+        text = f"{exc.filename}: {text}"
+    return text if len(text) <= 500 else f"{text[:497]}..."

@@ -21,9 +21,67 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 
 import yaml
 
-__all__ = ["ConfigError", "apply_overrides", "from_dict", "load_config", "parse_override", "to_dict"]
+__all__ = [
+    "ConfigError",
+    "apply_overrides",
+    "from_dict",
+    "load_config",
+    "parse_override",
+    "safe_yaml",
+    "short_repr",
+    "to_dict",
+]
 
 T = TypeVar("T")
+
+#: how much of a bad value an error message quotes
+_REPR_CHARS = 80
+
+
+def short_repr(value: Any, limit: int = _REPR_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters, so that an error message stays one readable line.
+
+    Containers are not expanded past the limit (a hostile file cannot make a message large).
+    """
+    if isinstance(value, (list, tuple, dict, set, frozenset)) and len(value) > limit:
+        return f"<{type(value).__name__} of {len(value)} items>"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """A safe loader that refuses anchors and aliases: configs never need them, and an alias
+    chain of a few hundred bytes expands to gigabytes (the "billion laughs")."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            what = "aliases (*name)"
+        elif getattr(event, "anchor", None) is not None:
+            what = "anchors (&name)"
+        else:
+            return super().compose_node(parent, index)
+        raise yaml.composer.ComposerError(
+            None, None, f"{what} are not allowed in configuration files", event.start_mark
+        )
+
+
+def safe_yaml(text: str, source: str) -> Any:
+    """Parse YAML (or JSON) text from ``source`` with the safe loader, anchors and aliases refused.
+
+    Raises :class:`ConfigError` naming the source and the line for anything that is not valid.
+    """
+    try:
+        return yaml.load(text, Loader=_NoAliasLoader)
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, "", f"not valid YAML: {_one_line(exc)}") from None
+    except RecursionError:
+        raise ConfigError(source, "", "not valid YAML: nested too deeply") from None
+
+
+def _one_line(exc: yaml.YAMLError) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 300 else f"{text[:297]}..."
 
 
 class ConfigError(ValueError):
@@ -33,7 +91,7 @@ class ConfigError(ValueError):
         self.source = source
         self.key = key
         self.problem = problem
-        where = f"key '{key}'" if key else "top level"
+        where = f"key '{key if len(key) <= 120 else key[:117] + '...'}'" if key else "top level"
         super().__init__(f"{source}: {where}: {problem}")
 
 
@@ -61,25 +119,29 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
                 return _convert(arg, value, source, key)
             except ConfigError as exc:
                 errors.append(exc.problem)
-        raise ConfigError(source, key, f"expected {_type_name(tp)}, got {value!r} ({'; '.join(errors)})")
+        raise ConfigError(
+            source, key, f"expected {_type_name(tp)}, got {short_repr(value)} ({'; '.join(errors)})"
+        )
     if origin is Literal:
         allowed = get_args(tp)
         if value not in allowed:
-            raise ConfigError(source, key, f"must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+            raise ConfigError(
+                source, key, f"must be one of {', '.join(map(repr, allowed))}, got {short_repr(value)}"
+            )
         return value
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, Mapping):
-            raise ConfigError(source, key, f"expected a mapping for {tp.__name__}, got {value!r}")
+            raise ConfigError(source, key, f"expected a mapping for {tp.__name__}, got {short_repr(value)}")
         return from_dict(tp, value, source=source, prefix=key)
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         try:
             return tp(value)
         except ValueError:
             allowed = ", ".join(repr(m.value) for m in tp)
-            raise ConfigError(source, key, f"must be one of {allowed}, got {value!r}") from None
+            raise ConfigError(source, key, f"must be one of {allowed}, got {short_repr(value)}") from None
     if origin in (list, tuple, set, frozenset) or tp in (list, tuple):
         if isinstance(value, (str, bytes)) or not isinstance(value, Iterable) or isinstance(value, Mapping):
-            raise ConfigError(source, key, f"expected a list, got {value!r}")
+            raise ConfigError(source, key, f"expected a list, got {short_repr(value)}")
         items = list(value)
         args = get_args(tp)
         if origin is tuple and args and not (len(args) == 2 and args[1] is Ellipsis):
@@ -91,7 +153,7 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
         return (origin or tp)(conv) if (origin or tp) is not list else conv
     if origin is dict or tp is dict:
         if not isinstance(value, Mapping):
-            raise ConfigError(source, key, f"expected a mapping, got {value!r}")
+            raise ConfigError(source, key, f"expected a mapping, got {short_repr(value)}")
         args = get_args(tp) or (Any, Any)
         return {
             _convert(args[0], k, source, _join(key, str(k))): _convert(args[1], v, source, _join(key, str(k)))
@@ -100,11 +162,11 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     if tp is bool:
         if isinstance(value, bool):
             return value
-        raise ConfigError(source, key, f"expected true or false, got {value!r}")
+        raise ConfigError(source, key, f"expected true or false, got {short_repr(value)}")
     if tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
-        raise ConfigError(source, key, f"expected an integer, got {value!r}")
+        raise ConfigError(source, key, f"expected an integer, got {short_repr(value)}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             v = float(value)
@@ -113,15 +175,15 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
             return v
         if isinstance(value, str) and value.strip().lower() in ("inf", "+inf", ".inf", "-inf", "-.inf"):
             return float(value.replace(".", ""))
-        raise ConfigError(source, key, f"expected a number, got {value!r}")
+        raise ConfigError(source, key, f"expected a number, got {short_repr(value)}")
     if tp is str:
         if isinstance(value, str):
             return value
-        raise ConfigError(source, key, f"expected a string, got {value!r}")
+        raise ConfigError(source, key, f"expected a string, got {short_repr(value)}")
     if tp is Path:
         if isinstance(value, (str, Path)):
             return Path(value)
-        raise ConfigError(source, key, f"expected a path, got {value!r}")
+        raise ConfigError(source, key, f"expected a path, got {short_repr(value)}")
     raise ConfigError(source, key, f"unsupported field type {_type_name(tp)}")
 
 
@@ -160,9 +222,9 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not sep or not key.strip():
         raise ConfigError("--set", text, "an override must look like a.b=value")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError as exc:
-        raise ConfigError("--set", key, f"cannot parse value {raw!r}: {exc}") from exc
+        value = safe_yaml(raw, "--set") if raw.strip() else ""
+    except ConfigError as exc:
+        raise ConfigError("--set", key, f"cannot parse value {short_repr(raw)}: {exc.problem}") from None
     return key.strip().split("."), value
 
 
@@ -195,10 +257,7 @@ def load_config(cls: type[T], path: str | Path | None = None, overrides: Iterabl
             text = Path(path).read_text()
         except OSError as exc:
             raise ConfigError(source, "", f"cannot read file: {exc.strerror}") from exc
-        try:
-            loaded = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError(source, "", f"not valid YAML: {exc}") from exc
+        loaded = safe_yaml(text, source)
         if loaded is None:
             loaded = {}
         if not isinstance(loaded, dict):

@@ -68,3 +68,42 @@ def test_bad_override_and_bad_yaml(tmp_path):
         load_config(Spec, _write(tmp_path, "name: [unclosed\n"))
     with pytest.raises(ConfigError, match="cannot read"):
         load_config(Spec, tmp_path / "missing.yaml")
+
+
+# the "billion laughs": 9 levels of 9 aliases, a few hundred bytes that expand to 9**9 strings
+ALIAS_BOMB = "\n".join(
+    ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
+    + [f"{c}: &{c} [{', '.join(['*' + p] * 9)}]" for p, c in zip("abcdefgh", "bcdefghi")]
+    + ["name: *i"]
+)
+
+
+def test_alias_bomb_is_refused_at_once_with_the_line(tmp_path):
+    assert len(ALIAS_BOMB) < 600
+    with pytest.raises(ConfigError) as exc:
+        load_config(Spec, _write(tmp_path, ALIAS_BOMB))
+    msg = str(exc.value)
+    assert "spec.yaml" in msg and "not allowed" in msg and "line 1" in msg
+    assert len(msg) < 600
+
+
+def test_a_plain_anchor_is_refused_too(tmp_path):
+    with pytest.raises(ConfigError, match="anchors"):
+        load_config(Spec, _write(tmp_path, "name: &n x\n"))
+
+
+def test_error_messages_quote_bad_values_briefly(tmp_path):
+    big = "[" + ", ".join(["1"] * 5000) + "]"
+    with pytest.raises(ConfigError) as exc:
+        load_config(Spec, _write(tmp_path, f"name: n\nseed: {big}\n"))
+    msg = str(exc.value)
+    assert "key 'seed'" in msg and "expected an integer" in msg and "<list of 5000 items>" in msg
+    assert len(msg) < 200
+    with pytest.raises(ConfigError) as exc:
+        load_config(Spec, _write(tmp_path, f"name: n\nseed: '{'x' * 10000}'\n"))
+    assert len(str(exc.value)) < 200 and "..." in str(exc.value)
+
+
+def test_override_values_are_parsed_without_aliases():
+    with pytest.raises(ConfigError, match="aliases"):
+        load_config(Spec, None, ["name=*x"])

@@ -1,0 +1,66 @@
+"""The tools' shared entry point: one-line errors, exit codes, global flags anywhere."""
+
+import pytest
+
+from pvtpp.cliutil import make_parser, run
+from pvtpp.config import ConfigError
+
+
+def _tool(raise_exc):
+    parser, sub = make_parser("tool", "a test tool", "1.0")
+    p = sub.add_parser("go")
+    p.add_argument("--name", default="x")
+
+    def go(args):
+        if raise_exc is not None:
+            raise raise_exc
+        return 0
+
+    p.set_defaults(func=go)
+    return parser
+
+
+@pytest.mark.parametrize(
+    "exc, code, text",
+    [
+        (
+            ConfigError("spec.yaml", "control.altitude_m", "must be positive"),
+            2,
+            "spec.yaml: key 'control.altitude_m'",
+        ),
+        (ValueError("bad checkpoint 'x.pt'"), 2, "bad checkpoint 'x.pt'"),
+        (FileNotFoundError(2, "No such file or directory", "missing.yaml"), 2, "missing.yaml"),
+        (RuntimeError("the server\nwent away"), 1, "internal error: RuntimeError: the server went away"),
+    ],
+)
+def test_errors_are_one_line_with_the_right_exit_code(capsys, exc, code, text):
+    assert run(_tool(exc), ["go"]) == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("tool: ") and text in err
+    assert "Traceback" not in err
+    if code == 1:
+        assert "--debug" in err
+
+
+def test_debug_anywhere_on_the_line_lets_the_traceback_through():
+    with pytest.raises(ValueError, match="boom"):
+        run(_tool(ValueError("boom")), ["go", "--name", "y", "--debug"])
+
+
+def test_verbose_after_the_sub_command_sets_debug_logging(monkeypatch):
+    levels = []
+    monkeypatch.setattr("pvtpp.cliutil.setup_logging", lambda v: levels.append(v))
+    assert run(_tool(None), ["go", "-v"]) == 0
+    assert run(_tool(None), ["-v", "go"]) == 0
+    assert run(_tool(None), ["go"]) == 0
+    assert levels == [1, 1, 0]
+
+
+def test_a_double_dash_ends_the_global_flags(capsys):
+    parser, sub = make_parser("tool", "t", "1")
+    p = sub.add_parser("echo")
+    p.add_argument("rest", nargs="*")
+    seen = []
+    p.set_defaults(func=lambda a: seen.append(a.rest))
+    assert run(parser, ["echo", "--", "--debug"]) == 0
+    assert seen == [["--debug"]]
