@@ -1,16 +1,22 @@
-"""Lockstep with ``flight_sim``: the simulator's ticks drive the companion's virtual clock.
+"""Lockstep with ``flight_sim``: the simulator's ticks drive its participants (the companion, the
+mission's ground station), one :class:`LockstepParticipant` each.
 
 Protocol (per tick): the sim publishes the camera frames (and ground truth) with exposure in
-``(t_prev, t]``, then ``LockstepTick(tick_index, t_ns, frames_in_tick, n_mavlink)``. The companion
-waits until it holds those frames (and their ground truth, one message per frame, when the
-flight log records it) and the ``n_mavlink`` MAVLink messages the sim sent on its link
-since the previous tick, sets its :class:`~pvtpp.clock.VirtualClock` to ``t``, runs one
-:meth:`Companion.step` (tracker results become available according to the emulated latency),
-sends the MAVLink messages it issues at ``t`` and publishes ``LockstepDone(tick_index,
-n_mavlink_sent, participant_id)`` on ``keys().done(participant)``.
+``(t_prev, t]``, then ``LockstepTick(tick_index, t_ns, frames_in_tick, n_mavlink)``. A participant
+receives the ticks in order (a lost tick is an error), does its work for the tick and publishes
+``LockstepDone(tick_index, n_mavlink_sent, participant_id)`` on ``keys().done(participant)``; the sim
+waits for every participant's done before the next tick. What a participant does per tick is a
+:class:`TickHandler`:
 
-Nothing here depends on wall time except the stall guard (``timeout_s``): a run with the same
-scenario, seed and latency profile gives the same flight log, bit for bit.
+* the companion (:class:`LockstepDriver`) waits until it holds the tick's frames (and their ground
+  truth, one message per frame, when the flight log records it) and the ``n_mavlink`` MAVLink
+  messages the sim sent on its link since the previous tick, sets its
+  :class:`~pvtpp.clock.VirtualClock` to ``t``, runs one :meth:`Companion.step` (tracker results
+  become available according to the emulated latency) and announces the MAVLink messages it sent;
+* the mission's ground station (``missions.drive``) steps its flight state machine.
+
+Nothing here depends on wall time except the stall guards: a run with the same scenario, seed and
+latency profile gives the same flight log, bit for bit.
 """
 
 from __future__ import annotations
@@ -18,29 +24,160 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
 from companion.app import Companion
+from companion.vehicle.base import LinkError
 from companion.wire import LockstepDone, LockstepTick, WireError, keys
 from pvtpp.clock import VirtualClock
+
+__all__ = [
+    "LockstepDriver",
+    "LockstepError",
+    "LockstepParticipant",
+    "LockstepStats",
+    "TickHandler",
+    "TickReply",
+]
 
 log = logging.getLogger(__name__)
 
 
 class LockstepError(RuntimeError):
-    """The sim and the companion disagree (missing frames or messages, a tick out of order)."""
+    """The sim and a participant disagree (missing frames or messages, a tick out of order)."""
 
 
 @dataclass
 class LockstepStats:
+    """Counts of one participant: ticks answered, frames and MAVLink messages the ticks announced
+    (all ticks received, in order), MAVLink messages the participant announced sending."""
+
     ticks: int = 0
     frames_expected: int = 0
     mavlink_expected: int = 0
     mavlink_sent: int = 0
 
 
-class LockstepDriver:
+@dataclass(frozen=True)
+class TickReply:
+    """A handler's answer to a tick: the MAVLink messages it sent at the tick (announced in the
+    done) and whether it has finished (the participant stops after answering)."""
+
+    n_mavlink_sent: int = 0
+    finished: bool = False
+
+
+class TickHandler(ABC):
+    """What a participant does per tick."""
+
+    @abstractmethod
+    def on_tick(self, tick: LockstepTick, stats: LockstepStats) -> TickReply | None:
+        """Do the tick's work (``stats`` already counts this tick's frames and messages); None: the
+        tick was answered before it arrived (see :meth:`LockstepParticipant.answer`), skip it."""
+
+    def on_quiet(self) -> bool:
+        """No tick arrived within the participant's wait: True to wait on, False to stop (default:
+        the sim stopped). May raise to fail the run."""
+        return False
+
+
+class LockstepParticipant:
+    """One participant of the simulator's lockstep: receives the ticks, checks their order, counts
+    what they announce, lets a :class:`TickHandler` do the work and publishes the done.
+
+    ``listen=False`` declares only the done publisher (the sim sees the participant) and leaves
+    listening to the ticks to :meth:`listen`, for a participant that must not make the sim start.
+    """
+
+    def __init__(
+        self,
+        session: Any,
+        *,
+        participant: str,
+        participant_id: int,
+        wait_s: float,
+        namespace: str = "pvtpp",
+        listen: bool = True,
+    ) -> None:
+        self.participant_id = participant_id
+        self.wait_s = wait_s
+        self.stats = LockstepStats()
+        self._session = session
+        self._keys = keys(namespace)
+        self._ticks: queue.Queue[bytes] = queue.Queue()
+        self._sub: Any = None
+        self._last_tick: int | None = None
+        if listen:
+            self.listen()
+        self._pub = session.declare_publisher(self._keys.done(participant))
+
+    @property
+    def sim_listening(self) -> bool:
+        """The simulator's lockstep subscribes to this participant's done (it waits for it)."""
+        return bool(self._pub.matching_status.matching)
+
+    def listen(self) -> None:
+        """Start receiving ticks (the simulator starts ticking once someone listens)."""
+        if self._sub is None:
+            self._sub = self._session.declare_subscriber(
+                self._keys.tick, lambda s: self._ticks.put(s.payload.to_bytes())
+            )
+
+    def answer(self, tick_index: int, n_mavlink_sent: int = 0) -> LockstepDone:
+        done = LockstepDone(tick_index, n_mavlink_sent, self.participant_id)
+        self._pub.put(done.pack())
+        return done
+
+    def _receive(self, payload: bytes) -> LockstepTick:
+        try:
+            tick = LockstepTick.unpack(payload)
+        except WireError as exc:
+            raise LockstepError(f"bad tick payload: {exc}") from exc
+        if self._last_tick is not None and tick.tick_index != self._last_tick + 1:
+            raise LockstepError(f"tick {tick.tick_index} after tick {self._last_tick}: a tick was lost")
+        self._last_tick = tick.tick_index
+        self.stats.frames_expected += tick.frames_in_tick
+        self.stats.mavlink_expected += tick.n_mavlink
+        return tick
+
+    def run(
+        self, handler: TickHandler, stop: threading.Event | None = None, max_ticks: int | None = None
+    ) -> LockstepStats:
+        """Answer ticks until ``stop`` is set, ``max_ticks`` were answered, the handler finished, or
+        no tick came within ``wait_s`` and the handler's :meth:`~TickHandler.on_quiet` says stop."""
+        self.listen()
+        stop = stop or threading.Event()
+        while not stop.is_set() and (max_ticks is None or self.stats.ticks < max_ticks):
+            try:
+                payload = self._ticks.get(timeout=self.wait_s)
+            except queue.Empty:
+                if handler.on_quiet():
+                    continue
+                break
+            tick = self._receive(payload)
+            reply = handler.on_tick(tick, self.stats)
+            if reply is None:
+                continue
+            self.answer(tick.tick_index, reply.n_mavlink_sent)
+            self.stats.ticks += 1
+            self.stats.mavlink_sent += reply.n_mavlink_sent
+            if reply.finished:
+                break
+        return self.stats
+
+    def close(self) -> None:
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+        self._pub.undeclare()
+
+
+class LockstepDriver(TickHandler):
+    """The companion as a lockstep participant: per tick, wait for the tick's frames, ground truth
+    and MAVLink messages, set the virtual clock, run one :meth:`Companion.step`."""
+
     def __init__(
         self,
         companion: Companion,
@@ -55,84 +192,65 @@ class LockstepDriver:
     ) -> None:
         if not isinstance(clock, VirtualClock):
             raise TypeError("lockstep needs a VirtualClock")
-        if not callable(getattr(companion.vehicle, "wait_received", None)):
-            # fail before the first tick, not at the first tick that carries MAVLink
+        vehicle = companion.vehicle
+        try:  # fail before the first tick, not at the first tick that carries MAVLink
+            vehicle.wait_received(vehicle.n_received, clock.now_s(), 0.0)
+        except LinkError as exc:
             raise LockstepError(
-                f"{type(companion.vehicle).__name__} cannot be a lockstep participant: it does not "
-                "count the MAVLink messages it receives (wait_received); use the pymavlink link"
-            )
+                f"{type(vehicle).__name__} cannot be a lockstep participant: it does not "
+                f"count the MAVLink messages it receives ({exc}); use the pymavlink link"
+            ) from None
         self.companion = companion
         self.clock = clock
         self.timeout_s = timeout_s
-        self.participant_id = participant_id
-        self.stats = LockstepStats()
         self.wait_ground_truth = wait_ground_truth and companion.ground_truth is not None
         self._gt_base = companion.ground_truth.n_received if self.wait_ground_truth else 0
-        self._ticks: queue.Queue[bytes] = queue.Queue()
-        k = keys(namespace)
-        self._sub = session.declare_subscriber(k.tick, lambda s: self._ticks.put(s.payload.to_bytes()))
-        self._pub = session.declare_publisher(k.done(participant))
-        self._last_tick: int | None = None
-        self._mav_base = companion.vehicle.n_received
-        self._frames_base = getattr(companion.source, "n_arrived", 0)
+        self.participant = LockstepParticipant(
+            session,
+            participant=participant,
+            participant_id=participant_id,
+            wait_s=timeout_s,
+            namespace=namespace,
+        )
+        self._mav_base = vehicle.n_received
+        self._frames_base = companion.source.n_arrived
 
-    def handle(self, tick: LockstepTick) -> LockstepDone:
+    @property
+    def stats(self) -> LockstepStats:
+        return self.participant.stats
+
+    def on_tick(self, tick: LockstepTick, stats: LockstepStats) -> TickReply:
         comp = self.companion
-        if self._last_tick is not None and tick.tick_index != self._last_tick + 1:
-            raise LockstepError(f"tick {tick.tick_index} after tick {self._last_tick}: a tick was lost")
-        self._last_tick = tick.tick_index
-        self.stats.frames_expected += tick.frames_in_tick
-        self.stats.mavlink_expected += tick.n_mavlink
         n0 = comp.vehicle.n_sent  # replies sent while reading the tick's messages count too
         src = comp.source
-        if hasattr(src, "wait_arrived"):
-            want = self._frames_base + self.stats.frames_expected
-            if not src.wait_arrived(want, self.timeout_s):
-                raise LockstepError(
-                    f"tick {tick.tick_index}: {src.n_arrived} frames arrived, expected {want}"
-                )
+        want = self._frames_base + stats.frames_expected
+        if not src.wait_arrived(want, self.timeout_s):
+            raise LockstepError(f"tick {tick.tick_index}: {src.n_arrived} frames arrived, expected {want}")
         if self.wait_ground_truth:
-            want = self._gt_base + self.stats.frames_expected  # one GroundTruth per frame
+            want = self._gt_base + stats.frames_expected  # one GroundTruth per frame
             if not comp.ground_truth.wait_received(want, self.timeout_s):
                 raise LockstepError(
                     f"tick {tick.tick_index}: {comp.ground_truth.n_received} ground-truth messages, expected {want} "
                     "(set lockstep.wait_ground_truth=false for a sim without ground truth)"
                 )
         if tick.n_mavlink:
-            wait = getattr(comp.vehicle, "wait_received", None)
-            if wait is None:
-                raise LockstepError(f"{type(comp.vehicle).__name__} cannot count messages for lockstep")
-            want = self._mav_base + self.stats.mavlink_expected
-            if not wait(want, self.clock.now_s(), self.timeout_s):
+            want = self._mav_base + stats.mavlink_expected
+            if not comp.vehicle.wait_received(want, self.clock.now_s(), self.timeout_s):
                 raise LockstepError(
                     f"tick {tick.tick_index}: {comp.vehicle.n_received - self._mav_base} MAVLink messages "
-                    f"received, expected {self.stats.mavlink_expected}"
+                    f"received, expected {stats.mavlink_expected}"
                 )
         self.clock.set_ns(tick.t_ns)
         comp.step()
-        n = comp.vehicle.n_sent - n0
-        self.stats.ticks += 1
-        self.stats.mavlink_sent += n
-        done = LockstepDone(tick.tick_index, n, self.participant_id)
-        self._pub.put(done.pack())
-        return done
+        return TickReply(comp.vehicle.n_sent - n0)
+
+    def on_quiet(self) -> bool:
+        log.info("no lockstep tick for %.0f s: the sim stopped", self.timeout_s)
+        return False
 
     def run(self, stop: threading.Event | None = None, max_ticks: int | None = None) -> LockstepStats:
         """Handle ticks until ``stop`` is set, ``max_ticks`` were handled, or the sim goes quiet."""
-        stop = stop or threading.Event()
-        while not stop.is_set() and (max_ticks is None or self.stats.ticks < max_ticks):
-            try:
-                payload = self._ticks.get(timeout=self.timeout_s)
-            except queue.Empty:
-                log.info("no lockstep tick for %.0f s: the sim stopped", self.timeout_s)
-                break
-            try:
-                tick = LockstepTick.unpack(payload)
-            except WireError as exc:
-                raise LockstepError(f"bad tick payload: {exc}") from exc
-            self.handle(tick)
-        return self.stats
+        return self.participant.run(self, stop, max_ticks)
 
     def close(self) -> None:
-        self._sub.undeclare()
-        self._pub.undeclare()
+        self.participant.close()

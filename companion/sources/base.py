@@ -142,6 +142,18 @@ class FrameSource(ABC):
         if n <= 3:
             log.warning("frame %s skipped: payload does not decode: %s", frame_hint, exc)
 
+    @property
+    def n_arrived(self) -> int:
+        """Payloads that arrived so far, including ones that will not decode (lockstep counts them
+        against the frames the simulator announced). A source that reads its frames on demand (a
+        file, a device) has none arriving on their own: 0."""
+        return 0
+
+    def wait_arrived(self, n: int, timeout_s: float) -> bool:
+        """Block (wall time) until ``n`` payloads have arrived in total; False on timeout. A source
+        that reads its frames on demand has nothing to wait for: True."""
+        return True
+
     def exhausted(self) -> bool:
         """True when a finite source (a file, a replay) has no more frames."""
         return False

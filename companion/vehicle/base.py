@@ -129,6 +129,12 @@ class VehicleLink(ABC):
         for the mode again until :meth:`disengage` ends the engagement.
         """
 
+    def wait_received(self, n_total: int, now_s: float, timeout_s: float) -> bool:
+        """Block (wall time, as a stall guard) until ``n_total`` messages were received in all,
+        handling each as :meth:`poll` would (at ``now_s``); False on timeout. Lockstep needs it.
+        A link that does not see the messages it receives one by one cannot: LinkError."""
+        raise LinkError(f"{type(self).__name__} cannot wait for the MAVLink messages it receives")
+
     def disengage(self) -> None:  # noqa: B027 - optional
         """End the current engagement; the next :meth:`engage` starts a new mode handshake."""
 

@@ -18,6 +18,7 @@ from companion.groundtruth import GroundTruthFeed
 from companion.lockstep import LockstepDriver
 from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.sources.zenoh_stream import ZenohFrameSource
+from companion.vehicle.base import LinkError, VehicleLink
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from companion.wire import (
     FrameEncoding,
@@ -220,12 +221,42 @@ def test_mavsdk_backend_with_lockstep_fails_at_start_up_saying_why(tmp_path, cap
     assert from_dict(CompanionConfig, {"vehicle": {"backend": "mavsdk"}}).vehicle.backend == "mavsdk"
 
 
+class _LinkWithoutCounts(VehicleLink):
+    """A link that keeps the base class's ``wait_received`` (as the MAVSDK backend does)."""
+
+    def poll(self, now_s: float) -> None:
+        pass
+
+    def heartbeat(self, now_s: float) -> None:
+        pass
+
+    def send_velocity(self, sp, now_s: float) -> None:
+        pass
+
+    def send_gimbal(self, sp, now_s: float) -> None:
+        pass
+
+    def take_gimbal_control(self, now_s: float) -> None:
+        pass
+
+    def engage(self, now_s: float) -> None:
+        pass
+
+
 def test_lockstep_driver_refuses_a_link_that_cannot_count_messages():
     from companion.lockstep import LockstepDriver, LockstepError
 
     class NoCounts:
-        vehicle = object()
+        vehicle = _LinkWithoutCounts()
         ground_truth = None
 
     with pytest.raises(LockstepError, match="cannot be a lockstep participant"):
         LockstepDriver(NoCounts(), session=None, clock=VirtualClock())
+
+
+def test_base_contracts_for_links_and_sources_that_cannot_wait():
+    with pytest.raises(LinkError, match="cannot wait"):
+        _LinkWithoutCounts().wait_received(0, 0.0, 0.0)
+    cam = SyntheticCamera(VirtualClock())  # frames are made on demand: none arrive, none to wait for
+    assert cam.n_arrived == 0
+    assert cam.wait_arrived(5, 0.0) is True
