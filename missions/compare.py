@@ -161,7 +161,8 @@ def default_run_fn(base_ports: int = 14540, zenoh_base: int = 7447, **opts: Any)
     """Fly with the real processes; run ``i`` of a grid uses its own block of ports."""
 
     def run(req: RunRequest) -> Mapping[str, Any]:
-        from missions.runner import RunnerOptions, RunnerPorts, run_mission
+        from missions.launch import RunnerOptions, RunnerPorts
+        from missions.runner import run_mission
 
         ports = RunnerPorts.block(base_ports + 10 * req.index, zenoh_base + req.index)
         return run_mission(req.spec, req.out_dir, RunnerOptions(ports=ports, **opts)).summary

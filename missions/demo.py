@@ -44,7 +44,8 @@ def _tracker_usable(name: str) -> str | None:
 
 def _cmd(args: argparse.Namespace) -> int:
     from missions.compare import compare, parse_list
-    from missions.runner import RunnerOptions, RunnerPorts, run_mission
+    from missions.launch import RunnerOptions, RunnerPorts
+    from missions.runner import run_mission
     from missions.spec import load_spec, validate_spec
     from pvtpp.config import ConfigError
 

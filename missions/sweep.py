@@ -45,7 +45,8 @@ class SweepJob:
 
 
 def fly_job(job: SweepJob) -> dict[str, Any]:
-    from missions.runner import RunnerOptions, RunnerPorts, run_mission
+    from missions.launch import RunnerOptions, RunnerPorts
+    from missions.runner import run_mission
 
     ports = RunnerPorts.block(job.mavlink_base, job.zenoh_port)
     return run_mission(job.spec, job.out_dir, RunnerOptions(ports=ports, **dict(job.options))).summary

@@ -11,8 +11,9 @@ import statistics
 import pytest
 
 from missions.demo import library_spec_path
+from missions.launch import RunnerOptions, RunnerPorts
 from missions.records import read_flight_log, read_forecasts, read_truth
-from missions.runner import RunnerOptions, RunnerPorts, run_mission
+from missions.runner import run_mission
 from missions.spec import load_spec, validate_spec
 
 FOLLOW_S = 8.0

@@ -2,9 +2,10 @@
 
 import json
 
+from missions.launch import RunnerOptions, RunnerPorts
 from missions.records import read_flight_log, read_truth
 from missions.report import compute_summary
-from missions.runner import RunnerOptions, RunnerPorts, run_mission
+from missions.runner import run_mission
 from missions.spec import ControlSpec, LatencySpec, MissionSpec, PredictorSpec, TrackerSpec
 from pvtpp.types import Box
 

@@ -145,7 +145,7 @@ def test_validate_cli_reports_bad_field_before_anything_starts(tmp_path):
 
 
 def test_geofence_radius_reaches_the_companion_config(tmp_path):
-    from missions.runner import RunnerPorts, check_companion_config, companion_config
+    from missions.launch import RunnerPorts, check_companion_config, companion_config
 
     spec = load_spec(
         _write(tmp_path, GOOD.replace("standoff_m: 20", "standoff_m: 20, geofence_radius_m: 400"))

@@ -1,0 +1,215 @@
+"""The mission's children: the ports and options of a run, the command lines and config files of
+``flight-sim serve`` and ``companion run``, and their start under the :class:`Supervisor`.
+
+A mission's target override goes to the simulator as a file in the run folder
+(``scenario_override.json``), named on its command line with ``--scenario-override``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from companion.mavlink_ids import COMPONENT_ONBOARD_COMPUTER
+from missions.gcs import GCS_COMPID, GCS_SYSID
+from missions.procs import ManagedProcess, Supervisor
+from missions.spec import MissionSpec
+
+__all__ = [
+    "FLIGHT_LOG",
+    "GROUND_TRUTH",
+    "RAW_VIDEO",
+    "SCENARIO_OVERRIDE",
+    "SUMMARY",
+    "RunnerOptions",
+    "RunnerPorts",
+    "check_companion_config",
+    "companion_argv",
+    "companion_config",
+    "sim_argv",
+    "start_companion",
+    "start_simulator",
+    "udp_url",
+]
+
+log = logging.getLogger(__name__)
+
+COMPANION_SYSID = 1
+
+# the files of a run folder
+SUMMARY = "summary.json"
+RAW_VIDEO = "camera_raw.mp4"
+FLIGHT_LOG = "flight_log.jsonl"
+GROUND_TRUTH = "ground_truth.jsonl"
+SCENARIO_OVERRIDE = "scenario_override.json"
+
+
+@dataclass(frozen=True)
+class RunnerPorts:
+    """Where the processes meet; distinct blocks let parallel runs share one machine."""
+
+    vehicle_port: int = 14540  # sim autopilot <-> companion vehicle link
+    gcs_port: int = 14550  # sim autopilot -> runner (GCS)
+    camera_port: int = 14551  # companion camera component -> runner (GCS)
+    zenoh_endpoint: str = "tcp/127.0.0.1:7447"  # the sim listens, companion and runner connect
+
+    @classmethod
+    def block(cls, mavlink_base: int, zenoh_port: int) -> RunnerPorts:
+        return cls(mavlink_base, mavlink_base + 1, mavlink_base + 2, f"tcp/127.0.0.1:{zenoh_port}")
+
+
+@dataclass(frozen=True)
+class RunnerOptions:
+    ports: RunnerPorts = field(default_factory=RunnerPorts)
+    python: str = sys.executable
+    connect_timeout_s: float = 90.0  # wall: start-up of both processes (imports, JSBSim, torch)
+    stall_timeout_s: float = 60.0  # wall: simulated time not advancing
+    ack_timeout_s: float = 30.0  # wall: waiting for a COMMAND_ACK
+    takeoff_timeout_sim_s: float = 60.0
+    land_timeout_sim_s: float = 30.0
+    acquire_timeout_sim_s: float = 30.0
+    camera_sync_timeout_s: float = 2.0  # wall: waiting for the companion's camera heartbeat (lockstep)
+    stop_timeout_s: float = 10.0
+    wait_landed: bool = True
+    autopilot: str = "px4"
+    extra_sim_args: tuple[str, ...] = ()
+    extra_companion_args: tuple[str, ...] = ()
+    lost_min_frames: int = 5
+    #: record the camera stream and write DIR/annotated.mp4 (ground truth, estimate, CLE)
+    video: bool = False
+    #: the modules run as ``python -m MODULE``; tests substitute small stand-ins
+    sim_module: str = "flight_sim.cli"
+    companion_module: str = "companion.cli"
+
+
+def udp_url(port: int, direction: str) -> str:
+    return f"{direction}:127.0.0.1:{port}"
+
+
+def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerOptions) -> list[str]:
+    """``flight-sim serve`` for this mission; writes the target override file when there is one."""
+    argv = [
+        opts.python,
+        "-m",
+        opts.sim_module,
+        "serve",
+        "--scenario",
+        spec.scenario,
+        "--seed",
+        str(spec.seed),
+        "--lockstep" if spec.clock == "lockstep" else "--realtime",
+        "--mavlink",
+        udp_url(ports.vehicle_port, "udpout"),
+        "--mavlink",
+        udp_url(ports.gcs_port, "udpout"),
+        "--autopilot",
+        opts.autopilot,
+        "--zenoh-listen",
+        ports.zenoh_endpoint,
+    ]
+    if spec.clock == "lockstep":
+        argv += [
+            "--control-hz",
+            "50",
+            "--lockstep-participant",
+            f"companion={COMPANION_SYSID}:{COMPONENT_ONBOARD_COMPUTER}",
+            "--lockstep-participant",
+            f"mission={GCS_SYSID}:{GCS_COMPID}",
+        ]
+    if spec.target.path is not None:
+        override = out_dir / SCENARIO_OVERRIDE
+        override.write_text(json.dumps({"target": {"path": spec.target.path}}, indent=2))
+        # the override goes through missions.sim_entry, which registers the changed scenario
+        i = argv.index(opts.sim_module)
+        argv[i : i + 1] = [
+            "missions.sim_entry",
+            "--scenario-override",
+            str(override),
+            "--module",
+            opts.sim_module,
+        ]
+    return argv + list(opts.extra_sim_args)
+
+
+def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> dict[str, Any]:
+    """The companion's YAML config (``companion.app.CompanionConfig``) for this mission."""
+    lat = spec.latency_spec
+    latency = lat.profile if lat.profile is not None else f"{lat.fixed_ms:g}ms"
+    host, _, port = ports.zenoh_endpoint.removeprefix("tcp/").rpartition(":")
+    tracking: dict[str, Any] = {
+        "tracker": spec.tracker.name,
+        "predictor": spec.predictor.name,
+        "latency": latency,
+        "seed": spec.seed,
+    }
+    if spec.tracker.checkpoint is not None:
+        tracking["tracker_checkpoint"] = str(spec.tracker.checkpoint)
+    if spec.predictor.checkpoint is not None:
+        tracking["predictor_checkpoint"] = str(spec.predictor.checkpoint)
+    extra: dict[str, Any] = {}
+    if spec.control.geofence_radius_m is not None:
+        extra["safety"] = {"limits": {"geofence_radius_m": spec.control.geofence_radius_m}}
+    return {
+        **extra,
+        "vehicle": {"url": udp_url(ports.vehicle_port, "udpin")},
+        "camera": {"url": f"zenoh://{host}:{port}"},
+        "gcs": {"url": udp_url(ports.camera_port, "udpout")},
+        "tracking": tracking,
+        "control": {"follow": {"standoff_m": spec.control.standoff_m}},
+        "log": {"path": str(out_dir / FLIGHT_LOG)},
+        # short: after the simulator stops, the companion notices within this many wall seconds
+        "lockstep": {"enabled": spec.clock == "lockstep", "timeout_s": 5.0},
+    }
+
+
+def check_companion_config(cfg: dict[str, Any], source: str) -> None:
+    """Type-check the config with the companion's own dataclasses, when it is installed."""
+    try:
+        from companion.app import CompanionConfig
+    except ImportError:
+        log.warning("companion is not installed: its config is not checked before the start")
+        return
+    from pvtpp.config import from_dict
+
+    from_dict(CompanionConfig, cfg, source=source)
+
+
+def companion_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerOptions) -> list[str]:
+    """``companion run`` for this mission; writes (after checking it) its ``companion.yaml``."""
+    cfg_path = out_dir / "companion.yaml"
+    cfg = companion_config(spec, ports, out_dir)
+    check_companion_config(cfg, str(cfg_path))
+    cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    argv = [opts.python, "-m", opts.companion_module, "run", "--config", str(cfg_path)]
+    if spec.clock == "lockstep":
+        argv.append("--lockstep")
+    return argv + list(opts.extra_companion_args)
+
+
+def _child_env() -> dict[str, str]:
+    return {**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"}
+
+
+def start_simulator(sup: Supervisor, spec: MissionSpec, out_dir: Path, opts: RunnerOptions) -> None:
+    argv = sim_argv(spec, opts.ports, out_dir, opts)
+    sup.start(ManagedProcess("flight-sim", argv, out_dir / "flight_sim.log", env=_child_env()))
+
+
+def start_companion(sup: Supervisor, spec: MissionSpec, out_dir: Path, opts: RunnerOptions) -> None:
+    argv = companion_argv(spec, opts.ports, out_dir, opts)
+    sup.start(
+        ManagedProcess(
+            "companion",
+            argv,
+            out_dir / "companion.log",
+            env=_child_env(),
+            fatal_markers=("companion run: cannot start",),
+        )
+    )

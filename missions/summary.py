@@ -1,0 +1,126 @@
+"""What a run leaves behind: ``summary.json`` (the metrics of what was flown, with the mission and
+its outcome), the plots, the annotated video, and ``run.json`` (the provenance: ports, processes,
+phases, acknowledgements, status texts)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from missions.flight import FlightState
+from missions.launch import FLIGHT_LOG, GROUND_TRUTH, RAW_VIDEO, SUMMARY, RunnerPorts
+from missions.spec import MissionSpec
+
+__all__ = ["MissionResult", "summarize_run", "write_run_info"]
+
+
+@dataclass
+class MissionResult:
+    out_dir: Path
+    summary: dict[str, Any]
+    exit_code: int
+
+    @property
+    def failure(self) -> dict[str, Any] | None:
+        return self.summary.get("failure")
+
+
+def summarize_run(
+    spec: MissionSpec,
+    out_dir: Path,
+    state: FlightState,
+    failure: dict[str, Any] | None,
+    lost_min_frames: int = 5,
+    video_frames: Sequence[int] | None = None,
+) -> dict[str, Any]:
+    """Read the run's files back, compute the metrics, write summary.json and the plots."""
+    from missions.records import read_flight, read_truth
+    from missions.report import compute_summary, plot_cle, plot_trajectories, write_json
+
+    problems: list[str] = []
+    truth_path = out_dir / GROUND_TRUTH
+    log_path = out_dir / FLIGHT_LOG
+    truth = read_truth(truth_path, problems) if truth_path.exists() else []
+    if log_path.exists():
+        records, forecasts = read_flight(log_path, problems)
+    else:
+        records, forecasts = [], []
+        problems.append(f"{log_path}: no flight log was written")
+    eval_frames = None
+    if state.acquisition_frame is not None:
+        end_t = state.follow_end_t_s if state.follow_end_t_s is not None else math.inf
+        last = [t.frame_index for t in truth if t.frame_index >= state.acquisition_frame and t.t_s <= end_t]
+        if last:
+            eval_frames = (state.acquisition_frame, max(last))
+    # paths inside the run directory are given relative to it, so summaries of two runs compare equal
+    problems = [p.replace(f"{out_dir}/", "") for p in problems]
+    meta = {
+        "mission": spec.name,
+        "scenario": spec.scenario,
+        "seed": spec.seed,
+        "clock": spec.clock,
+        "duration_s": spec.duration_s,
+        "tracker": spec.tracker.name,
+        "predictor": spec.predictor.name,
+        "latency": spec.latency_spec.label,
+        "acquisition": None
+        if state.acquisition_box is None
+        else {"frame_index": state.acquisition_frame, "box_xywh": list(state.acquisition_box.to_xywh())},
+        "landed": state.landed,
+        "failure": failure,
+        # > 0: a camera command went out without the lockstep sync, the run may not repeat exactly
+        "lockstep_sync_fallbacks": state.sync_fallbacks,
+        "problems": problems,
+    }
+    summary, pairs = compute_summary(
+        truth,
+        records,
+        init_box=state.acquisition_box,
+        eval_frames=eval_frames,
+        standoff_m=spec.control.standoff_m,
+        lost_min_frames=lost_min_frames,
+        meta=meta,
+        forecasts=forecasts,
+    )
+    write_json(out_dir / SUMMARY, summary)
+    title = f"{spec.name}: {spec.predictor.name} @ {spec.latency_spec.label}"
+    if pairs:
+        plot_cle(pairs, out_dir / "cle.png", title)
+    if truth:
+        plot_trajectories(truth, out_dir / "trajectory.png", title)
+    raw = out_dir / RAW_VIDEO
+    if video_frames and raw.exists():
+        from missions.report import annotate_video
+
+        annotate_video(raw, video_frames, pairs, out_dir / "annotated.mp4")
+        raw.unlink()
+    return summary
+
+
+def write_run_info(
+    out_dir: Path,
+    ports: RunnerPorts,
+    stops: Sequence[Any],
+    state: FlightState,
+    gcs: Any,
+    recorder: Any,
+    exit_code: int,
+) -> None:
+    """``run.json``: how the run went (``gcs`` and ``recorder`` are None when they never opened)."""
+    from missions.report import write_json
+
+    run_info = {
+        "ports": dataclasses.asdict(ports),
+        "processes": [dataclasses.asdict(s) for s in stops],
+        "phases": [{"phase": p.value, "sim_t_s": t} for p, t in state.phase_times],
+        "camera_status_counts": {} if gcs is None else gcs.state.camera_status_counts,
+        "acks": [] if gcs is None else [dataclasses.asdict(a) for a in gcs.state.acks],
+        "statustexts": [] if gcs is None else gcs.state.statustexts,
+        "recorder_errors": [] if recorder is None else recorder.errors,
+        "exit_code": exit_code,
+    }
+    write_json(out_dir / "run.json", run_info)
