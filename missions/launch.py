@@ -126,15 +126,7 @@ def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerO
     if spec.target.path is not None:
         override = out_dir / SCENARIO_OVERRIDE
         override.write_text(json.dumps({"target": {"path": spec.target.path}}, indent=2))
-        # the override goes through missions.sim_entry, which registers the changed scenario
-        i = argv.index(opts.sim_module)
-        argv[i : i + 1] = [
-            "missions.sim_entry",
-            "--scenario-override",
-            str(override),
-            "--module",
-            opts.sim_module,
-        ]
+        argv += ["--scenario-override", str(override)]
     return argv + list(opts.extra_sim_args)
 
 

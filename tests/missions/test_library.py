@@ -7,17 +7,8 @@ import missions
 from missions.spec import load_spec, validate_spec
 from pvtpp.registries import LATENCY_PROFILES
 
-LIBRARY = sorted((Path(missions.__file__).parent / "library").glob("*.yaml"))
-SEEN_ARGV: list[str] = []
-
-
-def main(argv):  # stands in for flight_sim.cli when missions.sim_entry is tested
-    from flight_sim.scene.scenarios import get_scenario
-
-    SEEN_ARGV[:] = list(argv)
-    sc = get_scenario(argv[argv.index("--scenario") + 1])
-    SEEN_ARGV.append(json.dumps([list(p) for p in sc.target.path.points_ne_m]))
-    return 0
+LIBRARY_DIR = Path(missions.__file__).parent / "library"
+LIBRARY = sorted(LIBRARY_DIR.glob("*.yaml"))
 
 
 def test_library_covers_the_issue_and_validates():
@@ -39,26 +30,20 @@ def test_library_covers_the_issue_and_validates():
 
 
 def test_scenario_override_reaches_the_simulator(tmp_path):
-    from missions.sim_entry import main as entry
+    from flight_sim.cli import build_parser
+    from flight_sim.serve import _load_scenario
+    from missions.launch import SCENARIO_OVERRIDE, RunnerOptions, RunnerPorts, sim_argv
 
+    spec = validate_spec(load_spec(LIBRARY_DIR / "follow-car-waypoints.yaml"), "follow-car-waypoints")
+    argv = sim_argv(spec, RunnerPorts(), tmp_path, RunnerOptions())
+    assert argv[1:3] == ["-m", "flight_sim.cli"]  # the simulator's own CLI, no entry point of ours
+    args = build_parser().parse_args(argv[3:])
+    assert args.scenario == "follow-car-v0"
+    assert args.scenario_override == str(tmp_path / SCENARIO_OVERRIDE)
+    sc = _load_scenario(args.scenario, args.scenario_override)
+    assert [list(p) for p in sc.target.path.points_ne_m] == [list(p) for p in spec.target.path["points_ne_m"]]
+    assert sc.target.path.points_ne_m != _load_scenario(args.scenario).target.path.points_ne_m
     f = tmp_path / "o.json"
-    f.write_text(json.dumps({"target": {"path": {"type": "waypoints", "points_ne_m": [[0, 0], [50, 5]]}}}))
-    rc = entry(
-        [
-            "--scenario-override",
-            str(f),
-            "--module",
-            __name__,
-            "serve",
-            "--scenario",
-            "follow-car-v0",
-            "--seed",
-            "3",
-        ]
-    )
-    assert rc == 0
-    assert SEEN_ARGV[:2] == ["serve", "--scenario"] and SEEN_ARGV[2] == "follow-car-v0+mission"
-    assert json.loads(SEEN_ARGV[-1]) == [[0.0, 0.0], [50.0, 5.0]]
     f.write_text(json.dumps({"target": {"path": {"type": "waypoints", "pointz": []}}}))
     with pytest.raises(ValueError, match="pointz"):
-        entry(["--scenario-override", str(f), "--module", __name__, "serve", "--scenario", "follow-car-v0"])
+        _load_scenario("follow-car-v0", str(f))
