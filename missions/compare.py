@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from missions.spec import LatencySpec, MissionSpec, with_latency, with_predictor
+from missions.spec import LatencyChoice, MissionSpec, with_latency, with_predictor
 
 __all__ = [
     "TABLE_COLUMNS",
@@ -149,7 +149,9 @@ def plot_comparison(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -
     return path
 
 
-def grid(spec: MissionSpec, predictors: Sequence[str], latencies: Sequence[LatencySpec]) -> list[MissionSpec]:
+def grid(
+    spec: MissionSpec, predictors: Sequence[str], latencies: Sequence[LatencyChoice]
+) -> list[MissionSpec]:
     out = []
     for lat in latencies or [spec.latency_spec]:
         for p in predictors:
@@ -174,7 +176,7 @@ def compare(
     spec: MissionSpec,
     predictors: Sequence[str],
     out_dir: str | Path,
-    latencies: Sequence[LatencySpec] = (),
+    latencies: Sequence[LatencyChoice] = (),
     run_fn: RunFn | None = None,
 ) -> list[dict[str, Any]]:
     """Fly the grid one run after the other; write the table and chart; return the rows."""
@@ -201,8 +203,8 @@ def parse_list(text: str) -> list[str]:
     return items
 
 
-def parse_latencies(text: str | None) -> list[LatencySpec]:
-    return [] if not text else [LatencySpec.parse(t) for t in parse_list(text)]
+def parse_latencies(text: str | None) -> list[LatencyChoice]:
+    return [] if not text else [LatencyChoice.parse(t) for t in parse_list(text)]
 
 
 def check_grid(specs: Sequence[MissionSpec], source: str) -> None:

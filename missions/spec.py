@@ -35,10 +35,10 @@ from pvtpp.registry import Registry
 __all__ = [
     "MEASURED",
     "ControlSpec",
-    "LatencySpec",
+    "LatencyChoice",
     "MissionSpec",
     "PredictorSpec",
-    "TargetSpec",
+    "TargetOverride",
     "TrackerSpec",
     "load_spec",
     "spec_to_dict",
@@ -66,7 +66,7 @@ class PredictorSpec:
 
 
 @dataclass(frozen=True)
-class LatencySpec:
+class LatencyChoice:
     """Exactly one of a registered profile id (or ``measured``) and a fixed latency in ms."""
 
     profile: str | None = None
@@ -94,7 +94,7 @@ class LatencySpec:
         return f"{self.fixed_ms:g}ms"
 
     @classmethod
-    def parse(cls, text: str) -> LatencySpec:
+    def parse(cls, text: str) -> LatencyChoice:
         """A command-line value: ``45ms`` / ``45`` (fixed ms), ``measured`` or a profile id."""
         t = text.strip()
         num = t[:-2] if t.endswith("ms") else t
@@ -106,7 +106,7 @@ class LatencySpec:
 
 
 @dataclass(frozen=True)
-class TargetSpec:
+class TargetOverride:
     """Overrides of the scenario's target; ``path`` is handed to flight_sim's own path parser."""
 
     path: dict[str, Any] | None = None
@@ -140,15 +140,17 @@ class MissionSpec:
     scenario: str
     tracker: TrackerSpec
     seed: int = 0
-    target: TargetSpec = field(default_factory=TargetSpec)
-    latency: LatencySpec | Literal["measured"] = field(default_factory=lambda: LatencySpec(profile=MEASURED))
+    target: TargetOverride = field(default_factory=TargetOverride)
+    latency: LatencyChoice | Literal["measured"] = field(
+        default_factory=lambda: LatencyChoice(profile=MEASURED)
+    )
     predictor: PredictorSpec = field(default_factory=PredictorSpec)
     control: ControlSpec = field(default_factory=ControlSpec)
     clock: Literal["lockstep", "realtime"] = "lockstep"
 
     def __post_init__(self) -> None:
         if self.latency == MEASURED:
-            object.__setattr__(self, "latency", LatencySpec(profile=MEASURED))
+            object.__setattr__(self, "latency", LatencyChoice(profile=MEASURED))
         if not self.name.strip():
             raise ValueError("name must not be empty")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
@@ -156,15 +158,15 @@ class MissionSpec:
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         lat = self.latency
-        assert isinstance(lat, LatencySpec)
+        assert isinstance(lat, LatencyChoice)
         if self.clock == "lockstep" and lat.measured:
             raise ValueError(
                 "latency 'measured' needs clock: realtime (a lockstep run emulates latency from a profile)"
             )
 
     @property
-    def latency_spec(self) -> LatencySpec:
-        assert isinstance(self.latency, LatencySpec)
+    def latency_spec(self) -> LatencyChoice:
+        assert isinstance(self.latency, LatencyChoice)
         return self.latency
 
 
@@ -189,7 +191,7 @@ def with_predictor(spec: MissionSpec, name: str) -> MissionSpec:
     return dataclasses.replace(spec, predictor=PredictorSpec(name=name))
 
 
-def with_latency(spec: MissionSpec, latency: LatencySpec) -> MissionSpec:
+def with_latency(spec: MissionSpec, latency: LatencyChoice) -> MissionSpec:
     return dataclasses.replace(spec, latency=latency)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from missions.compare import grid, parse_latencies, parse_list, run_label, table_rows, write_table
-from missions.spec import LatencySpec, MissionSpec
+from missions.spec import LatencyChoice, MissionSpec
 
 __all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
 
@@ -62,7 +62,7 @@ def run_job(job: SweepJob) -> dict[str, Any]:
 def build_jobs(
     specs: Sequence[MissionSpec],
     predictors: Sequence[str],
-    latencies: Sequence[LatencySpec],
+    latencies: Sequence[LatencyChoice],
     out_dir: Path,
     mavlink_base: int,
     zenoh_base: int,
@@ -135,7 +135,7 @@ def _run_ray(ray, jobs: Sequence[SweepJob], workers: int, address: str | None) -
 def sweep(
     specs: Sequence[MissionSpec],
     predictors: Sequence[str],
-    latencies: Sequence[LatencySpec],
+    latencies: Sequence[LatencyChoice],
     out_dir: str | Path,
     *,
     workers: int = 1,

@@ -4,7 +4,7 @@ import itertools
 import pytest
 
 from missions.compare import RunRequest, compare, grid
-from missions.spec import LatencySpec, MissionSpec, PredictorSpec, TrackerSpec
+from missions.spec import LatencyChoice, MissionSpec, PredictorSpec, TrackerSpec
 from missions.sweep import SweepJob, build_jobs, sweep
 
 # how much each fake predictor compensates, and how latency hurts: a deterministic toy model
@@ -18,7 +18,7 @@ def _spec(name="m", seed=3):
         scenario="follow-car-v0",
         tracker=TrackerSpec("t"),
         seed=seed,
-        latency=LatencySpec(fixed_ms=45.0),
+        latency=LatencyChoice(fixed_ms=45.0),
         predictor=PredictorSpec("none"),
     )
 
@@ -47,7 +47,7 @@ def fake_job(job: SweepJob):
 
 
 def test_grid_varies_only_predictor_and_latency():
-    specs = grid(_spec(), ["none", "pvtpp-m"], [LatencySpec(fixed_ms=45), LatencySpec(fixed_ms=90)])
+    specs = grid(_spec(), ["none", "pvtpp-m"], [LatencyChoice(fixed_ms=45), LatencyChoice(fixed_ms=90)])
     assert [(s.predictor.name, s.latency_spec.fixed_ms) for s in specs] == [
         ("none", 45),
         ("pvtpp-m", 45),
@@ -80,7 +80,7 @@ def test_compare_writes_table_and_chart(tmp_path):
 
 def test_sweep_local_processes_collects_every_run(tmp_path):
     specs = [_spec("a", 1), _spec("b", 2)]
-    lats = [LatencySpec(fixed_ms=45), LatencySpec(fixed_ms=90)]
+    lats = [LatencyChoice(fixed_ms=45), LatencyChoice(fixed_ms=90)]
     rows = sweep(
         specs,
         ["none", "pvtpp-m", "boom"],

@@ -6,7 +6,7 @@ from missions.launch import RunnerOptions, RunnerPorts
 from missions.records import read_flight_log, read_truth
 from missions.report import compute_summary
 from missions.runner import run_mission
-from missions.spec import ControlSpec, LatencySpec, MissionSpec, PredictorSpec, TrackerSpec
+from missions.spec import ControlSpec, LatencyChoice, MissionSpec, PredictorSpec, TrackerSpec
 from pvtpp.types import Box
 
 
@@ -16,7 +16,7 @@ def _spec(**kw):
         duration_s=1.0,
         scenario="fake-v0",
         tracker=TrackerSpec("fake"),
-        latency=LatencySpec(fixed_ms=70.0),
+        latency=LatencyChoice(fixed_ms=70.0),
         predictor=PredictorSpec("none"),
         control=ControlSpec(standoff_m=20.0, altitude_m=3.0),
         clock="realtime",  # the stand-ins do not implement the lockstep protocol

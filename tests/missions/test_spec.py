@@ -1,6 +1,6 @@
 import pytest
 
-from missions.spec import LatencySpec, MissionSpec, load_spec, spec_to_dict, validate_spec, with_predictor
+from missions.spec import LatencyChoice, MissionSpec, load_spec, spec_to_dict, validate_spec, with_predictor
 from pvtpp.config import ConfigError, from_dict
 from pvtpp.registry import Registry
 
@@ -72,16 +72,16 @@ def test_measured_latency_forms(tmp_path):
         "clock: lockstep", "clock: realtime"
     )
     spec = load_spec(_write(tmp_path, text))
-    assert spec.latency_spec == LatencySpec(profile="measured") and spec.latency_spec.measured
+    assert spec.latency_spec == LatencyChoice(profile="measured") and spec.latency_spec.measured
     with pytest.raises(ConfigError, match="realtime"):
         load_spec(_write(tmp_path, text.replace("clock: realtime", "clock: lockstep")))
 
 
 def test_fixed_latency_and_cli_parse():
-    assert LatencySpec.parse("45ms") == LatencySpec(fixed_ms=45.0)
-    assert LatencySpec.parse("12.5") == LatencySpec(fixed_ms=12.5)
-    assert LatencySpec.parse("xavier-mobile-v0") == LatencySpec(profile="xavier-mobile-v0")
-    assert LatencySpec(fixed_ms=45).label == "45ms"
+    assert LatencyChoice.parse("45ms") == LatencyChoice(fixed_ms=45.0)
+    assert LatencyChoice.parse("12.5") == LatencyChoice(fixed_ms=12.5)
+    assert LatencyChoice.parse("xavier-mobile-v0") == LatencyChoice(profile="xavier-mobile-v0")
+    assert LatencyChoice(fixed_ms=45).label == "45ms"
 
 
 def test_validate_checks_every_id(tmp_path):
