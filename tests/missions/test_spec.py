@@ -33,6 +33,11 @@ def _registries():
     return {"trackers": trk, "predictors": pred, "profiles": prof}
 
 
+def _validate_ids(spec, scenario_check=None):
+    """validate_spec against the small registries above, without the simulator's path parser."""
+    return validate_spec(spec, "m.yaml", scenario_check=scenario_check, path_check=None, **_registries())
+
+
 def test_issue_example_loads_with_every_field(tmp_path):
     spec = load_spec(_write(tmp_path, GOOD))
     assert spec.name == "follow-car-s-curve" and spec.seed == 7 and spec.duration_s == 60.0
@@ -97,29 +102,19 @@ def test_validate_checks_every_id(tmp_path):
     assert ok is spec and seen == ["follow-car-scurve-v0", "waypoints"]
     bad = with_predictor(spec, "pvtpp-x")
     with pytest.raises(ConfigError) as exc:
-        validate_spec(bad, "m.yaml", scenario_check=None, path_check=None, **_registries())
+        _validate_ids(bad)
     assert "predictor.name" in str(exc.value) and "pvtpp-m" in str(exc.value)
 
     def no_such_scenario(name):
         raise KeyError(f"unknown scenario {name!r}. Known: follow-car-v0")
 
     with pytest.raises(ConfigError, match="scenario.*follow-car-v0"):
-        validate_spec(spec, "m.yaml", scenario_check=no_such_scenario, path_check=None, **_registries())
+        _validate_ids(spec, no_such_scenario)
     with pytest.raises(ConfigError, match="latency.profile"):
-        validate_spec(
-            load_spec(_write(tmp_path, GOOD.replace("xavier-mobile-v0", "jetson-nano"))),
-            "m.yaml",
-            scenario_check=None,
-            path_check=None,
-            **_registries(),
-        )
+        _validate_ids(load_spec(_write(tmp_path, GOOD.replace("xavier-mobile-v0", "jetson-nano"))))
     with pytest.raises(ConfigError, match="tracker.checkpoint"):
-        validate_spec(
-            load_spec(_write(tmp_path, GOOD.replace("checkpoint: null", "checkpoint: /nonexistent.pt"))),
-            "m.yaml",
-            scenario_check=None,
-            path_check=None,
-            **_registries(),
+        _validate_ids(
+            load_spec(_write(tmp_path, GOOD.replace("checkpoint: null", "checkpoint: /nonexistent.pt")))
         )
 
 
