@@ -260,3 +260,89 @@ def test_base_contracts_for_links_and_sources_that_cannot_wait():
     cam = SyntheticCamera(VirtualClock())  # frames are made on demand: none arrive, none to wait for
     assert cam.n_arrived == 0
     assert cam.wait_arrived(5, 0.0) is True
+
+
+class _FakeSession:
+    """Just enough of a zenoh session: the tick subscriber's callback and the done publisher."""
+
+    class _Sample:
+        def __init__(self, data: bytes) -> None:
+            self.payload, self.data = self, data
+
+        def to_bytes(self) -> bytes:
+            return self.data
+
+    class _Handle:
+        def __init__(self, session, key):
+            self.session, self.key = session, key
+
+        def put(self, data: bytes) -> None:
+            self.session.put_on[self.key].append(LockstepDone.unpack(data))
+
+        def undeclare(self) -> None:
+            self.session.undeclared.append(self.key)
+
+    def __init__(self) -> None:
+        self.callbacks: dict = {}
+        self.put_on: dict = {}
+        self.undeclared: list = []
+
+    def declare_subscriber(self, key, cb):
+        self.callbacks[key] = cb
+        return self._Handle(self, key)
+
+    def declare_publisher(self, key):
+        self.put_on[key] = []
+        return self._Handle(self, key)
+
+    def tick(self, tick: LockstepTick) -> None:
+        self.callbacks[keys().tick](self._Sample(tick.pack()))
+
+
+def test_participant_answers_in_order_skips_pre_answered_ticks_and_refuses_a_lost_tick():
+    from companion.lockstep import LockstepError, LockstepParticipant, TickHandler, TickReply
+
+    class Handler(TickHandler):
+        def __init__(self):
+            self.seen = []
+
+        def on_tick(self, tick, stats):
+            self.seen.append((tick.tick_index, stats.frames_expected, stats.mavlink_expected))
+            return None if tick.tick_index == 0 else TickReply(n_mavlink_sent=tick.tick_index)
+
+    session = _FakeSession()
+    p = LockstepParticipant(session, participant="mission", participant_id=2, wait_s=0.01, listen=False)
+    assert keys().tick not in session.callbacks  # listen=False: the sim does not start on our account
+    p.listen()
+    p.answer(0)
+    for i in range(3):
+        session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=1, n_mavlink=2))
+    h = Handler()
+    stats = p.run(h)  # the queue runs dry: on_quiet's default says the sim stopped
+    assert h.seen == [(0, 1, 2), (1, 2, 4), (2, 3, 6)]
+    dones = session.put_on[keys().done("mission")]
+    assert [(d.tick_index, d.n_mavlink, d.participant_id) for d in dones] == [(0, 0, 2), (1, 1, 2), (2, 2, 2)]
+    assert (stats.ticks, stats.mavlink_sent) == (2, 3)  # the pre-answered tick 0 is not counted
+    session.tick(LockstepTick(4, 4 * TICK_NS, frames_in_tick=0, n_mavlink=0))
+    with pytest.raises(LockstepError, match="tick 4 after tick 2"):
+        p.run(h)
+    p.close()
+    assert keys().tick in session.undeclared and keys().done("mission") in session.undeclared
+
+
+def test_participant_stops_when_the_handler_finishes():
+    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+
+    class Finishes(TickHandler):
+        def on_tick(self, tick, stats):
+            return TickReply(finished=tick.tick_index == 1)
+
+        def on_quiet(self):
+            raise AssertionError("no wait after the handler finished")
+
+    session = _FakeSession()
+    p = LockstepParticipant(session, participant="companion", participant_id=1, wait_s=0.01)
+    for i in range(3):
+        session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
+    assert p.run(Finishes()).ticks == 2
+    assert [d.tick_index for d in session.put_on[keys().done("companion")]] == [0, 1]
