@@ -15,6 +15,10 @@ Mission time is the simulator's time (lockstep ticks / frame exposure times), ne
 clock; the wall clock (an injected :class:`~pvtpp.clock.Clock`) only bounds waits so a stuck
 child fails the mission instead of hanging it. A child that exits early is reported, the
 summary of what was flown is still written with ``failure`` set, and the run returns non-zero.
+
+This module holds :func:`run_mission` and the ``run`` CLI; the parts live in
+:mod:`missions.launch` (command lines, configs, process start), :mod:`missions.flight` (the state
+machine), :mod:`missions.drive` (real-time loop, lockstep participant) and :mod:`missions.summary`.
 """
 
 from __future__ import annotations
