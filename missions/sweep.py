@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from missions.compare import grid, parse_latencies, parse_list, run_label, table_rows, write_table
-from missions.spec import LatencySpec, MissionSpec
+from missions.spec import LatencyChoice, MissionSpec
 
 __all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
 
@@ -45,7 +45,8 @@ class SweepJob:
 
 
 def fly_job(job: SweepJob) -> dict[str, Any]:
-    from missions.runner import RunnerOptions, RunnerPorts, run_mission
+    from missions.launch import RunnerOptions, RunnerPorts
+    from missions.runner import run_mission
 
     ports = RunnerPorts.block(job.mavlink_base, job.zenoh_port)
     return run_mission(job.spec, job.out_dir, RunnerOptions(ports=ports, **dict(job.options))).summary
@@ -61,7 +62,7 @@ def run_job(job: SweepJob) -> dict[str, Any]:
 def build_jobs(
     specs: Sequence[MissionSpec],
     predictors: Sequence[str],
-    latencies: Sequence[LatencySpec],
+    latencies: Sequence[LatencyChoice],
     out_dir: Path,
     mavlink_base: int,
     zenoh_base: int,
@@ -134,7 +135,7 @@ def _run_ray(ray, jobs: Sequence[SweepJob], workers: int, address: str | None) -
 def sweep(
     specs: Sequence[MissionSpec],
     predictors: Sequence[str],
-    latencies: Sequence[LatencySpec],
+    latencies: Sequence[LatencyChoice],
     out_dir: str | Path,
     *,
     workers: int = 1,

@@ -1,6 +1,6 @@
 import pytest
 
-from missions.spec import LatencySpec, MissionSpec, load_spec, spec_to_dict, validate_spec, with_predictor
+from missions.spec import LatencyChoice, MissionSpec, load_spec, spec_to_dict, validate_spec, with_predictor
 from pvtpp.config import ConfigError, from_dict
 from pvtpp.registry import Registry
 
@@ -31,6 +31,11 @@ def _registries():
         pred.register(p, "os:getcwd")
     prof.register("xavier-mobile-v0", "os:getcwd")
     return {"trackers": trk, "predictors": pred, "profiles": prof}
+
+
+def _validate_ids(spec, scenario_check=None):
+    """validate_spec against the small registries above, without the simulator's path parser."""
+    return validate_spec(spec, "m.yaml", scenario_check=scenario_check, path_check=None, **_registries())
 
 
 def test_issue_example_loads_with_every_field(tmp_path):
@@ -72,16 +77,16 @@ def test_measured_latency_forms(tmp_path):
         "clock: lockstep", "clock: realtime"
     )
     spec = load_spec(_write(tmp_path, text))
-    assert spec.latency_spec == LatencySpec(profile="measured") and spec.latency_spec.measured
+    assert spec.latency_spec == LatencyChoice(profile="measured") and spec.latency_spec.measured
     with pytest.raises(ConfigError, match="realtime"):
         load_spec(_write(tmp_path, text.replace("clock: realtime", "clock: lockstep")))
 
 
 def test_fixed_latency_and_cli_parse():
-    assert LatencySpec.parse("45ms") == LatencySpec(fixed_ms=45.0)
-    assert LatencySpec.parse("12.5") == LatencySpec(fixed_ms=12.5)
-    assert LatencySpec.parse("xavier-mobile-v0") == LatencySpec(profile="xavier-mobile-v0")
-    assert LatencySpec(fixed_ms=45).label == "45ms"
+    assert LatencyChoice.parse("45ms") == LatencyChoice(fixed_ms=45.0)
+    assert LatencyChoice.parse("12.5") == LatencyChoice(fixed_ms=12.5)
+    assert LatencyChoice.parse("xavier-mobile-v0") == LatencyChoice(profile="xavier-mobile-v0")
+    assert LatencyChoice(fixed_ms=45).label == "45ms"
 
 
 def test_validate_checks_every_id(tmp_path):
@@ -97,29 +102,19 @@ def test_validate_checks_every_id(tmp_path):
     assert ok is spec and seen == ["follow-car-scurve-v0", "waypoints"]
     bad = with_predictor(spec, "pvtpp-x")
     with pytest.raises(ConfigError) as exc:
-        validate_spec(bad, "m.yaml", scenario_check=None, path_check=None, **_registries())
+        _validate_ids(bad)
     assert "predictor.name" in str(exc.value) and "pvtpp-m" in str(exc.value)
 
     def no_such_scenario(name):
         raise KeyError(f"unknown scenario {name!r}. Known: follow-car-v0")
 
     with pytest.raises(ConfigError, match="scenario.*follow-car-v0"):
-        validate_spec(spec, "m.yaml", scenario_check=no_such_scenario, path_check=None, **_registries())
+        _validate_ids(spec, no_such_scenario)
     with pytest.raises(ConfigError, match="latency.profile"):
-        validate_spec(
-            load_spec(_write(tmp_path, GOOD.replace("xavier-mobile-v0", "jetson-nano"))),
-            "m.yaml",
-            scenario_check=None,
-            path_check=None,
-            **_registries(),
-        )
+        _validate_ids(load_spec(_write(tmp_path, GOOD.replace("xavier-mobile-v0", "jetson-nano"))))
     with pytest.raises(ConfigError, match="tracker.checkpoint"):
-        validate_spec(
-            load_spec(_write(tmp_path, GOOD.replace("checkpoint: null", "checkpoint: /nonexistent.pt"))),
-            "m.yaml",
-            scenario_check=None,
-            path_check=None,
-            **_registries(),
+        _validate_ids(
+            load_spec(_write(tmp_path, GOOD.replace("checkpoint: null", "checkpoint: /nonexistent.pt")))
         )
 
 
@@ -145,7 +140,7 @@ def test_validate_cli_reports_bad_field_before_anything_starts(tmp_path):
 
 
 def test_geofence_radius_reaches_the_companion_config(tmp_path):
-    from missions.runner import RunnerPorts, check_companion_config, companion_config
+    from missions.launch import RunnerPorts, check_companion_config, companion_config
 
     spec = load_spec(
         _write(tmp_path, GOOD.replace("standoff_m: 20", "standoff_m: 20, geofence_radius_m: 400"))
