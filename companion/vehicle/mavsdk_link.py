@@ -39,8 +39,8 @@ LOCKSTEP_UNSUPPORTED = (
     "the mavsdk vehicle backend cannot run in lockstep: MAVSDK sends heartbeats, offboard setpoint "
     "repeats (20 Hz), command retries and message requests on its own wall-clock threads and "
     "consumes received messages without counting them, so the MAVLink counts a lockstep tick "
-    "needs (LockstepTick/LockstepDone n_mavlink) are not deterministic; use vehicle.backend: "
-    "pymavlink with lockstep"
+    "needs (LockstepTick/LockstepDone n_mavlink) are not deterministic; use the pymavlink backend "
+    "(a pymavlink URL such as udpin:HOST:PORT, vehicle.backend auto or pymavlink) with lockstep"
 )
 
 

@@ -1,0 +1,179 @@
+"""The companion's configuration: one dataclass per component, loaded from YAML by :mod:`pvtpp.config`.
+
+:class:`CompanionConfig` is the whole file (``companion run --config``); unknown keys are rejected
+with the file and the dotted key. Cross-field rules that a config must meet before anything is
+opened are checked here (:func:`lockstep_problem`), so ``--print-config`` and a mission's config
+check see them too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from companion.control import FollowConfig, GimbalConfig
+from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
+from companion.safety import SafetyConfig
+from companion.vehicle import LinkBackend, link_backend
+
+__all__ = [
+    "DEFAULT_PREDICTOR",
+    "DEFAULT_TRACKER",
+    "CameraConfig",
+    "CompanionConfig",
+    "ControlConfig",
+    "FollowTargetConfig",
+    "GcsConfig",
+    "LockstepConfig",
+    "LogConfig",
+    "TrackingConfig",
+    "VehicleLinkConfig",
+    "lockstep_problem",
+]
+
+#: the shipped defaults (registry ids); see docs/companion.md
+DEFAULT_TRACKER = "default"  # the trackers package's trained default (siamrpn-tiny today)
+DEFAULT_PREDICTOR = "pvtpp-m"
+
+
+@dataclass
+class FollowTargetConfig:
+    enabled: bool = False
+    system_id: int = 2  # FOLLOW_TARGET's own sysid (ArduPilot: FOLL_SYSID must match)
+    rate_hz: float = 10.0
+
+
+@dataclass
+class VehicleLinkConfig:
+    """The companion's MAVLink link to the autopilot (YAML key ``vehicle``).
+
+    The URL picks the backend (:func:`companion.vehicle.link_backend`): pymavlink for
+    ``udpin:HOST:PORT`` and the other pymavlink forms, MAVSDK for its own ``udpin://HOST:PORT``
+    forms. ``backend`` left at ``auto`` follows the URL; ``pymavlink`` or ``mavsdk`` (the key
+    older configs carry) chooses as it always did.
+    """
+
+    url: str = "udpin:0.0.0.0:14540"
+    backend: Literal["auto", "pymavlink", "mavsdk"] = "auto"
+    system_id: int = 1
+    component_id: int = COMPONENT_ONBOARD_COMPUTER
+    autopilot: Literal["auto", "px4", "ardupilot", "generic"] = "auto"
+    engage: bool = True  # switch to OFFBOARD / GUIDED when tracking starts
+    stream_before_mode: int = 10
+    take_gimbal_control: bool = True
+    follow_target: FollowTargetConfig = field(default_factory=FollowTargetConfig)
+
+    def __post_init__(self) -> None:
+        self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
+
+    def link_backend(self) -> LinkBackend:
+        """The backend that opens :attr:`url` (see the class docstring)."""
+        return link_backend(self.url, self.backend)
+
+
+@dataclass
+class CameraConfig:
+    url: str = "zenoh:"
+    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    stamp: Literal["sender", "synced", "arrival"] = "synced"
+    hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
+
+
+@dataclass
+class GcsConfig:
+    url: str = "udpout:127.0.0.1:14550"  # or "vehicle": share the autopilot link (GCS via its routing)
+    enabled: bool = True
+    component_id: int = COMPONENT_CAMERA
+    camera_device_id: int = 0
+    status_interval_s: float = 0.0  # until a GCS asks with SET_MESSAGE_INTERVAL
+
+
+@dataclass
+class TrackingConfig:
+    tracker: str = DEFAULT_TRACKER
+    tracker_checkpoint: str | None = None
+    predictor: str = DEFAULT_PREDICTOR
+    predictor_checkpoint: str | None = None
+    fps: float = 30.0
+    min_score: float = 0.2
+    latency: str = "measured"  # or "45ms" / a LATENCY_PROFILES id (emulated)
+    seed: int = 0
+    predictor_latency_ms: float = 0.0  # emulated predictor cost added to each result
+    actuation_delay_s: float = 0.05  # when a setpoint takes effect after it is sent
+    init_box_xywh: list[float] | None = None  # start tracking this box on the first frame
+    init_from_ground_truth: bool = False  # simulation: start on the ground-truth box
+    # a track command is TEMPORARILY_REJECTED when the newest frame is older than this
+    max_frame_age_s: float = 1.0
+    # predict in a camera-rotation-free frame (frames with attitude headers); not for "none",
+    # which stays the plain latest tracker box, unless ego_motion_for_none (an ablation: the latest
+    # box held still in the world and redrawn for each frame's camera attitude)
+    ego_motion: bool = True
+    ego_motion_for_none: bool = False
+    # where a Siamese tracker searches each frame: pre-forecast | forecast | off (companion.pipeline.SEARCH_HINTS)
+    search_hint: Literal["pre-forecast", "forecast", "off"] = "pre-forecast"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_frame_age_s) and self.max_frame_age_s > 0):
+            raise ValueError(f"tracking.max_frame_age_s must be > 0, got {self.max_frame_age_s}")
+
+
+@dataclass
+class ControlConfig:
+    rate_hz: float = 20.0  # setpoint stream (>= 10 Hz)
+    loop_hz: float = 100.0  # real-time step rate
+    gimbal: GimbalConfig = field(default_factory=GimbalConfig)
+    follow: FollowConfig = field(default_factory=FollowConfig)
+
+    def __post_init__(self) -> None:
+        if self.rate_hz < 10.0:
+            raise ValueError(f"control.rate_hz must be >= 10 (autopilots want >= 10 Hz), got {self.rate_hz}")
+        if self.loop_hz < self.rate_hz:
+            raise ValueError(f"control.loop_hz ({self.loop_hz}) must be >= control.rate_hz ({self.rate_hz})")
+
+
+@dataclass
+class LogConfig:
+    path: str = "out/companion/flight.jsonl"
+    fsync: bool = False
+    ground_truth: bool = True  # live CLE from the sim's ground-truth key (zenoh cameras)
+
+
+@dataclass
+class LockstepConfig:
+    enabled: bool = False
+    participant: str = "companion"
+    participant_id: int = 1
+    timeout_s: float = 30.0
+    wait_ground_truth: bool = True  # one GroundTruth per frame before each tick is handled
+
+
+@dataclass
+class CompanionConfig:
+    vehicle: VehicleLinkConfig = field(default_factory=VehicleLinkConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    gcs: GcsConfig = field(default_factory=GcsConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    lockstep: LockstepConfig = field(default_factory=LockstepConfig)
+    namespace: str = "pvtpp"
+
+    def __post_init__(self) -> None:
+        problem = lockstep_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
+
+
+def lockstep_problem(config: CompanionConfig) -> str | None:
+    """Why this configuration cannot run in lockstep (None: it can, or lockstep is off)."""
+    vc = config.vehicle
+    if config.lockstep.enabled and vc.link_backend() == "mavsdk":
+        from companion.vehicle.mavsdk_link import LOCKSTEP_UNSUPPORTED
+
+        return (
+            f"lockstep.enabled with the mavsdk vehicle backend (vehicle.url {vc.url!r}, "
+            f"vehicle.backend {vc.backend}): {LOCKSTEP_UNSUPPORTED}"
+        )
+    return None

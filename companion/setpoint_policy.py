@@ -1,0 +1,242 @@
+"""What the companion sends the vehicle each control period, given the tracking state.
+
+:class:`SetpointPolicy` decides between holding (zero velocity, gimbal held) after a stop or a
+loss, following (gimbal and body-velocity setpoints from the predicted box at the time the
+setpoint takes effect, ``now + tracking.actuation_delay_s``), holding at the geofence (zero
+velocity, the gimbal keeps the target in view) and sending nothing (no heartbeat from the
+autopilot, or idle). Limits come last (:class:`~companion.safety.Limiter`); a setpoint with a
+non-finite value is dropped (counted) instead of sent. It engages the control mode only while a
+tracking session is active, and sends FOLLOW_TARGET when configured.
+
+The control laws themselves are :mod:`companion.control`'s, the limits and the fence
+:mod:`companion.safety`'s. Every command sent is kept (:class:`~companion.flight_records.LoggedCommand`)
+until the owner takes it for the flight log (:meth:`SetpointPolicy.take_sent`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+
+from companion.config import CompanionConfig
+from companion.control import (
+    GimbalController,
+    GimbalSetpoint,
+    TargetEstimate,
+    VehicleFollower,
+    VelocitySetpoint,
+)
+from companion.flight_records import LoggedCommand
+from companion.pipeline import TrackingPipeline
+from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
+from companion.safety import (
+    FenceCheck,
+    Geofence,
+    Limiter,
+    Supervisor,
+    TrackState,
+    VehicleKinematics,
+    all_finite,
+)
+from companion.sources.base import Frame
+from companion.stats import CompanionStats
+from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
+from pvtpp.geo import geodetic_from_ne
+
+log = logging.getLogger(__name__)
+
+__all__ = ["SetpointPolicy"]
+
+
+class SetpointPolicy:
+    """The control and geofence policy of one companion (see the module docstring).
+
+    ``say`` sends a short status text to the GCS (the camera component's STATUSTEXT).
+    """
+
+    def __init__(
+        self,
+        config: CompanionConfig,
+        vehicle: VehicleLink,
+        pipeline: TrackingPipeline,
+        supervisor: Supervisor,
+        stats: CompanionStats,
+        say: Callable[[str], None],
+    ) -> None:
+        self.config = config
+        self.vehicle = vehicle
+        self.pipeline = pipeline
+        self.supervisor = supervisor
+        self.stats = stats
+        self.say = say
+        self.gimbal_ctrl = GimbalController(config.control.gimbal)
+        self.follower = VehicleFollower(config.control.follow)
+        self.limiter = Limiter(config.safety.limits)
+        self.geofence = Geofence(config.safety.limits)
+        self.period_s = 1.0 / config.control.rate_hz
+        self.fence_hold = False  # the fence was breached: holding, not following, until a new track
+        self.commanding = False  # the vehicle has been commanded since the last track start
+        self._gimbal_taken = False
+        self._t_next_follow: float | None = None
+        self._sent: list[LoggedCommand] = []
+
+    # ----- the owner's hooks ---------------------------------------------------------------------------
+    def new_track(self) -> None:
+        """A track started: the fence is checked again, the control laws start from rest."""
+        self.fence_hold = False  # checked again at the next control period
+        self.gimbal_ctrl.reset()
+        self.follower.reset()
+
+    def take_sent(self) -> list[LoggedCommand]:
+        """The commands sent since the last call (for the next flight-log record)."""
+        sent, self._sent = self._sent, []
+        return sent
+
+    def hold(self, now_s: float, newest: Frame | None) -> None:
+        """Zero velocity and the gimbal held, at once (not at the next control period)."""
+        zero = VelocitySetpoint.zero()
+        self.limiter.reset(zero)
+        self._send(zero, self._hold_gimbal(newest), now_s)
+
+    def fence_check(self, newest: Frame | None, kin: VehicleKinematics | None = None) -> FenceCheck | None:
+        """The vehicle's offset from the geofence centre (home by default), or None if unknown."""
+        st = self.vehicle.state
+        kin = kin if kin is not None else vehicle_kinematics(st, newest)
+        return self.geofence.check(
+            kin.north_m if kin is not None else math.nan,
+            kin.east_m if kin is not None else math.nan,
+            st.lat_deg,
+            st.lon_deg,
+            home_north_m=st.home_north_m,
+            home_east_m=st.home_east_m,
+            home_lat_deg=st.home_lat_deg,
+            home_lon_deg=st.home_lon_deg,
+        )
+
+    # ----- one control period ----------------------------------------------------------------------------
+    def control(self, now_s: float, heartbeat_ok: bool, newest: Frame | None) -> None:
+        if not heartbeat_ok:
+            if self.commanding or self.supervisor.state != TrackState.IDLE:
+                self.stats.suppressed_no_heartbeat += 1
+            return
+        state = self.supervisor.state
+        if state in (TrackState.LOST,) or (state == TrackState.IDLE and self.commanding):
+            self.hold(now_s, newest)
+            return
+        if not self.supervisor.following:
+            return
+        t_eff = now_s + self.config.tracking.actuation_delay_s
+        p = self.pipeline.predict_at(t_eff)
+        p2 = self.pipeline.predict_at(t_eff + self.config.control.gimbal.ff_dt_s)
+        intr = camera_intrinsics(newest, self.config.camera.hfov_deg)
+        if p is None or intr is None:
+            self.stats.suppressed_non_finite += 1
+            return
+        st = self.vehicle.state
+        g = gimbal_state(newest, st)
+        # a stabilised forecast moves with the target's world angular rate; the gimbal's angles are
+        # body-relative, so the body's own commanded turn is taken off it (a raw-image forecast's
+        # motion is already relative to the camera)
+        prev = self.limiter.previous
+        body_yaw_rate = prev.yaw_rate_rad_s if prev is not None and self.pipeline.stabilised else 0.0
+        gsp = self.gimbal_ctrl.update(
+            p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
+        )
+        kin = vehicle_kinematics(st, newest)
+        fence = self.fence_check(newest, kin)
+        if fence is not None and fence.outside and not self.fence_hold:
+            self.fence_hold = True
+            self.stats.geofence_breaches += 1
+            log.warning(
+                "geofence breached at t=%.3f: %.1f m from %s (radius %.1f m): holding, following stopped",
+                now_s,
+                fence.distance_m,
+                fence.centre,
+                fence.radius_m,
+            )
+            self.say(f"geofence: {fence.distance_m:.0f} m from {fence.centre}, holding"[:50])
+        if self.fence_hold:
+            # hold position (zero velocity, no FOLLOW_TARGET); the gimbal keeps the target in view
+            zero = VelocitySetpoint.zero()
+            self.limiter.reset(zero)
+            self._send(zero, gsp, now_s)
+            return
+        height = -kin.down_m if kin is not None else math.nan
+        est = self.follower.estimate(
+            p.box, intr, g, height, st.pitch_deg if math.isfinite(st.pitch_deg) else 0.0
+        )
+        v_ne = (st.vn_m_s, st.ve_m_s) if all_finite((st.vn_m_s, st.ve_m_s)) else None
+        fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None)
+        vsp = self.limiter.apply(fsp, kin, self.period_s, fence)
+        if self._send(vsp, gsp, now_s):
+            self._maybe_follow_target(est, kin, now_s)
+
+    # ----- sending ---------------------------------------------------------------------------------------
+    def _log(self, now_s: float, kind: str, values: tuple[float, ...]) -> None:
+        self._sent.append(LoggedCommand(now_s, kind, tuple(values)))
+
+    def _send(self, vsp: VelocitySetpoint | None, gsp: GimbalSetpoint | None, now_s: float) -> bool:
+        vals: list[float] = []
+        if vsp is not None:
+            vals += vsp.values()
+        if gsp is not None:
+            vals += gsp.used_values()
+        if not all_finite(vals):
+            self.stats.suppressed_non_finite += 1
+            log.warning("non-finite setpoint suppressed at t=%.3f: %s %s", now_s, vsp, gsp)
+            return False
+        if self.config.vehicle.take_gimbal_control and not self._gimbal_taken and gsp is not None:
+            self.vehicle.take_gimbal_control(now_s)
+            self._gimbal_taken = True
+        try:
+            if vsp is not None:
+                self.vehicle.send_velocity(vsp, now_s)
+                self.stats.velocity_sent += 1
+                self._log(now_s, "velocity_body", vsp.values())
+            if gsp is not None:
+                self.vehicle.send_gimbal(gsp, now_s)
+                self.stats.gimbal_sent += 1
+                self._log(now_s, f"gimbal_{gsp.mode}", gsp.used_values())
+        except LinkError as exc:  # the link's own guard; should not happen after the check above
+            log.error("setpoint not sent: %s", exc)
+            return False
+        self.commanding = True
+        # only an active tracking session asks for the control mode; holding after a stop or a
+        # loss streams zero setpoints in whatever mode the autopilot is in (a GCS may have landed it)
+        if self.config.vehicle.engage and self.supervisor.state in (TrackState.ACTIVE, TrackState.COASTING):
+            self.vehicle.engage(now_s)
+        return True
+
+    def _hold_gimbal(self, newest: Frame | None) -> GimbalSetpoint:
+        g = gimbal_state(newest, self.vehicle.state)
+        if self.config.control.gimbal.mode == "angle":
+            return GimbalSetpoint(
+                "angle", pitch_rad=math.radians(g.pitch_deg), yaw_rad=math.radians(g.yaw_deg)
+            )
+        return GimbalSetpoint("rate")
+
+    def _maybe_follow_target(
+        self, est: TargetEstimate | None, kin: VehicleKinematics | None, now_s: float
+    ) -> None:
+        ft = self.config.vehicle.follow_target
+        if not ft.enabled or est is None or kin is None:
+            return
+        if self._t_next_follow is not None and now_s < self._t_next_follow - 1e-9:
+            return
+        st = self.vehicle.state
+        if not all_finite((st.lat_deg, st.lon_deg, st.alt_amsl_m)):
+            return
+        bearing = kin.yaw_rad + est.bearing_body_rad
+        dn, de = est.range_m * math.cos(bearing), est.range_m * math.sin(bearing)
+        lat, lon = geodetic_from_ne(st.lat_deg, st.lon_deg, dn, de)
+        alt = st.alt_amsl_m + kin.down_m  # the ground under the vehicle (flat ground)
+        fix = FollowTargetFix(lat, lon, alt)
+        try:
+            self.vehicle.send_follow_target(fix, now_s)
+        except LinkError as exc:
+            log.warning("FOLLOW_TARGET not sent: %s", exc)
+            return
+        self.stats.follow_target_sent += 1
+        self._log(now_s, "follow_target", (lat, lon, alt))
+        self._t_next_follow = (self._t_next_follow or now_s) + 1.0 / ft.rate_hz
