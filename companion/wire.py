@@ -98,6 +98,8 @@ class _Packed:
 
     _MAGIC: ClassVar[bytes]
     _BODY: ClassVar[struct.Struct]
+    #: fields read back as an enum: field name -> (the enum, what a bad value is called)
+    _ENUMS: ClassVar[dict[str, tuple[type[IntEnum], str]]] = {}
 
     def pack(self) -> bytes:
         values = [getattr(self, f.name) for f in fields(self)]  # type: ignore[arg-type]
@@ -121,7 +123,15 @@ class _Packed:
 
     @classmethod
     def unpack(cls, payload: bytes | bytearray | memoryview):
-        return cls(*cls._unpack_body(payload))  # type: ignore[call-arg]
+        values = list(cls._unpack_body(payload))
+        for i, f in enumerate(fields(cls)):  # type: ignore[arg-type]
+            if f.name in cls._ENUMS:
+                enum, what = cls._ENUMS[f.name]
+                try:
+                    values[i] = enum(values[i])
+                except ValueError:
+                    raise WireError(f"{cls.__name__}: unknown {what} {values[i]}") from None
+        return cls(*values)  # type: ignore[call-arg]
 
 
 class FrameEncoding(IntEnum):
@@ -177,6 +187,7 @@ class FrameHeader(_Packed):
 
     _MAGIC: ClassVar[bytes] = b"PVTF"
     _BODY: ClassVar[struct.Struct] = struct.Struct("<qqBII" + "d" * 13 + "I")
+    _ENUMS: ClassVar[dict[str, tuple[type[IntEnum], str]]] = {"encoding": (FrameEncoding, "frame encoding")}
 
     @property
     def t_capture_s(self) -> float:
@@ -187,17 +198,15 @@ class FrameHeader(_Packed):
         return CameraIntrinsics(self.width_px, self.height_px, self.fx_px, self.fy_px, self.cx_px, self.cy_px)
 
     @classmethod
-    def unpack(cls, payload: bytes | bytearray | memoryview) -> FrameHeader:
-        vals = list(cls._unpack_body(payload))
-        try:
-            vals[2] = FrameEncoding(vals[2])
-        except ValueError:
-            raise WireError(f"FrameHeader: unknown frame encoding {vals[2]}") from None
-        return cls(*vals)
-
-    @classmethod
     def packed_size(cls) -> int:
         return 5 + cls._BODY.size
+
+
+def _raw_shape(header: FrameHeader) -> tuple[int, ...]:
+    """The array shape of a raw (not JPEG) frame: H x W x 3 for BGR8, H x W for GRAY8."""
+    if header.encoding == FrameEncoding.BGR8:
+        return (header.height_px, header.width_px, 3)
+    return (header.height_px, header.width_px)
 
 
 def encode_frame(header: FrameHeader, image: np.ndarray | bytes) -> bytes:
@@ -206,14 +215,7 @@ def encode_frame(header: FrameHeader, image: np.ndarray | bytes) -> bytes:
         data = bytes(image) if not isinstance(image, np.ndarray) else image.tobytes()
     else:
         arr = np.ascontiguousarray(image)
-        want = (
-            (header.height_px, header.width_px, 3)
-            if header.encoding == FrameEncoding.BGR8
-            else (
-                header.height_px,
-                header.width_px,
-            )
-        )
+        want = _raw_shape(header)
         if arr.dtype != np.uint8 or arr.shape != want:
             raise WireError(f"encode_frame: image is {arr.dtype} {arr.shape}, header says uint8 {want}")
         data = arr.tobytes()
@@ -240,14 +242,7 @@ def decode_frame(payload: bytes | bytearray | memoryview) -> tuple[FrameHeader, 
         if img is None:
             raise WireError(f"frame {header.frame_index}: JPEG payload does not decode")
         return header, img
-    shape = (
-        (header.height_px, header.width_px, 3)
-        if header.encoding == FrameEncoding.BGR8
-        else (
-            header.height_px,
-            header.width_px,
-        )
-    )
+    shape = _raw_shape(header)
     if int(np.prod(shape)) != len(pixels):
         raise WireError(
             f"frame {header.frame_index}: {len(pixels)} pixel bytes do not fill {header.encoding.name} {shape}"
@@ -280,15 +275,7 @@ class GroundTruth(_Packed):
 
     _MAGIC: ClassVar[bytes] = b"PVTG"
     _BODY: ClassVar[struct.Struct] = struct.Struct("<qqddddBddddd")
-
-    @classmethod
-    def unpack(cls, payload: bytes | bytearray | memoryview) -> GroundTruth:
-        vals = list(cls._unpack_body(payload))
-        try:
-            vals[6] = Visibility(vals[6])
-        except ValueError:
-            raise WireError(f"GroundTruth: unknown visibility {vals[6]}") from None
-        return cls(*vals)
+    _ENUMS: ClassVar[dict[str, tuple[type[IntEnum], str]]] = {"visibility": (Visibility, "visibility")}
 
 
 @dataclass(frozen=True)

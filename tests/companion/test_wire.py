@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -79,3 +80,147 @@ def test_small_messages_round_trip():
     with pytest.raises(WireError, match="LockstepDone: bad magic"):
         LockstepDone.unpack(tick.pack())
     assert keys("uav1").done("companion") == "uav1/lockstep/done/companion"
+
+
+# ----- golden bytes: the layout on the wire, pinned byte for byte ------------------------------------
+# A sim and a companion of different versions talk through these bytes; a change to a field's order,
+# type, magic, version or enum value must fail here, not in a flight. Each vector is written out
+# field by field (little-endian; q int64, I uint32, i int32, B uint8, d float64).
+
+GOLDEN_FRAME_HEADER = FrameHeader(
+    7, 1_000_000_000, FrameEncoding.GRAY8, 2, 2, 100.0, 100.0, 1.0, 1.0,
+    0.5, -30.0, 5.0, 1.0, -2.0, 90.0, 1.5, -2.5, -25.0, 4,
+)  # fmt: skip
+GOLDEN_FRAME_HEADER_BYTES = bytes.fromhex(
+    "".join(
+        [
+            "50565446",  # magic b'PVTF'
+            "01",  # wire version 1
+            "0700000000000000",  # frame_index 7 (q)
+            "00ca9a3b00000000",  # t_capture_ns 1000000000 (q)
+            "02",  # encoding GRAY8 = 2 (B)
+            "02000000",  # width_px 2 (I)
+            "02000000",  # height_px 2 (I)
+            "0000000000005940",  # fx_px 100.0 (d)
+            "0000000000005940",  # fy_px 100.0 (d)
+            "000000000000f03f",  # cx_px 1.0 (d)
+            "000000000000f03f",  # cy_px 1.0 (d)
+            "000000000000e03f",  # gimbal_roll_deg 0.5 (d)
+            "0000000000003ec0",  # gimbal_pitch_deg -30.0 (d)
+            "0000000000001440",  # gimbal_yaw_deg 5.0 (d)
+            "000000000000f03f",  # vehicle_roll_deg 1.0 (d)
+            "00000000000000c0",  # vehicle_pitch_deg -2.0 (d)
+            "0000000000805640",  # vehicle_yaw_deg 90.0 (d)
+            "000000000000f83f",  # vehicle_north_m 1.5 (d)
+            "00000000000004c0",  # vehicle_east_m -2.5 (d)
+            "00000000000039c0",  # vehicle_down_m -25.0 (d)
+            "04000000",  # payload_len 4 (I)
+        ]
+    )
+)
+
+GOLDEN_GROUND_TRUTH = GroundTruth(3, 100, 1.0, 2.0, 3.0, 4.0, Visibility.PARTIAL, 0.5, 10.0, 20.0, -0.25, 8.0)
+GOLDEN_GROUND_TRUTH_BYTES = bytes.fromhex(
+    "".join(
+        [
+            "50565447",  # magic b'PVTG'
+            "01",  # wire version 1
+            "0300000000000000",  # frame_index 3 (q)
+            "6400000000000000",  # t_capture_ns 100 (q)
+            "000000000000f03f",  # x_px 1.0 (d)
+            "0000000000000040",  # y_px 2.0 (d)
+            "0000000000000840",  # w_px 3.0 (d)
+            "0000000000001040",  # h_px 4.0 (d)
+            "01",  # visibility PARTIAL = 1 (B)
+            "000000000000e03f",  # visible_fraction 0.5 (d)
+            "0000000000002440",  # target_north_m 10.0 (d)
+            "0000000000003440",  # target_east_m 20.0 (d)
+            "000000000000d0bf",  # target_down_m -0.25 (d)
+            "0000000000002040",  # target_speed_m_s 8.0 (d)
+        ]
+    )
+)
+
+GOLDEN_TICK = LockstepTick(42, 840_000_000, 1, 7)
+GOLDEN_TICK_BYTES = bytes.fromhex(
+    "".join(
+        [
+            "50565454",  # magic b'PVTT'
+            "01",  # wire version 1
+            "2a00000000000000",  # tick_index 42 (q)
+            "0062113200000000",  # t_ns 840000000 (q)
+            "01000000",  # frames_in_tick 1 (I)
+            "07000000",  # n_mavlink 7 (I)
+        ]
+    )
+)
+
+GOLDEN_DONE = LockstepDone(42, 3, 1)
+GOLDEN_DONE_BYTES = bytes.fromhex(
+    "".join(
+        [
+            "50565444",  # magic b'PVTD'
+            "01",  # wire version 1
+            "2a00000000000000",  # tick_index 42 (q)
+            "03000000",  # n_mavlink 3 (I)
+            "01000000",  # participant_id 1 (i)
+        ]
+    )
+)
+
+GOLDEN = [
+    (FrameHeader, GOLDEN_FRAME_HEADER, GOLDEN_FRAME_HEADER_BYTES),
+    (GroundTruth, GOLDEN_GROUND_TRUTH, GOLDEN_GROUND_TRUTH_BYTES),
+    (LockstepTick, GOLDEN_TICK, GOLDEN_TICK_BYTES),
+    (LockstepDone, GOLDEN_DONE, GOLDEN_DONE_BYTES),
+]
+
+
+@pytest.mark.parametrize("cls,msg,golden", GOLDEN, ids=[c.__name__ for c, _, _ in GOLDEN])
+def test_golden_bytes_both_ways(cls, msg, golden):
+    assert msg.pack() == golden  # this side writes the pinned bytes
+    got = cls.unpack(golden)  # ... and reads them back to the same message, enums typed
+    assert got == msg
+    assert [type(v) for v in vars(got).values()] == [type(v) for v in vars(msg).values()]
+
+
+def test_golden_sizes_and_enum_values():
+    assert [len(g) for _, _, g in GOLDEN] == [138, 94, 29, 21]
+    assert FrameHeader.packed_size() == len(GOLDEN_FRAME_HEADER_BYTES)
+    assert {e.name: int(e) for e in FrameEncoding} == {"BGR8": 0, "JPEG": 1, "GRAY8": 2}
+    assert {e.name: int(e) for e in Visibility} == {"IN_VIEW": 0, "PARTIAL": 1, "OUT_OF_VIEW": 2}
+
+
+def test_golden_frame_payload():
+    """A whole frame on the wire: the header (payload_len recomputed) followed by the raw pixels."""
+    pixels = np.array([[1, 2], [3, 4]], np.uint8)
+    wire = encode_frame(dataclasses.replace(GOLDEN_FRAME_HEADER, payload_len=0), pixels)
+    assert wire == GOLDEN_FRAME_HEADER_BYTES + bytes.fromhex("01020304")
+    hdr, img = decode_frame(GOLDEN_FRAME_HEADER_BYTES + bytes.fromhex("01020304"))
+    assert hdr == GOLDEN_FRAME_HEADER and img.tolist() == [[1, 2], [3, 4]]
+    # BGR8: rows of B, G, R bytes in OpenCV's order
+    bgr = np.array([[[10, 20, 30], [40, 50, 60]], [[70, 80, 90], [100, 110, 120]]], np.uint8)
+    wire = encode_frame(dataclasses.replace(GOLDEN_FRAME_HEADER, encoding=FrameEncoding.BGR8), bgr)
+    assert wire[4 + 1 + 16] == 0 and wire[-4 - 12 : -12] == bytes.fromhex("0c000000")  # BGR8, 12 bytes
+    assert wire[-12:] == bytes(range(10, 130, 10))
+
+
+def test_golden_key_expressions():
+    k = keys("uav1")
+    assert (k.frames, k.ground_truth, k.tick, k.done("companion"), k.done_any) == (
+        "uav1/camera/frame",
+        "uav1/sim/ground_truth",
+        "uav1/lockstep/tick",
+        "uav1/lockstep/done/companion",
+        "uav1/lockstep/done/*",
+    )
+    assert keys().frames == "pvtpp/camera/frame"
+
+
+def test_unknown_enum_values_are_named():
+    bad_encoding = GOLDEN_FRAME_HEADER_BYTES[:21] + bytes([9]) + GOLDEN_FRAME_HEADER_BYTES[22:]
+    with pytest.raises(WireError, match="FrameHeader: unknown frame encoding 9"):
+        FrameHeader.unpack(bad_encoding)
+    bad_visibility = GOLDEN_GROUND_TRUTH_BYTES[:53] + bytes([7]) + GOLDEN_GROUND_TRUTH_BYTES[54:]
+    with pytest.raises(WireError, match="GroundTruth: unknown visibility 7"):
+        GroundTruth.unpack(bad_visibility)
