@@ -145,6 +145,7 @@ def test_mavsdk_follow_target_drives_flight_sim_ardupilot_follow_mode():
 
     from companion.vehicle.base import FollowTargetFix
     from flight_sim.serve import ServeConfig, SimServer
+    from pvtpp.geo import geodetic_from_ne
 
     srv = SimServer(
         ServeConfig(
@@ -161,6 +162,17 @@ def test_mavsdk_follow_target_drives_flight_sim_ardupilot_follow_mode():
     link = MavsdkVehicleLink("udpin:127.0.0.1:47231", clock, component_id=191, follow_system_id=2)
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()
+
+    def sim_s() -> float:
+        return srv.tb.t_ns(srv.vehicle.step_index) / 1e9
+
+    def wait_sim_until(t_s: float) -> None:
+        """Poll the link until the simulation reaches ``t_s`` (the deadline only guards a stall)."""
+        stall = time.monotonic() + 60.0
+        while sim_s() < t_s:
+            assert time.monotonic() < stall, f"the simulation stalled at {sim_s():.2f} s"
+            link.poll(clock.now_s())
+            time.sleep(0.005)
 
     def set_follow_mode():
         gcs.mav.command_long_send(1, 1, m.MAV_CMD_DO_SET_MODE, 0, 1, 23, 0, 0, 0, 0, 0)
@@ -187,24 +199,27 @@ def test_mavsdk_follow_target_drives_flight_sim_ardupilot_follow_mode():
         assert set_follow_mode() == m.MAV_RESULT_TEMPORARILY_REJECTED  # no FOLLOW_TARGET yet
         ground_amsl = st.alt_amsl_m - st.alt_rel_m
         n0 = st.north_m
-        t0 = time.monotonic()
+        # the fix moves on the simulator's own clock, one fix every 0.1 s of simulated time for 6 s:
+        # a loaded machine slows the simulation and this loop together, never one against the other
+        t0 = sim_s()
         accepted = None
-        while time.monotonic() - t0 < 6.0:
-            t = time.monotonic() - t0
+        for k in range(60):
+            wait_sim_until(t0 + 0.1 * k)
+            t = sim_s() - t0
             north = 3.0 * t
-            lat = st.home_lat_deg + math.degrees(north / 6_378_137.0)
+            lat, _ = geodetic_from_ne(st.home_lat_deg, st.home_lon_deg, north, 0.0)
             link.send_follow_target(
                 FollowTargetFix(lat, st.home_lon_deg, ground_amsl, 3.0, 0.0, 0.0), clock.now_s()
             )
             link.poll(clock.now_s())
             if accepted is None and t > 0.3:
                 accepted = set_follow_mode()
-            time.sleep(0.1)
+        wait_sim_until(t0 + 6.0)
         assert accepted == m.MAV_RESULT_ACCEPTED
+        assert link.n_follow_target == 60
         link.poll(clock.now_s())
         assert st.north_m - n0 > 8.0, (n0, st.north_m)  # ~3 m/s behind the moving fix
         assert abs(st.vn_m_s - 3.0) < 1.0
-        assert link.n_follow_target >= 55
     finally:
         srv.stop()
         th.join(timeout=5)
@@ -231,13 +246,13 @@ def test_close_waits_for_async_results_before_destroying(caplog):
             cb("SUCCESS")
 
     timer = threading.Timer(0.3, answer)
-    t0 = time.monotonic()
     timer.start()
     link.close(pending_timeout_s=30.0)
     order.append("closed")
-    # it destroyed MAVSDK only after both answers, and as soon as they came (not at the timeout)
+    # it destroyed MAVSDK only after both answers, and because they came: the timeout path (which
+    # says so, below) was not taken
     assert order == ["answered", "closed"] and link._pending == 0
-    assert time.monotonic() - t0 < 30.0
+    assert "still unanswered" not in caplog.text
     # a call that raises leaves nothing pending; one never answered is given up on, with a warning
     link = MavsdkVehicleLink("udpin:127.0.0.1:14764", MonotonicClock())
 
