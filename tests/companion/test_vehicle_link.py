@@ -85,3 +85,47 @@ def test_gimbal_attitude_status_is_read_in_the_body_frame():
     half = math.radians(-30) / 2
     _, pitch, _ = quat_to_euler_deg([math.cos(half), 0, math.sin(half), 0])
     assert pitch == pytest.approx(-30.0)
+
+
+def test_the_url_chooses_the_backend_and_an_explicit_backend_keeps_its_meaning():
+    from companion.vehicle import link_backend
+    from pvtpp.config import ConfigError, from_dict
+
+    for url in (
+        "udpin:0.0.0.0:14540",
+        "udpout:127.0.0.1:14550",
+        "tcp:127.0.0.1:5760",
+        "serial:/dev/ttyTHS1:921600",
+        "/dev/ttyUSB0",
+    ):
+        assert link_backend(url) == "pymavlink", url
+    for url in (
+        "udpin://0.0.0.0:14540",
+        "udpout://10.0.0.2:14550",
+        "udp://:14540",
+        "tcpout://10.0.0.2:5760",
+        "serial:///dev/ttyTHS1:921600",
+    ):
+        assert link_backend(url) == "mavsdk", url
+    assert link_backend("udpin:0.0.0.0:14540", "mavsdk") == "mavsdk"  # translated by the MAVSDK link
+    assert link_backend("udpin:0.0.0.0:14540", "pymavlink") == "pymavlink"
+    with pytest.raises(ValueError, match="is a MAVSDK URL, but vehicle.backend is pymavlink"):
+        link_backend("udpin://0.0.0.0:14540", "pymavlink")
+    # the default config and a mission's (no backend key) stay on pymavlink; old configs load as before
+    assert CompanionConfig().vehicle.link_backend() == "pymavlink"
+    assert (
+        from_dict(CompanionConfig, {"vehicle": {"url": "udpin:127.0.0.1:14540"}}).vehicle.link_backend()
+        == "pymavlink"
+    )
+    old = from_dict(CompanionConfig, {"vehicle": {"url": "udpin:0.0.0.0:14540", "backend": "mavsdk"}})
+    assert old.vehicle.link_backend() == "mavsdk"
+    assert (
+        from_dict(CompanionConfig, {"vehicle": {"url": "udpin://0.0.0.0:14540"}}).vehicle.link_backend()
+        == "mavsdk"
+    )
+    with pytest.raises(ConfigError, match="key 'vehicle': vehicle URL 'udpin://0.0.0.0:14540' is a MAVSDK URL"):
+        from_dict(CompanionConfig, {"vehicle": {"url": "udpin://0.0.0.0:14540", "backend": "pymavlink"}})
+    with pytest.raises(ConfigError, match="mavsdk vehicle backend .*wall-clock threads"):
+        from_dict(
+            CompanionConfig, {"lockstep": {"enabled": True}, "vehicle": {"url": "udpin://0.0.0.0:14540"}}
+        )
