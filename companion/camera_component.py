@@ -34,7 +34,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from companion.mavlink_ids import COMPONENT_CAMERA
+from companion.mavlink_ids import (
+    COMPONENT_CAMERA,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+)
 from companion.vehicle.mavlink import _mavutil
 from pvtpp.types import Box
 
@@ -188,7 +195,7 @@ class CameraComponent:
     def _deny(self, msg, why: str) -> None:
         log.warning("camera: command %d denied: %s", msg.command, why)
         self.denied.append(why)
-        self._ack(msg, self._m.MAV_RESULT_DENIED)
+        self._ack(msg, MAV_RESULT_DENIED)
         self.statustext(f"track denied: {why}")
 
     def _camera_id_ok(self, value: float) -> bool:
@@ -234,28 +241,28 @@ class CameraComponent:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
         if cmd == m.MAV_CMD_REQUEST_MESSAGE:
             if int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_INFORMATION:
-                self._ack(msg, m.MAV_RESULT_ACCEPTED)
+                self._ack(msg, MAV_RESULT_ACCEPTED)
                 self.send_camera_information(now_s)
             elif int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
-                self._ack(msg, m.MAV_RESULT_ACCEPTED)
+                self._ack(msg, MAV_RESULT_ACCEPTED)
                 self.send_status(report or TrackingReport("IDLE"))
             else:
-                self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+                self._ack(msg, MAV_RESULT_UNSUPPORTED)
             return None
         if cmd == m.MAV_CMD_REQUEST_CAMERA_INFORMATION:
-            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._ack(msg, MAV_RESULT_ACCEPTED)
             self.send_camera_information(now_s)
             return None
         if cmd == m.MAV_CMD_SET_MESSAGE_INTERVAL:
             if int(p[0]) != m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
-                self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+                self._ack(msg, MAV_RESULT_UNSUPPORTED)
                 return None
             if not math.isfinite(p[1]):
                 self._deny(msg, "interval is not finite")
                 return None
             self.status_interval_s = p[1] / 1e6 if p[1] > 0 else 0.0
             self._t_next_status = now_s
-            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._ack(msg, MAV_RESULT_ACCEPTED)
             return None
         if cmd == m.MAV_CMD_CAMERA_TRACK_RECTANGLE:
             if not self._camera_id_ok(p[4]):
@@ -290,11 +297,11 @@ class CameraComponent:
             if not self._camera_id_ok(p[0]):
                 self._deny(msg, f"camera id {p[0]:g} is not {self.camera_device_id}")
                 return None
-            self._ack(msg, m.MAV_RESULT_ACCEPTED)
+            self._ack(msg, MAV_RESULT_ACCEPTED)
             self._t_next_status = now_s
             return StopRequest()
         if msg.target_component != 0:  # a broadcast we do not handle is someone else's
-            self._ack(msg, m.MAV_RESULT_UNSUPPORTED)
+            self._ack(msg, MAV_RESULT_UNSUPPORTED)
         return None
 
     @staticmethod
@@ -316,11 +323,10 @@ class CameraComponent:
         """
         self._unanswered = [r for r in self._unanswered if r is not request]
         origin = request.origin
-        m = self._m
         result = {
-            "accepted": m.MAV_RESULT_ACCEPTED,
-            "temporarily_rejected": m.MAV_RESULT_TEMPORARILY_REJECTED,
-            "failed": m.MAV_RESULT_FAILED,
+            "accepted": MAV_RESULT_ACCEPTED,
+            "temporarily_rejected": MAV_RESULT_TEMPORARILY_REJECTED,
+            "failed": MAV_RESULT_FAILED,
         }[outcome]
         if origin is not None:
             self._ack_to(origin, result)

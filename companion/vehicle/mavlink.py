@@ -24,7 +24,12 @@ import math
 import os
 
 from companion.control import GimbalSetpoint, VelocitySetpoint
-from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
+from companion.mavlink_ids import (
+    COMPONENT_AUTOPILOT,
+    COMPONENT_CAMERA,
+    COMPONENT_ONBOARD_COMPUTER,
+    MAV_RESULT_ACCEPTED,
+)
 from companion.safety import all_finite
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 
@@ -150,7 +155,7 @@ class MavlinkVehicleLink(VehicleLink):
         m = self._m
         if mtype == "HEARTBEAT":
             if (
-                msg.get_srcComponent() == m.MAV_COMP_ID_AUTOPILOT1
+                msg.get_srcComponent() == COMPONENT_AUTOPILOT
                 and msg.type != m.MAV_TYPE_GCS
                 and msg.autopilot != m.MAV_AUTOPILOT_INVALID
             ):
@@ -196,13 +201,13 @@ class MavlinkVehicleLink(VehicleLink):
             if msg.flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):
                 yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
             st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
-        elif mtype == "COMMAND_ACK" and msg.result != m.MAV_RESULT_ACCEPTED:
+        elif mtype == "COMMAND_ACK" and msg.result != MAV_RESULT_ACCEPTED:
             log.warning("autopilot refused command %d: result %d", msg.command, msg.result)
 
     # ----- send ------------------------------------------------------------------------------------
     def _command_long(self, command: int, *params: float) -> None:
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
-        self.conn.mav.command_long_send(self.target_system, self._m.MAV_COMP_ID_AUTOPILOT1, command, 0, *p)
+        self.conn.mav.command_long_send(self.target_system, COMPONENT_AUTOPILOT, command, 0, *p)
         self.n_sent += 1
 
     def heartbeat(self, now_s: float) -> None:
@@ -218,7 +223,7 @@ class MavlinkVehicleLink(VehicleLink):
         self.conn.mav.set_position_target_local_ned_send(
             int(now_s * 1000) & 0xFFFFFFFF,
             self.target_system,
-            self._m.MAV_COMP_ID_AUTOPILOT1,
+            COMPONENT_AUTOPILOT,
             self._m.MAV_FRAME_BODY_NED,
             TYPE_MASK_VELOCITY_YAW_RATE,
             0.0,
@@ -248,7 +253,7 @@ class MavlinkVehicleLink(VehicleLink):
             pitch, yaw, pr, yr = sp.pitch_rad, sp.yaw_rad, nan, nan
         self.conn.mav.gimbal_manager_set_pitchyaw_send(
             self.target_system,
-            self._m.MAV_COMP_ID_AUTOPILOT1,
+            COMPONENT_AUTOPILOT,
             self._m.GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME,
             0,
             pitch,

@@ -16,8 +16,10 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from companion.mavlink_ids import COMPONENT_AUTOPILOT, MAV_RESULT_ACCEPTED
 from companion.sources.base import FrameSource, RawFrame
 from pvtpp.clock import Clock
+from pvtpp.geo import geodetic_from_ne
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
@@ -157,7 +159,7 @@ class FakeAutopilot:
 
         self.m = mavutil.mavlink
         self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=1, source_component=1
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=COMPONENT_AUTOPILOT
         )
         self.autopilot = (
             self.m.MAV_AUTOPILOT_PX4 if autopilot == "px4" else self.m.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -182,10 +184,7 @@ class FakeAutopilot:
 
     @classmethod
     def latlon(cls, north_m: float, east_m: float) -> tuple[float, float]:
-        r = 6_378_137.0
-        lat = cls.ORIGIN_LAT_DEG + math.degrees(north_m / r)
-        lon = cls.ORIGIN_LON_DEG + math.degrees(east_m / (r * math.cos(math.radians(cls.ORIGIN_LAT_DEG))))
-        return lat, lon
+        return geodetic_from_ne(cls.ORIGIN_LAT_DEG, cls.ORIGIN_LON_DEG, north_m, east_m)
 
     def telemetry(self, down_m: float = -20.0) -> None:
         n, e = self.north_m, self.east_m
@@ -220,7 +219,7 @@ class FakeAutopilot:
                 self.custom_mode = (
                     int(m.param2) << 16 if self.autopilot == self.m.MAV_AUTOPILOT_PX4 else int(m.param2)
                 )
-                self.conn.mav.command_ack_send(m.command, 0)
+                self.conn.mav.command_ack_send(m.command, MAV_RESULT_ACCEPTED)
         return msgs
 
     def of_type(self, mtype: str) -> list[tuple[float, object]]:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from companion.app import Companion, CompanionConfig
 from companion.camera_component import CameraComponent
 from companion.flightlog import FlightLogWriter
+from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from pvtpp.clock import VirtualClock
@@ -85,7 +86,10 @@ def make_rig(
         from companion.vehicle.mavsdk_link import MavsdkVehicleLink
 
         vehicle = MavsdkVehicleLink(
-            f"udpin:127.0.0.1:{vehicle_port}", clock, component_id=191, follow_system_id=follow_system_id
+            f"udpin:127.0.0.1:{vehicle_port}",
+            clock,
+            component_id=COMPONENT_ONBOARD_COMPUTER,
+            follow_system_id=follow_system_id,
         )
     else:
         vehicle = MavlinkVehicleLink(
@@ -104,7 +108,7 @@ def make_rig(
     return Rig(clock, src, comp, ap, gcs)
 
 
-def gcs_command(rig: Rig, command: int, *params: float, target_component: int = 100) -> None:
+def gcs_command(rig: Rig, command: int, *params: float, target_component: int = COMPONENT_CAMERA) -> None:
     p = [float(v) for v in params] + [0.0] * (7 - len(params))
     rig.gcs.mav.command_long_send(1, target_component, command, 0, *p)
 

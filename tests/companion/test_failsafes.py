@@ -8,7 +8,7 @@ from pymavlink import mavutil
 
 from companion.app import CompanionConfig
 from companion.pipeline import FixedLatency
-from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor
+from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, settle
 from tests.companion.harness import make_rig
 
 m = mavutil.mavlink
@@ -139,10 +139,12 @@ def test_stop_sends_zero_velocity_at_once():
         n_before = len(setpoints(rig))
         t = rig.clock.now_s()
         rig.companion.request_stop(t)
-        rig.autopilot.pump(t)
-        import time
-
-        time.sleep(0.01)
+        # no step in between (the clock stands still): what arrives now was sent by request_stop
+        for _ in range(500):
+            rig.autopilot.pump(t)
+            if len(setpoints(rig)) > n_before:
+                break
+            settle()
         rig.autopilot.pump(t)
         sps = setpoints(rig)
         assert len(sps) == n_before + 1, "stop did not send a setpoint at once"

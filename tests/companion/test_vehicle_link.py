@@ -123,7 +123,9 @@ def test_the_url_chooses_the_backend_and_an_explicit_backend_keeps_its_meaning()
         from_dict(CompanionConfig, {"vehicle": {"url": "udpin://0.0.0.0:14540"}}).vehicle.link_backend()
         == "mavsdk"
     )
-    with pytest.raises(ConfigError, match="key 'vehicle': vehicle URL 'udpin://0.0.0.0:14540' is a MAVSDK URL"):
+    with pytest.raises(
+        ConfigError, match="key 'vehicle': vehicle URL 'udpin://0.0.0.0:14540' is a MAVSDK URL"
+    ):
         from_dict(CompanionConfig, {"vehicle": {"url": "udpin://0.0.0.0:14540", "backend": "pymavlink"}})
     with pytest.raises(ConfigError, match="mavsdk vehicle backend .*wall-clock threads"):
         from_dict(
