@@ -10,8 +10,7 @@ virtual clock.
 The other jobs live next door: the configuration in :mod:`companion.config`, track and stop
 commands in :mod:`companion.commands`, what to send each control period in
 :mod:`companion.setpoint_policy`, the flight-log records in :mod:`companion.flight_records`,
-construction from a config in :mod:`companion.factory`. The names other packages import from
-here (``CompanionConfig``, ``build_companion``, ``forecast_count``...) are re-exported.
+construction from a config in :mod:`companion.factory`.
 """
 
 from __future__ import annotations
@@ -22,22 +21,9 @@ from typing import Any
 
 from companion import commands
 from companion.camera_component import CameraComponent, TrackingReport, TrackOutcome
-from companion.config import (
-    DEFAULT_PREDICTOR,
-    DEFAULT_TRACKER,
-    CameraConfig,
-    CompanionConfig,
-    ControlConfig,
-    FollowTargetConfig,
-    GcsConfig,
-    LockstepConfig,
-    LogConfig,
-    TrackingConfig,
-    VehicleLinkConfig,
-    lockstep_problem,
-)
+from companion.config import CompanionConfig
 from companion.control import GimbalState
-from companion.factory import build_companion, load_predictor, load_tracker, open_vehicle
+from companion.factory import build_companion
 from companion.flight_records import flight_records, forecast_count, redrawn_forecast
 from companion.flightlog import FlightLogWriter
 from companion.pipeline import Observation, TrackingPipeline
@@ -53,28 +39,9 @@ from pvtpp.types import Box
 
 log = logging.getLogger(__name__)
 
-__all__ = [
-    "DEFAULT_PREDICTOR",
-    "DEFAULT_TRACKER",
-    "CameraConfig",
-    "Companion",
-    "CompanionConfig",
-    "CompanionStats",
-    "ControlConfig",
-    "FollowTargetConfig",
-    "GcsConfig",
-    "LockstepConfig",
-    "LogConfig",
-    "TrackingConfig",
-    "VehicleLinkConfig",
-    "build_companion",
-    "forecast_count",
-    "load_predictor",
-    "load_tracker",
-    "lockstep_problem",
-    "open_vehicle",
-    "run_realtime",
-]
+# CompanionConfig, build_companion and forecast_count are re-exported for their importers
+# (missions, tests, benchmarks): their homes are companion.config, .factory and .flight_records
+__all__ = ["Companion", "CompanionConfig", "build_companion", "forecast_count", "run_realtime"]
 
 
 class Companion:

@@ -63,7 +63,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     The tracker, predictor and latency model are resolved first, so a bad id fails before any
     socket or session is opened; if opening a later part fails, the parts already open are closed.
     """
-    from companion.app import Companion  # app re-exports this module's names: imported when used
+    from companion.app import Companion  # imported when used: app imports build_companion from here
     from companion.sources import open_source
 
     lockstep = config.lockstep.enabled

@@ -33,7 +33,7 @@ def add_parser(subparsers) -> None:
 
 
 def resolve_config(args: argparse.Namespace):
-    from companion.app import CompanionConfig
+    from companion.config import CompanionConfig
     from pvtpp.config import load_config
 
     overrides = list(args.set)
@@ -73,7 +73,8 @@ def main(args: argparse.Namespace) -> int:
 
         print(yaml.safe_dump(to_dict(config), sort_keys=False))
         return 0
-    from companion.app import build_companion, run_realtime
+    from companion.app import run_realtime
+    from companion.factory import build_companion
     from pvtpp.clock import MonotonicClock, VirtualClock
 
     clock = VirtualClock() if config.lockstep.enabled else MonotonicClock()

@@ -232,3 +232,13 @@ class FakeAutopilot:
 def settle(seconds: float = 0.002) -> None:
     """Give loopback UDP a moment (wall time) between steps."""
     time.sleep(seconds)
+
+
+def matched_publisher(session, key: str, timeout_s: float = 5.0):
+    """A zenoh publisher on ``key``, returned once a subscriber matches it (the wall-time deadline
+    only guards a stall: without a match, the test's own wait for the frames fails)."""
+    pub = session.declare_publisher(key)
+    deadline = time.monotonic() + timeout_s
+    while not pub.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return pub

@@ -8,7 +8,8 @@ import threading
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from companion.app import Companion, CompanionConfig, run_realtime
+from companion.app import Companion, run_realtime
+from companion.config import CompanionConfig
 from companion.flightlog import FlightLogWriter
 from companion.pipeline import TrackingPipeline
 from companion.vehicle.mavlink import MavlinkVehicleLink

@@ -5,8 +5,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from companion.app import Companion, CompanionConfig
+from companion.app import Companion
 from companion.camera_component import CameraComponent
+from companion.config import CompanionConfig
 from companion.flightlog import FlightLogWriter
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.pipeline import FixedLatency, TrackingPipeline

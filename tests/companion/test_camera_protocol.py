@@ -7,7 +7,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from companion.app import CompanionConfig
+from companion.config import CompanionConfig
 from tests.companion.doubles import BlobTracker
 from tests.companion.harness import gcs_command, make_rig, wait_for
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.app import CompanionConfig
 from companion.cli import main
+from companion.config import CompanionConfig
 from pvtpp.config import ConfigError, load_config
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -20,7 +20,7 @@ from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
 from companion.wire import FrameEncoding, FrameHeader, encode_frame, zenoh_config
 from pvtpp.clock import MonotonicClock, VirtualClock
-from tests.companion.doubles import FakeAutopilot, SyntheticCamera
+from tests.companion.doubles import FakeAutopilot, SyntheticCamera, matched_publisher
 
 W, H = 64, 48
 
@@ -82,10 +82,7 @@ def test_zenoh_source_conforms():
     clock = VirtualClock(5_000_000_000)
     src = open_source("zenoh://127.0.0.1:47301", clock, stamp="sender")
     try:
-        pub = pub_session.declare_publisher("pvtpp/camera/frame")
-        deadline = time.monotonic() + 5
-        while not pub.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.02)
+        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
         sent = [0]
 
         def publish_next():  # one frame per poll; the source has it before the poll

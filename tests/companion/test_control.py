@@ -248,7 +248,7 @@ def test_gimbal_feed_forward_is_low_passed_and_discounts_the_body_turn():
 
 
 def test_logged_forecasts_reach_the_next_result():
-    from companion.app import forecast_count
+    from companion.flight_records import forecast_count
 
     assert forecast_count(0.045, 30.0) == 4  # 1.35 frames -> the current frame + 2 + 1
     assert forecast_count(0.166, 30.0) == 7  # ~5 frames between results at the 166 ms profile

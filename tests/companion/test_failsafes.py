@@ -6,7 +6,7 @@ import math
 
 from pymavlink import mavutil
 
-from companion.app import CompanionConfig
+from companion.config import CompanionConfig
 from companion.pipeline import FixedLatency
 from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, settle
 from tests.companion.harness import make_rig

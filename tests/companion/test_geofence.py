@@ -8,7 +8,7 @@ import math
 import pytest
 from pymavlink import mavutil
 
-from companion.app import CompanionConfig
+from companion.config import CompanionConfig
 from companion.safety import Geofence, LimitConfig
 from pvtpp.config import ConfigError, from_dict
 from tests.companion.doubles import FakeAutopilot

@@ -74,7 +74,7 @@ def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
 
     import pytest
 
-    from companion.app import CompanionConfig
+    from companion.config import CompanionConfig
     from tests.companion.harness import make_rig, wait_for
 
     cfg = CompanionConfig()

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -12,6 +10,7 @@ from companion.sources import SourceError, open_source
 from companion.sources.zenoh_stream import parse_zenoh_url
 from companion.wire import FrameEncoding, FrameHeader, encode_frame, zenoh_config
 from pvtpp.clock import MonotonicClock, VirtualClock
+from tests.companion.doubles import matched_publisher
 
 
 def header(i: int, w: int = 64, h: int = 48, enc=FrameEncoding.BGR8) -> FrameHeader:
@@ -36,10 +35,7 @@ def test_zenoh_source_decodes_frames_and_counts_bad_ones():
     clock = VirtualClock(5_000_000_000)
     src = open_source("zenoh://127.0.0.1:17611", clock, stamp="sender")
     try:
-        pub = pub_session.declare_publisher("pvtpp/camera/frame")
-        deadline = time.monotonic() + 5
-        while not pub.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.02)
+        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
         img = np.full((48, 64, 3), 7, np.uint8)
         pub.put(encode_frame(header(0), img))
         pub.put(b"garbage that is not a frame")
@@ -66,10 +62,7 @@ def test_zenoh_synced_stamps_keep_sender_intervals_on_our_clock():
     clock = VirtualClock(9_000_000_000)
     src = open_source("zenoh://127.0.0.1:17613", clock)  # default: synced
     try:
-        pub = pub_session.declare_publisher("pvtpp/camera/frame")
-        deadline = time.monotonic() + 5
-        while not pub.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.02)
+        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
         img = np.zeros((48, 64, 3), np.uint8)
         pub.put(encode_frame(header(10), img))  # captured at 0.333 s sender time, arrives at 9.0
         assert src.wait_arrived(1, 5.0)
@@ -94,10 +87,7 @@ def test_zenoh_arrival_stamps_use_our_clock():
     clock = VirtualClock(7_000_000_000)
     src = open_source("zenoh://127.0.0.1:17612", clock, stamp="arrival")
     try:
-        pub = pub_session.declare_publisher("pvtpp/camera/frame")
-        deadline = time.monotonic() + 5
-        while not pub.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.02)
+        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
         pub.put(encode_frame(header(3), np.zeros((48, 64, 3), np.uint8)))
         assert src.wait_arrived(1, 5.0)
         (f,) = src.poll()

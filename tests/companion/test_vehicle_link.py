@@ -8,7 +8,7 @@ import socket
 import pytest
 from pymavlink import mavutil
 
-from companion.app import CompanionConfig
+from companion.config import CompanionConfig
 from companion.vehicle.base import LinkError
 from companion.vehicle.mavlink import MavlinkVehicleLink, quat_to_euler_deg
 from tests.companion.harness import make_rig

@@ -85,88 +85,41 @@ def test_small_messages_round_trip():
 # ----- golden bytes: the layout on the wire, pinned byte for byte ------------------------------------
 # A sim and a companion of different versions talk through these bytes; a change to a field's order,
 # type, magic, version or enum value must fail here, not in a flight. Each vector is written out
-# field by field (little-endian; q int64, I uint32, i int32, B uint8, d float64).
+# field by field, one hex group per field (little-endian; q int64, I uint32, i int32, B uint8,
+# d float64).
 
 GOLDEN_FRAME_HEADER = FrameHeader(
     7, 1_000_000_000, FrameEncoding.GRAY8, 2, 2, 100.0, 100.0, 1.0, 1.0,
     0.5, -30.0, 5.0, 1.0, -2.0, 90.0, 1.5, -2.5, -25.0, 4,
 )  # fmt: skip
+# magic "PVTF", version 1, frame_index 7 (q), t_capture_ns 1e9 (q), encoding GRAY8 = 2 (B),
+# width_px 2, height_px 2 (I I), fx_px 100, fy_px 100, cx_px 1, cy_px 1 (d x 4), gimbal roll 0.5,
+# pitch -30, yaw 5 (d x 3), vehicle roll 1, pitch -2, yaw 90 (d x 3), north 1.5, east -2.5,
+# down -25 (d x 3), payload_len 4 (I)
 GOLDEN_FRAME_HEADER_BYTES = bytes.fromhex(
-    "".join(
-        [
-            "50565446",  # magic b'PVTF'
-            "01",  # wire version 1
-            "0700000000000000",  # frame_index 7 (q)
-            "00ca9a3b00000000",  # t_capture_ns 1000000000 (q)
-            "02",  # encoding GRAY8 = 2 (B)
-            "02000000",  # width_px 2 (I)
-            "02000000",  # height_px 2 (I)
-            "0000000000005940",  # fx_px 100.0 (d)
-            "0000000000005940",  # fy_px 100.0 (d)
-            "000000000000f03f",  # cx_px 1.0 (d)
-            "000000000000f03f",  # cy_px 1.0 (d)
-            "000000000000e03f",  # gimbal_roll_deg 0.5 (d)
-            "0000000000003ec0",  # gimbal_pitch_deg -30.0 (d)
-            "0000000000001440",  # gimbal_yaw_deg 5.0 (d)
-            "000000000000f03f",  # vehicle_roll_deg 1.0 (d)
-            "00000000000000c0",  # vehicle_pitch_deg -2.0 (d)
-            "0000000000805640",  # vehicle_yaw_deg 90.0 (d)
-            "000000000000f83f",  # vehicle_north_m 1.5 (d)
-            "00000000000004c0",  # vehicle_east_m -2.5 (d)
-            "00000000000039c0",  # vehicle_down_m -25.0 (d)
-            "04000000",  # payload_len 4 (I)
-        ]
-    )
+    "50565446 01 0700000000000000 00ca9a3b00000000 02 02000000 02000000"
+    " 0000000000005940 0000000000005940 000000000000f03f 000000000000f03f"
+    " 000000000000e03f 0000000000003ec0 0000000000001440"
+    " 000000000000f03f 00000000000000c0 0000000000805640"
+    " 000000000000f83f 00000000000004c0 00000000000039c0 04000000"
 )
 
 GOLDEN_GROUND_TRUTH = GroundTruth(3, 100, 1.0, 2.0, 3.0, 4.0, Visibility.PARTIAL, 0.5, 10.0, 20.0, -0.25, 8.0)
+# magic "PVTG", version 1, frame_index 3 (q), t_capture_ns 100 (q), x 1, y 2, w 3, h 4 (d x 4),
+# visibility PARTIAL = 1 (B), visible_fraction 0.5, target north 10, east 20, down -0.25, speed 8 (d x 5)
 GOLDEN_GROUND_TRUTH_BYTES = bytes.fromhex(
-    "".join(
-        [
-            "50565447",  # magic b'PVTG'
-            "01",  # wire version 1
-            "0300000000000000",  # frame_index 3 (q)
-            "6400000000000000",  # t_capture_ns 100 (q)
-            "000000000000f03f",  # x_px 1.0 (d)
-            "0000000000000040",  # y_px 2.0 (d)
-            "0000000000000840",  # w_px 3.0 (d)
-            "0000000000001040",  # h_px 4.0 (d)
-            "01",  # visibility PARTIAL = 1 (B)
-            "000000000000e03f",  # visible_fraction 0.5 (d)
-            "0000000000002440",  # target_north_m 10.0 (d)
-            "0000000000003440",  # target_east_m 20.0 (d)
-            "000000000000d0bf",  # target_down_m -0.25 (d)
-            "0000000000002040",  # target_speed_m_s 8.0 (d)
-        ]
-    )
+    "50565447 01 0300000000000000 6400000000000000"
+    " 000000000000f03f 0000000000000040 0000000000000840 0000000000001040 01"
+    " 000000000000e03f 0000000000002440 0000000000003440 000000000000d0bf 0000000000002040"
 )
 
 GOLDEN_TICK = LockstepTick(42, 840_000_000, 1, 7)
-GOLDEN_TICK_BYTES = bytes.fromhex(
-    "".join(
-        [
-            "50565454",  # magic b'PVTT'
-            "01",  # wire version 1
-            "2a00000000000000",  # tick_index 42 (q)
-            "0062113200000000",  # t_ns 840000000 (q)
-            "01000000",  # frames_in_tick 1 (I)
-            "07000000",  # n_mavlink 7 (I)
-        ]
-    )
-)
+# magic "PVTT", version 1, tick_index 42 (q), t_ns 0.84e9 (q), frames_in_tick 1 (I), n_mavlink 7 (I)
+GOLDEN_TICK_BYTES = bytes.fromhex("50565454 01 2a00000000000000 0062113200000000 01000000 07000000")
 
 GOLDEN_DONE = LockstepDone(42, 3, 1)
-GOLDEN_DONE_BYTES = bytes.fromhex(
-    "".join(
-        [
-            "50565444",  # magic b'PVTD'
-            "01",  # wire version 1
-            "2a00000000000000",  # tick_index 42 (q)
-            "03000000",  # n_mavlink 3 (I)
-            "01000000",  # participant_id 1 (i)
-        ]
-    )
-)
+# magic "PVTD", version 1, tick_index 42 (q), n_mavlink 3 (I), participant_id 1 (i)
+GOLDEN_DONE_BYTES = bytes.fromhex("50565444 01 2a00000000000000 03000000 01000000")
 
 GOLDEN = [
     (FrameHeader, GOLDEN_FRAME_HEADER, GOLDEN_FRAME_HEADER_BYTES),
