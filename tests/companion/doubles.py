@@ -7,6 +7,7 @@ endpoints on loopback.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -18,6 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.mavlink_ids import COMPONENT_AUTOPILOT, MAV_RESULT_ACCEPTED
 from companion.sources.base import FrameSource, RawFrame
+from companion.wire import FrameEncoding, FrameHeader
 from pvtpp.clock import Clock
 from pvtpp.geo import geodetic_from_ne
 from pvtpp.predictors.base import Predictor
@@ -242,3 +244,30 @@ def matched_publisher(session, key: str, timeout_s: float = 5.0):
     while not pub.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.02)
     return pub
+
+
+@contextlib.contextmanager
+def zenoh_camera(port: int, clock: Clock, **source_kwargs):
+    """A zenoh frame source (``open_source``) and a publisher of its frame key, on loopback ``port``:
+    yields ``(source, publisher)``; both sessions are closed after."""
+    import zenoh
+
+    from companion.sources import open_source
+    from companion.wire import keys, zenoh_config
+
+    pub_session = zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        src = open_source(f"zenoh://127.0.0.1:{port}", clock, **source_kwargs)
+        try:
+            yield src, matched_publisher(pub_session, keys().frames)
+        finally:
+            src.close()
+    finally:
+        pub_session.close()
+
+
+def frame_header(i: int, w: int = 64, h: int = 48, enc: FrameEncoding = FrameEncoding.BGR8) -> FrameHeader:
+    """Frame ``i`` of a 30 fps camera: 50 px focal length, gimbal 30 deg down, 20 m up."""
+    return FrameHeader(
+        i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
+    )

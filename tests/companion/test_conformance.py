@@ -18,9 +18,9 @@ from companion.sources import open_source
 from companion.sources.base import Frame, FrameSource, RawFrame
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
-from companion.wire import FrameEncoding, FrameHeader, encode_frame, zenoh_config
+from companion.wire import encode_frame
 from pvtpp.clock import MonotonicClock, VirtualClock
-from tests.companion.doubles import FakeAutopilot, SyntheticCamera, matched_publisher
+from tests.companion.doubles import FakeAutopilot, SyntheticCamera, frame_header, zenoh_camera
 
 W, H = 64, 48
 
@@ -76,22 +76,12 @@ def test_replay_conforms(video, tmp_path):
 
 
 def test_zenoh_source_conforms():
-    import zenoh
-
-    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:47301"]))
-    clock = VirtualClock(5_000_000_000)
-    src = open_source("zenoh://127.0.0.1:47301", clock, stamp="sender")
-    try:
-        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
+    with zenoh_camera(47301, VirtualClock(5_000_000_000), stamp="sender") as (src, pub):
         sent = [0]
 
         def publish_next():  # one frame per poll; the source has it before the poll
             i = sent[0]
-            hdr = FrameHeader(
-                i, i * 33_333_333, FrameEncoding.BGR8, W, H, 50.0, 50.0, W / 2, H / 2,
-                0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0,
-            )  # fmt: skip
-            pub.put(encode_frame(hdr, np.full((H, W, 3), i, np.uint8)))
+            pub.put(encode_frame(frame_header(i, W, H), np.full((H, W, 3), i, np.uint8)))
             if i == 2:
                 pub.put(b"not a frame")  # counted as received and skipped
             sent[0] += 1
@@ -103,9 +93,6 @@ def test_zenoh_source_conforms():
         assert [int(f.image[0, 0, 0]) for f in frames] == [0, 1, 2, 3, 4]
         assert frames[4].header is not None and frames[4].t_capture_s == pytest.approx(4 * 0.033333333)
         assert src.stats.skipped == {"undecodable": 1}
-    finally:
-        src.close()
-        pub_session.close()
 
 
 class _Backwards(FrameSource):

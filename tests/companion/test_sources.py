@@ -8,15 +8,9 @@ import pytest
 from companion.flightlog import FlightLogWriter, FlightRecord
 from companion.sources import SourceError, open_source
 from companion.sources.zenoh_stream import parse_zenoh_url
-from companion.wire import FrameEncoding, FrameHeader, encode_frame, zenoh_config
+from companion.wire import encode_frame
 from pvtpp.clock import MonotonicClock, VirtualClock
-from tests.companion.doubles import matched_publisher
-
-
-def header(i: int, w: int = 64, h: int = 48, enc=FrameEncoding.BGR8) -> FrameHeader:
-    return FrameHeader(
-        i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
-    )
+from tests.companion.doubles import frame_header, zenoh_camera
 
 
 def test_zenoh_url_parsing():
@@ -29,18 +23,12 @@ def test_zenoh_url_parsing():
 
 
 def test_zenoh_source_decodes_frames_and_counts_bad_ones():
-    import zenoh
-
-    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17611"]))
-    clock = VirtualClock(5_000_000_000)
-    src = open_source("zenoh://127.0.0.1:17611", clock, stamp="sender")
-    try:
-        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
+    with zenoh_camera(17611, VirtualClock(5_000_000_000), stamp="sender") as (src, pub):
         img = np.full((48, 64, 3), 7, np.uint8)
-        pub.put(encode_frame(header(0), img))
+        pub.put(encode_frame(frame_header(0), img))
         pub.put(b"garbage that is not a frame")
-        pub.put(encode_frame(header(1, 32, 24), np.zeros((24, 32, 3), np.uint8)))  # wrong size
-        pub.put(encode_frame(header(2), img))
+        pub.put(encode_frame(frame_header(1, 32, 24), np.zeros((24, 32, 3), np.uint8)))  # wrong size
+        pub.put(encode_frame(frame_header(2), img))
         assert src.wait_arrived(4, 5.0)
         frames = src.poll()
         assert [f.frame_index for f in frames] == [0, 2]
@@ -50,51 +38,31 @@ def test_zenoh_source_decodes_frames_and_counts_bad_ones():
         assert int(frames[0].image[0, 0, 0]) == 7
         assert src.stats.skipped == {"undecodable": 1, "wrong_shape": 1}
         assert src.stats.received == 4 and src.stats.delivered == 2
-    finally:
-        src.close()
-        pub_session.close()
 
 
 def test_zenoh_synced_stamps_keep_sender_intervals_on_our_clock():
-    import zenoh
-
-    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17613"]))
     clock = VirtualClock(9_000_000_000)
-    src = open_source("zenoh://127.0.0.1:17613", clock)  # default: synced
-    try:
-        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
+    with zenoh_camera(17613, clock) as (src, pub):  # default: synced
         img = np.zeros((48, 64, 3), np.uint8)
-        pub.put(encode_frame(header(10), img))  # captured at 0.333 s sender time, arrives at 9.0
+        pub.put(encode_frame(frame_header(10), img))  # captured at 0.333 s sender time, arrives at 9.0
         assert src.wait_arrived(1, 5.0)
         clock.set_s(9.2)
-        pub.put(encode_frame(header(11), img))  # arrives late (jitter): keeps the sender's interval
-        pub.put(encode_frame(header(12), img))
+        pub.put(encode_frame(frame_header(11), img))  # arrives late (jitter): keeps the sender's interval
+        pub.put(encode_frame(frame_header(12), img))
         assert src.wait_arrived(3, 5.0)
         f = src.poll()
         assert [x.frame_index for x in f] == [10, 11, 12]
         assert f[0].t_capture_s == pytest.approx(9.0)
         assert f[1].t_capture_s - f[0].t_capture_s == pytest.approx(1 / 30, abs=1e-6)
         assert f[2].t_capture_s - f[0].t_capture_s == pytest.approx(2 / 30, abs=1e-6)
-    finally:
-        src.close()
-        pub_session.close()
 
 
 def test_zenoh_arrival_stamps_use_our_clock():
-    import zenoh
-
-    pub_session = zenoh.open(zenoh_config(listen=["tcp/127.0.0.1:17612"]))
-    clock = VirtualClock(7_000_000_000)
-    src = open_source("zenoh://127.0.0.1:17612", clock, stamp="arrival")
-    try:
-        pub = matched_publisher(pub_session, "pvtpp/camera/frame")
-        pub.put(encode_frame(header(3), np.zeros((48, 64, 3), np.uint8)))
+    with zenoh_camera(17612, VirtualClock(7_000_000_000), stamp="arrival") as (src, pub):
+        pub.put(encode_frame(frame_header(3), np.zeros((48, 64, 3), np.uint8)))
         assert src.wait_arrived(1, 5.0)
         (f,) = src.poll()
         assert f.t_capture_s == 7.0
-    finally:
-        src.close()
-        pub_session.close()
 
 
 @pytest.fixture
