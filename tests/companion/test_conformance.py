@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from companion.conformance import ConformanceError, check_frame_source, check_vehicle_link
-from companion.flightlog import FlightLogWriter, FlightRecord
 from companion.sources import open_source
 from companion.sources.base import Frame, FrameSource, RawFrame
 from companion.vehicle import open_link
@@ -26,20 +25,6 @@ W, H = 64, 48
 
 
 # ----- frame sources -----------------------------------------------------------------------------------
-@pytest.fixture
-def video(tmp_path):
-    import cv2
-
-    path = tmp_path / "clip.avi"
-    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (W, H))
-    for i in range(12):
-        img = np.zeros((H, W, 3), np.uint8)
-        img[:, : 4 * i + 4] = 200
-        wr.write(img)
-    wr.release()
-    return path
-
-
 def test_synthetic_camera_conforms():
     clock = VirtualClock()
     src = SyntheticCamera(clock, bad_frames={3: np.zeros((2, 2), np.uint8)})
@@ -61,13 +46,9 @@ def test_video_file_conforms_to_its_end(video):
         src.close()
 
 
-def test_replay_conforms(video, tmp_path):
-    log = tmp_path / "flight.jsonl"
-    with FlightLogWriter(log, {"fps": 10}) as w:
-        for i, t in ((2, 1.0), (5, 1.3), (9, 1.7)):
-            w.write(FlightRecord(i, t, t, t + 0.05, [1, 2, 3, 4], 0.9, "ACTIVE"))
+def test_replay_conforms(replay_url):
     clock = VirtualClock(10_000_000_000)
-    src = open_source(f"replay:{log}?video={video}", clock)
+    src = open_source(replay_url, clock)
     try:
         frames = check_frame_source(src, lambda: clock.advance_s(0.1), min_frames=3)
         assert [(f.frame_index, round(f.t_capture_s, 6)) for f in frames] == [(2, 10.0), (5, 10.3), (9, 10.7)]

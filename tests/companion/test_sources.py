@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.flightlog import FlightLogWriter, FlightRecord
 from companion.sources import SourceError, open_source
 from companion.sources.zenoh_stream import parse_zenoh_url
 from companion.wire import encode_frame
@@ -65,20 +64,6 @@ def test_zenoh_arrival_stamps_use_our_clock():
         assert f.t_capture_s == 7.0
 
 
-@pytest.fixture
-def video(tmp_path):
-    import cv2
-
-    path = tmp_path / "clip.avi"
-    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
-    for i in range(12):
-        img = np.zeros((48, 64, 3), np.uint8)
-        img[:, : 4 * i + 4] = 200
-        wr.write(img)
-    wr.release()
-    return path
-
-
 def test_video_file_paced_by_the_clock(video):
     clock = VirtualClock()
     src = open_source(f"file:{video}", clock)
@@ -94,13 +79,9 @@ def test_video_file_paced_by_the_clock(video):
     src.close()
 
 
-def test_replay_uses_logged_frames_and_times(video, tmp_path):
-    log = tmp_path / "flight.jsonl"
-    with FlightLogWriter(log, {"fps": 10}) as w:
-        for i, t in ((2, 1.0), (5, 1.3), (9, 1.7)):
-            w.write(FlightRecord(i, t, t, t + 0.05, [1, 2, 3, 4], 0.9, "ACTIVE"))
+def test_replay_uses_logged_frames_and_times(replay_url):
     clock = VirtualClock(10_000_000_000)
-    src = open_source(f"replay:{log}?video={video}", clock)
+    src = open_source(replay_url, clock)
     a = src.poll()
     assert [(f.frame_index, f.t_capture_s) for f in a] == [(2, 10.0)]
     clock.set_s(11.0)
