@@ -75,6 +75,7 @@ def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
     import pytest
 
     from companion.config import CompanionConfig
+    from tests.companion.doubles import settle
     from tests.companion.harness import make_rig, wait_for
 
     cfg = CompanionConfig()
@@ -91,8 +92,14 @@ def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
         assert rig.companion.request_track(rig.camera_src.true_box(now), now)
         t0 = rig.clock.now_s()
         rig.step(n=200)
+        for _ in range(500):  # MAVSDK sends on its own thread: wait until all of them arrived
+            if len(rig.autopilot.of_type("FOLLOW_TARGET")) >= link.n_follow_target:
+                break
+            settle()
+            rig.autopilot.pump(rig.clock.now_s())
         ft = rig.autopilot.of_type("FOLLOW_TARGET")
-        in_1s = [msg for t, msg in ft if t0 + 1.0 <= t < t0 + 2.0]
+        # the rate on the companion's clock: the message's own timestamp (ms), not when it arrived
+        in_1s = [msg for _, msg in ft if t0 + 1.0 <= msg.timestamp / 1000 < t0 + 2.0]
         assert len(in_1s) >= 10, f"{len(in_1s)} FOLLOW_TARGET in 1 s"
         msg = ft[-1][1]
         assert msg.get_srcSystem() == 2 and msg.get_srcComponent() == 191 and msg.est_capabilities & 1

@@ -44,7 +44,8 @@ def test_follow_target_own_sysid_rate_and_amsl_altitude():
         start(rig)
         rig.step(n=200)
         ft = rig.autopilot.of_type("FOLLOW_TARGET")
-        in_1s = [msg for t, msg in ft if 1.0 <= t < 2.0]
+        # the rate on the companion's clock: the message's own timestamp (ms), not when it arrived
+        in_1s = [msg for _, msg in ft if 1.0 <= msg.timestamp / 1000 < 2.0]
         assert len(in_1s) >= 10
         msg = ft[-1][1]
         assert msg.get_srcSystem() == 2 and msg.est_capabilities & 1
