@@ -7,6 +7,7 @@ endpoints on loopback.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -16,8 +17,11 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from companion.mavlink_ids import COMPONENT_AUTOPILOT, MAV_RESULT_ACCEPTED
 from companion.sources.base import FrameSource, RawFrame
+from companion.wire import FrameEncoding, FrameHeader
 from pvtpp.clock import Clock
+from pvtpp.geo import geodetic_from_ne
 from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
@@ -157,7 +161,7 @@ class FakeAutopilot:
 
         self.m = mavutil.mavlink
         self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=1, source_component=1
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=COMPONENT_AUTOPILOT
         )
         self.autopilot = (
             self.m.MAV_AUTOPILOT_PX4 if autopilot == "px4" else self.m.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -182,10 +186,7 @@ class FakeAutopilot:
 
     @classmethod
     def latlon(cls, north_m: float, east_m: float) -> tuple[float, float]:
-        r = 6_378_137.0
-        lat = cls.ORIGIN_LAT_DEG + math.degrees(north_m / r)
-        lon = cls.ORIGIN_LON_DEG + math.degrees(east_m / (r * math.cos(math.radians(cls.ORIGIN_LAT_DEG))))
-        return lat, lon
+        return geodetic_from_ne(cls.ORIGIN_LAT_DEG, cls.ORIGIN_LON_DEG, north_m, east_m)
 
     def telemetry(self, down_m: float = -20.0) -> None:
         n, e = self.north_m, self.east_m
@@ -220,7 +221,7 @@ class FakeAutopilot:
                 self.custom_mode = (
                     int(m.param2) << 16 if self.autopilot == self.m.MAV_AUTOPILOT_PX4 else int(m.param2)
                 )
-                self.conn.mav.command_ack_send(m.command, 0)
+                self.conn.mav.command_ack_send(m.command, MAV_RESULT_ACCEPTED)
         return msgs
 
     def of_type(self, mtype: str) -> list[tuple[float, object]]:
@@ -233,3 +234,40 @@ class FakeAutopilot:
 def settle(seconds: float = 0.002) -> None:
     """Give loopback UDP a moment (wall time) between steps."""
     time.sleep(seconds)
+
+
+def matched_publisher(session, key: str, timeout_s: float = 5.0):
+    """A zenoh publisher on ``key``, returned once a subscriber matches it (the wall-time deadline
+    only guards a stall: without a match, the test's own wait for the frames fails)."""
+    pub = session.declare_publisher(key)
+    deadline = time.monotonic() + timeout_s
+    while not pub.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return pub
+
+
+@contextlib.contextmanager
+def zenoh_camera(port: int, clock: Clock, **source_kwargs):
+    """A zenoh frame source (``open_source``) and a publisher of its frame key, on loopback ``port``:
+    yields ``(source, publisher)``; both sessions are closed after."""
+    import zenoh
+
+    from companion.sources import open_source
+    from companion.wire import keys, zenoh_config
+
+    pub_session = zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{port}"]))
+    try:
+        src = open_source(f"zenoh://127.0.0.1:{port}", clock, **source_kwargs)
+        try:
+            yield src, matched_publisher(pub_session, keys().frames)
+        finally:
+            src.close()
+    finally:
+        pub_session.close()
+
+
+def frame_header(i: int, w: int = 64, h: int = 48, enc: FrameEncoding = FrameEncoding.BGR8) -> FrameHeader:
+    """Frame ``i`` of a 30 fps camera: 50 px focal length, gimbal 30 deg down, 20 m up."""
+    return FrameHeader(
+        i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
+    )
