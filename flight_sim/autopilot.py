@@ -1,18 +1,9 @@
-"""A simulated multirotor autopilot: flight modes, arming, takeoff/land/hold and a control cascade.
+"""A simulated multirotor autopilot: flight modes, arming, takeoff/land/hold, follow and failsafes.
 
-Control runs every physics step: position P -> velocity PI -> acceleration -> thrust vector and
-attitude -> attitude P -> body-rate P -> quad-X mixer -> four rotor thrusts for
-:class:`flight_sim.dynamics.MultirotorDynamics`. Speed and tilt limits are applied in the cascade.
-
-Two mode profiles present the vehicle the way the real stacks do over MAVLink:
-
-* ``px4``: HEARTBEAT.autopilot = MAV_AUTOPILOT_PX4, ``custom_mode = main << 16 | sub << 24``
-  (OFFBOARD = main 6; AUTO.TAKEOFF/LOITER/LAND/RTL = main 4 with sub 2/3/6/5). OFFBOARD is
-  accepted only while setpoints are streaming (one within ``offboard_loss_timeout_s``); when they
-  stop for that long the vehicle falls back to AUTO.LOITER (hold).
-* ``ardupilot``: MAV_AUTOPILOT_ARDUPILOTMEGA, ``custom_mode`` = Copter mode number (GUIDED 4,
-  LOITER 5, RTL 6, LAND 9, BRAKE 17). Takeoff needs GUIDED; a velocity setpoint that is not
-  renewed for ``guided_timeout_s`` (3 s) stops the vehicle, which stays in GUIDED.
+The modes choose position / velocity / yaw setpoints every physics step; the control cascade
+(:mod:`flight_sim.cascade`) turns them into rotor thrusts for
+:class:`flight_sim.dynamics.MultirotorDynamics`. How the vehicle presents itself and where PX4 and
+ArduPilot behave differently is the :class:`flight_sim.profiles.AutopilotProfile`'s business.
 
 The autopilot reads time only from the ``t_ns`` of the states it is given.
 """
@@ -24,18 +15,20 @@ import math
 from dataclasses import dataclass, replace
 from enum import Enum
 
-import numpy as np
-
-from flight_sim.dynamics import GRAVITY_M_S2, AirframeParams, RotorCommand, VehicleState
+from companion.mavlink_ids import MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED
+from flight_sim.cascade import ControlCascade
+from flight_sim.dynamics import AirframeParams, RotorCommand, VehicleState
+from flight_sim.profiles import AutopilotProfile, FlightMode, SetpointLoss, profile
 
 __all__ = [
     "Autopilot",
     "AutopilotLimits",
+    "AutopilotProfile",
     "CommandRejected",
     "FlightMode",
-    "ModeProfile",
     "Setpoint",
     "SetpointFrame",
+    "TargetFix",
     "profile",
 ]
 
@@ -45,98 +38,9 @@ log = logging.getLogger(__name__)
 class CommandRejected(Exception):
     """A request the autopilot refuses; ``result`` is the MAV_RESULT to acknowledge with."""
 
-    def __init__(self, message: str, result: int = 2) -> None:  # 2 = MAV_RESULT_DENIED
+    def __init__(self, message: str, result: int = MAV_RESULT_DENIED) -> None:
         super().__init__(message)
         self.result = result
-
-
-class FlightMode(Enum):
-    """Internal navigation modes (each profile maps them to its own custom_mode numbers)."""
-
-    MANUAL = "manual"  # disarmed / idle default
-    POSCTL = "posctl"
-    HOLD = "hold"
-    BRAKE = "brake"  # ArduPilot BRAKE (what MAVSDK's hold() asks ArduPilot for): stop and hold
-    TAKEOFF = "takeoff"
-    LAND = "land"
-    RTL = "rtl"
-    OFFBOARD = "offboard"  # PX4 OFFBOARD or ArduPilot GUIDED
-    FOLLOW = "follow"  # PX4 AUTO.FOLLOW_TARGET or ArduPilot FOLLOW, driven by FOLLOW_TARGET
-
-
-@dataclass(frozen=True)
-class ModeProfile:
-    """How one autopilot family names its modes on the wire."""
-
-    name: str
-    mav_autopilot: int
-    modes: dict  # FlightMode -> custom_mode
-    setpoint_timeout_s: float
-    offboard_needs_stream: bool
-    takeoff_needs_guided: bool
-    gimbal_needs_primary_control: bool
-
-    def custom_mode(self, mode: FlightMode) -> int:
-        return self.modes[mode]
-
-    def mode_for(self, custom_mode: int) -> FlightMode | None:
-        for m, c in self.modes.items():
-            if c == custom_mode:
-                return m
-        return None
-
-
-def _px4(main: int, sub: int = 0) -> int:
-    return (main << 16) | (sub << 24)
-
-
-PX4 = ModeProfile(
-    name="px4",
-    mav_autopilot=12,  # MAV_AUTOPILOT_PX4
-    modes={
-        FlightMode.MANUAL: _px4(1),
-        FlightMode.POSCTL: _px4(3),
-        FlightMode.HOLD: _px4(4, 3),
-        FlightMode.TAKEOFF: _px4(4, 2),
-        FlightMode.LAND: _px4(4, 6),
-        FlightMode.RTL: _px4(4, 5),
-        FlightMode.OFFBOARD: _px4(6),
-        FlightMode.FOLLOW: _px4(4, 8),
-    },
-    setpoint_timeout_s=1.0,  # COM_OF_LOSS_T
-    offboard_needs_stream=True,
-    takeoff_needs_guided=False,
-    gimbal_needs_primary_control=True,
-)
-
-ARDUPILOT = ModeProfile(
-    name="ardupilot",
-    mav_autopilot=3,  # MAV_AUTOPILOT_ARDUPILOTMEGA
-    modes={
-        FlightMode.MANUAL: 0,  # STABILIZE
-        FlightMode.POSCTL: 2,  # ALT_HOLD
-        FlightMode.HOLD: 5,  # LOITER
-        FlightMode.OFFBOARD: 4,  # GUIDED (listed before TAKEOFF: custom_mode 4 decodes to GUIDED)
-        FlightMode.TAKEOFF: 4,  # takeoff happens inside GUIDED
-        FlightMode.LAND: 9,
-        FlightMode.RTL: 6,
-        FlightMode.FOLLOW: 23,
-        FlightMode.BRAKE: 17,
-    },
-    setpoint_timeout_s=3.0,  # GUID_TIMEOUT
-    offboard_needs_stream=False,
-    takeoff_needs_guided=True,
-    gimbal_needs_primary_control=False,
-)
-
-_PROFILES = {"px4": PX4, "ardupilot": ARDUPILOT}
-
-
-def profile(name: str) -> ModeProfile:
-    try:
-        return _PROFILES[name]
-    except KeyError:
-        raise ValueError(f"unknown autopilot profile {name!r} (known: {', '.join(_PROFILES)})") from None
 
 
 @dataclass(frozen=True)
@@ -186,26 +90,6 @@ class Setpoint:
     yaw_rate_rad_s: float | None = None
 
 
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _clamp(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
-
-
-@dataclass
-class _Gains:
-    pos_p: float = 1.0
-    vel_p: float = 2.5
-    vel_i: float = 0.6
-    vel_i_max: float = 3.0
-    att_p: float = 7.0
-    yaw_p: float = 2.5
-    rate_p: float = 14.0
-    max_rate_rad_s: float = 3.5
-
-
 class Autopilot:
     """Mode logic + control cascade for one vehicle."""
 
@@ -220,7 +104,7 @@ class Autopilot:
         self.profile = profile(profile_name)
         self.airframe = airframe or AirframeParams()
         self.limits = limits or AutopilotLimits()
-        self.gains = _Gains()
+        self.cascade = ControlCascade(self.airframe)
         self.home_ned_m = home_ned_m
         self.armed = False
         self.mode = FlightMode.HOLD  # both stacks boot into a position-holding mode here
@@ -231,7 +115,6 @@ class Autopilot:
         self._hold_ned: tuple[float, float, float] | None = None
         self._hold_yaw: float | None = None
         self._target_down: float = 0.0
-        self._vel_int = [0.0, 0.0, 0.0]
         self._state: VehicleState | None = None
         self._landed_since_ns: int | None = None
         self._airborne = False
@@ -242,13 +125,6 @@ class Autopilot:
         self._rtl_down = 0.0
         self._guided_takeoff = False
         self._last_t_ns: int | None = None
-        a = self.airframe
-        rows = [[1.0] * 4, [], [], []]
-        for x, y, spin in a.rotors:
-            rows[1].append(-y * a.arm_xy_m)
-            rows[2].append(x * a.arm_xy_m)
-            rows[3].append(spin * a.yaw_torque_per_thrust_m)
-        self._mix = np.linalg.inv(np.array(rows)).tolist()
 
     # ------------------------------------------------------------------ status
     @property
@@ -284,7 +160,7 @@ class Autopilot:
             raise CommandRejected("arming refused: vehicle is not on the ground")
         self.armed = True
         self._landed_since_ns = state.t_ns
-        self._vel_int = [0.0, 0.0, 0.0]
+        self.cascade.reset()
         if self.mode not in (FlightMode.OFFBOARD, FlightMode.POSCTL):
             self.mode = FlightMode.HOLD
         self._hold_ned = (state.north_m, state.east_m, state.down_m)
@@ -311,7 +187,7 @@ class Autopilot:
         self._target_down = self.home_ned_m[2] - alt
         self._hold_ned = (state.north_m, state.east_m, self._target_down)
         self._hold_yaw = state.yaw_rad
-        self._vel_int = [0.0, 0.0, 0.0]
+        self.cascade.reset()
         if self.profile.takeoff_needs_guided:
             self.setpoint = Setpoint(state.t_ns, position_ned_m=self._hold_ned, yaw_rad=state.yaw_rad)
             self.last_setpoint_ns = state.t_ns
@@ -335,7 +211,10 @@ class Autopilot:
                 and state.t_ns - self.last_setpoint_ns <= self.profile.setpoint_timeout_s * 1e9
             )
             if not fresh:
-                raise CommandRejected("OFFBOARD refused: no setpoint stream (send setpoints first)", 1)
+                raise CommandRejected(
+                    "OFFBOARD refused: no setpoint stream (send setpoints first)",
+                    MAV_RESULT_TEMPORARILY_REJECTED,
+                )
         if mode is FlightMode.TAKEOFF:
             self.takeoff(state, None)
             return
@@ -351,11 +230,14 @@ class Autopilot:
                 raise CommandRejected("FOLLOW refused: take off first")
             fix = self.target_fix
             if fix is None or state.t_ns - fix.t_ns > self.limits.follow_timeout_s * 1e9:
-                raise CommandRejected("FOLLOW refused: no recent FOLLOW_TARGET", 1)
-            off = self.limits.follow_offset_ned_m
-            if self.profile.name == "ardupilot" and off == (0.0, 0.0, 0.0):
-                off = (state.north_m - fix.north_m, state.east_m - fix.east_m, state.down_m - fix.down_m)
-            self._follow_offset = off
+                raise CommandRejected(
+                    "FOLLOW refused: no recent FOLLOW_TARGET", MAV_RESULT_TEMPORARILY_REJECTED
+                )
+            self._follow_offset = self.profile.follow_offset_at_start(
+                self.limits.follow_offset_ned_m,
+                (state.north_m, state.east_m, state.down_m),
+                (fix.north_m, fix.east_m, fix.down_m),
+            )
             self._enter_hold(state, keep_mode=True)
         if mode in (FlightMode.HOLD, FlightMode.BRAKE, FlightMode.POSCTL) or (
             mode is FlightMode.OFFBOARD and self.setpoint is None
@@ -388,18 +270,14 @@ class Autopilot:
         dt = (state.t_ns - fix.t_ns) / 1e9
         vel = fix.velocity_ned_m_s or (0.0, 0.0, 0.0)
         tn, te, td = fix.north_m + vel[0] * dt, fix.east_m + vel[1] * dt, fix.down_m + vel[2] * dt
-        if self.profile.name == "px4":
-            speed = math.hypot(vel[0], vel[1])
-            if speed > 0.5:
-                bn, be = -vel[0] / speed, -vel[1] / speed  # behind the target's motion
-            else:
-                dn, de = state.north_m - tn, state.east_m - te
-                d = math.hypot(dn, de) or 1.0
-                bn, be = dn / d, de / d
-            pos = (tn + bn * lim.follow_distance_m, te + be * lim.follow_distance_m, td - lim.follow_height_m)
-        else:
-            off = self._follow_offset
-            pos = (tn + off[0], te + off[1], td + off[2])
+        pos = self.profile.follow_position(
+            (tn, te, td),
+            vel,
+            (state.north_m, state.east_m),
+            lim.follow_distance_m,
+            lim.follow_height_m,
+            self._follow_offset,
+        )
         yaw = math.atan2(te - state.east_m, tn - state.north_m)
         if math.hypot(te - state.east_m, tn - state.north_m) < 1.0:
             yaw = state.yaw_rad
@@ -425,14 +303,14 @@ class Autopilot:
         dt = 1.0 / 300.0 if self._last_t_ns is None else max(1e-6, (state.t_ns - self._last_t_ns) / 1e9)
         self._last_t_ns = state.t_ns
         if not self.armed:
-            self._vel_int = [0.0, 0.0, 0.0]
+            self.cascade.reset()
             return RotorCommand((0.0, 0.0, 0.0, 0.0))
 
         # setpoint timeout (failsafe)
         if self.mode is FlightMode.OFFBOARD and self.last_setpoint_ns is not None:
             silent_s = (state.t_ns - self.last_setpoint_ns) / 1e9
             if silent_s > self.profile.setpoint_timeout_s:
-                if self.profile.name == "px4":
+                if self.profile.setpoint_loss is SetpointLoss.HOLD:
                     self.events.append("Offboard setpoints lost: holding position")
                     self._enter_hold(state)
                 elif self.setpoint is not None and self.setpoint.velocity_ned_m_s is not None:
@@ -506,85 +384,22 @@ class Autopilot:
                 vel_sp is not None and vel_sp[2] < -0.1
             )
             if not climbing:
-                self._vel_int = [0.0, 0.0, 0.0]
+                self.cascade.reset()
                 if self._landed_since_ns is None:
                     self._landed_since_ns = state.t_ns
                 idle = 0.05 * self.airframe.max_thrust_per_rotor_n
                 return RotorCommand((idle, idle, idle, idle))
             self._airborne = True
 
-        # --- position -> velocity
         if vel_sp is None:
             assert pos_sp is not None
-            vel_sp = [
-                vel_ff[0] + self.gains.pos_p * (pos_sp[0] - state.north_m),
-                vel_ff[1] + self.gains.pos_p * (pos_sp[1] - state.east_m),
-                vel_ff[2] + self.gains.pos_p * (pos_sp[2] - state.down_m),
-            ]
-        vxy = math.hypot(vel_sp[0], vel_sp[1])
-        vmax = lim.max_speed_xy_m_s
-        if vxy > vmax:
-            vel_sp[0] *= vmax / vxy
-            vel_sp[1] *= vmax / vxy
-        vel_sp[2] = _clamp(vel_sp[2], -lim.max_speed_up_m_s, lim.max_speed_down_m_s)
+            vel_sp = self.cascade.velocity_setpoint(state, pos_sp, vel_ff)
+        self.cascade.limit_velocity(vel_sp, lim)
         if mode is FlightMode.TAKEOFF:
             vel_sp[2] = max(vel_sp[2], -lim.takeoff_speed_m_s)
         if mode in (FlightMode.LAND,) or (mode is FlightMode.RTL and self._rtl_phase == 2):
             vel_sp[2] = lim.land_speed_m_s
-
-        # --- velocity -> acceleration (PI)
-        g = self.gains
-        v = (state.v_north_m_s, state.v_east_m_s, state.v_down_m_s)
-        acc = [0.0, 0.0, 0.0]
-        for a in range(3):
-            err = vel_sp[a] - v[a]
-            self._vel_int[a] = _clamp(self._vel_int[a] + err * dt * g.vel_i, -g.vel_i_max, g.vel_i_max)
-            acc[a] = g.vel_p * err + self._vel_int[a]
-        # --- acceleration -> thrust vector and attitude
-        max_tilt = math.radians(lim.max_tilt_deg)
-        fz = acc[2] - GRAVITY_M_S2  # desired specific force, down component (negative = up)
-        fz = min(fz, -0.3 * GRAVITY_M_S2)
-        max_h = -fz * math.tan(max_tilt)
-        ah = math.hypot(acc[0], acc[1])
-        if ah > max_h:
-            acc[0] *= max_h / ah
-            acc[1] *= max_h / ah
-        yaw = state.yaw_rad
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        fwd = cy * acc[0] + sy * acc[1]
-        right = -sy * acc[0] + cy * acc[1]
-        f_norm = math.sqrt(fwd * fwd + right * right + fz * fz)
-        roll_sp = math.asin(_clamp(right / f_norm, -1.0, 1.0))
-        pitch_sp = math.atan2(-fwd, -fz)
-        thrust_total = self.airframe.mass_kg * f_norm
-        # tilt compensation: the body z axis is not yet where we want it
-        tilt_cos = math.cos(state.roll_rad) * math.cos(state.pitch_rad)
-        thrust_total /= max(tilt_cos, 0.6) / max(math.cos(roll_sp) * math.cos(pitch_sp), 0.6)
-
-        # --- attitude -> body rates
-        if yaw_rate_sp is None:
-            assert yaw_sp is not None
-            yaw_rate_sp = g.yaw_p * _wrap_pi(yaw_sp - yaw)
-        max_yr = math.radians(lim.max_yaw_rate_deg_s)
-        yaw_rate_sp = _clamp(yaw_rate_sp, -max_yr, max_yr)
-        droll = g.att_p * (roll_sp - state.roll_rad)
-        dpitch = g.att_p * (pitch_sp - state.pitch_rad)
-        sphi, cphi = math.sin(state.roll_rad), math.cos(state.roll_rad)
-        sth, cth = math.sin(state.pitch_rad), math.cos(state.pitch_rad)
-        p_sp = droll - sth * yaw_rate_sp
-        q_sp = cphi * dpitch + sphi * cth * yaw_rate_sp
-        r_sp = -sphi * dpitch + cphi * cth * yaw_rate_sp
-        mr = g.max_rate_rad_s
-        p_sp, q_sp, r_sp = _clamp(p_sp, -mr, mr), _clamp(q_sp, -mr, mr), _clamp(r_sp, -mr, mr)
-        # --- rates -> torques
-        af = self.airframe
-        tx = af.ixx_kg_m2 * g.rate_p * (p_sp - state.roll_rate_rad_s)
-        ty = af.iyy_kg_m2 * g.rate_p * (q_sp - state.pitch_rate_rad_s)
-        tz = af.izz_kg_m2 * g.rate_p * 0.5 * (r_sp - state.yaw_rate_rad_s)
-        # --- mixer
-        u = (thrust_total, tx, ty, tz)
-        m = self._mix
-        thrusts = tuple(m[i][0] * u[0] + m[i][1] * u[1] + m[i][2] * u[2] + m[i][3] * u[3] for i in range(4))
+        thrusts = self.cascade.thrusts(state, vel_sp, yaw_sp, yaw_rate_sp, lim, dt)
 
         # landing detection
         landing = mode is FlightMode.LAND or (mode is FlightMode.RTL and self._rtl_phase == 2)

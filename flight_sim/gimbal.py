@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flight_sim.numeric import clamp, wrap_180_deg
+
 __all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits", "GimbalShake"]
 
 GIMBAL_MANAGER_FLAGS_YAW_LOCK = 16
@@ -53,14 +55,6 @@ class GimbalAttitude:
     pitch_rate_deg_s: float
     yaw_rate_deg_s: float
     yaw_earth_deg: float  # vehicle heading + gimbal yaw, wrapped to [-180, 180)
-
-
-def _wrap180(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
-
-
-def _clamp(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
 
 
 class GimbalShake:
@@ -117,8 +111,8 @@ class Gimbal:
         self.limits = limits or GimbalLimits()
         self.shake = shake
         lim = self.limits
-        self.pitch_deg = _clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
-        self.yaw_deg = _clamp(yaw_deg, lim.yaw_min_deg, lim.yaw_max_deg)
+        self.pitch_deg = clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
+        self.yaw_deg = clamp(yaw_deg, lim.yaw_min_deg, lim.yaw_max_deg)
         self.pitch_rate_deg_s = 0.0
         self.yaw_rate_deg_s = 0.0
         self._pitch_target = self.pitch_deg
@@ -149,23 +143,23 @@ class Gimbal:
                 raise ValueError(f"gimbal {name} is infinite")
         lim = self.limits
         if not math.isnan(pitch_deg):
-            self._pitch_target = _clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
+            self._pitch_target = clamp(pitch_deg, lim.pitch_min_deg, lim.pitch_max_deg)
             self._pitch_cmd_rate = None
         elif not math.isnan(pitch_rate_deg_s):
-            self._pitch_cmd_rate = _clamp(pitch_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+            self._pitch_cmd_rate = clamp(pitch_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
         earth = bool(
             flags & (GIMBAL_MANAGER_FLAGS_YAW_LOCK | GIMBAL_MANAGER_FLAGS_YAW_IN_EARTH_FRAME)
         ) and not (flags & GIMBAL_MANAGER_FLAGS_YAW_IN_VEHICLE_FRAME)
         if not math.isnan(yaw_deg):
             self._yaw_cmd_rate = None
             if earth:
-                self._yaw_earth_target = _wrap180(yaw_deg)
+                self._yaw_earth_target = wrap_180_deg(yaw_deg)
             else:
                 self._yaw_earth_target = None
-                self._yaw_target = _clamp(_wrap180(yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg)
+                self._yaw_target = clamp(wrap_180_deg(yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg)
         elif not math.isnan(yaw_rate_deg_s):
             self._yaw_earth_target = None
-            self._yaw_cmd_rate = _clamp(yaw_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+            self._yaw_cmd_rate = clamp(yaw_rate_deg_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
         self.setpoints_applied += 1
 
     # ------------------------------------------------------------------ dynamics
@@ -175,22 +169,22 @@ class Gimbal:
         if self.shake is not None:
             self.shake.step(dt_s)
         if self._pitch_cmd_rate is not None:
-            self._pitch_target = _clamp(
+            self._pitch_target = clamp(
                 self._pitch_target + self._pitch_cmd_rate * dt_s, lim.pitch_min_deg, lim.pitch_max_deg
             )
         if self._yaw_cmd_rate is not None:
-            self._yaw_target = _clamp(
+            self._yaw_target = clamp(
                 self._yaw_target + self._yaw_cmd_rate * dt_s, lim.yaw_min_deg, lim.yaw_max_deg
             )
         if self._yaw_earth_target is not None:
-            self._yaw_target = _clamp(
-                _wrap180(self._yaw_earth_target - vehicle_yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg
+            self._yaw_target = clamp(
+                wrap_180_deg(self._yaw_earth_target - vehicle_yaw_deg), lim.yaw_min_deg, lim.yaw_max_deg
             )
         alpha = dt_s / lim.tau_s
         for axis in ("pitch", "yaw"):
             angle = getattr(self, f"{axis}_deg")
             target = self._pitch_target if axis == "pitch" else self._yaw_target
-            rate = _clamp((target - angle) / lim.tau_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
+            rate = clamp((target - angle) / lim.tau_s, -lim.max_rate_deg_s, lim.max_rate_deg_s)
             if abs(rate * dt_s) > abs(target - angle) or alpha >= 1.0:
                 new = target
             else:
@@ -200,7 +194,7 @@ class Gimbal:
                 if axis == "pitch"
                 else (lim.yaw_min_deg, lim.yaw_max_deg)
             )
-            new = _clamp(new, lo, hi)
+            new = clamp(new, lo, hi)
             setattr(self, f"{axis}_rate_deg_s", (new - angle) / dt_s)
             setattr(self, f"{axis}_deg", new)
 
@@ -226,7 +220,7 @@ class Gimbal:
             yaw_deg=self.actual_yaw_deg,
             pitch_rate_deg_s=self.pitch_rate_deg_s + sp,
             yaw_rate_deg_s=self.yaw_rate_deg_s + sy,
-            yaw_earth_deg=_wrap180(self._vehicle_yaw_deg + self.actual_yaw_deg),
+            yaw_earth_deg=wrap_180_deg(self._vehicle_yaw_deg + self.actual_yaw_deg),
         )
 
     def quaternion(self) -> tuple[float, float, float, float]:
