@@ -17,21 +17,22 @@ import statistics
 import time
 
 from flight_sim.autopilot import Autopilot, FlightMode, Setpoint
-from flight_sim.dynamics import MultirotorDynamics, RotorCommand, WindConfig
+from flight_sim.dynamics import MultirotorDynamics, RotorCommand
+from flight_sim.scene.scenarios import WindSpec
 from flight_sim.serve import ServeConfig, SimServer
 
 
 def _physics(n: int, repeats: int) -> dict[str, float]:
     out: dict[str, list[float]] = {"jsbsim run() only": [], "physics step": [], "physics + autopilot": []}
     for _ in range(repeats):
-        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindConfig((3.0, 1.0), 1.0), seed=1)
+        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindSpec((3.0, 1.0), 1.0), seed=1)
         fdm = d._fdm
         t0 = time.perf_counter()
         for _ in range(n):
             fdm.run()
         out["jsbsim run() only"].append(n / (time.perf_counter() - t0))
 
-        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindConfig((3.0, 1.0), 1.0), seed=1)
+        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindSpec((3.0, 1.0), 1.0), seed=1)
         h = d.hover_thrust_per_rotor_n
         cmd = RotorCommand((h, h, h, h))
         t0 = time.perf_counter()
@@ -39,7 +40,7 @@ def _physics(n: int, repeats: int) -> dict[str, float]:
             d.step(cmd)
         out["physics step"].append(n / (time.perf_counter() - t0))
 
-        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindConfig((3.0, 1.0), 1.0), seed=1)
+        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -20.0), wind=WindSpec((3.0, 1.0), 1.0), seed=1)
         ap = Autopilot("px4")
         ap.start_airborne(d.state)
         s = d.state

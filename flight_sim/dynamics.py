@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flight_sim.scene.scenarios import WindSpec
 from pvtpp.geo import geodetic_from_ne, ne_from_geodetic
 
 __all__ = [
@@ -30,7 +31,6 @@ __all__ = [
     "MultirotorDynamics",
     "RotorCommand",
     "VehicleState",
-    "WindConfig",
     "ned_to_geodetic",
 ]
 
@@ -53,15 +53,6 @@ class HomeLocation:
     lat_deg: float = 47.397742
     lon_deg: float = 8.545594
     alt_amsl_m: float = 488.0
-
-
-@dataclass(frozen=True)
-class WindConfig:
-    """Mean wind (the direction the air moves *to*, NE components) plus gusts of the given std."""
-
-    mean_ne_m_s: tuple[float, float] = (0.0, 0.0)
-    gust_std_m_s: float = 0.0
-    gust_tau_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -131,7 +122,8 @@ class MultirotorDynamics:
         home: HomeLocation | None = None,
         start_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
         start_yaw_deg: float = 0.0,
-        wind: WindConfig | None = None,
+        wind: WindSpec | None = None,
+        gust_tau_s: float = 2.0,
         seed: int = 0,
         airframe: AirframeParams | None = None,
     ) -> None:
@@ -141,7 +133,8 @@ class MultirotorDynamics:
         self.dt_s = 1.0 / self.physics_hz
         self.home = home or HomeLocation()
         self.airframe = airframe or AirframeParams()
-        self.wind = wind or WindConfig()
+        self.wind = wind or WindSpec()
+        self.gust_tau_s = float(gust_tau_s)  # correlation time of the gusts
         for i, v in enumerate(start_ned_m):
             if not math.isfinite(v):
                 raise ValueError(f"start_ned_m[{i}] is not finite: {v!r}")
@@ -251,7 +244,7 @@ class MultirotorDynamics:
         # JSBSim's yaw moment about body z (down): positive = nose right
         self._n_yaw.set_double_value(yaw_nm * LBFFT_PER_NM)
         if self.wind.gust_std_m_s > 0.0:
-            tau = self.wind.gust_tau_s
+            tau = self.gust_tau_s
             k = math.sqrt(2.0 * dt / tau) * self.wind.gust_std_m_s
             noise = self._rng.standard_normal(3)
             for a in range(3):

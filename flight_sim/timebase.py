@@ -8,9 +8,10 @@ each be a whole number of physics steps; :class:`Timebase` refuses rates that ar
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-__all__ = ["NS_PER_S", "Rates", "RatesError", "Timebase"]
+__all__ = ["NS_PER_S", "Rates", "RatesError", "Timebase", "choose_rates"]
 
 NS_PER_S = 1_000_000_000
 MIN_PHYSICS_HZ = 200
@@ -78,3 +79,11 @@ class Timebase:
     def steps_for_interval_us(self, interval_us: int) -> int:
         """A message interval in microseconds, rounded to whole physics steps (at least one)."""
         return max(1, round(interval_us * self.physics_hz / 1_000_000))
+
+
+def choose_rates(camera_fps: int, control_hz: int = 50, physics_hz: int | None = None):
+    """The smallest physics rate >= 300 Hz (or the one asked for) that both grids divide."""
+    if physics_hz is None:
+        base = math.lcm(int(camera_fps), int(control_hz))
+        physics_hz = base * max(1, math.ceil(300 / base))
+    return Timebase(Rates(physics_hz=physics_hz, control_hz=control_hz, camera_fps=int(camera_fps)))

@@ -6,34 +6,29 @@ import math
 from dataclasses import dataclass, field
 
 from flight_sim.autopilot import Autopilot, AutopilotLimits
-from flight_sim.dynamics import HomeLocation, MultirotorDynamics, VehicleState, WindConfig
+from flight_sim.dynamics import HomeLocation, MultirotorDynamics, VehicleState
 from flight_sim.gimbal import Gimbal, GimbalLimits, GimbalShake
+from flight_sim.numeric import wrap_180_deg
+from flight_sim.scene.scenarios import GimbalShakeSpec, WindSpec
 from flight_sim.timebase import Timebase
 
-__all__ = ["CameraMount", "GimbalShakeConfig", "SimVehicle", "VehicleConfig"]
-
-
-@dataclass(frozen=True)
-class GimbalShakeConfig:
-    """The gimbal's stabilisation residual (see :class:`flight_sim.gimbal.GimbalShake`); 0 = none."""
-
-    rms_deg: float = 0.0
-    freq_hz: float = 3.0
-    damping: float = 0.3
+__all__ = ["CameraMount", "SimVehicle", "VehicleConfig"]
 
 
 @dataclass(frozen=True)
 class VehicleConfig:
+    """The simulated vehicle; wind and gimbal shake are the scenario's own specs (``rms_deg`` 0 = none)."""
+
     autopilot: str = "px4"
     home: HomeLocation = field(default_factory=HomeLocation)
     start_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_yaw_deg: float = 0.0
-    wind: WindConfig = field(default_factory=WindConfig)
+    wind: WindSpec = field(default_factory=WindSpec)
     seed: int = 0
     limits: AutopilotLimits = field(default_factory=AutopilotLimits)
     gimbal: GimbalLimits = field(default_factory=GimbalLimits)
     gimbal_start_pitch_deg: float = -30.0
-    gimbal_shake: GimbalShakeConfig = field(default_factory=GimbalShakeConfig)
+    gimbal_shake: GimbalShakeSpec = field(default_factory=GimbalShakeSpec)
 
 
 @dataclass(frozen=True)
@@ -87,5 +82,5 @@ class SimVehicle:
     def camera_mount(self, offset_down_m: float = 0.08) -> CameraMount:
         s = self.state
         g = self.gimbal
-        yaw = (math.degrees(s.yaw_rad) + g.actual_yaw_deg + 180.0) % 360.0 - 180.0
+        yaw = wrap_180_deg(math.degrees(s.yaw_rad) + g.actual_yaw_deg)
         return CameraMount(s.north_m, s.east_m, s.down_m + offset_down_m, 0.0, g.actual_pitch_deg, yaw)

@@ -3,7 +3,8 @@ import math
 import pytest
 
 from flight_sim.autopilot import Autopilot, FlightMode, Setpoint
-from flight_sim.dynamics import MultirotorDynamics, RotorCommand, WindConfig
+from flight_sim.dynamics import MultirotorDynamics, RotorCommand
+from flight_sim.scene.scenarios import WindSpec
 
 
 def _hover(d):
@@ -37,9 +38,7 @@ def test_yaw_torque_from_rotor_spin_directions():
 
 def test_same_seed_same_trajectory_and_gusts_matter():
     def fly(seed, gust):
-        d = MultirotorDynamics(
-            300, start_ned_m=(0.0, 0.0, -10.0), wind=WindConfig((3.0, 0.0), gust), seed=seed
-        )
+        d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -10.0), wind=WindSpec((3.0, 0.0), gust), seed=seed)
         for _ in range(600):
             s = d.step(_hover(d))
         return s

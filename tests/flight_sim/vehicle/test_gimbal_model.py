@@ -115,13 +115,14 @@ def test_shake_moves_the_camera_not_the_setpoint_dynamics():
 
 
 def test_the_camera_mount_is_the_actual_attitude():
-    from flight_sim.serve import choose_rates
-    from flight_sim.vehicle import GimbalShakeConfig, SimVehicle, VehicleConfig
+    from flight_sim.timebase import choose_rates
+    from flight_sim.scene.scenarios import GimbalShakeSpec
+    from flight_sim.vehicle import SimVehicle, VehicleConfig
 
     tb = choose_rates(30, 50)
     cfg = VehicleConfig(start_ned_m=(0.0, 0.0, -20.0), gimbal_start_pitch_deg=-45.0, seed=2)
     plain = SimVehicle(tb, cfg)
-    shaky = SimVehicle(tb, dataclasses.replace(cfg, gimbal_shake=GimbalShakeConfig(rms_deg=0.5)))
+    shaky = SimVehicle(tb, dataclasses.replace(cfg, gimbal_shake=GimbalShakeSpec(rms_deg=0.5)))
     for _ in range(48):
         plain.step()
         shaky.step()

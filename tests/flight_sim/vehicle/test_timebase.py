@@ -1,6 +1,6 @@
 import pytest
 
-from flight_sim.serve import choose_rates
+from flight_sim.timebase import choose_rates
 from flight_sim.timebase import Rates, RatesError, Timebase
 
 

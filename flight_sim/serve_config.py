@@ -1,0 +1,60 @@
+"""What ``flight-sim serve`` runs: :class:`ServeConfig` (YAML / ``--set`` / command line) and the scenario it loads."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+__all__ = ["DEFAULT_MAVLINK", "DEFAULT_SCENARIO", "ServeConfig", "load_scenario"]
+
+DEFAULT_MAVLINK = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"]
+
+
+@dataclass(frozen=True)
+class ServeConfig:
+    scenario: str | None = None
+    scenario_override: str | None = None  # JSON/YAML mapping deep-merged into the scenario
+    seed: int | None = None
+    mode: Literal["realtime", "lockstep"] = "realtime"
+    mavlink: tuple[str, ...] = tuple(DEFAULT_MAVLINK)
+    autopilot: Literal["px4", "ardupilot"] = "px4"
+    zenoh_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    zenoh_connect: tuple[str, ...] = ()
+    namespace: str = "pvtpp"
+    participants: tuple[str, ...] = ()
+    lockstep_timeout_s: float = 60.0
+    duration_s: float | None = None
+    camera: bool = True
+    frame_encoding: Literal["bgr8", "jpeg"] = "bgr8"
+    jpeg_quality: int = 90
+    physics_hz: int | None = None
+    control_hz: int = 50
+    tlog: str | None = None
+
+
+DEFAULT_SCENARIO = "follow-car-v0"
+
+
+def load_scenario(name: str | None, override_path: str | None = None):
+    """The scenario (``DEFAULT_SCENARIO`` when no name is given), with an optional override file merged in.
+
+    Unknown ids raise listing the known ones; a bad override file raises naming the file and key.
+    """
+    from collections.abc import Mapping
+    from pathlib import Path
+
+    import yaml
+
+    from flight_sim.scene.scenarios import get_scenario
+
+    scenario = get_scenario(name or DEFAULT_SCENARIO)
+    if override_path is None:
+        return scenario
+    path = Path(override_path)
+    try:
+        changes = yaml.safe_load(path.read_text())  # JSON is YAML
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the scenario override: {exc}") from None
+    if not isinstance(changes, Mapping):
+        raise ValueError(f"{path}: a scenario override must be a mapping, got {type(changes).__name__}")
+    return scenario.override(changes, source=str(path))
