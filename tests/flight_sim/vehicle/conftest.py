@@ -40,6 +40,22 @@ class Client:
         self.conn.close()
 
 
+def wait_sim_s(srv, dt_s: float, timeout_s: float = 30.0) -> float:
+    """Block until the server's simulated time has advanced by ``dt_s``; returns the simulated time (s).
+
+    Durations in the tests are measured on the simulator's own clock, so a loaded machine (a real-time
+    run that falls behind the wall clock) changes nothing; the wall timeout only keeps a stalled run
+    from hanging.
+    """
+    t_end_ns = srv.vehicle.state.t_ns + round(dt_s * 1e9)
+    deadline = time.monotonic() + timeout_s
+    while (t_ns := srv.vehicle.state.t_ns) < t_end_ns:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"simulated time stalled at {t_ns / 1e9:.3f} s")
+        time.sleep(0.002)
+    return t_ns / 1e9
+
+
 @pytest.fixture
 def realtime_sim():
     """Start a real-time SimServer (no camera) in a thread on the given port; yields (server, client)."""

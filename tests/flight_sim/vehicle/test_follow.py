@@ -1,12 +1,13 @@
 """Follow mode driven by FOLLOW_TARGET: PX4 (behind + above) in the model, ArduPilot over MAVLink."""
 
 import math
-import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from flight_sim.autopilot import Autopilot, FlightMode, TargetFix
 from flight_sim.dynamics import MultirotorDynamics
+
+from .conftest import wait_sim_s
 
 HOME_LAT, HOME_LON, HOME_ALT = 47.397742, 8.545594, 488.0
 
@@ -38,7 +39,7 @@ def test_px4_follow_keeps_distance_behind_and_height_above():
 def test_ardupilot_follow_over_mavlink(realtime_sim):
     from pymavlink.dialects.v20.common import MAVLink
 
-    _, c = realtime_sim(14670, "ardupilot", scenario="follow-car-v0")  # airborne start at (-20, 0, -25)
+    srv, c = realtime_sim(14670, "ardupilot", scenario="follow-car-v0")  # airborne start at (-20, 0, -25)
     M = mavlink
     tgt = MAVLink(c.conn, srcSystem=2, srcComponent=1)  # FOLLOW_TARGET under its own sysid
     own = MAVLink(c.conn, srcSystem=1, srcComponent=191)
@@ -60,18 +61,18 @@ def test_ardupilot_follow_over_mavlink(realtime_sim):
         )
 
     fix(own, 0.0)  # carries the autopilot's own sysid: dropped, so FOLLOW has nothing to follow
-    time.sleep(0.2)
+    wait_sim_s(srv, 0.2)
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 23).result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    t0 = time.monotonic()
+    t0 = wait_sim_s(srv, 0.0)  # the target drives north at 3 m/s of simulated time from here
     fix(tgt, 0.0)
-    time.sleep(0.1)
+    t = wait_sim_s(srv, 0.1)
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 23).result == M.MAV_RESULT_ACCEPTED
-    while time.monotonic() - t0 < 6.0:
-        fix(tgt, 3.0 * (time.monotonic() - t0))
-        time.sleep(0.1)
-    target_n = 3.0 * (time.monotonic() - t0)
+    while t - t0 < 6.0:
+        fix(tgt, 3.0 * (t - t0))
+        t = wait_sim_s(srv, 0.1)
     c.drain()
     pos = c.recv("LOCAL_POSITION_NED", 1.0)
+    target_n = 3.0 * (pos.time_boot_ms / 1000 - t0)
     # ArduPilot keeps the offset it had when FOLLOW started: 20 m behind (south), 25 m up
     assert abs(pos.x - (target_n - 20.0)) < 3.0, (pos.x, target_n)
     assert abs(pos.z - -25.0) < 1.0 and abs(pos.vx - 3.0) < 0.6

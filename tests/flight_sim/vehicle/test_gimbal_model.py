@@ -115,8 +115,8 @@ def test_shake_moves_the_camera_not_the_setpoint_dynamics():
 
 
 def test_the_camera_mount_is_the_actual_attitude():
-    from flight_sim.timebase import choose_rates
     from flight_sim.scene.scenarios import GimbalShakeSpec
+    from flight_sim.timebase import choose_rates
     from flight_sim.vehicle import SimVehicle, VehicleConfig
 
     tb = choose_rates(30, 50)

@@ -1,5 +1,6 @@
 """Bad input over MAVLink: garbage bytes, NaN setpoints, malformed and unsupported commands."""
 
+import itertools
 import math
 import time
 
@@ -88,14 +89,9 @@ def test_message_interval_params_home(realtime_sim):
     ack = c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100_000)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     c.recv("ATTITUDE", 1.0)
-    t0 = time.monotonic()
-    first = c.recv("ATTITUDE", 1.0).time_boot_ms
-    n = 0
-    while time.monotonic() - t0 < 1.0:
-        last = c.recv("ATTITUDE", 1.0).time_boot_ms
-        n += 1
-    assert 7 <= n <= 12, n
-    assert abs((last - first) / n - 100) < 5
+    # ten intervals on the simulator's clock: 100 ms each, exactly (30 steps of the 300 Hz grid)
+    stamps = [c.recv("ATTITUDE", 1.0).time_boot_ms for _ in range(11)]
+    assert [b - a for a, b in itertools.pairwise(stamps)] == [100] * 10, stamps
     ack = c.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     assert c.recv("MESSAGE_INTERVAL", 1.0).interval_us == 100_000
@@ -112,11 +108,9 @@ def test_message_interval_params_home(realtime_sim):
     pv = c.recv("PARAM_VALUE", 2.0, cond=lambda m: m.param_id == "MPC_XY_VEL_MAX")
     assert abs(pv.param_value - 4.0) < 1e-6
     c.mav.param_request_list_send(1, 1)
-    ids = set()
-    t_end = time.monotonic() + 2.0
-    while time.monotonic() < t_end and "SYS_HITL" not in ids:
-        ids.add(c.recv("PARAM_VALUE", 2.0).param_id)
-    assert {"MIS_TAKEOFF_ALT", "SYS_HITL"} <= ids
+    first = c.recv("PARAM_VALUE", 2.0)
+    ids = {first.param_id} | {c.recv("PARAM_VALUE", 2.0).param_id for _ in range(first.param_count - 1)}
+    assert len(ids) == first.param_count and {"MIS_TAKEOFF_ALT", "SYS_HITL"} <= ids
     # a GCS downloads the (empty) plan at connect; uploads are refused with a reason
     c.mav.mission_request_list_send(1, 1, 0)
     assert c.recv("MISSION_COUNT", 2.0).count == 0

@@ -1,7 +1,6 @@
 import pytest
 
-from flight_sim.timebase import choose_rates
-from flight_sim.timebase import Rates, RatesError, Timebase
+from flight_sim.timebase import Rates, RatesError, Timebase, choose_rates
 
 
 def test_grid_is_exact_integer_ns():
