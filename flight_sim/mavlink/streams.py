@@ -22,23 +22,37 @@ if TYPE_CHECKING:
     from flight_sim.mavlink.commands import CommandRequest
     from flight_sim.mavlink.server import VehicleMavlink
 
-__all__ = ["DEFAULT_STREAMS", "Stream", "StreamSchedule", "get_message_interval", "set_message_interval"]
+__all__ = [
+    "DEFAULT_STREAMS",
+    "Stream",
+    "StreamSchedule",
+    "get_message_interval",
+    "sender_component",
+    "set_message_interval",
+]
 
-#: default telemetry streams: message id -> (component, rate Hz)
-DEFAULT_STREAMS: dict[int, tuple[int, float]] = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: (COMPONENT_AUTOPILOT, 1.0),
-    M.MAVLINK_MSG_ID_SYS_STATUS: (COMPONENT_AUTOPILOT, 2.0),
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: (COMPONENT_AUTOPILOT, 5.0),
-    M.MAVLINK_MSG_ID_ATTITUDE: (COMPONENT_AUTOPILOT, 25.0),
-    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: (COMPONENT_AUTOPILOT, 25.0),
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: (COMPONENT_AUTOPILOT, 25.0),
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: (COMPONENT_AUTOPILOT, 10.0),
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: (COMPONENT_AUTOPILOT, 2.0),
-    M.MAVLINK_MSG_ID_HOME_POSITION: (COMPONENT_AUTOPILOT, 0.5),
-    M.MAVLINK_MSG_ID_VFR_HUD: (COMPONENT_AUTOPILOT, 4.0),
-    M.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS: (COMPONENT_AUTOPILOT, 1.0),
-    M.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS: (COMPONENT_GIMBAL, 10.0),
+#: default telemetry streams: message id -> rate Hz (in this order on a step where several are due)
+DEFAULT_STREAMS: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 25.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 25.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 25.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_GIMBAL_MANAGER_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS: 10.0,
 }
+#: streams the gimbal device sends itself; the autopilot sends every other one
+_GIMBAL_DEVICE_STREAMS = frozenset({M.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS, GIMBAL_HEARTBEAT})
+
+
+def sender_component(mid: int) -> int:
+    """The component that sends stream ``mid``."""
+    return COMPONENT_GIMBAL if mid in _GIMBAL_DEVICE_STREAMS else COMPONENT_AUTOPILOT
 
 
 @dataclass
@@ -57,14 +71,14 @@ class StreamSchedule:
         self._links: list[dict[int, Stream]] = []
         for _ in range(n_links):
             streams = {
-                mid: Stream(mid, comp, self._default_steps(mid)) for mid, (comp, _) in DEFAULT_STREAMS.items()
+                mid: Stream(mid, sender_component(mid), self._default_steps(mid)) for mid in DEFAULT_STREAMS
             }
-            streams[GIMBAL_HEARTBEAT] = Stream(GIMBAL_HEARTBEAT, COMPONENT_GIMBAL, tb.physics_hz)
+            streams[GIMBAL_HEARTBEAT] = Stream(GIMBAL_HEARTBEAT, COMPONENT_GIMBAL, tb.physics_hz)  # 1 Hz
             self._links.append(streams)
 
     def _default_steps(self, mid: int) -> int:
-        default = DEFAULT_STREAMS.get(mid)
-        return self.tb.steps_for_interval_us(round(1e6 / default[1])) if default else 0
+        hz = DEFAULT_STREAMS.get(mid)
+        return self.tb.steps_for_interval_us(round(1e6 / hz)) if hz else 0
 
     def streams(self, link_index: int) -> dict[int, Stream]:
         return self._links[link_index]
@@ -90,12 +104,7 @@ class StreamSchedule:
         """Apply SET_MESSAGE_INTERVAL (-1 disables, 0 restores the default); the message must be encodable."""
         streams = self._links[link_index]
         if mid not in streams:
-            comp = (
-                COMPONENT_GIMBAL
-                if mid == M.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS
-                else COMPONENT_AUTOPILOT
-            )
-            streams[mid] = Stream(mid, comp, 0)
+            streams[mid] = Stream(mid, sender_component(mid), 0)
         st = streams[mid]
         if not math.isfinite(interval_us):
             raise CommandRejected(f"SET_MESSAGE_INTERVAL: bad interval {interval_us}")
