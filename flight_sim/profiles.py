@@ -18,6 +18,7 @@ A profile is an object (:class:`AutopilotProfile`); nothing outside this module 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -96,7 +97,7 @@ ParamSpec = LimitParam | FixedParam | StateParam
 
 
 @dataclass(frozen=True)
-class AutopilotProfile:
+class AutopilotProfile(ABC):
     """How one autopilot family presents the vehicle: mode numbers, parameters and its quirks."""
 
     name: str
@@ -124,9 +125,9 @@ class AutopilotProfile:
                 return m
         return None
 
+    @abstractmethod
     def custom_mode_from_command(self, p: Sequence[float]) -> int:
         """The custom_mode that MAV_CMD_DO_SET_MODE's params ask for; ValueError when malformed."""
-        raise NotImplementedError
 
     def follow_offset_at_start(
         self,
@@ -137,6 +138,7 @@ class AutopilotProfile:
         """The offset from the target that FOLLOW keeps, fixed when it starts."""
         return configured_ned_m
 
+    @abstractmethod
     def follow_position(
         self,
         target_ned_m: tuple[float, float, float],
@@ -147,7 +149,6 @@ class AutopilotProfile:
         offset_ned_m: tuple[float, float, float],
     ) -> tuple[float, float, float]:
         """Where FOLLOW puts the vehicle for a target at ``target_ned_m``."""
-        raise NotImplementedError
 
 
 class _Px4Profile(AutopilotProfile):
