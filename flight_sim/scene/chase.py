@@ -15,6 +15,7 @@ import numpy as np
 
 from flight_sim.scene.camera import CameraPose, look_at
 from flight_sim.scene.world import World
+from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
 
 __all__ = ["ChaseCamera", "ChaseSpec"]
 
@@ -31,21 +32,9 @@ class ChaseSpec:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in (
-            "behind_m",
-            "altitude_m",
-            "lateral_m",
-            "lag_s",
-            "smooth_s",
-            "jitter_deg",
-            "jitter_period_s",
-        ):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"ChaseSpec.{name} must be finite")
-        if self.altitude_m <= 0 or self.lag_s < 0 or self.smooth_s < 0 or self.jitter_period_s <= 0:
-            raise ValueError(
-                "ChaseSpec: altitude_m > 0, lag_s >= 0, smooth_s >= 0, jitter_period_s > 0 required"
-            )
+        require_finite(self, "behind_m", "lateral_m", "jitter_deg")
+        require_positive(self, "altitude_m", "jitter_period_s")
+        require_non_negative(self, "lag_s", "smooth_s")
 
 
 class ChaseCamera:

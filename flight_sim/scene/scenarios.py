@@ -21,6 +21,7 @@ from typing import Any, Literal
 
 from flight_sim.scene.targets import TargetSpec
 from pvtpp.config import from_dict, to_dict
+from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
 from pvtpp.registry import Registry, UnknownEntryError
 
 __all__ = [
@@ -38,12 +39,6 @@ __all__ = [
 ]
 
 
-def _check_finite(where: str, **values: float) -> None:
-    for name, v in values.items():
-        if not math.isfinite(v):
-            raise ValueError(f"{where}.{name} must be finite, got {v!r}")
-
-
 @dataclass(frozen=True)
 class CameraSpec:
     """The synthetic gimbal camera: intrinsics, frame rate and image-formation effects."""
@@ -58,13 +53,12 @@ class CameraSpec:
     jpeg_quality: int = 0  # 0 = no compression artefacts; 1..100 = JPEG round trip at that quality
 
     def __post_init__(self) -> None:
-        _check_finite("CameraSpec", hfov_deg=self.hfov_deg, fps=self.fps, exposure_s=self.exposure_s)
+        require_finite(self, "hfov_deg", "exposure_s")
+        require_positive(self, "fps")
         if self.width_px < 16 or self.height_px < 16:
             raise ValueError(f"CameraSpec: image {self.width_px}x{self.height_px} is too small (min 16x16)")
         if not 1.0 <= self.hfov_deg <= 170.0:
             raise ValueError(f"CameraSpec.hfov_deg must be in [1, 170], got {self.hfov_deg}")
-        if self.fps <= 0:
-            raise ValueError(f"CameraSpec.fps must be > 0, got {self.fps}")
         if not 0.0 <= self.exposure_s <= 1.0 / self.fps:
             raise ValueError(f"CameraSpec.exposure_s must be in [0, 1/fps], got {self.exposure_s}")
         if not 0.0 <= self.noise_std <= 64.0:
@@ -81,9 +75,8 @@ class WindSpec:
     gust_std_m_s: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_finite("WindSpec", n=self.mean_ne_m_s[0], e=self.mean_ne_m_s[1], gust=self.gust_std_m_s)
-        if self.gust_std_m_s < 0:
-            raise ValueError(f"WindSpec.gust_std_m_s must be >= 0, got {self.gust_std_m_s}")
+        require_finite(self, "mean_ne_m_s")
+        require_non_negative(self, "gust_std_m_s")
 
 
 @dataclass(frozen=True)
@@ -102,7 +95,7 @@ class GimbalShakeSpec:
     damping: float = 0.3
 
     def __post_init__(self) -> None:
-        _check_finite("GimbalShakeSpec", rms=self.rms_deg, f=self.freq_hz, zeta=self.damping)
+        require_finite(self, "rms_deg", "freq_hz", "damping")
         if not 0.0 <= self.rms_deg <= 5.0:
             raise ValueError(f"GimbalShakeSpec.rms_deg must be in [0, 5], got {self.rms_deg}")
         if not 0.1 <= self.freq_hz <= 30.0:
@@ -125,11 +118,8 @@ class OccluderSpec:
     canopy_base_m: float = 3.0  # trees: height of the canopy's underside (a car fits below it)
 
     def __post_init__(self) -> None:
-        _check_finite(
-            "OccluderSpec", n=self.north_m, e=self.east_m, l=self.length_m, w=self.width_m, h=self.height_m
-        )
-        if min(self.length_m, self.width_m, self.height_m) <= 0:
-            raise ValueError("OccluderSpec: length_m, width_m and height_m must be > 0")
+        require_finite(self, "north_m", "east_m")
+        require_positive(self, "length_m", "width_m", "height_m")
         if self.kind == "tree" and not 0 <= self.canopy_base_m < self.height_m:
             raise ValueError("OccluderSpec: a tree's canopy_base_m must be in [0, height_m)")
 
@@ -153,10 +143,8 @@ class GroundSpec:
             raise ValueError(f"GroundSpec.texture_res_m must be in [0.02, 5], got {self.texture_res_m}")
         if not 256 <= self.max_texture_px <= 8192:
             raise ValueError(f"GroundSpec.max_texture_px must be in [256, 8192], got {self.max_texture_px}")
-        if self.margin_m < 0 or self.road_width_m <= 0 or self.footpath_width_m <= 0:
-            raise ValueError("GroundSpec: margin_m >= 0, road_width_m > 0 and footpath_width_m > 0 required")
-        if self.n_water < 0 or self.n_extra_roads < 0:
-            raise ValueError("GroundSpec: n_water and n_extra_roads must be >= 0")
+        require_non_negative(self, "margin_m", "n_water", "n_extra_roads")
+        require_positive(self, "road_width_m", "footpath_width_m")
 
 
 @dataclass(frozen=True)
@@ -173,18 +161,18 @@ class LightingSpec:
     cloud_drift_ne_m_s: tuple[float, float] = (3.0, 1.5)
 
     def __post_init__(self) -> None:
-        _check_finite("LightingSpec", az=self.sun_azimuth_deg, el=self.sun_elevation_deg, amb=self.ambient)
+        require_finite(self, "sun_azimuth_deg", "sun_elevation_deg", "ambient", "cloud_drift_ne_m_s")
         if not 5.0 <= self.sun_elevation_deg <= 90.0:
             raise ValueError(
                 f"LightingSpec.sun_elevation_deg must be in [5, 90], got {self.sun_elevation_deg}"
             )
         if not 0.0 <= self.ambient <= 1.0 or not 0.0 <= self.gain_variation < 1.0:
             raise ValueError("LightingSpec: ambient must be in [0, 1] and gain_variation in [0, 1)")
-        if self.variation_period_s <= 0 or not 0.0 <= self.tint_variation < 0.5:
-            raise ValueError("LightingSpec: variation_period_s > 0 and tint_variation in [0, 0.5) required")
+        require_positive(self, "variation_period_s")
+        if not 0.0 <= self.tint_variation < 0.5:
+            raise ValueError(f"LightingSpec.tint_variation must be in [0, 0.5), got {self.tint_variation}")
         if not 0.0 <= self.cloud_shadow < 1.0:
             raise ValueError(f"LightingSpec.cloud_shadow must be in [0, 1), got {self.cloud_shadow}")
-        _check_finite("LightingSpec", drift_n=self.cloud_drift_ne_m_s[0], drift_e=self.cloud_drift_ne_m_s[1])
 
 
 @dataclass(frozen=True)
@@ -208,10 +196,9 @@ class Scenario:
     lighting: LightingSpec = field(default_factory=LightingSpec)
 
     def __post_init__(self) -> None:
-        _check_finite("Scenario", duration_s=self.duration_s, yaw=self.vehicle_start_yaw_deg)
-        _check_finite("Scenario", gimbal_pitch=self.gimbal_start_pitch_deg)
-        for i, v in enumerate(self.vehicle_start_ned_m):
-            _check_finite("Scenario", **{f"vehicle_start_ned_m[{i}]": v})
+        require_finite(
+            self, "duration_s", "vehicle_start_yaw_deg", "gimbal_start_pitch_deg", "vehicle_start_ned_m"
+        )
         if self.duration_s <= 0:
             raise ValueError(f"Scenario {self.id!r}: duration_s must be > 0, got {self.duration_s}")
         if self.vehicle_start_ned_m[2] > 0:

@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pvtpp.config import from_dict
+from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
 
 __all__ = ["TargetPath", "TargetSpec", "TargetState", "Trajectory", "body_parts"]
 
@@ -38,12 +39,6 @@ TargetKind = Literal["car", "person"]
 _DT_S = 0.01  # speed-profile integration step
 _DS_M = 0.25  # route resampling step
 _MAX_HORIZON_S = 1800.0
-
-
-def _finite(where: str, *values: float) -> None:
-    for v in values:
-        if not math.isfinite(v):
-            raise ValueError(f"{where} must be finite, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -71,38 +66,26 @@ class TargetPath:
 
     def __post_init__(self) -> None:
         where = f"TargetPath({self.type})"
-        _finite(
-            where,
-            self.heading_deg,
-            self.length_m,
-            self.speed_m_s,
-            self.accel_m_s2,
-            self.decel_m_s2,
-            self.amplitude_m,
-            self.wavelength_m,
-            self.turn_radius_m,
-            self.corner_radius_m,
-            self.stop_every_s,
-            self.stop_duration_s,
-            self.start_delay_s,
-            self.duration_s,
-            *self.start_ne_m,
-            *(c for p in self.points_ne_m for c in p),
-        )
+        require_finite(self, "heading_deg", "amplitude_m", "start_ne_m", "points_ne_m")
         if self.type == "waypoints" and len(self.points_ne_m) < 2:
             raise ValueError(f"{where}: points_ne_m needs at least 2 points, got {len(self.points_ne_m)}")
         if self.type == "waypoints":
             pts = np.asarray(self.points_ne_m, dtype=float)
             if np.any(np.hypot(*np.diff(pts, axis=0).T) < 1e-6):
                 raise ValueError(f"{where}: points_ne_m has two consecutive equal points")
-        if self.speed_m_s <= 0 or self.accel_m_s2 <= 0 or self.decel_m_s2 <= 0:
-            raise ValueError(f"{where}: speed_m_s, accel_m_s2 and decel_m_s2 must be > 0")
-        if self.length_m <= 0 or self.wavelength_m <= 0 or self.turn_radius_m <= 0 or self.duration_s <= 0:
-            raise ValueError(f"{where}: length_m, wavelength_m, turn_radius_m and duration_s must be > 0")
+        require_positive(
+            self,
+            "speed_m_s",
+            "accel_m_s2",
+            "decel_m_s2",
+            "length_m",
+            "wavelength_m",
+            "turn_radius_m",
+            "duration_s",
+        )
         if self.duration_s > _MAX_HORIZON_S:
             raise ValueError(f"{where}: duration_s {self.duration_s} exceeds {_MAX_HORIZON_S}")
-        if min(self.stop_every_s, self.stop_duration_s, self.start_delay_s, self.corner_radius_m) < 0:
-            raise ValueError(f"{where}: stop_every_s, stop_duration_s, start_delay_s must be >= 0")
+        require_non_negative(self, "stop_every_s", "stop_duration_s", "start_delay_s", "corner_radius_m")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "<path>") -> TargetPath:
@@ -122,11 +105,7 @@ class TargetSpec:
     path: TargetPath = field(default_factory=TargetPath)
 
     def __post_init__(self) -> None:
-        _finite("TargetSpec size", self.length_m, self.width_m, self.height_m)
-        if min(self.length_m, self.width_m, self.height_m) <= 0:
-            raise ValueError(
-                f"TargetSpec: sizes must be > 0, got {self.length_m, self.width_m, self.height_m}"
-            )
+        require_positive(self, "length_m", "width_m", "height_m")
         if any(not 0 <= c <= 255 for c in self.color_bgr):
             raise ValueError(f"TargetSpec.color_bgr must be 0..255, got {self.color_bgr}")
 

@@ -116,7 +116,7 @@ def test_state_is_a_pure_function_of_time():
 
 
 def test_target_spec_validation():
-    with pytest.raises(ValueError, match="sizes"):
+    with pytest.raises(ValueError, match=r"TargetSpec\.length_m must be > 0, got 0\.0"):
         TargetSpec(length_m=0.0)
     with pytest.raises(ConfigError, match="color_bgr"):
         TargetSpec.from_dict({"color_bgr": [1, 2]})

@@ -1,0 +1,55 @@
+"""Field checks for frozen config dataclasses: one way to say "these fields must be finite / > 0 / >= 0".
+
+Call them from ``__post_init__`` with the field names::
+
+    def __post_init__(self) -> None:
+        require_finite(self, "lateral_m", "jitter_deg")
+        require_positive(self, "altitude_m", "jitter_period_s")
+        require_non_negative(self, "lag_s", "smooth_s")
+
+A failing check raises ``ValueError`` naming the class, the field, the rule broken and the value:
+``ChaseSpec.lag_s must be finite, got nan``, ``ChaseSpec.lag_s must be >= 0, got -1.0``. A field that
+holds a tuple (``start_ne_m``, ``points_ne_m``) is checked element by element and the message gives the
+index (``TargetPath.points_ne_m[2][1] must be finite, got nan``). ``where`` replaces the class name in
+the message where a better label exists (a config section such as ``tracking``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+__all__ = ["require_finite", "require_non_negative", "require_positive"]
+
+
+def _values(label: str, value: object) -> Iterator[tuple[str, float]]:
+    if isinstance(value, (tuple, list)):
+        for i, v in enumerate(value):
+            yield from _values(f"{label}[{i}]", v)
+    else:
+        yield label, value  # type: ignore[misc]
+
+
+def _require(obj: object, names: tuple[str, ...], where: str | None, bound: str | None) -> None:
+    owner = where or type(obj).__name__
+    for name in names:
+        for label, v in _values(name, getattr(obj, name)):
+            if not math.isfinite(v):
+                raise ValueError(f"{owner}.{label} must be finite, got {v!r}")
+            if (bound == "> 0" and not v > 0) or (bound == ">= 0" and not v >= 0):
+                raise ValueError(f"{owner}.{label} must be {bound}, got {v!r}")
+
+
+def require_finite(obj: object, *names: str, where: str | None = None) -> None:
+    """Every named field (every element of a tuple field) is a finite number."""
+    _require(obj, names, where, None)
+
+
+def require_positive(obj: object, *names: str, where: str | None = None) -> None:
+    """Every named field is finite and > 0."""
+    _require(obj, names, where, "> 0")
+
+
+def require_non_negative(obj: object, *names: str, where: str | None = None) -> None:
+    """Every named field is finite and >= 0."""
+    _require(obj, names, where, ">= 0")

@@ -1,0 +1,57 @@
+"""pvtpp.fieldchecks: the messages name the class (or label), the field (with its index) and the value."""
+
+import math
+from dataclasses import dataclass
+
+import pytest
+
+from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
+
+
+@dataclass(frozen=True)
+class Spec:
+    a_m: float = 1.0
+    b_s: float = 0.0
+    start_ne_m: tuple[float, float] = (0.0, 0.0)
+    points_ne_m: tuple[tuple[float, float], ...] = ((0.0, 0.0), (1.0, 2.0))
+    n: int = 3
+
+
+def test_valid_values_pass():
+    s = Spec()
+    require_finite(s, "a_m", "b_s", "start_ne_m", "points_ne_m", "n")
+    require_positive(s, "a_m", "n")
+    require_non_negative(s, "a_m", "b_s", "points_ne_m")
+
+
+@pytest.mark.parametrize(
+    ("check", "spec", "names", "message"),
+    [
+        (require_finite, Spec(a_m=math.nan), ("b_s", "a_m"), "Spec.a_m must be finite, got nan"),
+        (
+            require_finite,
+            Spec(start_ne_m=(0.0, math.inf)),
+            ("start_ne_m",),
+            r"Spec.start_ne_m\[1\] must be finite, got inf",
+        ),
+        (
+            require_finite,
+            Spec(points_ne_m=((0.0, 0.0), (1.0, 2.0), (3.0, -math.inf))),
+            ("points_ne_m",),
+            r"Spec.points_ne_m\[2\]\[1\] must be finite, got -inf",
+        ),
+        (require_positive, Spec(b_s=0.0), ("a_m", "b_s"), "Spec.b_s must be > 0, got 0.0"),
+        (require_positive, Spec(a_m=math.inf), ("a_m",), "Spec.a_m must be finite, got inf"),
+        (require_positive, Spec(n=0), ("n",), "Spec.n must be > 0, got 0"),
+        (require_non_negative, Spec(b_s=-0.5), ("b_s",), "Spec.b_s must be >= 0, got -0.5"),
+        (require_non_negative, Spec(b_s=math.nan), ("b_s",), "Spec.b_s must be finite, got nan"),
+    ],
+)
+def test_failures_name_class_field_and_value(check, spec, names, message):
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        check(spec, *names)
+
+
+def test_where_replaces_the_class_name():
+    with pytest.raises(ValueError, match=r"^tracking\.a_m must be > 0, got -1\.0$"):
+        require_positive(Spec(a_m=-1.0), "a_m", where="tracking")
