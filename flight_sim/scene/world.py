@@ -19,18 +19,10 @@ import cv2
 import numpy as np
 
 from companion.wire import CameraIntrinsics, GroundTruth, Visibility
+from flight_sim.scene.bodies import BOX_EDGES, Body, bodies_faces, box_corners, boxes_corners, occluder_body
 from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, world_to_camera
-from flight_sim.scene.render import (
-    BOX_EDGES,
-    Body,
-    GroundTexture,
-    Renderer,
-    bodies_faces,
-    box_corners,
-    boxes_corners,
-    build_ground_texture,
-    occluder_body,
-)
+from flight_sim.scene.ground import GroundTexture, build_ground_texture
+from flight_sim.scene.render import Renderer
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.targets import TargetSpec, TargetState, Trajectory, body_parts
 
