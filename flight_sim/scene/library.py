@@ -52,12 +52,15 @@ def _follow(
     )
 
 
-FOLLOW_CAR = _follow(
-    "follow-car-v0",
-    "a car on a straight country road at 8 m/s",
-    TargetSpec(kind="car", color_bgr=RED, path=TargetPath(type="straight", length_m=600.0, speed_m_s=8.0)),
-    seed=1,
-)
+def _car(color_bgr: tuple[int, int, int], path: TargetPath) -> TargetSpec:
+    """A car (the default car size) of ``color_bgr`` on ``path``."""
+    return TargetSpec(kind="car", color_bgr=color_bgr, path=path)
+
+
+#: the country road every straight-road scenario drives: 600 m due north at 8 m/s
+ROAD = TargetPath(type="straight", length_m=600.0, speed_m_s=8.0)
+
+FOLLOW_CAR = _follow("follow-car-v0", "a car on a straight country road at 8 m/s", _car(RED, ROAD), seed=1)
 
 # The same road on a gusty day: 4 m/s of crosswind gusting by 1.5 m/s (1 sigma), and a light
 # two-axis gimbal that leaves 0.75 deg RMS of the airframe's shake at about 5 Hz. Field footage
@@ -73,21 +76,16 @@ FOLLOW_CAR_V1 = dataclasses.replace(
 FOLLOW_CAR_SCURVE = _follow(
     "follow-car-scurve-v0",
     "a car on an S-curve road (15 m amplitude, 120 m wavelength) at 8 m/s",
-    TargetSpec(
-        kind="car",
-        color_bgr=(200, 120, 30),
-        path=TargetPath(type="scurve", length_m=600.0, amplitude_m=15.0, wavelength_m=120.0, speed_m_s=8.0),
-    ),
+    _car((200, 120, 30), dataclasses.replace(ROAD, type="scurve", amplitude_m=15.0, wavelength_m=120.0)),
     seed=2,
 )
 
 FOLLOW_CAR_UTURN = _follow(
     "follow-car-uturn-v0",
     "a car drives 150 m out, makes a tight U-turn (10 m radius) and comes back",
-    TargetSpec(
-        kind="car",
-        color_bgr=(230, 230, 235),
-        path=TargetPath(type="uturn", length_m=150.0, turn_radius_m=10.0, speed_m_s=7.0, heading_deg=30.0),
+    _car(
+        (230, 230, 235),
+        TargetPath(type="uturn", length_m=150.0, turn_radius_m=10.0, speed_m_s=7.0, heading_deg=30.0),
     ),
     seed=3,
 )
@@ -95,12 +93,10 @@ FOLLOW_CAR_UTURN = _follow(
 FOLLOW_CAR_STOPGO = _follow(
     "follow-car-stopgo-v0",
     "stop-and-go traffic: drives 6 s, stops 3 s, pulls away hard (4.5 m/s^2) to 10 m/s",
-    TargetSpec(
-        kind="car",
-        color_bgr=(30, 160, 230),
-        path=TargetPath(
-            type="straight",
-            length_m=600.0,
+    _car(
+        (30, 160, 230),
+        dataclasses.replace(
+            ROAD,
             speed_m_s=10.0,
             accel_m_s2=4.5,
             decel_m_s2=6.0,
@@ -164,11 +160,7 @@ def _occluders() -> tuple[OccluderSpec, ...]:
 FOLLOW_CAR_OCCLUSION = _follow(
     "follow-car-occlusion-v0",
     "a car under roadside trees and past buildings: partial and full occlusion",
-    TargetSpec(
-        kind="car",
-        color_bgr=(60, 140, 60),
-        path=TargetPath(type="straight", length_m=500.0, speed_m_s=7.0, heading_deg=90.0),
-    ),
+    _car((60, 140, 60), dataclasses.replace(ROAD, length_m=500.0, speed_m_s=7.0, heading_deg=90.0)),
     seed=6,
     occluders=_occluders(),
 )
@@ -176,26 +168,18 @@ FOLLOW_CAR_OCCLUSION = _follow(
 FOLLOW_CAR_DISTRACTORS = _follow(
     "follow-car-distractors-v0",
     "a red car with look-alike red cars: one overtaking, one oncoming, one parked",
-    TargetSpec(kind="car", color_bgr=RED, path=TargetPath(type="straight", length_m=600.0, speed_m_s=7.0)),
+    _car(RED, dataclasses.replace(ROAD, speed_m_s=7.0)),
     seed=7,
     distractors=(
-        TargetSpec(
-            kind="car",
-            color_bgr=(45, 35, 195),
-            path=TargetPath(type="straight", start_ne_m=(-30.0, -3.5), length_m=600.0, speed_m_s=11.0),
+        _car((45, 35, 195), dataclasses.replace(ROAD, start_ne_m=(-30.0, -3.5), speed_m_s=11.0)),
+        _car(
+            (35, 45, 205),
+            dataclasses.replace(ROAD, start_ne_m=(350.0, -3.5), heading_deg=180.0, speed_m_s=9.0),
         ),
-        TargetSpec(
-            kind="car",
-            color_bgr=(35, 45, 205),
-            path=TargetPath(
-                type="straight", start_ne_m=(350.0, -3.5), heading_deg=180.0, length_m=600.0, speed_m_s=9.0
-            ),
-        ),
-        TargetSpec(
-            kind="car",
-            color_bgr=(40, 40, 190),
-            path=TargetPath(
-                type="straight", start_ne_m=(150.0, 4.5), length_m=10.0, speed_m_s=1.0, start_delay_s=300.0
+        _car(
+            (40, 40, 190),
+            dataclasses.replace(
+                ROAD, start_ne_m=(150.0, 4.5), length_m=10.0, speed_m_s=1.0, start_delay_s=300.0
             ),
         ),
     ),
@@ -204,7 +188,7 @@ FOLLOW_CAR_DISTRACTORS = _follow(
 FOLLOW_CAR_RANDOM = _follow(
     "follow-car-random-v0",
     "seeded random manoeuvres: legs, turns of 20-120 degrees, speed changes and stops",
-    TargetSpec(kind="car", color_bgr=(20, 200, 220), path=TargetPath(type="random", speed_m_s=8.0, seed=11)),
+    _car((20, 200, 220), TargetPath(type="random", speed_m_s=8.0, seed=11)),
     seed=8,
     lighting=LightingSpec(gain_variation=0.25, variation_period_s=12.0),
     camera=CameraSpec(jpeg_quality=70),
