@@ -1,4 +1,5 @@
-"""Field checks for frozen config dataclasses: one way to say "these fields must be finite / > 0 / >= 0".
+"""Field checks for frozen config dataclasses: one way to say "these fields must be finite / > 0 / >= 0 /
+in a range".
 
 Call them from ``__post_init__`` with the field names::
 
@@ -12,6 +13,8 @@ A failing check raises ``ValueError`` naming the class, the field, the rule brok
 holds a tuple (``start_ne_m``, ``points_ne_m``) is checked element by element and the message gives the
 index (``TargetPath.points_ne_m[2][1] must be finite, got nan``). ``where`` replaces the class name in
 the message where a better label exists (a config section such as ``tracking``).
+``require_in_range(self, "hfov_deg", 1, 170)`` checks one field against closed (or, with ``hi_open``,
+half-open) bounds.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
-__all__ = ["require_finite", "require_non_negative", "require_positive"]
+__all__ = ["require_finite", "require_in_range", "require_non_negative", "require_positive"]
 
 
 def _values(label: str, value: object) -> Iterator[tuple[str, float]]:
@@ -38,6 +41,19 @@ def _require(obj: object, names: tuple[str, ...], where: str | None, bound: str 
                 raise ValueError(f"{owner}.{label} must be finite, got {v!r}")
             if (bound == "> 0" and not v > 0) or (bound == ">= 0" and not v >= 0):
                 raise ValueError(f"{owner}.{label} must be {bound}, got {v!r}")
+
+
+def require_in_range(
+    obj: object, name: str, lo: float, hi: float, *, hi_open: bool = False, where: str | None = None
+) -> None:
+    """The named field lies in ``[lo, hi]`` (``[lo, hi)`` with ``hi_open``); NaN never does.
+
+    The message shows the bounds as given: ``CameraSpec.hfov_deg must be in [1, 170], got 200.0``.
+    """
+    v = getattr(obj, name)
+    if not (lo <= v < hi if hi_open else lo <= v <= hi):
+        owner = where or type(obj).__name__
+        raise ValueError(f"{owner}.{name} must be in [{lo}, {hi}{')' if hi_open else ']'}, got {v!r}")
 
 
 def require_finite(obj: object, *names: str, where: str | None = None) -> None:

@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 from flight_sim.scene.targets import TargetSpec
 from pvtpp.config import from_dict, to_dict
-from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
+from pvtpp.fieldchecks import require_finite, require_in_range, require_non_negative, require_positive
 from pvtpp.registry import Registry, UnknownEntryError
 
 __all__ = [
@@ -53,16 +53,13 @@ class CameraSpec:
     jpeg_quality: int = 0  # 0 = no compression artefacts; 1..100 = JPEG round trip at that quality
 
     def __post_init__(self) -> None:
-        require_finite(self, "hfov_deg", "exposure_s")
         require_positive(self, "fps")
         if self.width_px < 16 or self.height_px < 16:
             raise ValueError(f"CameraSpec: image {self.width_px}x{self.height_px} is too small (min 16x16)")
-        if not 1.0 <= self.hfov_deg <= 170.0:
-            raise ValueError(f"CameraSpec.hfov_deg must be in [1, 170], got {self.hfov_deg}")
+        require_in_range(self, "hfov_deg", 1, 170)
         if not 0.0 <= self.exposure_s <= 1.0 / self.fps:
             raise ValueError(f"CameraSpec.exposure_s must be in [0, 1/fps], got {self.exposure_s}")
-        if not 0.0 <= self.noise_std <= 64.0:
-            raise ValueError(f"CameraSpec.noise_std must be in [0, 64], got {self.noise_std}")
+        require_in_range(self, "noise_std", 0, 64)
         if not 0 <= self.jpeg_quality <= 100:
             raise ValueError(f"CameraSpec.jpeg_quality must be 0 (off) or 1..100, got {self.jpeg_quality}")
 
@@ -95,13 +92,9 @@ class GimbalShakeSpec:
     damping: float = 0.3
 
     def __post_init__(self) -> None:
-        require_finite(self, "rms_deg", "freq_hz", "damping")
-        if not 0.0 <= self.rms_deg <= 5.0:
-            raise ValueError(f"GimbalShakeSpec.rms_deg must be in [0, 5], got {self.rms_deg}")
-        if not 0.1 <= self.freq_hz <= 30.0:
-            raise ValueError(f"GimbalShakeSpec.freq_hz must be in [0.1, 30], got {self.freq_hz}")
-        if not 0.05 <= self.damping <= 2.0:
-            raise ValueError(f"GimbalShakeSpec.damping must be in [0.05, 2], got {self.damping}")
+        require_in_range(self, "rms_deg", 0, 5)
+        require_in_range(self, "freq_hz", 0.1, 30)
+        require_in_range(self, "damping", 0.05, 2)
 
 
 @dataclass(frozen=True)
@@ -139,10 +132,8 @@ class GroundSpec:
     sky_bgr: tuple[int, int, int] = (235, 200, 160)
 
     def __post_init__(self) -> None:
-        if not 0.02 <= self.texture_res_m <= 5.0:
-            raise ValueError(f"GroundSpec.texture_res_m must be in [0.02, 5], got {self.texture_res_m}")
-        if not 256 <= self.max_texture_px <= 8192:
-            raise ValueError(f"GroundSpec.max_texture_px must be in [256, 8192], got {self.max_texture_px}")
+        require_in_range(self, "texture_res_m", 0.02, 5)
+        require_in_range(self, "max_texture_px", 256, 8192)
         require_non_negative(self, "margin_m", "n_water", "n_extra_roads")
         require_positive(self, "road_width_m", "footpath_width_m")
 
@@ -161,18 +152,13 @@ class LightingSpec:
     cloud_drift_ne_m_s: tuple[float, float] = (3.0, 1.5)
 
     def __post_init__(self) -> None:
-        require_finite(self, "sun_azimuth_deg", "sun_elevation_deg", "ambient", "cloud_drift_ne_m_s")
-        if not 5.0 <= self.sun_elevation_deg <= 90.0:
-            raise ValueError(
-                f"LightingSpec.sun_elevation_deg must be in [5, 90], got {self.sun_elevation_deg}"
-            )
-        if not 0.0 <= self.ambient <= 1.0 or not 0.0 <= self.gain_variation < 1.0:
-            raise ValueError("LightingSpec: ambient must be in [0, 1] and gain_variation in [0, 1)")
+        require_finite(self, "sun_azimuth_deg", "cloud_drift_ne_m_s")
+        require_in_range(self, "sun_elevation_deg", 5, 90)
+        require_in_range(self, "ambient", 0, 1)
+        require_in_range(self, "gain_variation", 0, 1, hi_open=True)
         require_positive(self, "variation_period_s")
-        if not 0.0 <= self.tint_variation < 0.5:
-            raise ValueError(f"LightingSpec.tint_variation must be in [0, 0.5), got {self.tint_variation}")
-        if not 0.0 <= self.cloud_shadow < 1.0:
-            raise ValueError(f"LightingSpec.cloud_shadow must be in [0, 1), got {self.cloud_shadow}")
+        require_in_range(self, "tint_variation", 0, 0.5, hi_open=True)
+        require_in_range(self, "cloud_shadow", 0, 1, hi_open=True)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
+from pvtpp.fieldchecks import require_finite, require_in_range, require_non_negative, require_positive
 
 
 @dataclass(frozen=True)
@@ -55,3 +55,19 @@ def test_failures_name_class_field_and_value(check, spec, names, message):
 def test_where_replaces_the_class_name():
     with pytest.raises(ValueError, match=r"^tracking\.a_m must be > 0, got -1\.0$"):
         require_positive(Spec(a_m=-1.0), "a_m", where="tracking")
+
+
+@pytest.mark.parametrize(
+    ("value", "hi_open", "message"),
+    [
+        (11.0, False, r"^Spec\.a_m must be in \[1, 10\], got 11\.0$"),
+        (10.0, True, r"^Spec\.a_m must be in \[1, 10\), got 10\.0$"),
+        (math.nan, False, r"^Spec\.a_m must be in \[1, 10\], got nan$"),
+        (0.5, False, r"^Spec\.a_m must be in \[1, 10\], got 0\.5$"),
+    ],
+)
+def test_range_check_shows_the_bounds(value, hi_open, message):
+    require_in_range(Spec(a_m=1.0), "a_m", 1, 10, hi_open=hi_open)
+    require_in_range(Spec(a_m=10.0), "a_m", 1, 10)
+    with pytest.raises(ValueError, match=message):
+        require_in_range(Spec(a_m=value), "a_m", 1, 10, hi_open=hi_open)
