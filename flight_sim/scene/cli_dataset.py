@@ -5,17 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
+from flight_sim.scene.cli_scenario import add_scenario_arguments, scenario_from_args
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("dataset", help="render sequences in the UAV123/DTB70 layout with attributes")
-    p.add_argument("--scenario", required=True, help="scenario id (see flight-sim list)")
+    add_scenario_arguments(p, seed_help="export seed (default: the scenario's)")
     p.add_argument("--sequences", type=int, required=True, help="number of sequences")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-        help="override a scenario field, e.g. target.path.speed_m_s=12 (repeatable)",
-    )  # fmt: skip
-    p.add_argument("--seed", type=int, default=None, help="export seed (default: the scenario's)")
     p.add_argument("--frames", type=int, default=None, help="frames per sequence (default: the scenario's)")
     p.add_argument("--jpeg-quality", type=int, default=95, help="quality of the written JPEG frames (1..100)")
     p.set_defaults(func=run)
@@ -23,10 +20,8 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flight_sim.scene.dataset import ATTRIBUTES, export_dataset
-    from flight_sim.scene.scenarios import get_scenario
 
-    # an unknown scenario or a bad --set is reported by the CLI runner (exit 2, the known ids listed)
-    scenario = get_scenario(args.scenario).with_overrides(args.overrides)
+    scenario = scenario_from_args(args)
     try:
         infos = export_dataset(scenario, args.sequences, args.out, args.seed, args.frames, args.jpeg_quality)
     except ValueError as exc:

@@ -8,16 +8,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from flight_sim.scene.cli_scenario import add_scenario_arguments, scenario_from_args
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("render", help="render a scenario to a video with the ground-truth box drawn")
-    p.add_argument("--scenario", required=True, help="scenario id (see flight-sim list)")
+    add_scenario_arguments(p, seed_help="world seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="output video file (.mp4 or .avi)")
-    p.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-        help="override a scenario field, e.g. target.path.speed_m_s=12 (repeatable)",
-    )  # fmt: skip
-    p.add_argument("--seed", type=int, default=None, help="world seed (default: the scenario's)")
     p.add_argument("--start", type=float, default=0.0, help="start time in seconds")
     p.add_argument("--duration", type=float, default=None, help="seconds to render (default: the scenario's)")
     p.add_argument("--behind", type=float, default=20.0, help="chase distance behind the target, m")
@@ -34,11 +31,9 @@ def run(args: argparse.Namespace) -> int:
 
     from companion.wire import Visibility
     from flight_sim.scene.chase import ChaseCamera, ChaseSpec
-    from flight_sim.scene.scenarios import get_scenario
     from flight_sim.scene.world import World
 
-    # an unknown scenario or a bad --set is reported by the CLI runner (exit 2, the known ids listed)
-    scenario = get_scenario(args.scenario).with_overrides(args.overrides)
+    scenario = scenario_from_args(args)
     duration = scenario.duration_s if args.duration is None else args.duration
     if not (math.isfinite(duration) and duration > 0 and math.isfinite(args.start)):
         print("flight-sim render: --duration must be > 0 and --start finite", file=sys.stderr)
