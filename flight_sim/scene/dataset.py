@@ -37,7 +37,6 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -53,7 +52,6 @@ __all__ = [
     "ATTRIBUTES",
     "SequenceInfo",
     "export_dataset",
-    "read_groundtruth",
     "render_sequence",
     "sequence_attributes",
 ]
@@ -268,23 +266,3 @@ def export_dataset(
     }
     (out / "dataset.json").write_text(json.dumps(meta, indent=2) + "\n")
     return infos
-
-
-def read_groundtruth(path: str | Path) -> np.ndarray:
-    """Read a ``groundtruth_rect.txt`` (comma, tab or space separated) into an Nx4 float array (NaN allowed)."""
-    rows = []
-    for lineno, line in enumerate(Path(path).read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        parts = line.replace("\t", ",").replace(" ", ",").split(",")
-        parts = [p for p in parts if p]
-        if len(parts) != 4:
-            raise ValueError(f"{path}:{lineno}: expected 4 values x,y,w,h, got {len(parts)}: {line!r}")
-        try:
-            vals = [float(p) for p in parts]
-        except ValueError:
-            raise ValueError(f"{path}:{lineno}: not numbers: {line!r}") from None
-        if any(math.isinf(v) for v in vals):
-            raise ValueError(f"{path}:{lineno}: infinite value: {line!r}")
-        rows.append(vals)
-    return np.asarray(rows, dtype=np.float64).reshape(-1, 4)

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from flight_sim.scene.chase import ChaseCamera, ChaseSpec
-from flight_sim.scene.dataset import ATTRIBUTES, export_dataset, read_groundtruth, sequence_attributes
+from flight_sim.scene.dataset import ATTRIBUTES, export_dataset, sequence_attributes
 from flight_sim.scene.scenarios import get_scenario
 from flight_sim.scene.world import World
+from pvtpp.data.base import read_annotation
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,7 @@ def test_layout_and_ground_truth(exported):
     for info in infos:
         seq = out / info.name
         assert sorted(p.name for p in (seq / "img").iterdir()) == [f"{k:05d}.jpg" for k in range(1, 13)]
-        gt = read_groundtruth(seq / "groundtruth_rect.txt")
+        gt = read_annotation(seq / "groundtruth_rect.txt")
         assert gt.shape == (12, 4)
         flags = (seq / "attributes.txt").read_text().strip().split(",")
         assert len(flags) == len(ATTRIBUTES) and set(flags) <= {"0", "1"}
@@ -39,7 +40,7 @@ def test_layout_and_ground_truth(exported):
     s1 = meta["sequences"][1]
     world = World(sc, s1["world_seed"])
     chase = ChaseCamera(world, ChaseSpec(**s1["chase"]))
-    gt1 = read_groundtruth(out / infos[1].name / "groundtruth_rect.txt")
+    gt1 = read_annotation(out / infos[1].name / "groundtruth_rect.txt")
     for k in (0, 7):
         t = s1["start_s"] + k / sc.camera.fps
         g = world.ground_truth(chase.pose(t), t, k)
@@ -102,13 +103,13 @@ def test_attribute_flags():
 def test_bad_inputs(tmp_path):
     bad = tmp_path / "groundtruth_rect.txt"
     bad.write_text("1,2,3,4\n1,2,3\n")
-    with pytest.raises(ValueError, match=r"groundtruth_rect.txt:2: expected 4 values"):
-        read_groundtruth(bad)
+    with pytest.raises(ValueError, match=r"groundtruth_rect.txt: row 2: expected 4 values"):
+        read_annotation(bad)
     bad.write_text("1,2,x,4\n")
-    with pytest.raises(ValueError, match=r":1: not numbers"):
-        read_groundtruth(bad)
+    with pytest.raises(ValueError, match=r"groundtruth_rect.txt: row 1: not a number"):
+        read_annotation(bad)
     bad.write_text("NaN,NaN,NaN,NaN\n1\t2\t3\t4\n")
-    g = read_groundtruth(bad)
+    g = read_annotation(bad)
     assert np.isnan(g[0]).all() and list(g[1]) == [1, 2, 3, 4]
     sc = get_scenario("follow-car-v0")
     with pytest.raises(ValueError, match="n_sequences"):
@@ -126,6 +127,6 @@ def test_export_loads_with_the_benchmark_dtb70_loader(exported):
     ds = load_dtb70(out)
     assert [s.name for s in ds.sequences] == [i.name for i in infos]
     seq = ds.sequences[0]
-    np.testing.assert_array_equal(seq.gt_xywh, read_groundtruth(out / infos[0].name / "groundtruth_rect.txt"))
+    np.testing.assert_array_equal(seq.gt_xywh, read_annotation(out / infos[0].name / "groundtruth_rect.txt"))
     img = seq.frames.read(0)
     assert img.shape == (480, 640, 3)
