@@ -36,7 +36,7 @@ from companion.wire import CameraIntrinsics
 from flight_sim.scene.bodies import Body, bodies_faces, body_faces
 from flight_sim.scene.camera import CameraPose, ground_homography, project_points
 from flight_sim.scene.ground import DETAIL_PERIOD_PX, GroundTexture, tileable_noise
-from flight_sim.scene.scenarios import LightingSpec
+from flight_sim.scene.scenarios import CameraSpec, LightingSpec
 
 __all__ = ["CLOUD_RES_M", "SHADOW_FACTOR", "Renderer"]
 
@@ -61,7 +61,11 @@ def _fixed(px: np.ndarray) -> np.ndarray:
 
 
 class Renderer:
-    """Renders frames of one world (ground texture, bodies, lighting) for a camera."""
+    """Renders frames of one world (ground texture, bodies, lighting) for a camera.
+
+    ``camera`` gives the image formation (sensor noise, exposure and motion blur, JPEG round trip);
+    ``intrinsics`` are the pinhole model of the same camera.
+    """
 
     def __init__(
         self,
@@ -70,10 +74,7 @@ class Renderer:
         lighting: LightingSpec,
         sky_bgr: tuple[int, int, int],
         seed: int,
-        noise_std: float,
-        exposure_s: float,
-        motion_blur: bool,
-        jpeg_quality: int,
+        camera: CameraSpec,
         n_noise: int = 8,
     ) -> None:
         self.intr = intrinsics
@@ -81,18 +82,16 @@ class Renderer:
         self.lighting = lighting
         self.sky_bgr = sky_bgr
         self.seed = seed
-        self.exposure_s = exposure_s
-        self.motion_blur = motion_blur
-        self.jpeg_quality = jpeg_quality
+        self.camera = camera
         el, az = math.radians(lighting.sun_elevation_deg), math.radians(lighting.sun_azimuth_deg)
         self.to_sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
         rng = np.random.default_rng([seed, 0x401])
         self._light_phase = rng.uniform(0, 2 * math.pi, size=3)
         shape = (intrinsics.height_px, intrinsics.width_px, 3)
         self._noise: list[tuple[np.ndarray, np.ndarray]] = []
-        if noise_std > 0:
+        if camera.noise_std > 0:
             for _ in range(n_noise):
-                z = rng.normal(0.0, noise_std, size=shape)
+                z = rng.normal(0.0, camera.noise_std, size=shape)
                 self._noise.append(
                     (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
                 )
@@ -337,14 +336,15 @@ class Renderer:
 
         (The light gains are applied while drawing: ground modulation, sky and body colours.)
         """
-        if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
+        cam = self.camera
+        if cam.motion_blur and pose_exposure_start is not None and cam.exposure_s > 0:
             img = self._blur(img, pose, pose_exposure_start)
         if self._noise:
             rng = np.random.default_rng([self.seed, round(t_s * 1e9) & 0xFFFFFFFFFFFF])
             a, b = rng.integers(len(self._noise), size=2)
             img = cv2.subtract(cv2.add(img, self._noise[a][0]), self._noise[b][1])
-        if self.jpeg_quality > 0:
-            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+        if cam.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(cam.jpeg_quality)])
             if not ok:
                 raise RuntimeError("JPEG encoding failed")
             img = cv2.imdecode(buf, cv2.IMREAD_COLOR)

@@ -118,17 +118,9 @@ class World:
     @property
     def renderer(self) -> Renderer:
         if self._renderer is None:
-            cam = self.scenario.camera
+            sc = self.scenario
             self._renderer = Renderer(
-                self.intrinsics,
-                _ground(self.scenario, self.seed),
-                self.scenario.lighting,
-                self.scenario.ground.sky_bgr,
-                self.seed,
-                cam.noise_std,
-                cam.exposure_s,
-                cam.motion_blur,
-                cam.jpeg_quality,
+                self.intrinsics, _ground(sc, self.seed), sc.lighting, sc.ground.sky_bgr, self.seed, sc.camera
             )
         return self._renderer
 
