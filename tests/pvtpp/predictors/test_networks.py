@@ -14,13 +14,12 @@ from pvtpp.models.predictors import (
     count_macs,
 )
 
-KEYS = Path("/work/shared/reference/pvtpp_predictor_keys.json")
+#: the official predictors' state-dict layout (see tests/fixtures/README.md)
+KEYS = Path(__file__).resolve().parents[2] / "fixtures" / "reference" / "pvtpp_predictor_keys.json"
 NETS = {"motion": MotionPredictorNet, "visual": VisualPredictorNet, "joint": JointPredictorNet}
 
 
 def _reference_layout():
-    if not KEYS.exists():
-        pytest.skip("reference key listing not available")
     return json.loads(KEYS.read_text())["predictors"]
 
 

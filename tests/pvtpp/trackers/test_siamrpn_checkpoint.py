@@ -1,4 +1,4 @@
-"""pysot state-dict compatibility of the SiamRPN++ models (layouts from shared/reference)."""
+"""pysot state-dict compatibility of the SiamRPN++ models (layouts from tests/fixtures/reference)."""
 
 import json
 from pathlib import Path
@@ -16,9 +16,8 @@ from pvtpp.models.siamrpn import (
     tracking_anchors,
 )
 
-REF = Path(__file__).resolve().parents[3] / ".." / "shared" / "reference"
-if not REF.is_dir():
-    REF = Path("/work/shared/reference")
+#: the official pysot checkpoints' state-dict layouts (see tests/fixtures/README.md)
+REF = Path(__file__).resolve().parents[2] / "fixtures" / "reference"
 
 LAYOUTS = {
     "siamrpn_mobilev2_l234_dwxcorr": "pysot_siamrpn_mobilev2_keys.json",
@@ -27,10 +26,7 @@ LAYOUTS = {
 
 
 def _layout(preset):
-    path = REF / LAYOUTS[preset]
-    if not path.is_file():
-        pytest.skip(f"reference layout {path} not present")
-    return json.loads(path.read_text())
+    return json.loads((REF / LAYOUTS[preset]).read_text())
 
 
 def _random_state_dict(layout, seed=0):
