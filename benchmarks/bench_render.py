@@ -1,14 +1,22 @@
-"""Render frames per second of the synthetic camera at the scenario's resolution (default 640x480).
+"""Render frames per second of the synthetic camera, measured on the frames ``flight-sim serve`` publishes.
 
-Runs a chase camera along each scenario and times, per frame, the full ``World.render`` (image + ground
-truth) and its stages, side by side in one run. Prints a table of medians (FPS from the median frame
-time) plus FPS_p10, from the fastest tenth of the frames (closer to an uncontended core on a shared
-machine) and FPS_cpu, from the process CPU time per frame (all OpenCV threads; with ``--threads 1`` it
-is what one idle core would give, and it barely moves when other jobs share the machine). ``*_ms``
-columns are wall-clock medians; ground..gt are the stages of the same frames, rendered again one
-stage at a time.
+Each frame goes through :meth:`flight_sim.scene.world.World.capture`, the call ``serve`` makes for every
+camera frame, on serve's time grid: the scenario's camera at its own resolution, the physics rate
+``serve`` picks (:func:`flight_sim.serve.choose_rates`), frame ``f`` on physics step
+``f * steps_per_frame`` at integer-nanosecond time, the motion-blur start pose
+``camera.exposure_steps(physics_hz)`` steps earlier (none before the first step), the world seed the
+scenario's. The camera flies a :class:`~flight_sim.scene.chase.ChaseCamera` instead of the
+autopilot's gimbal (no JSBSim in the loop), so the target stays in view as it does in a followed
+flight.
 
-    python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...]   (from the repository root)
+Prints a table per scenario: FPS from the median wall time of a frame (image and ground truth),
+FPS_p10 from the fastest tenth of the frames (closer to an uncontended core on a shared machine),
+FPS_cpu from the median process CPU time per frame (all OpenCV threads; with ``--threads 1`` it is
+what one idle core would give). The ``*_ms`` columns are wall-clock medians of the stages of the same
+calls (``World.render``'s ``lap`` hook: scene = the bodies placed, then the renderer's passes, then
+the ground truth); ``build_s`` is the ground-texture build, which serve does before its first tick.
+
+    python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...] [--all]   (from the repository root)
 """
 
 from __future__ import annotations
@@ -20,8 +28,12 @@ import time
 import cv2
 
 from flight_sim.scene.chase import ChaseCamera
+from flight_sim.scene.render import PASSES
 from flight_sim.scene.scenarios import SCENARIOS, get_scenario
 from flight_sim.scene.world import World
+from flight_sim.serve import DEFAULT_SCENARIO, choose_rates
+
+STAGES = ("scene", *PASSES, "gt")
 
 
 def _median_ms(samples: list[float]) -> float:
@@ -31,69 +43,64 @@ def _median_ms(samples: list[float]) -> float:
 def bench(scenario_id: str, frames: int) -> dict[str, float]:
     sc = get_scenario(scenario_id)
     world = World(sc)
-    chase = ChaseCamera(world)
     t0 = time.perf_counter()
-    world.render(chase.pose(0.0), 0.0)  # builds the ground texture
+    _ = world.renderer  # serve builds the ground texture before its first tick
     build_s = time.perf_counter() - t0
-    r = world.renderer
-    stages: dict[str, list[float]] = {
-        k: [] for k in ("full", "cpu", "ground", "bodies", "shadows", "post", "gt")
-    }
-    dt = 1.0 / sc.camera.fps
+    chase = ChaseCamera(world)
+    tb = choose_rates(int(sc.camera.fps))
+    blur_steps = sc.camera.exposure_steps(tb.physics_hz)
+    samples: dict[str, list[float]] = {k: [] for k in ("full", "cpu", *STAGES)}
+    laps: list[tuple[str, float]] = []
+
+    def lap(name: str) -> None:
+        laps.append((name, time.perf_counter()))
+
     for i in range(frames):
-        t = i * dt
-        pose = chase.pose(t)
-        start = chase.pose(t - sc.camera.exposure_s)
+        step = tb.frame_step(i)
+        start_step = step - blur_steps
+        pose = chase.pose(tb.t_ns(step) / 1e9)
+        start = chase.pose(tb.t_ns(start_step) / 1e9) if start_step != step and start_step >= 0 else None
+        laps.clear()
         a, ca = time.perf_counter(), time.process_time()
-        world.render(pose, t, i, start)
+        world.capture(tb.t_ns(step), tb.frame_at_step(step), pose, start, lap)
         b, cb = time.perf_counter(), time.process_time()
-        stages["full"].append(b - a)
-        stages["cpu"].append(cb - ca)
-        # the same frame again, stage by stage
-        target, others = world.bodies(t)
-        bodies = [target, *others]
-        a = time.perf_counter()
-        img = r._draw_ground(pose, t)
-        b = time.perf_counter()
-        r._shadows(img, pose, bodies)
-        c = time.perf_counter()
-        r._draw_bodies(img, pose, bodies)
-        d = time.perf_counter()
-        r.post(img, pose, t, start)
-        e = time.perf_counter()
-        world.ground_truth(pose, t, i)
-        f = time.perf_counter()
-        stages["ground"].append(b - a)
-        stages["shadows"].append(c - b)
-        stages["bodies"].append(d - c)
-        stages["post"].append(e - d)
-        stages["gt"].append(f - e)
-    out = {k: _median_ms(v) for k, v in stages.items()}
+        samples["full"].append(b - a)
+        samples["cpu"].append(cb - ca)
+        prev = a
+        for name, t in laps:
+            samples[name].append(t - prev)
+            prev = t
+    out = {k: _median_ms(v) for k, v in samples.items()}
     out["fps"] = 1e3 / out["full"]
     # the fastest tenth: what an uncontended core gives (the machine is shared)
-    out["fps_p10"] = 1.0 / float(sorted(stages["full"])[len(stages["full"]) // 10])
+    out["fps_p10"] = 1.0 / float(sorted(samples["full"])[len(samples["full"]) // 10])
     # CPU time of the process per frame (all OpenCV threads): what a core spends, whatever else runs
     out["fps_cpu"] = 1e3 / out["cpu"]
     out["build_s"] = build_s
+    out["width_px"], out["height_px"] = sc.camera.width_px, sc.camera.height_px
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=150)
-    parser.add_argument("--scenario", nargs="*", default=None, help="scenario ids (default: all)")
+    parser.add_argument(
+        "--scenario", nargs="*", default=None, help=f"scenario ids (default: serve's, {DEFAULT_SCENARIO})"
+    )
+    parser.add_argument("--all", action="store_true", help="every registered scenario")
     parser.add_argument("--threads", type=int, default=None, help="OpenCV threads (default: OpenCV's choice)")
     args = parser.parse_args()
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
-    ids = args.scenario or SCENARIOS.ids()
+    ids = SCENARIOS.ids() if args.all else (args.scenario or [DEFAULT_SCENARIO])
     print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads; medians over {args.frames} frames")
-    cols = ("full", "cpu", "ground", "shadows", "bodies", "post", "gt")
-    head = f"{'scenario':28s} {'FPS':>6s} {'FPS_p10':>8s} {'FPS_cpu':>8s} "
+    cols = ("full", "cpu", *STAGES)
+    head = f"{'scenario':28s} {'size':>8s} {'FPS':>6s} {'FPS_p10':>8s} {'FPS_cpu':>8s} "
     print(head + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}")
     for sid in ids:
         r = bench(sid, args.frames)
-        line = f"{sid:28s} {r['fps']:6.0f} {r['fps_p10']:8.0f} {r['fps_cpu']:8.0f} "
+        size = f"{r['width_px']:.0f}x{r['height_px']:.0f}"
+        line = f"{sid:28s} {size:>8s} {r['fps']:6.0f} {r['fps_p10']:8.0f} {r['fps_cpu']:8.0f} "
         print(line + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}")
 
 

@@ -28,6 +28,7 @@ The bodies and their faces are :mod:`flight_sim.scene.bodies`, the ground textur
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -38,7 +39,17 @@ from flight_sim.scene.camera import CameraPose, ground_homography, project_point
 from flight_sim.scene.ground import DETAIL_PERIOD_PX, GroundTexture, tileable_noise
 from flight_sim.scene.scenarios import CameraSpec, LightingSpec
 
-__all__ = ["CLOUD_RES_M", "SHADOW_FACTOR", "Renderer"]
+__all__ = ["CLOUD_RES_M", "PASSES", "SHADOW_FACTOR", "Lap", "Renderer"]
+
+#: the passes of :meth:`Renderer.render`, in order (the names it reports to a ``lap`` callback)
+PASSES = ("ground", "shadows", "bodies", "post")
+#: a callback told the name of each pass as it ends
+Lap = Callable[[str], None]
+
+
+def _no_lap(name: str) -> None:
+    pass
+
 
 CLOUD_RES_M = 2.0  # metres per cloud-map texel
 SHADOW_FACTOR = 0.55  # ground brightness in a body's sun shadow
@@ -356,9 +367,20 @@ class Renderer:
         t_s: float,
         bodies: list[Body],
         pose_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
     ) -> np.ndarray:
-        """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
+        """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR).
+
+        ``lap`` (optional) is called with each pass's name (:data:`PASSES`) as the pass ends: a
+        benchmark times the passes of the very call that renders the frame.
+        """
+        lap = lap or _no_lap
         img = self._draw_ground(pose, t_s)
+        lap("ground")
         self._shadows(img, pose, bodies)
+        lap("shadows")
         self._draw_bodies(img, pose, bodies, self.light_gains(t_s))
-        return self.post(img, pose, t_s, pose_exposure_start)
+        lap("bodies")
+        img = self.post(img, pose, t_s, pose_exposure_start)
+        lap("post")
+        return img

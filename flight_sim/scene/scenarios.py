@@ -63,6 +63,11 @@ class CameraSpec:
         if not 0 <= self.jpeg_quality <= 100:
             raise ValueError(f"CameraSpec.jpeg_quality must be 0 (off) or 1..100, got {self.jpeg_quality}")
 
+    def exposure_steps(self, physics_hz: int) -> int:
+        """Whole physics steps the shutter is open: a frame on step ``s`` is exposed from step
+        ``s - exposure_steps`` (the pose there is the motion blur's start pose)."""
+        return round(self.exposure_s * physics_hz)
+
 
 @dataclass(frozen=True)
 class WindSpec:

@@ -12,6 +12,7 @@ distractors): ``IN_VIEW`` (>= 98 % visible), ``PARTIAL``, ``OUT_OF_VIEW`` (nothi
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -22,7 +23,7 @@ from companion.wire import CameraIntrinsics, GroundTruth, Visibility
 from flight_sim.scene.bodies import BOX_EDGES, Body, bodies_faces, box_corners, boxes_corners, occluder_body
 from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, world_to_camera
 from flight_sim.scene.ground import GroundTexture, build_ground_texture
-from flight_sim.scene.render import Renderer
+from flight_sim.scene.render import Lap, Renderer
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.targets import TargetSpec, TargetState, Trajectory, body_parts
 
@@ -245,12 +246,38 @@ class World:
         t_s: float,
         frame_index: int | None = None,
         cam_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
     ) -> tuple[np.ndarray, GroundTruth]:
         """The frame exposed at ``t_s`` from ``cam`` (HxWx3 uint8 BGR) and its ground truth.
 
         ``cam_exposure_start`` is the pose at ``t_s - camera.exposure_s``; with it, the camera's motion
-        during the exposure blurs the image (when the scenario's camera has ``motion_blur``).
+        during the exposure blurs the image (when the scenario's camera has ``motion_blur``). ``lap``
+        (optional) is told the end of each stage: ``"scene"`` (the bodies placed), the renderer's
+        passes (:data:`flight_sim.scene.render.PASSES`), then ``"gt"``.
         """
         target, others = self.bodies(t_s)
-        img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start)
-        return img, self.ground_truth(cam, t_s, frame_index, (target, others))
+        if lap is not None:
+            lap("scene")
+        img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start, lap)
+        gt = self.ground_truth(cam, t_s, frame_index, (target, others))
+        if lap is not None:
+            lap("gt")
+        return img, gt
+
+    def capture(
+        self,
+        t_ns: int,
+        frame_index: int,
+        cam: CameraPose,
+        cam_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
+    ) -> tuple[np.ndarray, GroundTruth]:
+        """What the simulator publishes for camera frame ``frame_index`` exposed at ``t_ns`` (integer
+        simulated ns): the world stepped there, the frame rendered from ``cam`` and its ground truth
+        stamped with exactly ``(frame_index, t_ns)``. ``flight-sim serve`` and the render benchmark
+        both capture their frames through here.
+        """
+        t_s = t_ns / 1e9
+        self.step_to(t_s)
+        image, gt = self.render(cam, t_s, frame_index, cam_exposure_start, lap)
+        return image, dataclasses.replace(gt, frame_index=frame_index, t_capture_ns=t_ns)

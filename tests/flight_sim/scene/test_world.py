@@ -205,3 +205,34 @@ def test_bad_times_and_poses_are_rejected():
         CameraPose(float("nan"), 0.0, -25.0)
     with pytest.raises(ValueError, match="same point"):
         look_at((0.0, 0.0, -5.0), (0.0, 0.0, -5.0))
+
+
+def test_capture_is_the_served_frame_stamped_on_the_step_grid():
+    sc = get_scenario("follow-car-v0")
+    world = World(sc)
+    chase = ChaseCamera(world)
+    t_ns = 1_033_333_333  # frame 31 at 300 Hz physics: not exactly 31 / 30 s
+    pose, start = chase.pose(t_ns / 1e9), chase.pose(t_ns / 1e9 - 2 / 300)
+    img, gt = world.capture(t_ns, 31, pose, start)
+    assert world.t_s == t_ns / 1e9
+    assert (gt.frame_index, gt.t_capture_ns) == (31, t_ns)
+    ref_img, ref_gt = World(sc).render(pose, t_ns / 1e9, 31, start)
+    assert img.tobytes() == ref_img.tobytes()
+    assert dataclasses.replace(ref_gt, t_capture_ns=t_ns) == gt
+
+
+def test_lap_reports_every_stage_of_the_frame_in_order():
+    from flight_sim.scene.render import PASSES
+
+    world = World(parked())
+    pose = look_at((-20.0, 0.0, -25.0), (0.0, 0.0, 0.0))
+    names: list[str] = []
+    img, _ = world.render(pose, 0.5, 15, pose, lap=names.append)
+    assert names == ["scene", *PASSES, "gt"]
+    assert img.tobytes() == World(parked()).render(pose, 0.5, 15, pose)[0].tobytes()
+
+
+def test_exposure_steps_on_the_physics_grid():
+    assert CameraSpec(exposure_s=0.008).exposure_steps(300) == 2  # 2.4 steps: the shutter opens 2 steps early
+    assert CameraSpec(exposure_s=0.0).exposure_steps(300) == 0
+    assert CameraSpec(fps=30.0, exposure_s=1 / 30).exposure_steps(300) == 10
