@@ -33,7 +33,9 @@ __all__ = [
     "FrameSource",
     "ImageFileFrames",
     "Sequence",
+    "image_frames",
     "read_annotation",
+    "read_attributes",
     "read_flags",
 ]
 
@@ -223,3 +225,25 @@ def read_flags(path: str | Path, expected: int | None = None) -> np.ndarray:
     if expected is not None and vals.size != expected:
         raise DatasetError(f"{p}: expected {expected} flags, got {vals.size}")
     return vals.astype(np.int8)
+
+
+def read_attributes(path: str | Path, names: tuple[str, ...]) -> frozenset[str]:
+    """The attributes of ``names`` whose 0/1 flag in ``path`` is 1 (one flag per name, in that order)."""
+    flags = read_flags(path, expected=len(names))
+    return frozenset(a for a, v in zip(names, flags) if v)
+
+
+_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
+
+
+def image_frames(folder: Path, n_annotated: int, where: str) -> ImageFileFrames | None:
+    """Images of ``folder`` (sorted) if there are enough of them, else None (with a log line)."""
+    if not folder.is_dir():
+        return None
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+    if len(paths) < n_annotated:
+        log.warning(
+            "%s: %d images for %d annotated frames; images not attached", where, len(paths), n_annotated
+        )
+        return None
+    return ImageFileFrames(paths[:n_annotated])

@@ -8,8 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pvtpp.data.base import Dataset, DatasetError, Sequence, read_annotation
-from pvtpp.data.uav import image_frames
+from pvtpp.data.base import Dataset, DatasetError, Sequence, image_frames, read_annotation
 
 __all__ = ["load_dtb70"]
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 from pvtpp.data.base import Dataset, DatasetError
@@ -10,21 +9,7 @@ from pvtpp.data.base import Dataset, DatasetError
 __all__ = ["FORMATS", "detect_format", "open_dataset"]
 
 
-def _loaders() -> dict[str, Callable[[Path], Dataset]]:
-    from pvtpp.data.dtb import load_dtb70
-    from pvtpp.data.folder import load_folder
-    from pvtpp.data.uav import load_uav20l, load_uav123
-    from pvtpp.data.uavdt import load_uavdt
-
-    return {
-        "uav123": load_uav123,
-        "uav20l": load_uav20l,
-        "dtb70": load_dtb70,
-        "uavdt": load_uavdt,
-        "folder": load_folder,
-    }
-
-
+#: the on-disk layouts; each is a dataset loader in :data:`pvtpp.registries.DATASETS` (``root -> Dataset``)
 FORMATS = ("uav123", "uav20l", "dtb70", "uavdt", "folder")
 
 
@@ -55,8 +40,9 @@ def detect_format(root: str | Path) -> str:
 
 def open_dataset(root: str | Path, format: str | None = None) -> Dataset:
     """Load the dataset at ``root`` (``format`` one of :data:`FORMATS`, or None to detect it)."""
+    from pvtpp.registries import DATASETS
+
     fmt = (format or detect_format(root)).lower()
-    loaders = _loaders()
-    if fmt not in loaders:
+    if fmt not in FORMATS:
         raise DatasetError(f"unknown dataset format {format!r} (known: {', '.join(FORMATS)})")
-    return loaders[fmt](Path(root))
+    return DATASETS.load(fmt)(Path(root))

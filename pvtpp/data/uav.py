@@ -15,32 +15,14 @@ attached when an image folder with at least as many images exists (evaluation ne
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
-from pvtpp.data.base import Dataset, DatasetError, ImageFileFrames, Sequence, read_annotation, read_flags
+from pvtpp.data.base import Dataset, DatasetError, Sequence, image_frames, read_annotation, read_attributes
 
 __all__ = ["UAV123_ATTRIBUTES", "load_uav20l", "load_uav123"]
 
-log = logging.getLogger(__name__)
-
 #: attribute order of the UAV123 ``att`` files
 UAV123_ATTRIBUTES = ("SV", "ARC", "LR", "FM", "FOC", "POC", "OV", "BC", "IV", "VC", "CM", "SOB")
-
-_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
-
-
-def image_frames(folder: Path, n_annotated: int, where: str) -> ImageFileFrames | None:
-    """Images of ``folder`` (sorted) if there are enough of them, else None (with a log line)."""
-    if not folder.is_dir():
-        return None
-    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
-    if len(paths) < n_annotated:
-        log.warning(
-            "%s: %d images for %d annotated frames; images not attached", where, len(paths), n_annotated
-        )
-        return None
-    return ImageFileFrames(paths[:n_annotated])
 
 
 def _load(root: str | Path, subset: str) -> Dataset:
@@ -59,11 +41,8 @@ def _load(root: str | Path, subset: str) -> Dataset:
     seqs = []
     for f in files:
         gt = read_annotation(f)
-        attrs: frozenset[str] = frozenset()
         att_file = att_dir / f.name
-        if att_file.is_file():
-            flags = read_flags(att_file, expected=len(UAV123_ATTRIBUTES))
-            attrs = frozenset(a for a, v in zip(UAV123_ATTRIBUTES, flags) if v)
+        attrs = read_attributes(att_file, UAV123_ATTRIBUTES) if att_file.is_file() else frozenset()
         frames = image_frames(images / f.stem, len(gt), str(f))
         seqs.append(Sequence(f.stem, gt, 30.0, attrs, None, None, frames, str(f)))
     return Dataset(subset, tuple(seqs), str(root), UAV123_ATTRIBUTES if att_dir.is_dir() else ())

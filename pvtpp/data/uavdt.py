@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pvtpp.data.base import Dataset, DatasetError, Sequence, read_annotation, read_flags
-from pvtpp.data.uav import image_frames
+from pvtpp.data.base import Dataset, DatasetError, Sequence, image_frames, read_annotation, read_attributes
 
 __all__ = ["UAVDT_ATTRIBUTES", "load_uavdt"]
 
@@ -35,8 +34,7 @@ def load_uavdt(root: str | Path) -> Dataset:
         attrs: frozenset[str] = frozenset()
         for att in (anno / "att" / f"{name}_att.txt", anno / f"{name}_att.txt"):
             if att.is_file():
-                flags = read_flags(att, expected=len(UAVDT_ATTRIBUTES))
-                attrs = frozenset(a for a, v in zip(UAVDT_ATTRIBUTES, flags) if v)
+                attrs = read_attributes(att, UAVDT_ATTRIBUTES)
                 any_att = True
                 break
         frames = image_frames(root / "data_seq" / name, len(gt), str(f))

@@ -125,3 +125,11 @@ def test_synthetic_is_seeded_and_attributed():
     # the target is drawn in its two colours; the background never uses them
     assert tuple(img[cy, cx]) in {(20, 200, 240), (200, 40, 40)}
     assert (a.sequences[0].gt_xywh[:, 2:] > 0).all()
+
+
+def test_every_format_opens_through_its_registered_loader():
+    from pvtpp.data.formats import FORMATS
+
+    for fmt in FORMATS:
+        assert DATASETS.resolve(fmt).target.startswith("pvtpp.data."), fmt
+        assert callable(DATASETS.load(fmt)), fmt
