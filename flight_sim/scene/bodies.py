@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.wire import CameraIntrinsics
-from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose
+from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, camera_to_pixels
 from flight_sim.scene.scenarios import OccluderSpec
 
 __all__ = [
@@ -139,13 +139,6 @@ def _clip_near(poly_cam: np.ndarray) -> np.ndarray:
     return np.asarray(out).reshape(-1, 3)
 
 
-def _to_px(cam_pts: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
-    z = cam_pts[:, 2]
-    return np.column_stack(
-        [intr.fx_px * cam_pts[:, 0] / z + intr.cx_px, intr.fy_px * cam_pts[:, 1] / z + intr.cy_px]
-    )
-
-
 def body_faces(
     pose: CameraPose,
     intr: CameraIntrinsics,
@@ -189,12 +182,10 @@ def bodies_faces(
     front = np.einsum("bfj,bfj->bf", normals, to_cam) > 0
     fcam = cam[:, _FACE_IDX]  # (B, 6, 4, 3)
     zin = fcam[..., 2] >= NEAR_PLANE_M
+    # (B, 6, 4, 2), valid where the whole face is in front (the others get z = 1, not to divide by 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         zs = np.where(zin, fcam[..., 2], 1.0)
-        px = np.stack(
-            [intr.fx_px * fcam[..., 0] / zs + intr.cx_px, intr.fy_px * fcam[..., 1] / zs + intr.cy_px],
-            axis=-1,
-        )  # (B, 6, 4, 2), valid where the whole face is in front
+        px = camera_to_pixels(np.concatenate([fcam[..., :2], zs[..., None]], axis=-1), intr)
     allin = zin.all(axis=2)
     off = (
         (px[..., 0].max(axis=2) < 0)
@@ -219,7 +210,7 @@ def bodies_faces(
             poly = _clip_near(fcam[b, f])
             if len(poly) < 3:
                 continue
-            poly_px = _to_px(poly, intr)
+            poly_px = camera_to_pixels(poly, intr)
         col = cols[b, f]
         out[owner[b]].append((float(dist[b, f]), poly_px, (int(col[0]), int(col[1]), int(col[2]))))
     return out

@@ -26,6 +26,7 @@ __all__ = [
     "CameraPose",
     "camera_matrix",
     "camera_pose_from_gimbal",
+    "camera_to_pixels",
     "euler_from_matrix",
     "ground_homography",
     "look_at",
@@ -112,6 +113,15 @@ def world_to_camera(pose: CameraPose, points_ned_m: np.ndarray) -> np.ndarray:
     return (pts - pose.position_ned_m) @ pose.world_to_optical.T
 
 
+def camera_to_pixels(cam_pts: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
+    """The pinhole projection: (..., 3) OpenCV camera coordinates (z > 0) -> (..., 2) pixels."""
+    z = cam_pts[..., 2]
+    return np.stack(
+        [intr.fx_px * cam_pts[..., 0] / z + intr.cx_px, intr.fy_px * cam_pts[..., 1] / z + intr.cy_px],
+        axis=-1,
+    )
+
+
 def project_points(
     pose: CameraPose, intr: CameraIntrinsics, points_ned_m: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -122,9 +132,7 @@ def project_points(
     cam = world_to_camera(pose, points_ned_m)
     in_front = cam[:, 2] > NEAR_PLANE_M
     uv = np.full((cam.shape[0], 2), np.nan)
-    z = cam[in_front, 2]
-    uv[in_front, 0] = intr.fx_px * cam[in_front, 0] / z + intr.cx_px
-    uv[in_front, 1] = intr.fy_px * cam[in_front, 1] / z + intr.cy_px
+    uv[in_front] = camera_to_pixels(cam[in_front], intr)
     return uv, in_front
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from companion.wire import CameraIntrinsics, GroundTruth, Visibility
 from flight_sim.scene.bodies import BOX_EDGES, Body, bodies_faces, box_corners, boxes_corners, occluder_body
-from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, world_to_camera
+from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, camera_to_pixels, world_to_camera
 from flight_sim.scene.ground import GroundTexture, build_ground_texture
 from flight_sim.scene.render import Lap, Renderer
 from flight_sim.scene.scenarios import Scenario
@@ -139,10 +139,7 @@ class World:
         p = np.vstack(pts)
         if len(p) == 0:
             return None
-        intr = self.intrinsics
-        return np.column_stack(
-            [intr.fx_px * p[:, 0] / p[:, 2] + intr.cx_px, intr.fy_px * p[:, 1] / p[:, 2] + intr.cy_px]
-        )
+        return camera_to_pixels(p, self.intrinsics)
 
     def ground_truth(
         self,
