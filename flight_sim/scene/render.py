@@ -20,372 +20,47 @@ Per frame:
 
 Everything random is drawn from the world seed and the exposure time, so the same (scenario, seed, time,
 pose) gives a bit-identical image.
+
+The bodies and their faces are :mod:`flight_sim.scene.bodies`, the ground texture
+:mod:`flight_sim.scene.ground`; this module holds the :class:`Renderer` and its passes.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import cv2
 import numpy as np
 
 from companion.wire import CameraIntrinsics
-from flight_sim.scene.camera import (
-    NEAR_PLANE_M,
-    CameraPose,
-    ground_homography,
-    project_points,
-)
-from flight_sim.scene.scenarios import GroundSpec, LightingSpec, OccluderSpec
+from flight_sim.scene.bodies import Body, bodies_faces, body_faces
+from flight_sim.scene.camera import CameraPose, ground_homography, project_points
+from flight_sim.scene.ground import DETAIL_PERIOD_PX, GroundTexture, tileable_noise
+from flight_sim.scene.scenarios import CameraSpec, LightingSpec
 
-__all__ = [
-    "Body",
-    "GroundTexture",
-    "Renderer",
-    "bodies_faces",
-    "body_faces",
-    "box_corners",
-    "build_ground_texture",
-    "occluder_body",
-]
+__all__ = ["CLOUD_RES_M", "PASSES", "SHADOW_FACTOR", "Lap", "Renderer"]
 
-# faces of a box whose corners are indexed by bits (x: 1, y: 2, z: 4); each face ordered as a loop
-_FACES = (
-    ((0, 2, 6, 4), (-1.0, 0.0, 0.0)),  # back (x0)
-    ((1, 5, 7, 3), (1.0, 0.0, 0.0)),  # front (x1)
-    ((0, 4, 5, 1), (0.0, -1.0, 0.0)),  # left (y0)
-    ((2, 3, 7, 6), (0.0, 1.0, 0.0)),  # right (y1)
-    ((0, 1, 3, 2), (0.0, 0.0, -1.0)),  # top (z0, up)
-    ((4, 6, 7, 5), (0.0, 0.0, 1.0)),  # bottom (z1)
-)
-_FACE_IDX = np.array([f[0] for f in _FACES])  # (6, 4) corner indices
-_FACE_N = np.array([f[1] for f in _FACES])  # (6, 3) normal in the box's local axes
-#: the 12 edges of a box (pairs of corner indices)
-BOX_EDGES = tuple((a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit)
+#: the passes of :meth:`Renderer.render`, in order (the names it reports to a ``lap`` callback)
+PASSES = ("ground", "shadows", "bodies", "post")
+#: a callback told the name of each pass as it ends
+Lap = Callable[[str], None]
 
 
-def box_corners(
-    center_ne_m: tuple[float, float],
-    ground_down_m: float,
-    yaw_deg: float,
-    extent: tuple[float, float, float, float, float, float],
-) -> np.ndarray:
-    """8x3 NED corners of a box given in a local frame (x forward, y right, z down) placed at a ground point."""
-    x0, x1, y0, y1, z0, z1 = extent
-    idx = np.arange(8)
-    local = np.column_stack(
-        [np.where(idx & 1, x1, x0), np.where(idx & 2, y1, y0), np.where(idx & 4, z1, z0)]
-    ).astype(np.float64)
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
+def _no_lap(name: str) -> None:
+    pass
 
 
-_CORNER_BITS = np.array([[i & 1, (i >> 1) & 1, (i >> 2) & 1] for i in range(8)], dtype=bool)  # (8, 3)
-
-
-def boxes_corners(
-    center_ne_m: tuple[float, float], ground_down_m: float, yaw_deg: float, extents: np.ndarray
-) -> np.ndarray:
-    """(P, 8, 3) NED corners of P boxes given as rows ``(x0, x1, y0, y1, z0, z1)`` in one local frame."""
-    ext = np.asarray(extents, dtype=np.float64).reshape(-1, 3, 2)  # (P, axis, lo/hi)
-    local = np.where(_CORNER_BITS[None], ext[:, None, :, 1], ext[:, None, :, 0])  # (P, 8, 3)
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return local @ rot.T + np.array([center_ne_m[0], center_ne_m[1], ground_down_m])
-
-
-@dataclass(frozen=True)
-class Body:
-    """A drawable object: boxes (8x3 NED corners each), one colour per box."""
-
-    boxes: tuple[np.ndarray, ...]
-    colors: tuple[tuple[int, int, int], ...]
-    casts_shadow: bool = True
-    corners: np.ndarray = field(init=False, repr=False, compare=False)  # (B, 8, 3)
-    center_ned_m: np.ndarray = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        if len(self.boxes) != len(self.colors) or not len(self.boxes):
-            raise ValueError(f"Body: {len(self.boxes)} boxes but {len(self.colors)} colours")
-        if isinstance(self.boxes, np.ndarray):
-            corners = np.asarray(self.boxes, dtype=np.float64).reshape(-1, 8, 3)
-        else:
-            corners = np.stack([np.asarray(b, dtype=np.float64).reshape(8, 3) for b in self.boxes])
-        object.__setattr__(self, "corners", corners)
-        object.__setattr__(self, "center_ned_m", corners.reshape(-1, 3).mean(axis=0))
-
-
-def occluder_body(spec: OccluderSpec, seed: int) -> Body:
-    rng = np.random.default_rng([seed, int(abs(spec.north_m) * 100), int(abs(spec.east_m) * 100)])
-    c = (spec.north_m, spec.east_m)
-    if spec.kind == "tree":
-        trunk_r = max(0.15, 0.04 * spec.length_m)
-        trunk = box_corners(
-            c, 0.0, spec.yaw_deg, (-trunk_r, trunk_r, -trunk_r, trunk_r, -spec.canopy_base_m - 0.5, 0.0)
-        )
-        L, W = spec.length_m / 2, spec.width_m / 2
-        green = (int(rng.integers(30, 60)), int(rng.integers(90, 130)), int(rng.integers(40, 70)))
-        # two stacked, turned canopy boxes read as a rounded crown
-        lower = box_corners(c, 0.0, spec.yaw_deg, (-L, L, -W, W, -spec.height_m * 0.85, -spec.canopy_base_m))
-        top = box_corners(
-            c,
-            0.0,
-            spec.yaw_deg + 45.0,
-            (-0.7 * L, 0.7 * L, -0.7 * W, 0.7 * W, -spec.height_m, -spec.height_m * 0.7),
-        )
-        return Body((trunk, lower, top), ((40, 60, 90), green, tuple(min(255, g + 15) for g in green)))
-    L, W = spec.length_m / 2, spec.width_m / 2
-    wall = tuple(int(v) for v in rng.integers(120, 200, size=3))
-    roof = tuple(int(v) for v in rng.integers(60, 110, size=3))
-    body = box_corners(c, 0.0, spec.yaw_deg, (-L, L, -W, W, -spec.height_m, 0.0))
-    cap = box_corners(
-        c, 0.0, spec.yaw_deg, (-0.9 * L, 0.9 * L, -0.9 * W, 0.9 * W, -spec.height_m - 0.6, -spec.height_m)
-    )
-    return Body((body, cap), (wall, roof))
-
-
-# ---------------------------------------------------------------------------------------------- ground
-DETAIL_PERIOD_PX = 512  # the fine detail pattern repeats every 512 texels (25.6 m at 5 cm)
-DETAIL_REPEATS = 4  # the stored detail tile holds 4x4 periods
-
-
-@dataclass(frozen=True)
-class GroundTexture:
-    """The ground image: mip levels of a texture whose pixel (col, row) is (east, north) on a grid."""
-
-    levels: tuple[np.ndarray, ...]  # level 0 at res_m, each next one half the resolution
-    north_max_m: float
-    east_min_m: float
-    res_m: float
-    detail: np.ndarray | None  # tiled single-channel modulation, 128 = neutral
-    detail_res_m: float
-    border_bgr: tuple[int, int, int] = (60, 130, 90)  # ground colour beyond the texture
-
-    def tex_from_ground(self, level: int) -> np.ndarray:
-        """3x3: (north, east, 1) -> (col, row, 1) on mip ``level``."""
-        r = self.res_m * (2**level)
-        return np.array(
-            [[0.0, 1.0 / r, -self.east_min_m / r], [-1.0 / r, 0.0, self.north_max_m / r], [0, 0, 1.0]]
-        )
-
-    def detail_from_ground(self) -> np.ndarray:
-        r = self.detail_res_m
-        return np.array([[0.0, 1.0 / r, 0.0], [-1.0 / r, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-
-_FIELD_COLORS = np.array(
-    [
-        (60, 140, 90),
-        (50, 120, 70),
-        (70, 160, 120),
-        (80, 170, 180),
-        (60, 110, 140),
-        (90, 150, 150),
-        (45, 100, 60),
-        (100, 180, 200),
-    ],
-    dtype=np.float32,
-)
-
-
-def _split_fields(rng: np.random.Generator, x0: float, y0: float, x1: float, y1: float, out: list) -> None:
-    w, h = x1 - x0, y1 - y0
-    if max(w, h) < 90.0 or (max(w, h) < 200.0 and rng.random() < 0.3):
-        out.append((x0, y0, x1, y1))
-        return
-    if w > h:
-        cut = x0 + w * float(rng.uniform(0.3, 0.7))
-        _split_fields(rng, x0, y0, cut, y1, out)
-        _split_fields(rng, cut, y0, x1, y1, out)
-    else:
-        cut = y0 + h * float(rng.uniform(0.3, 0.7))
-        _split_fields(rng, x0, y0, x1, cut, out)
-        _split_fields(rng, x0, cut, x1, y1, out)
-
-
-def _dist_to_polylines(p: np.ndarray, polylines: list[np.ndarray]) -> float:
-    best = math.inf
-    for pl in polylines:
-        best = min(best, float(np.min(np.hypot(pl[:, 0] - p[0], pl[:, 1] - p[1]))))
-    return best
-
-
-def build_ground_texture(
-    spec: GroundSpec,
-    roads_ne_m: list[np.ndarray],
-    footpaths_ne_m: list[np.ndarray],
-    keep_clear_ne_m: list[np.ndarray],
-    seed: int,
-) -> GroundTexture:
-    """Generate the seeded ground texture covering every path plus ``spec.margin_m``."""
-    rng = np.random.default_rng([seed, 0x6E0])
-    allpts = np.vstack([*roads_ne_m, *footpaths_ne_m, *keep_clear_ne_m, np.zeros((1, 2))])
-    n_min, e_min = allpts.min(axis=0) - spec.margin_m
-    n_max, e_max = allpts.max(axis=0) + spec.margin_m
-    res = max(
-        spec.texture_res_m, (n_max - n_min) / spec.max_texture_px, (e_max - e_min) / spec.max_texture_px
-    )
-    rows = math.ceil((n_max - n_min) / res)
-    cols = math.ceil((e_max - e_min) / res)
-    tex = np.empty((rows, cols, 3), np.uint8)
-
-    def px(ne: np.ndarray) -> np.ndarray:
-        ne = np.asarray(ne, dtype=np.float64).reshape(-1, 2)
-        return np.column_stack([(ne[:, 1] - e_min) / res, (n_max - ne[:, 0]) / res])
-
-    def ipx(ne: np.ndarray, shift: int = 2) -> np.ndarray:
-        return np.round(px(ne) * (1 << shift)).astype(np.int32)
-
-    # fields: a recursive split of the area, each with a colour, crop rows and a hedge border
-    fields: list[tuple[float, float, float, float]] = []
-    _split_fields(rng, 0.0, 0.0, cols * res, rows * res, fields)
-    for x0, y0, x1, y1 in fields:
-        col = _FIELD_COLORS[rng.integers(len(_FIELD_COLORS))] * float(rng.uniform(0.85, 1.1))
-        c = tuple(int(v) for v in np.clip(col, 0, 255))
-        p0 = (int(x0 / res), int(y0 / res))
-        p1 = (int(x1 / res), int(y1 / res))
-        cv2.rectangle(tex, p0, p1, c, thickness=-1)
-        if rng.random() < 0.7:  # crop rows
-            dark = tuple(int(v * 0.82) for v in c)
-            spacing = float(rng.uniform(1.2, 3.0)) / res
-            sub = tex[p0[1] : p1[1] + 1, p0[0] : p1[0] + 1]
-            if rng.random() < 0.5:
-                for x in np.arange(0, sub.shape[1], spacing):
-                    cv2.line(sub, (int(x), 0), (int(x), sub.shape[0]), dark, max(1, int(spacing / 3)))
-            else:
-                for y in np.arange(0, sub.shape[0], spacing):
-                    cv2.line(sub, (0, int(y)), (sub.shape[1], int(y)), dark, max(1, int(spacing / 3)))
-        cv2.rectangle(tex, p0, p1, (30, 75, 40), thickness=max(1, int(1.5 / res)))
-    # low-frequency brightness variation
-    low = rng.normal(1.0, 0.08, size=(max(2, rows // 64), max(2, cols // 64), 1)).astype(np.float32)
-    low = cv2.resize(low, (cols, rows), interpolation=cv2.INTER_CUBIC)[..., None]
-    tex = np.clip(tex.astype(np.float32) * low, 0, 255).astype(np.uint8)
-
-    # water: lakes kept clear of every path, with a sandy shore
-    for _ in range(spec.n_water):
-        for _attempt in range(20):
-            center = np.array([rng.uniform(n_min, n_max), rng.uniform(e_min, e_max)])
-            radius = float(rng.uniform(15.0, 45.0))
-            if (
-                _dist_to_polylines(center, [*roads_ne_m, *footpaths_ne_m, *keep_clear_ne_m])
-                > radius * 1.6 + 10
-            ):
-                break
-        else:
-            continue
-        ang = np.sort(rng.uniform(0, 2 * math.pi, 14))
-        rad = radius * rng.uniform(0.65, 1.0, 14)
-        poly = center + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
-        shore = center + np.column_stack([(rad + 3.0) * np.cos(ang), (rad + 3.0) * np.sin(ang)])
-        cv2.fillPoly(tex, [ipx(shore)], (120, 170, 190), lineType=cv2.LINE_AA, shift=2)
-        cv2.fillPoly(tex, [ipx(poly)], (110, 80, 40), lineType=cv2.LINE_AA, shift=2)
-
-    # extra straight roads across the area
-    extra = []
-    for _ in range(spec.n_extra_roads):
-        a = np.array([rng.uniform(n_min, n_max), e_min])
-        b = np.array([rng.uniform(n_min, n_max), e_max])
-        if rng.random() < 0.5:
-            a, b = np.array([n_min, rng.uniform(e_min, e_max)]), np.array([n_max, rng.uniform(e_min, e_max)])
-        extra.append(np.stack([a, b]))
-
-    def draw_road(pl: np.ndarray, width_m: float, marking: bool) -> None:
-        pts = ipx(pl)
-        cv2.polylines(tex, [pts], False, (70, 75, 78), max(1, int(width_m / res)), cv2.LINE_AA, shift=2)
-        cv2.polylines(
-            tex, [pts], False, (95, 98, 100), max(1, int((width_m - 0.6) / res)), cv2.LINE_AA, shift=2
-        )
-        if not marking:
-            return
-        seg = np.hypot(*np.diff(pl, axis=0).T)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        for d0 in np.arange(0.0, s[-1] - 3.0, 9.0):  # dashes 3 m long every 9 m
-            ss = np.linspace(d0, d0 + 3.0, 4)
-            dash = np.column_stack([np.interp(ss, s, pl[:, 0]), np.interp(ss, s, pl[:, 1])])
-            cv2.polylines(
-                tex, [ipx(dash)], False, (225, 230, 230), max(1, int(0.15 / res)), cv2.LINE_AA, shift=2
-            )
-
-    for pl in extra:
-        draw_road(pl, spec.road_width_m, True)
-    for pl in roads_ne_m:
-        draw_road(pl, spec.road_width_m, True)
-    for pl in footpaths_ne_m:
-        cv2.polylines(
-            tex,
-            [ipx(pl)],
-            False,
-            (120, 165, 185),
-            max(1, int(spec.footpath_width_m / res)),
-            cv2.LINE_AA,
-            shift=2,
-        )
-
-    # fine per-texel grain
-    grain = rng.integers(-6, 7, size=(rows, cols, 1), dtype=np.int16)
-    tex = np.clip(tex.astype(np.int16) + grain, 0, 255).astype(np.uint8)
-
-    levels = [tex]
-    while min(levels[-1].shape[:2]) > 64 and len(levels) < 6:
-        levels.append(cv2.pyrDown(levels[-1]))
-
-    detail = None
-    detail_res = 0.05
-    if spec.detail:
-        pad = 32
-        d = np.pad(
-            rng.normal(0.0, 1.0, size=(DETAIL_PERIOD_PX, DETAIL_PERIOD_PX)).astype(np.float32),
-            pad,
-            mode="wrap",
-        )
-        fine = cv2.GaussianBlur(d, (0, 0), 0.8)[pad:-pad, pad:-pad]  # blurred with wrap-around: tileable
-        mid = cv2.GaussianBlur(d, (0, 0), 5.0)[pad:-pad, pad:-pad]
-        fine /= fine.std() + 1e-6
-        mid /= mid.std() + 1e-6
-        tile = np.clip(128.0 + 6.0 * fine + 7.0 * mid, 0, 255).astype(np.uint8)
-        detail = np.tile(tile, (DETAIL_REPEATS, DETAIL_REPEATS))
-    border = tuple(int(v) for v in np.median(levels[-1].reshape(-1, 3), axis=0))
-    return GroundTexture(tuple(levels), float(n_max), float(e_min), float(res), detail, detail_res, border)
-
-
-# --------------------------------------------------------------------------------------------- renderer
 CLOUD_RES_M = 2.0  # metres per cloud-map texel
 SHADOW_FACTOR = 0.55  # ground brightness in a body's sun shadow
 
 
 def _cloud_map(rng: np.random.Generator, strength: float, period_px: int = 256) -> np.ndarray:
     """A tileable cloud-shadow map (255 = sunlit, 255 * (1 - strength) = full shadow), 3x3 periods stored."""
-    pad = 64
-    d = np.pad(rng.normal(0.0, 1.0, size=(period_px, period_px)).astype(np.float32), pad, mode="wrap")
-    field_ = cv2.GaussianBlur(d, (0, 0), 14.0)[pad:-pad, pad:-pad]
-    field_ /= field_.std() + 1e-6
+    (field_,) = tileable_noise(rng, period_px, (14.0,), pad=64)
     cover = np.clip((field_ - 0.3) * 1.5, 0.0, 1.0)  # about a third of the sky is cloud, soft edges
     tile = np.clip(255.0 * (1.0 - strength * cover), 0, 255).astype(np.uint8)
     return np.tile(tile, (3, 3))
-
-
-def _clip_near(poly_cam: np.ndarray) -> np.ndarray:
-    """Sutherland-Hodgman clip of a 3D polygon (camera coordinates) to z >= NEAR_PLANE_M."""
-    out = []
-    n = len(poly_cam)
-    for i in range(n):
-        a, b = poly_cam[i], poly_cam[(i + 1) % n]
-        ina, inb = a[2] >= NEAR_PLANE_M, b[2] >= NEAR_PLANE_M
-        if ina:
-            out.append(a)
-        if ina != inb:
-            t = (NEAR_PLANE_M - a[2]) / (b[2] - a[2])
-            out.append(a + t * (b - a))
-    return np.asarray(out).reshape(-1, 3)
-
-
-def _to_px(cam_pts: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
-    z = cam_pts[:, 2]
-    return np.column_stack(
-        [intr.fx_px * cam_pts[:, 0] / z + intr.cx_px, intr.fy_px * cam_pts[:, 1] / z + intr.cy_px]
-    )
 
 
 _SHIFT = 4
@@ -396,87 +71,12 @@ def _fixed(px: np.ndarray) -> np.ndarray:
     return np.round(np.clip(px, -_LIM, _LIM) * (1 << _SHIFT)).astype(np.int32)
 
 
-def body_faces(
-    pose: CameraPose,
-    intr: CameraIntrinsics,
-    body: Body,
-    to_sun: np.ndarray | None = None,
-    ambient: float = 1.0,
-    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
-) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
-    """Visible, near-clipped, shaded faces of a body as (distance, Nx2 pixel polygon, colour).
-
-    Faces turned away from the camera or entirely off the image are culled; ``to_sun`` (unit vector
-    towards the sun, NED) and ``ambient`` give Lambert shading (no sun: unshaded colours); ``gains`` are
-    the scene's per-channel (B, G, R) light gains.
-    """
-    return bodies_faces(pose, intr, [body], to_sun, ambient, gains)[0]
-
-
-def bodies_faces(
-    pose: CameraPose,
-    intr: CameraIntrinsics,
-    bodies: list[Body],
-    to_sun: np.ndarray | None = None,
-    ambient: float = 1.0,
-    gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
-) -> list[list[tuple[float, np.ndarray, tuple[int, int, int]]]]:
-    """:func:`body_faces` for many bodies at once (one vectorised pass over all their boxes)."""
-    out: list[list[tuple[float, np.ndarray, tuple[int, int, int]]]] = [[] for _ in bodies]
-    if not bodies:
-        return out
-    corners = np.concatenate([b.corners for b in bodies])  # (B, 8, 3)
-    owner = np.concatenate([np.full(len(b.corners), i) for i, b in enumerate(bodies)])
-    c = pose.position_ned_m
-    cam = (corners - c) @ pose.world_to_optical.T  # (B, 8, 3)
-    axes = np.stack(
-        [corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], corners[:, 4] - corners[:, 0]], 1
-    )
-    axes /= np.linalg.norm(axes, axis=2, keepdims=True)
-    normals = np.einsum("fk,bkj->bfj", _FACE_N, axes)  # (B, 6, 3)
-    fc = corners[:, _FACE_IDX].mean(axis=2)  # (B, 6, 3) face centres
-    to_cam = c - fc
-    front = np.einsum("bfj,bfj->bf", normals, to_cam) > 0
-    fcam = cam[:, _FACE_IDX]  # (B, 6, 4, 3)
-    zin = fcam[..., 2] >= NEAR_PLANE_M
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zs = np.where(zin, fcam[..., 2], 1.0)
-        px = np.stack(
-            [intr.fx_px * fcam[..., 0] / zs + intr.cx_px, intr.fy_px * fcam[..., 1] / zs + intr.cy_px],
-            axis=-1,
-        )  # (B, 6, 4, 2), valid where the whole face is in front
-    allin = zin.all(axis=2)
-    off = (
-        (px[..., 0].max(axis=2) < 0)
-        | (px[..., 1].max(axis=2) < 0)
-        | (px[..., 0].min(axis=2) > intr.width_px)
-        | (px[..., 1].min(axis=2) > intr.height_px)
-    )
-    use = front & zin.any(axis=2) & ~(allin & off)
-    if not np.any(use):
-        return out
-    dist = np.linalg.norm(to_cam, axis=2)
-    if to_sun is None:
-        shade = np.ones(use.shape)
-    else:
-        shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
-    colors = np.concatenate([np.asarray(b.colors, dtype=np.float64) for b in bodies]) * np.asarray(gains)
-    cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
-    for b, f in zip(*np.nonzero(use)):
-        if allin[b, f]:
-            poly_px = px[b, f]
-        else:
-            poly = _clip_near(fcam[b, f])
-            if len(poly) < 3:
-                continue
-            poly_px = _to_px(poly, intr)
-        col = cols[b, f]
-        out[owner[b]].append((float(dist[b, f]), poly_px, (int(col[0]), int(col[1]), int(col[2]))))
-    return out
-
-
 class Renderer:
-    """Renders frames of one world (ground texture, bodies, lighting) for a camera."""
+    """Renders frames of one world (ground texture, bodies, lighting) for a camera.
+
+    ``camera`` gives the image formation (sensor noise, exposure and motion blur, JPEG round trip);
+    ``intrinsics`` are the pinhole model of the same camera.
+    """
 
     def __init__(
         self,
@@ -485,10 +85,7 @@ class Renderer:
         lighting: LightingSpec,
         sky_bgr: tuple[int, int, int],
         seed: int,
-        noise_std: float,
-        exposure_s: float,
-        motion_blur: bool,
-        jpeg_quality: int,
+        camera: CameraSpec,
         n_noise: int = 8,
     ) -> None:
         self.intr = intrinsics
@@ -496,18 +93,16 @@ class Renderer:
         self.lighting = lighting
         self.sky_bgr = sky_bgr
         self.seed = seed
-        self.exposure_s = exposure_s
-        self.motion_blur = motion_blur
-        self.jpeg_quality = jpeg_quality
+        self.camera = camera
         el, az = math.radians(lighting.sun_elevation_deg), math.radians(lighting.sun_azimuth_deg)
         self.to_sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
         rng = np.random.default_rng([seed, 0x401])
         self._light_phase = rng.uniform(0, 2 * math.pi, size=3)
         shape = (intrinsics.height_px, intrinsics.width_px, 3)
         self._noise: list[tuple[np.ndarray, np.ndarray]] = []
-        if noise_std > 0:
+        if camera.noise_std > 0:
             for _ in range(n_noise):
-                z = rng.normal(0.0, noise_std, size=shape)
+                z = rng.normal(0.0, camera.noise_std, size=shape)
                 self._noise.append(
                     (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
                 )
@@ -752,14 +347,15 @@ class Renderer:
 
         (The light gains are applied while drawing: ground modulation, sky and body colours.)
         """
-        if self.motion_blur and pose_exposure_start is not None and self.exposure_s > 0:
+        cam = self.camera
+        if cam.motion_blur and pose_exposure_start is not None and cam.exposure_s > 0:
             img = self._blur(img, pose, pose_exposure_start)
         if self._noise:
             rng = np.random.default_rng([self.seed, round(t_s * 1e9) & 0xFFFFFFFFFFFF])
             a, b = rng.integers(len(self._noise), size=2)
             img = cv2.subtract(cv2.add(img, self._noise[a][0]), self._noise[b][1])
-        if self.jpeg_quality > 0:
-            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+        if cam.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(cam.jpeg_quality)])
             if not ok:
                 raise RuntimeError("JPEG encoding failed")
             img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
@@ -771,9 +367,20 @@ class Renderer:
         t_s: float,
         bodies: list[Body],
         pose_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
     ) -> np.ndarray:
-        """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR)."""
+        """The frame seen from ``pose`` at ``t_s`` (HxWx3 uint8 BGR).
+
+        ``lap`` (optional) is called with each pass's name (:data:`PASSES`) as the pass ends: a
+        benchmark times the passes of the very call that renders the frame.
+        """
+        lap = lap or _no_lap
         img = self._draw_ground(pose, t_s)
+        lap("ground")
         self._shadows(img, pose, bodies)
+        lap("shadows")
         self._draw_bodies(img, pose, bodies, self.light_gains(t_s))
-        return self.post(img, pose, t_s, pose_exposure_start)
+        lap("bodies")
+        img = self.post(img, pose, t_s, pose_exposure_start)
+        lap("post")
+        return img

@@ -12,6 +12,7 @@ distractors): ``IN_VIEW`` (>= 98 % visible), ``PARTIAL``, ``OUT_OF_VIEW`` (nothi
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -19,18 +20,10 @@ import cv2
 import numpy as np
 
 from companion.wire import CameraIntrinsics, GroundTruth, Visibility
-from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, world_to_camera
-from flight_sim.scene.render import (
-    BOX_EDGES,
-    Body,
-    GroundTexture,
-    Renderer,
-    bodies_faces,
-    box_corners,
-    boxes_corners,
-    build_ground_texture,
-    occluder_body,
-)
+from flight_sim.scene.bodies import BOX_EDGES, Body, bodies_faces, box_corners, boxes_corners, occluder_body
+from flight_sim.scene.camera import NEAR_PLANE_M, CameraPose, camera_to_pixels, world_to_camera
+from flight_sim.scene.ground import GroundTexture, build_ground_texture
+from flight_sim.scene.render import Lap, Renderer
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.targets import TargetSpec, TargetState, Trajectory, body_parts
 
@@ -126,17 +119,9 @@ class World:
     @property
     def renderer(self) -> Renderer:
         if self._renderer is None:
-            cam = self.scenario.camera
+            sc = self.scenario
             self._renderer = Renderer(
-                self.intrinsics,
-                _ground(self.scenario, self.seed),
-                self.scenario.lighting,
-                self.scenario.ground.sky_bgr,
-                self.seed,
-                cam.noise_std,
-                cam.exposure_s,
-                cam.motion_blur,
-                cam.jpeg_quality,
+                self.intrinsics, _ground(sc, self.seed), sc.lighting, sc.ground.sky_bgr, self.seed, sc.camera
             )
         return self._renderer
 
@@ -154,10 +139,7 @@ class World:
         p = np.vstack(pts)
         if len(p) == 0:
             return None
-        intr = self.intrinsics
-        return np.column_stack(
-            [intr.fx_px * p[:, 0] / p[:, 2] + intr.cx_px, intr.fy_px * p[:, 1] / p[:, 2] + intr.cy_px]
-        )
+        return camera_to_pixels(p, self.intrinsics)
 
     def ground_truth(
         self,
@@ -261,12 +243,38 @@ class World:
         t_s: float,
         frame_index: int | None = None,
         cam_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
     ) -> tuple[np.ndarray, GroundTruth]:
         """The frame exposed at ``t_s`` from ``cam`` (HxWx3 uint8 BGR) and its ground truth.
 
         ``cam_exposure_start`` is the pose at ``t_s - camera.exposure_s``; with it, the camera's motion
-        during the exposure blurs the image (when the scenario's camera has ``motion_blur``).
+        during the exposure blurs the image (when the scenario's camera has ``motion_blur``). ``lap``
+        (optional) is told the end of each stage: ``"scene"`` (the bodies placed), the renderer's
+        passes (:data:`flight_sim.scene.render.PASSES`), then ``"gt"``.
         """
         target, others = self.bodies(t_s)
-        img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start)
-        return img, self.ground_truth(cam, t_s, frame_index, (target, others))
+        if lap is not None:
+            lap("scene")
+        img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start, lap)
+        gt = self.ground_truth(cam, t_s, frame_index, (target, others))
+        if lap is not None:
+            lap("gt")
+        return img, gt
+
+    def capture(
+        self,
+        t_ns: int,
+        frame_index: int,
+        cam: CameraPose,
+        cam_exposure_start: CameraPose | None = None,
+        lap: Lap | None = None,
+    ) -> tuple[np.ndarray, GroundTruth]:
+        """What the simulator publishes for camera frame ``frame_index`` exposed at ``t_ns`` (integer
+        simulated ns): the world stepped there, the frame rendered from ``cam`` and its ground truth
+        stamped with exactly ``(frame_index, t_ns)``. ``flight-sim serve`` and the render benchmark
+        both capture their frames through here.
+        """
+        t_s = t_ns / 1e9
+        self.step_to(t_s)
+        image, gt = self.render(cam, t_s, frame_index, cam_exposure_start, lap)
+        return image, dataclasses.replace(gt, frame_index=frame_index, t_capture_ns=t_ns)
