@@ -81,7 +81,6 @@ class SimServer:
         if fps != int(fps):
             raise ValueError(f"camera fps {fps} is not an integer: the frame grid must fall on physics steps")
         self.tb = choose_rates(int(fps), config.control_hz, config.physics_hz)
-        self.exposure_s = float(getattr(getattr(scenario, "camera", None), "exposure_s", 0.0))
         vcfg = VehicleConfig(autopilot=config.autopilot, seed=seed)
         if scenario is not None:
             vcfg = dataclasses.replace(
@@ -122,7 +121,9 @@ class SimServer:
         self._t0_ns = 0
         self._next_lag_warning_ns = 0
         self._mounts: dict = {}
-        self._mount_history = max(2, round(self.exposure_s * self.tb.physics_hz) + 2)
+        # motion blur needs the mount pose this many physics steps before the frame's step
+        self._blur_steps = scenario.camera.exposure_steps(self.tb.physics_hz) if self.world is not None else 0
+        self._mount_history = max(2, self._blur_steps + 2)
         if self.world is not None or config.mode == "lockstep":
             try:
                 self._open_zenoh()
@@ -171,17 +172,14 @@ class SimServer:
 
         frame_index = self.tb.frame_at_step(step)
         t_ns = self.tb.t_ns(step)
-        t_s = t_ns / 1e9
-        self.world.step_to(t_s)
-        start_step = step - round(self.exposure_s * self.tb.physics_hz)
+        start_step = step - self._blur_steps
         start = self._mounts.get(start_step) if start_step != step else None
-        image, gt = self.world.render(
-            self._as_pose(self._mounts[step]),
-            t_s,
+        image, gt = self.world.capture(
+            t_ns,
             frame_index,
+            self._as_pose(self._mounts[step]),
             None if start is None else self._as_pose(start),
         )
-        gt = dataclasses.replace(gt, frame_index=frame_index, t_capture_ns=t_ns)
         intr = self.world.intrinsics
         s = self.vehicle.state
         g = self.vehicle.gimbal
