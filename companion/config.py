@@ -8,7 +8,6 @@ check see them too.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -16,6 +15,7 @@ from companion.control import FollowConfig, GimbalConfig
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.safety import SafetyConfig
 from companion.vehicle import LinkBackend, link_backend
+from pvtpp.fieldchecks import require_in_range, require_non_negative, require_positive
 
 __all__ = [
     "DEFAULT_PREDICTOR",
@@ -114,8 +114,9 @@ class TrackingConfig:
     search_hint: Literal["pre-forecast", "forecast", "off"] = "pre-forecast"
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.max_frame_age_s) and self.max_frame_age_s > 0):
-            raise ValueError(f"tracking.max_frame_age_s must be > 0, got {self.max_frame_age_s}")
+        require_positive(self, "max_frame_age_s", "fps", where="tracking")
+        require_non_negative(self, "predictor_latency_ms", "actuation_delay_s", where="tracking")
+        require_in_range(self, "min_score", 0.0, 1.0, where="tracking")
 
 
 @dataclass
@@ -126,6 +127,7 @@ class ControlConfig:
     follow: FollowConfig = field(default_factory=FollowConfig)
 
     def __post_init__(self) -> None:
+        require_positive(self, "rate_hz", "loop_hz", where="control")
         if self.rate_hz < 10.0:
             raise ValueError(f"control.rate_hz must be >= 10 (autopilots want >= 10 Hz), got {self.rate_hz}")
         if self.loop_hz < self.rate_hz:

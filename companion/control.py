@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from companion.wire import CameraIntrinsics
+from pvtpp.fieldchecks import require_in_range, require_non_negative, require_positive
 from pvtpp.types import Box
 
 __all__ = [
@@ -106,6 +107,18 @@ class GimbalConfig:
     pitch_max_deg: float = 20.0
     yaw_min_deg: float = -170.0
     yaw_max_deg: float = 170.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "max_rate_deg_s", "ff_dt_s", where="gimbal")
+        require_non_negative(
+            self, "kp_per_s", "ki_per_s2", "kff", "k_angle", "ff_tau_s", "integral_limit_deg", where="gimbal"
+        )
+        require_in_range(self, "pitch_min_deg", -180.0, 180.0, where="gimbal")
+        require_in_range(self, "pitch_max_deg", -180.0, 180.0, where="gimbal")
+        require_in_range(self, "yaw_min_deg", -360.0, 360.0, where="gimbal")
+        require_in_range(self, "yaw_max_deg", -360.0, 360.0, where="gimbal")
+        if not (self.pitch_min_deg < self.pitch_max_deg and self.yaw_min_deg < self.yaw_max_deg):
+            raise ValueError("gimbal: each *_min_deg must be below its *_max_deg")
 
 
 def angular_error_rad(box: Box, intr: CameraIntrinsics) -> tuple[float, float]:
@@ -195,12 +208,17 @@ class FollowConfig:
     range_rate_max_gap_s: float = 1.0  # a longer gap between estimates restarts the estimate
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.target_speed_ff) and self.target_speed_ff >= 0):
-            raise ValueError(f"follow.target_speed_ff must be finite and >= 0, got {self.target_speed_ff}")
-        if not (math.isfinite(self.range_rate_tau_s) and self.range_rate_tau_s >= 0):
-            raise ValueError(f"follow.range_rate_tau_s must be finite and >= 0, got {self.range_rate_tau_s}")
-        if not self.range_rate_max_gap_s > 0:
-            raise ValueError(f"follow.range_rate_max_gap_s must be > 0, got {self.range_rate_max_gap_s}")
+        require_positive(
+            self,
+            "standoff_m",
+            "target_height_m",
+            "kp_range_per_s",
+            "kp_yaw_per_s",
+            "range_rate_max_gap_s",
+            where="follow",
+        )
+        require_non_negative(self, "target_speed_ff", "range_rate_tau_s", where="follow")
+        require_in_range(self, "min_depression_deg", 0.0, 90.0, where="follow")
 
 
 @dataclass(frozen=True)

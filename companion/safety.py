@@ -24,6 +24,7 @@ from enum import StrEnum
 from typing import Literal
 
 from companion.control import VelocitySetpoint
+from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
 from pvtpp.geo import ne_from_geodetic
 
 log = logging.getLogger(__name__)
@@ -71,9 +72,23 @@ class LimitConfig:
     geofence_centre_lon_deg: float | None = None
 
     def __post_init__(self) -> None:
-        r = self.geofence_radius_m
-        if not (math.isfinite(r) and r > 0):
-            raise ValueError(f"geofence_radius_m must be > 0, got {r}")
+        # a negative or infinite limit would turn the limiter into an amplifier or a no-op
+        require_positive(
+            self,
+            "max_speed_m_s",
+            "max_climb_m_s",
+            "max_accel_m_s2",
+            "max_yaw_rate_deg_s",
+            "kp_altitude_per_s",
+            "geofence_radius_m",
+            where="safety.limits",
+        )
+        require_finite(self, "altitude_min_m", "altitude_max_m", where="safety.limits")
+        if not self.altitude_min_m < self.altitude_max_m:
+            raise ValueError(
+                f"safety.limits.altitude_min_m ({self.altitude_min_m}) must be below "
+                f"altitude_max_m ({self.altitude_max_m})"
+            )
         if self.geofence_centre not in ("home", "origin", "latlon"):
             raise ValueError(f"geofence_centre must be home, origin or latlon, got {self.geofence_centre!r}")
         lat, lon = self.geofence_centre_lat_deg, self.geofence_centre_lon_deg
@@ -100,10 +115,8 @@ class SafetyConfig:
     limits: LimitConfig = field(default_factory=LimitConfig)
 
     def __post_init__(self) -> None:
-        if not self.coast_s >= 0:
-            raise ValueError(f"coast_s must be >= 0, got {self.coast_s}")
-        if not self.heartbeat_timeout_s > 0:
-            raise ValueError(f"heartbeat_timeout_s must be > 0, got {self.heartbeat_timeout_s}")
+        require_non_negative(self, "coast_s", where="safety")
+        require_positive(self, "heartbeat_timeout_s", where="safety")
 
 
 @dataclass(frozen=True)

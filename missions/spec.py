@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pvtpp.config import ConfigError, load_config, to_dict
+from pvtpp.fieldchecks import require_in_range
 from pvtpp.registry import Registry
 
 __all__ = [
@@ -121,10 +122,10 @@ class ControlSpec:
     geofence_radius_m: float | None = None
 
     def __post_init__(self) -> None:
-        if not self.standoff_m > 0.0:
-            raise ValueError(f"control.standoff_m must be > 0, got {self.standoff_m}")
-        if not self.altitude_m > 0.0:
-            raise ValueError(f"control.altitude_m must be > 0, got {self.altitude_m}")
+        # sane ranges for a follow flight: the altitude below the usual 120 m ceiling for small
+        # UAVs, the stand-off within the camera's useful range
+        require_in_range(self, "standoff_m", 1.0, 500.0, where="control")
+        require_in_range(self, "altitude_m", 1.0, 120.0, where="control")
         if self.geofence_radius_m is not None and not (
             math.isfinite(self.geofence_radius_m) and self.geofence_radius_m > self.standoff_m
         ):

@@ -253,3 +253,28 @@ def test_logged_forecasts_reach_the_next_result():
     assert forecast_count(0.045, 30.0) == 4  # 1.35 frames -> the current frame + 2 + 1
     assert forecast_count(0.166, 30.0) == 7  # ~5 frames between results at the 166 ms profile
     assert forecast_count(0.0, 30.0) == 3 and forecast_count(math.nan, 30.0) == 3
+
+
+@pytest.mark.parametrize(
+    "section, key, value, words",
+    [
+        ("safety.limits", "max_speed_m_s", -5, "safety.limits.max_speed_m_s must be > 0"),
+        ("safety.limits", "max_speed_m_s", ".inf", "must be finite"),
+        ("safety.limits", "geofence_radius_m", 0, "geofence_radius_m must be > 0"),
+        ("safety.limits", "altitude_min_m", 80, "must be below"),
+        ("safety", "heartbeat_timeout_s", ".inf", "safety.heartbeat_timeout_s must be finite"),
+        ("safety", "coast_s", -1, "safety.coast_s must be >= 0"),
+        ("control.follow", "standoff_m", -3, "follow.standoff_m must be > 0"),
+        ("control.gimbal", "max_rate_deg_s", ".nan", "NaN is not allowed"),
+        ("control.gimbal", "kp_per_s", -1, "gimbal.kp_per_s must be >= 0"),
+        ("tracking", "min_score", 2, "tracking.min_score must be in [0.0, 1.0]"),
+    ],
+)
+def test_limits_and_gains_are_validated_at_load(section, key, value, words):
+    """A negative speed limit used to turn a 3 m/s command into -5 m/s; inf timeouts were accepted."""
+    from companion.config import CompanionConfig
+    from pvtpp.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError) as exc:
+        load_config(CompanionConfig, None, [f"{section}.{key}={value}"])
+    assert words in str(exc.value)

@@ -152,3 +152,9 @@ def test_geofence_radius_reaches_the_companion_config(tmp_path):
     assert "safety" not in plain  # the companion's conservative default stays
     with pytest.raises(ConfigError, match="geofence_radius_m"):
         load_spec(_write(tmp_path, GOOD.replace("standoff_m: 20", "standoff_m: 20, geofence_radius_m: 10")))
+
+
+@pytest.mark.parametrize("value", ["1000000000", "-5", ".inf", "0"])
+def test_altitude_out_of_range_is_refused(tmp_path, value):
+    with pytest.raises(ConfigError, match=r"control.altitude_m must be in \[1.0, 120.0\]"):
+        load_spec(_write(tmp_path, GOOD.replace("altitude_m: 25", f"altitude_m: {value}")))
