@@ -43,18 +43,19 @@ def load_scenario(name: str | None, override_path: str | None = None):
     from collections.abc import Mapping
     from pathlib import Path
 
-    import yaml
-
     from flight_sim.scene.scenarios import get_scenario
+    from pvtpp.config import ConfigError, safe_yaml
 
     scenario = get_scenario(name or DEFAULT_SCENARIO)
     if override_path is None:
         return scenario
     path = Path(override_path)
     try:
-        changes = yaml.safe_load(path.read_text())  # JSON is YAML
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read the scenario override: {exc}") from None
+        changes = safe_yaml(path.read_text(), str(path))  # JSON is YAML; anchors and aliases refused
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the scenario override: {exc.strerror}") from None
+    except ConfigError as exc:
+        raise ValueError(f"cannot read the scenario override: {exc}") from None
     if not isinstance(changes, Mapping):
         raise ValueError(f"{path}: a scenario override must be a mapping, got {type(changes).__name__}")
     return scenario.override(changes, source=str(path))

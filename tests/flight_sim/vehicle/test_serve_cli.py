@@ -83,6 +83,15 @@ def test_scenario_override_file(tmp_path):
         SimServer(ServeConfig(scenario="follow-car-v0", scenario_override=str(bad), camera=False))
     out = _cli("--scenario-override", str(bad), "--no-camera", "--mavlink", "udpout:127.0.0.1:14653")
     assert out.returncode == 2 and str(bad) in out.stdout
+    bomb = tmp_path / "bomb.yaml"  # 9 levels of 9 aliases: refused, not expanded
+    bomb.write_text(
+        "\n".join(
+            ['a: &a ["x","x","x","x","x","x","x","x","x"]']
+            + [f"{c}: &{c} [{', '.join(['*' + q] * 9)}]" for q, c in zip("abcdefgh", "bcdefghi")]
+        )
+    )
+    with pytest.raises(ValueError, match="not allowed"):
+        SimServer(ServeConfig(scenario="follow-car-v0", scenario_override=str(bomb), camera=False))
 
 
 def test_busy_zenoh_port_and_udpin_lockstep_link_are_refused():
