@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pvtpp.records.flightlog import FlightRecord
 
 
 def add_parser(subparsers) -> None:
@@ -24,21 +29,16 @@ def add_parser(subparsers) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from companion.flightlog import (
-        FlightLogError,
-        plot_cle,
-        read_annotations,
-        read_flight_log,
-        rescore,
-        summarize_cle,
-    )
+    from pvtpp.bench.cle import read_annotations, rescore, summarize_cle
+    from pvtpp.records.flightlog import read_flight_log
+    from pvtpp.records.raw import RawFormatError
 
     try:
         flight = read_flight_log(args.log)
         records = flight.records
         if args.gt:
             records = rescore(records, read_annotations(args.gt))
-    except FlightLogError as exc:
+    except RawFormatError as exc:
         print(f"companion cle: {exc}")
         return 2
     if flight.truncated_tail:
@@ -60,3 +60,24 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
     return 0
+
+
+def plot_cle(records: Sequence[FlightRecord], path: str | Path, title: str = "CLE over time") -> Path:
+    """CLE over time of the raw tracker box and of the box the controller used, as a PNG."""
+    from pvtpp.bench.plots import CleSeries
+    from pvtpp.bench.plots import plot_cle as plot_series
+
+    raw = [r for r in records if r.cle_px is not None]
+    used = [r for r in records if r.cle_pred_px is not None]
+    return plot_series(
+        [
+            CleSeries("raw tracker box vs its frame", [r.t_done_s for r in raw], [r.cle_px for r in raw]),
+            CleSeries(
+                "controller's (predicted) box vs frame at use",
+                [r.t_done_s for r in used],
+                [r.cle_pred_px for r in used],
+            ),
+        ],
+        path,
+        title,
+    )

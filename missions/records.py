@@ -5,24 +5,29 @@ Two line-oriented files per run, JSON objects one per line, flushed per record:
 * ``ground_truth.jsonl`` — written by the runner from the simulator's zenoh streams, one
   :class:`FrameTruth` per camera frame: the target's ground-truth box and visibility, the target's
   and the vehicle's NED positions at the frame's exposure time.
-* ``flight_log.jsonl`` — written by the companion, one :class:`LogRecord` per processed frame
-  (the benchmark's raw-result schema: frame index, start/done times, raw box, score, forecasts),
-  plus standalone forecast lines (:class:`LogPrediction`, :func:`read_forecasts`) made between
-  results.
+* ``flight_log.jsonl`` — written by the companion: the benchmark's raw-results file with the
+  flight's records (:mod:`pvtpp.records.flightlog`: :class:`~pvtpp.records.flightlog.FlightRecord`
+  per processed frame, :class:`~pvtpp.records.flightlog.Forecast` for the forecasts made between
+  results), read here by :func:`read_flight`.
 
-Readers report a truncated last line (a writer killed mid-record) through ``problems`` instead of
-dropping it silently, and raise :class:`RecordError` naming file and line for anything else.
+Both are read by the one JSON-lines reader (:func:`pvtpp.records.jsonl.scan_jsonl`). A truncated
+last line (a writer killed mid-record) is reported through ``problems`` instead of dropped
+silently; anything else bad raises :class:`RecordError` naming file and line.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from pvtpp.records import flightlog
+from pvtpp.records.flightlog import FlightLog, FlightRecord, Forecast
+from pvtpp.records.jsonl import JsonlFile, scan_jsonl
+from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Box
 
 __all__ = [
@@ -37,9 +42,10 @@ __all__ = [
     "read_truth",
 ]
 
-
-class RecordError(ValueError):
-    """A record file that cannot be read; the message names the file, the line and the field."""
+#: former names of the pvtpp record types and error (aliases, to be rewired)
+RecordError = RawFormatError
+LogRecord = FlightRecord
+LogPrediction = Forecast
 
 
 def _box_or_none(value: Any) -> Box | None:
@@ -120,153 +126,44 @@ class FrameTruth:
         )
 
 
-@dataclass(frozen=True)
-class LogPrediction:
-    target_frame: float
-    box: Box | None
-    t_made_s: float
-
-
-@dataclass(frozen=True)
-class LogRecord:
-    """One processed frame of the companion's flight log (the raw-result schema)."""
-
-    frame_index: int
-    t_start_s: float
-    t_done_s: float
-    box: Box | None
-    score: float
-    predictions: tuple[LogPrediction, ...] = ()
-    predictor_latency_s: float = 0.0
-    extra: Mapping[str, Any] = field(default_factory=dict)
-
-    @property
-    def latency_s(self) -> float:
-        """Tracker + predictor time for this frame (``t_done_s`` includes the predictor's cost)."""
-        return self.t_done_s - self.t_start_s
-
-
-# field names accepted in a flight-log line (the raw-result schema, plus aliases older writers used)
-_BOX_KEYS = ("box_xywh", "box", "raw_box_xywh")
-_PRED_KEYS = ("predictions", "forecasts")
-
-
-def _first(d: Mapping[str, Any], keys: tuple[str, ...]) -> Any:
-    for k in keys:
-        if k in d:
-            return d[k]
-    return None
-
-
-def _parse_prediction(p: Mapping[str, Any]) -> LogPrediction:
-    return LogPrediction(
-        target_frame=float(p["target_frame"]),
-        box=_box_or_none(_first(p, _BOX_KEYS)),
-        t_made_s=float(p.get("t_made_s", math.nan)),
-    )
-
-
-def parse_log_record(d: Mapping[str, Any]) -> LogRecord:
-    preds = _first(d, _PRED_KEYS) or []
-    if isinstance(preds, Mapping):
-        preds = [preds]
-    preds = list(preds)
-    if not preds and d.get("pred_frame") is not None and d.get("pred_box_xywh") is not None:
-        # older companion logs: one forecast, the box the controller used, for frame pred_frame
-        preds.append(
-            {"target_frame": d["pred_frame"], "box_xywh": d["pred_box_xywh"], "t_made_s": d.get("t_done_s")}
-        )
-    known = {
-        "frame_index",
-        "t_start_s",
-        "t_done_s",
-        "score",
-        "predictor_latency_s",
-        "pred_frame",
-        "pred_box_xywh",
-        *_BOX_KEYS,
-        *_PRED_KEYS,
-    }
-    return LogRecord(
-        frame_index=int(d["frame_index"]),
-        t_start_s=float(d["t_start_s"]),
-        t_done_s=float(d["t_done_s"]),
-        box=_box_or_none(_first(d, _BOX_KEYS)),
-        score=float(d.get("score", math.nan) if d.get("score") is not None else math.nan),
-        predictions=tuple(_parse_prediction(p) for p in preds),
-        predictor_latency_s=float(d.get("predictor_latency_s") or 0.0),
-        extra={k: v for k, v in d.items() if k not in known},
-    )
-
-
-def _iter_json_lines(path: Path, problems: list[str]) -> Iterator[tuple[int, dict[str, Any]]]:
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise RecordError(f"{path}: cannot read: {exc.strerror}") from exc
-    lines = text.split("\n")
-    ends_clean = text.endswith("\n") or not text
-    for i, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        last = i == len(lines) or (i == len(lines) - 1 and not lines[-1])
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as exc:
-            if last and not ends_clean:
-                problems.append(f"{path}:{i}: truncated last record ignored ({len(line)} bytes)")
-                return
-            raise RecordError(f"{path}:{i}: not a JSON record: {exc.msg}") from exc
-        if not isinstance(obj, dict):
-            raise RecordError(f"{path}:{i}: expected a JSON object, got {type(obj).__name__}")
-        yield i, obj
+def _note_truncated(f: JsonlFile | FlightLog, problems: list[str]) -> None:
+    cut = f.truncated if isinstance(f, JsonlFile) else f.truncated_line
+    if cut is not None:
+        problems.append(f"{f.path}:{cut[0]}: truncated last record ignored ({cut[1]} bytes)")
 
 
 def read_flight(
     path: str | Path, problems: list[str] | None = None
-) -> tuple[list[LogRecord], list[LogPrediction]]:
-    """One pass over a flight log: its frame records and its standalone forecasts (rawio
-    ``prediction`` lines, made between results); header and event lines are skipped.
+) -> tuple[list[FlightRecord], list[Forecast]]:
+    """A flight log's frame records and its standalone forecasts (``prediction`` lines, made
+    between results), read by :func:`pvtpp.records.flightlog.read_flight_log`.
 
     ``problems`` collects recoverable issues (a truncated last line) for the report.
     """
-    path = Path(path)
-    problems = [] if problems is None else problems
-    records: list[LogRecord] = []
-    forecasts: list[LogPrediction] = []
-    for i, obj in _iter_json_lines(path, problems):
-        if obj.get("type") == "prediction":
-            parse, out, what = _parse_prediction, forecasts, "forecast line"
-        elif "frame_index" in obj and "t_done_s" in obj:
-            parse, out, what = parse_log_record, records, "flight-log record"
-        else:
-            continue  # header / event lines
-        try:
-            out.append(parse(obj))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RecordError(f"{path}:{i}: bad {what}: {exc!s}") from exc
-    return records, forecasts
+    flight = flightlog.read_flight_log(path)
+    _note_truncated(flight, [] if problems is None else problems)
+    return flight.records, flight.forecasts
 
 
-def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list[LogRecord]:
-    """All frame records of a flight log (see :func:`read_flight`)."""
+def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list[FlightRecord]:
+    """All frame records of a flight log (former name; :func:`read_flight` gives the forecasts too)."""
     return read_flight(path, problems)[0]
 
 
-def read_forecasts(path: str | Path, problems: list[str] | None = None) -> list[LogPrediction]:
-    """The flight log's standalone forecasts (see :func:`read_flight`)."""
+def read_forecasts(path: str | Path, problems: list[str] | None = None) -> list[Forecast]:
+    """The flight log's standalone forecasts (former name; see :func:`read_flight`)."""
     return read_flight(path, problems)[1]
 
 
 def read_truth(path: str | Path, problems: list[str] | None = None) -> list[FrameTruth]:
-    path = Path(path)
-    problems = [] if problems is None else problems
+    f = scan_jsonl(path, require_header=False)
+    _note_truncated(f, [] if problems is None else problems)
     out = []
-    for i, obj in _iter_json_lines(path, problems):
+    for i, obj in f.lines:
         try:
             out.append(FrameTruth.from_json(obj))
         except (KeyError, TypeError, ValueError) as exc:
-            raise RecordError(f"{path}:{i}: bad ground-truth record: {exc!s}") from exc
+            raise RecordError(f"{f.path}:{i}: bad ground-truth record: {exc!s}") from exc
     return out
 
 

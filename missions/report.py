@@ -38,7 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from missions.records import FrameTruth, LogPrediction, LogRecord
+from missions.records import FrameTruth
+from pvtpp.bench.cle import DP_THRESHOLD_PX, cle_stats
+from pvtpp.bench.plots import CleMarks, CleSeries, pyplot
+from pvtpp.bench.plots import plot_cle as plot_cle_series
+from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.types import Box
 
 __all__ = [
@@ -54,8 +58,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DP_THRESHOLD_PX = 20.0
-IOU_THRESHOLDS = np.linspace(0.0, 1.0, 21)
 _EPS_S = 1e-9
 
 
@@ -72,11 +74,19 @@ class FramePairing:
     iou: float
 
 
+def _forecasts_of(r: FlightRecord) -> tuple[Forecast, ...]:
+    """A record's forecasts; a record without any but with the controller's box for ``pred_frame``
+    (older companion logs) counts that box as one forecast made at ``t_done_s``."""
+    if r.predictions or r.pred_frame is None or r.pred_box_xywh is None:
+        return r.forecasts
+    return (Forecast(float(r.pred_frame), tuple(r.pred_box_xywh), r.t_done_s, r.frame_index),)  # type: ignore[arg-type]
+
+
 def pair_frames(
     truth: Sequence[FrameTruth],
-    records: Sequence[LogRecord],
+    records: Sequence[FlightRecord],
     init_box: Box | None,
-    standalone: Sequence[LogPrediction] = (),
+    standalone: Sequence[Forecast] = (),
 ) -> list[FramePairing]:
     """Pair every ground-truth frame with the estimate known before the next frame's exposure.
 
@@ -84,7 +94,7 @@ def pair_frames(
     by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
     done_times = [r.t_done_s for r in by_done]
     forecasts: dict[int, list[tuple[float, Box | None]]] = {}
-    made_by = [(r.t_done_s, p) for r in records for p in r.predictions]
+    made_by = [(r.t_done_s, p) for r in records for p in _forecasts_of(r)]
     made_by += [(math.nan, p) for p in standalone]
     for done, p in made_by:
         if not math.isfinite(p.target_frame):
@@ -143,14 +153,14 @@ def _stat(values: Sequence[float], fn) -> float | None:
 
 def compute_summary(
     truth: Sequence[FrameTruth],
-    records: Sequence[LogRecord],
+    records: Sequence[FlightRecord],
     *,
     init_box: Box | None,
     eval_frames: tuple[int, int] | None,
     standoff_m: float,
     lost_min_frames: int = 5,
     meta: Mapping[str, Any] | None = None,
-    forecasts: Sequence[LogPrediction] = (),
+    forecasts: Sequence[Forecast] = (),
 ) -> tuple[dict[str, Any], list[FramePairing]]:
     """The summary dict (JSON-ready, deterministic) and the per-frame pairing it came from.
 
@@ -166,14 +176,8 @@ def compute_summary(
         window = []
     pairs = pair_frames(window, records, init_box, forecasts)
     in_view = [p for p in pairs if p.truth.in_view]
-    cles = [p.cle_px for p in in_view if math.isfinite(p.cle_px)]
     n_in_view = len(in_view)
-    dp20 = sum(1 for p in in_view if p.cle_px <= DP_THRESHOLD_PX) / n_in_view if n_in_view else None
-    if n_in_view:
-        ious = np.array([p.iou for p in in_view], dtype=float)
-        auc = float(np.mean([(ious > thr).mean() for thr in IOU_THRESHOLDS]))
-    else:
-        auc = None
+    cle = cle_stats([p.cle_px for p in in_view], [p.iou for p in in_view])
     dists = []
     for p in pairs:
         v = p.truth.vehicle_ned_m
@@ -190,10 +194,10 @@ def compute_summary(
         lat_recs = []
     lat_ms = [r.latency_s * 1000.0 for r in lat_recs if math.isfinite(r.latency_s)]
     summary: dict[str, Any] = {
-        "cle_mean_px": _stat(cles, np.mean),
-        "cle_median_px": _stat(cles, np.median),
-        "dp20": dp20,
-        "auc": auc,
+        "cle_mean_px": cle.mean_px,
+        "cle_median_px": cle.median_px,
+        "dp20": cle.dp20,
+        "auc": cle.auc,
         "target_in_view_ratio": (n_in_view / len(pairs)) if pairs else None,
         "lost_events": _lost_events(pairs, lost_min_frames) if pairs else None,
         "follow_distance_rmse_m": rmse,
@@ -239,38 +243,19 @@ def write_json(path: str | Path, data: Any) -> Path:
     return path
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_cle(pairs: Sequence[FramePairing], path: str | Path, title: str = "") -> Path:
-    """CLE over mission time, with the 20 px line and out-of-view frames marked."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    t = np.array([p.t_s for p in pairs])
-    cle = np.array([p.cle_px for p in pairs], dtype=float)
-    finite = np.isfinite(cle)
-    ax.plot(t[finite], cle[finite], lw=1.0, label="CLE")
-    oov = np.array([not p.truth.in_view for p in pairs], dtype=bool)
-    if oov.any():
-        ax.scatter(t[oov], np.zeros(oov.sum()), marker="|", color="red", label="out of view")
-    noest = np.isinf(cle)
-    if noest.any():
-        ax.scatter(t[noest], np.zeros(noest.sum()), marker="x", color="black", label="no estimate")
-    ax.axhline(DP_THRESHOLD_PX, color="grey", ls="--", lw=0.8, label="20 px")
-    ax.set_xlabel("mission time (s)")
-    ax.set_ylabel("centre-location error (px)")
-    ax.set_title(title or "CLE over time")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    """CLE over mission time, with the 20 px line and out-of-view / no-estimate frames marked."""
+    t = [p.t_s for p in pairs]
+    return plot_cle_series(
+        [CleSeries("CLE", t, [p.cle_px for p in pairs])],
+        path,
+        title or "CLE over time",
+        marks=[
+            CleMarks("out of view", [p.t_s for p in pairs if not p.truth.in_view], "|", "red"),
+            CleMarks("no estimate", [p.t_s for p in pairs if math.isinf(p.cle_px)], "x", "black"),
+        ],
+        xlabel="mission time (s)",
+    )
 
 
 def annotate_video(
@@ -314,7 +299,7 @@ def annotate_video(
 
 def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str = "") -> Path:
     """Top view (east right, north up) of the vehicle and target tracks."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 6))
     tn = [t.target_ned_m[0] for t in truth]
     te = [t.target_ned_m[1] for t in truth]

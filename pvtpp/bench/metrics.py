@@ -32,7 +32,9 @@ __all__ = [
     "batch_curves",
     "centers",
     "iou_xywh",
+    "precision_at",
     "precision_curves",
+    "success_auc",
     "success_curves",
 ]
 
@@ -113,6 +115,23 @@ def precision_curves(
         dist = np.sqrt(np.sum((gc[None] - pc) ** 2, axis=-1))
     dist = np.where(valid[None, :], dist, np.inf if strict else -1.0)
     return _count_at_most(dist, PRECISION_THRESHOLDS) / float(n_frame)
+
+
+def success_auc(iou: np.ndarray, n_frames: int | None = None) -> float:
+    """AUC of one trajectory from its per-frame IoU: the mean over :data:`SUCCESS_THRESHOLDS` of the
+    fraction of ``n_frames`` (default: all given) with IoU strictly above the threshold (NaN fails)."""
+    iou = np.asarray(iou, dtype=np.float64).reshape(1, -1)
+    n = iou.shape[1] if n_frames is None else n_frames
+    iou = np.where(np.isnan(iou), -1.0, iou)
+    return float((_count_greater(iou, SUCCESS_THRESHOLDS)[0] / float(n)).mean())
+
+
+def precision_at(dist_px: np.ndarray, n_frames: int | None = None) -> float:
+    """DP of one trajectory from its per-frame centre distances: the fraction of ``n_frames``
+    (default: all given) with a distance of at most 20 px (NaN and inf fail)."""
+    dist = np.asarray(dist_px, dtype=np.float64).reshape(1, -1)
+    n = dist.shape[1] if n_frames is None else n_frames
+    return float(_count_at_most(dist, PRECISION_THRESHOLDS)[0, DP_INDEX] / float(n))
 
 
 def _frame_bins(gt: np.ndarray, boxes: np.ndarray, strict: bool) -> tuple[np.ndarray, np.ndarray]:

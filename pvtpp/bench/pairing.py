@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pvtpp.bench.rawio import RawFormatError, RawSequence
+from pvtpp.records.raw import RawFormatError, RawSequence
 
 __all__ = ["Pairing", "default_sigmas", "pair", "pair_changes", "pair_loop", "parse_sigmas", "query_times"]
 

@@ -53,7 +53,7 @@ def test_corrupt_middle_line_is_an_error_naming_the_line(tmp_path):
     with open(p, "a") as f:
         f.write("not json\n")
         f.write(rec(1, [1, 1, 2, 2]).to_json() + "\n")
-    with pytest.raises(FlightLogError, match=r"f.jsonl:3: not JSON"):
+    with pytest.raises(FlightLogError, match=r"f.jsonl:3: not valid JSON"):
         read_flight_log(p)
 
 

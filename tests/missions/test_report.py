@@ -191,14 +191,14 @@ def test_annotated_video_draws_truth_and_estimate(tmp_path):
 
 
 def test_standalone_forecasts_count_when_made_before_the_next_exposure(tmp_path):
-    from missions.records import LogPrediction
+    from pvtpp.records.flightlog import Forecast
 
     truth = _truth(12)
     recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 3, 6.0)))
     gt5 = truth[5].box
-    good = LogPrediction(5.0, Box(gt5.x_px + 1.0, gt5.y_px, gt5.w_px, gt5.h_px), 5 / FPS + 0.001)
-    late = LogPrediction(6.0, Box(0.0, 0.0, 10.0, 10.0), 7 / FPS + 0.001)  # after frame 7's exposure
-    untimed = LogPrediction(7.0, Box(0.0, 0.0, 10.0, 10.0), math.nan)
+    good = Forecast(5.0, (gt5.x_px + 1.0, gt5.y_px, gt5.w_px, gt5.h_px), 5 / FPS + 0.001)
+    late = Forecast(6.0, (0.0, 0.0, 10.0, 10.0), 7 / FPS + 0.001)  # after frame 7's exposure
+    untimed = Forecast(7.0, (0.0, 0.0, 10.0, 10.0), math.nan)
     base = {p.frame_index: p for p in pair_frames(truth, recs, truth[0].box)}
     pairs = {p.frame_index: p for p in pair_frames(truth, recs, truth[0].box, [good, late, untimed])}
     assert base[5].source == "raw" and base[5].cle_px == pytest.approx(4.0)  # frame 0 + 6 px, 5 frames old

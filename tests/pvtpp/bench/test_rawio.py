@@ -77,7 +77,7 @@ def test_truncated_last_line_is_reported_not_hidden(tmp_path, caplog):
     assert back.truncated_tail
     assert back.n_results == 2 and back.frame_index.tolist() == [0, 2]
     assert "truncated" in caplog.text
-    with pytest.raises(RawFormatError, match="line 4: truncated"):
+    with pytest.raises(RawFormatError, match="v.jsonl:4: truncated"):
         read_raw_jsonl(p, allow_truncated=False)
 
 
@@ -90,10 +90,10 @@ def test_bad_jsonl_lines_name_the_line(tmp_path):
         read_raw_jsonl(p)
     lines[2] = "{not json"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(RawFormatError, match="line 3: not valid JSON"):
+    with pytest.raises(RawFormatError, match="v.jsonl:3: not valid JSON"):
         read_raw_jsonl(p)
     p.write_text('{"type":"result"}\n')
-    with pytest.raises(RawFormatError, match="line 1: expected a 'pvtpp.raw' header"):
+    with pytest.raises(RawFormatError, match="v.jsonl:1: expected a 'pvtpp.raw' header"):
         read_raw_jsonl(p)
 
 
