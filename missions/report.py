@@ -27,7 +27,6 @@ How each number is computed (also in docs/missions.md):
 
 from __future__ import annotations
 
-import bisect
 import json
 import logging
 import math
@@ -40,6 +39,7 @@ import numpy as np
 
 from missions.records import FrameTruth
 from pvtpp.bench.cle import DP_THRESHOLD_PX, cle_stats
+from pvtpp.bench.pairing import pair_flight
 from pvtpp.bench.plots import CleMarks, CleSeries, pyplot
 from pvtpp.bench.plots import plot_cle as plot_cle_series
 from pvtpp.records.flightlog import FlightRecord, Forecast
@@ -74,65 +74,28 @@ class FramePairing:
     iou: float
 
 
-def _forecasts_of(r: FlightRecord) -> tuple[Forecast, ...]:
-    """A record's forecasts; a record without any but with the controller's box for ``pred_frame``
-    (older companion logs) counts that box as one forecast made at ``t_done_s``."""
-    if r.predictions or r.pred_frame is None or r.pred_box_xywh is None:
-        return r.forecasts
-    return (Forecast(float(r.pred_frame), tuple(r.pred_box_xywh), r.t_done_s, r.frame_index),)  # type: ignore[arg-type]
-
-
 def pair_frames(
     truth: Sequence[FrameTruth],
     records: Sequence[FlightRecord],
     init_box: Box | None,
     standalone: Sequence[Forecast] = (),
 ) -> list[FramePairing]:
-    """Pair every ground-truth frame with the estimate known before the next frame's exposure.
-
-    ``standalone`` are the log's forecasts made between results (``prediction`` lines)."""
-    by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
-    done_times = [r.t_done_s for r in by_done]
-    forecasts: dict[int, list[tuple[float, Box | None]]] = {}
-    made_by = [(r.t_done_s, p) for r in records for p in _forecasts_of(r)]
-    made_by += [(math.nan, p) for p in standalone]
-    for done, p in made_by:
-        if not math.isfinite(p.target_frame):
-            continue
-        made = p.t_made_s if math.isfinite(p.t_made_s) else done
-        if not math.isfinite(made):
-            continue  # a standalone forecast without a time cannot be placed
-        forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
-    for v in forecasts.values():
-        v.sort(key=lambda mb: mb[0])
+    """Pair every ground-truth frame with the estimate known before the next frame's exposure
+    (:func:`pvtpp.bench.pairing.pair_flight`); ``standalone`` are the log's forecasts made between
+    results (``prediction`` lines)."""
     truth = sorted(truth, key=lambda t: t.frame_index)
-    times = [t.t_s for t in truth]
-    dt = float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / 30.0
+    chosen = pair_flight([(t.frame_index, t.t_s) for t in truth], records, init_box, standalone)
     out = []
-    for j, gt in enumerate(truth):
-        deadline = times[j + 1] if j + 1 < len(times) else gt.t_s + dt
-        est: Box | None = None
-        source = "none"
-        cands = [b for made, b in forecasts.get(gt.frame_index, ()) if made < deadline - _EPS_S]
-        if cands and cands[-1] is not None:
-            est, source = cands[-1], "forecast"
-        else:
-            k = bisect.bisect_left(done_times, deadline - _EPS_S)
-            if k > 0:
-                est, source = by_done[k - 1].box, "raw"
-                if est is None:
-                    source = "none"
-            elif init_box is not None:
-                est, source = init_box, "init"
+    for gt, est in zip(truth, chosen):
         if not gt.in_view:
             cle, iou = math.nan, math.nan
-        elif est is None:
+        elif est.box is None:
             cle, iou = math.inf, 0.0
         else:
             assert gt.box is not None
-            cle = est.center_distance_px(gt.box)
-            iou = est.iou(gt.box)
-        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est, source, cle, iou))
+            cle = est.box.center_distance_px(gt.box)
+            iou = est.box.iou(gt.box)
+        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est.box, est.source, cle, iou))
     return out
 
 

@@ -14,13 +14,28 @@ cumulative count per target frame for the forecasts).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.records.raw import RawFormatError, RawSequence
+from pvtpp.types import Box
 
-__all__ = ["Pairing", "default_sigmas", "pair", "pair_changes", "pair_loop", "parse_sigmas", "query_times"]
+__all__ = [
+    "Estimate",
+    "Pairing",
+    "choose",
+    "default_sigmas",
+    "pair",
+    "pair_changes",
+    "pair_flight",
+    "pair_loop",
+    "parse_sigmas",
+    "query_times",
+]
 
 
 def _grid(start: float, stop: float, step: float) -> np.ndarray:
@@ -123,33 +138,59 @@ def pair_changes(
 ) -> Pairing:
     """The e-LAE pairing of ``raw`` for every σ and ground-truth frame, as change points.
 
-    With σ ascending and spanning at most one frame interval the query times, frame-major, form
-    one non-decreasing array; then each output's (and forecast's) first query at or after its time
-    is found by one search of the few outputs among the queries, and only the points where a
-    choice changes are ever materialised. Other σ lists take the direct route. ``query`` may pass
-    a precomputed :func:`query_times` for at least ``n_frames`` frames.
+    ``query`` may pass a precomputed :func:`query_times` for at least ``n_frames`` frames.
     """
     _check(raw, n_frames)
     sig = np.asarray(sigmas, dtype=np.float64)
     n_sig = sig.size
     if query is None or query.shape[0] < n_frames or query.shape[1] != n_sig:
         query = query_times(n_frames, sig, fps)
-    if not _monotone(sig):
-        return _pair_direct(raw, n_frames, query[:n_frames], use_forecasts)
-    flat = query[:n_frames].ravel()
-    total = flat.size
     stamps = np.array(raw.t_done_s, dtype=np.float64)
     stamps[0] = 0.0
+    keep = np.flatnonzero(raw.forecast_target < n_frames) if use_forecasts else np.zeros(0, np.int64)
+    boxes = np.concatenate([raw.boxes_xywh, raw.forecast_boxes_xywh]) if keep.size else raw.boxes_xywh
+    return choose(
+        stamps,
+        boxes,
+        raw.forecast_target[keep],
+        raw.forecast_t_made_s[keep],
+        keep + raw.n_results,
+        query[:n_frames],
+        _monotone(sig),
+    )
+
+
+def choose(
+    stamps: np.ndarray,
+    boxes: np.ndarray,
+    fc_row: np.ndarray,
+    fc_made_s: np.ndarray,
+    fc_box: np.ndarray,
+    query: np.ndarray,
+    monotone: bool,
+) -> Pairing:
+    """The pairing rule itself: for every row ``i`` of ``query`` ``(N, S)`` and column, the latest
+    output ``k`` with ``stamps[k] <= query`` (``stamps`` non-decreasing, ``stamps[0]`` at most the
+    first query: outputs are ``boxes[k]``), unless a forecast for row ``i`` (``fc_row``) made by then
+    (``fc_made_s <= query``) exists: then the most recently made one (``boxes[fc_box]``; of equal
+    times, the later listed).
+
+    ``monotone`` says that the queries, frame-major, form one non-decreasing array; then each
+    output's (and forecast's) first query at or after its time is found by one search of the few
+    outputs among the queries, and only the points where a choice changes are ever materialised.
+    Otherwise the direct route.
+    """
+    n_frames, n_sig = query.shape
+    if not monotone:
+        return _choose_direct(stamps, boxes, fc_row, fc_made_s, fc_box, query)
+    flat = query.ravel()
+    total = flat.size
     first = np.searchsorted(flat, stamps, side="left")  # output k counts from query first[k] on
     cand = [np.arange(n_frames, dtype=np.int64) * n_sig, first[(first < total) & (first % n_sig != 0)]]
-    boxes = raw.boxes_xywh
     fc = None
-    keep = np.flatnonzero(raw.forecast_target < n_frames) if use_forecasts else np.zeros(0, np.int64)
-    if keep.size:
-        boxes = np.concatenate([raw.boxes_xywh, raw.forecast_boxes_xywh])
-        tgt, tm = raw.forecast_target[keep], raw.forecast_t_made_s[keep]
-        order = np.lexsort((tm, tgt))  # by target, then time made (fresher later)
-        tgt, tm, ids = tgt[order], tm[order], keep[order] + raw.n_results
+    if fc_row.size:
+        order = np.lexsort((fc_made_s, fc_row))  # by target, then time made (fresher later)
+        tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
         # first σ index from which each forecast is available: t_made <= (target + σ) / fps
         avail = np.clip(np.searchsorted(flat, tm, side="left") - tgt * n_sig, 0, n_sig)
         inside = avail < n_sig
@@ -167,17 +208,18 @@ def pair_changes(
     return Pairing(frames, sig_idx, sel, boxes, n_frames, n_sig)
 
 
-def _pair_direct(raw: RawSequence, n_frames: int, query: np.ndarray, use_forecasts: bool) -> Pairing:
-    stamps = np.array(raw.t_done_s, dtype=np.float64)
-    stamps[0] = 0.0
+def _choose_direct(
+    stamps: np.ndarray,
+    boxes: np.ndarray,
+    fc_row: np.ndarray,
+    fc_made_s: np.ndarray,
+    fc_box: np.ndarray,
+    query: np.ndarray,
+) -> Pairing:
     sel = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
-    boxes = raw.boxes_xywh
-    keep = np.flatnonzero(raw.forecast_target < n_frames) if use_forecasts else np.zeros(0, np.int64)
-    if keep.size:
-        boxes = np.concatenate([raw.boxes_xywh, raw.forecast_boxes_xywh])
-        tgt, tm = raw.forecast_target[keep], raw.forecast_t_made_s[keep]
-        order = np.lexsort((tm, tgt))
-        tgt, tm, ids = tgt[order], tm[order], keep[order] + raw.n_results
+    if fc_row.size:
+        order = np.lexsort((fc_made_s, fc_row))
+        tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
         for k in range(tgt.size):  # fresher forecasts of a target come later and overwrite
             ok = tm[k] <= query[tgt[k]]
             sel[tgt[k], ok] = ids[k]
@@ -217,4 +259,94 @@ def pair_loop(
                 if m <= t_query and (best is None or m >= best[0]):
                     best = (m, b)
             out[s, i] = best[1] if best is not None else boxes[ptr]
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# A flight: the same rule, with the frames' exposure times as the clock
+# ----------------------------------------------------------------------------------------------
+_EPS_S = 1e-9
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What a flight knew about one frame: the box and where it came from."""
+
+    box: Box | None
+    source: str  # "forecast" | "raw" | "init" | "none"
+
+
+def _record_forecasts(r: FlightRecord) -> tuple[Forecast, ...]:
+    """A record's forecasts; a record without any but with the controller's box for ``pred_frame``
+    (older companion logs) counts that box as one forecast made at ``t_done_s``."""
+    if r.predictions or r.pred_frame is None or r.pred_box_xywh is None:
+        return r.forecasts
+    return (Forecast(float(r.pred_frame), tuple(r.pred_box_xywh), r.t_done_s, r.frame_index),)  # type: ignore[arg-type]
+
+
+def pair_flight(
+    frames: Sequence[tuple[int, float]],
+    records: Sequence[FlightRecord],
+    init_box: Box | None,
+    standalone: Sequence[Forecast] = (),
+) -> list[Estimate]:
+    """The e-LAE pairing of a flight log with σ just under one frame, in world time.
+
+    ``frames`` are the evaluated frames, ``(frame index, exposure time s)`` in frame order. Frame
+    ``i``'s estimate is what the flight knew before the next frame was exposed (for the last one,
+    its time plus the median frame interval): a forecast for ``i`` (``target_frame`` rounded; of
+    the records' forecasts, then the ``standalone`` ones, the latest made) wins; otherwise the
+    latest output with ``t_done_s`` before that (a record without a usable box: no estimate);
+    before the first output, ``init_box`` (the box the tracker was started on). A forecast without
+    a usable box leaves the frame to the outputs. Forecasts without a time use their record's
+    ``t_done_s``; standalone ones without a time are dropped.
+    """
+    n = len(frames)
+    if n == 0:
+        return []
+    times = np.array([t for _, t in frames], dtype=np.float64)
+    dt = float(np.median(np.diff(times))) if n > 1 else 1.0 / 30.0
+    deadline = np.append(times[1:], times[-1] + dt)
+    # "known before the deadline": t < deadline - 1 ns, i.e. t <= the float just below it
+    query = np.nextafter(deadline - _EPS_S, -np.inf)[:, None]
+    by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
+    nan4 = [math.nan] * 4
+    out_boxes = [init_box.to_xywh() if init_box is not None else nan4]
+    out_boxes += [r.box.to_xywh() if r.box is not None else nan4 for r in by_done]
+    stamps = np.array([-np.inf] + [r.t_done_s for r in by_done], dtype=np.float64)
+    rows: dict[int, list[int]] = {}
+    for j, (f, _) in enumerate(frames):
+        rows.setdefault(int(f), []).append(j)
+    fc_row, fc_made, fc_boxes = [], [], []
+    made_by = [(r.t_done_s, p) for r in records for p in _record_forecasts(r)]
+    made_by += [(math.nan, p) for p in standalone]
+    for done, p in made_by:
+        if not math.isfinite(p.target_frame):
+            continue
+        made = p.t_made_s if math.isfinite(p.t_made_s) else done
+        if not math.isfinite(made):
+            continue
+        box = p.box
+        for j in rows.get(round(p.target_frame), ()):
+            fc_row.append(j)
+            fc_made.append(made)
+            fc_boxes.append(box.to_xywh() if box is not None else nan4)
+    boxes = np.array(out_boxes + fc_boxes, dtype=np.float64).reshape(-1, 4)
+    n_out = len(out_boxes)
+    monotone = bool(np.all(np.diff(query[:, 0]) >= 0))
+    none = np.zeros(0, np.int64)
+    raw_sel = choose(stamps, boxes, none, np.zeros(0), none, query, monotone).selection()[0]
+    sel = raw_sel
+    if fc_row:
+        ids = np.arange(n_out, n_out + len(fc_row), dtype=np.int64)
+        sel = choose(stamps, boxes, np.array(fc_row, np.int64), np.array(fc_made), ids, query, monotone)
+        sel = sel.selection()[0]
+        sel = np.where((sel >= n_out) & np.isnan(boxes[sel, 0]), raw_sel, sel)
+    out = []
+    for k in sel.tolist():
+        if np.isnan(boxes[k, 0]):
+            out.append(Estimate(None, "none"))
+        else:
+            source = "forecast" if k >= n_out else ("init" if k == 0 else "raw")
+            out.append(Estimate(Box.from_xywh(boxes[k].tolist()), source))
     return out
