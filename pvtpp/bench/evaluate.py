@@ -17,8 +17,9 @@ import numpy as np
 
 from pvtpp.bench.metrics import DP_INDEX, batch_curves
 from pvtpp.bench.pairing import default_sigmas, pair_changes, query_times
-from pvtpp.bench.rawio import RawSequence, read_raw
+from pvtpp.bench.rawio import read_raw
 from pvtpp.data.base import Dataset
+from pvtpp.records.raw import RawSequence
 
 __all__ = ["EvalError", "SequenceScore", "TrackerScore", "evaluate_raw", "load_raw_dir"]
 

@@ -18,8 +18,9 @@ and ``gimbal`` state, ``gt_xywh`` / ``gt_pred_xywh`` and ``cle_px`` / ``cle_pred
 truth is known, ``predictor_latency_s`` and ``clock_offset_s`` (companion clock minus world time).
 Times are world seconds (frame ``f`` at ``f / fps``).
 
-Older flight logs still read: no header line, records without ``type``, and the field aliases
-``box`` / ``raw_box_xywh`` (for ``box_xywh``) and ``forecasts`` (for ``predictions``).
+Older flight logs still read: no header line, records without ``type``, the field aliases
+``box`` / ``raw_box_xywh`` (for ``box_xywh``) and ``forecasts`` (for ``predictions``); their
+unknown fields are kept in :attr:`FlightRecord.extra`. In a typed record an unknown field is an error.
 """
 
 from __future__ import annotations
@@ -126,10 +127,12 @@ class FlightRecord:
     cle_px: float | None = None
     cle_pred_px: float | None = None
     clock_offset_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)  # unknown fields of an older log's line
 
     def to_json(self) -> str:
         kind = "result" if self.box_xywh is not None else "flight_frame"
         d = {"type": kind, **asdict(self)}
+        d.update(d.pop("extra"))
         if d["score"] is None:
             d["score"] = 0.0
         return json.dumps(d, allow_nan=False, separators=(",", ":"))
@@ -154,9 +157,11 @@ class FlightRecord:
         if not isinstance(preds, list):
             raise RawFormatError(f"{where}: predictions must be a list")
         rec["predictions"] = [_forecast_entry(p, where) for p in preds]
-        names = set(cls.__dataclass_fields__)
+        names = set(cls.__dataclass_fields__) - {"extra"}
         unknown = [k for k in rec if k not in names]
-        if unknown:
+        if unknown and kind is None:  # an older writer's field: kept, not interpreted
+            rec = {k: v for k, v in rec.items() if k in names} | {"extra": {k: rec[k] for k in unknown}}
+        elif unknown:
             raise RawFormatError(f"{where}: unknown field {unknown[0]!r}")
         try:
             return cls(**rec)
@@ -285,7 +290,7 @@ class FlightLog:
         if not results:
             raise RawFormatError(f"{self.path}: video {h.get('video')!r}: no result records")
         fc = self.all_forecasts
-        no_box = tuple({"type": "flight_frame", **asdict(r)} for r in self.records if r.box_xywh is None)
+        no_box = tuple(json.loads(r.to_json()) for r in self.records if r.box_xywh is None)
         return RawSequence(
             video=h["video"],
             tracker=h["tracker"],

@@ -14,15 +14,9 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main as cli_main
-from companion.flightlog import (
-    FlightLogError,
-    FlightLogWriter,
-    FlightRecord,
-    read_annotations,
-    read_flight_log,
-    rescore,
-    summarize_cle,
-)
+from pvtpp.bench.cle import read_annotations, rescore, summarize_cle
+from pvtpp.records.flightlog import FlightLogWriter, FlightRecord, read_flight_log
+from pvtpp.records.raw import RawFormatError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -53,7 +47,7 @@ def test_corrupt_middle_line_is_an_error_naming_the_line(tmp_path):
     with open(p, "a") as f:
         f.write("not json\n")
         f.write(rec(1, [1, 1, 2, 2]).to_json() + "\n")
-    with pytest.raises(FlightLogError, match=r"f.jsonl:3: not valid JSON"):
+    with pytest.raises(RawFormatError, match=r"f.jsonl:3: not valid JSON"):
         read_flight_log(p)
 
 
@@ -75,7 +69,7 @@ def test_annotations_and_cle(tmp_path):
     assert s.n_scored == 2 and s.mean_cle_px == pytest.approx(2.5) and s.dp20 == 1.0
     bad = tmp_path / "bad.txt"
     bad.write_text("1,2,3\n")
-    with pytest.raises(FlightLogError, match="bad.txt:1: expected 4 values"):
+    with pytest.raises(RawFormatError, match="bad.txt:1: expected 4 values"):
         read_annotations(bad)
 
 
@@ -140,7 +134,7 @@ def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
 
 def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     from companion.app import forecast_count
-    from missions.records import read_flight_log as missions_read
+    from missions.records import read_flight
     from pvtpp.bench.rawio import read_raw_jsonl
     from tests.companion.harness import make_rig
 
@@ -154,7 +148,7 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
         rig.close()
     ours = read_flight_log(log)
     raw = read_raw_jsonl(log)
-    theirs = missions_read(log)
+    theirs, _ = read_flight(log)
     n = len(ours.records)
     assert n > 25 and raw.n_results == n and len(theirs) == n
     assert raw.frame_index.tolist() == [r.frame_index for r in ours.records]
@@ -220,7 +214,7 @@ def test_pvtpp_bench_eval_scores_a_flight(tmp_path, capsys):
 
 
 def test_forecasts_between_results_are_rawio_prediction_lines(tmp_path):
-    from missions.records import read_forecasts
+    from missions.records import read_flight
     from pvtpp.bench.rawio import read_raw_jsonl
 
     path = tmp_path / "f.jsonl"
@@ -235,5 +229,5 @@ def test_forecasts_between_results_are_rawio_prediction_lines(tmp_path):
     k = raw.forecast_target.tolist().index(2)
     assert raw.forecast_t_made_s[k] == pytest.approx(2 / 30 + 0.001) and raw.forecast_boxes_xywh[k][0] == 12.0
     assert [r.frame_index for r in read_flight_log(path).records] == [0, 3]  # frame records only
-    (p,) = read_forecasts(path)
+    _, (p,) = read_flight(path)
     assert p.target_frame == 2 and p.box.x_px == 12.0 and p.t_made_s == pytest.approx(2 / 30 + 0.001)

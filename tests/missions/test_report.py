@@ -3,11 +3,16 @@ import math
 
 import pytest
 
-from missions.records import FrameTruth, RecordError, TruthWriter, read_flight_log, read_truth
+from missions.records import FrameTruth, TruthWriter, read_flight, read_truth
 from missions.report import compute_summary, pair_frames, plot_cle, plot_trajectories, write_json
+from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Box
 
 FPS = 30.0
+
+
+def records_of(path, problems=None):
+    return read_flight(path, problems)[0]
 
 
 def _truth(n=60, oov=()):
@@ -69,7 +74,7 @@ def _write_log(path, lines, truncate_last=False):
 
 def test_pairing_uses_latest_available_output(tmp_path):
     truth = _truth(20)
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 0.0)))
+    recs = records_of(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 0.0)))
     init = truth[0].box
     pairs = pair_frames(truth, recs, init)
     # frames 0 and 1 are before the first output (done at 2/30): init box
@@ -81,7 +86,7 @@ def test_pairing_uses_latest_available_output(tmp_path):
 
 def test_summary_numbers_from_a_synthetic_log(tmp_path):
     truth = _truth(60, oov=range(40, 50))
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 0.0)))
+    recs = records_of(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 0.0)))
     s, pairs = compute_summary(truth, recs, init_box=truth[0].box, eval_frames=(0, 59), standoff_m=20.0)
     # hand-computed: stale by 2 or 3 frames -> 4 or 6 px; frames 0,1 use the init box (0, 2 px)
     expect = [p.cle_px for p in pairs if p.truth.in_view and math.isfinite(p.cle_px)]
@@ -99,8 +104,8 @@ def test_summary_numbers_from_a_synthetic_log(tmp_path):
 
 def test_forecasts_beat_stale_boxes(tmp_path):
     truth = _truth(90)
-    plain = read_flight_log(_write_log(tmp_path / "a.jsonl", _log_lines(truth, 6, 0.0)))
-    pred = read_flight_log(_write_log(tmp_path / "b.jsonl", _log_lines(truth, 6, 0.0, predict=True)))
+    plain = records_of(_write_log(tmp_path / "a.jsonl", _log_lines(truth, 6, 0.0)))
+    pred = records_of(_write_log(tmp_path / "b.jsonl", _log_lines(truth, 6, 0.0, predict=True)))
     a, _ = compute_summary(truth, plain, init_box=truth[0].box, eval_frames=(0, 89), standoff_m=20)
     b, pairs = compute_summary(truth, pred, init_box=truth[0].box, eval_frames=(0, 89), standoff_m=20)
     assert b["cle_mean_px"] < a["cle_mean_px"]
@@ -110,7 +115,7 @@ def test_forecasts_beat_stale_boxes(tmp_path):
 
 def test_large_offsets_lower_dp20_and_auc(tmp_path):
     truth = _truth(30)
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 1, 30.0)))
+    recs = records_of(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 1, 30.0)))
     s, _ = compute_summary(truth, recs, init_box=truth[0].box, eval_frames=(3, 29), standoff_m=20)
     assert s["dp20"] == 0.0
     # one frame stale (-2 px) plus the 30 px offset: 28 px shift of a 40 px wide box,
@@ -128,7 +133,7 @@ def test_truncated_last_line_is_reported_not_hidden(tmp_path):
     truth = _truth(20)
     lines = _log_lines(truth, 2)
     problems = []
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", lines, truncate_last=True), problems)
+    recs = records_of(_write_log(tmp_path / "f.jsonl", lines, truncate_last=True), problems)
     assert len(recs) == len(lines) - 1
     assert len(problems) == 1 and "truncated" in problems[0] and "f.jsonl" in problems[0]
 
@@ -136,13 +141,13 @@ def test_truncated_last_line_is_reported_not_hidden(tmp_path):
 def test_garbage_in_the_middle_names_file_and_line(tmp_path):
     lines = _log_lines(_truth(10), 2)
     lines[2] = "{not json"
-    with pytest.raises(RecordError, match=r"f.jsonl:3"):
-        read_flight_log(_write_log(tmp_path / "f.jsonl", lines))
+    with pytest.raises(RawFormatError, match=r"f.jsonl:3"):
+        records_of(_write_log(tmp_path / "f.jsonl", lines))
     bad = json.loads(lines[0])
     bad["box_xywh"] = [1, 2, 3]
     lines[2] = json.dumps(bad)
-    with pytest.raises(RecordError, match=r"f.jsonl:3.*4 numbers"):
-        read_flight_log(_write_log(tmp_path / "f.jsonl", lines))
+    with pytest.raises(RawFormatError, match=r"f.jsonl:3.*4 numbers"):
+        records_of(_write_log(tmp_path / "f.jsonl", lines))
 
 
 def test_truth_round_trip_and_outputs(tmp_path):
@@ -177,7 +182,7 @@ def test_annotated_video_draws_truth_and_estimate(tmp_path):
     for _ in truth:
         w.write(np.full((240, 320, 3), 60, np.uint8))
     w.release()
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 30.0)))
+    recs = records_of(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 2, 30.0)))
     pairs = pair_frames(truth, recs, truth[0].box)
     out = annotate_video(raw, [t.frame_index for t in truth], pairs, tmp_path / "a.mp4")
     cap = cv2.VideoCapture(str(out))
@@ -194,7 +199,7 @@ def test_standalone_forecasts_count_when_made_before_the_next_exposure(tmp_path)
     from pvtpp.records.flightlog import Forecast
 
     truth = _truth(12)
-    recs = read_flight_log(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 3, 6.0)))
+    recs = records_of(_write_log(tmp_path / "f.jsonl", _log_lines(truth, 3, 6.0)))
     gt5 = truth[5].box
     good = Forecast(5.0, (gt5.x_px + 1.0, gt5.y_px, gt5.w_px, gt5.h_px), 5 / FPS + 0.001)
     late = Forecast(6.0, (0.0, 0.0, 10.0, 10.0), 7 / FPS + 0.001)  # after frame 7's exposure

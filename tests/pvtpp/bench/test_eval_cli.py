@@ -7,11 +7,12 @@ import pytest
 
 from pvtpp.bench.evaluate import EvalError, evaluate_raw
 from pvtpp.bench.latency import resolve_profile
-from pvtpp.bench.rawio import write_official_pickle, write_raw_jsonl
+from pvtpp.bench.rawio import write_raw_jsonl
 from pvtpp.bench.runner import EmulatedTiming, OnlineRunner, RunConfig, run_dataset, tracker_factory_for
 from pvtpp.bench.workflow import evaluate_dirs, write_gt_folder
 from pvtpp.cli import main
 from pvtpp.data.synthetic import make_synthetic
+from pvtpp.records.official import write_official_pickle
 from pvtpp.trackers.gt_noise import GtNoiseConfig
 
 from .test_runner import ConstantVelocity

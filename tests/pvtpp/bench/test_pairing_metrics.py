@@ -10,7 +10,7 @@ from pvtpp.bench.metrics import (
     success_curves,
 )
 from pvtpp.bench.pairing import default_sigmas, pair, pair_loop, parse_sigmas
-from pvtpp.bench.rawio import RawFormatError, RawSequence
+from pvtpp.records.raw import RawFormatError, RawSequence
 
 FPS = 30.0
 

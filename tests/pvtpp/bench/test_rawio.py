@@ -4,17 +4,10 @@ import pickle
 import numpy as np
 import pytest
 
-from pvtpp.bench.rawio import (
-    RawFormatError,
-    RawSequence,
-    RawWriter,
-    read_official_pickle,
-    read_raw,
-    read_raw_jsonl,
-    restricted_load,
-    write_official_pickle,
-    write_raw_jsonl,
-)
+from pvtpp.bench.rawio import read_raw, read_raw_jsonl, write_raw_jsonl
+from pvtpp.records.jsonl import RecordWriter
+from pvtpp.records.official import read_official_pickle, restricted_load, write_official_pickle
+from pvtpp.records.raw import RawFormatError, RawSequence
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
 
@@ -55,7 +48,7 @@ def test_jsonl_round_trip_and_writer_flushes_each_record(tmp_path):
     _same(raw, back)
     assert back.forecast_based_on.tolist() == [2, 5] and not back.truncated_tail
     p = tmp_path / "live.jsonl"
-    w = RawWriter(p, "live", "trk", 30)
+    w = RecordWriter(p, "live", "trk", 30)
     w.write_result(TrackResult(0, Box(1, 2, 3, 4), 1.0, 0.0, 0.02))
     w.write_result(
         TrackResult(1, Box(1, 2, 3, 4), 0.9, 0.034, 0.06),
