@@ -30,6 +30,7 @@ def add_parser(subparsers) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from pvtpp.bench.cle import read_annotations, rescore, summarize_cle
+    from pvtpp.data.base import DatasetError
     from pvtpp.records.flightlog import read_flight_log
     from pvtpp.records.raw import RawFormatError
 
@@ -38,7 +39,7 @@ def main(args: argparse.Namespace) -> int:
         records = flight.records
         if args.gt:
             records = rescore(records, read_annotations(args.gt))
-    except RawFormatError as exc:
+    except (RawFormatError, DatasetError) as exc:
         print(f"companion cle: {exc}")
         return 2
     if flight.truncated_tail:

@@ -40,7 +40,7 @@ import numpy as np
 from missions.records import FrameTruth
 from pvtpp.bench.cle import DP_THRESHOLD_PX, cle_stats
 from pvtpp.bench.pairing import pair_flight
-from pvtpp.bench.plots import CleMarks, CleSeries, pyplot
+from pvtpp.bench.plots import CleMarks, CleSeries, pyplot, save
 from pvtpp.bench.plots import plot_cle as plot_cle_series
 from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.types import Box
@@ -279,7 +279,4 @@ def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str 
     ax.set_title(title or "top view")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

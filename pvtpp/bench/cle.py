@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from pvtpp.bench.metrics import precision_at, success_auc
+from pvtpp.data.base import read_annotation
 from pvtpp.records.flightlog import FlightRecord, cle_px
-from pvtpp.records.raw import RawFormatError
 
 __all__ = [
     "DP_THRESHOLD_PX",
@@ -98,28 +98,9 @@ def summarize_cle(records: Sequence[FlightRecord]) -> CleSummary:
 
 
 def read_annotations(path: str | Path) -> list[list[float] | None]:
-    """UAV123-style ground truth: one ``x,y,w,h`` line per frame (commas, tabs or spaces).
-
-    ``NaN`` lines (target absent) become None. Frame ``i`` is line ``i`` (0-based).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RawFormatError(f"{path}: cannot read: {exc.strerror}") from exc
-    out: list[list[float] | None] = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        parts = line.replace(",", " ").replace("\t", " ").split()
-        if not parts:
-            raise RawFormatError(f"{path}:{i}: empty annotation line")
-        if len(parts) != 4:
-            raise RawFormatError(f"{path}:{i}: expected 4 values x,y,w,h, got {len(parts)}")
-        try:
-            vals = [float(p) for p in parts]
-        except ValueError:
-            raise RawFormatError(f"{path}:{i}: not numbers: {line!r}") from None
-        out.append(vals if all(math.isfinite(v) for v in vals) else None)
-    return out
+    """UAV123-style ground truth (:func:`pvtpp.data.base.read_annotation`: one ``x,y,w,h`` line per
+    frame), frame ``i`` at index ``i``; a line with NaN (target absent) is None."""
+    return [row if all(math.isfinite(v) for v in row) else None for row in read_annotation(path).tolist()]
 
 
 def _gt_at(gt: Sequence[list[float] | None], frame: float | None) -> list[float] | None:

@@ -182,7 +182,14 @@ def choose(
     """
     n_frames, n_sig = query.shape
     if not monotone:
-        return _choose_direct(stamps, boxes, fc_row, fc_made_s, fc_box, query)
+        sel = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
+        if fc_row.size:
+            order = np.lexsort((fc_made_s, fc_row))
+            tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
+            for k in range(tgt.size):  # fresher forecasts of a target come later and overwrite
+                ok = tm[k] <= query[tgt[k]]
+                sel[tgt[k], ok] = ids[k]
+        return Pairing.from_selection(sel.T, boxes)
     flat = query.ravel()
     total = flat.size
     first = np.searchsorted(flat, stamps, side="left")  # output k counts from query first[k] on
@@ -206,24 +213,6 @@ def choose(
         hit[hit] = tgt[c[hit]] == frames[hit]
         sel = np.where(hit, ids[np.maximum(c, 0)], sel)
     return Pairing(frames, sig_idx, sel, boxes, n_frames, n_sig)
-
-
-def _choose_direct(
-    stamps: np.ndarray,
-    boxes: np.ndarray,
-    fc_row: np.ndarray,
-    fc_made_s: np.ndarray,
-    fc_box: np.ndarray,
-    query: np.ndarray,
-) -> Pairing:
-    sel = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
-    if fc_row.size:
-        order = np.lexsort((fc_made_s, fc_row))
-        tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
-        for k in range(tgt.size):  # fresher forecasts of a target come later and overwrite
-            ok = tm[k] <= query[tgt[k]]
-            sel[tgt[k], ok] = ids[k]
-    return Pairing.from_selection(sel.T, boxes)
 
 
 def pair(

@@ -11,7 +11,7 @@ import numpy as np
 
 from pvtpp.bench.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS
 
-__all__ = ["CleMarks", "CleSeries", "plot_cle", "plot_elae", "pyplot"]
+__all__ = ["CleMarks", "CleSeries", "plot_cle", "plot_elae", "pyplot", "save"]
 
 
 def pyplot() -> Any:
@@ -22,6 +22,16 @@ def pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write (``dpi=110``, folders made) and close a figure."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+    return path
 
 
 @dataclass(frozen=True)
@@ -66,12 +76,7 @@ def plot_cle(
     ax.set_ylabel("centre-location error (px)")
     ax.set_title(title)
     ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def plot_elae(report: dict[str, Any], path: str | Path, sigma_for_curves: float = 0.0) -> Path:
@@ -101,9 +106,4 @@ def plot_elae(report: dict[str, Any], path: str | Path, sigma_for_curves: float 
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)

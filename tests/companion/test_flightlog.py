@@ -15,6 +15,7 @@ import pytest
 
 from companion.cli import main as cli_main
 from pvtpp.bench.cle import read_annotations, rescore, summarize_cle
+from pvtpp.data.base import DatasetError
 from pvtpp.records.flightlog import FlightLogWriter, FlightRecord, read_flight_log
 from pvtpp.records.raw import RawFormatError
 
@@ -69,7 +70,7 @@ def test_annotations_and_cle(tmp_path):
     assert s.n_scored == 2 and s.mean_cle_px == pytest.approx(2.5) and s.dp20 == 1.0
     bad = tmp_path / "bad.txt"
     bad.write_text("1,2,3\n")
-    with pytest.raises(RawFormatError, match="bad.txt:1: expected 4 values"):
+    with pytest.raises(DatasetError, match="bad.txt: row 1: expected 4 values"):
         read_annotations(bad)
 
 
