@@ -11,7 +11,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pvtpp.bench.evaluate import EvalError, evaluate_raw, load_raw_dir
-from pvtpp.bench.pairing import parse_sigmas
+from pvtpp.bench.pairing import pair_changes, parse_sigmas
 from pvtpp.bench.report import build_report, write_csv, write_json
 from pvtpp.bench.runner import (
     EmulatedTiming,
@@ -55,6 +55,16 @@ def open_any_dataset(
     return open_dataset(spec, dataset_format)
 
 
+def _scoring_inputs(
+    gt: str | Path, sigmas: str | np.ndarray, dataset_format: str | None
+) -> tuple[np.ndarray, Dataset]:
+    """The σ list (``start:stop:step``, a comma list, or values) and the dataset to score against."""
+    from pvtpp.data.formats import open_dataset
+
+    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
+    return sig, open_dataset(gt, dataset_format)
+
+
 def evaluate_dirs(
     gt: str | Path,
     raw: str | Path,
@@ -69,10 +79,7 @@ def evaluate_dirs(
     """Score every tracker under ``raw`` against the dataset at ``gt``; write JSON, CSV (and plot)."""
     from tqdm import tqdm
 
-    from pvtpp.data.formats import open_dataset
-
-    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
-    dataset = open_dataset(gt, dataset_format)
+    sig, dataset = _scoring_inputs(gt, sigmas, dataset_format)
     raws = load_raw_dir(raw, fps=fps)
     scores = [
         evaluate_raw(dataset, name, videos, sig, fps, strict_precision)
@@ -102,11 +109,7 @@ def export_official_pairs(
     """Write the pairing in the official ``rt_eva_new.py`` layout, ``out/<tracker>/<σ>/<video>.txt``
     (σ as ``str(round(σ, 2))``, one ``x,y,w,h`` row per ground-truth frame), so that the official
     e-LAE toolkit can score exactly the pairing used here. Returns the number of files written."""
-    from pvtpp.bench.pairing import pair_changes
-    from pvtpp.data.formats import open_dataset
-
-    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
-    dataset = open_dataset(gt, dataset_format)
+    sig, dataset = _scoring_inputs(gt, sigmas, dataset_format)
     n = 0
     for tracker, videos in sorted(load_raw_dir(raw, fps=fps).items()):
         names = set(dataset.names())

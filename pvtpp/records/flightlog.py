@@ -150,16 +150,19 @@ class FlightRecord:
         field_of(rec, "frame_index", int, where)
         for name in ("t_capture_s", "t_start_s", "t_done_s"):
             field_of(rec, name, _NUM, where)
-        rec["box_xywh"] = _box_field(rec, "box_xywh", where, nullable=kind != "result")
+        older = kind is None
+        rec["box_xywh"] = _box_field(rec, "box_xywh", where, kind != "result", older)
+        for name in ("pred_box_xywh", "gt_xywh", "gt_pred_xywh"):
+            rec[name] = _box_field(rec, name, where, True, older)
         if kind == "result" or rec.get("score") is not None:
             field_of(rec, "score", _NUM, where)
         preds = rec.get("predictions") or []
         if not isinstance(preds, list):
             raise RawFormatError(f"{where}: predictions must be a list")
-        rec["predictions"] = [_forecast_entry(p, where) for p in preds]
+        rec["predictions"] = [_forecast_entry(p, where, older) for p in preds]
         names = set(cls.__dataclass_fields__) - {"extra"}
         unknown = [k for k in rec if k not in names]
-        if unknown and kind is None:  # an older writer's field: kept, not interpreted
+        if unknown and older:  # an older writer's field: kept, not interpreted
             rec = {k: v for k, v in rec.items() if k in names} | {"extra": {k: rec[k] for k in unknown}}
         elif unknown:
             raise RawFormatError(f"{where}: unknown field {unknown[0]!r}")
@@ -227,27 +230,30 @@ def _from_older_writer(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _box_field(rec: Mapping[str, Any], key: str, where: str, nullable: bool) -> list[float] | None:
+def _box_field(
+    rec: Mapping[str, Any], key: str, where: str, nullable: bool, older: bool = False
+) -> list[float] | None:
+    """``rec[key]`` as 4 floats (or None where ``nullable``); an older writer's box with a null
+    value in it is None (no usable box)."""
     b = rec.get(key) if nullable else field_of(rec, key, list, where)
     if b is None:
         return None
     if not isinstance(b, list):
         raise RawFormatError(f"{where}: field {key!r} has the wrong type ({b!r})")
-    if not all(v is None or (isinstance(v, _NUM) and not isinstance(v, bool)) for v in b):
+    ok = [(v is None and older) or (isinstance(v, _NUM) and not isinstance(v, bool)) for v in b]
+    if len(b) != 4 or not all(ok):
         raise RawFormatError(f"{where}: {key} must be 4 numbers, got {b!r}")
-    if len(b) != 4:
-        raise RawFormatError(f"{where}: {key} must be 4 numbers, got {b!r}")
-    if any(v is None for v in b):  # older writers: null for a missing value
+    if any(v is None for v in b):
         return None
     return [float(v) for v in b]
 
 
-def _forecast_entry(p: Any, where: str) -> dict[str, Any]:
+def _forecast_entry(p: Any, where: str, older: bool = False) -> dict[str, Any]:
     if not isinstance(p, Mapping):
         raise RawFormatError(f"{where}: predictions must be objects")
     return {
         "target_frame": _frame_number(p, "target_frame", where),
-        "box_xywh": _box_field(p, "box_xywh", where, nullable=False),
+        "box_xywh": _box_field(p, "box_xywh", where, older, older),
         "t_made_s": float(field_of(p, "t_made_s", _NUM, where)),
     }
 

@@ -24,9 +24,10 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 from pvtpp.records.raw import RawFormatError
+from pvtpp.types import Prediction, TrackResult
 
 __all__ = [
     "SCHEMA",
@@ -43,6 +44,12 @@ log = logging.getLogger(__name__)
 
 SCHEMA = "pvtpp.raw"
 SCHEMA_VERSION = 1
+
+
+class FlightLine(Protocol):
+    """A record that writes its own line (:class:`~pvtpp.records.flightlog.FlightRecord`)."""
+
+    def to_json(self) -> str: ...
 
 
 def dumps(obj: Mapping[str, Any]) -> str:
@@ -243,9 +250,8 @@ class RecordWriter:
         if self._fsync:
             os.fsync(self._f.fileno())
 
-    def write_result(self, result: Any, predictions: Sequence[Any] = ()) -> None:
-        """A ``result`` record from a :class:`~pvtpp.types.TrackResult` and the
-        :class:`~pvtpp.types.Prediction` objects made from it."""
+    def write_result(self, result: TrackResult, predictions: Sequence[Prediction] = ()) -> None:
+        """A ``result`` record: a tracker output and the forecasts made from it."""
         preds = [
             forecast_entry(_target_int(p.target_frame, self.path), p.box.to_xywh(), p.t_made_s)
             for p in predictions
@@ -279,8 +285,8 @@ class RecordWriter:
         )
         self.n_predictions += 1
 
-    def write(self, record: Any) -> None:
-        """A flight record (:class:`~pvtpp.records.flightlog.FlightRecord`, its own serialisation)."""
+    def write(self, record: FlightLine) -> None:
+        """A flight record (:class:`~pvtpp.records.flightlog.FlightRecord`: it serialises itself)."""
         self.write_text(record.to_json())
         self.n_records += 1
 

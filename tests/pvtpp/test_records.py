@@ -199,3 +199,16 @@ def test_nan_boxes_and_truncated_tails(tmp_path, caplog):
         read_flight_log(p, allow_truncated=False)
     p.write_text("\n".join(GOLDEN_RAW))  # a complete last record without its newline is kept
     assert not read_flight_log(p).truncated_tail and np.array_equal(read_raw_jsonl(p).forecast_target, [4, 6])
+
+
+def test_a_null_inside_a_box_is_an_error_in_a_typed_record_and_no_box_in_an_older_one(tmp_path):
+    p = tmp_path / "f.jsonl"
+    p.write_text(
+        GOLDEN_RAW[0] + "\n" + GOLDEN_RAW[1].replace("[1.0,2.0,3.0,4.0]", "[1.0,null,3.0,4.0]") + "\n"
+    )
+    with pytest.raises(RawFormatError, match=r"f.jsonl:2: box_xywh must be 4 numbers"):
+        read_flight_log(p)
+    older = '{"frame_index":0,"t_start_s":0,"t_done_s":0.1,"box_xywh":[1,2,3,4],"predictions":[{"target_frame":1,"box":null}]}'
+    p.write_text(older + "\n")
+    (rec,) = read_flight_log(p).records
+    assert rec.forecasts[0].box is None and math.isnan(rec.forecasts[0].t_made_s)
