@@ -2,14 +2,13 @@
 
 The log is a raw-results file of the benchmark with the flight's own fields; the record types,
 the reader and the writer are :mod:`pvtpp.records.flightlog` (see its docstring for the lines),
-the CLE summary :mod:`pvtpp.bench.cle`. Every record is one ``write`` of a complete line, flushed
-at once: after ``kill -9`` the file holds every record written, at most a partial last line,
-which the reader reports and drops.
+the CLE summary and ``companion cle``'s scoring :mod:`pvtpp.bench.cle`. Every record is one
+``write`` of a complete line, flushed at once: after ``kill -9`` the file holds every record
+written, at most a partial last line, which the reader reports and drops.
 """
 
 from __future__ import annotations
 
-from pvtpp.bench.cle import CleSummary, read_annotations, rescore, summarize_cle
 from pvtpp.records.flightlog import (
     FLIGHT_FORMAT,
     FlightLog,
@@ -26,7 +25,6 @@ from pvtpp.records.raw import RawFormatError
 __all__ = [
     "FLIGHT_FORMAT",
     "SCHEMA",
-    "CleSummary",
     "FlightLog",
     "FlightLogError",
     "FlightLogWriter",
@@ -34,10 +32,7 @@ __all__ = [
     "box_or_none",
     "cle_px",
     "num_or_none",
-    "read_annotations",
     "read_flight_log",
-    "rescore",
-    "summarize_cle",
 ]
 
 #: the former name of the one record-format error (alias, to be rewired)

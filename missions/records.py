@@ -12,7 +12,7 @@ Two line-oriented files per run, JSON objects one per line, flushed per record:
 
 Both are read by the one JSON-lines reader (:func:`pvtpp.records.jsonl.scan_jsonl`). A truncated
 last line (a writer killed mid-record) is reported through ``problems`` instead of dropped
-silently; anything else bad raises :class:`RecordError` naming file and line.
+silently; anything else bad raises :class:`~pvtpp.records.raw.RawFormatError` naming file and line.
 """
 
 from __future__ import annotations
@@ -32,20 +32,12 @@ from pvtpp.types import Box
 
 __all__ = [
     "FrameTruth",
-    "LogPrediction",
-    "LogRecord",
-    "RecordError",
     "TruthWriter",
     "read_flight",
     "read_flight_log",
     "read_forecasts",
     "read_truth",
 ]
-
-#: former names of the pvtpp record types and error (aliases, to be rewired)
-RecordError = RawFormatError
-LogRecord = FlightRecord
-LogPrediction = Forecast
 
 
 def _box_or_none(value: Any) -> Box | None:
@@ -163,7 +155,7 @@ def read_truth(path: str | Path, problems: list[str] | None = None) -> list[Fram
         try:
             out.append(FrameTruth.from_json(obj))
         except (KeyError, TypeError, ValueError) as exc:
-            raise RecordError(f"{f.path}:{i}: bad ground-truth record: {exc!s}") from exc
+            raise RawFormatError(f"{f.path}:{i}: bad ground-truth record: {exc!s}") from exc
     return out
 
 

@@ -61,7 +61,7 @@ def test_summary_matches_the_flight_log(flights):
     init = s["acquisition"]["box_xywh"]
     cles = []
     forecasts = [
-        (p.t_made_s, k, round(p.target_frame), p.box) for k, r in enumerate(recs) for p in r.predictions
+        (p.t_made_s, k, round(p.target_frame), p.box) for k, r in enumerate(recs) for p in r.forecasts
     ]
     # forecasts redrawn for each arriving frame's camera attitude (ego-motion compensation)
     standalone = read_forecasts(d / "flight_log.jsonl")
