@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from pvtpp.records.jsonl import RecordWriter, field_of, scan_jsonl
+from pvtpp.records.jsonl import SCHEMA, RecordWriter, field_of, scan_jsonl
 from pvtpp.records.raw import RawFormatError, RawSequence
 from pvtpp.types import Box
 
@@ -293,6 +293,8 @@ class FlightLog:
         ``flight_frame`` records (no box) join the other records."""
         results = [r for r in self.records if r.box_xywh is not None]
         h = self.header
+        if not h:
+            raise RawFormatError(f"{self.path}: no {SCHEMA!r} header: an older flight log, not raw results")
         if not results:
             raise RawFormatError(f"{self.path}: video {h.get('video')!r}: no result records")
         fc = self.all_forecasts

@@ -137,6 +137,8 @@ def test_older_flight_logs_still_read(tmp_path):
     assert log.other_records == ({"event": "mode change"},)
     with pytest.raises(RawFormatError, match=r"old.jsonl:1: expected a 'pvtpp.raw' header"):
         read_flight_log(p, require_header=True)
+    with pytest.raises(RawFormatError, match=r"old.jsonl: no 'pvtpp.raw' header"):
+        log.to_raw()
 
 
 @pytest.mark.parametrize(
