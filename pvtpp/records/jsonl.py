@@ -32,9 +32,12 @@ from pvtpp.types import Prediction, TrackResult
 __all__ = [
     "SCHEMA",
     "SCHEMA_VERSION",
+    "FlightLine",
     "JsonlFile",
     "RecordWriter",
     "dumps",
+    "field_of",
+    "forecast_entry",
     "prediction_line",
     "result_line",
     "scan_jsonl",
