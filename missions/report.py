@@ -27,7 +27,6 @@ How each number is computed (also in docs/missions.md):
 
 from __future__ import annotations
 
-import bisect
 import json
 import logging
 import math
@@ -38,7 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from missions.records import FrameTruth, LogPrediction, LogRecord
+from missions.records import FrameTruth
+from pvtpp.bench.cle import DP_THRESHOLD_PX, cle_stats
+from pvtpp.bench.pairing import pair_flight
+from pvtpp.bench.plots import CleMarks, CleSeries, pyplot, save
+from pvtpp.bench.plots import plot_cle as plot_cle_series
+from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.types import Box
 
 __all__ = [
@@ -54,8 +58,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DP_THRESHOLD_PX = 20.0
-IOU_THRESHOLDS = np.linspace(0.0, 1.0, 21)
 _EPS_S = 1e-9
 
 
@@ -74,55 +76,26 @@ class FramePairing:
 
 def pair_frames(
     truth: Sequence[FrameTruth],
-    records: Sequence[LogRecord],
+    records: Sequence[FlightRecord],
     init_box: Box | None,
-    standalone: Sequence[LogPrediction] = (),
+    standalone: Sequence[Forecast] = (),
 ) -> list[FramePairing]:
-    """Pair every ground-truth frame with the estimate known before the next frame's exposure.
-
-    ``standalone`` are the log's forecasts made between results (``prediction`` lines)."""
-    by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
-    done_times = [r.t_done_s for r in by_done]
-    forecasts: dict[int, list[tuple[float, Box | None]]] = {}
-    made_by = [(r.t_done_s, p) for r in records for p in r.predictions]
-    made_by += [(math.nan, p) for p in standalone]
-    for done, p in made_by:
-        if not math.isfinite(p.target_frame):
-            continue
-        made = p.t_made_s if math.isfinite(p.t_made_s) else done
-        if not math.isfinite(made):
-            continue  # a standalone forecast without a time cannot be placed
-        forecasts.setdefault(round(p.target_frame), []).append((made, p.box))
-    for v in forecasts.values():
-        v.sort(key=lambda mb: mb[0])
+    """Pair every ground-truth frame with the estimate known before the next frame's exposure
+    (:func:`pvtpp.bench.pairing.pair_flight`); ``standalone`` are the log's forecasts made between
+    results (``prediction`` lines)."""
     truth = sorted(truth, key=lambda t: t.frame_index)
-    times = [t.t_s for t in truth]
-    dt = float(np.median(np.diff(times))) if len(times) > 1 else 1.0 / 30.0
+    chosen = pair_flight([(t.frame_index, t.t_s) for t in truth], records, init_box, standalone)
     out = []
-    for j, gt in enumerate(truth):
-        deadline = times[j + 1] if j + 1 < len(times) else gt.t_s + dt
-        est: Box | None = None
-        source = "none"
-        cands = [b for made, b in forecasts.get(gt.frame_index, ()) if made < deadline - _EPS_S]
-        if cands and cands[-1] is not None:
-            est, source = cands[-1], "forecast"
-        else:
-            k = bisect.bisect_left(done_times, deadline - _EPS_S)
-            if k > 0:
-                est, source = by_done[k - 1].box, "raw"
-                if est is None:
-                    source = "none"
-            elif init_box is not None:
-                est, source = init_box, "init"
+    for gt, est in zip(truth, chosen):
         if not gt.in_view:
             cle, iou = math.nan, math.nan
-        elif est is None:
+        elif est.box is None:
             cle, iou = math.inf, 0.0
         else:
             assert gt.box is not None
-            cle = est.center_distance_px(gt.box)
-            iou = est.iou(gt.box)
-        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est, source, cle, iou))
+            cle = est.box.center_distance_px(gt.box)
+            iou = est.box.iou(gt.box)
+        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est.box, est.source, cle, iou))
     return out
 
 
@@ -143,14 +116,14 @@ def _stat(values: Sequence[float], fn) -> float | None:
 
 def compute_summary(
     truth: Sequence[FrameTruth],
-    records: Sequence[LogRecord],
+    records: Sequence[FlightRecord],
     *,
     init_box: Box | None,
     eval_frames: tuple[int, int] | None,
     standoff_m: float,
     lost_min_frames: int = 5,
     meta: Mapping[str, Any] | None = None,
-    forecasts: Sequence[LogPrediction] = (),
+    forecasts: Sequence[Forecast] = (),
 ) -> tuple[dict[str, Any], list[FramePairing]]:
     """The summary dict (JSON-ready, deterministic) and the per-frame pairing it came from.
 
@@ -166,14 +139,8 @@ def compute_summary(
         window = []
     pairs = pair_frames(window, records, init_box, forecasts)
     in_view = [p for p in pairs if p.truth.in_view]
-    cles = [p.cle_px for p in in_view if math.isfinite(p.cle_px)]
     n_in_view = len(in_view)
-    dp20 = sum(1 for p in in_view if p.cle_px <= DP_THRESHOLD_PX) / n_in_view if n_in_view else None
-    if n_in_view:
-        ious = np.array([p.iou for p in in_view], dtype=float)
-        auc = float(np.mean([(ious > thr).mean() for thr in IOU_THRESHOLDS]))
-    else:
-        auc = None
+    cle = cle_stats([p.cle_px for p in in_view], [p.iou for p in in_view])
     dists = []
     for p in pairs:
         v = p.truth.vehicle_ned_m
@@ -190,10 +157,10 @@ def compute_summary(
         lat_recs = []
     lat_ms = [r.latency_s * 1000.0 for r in lat_recs if math.isfinite(r.latency_s)]
     summary: dict[str, Any] = {
-        "cle_mean_px": _stat(cles, np.mean),
-        "cle_median_px": _stat(cles, np.median),
-        "dp20": dp20,
-        "auc": auc,
+        "cle_mean_px": cle.mean_px,
+        "cle_median_px": cle.median_px,
+        "dp20": cle.dp20,
+        "auc": cle.auc,
         "target_in_view_ratio": (n_in_view / len(pairs)) if pairs else None,
         "lost_events": _lost_events(pairs, lost_min_frames) if pairs else None,
         "follow_distance_rmse_m": rmse,
@@ -239,38 +206,19 @@ def write_json(path: str | Path, data: Any) -> Path:
     return path
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_cle(pairs: Sequence[FramePairing], path: str | Path, title: str = "") -> Path:
-    """CLE over mission time, with the 20 px line and out-of-view frames marked."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    t = np.array([p.t_s for p in pairs])
-    cle = np.array([p.cle_px for p in pairs], dtype=float)
-    finite = np.isfinite(cle)
-    ax.plot(t[finite], cle[finite], lw=1.0, label="CLE")
-    oov = np.array([not p.truth.in_view for p in pairs], dtype=bool)
-    if oov.any():
-        ax.scatter(t[oov], np.zeros(oov.sum()), marker="|", color="red", label="out of view")
-    noest = np.isinf(cle)
-    if noest.any():
-        ax.scatter(t[noest], np.zeros(noest.sum()), marker="x", color="black", label="no estimate")
-    ax.axhline(DP_THRESHOLD_PX, color="grey", ls="--", lw=0.8, label="20 px")
-    ax.set_xlabel("mission time (s)")
-    ax.set_ylabel("centre-location error (px)")
-    ax.set_title(title or "CLE over time")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    """CLE over mission time, with the 20 px line and out-of-view / no-estimate frames marked."""
+    t = [p.t_s for p in pairs]
+    return plot_cle_series(
+        [CleSeries("CLE", t, [p.cle_px for p in pairs])],
+        path,
+        title or "CLE over time",
+        marks=[
+            CleMarks("out of view", [p.t_s for p in pairs if not p.truth.in_view], "|", "red"),
+            CleMarks("no estimate", [p.t_s for p in pairs if math.isinf(p.cle_px)], "x", "black"),
+        ],
+        xlabel="mission time (s)",
+    )
 
 
 def annotate_video(
@@ -314,7 +262,7 @@ def annotate_video(
 
 def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str = "") -> Path:
     """Top view (east right, north up) of the vehicle and target tracks."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 6))
     tn = [t.target_ned_m[0] for t in truth]
     te = [t.target_ned_m[1] for t in truth]
@@ -331,7 +279,4 @@ def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str 
     ax.set_title(title or "top view")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

@@ -4,17 +4,10 @@ import pickle
 import numpy as np
 import pytest
 
-from pvtpp.bench.rawio import (
-    RawFormatError,
-    RawSequence,
-    RawWriter,
-    read_official_pickle,
-    read_raw,
-    read_raw_jsonl,
-    restricted_load,
-    write_official_pickle,
-    write_raw_jsonl,
-)
+from pvtpp.bench.rawio import read_raw, read_raw_jsonl, write_raw_jsonl
+from pvtpp.records.jsonl import RecordWriter
+from pvtpp.records.official import read_official_pickle, restricted_load, write_official_pickle
+from pvtpp.records.raw import RawFormatError, RawSequence
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
 
@@ -55,7 +48,7 @@ def test_jsonl_round_trip_and_writer_flushes_each_record(tmp_path):
     _same(raw, back)
     assert back.forecast_based_on.tolist() == [2, 5] and not back.truncated_tail
     p = tmp_path / "live.jsonl"
-    w = RawWriter(p, "live", "trk", 30)
+    w = RecordWriter(p, "live", "trk", 30)
     w.write_result(TrackResult(0, Box(1, 2, 3, 4), 1.0, 0.0, 0.02))
     w.write_result(
         TrackResult(1, Box(1, 2, 3, 4), 0.9, 0.034, 0.06),
@@ -77,7 +70,7 @@ def test_truncated_last_line_is_reported_not_hidden(tmp_path, caplog):
     assert back.truncated_tail
     assert back.n_results == 2 and back.frame_index.tolist() == [0, 2]
     assert "truncated" in caplog.text
-    with pytest.raises(RawFormatError, match="line 4: truncated"):
+    with pytest.raises(RawFormatError, match="v.jsonl:4: truncated"):
         read_raw_jsonl(p, allow_truncated=False)
 
 
@@ -90,10 +83,10 @@ def test_bad_jsonl_lines_name_the_line(tmp_path):
         read_raw_jsonl(p)
     lines[2] = "{not json"
     p.write_text("\n".join(lines) + "\n")
-    with pytest.raises(RawFormatError, match="line 3: not valid JSON"):
+    with pytest.raises(RawFormatError, match="v.jsonl:3: not valid JSON"):
         read_raw_jsonl(p)
     p.write_text('{"type":"result"}\n')
-    with pytest.raises(RawFormatError, match="line 1: expected a 'pvtpp.raw' header"):
+    with pytest.raises(RawFormatError, match="v.jsonl:1: expected a 'pvtpp.raw' header"):
         read_raw_jsonl(p)
 
 
