@@ -25,13 +25,13 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np
 
 from companion.app import Companion, CompanionConfig, run_realtime
-from companion.flightlog import FlightLogWriter
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.sources.base import FrameSource, RawFrame
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from companion.wire import FrameEncoding, FrameHeader, decode_frame, encode_frame
 from pvtpp.clock import MonotonicClock, VirtualClock
 from pvtpp.predictors.base import Predictor
+from pvtpp.records.flightlog import FlightLogWriter
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput
 

@@ -19,8 +19,8 @@ import numpy as np
 from pvtpp.bench.evaluate import evaluate_raw
 from pvtpp.bench.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, centers, iou_xywh
 from pvtpp.bench.pairing import default_sigmas, pair, pair_changes, pair_loop
-from pvtpp.bench.rawio import RawSequence
 from pvtpp.data.base import Dataset, Sequence
+from pvtpp.records.raw import RawSequence
 
 
 def make_workload(n_trackers: int, n_seq: int, n_frames: int, seed: int = 0):

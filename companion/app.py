@@ -25,7 +25,6 @@ from companion.config import CompanionConfig
 from companion.control import GimbalState
 from companion.factory import build_companion
 from companion.flight_records import flight_records, forecast_count, redrawn_forecast
-from companion.flightlog import FlightLogWriter
 from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
@@ -35,6 +34,7 @@ from companion.stats import CompanionStats
 from companion.vehicle.base import VehicleLink
 from companion.wire import CameraIntrinsics
 from pvtpp.clock import Clock
+from pvtpp.records.flightlog import FlightLogWriter
 from pvtpp.types import Box
 
 log = logging.getLogger(__name__)

@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING, Any
 
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig, VehicleLinkConfig, lockstep_problem
-from companion.flightlog import FlightLogWriter
 from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
 from pvtpp.clock import Clock
+from pvtpp.records.flightlog import FlightLogWriter
 
 if TYPE_CHECKING:
     from companion.app import Companion

@@ -3,9 +3,9 @@
 :class:`~companion.app.Companion` hands this module what it knows after a step (the tracker's
 observations, the pipeline, the newest frame, the vehicle and gimbal state, ground truth, the
 commands sent since the last record) and writes what comes back with
-:class:`~companion.flightlog.FlightLogWriter`: typed :class:`~companion.flightlog.FlightRecord`
+:class:`~pvtpp.records.flightlog.FlightLogWriter`: typed :class:`~pvtpp.records.flightlog.FlightRecord`
 per observation, a :class:`RedrawnForecast` per arriving frame. The format itself (field names,
-rounding, JSON) is :mod:`companion.flightlog`'s; the rounding of the values the companion adds
+rounding, JSON) is :mod:`pvtpp.records.flightlog`'s; the rounding of the values the companion adds
 (command values, gimbal angles, forecast times) is here.
 """
 
@@ -16,9 +16,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from companion.flightlog import FlightRecord, box_or_none, cle_px, num_or_none
 from companion.pipeline import Observation, TrackingPipeline
 from companion.sources.base import Frame
+from pvtpp.records.flightlog import FlightRecord, box_or_none, cle_px, num_or_none
 from pvtpp.types import Box
 
 __all__ = [

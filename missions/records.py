@@ -34,8 +34,6 @@ __all__ = [
     "FrameTruth",
     "TruthWriter",
     "read_flight",
-    "read_flight_log",
-    "read_forecasts",
     "read_truth",
 ]
 
@@ -135,16 +133,6 @@ def read_flight(
     flight = flightlog.read_flight_log(path)
     _note_truncated(flight, [] if problems is None else problems)
     return flight.records, flight.forecasts
-
-
-def read_flight_log(path: str | Path, problems: list[str] | None = None) -> list[FlightRecord]:
-    """All frame records of a flight log (former name; :func:`read_flight` gives the forecasts too)."""
-    return read_flight(path, problems)[0]
-
-
-def read_forecasts(path: str | Path, problems: list[str] | None = None) -> list[Forecast]:
-    """The flight log's standalone forecasts (former name; see :func:`read_flight`)."""
-    return read_flight(path, problems)[1]
 
 
 def read_truth(path: str | Path, problems: list[str] | None = None) -> list[FrameTruth]:

@@ -11,9 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 from urllib.parse import parse_qs
 
-from companion.flightlog import FlightLogError, read_flight_log
 from companion.sources.base import FrameSource, RawFrame, SourceError
 from pvtpp.clock import Clock
+from pvtpp.records.flightlog import read_flight_log
+from pvtpp.records.raw import RawFormatError
 
 
 def parse_replay_url(url: str) -> tuple[Path, Path]:
@@ -39,7 +40,7 @@ class ReplaySource(FrameSource):
         log_path, video = parse_replay_url(url)
         try:
             flight = read_flight_log(log_path)
-        except FlightLogError as exc:
+        except RawFormatError as exc:
             raise SourceError(f"replay: {exc}") from exc
         if not flight.records:
             raise SourceError(f"replay: {log_path} has no frame records")

@@ -78,9 +78,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def _errors() -> tuple[type[BaseException], ...]:
     from pvtpp.bench.evaluate import EvalError
-    from pvtpp.bench.rawio import RawFormatError
     from pvtpp.config import ConfigError
     from pvtpp.data.base import DatasetError
+    from pvtpp.records.raw import RawFormatError
     from pvtpp.registry import UnknownEntryError
 
     return (EvalError, RawFormatError, DatasetError, ConfigError, UnknownEntryError, ValueError, OSError)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.flightlog import FlightLogWriter, FlightRecord
+from pvtpp.records.flightlog import FlightLogWriter, FlightRecord
 
 
 @pytest.fixture

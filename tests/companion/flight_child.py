@@ -10,10 +10,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.app import Companion, run_realtime
 from companion.config import CompanionConfig
-from companion.flightlog import FlightLogWriter
 from companion.pipeline import TrackingPipeline
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from pvtpp.clock import MonotonicClock
+from pvtpp.records.flightlog import FlightLogWriter
 from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, FakeAutopilot, SyntheticCamera
 
 

@@ -8,11 +8,11 @@ from dataclasses import dataclass, field
 from companion.app import Companion
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig
-from companion.flightlog import FlightLogWriter
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from pvtpp.clock import VirtualClock
+from pvtpp.records.flightlog import FlightLogWriter
 from tests.companion.doubles import (
     BlobTracker,
     ConstantVelocityPredictor,

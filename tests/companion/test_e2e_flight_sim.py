@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.flightlog import read_flight_log
+from pvtpp.records.flightlog import read_flight_log
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.slow

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 
-from companion.flightlog import read_flight_log
+from pvtpp.records.flightlog import read_flight_log
 from tests.companion.test_e2e_flight_sim import fly
 
 

@@ -13,7 +13,6 @@ import time
 import pytest
 
 from companion.app import Companion, CompanionConfig
-from companion.flightlog import FlightLogWriter, read_flight_log
 from companion.groundtruth import GroundTruthFeed
 from companion.lockstep import LockstepDriver
 from companion.pipeline import TrackingPipeline, resolve_latency
@@ -32,6 +31,7 @@ from companion.wire import (
     zenoh_config,
 )
 from pvtpp.clock import VirtualClock
+from pvtpp.records.flightlog import FlightLogWriter, read_flight_log
 from tests.companion.doubles import (
     BlobTracker,
     ConstantVelocityPredictor,

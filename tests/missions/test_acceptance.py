@@ -12,7 +12,7 @@ import pytest
 
 from missions.demo import library_spec_path
 from missions.launch import RunnerOptions, RunnerPorts
-from missions.records import read_flight_log, read_forecasts, read_truth
+from missions.records import read_flight, read_truth
 from missions.runner import run_mission
 from missions.spec import load_spec, validate_spec
 
@@ -56,7 +56,7 @@ def test_summary_matches_the_flight_log(flights):
     assert s["failure"] is None and s["problems"] == [] and s["lockstep_sync_fallbacks"] == 0
     lo, hi = s["frames"]["eval_first"], s["frames"]["eval_last"]
     truth = {t.frame_index: t for t in read_truth(d / "ground_truth.jsonl")}
-    recs = read_flight_log(d / "flight_log.jsonl")
+    recs, standalone = read_flight(d / "flight_log.jsonl")
     assert len(recs) > 50 and hi - lo + 1 == pytest.approx(FOLLOW_S * 30, abs=2)
     # independent recomputation: the estimate for frame i is what the companion knew before frame i+1
     init = s["acquisition"]["box_xywh"]
@@ -65,7 +65,6 @@ def test_summary_matches_the_flight_log(flights):
         (p.t_made_s, k, round(p.target_frame), p.box) for k, r in enumerate(recs) for p in r.forecasts
     ]
     # forecasts redrawn for each arriving frame's camera attitude (ego-motion compensation)
-    standalone = read_forecasts(d / "flight_log.jsonl")
     assert len(standalone) > 100
     forecasts += [(p.t_made_s, len(recs) + j, round(p.target_frame), p.box) for j, p in enumerate(standalone)]
     for i in range(lo, hi + 1):

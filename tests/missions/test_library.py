@@ -31,7 +31,7 @@ def test_library_covers_the_issue_and_validates():
 
 def test_scenario_override_reaches_the_simulator(tmp_path):
     from flight_sim.cli import build_parser
-    from flight_sim.serve import _load_scenario
+    from flight_sim.serve_config import load_scenario
     from missions.launch import SCENARIO_OVERRIDE, RunnerOptions, RunnerPorts, sim_argv
 
     spec = validate_spec(load_spec(LIBRARY_DIR / "follow-car-waypoints.yaml"), "follow-car-waypoints")
@@ -40,10 +40,10 @@ def test_scenario_override_reaches_the_simulator(tmp_path):
     args = build_parser().parse_args(argv[3:])
     assert args.scenario == "follow-car-v0"
     assert args.scenario_override == str(tmp_path / SCENARIO_OVERRIDE)
-    sc = _load_scenario(args.scenario, args.scenario_override)
+    sc = load_scenario(args.scenario, args.scenario_override)
     assert [list(p) for p in sc.target.path.points_ne_m] == [list(p) for p in spec.target.path["points_ne_m"]]
-    assert sc.target.path.points_ne_m != _load_scenario(args.scenario).target.path.points_ne_m
+    assert sc.target.path.points_ne_m != load_scenario(args.scenario).target.path.points_ne_m
     f = tmp_path / "o.json"
     f.write_text(json.dumps({"target": {"path": {"type": "waypoints", "pointz": []}}}))
     with pytest.raises(ValueError, match="pointz"):
-        _load_scenario("follow-car-v0", str(f))
+        load_scenario("follow-car-v0", str(f))

@@ -3,7 +3,7 @@
 import json
 
 from missions.launch import RunnerOptions, RunnerPorts
-from missions.records import read_flight_log, read_truth
+from missions.records import read_flight, read_truth
 from missions.report import compute_summary
 from missions.runner import run_mission
 from missions.spec import ControlSpec, LatencyChoice, MissionSpec, PredictorSpec, TrackerSpec
@@ -45,7 +45,7 @@ def test_full_mission_with_stand_ins(tmp_path):
     assert s["acquisition"]["frame_index"] > 0
     # the summary agrees with an independent recomputation from the two files
     truth = read_truth(tmp_path / "ground_truth.jsonl")
-    recs = read_flight_log(tmp_path / "flight_log.jsonl")
+    recs, _ = read_flight(tmp_path / "flight_log.jsonl")
     assert len(recs) > 5
     acq = s["acquisition"]["frame_index"]
     assert s["frames"]["eval_first"] == acq
