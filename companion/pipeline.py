@@ -376,9 +376,7 @@ class TrackingPipeline:
             if hint is not None:
                 self.tracker.set_search_centre(*hint)
             output = self.tracker.track(frame.image)
-            features = (
-                self.tracker.features() if getattr(self.predictor, "requires_features", False) else None
-            )
+            features = self.tracker.features() if self.predictor.requires_features else None
             return output, features, "", self.clock.now_s()
         except Exception as exc:  # a tracker failure must not stop the loop; it is reported
             log.warning("tracker failed on frame %d: %s: %s", frame.frame_index, type(exc).__name__, exc)

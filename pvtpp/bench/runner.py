@@ -183,7 +183,7 @@ class OnlineRunner:
         seed = sequence_seed(cfg.seed, seq.name)
         tracker = self.tracker_factory(seq, seed)
         predictor = self.predictor_factory(cfg.fps) if self.predictor_factory else None
-        tell = bool(getattr(tracker, "needs_frame_index", False))
+        tell = tracker.needs_frame_index
         n = seq.n_frames
         init_box = Box.from_xywh(seq.gt_xywh[0]).validated(f"sequence {seq.name!r}: ground truth of frame 0")
 
@@ -199,7 +199,7 @@ class OnlineRunner:
         preds: list[Prediction] = []
         frame0 = image(0)
         if tell:
-            tracker.set_frame_index(0)  # type: ignore[attr-defined]
+            tracker.set_frame_index(0)
         _, t0, t1 = self.timing.run("init", lambda: tracker.init(frame0, init_box))
         res = TrackResult(0, init_box, 1.0, t0 / NS, t1 / NS)
         results.append(res)
@@ -219,7 +219,7 @@ class OnlineRunner:
                 break
             frame = image(f)
             if tell:
-                tracker.set_frame_index(f)  # type: ignore[attr-defined]
+                tracker.set_frame_index(f)
             hint = predictor is not None and tracker.accepts_search_centre
 
             def step(frame=frame, f=f, hint=hint):
@@ -329,7 +329,9 @@ def tracker_factory_for(
     shared: list[Tracker] = []
 
     def make(seq: Sequence, seed: list[int]) -> Tracker:
-        if getattr(cls, "needs_ground_truth", False):
+        # registry entries are classes or factory functions; a tracker that needs the ground truth
+        # registers its class (see Tracker.needs_ground_truth)
+        if isinstance(cls, type) and issubclass(cls, Tracker) and cls.needs_ground_truth:
             cfg = tracker_config
             if cfg is not None and hasattr(cfg, "seed"):
                 cfg = dataclasses.replace(cfg, seed=(int(cfg.seed) * 1_000_003 + seed[1]) % (2**31))

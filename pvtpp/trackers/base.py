@@ -42,6 +42,12 @@ class Tracker(ABC):
     #: True when :meth:`set_search_centre` moves the search region of the next :meth:`track`
     #: (Siamese trackers; what the 2021 PVT pre-forecaster uses)
     accepts_search_centre: ClassVar[bool] = False
+    #: True when a runner must call :meth:`set_frame_index` with the index of the frame it passes to
+    #: the next ``init`` / ``track`` (the ``gt-noise`` oracle's side channel)
+    needs_frame_index: ClassVar[bool] = False
+    #: True when the tracker is built with the sequence's ground truth as its first constructor
+    #: argument (the ``gt-noise`` oracle; bench only, such a tracker registers its class)
+    needs_ground_truth: ClassVar[bool] = False
 
     @abstractmethod
     def init(self, frame: np.ndarray, box: Box) -> None:
@@ -55,6 +61,11 @@ class Tracker(ABC):
         """Centre the next :meth:`track`'s search region on (cx, cy) instead of the last box's centre
         (the target's size is kept). Only for trackers with ``accepts_search_centre``."""
         raise NotImplementedError(f"tracker {self.name!r} cannot move its search region")
+
+    def set_frame_index(self, frame_index: int) -> None:
+        """The index of the frame passed to the next ``init`` / ``track``. Only for trackers with
+        ``needs_frame_index``."""
+        raise NotImplementedError(f"tracker {self.name!r} does not take frame indices")
 
     def features(self) -> TrackerFeatures | None:
         """Predictor features of the last call, or None for trackers without them."""
