@@ -2,7 +2,7 @@
 
 :class:`TrackingPipeline` is stepped by its owner once per control tick (``step(now_s)``). It
 keeps the frames that arrived and, whenever the tracker is free, starts it on the **newest** frame
-captured by then; every older frame that was never processed is dropped and counted
+captured by then (:func:`pvtpp.schedule.pick_newest`, the rule the bench runner uses too); every older frame that was never processed is dropped and counted
 (``stats.dropped_stale``). Each result records the frame's capture time and the times the tracker
 started and finished.
 
@@ -35,6 +35,7 @@ from companion.egomotion import CameraPose, EgoMotion
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
+from pvtpp.schedule import pick_newest
 from pvtpp.trackers.base import Tracker, TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
 
@@ -312,19 +313,14 @@ class TrackingPipeline:
         pending = [
             f for f in self._buffer if self._last_started is None or f.frame_index > self._last_started
         ]
-        if not pending:
+        # measured: the tracker is free now (it starts now); emulated: since its last result
+        free_at = now_s if self.latency is None else self._free_at_s
+        pick = pick_newest([f.t_capture_s for f in pending], free_at, now=now_s, tolerance=1e-12)
+        if pick is None:
             return False
-        if self.latency is None:
-            t_start = now_s  # measured: the tracker starts now
-        else:
-            t_start = max(self._free_at_s, pending[0].t_capture_s)
-            if t_start > now_s:
-                return False
-        candidates = [f for f in pending if f.t_capture_s <= t_start + 1e-12]
-        if not candidates:
-            return False
-        frame = candidates[-1]
-        self.stats.dropped_stale += len(candidates) - 1
+        t_start = pick.t_start
+        frame = pending[pick.index]
+        self.stats.dropped_stale += pick.skipped
         while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
             self._buffer.popleft()
         self._last_started = frame.frame_index

@@ -1,8 +1,9 @@
 """The online, any-speed runner: a tracker (and optionally a predictor) on a sequence in world time.
 
 Frame ``f`` is shown at ``f / fps``. Frame 0 is the init frame (the tracker gets the ground-truth
-box). Whenever the tracker is free it takes the newest frame shown and skips the ones it missed; a
-tracker faster than the frame rate waits for the next frame (the official simulated loop hangs in
+box). Whenever the tracker is free it takes the newest frame shown and skips the ones it missed
+(:func:`pvtpp.schedule.pick_newest`, the rule the companion's pipeline uses too); a tracker
+faster than the frame rate waits for the next frame (the official simulated loop hangs in
 that case; this one does not). With a predictor, after every tracker output the predictor is
 updated and forecasts the frames up to the expected next output; its compute time sits on the same
 timeline (serially, as onboard), so the next frame is grabbed only after it finishes. Forecasts a
@@ -29,7 +30,6 @@ import math
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Any, Literal, Protocol, TypeVar
 
@@ -40,6 +40,7 @@ from pvtpp.bench.rawio import RawSequence, write_official_pickle, write_raw_json
 from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
 from pvtpp.predictors.base import Predictor
+from pvtpp.schedule import NS, FrameGrid, pick_newest
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
@@ -58,7 +59,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 T = TypeVar("T")
-NS = 1_000_000_000
 Role = Literal["init", "track", "predictor"]
 
 
@@ -168,15 +168,14 @@ class OnlineRunner:
         self.timing = timing
         self.config = config or RunConfig()
         self.name = name
-        fr = Fraction(self.config.fps).limit_denominator(1_000_000)
-        self._num, self._den = fr.numerator, fr.denominator
+        self.grid = FrameGrid(self.config.fps)
 
     # frame f is shown at ceil(f / fps) ns; the newest frame at t is floor(t * fps)
     def frame_time_ns(self, f: int) -> int:
-        return -((-f * NS * self._den) // self._num)
+        return self.grid.frame_time_ns(f)
 
     def newest_frame(self, t_ns: int) -> int:
-        return (t_ns * self._num) // (NS * self._den)
+        return self.grid.newest_frame(t_ns)
 
     def run_sequence(self, seq: Sequence) -> RawSequence:
         cfg = self.config
@@ -208,15 +207,15 @@ class OnlineRunner:
             predictor.reset(init_box, 0, seq.image_size_px)
         n_fallback = n_invalid = 0
         last = 0
+        end_ns = self.grid.frame_time_ns(n)  # no frame is shown from here on
         while True:
-            f = self.newest_frame(self.timing.now_ns())
-            if f <= last:
-                f = last + 1
-                if f >= n:
-                    break
-                self.timing.wait_until_ns(self.frame_time_ns(f))
-            if f >= n:
+            now = self.timing.now_ns()
+            pick = pick_newest(self.grid.times_ns(last + 1, n), now, end=end_ns)
+            if pick is None:
                 break
+            f = last + 1 + pick.index
+            if pick.t_start > now:  # faster than the frame rate: wait for the next frame
+                self.timing.wait_until_ns(pick.t_start)
             frame = image(f)
             if tell:
                 tracker.set_frame_index(f)
