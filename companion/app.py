@@ -212,11 +212,11 @@ def _loggable(box: Box) -> bool:
 
 
 def forecast_count(latency_s: float, fps: float) -> int:
-    """How many frames a result's logged forecasts cover: through the frame shown when the next
-    result arrives, if that takes as long as this one (+1 for the current frame), at least 3."""
-    if not (math.isfinite(latency_s) and latency_s >= 0):
-        return 3
-    return max(3, math.ceil(latency_s * fps - 1e-6) + 2)
+    """How many frames a result's logged forecasts cover: :func:`pvtpp.schedule.forecast_horizon`
+    (the bench runner's rule) for a latency of ``latency_s`` at ``fps``."""
+    from pvtpp.schedule import forecast_horizon
+
+    return forecast_horizon(latency_s * fps)
 
 
 class Companion:

@@ -1,12 +1,16 @@
 """The latest-frame rule, one implementation for the bench runner and the companion pipeline.
 
-*The tracker takes the newest frame when it becomes free; the frames it missed are skipped.*
+*The tracker takes the newest frame when it becomes free; the frames it missed are skipped;
+after each result, forecasts are made for the frames up to the horizon.*
 
 :func:`pick_newest` applies the rule to the frames not yet processed (their capture times, in
 capture order): the tracker starts at ``max(free_at, first capture)`` -- when it is free and a frame
 exists -- and takes the newest frame captured by then; the older ones are skipped. The bench runner
 (:class:`pvtpp.bench.runner.OnlineRunner`, integer ns on a :class:`FrameGrid`) and the companion
 (:class:`companion.pipeline.TrackingPipeline`, clock seconds of the frames that arrived) both call it.
+
+:func:`forecast_horizon` is how many frames the forecasts made after one result cover, and
+:func:`forecast_targets` which ones; the bench runner and the companion's flight log both use them.
 
 :class:`FrameGrid` is world time in exact integer nanoseconds: frame ``f`` is shown at
 ``ceil(f / fps)`` s, and the newest frame at ``t`` is ``floor(t * fps)``.
@@ -15,14 +19,25 @@ exists -- and takes the newest frame captured by then; the older ones are skippe
 from __future__ import annotations
 
 import bisect
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Generic, TypeVar
 
-__all__ = ["NS", "FrameGrid", "Pick", "pick_newest"]
+__all__ = [
+    "MIN_FORECAST_FRAMES",
+    "NS",
+    "FrameGrid",
+    "Pick",
+    "forecast_horizon",
+    "forecast_targets",
+    "pick_newest",
+]
 
 NS = 1_000_000_000
+#: fewest frames the forecasts after one tracker result cover
+MIN_FORECAST_FRAMES = 3
 
 T = TypeVar("T", int, float)
 
@@ -104,3 +119,36 @@ def pick_newest(
         return None
     limit = t_start if tolerance is None else t_start + tolerance
     return Pick(bisect.bisect_right(capture_times, limit) - 1, t_start)
+
+
+def forecast_horizon(latency_frames: float, max_frames: int | None = None) -> int:
+    """How many frames the forecasts made after one tracker result cover.
+
+    Through the frame shown when the next result arrives if it takes as long as this one
+    (``latency_frames``: this result's latency in frames, predictor cost included), +1 for the
+    current frame: ``ceil(latency_frames) + 2``, at least :data:`MIN_FORECAST_FRAMES`, at most
+    ``max_frames`` when given. A latency that is not finite or negative gives the minimum.
+    """
+    if math.isfinite(latency_frames) and latency_frames >= 0:
+        n = max(MIN_FORECAST_FRAMES, math.ceil(latency_frames - 1e-6) + 2)
+    else:
+        n = MIN_FORECAST_FRAMES
+    return n if max_frames is None else min(n, max_frames)
+
+
+def forecast_targets(
+    processed_frame: int,
+    first_frame: int,
+    latency_frames: float,
+    *,
+    max_frames: int | None = None,
+    last_frame: int | None = None,
+) -> list[int]:
+    """The frames to forecast after the result for ``processed_frame``: from ``first_frame`` (the
+    frame shown when the forecasts are ready; never the processed frame or an older one), for
+    :func:`forecast_horizon` frames, not past ``last_frame`` (a sequence's end) when given."""
+    lo = max(processed_frame + 1, first_frame)
+    hi = lo + forecast_horizon(latency_frames, max_frames) - 1
+    if last_frame is not None:
+        hi = min(hi, last_frame)
+    return list(range(lo, hi + 1))

@@ -5,7 +5,8 @@ box). Whenever the tracker is free it takes the newest frame shown and skips the
 (:func:`pvtpp.schedule.pick_newest`, the rule the companion's pipeline uses too); a tracker
 faster than the frame rate waits for the next frame (the official simulated loop hangs in
 that case; this one does not). With a predictor, after every tracker output the predictor is
-updated and forecasts the frames up to the expected next output; its compute time sits on the same
+updated and forecasts the frames up to the expected next output (:func:`pvtpp.schedule.forecast_targets`,
+the companion's rule too); its compute time sits on the same
 timeline (serially, as onboard), so the next frame is grabbed only after it finishes. Forecasts a
 predictor returns with ``source=TRACKER`` (it could not bridge the gap) are not stored: the pairing
 falls back to the raw outputs there (their number is in the raw file's ``meta``).
@@ -40,7 +41,7 @@ from pvtpp.bench.rawio import RawSequence, write_official_pickle, write_raw_json
 from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
 from pvtpp.predictors.base import Predictor
-from pvtpp.schedule import NS, FrameGrid, pick_newest
+from pvtpp.schedule import NS, FrameGrid, forecast_targets, pick_newest
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
@@ -280,12 +281,15 @@ class OnlineRunner:
         )
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:
-        """Frames worth forecasting: from the first whose σ=1 deadline is after the forecasts are
-        ready, to the frame the next tracker output is expected for."""
-        lo = max(f + 1, self.newest_frame(t_avail_ns))
-        span = self.newest_frame(step_ns) + 2
-        hi = min(lo + min(span, self.config.max_forecast_frames) - 1, n - 1)
-        return list(range(lo, hi + 1))
+        """Frames worth forecasting (:func:`pvtpp.schedule.forecast_targets`): from the first whose
+        σ=1 deadline is after the forecasts are ready, for as many frames as this step took + 2."""
+        return forecast_targets(
+            f,
+            self.newest_frame(t_avail_ns),
+            step_ns * self.config.fps / NS,
+            max_frames=self.config.max_forecast_frames,
+            last_frame=n - 1,
+        )
 
 
 def run_dataset(

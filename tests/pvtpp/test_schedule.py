@@ -30,3 +30,16 @@ def test_frame_grid_is_exact_in_integer_ns():
     # picking on the grid: free at 70 ms, frames 1..9 pending -> frame 2
     p = pick_newest(g.times_ns(1, 10), 70_000_000)
     assert 1 + p.index == 2 and p.t_start == 70_000_000
+
+
+def test_one_forecast_horizon_for_the_bench_and_the_flight():
+    from pvtpp.schedule import forecast_horizon, forecast_targets
+
+    # through the frame shown when the next result arrives (+1 for the current one), at least 3
+    assert forecast_horizon(1.35) == 4 and forecast_horizon(4.98) == 7 and forecast_horizon(2.0) == 4
+    assert forecast_horizon(0.0) == 3 and forecast_horizon(float("nan")) == 3
+    assert forecast_horizon(4.98, max_frames=5) == 5
+    # from the frame shown when the forecasts are ready, never the processed frame
+    assert forecast_targets(10, 12, 1.35) == [12, 13, 14, 15]
+    assert forecast_targets(10, 10, 0.2) == [11, 12, 13]
+    assert forecast_targets(10, 12, 1.35, last_frame=13) == [12, 13]
