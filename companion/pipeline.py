@@ -96,19 +96,18 @@ class ProfileLatency:
 
 
 def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
-    """``"measured"`` -> None (measure on the clock); ``"45ms"`` -> a fixed 45 ms; anything else
-    goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
-    ``xavier-siamrpn-mobile``, a profile YAML, or ``fixed:<ms>``), sampled with ``seed``."""
+    """``"measured"`` -> None (measure on the clock); a fixed latency (``"45ms"``, also spelled
+    ``"fixed:45"``: :func:`pvtpp.bench.latency.parse_fixed_ms`) -> :class:`FixedLatency`; anything
+    else goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
+    ``xavier-siamrpn-mobile``, or a profile YAML), sampled with ``seed``."""
+    from pvtpp.bench.latency import parse_fixed_ms, resolve_profile
+
     s = spec.strip()
     if s == "measured":
         return None
-    if s.endswith("ms") and not s.startswith("fixed:"):
-        try:
-            return FixedLatency(float(s[:-2]) / 1000.0)
-        except ValueError:
-            pass
-    from pvtpp.bench.latency import resolve_profile
-
+    ms = parse_fixed_ms(s)
+    if ms is not None:
+        return FixedLatency(ms / 1000.0)
     return ProfileLatency(resolve_profile(s), seed)
 
 

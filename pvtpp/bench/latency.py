@@ -31,6 +31,7 @@ __all__ = [
     "LatencySampler",
     "LatencySpec",
     "load_profile",
+    "parse_fixed_ms",
     "profile_from_runtime",
     "resolve_profile",
     "save_profile",
@@ -189,16 +190,37 @@ def profile_from_runtime(
     )
 
 
+def parse_fixed_ms(spec: str) -> float | None:
+    """The one syntax for a fixed latency: its milliseconds, or None when ``spec`` is not one.
+
+    ``<ms>ms`` (``45ms``, ``12.5ms``) is the documented form (the companion's ``tracking.latency``,
+    the missions' ``--latency`` sweeps); ``fixed:<ms>`` (``fixed:45``) means the same and stays
+    accepted because the benchmark docs and command lines use it. Anything else (a profile id such
+    as ``fixed-10ms-v1``, a YAML file, ``trace:...``) is not a fixed latency: None. ``fixed:``
+    followed by no number is an error (ValueError naming the value). The value is not range-checked
+    here; the latency it builds is.
+    """
+    if spec.startswith("fixed:"):
+        try:
+            return float(spec.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(f"latency {spec!r}: expected fixed:<milliseconds>") from None
+    if spec.endswith("ms"):
+        try:
+            return float(spec[:-2])
+        except ValueError:
+            return None
+    return None
+
+
 def resolve_profile(name: str) -> LatencyProfile:
-    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, ``fixed:<ms>``, or
-    ``trace:<raw file>`` (the per-frame runtimes of an official pickle or a ``.jsonl`` raw file)."""
+    """A registered profile id (``xavier-siamrpn-mobile``), a YAML file, a fixed latency
+    (``45ms`` or ``fixed:45``, :func:`parse_fixed_ms`), or ``trace:<raw file>`` (the per-frame
+    runtimes of an official pickle or a ``.jsonl`` raw file)."""
     from pvtpp.registries import LATENCY_PROFILES
 
-    if name.startswith("fixed:"):
-        try:
-            ms = float(name.split(":", 1)[1])
-        except ValueError:
-            raise ValueError(f"latency {name!r}: expected fixed:<milliseconds>") from None
+    ms = parse_fixed_ms(name)
+    if ms is not None:
         return LatencyProfile(id=f"fixed-{ms:g}ms", track=LatencySpec.fixed(ms))
     if name.startswith("trace:"):
         from pvtpp.bench.rawio import read_raw

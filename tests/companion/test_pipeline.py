@@ -145,6 +145,7 @@ def test_resolve_latency():
     assert resolve_latency("measured") is None
     assert resolve_latency("45ms").sample_s(3) == pytest.approx(0.045)
     assert resolve_latency("fixed:12.5").sample_s(0) == pytest.approx(0.0125)
+    assert resolve_latency(" fixed:12.5 ") == resolve_latency("12.5ms") == FixedLatency(0.0125)
     with pytest.raises(KeyError, match="no-such-profile"):
         resolve_latency("no-such-profile")
 

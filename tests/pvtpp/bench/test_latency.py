@@ -61,7 +61,18 @@ def test_yaml_round_trip_and_unknown_key(tmp_path):
 
 
 def test_fixed_shorthand_and_bad_specs():
+    from pvtpp.bench.latency import parse_fixed_ms
+
     assert resolve_profile("fixed:12").sampler().track_s() == pytest.approx(0.012)
+    # one syntax, two spellings: 45ms (documented) and fixed:45
+    assert resolve_profile("12ms").sampler().track_s() == pytest.approx(0.012)
+    assert parse_fixed_ms("45ms") == parse_fixed_ms("fixed:45") == 45.0
+    assert parse_fixed_ms("12.5ms") == 12.5
+    # profile ids (even ones ending in "ms"), files and traces are not fixed latencies
+    assert parse_fixed_ms("fixed-10ms-v1") is None and parse_fixed_ms("fixed-10ms") is None
+    assert parse_fixed_ms("xavier-siamrpn-mobile") is None and parse_fixed_ms("trace:a.pkl") is None
+    with pytest.raises(ValueError, match="fixed:<milliseconds>"):
+        parse_fixed_ms("fixed:soon")
     with pytest.raises(ValueError, match="trace_ms"):
         LatencySpec.trace([1.0, float("nan")])
     with pytest.raises(ValueError):
