@@ -1,42 +1,22 @@
 """The project's registries. Each sub-package registers its entries here by id -> "module:attr".
 
-Entries are imported lazily; registering costs nothing at start-up.
+Entries are imported lazily; registering costs nothing at start-up. Each registry's entries are one
+table of ``(id, target, description)`` rows. The learned predictor kinds are one
+:class:`~pvtpp.predictors.kinds.LearnedKind` each (:func:`register_learned_kind`), which also
+registers their predictor id.
 """
 
 from __future__ import annotations
 
+from pvtpp.predictors.kinds import LearnedKind
 from pvtpp.registry import Registry
 
 TRACKERS = Registry("tracker")
 PREDICTORS = Registry("predictor")
 DATASETS = Registry("dataset")
 LATENCY_PROFILES = Registry("latency profile")
-
-# ----- trackers (pvtpp.trackers; build with pvtpp.load_tracker(id, checkpoint=...)) ---------------
-TRACKERS.register(
-    "siamrpn-mobilev2-v1",
-    "pvtpp.trackers.siamrpn:SiamRPNTracker.mobilev2",
-    "SiamRPN++ MobileNetV2 (pysot siamrpn_mobilev2_l234_dwxcorr; pass checkpoint=model.pth)",
-)
-TRACKERS.register(
-    "siamrpn-r50-v1",
-    "pvtpp.trackers.siamrpn:SiamRPNTracker.r50",
-    "SiamRPN++ ResNet-50 (pysot siamrpn_r50_l234_dwxcorr; pass checkpoint=model.pth)",
-)
-TRACKERS.register(
-    "siamrpn-tiny-v1",
-    "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
-    "project-trained slim SiamRPN++ (shipped weights; the default tracker)",
-)
-TRACKERS.register(
-    "default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"
-)
-TRACKERS.register("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)")
-TRACKERS.register("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)")
-TRACKERS.register("opencv-csrt-v1", "pvtpp.trackers.opencv:csrt", "OpenCV TrackerCSRT (needs opencv-contrib)")
-TRACKERS.register(
-    "opencv-mosse-v1", "pvtpp.trackers.opencv:mosse", "OpenCV legacy TrackerMOSSE (needs opencv-contrib)"
-)
+#: kind ("motion", "visual", "joint") -> what loading, training and the registry need to know
+LEARNED_KINDS: dict[str, LearnedKind] = {}
 
 ALL = {
     "trackers": TRACKERS,
@@ -45,61 +25,167 @@ ALL = {
     "latency-profiles": LATENCY_PROFILES,
 }
 
-# ----- trackers: gt-noise oracle (bench) --------------------------------------------------------
-TRACKERS.register(
-    "gt-noise-v1",
-    "pvtpp.trackers.gt_noise:GtNoiseTracker",
-    "oracle: ground truth + seeded noise, drift, scale error, dropouts (takes the GT in its constructor)",
+
+def _register_all(registry: Registry, rows: list[tuple[str, str, str]]) -> None:
+    for id, target, description in rows:
+        registry.register(id, target, description)
+
+
+def register_learned_kind(spec: LearnedKind) -> LearnedKind:
+    """Register a learned predictor kind and its predictor id."""
+    if spec.kind in LEARNED_KINDS and LEARNED_KINDS[spec.kind] != spec:
+        raise ValueError(f"learned predictor kind {spec.kind!r} is already registered")
+    PREDICTORS.register(spec.predictor_id, spec.predictor, spec.description)
+    LEARNED_KINDS[spec.kind] = spec
+    return spec
+
+
+def learned_kind(kind: str) -> LearnedKind:
+    """The registered kind; a ValueError names the known ones."""
+    try:
+        return LEARNED_KINDS[kind]
+    except KeyError:
+        raise ValueError(
+            f"unknown predictor network kind {kind!r} (known: {', '.join(LEARNED_KINDS)})"
+        ) from None
+
+
+# ----- trackers (pvtpp.trackers; build with pvtpp.load_tracker(id, checkpoint=...)) ---------------
+_register_all(
+    TRACKERS,
+    [
+        (
+            "siamrpn-mobilev2-v1",
+            "pvtpp.trackers.siamrpn:SiamRPNTracker.mobilev2",
+            "SiamRPN++ MobileNetV2 (pysot siamrpn_mobilev2_l234_dwxcorr; pass checkpoint=model.pth)",
+        ),
+        (
+            "siamrpn-r50-v1",
+            "pvtpp.trackers.siamrpn:SiamRPNTracker.r50",
+            "SiamRPN++ ResNet-50 (pysot siamrpn_r50_l234_dwxcorr; pass checkpoint=model.pth)",
+        ),
+        (
+            "siamrpn-tiny-v1",
+            "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
+            "project-trained slim SiamRPN++ (shipped weights; the default tracker)",
+        ),
+        ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
+        ("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)"),
+        ("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)"),
+        ("opencv-csrt-v1", "pvtpp.trackers.opencv:csrt", "OpenCV TrackerCSRT (needs opencv-contrib)"),
+        (
+            "opencv-mosse-v1",
+            "pvtpp.trackers.opencv:mosse",
+            "OpenCV legacy TrackerMOSSE (needs opencv-contrib)",
+        ),
+        # the gt-noise oracle (bench)
+        (
+            "gt-noise-v1",
+            "pvtpp.trackers.gt_noise:GtNoiseTracker",
+            "oracle: ground truth + seeded noise, drift, scale error, dropouts (takes the GT in its constructor)",
+        ),
+    ],
 )
 
 # ----- datasets (bench) -------------------------------------------------------------------------
-DATASETS.register("uav123-v1", "pvtpp.data.uav:load_uav123", "UAV123 annotations (loader: root -> Dataset)")
-DATASETS.register("uav20l-v1", "pvtpp.data.uav:load_uav20l", "UAV20L annotations (loader: root -> Dataset)")
-DATASETS.register("dtb70-v1", "pvtpp.data.dtb:load_dtb70", "DTB70 annotations (loader: root -> Dataset)")
-DATASETS.register(
-    "uavdt-v1", "pvtpp.data.uavdt:load_uavdt", "UAVDT SOT annotations (loader: root -> Dataset)"
-)
-DATASETS.register(
-    "folder-v1", "pvtpp.data.folder:load_folder", "plain folder of <video>.txt (loader: root -> Dataset)"
-)
-DATASETS.register(
-    "synthetic-v1",
-    "pvtpp.data.synthetic:make_synthetic",
-    "seeded synthetic trajectories (make(**config) -> Dataset)",
+_register_all(
+    DATASETS,
+    [
+        ("uav123-v1", "pvtpp.data.uav:load_uav123", "UAV123 annotations (loader: root -> Dataset)"),
+        ("uav20l-v1", "pvtpp.data.uav:load_uav20l", "UAV20L annotations (loader: root -> Dataset)"),
+        ("dtb70-v1", "pvtpp.data.dtb:load_dtb70", "DTB70 annotations (loader: root -> Dataset)"),
+        ("uavdt-v1", "pvtpp.data.uavdt:load_uavdt", "UAVDT SOT annotations (loader: root -> Dataset)"),
+        (
+            "folder-v1",
+            "pvtpp.data.folder:load_folder",
+            "plain folder of <video>.txt (loader: root -> Dataset)",
+        ),
+        (
+            "synthetic-v1",
+            "pvtpp.data.synthetic:make_synthetic",
+            "seeded synthetic trajectories (make(**config) -> Dataset)",
+        ),
+    ],
 )
 
 # ----- latency profiles (bench) -----------------------------------------------------------------
-LATENCY_PROFILES.register(
-    "xavier-siamrpn-mobile-v1",
-    "pvtpp.bench.latency:XAVIER_SIAMRPN_MOBILE",
-    "Jetson AGX Xavier, SiamRPN++ Mobile ~45 ms",
-)
-LATENCY_PROFILES.register(
-    "xavier-siammask-v1", "pvtpp.bench.latency:XAVIER_SIAMMASK", "Jetson AGX Xavier, SiamMask ~71 ms"
-)
-LATENCY_PROFILES.register(
-    "xavier-siamrpn-r50-v1",
-    "pvtpp.bench.latency:XAVIER_SIAMRPN_R50",
-    "Jetson AGX Xavier, SiamRPN++ ResNet50 ~166 ms",
-)
-LATENCY_PROFILES.register("ideal-v1", "pvtpp.bench.latency:IDEAL", "zero latency (offline upper bound)")
-LATENCY_PROFILES.register(
-    "fixed-10ms-v1", "pvtpp.bench.latency:FAST_10MS", "10 ms per frame (faster than 30 fps)"
+_register_all(
+    LATENCY_PROFILES,
+    [
+        (
+            "xavier-siamrpn-mobile-v1",
+            "pvtpp.bench.latency:XAVIER_SIAMRPN_MOBILE",
+            "Jetson AGX Xavier, SiamRPN++ Mobile ~45 ms",
+        ),
+        ("xavier-siammask-v1", "pvtpp.bench.latency:XAVIER_SIAMMASK", "Jetson AGX Xavier, SiamMask ~71 ms"),
+        (
+            "xavier-siamrpn-r50-v1",
+            "pvtpp.bench.latency:XAVIER_SIAMRPN_R50",
+            "Jetson AGX Xavier, SiamRPN++ ResNet50 ~166 ms",
+        ),
+        ("ideal-v1", "pvtpp.bench.latency:IDEAL", "zero latency (offline upper bound)"),
+        ("fixed-10ms-v1", "pvtpp.bench.latency:FAST_10MS", "10 ms per frame (faster than 30 fps)"),
+    ],
 )
 
 # ----- predictors (pvtpp/predictors) ----------------------------------------------------------------
-PREDICTORS.register("none", "pvtpp.predictors.none:NoPredictor", "no compensation: the latest tracker box")
-PREDICTORS.register(
-    "kf", "pvtpp.predictors.kalman:KalmanPredictor", "constant-velocity Kalman filter (sAP toolkit)"
+_register_all(
+    PREDICTORS,
+    [
+        ("none", "pvtpp.predictors.none:NoPredictor", "no compensation: the latest tracker box"),
+        ("kf", "pvtpp.predictors.kalman:KalmanPredictor", "constant-velocity Kalman filter (sAP toolkit)"),
+        (
+            "pvt-dual-kf",
+            "pvtpp.predictors.kalman:DualKalmanPredictor",
+            "PVT 2021 dual KF (pre- and post-forecaster)",
+        ),
+        (
+            "kf-learned",
+            "pvtpp.predictors.kalman:LearnedKalmanPredictor",
+            "KF with learned noise matrices (KF†)",
+        ),
+    ],
 )
-PREDICTORS.register(
-    "pvt-dual-kf",
-    "pvtpp.predictors.kalman:DualKalmanPredictor",
-    "PVT 2021 dual KF (pre- and post-forecaster)",
+
+# ----- learned predictors: one registration per kind ------------------------------------------------
+_MOTION_ARGS = ("hidden_1", "hidden_2", "hidden_3", "num_input", "num_output")
+_VISUAL_ARGS = ("dwconv_k", "dwconv_id", "dwconv_hd", "hidden_2", "hidden_3", "num_input", "num_output")
+register_learned_kind(
+    LearnedKind(
+        kind="motion",
+        predictor_id="pvtpp-m",
+        predictor="pvtpp.predictors.learned:MotionPredictor",
+        network="pvtpp.models.predictors:MotionPredictorNet",
+        actor="pvtpp.train.actors:MotionActor",
+        signature_key="temporal.0.weight",
+        net_args=_MOTION_ARGS,
+        description="PVT++ motion predictor P_M",
+    )
 )
-PREDICTORS.register(
-    "kf-learned", "pvtpp.predictors.kalman:LearnedKalmanPredictor", "KF with learned noise matrices (KF†)"
+register_learned_kind(
+    LearnedKind(
+        kind="visual",
+        predictor_id="pvtpp-v",
+        predictor="pvtpp.predictors.learned:VisualPredictor",
+        network="pvtpp.models.predictors:VisualPredictorNet",
+        actor="pvtpp.train.actors:VisualActor",
+        signature_key="interact.0.weight",
+        net_args=_VISUAL_ARGS,
+        uses_visual_features=True,
+        description="PVT++ visual predictor P_V",
+    )
 )
-PREDICTORS.register("pvtpp-m", "pvtpp.predictors.learned:MotionPredictor", "PVT++ motion predictor P_M")
-PREDICTORS.register("pvtpp-v", "pvtpp.predictors.learned:VisualPredictor", "PVT++ visual predictor P_V")
-PREDICTORS.register("pvtpp-mv", "pvtpp.predictors.learned:JointPredictor", "PVT++ joint predictor P_MV")
+register_learned_kind(
+    LearnedKind(
+        kind="joint",
+        predictor_id="pvtpp-mv",
+        predictor="pvtpp.predictors.learned:JointPredictor",
+        network="pvtpp.models.predictors:JointPredictorNet",
+        actor="pvtpp.train.actors:JointActor",
+        signature_key="interact_m.0.weight",
+        net_args=(*_VISUAL_ARGS, "hidden_1"),
+        uses_visual_features=True,
+        pad="zeros",
+        description="PVT++ joint predictor P_MV",
+    )
+)

@@ -106,6 +106,18 @@ def _decode(cue: torch.Tensor, heads: nn.ModuleList, decoder: nn.Sequential) -> 
     return decoder(torch.einsum("bi,noi->bno", cue, weight) + bias)
 
 
+def _heads(state: dict, prefix: str) -> int:
+    """How many per-offset heads ``prefix.<i>.weight`` a state dict holds."""
+    return len({k.split(".")[1] for k in state if k.startswith(prefix + ".") and k.endswith(".weight")})
+
+
+def _dim(state: dict, key: str, dim: int) -> int:
+    """A tensor's size along ``dim``; KeyError naming ``key`` when the state lacks it."""
+    if key not in state:
+        raise KeyError(key)
+    return int(state[key].shape[dim])
+
+
 def _check(name: str, x: torch.Tensor, dims: int) -> None:
     if x.dim() != dims:
         raise ValueError(f"{name}: expected a {dims}-D tensor, got shape {tuple(x.shape)}")
@@ -137,6 +149,16 @@ class MotionPredictorNet(nn.Module):
         self.out_decode = _decoder(hidden_3)
         _init_weights(self, zero_conv1d_bias=True)
 
+    @classmethod
+    def sizes_from_state(cls, state: dict) -> dict[str, int]:
+        """The constructor arguments that fit an (official or project) ``state_dict``."""
+        return {
+            "hidden_1": _dim(state, "input_encode.0.weight", 0),
+            "hidden_2": _dim(state, "mid_hidden.0.weight", 0),
+            "hidden_3": _dim(state, "head.weight", 0),
+            "num_output": _heads(state, "pred_head"),
+        }
+
     def forward(self, motion: torch.Tensor) -> torch.Tensor:
         _check("motion", motion, 3)
         x = self.input_encode(motion)  # B×k×h1
@@ -144,13 +166,39 @@ class MotionPredictorNet(nn.Module):
         return _decode(self.mid_hidden(cue), self.pred_head, self.out_decode)
 
 
-class _VisualEncoder(nn.Module):
-    """Shared by P_V and P_MV: depth-wise correlation of template and search features."""
+def _interact_3d(hid: int) -> nn.Sequential:
+    return nn.Sequential(nn.Conv3d(hid, hid, (3, 3, 3), padding=(1, 1, 1)), nn.BatchNorm3d(hid), nn.ReLU())
 
-    conv_kernel: nn.Sequential
-    conv_search: nn.Sequential
-    hidden_conv: nn.Sequential
+
+class _VisualEncoder(nn.Module):
+    """Shared by P_V and P_MV: depth-wise correlation of template and search features.
+
+    Builds the official first modules of both layouts (``conv_kernel``, ``conv_search``,
+    ``hidden_conv``, in that order); the subclass adds its own, then ``pred_loc_head``.
+    """
+
     pred_loc_head: nn.Sequential
+
+    def __init__(
+        self, dwconv_k: int, dwconv_id: int, dwconv_hd: int, num_input: int, num_output: int
+    ) -> None:
+        super().__init__()
+        self.num_input = num_input
+        self.num_output = num_output
+        self.conv_kernel = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.conv_search = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
+        self.hidden_conv = _pointwise(dwconv_hd)
+
+    @staticmethod
+    def _visual_sizes(state: dict, heads: str) -> dict[str, int]:
+        return {
+            "dwconv_k": _dim(state, "conv_kernel.0.weight", 2),
+            "dwconv_id": _dim(state, "conv_kernel.0.weight", 1),
+            "dwconv_hd": _dim(state, "conv_kernel.0.weight", 0),
+            "hidden_2": _dim(state, "mid_hidden_v.0.weight", 0),
+            "hidden_3": _dim(state, "head.weight", 0),
+            "num_output": _heads(state, heads),
+        }
 
     def similarity(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
         """template B×C×7×7, search B×k×C×31×31 -> B×c×k×25×25 (channels, time, H, W)."""
@@ -185,23 +233,19 @@ class VisualPredictorNet(_VisualEncoder):
         num_input: int = 3,
         num_output: int = 3,
     ) -> None:
-        super().__init__()
-        self.num_input = num_input
-        self.num_output = num_output
-        self.conv_kernel = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
-        self.conv_search = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
-        self.hidden_conv = _pointwise(dwconv_hd)
-        self.interact = nn.Sequential(
-            nn.Conv3d(dwconv_hd, dwconv_hd, (3, 3, 3), padding=(1, 1, 1)),
-            nn.BatchNorm3d(dwconv_hd),
-            nn.ReLU(),
-        )
+        super().__init__(dwconv_k, dwconv_id, dwconv_hd, num_input, num_output)
+        self.interact = _interact_3d(dwconv_hd)
         self.mid_hidden_v = _mid(dwconv_hd, hidden_2)
         self.head = nn.Linear(hidden_2, hidden_3)
         self.pred_head_v = _clones(self.head, num_output)
         self.out_decode_v = _decoder(hidden_3)
         self.pred_loc_head = _loc_head(dwconv_hd)
         _init_weights(self, zero_conv1d_bias=False)
+
+    @classmethod
+    def sizes_from_state(cls, state: dict) -> dict[str, int]:
+        """The constructor arguments that fit an (official or project) ``state_dict``."""
+        return cls._visual_sizes(state, "pred_head_v")
 
     def forward(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
         cue = self.interact(self.similarity(template, search)).mean(dim=(2, 3, 4))
@@ -226,23 +270,14 @@ class JointPredictorNet(_VisualEncoder):
         num_input: int = 3,
         num_output: int = 3,
     ) -> None:
-        super().__init__()
-        self.num_input = num_input
-        self.num_output = num_output
-        self.conv_kernel = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
-        self.conv_search = _visual_encoder(dwconv_id, dwconv_hd, dwconv_k)
-        self.hidden_conv = _pointwise(dwconv_hd)
+        super().__init__(dwconv_k, dwconv_id, dwconv_hd, num_input, num_output)
         self.input_encode = nn.Sequential(
             nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU()
         )
         self.interact_m = nn.Sequential(
             nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU()
         )
-        self.interact_v = nn.Sequential(
-            nn.Conv3d(dwconv_hd, dwconv_hd, (3, 3, 3), padding=(1, 1, 1)),
-            nn.BatchNorm3d(dwconv_hd),
-            nn.ReLU(),
-        )
+        self.interact_v = _interact_3d(dwconv_hd)
         self.mid_hidden_m = _mid(hidden_1, hidden_2)
         self.mid_hidden_v = _mid(dwconv_hd, hidden_2)
         self.mid_hidden_mv = _mid(hidden_1 + dwconv_hd, hidden_2)
@@ -255,6 +290,14 @@ class JointPredictorNet(_VisualEncoder):
         self.out_decode_mv = _decoder(hidden_3)
         self.pred_loc_head = _loc_head(dwconv_hd)
         _init_weights(self, zero_conv1d_bias=False)
+
+    @classmethod
+    def sizes_from_state(cls, state: dict) -> dict[str, int]:
+        """The constructor arguments that fit an (official or project) ``state_dict``."""
+        return {
+            **cls._visual_sizes(state, "pred_head_v"),
+            "hidden_1": _dim(state, "input_encode.0.weight", 0),
+        }
 
     def _cues(
         self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor

@@ -1,6 +1,7 @@
 """The learned PVT++ predictors: ``pvtpp-m`` (motion), ``pvtpp-v`` (visual), ``pvtpp-mv`` (joint).
 
-Each wraps a network from :mod:`pvtpp.models.predictors` with the parts that live outside it:
+Each wraps a network from :mod:`pvtpp.models.predictors` (its kind registered in
+:mod:`pvtpp.registries`: network, checkpoint kind, training actor) with the parts that live outside it:
 the tracker history, the k × 8 motion input, the relative motion factor, the box conversion and
 the schedule (:class:`ScheduleConfig`). One forward pass gives the forecasts for offsets 1…N after
 the latest processed frame; fractional offsets (``predict_at_time``) interpolate linearly between
@@ -21,6 +22,7 @@ import numpy as np
 
 from pvtpp.predictors.base import Predictor
 from pvtpp.predictors.motion_factor import apply_motion, box_motion, motion_input
+from pvtpp.registries import learned_kind
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
@@ -123,7 +125,7 @@ class LearnedPredictor(Predictor):
         self.network = network.to(self.device).eval()
         self.num_heads = int(network.num_output)
         self.k = int(network.num_input)
-        self.schedule = schedule or ScheduleConfig(pad="zeros" if self.kind == "joint" else "replicate")
+        self.schedule = schedule or ScheduleConfig(pad=learned_kind(self.kind).pad)
         self._frames: deque[int] = deque(maxlen=self.k + 1)
         self._boxes: deque[np.ndarray] = deque(maxlen=self.k + 1)
         self._search: deque[Any] = deque(maxlen=self.k)
@@ -138,7 +140,7 @@ class LearnedPredictor(Predictor):
         return None
 
     def _build_default_network(self) -> Any:
-        raise NotImplementedError
+        return learned_kind(self.kind).network_class()()
 
     # ----- contract ------------------------------------------------------------------------------------
     def reset(
@@ -278,11 +280,6 @@ class MotionPredictor(LearnedPredictor):
     def _default_checkpoint(self) -> Path | None:
         return DEFAULT_MOTION_CHECKPOINT
 
-    def _build_default_network(self) -> Any:
-        from pvtpp.models.predictors import MotionPredictorNet
-
-        return MotionPredictorNet()
-
     def _raw_output(self, motion: Any) -> Any:
         return self.network(motion)
 
@@ -318,11 +315,6 @@ class VisualPredictor(LearnedPredictor):
     def _default_checkpoint(self) -> Path | None:
         return DEFAULT_VISUAL_CHECKPOINT if DEFAULT_VISUAL_CHECKPOINT.exists() else None
 
-    def _build_default_network(self) -> Any:
-        from pvtpp.models.predictors import VisualPredictorNet
-
-        return VisualPredictorNet()
-
     def _raw_output(self, motion: Any) -> Any:
         return self.network(self._template.unsqueeze(0), self._search_stack())
 
@@ -337,11 +329,6 @@ class JointPredictor(LearnedPredictor):
 
     def _default_checkpoint(self) -> Path | None:
         return DEFAULT_JOINT_CHECKPOINT if DEFAULT_JOINT_CHECKPOINT.exists() else None
-
-    def _build_default_network(self) -> Any:
-        from pvtpp.models.predictors import JointPredictorNet
-
-        return JointPredictorNet()
 
     def _raw_output(self, motion: Any) -> Any:
         return self.network(motion, self._template.unsqueeze(0), self._search_stack())

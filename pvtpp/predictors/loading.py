@@ -35,11 +35,13 @@ __all__ = [
 
 PROJECT_FORMAT = "pvtpp.predictor"
 KALMAN_FORMAT = "pvtpp.kalman"
-KINDS = ("motion", "visual", "joint")
-KIND_TO_ID = {"motion": "pvtpp-m", "visual": "pvtpp-v", "joint": "pvtpp-mv"}
 
-# a key that only that layout has
-_SIGNATURE = {"joint": "interact_m.0.weight", "visual": "interact.0.weight", "motion": "temporal.0.weight"}
+
+def _kinds() -> dict[str, Any]:
+    """The registered learned kinds (:func:`pvtpp.registries.register_learned_kind`)."""
+    from pvtpp.registries import LEARNED_KINDS
+
+    return LEARNED_KINDS
 
 
 class CheckpointError(ValueError):
@@ -57,20 +59,10 @@ class LoadedNetwork:
     source: str = "project"  # or "official"
 
 
-def _network_class(kind: str) -> Any:
-    from pvtpp.models import predictors as nets
-
-    return {
-        "motion": nets.MotionPredictorNet,
-        "visual": nets.VisualPredictorNet,
-        "joint": nets.JointPredictorNet,
-    }[kind]
-
-
 def build_network(kind: str, **kwargs: Any) -> Any:
-    if kind not in KINDS:
-        raise ValueError(f"unknown predictor network kind {kind!r} (known: {', '.join(KINDS)})")
-    return _network_class(kind)(**kwargs)
+    from pvtpp.registries import learned_kind
+
+    return learned_kind(kind).network_class()(**kwargs)
 
 
 def expected_keys(kind: str, **kwargs: Any) -> list[str]:
@@ -118,40 +110,11 @@ def extract_predictor_state(obj: Any, where: str = "checkpoint") -> dict[str, An
 
 
 def detect_layout(state: dict[str, Any]) -> str | None:
-    for kind in ("joint", "visual", "motion"):
-        if _SIGNATURE[kind] in state:
-            return kind
+    """The kind whose signature key ``state`` holds (the kinds registered last are tried first)."""
+    for spec in reversed(_kinds().values()):
+        if spec.signature_key in state:
+            return spec.kind
     return None
-
-
-def _count(state: dict[str, Any], prefix: str) -> int:
-    return len({k.split(".")[1] for k in state if k.startswith(prefix + ".") and k.endswith(".weight")})
-
-
-def _infer_kwargs(kind: str, s: dict[str, Any]) -> dict[str, int]:
-    def shape(key: str, dim: int) -> int:
-        if key not in s:
-            raise KeyError(key)
-        return int(s[key].shape[dim])
-
-    if kind == "motion":
-        return {
-            "hidden_1": shape("input_encode.0.weight", 0),
-            "hidden_2": shape("mid_hidden.0.weight", 0),
-            "hidden_3": shape("head.weight", 0),
-            "num_output": _count(s, "pred_head"),
-        }
-    vis = {
-        "dwconv_k": shape("conv_kernel.0.weight", 2),
-        "dwconv_id": shape("conv_kernel.0.weight", 1),
-        "dwconv_hd": shape("conv_kernel.0.weight", 0),
-        "hidden_2": shape("mid_hidden_v.0.weight", 0),
-        "hidden_3": shape("head.weight", 0),
-        "num_output": _count(s, "pred_head_v"),
-    }
-    if kind == "joint":
-        vis["hidden_1"] = shape("input_encode.0.weight", 0)
-    return vis
 
 
 def _key_report(kind: str, state: dict[str, Any], kwargs: dict | None = None) -> str:
@@ -166,17 +129,19 @@ def network_from_state(
     state: dict[str, Any], where: str, kind: str | None = None, kwargs: dict | None = None
 ):
     """Build the network matching ``state`` and load it strictly; errors list the key differences."""
+    from pvtpp.registries import learned_kind
+
     detected = detect_layout(state)
     if kind is None:
         kind = detected
     if kind is None:
-        reports = "; ".join(_key_report(k, state) for k in KINDS)
-        raise CheckpointError(f"{where}: matches no predictor layout (motion, visual, joint): {reports}")
+        reports = "; ".join(_key_report(k, state) for k in _kinds())
+        raise CheckpointError(f"{where}: matches no predictor layout ({', '.join(_kinds())}): {reports}")
     if detected is not None and detected != kind:
         raise CheckpointError(f"{where}: holds a {detected} predictor, expected {kind}")
     if kwargs is None:
         try:
-            kwargs = _infer_kwargs(kind, state)
+            kwargs = learned_kind(kind).network_class().sizes_from_state(state)
         except KeyError as exc:
             raise CheckpointError(
                 f"{where}: {_key_report(kind, state)} (cannot size the network: {exc})"
@@ -210,7 +175,7 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
         from pvtpp.predictors.learned import ScheduleConfig
 
         kind = obj.get("kind")
-        if kind not in KINDS:
+        if kind not in _kinds():
             raise CheckpointError(f"{where}: unknown network kind {kind!r}")
         kwargs = dict(obj.get("net", {}))
         state = extract_predictor_state(obj, where)
@@ -270,13 +235,12 @@ def load_predictor(path_or_name: str | Path, **overrides: Any):
         raise CheckpointError(
             f"{text}: neither a checkpoint file nor a registered predictor (known: {', '.join(PREDICTORS.ids())})"
         )
-    obj_kind = None
     probe = _torch_load(p)
     if isinstance(probe, dict) and probe.get("format") == KALMAN_FORMAT:
         return PREDICTORS.load("kf-learned")(checkpoint=p, **overrides)
     loaded = read_predictor_checkpoint(p)
     obj_kind = loaded.kind
-    cls = PREDICTORS.load(KIND_TO_ID[obj_kind])
+    cls = _kinds()[obj_kind].predictor_class()
     kwargs: dict[str, Any] = {"network": loaded.network, "motion_factor": loaded.motion_factor}
     if loaded.schedule is not None:
         kwargs["schedule"] = loaded.schedule

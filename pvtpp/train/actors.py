@@ -118,6 +118,13 @@ class _NetActor:
 
 
 class MotionActor(_NetActor):
+    @classmethod
+    def from_config(
+        cls, net: nn.Module, features: Any, loss: Any, motion_factor: bool, device: str | torch.device
+    ) -> MotionActor:
+        """The actor a training config asks for (``loss``: its LossConfig; no features)."""
+        return cls(net, motion_factor, device)
+
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         motion, scale, target = _tensors(batch, self.device)
         loss = l1_sum_mean(self._scaled(self.net(motion), scale), target)
@@ -125,6 +132,9 @@ class MotionActor(_NetActor):
 
 
 class VisualActor(_NetActor):
+    #: the loss weights when none are given (P_V: its own decoder only, and the auxiliary loss)
+    default_weights: LossWeights = LossWeights(motion=0.0, visual=1.0, joint=0.0)
+
     def __init__(
         self,
         net: nn.Module,
@@ -135,7 +145,21 @@ class VisualActor(_NetActor):
     ) -> None:
         super().__init__(net, motion_factor, device)
         self.features = features
-        self.weights = weights or LossWeights(motion=0.0, visual=1.0, joint=0.0)
+        self.weights = weights or self.default_weights
+
+    @classmethod
+    def from_config(
+        cls,
+        net: nn.Module,
+        features: FeatureSource,
+        loss: Any,
+        motion_factor: bool,
+        device: str | torch.device,
+    ) -> VisualActor:
+        """The actor a training config asks for (``loss``: its LossConfig): P_V's own decoder
+        only, with the configured auxiliary weight."""
+        weights = LossWeights(motion=0.0, visual=1.0, joint=0.0, auxiliary=loss.auxiliary)
+        return cls(net, features, weights, motion_factor, device)
 
     def _aux(self, template: torch.Tensor, search: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
         # the auxiliary branch estimates the latest input motion from the latest search feature
@@ -163,15 +187,20 @@ class VisualActor(_NetActor):
 
 
 class JointActor(VisualActor):
-    def __init__(
-        self,
+    default_weights = LossWeights()
+
+    @classmethod
+    def from_config(
+        cls,
         net: nn.Module,
         features: FeatureSource,
-        weights: LossWeights | None = None,
-        motion_factor: bool = True,
-        device: str | torch.device = "cpu",
-    ) -> None:
-        super().__init__(net, features, weights or LossWeights(), motion_factor, device)
+        loss: Any,
+        motion_factor: bool,
+        device: str | torch.device,
+    ) -> JointActor:
+        """The actor a training config asks for (``loss``: its LossConfig, all four weights)."""
+        weights = LossWeights(loss.motion, loss.visual, loss.joint, loss.auxiliary)
+        return cls(net, features, weights, motion_factor, device)
 
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         motion, scale, target = _tensors(batch, self.device)

@@ -8,6 +8,7 @@ from typing import Literal
 from pvtpp.train.trajectories import TrajectoryConfig
 
 __all__ = [
+    "KALMAN",
     "DataConfig",
     "LossConfig",
     "NetConfig",
@@ -18,11 +19,16 @@ __all__ = [
 ]
 
 
+#: ``net.kind`` of the learnable Kalman filter (KF†), the one trained model that is not a network
+KALMAN = "kalman"
+
+
 @dataclass(frozen=True)
 class NetConfig:
-    """Which model to train: a PVT++ network (``motion``, ``visual``, ``joint``) or the learnable KF."""
+    """Which model to train: a registered learned kind (``motion``, ``visual``, ``joint``: see
+    :mod:`pvtpp.predictors.kinds`) or the learnable KF (``kalman``)."""
 
-    kind: Literal["motion", "visual", "joint", "kalman"] = "motion"
+    kind: str = "motion"
     hidden_1: int = 64
     hidden_2: int = 32
     hidden_3: int = 32
@@ -33,15 +39,18 @@ class NetConfig:
     dwconv_hd: int = 64
     motion_factor: bool = True  # false: predict raw motion (the paper's ablation)
 
+    def __post_init__(self) -> None:
+        from pvtpp.registries import LEARNED_KINDS
+
+        if self.kind != KALMAN and self.kind not in LEARNED_KINDS:
+            known = ", ".join(repr(k) for k in (*LEARNED_KINDS, KALMAN))
+            raise ValueError(f"net.kind must be one of {known}, got {self.kind!r}")
+
     def network_kwargs(self) -> dict[str, int]:
-        common = {"hidden_2": self.hidden_2, "hidden_3": self.hidden_3}
-        common |= {"num_input": self.num_input, "num_output": self.num_output}
-        if self.kind == "motion":
-            return {"hidden_1": self.hidden_1, **common}
-        vis = {"dwconv_k": self.dwconv_k, "dwconv_id": self.dwconv_id, "dwconv_hd": self.dwconv_hd, **common}
-        if self.kind == "joint":
-            vis["hidden_1"] = self.hidden_1
-        return vis
+        """The network constructor's arguments (the kind's ``net_args``, in its order)."""
+        from pvtpp.registries import learned_kind
+
+        return {name: getattr(self, name) for name in learned_kind(self.kind).net_args}
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from pvtpp.config import to_dict
-from pvtpp.train.config import TrainConfig
+from pvtpp.train.config import KALMAN, TrainConfig
 
 __all__ = ["load_trajectories", "train"]
 
@@ -129,7 +129,7 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
     from pvtpp.train import actors
 
     n = cfg.net
-    if n.kind == "kalman":
+    if n.kind == KALMAN:
         model = actors.KalmanModule()
         return (
             model,
@@ -137,25 +137,23 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
             [{"params": list(model.parameters()), "lr": cfg.optim.lr}],
         )
     from pvtpp.predictors.loading import build_network
+    from pvtpp.registries import learned_kind
 
+    spec = learned_kind(n.kind)
     model = build_network(n.kind, **n.network_kwargs())
     if cfg.init_checkpoint:
         _warm_start(model, n.kind, cfg.init_checkpoint)
     model = model.to(device)
     groups: list[dict[str, Any]] = [{"params": list(model.parameters()), "lr": cfg.optim.lr}]
-    if n.kind == "motion":
-        return model, actors.MotionActor(model, n.motion_factor, device), groups
-    if cfg.features == "tracker":
-        feats = _tracker_features(cfg, device)
-    else:
-        feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
-    groups += feats.param_groups()
-    w = cfg.loss
-    if n.kind == "visual":
-        weights = actors.LossWeights(motion=0.0, visual=1.0, joint=0.0, auxiliary=w.auxiliary)
-        return model, actors.VisualActor(model, feats, weights, n.motion_factor, device), groups
-    weights = actors.LossWeights(w.motion, w.visual, w.joint, w.auxiliary)
-    return model, actors.JointActor(model, feats, weights, n.motion_factor, device), groups
+    feats = None
+    if spec.uses_visual_features:
+        if cfg.features == "tracker":
+            feats = _tracker_features(cfg, device)
+        else:
+            feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
+        groups += feats.param_groups()
+    actor = spec.actor_class().from_config(model, feats, cfg.loss, n.motion_factor, device)
+    return model, actor, groups
 
 
 def _tracker_parts(feats: Any) -> dict[str, Any]:
@@ -198,6 +196,7 @@ def train(
     import torch
 
     from pvtpp.predictors.loading import KALMAN_FORMAT, PROJECT_FORMAT, _torch_load
+    from pvtpp.registries import learned_kind
     from pvtpp.train.sampling import SamplingConfig, TemporalSampler
     from pvtpp.train.trainer import Trainer
 
@@ -244,7 +243,7 @@ def train(
             "optimizer": trainer.optimizer.state_dict(),
             "config": config,
         }
-        if cfg.net.kind == "kalman":
+        if cfg.net.kind == KALMAN:
             return {"format": KALMAN_FORMAT, **model.diagonals(), "state_dict": model.state_dict(), **common}
         sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
         feats = getattr(actor, "features", None)
@@ -258,7 +257,7 @@ def train(
             "kind": cfg.net.kind,
             "net": cfg.net.network_kwargs(),
             "motion_factor": cfg.net.motion_factor,
-            "schedule": {"pad": "zeros" if cfg.net.kind == "joint" else "replicate"},
+            "schedule": {"pad": learned_kind(cfg.net.kind).pad},
             "state_dict": sd,
             **common,
         }
@@ -268,7 +267,7 @@ def train(
         ckpt = _torch_load(out_path)
         if _without_epochs(ckpt.get("config")) != _without_epochs(config):
             raise ValueError(f"{out_path}: cannot resume: the checkpoint was written with a different config")
-        if cfg.net.kind == "kalman":
+        if cfg.net.kind == KALMAN:
             model.load_state_dict(ckpt["state_dict"])
         else:
             model.load_state_dict({k[len("predictor.") :]: v for k, v in ckpt["state_dict"].items()})
