@@ -29,6 +29,17 @@ class TrackerFeatures:
     search: Any | None
 
 
+def check_bgr_frame(frame: np.ndarray, where: str) -> None:
+    """Raise ValueError (naming ``where``) unless ``frame`` is an H x W x 3 uint8 BGR array."""
+    if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+        desc = (
+            f"{frame.dtype} array of shape {frame.shape}"
+            if isinstance(frame, np.ndarray)
+            else type(frame).__name__
+        )
+        raise ValueError(f"{where}: expected an H x W x 3 uint8 BGR frame, got {desc}")
+
+
 class Tracker(ABC):
     """Single-object tracker. Frames are H x W x 3 uint8 arrays in BGR order (OpenCV's)."""
 

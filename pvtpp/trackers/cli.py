@@ -18,7 +18,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     t = sub.add_parser(
         "train", help="train the default SiamRPN++-style tracker on synthetic aerial sequences"
     )
-    t.add_argument("--config", type=Path, help="YAML TrainConfig (pvtpp.trackers.training.TrainConfig)")
+    t.add_argument(
+        "--config", type=Path, help="YAML TrackerTrainConfig (pvtpp.trackers.training.TrackerTrainConfig)"
+    )
     t.add_argument(
         "--set",
         dest="overrides",
@@ -97,9 +99,9 @@ def _cmd_profile(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from pvtpp.clock import MonotonicClock
     from pvtpp.config import load_config
-    from pvtpp.trackers.training import TrainConfig, train
+    from pvtpp.trackers.training import TrackerTrainConfig, train
 
-    cfg = load_config(TrainConfig, args.config, args.overrides)
+    cfg = load_config(TrackerTrainConfig, args.config, args.overrides)
     res = train(cfg, args.out, MonotonicClock(), progress=not args.no_progress)
     print(
         f"wrote {res.checkpoint}: {res.steps_done} steps, final loss {res.final_loss:.4f}, {res.elapsed_s:.0f} s"

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pvtpp.trackers.base import Tracker
+from pvtpp.trackers.base import Tracker, check_bgr_frame
 from pvtpp.types import Box, TrackerOutput
 
 __all__ = ["OpenCVTracker", "TrackerUnavailableError", "available_kinds"]
@@ -79,7 +79,7 @@ class OpenCVTracker(Tracker):
         self._last: Box | None = None
 
     def init(self, frame: np.ndarray, box: Box) -> None:
-        _check(frame, f"opencv-{self.kind}.init")
+        check_bgr_frame(frame, f"opencv-{self.kind}.init")
         box = box.validated(f"opencv-{self.kind}.init box")
         self._impl = self._factory()
         rect = (
@@ -94,7 +94,7 @@ class OpenCVTracker(Tracker):
     def track(self, frame: np.ndarray) -> TrackerOutput:
         if self._impl is None or self._last is None:
             raise RuntimeError(f"opencv-{self.kind}.track called before init")
-        _check(frame, f"opencv-{self.kind}.track")
+        check_bgr_frame(frame, f"opencv-{self.kind}.track")
         ok, rect = self._impl.update(frame)
         if ok:
             x, y, w, h = (float(v) for v in rect)
@@ -110,16 +110,6 @@ class OpenCVTracker(Tracker):
                 return TrackerOutput(self._last, score)
         # lost: keep the last box, with score 0 (the contract needs a box every frame)
         return TrackerOutput(self._last, 0.0)
-
-
-def _check(frame: np.ndarray, where: str) -> None:
-    if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
-        desc = (
-            f"{frame.dtype} array of shape {frame.shape}"
-            if isinstance(frame, np.ndarray)
-            else type(frame).__name__
-        )
-        raise ValueError(f"{where}: expected an H x W x 3 uint8 BGR frame, got {desc}")
 
 
 def mil(checkpoint: object = None, **kw: Any) -> OpenCVTracker:

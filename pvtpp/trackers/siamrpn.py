@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pvtpp.trackers.base import Tracker, TrackerFeatures
+from pvtpp.trackers.base import Tracker, TrackerFeatures, check_bgr_frame
 from pvtpp.types import Box, TrackerOutput
 
 __all__ = ["SiamRPNTracker", "get_subwindow"]
@@ -71,13 +71,7 @@ def get_subwindow(
 
 
 def _check_frame(frame: np.ndarray, where: str) -> None:
-    if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
-        desc = (
-            f"{frame.dtype} array of shape {frame.shape}"
-            if isinstance(frame, np.ndarray)
-            else type(frame).__name__
-        )
-        raise ValueError(f"{where}: expected an H x W x 3 uint8 BGR frame, got {desc}")
+    check_bgr_frame(frame, where)
     if frame.shape[0] < 2 or frame.shape[1] < 2:
         raise ValueError(f"{where}: frame of shape {frame.shape} is too small")
 

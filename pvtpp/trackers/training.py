@@ -22,7 +22,7 @@ import numpy as np
 from pvtpp.clock import Clock
 from pvtpp.data.aerial import AerialConfig, AerialSequence, generate_sequence
 
-__all__ = ["SiamRPNActor", "TrainConfig", "TrainResult", "save_checkpoint", "train"]
+__all__ = ["SiamRPNActor", "TrackerTrainConfig", "TrainResult", "save_checkpoint", "train"]
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +31,7 @@ TRAIN_SEED_BASE = 1_000_000
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrackerTrainConfig:
     preset: str = "siamrpn_tiny"
     seed: int = 0
     steps: int = 900
@@ -75,7 +75,7 @@ class TrainResult:
 class SiamRPNActor:
     """Anchor targets and loss for a :class:`pvtpp.models.siamrpn.SiamRPN` (pysot's definitions)."""
 
-    def __init__(self, model: Any, cfg: TrainConfig) -> None:
+    def __init__(self, model: Any, cfg: TrackerTrainConfig) -> None:
         from pvtpp.models.siamrpn import base_anchors
 
         self.model = model
@@ -175,7 +175,7 @@ class SiamRPNActor:
 
 
 def _sample_pair(
-    rng: np.random.Generator, pool: list[AerialSequence], cfg: TrainConfig, actor: SiamRPNActor
+    rng: np.random.Generator, pool: list[AerialSequence], cfg: TrackerTrainConfig, actor: SiamRPNActor
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     from pvtpp.trackers.siamrpn import get_subwindow
 
@@ -237,7 +237,7 @@ def save_checkpoint(path: str | Path, model: Any, extra: dict[str, Any] | None =
     return p
 
 
-def train(cfg: TrainConfig, out: str | Path, clock: Clock, progress: bool = True) -> TrainResult:
+def train(cfg: TrackerTrainConfig, out: str | Path, clock: Clock, progress: bool = True) -> TrainResult:
     """Train ``cfg.preset`` from scratch and write the checkpoint to ``out``."""
     import torch
     from tqdm import tqdm

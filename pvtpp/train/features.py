@@ -74,8 +74,7 @@ class TrackerFeatureSource:
             for attr in ("rpn_head", "config"):
                 if not hasattr(model, attr):
                     raise TypeError(f"the tracker's RPN loss needs a '{attr}' attribute (a SiamRPN model)")
-            from pvtpp.trackers.training import SiamRPNActor
-            from pvtpp.trackers.training import TrainConfig as TrackerTrainConfig
+            from pvtpp.trackers.training import SiamRPNActor, TrackerTrainConfig
 
             cls_w, loc_w = (float(v) for v in rpn_weights)
             self._anchors = SiamRPNActor(model, TrackerTrainConfig(cls_weight=cls_w, loc_weight=loc_w))

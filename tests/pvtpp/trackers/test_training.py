@@ -8,12 +8,12 @@ from pvtpp.clock import VirtualClock
 from pvtpp.data.aerial import AerialConfig
 from pvtpp.models.siamrpn import PRESETS, CheckpointError, SiamRPN
 from pvtpp.trackers.siamrpn import SiamRPNTracker
-from pvtpp.trackers.training import SiamRPNActor, TrainConfig, save_checkpoint, train
+from pvtpp.trackers.training import SiamRPNActor, TrackerTrainConfig, save_checkpoint, train
 
 
 @pytest.fixture(scope="module")
 def actor():
-    return SiamRPNActor(SiamRPN(PRESETS["siamrpn_tiny"]), TrainConfig())
+    return SiamRPNActor(SiamRPN(PRESETS["siamrpn_tiny"]), TrackerTrainConfig())
 
 
 def test_anchor_targets_mark_overlapping_anchors_and_decode_to_the_box(actor):
@@ -41,7 +41,7 @@ def test_anchor_targets_mark_overlapping_anchors_and_decode_to_the_box(actor):
 
 
 def test_short_training_stops_where_told_and_writes_a_loadable_checkpoint(tmp_path):
-    cfg = TrainConfig(
+    cfg = TrackerTrainConfig(
         steps=8,
         stop_at_step=6,
         batch_size=3,
@@ -71,7 +71,7 @@ def test_short_training_stops_where_told_and_writes_a_loadable_checkpoint(tmp_pa
 def test_loss_decreases_when_fitting_one_batch():
     torch.manual_seed(0)
     model = SiamRPN(PRESETS["siamrpn_tiny"]).train()
-    actor = SiamRPNActor(model, TrainConfig())
+    actor = SiamRPNActor(model, TrackerTrainConfig())
     rng = np.random.default_rng(1)
     g = torch.Generator().manual_seed(0)
     z, x = torch.rand(2, 3, 127, 127, generator=g) * 255, torch.rand(2, 3, 255, 255, generator=g) * 255
