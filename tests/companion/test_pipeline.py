@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from companion.pipeline import FixedLatency, TrackingPipeline, resolve_latency
 from companion.sources.base import Frame
-from pvtpp.clock import MonotonicClock, VirtualClock
+from pvtpp.clock import VirtualClock
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, TrackerOutput
 from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, SyntheticCamera
@@ -86,44 +87,79 @@ def test_prediction_compensates_latency():
     assert abs(pred.cx_px - cam_box.cx_px) < 1.5
 
 
-class SlowTracker(Tracker):
-    name = "test-slow"
+class GatedTracker(Tracker):
+    """Works until the test releases it: the test, not the machine's speed, decides how long."""
+
+    name = "test-gated"
+
+    def __init__(self) -> None:
+        self.started = threading.Event()
+        self.release = threading.Event()
+        self.frames: list[int] = []
 
     def init(self, frame, box):
         self.box = box
 
     def track(self, frame):
-        time.sleep(0.03)
+        self.frames.append(int(frame[0, 0, 0]))
+        self.started.set()
+        if not self.release.wait(10.0):  # a step() that waited for the tracker never releases it
+            raise TimeoutError("never released")
+        self.release.clear()
         return TrackerOutput(self.box, 0.9)
 
 
 def test_measured_mode_runs_tracker_in_worker_and_measures_time():
-    clock = MonotonicClock()
-    pipe = TrackingPipeline(SlowTracker(), ConstantVelocityPredictor(), clock, latency=None)
-    img = np.zeros((48, 64, 3), np.uint8)
-    pipe.feed([Frame(0, clock.now_s(), img)])
+    clock = VirtualClock()
+    tracker = GatedTracker()
+    pipe = TrackingPipeline(tracker, ConstantVelocityPredictor(), clock, latency=None)
+
+    def frame(i):  # the frame index is painted into the image: the tracker sees which it got
+        return Frame(i, clock.now_s(), np.full((48, 64, 3), i, np.uint8))
+
+    pipe.feed([frame(0)])
     pipe.start(pipe.newest_frame, Box(10, 10, 8, 8))
+    pipe.feed([frame(1)])
+    assert pipe.step(clock.now_s()) == []  # the tracker starts on frame 1 in its worker
     obs = []
-    i = 1
-    t_end = clock.now_s() + 0.5
-    step_s = 0.0
-    while clock.now_s() < t_end:
-        pipe.feed([Frame(i, clock.now_s(), img)])
-        i += 1
-        t0 = time.perf_counter()
-        obs += pipe.step(clock.now_s())
-        step_s += time.perf_counter() - t0
-        time.sleep(0.005)
-    pipe.close()
-    assert 3 <= len(obs) <= 17
-    # a loop that waited for the tracker would spend >= 30 ms per result inside step()
-    assert step_s < 0.3 * 0.03 * len(obs), f"step() took {step_s:.3f} s in all: it blocked on the tracker"
+    i = 2
+    try:
+        for _ in range(3):
+            assert tracker.started.wait(10.0)
+            tracker.started.clear()
+            # 30 ms of clock time pass while the tracker works; step() returns at once meanwhile
+            for _ in range(3):
+                clock.advance_s(0.01)
+                pipe.feed([frame(i)])
+                i += 1
+                assert pipe.step(clock.now_s()) == [] and pipe.in_flight == 1
+            tracker.release.set()
+            deadline = time.monotonic() + 10.0
+            got: list = []
+            while not got and time.monotonic() < deadline:  # the worker finishing; no time asserted
+                got = pipe.step(clock.now_s())
+                time.sleep(0.001)
+            obs += got
+    finally:
+        tracker.release.set()
+        pipe.close()
+    assert len(obs) == 3 and all(o.valid for o in obs)
+    # the newest frame when free (1, then 4 and 7: the frames shown when each result came in)
+    assert [o.frame_index for o in obs] == [1, 4, 7] and tracker.frames == [1, 4, 7, 10]
+    # start and done times are the clock's: each result took the 30 ms that passed meanwhile
+    assert [o.t_start_s for o in obs] == pytest.approx([0.0, 0.03, 0.06], abs=1e-9)
     for o in obs:
-        assert o.t_done_s - o.t_start_s >= 0.029
-    assert pipe.stats.dropped_stale > len(obs)
+        assert o.t_done_s - o.t_start_s == pytest.approx(0.03, abs=1e-9)
+    # frames 2, 3, 5, 6, 8, 9 were never processed
+    assert pipe.stats.dropped_stale == 6 > len(obs)
 
 
-class RaisingTracker(SlowTracker):
+class RaisingTracker(Tracker):
+    name = "test-raising"
+
+    def init(self, frame, box):
+        self.box = box
+
     def track(self, frame):
         raise RuntimeError("boom")
 

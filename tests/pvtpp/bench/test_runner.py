@@ -149,10 +149,7 @@ def test_tracker_fallbacks_of_a_predictor_are_not_stored_as_forecasts():
 
 def test_registered_kalman_predictor_runs_in_the_loop():
     from pvtpp.bench.runner import predictor_factory_for
-    from pvtpp.registries import PREDICTORS
 
-    if "kf" not in PREDICTORS:
-        pytest.skip("kf predictor not registered on this branch")
     raw = run(fixed(50.0, pred_ms=3.0), predictor=predictor_factory_for("kf"))
     assert raw.has_forecasts
     gt = seq().gt_xywh
