@@ -67,6 +67,16 @@ def _clones(module: nn.Module, n: int) -> nn.ModuleList:
     return nn.ModuleList(copy.deepcopy(module) for _ in range(n))
 
 
+def _input_encoder(hidden_1: int) -> nn.Sequential:
+    """Per-step motion encoding (P_M ``input_encode``; P_MV's motion branch)."""
+    return nn.Sequential(nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU())
+
+
+def _temporal_1d(hidden_1: int) -> nn.Sequential:
+    """Motion interaction over time (P_M ``temporal``, P_MV ``interact_m``)."""
+    return nn.Sequential(nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU())
+
+
 def _visual_encoder(in_ch: int, hid: int, k: int) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(in_ch, hid, kernel_size=k, bias=False), nn.BatchNorm2d(hid), nn.ReLU())
 
@@ -137,12 +147,8 @@ class MotionPredictorNet(nn.Module):
         super().__init__()
         self.num_input = num_input
         self.num_output = num_output
-        self.input_encode = nn.Sequential(
-            nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU()
-        )
-        self.temporal = nn.Sequential(
-            nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU()
-        )
+        self.input_encode = _input_encoder(hidden_1)
+        self.temporal = _temporal_1d(hidden_1)
         self.mid_hidden = _mid(hidden_1, hidden_2)
         self.head = nn.Linear(hidden_2, hidden_3)
         self.pred_head = _clones(self.head, num_output)
@@ -271,12 +277,8 @@ class JointPredictorNet(_VisualEncoder):
         num_output: int = 3,
     ) -> None:
         super().__init__(dwconv_k, dwconv_id, dwconv_hd, num_input, num_output)
-        self.input_encode = nn.Sequential(
-            nn.Linear(MOTION_INPUT_DIM, hidden_1), nn.LayerNorm(hidden_1), nn.ReLU()
-        )
-        self.interact_m = nn.Sequential(
-            nn.Conv1d(hidden_1, hidden_1, 3, padding=1), nn.BatchNorm1d(hidden_1), nn.ReLU()
-        )
+        self.input_encode = _input_encoder(hidden_1)
+        self.interact_m = _temporal_1d(hidden_1)
         self.interact_v = _interact_3d(dwconv_hd)
         self.mid_hidden_m = _mid(hidden_1, hidden_2)
         self.mid_hidden_v = _mid(dwconv_hd, hidden_2)

@@ -76,12 +76,11 @@ GroundTruth = np.ndarray | Callable[[int], Box | None]
 
 
 class GtNoiseTracker(Tracker):
-    name: ClassVar[str] = "gt-noise"
-    provides_features: ClassVar[bool] = False
+    name = "gt-noise"
     #: runners must call set_frame_index(i) before init/track of frame i
-    needs_frame_index: ClassVar[bool] = True
+    needs_frame_index = True
     #: runners construct it with the sequence's ground truth (the side channel)
-    needs_ground_truth: ClassVar[bool] = True
+    needs_ground_truth = True
     #: the dataclass its YAML config loads into
     config_class: ClassVar[type] = GtNoiseConfig
 

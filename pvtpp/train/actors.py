@@ -147,6 +147,12 @@ class VisualActor(_NetActor):
         self.features = features
         self.weights = weights or self.default_weights
 
+    @staticmethod
+    def config_weights(loss: Any) -> LossWeights:
+        """The weights a training config's LossConfig gives: P_V's own decoder only, with the
+        configured auxiliary weight."""
+        return LossWeights(motion=0.0, visual=1.0, joint=0.0, auxiliary=loss.auxiliary)
+
     @classmethod
     def from_config(
         cls,
@@ -156,10 +162,8 @@ class VisualActor(_NetActor):
         motion_factor: bool,
         device: str | torch.device,
     ) -> VisualActor:
-        """The actor a training config asks for (``loss``: its LossConfig): P_V's own decoder
-        only, with the configured auxiliary weight."""
-        weights = LossWeights(motion=0.0, visual=1.0, joint=0.0, auxiliary=loss.auxiliary)
-        return cls(net, features, weights, motion_factor, device)
+        """The actor a training config asks for (``loss``: its LossConfig)."""
+        return cls(net, features, cls.config_weights(loss), motion_factor, device)
 
     def _aux(self, template: torch.Tensor, search: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
         # the auxiliary branch estimates the latest input motion from the latest search feature
@@ -189,18 +193,10 @@ class VisualActor(_NetActor):
 class JointActor(VisualActor):
     default_weights = LossWeights()
 
-    @classmethod
-    def from_config(
-        cls,
-        net: nn.Module,
-        features: FeatureSource,
-        loss: Any,
-        motion_factor: bool,
-        device: str | torch.device,
-    ) -> JointActor:
-        """The actor a training config asks for (``loss``: its LossConfig, all four weights)."""
-        weights = LossWeights(loss.motion, loss.visual, loss.joint, loss.auxiliary)
-        return cls(net, features, weights, motion_factor, device)
+    @staticmethod
+    def config_weights(loss: Any) -> LossWeights:
+        """All four weights of the training config's LossConfig."""
+        return LossWeights(loss.motion, loss.visual, loss.joint, loss.auxiliary)
 
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         motion, scale, target = _tensors(batch, self.device)

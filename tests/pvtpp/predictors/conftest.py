@@ -1,11 +1,1 @@
-import pytest
-import torch
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Two cores are shared by many test runs: keep torch to one thread (and restore it)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+from tests.pvtpp.torch_threads import one_torch_thread  # noqa: F401  (autouse)

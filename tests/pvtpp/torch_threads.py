@@ -1,0 +1,13 @@
+"""One fixture for the torch-heavy test folders (their conftests import it)."""
+
+import pytest
+import torch
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Two cores are shared by many test runs: keep torch to one thread (and restore it)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
