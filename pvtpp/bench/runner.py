@@ -282,7 +282,8 @@ class OnlineRunner:
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:
         """Frames worth forecasting (:func:`pvtpp.schedule.forecast_targets`): from the first whose
-        σ=1 deadline is after the forecasts are ready, for as many frames as this step took + 2."""
+        σ=1 deadline is after the forecasts are ready, through the frame shown when the next output
+        arrives if it takes as long as this step (:func:`pvtpp.schedule.forecast_horizon`)."""
         return forecast_targets(
             f,
             self.newest_frame(t_avail_ns),
