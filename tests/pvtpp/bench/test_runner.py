@@ -5,7 +5,7 @@ import pytest
 
 from pvtpp.bench.latency import LatencyProfile, LatencySpec, profile_from_runtime, resolve_profile
 from pvtpp.bench.runner import EmulatedTiming, MeasuredTiming, OnlineRunner, RunConfig, tracker_factory_for
-from pvtpp.clock import MonotonicClock
+from pvtpp.clock import VirtualClock
 from pvtpp.data.base import Sequence
 from pvtpp.data.synthetic import make_synthetic
 from pvtpp.predictors.base import Predictor
@@ -108,15 +108,31 @@ def test_predictor_time_is_on_the_timeline_and_forecasts_are_stamped():
     assert np.allclose(with_pred.forecast_boxes_xywh, gt[with_pred.forecast_target])
 
 
-def test_measured_mode_with_a_real_clock_and_a_tracker_faster_than_the_frames():
+class TickingClock(VirtualClock):
+    """Measured time without the machine's load in it: every read of the clock takes 50 µs (the
+    compute between two reads), and waiting jumps to the instant waited for."""
+
+    def now_ns(self) -> int:
+        return self.advance_ns(50_000)
+
+    def wait_until(self, t_s: float, timeout_s: float | None = None) -> bool:
+        target_ns = round(t_s * 1e9)
+        if target_ns > super().now_ns():
+            self.set_ns(target_ns)
+        return True
+
+
+def test_measured_mode_with_a_clock_and_a_tracker_faster_than_the_frames():
     s = seq(12)
     r = OnlineRunner(
-        tracker_factory_for("gt-noise", EXACT), MeasuredTiming(MonotonicClock), None, RunConfig(fps=200.0)
+        tracker_factory_for("gt-noise", EXACT), MeasuredTiming(TickingClock), None, RunConfig(fps=200.0)
     )
     raw = r.run_sequence(s)
     assert raw.frame_index.tolist() == list(range(12))  # ~50 µs per call: every frame, no hang
     assert np.all(raw.t_start_s[1:] >= np.arange(1, 12) / 200.0 - 1e-9)  # never before the frame is shown
-    assert np.all(raw.t_done_s >= raw.t_start_s)
+    assert np.all(raw.t_done_s > raw.t_start_s)  # the call's time is measured on the clock
+    # the tracker waited for each frame: it starts within a read or two of the frame being shown
+    assert np.all(raw.t_start_s[1:] < np.arange(1, 12) / 200.0 + 200e-6)
 
 
 def test_sequence_without_images_needs_an_oracle_tracker():
