@@ -19,6 +19,7 @@ from typing import Any
 from companion.pipeline import Observation, TrackingPipeline
 from companion.sources.base import Frame
 from pvtpp.records.flightlog import FlightRecord, box_or_none, cle_px, num_or_none
+from pvtpp.schedule import forecast_horizon
 from pvtpp.types import Box
 
 __all__ = [
@@ -44,11 +45,9 @@ def loggable(box: Box) -> bool:
 
 
 def forecast_count(latency_s: float, fps: float) -> int:
-    """How many frames a result's logged forecasts cover: through the frame shown when the next
-    result arrives, if that takes as long as this one (+1 for the current frame), at least 3."""
-    if not (math.isfinite(latency_s) and latency_s >= 0):
-        return 3
-    return max(3, math.ceil(latency_s * fps - 1e-6) + 2)
+    """How many frames a result's logged forecasts cover: :func:`pvtpp.schedule.forecast_horizon`
+    (the bench runner's rule too) for a latency of ``latency_s`` at ``fps``."""
+    return forecast_horizon(latency_s * fps)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 :class:`TrackingPipeline` is stepped by its owner once per control tick (``step(now_s)``). It
 keeps the frames that arrived and, whenever the tracker is free, starts it on the **newest** frame
-captured by then; every older frame that was never processed is dropped and counted
+captured by then (:func:`pvtpp.schedule.pick_newest`, the rule the bench runner uses too); every older frame that was never processed is dropped and counted
 (``stats.dropped_stale``). Each result records the frame's capture time and the times the tracker
 started and finished.
 
@@ -35,6 +35,7 @@ from companion.egomotion import CameraPose, EgoMotion
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
+from pvtpp.schedule import pick_newest
 from pvtpp.trackers.base import Tracker, TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput, TrackResult
 
@@ -95,19 +96,18 @@ class ProfileLatency:
 
 
 def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
-    """``"measured"`` -> None (measure on the clock); ``"45ms"`` -> a fixed 45 ms; anything else
-    goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
-    ``xavier-siamrpn-mobile``, a profile YAML, or ``fixed:<ms>``), sampled with ``seed``."""
+    """``"measured"`` -> None (measure on the clock); a fixed latency (``"45ms"``, also spelled
+    ``"fixed:45"``: :func:`pvtpp.bench.latency.parse_fixed_ms`) -> :class:`FixedLatency`; anything
+    else goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
+    ``xavier-siamrpn-mobile``, or a profile YAML), sampled with ``seed``."""
+    from pvtpp.bench.latency import parse_fixed_ms, resolve_profile
+
     s = spec.strip()
     if s == "measured":
         return None
-    if s.endswith("ms") and not s.startswith("fixed:"):
-        try:
-            return FixedLatency(float(s[:-2]) / 1000.0)
-        except ValueError:
-            pass
-    from pvtpp.bench.latency import resolve_profile
-
+    ms = parse_fixed_ms(s)
+    if ms is not None:
+        return FixedLatency(ms / 1000.0)
     return ProfileLatency(resolve_profile(s), seed)
 
 
@@ -312,19 +312,14 @@ class TrackingPipeline:
         pending = [
             f for f in self._buffer if self._last_started is None or f.frame_index > self._last_started
         ]
-        if not pending:
+        # measured: the tracker is free now (it starts now); emulated: since its last result
+        free_at = now_s if self.latency is None else self._free_at_s
+        pick = pick_newest([f.t_capture_s for f in pending], free_at, now=now_s, tolerance=1e-12)
+        if pick is None:
             return False
-        if self.latency is None:
-            t_start = now_s  # measured: the tracker starts now
-        else:
-            t_start = max(self._free_at_s, pending[0].t_capture_s)
-            if t_start > now_s:
-                return False
-        candidates = [f for f in pending if f.t_capture_s <= t_start + 1e-12]
-        if not candidates:
-            return False
-        frame = candidates[-1]
-        self.stats.dropped_stale += len(candidates) - 1
+        t_start = pick.t_start
+        frame = pending[pick.index]
+        self.stats.dropped_stale += pick.skipped
         while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
             self._buffer.popleft()
         self._last_started = frame.frame_index
@@ -376,9 +371,7 @@ class TrackingPipeline:
             if hint is not None:
                 self.tracker.set_search_centre(*hint)
             output = self.tracker.track(frame.image)
-            features = (
-                self.tracker.features() if getattr(self.predictor, "requires_features", False) else None
-            )
+            features = self.tracker.features() if self.predictor.requires_features else None
             return output, features, "", self.clock.now_s()
         except Exception as exc:  # a tracker failure must not stop the loop; it is reported
             log.warning("tracker failed on frame %d: %s: %s", frame.frame_index, type(exc).__name__, exc)

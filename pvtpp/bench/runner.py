@@ -1,10 +1,12 @@
 """The online, any-speed runner: a tracker (and optionally a predictor) on a sequence in world time.
 
 Frame ``f`` is shown at ``f / fps``. Frame 0 is the init frame (the tracker gets the ground-truth
-box). Whenever the tracker is free it takes the newest frame shown and skips the ones it missed; a
-tracker faster than the frame rate waits for the next frame (the official simulated loop hangs in
+box). Whenever the tracker is free it takes the newest frame shown and skips the ones it missed
+(:func:`pvtpp.schedule.pick_newest`, the rule the companion's pipeline uses too); a tracker
+faster than the frame rate waits for the next frame (the official simulated loop hangs in
 that case; this one does not). With a predictor, after every tracker output the predictor is
-updated and forecasts the frames up to the expected next output; its compute time sits on the same
+updated and forecasts the frames up to the expected next output (:func:`pvtpp.schedule.forecast_targets`,
+the companion's rule too); its compute time sits on the same
 timeline (serially, as onboard), so the next frame is grabbed only after it finishes. Forecasts a
 predictor returns with ``source=TRACKER`` (it could not bridge the gap) are not stored: the pairing
 falls back to the raw outputs there (their number is in the raw file's ``meta``).
@@ -29,7 +31,6 @@ import math
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Any, Literal, Protocol, TypeVar
 
@@ -40,6 +41,7 @@ from pvtpp.bench.rawio import RawSequence, write_official_pickle, write_raw_json
 from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
 from pvtpp.predictors.base import Predictor
+from pvtpp.schedule import NS, FrameGrid, forecast_targets, pick_newest
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
@@ -58,7 +60,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 T = TypeVar("T")
-NS = 1_000_000_000
 Role = Literal["init", "track", "predictor"]
 
 
@@ -168,22 +169,21 @@ class OnlineRunner:
         self.timing = timing
         self.config = config or RunConfig()
         self.name = name
-        fr = Fraction(self.config.fps).limit_denominator(1_000_000)
-        self._num, self._den = fr.numerator, fr.denominator
+        self.grid = FrameGrid(self.config.fps)
 
     # frame f is shown at ceil(f / fps) ns; the newest frame at t is floor(t * fps)
     def frame_time_ns(self, f: int) -> int:
-        return -((-f * NS * self._den) // self._num)
+        return self.grid.frame_time_ns(f)
 
     def newest_frame(self, t_ns: int) -> int:
-        return (t_ns * self._num) // (NS * self._den)
+        return self.grid.newest_frame(t_ns)
 
     def run_sequence(self, seq: Sequence) -> RawSequence:
         cfg = self.config
         seed = sequence_seed(cfg.seed, seq.name)
         tracker = self.tracker_factory(seq, seed)
         predictor = self.predictor_factory(cfg.fps) if self.predictor_factory else None
-        tell = bool(getattr(tracker, "needs_frame_index", False))
+        tell = tracker.needs_frame_index
         n = seq.n_frames
         init_box = Box.from_xywh(seq.gt_xywh[0]).validated(f"sequence {seq.name!r}: ground truth of frame 0")
 
@@ -199,7 +199,7 @@ class OnlineRunner:
         preds: list[Prediction] = []
         frame0 = image(0)
         if tell:
-            tracker.set_frame_index(0)  # type: ignore[attr-defined]
+            tracker.set_frame_index(0)
         _, t0, t1 = self.timing.run("init", lambda: tracker.init(frame0, init_box))
         res = TrackResult(0, init_box, 1.0, t0 / NS, t1 / NS)
         results.append(res)
@@ -208,18 +208,18 @@ class OnlineRunner:
             predictor.reset(init_box, 0, seq.image_size_px)
         n_fallback = n_invalid = 0
         last = 0
+        end_ns = self.grid.frame_time_ns(n)  # no frame is shown from here on
         while True:
-            f = self.newest_frame(self.timing.now_ns())
-            if f <= last:
-                f = last + 1
-                if f >= n:
-                    break
-                self.timing.wait_until_ns(self.frame_time_ns(f))
-            if f >= n:
+            now = self.timing.now_ns()
+            pick = pick_newest(self.grid.times_ns(last + 1, n), now, end=end_ns)
+            if pick is None:
                 break
+            f = last + 1 + pick.index
+            if pick.t_start > now:  # faster than the frame rate: wait for the next frame
+                self.timing.wait_until_ns(pick.t_start)
             frame = image(f)
             if tell:
-                tracker.set_frame_index(f)  # type: ignore[attr-defined]
+                tracker.set_frame_index(f)
             hint = predictor is not None and tracker.accepts_search_centre
 
             def step(frame=frame, f=f, hint=hint):
@@ -281,12 +281,16 @@ class OnlineRunner:
         )
 
     def _targets(self, f: int, step_ns: int, t_avail_ns: int, n: int) -> list[int]:
-        """Frames worth forecasting: from the first whose σ=1 deadline is after the forecasts are
-        ready, to the frame the next tracker output is expected for."""
-        lo = max(f + 1, self.newest_frame(t_avail_ns))
-        span = self.newest_frame(step_ns) + 2
-        hi = min(lo + min(span, self.config.max_forecast_frames) - 1, n - 1)
-        return list(range(lo, hi + 1))
+        """Frames worth forecasting (:func:`pvtpp.schedule.forecast_targets`): from the first whose
+        σ=1 deadline is after the forecasts are ready, through the frame shown when the next output
+        arrives if it takes as long as this step (:func:`pvtpp.schedule.forecast_horizon`)."""
+        return forecast_targets(
+            f,
+            self.newest_frame(t_avail_ns),
+            step_ns * self.config.fps / NS,
+            max_frames=self.config.max_forecast_frames,
+            last_frame=n - 1,
+        )
 
 
 def run_dataset(
@@ -329,7 +333,9 @@ def tracker_factory_for(
     shared: list[Tracker] = []
 
     def make(seq: Sequence, seed: list[int]) -> Tracker:
-        if getattr(cls, "needs_ground_truth", False):
+        # registry entries are classes or factory functions; a tracker that needs the ground truth
+        # registers its class (see Tracker.needs_ground_truth)
+        if isinstance(cls, type) and issubclass(cls, Tracker) and cls.needs_ground_truth:
             cfg = tracker_config
             if cfg is not None and hasattr(cfg, "seed"):
                 cfg = dataclasses.replace(cfg, seed=(int(cfg.seed) * 1_000_003 + seed[1]) % (2**31))
