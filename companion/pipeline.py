@@ -34,6 +34,7 @@ from typing import Protocol, runtime_checkable
 from companion.egomotion import CameraPose, EgoMotion
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
+from pvtpp.fieldchecks import require_non_negative
 from pvtpp.predictors.base import Predictor
 from pvtpp.schedule import pick_newest
 from pvtpp.trackers.base import Tracker, TrackerFeatures
@@ -70,8 +71,7 @@ class FixedLatency:
     latency_s: float
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.latency_s) and self.latency_s >= 0):
-            raise ValueError(f"latency must be finite and >= 0 s, got {self.latency_s}")
+        require_non_negative(self, "latency_s", where="latency")
 
     def sample_s(self, frame_index: int) -> float:
         return self.latency_s

@@ -12,33 +12,11 @@ from collections import defaultdict
 from pathlib import Path
 
 from pvtpp.records.flightlog import read_flight_log
-from pvtpp.records.jsonl import (
-    SCHEMA,
-    SCHEMA_VERSION,
-    RecordWriter,
-    forecast_entry,
-    prediction_line,
-    result_line,
-)
-from pvtpp.records.official import read_official_pickle, restricted_load, write_official_pickle
+from pvtpp.records.jsonl import RecordWriter, forecast_entry, prediction_line, result_line
+from pvtpp.records.official import read_official_pickle
 from pvtpp.records.raw import RawFormatError, RawSequence
 
-__all__ = [
-    "SCHEMA",
-    "SCHEMA_VERSION",
-    "RawFormatError",
-    "RawSequence",
-    "RawWriter",
-    "read_official_pickle",
-    "read_raw",
-    "read_raw_jsonl",
-    "restricted_load",
-    "write_official_pickle",
-    "write_raw_jsonl",
-]
-
-#: the one writer under its former name here (alias, to be rewired to ``RecordWriter``)
-RawWriter = RecordWriter
+__all__ = ["read_raw", "read_raw_jsonl", "write_raw_jsonl"]
 
 
 def read_raw_jsonl(path: str | Path, allow_truncated: bool = True) -> RawSequence:

@@ -37,10 +37,13 @@ from typing import Any, Literal, Protocol, TypeVar
 import numpy as np
 
 from pvtpp.bench.latency import LatencyProfile, LatencySampler
-from pvtpp.bench.rawio import RawSequence, write_official_pickle, write_raw_jsonl
+from pvtpp.bench.rawio import write_raw_jsonl
 from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
+from pvtpp.fieldchecks import require_positive
 from pvtpp.predictors.base import Predictor
+from pvtpp.records.official import write_official_pickle
+from pvtpp.records.raw import RawSequence
 from pvtpp.schedule import NS, FrameGrid, forecast_targets, pick_newest
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
@@ -142,8 +145,7 @@ class RunConfig:
     max_forecast_frames: int = 8
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise ValueError(f"fps must be > 0, got {self.fps}")
+        require_positive(self, "fps", where="run")
         if self.max_forecast_frames < 1:
             raise ValueError("max_forecast_frames must be >= 1")
 

@@ -40,6 +40,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from pvtpp.fieldchecks import require_in_range, require_non_negative, require_positive
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, TrackerOutput
 
@@ -58,16 +59,9 @@ class GtNoiseConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("center_noise", "size_noise", "drift"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"gt-noise {name} must be finite and >= 0, got {v}")
-        if not (math.isfinite(self.drift_frames) and self.drift_frames > 0):
-            raise ValueError(f"gt-noise drift_frames must be > 0, got {self.drift_frames}")
-        if not (math.isfinite(self.scale_error) and self.scale_error > 0):
-            raise ValueError(f"gt-noise scale_error must be > 0, got {self.scale_error}")
-        if not 0 <= self.dropout_prob <= 1:
-            raise ValueError(f"gt-noise dropout_prob must be in [0, 1], got {self.dropout_prob}")
+        require_non_negative(self, "center_noise", "size_noise", "drift", where="gt-noise")
+        require_positive(self, "drift_frames", "scale_error", where="gt-noise")
+        require_in_range(self, "dropout_prob", 0, 1, where="gt-noise")
         if self.dropout_frames < 1:
             raise ValueError(f"gt-noise dropout_frames must be >= 1, got {self.dropout_frames}")
 
