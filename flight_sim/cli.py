@@ -2,29 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
-from collections.abc import Sequence
 
 from flight_sim import __version__
-from pvtpp.cliutil import make_tool_parser, run
+from pvtpp.cliutil import Tool
 
-#: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = [
+#: the modules that add sub-commands; each imports its heavy dependencies lazily
+SUBCOMMANDS = (
     "flight_sim.serve",
     "flight_sim.scene.cli_list",
     "flight_sim.scene.cli_render",
     "flight_sim.scene.cli_dataset",
-]
-
-
-def build_parser() -> argparse.ArgumentParser:
-    return make_tool_parser("flight-sim", __doc__, __version__, SUBCOMMAND_MODULES)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return run(build_parser(), argv)
-
+)
+TOOL = Tool("flight-sim", __doc__, __version__, SUBCOMMANDS)
+build_parser = TOOL.build_parser
+main = TOOL.main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -92,13 +92,9 @@ def add_parser(subparsers) -> None:
 def _run_cli(args: argparse.Namespace) -> int:
     from flight_sim.lockstep import LockstepTimeout
     from flight_sim.timebase import RatesError
-    from pvtpp.config import ConfigError, load_config
+    from pvtpp.config import load_config
 
-    try:
-        cfg = load_config(ServeConfig, args.config, args.set)
-    except ConfigError as exc:
-        print(f"flight-sim serve: {exc}")
-        return 2
+    cfg = load_config(ServeConfig, args.config, args.set)  # a ConfigError: one line and exit 2 (cliutil)
     given = {  # command-line options win over the config file
         "scenario": args.scenario,
         "scenario_override": args.scenario_override,

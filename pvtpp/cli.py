@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 
 from pvtpp import __version__
-from pvtpp.cliutil import make_tool_parser, run
+from pvtpp.cliutil import Tool
 from pvtpp.registries import ALL
-
-#: modules that add sub-commands; each must import its heavy dependencies lazily
-SUBCOMMAND_MODULES: list[str] = [
-    "pvtpp.bench.cli",
-    "pvtpp.trackers.cli",
-    "pvtpp.train.cli",
-]
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -32,13 +24,11 @@ def _add_list(sub) -> None:
     p.set_defaults(func=_cmd_list)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    return make_tool_parser("pvtpp", __doc__, __version__, SUBCOMMAND_MODULES, extra=_add_list)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    return run(build_parser(), argv)
-
+#: the modules that add sub-commands; each imports its heavy dependencies lazily
+SUBCOMMANDS = ("pvtpp.bench.cli", "pvtpp.trackers.cli", "pvtpp.train.cli")
+TOOL = Tool("pvtpp", __doc__, __version__, SUBCOMMANDS, extra=_add_list)
+build_parser = TOOL.build_parser
+main = TOOL.main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -7,6 +7,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from pvtpp.config import ConfigError
@@ -36,6 +37,28 @@ def add_subcommands(sub: object, modules: Sequence[str]) -> None:
     """Each module exposes ``add_parser(subparsers)`` and sets ``func`` on its parser."""
     for name in modules:
         importlib.import_module(name).add_parser(sub)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """A command-line tool: its name, description (``doc``'s first line), version and the modules
+    that add its sub-commands (plus ``extra(subparsers)`` for its own small commands).
+
+    A tool's ``cli`` module is ``TOOL = Tool(...)``, ``build_parser = TOOL.build_parser``,
+    ``main = TOOL.main``; the console script points at ``main``.
+    """
+
+    prog: str
+    doc: str
+    version: str
+    modules: tuple[str, ...]
+    extra: Callable[[Any], None] | None = None
+
+    def build_parser(self) -> argparse.ArgumentParser:
+        return make_tool_parser(self.prog, self.doc, self.version, self.modules, self.extra)
+
+    def main(self, argv: Sequence[str] | None = None) -> int:
+        return run(self.build_parser(), argv)
 
 
 def make_tool_parser(

@@ -22,15 +22,11 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pvtpp.config import ConfigError, load_config
+    from pvtpp.config import load_config
     from pvtpp.train.config import TrainConfig
     from pvtpp.train.run import train
 
-    try:
-        cfg = load_config(TrainConfig, args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"error: {exc}")
-        return 2
+    cfg = load_config(TrainConfig, args.config, args.overrides)  # a ConfigError: one line and exit 2
     path = train(cfg, args.out, device=args.device, resume=args.resume, progress=not args.no_progress)
     print(f"wrote {path}")
     return 0

@@ -134,4 +134,4 @@ def test_yaml_config_with_set_and_cli_precedence(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("mode: lockstep\nphysics_hertz: 300\n")
     out = _cli("--config", str(bad))
-    assert out.returncode == 2 and "physics_hertz" in out.stdout
+    assert out.returncode == 2 and "flight-sim: error:" in out.stderr and "physics_hertz" in out.stderr

@@ -133,7 +133,7 @@ def test_cli_trains_a_loadable_checkpoint(tmp_path, capsys):
     pred = pvtpp.load_predictor(out)
     assert pred.name == "pvtpp-m" and pred.num_heads == 5
     assert pvtpp_main(["train", "--out", str(out), "--set", "optim.epoch=1"]) == 2
-    assert "optim.epoch" in capsys.readouterr().out
+    assert "pvtpp: error:" in (err := capsys.readouterr().err) and "optim.epoch" in err
 
 
 def test_training_data_sources():
