@@ -57,7 +57,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument(
         "--latency",
         default="measured",
-        help="'measured' (wall clock), a latency profile id, a profile YAML, fixed:<ms>, or trace:<raw .pkl/.jsonl>",
+        help="'measured' (wall clock), a latency profile id, a profile YAML, a fixed latency such as 45ms (also fixed:45), or trace:<raw .pkl/.jsonl>",
     )
     r.add_argument("--fps", type=float, default=30.0)
     r.add_argument("--seed", type=int, default=0)
