@@ -11,6 +11,7 @@ from __future__ import annotations
 __all__ = [
     "COMPONENT_AUTOPILOT",
     "COMPONENT_CAMERA",
+    "COMPONENT_GIMBAL",
     "COMPONENT_ONBOARD_COMPUTER",
     "MAV_RESULT_ACCEPTED",
     "MAV_RESULT_DENIED",
@@ -23,6 +24,8 @@ __all__ = [
 COMPONENT_AUTOPILOT = 1
 #: MAV_COMP_ID_CAMERA: the companion's MAVLink camera component (Camera Protocol v2 tracking)
 COMPONENT_CAMERA = 100
+#: MAV_COMP_ID_GIMBAL: the gimbal device (its manager runs in the autopilot, as in PX4)
+COMPONENT_GIMBAL = 154
 #: MAV_COMP_ID_ONBOARD_COMPUTER: the companion's vehicle link (setpoints, gimbal, follow target)
 COMPONENT_ONBOARD_COMPUTER = 191
 

@@ -19,12 +19,14 @@ import time
 from dataclasses import dataclass, field
 
 from companion.wire import LockstepDone, LockstepTick, WireError, keys
+from flight_sim.mavlink.ids import OWN_COMPONENTS, SYSTEM_ID
 
 __all__ = ["Lockstep", "LockstepTimeout", "Participant", "parse_participant"]
 
 log = logging.getLogger(__name__)
 
-_OWN = {(1, 1), (1, 154)}
+#: the simulated vehicle's own (system, component) pairs: its echo is not a participant's traffic
+_OWN = {(SYSTEM_ID, c) for c in OWN_COMPONENTS}
 
 
 class LockstepTimeout(RuntimeError):

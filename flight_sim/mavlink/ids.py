@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from companion.mavlink_ids import COMPONENT_AUTOPILOT
+from companion.mavlink_ids import COMPONENT_AUTOPILOT, COMPONENT_GIMBAL
 
 __all__ = ["COMPONENT_GIMBAL", "OWN_COMPONENTS", "SYSTEM_ID"]
 
 #: the simulated vehicle's system id
 SYSTEM_ID = 1
-#: MAV_COMP_ID_GIMBAL: the gimbal device (its manager runs in the autopilot, as in PX4)
-COMPONENT_GIMBAL = 154
 #: the components that speak for the simulated vehicle (messages from them are our own echo)
 OWN_COMPONENTS = (COMPONENT_AUTOPILOT, COMPONENT_GIMBAL)
