@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
+
+#: every sub-command here shows its defaults in ``--help``
+_HELP = argparse.ArgumentDefaultsHelpFormatter
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -16,7 +20,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     sub.required = True
 
     t = sub.add_parser(
-        "train", help="train the default SiamRPN++-style tracker on synthetic aerial sequences"
+        "train",
+        help="train the default SiamRPN++-style tracker on synthetic aerial sequences",
+        formatter_class=_HELP,
     )
     t.add_argument(
         "--config", type=Path, help="YAML TrackerTrainConfig (pvtpp.trackers.training.TrackerTrainConfig)"
@@ -29,30 +35,45 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override a config key, e.g. --set steps=600 (repeatable)",
     )
-    t.add_argument(
-        "--out", type=Path, default=Path(DEFAULT_OUT), help=f"checkpoint path (default {DEFAULT_OUT})"
-    )
+    t.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help="checkpoint path")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
 
-    e = sub.add_parser("eval", help="offline OPE success AUC / precision DP on held-out synthetic sequences")
+    e = sub.add_parser(
+        "eval",
+        help="offline OPE success AUC / precision DP on held-out synthetic sequences or a dataset",
+        description="Offline one-pass evaluation. Without --dataset: held-out synthetic aerial "
+        "sequences (--sequences, --frames, --seed-offset). With --dataset DIR: every sequence of a "
+        "dataset with images (uav123, uav20l, dtb70 -- the simulator's `flight-sim dataset` export "
+        "--, uavdt); the plain <video>.txt folder layout holds no images.",
+        formatter_class=_HELP,
+    )
     e.add_argument(
-        "trackers", nargs="+", help="tracker ids (pvtpp list trackers), e.g. siamrpn-tiny opencv-mil"
+        "trackers",
+        nargs="+",
+        help="tracker ids (pvtpp list trackers), space- or comma-separated, e.g. siamrpn-tiny opencv-mil",
     )
     e.add_argument("--checkpoint", type=Path, help="checkpoint for the (single) tracker")
+    e.add_argument("--dataset", type=Path, help="score on this dataset root instead of synthetic sequences")
+    e.add_argument("--format", help="layout of --dataset: uav123, uav20l, dtb70, uavdt (default: detected)")
     e.add_argument("--sequences", type=int, default=8, help="number of held-out sequences (seeds 0..N-1)")
-    e.add_argument("--frames", type=int, default=150, help="frames per sequence")
+    e.add_argument("--frames", type=int, default=150, help="frames per synthetic sequence")
     e.add_argument("--seed-offset", type=int, default=0, help="first sequence seed")
-    e.add_argument("--json", type=Path, help="write the results here as JSON")
-    e.add_argument("--plot", type=Path, help="write success / precision plots (PNG) here")
-    e.add_argument("--threads", type=int, default=1, help="torch / OpenCV threads (default 1)")
+    e.add_argument(
+        "--out",
+        type=Path,
+        help="write the results as JSON here, and the success / precision plot beside it (.png)",
+    )
+    e.add_argument("--threads", type=int, default=1, help="torch / OpenCV threads")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_eval)
 
 
 def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "profile", help="measure a tracker (+ predictor) here and write a latency profile (YAML)"
+        "profile",
+        help="measure a tracker (+ predictor) here and write a latency profile (YAML)",
+        formatter_class=_HELP,
     )
     p.add_argument("tracker", help="tracker id, e.g. siamrpn-tiny")
     p.add_argument("--checkpoint", type=Path, help="weights for the tracker")
@@ -66,9 +87,9 @@ def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
         default="trace",
         help="replay the measured calls (trace) or fit a clipped normal (normal)",
     )
-    p.add_argument("--frames", type=int, default=60, help="frames to track (default 60)")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--frames", type=int, default=60, help="frames to track")
+    p.add_argument("--width", type=int, default=640, help="frame width (px)")
+    p.add_argument("--height", type=int, default=480, help="frame height (px)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: leave as is)")
     p.set_defaults(func=_cmd_profile)
 
@@ -110,33 +131,42 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    from pvtpp.trackers.evaluate import check_tracker_ids, dataset_sequences, evaluate_trackers, plot_curves
+
+    trackers = [t for arg in args.trackers for t in arg.split(",") if t]
+    check_tracker_ids(trackers)  # an unknown id: one line and exit 2, before any work
+    if args.checkpoint is not None and len(trackers) != 1:
+        print("error: --checkpoint needs exactly one tracker id", file=sys.stderr)
+        return 2
+    sequences = dataset_sequences(args.dataset, args.format) if args.dataset is not None else None
+
     import cv2
     import torch
 
     from pvtpp.data.aerial import AerialConfig
-    from pvtpp.trackers.evaluate import evaluate_trackers, plot_curves
 
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
-    if args.checkpoint is not None and len(args.trackers) != 1:
-        print("--checkpoint needs exactly one tracker id")
-        return 2
     seeds = list(range(args.seed_offset, args.seed_offset + args.sequences))
     results = evaluate_trackers(
-        args.trackers,
+        trackers,
         seeds,
         AerialConfig(n_frames=args.frames),
         checkpoint=args.checkpoint,
         progress=not args.no_progress,
+        sequences=sequences,
     )
-    print(
-        f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'FPS':>6}  ({len(seeds)} sequences x {args.frames} frames)"
+    where = (
+        f"{args.dataset}: {len(sequences)} sequences"
+        if sequences is not None
+        else f"{len(seeds)} sequences x {args.frames} frames"
     )
+    print(f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'FPS':>6}  ({where})")
     for r in results:
         print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.fps:6.1f}")
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps([r.to_json() for r in results], indent=2))
-    if args.plot:
-        plot_curves(results, args.plot)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps([r.to_json() for r in results], indent=2))
+        plot = plot_curves(results, args.out.with_suffix(".png"))
+        print(f"wrote {args.out} and {plot}")
     return 0

@@ -1,25 +1,43 @@
-"""Offline one-pass evaluation (OPE) of trackers on held-out synthetic aerial sequences.
+"""Offline one-pass evaluation (OPE) of trackers on held-out synthetic aerial sequences or on a
+dataset on disk (any layout of :mod:`pvtpp.data.formats` with images: UAV123, UAV20L, DTB70 (the
+simulator's ``flight-sim dataset`` export), UAVDT).
 
 Success AUC: mean over IoU thresholds ``0, 0.05, ..., 1`` of the fraction of frames with
 ``IoU > threshold`` (pysot / e-LAE ``success_overlap``). DP: fraction of frames whose centre error
-is at most 20 px (centres ``x + (w - 1) / 2``, as the e-LAE toolkit). Frame 0 (the init frame)
-is excluded from both. FPS is measured per ``track`` call with an injected clock.
+is at most 20 px (centres ``x + (w - 1) / 2``, as the e-LAE toolkit). The tracker is initialised on
+the first frame with a valid ground truth; that frame, and frames whose ground truth is missing
+(NaN: out of view, fully occluded) or empty, are excluded from both. FPS is measured per ``track``
+call with an injected clock.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from pvtpp.clock import Clock, MonotonicClock
-from pvtpp.data.aerial import AerialConfig, AerialSequence, generate_sequence
+from pvtpp.data.aerial import AerialConfig, generate_sequence
+from pvtpp.data.base import Dataset, DatasetError
+from pvtpp.data.base import Sequence as DatasetSequence
 from pvtpp.types import Box
 
-__all__ = ["EvalResult", "evaluate_trackers", "precision_curve", "run_sequence", "success_curve"]
+__all__ = [
+    "EvalResult",
+    "EvalSequence",
+    "check_tracker_ids",
+    "dataset_sequences",
+    "evaluate_trackers",
+    "precision_curve",
+    "require_images",
+    "run_sequence",
+    "success_curve",
+]
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +59,75 @@ def precision_curve(pred: Sequence[Box], gt: Sequence[Box]) -> np.ndarray:
     return np.array([(d <= t).mean() for t in DIST_THRESHOLDS])
 
 
+class EvalSequence(Protocol):
+    """What OPE reads of a sequence (an :class:`~pvtpp.data.aerial.AerialSequence` is one)."""
+
+    name: str
+
+    @property
+    def frames(self) -> Sequence[np.ndarray]: ...
+
+    @property
+    def boxes(self) -> Sequence[Box]: ...
+
+
+class _DatasetFrames:
+    """The images of a dataset sequence, read when indexed."""
+
+    def __init__(self, seq: DatasetSequence) -> None:
+        self._seq = seq
+
+    def __len__(self) -> int:
+        return self._seq.n_frames
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        return self._seq.frame(index)
+
+
+@dataclass(frozen=True)
+class _DatasetEvalSequence:
+    name: str
+    frames: _DatasetFrames
+    boxes: list[Box]
+
+
+def _valid(box: Box) -> bool:
+    v = (box.x_px, box.y_px, box.w_px, box.h_px)
+    return all(math.isfinite(x) for x in v) and box.w_px > 0 and box.h_px > 0
+
+
+def require_images(dataset: Dataset, where: str | Path, who: str) -> None:
+    """Raise :class:`DatasetError` naming the remedy when a sequence of ``dataset`` has no images
+    (the plain ``<video>.txt`` folder layout is annotations only)."""
+    bare = [s.name for s in dataset if not s.has_frames]
+    if bare:
+        raise DatasetError(
+            f"{where}: {len(bare)} sequence(s) without images ({', '.join(bare[:3])}"
+            f"{', ...' if len(bare) > 3 else ''}; the plain <video>.txt folder layout holds annotations only): "
+            f"{who} needs images; only the oracle tracker gt-noise (pvtpp bench run) runs on annotations, "
+            "image trackers need a layout with images (uav123, uav20l, dtb70, uavdt)"
+        )
+
+
+def dataset_sequences(root: str | Path, dataset_format: str | None = None) -> list[_DatasetEvalSequence]:
+    """The sequences of the dataset at ``root`` (layout detected unless ``dataset_format``), for OPE."""
+    from pvtpp.data.formats import open_dataset
+
+    ds = open_dataset(root, dataset_format)
+    require_images(ds, root, "pvtpp tracker eval")
+    return [
+        _DatasetEvalSequence(s.name, _DatasetFrames(s), [Box.from_xywh(row) for row in s.gt_xywh]) for s in ds
+    ]
+
+
+def check_tracker_ids(tracker_ids: Sequence[str]) -> None:
+    """Raise :class:`~pvtpp.registry.UnknownEntryError` for the first id that is not registered."""
+    from pvtpp.registries import TRACKERS
+
+    for tid in tracker_ids:
+        TRACKERS.resolve(tid)
+
+
 @dataclass(frozen=True)
 class EvalResult:
     tracker: str
@@ -57,12 +144,24 @@ class EvalResult:
         return asdict(self)
 
 
-def run_sequence(tracker: object, seq: AerialSequence, clock: Clock) -> tuple[list[Box], list[float]]:
-    """Init on frame 0 with the ground truth, track the rest; boxes and per-frame seconds."""
-    tracker.init(seq.frames[0], seq.boxes[0])  # type: ignore[attr-defined]
-    boxes = [seq.boxes[0]]
+def first_valid_frame(seq: EvalSequence) -> int:
+    """The first frame with a valid ground-truth box (where OPE initialises the tracker)."""
+    for i, b in enumerate(seq.boxes):
+        if _valid(b):
+            return i
+    raise DatasetError(f"sequence {seq.name!r}: no frame with a valid ground-truth box")
+
+
+def run_sequence(
+    tracker: object, seq: EvalSequence, clock: Clock, start: int = 0
+) -> tuple[list[Box], list[float]]:
+    """Init on frame ``start`` with the ground truth, track the rest; boxes (from ``start``) and
+    per-frame seconds."""
+    tracker.init(seq.frames[start], seq.boxes[start])  # type: ignore[attr-defined]
+    boxes = [seq.boxes[start]]
     times = []
-    for frame in seq.frames[1:]:
+    for i in range(start + 1, len(seq.frames)):
+        frame = seq.frames[i]
         t0 = clock.now_s()
         out = tracker.track(frame)  # type: ignore[attr-defined]
         times.append(clock.now_s() - t0)
@@ -70,30 +169,46 @@ def run_sequence(tracker: object, seq: AerialSequence, clock: Clock) -> tuple[li
     return boxes, times
 
 
+def _scored(pred: Sequence[Box], gt: Sequence[Box]) -> tuple[list[Box], list[Box]]:
+    """The (prediction, ground truth) pairs of the frames with a valid ground truth."""
+    keep = [(p, g) for p, g in zip(pred, gt) if _valid(g)]
+    return [p for p, _ in keep], [g for _, g in keep]
+
+
 def evaluate_trackers(
     tracker_ids: Sequence[str],
-    seeds: Sequence[int],
+    seeds: Sequence[int] = (),
     config: AerialConfig | None = None,
     checkpoint: str | Path | None = None,
     clock: Clock | None = None,
     progress: bool = True,
+    sequences: Sequence[EvalSequence] | None = None,
 ) -> list[EvalResult]:
+    """OPE of every tracker on ``sequences`` (e.g. :func:`dataset_sequences`), or on synthetic aerial
+    sequences generated from ``seeds`` and ``config``. The ids are checked before any sequence is
+    generated or read."""
     from tqdm import tqdm
 
     from pvtpp.trackers import load_tracker
 
+    check_tracker_ids(tracker_ids)
     clock = clock or MonotonicClock()
-    seqs = [generate_sequence(s, config) for s in tqdm(seeds, desc="sequences", disable=not progress)]
+    if sequences is None:
+        sequences = [
+            generate_sequence(s, config) for s in tqdm(seeds, desc="sequences", disable=not progress)
+        ]
     results = []
     for tid in tracker_ids:
         pred_all, gt_all, times, per_seq = [], [], [], {}
-        for seq in tqdm(seqs, desc=tid, disable=not progress):
+        for seq in tqdm(sequences, desc=tid, disable=not progress):
+            start = first_valid_frame(seq)
             tracker = load_tracker(tid, checkpoint=checkpoint)
-            boxes, t = run_sequence(tracker, seq, clock)
-            pred_all += boxes[1:]
-            gt_all += seq.boxes[1:]
+            boxes, t = run_sequence(tracker, seq, clock, start)
+            pred, gt = _scored(boxes[1:], list(seq.boxes[start + 1 :]))
+            pred_all += pred
+            gt_all += gt
             times += t
-            per_seq[seq.name] = float(success_curve(boxes[1:], seq.boxes[1:]).mean())
+            per_seq[seq.name] = float(success_curve(pred, gt).mean())
         succ = success_curve(pred_all, gt_all)
         prec = precision_curve(pred_all, gt_all)
         iou = np.array([p.iou(g) for p, g in zip(pred_all, gt_all)])
