@@ -11,20 +11,34 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 
+#: every ``pvtpp bench`` sub-command shows its defaults in ``--help``
+_HELP = argparse.ArgumentDefaultsHelpFormatter
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, pair, demo")
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH_COMMAND")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
-    e = sub.add_parser("eval", help="score raw results (<raw>/<tracker>/<video>.pkl|.jsonl) with e-LAE")
-    e.add_argument("--gt", required=True, help="dataset root (format detected) or a folder of <video>.txt")
+    e = sub.add_parser(
+        "eval",
+        help="score raw results (<raw>/<tracker>/<video>.pkl|.jsonl) with e-LAE",
+        formatter_class=_HELP,
+    )
+    e.add_argument(
+        "--gt",
+        required=True,
+        help="dataset root (format detected) or a folder of <video>.txt (bench run writes one: OUT/<name>/gt)",
+    )
     e.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
-    e.add_argument("--out", required=True, help="report JSON file")
-    e.add_argument("--fps", type=float, default=30.0)
+    e.add_argument("--out", required=True, help="report JSON file (the CSV table beside it, .csv)")
+    e.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
     e.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
     e.add_argument("--plot", help="write the e-LAE figure (PNG) here")
     e.add_argument("--csv", help="CSV table (default: the JSON path with .csv)")
-    e.add_argument("--format", help="dataset format: uav123, uav20l, dtb70, uavdt, folder")
+    e.add_argument(
+        "--format", help="dataset format: uav123, uav20l, dtb70, uavdt, folder (default: detected)"
+    )
     e.add_argument(
         "--strict-precision",
         action="store_true",
@@ -33,46 +47,71 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     e.set_defaults(func=_cmd_eval)
 
     x = sub.add_parser(
-        "pair", help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt"
+        "pair",
+        help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt",
+        formatter_class=_HELP,
     )
     x.add_argument("--gt", required=True, help="dataset root or a folder of <video>.txt")
     x.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
     x.add_argument("--out", required=True, help="output folder")
-    x.add_argument("--fps", type=float, default=30.0)
-    x.add_argument("--sigmas", default="0:1:0.02")
-    x.add_argument("--format", help="dataset format (detected by default)")
+    x.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
+    x.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
+    x.add_argument("--format", help="dataset format (default: detected)")
     x.set_defaults(func=_cmd_pair)
 
-    r = sub.add_parser("run", help="run a tracker (+ predictor) online over a dataset, write raw results")
+    r = sub.add_parser(
+        "run",
+        help="run a tracker (+ predictor) online over a dataset, write raw results and the ground truth",
+        description="Run a tracker (+ predictor) online over a dataset. Writes OUT/<name>/<video>.<fmt> "
+        "and the ground truth it ran on, OUT/<name>/gt/<video>.txt; score with "
+        "`pvtpp bench eval --gt OUT/<name>/gt --raw OUT --out report.json`. The plain folder layout "
+        "(<video>.txt) holds no images: only the oracle tracker gt-noise runs on it.",
+        formatter_class=_HELP,
+    )
     r.add_argument("--dataset", required=True, help="a dataset root, or 'synthetic'")
-    r.add_argument("--format", help="dataset format (detected by default)")
-    r.add_argument("--synthetic-sequences", type=int, default=8)
-    r.add_argument("--synthetic-frames", type=int, default=300)
+    r.add_argument("--format", help="dataset format (default: detected)")
+    r.add_argument("--synthetic-sequences", type=int, default=8, help="sequences of --dataset synthetic")
+    r.add_argument("--synthetic-frames", type=int, default=300, help="frames per synthetic sequence")
     r.add_argument("--sequences", help="comma list of video names (default: all)")
-    r.add_argument("--tracker", default="gt-noise", help="tracker registry id")
+    r.add_argument("--tracker", default="gt-noise", help="tracker registry id (pvtpp list trackers)")
     r.add_argument("--tracker-config", help="YAML config for the tracker")
     r.add_argument("--tracker-checkpoint", help="weights for the tracker (passed as checkpoint=)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tracker config override")
-    r.add_argument("--predictor", default="none", help="predictor registry id, or none")
+    r.add_argument(
+        "--predictor",
+        default="none",
+        help="predictor registry id (pvtpp list predictors), a predictor checkpoint file, or none",
+    )
+    r.add_argument(
+        "--predictor-checkpoint",
+        help="weights for the predictor (a `pvtpp train` or official PVT++ checkpoint), loaded as the "
+        "companion's tracking.predictor_checkpoint",
+    )
     r.add_argument(
         "--latency",
         default="measured",
         help="'measured' (wall clock), a latency profile id, a profile YAML, a fixed latency such as 45ms (also fixed:45), or trace:<raw .pkl/.jsonl>",
     )
-    r.add_argument("--fps", type=float, default=30.0)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--fps", type=float, default=30.0, help="frame rate of the stream")
+    r.add_argument("--seed", type=int, default=0, help="seed of the synthetic data and the latency samples")
     r.add_argument("--name", help="result folder name (default: tracker+predictor@latency)")
-    r.add_argument("--raw-format", choices=("jsonl", "pkl"), default="jsonl")
-    r.add_argument("--out", required=True, help="raw-results root; files go to OUT/<name>/<video>.<fmt>")
+    r.add_argument("--raw-format", choices=("jsonl", "pkl"), default="jsonl", help="raw-result file format")
+    r.add_argument(
+        "--out", required=True, help="raw-results root; files go to OUT/<name>/<video>.<fmt>, OUT/<name>/gt/"
+    )
     r.set_defaults(func=_cmd_run)
 
     d = sub.add_parser(
-        "demo", help="synthetic dataset + gt-noise tracker + latency profiles -> report and plot"
+        "demo",
+        help="synthetic dataset + gt-noise tracker + latency profiles -> report and plot",
+        formatter_class=_HELP,
     )
     d.add_argument("--out", required=True, help="output folder")
-    d.add_argument("--sequences", type=int, default=8)
-    d.add_argument("--frames", type=int, default=300)
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--sequences", type=int, default=8, help="synthetic sequences")
+    d.add_argument("--frames", type=int, default=300, help="frames per sequence")
+    d.add_argument(
+        "--seed", type=int, default=0, help="seed of the data, the tracker noise and the latencies"
+    )
     d.set_defaults(func=_cmd_demo)
 
 
@@ -138,6 +177,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             overrides=args.set,
             tracker_checkpoint=args.tracker_checkpoint,
             predictor=args.predictor,
+            predictor_checkpoint=args.predictor_checkpoint,
             latency=args.latency,
             fps=args.fps,
             seed=args.seed,
@@ -150,7 +190,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     except _errors() as exc:
         return _fail(exc)
+    from pvtpp.bench.workflow import GT_FOLDER
+
     print(f"wrote raw results to {out}")
+    print(f"wrote the ground truth they ran on to {out / GT_FOLDER}")
+    print(
+        f"score with: pvtpp bench eval --gt {out / GT_FOLDER} --raw {out.parent} --out {out.parent / 'elae.json'}"
+    )
     return 0
 
 

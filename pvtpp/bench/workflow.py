@@ -27,10 +27,13 @@ from pvtpp.data.base import Dataset
 from pvtpp.predictors.base import Predictor
 
 __all__ = [
+    "GT_FOLDER",
     "demo",
     "evaluate_dirs",
     "export_official_pairs",
     "open_any_dataset",
+    "predictor_factory",
+    "predictor_label",
     "run_to_dir",
     "write_gt_folder",
 ]
@@ -137,6 +140,45 @@ def _timing(latency: str) -> tuple[Timing, str]:
     return EmulatedTiming(prof), prof.id or latency
 
 
+def predictor_label(predictor: str, checkpoint: str | Path | None = None) -> str:
+    """The predictor's part of a result-folder name: its id, a checkpoint file's stem, or
+    ``<id>-<checkpoint stem>``."""
+    if checkpoint is not None:
+        return f"{predictor}-{Path(checkpoint).stem}"
+    return Path(predictor).stem if _is_checkpoint_file(predictor) else predictor
+
+
+def _is_checkpoint_file(predictor: str) -> bool:
+    return predictor not in ("", "none") and Path(predictor).is_file()
+
+
+def predictor_factory(
+    predictor: str, checkpoint: str | Path | None = None
+) -> Callable[[float], Predictor] | None:
+    """A per-sequence predictor factory for ``predictor`` (a registry id, ``none``, or a checkpoint
+    file) with optional weights, built through :func:`pvtpp.load_predictor` (the loader the
+    companion uses for ``tracking.predictor`` / ``tracking.predictor_checkpoint``). The predictor
+    is built once here, so a bad id or checkpoint fails before any sequence runs."""
+    if checkpoint is None and not _is_checkpoint_file(predictor):
+        return predictor_factory_for(predictor)
+    if predictor in ("", "none"):
+        raise ValueError("--predictor-checkpoint needs a predictor id (--predictor pvtpp-m, ...), not none")
+    if checkpoint is not None and _is_checkpoint_file(predictor):
+        raise ValueError(
+            f"predictor {predictor!r} is a checkpoint file already; give either --predictor FILE or "
+            "--predictor ID --predictor-checkpoint FILE"
+        )
+    import pvtpp
+
+    kwargs: dict[str, Any] = {} if checkpoint is None else {"checkpoint": str(checkpoint)}
+    pvtpp.load_predictor(predictor, fps=30.0, **kwargs)
+    return lambda fps: pvtpp.load_predictor(predictor, fps=fps, **kwargs)
+
+
+#: where :func:`run_to_dir` writes the ground truth a run ran on, inside the run's folder
+GT_FOLDER = "gt"
+
+
 def run_to_dir(
     dataset: str,
     tracker: str,
@@ -154,13 +196,15 @@ def run_to_dir(
     dataset_format: str | None = None,
     synthetic_sequences: int = 8,
     synthetic_frames: int = 300,
+    predictor_checkpoint: str | None = None,
 ) -> Path:
+    """Run ``tracker`` (+ ``predictor``) over the dataset; write ``out_root/<name>/<video>.<fmt>``
+    and the ground truth the run used as a plain folder ``out_root/<name>/gt/<video>.txt`` (what
+    ``bench eval --gt`` reads; ``bench eval --raw`` ignores the sub-folder). The tracker, its
+    config, the predictor and the latency are resolved before the dataset is opened or generated."""
     from pvtpp.config import load_config
     from pvtpp.registries import TRACKERS
 
-    ds = open_any_dataset(dataset, dataset_format, synthetic_sequences, synthetic_frames, seed)
-    if sequences:
-        ds = ds.subset(sequences)
     cls = TRACKERS.load(tracker)
     cfg = None
     config_class = getattr(cls, "config_class", None)
@@ -168,17 +212,26 @@ def run_to_dir(
         cfg = load_config(config_class, tracker_config, overrides)
     elif tracker_config or overrides:
         raise ValueError(f"tracker {tracker!r} takes no config (--tracker-config / --set)")
+    make_predictor = predictor_factory(predictor, predictor_checkpoint)
     timing, latency_name = _timing(latency)
-    name = name or f"{tracker}+{predictor}@{latency_name}"
+    ds = open_any_dataset(dataset, dataset_format, synthetic_sequences, synthetic_frames, seed)
+    if sequences:
+        ds = ds.subset(sequences)
+    if not getattr(cls, "needs_frame_index", False):
+        from pvtpp.trackers.evaluate import require_images
+
+        require_images(ds, dataset, f"tracker {tracker!r}")
+    name = name or f"{tracker}+{predictor_label(predictor, predictor_checkpoint)}@{latency_name}"
     runner = OnlineRunner(
         tracker_factory_for(tracker, cfg, tracker_checkpoint),
         timing,
-        predictor_factory_for(predictor),
+        make_predictor,
         RunConfig(fps=fps, seed=seed),
         name=name,
     )
     out = Path(out_root) / name
     run_dataset(runner, ds, out, raw_format)
+    write_gt_folder(ds, out / GT_FOLDER)
     return out
 
 

@@ -139,7 +139,7 @@ def test_cli_run_and_demo(tmp_path):
     )  # fmt: skip
     assert rc == 0
     files = sorted(p.name for p in (tmp_path / "raw" / "gt-noise+none@xavier-siammask-v1").iterdir())
-    assert files == ["synth000.pkl", "synth001.pkl"]
+    assert files == ["gt", "synth000.pkl", "synth001.pkl"]
     assert main(["bench", "run", "--dataset", "synthetic", "--set", "bogus=1", "--out", str(tmp_path)]) == 2
     rc = main(["bench", "demo", "--out", str(tmp_path / "demo"), "--sequences", "2", "--frames", "60"])
     assert rc == 0
