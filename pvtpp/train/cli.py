@@ -10,11 +10,25 @@ def add_parser(subparsers) -> None:
         "train",
         help="train a predictor (P_M, P_V, P_MV or the learnable KF)",
         description="Train a predictor from a YAML config (see docs/predictors.md). The checkpoint "
-        "(with its config) is rewritten atomically after every epoch; --resume continues it.",
+        "(with its config) is rewritten atomically after every epoch; --resume continues it. "
+        "--print-config shows every key with its resolved value.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--config", help="YAML training config (defaults: official P_M settings)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--out", required=True, help="checkpoint path to write (.pt)")
+    p.add_argument("--config", help="YAML training config (default: the official P_M settings)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set optim.epoch=5 (repeatable)",
+    )
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved TrainConfig (--config and --set applied) as YAML and exit",
+    )
+    p.add_argument("--out", help="checkpoint path to write (.pt); required unless --print-config")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:0 ...")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint at --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -24,9 +38,19 @@ def add_parser(subparsers) -> None:
 def _run(args: argparse.Namespace) -> int:
     from pvtpp.config import load_config
     from pvtpp.train.config import TrainConfig
-    from pvtpp.train.run import train
 
     cfg = load_config(TrainConfig, args.config, args.overrides)  # a ConfigError: one line and exit 2
+    if args.print_config:
+        import yaml
+
+        from pvtpp.config import to_dict
+
+        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+        return 0
+    if not args.out:
+        raise ValueError("--out is required (the checkpoint to write)")  # one line and exit 2
+    from pvtpp.train.run import train
+
     path = train(cfg, args.out, device=args.device, resume=args.resume, progress=not args.no_progress)
     print(f"wrote {path}")
     return 0
