@@ -1,11 +1,13 @@
-"""`mission sweep --specs GLOB --predictors ... --latency ... --out DIR [--workers N] [--address RAY]`.
+"""`mission sweep --specs GLOB --predictor ... --latency ... --out DIR [--workers N] [--address RAY]
+[--set KEY=VALUE] [--companion-set A.B=C]`.
 
 The grid (every mission file matching GLOB x every predictor x every latency) runs in parallel:
 on Ray when it is installed (the optional ``ray`` extra; a local Ray by default, ``--address``
 joins a cluster), otherwise in local worker processes. Every run gets its own block of MAVLink
 ports and its own zenoh port, so runs on one machine never collide. All summaries end up in one
 table: ``DIR/sweep.csv``, ``DIR/sweep.md`` (and each run's own files under
-``DIR/<mission>/<predictor>@<latency>/``).
+``DIR/<mission>/<predictor>@<latency>/``). ``--set`` overrides a field of every mission file and
+``--companion-set`` a companion config key of every run, as in ``mission run``.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from missions.compare import grid, parse_latencies, parse_list, run_label, table_rows, write_table
+from missions.compare import grid, parse_list, run_label, table_rows, write_table
 from missions.spec import LatencyChoice, MissionSpec
 
 __all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
@@ -163,6 +165,18 @@ def sweep(
     return rows
 
 
+def parse_latencies(text: str | None) -> list[LatencyChoice]:
+    """``--latency``: comma-separated fixed latencies in the one syntax (``45ms``, also ``fixed:45``;
+    :func:`pvtpp.bench.latency.parse_fixed_ms`), profile ids or ``measured``."""
+    from pvtpp.bench.latency import parse_fixed_ms
+
+    out = []
+    for t in parse_list(text) if text else []:
+        ms = parse_fixed_ms(t)
+        out.append(LatencyChoice(fixed_ms=ms) if ms is not None else LatencyChoice.parse(t))
+    return out
+
+
 def _cmd(args: argparse.Namespace) -> int:
     from missions.compare import check_grid
     from missions.spec import load_spec, validate_spec
@@ -172,14 +186,16 @@ def _cmd(args: argparse.Namespace) -> int:
     if not paths:
         print(f"error: no mission files match {args.specs!r}", file=sys.stderr)
         return 2
+    predictors = [p for group in args.predictors for p in group]
+    options = {"extra_companion_args": tuple(a for kv in args.companion_set for a in ("--set", kv))}
     try:
-        specs = [validate_spec(load_spec(p), p) for p in paths]
+        specs = [validate_spec(load_spec(p, args.set), p) for p in paths]
         lats = parse_latencies(args.latency)
         for p, s in zip(paths, specs):
-            check_grid(grid(s, args.predictors, lats), p)
+            check_grid(grid(s, predictors, lats), p)
         rows = sweep(
             specs,
-            args.predictors,
+            predictors,
             lats,
             args.out,
             workers=args.workers,
@@ -187,25 +203,57 @@ def _cmd(args: argparse.Namespace) -> int:
             address=args.address,
             mavlink_base=args.port_base,
             zenoh_base=args.zenoh_port_base,
+            options=options,
         )
     except (ConfigError, ValueError, RuntimeError, argparse.ArgumentTypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(Path(args.out, "sweep.md").read_text())
+    print(f"wrote {Path(args.out, 'sweep.md')} and {Path(args.out, 'sweep.csv')}")
     return 1 if any(r["failure"] for r in rows) else 0
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("sweep", help="fly a grid of missions x predictors x latencies in parallel")
+    p = subparsers.add_parser(
+        "sweep",
+        help="fly a grid of missions x predictors x latencies in parallel",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("--specs", required=True, help="glob of mission YAML files (quote it)")
-    p.add_argument("--predictors", type=parse_list, required=True, help="comma-separated predictor ids")
-    p.add_argument("--latency", default=None, help="comma-separated latencies (profile ids or e.g. 45ms)")
+    p.add_argument(
+        "--predictor",
+        "--predictors",
+        dest="predictors",
+        type=parse_list,
+        action="append",
+        required=True,
+        help="predictor ids, comma-separated or repeated",
+    )
+    p.add_argument(
+        "--latency",
+        default=None,
+        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured; unset: each spec's own",
+    )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--workers", type=int, default=1, help="parallel runs (each uses ~2 processes)")
     p.add_argument(
         "--backend", choices=["auto", "ray", "local"], default="auto", help="auto: Ray if installed"
     )
-    p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray)")
+    p.add_argument("--address", default=None, help="Ray cluster address; unset: a local Ray")
     p.add_argument("--port-base", type=int, default=15000, help="first MAVLink port (10 per run)")
     p.add_argument("--zenoh-port-base", type=int, default=17000, help="first zenoh port (1 per run)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field of every mission file",
+    )
+    p.add_argument(
+        "--companion-set",
+        action="append",
+        default=[],
+        metavar="A.B=C",
+        help="override a companion config key in every run (passed to `companion run --set`)",
+    )
     p.set_defaults(func=_cmd)

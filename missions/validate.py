@@ -1,4 +1,6 @@
-"""`mission validate SPEC...`: load and check mission files without flying them."""
+"""`mission validate SPEC...`: load and check mission files without flying them.
+
+Exit status 0 when every file is valid, 2 when one is not (a bad input, as every other command)."""
 
 from __future__ import annotations
 
@@ -23,11 +25,15 @@ def _cmd(args: argparse.Namespace) -> int:
             f"ok: {path}: {spec.name} ({spec.scenario}, {spec.duration_s:g} s, {spec.clock}, "
             f"tracker {spec.tracker.name}, predictor {spec.predictor.name}, latency {lat})"
         )
-    return 1 if bad else 0
+    return 2 if bad else 0
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("validate", help="check mission files (types, ids, overrides) without flying")
+    p = subparsers.add_parser(
+        "validate",
+        help="check mission files (types, ids, overrides) without flying; exit 2 if one is bad",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("specs", nargs="+", help="mission YAML files")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.set_defaults(func=_cmd)

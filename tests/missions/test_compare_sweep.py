@@ -133,3 +133,43 @@ def test_sweep_refuses_ray_when_missing(tmp_path):
             run_fn="tests.missions.test_compare_sweep:fake_job",
         )
         assert rows[0]["cle_mean_px"] == pytest.approx(_toy_summary(_spec())["cle_mean_px"])
+
+
+def test_sweep_cli_applies_set_and_companion_set_to_every_run(tmp_path, monkeypatch, capsys):
+    import missions.sweep as sw
+    from missions.cli import main
+
+    seen = {}
+
+    def fake_sweep(specs, predictors, latencies, out_dir, **kw):
+        jobs = build_jobs(specs, predictors, latencies, tmp_path, 15000, 17000, options=kw["options"])
+        seen.update(jobs=jobs)
+        (tmp_path / "sweep.md").write_text("table\n")
+        return [{"failure": ""} for _ in jobs]
+
+    monkeypatch.setattr(sw, "sweep", fake_sweep)
+    rc = main(
+        [
+            "sweep", "--specs", "missions/library/follow-car.yaml", "--predictor", "none,kf", "--predictor", "pvtpp-m",
+            "--latency", "45ms,fixed:90", "--set", "duration_s=8", "--companion-set", "control.gimbal.kff=0",
+            "--out", str(tmp_path),
+        ]
+    )  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    jobs = seen["jobs"]
+    assert [(j.spec.predictor.name, j.spec.latency_spec.fixed_ms) for j in jobs] == [
+        ("none", 45.0), ("kf", 45.0), ("pvtpp-m", 45.0), ("none", 90.0), ("kf", 90.0), ("pvtpp-m", 90.0),
+    ]  # fmt: skip
+    assert {j.spec.duration_s for j in jobs} == {8.0}
+    assert {tuple(j.options["extra_companion_args"]) for j in jobs} == {("--set", "control.gimbal.kff=0")}
+    assert "sweep.md" in capsys.readouterr().out
+    assert main(["sweep", "--specs", "missions/library/follow-car.yaml", "--predictor", "none",
+                 "--set", "duration_z=8", "--out", str(tmp_path)]) == 2  # fmt: skip
+
+
+def test_sweep_help_shows_the_defaults(capsys):
+    from missions.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    assert "(default: 1)" in " ".join(capsys.readouterr().out.split())

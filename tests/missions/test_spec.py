@@ -134,7 +134,7 @@ def test_validate_cli_reports_bad_field_before_anything_starts(tmp_path):
     from missions.cli import main
 
     p = _write(tmp_path, GOOD.replace("clock: lockstep", "clock: lockstep\nwind: 3"))
-    assert main(["validate", str(p)]) == 1
+    assert main(["validate", str(p)]) == 2  # a bad input, as docs/missions.md says
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
 
