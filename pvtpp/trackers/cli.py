@@ -35,6 +35,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override a config key, e.g. --set steps=600 (repeatable)",
     )
+    t.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved TrackerTrainConfig (--config and --set applied) as YAML and exit",
+    )
     t.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help="checkpoint path")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
@@ -123,6 +128,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from pvtpp.trackers.training import TrackerTrainConfig, train
 
     cfg = load_config(TrackerTrainConfig, args.config, args.overrides)
+    if args.print_config:
+        import yaml
+
+        from pvtpp.config import to_dict
+
+        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+        return 0
     res = train(cfg, args.out, MonotonicClock(), progress=not args.no_progress)
     print(
         f"wrote {res.checkpoint}: {res.steps_done} steps, final loss {res.final_loss:.4f}, {res.elapsed_s:.0f} s"

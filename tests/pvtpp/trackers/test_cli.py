@@ -124,3 +124,16 @@ def test_profile_writes_a_loadable_latency_profile(tmp_path, capsys):
     assert all(v > 0 for v in prof.track.trace_ms) and prof.init.ms > 0
     s = prof.sampler(0)
     assert s.track_s() == prof.track.trace_ms[0] / 1000.0
+
+
+def test_tracker_train_print_config_shows_the_resolved_config(tmp_path, capsys):
+    import yaml
+
+    from pvtpp.config import from_dict
+    from pvtpp.trackers.training import TrackerTrainConfig
+
+    assert (
+        main(["tracker", "train", "--print-config", "--set", "steps=7", "--out", str(tmp_path / "x.pt")]) == 0
+    )
+    cfg = from_dict(TrackerTrainConfig, yaml.safe_load(capsys.readouterr().out))
+    assert cfg.steps == 7 and not (tmp_path / "x.pt").exists()
