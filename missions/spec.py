@@ -96,14 +96,13 @@ class LatencyChoice:
 
     @classmethod
     def parse(cls, text: str) -> LatencyChoice:
-        """A command-line value: ``45ms`` / ``45`` (fixed ms), ``measured`` or a profile id."""
+        """A command-line value: a fixed latency in the one syntax (``45ms``, also ``fixed:45``;
+        :func:`pvtpp.bench.latency.parse_fixed_ms`), ``measured`` or a profile id."""
+        from pvtpp.bench.latency import parse_fixed_ms
+
         t = text.strip()
-        num = t[:-2] if t.endswith("ms") else t
-        try:
-            return cls(fixed_ms=float(num))
-        except ValueError:
-            pass
-        return cls(profile=t)
+        ms = parse_fixed_ms(t)
+        return cls(fixed_ms=ms) if ms is not None else cls(profile=t)
 
 
 @dataclass(frozen=True)

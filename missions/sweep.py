@@ -165,20 +165,8 @@ def sweep(
     return rows
 
 
-def parse_latencies(text: str | None) -> list[LatencyChoice]:
-    """``--latency``: comma-separated fixed latencies in the one syntax (``45ms``, also ``fixed:45``;
-    :func:`pvtpp.bench.latency.parse_fixed_ms`), profile ids or ``measured``."""
-    from pvtpp.bench.latency import parse_fixed_ms
-
-    out = []
-    for t in parse_list(text) if text else []:
-        ms = parse_fixed_ms(t)
-        out.append(LatencyChoice(fixed_ms=ms) if ms is not None else LatencyChoice.parse(t))
-    return out
-
-
 def _cmd(args: argparse.Namespace) -> int:
-    from missions.compare import check_grid
+    from missions.compare import check_grid, parse_latencies
     from missions.spec import load_spec, validate_spec
     from pvtpp.config import ConfigError
 

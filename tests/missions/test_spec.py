@@ -84,7 +84,8 @@ def test_measured_latency_forms(tmp_path):
 
 def test_fixed_latency_and_cli_parse():
     assert LatencyChoice.parse("45ms") == LatencyChoice(fixed_ms=45.0)
-    assert LatencyChoice.parse("12.5") == LatencyChoice(fixed_ms=12.5)
+    assert LatencyChoice.parse("fixed:12.5") == LatencyChoice(fixed_ms=12.5)
+    assert LatencyChoice.parse("12.5ms") == LatencyChoice(fixed_ms=12.5)
     assert LatencyChoice.parse("xavier-mobile-v0") == LatencyChoice(profile="xavier-mobile-v0")
     assert LatencyChoice(fixed_ms=45).label == "45ms"
 
