@@ -9,7 +9,7 @@ check see them too.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from companion.control import FollowConfig, GimbalConfig
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
@@ -93,6 +93,9 @@ class GcsConfig:
 class TrackingConfig:
     tracker: str = DEFAULT_TRACKER
     tracker_checkpoint: str | None = None
+    # the tracker's own settings, the fields of its config_class (gt-noise: GtNoiseConfig's noise,
+    # drift, dropouts; its seed defaults to tracking.seed)
+    tracker_config: dict[str, Any] | None = None
     predictor: str = DEFAULT_PREDICTOR
     predictor_checkpoint: str | None = None
     fps: float = 30.0

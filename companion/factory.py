@@ -4,10 +4,18 @@ camera, the vehicle link and the GCS camera component by URL, the flight log by 
 :func:`build_companion` resolves everything that can fail without touching the outside first
 (the tracker, the predictor, the latency model), then opens the parts; if opening one fails, the
 parts already open are closed.
+
+A tracker that declares ``needs_ground_truth`` (the ``gt-noise`` oracle) is built once the
+simulator's ground-truth stream is open, with :meth:`GroundTruthFeed.box` as its ground truth; a
+configuration without that stream (not a flight_sim camera, or ground truth switched off) is
+refused with a :class:`~pvtpp.config.ConfigError` before anything opens
+(:func:`ground_truth_problem`). ``tracking.tracker_config`` holds the tracker's own settings (the
+fields of its ``config_class``; a ``seed`` field defaults to ``tracking.seed``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from typing import TYPE_CHECKING, Any
 
@@ -17,21 +25,74 @@ from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
 from pvtpp.clock import Clock
+from pvtpp.config import ConfigError, from_dict
 from pvtpp.records.flightlog import FlightLogWriter
+from pvtpp.trackers.base import Tracker
 
 if TYPE_CHECKING:
     from companion.app import Companion
 
 log = logging.getLogger(__name__)
 
-__all__ = ["build_companion", "load_predictor", "load_tracker", "open_vehicle"]
+__all__ = [
+    "GROUND_TRUTH_WAIT_S",
+    "build_companion",
+    "ground_truth_problem",
+    "load_predictor",
+    "load_tracker",
+    "open_vehicle",
+    "tracker_needs_ground_truth",
+]
+
+#: wall seconds a real-time ground-truth tracker waits for its frame's ground truth (published by
+#: the simulator just before the frame; in lockstep it is always there already)
+GROUND_TRUTH_WAIT_S = 0.2
+
+_CONFIG_SOURCE = "companion config"
 
 
-def load_tracker(name: str, checkpoint: str | None = None):
-    """A tracker by registry id (and weights file), through :func:`pvtpp.load_tracker`."""
+def load_tracker(name: str, checkpoint: str | None = None, **kw: Any) -> Tracker:
+    """A tracker by registry id (and weights file; other keywords to its factory), through
+    :func:`pvtpp.load_tracker`."""
     import pvtpp
 
-    return pvtpp.load_tracker(name, checkpoint=checkpoint)
+    return pvtpp.load_tracker(name, checkpoint=checkpoint, **kw)
+
+
+def tracker_needs_ground_truth(name: str) -> bool:
+    """True when the registered tracker ``name`` is built with ground truth (``gt-noise``)."""
+    from pvtpp.registries import TRACKERS
+
+    target = TRACKERS.load(name)
+    return isinstance(target, type) and issubclass(target, Tracker) and target.needs_ground_truth
+
+
+def ground_truth_problem(config: CompanionConfig) -> str | None:
+    """Why ``config`` gives a ground-truth tracker no ground truth of each frame it tracks (None: it does)."""
+    url = config.camera.url
+    if not url.startswith("zenoh:"):
+        return f"needs the simulator's ground-truth stream, and camera.url {url!r} is not a flight_sim (zenoh:) camera"
+    if not config.log.ground_truth:
+        return "needs the simulator's ground-truth stream, which log.ground_truth: false switches off"
+    if config.lockstep.enabled and not config.lockstep.wait_ground_truth:
+        return "needs each frame's ground truth before the frame is tracked: lockstep.wait_ground_truth must be true"
+    return None
+
+
+def _tracker_kwargs(config: CompanionConfig) -> dict[str, Any]:
+    """``config=`` for the tracker from ``tracking.tracker_config`` (type-checked; empty without one)."""
+    from pvtpp.registries import TRACKERS
+
+    t = config.tracking
+    if t.tracker_config is None:
+        return {}
+    config_class = getattr(TRACKERS.load(t.tracker), "config_class", None)
+    if config_class is None:
+        raise ConfigError(_CONFIG_SOURCE, "tracking.tracker_config", f"tracker {t.tracker!r} takes no config")
+    data = dict(t.tracker_config)
+    if "seed" in {f.name for f in dataclasses.fields(config_class)}:
+        data.setdefault("seed", t.seed)
+    return {"config": from_dict(config_class, data, _CONFIG_SOURCE, "tracking.tracker_config")}
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
@@ -76,7 +137,15 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    tracker = load_tracker(t.tracker, t.tracker_checkpoint)
+    tracker_kw = _tracker_kwargs(config)
+    needs_gt = tracker_needs_ground_truth(t.tracker)
+    if needs_gt:  # built once the ground-truth stream is open
+        problem = ground_truth_problem(config)
+        if problem is not None:
+            raise ConfigError(_CONFIG_SOURCE, "tracking.tracker", f"tracker {t.tracker!r} {problem}")
+        tracker: Tracker | None = None
+    else:
+        tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
     predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
     opened: list[Any] = []
     try:
@@ -99,6 +168,17 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
                 from companion.groundtruth import GroundTruthFeed
 
                 gt = GroundTruthFeed(session, keys(config.namespace).ground_truth)
+                opened.append(gt)
+        if needs_gt:
+            assert gt is not None  # ground_truth_problem said the stream is there
+            wait_s = 0.0 if lockstep else GROUND_TRUTH_WAIT_S
+            tracker = load_tracker(
+                t.tracker,
+                t.tracker_checkpoint,
+                ground_truth=lambda f, feed=gt: feed.box(f, wait_s),
+                **tracker_kw,
+            )
+        assert tracker is not None
         source = open_source(config.camera.url, clock, **src_kwargs)
         opened.append(source)
         pipeline = TrackingPipeline(

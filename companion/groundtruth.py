@@ -1,4 +1,11 @@
-"""Simulation ground truth for the flight log's live CLE (read only by the logger, never the tracker)."""
+"""Simulation ground truth: the flight log's live CLE, and the ``gt-noise`` oracle tracker's input.
+
+The logger reads it for every record; a real tracker never sees it. Only a tracker that declares
+``needs_ground_truth`` (the ``gt-noise`` oracle) is built with :meth:`GroundTruthFeed.box` as its
+ground truth (:mod:`companion.factory`). In lockstep the driver waits for each frame's ground truth
+before the tick is handled (the simulator publishes it before the frame), so the box of the frame
+being tracked is always there; in real time :meth:`box` waits a little for it.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +15,7 @@ import threading
 from typing import Any
 
 from companion.wire import GroundTruth, Visibility, WireError, keys
+from pvtpp.types import Box
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +65,21 @@ class GroundTruthFeed:
             return None
         vals = [gt.x_px, gt.y_px, gt.w_px, gt.h_px]
         return vals if all(v == v for v in vals) else None
+
+    def box(self, frame_index: int, wait_s: float = 0.0) -> Box | None:
+        """The ground-truth box of frame ``frame_index`` (None: out of view or unknown), waiting up
+        to ``wait_s`` (wall time) for it unless a later frame's ground truth already arrived."""
+        f = int(frame_index)
+        if wait_s > 0.0:
+            with self._cv:
+                self._cv.wait_for(
+                    lambda: (
+                        f in self._by_frame or (bool(self._by_frame) and next(reversed(self._by_frame)) > f)
+                    ),
+                    timeout=wait_s,
+                )
+        xywh = self.box_xywh(f)
+        return None if xywh is None else Box.from_xywh(xywh)
 
     def close(self) -> None:
         self._sub.undeclare()

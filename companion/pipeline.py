@@ -233,6 +233,8 @@ class TrackingPipeline:
         """(Re)start tracking ``box`` in ``frame`` (normally the newest frame)."""
         box = box.validated("initial box")
         self._abandon_job()
+        if self.tracker.needs_frame_index:  # the gt-noise oracle reads that frame's ground truth
+            self.tracker.set_frame_index(frame.frame_index)
         self.tracker.init(frame.image, box)
         self._image_hw = (frame.height_px, frame.width_px)
         self._ego = None
@@ -370,6 +372,8 @@ class TrackingPipeline:
         try:
             if hint is not None:
                 self.tracker.set_search_centre(*hint)
+            if self.tracker.needs_frame_index:
+                self.tracker.set_frame_index(frame.frame_index)
             output = self.tracker.track(frame.image)
             features = self.tracker.features() if self.predictor.requires_features else None
             return output, features, "", self.clock.now_s()

@@ -80,6 +80,9 @@ def main(args: argparse.Namespace) -> int:
     clock = VirtualClock() if config.lockstep.enabled else MonotonicClock()
     try:
         companion = build_companion(config, clock)
+    except ConfigError as exc:  # a setting the run cannot meet (e.g. gt-noise outside a simulation)
+        print(f"companion run: {exc}")
+        return 2
     except Exception as exc:  # a CLI reports start-up failures as one line, not a traceback
         print(f"companion run: cannot start: {type(exc).__name__}: {exc}")
         return 1
