@@ -143,6 +143,8 @@ def companion_config(spec: MissionSpec, ports: RunnerPorts, out_dir: Path) -> di
     }
     if spec.tracker.checkpoint is not None:
         tracking["tracker_checkpoint"] = str(spec.tracker.checkpoint)
+    if spec.tracker.config is not None:
+        tracking["tracker_config"] = dict(spec.tracker.config)
     if spec.predictor.checkpoint is not None:
         tracking["predictor_checkpoint"] = str(spec.predictor.checkpoint)
     extra: dict[str, Any] = {}

@@ -171,6 +171,8 @@ def run_mission(
         opts.lost_min_frames,
         video_frames=recorder.video_frames if (recorder is not None and opts.video) else None,
     )
+    if exit_code == 0 and summary.get("failure"):  # flown, but failed (e.g. tracking never started)
+        exit_code = 1
     write_run_info(out, ports, stops, state, gcs, recorder, exit_code)
     return MissionResult(out, summary, exit_code)
 

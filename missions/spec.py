@@ -56,8 +56,13 @@ MEASURED = "measured"
 
 @dataclass(frozen=True)
 class TrackerSpec:
+    """The tracker by registry id, its weights, and its own settings (``config``: the fields of the
+    tracker's ``config_class``, e.g. ``gt-noise``'s noise, drift and dropouts; its seed defaults to
+    the mission's)."""
+
     name: str
     checkpoint: Path | None = None
+    config: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -183,6 +188,8 @@ def spec_to_dict(spec: MissionSpec) -> dict[str, Any]:
     for key in ("tracker", "predictor"):
         if data[key].get("checkpoint") is None:
             data[key].pop("checkpoint", None)
+    if data["tracker"].get("config") is None:
+        data["tracker"].pop("config", None)
     if data["target"].get("path") is None:
         data.pop("target")
     return data
@@ -210,6 +217,16 @@ def _default_path_check() -> Callable[[dict[str, Any]], object] | None:
     except ImportError:
         return None
     return TargetPath.from_dict
+
+
+def _check_tracker_config(tracker: TrackerSpec, trackers: Registry, source: str) -> None:
+    """``tracker.config`` against the tracker's ``config_class`` (raises :class:`ConfigError`)."""
+    from pvtpp.config import from_dict
+
+    config_class = getattr(trackers.load(tracker.name), "config_class", None)
+    if config_class is None:
+        raise ConfigError(source, "tracker.config", f"tracker {tracker.name!r} takes no config")
+    from_dict(config_class, tracker.config or {}, source, "tracker.config")
 
 
 def validate_spec(
@@ -240,6 +257,8 @@ def validate_spec(
             raise ConfigError(source, key, str(exc)) from exc
 
     check("tracker.name", lambda: trackers.resolve(spec.tracker.name))
+    if spec.tracker.config is not None:
+        _check_tracker_config(spec.tracker, trackers, source)
     check("predictor.name", lambda: predictors.resolve(spec.predictor.name))
     lat = spec.latency_spec
     if lat.profile is not None and not lat.measured:

@@ -14,8 +14,12 @@ from typing import Any
 from missions.flight import FlightState
 from missions.launch import FLIGHT_LOG, GROUND_TRUTH, RAW_VIDEO, SUMMARY, RunnerPorts
 from missions.spec import MissionSpec
+from pvtpp.records.flightlog import FlightRecord
 
-__all__ = ["MissionResult", "summarize_run", "write_run_info"]
+__all__ = ["TRACKING_NEVER_STARTED", "MissionResult", "summarize_run", "tracking_failure", "write_run_info"]
+
+#: ``failure.kind`` of a mission whose tracker never gave a valid box while following
+TRACKING_NEVER_STARTED = "tracking-never-started"
 
 
 @dataclass
@@ -27,6 +31,31 @@ class MissionResult:
     @property
     def failure(self) -> dict[str, Any] | None:
         return self.summary.get("failure")
+
+
+def tracking_failure(
+    records: Sequence[FlightRecord], eval_frames: tuple[int, int] | None
+) -> dict[str, Any] | None:
+    """The failure of a mission that followed (``eval_frames`` known) but whose tracker never gave
+    a valid box for a frame of the follow phase; None when it did, or when nothing was followed.
+
+    ``reasons`` counts why the follow phase's results were invalid (the records' ``reason``)."""
+    if eval_frames is None:
+        return None
+    lo, hi = eval_frames
+    window = [r for r in records if lo <= r.frame_index <= hi]
+    if any(r.valid for r in window):
+        return None
+    reasons: dict[str, int] = {}
+    for r in window:
+        reasons[r.reason or "invalid"] = reasons.get(r.reason or "invalid", 0) + 1
+    return {
+        "kind": TRACKING_NEVER_STARTED,
+        "message": "tracking never started: no valid tracker box in the follow phase "
+        f"({len(window)} results, frames {lo}-{hi})",
+        "phase": "follow",
+        "reasons": dict(sorted(reasons.items())),
+    }
 
 
 def summarize_run(
@@ -56,6 +85,8 @@ def summarize_run(
         last = [t.frame_index for t in truth if t.frame_index >= state.acquisition_frame and t.t_s <= end_t]
         if last:
             eval_frames = (state.acquisition_frame, max(last))
+    if failure is None:
+        failure = tracking_failure(records, eval_frames)
     # paths inside the run directory are given relative to it, so summaries of two runs compare equal
     problems = [p.replace(f"{out_dir}/", "") for p in problems]
     meta = {
