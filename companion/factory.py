@@ -42,6 +42,7 @@ __all__ = [
     "load_tracker",
     "open_vehicle",
     "tracker_needs_ground_truth",
+    "tracker_settings",
 ]
 
 #: wall seconds a real-time ground-truth tracker waits for its frame's ground truth (published by
@@ -79,20 +80,26 @@ def ground_truth_problem(config: CompanionConfig) -> str | None:
     return None
 
 
-def _tracker_kwargs(config: CompanionConfig) -> dict[str, Any]:
-    """``config=`` for the tracker from ``tracking.tracker_config`` (type-checked; empty without one)."""
+def tracker_settings(config: CompanionConfig) -> Any | None:
+    """The ``config=`` of a tracker with a ``config_class``, from ``tracking.tracker_config``
+    (type-checked; its ``seed`` defaults to ``tracking.seed``); None for the others, or when the
+    tracker reads its config from ``tracking.tracker_checkpoint``."""
     from pvtpp.registries import TRACKERS
 
     t = config.tracking
-    if t.tracker_config is None:
-        return {}
     config_class = getattr(TRACKERS.load(t.tracker), "config_class", None)
     if config_class is None:
-        raise ConfigError(_CONFIG_SOURCE, "tracking.tracker_config", f"tracker {t.tracker!r} takes no config")
-    data = dict(t.tracker_config)
+        if t.tracker_config is not None:
+            raise ConfigError(
+                _CONFIG_SOURCE, "tracking.tracker_config", f"tracker {t.tracker!r} takes no config"
+            )
+        return None
+    if t.tracker_config is None and t.tracker_checkpoint is not None:
+        return None  # the checkpoint is the tracker's config file (gt-noise: a GtNoiseConfig YAML)
+    data = dict(t.tracker_config or {})
     if "seed" in {f.name for f in dataclasses.fields(config_class)}:
         data.setdefault("seed", t.seed)
-    return {"config": from_dict(config_class, data, _CONFIG_SOURCE, "tracking.tracker_config")}
+    return from_dict(config_class, data, _CONFIG_SOURCE, "tracking.tracker_config")
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
@@ -137,7 +144,8 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    tracker_kw = _tracker_kwargs(config)
+    settings = tracker_settings(config)
+    tracker_kw = {} if settings is None else {"config": settings}
     needs_gt = tracker_needs_ground_truth(t.tracker)
     if needs_gt:  # built once the ground-truth stream is open
         problem = ground_truth_problem(config)

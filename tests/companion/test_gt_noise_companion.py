@@ -9,7 +9,7 @@ import pytest
 
 from companion.cli import main
 from companion.config import CameraConfig, CompanionConfig, LogConfig, TrackingConfig
-from companion.factory import build_companion, ground_truth_problem
+from companion.factory import build_companion, ground_truth_problem, tracker_settings
 from companion.groundtruth import GroundTruthFeed
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.wire import GroundTruth, Visibility
@@ -130,3 +130,16 @@ def test_tracker_config_is_type_checked_before_anything_opens(tmp_path):
     )
     with pytest.raises(ConfigError, match="takes no config"):
         build_companion(mil, VirtualClock())
+
+
+def test_gt_noise_settings_take_the_run_seed_unless_they_name_one(tmp_path):
+    cfg = _no_gt_config(tmp_path, camera="zenoh:")
+    t = dataclasses.replace(cfg.tracking, seed=7)
+    assert tracker_settings(dataclasses.replace(cfg, tracking=t)) == GtNoiseConfig(seed=7)
+    named = dataclasses.replace(t, tracker_config={"seed": 3, "dropout_prob": 0.5})
+    assert tracker_settings(dataclasses.replace(cfg, tracking=named)) == GtNoiseConfig(
+        seed=3, dropout_prob=0.5
+    )
+    from_file = dataclasses.replace(t, tracker_checkpoint="noise.yaml")  # its config file decides
+    assert tracker_settings(dataclasses.replace(cfg, tracking=from_file)) is None
+    assert tracker_settings(CompanionConfig()) is None  # the default (visual) tracker has none
