@@ -57,7 +57,8 @@ class Tracker(ABC):
     #: the next ``init`` / ``track`` (the ``gt-noise`` oracle's side channel)
     needs_frame_index: ClassVar[bool] = False
     #: True when the tracker is built with the sequence's ground truth as its first constructor
-    #: argument (the ``gt-noise`` oracle; bench only, such a tracker registers its class)
+    #: argument (the ``gt-noise`` oracle: the bench's sequences, a simulated flight's ground-truth
+    #: stream; such a tracker registers its class)
     needs_ground_truth: ClassVar[bool] = False
 
     @abstractmethod

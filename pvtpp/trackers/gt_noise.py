@@ -9,7 +9,9 @@ ground truth, either an ``(N, 4)`` array of ``x, y, w, h`` rows or a callable
 ``frame_index -> Box | None``, and whoever runs it calls :meth:`GtNoiseTracker.set_frame_index`
 with the index of the frame it is about to pass to ``init`` / ``track`` (the class attribute
 ``needs_frame_index = True`` tells runners to do so; the bench runner does). Without
-``set_frame_index`` the frames are taken as consecutive (init frame 0, then 1, 2, ...). Built
+``set_frame_index`` the frames are taken as consecutive (init frame 0, then 1, 2, ...). In a
+flight, the companion builds it on the simulator's ground-truth stream and its pipeline tells it
+each frame's index (:mod:`companion.factory`; refused where there is no such stream). Built
 without ground truth (``load_tracker("gt-noise")``) it cannot see the target and repeats the init
 box with score 0. ``checkpoint`` (the registry factories' common argument) may name a YAML file of
 :class:`GtNoiseConfig`.
