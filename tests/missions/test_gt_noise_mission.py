@@ -53,7 +53,7 @@ def test_a_gt_noise_mission_tracks_the_target(flights):
     # without noise the oracle's box is its frame's truth (the old companion: score 0, COASTING, LOST)
     assert all(r.valid and r.status == "ACTIVE" and r.score == 1.0 for r in follow)
     assert max(r.cle_px for r in follow) < 0.01
-    # the mission's CLE is then the 45 ms latency alone (measured 6.4 px; the old companion's
+    # the mission's CLE is then the 45 ms latency alone (6.4 px measured over 4 s; the old companion's
     # gt-noise, without ground truth, held the init box: 104 px over a 4 s follow)
     assert s["cle_mean_px"] < 10.0 and s["dp20"] > 0.95 and s["lost_events"] == 0
 
