@@ -7,11 +7,14 @@ MAV_CMD_REQUEST_MESSAGE(259), flags HAS_TRACKING_POINT | HAS_TRACKING_RECTANGLE)
   origin top-left; p5 camera id) and MAV_CMD_CAMERA_TRACK_POINT (p1 x, p2 y, p3 radius; p4 camera
   id) start tracking; MAV_CMD_CAMERA_STOP_TRACKING (p1 camera id) stops it.
 * MAV_CMD_SET_MESSAGE_INTERVAL(275, interval_us) sets the CAMERA_TRACKING_IMAGE_STATUS rate
-  (0 or -1 stops it); MAV_CMD_REQUEST_MESSAGE(275) sends one now.
+  (0 or -1 stops it; 1 us .. 1 h); MAV_CMD_REQUEST_MESSAGE(275) sends one now.
 
-Invalid commands (a coordinate outside 0..1 or not finite, a zero-area or inverted rectangle, a
-radius outside 0..1, a camera id that is not ours) are answered MAV_RESULT_DENIED plus a
-STATUSTEXT saying why. A valid TRACK_RECTANGLE / TRACK_POINT is *not* answered here: it is handed
+Each arrives as COMMAND_LONG or COMMAND_INT (params 5/6 read as
+:func:`companion.command_params.command_params` says) and is ACKed the same way. One handler per
+command (``_handlers``) checks every parameter it reads: a coordinate outside 0..1 or not finite, a
+zero-area or inverted rectangle, a radius outside 0..1, a camera id that is not ours, a message id
+or an interval that is not a finite number in range are answered MAV_RESULT_DENIED plus a
+STATUSTEXT saying why; a handler that raises anyway is answered FAILED and the poll goes on. A valid TRACK_RECTANGLE / TRACK_POINT is *not* answered here: it is handed
 to the owner, which starts tracking (or cannot) and then calls :meth:`CameraComponent.answer`,
 so the ACK says whether tracking actually started: ACCEPTED, TEMPORARILY_REJECTED (no frame yet,
 the newest frame stale) or FAILED (the tracker's init failed), the last two with a STATUSTEXT.
@@ -34,6 +37,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from companion.command_params import CommandParams, command_params, whole_number
 from companion.mavlink_ids import (
     COMPONENT_CAMERA,
     MAV_RESULT_ACCEPTED,
@@ -58,13 +62,18 @@ __all__ = [
 ]
 
 
+#: the largest MAVLink message id (24 bits)
+MAX_MESSAGE_ID = 2**24 - 1
+#: the longest status interval SET_MESSAGE_INTERVAL may set: one hour
+MAX_INTERVAL_US = 3.6e9
+
 #: how the owner answers a track request (see :meth:`CameraComponent.answer`)
 TrackOutcome = Literal["accepted", "temporarily_rejected", "failed"]
 
 
 @dataclass(frozen=True)
 class CommandOrigin:
-    """Who sent a COMMAND_LONG, so its COMMAND_ACK can be sent once the outcome is known."""
+    """Who sent a command (LONG or INT), so its COMMAND_ACK can be sent once the outcome is known."""
 
     command: int
     system_id: int
@@ -166,6 +175,17 @@ class CameraComponent:
         self.denied: list[str] = []
         self.rejected: list[str] = []  # TEMPORARILY_REJECTED and FAILED track requests, why
         self._unanswered: list[TrackRectRequest | TrackPointRequest] = []
+        self.n_errors = 0  # commands whose handling raised (answered FAILED)
+        self._errors_logged: set[tuple[int, str]] = set()
+        m = self._m
+        self._handlers = {
+            m.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            m.MAV_CMD_REQUEST_CAMERA_INFORMATION: self._request_camera_information,
+            m.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
+            m.MAV_CMD_CAMERA_TRACK_RECTANGLE: self._track_rectangle,
+            m.MAV_CMD_CAMERA_TRACK_POINT: self._track_point,
+            m.MAV_CMD_CAMERA_STOP_TRACKING: self._stop_tracking,
+        }
         log.info("camera component %d on %s", component_id, url)
 
     # ----- helpers -----------------------------------------------------------------------------------
@@ -180,8 +200,8 @@ class CameraComponent:
             return box.popleft() if box else None
         return self.conn.recv_match(blocking=False)
 
-    def _ack(self, msg, result: int) -> None:
-        self._ack_to(CommandOrigin(msg.command, msg.get_srcSystem(), msg.get_srcComponent()), result)
+    def _ack(self, cmd: CommandParams, result: int) -> None:
+        self._ack_to(self._origin(cmd), result)
 
     def _ack_to(self, origin: CommandOrigin, result: int) -> None:
         self.mav.command_ack_send(origin.command, result, 0, 0, origin.system_id, origin.component_id)
@@ -192,24 +212,31 @@ class CameraComponent:
         self.mav.statustext_send(sev, text.encode("ascii", "replace")[:50])
         self._count()
 
-    def _deny(self, msg, why: str) -> None:
-        log.warning("camera: command %d denied: %s", msg.command, why)
+    def _deny(self, cmd: CommandParams, why: str, what: str = "track") -> None:
+        log.warning("camera: command %d (%s) denied: %s", cmd.command, cmd.form, why)
         self.denied.append(why)
-        self._ack(msg, MAV_RESULT_DENIED)
-        self.statustext(f"track denied: {why}")
+        self._ack(cmd, MAV_RESULT_DENIED)
+        self.statustext(f"{what} denied: {why}")
 
     def _camera_id_ok(self, value: float) -> bool:
-        return math.isfinite(value) and int(value) == value and int(value) in (0, self.camera_device_id)
+        return whole_number(value, 0, 255) in (0, self.camera_device_id)
 
     def set_image_size(self, width_px: int, height_px: int) -> None:
         self.width_px, self.height_px = int(width_px), int(height_px)
+
+    @property
+    def handled_commands(self) -> tuple[int, ...]:
+        """The MAV_CMD ids this component answers (any other one addressed to it: UNSUPPORTED)."""
+        return tuple(self._handlers)
 
     # ----- receive ----------------------------------------------------------------------------------
     def poll(self, now_s: float, report: TrackingReport | None = None) -> list[object]:
         """Handle everything that arrived; return the tracking requests, oldest first.
 
         Track requests (:class:`TrackRectRequest`, :class:`TrackPointRequest`) are not ACKed yet:
-        the owner answers each with :meth:`answer` once it knows whether tracking started.
+        the owner answers each with :meth:`answer` once it knows whether tracking started. A
+        command whose handling raises is answered FAILED (counted in :attr:`n_errors`, logged
+        with its traceback the first time per command and error type) and the next one is read.
         """
         for req in self._unanswered:  # the owner's bug, but the GCS still gets its answer
             log.error("camera: track request %s was never answered: FAILED", req)
@@ -217,96 +244,159 @@ class CameraComponent:
         self._unanswered = []
         requests: list[object] = []
         while True:
-            msg = self._recv()
+            try:
+                msg = self._recv()
+            except (OSError, self._m.MAVError) as exc:  # robust parsing makes this rare: end the poll
+                self.n_bad += 1
+                log.warning("camera: receive error: %s", exc)
+                return requests
             if msg is None:
                 return requests
             mtype = msg.get_type()
             if mtype == "BAD_DATA":
                 self.n_bad += 1
                 continue
-            if mtype != "COMMAND_LONG":
+            if mtype not in ("COMMAND_LONG", "COMMAND_INT"):
                 continue
             if msg.target_component not in (0, self.component_id) or msg.target_system not in (
                 0,
                 self.system_id,
             ):
                 continue
-            req = self._command(msg, now_s, report)
+            cmd = command_params(msg)
+            try:
+                req = self._command(cmd, now_s, report)
+            except Exception as exc:  # one message must never end the flight
+                self._failed(cmd, exc)
+                continue
             if req is not None:
                 requests.append(req)
 
-    def _command(self, msg, now_s: float, report: TrackingReport | None) -> object | None:
-        m = self._m
-        cmd = msg.command
-        p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        if cmd == m.MAV_CMD_REQUEST_MESSAGE:
-            if int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_INFORMATION:
-                self._ack(msg, MAV_RESULT_ACCEPTED)
-                self.send_camera_information(now_s)
-            elif int(p[0]) == m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
-                self._ack(msg, MAV_RESULT_ACCEPTED)
-                self.send_status(report or TrackingReport("IDLE"))
-            else:
-                self._ack(msg, MAV_RESULT_UNSUPPORTED)
-            return None
-        if cmd == m.MAV_CMD_REQUEST_CAMERA_INFORMATION:
-            self._ack(msg, MAV_RESULT_ACCEPTED)
-            self.send_camera_information(now_s)
-            return None
-        if cmd == m.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if int(p[0]) != m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
-                self._ack(msg, MAV_RESULT_UNSUPPORTED)
-                return None
-            if not math.isfinite(p[1]):
-                self._deny(msg, "interval is not finite")
-                return None
-            self.status_interval_s = p[1] / 1e6 if p[1] > 0 else 0.0
-            self._t_next_status = now_s
-            self._ack(msg, MAV_RESULT_ACCEPTED)
-            return None
-        if cmd == m.MAV_CMD_CAMERA_TRACK_RECTANGLE:
-            if not self._camera_id_ok(p[4]):
-                self._deny(msg, f"camera id {p[4]:g} is not {self.camera_device_id}")
-                return None
-            coords = p[:4]
-            if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in coords):
-                self._deny(msg, "rectangle outside 0..1")
-                return None
-            if coords[2] <= coords[0] or coords[3] <= coords[1]:
-                self._deny(msg, "rectangle has zero or negative area")
-                return None
-            w_px = (coords[2] - coords[0]) * self.width_px
-            h_px = (coords[3] - coords[1]) * self.height_px
-            if w_px < 2.0 or h_px < 2.0:
-                self._deny(msg, f"rectangle too small ({w_px:.1f}x{h_px:.1f} px)")
-                return None
-            req = TrackRectRequest(*coords, origin=self._origin(msg))
-            self._unanswered.append(req)
-            return req
-        if cmd == m.MAV_CMD_CAMERA_TRACK_POINT:
-            if not self._camera_id_ok(p[3]):
-                self._deny(msg, f"camera id {p[3]:g} is not {self.camera_device_id}")
-                return None
-            if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:3]):
-                self._deny(msg, "point or radius outside 0..1")
-                return None
-            req = TrackPointRequest(p[0], p[1], p[2], origin=self._origin(msg))
-            self._unanswered.append(req)
-            return req
-        if cmd == m.MAV_CMD_CAMERA_STOP_TRACKING:
-            if not self._camera_id_ok(p[0]):
-                self._deny(msg, f"camera id {p[0]:g} is not {self.camera_device_id}")
-                return None
-            self._ack(msg, MAV_RESULT_ACCEPTED)
-            self._t_next_status = now_s
-            return StopRequest()
-        if msg.target_component != 0:  # a broadcast we do not handle is someone else's
-            self._ack(msg, MAV_RESULT_UNSUPPORTED)
+    def _failed(self, cmd: CommandParams, exc: Exception) -> None:
+        self.n_errors += 1
+        key = (cmd.command, type(exc).__name__)
+        if key not in self._errors_logged:
+            self._errors_logged.add(key)
+            log.error(
+                "camera: command %d (%s) raised, answered FAILED: %s",
+                cmd.command,
+                cmd.form,
+                exc,
+                exc_info=exc,
+            )
+        else:
+            log.debug("camera: command %d raised again (%d errors): %s", cmd.command, self.n_errors, exc)
+        try:
+            self._ack(cmd, MAV_RESULT_FAILED)
+        except Exception as ack_exc:  # the link itself is failing: the count says so
+            log.debug("camera: FAILED ack not sent: %s", ack_exc)
+
+    def _command(self, cmd: CommandParams, now_s: float, report: TrackingReport | None) -> object | None:
+        handler = self._handlers.get(cmd.command)
+        if handler is not None:
+            return handler(cmd, now_s, report)
+        if cmd.target_component != 0:  # a broadcast we do not handle is someone else's
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
         return None
 
+    # one handler per command (see :attr:`_handlers`); each validates every parameter it reads
+    def _message_id(self, cmd: CommandParams) -> int | None:
+        mid = whole_number(cmd.params[0], 0, MAX_MESSAGE_ID)
+        if mid is None:
+            self._deny(cmd, f"message id {cmd.params[0]:g} is not one", "request")
+        return mid
+
+    def _request_message(self, cmd: CommandParams, now_s: float, report: TrackingReport | None) -> None:
+        mid = self._message_id(cmd)
+        if mid is None:
+            return
+        m = self._m
+        if mid == m.MAVLINK_MSG_ID_CAMERA_INFORMATION:
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+            self.send_camera_information(now_s)
+        elif mid == m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
+            self._ack(cmd, MAV_RESULT_ACCEPTED)
+            self.send_status(report or TrackingReport("IDLE"))
+        else:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+
+    def _request_camera_information(
+        self, cmd: CommandParams, now_s: float, report: TrackingReport | None
+    ) -> None:
+        what = whole_number(cmd.params[0], 0, 1)  # 0: no action, 1: send CAMERA_INFORMATION
+        if what is None:
+            self._deny(cmd, f"param1 {cmd.params[0]:g} is not 0 or 1", "request")
+            return
+        self._ack(cmd, MAV_RESULT_ACCEPTED)
+        if what == 1:
+            self.send_camera_information(now_s)
+
+    def _set_message_interval(self, cmd: CommandParams, now_s: float, report: TrackingReport | None) -> None:
+        mid = self._message_id(cmd)
+        if mid is None:
+            return
+        if mid != self._m.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
+            self._ack(cmd, MAV_RESULT_UNSUPPORTED)
+            return
+        interval_us = cmd.params[1]
+        if not math.isfinite(interval_us):
+            self._deny(cmd, "interval is not finite", "request")
+            return
+        if interval_us not in (-1.0, 0.0) and not 1.0 <= interval_us <= MAX_INTERVAL_US:
+            self._deny(cmd, f"interval {interval_us:g} us not -1, 0, 1..{MAX_INTERVAL_US:g}", "request")
+            return
+        self.status_interval_s = interval_us / 1e6 if interval_us > 0 else 0.0
+        self._t_next_status = now_s
+        self._ack(cmd, MAV_RESULT_ACCEPTED)
+
+    def _track_rectangle(
+        self, cmd: CommandParams, now_s: float, report: TrackingReport | None
+    ) -> object | None:
+        p = cmd.params
+        if not self._camera_id_ok(p[4]):
+            self._deny(cmd, f"camera id {p[4]:g} is not {self.camera_device_id}")
+            return None
+        coords = p[:4]
+        if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in coords):
+            self._deny(cmd, "rectangle outside 0..1")
+            return None
+        if coords[2] <= coords[0] or coords[3] <= coords[1]:
+            self._deny(cmd, "rectangle has zero or negative area")
+            return None
+        w_px = (coords[2] - coords[0]) * self.width_px
+        h_px = (coords[3] - coords[1]) * self.height_px
+        if w_px < 2.0 or h_px < 2.0:
+            self._deny(cmd, f"rectangle too small ({w_px:.1f}x{h_px:.1f} px)")
+            return None
+        req = TrackRectRequest(*coords, origin=self._origin(cmd))
+        self._unanswered.append(req)
+        return req
+
+    def _track_point(self, cmd: CommandParams, now_s: float, report: TrackingReport | None) -> object | None:
+        p = cmd.params
+        if not self._camera_id_ok(p[3]):
+            self._deny(cmd, f"camera id {p[3]:g} is not {self.camera_device_id}")
+            return None
+        if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:3]):
+            self._deny(cmd, "point or radius outside 0..1")
+            return None
+        req = TrackPointRequest(p[0], p[1], p[2], origin=self._origin(cmd))
+        self._unanswered.append(req)
+        return req
+
+    def _stop_tracking(
+        self, cmd: CommandParams, now_s: float, report: TrackingReport | None
+    ) -> object | None:
+        if not self._camera_id_ok(cmd.params[0]):
+            self._deny(cmd, f"camera id {cmd.params[0]:g} is not {self.camera_device_id}")
+            return None
+        self._ack(cmd, MAV_RESULT_ACCEPTED)
+        self._t_next_status = now_s
+        return StopRequest()
+
     @staticmethod
-    def _origin(msg) -> CommandOrigin:
-        return CommandOrigin(msg.command, msg.get_srcSystem(), msg.get_srcComponent())
+    def _origin(cmd: CommandParams) -> CommandOrigin:
+        return CommandOrigin(cmd.command, cmd.source_system, cmd.source_component)
 
     def answer(
         self,

@@ -145,7 +145,7 @@ class MavlinkVehicleLink(VehicleLink):
         self.received_types[mtype] = self.received_types.get(mtype, 0) + 1
         if (
             self.camera_inbox is not None
-            and mtype == "COMMAND_LONG"
+            and mtype in ("COMMAND_LONG", "COMMAND_INT")
             and msg.target_component in (0, self.camera_component_id)
         ):
             self.camera_inbox.append(msg)  # the camera component answers it
