@@ -63,8 +63,12 @@ class VehicleLinkConfig:
     stream_before_mode: int = 10
     take_gimbal_control: bool = True
     follow_target: FollowTargetConfig = field(default_factory=FollowTargetConfig)
+    # the autopilot's system id: telemetry and ACKs are read from it alone (0: learned from the
+    # first autopilot heartbeat; pymavlink backend only: MAVSDK reads its first autopilot's system)
+    autopilot_system_id: int = 0
 
     def __post_init__(self) -> None:
+        require_in_range(self, "autopilot_system_id", 0, 255, where="vehicle")
         self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
 
     def link_backend(self) -> LinkBackend:

@@ -54,6 +54,7 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         autopilot=vc.autopilot,
         stream_before_mode=vc.stream_before_mode,
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
+        autopilot_system_id=vc.autopilot_system_id or None,
     )
 
 

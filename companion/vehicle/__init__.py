@@ -69,9 +69,12 @@ def open_link(
     autopilot: str = "auto",
     stream_before_mode: int = 10,
     follow_system_id: int | None = None,
+    autopilot_system_id: int | None = None,
 ) -> VehicleLink:
-    """Open the vehicle link ``url`` names (see the module docstring); ``autopilot`` and
-    ``stream_before_mode`` are the pymavlink link's (MAVSDK finds the autopilot itself)."""
+    """Open the vehicle link ``url`` names (see the module docstring); ``autopilot``,
+    ``stream_before_mode`` and ``autopilot_system_id`` (None: learned from the first autopilot
+    heartbeat) are the pymavlink link's: MAVSDK finds the autopilot itself and reads telemetry
+    from that system alone."""
     if link_backend(url, backend) == "mavsdk":
         from companion.vehicle.mavsdk_link import MavsdkVehicleLink
 
@@ -87,4 +90,5 @@ def open_link(
         autopilot=autopilot,
         stream_before_mode=stream_before_mode,
         follow_system_id=follow_system_id,
+        autopilot_system_id=autopilot_system_id,
     )

@@ -14,7 +14,15 @@
 * HOME_POSITION requested once (MAV_CMD_REQUEST_MESSAGE) at the first autopilot heartbeat and read
   whenever it arrives (the geofence is measured from home).
 
-Garbage on the link is counted (``n_bad``), logged, and never stops the loop.
+Only the autopilot speaks for the vehicle: its system id is configured (``autopilot_system_id``)
+or learned from the first autopilot HEARTBEAT (component 1, not a GCS, not MAV_AUTOPILOT_INVALID);
+telemetry (LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, HOME_POSITION, so the geofence's
+home too), COMMAND_ACKs and later heartbeats are read from that system's component 1 only, and
+GIMBAL_DEVICE_ATTITUDE_STATUS from any component of that system. Anything else of those types is
+ignored, counted per (sysid, compid, type) in ``foreign`` and logged once per source.
+
+Garbage on the link is counted (``n_bad``), logged, and never stops the loop; a message whose
+handling raises anyway is counted (``n_errors``), logged once per type, and skipped.
 """
 
 from __future__ import annotations
@@ -35,6 +43,9 @@ from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 
 log = logging.getLogger(__name__)
 
+#: vehicle messages read from any component of the autopilot's system (the gimbal device, 154);
+#: every other one is read from the autopilot component alone
+FROM_AUTOPILOT_SYSTEM = frozenset({"GIMBAL_DEVICE_ATTITUDE_STATUS"})
 TYPE_MASK_VELOCITY_YAW_RATE = 1479  # 0x05C7: ignore position, acceleration, yaw; use velocity + yaw rate
 PX4_MAIN_MODE_OFFBOARD = 6
 ARDUPILOT_COPTER_GUIDED = 4
@@ -69,6 +80,7 @@ class MavlinkVehicleLink(VehicleLink):
         stream_before_mode: int = 10,
         follow_system_id: int | None = None,
         gimbal_status_hz: float = 50.0,
+        autopilot_system_id: int | None = None,
     ) -> None:
         super().__init__()
         mavutil = _mavutil()
@@ -106,6 +118,26 @@ class MavlinkVehicleLink(VehicleLink):
         self.received_types: dict[str, int] = {}
         self.camera_inbox = None  # set by a CameraComponent sharing this link
         self.camera_component_id = COMPONENT_CAMERA
+        # who speaks for the vehicle: the autopilot component (1) of this system, configured or
+        # learned from the first autopilot heartbeat; the rest is counted, logged once per source
+        if autopilot_system_id is not None and not 1 <= autopilot_system_id <= 255:
+            raise LinkError(f"autopilot system id must be 1..255, got {autopilot_system_id}")
+        self.autopilot_system_id: int | None = autopilot_system_id
+        self.foreign: dict[tuple[int, int, str], int] = {}  # (sysid, compid, type) -> ignored
+        self._foreign_logged: set[tuple[int, int]] = set()
+        self.n_before_autopilot = 0  # vehicle messages ignored before the autopilot was known
+        self.acks: dict[int, int] = {}  # command -> the autopilot's last MAV_RESULT
+        self.n_errors = 0  # messages whose handling raised
+        self._errors_logged: set[str] = set()
+        self._handlers = {
+            "HEARTBEAT": self._on_heartbeat,
+            "LOCAL_POSITION_NED": self._on_local_position,
+            "ATTITUDE": self._on_attitude,
+            "GLOBAL_POSITION_INT": self._on_global_position,
+            "HOME_POSITION": self._on_home_position,
+            "GIMBAL_DEVICE_ATTITUDE_STATUS": self._on_gimbal_status,
+            "COMMAND_ACK": self._on_command_ack,
+        }
         log.info("vehicle link %s as %d/%d", url, system_id, component_id)
 
     # ----- receive ---------------------------------------------------------------------------------
@@ -135,6 +167,18 @@ class MavlinkVehicleLink(VehicleLink):
         return True
 
     def _handle(self, msg, now_s: float) -> None:
+        """One received message; whatever its handling raises is counted, logged once per message
+        type, and never reaches the loop."""
+        try:
+            self._dispatch(msg, now_s)
+        except Exception as exc:
+            self.n_errors += 1
+            mtype = msg.get_type()
+            if mtype not in self._errors_logged:
+                self._errors_logged.add(mtype)
+                log.error("vehicle link: handling %s raised: %s", mtype, exc, exc_info=exc)
+
+    def _dispatch(self, msg, now_s: float) -> None:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             self.n_bad += 1
@@ -149,59 +193,111 @@ class MavlinkVehicleLink(VehicleLink):
             and msg.target_component in (0, self.camera_component_id)
         ):
             self.camera_inbox.append(msg)  # the camera component answers it
-            if msg.target_component != 0:
-                return
-        st = self.state
-        m = self._m
-        if mtype == "HEARTBEAT":
-            if (
-                msg.get_srcComponent() == COMPONENT_AUTOPILOT
-                and msg.type != m.MAV_TYPE_GCS
-                and msg.autopilot != m.MAV_AUTOPILOT_INVALID
-            ):
-                st.t_last_heartbeat_s = now_s
-                st.system_id = msg.get_srcSystem()
-                st.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
-                st.custom_mode = int(msg.custom_mode)
-                if self._autopilot_cfg != "auto":
-                    st.autopilot = self._autopilot_cfg
-                elif msg.autopilot == m.MAV_AUTOPILOT_PX4:
-                    st.autopilot = "px4"
-                elif msg.autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA:
-                    st.autopilot = "ardupilot"
-                else:
-                    st.autopilot = "generic"
-                if not self._home_requested:
-                    self._home_requested = True
-                    self._command_long(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)
-                if not self._gimbal_requested and self.gimbal_status_hz > 0:
-                    self._gimbal_requested = True
-                    self._command_long(
-                        m.MAV_CMD_SET_MESSAGE_INTERVAL,
-                        m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
-                        1e6 / self.gimbal_status_hz,
-                    )
-        elif mtype == "LOCAL_POSITION_NED":
-            st.north_m, st.east_m, st.down_m = float(msg.x), float(msg.y), float(msg.z)
-            st.vn_m_s, st.ve_m_s, st.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
-        elif mtype == "ATTITUDE":
-            st.roll_deg, st.pitch_deg, st.yaw_deg = (
-                math.degrees(float(v)) for v in (msg.roll, msg.pitch, msg.yaw)
+            return
+        handler = self._handlers.get(mtype)
+        if handler is None:
+            return
+        if mtype == "HEARTBEAT" or self._from_autopilot(
+            msg, mtype, whole_system=mtype in FROM_AUTOPILOT_SYSTEM
+        ):
+            handler(msg, now_s)
+
+    def _from_autopilot(self, msg, mtype: str, *, whole_system: bool = False) -> bool:
+        """Whether ``msg`` comes from the autopilot (``whole_system``: any component of its system,
+        as the gimbal device's status does); anything else is counted in :attr:`foreign`."""
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        if self.autopilot_system_id is None:
+            self.n_before_autopilot += 1  # no autopilot heartbeat yet: nobody speaks for the vehicle
+            return False
+        if sysid == self.autopilot_system_id and (whole_system or compid == COMPONENT_AUTOPILOT):
+            return True
+        key = (sysid, compid, mtype)
+        self.foreign[key] = self.foreign.get(key, 0) + 1
+        if (sysid, compid) not in self._foreign_logged:
+            self._foreign_logged.add((sysid, compid))
+            log.warning(
+                "vehicle link: ignoring %s from %d/%d: the autopilot is %d/%d (counted in foreign)",
+                mtype,
+                sysid,
+                compid,
+                self.autopilot_system_id,
+                COMPONENT_AUTOPILOT,
             )
-        elif mtype == "GLOBAL_POSITION_INT":
-            st.lat_deg, st.lon_deg = msg.lat / 1e7, msg.lon / 1e7
-            st.alt_amsl_m, st.alt_rel_m = msg.alt / 1000.0, msg.relative_alt / 1000.0
-        elif mtype == "HOME_POSITION":
-            if all_finite((msg.x, msg.y)):
-                st.home_north_m, st.home_east_m = float(msg.x), float(msg.y)
-            if msg.latitude or msg.longitude:
-                st.home_lat_deg, st.home_lon_deg = msg.latitude / 1e7, msg.longitude / 1e7
-        elif mtype == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-            _, pitch, yaw = quat_to_euler_deg(list(msg.q))
-            if msg.flags & m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):
-                yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
-            st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
-        elif mtype == "COMMAND_ACK" and msg.result != MAV_RESULT_ACCEPTED:
+        return False
+
+    # one handler per message type read from the autopilot (see :attr:`_handlers`)
+    def _on_heartbeat(self, msg, now_s: float) -> None:
+        m = self._m
+        if not (
+            msg.get_srcComponent() == COMPONENT_AUTOPILOT
+            and msg.type != m.MAV_TYPE_GCS
+            and msg.autopilot != m.MAV_AUTOPILOT_INVALID
+        ):
+            return  # a GCS, a camera, a gimbal device, another companion: not the vehicle
+        if self.autopilot_system_id is None:
+            self.autopilot_system_id = msg.get_srcSystem()
+            log.info(
+                "vehicle link: the autopilot is system %d (its first heartbeat)", self.autopilot_system_id
+            )
+        if not self._from_autopilot(msg, "HEARTBEAT"):
+            return
+        st = self.state
+        st.t_last_heartbeat_s = now_s
+        st.system_id = msg.get_srcSystem()
+        st.armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+        st.custom_mode = int(msg.custom_mode)
+        if self._autopilot_cfg != "auto":
+            st.autopilot = self._autopilot_cfg
+        elif msg.autopilot == m.MAV_AUTOPILOT_PX4:
+            st.autopilot = "px4"
+        elif msg.autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            st.autopilot = "ardupilot"
+        else:
+            st.autopilot = "generic"
+        if not self._home_requested:
+            self._home_requested = True
+            self._command_long(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION)
+        if not self._gimbal_requested and self.gimbal_status_hz > 0:
+            self._gimbal_requested = True
+            self._command_long(
+                m.MAV_CMD_SET_MESSAGE_INTERVAL,
+                m.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS,
+                1e6 / self.gimbal_status_hz,
+            )
+
+    def _on_local_position(self, msg, now_s: float) -> None:
+        st = self.state
+        st.north_m, st.east_m, st.down_m = float(msg.x), float(msg.y), float(msg.z)
+        st.vn_m_s, st.ve_m_s, st.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
+
+    def _on_attitude(self, msg, now_s: float) -> None:
+        st = self.state
+        st.roll_deg, st.pitch_deg, st.yaw_deg = (
+            math.degrees(float(v)) for v in (msg.roll, msg.pitch, msg.yaw)
+        )
+
+    def _on_global_position(self, msg, now_s: float) -> None:
+        st = self.state
+        st.lat_deg, st.lon_deg = msg.lat / 1e7, msg.lon / 1e7
+        st.alt_amsl_m, st.alt_rel_m = msg.alt / 1000.0, msg.relative_alt / 1000.0
+
+    def _on_home_position(self, msg, now_s: float) -> None:
+        st = self.state
+        if all_finite((msg.x, msg.y)):
+            st.home_north_m, st.home_east_m = float(msg.x), float(msg.y)
+        if msg.latitude or msg.longitude:
+            st.home_lat_deg, st.home_lon_deg = msg.latitude / 1e7, msg.longitude / 1e7
+
+    def _on_gimbal_status(self, msg, now_s: float) -> None:
+        st = self.state
+        _, pitch, yaw = quat_to_euler_deg(list(msg.q))
+        if msg.flags & self._m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):
+            yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
+        st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
+
+    def _on_command_ack(self, msg, now_s: float) -> None:
+        self.acks[int(msg.command)] = int(msg.result)
+        if msg.result != MAV_RESULT_ACCEPTED:
             log.warning("autopilot refused command %d: result %d", msg.command, msg.result)
 
     # ----- send ------------------------------------------------------------------------------------
