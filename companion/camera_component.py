@@ -246,7 +246,7 @@ class CameraComponent:
         while True:
             try:
                 msg = self._recv()
-            except (OSError, self._m.MAVError) as exc:  # robust parsing makes this rare: end the poll
+            except Exception as exc:  # a socket or parser error (rare with robust parsing): end the poll
                 self.n_bad += 1
                 log.warning("camera: receive error: %s", exc)
                 return requests
@@ -277,13 +277,7 @@ class CameraComponent:
         key = (cmd.command, type(exc).__name__)
         if key not in self._errors_logged:
             self._errors_logged.add(key)
-            log.error(
-                "camera: command %d (%s) raised, answered FAILED: %s",
-                cmd.command,
-                cmd.form,
-                exc,
-                exc_info=exc,
-            )
+            log.error("camera: command %d raised, answered FAILED: %s", cmd.command, exc, exc_info=exc)
         else:
             log.debug("camera: command %d raised again (%d errors): %s", cmd.command, self.n_errors, exc)
         try:

@@ -126,13 +126,21 @@ def test_every_command_with_every_bad_parameter_is_acked_and_the_component_goes_
     assert [a.result for a in _acks(rig, m.MAV_CMD_REQUEST_MESSAGE)[-2:]] == [m.MAV_RESULT_ACCEPTED] * 2
 
 
-def test_nan_message_id_is_denied_with_a_reason(rig):
+def test_nan_message_id_is_denied_with_a_reason_and_the_companion_keeps_flying(rig):
+    now = rig.clock.now_s()
+    assert rig.companion.request_track(rig.camera_src.true_box(now), now)
+    rig.step(n=20)
     for cmd in (m.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAV_CMD_REQUEST_MESSAGE):
         _send_long(rig, cmd, (NAN, 50_000, 0, 0, 0, 0, 0))
         got = wait_for(rig, lambda c=cmd: _acks(rig, c), max_steps=40)
         assert got and got[0].result == m.MAV_RESULT_DENIED
     texts = [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")]
     assert sum("message id nan is not one" in t for t in texts) == 2, texts
+    t_after = rig.clock.now_s()
+    rig.step(n=50)
+    assert rig.companion.supervisor.state.value == "ACTIVE"
+    setpoints = [t for t, _ in rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED") if t > t_after]
+    assert len(setpoints) >= 8  # 20 Hz for 0.5 s: still streaming
 
 
 def test_command_int_tracks_sets_the_status_rate_and_stops(rig):
