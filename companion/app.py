@@ -7,6 +7,26 @@
 steps on the wall clock; :mod:`companion.lockstep` drives them from the simulator's ticks on a
 virtual clock.
 
+What keeps a flight safe when its inputs fail, each step:
+
+* frames stop (MAVLink alive): the frame watchdog of :class:`~companion.safety.Supervisor` coasts
+  after ``safety.frame_timeout_s`` without a new frame and holds (zero velocity, gimbal held) once
+  ``safety.coast_s`` has passed since the last usable observation, each with a STATUSTEXT. When
+  frames come back the companion says so and **re-acquires**: still coasting, the tracker goes on
+  from its last box (searching around it, or where the predictor says); after a blind hold, the
+  tracker is re-initialised on the last good tracker box at the first new frame (not on the
+  forecast: after seconds without frames an extrapolated box is far from anything seen, while the
+  held vehicle and gimbal keep the target near where it was last seen), and a track that does
+  not find it there is lost as any other.
+* the camera fails (a read error, a backend exception): :class:`~companion.sources.recovery.SourceRecovery`
+  reopens it with a bounded back-off on the clock, meanwhile the frame watchdog holds;
+  if it cannot be brought back the step raises :class:`CameraFailed` and :func:`run_realtime`
+  holds and returns exit code 1. A finite source (a file) that ends: hold, STATUSTEXT, exit 0.
+* the autopilot's heartbeat is lost: one hold, then no setpoint at all (at most one step, so at
+  most one control period, after ``safety.heartbeat_timeout_s``); following resumes from rest when
+  it is back.
+* every command is written to the flight log as it is sent (its own ``command`` record).
+
 The other jobs live next door: the configuration in :mod:`companion.config`, track and stop
 commands in :mod:`companion.commands`, what to send each control period in
 :mod:`companion.setpoint_policy`, the flight-log records in :mod:`companion.flight_records`,
@@ -24,12 +44,19 @@ from companion.camera_component import CameraComponent, TrackingReport, TrackOut
 from companion.config import CompanionConfig
 from companion.control import GimbalState
 from companion.factory import build_companion
-from companion.flight_records import flight_records, forecast_count, redrawn_forecast
+from companion.flight_records import (
+    COMMAND_RECORD,
+    LoggedCommand,
+    flight_records,
+    forecast_count,
+    redrawn_forecast,
+)
 from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
 from companion.setpoint_policy import SetpointPolicy
 from companion.sources.base import Frame, FrameSource
+from companion.sources.recovery import SourceEvent, SourceRecovery
 from companion.stats import CompanionStats
 from companion.vehicle.base import VehicleLink
 from companion.wire import CameraIntrinsics
@@ -41,7 +68,18 @@ log = logging.getLogger(__name__)
 
 # CompanionConfig, build_companion and forecast_count are re-exported for their importers
 # (missions, tests, benchmarks): their homes are companion.config, .factory and .flight_records
-__all__ = ["Companion", "CompanionConfig", "build_companion", "forecast_count", "run_realtime"]
+__all__ = [
+    "CameraFailed",
+    "Companion",
+    "CompanionConfig",
+    "build_companion",
+    "forecast_count",
+    "run_realtime",
+]
+
+
+class CameraFailed(RuntimeError):
+    """The camera failed and could not be brought back: the companion holds and exits (code 1)."""
 
 
 class Companion:
@@ -66,10 +104,14 @@ class Companion:
         self.camera = camera
         self.log_writer = log_writer
         self.ground_truth = ground_truth
-        self.supervisor = Supervisor(config.safety.coast_s)
-        self.watchdog = HeartbeatWatchdog(config.safety.heartbeat_timeout_s)
+        sc = config.safety
+        self.supervisor = Supervisor(sc.coast_s, sc.frame_timeout_s)
+        self.watchdog = HeartbeatWatchdog(sc.heartbeat_timeout_s)
+        self.recovery = SourceRecovery(sc.source_retry_s, sc.source_retry_max_s, sc.source_retry_attempts)
         self.stats = CompanionStats()
-        self.policy = SetpointPolicy(config, vehicle, pipeline, self.supervisor, self.stats, self.say)
+        self.policy = SetpointPolicy(
+            config, vehicle, pipeline, self.supervisor, self.stats, self.say, self._write_command
+        )
         self.newest: Frame | None = None
         self.track_mode = "none"
         self._t_next_sp: float | None = None
@@ -134,9 +176,12 @@ class Companion:
         now = self.clock.now_s()
         self.stats.steps += 1
         self.vehicle.poll(now)
-        frames = self.source.poll()
+        frames, events = self.recovery.poll(self.source, now)
+        for ev in events:
+            self._on_source_event(ev)
         if frames:
             self.pipeline.feed(frames)
+            self._frames_back(frames[-1], now)
             self.newest = frames[-1]
             if self.camera is not None:
                 self.camera.set_image_size(self.newest.width_px, self.newest.height_px)
@@ -148,13 +193,20 @@ class Companion:
         observations = self.pipeline.step(now)
         for o in observations:
             self.supervisor.observe(o.t_done_s, o.valid, o.reason)
-        ch = self.supervisor.update(now)
+        sup = self.supervisor
+        was_blind = sup.blind
+        ch = sup.update(now)
         if ch is not None and ch.new == TrackState.LOST:
             self.pipeline.stop()
-            self.say(f"target lost: holding ({ch.why})"[:50])
+            self.say(f"{'video' if sup.lost_blind else 'target'} lost: holding ({ch.why})"[:50])
+        elif sup.blind and not was_blind:
+            self.stats.frame_timeouts += 1
+            self.say(f"video stalled: coasting (no frame for {now - (sup.t_last_frame_s or now):.1f} s)"[:50])
         ok, msg = self.watchdog.check(now, self.vehicle.state.t_last_heartbeat_s)
         if msg:
             self.say(msg[:50])
+            if not ok:
+                self.policy.link_lost(now, self.newest)
         if self._t_next_hb is None or now >= self._t_next_hb:
             self.vehicle.heartbeat(now)
             self._t_next_hb = now + 1.0
@@ -168,7 +220,49 @@ class Companion:
         if self.camera is not None:
             self.camera.tick(now, self.report())
         self._write_records(observations)
+        if self.recovery.fatal is not None:
+            raise CameraFailed(self.recovery.fatal)
         return observations
+
+    # ----- frames stopped, camera failed ------------------------------------------------------------
+    def _frames_back(self, frame: Frame, now_s: float) -> None:
+        """A new frame arrived: the frame watchdog is fed; after a blind spell, say so and re-acquire."""
+        sup = self.supervisor
+        lost_blind = sup.lost_blind
+        if not sup.frame_arrived(now_s):
+            return
+        if not lost_blind:  # still coasting: the tracker goes on from its last box
+            log.info("frames back at t=%.3f while coasting", now_s)
+            self.say("video back: tracking")
+            return
+        last = self.pipeline.last_valid
+        box = last.output.box if last is not None and last.output is not None else None
+        if box is None:
+            self.say("video back: no box to re-acquire")
+            return
+        try:
+            self.pipeline.start(frame, box.clipped(frame.width_px, frame.height_px))
+        except Exception as exc:  # a tracker's init may raise anything: stay in the hold
+            log.warning("re-acquisition on frame %d failed: %s", frame.frame_index, exc)
+            self.pipeline.stop()
+            self.say("video back: re-acquisition failed")
+            return
+        self.stats.reacquisitions += 1
+        self.policy.resume()
+        sup.start(now_s, "frames back: re-acquiring")
+        self.say("video back: re-acquiring")
+
+    def _on_source_event(self, ev: SourceEvent) -> None:
+        if ev.kind == "failed":
+            self.stats.source_failures += 1
+        self.say(ev.text[:50])
+
+    def hold_and_say(self, why: str) -> None:
+        """On the way out: hold (zero velocity, gimbal held) if the vehicle was being commanded, and say why."""
+        now = self.clock.now_s()
+        if self.policy.commanding and self.watchdog.ok:
+            self.policy.hold(now, self.newest)
+        self.say(why[:50])
 
     def _maybe_auto_start(self, now_s: float) -> None:
         if self._auto_started or self.newest is None:
@@ -197,6 +291,18 @@ class Companion:
             self.stats.log_errors += 1
             log.error("flight-log forecast for frame %d not written: %s", frame.frame_index, exc)
 
+    def _write_command(self, cmd: LoggedCommand) -> None:
+        """One command, written as it is sent (a kill loses at most the line being written)."""
+        if self.log_writer is None:
+            return
+        try:
+            self.log_writer.write_record(COMMAND_RECORD, cmd.as_record())
+        except ValueError as exc:
+            self.stats.log_errors += 1
+            log.error("flight-log command at t=%.3f not written: %s", cmd.t_s, exc)
+            return
+        self.stats.commands_logged += 1
+
     def _write_records(self, observations: list[Observation]) -> None:
         if not observations:
             return
@@ -209,7 +315,6 @@ class Companion:
             gimbal_deg=(g.pitch_deg, g.yaw_deg),
             vehicle=self.vehicle.state.as_log(),
             ground_truth=self.ground_truth,
-            commands=self.policy.take_sent(),
         )
         for rec in records:
             if self.log_writer is not None:
@@ -238,21 +343,38 @@ class Companion:
                 log.warning("closing %s: %s", type(part).__name__, exc)
 
 
-def run_realtime(companion: Companion, stop: threading.Event, duration_s: float | None = None) -> None:
-    """Step at ``control.loop_hz`` on the companion's (wall) clock until ``stop`` or ``duration_s``."""
+def run_realtime(companion: Companion, stop: threading.Event, duration_s: float | None = None) -> int:
+    """Step at ``control.loop_hz`` on the companion's (wall) clock until ``stop``, ``duration_s``,
+    the end of a finite source or a fatal error; hold on the way out (:meth:`Companion.hold_and_say`).
+
+    Returns the exit code: 0 (stopped on request, after ``duration_s``, a file that ended), 1 (a
+    fatal error: the camera could not be brought back, an exception out of a step).
+    """
     clock = companion.clock
     period = 1.0 / companion.config.control.loop_hz
     t0 = clock.now_s()
     t_next = t0
-    while not stop.is_set():
-        companion.step()
-        if companion.source.exhausted():
-            log.info("camera source exhausted: stopping")
-            return
-        t_next += period
-        now = clock.now_s()
-        if duration_s is not None and now - t0 >= duration_s:
-            return
-        if t_next < now:
-            t_next = now
-        clock.wait_until(t_next, timeout_s=period * 2)
+    try:
+        while not stop.is_set():
+            companion.step()
+            if companion.source.exhausted():
+                log.info("camera source ended: holding, stopping")
+                companion.hold_and_say("camera source ended: holding")
+                return 0
+            t_next += period
+            now = clock.now_s()
+            if duration_s is not None and now - t0 >= duration_s:
+                break
+            if t_next < now:
+                t_next = now
+            clock.wait_until(t_next, timeout_s=period * 2)
+    except CameraFailed as exc:
+        log.error("stopping: %s", exc)
+        companion.hold_and_say("camera lost: holding, companion exits")
+        return 1
+    except Exception as exc:  # fatal: hold first, then the caller reports it (exit 1)
+        log.exception("companion step failed: %s", exc)
+        companion.hold_and_say(f"companion error: holding ({type(exc).__name__})")
+        return 1
+    companion.hold_and_say("companion stopping: holding")
+    return 0

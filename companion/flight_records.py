@@ -2,33 +2,39 @@
 
 :class:`~companion.app.Companion` hands this module what it knows after a step (the tracker's
 observations, the pipeline, the newest frame, the vehicle and gimbal state, ground truth, the
-commands sent since the last record) and writes what comes back with
-:class:`~pvtpp.records.flightlog.FlightLogWriter`: typed :class:`~pvtpp.records.flightlog.FlightRecord`
-per observation, a :class:`RedrawnForecast` per arriving frame. The format itself (field names,
-rounding, JSON) is :mod:`pvtpp.records.flightlog`'s; the rounding of the values the companion adds
-(command values, gimbal angles, forecast times) is here.
+sent commands) and writes what comes back with :class:`~pvtpp.records.flightlog.FlightLogWriter`:
+typed :class:`~pvtpp.records.flightlog.FlightRecord` per observation, a :class:`RedrawnForecast`
+per arriving frame, and a ``command`` record per command **as it is sent**
+(:data:`COMMAND_RECORD`: ``{"type": "command", "t_s": ..., "command": ..., "v": [...]}``, one short
+line each, so a kill loses at most the line being written, never the commands of a frame stall).
+The format itself (field names, rounding, JSON) is :mod:`pvtpp.records.flightlog`'s; the
+rounding of the values the companion adds (command values, gimbal angles, forecast times) is here.
+:func:`logged_commands` reads the commands of a log back (``command`` records, and the
+``commands`` lists older logs carried inside their frame records).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from companion.pipeline import Observation, TrackingPipeline
 from companion.sources.base import Frame
-from pvtpp.records.flightlog import FlightRecord, box_or_none, cle_px, num_or_none
+from pvtpp.records.flightlog import FlightLog, FlightRecord, box_or_none, cle_px, num_or_none
 from pvtpp.schedule import forecast_horizon
 from pvtpp.types import Box
 
 __all__ = [
+    "COMMAND_RECORD",
     "LoggedCommand",
     "RedrawnForecast",
     "flight_records",
     "forecast_count",
     "forecasts",
     "loggable",
+    "logged_commands",
     "redrawn_forecast",
     "round_or_none",
 ]
@@ -50,16 +56,44 @@ def forecast_count(latency_s: float, fps: float) -> int:
     return forecast_horizon(latency_s * fps)
 
 
+#: the flight-log record type of one command sent to the vehicle
+COMMAND_RECORD = "command"
+
+
 @dataclass(frozen=True)
 class LoggedCommand:
-    """One setpoint or message sent to the vehicle, as the next record's ``commands`` lists it."""
+    """One setpoint or message sent to the vehicle (a ``command`` record of the flight log)."""
 
     t_s: float  # companion clock
     kind: str  # velocity_body / gimbal_rate / gimbal_angle / follow_target
     values: tuple[float, ...]
 
-    def as_log(self) -> dict[str, Any]:
-        return {"t_s": round(self.t_s, 6), "type": self.kind, "v": [round_or_none(v) for v in self.values]}
+    def as_record(self) -> dict[str, Any]:
+        """The payload of its ``command`` record (``FlightLogWriter.write_record``)."""
+        return {"t_s": round(self.t_s, 6), "command": self.kind, "v": [round_or_none(v) for v in self.values]}
+
+    @classmethod
+    def from_log(cls, d: Mapping[str, Any], kind_key: str = "command") -> LoggedCommand:
+        """From a ``command`` record (or, ``kind_key="type"``, an older log's embedded entry)."""
+        vals = d.get("v")
+        if not isinstance(vals, list):
+            raise ValueError(f"command record without a value list: {d!r}")
+        return cls(
+            float(d["t_s"]), str(d[kind_key]), tuple(math.nan if v is None else float(v) for v in vals)
+        )
+
+
+def logged_commands(flight: FlightLog) -> list[LoggedCommand]:
+    """Every command of a flight log read by :func:`~pvtpp.records.flightlog.read_flight_log`, in
+    file order: its ``command`` records, or the ``commands`` lists of an older log's frame records."""
+    out = [
+        LoggedCommand.from_log(d, "type")
+        for r in flight.records
+        for d in r.commands
+        if isinstance(d, Mapping) and "v" in d
+    ]
+    out += [LoggedCommand.from_log(d) for d in flight.other_records if d.get("type") == COMMAND_RECORD]
+    return out
 
 
 @dataclass(frozen=True)
@@ -128,11 +162,10 @@ def flight_records(
     gimbal_deg: tuple[float, float],
     vehicle: dict[str, Any],
     ground_truth: Any,
-    commands: Sequence[LoggedCommand],
 ) -> Iterator[FlightRecord]:
     """One record per observation, oldest first; the last one also carries the controller's box
-    for the newest frame (``pred_*``, the latency-aware pairing) and the commands sent since the
-    previous record.
+    for the newest frame (``pred_*``, the latency-aware pairing). Commands are records of their
+    own (written as sent), so ``commands`` stays empty.
 
     ``gimbal_deg`` is (pitch, yaw); ``ground_truth`` has ``box_xywh(frame_index)`` (or is None).
     Records are made one at a time, as the caller takes them (each asks the predictor for its
@@ -166,7 +199,6 @@ def flight_records(
             pred_frame=pred_frame if last else None,
             pred_box_xywh=pbox,
             pred_source=pred.source.value if (pred is not None and last) else None,
-            commands=[c.as_log() for c in commands] if last else [],
             vehicle=vehicle,
             gimbal=gimbal,
             gt_xywh=gt,

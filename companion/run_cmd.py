@@ -90,6 +90,7 @@ def main(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
+    code = 0
     try:
         if config.lockstep.enabled:
             from companion.lockstep import LockstepDriver
@@ -112,7 +113,9 @@ def main(args: argparse.Namespace) -> int:
             driver.close()
             print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
         else:
-            run_realtime(companion, stop, args.duration)
+            code = run_realtime(companion, stop, args.duration)  # it held the vehicle on the way out
+            if code != 0:
+                print("companion run: stopped on a failure after holding the vehicle (see the log)")
     finally:
         s = companion.stats
         p = companion.pipeline.stats
@@ -122,4 +125,4 @@ def main(args: argparse.Namespace) -> int:
             f"skipped {companion.source.stats.skipped}, setpoints {s.velocity_sent}, records {s.records} "
             f"-> {config.log.path}"
         )
-    return 0
+    return code

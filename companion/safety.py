@@ -4,8 +4,14 @@
   (no usable observation: low score, out of view, NaN, tracker error; the predictor drives) ->
   LOST after ``coast_s`` (hold position with the gimbal held, report it; a new track command
   re-acquires). A stop command returns to IDLE and asks for zero velocity at once.
-* :class:`HeartbeatWatchdog`: the autopilot's heartbeat unseen for ``timeout_s`` -> stop
-  commanding (nothing but our own heartbeat is sent) and say so; resume when it is back.
+  It is also the **frame watchdog**: no new frame for ``frame_timeout_s`` while following ->
+  COASTING ("blind"); no frame for ``coast_s`` after the last usable observation -> LOST (hold).
+  A blind loss is re-acquired by the owner when frames return (:attr:`Supervisor.lost_blind`).
+* :class:`HeartbeatWatchdog`: the autopilot's heartbeat unseen for ``timeout_s`` -> one hold
+  setpoint, then stop commanding (nothing but our own heartbeat is sent) and say so; resume when
+  it is back. The check runs every step, so the last follow setpoint goes out at most one step
+  (at most one control period) after the timeout; measured on a virtual clock in
+  ``tests/companion/test_failsafes.py``.
 * :class:`Geofence`: a horizontal radius around home (HOME_POSITION from the autopilot), the
   local origin or a configured latitude/longitude. The owner (:class:`companion.app.Companion`)
   holds at a breach: zero velocity, STATUSTEXT, no more following until a new track command.
@@ -112,11 +118,36 @@ class LimitConfig:
 class SafetyConfig:
     coast_s: float = 2.0
     heartbeat_timeout_s: float = 3.0
+    # no new frame for this long while following: COASTING (a few frame periods at 30 fps)
+    frame_timeout_s: float = 0.3
+    # a camera that failed is reopened after source_retry_s, doubling up to source_retry_max_s;
+    # after source_retry_attempts failed reopenings in a row the companion holds and exits (code 1)
+    source_retry_s: float = 0.5
+    source_retry_max_s: float = 8.0
+    source_retry_attempts: int = 20
     limits: LimitConfig = field(default_factory=LimitConfig)
 
     def __post_init__(self) -> None:
         require_non_negative(self, "coast_s", where="safety")
-        require_positive(self, "heartbeat_timeout_s", where="safety")
+        require_positive(
+            self,
+            "heartbeat_timeout_s",
+            "frame_timeout_s",
+            "source_retry_s",
+            "source_retry_max_s",
+            where="safety",
+        )
+        if self.source_retry_max_s < self.source_retry_s:
+            raise ValueError(
+                f"safety.source_retry_max_s ({self.source_retry_max_s}) must be >= "
+                f"safety.source_retry_s ({self.source_retry_s})"
+            )
+        if isinstance(self.source_retry_attempts, bool) or not isinstance(self.source_retry_attempts, int):
+            raise ValueError(
+                f"safety.source_retry_attempts must be an integer, got {self.source_retry_attempts!r}"
+            )
+        if self.source_retry_attempts < 1:
+            raise ValueError(f"safety.source_retry_attempts must be >= 1, got {self.source_retry_attempts}")
 
 
 @dataclass(frozen=True)
@@ -128,10 +159,19 @@ class StateChange:
 
 
 class Supervisor:
-    def __init__(self, coast_s: float = 2.0) -> None:
+    """The tracking state machine and the frame watchdog (see the module docstring).
+
+    ``frame_timeout_s`` None: no frame watchdog (only observations move the state).
+    """
+
+    def __init__(self, coast_s: float = 2.0, frame_timeout_s: float | None = None) -> None:
         self.coast_s = float(coast_s)
+        self.frame_timeout_s = None if frame_timeout_s is None else float(frame_timeout_s)
         self.state = TrackState.IDLE
         self.t_last_valid_s: float | None = None
+        self.t_last_frame_s: float | None = None  # when the newest frame arrived (owner's clock)
+        self.blind = False  # following without frames (frame watchdog fired, no frame since)
+        self.lost_blind = False  # LOST because frames stopped: re-acquire when they return
         self.changes: list[StateChange] = []
         self.stop_pending = False  # a stop was commanded: send zero velocity at once
 
@@ -144,12 +184,14 @@ class Supervisor:
         self.changes.append(ch)
         return ch
 
-    def start(self, t_s: float) -> StateChange | None:
+    def start(self, t_s: float, why: str = "track command") -> StateChange | None:
         self.t_last_valid_s = t_s
-        return self._go(t_s, TrackState.ACTIVE, "track command")
+        self.blind = self.lost_blind = False
+        return self._go(t_s, TrackState.ACTIVE, why)
 
     def stop(self, t_s: float, why: str = "stop command") -> StateChange | None:
         self.stop_pending = True
+        self.blind = self.lost_blind = False
         return self._go(t_s, TrackState.IDLE, why)
 
     def observe(self, t_s: float, valid: bool, reason: str = "") -> StateChange | None:
@@ -157,16 +199,38 @@ class Supervisor:
             return None
         if valid:
             self.t_last_valid_s = t_s
+            if self.blind:  # a result of a frame from before the stall: no frame is coming yet
+                return None
             return self._go(t_s, TrackState.ACTIVE, "target observed")
         return self._go(t_s, TrackState.COASTING, f"no usable observation ({reason})")
 
+    def frame_arrived(self, t_s: float) -> bool:
+        """A new frame arrived at ``t_s``; True when it ends a blind spell (frames are back)."""
+        self.t_last_frame_s = t_s
+        back = self.blind or self.lost_blind
+        self.blind = False
+        return back
+
     def update(self, t_s: float) -> StateChange | None:
+        """Time-driven moves: the frame watchdog (ACTIVE -> COASTING) and the coast limit (-> LOST)."""
+        if (
+            self.following
+            and not self.blind
+            and self.frame_timeout_s is not None
+            and self.t_last_frame_s is not None
+            and t_s - self.t_last_frame_s > self.frame_timeout_s
+        ):
+            self.blind = True
+            log.warning("no frame for %.3f s at t=%.3f: coasting blind", t_s - self.t_last_frame_s, t_s)
+            return self._go(t_s, TrackState.COASTING, f"no frame for {t_s - self.t_last_frame_s:.1f} s")
         if (
             self.state == TrackState.COASTING
             and self.t_last_valid_s is not None
             and t_s - self.t_last_valid_s > self.coast_s
         ):
-            return self._go(t_s, TrackState.LOST, f"target lost for more than {self.coast_s:g} s")
+            self.lost_blind = self.blind
+            why = "no frame" if self.blind else "target lost"
+            return self._go(t_s, TrackState.LOST, f"{why} for more than {self.coast_s:g} s")
         return None
 
     @property

@@ -8,9 +8,14 @@ autopilot, or idle). Limits come last (:class:`~companion.safety.Limiter`); a se
 non-finite value is dropped (counted) instead of sent. It engages the control mode only while a
 tracking session is active, and sends FOLLOW_TARGET when configured.
 
+When the autopilot's heartbeat is lost (``heartbeat_ok`` turns False) one hold goes out at once
+(zero velocity, gimbal held: a link that only lost its downlink still stops the vehicle), then
+nothing; when it is back, following resumes from rest (:meth:`SetpointPolicy.resume`: the
+acceleration limit ramps up from the hold, the control laws start afresh).
+
 The control laws themselves are :mod:`companion.control`'s, the limits and the fence
-:mod:`companion.safety`'s. Every command sent is kept (:class:`~companion.flight_records.LoggedCommand`)
-until the owner takes it for the flight log (:meth:`SetpointPolicy.take_sent`).
+:mod:`companion.safety`'s. Every command is handed to ``record`` as it is sent
+(:class:`~companion.flight_records.LoggedCommand`; the owner writes it to the flight log at once).
 """
 
 from __future__ import annotations
@@ -52,7 +57,8 @@ __all__ = ["SetpointPolicy"]
 class SetpointPolicy:
     """The control and geofence policy of one companion (see the module docstring).
 
-    ``say`` sends a short status text to the GCS (the camera component's STATUSTEXT).
+    ``say`` sends a short status text to the GCS (the camera component's STATUSTEXT); ``record``
+    takes each command as it is sent (the flight log).
     """
 
     def __init__(
@@ -63,6 +69,7 @@ class SetpointPolicy:
         supervisor: Supervisor,
         stats: CompanionStats,
         say: Callable[[str], None],
+        record: Callable[[LoggedCommand], None] | None = None,
     ) -> None:
         self.config = config
         self.vehicle = vehicle
@@ -79,7 +86,8 @@ class SetpointPolicy:
         self.commanding = False  # the vehicle has been commanded since the last track start
         self._gimbal_taken = False
         self._t_next_follow: float | None = None
-        self._sent: list[LoggedCommand] = []
+        self.record = record
+        self._heartbeat_ok = False  # the last control period's heartbeat state
 
     # ----- the owner's hooks ---------------------------------------------------------------------------
     def new_track(self) -> None:
@@ -88,10 +96,12 @@ class SetpointPolicy:
         self.gimbal_ctrl.reset()
         self.follower.reset()
 
-    def take_sent(self) -> list[LoggedCommand]:
-        """The commands sent since the last call (for the next flight-log record)."""
-        sent, self._sent = self._sent, []
-        return sent
+    def resume(self) -> None:
+        """Following resumes after a hold (frames or heartbeat back): the control laws start from
+        rest and the limiter from the zero setpoint; a geofence hold stays until a new track."""
+        self.gimbal_ctrl.reset()
+        self.follower.reset()
+        self.limiter.reset(VelocitySetpoint.zero())
 
     def hold(self, now_s: float, newest: Frame | None) -> None:
         """Zero velocity and the gimbal held, at once (not at the next control period)."""
@@ -115,11 +125,20 @@ class SetpointPolicy:
         )
 
     # ----- one control period ----------------------------------------------------------------------------
+    def link_lost(self, now_s: float, newest: Frame | None) -> None:
+        """The heartbeat watchdog fired: one hold at once if the vehicle was being commanded."""
+        if self.commanding:
+            self.hold(now_s, newest)
+            self.stats.link_loss_holds += 1
+
     def control(self, now_s: float, heartbeat_ok: bool, newest: Frame | None) -> None:
+        was_ok, self._heartbeat_ok = self._heartbeat_ok, heartbeat_ok
         if not heartbeat_ok:
             if self.commanding or self.supervisor.state != TrackState.IDLE:
                 self.stats.suppressed_no_heartbeat += 1
             return
+        if not was_ok and self.commanding:
+            self.resume()
         state = self.supervisor.state
         if state in (TrackState.LOST,) or (state == TrackState.IDLE and self.commanding):
             self.hold(now_s, newest)
@@ -174,7 +193,8 @@ class SetpointPolicy:
 
     # ----- sending ---------------------------------------------------------------------------------------
     def _log(self, now_s: float, kind: str, values: tuple[float, ...]) -> None:
-        self._sent.append(LoggedCommand(now_s, kind, tuple(values)))
+        if self.record is not None:
+            self.record(LoggedCommand(now_s, kind, tuple(values)))
 
     def _send(self, vsp: VelocitySetpoint | None, gsp: GimbalSetpoint | None, now_s: float) -> bool:
         vals: list[float] = []

@@ -19,4 +19,9 @@ class CompanionStats:
     track_requests: int = 0
     stop_requests: int = 0
     records: int = 0
+    commands_logged: int = 0  # command records written to the flight log
     log_errors: int = 0
+    link_loss_holds: int = 0  # holds sent when the autopilot's heartbeat was lost
+    frame_timeouts: int = 0  # times the frame watchdog fired while following
+    reacquisitions: int = 0  # tracks restarted on the last good box when frames came back
+    source_failures: int = 0  # times the camera failed (each then reopened or fatal)

@@ -105,6 +105,8 @@ class FrameSource(ABC):
 
     #: True for live sources (devices, streams) whose frames arrive on their own
     live: bool = True
+    #: True for sources that can be opened again after a :attr:`failure` (:meth:`reopen`)
+    reopenable: bool = False
 
     def __init__(self, expected_hw: tuple[int, int] | None = None) -> None:
         self.stats = SourceStats()
@@ -157,6 +159,17 @@ class FrameSource(ABC):
     def exhausted(self) -> bool:
         """True when a finite source (a file, a replay) has no more frames."""
         return False
+
+    @property
+    def failure(self) -> str | None:
+        """Why a live source stopped delivering (a read failed), None while it works. The owner
+        reopens it (:meth:`reopen`) on a back-off schedule (:class:`~companion.sources.recovery.SourceRecovery`)."""
+        return None
+
+    def reopen(self) -> None:
+        """Open the device again after a :attr:`failure`; :class:`SourceError` when it cannot be
+        reopened now. Only for :attr:`reopenable` sources."""
+        raise SourceError(f"{type(self).__name__} cannot be reopened")
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release the device / session."""

@@ -65,24 +65,55 @@ class VideoFileSource(FrameSource):
 
 
 class LiveCaptureSource(FrameSource):
-    """A device, RTSP stream or GStreamer pipeline read by a background grab thread."""
+    """A device, RTSP stream or GStreamer pipeline read by a background grab thread.
+
+    A failed read ends the grab thread and sets :attr:`failure`; the owner reopens the source
+    (:meth:`reopen`) on its back-off schedule. A live source is never :meth:`exhausted`.
+    """
+
+    reopenable = True
 
     def __init__(self, target: str | int, clock: Clock, *, gstreamer: bool = False, expected_hw=None) -> None:
         super().__init__(expected_hw)
-        import cv2
-
         self.target = target
-        self._cap = cv2.VideoCapture(target, cv2.CAP_GSTREAMER) if gstreamer else cv2.VideoCapture(target)
-        if not self._cap.isOpened():
-            raise SourceError(f"camera {target!r}: OpenCV cannot open it")
+        self.gstreamer = gstreamer
         self.clock = clock
         self._lock = threading.Lock()
         self._pending: list[RawFrame] = []
         self._stop = threading.Event()
-        self._index = 0
-        self._failed = False
-        self._thread = threading.Thread(target=self._grab_loop, name="capture-grab", daemon=True)
-        self._thread.start()
+        self._index = 0  # frame indices go on across reopenings (a frame index is never reused)
+        self._failed: str | None = None
+        self._cap = self._open()
+        self._thread = self._start_grab()
+
+    def _open(self):
+        import cv2
+
+        t = self.target
+        cap = cv2.VideoCapture(t, cv2.CAP_GSTREAMER) if self.gstreamer else cv2.VideoCapture(t)
+        if not cap.isOpened():
+            raise SourceError(f"camera {t!r}: OpenCV cannot open it")
+        return cap
+
+    def _start_grab(self) -> threading.Thread:
+        th = threading.Thread(target=self._grab_loop, name="capture-grab", daemon=True)
+        th.start()
+        return th
+
+    @property
+    def failure(self) -> str | None:
+        return self._failed
+
+    def reopen(self) -> None:
+        """Release the failed capture and open the target again (the grab thread restarts)."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._cap.release()
+        self._cap = self._open()  # SourceError when the device is not back yet
+        self._stop = threading.Event()
+        self._failed = None
+        self._thread = self._start_grab()
+        log.info("camera %r reopened", self.target)
 
     def _grab_loop(self) -> None:
         while not self._stop.is_set():
@@ -90,7 +121,7 @@ class LiveCaptureSource(FrameSource):
             t = self.clock.now_s()
             if not ok:
                 log.warning("camera %r: read failed; stopping the grab thread", self.target)
-                self._failed = True
+                self._failed = "read failed"
                 return
             with self._lock:
                 self._pending.append(RawFrame(self._index, t, img))
@@ -103,9 +134,6 @@ class LiveCaptureSource(FrameSource):
         with self._lock:
             out, self._pending = self._pending, []
         return out
-
-    def exhausted(self) -> bool:
-        return self._failed
 
     def close(self) -> None:
         self._stop.set()

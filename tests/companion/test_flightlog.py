@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main as cli_main
+from companion.flight_records import logged_commands
 from pvtpp.bench.cle import read_annotations, rescore, summarize_cle
 from pvtpp.data.base import DatasetError
 from pvtpp.records.flightlog import FlightLogWriter, FlightRecord, read_flight_log
@@ -129,7 +130,7 @@ def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
     idx = [r.frame_index for r in flight.records]
     assert idx == sorted(idx) and len(set(idx)) == len(idx)
     assert log.stat().st_size >= size_before_kill  # everything flushed before the kill is there
-    assert any(r.commands for r in flight.records)
+    assert logged_commands(flight)  # command records, written as sent
     assert all(r.status in ("ACTIVE", "COASTING") for r in flight.records)
 
 
@@ -164,7 +165,9 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
             assert [p["target_frame"] for p in rec.predictions] == [first + k for k in range(n)]
     assert all(m < (t + 1) / 30.0 for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
     r = ours.records[-1]
-    assert r.commands and r.commands[0]["type"] in ("velocity_body", "gimbal_rate")
+    cmds = logged_commands(ours)
+    assert cmds and {c.kind for c in cmds} >= {"velocity_body", "gimbal_rate"}
+    assert not any(rec.commands for rec in ours.records)  # commands are records of their own now
     assert r.vehicle["down_m"] == -20.0 and r.status == "ACTIVE"
     # the replay source can re-run the flight's schedule
     assert [rec.t_capture_s for rec in ours.records] == sorted(rec.t_capture_s for rec in ours.records)
