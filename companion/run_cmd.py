@@ -93,25 +93,10 @@ def main(args: argparse.Namespace) -> int:
     code = 0
     try:
         if config.lockstep.enabled:
-            from companion.lockstep import LockstepDriver
-
             if companion.session is None:
                 print("companion run: --lockstep needs a zenoh camera (camera.url zenoh:...)")
                 return 2
-
-            driver = LockstepDriver(
-                companion,
-                companion.session,
-                clock,  # type: ignore[arg-type]
-                namespace=config.namespace,
-                participant=config.lockstep.participant,
-                participant_id=config.lockstep.participant_id,
-                timeout_s=config.lockstep.timeout_s,
-                wait_ground_truth=config.lockstep.wait_ground_truth,
-            )
-            stats = driver.run(stop)
-            driver.close()
-            print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
+            code = run_lockstep(companion, config, clock, stop)
         else:
             code = run_realtime(companion, stop, args.duration)  # it held the vehicle on the way out
             if code != 0:
@@ -126,3 +111,37 @@ def main(args: argparse.Namespace) -> int:
             f"-> {config.log.path}"
         )
     return code
+
+
+def run_lockstep(companion, config, clock, stop: threading.Event) -> int:
+    """Fly as the simulator's lockstep participant until it stops or ``stop``: the exit code.
+
+    On the way out a vehicle still being followed is told to hold (one that is not has been
+    streaming the hold already); a failure (lockstep broken, the camera lost, a step raising)
+    holds and returns 1.
+    """
+    from companion.lockstep import LockstepDriver
+
+    driver = LockstepDriver(
+        companion,
+        companion.session,
+        clock,
+        namespace=config.namespace,
+        participant=config.lockstep.participant,
+        participant_id=config.lockstep.participant_id,
+        timeout_s=config.lockstep.timeout_s,
+        wait_ground_truth=config.lockstep.wait_ground_truth,
+    )
+    try:
+        stats = driver.run(stop)
+    except Exception as exc:  # fatal: hold first, then one line (the log has the traceback)
+        log.exception("lockstep flight failed: %s", exc)
+        companion.hold_and_say(f"companion error: holding ({type(exc).__name__})")
+        print(f"companion run: stopped on a failure after holding the vehicle: {type(exc).__name__}: {exc}")
+        return 1
+    finally:
+        driver.close()
+    if companion.supervisor.following:
+        companion.hold_and_say("companion stopping: holding")
+    print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
+    return 0

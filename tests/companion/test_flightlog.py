@@ -113,7 +113,7 @@ def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
-            if log.exists() and log.read_text().count("\n") > 40:
+            if log.exists() and log.read_text().count('"type":"result"') > 40:  # commands have lines too
                 break
             assert proc.poll() is None, "the companion child exited early"
             time.sleep(0.05)

@@ -104,7 +104,7 @@ def test_frames_stopped_for_8_s_coast_then_hold_then_reacquire():
         assert any("video back: re-acquiring" in t for t in texts(rig)), texts(rig)
         assert rig.companion.stats.reacquisitions == 1
         assert sup.state == TrackState.ACTIVE
-        assert [c.why for c in sup.changes if c.t_s >= t_back][0] == "frames back: re-acquiring"
+        assert next(c.why for c in sup.changes if c.t_s >= t_back) == "frames back: re-acquiring"
         assert any(moving(sp) for _, sp in setpoints(rig, t_back))
     finally:
         rig.close()
