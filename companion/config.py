@@ -166,6 +166,13 @@ class CompanionConfig:
         problem = lockstep_problem(self)
         if problem is not None:
             raise ValueError(problem)
+        # the frame watchdog must not fire between two frames of a camera running as configured
+        period_s = 1.0 / self.tracking.fps
+        if self.safety.frame_timeout_s < 2.0 * period_s:
+            raise ValueError(
+                f"safety.frame_timeout_s ({self.safety.frame_timeout_s:g} s) must cover at least two frame "
+                f"periods at tracking.fps {self.tracking.fps:g} ({2.0 * period_s:g} s)"
+            )
 
 
 def lockstep_problem(config: CompanionConfig) -> str | None:

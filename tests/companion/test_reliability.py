@@ -327,3 +327,13 @@ def test_commands_are_logged_as_sent_during_a_frame_stall(tmp_path):
         assert len(cmd_lines) == len(cmds) and max(len(ln) for ln in cmd_lines) < 200
     finally:
         rig.close()
+
+
+def test_the_frame_timeout_must_cover_two_frame_periods():
+    from companion.config import CompanionConfig
+    from pvtpp.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match=r"frame_timeout_s \(0.3 s\) must cover at least two frame periods"):
+        load_config(CompanionConfig, None, ["tracking.fps=5"])
+    cfg = load_config(CompanionConfig, None, ["tracking.fps=5", "safety.frame_timeout_s=0.5"])
+    assert cfg.safety.frame_timeout_s == 0.5
