@@ -113,3 +113,34 @@ def test_synced_stamps_follow_a_drifting_sender():
     assert all(v <= 1e-9 for v in lag)  # never after arrival
     assert lag[-1] > -0.2  # followed within the window (a global min would lag by 0.63 s)
     assert stamps[1] - stamps[0] == pytest.approx(1 / 30)  # sender intervals kept inside the window
+
+
+def test_a_live_capture_whose_read_fails_reports_it_and_reopens(video):
+    """A capture read by the grab thread (here a clip, whose end is a failed read): the failure is
+    reported, not an exhaustion; reopening restarts the grab and frame indices go on."""
+    from companion.sources.capture import LiveCaptureSource
+
+    src = LiveCaptureSource(str(video), VirtualClock())
+    try:
+        assert src.reopenable and src.live
+        src._thread.join(timeout=10)  # the grab thread ends at the failed read
+        assert src.failure == "read failed" and not src.exhausted()
+        first = src.poll()
+        assert [f.frame_index for f in first] == list(range(12))
+        src.reopen()
+        assert src.failure is None
+        src._thread.join(timeout=10)
+        again = src.poll()
+        assert [f.frame_index for f in again] == list(range(12, 24)) and src.failure == "read failed"
+    finally:
+        src.close()
+
+
+def test_a_source_that_cannot_be_reopened_says_so(video):
+    src = open_source(f"file:{video}", VirtualClock())
+    try:
+        assert not src.reopenable and src.failure is None
+        with pytest.raises(SourceError, match="cannot be reopened"):
+            src.reopen()
+    finally:
+        src.close()
