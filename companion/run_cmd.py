@@ -6,6 +6,12 @@ import argparse
 import logging
 import signal
 import threading
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from companion.app import Companion
+    from companion.config import CompanionConfig
+    from pvtpp.clock import VirtualClock
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +119,9 @@ def main(args: argparse.Namespace) -> int:
     return code
 
 
-def run_lockstep(companion, config, clock, stop: threading.Event) -> int:
+def run_lockstep(
+    companion: Companion, config: CompanionConfig, clock: VirtualClock, stop: threading.Event
+) -> int:
     """Fly as the simulator's lockstep participant until it stops or ``stop``: the exit code.
 
     On the way out a vehicle still being followed is told to hold (one that is not has been
