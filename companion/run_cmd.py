@@ -6,6 +6,12 @@ import argparse
 import logging
 import signal
 import threading
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from companion.app import Companion
+    from companion.config import CompanionConfig
+    from pvtpp.clock import VirtualClock
 
 log = logging.getLogger(__name__)
 
@@ -93,29 +99,17 @@ def main(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
+    code = 0
     try:
         if config.lockstep.enabled:
-            from companion.lockstep import LockstepDriver
-
             if companion.session is None:
                 print("companion run: --lockstep needs a zenoh camera (camera.url zenoh:...)")
                 return 2
-
-            driver = LockstepDriver(
-                companion,
-                companion.session,
-                clock,  # type: ignore[arg-type]
-                namespace=config.namespace,
-                participant=config.lockstep.participant,
-                participant_id=config.lockstep.participant_id,
-                timeout_s=config.lockstep.timeout_s,
-                wait_ground_truth=config.lockstep.wait_ground_truth,
-            )
-            stats = driver.run(stop)
-            driver.close()
-            print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
+            code = run_lockstep(companion, config, clock, stop)
         else:
-            run_realtime(companion, stop, args.duration)
+            code = run_realtime(companion, stop, args.duration)  # it held the vehicle on the way out
+            if code != 0:
+                print("companion run: stopped on a failure after holding the vehicle (see the log)")
     finally:
         s = companion.stats
         p = companion.pipeline.stats
@@ -125,4 +119,40 @@ def main(args: argparse.Namespace) -> int:
             f"skipped {companion.source.stats.skipped}, setpoints {s.velocity_sent}, records {s.records} "
             f"-> {config.log.path}"
         )
+    return code
+
+
+def run_lockstep(
+    companion: Companion, config: CompanionConfig, clock: VirtualClock, stop: threading.Event
+) -> int:
+    """Fly as the simulator's lockstep participant until it stops or ``stop``: the exit code.
+
+    On the way out a vehicle still being followed is told to hold (one that is not has been
+    streaming the hold already); a failure (lockstep broken, the camera lost, a step raising)
+    holds and returns 1.
+    """
+    from companion.lockstep import LockstepDriver
+
+    driver = LockstepDriver(
+        companion,
+        companion.session,
+        clock,
+        namespace=config.namespace,
+        participant=config.lockstep.participant,
+        participant_id=config.lockstep.participant_id,
+        timeout_s=config.lockstep.timeout_s,
+        wait_ground_truth=config.lockstep.wait_ground_truth,
+    )
+    try:
+        stats = driver.run(stop)
+    except Exception as exc:  # fatal: hold first, then one line (the log has the traceback)
+        log.exception("lockstep flight failed: %s", exc)
+        companion.hold_and_say(f"companion error: holding ({type(exc).__name__})")
+        print(f"companion run: stopped on a failure after holding the vehicle: {type(exc).__name__}: {exc}")
+        return 1
+    finally:
+        driver.close()
+    if companion.supervisor.following:
+        companion.hold_and_say("companion stopping: holding")
+    print(f"lockstep: {stats.ticks} ticks, {stats.mavlink_sent} MAVLink messages sent")
     return 0
