@@ -1,32 +1,45 @@
-"""`mission compare SPEC --predictors none,kf,pvtpp-m [--latency ...] --out DIR`.
+"""`mission compare SPEC --predictors none,kf,pvtpp-m [--latency ...] --out DIR [--jobs N]`.
 
 Flies the same mission (same seed) once per predictor (and per latency, if several are given),
 each in ``DIR/<predictor>@<latency>/``, then writes ``DIR/comparison.csv``, ``DIR/comparison.md``
 and ``DIR/comparison.png`` (bar charts of CLE, DP@20 and AUC). In lockstep every run is exactly
-reproducible, so differences are the predictors', not the machine's.
+reproducible, so differences are the predictors', not the machine's; that is also why up to
+``--jobs`` runs fly at once (each in its own block of ports, :meth:`RunnerPorts.for_run`) with the
+same results as one after the other.
+
+Unless ``--no-zero-latency``, the mission is also flown once at zero latency without a predictor
+(``DIR/none@0ms/``), the reference of the latency recovery: ``DIR/recovery.md`` / ``.csv``
+(:mod:`missions.recovery`) and a fourth panel of ``comparison.png``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import logging
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from missions.launch import RunnerOptions
 from missions.spec import LatencyChoice, MissionSpec, with_latency, with_predictor
 
 __all__ = [
     "TABLE_COLUMNS",
+    "FlyRun",
     "RunRequest",
     "add_parser",
     "compare",
+    "default_jobs",
     "plot_comparison",
     "run_label",
+    "run_requests",
     "write_table",
+    "zero_latency_spec",
 ]
 
 log = logging.getLogger(__name__)
@@ -115,8 +128,14 @@ def write_table(rows: Sequence[Mapping[str, Any]], csv_path: Path, md_path: Path
     md_path.write_text("\n".join(lines) + "\n")
 
 
-def plot_comparison(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -> Path:
-    """Bars of mean CLE, DP@20 and AUC per run."""
+def plot_comparison(
+    rows: Sequence[Mapping[str, Any]],
+    path: Path,
+    title: str,
+    recovery: Sequence[float | None] | None = None,
+) -> Path:
+    """Bars of mean CLE, DP@20 and AUC per run; with ``recovery`` (one per row, a fraction) a
+    fourth panel of the latency recovery in %."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -133,9 +152,14 @@ def plot_comparison(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -
         ("dp20", "DP@20 px"),
         ("auc", "success AUC"),
     )
-    fig, axes = plt.subplots(1, 3, figsize=(4 + 1.2 * len(rows) * 1.5, 3.6))
-    for ax, (key, name) in zip(axes, metrics):
-        vals = [r[key] if r[key] is not None else 0.0 for r in rows]
+    columns = [[r[key] for r in rows] for key, _ in metrics]
+    names = [name for _, name in metrics]
+    if recovery is not None:
+        columns.append([None if v is None else 100.0 * v for v in recovery])
+        names.append("latency recovery (%)")
+    fig, axes = plt.subplots(1, len(columns), figsize=(4 + 0.4 * len(columns) * len(rows) * 1.5, 3.6))
+    for ax, column, name in zip(axes, columns, names):
+        vals = [v if v is not None else 0.0 for v in column]
         bars = ax.bar(range(len(rows)), vals, color=[f"C{i}" for i in range(len(rows))])
         for b, v in zip(bars, vals):
             ax.annotate(f"{v:.3g}", (b.get_x() + b.get_width() / 2, v), ha="center", va="bottom", fontsize=7)
@@ -159,17 +183,73 @@ def grid(
     return out
 
 
-def default_run_fn(base_ports: int = 14540, zenoh_base: int = 7447, **opts: Any) -> RunFn:
-    """Fly with the real processes; run ``i`` of a grid uses its own block of ports."""
+@dataclass(frozen=True)
+class FlyRun:
+    """The run function that flies with the real processes, run ``i`` of a grid on
+    ``opts.ports.for_run(i)`` (a value, so that worker processes can receive it)."""
 
-    def run(req: RunRequest) -> Mapping[str, Any]:
-        from missions.launch import RunnerOptions, RunnerPorts
+    opts: RunnerOptions = dataclasses.field(default_factory=RunnerOptions)
+
+    def __call__(self, req: RunRequest) -> Mapping[str, Any]:
         from missions.runner import run_mission
 
-        ports = RunnerPorts.block(base_ports + 10 * req.index, zenoh_base + req.index)
-        return run_mission(req.spec, req.out_dir, RunnerOptions(ports=ports, **opts)).summary
+        opts = dataclasses.replace(self.opts, ports=self.opts.ports.for_run(req.index))
+        return run_mission(req.spec, req.out_dir, opts).summary
 
-    return run
+
+def default_run_fn(base_ports: int = 14540, zenoh_base: int = 7447, **opts: Any) -> RunFn:
+    """Fly with the real processes; run ``i`` of a grid uses its own block of ports."""
+    from missions.launch import RunnerPorts
+
+    return FlyRun(RunnerOptions(ports=RunnerPorts.block(base_ports, zenoh_base), **opts))
+
+
+def default_jobs() -> int:
+    """The cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _worker_logging(level: int) -> None:  # runs in each worker process
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def run_requests(requests: Sequence[RunRequest], run_fn: RunFn, jobs: int = 1) -> list[Mapping[str, Any]]:
+    """The summaries of ``requests`` (in their order): one after the other in this process when
+    ``jobs`` is 1, else in up to ``jobs`` worker processes (``run_fn`` and the requests must then
+    pickle: a module-level function or a value such as :class:`FlyRun`). A worker that raises is
+    recorded as a failed run (``failure.kind`` ``worker-error``), not lost."""
+    if jobs <= 1 or len(requests) <= 1:
+        out = []
+        for i, req in enumerate(requests):
+            log.info("run %d/%d: %s", i + 1, len(requests), req.out_dir.name)
+            out.append(run_fn(req))
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")  # no fork: this process may hold zenoh / socket threads
+    workers = min(jobs, len(requests))
+    log.info("%d runs in %d parallel worker processes", len(requests), workers)
+    level = logging.getLogger().getEffectiveLevel()
+    results: list[Mapping[str, Any]] = []
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_logging, initargs=(level,)) as pool:
+        futures = [pool.submit(run_fn, req) for req in requests]
+        for req, fut in zip(requests, futures):
+            try:
+                results.append(fut.result())
+            except Exception as exc:  # e.g. a worker process that died
+                log.error("run %s failed: %s", req.out_dir, exc)
+                message = f"{type(exc).__name__}: {exc}"
+                results.append({"failure": {"kind": "worker-error", "message": message}})
+    return results
+
+
+def zero_latency_spec(spec: MissionSpec) -> MissionSpec:
+    """The recovery's reference: the same mission at zero latency, without a predictor."""
+    return with_predictor(with_latency(spec, LatencyChoice(fixed_ms=0.0)), "none")
 
 
 def compare(
@@ -178,21 +258,34 @@ def compare(
     out_dir: str | Path,
     latencies: Sequence[LatencyChoice] = (),
     run_fn: RunFn | None = None,
+    *,
+    jobs: int = 1,
+    zero_latency: bool = False,
 ) -> list[dict[str, Any]]:
-    """Fly the grid one run after the other; write the table and chart; return the rows."""
+    """Fly the grid (up to ``jobs`` runs at once; with ``zero_latency`` also the reference run of
+    :func:`zero_latency_spec`); write the tables and chart; return the comparison rows."""
+    from missions.recovery import recovery_rows, write_recovery
+
     out = Path(out_dir)
     specs = grid(spec, predictors, latencies)
-    run_fn = run_fn or default_run_fn()
-    results = []
-    for i, s in enumerate(specs):
-        label = run_label(s)
-        log.info("run %d/%d: %s", i + 1, len(specs), label)
-        summary = run_fn(RunRequest(s, out / label, 0))
-        results.append((s, summary))
-    rows = table_rows(results)
+    labels = [run_label(s) for s in specs]
+    all_specs = list(specs)
+    zero = zero_latency_spec(spec) if zero_latency else None
+    if zero is not None and run_label(zero) not in labels:
+        all_specs.append(zero)
+    requests = [RunRequest(s, out / run_label(s), i) for i, s in enumerate(all_specs)]
+    summaries = run_requests(requests, run_fn or default_run_fn(), jobs)
+    rows = table_rows(list(zip(specs, summaries)))
     title = f"{spec.name} ({spec.scenario}, seed {spec.seed}, {spec.duration_s:g} s, {spec.clock})"
     write_table(rows, out / "comparison.csv", out / "comparison.md", title)
-    plot_comparison(rows, out / "comparison.png", title)
+    recovery = None
+    if zero is not None:
+        runs = [(r.spec, r.out_dir, s) for r, s in zip(requests, summaries)]
+        rec_rows = recovery_rows(runs, run_label(zero))
+        write_recovery(rec_rows, out, f"{title}: latency recovery")
+        by_label = {r["run"]: r["recovery"] for r in rec_rows}
+        recovery = [by_label.get(label) for label in labels]
+    plot_comparison(rows, out / "comparison.png", title, recovery)
     return rows
 
 
@@ -225,16 +318,28 @@ def _cmd(args: argparse.Namespace) -> int:
     except (ConfigError, argparse.ArgumentTypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    opts = options_from_args(args)
-
-    def run(req: RunRequest) -> Mapping[str, Any]:
-        from missions.runner import run_mission
-
-        return run_mission(req.spec, req.out_dir, opts).summary
-
-    rows = compare(spec, args.predictors, args.out, lats, run)
+    run = FlyRun(options_from_args(args))
+    zero = not args.no_zero_latency
+    rows = compare(spec, args.predictors, args.out, lats, run, jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
+    if zero:
+        print(Path(args.out, "recovery.md").read_text())
     return 1 if any(r["failure"] for r in rows) else 0
+
+
+def add_flight_arguments(p: argparse.ArgumentParser) -> None:
+    """``--jobs`` and ``--no-zero-latency`` (compare and demo)."""
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="flights at once, each in its own port block (default: the core count)",
+    )
+    p.add_argument(
+        "--no-zero-latency",
+        action="store_true",
+        help="skip the zero-latency reference flight (and the latency recovery)",
+    )
 
 
 def add_parser(subparsers) -> None:
@@ -245,5 +350,6 @@ def add_parser(subparsers) -> None:
     p.add_argument("--predictors", type=parse_list, required=True, help="comma-separated predictor ids")
     p.add_argument("--latency", default=None, help="comma-separated latencies: profile ids or e.g. 45ms")
     p.add_argument("--out", required=True, help="output directory")
+    add_flight_arguments(p)
     add_runner_arguments(p)
     p.set_defaults(func=_cmd)

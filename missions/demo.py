@@ -3,7 +3,10 @@
 Flies the library's follow-car mission in lockstep with the emulated Jetson Xavier SiamRPN++ Mobile
 latency profile twice, once without latency compensation (``none``) and once with PVT++'s motion
 predictor (``pvtpp-m``), and writes the comparison (``DIR/comparison.md``, ``.csv``, ``.png``)
-plus each run's summary, flight log and plots. A few minutes on 2 cores.
+plus each run's summary, flight log and plots. Unless ``--no-zero-latency`` it also flies the
+zero-latency reference (``DIR/none@0ms/``) and shows the latency recovery (``DIR/recovery.md``,
+the fourth panel of ``comparison.png``). The flights run ``--jobs`` at a time (default: the core
+count), with the same results as one after the other.
 """
 
 from __future__ import annotations
@@ -43,9 +46,9 @@ def _tracker_usable(name: str) -> str | None:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from missions.compare import compare, parse_list
+    from missions.compare import FlyRun, compare, parse_list
     from missions.launch import RunnerOptions, RunnerPorts
-    from missions.runner import run_mission
+    from missions.recovery import read_recovery
     from missions.spec import load_spec, validate_spec
     from pvtpp.config import ConfigError
 
@@ -73,21 +76,28 @@ def _cmd(args: argparse.Namespace) -> int:
         wait_landed=args.land_wait_s > 0,
     )
 
-    def run(req):
-        return run_mission(req.spec, req.out_dir, opts).summary
-
-    rows = compare(spec, parse_list(args.predictors), args.out, run_fn=run)
+    zero = not args.no_zero_latency
+    predictors = parse_list(args.predictors)
+    rows = compare(spec, predictors, args.out, run_fn=FlyRun(opts), jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
+    if zero:
+        print(Path(args.out, "recovery.md").read_text())
     by = {r["predictor"]: r for r in rows}
     if "none" in by and "pvtpp-m" in by and by["none"]["cle_mean_px"] and by["pvtpp-m"]["cle_mean_px"]:
         a, b = by["none"]["cle_mean_px"], by["pvtpp-m"]["cle_mean_px"]
         word = "lower" if b < a else "higher"
         print(f"mean CLE: none {a:.2f} px, pvtpp-m {b:.2f} px ({abs(100 * (a - b) / a):.1f} % {word})")
+    if zero:
+        rec = {r["predictor"]: r["recovery"] for r in read_recovery(Path(args.out))}
+        if rec.get("pvtpp-m") is not None:
+            print(f"latency recovery of pvtpp-m: {100 * rec['pvtpp-m']:.1f} % (recovery.md)")
     print(f"report: {Path(args.out).resolve()}/comparison.md, comparison.png, <run>/summary.json")
     return 1 if any(r["failure"] for r in rows) else 0
 
 
 def add_parser(subparsers) -> None:
+    from missions.compare import add_flight_arguments
+
     p = subparsers.add_parser(
         "demo", help="fly follow-car (Xavier SiamRPN++ Mobile latency) with none vs pvtpp-m and compare"
     )
@@ -98,6 +108,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--land-wait-s", type=float, default=3.0, help="simulated seconds to wait for touchdown")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.add_argument("--companion-set", action="append", default=[], metavar="A.B=C", help="companion override")
+    add_flight_arguments(p)
     g = p.add_argument_group("ports")
     g.add_argument("--vehicle-port", type=int, default=14540)
     g.add_argument("--gcs-port", type=int, default=14550)

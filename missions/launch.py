@@ -64,6 +64,17 @@ class RunnerPorts:
     def block(cls, mavlink_base: int, zenoh_port: int) -> RunnerPorts:
         return cls(mavlink_base, mavlink_base + 1, mavlink_base + 2, f"tcp/127.0.0.1:{zenoh_port}")
 
+    def for_run(self, index: int) -> RunnerPorts:
+        """The ports of run ``index`` of a parallel grid: run 0 keeps these; run ``i`` moves the
+        MAVLink ports up by ``i`` whole blocks of 10 wide enough to hold all three, and the zenoh
+        port up by ``i``, so the runs of one grid never share a port."""
+        if index == 0:
+            return self
+        mav = (self.vehicle_port, self.gcs_port, self.camera_port)
+        step = 10 * ((max(mav) - min(mav)) // 10 + 1)
+        host, _, port = self.zenoh_endpoint.rpartition(":")
+        return RunnerPorts(*(p + step * index for p in mav), zenoh_endpoint=f"{host}:{int(port) + index}")
+
 
 @dataclass(frozen=True)
 class RunnerOptions:

@@ -20,6 +20,9 @@ How each number is computed (also in docs/missions.md):
   target is out of view or the estimate does not overlap it (IoU 0), each counted once.
 * ``follow_distance_rmse_m``: RMSE of (horizontal vehicle-target distance - standoff_m) over the
   evaluated frames with a known vehicle position.
+* ``wrong_object`` (:func:`wrong_object_time`; reported by ``mission compare`` beside the latency
+  recovery, not in summary.json): the in-view frames whose estimate does not overlap the target's
+  ground-truth box (IoU 0), as a count, in seconds and as a fraction of the in-view frames.
 * ``latency_ms``: median and 90th percentile of tracker + predictor time (``t_done_s - t_start_s``;
   the companion's ``t_done_s`` includes the predictor's cost) of the flight-log records that
   started within the evaluated window.
@@ -48,12 +51,14 @@ from pvtpp.types import Box
 __all__ = [
     "DP_THRESHOLD_PX",
     "FramePairing",
+    "WrongObject",
     "annotate_video",
     "compute_summary",
     "pair_frames",
     "plot_cle",
     "plot_trajectories",
     "write_json",
+    "wrong_object_time",
 ]
 
 log = logging.getLogger(__name__)
@@ -108,6 +113,25 @@ def _lost_events(pairs: Sequence[FramePairing], min_frames: int) -> int:
         if run == min_frames:
             events += 1
     return events
+
+
+@dataclass(frozen=True)
+class WrongObject:
+    """The frames in which the system followed something else: the target is in view and the
+    estimate does not overlap its ground-truth box (IoU 0)."""
+
+    frames: int
+    time_s: float  # frames x the median frame interval of the evaluated frames
+    ratio: float | None  # of the in-view frames (None: none in view)
+
+
+def wrong_object_time(pairs: Sequence[FramePairing]) -> WrongObject:
+    """:class:`WrongObject` of a pairing (frames without an estimate are not counted)."""
+    in_view = [p for p in pairs if p.truth.in_view]
+    n = sum(1 for p in in_view if p.estimate is not None and not (p.iou > 0.0))
+    dts = np.diff([p.t_s for p in pairs])
+    dt = float(np.median(dts)) if len(dts) else 0.0
+    return WrongObject(n, n * dt, (n / len(in_view)) if in_view else None)
 
 
 def _stat(values: Sequence[float], fn) -> float | None:
