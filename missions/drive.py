@@ -34,17 +34,26 @@ log = logging.getLogger(__name__)
 MISSION_PARTICIPANT = "mission"
 MISSION_PARTICIPANT_ID = 2
 _TICK_WAIT_S = 0.05  # wall: how often the children are checked while no tick comes
+_CHECK_EVERY_S = 0.02  # wall: how often wait_supervised checks the children (a crash is seen this late)
+_RECHECK_S = 0.0005  # wall: how often wait_supervised looks at its predicate
 
 
 def wait_supervised(sup: Supervisor, clock: Clock, predicate: Callable[[], bool], timeout_s: float) -> bool:
     """Wall-bounded wait that keeps checking the children (supervision only, not mission time);
-    False on timeout."""
-    t_end = clock.now_s() + timeout_s
+    False on timeout. The predicate is cheap and looked at often (what it waits for arrives on
+    other threads or sockets); the children, whose check costs system calls, every
+    :data:`_CHECK_EVERY_S` only."""
+    now = clock.now_s()
+    t_end = now + timeout_s
+    next_check = now
     while not predicate():
-        sup.check()
-        if clock.now_s() > t_end:
+        now = clock.now_s()
+        if now >= next_check:
+            sup.check()
+            next_check = now + _CHECK_EVERY_S
+        if now > t_end:
             return False
-        clock.wait_until(clock.now_s() + 0.0005)
+        clock.wait_until(now + _RECHECK_S)
     return True
 
 

@@ -3,7 +3,8 @@
 Each child runs in its own process group (``start_new_session``), so stopping it also stops
 anything it started; on Linux each child also gets ``PR_SET_PDEATHSIG`` so it dies with the
 runner even if the runner itself is killed with SIGKILL. Stopping escalates SIGINT -> SIGTERM ->
-SIGKILL with a timeout per step. All signals go to process ids this module started, never by name.
+SIGKILL with a timeout per step, each a wait on the child's exit (a pidfd on Linux, woken the moment
+it exits; no sleep-and-poll). All signals go to process ids this module started, never by name.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import contextlib
 import ctypes
 import logging
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -75,6 +77,9 @@ class ManagedProcess:
         self.env = dict(env) if env is not None else None
         self.cwd = cwd
         self._popen: subprocess.Popen[bytes] | None = None
+        self._pidfd: int | None = None
+        self._log_scanned = 0  # bytes of the log already searched for the fatal markers
+        self._fatal: str | None = None
         self._stopping = False
         self.result: StopResult | None = None
 
@@ -91,8 +96,33 @@ class ManagedProcess:
                 start_new_session=True,
                 preexec_fn=_die_with_parent,
             )
+        if hasattr(os, "pidfd_open"):  # Linux >= 5.3: a file descriptor readable once the child exits
+            with contextlib.suppress(OSError):
+                self._pidfd = os.pidfd_open(self._popen.pid)
         log.info("started %s (pid %d): %s", self.name, self._popen.pid, " ".join(self.argv))
         return self
+
+    def wait_exit(self, timeout_s: float) -> bool:
+        """Wait until the child has exited (and reap it), at most ``timeout_s``; False on timeout."""
+        if self._popen is None:
+            raise RuntimeError(f"{self.name} was not started")
+        if self._pidfd is None:
+            try:
+                self._popen.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                return False
+            return True
+        if self._popen.poll() is None:
+            ready, _, _ = select.select([self._pidfd], [], [], max(timeout_s, 0.0))
+            if not ready:
+                return False
+        self._popen.wait()  # it has exited: reaps it at once
+        return True
+
+    def _close_pidfd(self) -> None:
+        if self._pidfd is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
 
     @property
     def pid(self) -> int:
@@ -111,11 +141,24 @@ class ManagedProcess:
         return self._popen is not None and not self._stopping and self._popen.poll() is not None
 
     def reported_fatal(self) -> str | None:
-        """The first fatal marker found in the child's output, if any."""
+        """The first fatal marker found in the child's output, if any (each call reads only what the
+        child wrote since the last one)."""
         if not self.fatal_markers or self._popen is None or self._stopping:
             return None
-        tail = self.log_tail(20000)
-        return next((m for m in self.fatal_markers if m in tail), None)
+        if self._fatal is None:
+            try:
+                size = self.log_path.stat().st_size
+            except OSError:
+                return None
+            if size > self._log_scanned:
+                # start a marker's length early: a marker may straddle two reads
+                start = max(0, self._log_scanned - max(len(m) for m in self.fatal_markers))
+                with open(self.log_path, "rb") as f:
+                    f.seek(start)
+                    text = f.read(size - start).decode("utf-8", "replace")
+                self._log_scanned = size
+                self._fatal = next((m for m in self.fatal_markers if m in text), None)
+        return self._fatal
 
     def log_tail(self, n_chars: int = 2000) -> str:
         try:
@@ -144,17 +187,16 @@ class ManagedProcess:
                 (signal.SIGKILL, "sigkill"),
             ):
                 self._signal_group(sig)
-                try:
-                    self._popen.wait(timeout=timeout_s)
+                if self.wait_exit(timeout_s):
                     how = name
                     break
-                except subprocess.TimeoutExpired:
-                    log.warning(
-                        "%s (pid %d) still running %.1f s after %s", self.name, self.pid, timeout_s, name
-                    )
+                log.warning("%s (pid %d) still running %.1f s after %s", self.name, self.pid, timeout_s, name)
             else:
                 self._popen.wait()
                 how = "sigkill"
+        else:
+            self._popen.wait()
+        self._close_pidfd()
         # anything the child left behind in its group goes too
         self._signal_group(signal.SIGKILL)
         self.result = StopResult(self.name, self.pid, self._popen.returncode, how, unexpected)

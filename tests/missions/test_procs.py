@@ -106,3 +106,41 @@ def test_supervisor_stops_everything_on_an_exception(tmp_path):
         raise KeyboardInterrupt  # what Ctrl-C does inside the runner
     assert not _alive(a.pid) and not _alive(b.pid)
     assert a.result.how == "sigint" and b.result.how == "sigkill"
+
+
+EXIT_ON_FILE = """
+import os, sys, time
+print("ready", flush=True)
+while not os.path.exists(sys.argv[1]): time.sleep(0.01)
+"""
+
+NOISY_AFTER_FATAL = """
+import time
+print("boom: cannot start", flush=True)
+print("x" * 50000, flush=True)
+print("ready", flush=True)
+while True: time.sleep(0.01)
+"""
+
+
+def test_wait_exit_wakes_on_the_childs_exit(tmp_path):
+    flag = tmp_path / "go"
+    p = ManagedProcess("w", [sys.executable, "-c", EXIT_ON_FILE, str(flag)], tmp_path / "w.log").start()
+    assert wait_until(lambda: "ready" in p.log_tail(), 10.0)
+    assert p.wait_exit(0.01) is False and p.running
+    flag.touch()
+    assert p.wait_exit(10.0) is True and p.poll() == 0
+    res = p.stop(timeout_s=1.0)
+    assert res.how == "exited" and res.unexpected
+
+
+def test_fatal_marker_is_found_however_much_output_follows(tmp_path):
+    p = ManagedProcess(
+        "n", [sys.executable, "-c", NOISY_AFTER_FATAL], tmp_path / "n.log", fatal_markers=("cannot start",)
+    ).start()
+    try:
+        assert wait_until(lambda: "ready" in p.log_tail(), 10.0)
+        assert p.reported_fatal() == "cannot start"
+        assert p.reported_fatal() == "cannot start"  # it stays reported
+    finally:
+        p.stop(timeout_s=0.3)
