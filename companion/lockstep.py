@@ -45,6 +45,10 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
+#: what :meth:`LockstepParticipant.wake` puts among the ticks
+_WAKE = object()
+
+
 class LockstepError(RuntimeError):
     """The sim and a participant disagree (missing frames or messages, a tick out of order)."""
 
@@ -106,7 +110,8 @@ class LockstepParticipant:
         self.stats = LockstepStats()
         self._session = session
         self._keys = keys(namespace)
-        self._ticks: queue.Queue[bytes] = queue.Queue()
+        # a SimpleQueue: wake() may put into it from a signal handler (it is reentrant)
+        self._ticks: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._sub: Any = None
         self._last_tick: int | None = None
         if listen:
@@ -124,6 +129,12 @@ class LockstepParticipant:
             self._sub = self._session.declare_subscriber(
                 self._keys.tick, lambda s: self._ticks.put(s.payload.to_bytes())
             )
+
+    def wake(self) -> None:
+        """Make a waiting :meth:`run` look at its ``stop`` event now, not when the tick wait runs
+        out (a SIGINT while the simulator is gone would otherwise wait ``wait_s``). Safe to call
+        from a signal handler."""
+        self._ticks.put(_WAKE)
 
     def answer(self, tick_index: int, n_mavlink_sent: int = 0) -> LockstepDone:
         done = LockstepDone(tick_index, n_mavlink_sent, self.participant_id)
@@ -156,6 +167,8 @@ class LockstepParticipant:
                 if handler.on_quiet():
                     continue
                 break
+            if payload is _WAKE:
+                continue  # the loop condition reads stop
             tick = self._receive(payload)
             reply = handler.on_tick(tick, self.stats)
             if reply is None:
@@ -251,6 +264,10 @@ class LockstepDriver(TickHandler):
     def run(self, stop: threading.Event | None = None, max_ticks: int | None = None) -> LockstepStats:
         """Handle ticks until ``stop`` is set, ``max_ticks`` were handled, or the sim goes quiet."""
         return self.participant.run(self, stop, max_ticks)
+
+    def wake(self) -> None:
+        """See :meth:`LockstepParticipant.wake` (signal-handler safe)."""
+        self.participant.wake()
 
     def close(self) -> None:
         self.participant.close()

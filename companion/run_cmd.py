@@ -93,9 +93,12 @@ def main(args: argparse.Namespace) -> int:
         print(f"companion run: cannot start: {type(exc).__name__}: {exc}")
         return 1
     stop = threading.Event()
+    wakers: list = []  # what must look at ``stop`` at once (a lockstep wait for the next tick)
 
     def _stop(signum, frame):
         stop.set()
+        for wake in wakers:
+            wake()
 
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
@@ -105,7 +108,7 @@ def main(args: argparse.Namespace) -> int:
             if companion.session is None:
                 print("companion run: --lockstep needs a zenoh camera (camera.url zenoh:...)")
                 return 2
-            code = run_lockstep(companion, config, clock, stop)
+            code = run_lockstep(companion, config, clock, stop, wakers)
         else:
             code = run_realtime(companion, stop, args.duration)  # it held the vehicle on the way out
             if code != 0:
@@ -123,7 +126,11 @@ def main(args: argparse.Namespace) -> int:
 
 
 def run_lockstep(
-    companion: Companion, config: CompanionConfig, clock: VirtualClock, stop: threading.Event
+    companion: Companion,
+    config: CompanionConfig,
+    clock: VirtualClock,
+    stop: threading.Event,
+    wakers: list | None = None,
 ) -> int:
     """Fly as the simulator's lockstep participant until it stops or ``stop``: the exit code.
 
@@ -143,6 +150,8 @@ def run_lockstep(
         timeout_s=config.lockstep.timeout_s,
         wait_ground_truth=config.lockstep.wait_ground_truth,
     )
+    if wakers is not None:
+        wakers.append(driver.wake)  # a stop request ends the tick wait at once
     try:
         stats = driver.run(stop)
     except Exception as exc:  # fatal: hold first, then one line (the log has the traceback)

@@ -346,3 +346,26 @@ def test_participant_stops_when_the_handler_finishes():
         session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
     assert p.run(Finishes()).ticks == 2
     assert [d.tick_index for d in session.put_on[keys().done("companion")]] == [0, 1]
+
+
+def test_a_stop_request_ends_the_tick_wait_at_once():
+    """A SIGINT used to wait out the whole tick wait (lockstep.timeout_s) before the companion saw it."""
+    from companion.lockstep import LockstepParticipant, TickHandler
+
+    class Waits(TickHandler):
+        def on_tick(self, tick, stats):
+            raise AssertionError("no tick was sent")
+
+        def on_quiet(self):
+            return True  # keep waiting for the simulator
+
+    session = _FakeSession()
+    p = LockstepParticipant(session, participant="companion", participant_id=1, wait_s=600.0)
+    stop = threading.Event()
+    result = []
+    th = threading.Thread(target=lambda: result.append(p.run(Waits(), stop)), daemon=True)
+    th.start()
+    stop.set()
+    p.wake()  # what the companion's signal handler does after setting stop
+    th.join(timeout=30.0)  # a bound for a broken wake (it would wait 600 s), not a timing window
+    assert not th.is_alive() and result and result[0].ticks == 0
