@@ -151,3 +151,37 @@ def _message(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
         text = f"{exc.filename}: {text}"
     return text if len(text) <= 500 else f"{text[:497]}..."
+
+
+def add_config_arguments(p: argparse.ArgumentParser, config_help: str, what: str, example: str) -> None:
+    """``--config FILE``, ``--set KEY=VALUE`` (repeatable) and ``--print-config`` for a command
+    driven by the dataclass config ``what`` (read back with :func:`resolved_config`)."""
+    p.add_argument("--config", help=config_help)
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"override a config key, e.g. --set {example} (repeatable)",
+    )
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help=f"print the resolved {what} (--config and --set applied) as YAML and exit",
+    )
+
+
+def resolved_config(cls: type, args: argparse.Namespace) -> Any | None:
+    """The config of a command set up by :func:`add_config_arguments`: defaults, then the file, then
+    the overrides. With ``--print-config`` it is printed as YAML and None is returned (the command
+    then exits 0). A bad key or value is a ``ConfigError`` (one line and exit 2 from :func:`run`)."""
+    import yaml
+
+    from pvtpp.config import load_config, to_dict
+
+    cfg = load_config(cls, args.config, args.overrides)
+    if args.print_config:
+        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+        return None
+    return cfg

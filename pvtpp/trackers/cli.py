@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from pvtpp.cliutil import add_config_arguments, resolved_config
+
 DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
 
 #: every sub-command here shows its defaults in ``--help``
@@ -24,21 +26,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="train the default SiamRPN++-style tracker on synthetic aerial sequences",
         formatter_class=_HELP,
     )
-    t.add_argument(
-        "--config", type=Path, help="YAML TrackerTrainConfig (pvtpp.trackers.training.TrackerTrainConfig)"
-    )
-    t.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, e.g. --set steps=600 (repeatable)",
-    )
-    t.add_argument(
-        "--print-config",
-        action="store_true",
-        help="print the resolved TrackerTrainConfig (--config and --set applied) as YAML and exit",
+    add_config_arguments(
+        t,
+        "YAML TrackerTrainConfig (pvtpp.trackers.training.TrackerTrainConfig)",
+        "TrackerTrainConfig",
+        "steps=600",
     )
     t.add_argument("--out", type=Path, default=Path(DEFAULT_OUT), help="checkpoint path")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -124,16 +116,10 @@ def _cmd_profile(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from pvtpp.clock import MonotonicClock
-    from pvtpp.config import load_config
     from pvtpp.trackers.training import TrackerTrainConfig, train
 
-    cfg = load_config(TrackerTrainConfig, args.config, args.overrides)
-    if args.print_config:
-        import yaml
-
-        from pvtpp.config import to_dict
-
-        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+    cfg = resolved_config(TrackerTrainConfig, args)
+    if cfg is None:  # --print-config
         return 0
     res = train(cfg, args.out, MonotonicClock(), progress=not args.no_progress)
     print(

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from pvtpp.cliutil import add_config_arguments, resolved_config
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -14,19 +16,8 @@ def add_parser(subparsers) -> None:
         "--print-config shows every key with its resolved value.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--config", help="YAML training config (default: the official P_M settings)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, e.g. --set optim.epoch=5 (repeatable)",
-    )
-    p.add_argument(
-        "--print-config",
-        action="store_true",
-        help="print the resolved TrainConfig (--config and --set applied) as YAML and exit",
+    add_config_arguments(
+        p, "YAML training config (default: the official P_M settings)", "TrainConfig", "optim.epoch=5"
     )
     p.add_argument("--out", help="checkpoint path to write (.pt); required unless --print-config")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:0 ...")
@@ -36,16 +27,10 @@ def add_parser(subparsers) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pvtpp.config import load_config
     from pvtpp.train.config import TrainConfig
 
-    cfg = load_config(TrainConfig, args.config, args.overrides)  # a ConfigError: one line and exit 2
-    if args.print_config:
-        import yaml
-
-        from pvtpp.config import to_dict
-
-        print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+    cfg = resolved_config(TrainConfig, args)
+    if cfg is None:  # --print-config
         return 0
     if not args.out:
         raise ValueError("--out is required (the checkpoint to write)")  # one line and exit 2

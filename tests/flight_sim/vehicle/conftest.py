@@ -31,6 +31,17 @@ class Client:
         while self.conn.recv_msg() is not None:
             pass
 
+    def ping(self, time_usec: int, tries: int = 10):
+        """Send PINGs until one is answered (garbage may swallow the frame after it, as on any
+        MAVLink link: a client retries); the reply, or None after ``tries``."""
+        for seq in range(tries):
+            self.mav.ping_send(time_usec, seq, 0, 0)
+            try:
+                return self.recv("PING", 0.3, cond=lambda m: m.time_usec == time_usec)
+            except AssertionError:
+                continue
+        return None
+
     def command(self, cmd, *params, target_component=1, timeout_s=3.0):
         p = list(params) + [0.0] * (7 - len(params))
         self.mav.command_long_send(1, target_component, cmd, 0, *p)

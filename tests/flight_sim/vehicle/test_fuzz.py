@@ -29,16 +29,8 @@ def test_random_bytes_and_messages_of_every_id_are_survived(realtime_sim):
     s = srv.vehicle.state
     assert all(math.isfinite(v) for v in (s.north_m, s.east_m, s.down_m, s.yaw_rad))
     c.drain()
-    # still answering: a PING (garbage may swallow a frame, as on any link: retry) and a command
-    reply = None
-    for seq in range(10):
-        c.mav.ping_send(777, seq, 0, 0)
-        try:
-            reply = c.recv("PING", 0.3, cond=lambda m: m.time_usec == 777)
-            break
-        except AssertionError:
-            continue
-    assert reply is not None, "no PING reply after the fuzz"
+    # still answering: a PING and a command
+    assert c.ping(777) is not None, "no PING reply after the fuzz"
     ack = c.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     assert ack.result == mavlink.MAV_RESULT_ACCEPTED
     c.recv("HEARTBEAT", 2.0)

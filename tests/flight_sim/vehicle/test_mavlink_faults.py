@@ -17,15 +17,7 @@ def test_garbage_bytes_are_survived(realtime_sim):
     rng = np.random.default_rng(6)
     for _ in range(64):
         c.conn.write(rng.integers(0, 256, 1024, dtype=np.uint8).tobytes())
-    # garbage may swallow the frame that follows it (as on any MAVLink link): a client retries
-    reply = None
-    for seq in range(10):
-        c.mav.ping_send(123456, seq, 0, 0)
-        try:
-            reply = c.recv("PING", 0.3, cond=lambda m: m.time_usec == 123456)
-            break
-        except AssertionError:
-            continue
+    reply = c.ping(123456)
     assert reply is not None, "no PING reply after the garbage burst"
     assert reply.target_system == 245 and reply.target_component == 190
     ack = c.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
