@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from companion.control import FollowConfig, GimbalConfig
+from companion.mavlink_endpoint import parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.safety import SafetyConfig
 from companion.vehicle import LinkBackend, link_backend
@@ -70,6 +71,7 @@ class VehicleLinkConfig:
     def __post_init__(self) -> None:
         require_in_range(self, "autopilot_system_id", 0, 255, where="vehicle")
         self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
+        parse_serial(self.url, "vehicle.url")  # so is a bad serial baud (serial:/dev/ttyTHS1:921600)
 
     def link_backend(self) -> LinkBackend:
         """The backend that opens :attr:`url` (see the class docstring)."""

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig, VehicleLinkConfig, lockstep_problem
+from companion.mavlink_endpoint import check_endpoint
 from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
@@ -139,6 +140,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     problem = lockstep_problem(config)  # a config changed after it was built skips __post_init__
     if problem is not None:
         raise ValueError(problem)
+    check_endpoint(config.vehicle.url)  # a missing or forbidden serial port, said before anything opens
     t = config.tracking
     latency = resolve_latency(t.latency, t.seed)
     if lockstep and latency is None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from companion.mavlink_endpoint import parse_serial
+
 __all__ = ["DEFAULT_MAVLINK", "DEFAULT_SCENARIO", "ServeConfig", "load_scenario"]
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"]
@@ -30,6 +32,10 @@ class ServeConfig:
     physics_hz: int | None = None
     control_hz: int = 50
     tlog: str | None = None
+
+    def __post_init__(self) -> None:
+        for url in self.mavlink:  # a bad serial baud is said when the config loads
+            parse_serial(url, "mavlink")
 
 
 DEFAULT_SCENARIO = "follow-car-v0"

@@ -32,6 +32,7 @@ import math
 import os
 
 from companion.control import GimbalSetpoint, VelocitySetpoint
+from companion.mavlink_endpoint import open_mavlink
 from companion.mavlink_ids import (
     COMPONENT_AUTOPILOT,
     COMPONENT_CAMERA,
@@ -88,10 +89,10 @@ class MavlinkVehicleLink(VehicleLink):
         if autopilot not in ("auto", "px4", "ardupilot", "generic"):
             raise LinkError(f"autopilot must be auto, px4, ardupilot or generic, got {autopilot!r}")
         try:
-            self.conn = mavutil.mavlink_connection(
+            self.conn = open_mavlink(
                 url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
             )
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # a missing / forbidden serial device, a bad baud
             raise LinkError(f"vehicle link {url!r}: {exc}") from exc
         self.url = url
         self.system_id = system_id

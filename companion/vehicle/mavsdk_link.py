@@ -28,6 +28,7 @@ import math
 import threading
 
 from companion.control import GimbalSetpoint, VelocitySetpoint
+from companion.mavlink_endpoint import SerialPortError, check_endpoint, parse_serial
 from companion.safety import all_finite
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 from pvtpp.clock import Clock
@@ -45,8 +46,14 @@ LOCKSTEP_UNSUPPORTED = (
 
 
 def mavsdk_url(url: str) -> str:
-    """pymavlink-style ``udpin:HOST:PORT`` -> MAVSDK's ``udpin://HOST:PORT`` (others unchanged)."""
-    for scheme in ("udpin", "udpout", "tcpin", "tcpout", "serial"):
+    """pymavlink-style ``udpin:HOST:PORT`` -> MAVSDK's ``udpin://HOST:PORT`` (others unchanged).
+
+    A serial endpoint (``serial:DEV[:BAUD]``, ``/dev/ttyACM0``) becomes ``serial://DEV:BAUD`` with
+    the baud spelled out (:data:`companion.mavlink_endpoint.DEFAULT_BAUD` when none is given)."""
+    ep = parse_serial(url)
+    if ep is not None:
+        return ep.mavsdk_url
+    for scheme in ("udpin", "udpout", "tcpin", "tcpout"):
         if url.startswith(scheme + ":") and not url.startswith(scheme + "://"):
             return f"{scheme}://{url[len(scheme) + 1 :]}"
     return url
@@ -71,6 +78,10 @@ class MavsdkVehicleLink(VehicleLink):
 
         self.clock = clock
         self.url = mavsdk_url(url)
+        try:  # a missing serial port: MAVSDK would only say CONNECTION_ERROR
+            check_endpoint(self.url)
+        except (SerialPortError, ValueError) as exc:
+            raise LinkError(f"vehicle link {url!r}: {exc}") from None
         cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
         if follow_system_id is not None:
             system_id = follow_system_id

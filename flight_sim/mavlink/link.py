@@ -1,6 +1,7 @@
 """One MAVLink endpoint of the simulated vehicle.
 
-Any pymavlink URL (``udpout:127.0.0.1:14540``, ``udpin:0.0.0.0:14550``, ``tcpin:...``); it counts
+Any pymavlink URL (``udpout:127.0.0.1:14540``, ``udpin:0.0.0.0:14550``, ``tcpin:...``) or a serial
+port (``serial:/dev/ttyS0:921600``, see :mod:`companion.mavlink_endpoint`); it counts
 what it sends (the lockstep protocol needs the count on the companion link), survives garbage bytes
 (robust parsing: bad bytes are counted, never raised) and can write a ``.tlog`` stamped with
 simulated time.
@@ -18,6 +19,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
+from companion.mavlink_endpoint import open_mavlink
 from companion.mavlink_ids import COMPONENT_AUTOPILOT
 from flight_sim.mavlink.ids import SYSTEM_ID
 
@@ -39,7 +41,7 @@ class MavlinkLink:
         self.url = url
         self.index = index
         try:
-            self.conn = mavutil.mavlink_connection(
+            self.conn = open_mavlink(
                 url,
                 source_system=SYSTEM_ID,
                 source_component=COMPONENT_AUTOPILOT,
@@ -94,7 +96,7 @@ class MavlinkLink:
             out.append(m)
 
     def fileno(self) -> int | None:
-        """The socket's file descriptor (to wait on several links at once), None where there is none."""
+        """The socket's (or serial port's) file descriptor (to wait on several links at once), None where there is none."""
         port = getattr(self.conn, "port", None)
         try:
             return port.fileno() if port is not None else None

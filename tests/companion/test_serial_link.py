@@ -1,0 +1,173 @@
+"""The serial autopilot link: ``serial:DEV:BAUD`` URLs, one-line errors, and a flight over a pty.
+
+The pty flight: two pseudo-terminal pairs joined by a relay thread (the "cable"), ``flight-sim
+serve``'s SimServer on one named end and the companion's pymavlink link on the other, both at
+921600 baud. The relay parses what crosses it in each direction, so the test sees the wire.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import select
+import termios
+import threading
+import time
+import tty
+
+import pytest
+from pymavlink import mavutil
+
+from companion.config import CompanionConfig
+from companion.control import VelocitySetpoint
+from companion.mavlink_endpoint import DEFAULT_BAUD, SerialEndpoint, check_endpoint, parse_serial
+from companion.vehicle import LinkError, open_link
+from companion.vehicle.mavsdk_link import mavsdk_url
+from pvtpp.clock import MonotonicClock
+from pvtpp.config import ConfigError, from_dict
+
+m = mavutil.mavlink
+
+
+def test_serial_urls_parse_with_the_baud_or_the_default():
+    assert parse_serial("serial:/dev/ttyTHS1:921600") == SerialEndpoint("/dev/ttyTHS1", 921600)
+    assert parse_serial("serial:/dev/ttyACM0") == SerialEndpoint("/dev/ttyACM0", DEFAULT_BAUD)
+    assert parse_serial("/dev/ttyACM0") == SerialEndpoint("/dev/ttyACM0", 57600)
+    assert parse_serial("/dev/ttyUSB0:115200") == SerialEndpoint("/dev/ttyUSB0", 115200)
+    for other in ("udpin:0.0.0.0:14540", "tcp:127.0.0.1:5760", "serial:///dev/ttyS0:57600"):
+        assert parse_serial(other) is None
+    # MAVSDK gets its own form, the baud spelled out
+    assert mavsdk_url("serial:/dev/ttyTHS1:921600") == "serial:///dev/ttyTHS1:921600"
+    assert mavsdk_url("/dev/ttyACM0") == "serial:///dev/ttyACM0:57600"
+
+
+@pytest.mark.parametrize("baud", ["fast", "-921600", "0", "921601", "9216", ""])
+def test_a_bad_baud_is_a_config_error_at_load(baud):
+    url = f"serial:/dev/ttyTHS1:{baud}"
+    with pytest.raises(ConfigError, match=r"vehicle\.url: serial baud .* is not a standard rate") as exc:
+        from_dict(CompanionConfig, {"vehicle": {"url": url}})
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ValueError, match=r"mavlink: serial baud"):
+        from flight_sim.serve_config import ServeConfig
+
+        ServeConfig(mavlink=(url,))
+
+
+def test_a_missing_device_is_one_line_naming_it(tmp_path):
+    dev = tmp_path / "ttyTHS1"
+    for backend in ("pymavlink", "mavsdk"):
+        with pytest.raises(LinkError, match=f"serial device {dev} does not exist") as exc:
+            open_link(
+                f"serial:{dev}:921600", MonotonicClock(), backend=backend, system_id=1, component_id=191
+            )
+        assert "\n" not in str(exc.value)
+    with pytest.raises(OSError, match=f"serial device {dev} does not exist"):
+        check_endpoint(f"serial://{dev}:921600")  # what build_companion says before opening anything
+
+
+def test_a_device_without_permission_is_one_line_naming_it(tmp_path, monkeypatch):
+    import companion.mavlink_endpoint as ep
+
+    dev = tmp_path / "ttyTHS1"
+    dev.touch()
+    real_access = os.access
+    monkeypatch.setattr(
+        ep.os, "access", lambda p, mode: False if str(p) == str(dev) else real_access(p, mode)
+    )
+    with pytest.raises(LinkError, match=f"permission denied on serial device {dev}"):
+        open_link(f"serial:{dev}:921600", MonotonicClock(), system_id=1, component_id=191)
+
+
+class Cable:
+    """Two pty pairs joined master to master: ``sim_dev`` and ``companion_dev`` are the two ends."""
+
+    def __init__(self) -> None:
+        self._a_master, a_slave = pty.openpty()
+        self._b_master, b_slave = pty.openpty()
+        self._slaves = (a_slave, b_slave)
+        for fd in (self._a_master, self._b_master, a_slave, b_slave):
+            tty.setraw(fd)
+        self.sim_dev, self.companion_dev = os.ttyname(a_slave), os.ttyname(b_slave)
+        self._parse = {
+            "to_companion": m.MAVLink(None, srcSystem=0, srcComponent=0),
+            "to_sim": m.MAVLink(None, srcSystem=0, srcComponent=0),
+        }
+        for p in self._parse.values():
+            p.robust_parsing = True
+        self.seen: dict[str, list] = {"to_companion": [], "to_sim": []}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._relay, daemon=True)
+        self._thread.start()
+
+    def _relay(self) -> None:
+        ways = {self._a_master: (self._b_master, "to_companion"), self._b_master: (self._a_master, "to_sim")}
+        while not self._stop.is_set():
+            ready, _, _ = select.select(list(ways), [], [], 0.05)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 4096)
+                except OSError:  # the other end not open (yet / any more)
+                    continue
+                out, way = ways[fd]
+                os.write(out, data)
+                for msg in self._parse[way].parse_buffer(data) or []:
+                    if msg.get_type() != "BAD_DATA":
+                        self.seen[way].append(msg)
+
+    def types(self, way: str) -> set[str]:
+        return {msg.get_type() for msg in list(self.seen[way])}
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        for fd in (self._a_master, self._b_master, *self._slaves):
+            os.close(fd)
+
+
+def test_a_flight_over_a_serial_cable_at_921600():
+    from flight_sim.serve import ServeConfig, SimServer
+
+    cable = Cable()
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",  # starts airborne
+            mavlink=(f"serial:{cable.sim_dev}:921600",),
+            camera=False,
+            zenoh_listen=("tcp/127.0.0.1:47291",),
+            duration_s=60,
+        )
+    )
+    clock = MonotonicClock()
+    link = open_link(f"serial:{cable.companion_dev}:921600", clock, system_id=1, component_id=191)
+    sim = threading.Thread(target=srv.run, daemon=True)
+    sim.start()
+    try:
+        assert link.conn.port.baudrate == 921600
+        assert termios.tcgetattr(srv.links[0].conn.port.fileno())[4] == termios.B921600
+        stall = time.monotonic() + 30.0  # guards a stall only: the flight ends on what it sees
+        t_beat = -1.0
+        while not (link.engaged and m.MAV_CMD_DO_SET_MODE in link.acks):
+            assert time.monotonic() < stall, (
+                f"no engagement over the cable: {link.acks}, {cable.types('to_sim')}"
+            )
+            now = clock.now_s()
+            link.poll(now)
+            if now - t_beat >= 1.0:
+                link.heartbeat(now)
+                t_beat = now
+            if link.autopilot_system_id is not None:
+                link.send_velocity(VelocitySetpoint(1.0, 0.0, 0.0, 0.0), now)
+                link.engage(now)
+            time.sleep(0.02)
+        assert link.autopilot_system_id == 1  # learned from the simulator's heartbeat over the cable
+        assert link.acks[m.MAV_CMD_DO_SET_MODE] == m.MAV_RESULT_ACCEPTED
+        assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG"} <= cable.types("to_sim")
+        assert {"HEARTBEAT", "COMMAND_ACK", "ATTITUDE"} <= cable.types("to_companion")
+        assert srv.mav.ap.setpoints_received >= link.stream_before_mode
+        assert srv.links[0].bad_data == 0 and link.n_bad == 0
+    finally:
+        srv.stop()
+        sim.join(timeout=10)
+        srv.close()
+        link.close()
+        cable.close()
