@@ -1,11 +1,12 @@
 """Vehicle links, chosen by URL (see :func:`open_link`).
 
-A pymavlink URL (``udpin:HOST:PORT``, ``udpout:``, ``tcp:``, ``serial:``, a device path) opens
+A pymavlink URL (``udpin:HOST:PORT``, ``udpout:``, ``tcp:``) or a serial port (``serial:DEV:BAUD``,
+``serial:DEV``, a device path ``/dev/ttyACM0``: :mod:`companion.mavlink_endpoint`) opens
 :class:`~companion.vehicle.mavlink.MavlinkVehicleLink`; a URL in one of MAVSDK's own schemes
 (``udpin://``, ``udpout://``, ``udp://``, ``tcpin://``, ``tcpout://``, ``tcp://``, ``serial://``)
 opens :class:`~companion.vehicle.mavsdk_link.MavsdkVehicleLink`. An explicit ``backend`` (the
 config's ``vehicle.backend``) overrides the URL: ``mavsdk`` with a pymavlink-style URL translates
-it (:func:`~companion.vehicle.mavsdk_link.mavsdk_url`), as it always did.
+it (:func:`~companion.vehicle.mavsdk_link.mavsdk_url`; a serial port becomes ``serial://DEV:BAUD``).
 """
 
 from __future__ import annotations
