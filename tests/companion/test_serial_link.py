@@ -19,11 +19,11 @@ import pytest
 from pymavlink import mavutil
 
 from companion.config import CompanionConfig
-from companion.control import VelocitySetpoint
 from companion.mavlink_endpoint import DEFAULT_BAUD, SerialEndpoint, check_endpoint, parse_serial
+from companion.mavlink_ids import COMPONENT_CAMERA
 from companion.vehicle import LinkError, open_link
 from companion.vehicle.mavsdk_link import mavsdk_url
-from pvtpp.clock import MonotonicClock
+from pvtpp.clock import MonotonicClock, VirtualClock
 from pvtpp.config import ConfigError, from_dict
 
 m = mavutil.mavlink
@@ -95,6 +95,7 @@ class Cable:
         for p in self._parse.values():
             p.robust_parsing = True
         self.seen: dict[str, list] = {"to_companion": [], "to_sim": []}
+        self.inject: list[bytes] = []  # packed messages to write towards the companion
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._relay, daemon=True)
         self._thread.start()
@@ -102,17 +103,21 @@ class Cable:
     def _relay(self) -> None:
         ways = {self._a_master: (self._b_master, "to_companion"), self._b_master: (self._a_master, "to_sim")}
         while not self._stop.is_set():
-            ready, _, _ = select.select(list(ways), [], [], 0.05)
+            ready, _, _ = select.select(list(ways), [], [], 0.02)
             for fd in ready:
                 try:
                     data = os.read(fd, 4096)
                 except OSError:  # the other end not open (yet / any more)
                     continue
                 out, way = ways[fd]
-                os.write(out, data)
-                for msg in self._parse[way].parse_buffer(data) or []:
-                    if msg.get_type() != "BAD_DATA":
-                        self.seen[way].append(msg)
+                msgs = [
+                    msg for msg in self._parse[way].parse_buffer(data) or [] if msg.get_type() != "BAD_DATA"
+                ]
+                self.seen[way].extend(msgs)
+                # whole messages only, so an injected one never lands inside another
+                os.write(out, b"".join(bytes(msg.get_msgbuf()) for msg in msgs))
+            while self.inject:  # the autopilot's routing: a GCS's message onto the companion's cable
+                os.write(self._b_master, self.inject.pop(0))
 
     def types(self, way: str) -> set[str]:
         return {msg.get_type() for msg in list(self.seen[way])}
@@ -125,7 +130,14 @@ class Cable:
 
 
 def test_a_flight_over_a_serial_cable_at_921600():
+    """SimServer and a companion (its camera component on the vehicle link) on the two ends of a
+    serial cable: heartbeats both ways, a GCS's TRACK routed through the autopilot is ACKed,
+    setpoints reach the simulated autopilot and the OFFBOARD mode command is ACKed and reached."""
+    from companion.app import Companion
+    from companion.camera_component import CameraComponent
+    from companion.pipeline import FixedLatency, TrackingPipeline
     from flight_sim.serve import ServeConfig, SimServer
+    from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, SyntheticCamera
 
     cable = Cable()
     srv = SimServer(
@@ -137,37 +149,67 @@ def test_a_flight_over_a_serial_cable_at_921600():
             duration_s=60,
         )
     )
-    clock = MonotonicClock()
+    clock = VirtualClock()  # advanced with the wall clock below (the synthetic camera's frame times)
+    config = CompanionConfig()
     link = open_link(f"serial:{cable.companion_dev}:921600", clock, system_id=1, component_id=191)
+    src = SyntheticCamera(clock)
+    pipeline = TrackingPipeline(
+        BlobTracker(), ConstantVelocityPredictor(), clock, latency=FixedLatency(0.045)
+    )
+    camera = CameraComponent("vehicle", shared_link=link, system_id=1, width_px=320, height_px=240)
+    companion = Companion(config, clock, src, pipeline, link, camera, None)
+    gcs = m.MAVLink(None, srcSystem=255, srcComponent=190)
     sim = threading.Thread(target=srv.run, daemon=True)
     sim.start()
+
+    def track_acks() -> list[int]:
+        return [
+            a.result
+            for a in list(cable.seen["to_sim"])
+            if a.get_type() == "COMMAND_ACK"
+            and a.command == m.MAV_CMD_CAMERA_TRACK_RECTANGLE
+            and a.get_srcComponent() == COMPONENT_CAMERA
+        ]
+
     try:
         assert link.conn.port.baudrate == 921600
         assert termios.tcgetattr(srv.links[0].conn.port.fileno())[4] == termios.B921600
         stall = time.monotonic() + 30.0  # guards a stall only: the flight ends on what it sees
-        t_beat = -1.0
+        t_wall = time.monotonic()
+        asked = False
         while not (link.engaged and m.MAV_CMD_DO_SET_MODE in link.acks):
             assert time.monotonic() < stall, (
                 f"no engagement over the cable: {link.acks}, {cable.types('to_sim')}"
             )
-            now = clock.now_s()
-            link.poll(now)
-            if now - t_beat >= 1.0:
-                link.heartbeat(now)
-                t_beat = now
-            if link.autopilot_system_id is not None:
-                link.send_velocity(VelocitySetpoint(1.0, 0.0, 0.0, 0.0), now)
-                link.engage(now)
             time.sleep(0.02)
+            now = time.monotonic()
+            clock.advance_s(now - t_wall)
+            t_wall = now
+            companion.step()
+            if link.autopilot_system_id is not None and not asked and clock.now_s() > 0.5:
+                b = src.true_box(clock.now_s()).to_corners()
+                cmd = gcs.command_long_encode(
+                    1, COMPONENT_CAMERA, m.MAV_CMD_CAMERA_TRACK_RECTANGLE, 0,
+                    b[0] / 320, b[1] / 240, b[2] / 320, b[3] / 240, 0, 0, 0,
+                )  # fmt: skip
+                cable.inject.append(bytes(cmd.pack(gcs)))
+                asked = True
         assert link.autopilot_system_id == 1  # learned from the simulator's heartbeat over the cable
+        assert track_acks() == [m.MAV_RESULT_ACCEPTED]
+        assert companion.supervisor.state.value == "ACTIVE"
         assert link.acks[m.MAV_CMD_DO_SET_MODE] == m.MAV_RESULT_ACCEPTED
         assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG"} <= cable.types("to_sim")
         assert {"HEARTBEAT", "COMMAND_ACK", "ATTITUDE"} <= cable.types("to_companion")
+        assert any(
+            h.get_srcComponent() == COMPONENT_CAMERA
+            for h in cable.seen["to_sim"]
+            if h.get_type() == "HEARTBEAT"
+        )
         assert srv.mav.ap.setpoints_received >= link.stream_before_mode
         assert srv.links[0].bad_data == 0 and link.n_bad == 0
     finally:
         srv.stop()
         sim.join(timeout=10)
         srv.close()
-        link.close()
+        companion.close()
         cable.close()
