@@ -7,6 +7,7 @@ serve``'s SimServer on one named end and the companion's pymavlink link on the o
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pty
 import select
@@ -19,6 +20,7 @@ import pytest
 from pymavlink import mavutil
 
 from companion.config import CompanionConfig
+from companion.control import VelocitySetpoint
 from companion.mavlink_endpoint import DEFAULT_BAUD, SerialEndpoint, check_endpoint, parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA
 from companion.vehicle import LinkError, open_link
@@ -212,4 +214,47 @@ def test_a_flight_over_a_serial_cable_at_921600():
         sim.join(timeout=10)
         srv.close()
         companion.close()
+        cable.close()
+
+
+def test_the_mavsdk_backend_flies_over_the_same_cable():
+    """``vehicle.backend: mavsdk`` with ``serial:DEV:BAUD``: MAVSDK opens ``serial://DEV:BAUD``,
+    finds the simulated autopilot over the cable, reads its telemetry and streams setpoints."""
+    import math
+
+    from flight_sim.serve import ServeConfig, SimServer
+
+    cable = Cable()
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            mavlink=(f"serial:{cable.sim_dev}:921600",),
+            camera=False,
+            zenoh_listen=("tcp/127.0.0.1:47293",),
+            duration_s=60,
+        )
+    )
+    clock = MonotonicClock()
+    link = open_link(
+        f"serial:{cable.companion_dev}:921600", clock, backend="mavsdk", system_id=1, component_id=191
+    )
+    sim = threading.Thread(target=srv.run, daemon=True)
+    sim.start()
+    try:
+        assert link.url == f"serial://{cable.companion_dev}:921600"
+        stall = time.monotonic() + 30.0  # guards a stall only
+        while srv.mav.ap.setpoints_received < 20 or not math.isfinite(link.state.north_m):
+            assert time.monotonic() < stall, f"MAVSDK over the cable: {cable.types('to_sim')}"
+            now = clock.now_s()
+            link.poll(now)
+            with contextlib.suppress(LinkError):  # no autopilot discovered yet
+                link.send_velocity(VelocitySetpoint(1.0, 0.0, 0.0, 0.0), now)
+            time.sleep(0.02)
+        assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"} <= cable.types("to_sim")
+        assert srv.links[0].bad_data == 0
+    finally:
+        srv.stop()
+        sim.join(timeout=10)
+        srv.close()
+        link.close()
         cable.close()
