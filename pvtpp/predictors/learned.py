@@ -20,7 +20,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from pvtpp.predictors.base import Predictor
+from pvtpp.predictors.base import Predictor, official_target_offsets
 from pvtpp.predictors.motion_factor import apply_motion, box_motion, motion_input
 from pvtpp.registries import learned_kind
 from pvtpp.trackers.base import TrackerFeatures
@@ -36,6 +36,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: tolerance of the newest-frame rule: an output done at a frame's show time (to float rounding) sees it
+_FRAME_EPS = 1e-6
+
 DEFAULT_MOTION_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m.pt"
 #: trained on the default tracker's (siamrpn-tiny-v1) features: use them with that tracker
 DEFAULT_VISUAL_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_v.pt"
@@ -48,10 +51,17 @@ class ScheduleConfig:
 
     ``min_motions``: motions (tracker outputs after the init box) needed first; the official
     on-board script needs more than 3 tracked frames, i.e. 3 motions.
-    ``max_gap_frames``: the largest frame gap of the latest tracker step that is bridged; None
-    means ``N - 1`` (the official rule: gap < N).
+    ``max_gap_frames``: the largest gap bridged, in frames from the latest processed frame to the
+    frame the tracker processes next (the newest frame shown when the latest output was done,
+    at least the next one: the official ``fidx - last_fidx``, ``onboard/test_rt_f.py``); None means
+    ``N - 1`` (the official rule: gap < N).
     ``max_offset_frames``: the farthest target offset; None means N (the last head). Targets beyond
     it, and all targets when a rule above fails, get the latest tracker box.
+    ``targets``: which offsets within that are forecast: ``heads`` (the default: every offset
+    ``0 < d <= max_offset``, so that the frames already shown when the forecasts are ready get one
+    too, which the e-LAE σ sweep scores; the official code pairs forecasts at σ = 0 only) or
+    ``official`` (the official "dynamic" offsets ``gap … min(2·gap + 2, N)``,
+    :func:`pvtpp.predictors.base.official_target_offsets`, fractional offsets between them).
     ``pad``: how missing motions are filled when fewer than k exist (``replicate`` the earliest, as
     the official motion and visual predictors do, or ``zeros``, as the joint one does).
     """
@@ -60,6 +70,7 @@ class ScheduleConfig:
     max_gap_frames: int | None = None
     max_offset_frames: float | None = None
     pad: Literal["replicate", "zeros"] = "replicate"
+    targets: Literal["heads", "official"] = "heads"
 
     def __post_init__(self) -> None:
         if self.min_motions < 1:
@@ -70,6 +81,8 @@ class ScheduleConfig:
             raise ValueError(f"max_offset_frames must be > 0, got {self.max_offset_frames}")
         if self.pad not in ("replicate", "zeros"):
             raise ValueError(f"pad must be 'replicate' or 'zeros', got {self.pad!r}")
+        if self.targets not in ("heads", "official"):
+            raise ValueError(f"targets must be 'heads' or 'official', got {self.targets!r}")
 
 
 def _as_tensor(x: Any, where: str, dims: int) -> Any:
@@ -182,12 +195,37 @@ class LearnedPredictor(Predictor):
             raise ValueError(f"{where}: no template feature was ever given")
         self._search.append(_as_tensor(features.search, f"{where} (search)", 3).to(self.device))
 
+    def next_frame(self) -> int:
+        """The frame the tracker processes next: the newest frame shown when the latest output was
+        done (frame ``f`` is shown at ``f / fps``), at least the one after the latest processed
+        frame (a tracker faster than the frame rate waits for it)."""
+        latest = self._frames[-1]
+        t = self._t_s * self.fps
+        if not math.isfinite(t):
+            return latest + 1
+        return max(latest + 1, math.floor(t + _FRAME_EPS))
+
+    def gap_frames(self) -> int:
+        """The official gap ``fidx - last_fidx``: from the latest processed frame to :meth:`next_frame`."""
+        return self.next_frame() - self._frames[-1]
+
     def _bridgeable(self) -> bool:
         if self._n_motions < self.schedule.min_motions:
             return False
-        gap = self._frames[-1] - self._frames[-2]
         max_gap = self.schedule.max_gap_frames or (self.num_heads - 1)
-        return gap <= max_gap
+        return self.gap_frames() <= max_gap
+
+    def _offset_range(self) -> tuple[float, float]:
+        """The smallest and the largest target offset that get a forecast (an offset must also be > 0;
+        see ``ScheduleConfig.targets``)."""
+        max_offset = self.schedule.max_offset_frames or float(self.num_heads)
+        max_offset = min(max_offset, float(self.num_heads))
+        if self.schedule.targets == "official":
+            offsets = official_target_offsets(self.gap_frames(), self.num_heads)
+            if not offsets:
+                return (math.inf, -math.inf)
+            return (float(offsets[0]), min(float(offsets[-1]), max_offset))
+        return (0.0, max_offset)
 
     def motion_array(self) -> tuple[np.ndarray, np.ndarray]:
         """The current network input (k×8, float32) and motion factor (4,), with padding applied."""
@@ -240,15 +278,14 @@ class LearnedPredictor(Predictor):
             raise RuntimeError("predict() before reset()")
         latest = self._frames[-1]
         fallback = PredictionSource.INIT if self._n_motions == 0 else PredictionSource.TRACKER
-        max_offset = self.schedule.max_offset_frames or float(self.num_heads)
-        max_offset = min(max_offset, float(self.num_heads))
         ok = self._bridgeable()
+        lo_offset, max_offset = self._offset_range() if ok else (0.0, 0.0)
         motions = self.forecast_motions() if ok and target_frames else None
         out = []
         for target in target_frames:
             target = float(target)
             d = target - latest
-            if motions is None or not (0.0 < d <= max_offset):
+            if motions is None or not (0.0 < d <= max_offset and d >= lo_offset):
                 out.append(Prediction(target, self._box, fallback, latest, self._t_s))
                 continue
             lo = math.floor(d)

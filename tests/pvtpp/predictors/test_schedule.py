@@ -33,11 +33,14 @@ BOXES = [(100, 100, 40, 20), (104, 99, 42, 20), (110, 97, 44, 21), (112, 98, 45,
 FRAMES = [0, 2, 4, 5]
 
 
-def _fed(net, schedule=None, boxes=BOXES, frames=FRAMES):
+def _fed(net, schedule=None, boxes=BOXES, frames=FRAMES, last_done_frame=None):
+    """Fed the outputs of ``frames``, each done when its frame is shown, the last one when frame
+    ``last_done_frame`` is shown (default: its own)."""
     p = MotionPredictor(network=net, schedule=schedule)
     p.reset(Box(*boxes[0]), frames[0])
     for f, b in zip(frames[1:], boxes[1:]):
-        p.update(TrackResult(f, Box(*b), 1.0, f / 30, f / 30))
+        done = f if f != frames[-1] or last_done_frame is None else last_done_frame
+        p.update(TrackResult(f, Box(*b), 1.0, f / 30, done / 30))
     return p
 
 
@@ -75,13 +78,14 @@ def test_schedule_fallbacks():
     p = _fed(_Fixed(), boxes=BOXES[:3], frames=FRAMES[:3])
     (q,) = p.predict([5])
     assert q.source == PredictionSource.TRACKER and q.box == Box(*BOXES[2])
-    # a gap at the limit (N - 1 = 2) is bridged, a larger one is not
-    p = _fed(_Fixed(), frames=[0, 1, 2, 4])
-    assert p.predict([5])[0].source == PredictionSource.PREDICTOR
-    p = _fed(_Fixed(), frames=[0, 1, 2, 5])
-    assert p.predict([6])[0].source == PredictionSource.TRACKER
-    p = _fed(_Fixed(), ScheduleConfig(max_gap_frames=3), frames=[0, 1, 2, 5])
-    assert p.predict([6])[0].source == PredictionSource.PREDICTOR
+    # the gap to the frame processed next (the newest when the latest output was done): at the
+    # limit (N - 1 = 2) it is bridged, a larger one is not
+    p = _fed(_Fixed(), frames=[0, 1, 2, 4], last_done_frame=6)
+    assert p.gap_frames() == 2 and p.predict([6])[0].source == PredictionSource.PREDICTOR
+    p = _fed(_Fixed(), frames=[0, 1, 2, 4], last_done_frame=7)
+    assert p.gap_frames() == 3 and p.predict([7])[0].source == PredictionSource.TRACKER
+    p = _fed(_Fixed(), ScheduleConfig(max_gap_frames=3), frames=[0, 1, 2, 4], last_done_frame=7)
+    assert p.predict([7])[0].source == PredictionSource.PREDICTOR
     # offsets beyond N (or the configured maximum), or not after the latest frame
     p = _fed(_Fixed(), ScheduleConfig(max_offset_frames=2))
     srcs = [q.source for q in p.predict([4, 5, 6, 7, 8, 9])]
@@ -158,3 +162,32 @@ def test_official_target_offsets():
     assert official_target_offsets(2, 3) == [2, 3]
     assert official_target_offsets(3, 3) == []
     assert official_target_offsets(2, 12) == [2, 3, 4, 5, 6]
+
+
+def test_gap_is_the_official_gap_to_the_frame_processed_next():
+    # official onboard/test_rt_f.py: with frames 0, 2, 4, 7 tracked and frame 8 grabbed next, the
+    # gap is 8 - 7 = 1 < 3: the predictor forecasts (the last step's gap, 7 - 4 = 3, does not matter)
+    p = _fed(_Fixed(), boxes=BOXES, frames=[0, 2, 4, 7], last_done_frame=8)
+    assert p.next_frame() == 8 and p.gap_frames() == 1
+    assert [q.source for q in p.predict([8, 9, 10])] == [PredictionSource.PREDICTOR] * 3
+    # a tracker faster than the frame rate waits for the next frame: gap 1
+    p = _fed(_Fixed(), boxes=BOXES, frames=[0, 2, 4, 7], last_done_frame=7.4)
+    assert p.next_frame() == 8
+    # the output of 7 done when frame 10 is shown: the tracker grabs 10, gap 3: not bridged
+    p = _fed(_Fixed(), boxes=BOXES, frames=[0, 2, 4, 7], last_done_frame=10)
+    assert [q.source for q in p.predict([10, 11])] == [PredictionSource.TRACKER] * 2
+
+
+def test_official_targets_schedule():
+    # targets="official": only the offsets gap … min(2·gap + 2, N) from the latest frame get a
+    # forecast; with N = 3 and the frame processed next 2 after the latest (5 -> 7): offsets 2, 3
+    p = _fed(_Fixed(), ScheduleConfig(targets="official"), last_done_frame=7)
+    assert official_target_offsets(p.gap_frames(), 3) == [2, 3]
+    srcs = [q.source for q in p.predict([6, 7, 7.5, 8, 9])]
+    P, T = PredictionSource.PREDICTOR, PredictionSource.TRACKER
+    assert srcs == [T, P, P, P, T]
+    # the default ("heads") forecasts offset 1 too
+    p = _fed(_Fixed(), last_done_frame=7)
+    assert [q.source for q in p.predict([6, 7, 8, 9])] == [P, P, P, T]
+    with pytest.raises(ValueError, match="targets"):
+        ScheduleConfig(targets="some")
