@@ -38,10 +38,17 @@ class NetConfig:
     dwconv_id: int = 256
     dwconv_hd: int = 64
     motion_factor: bool = True  # false: predict raw motion (the paper's ablation)
+    #: the inference schedule's targets written into the checkpoint (``ScheduleConfig.targets``):
+    #: ``heads`` (every offset up to N) or ``official`` (the official offsets gap … min(2·gap + 2, N))
+    schedule_targets: str = "heads"
 
     def __post_init__(self) -> None:
         from pvtpp.registries import LEARNED_KINDS
 
+        if self.schedule_targets not in ("heads", "official"):
+            raise ValueError(
+                f"net.schedule_targets must be 'heads' or 'official', got {self.schedule_targets!r}"
+            )
         if self.kind != KALMAN and self.kind not in LEARNED_KINDS:
             known = ", ".join(repr(k) for k in (*LEARNED_KINDS, KALMAN))
             raise ValueError(f"net.kind must be one of {known}, got {self.kind!r}")

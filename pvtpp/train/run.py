@@ -257,7 +257,7 @@ def train(
             "kind": cfg.net.kind,
             "net": cfg.net.network_kwargs(),
             "motion_factor": cfg.net.motion_factor,
-            "schedule": {"pad": learned_kind(cfg.net.kind).pad},
+            "schedule": {"pad": learned_kind(cfg.net.kind).pad, "targets": cfg.net.schedule_targets},
             "state_dict": sd,
             **common,
         }

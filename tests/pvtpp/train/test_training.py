@@ -136,6 +136,26 @@ def test_cli_trains_a_loadable_checkpoint(tmp_path, capsys):
     assert "pvtpp: error:" in (err := capsys.readouterr().err) and "optim.epoch" in err
 
 
+def test_official_targets_schedule_option_reaches_the_checkpoint(tmp_path):
+    # net.schedule_targets: official -> the trained predictor forecasts the official offsets
+    # gap … min(2·gap + 2, N) only (here N = 3, frame 4 processed next after 2: offsets 2, 3)
+    tiny = {**TINY, "optim": {"epochs": 1, "batch_size": 32}}
+    cfg = from_dict(TrainConfig, {**tiny, "net": {"schedule_targets": "official"}})
+    out = tmp_path / "m.pt"
+    train(cfg, out, progress=False)
+    pred = pvtpp.load_predictor(out)
+    assert pred.schedule.targets == "official"
+    pred.reset(Box(100, 100, 20, 20), 0)
+    for f in (1, 2):
+        pred.update(TrackResult(f, Box(100 + f, 100, 20, 20), 1.0, f / 30, f / 30))
+    pred.update(TrackResult(3, Box(103, 100, 20, 20), 1.0, 3 / 30, 5 / 30))  # done when 5 is shown
+    assert pred.gap_frames() == 2
+    srcs = [p.source.value for p in pred.predict([4, 5, 6, 7])]
+    assert srcs == ["tracker", "predictor", "predictor", "tracker"]
+    with pytest.raises(ValueError, match="schedule_targets"):
+        from_dict(TrainConfig, {"net": {"schedule_targets": "every"}})
+
+
 def test_training_data_sources():
     from pvtpp.train.run import load_trajectories
 
