@@ -3,10 +3,15 @@
 For σ in ``sigmas`` (frame intervals; default 0, 0.02, ..., 1.0) and every ground-truth frame
 ``i``, the result is the latest tracker output whose timestamp (``t_done_s``) is at most
 ``(i + σ) / fps``; the first output's timestamp counts as 0, so frames before the first real output
-get the init box (the official ``rt_eva_new.py`` rule). A forecast made for frame ``i`` and available
-by ``(i + σ) / fps`` (``t_made_s`` at most that) wins over the latest raw output; of several, the
-most recently made one. The official code applies forecasts only at σ = 0 (``rt_eva_pre.py``); here
-they apply at every σ.
+get the init box (the official ``rt_eva_new.py`` rule). A forecast made for frame ``i`` before
+``(i + σ) / fps`` (``t_made_s`` strictly earlier: the official ``update_pred`` keeps a forecast only
+if made before its frame's time) stands instead, the most recently made one, but only where no newer
+information is available: where it was made no earlier than that latest raw output (a forecast made
+after an output is based on it; an output that arrived after the forecast, e.g. the tracker's own
+box for frame ``i`` at a larger σ, wins). The official code pairs forecasts at σ = 0 only
+(``rt_eva_pre.py``: a stored forecast wins); here they apply at every σ, and at σ = 0 the rule differs
+from the official one only where an output arrived after the last forecast for the frame (the
+predictor made none after it: the gap was not bridged); the official pairing keeps the forecast there.
 
 Everything is vectorised over frames and σ (one ``searchsorted`` per video for the raw outputs, a
 cumulative count per target frame for the forecasts).
@@ -171,9 +176,10 @@ def choose(
 ) -> Pairing:
     """The pairing rule itself: for every row ``i`` of ``query`` ``(N, S)`` and column, the latest
     output ``k`` with ``stamps[k] <= query`` (``stamps`` non-decreasing, ``stamps[0]`` at most the
-    first query: outputs are ``boxes[k]``), unless a forecast for row ``i`` (``fc_row``) made by then
-    (``fc_made_s <= query``) exists: then the most recently made one (``boxes[fc_box]``; of equal
-    times, the later listed).
+    first query: outputs are ``boxes[k]``), unless a forecast for row ``i`` (``fc_row``) made before
+    then (``fc_made_s < query``) and no earlier than that output (``fc_made_s >= stamps[k]``: no newer
+    information) exists: then the most recently made one (``boxes[fc_box]``; of equal times, the
+    later listed).
 
     ``monotone`` says that the queries, frame-major, form one non-decreasing array; then each
     output's (and forecast's) first query at or after its time is found by one search of the few
@@ -182,12 +188,13 @@ def choose(
     """
     n_frames, n_sig = query.shape
     if not monotone:
-        sel = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
+        raw = np.searchsorted(stamps, query, side="right") - 1  # (N, S)
+        sel = raw.copy()
         if fc_row.size:
             order = np.lexsort((fc_made_s, fc_row))
             tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
             for k in range(tgt.size):  # fresher forecasts of a target come later and overwrite
-                ok = tm[k] <= query[tgt[k]]
+                ok = (tm[k] < query[tgt[k]]) & (tm[k] >= stamps[raw[tgt[k]]])
                 sel[tgt[k], ok] = ids[k]
         return Pairing.from_selection(sel.T, boxes)
     flat = query.ravel()
@@ -198,19 +205,21 @@ def choose(
     if fc_row.size:
         order = np.lexsort((fc_made_s, fc_row))  # by target, then time made (fresher later)
         tgt, tm, ids = fc_row[order], fc_made_s[order], fc_box[order]
-        # first σ index from which each forecast is available: t_made <= (target + σ) / fps
-        avail = np.clip(np.searchsorted(flat, tm, side="left") - tgt * n_sig, 0, n_sig)
+        # first σ index from which each forecast is available: t_made < (target + σ) / fps
+        avail = np.clip(np.searchsorted(flat, tm, side="right") - tgt * n_sig, 0, n_sig)
         inside = avail < n_sig
         cand.append(tgt[inside] * n_sig + avail[inside])
-        fc = (tgt * (n_sig + 1) + avail, tgt, ids)
+        fc = (tgt * (n_sig + 1) + avail, tgt, ids, tm)
     pos = np.unique(np.concatenate(cand))
     sel = np.searchsorted(first, pos, side="right") - 1
     frames, sig_idx = np.divmod(pos, n_sig)
     if fc is not None:
-        keys, tgt, ids = fc
+        keys, tgt, ids, made = fc
         c = np.searchsorted(keys, frames * (n_sig + 1) + sig_idx, side="right") - 1
         hit = c >= 0
         hit[hit] = tgt[c[hit]] == frames[hit]
+        # the forecast stands only if no output newer than it is available
+        hit[hit] = made[c[hit]] >= stamps[sel[hit]]
         sel = np.where(hit, ids[np.maximum(c, 0)], sel)
     return Pairing(frames, sig_idx, sel, boxes, n_frames, n_sig)
 
@@ -245,7 +254,7 @@ def pair_loop(
                 ptr += 1
             best = None
             for m, b in fc.get(i, ()):
-                if m <= t_query and (best is None or m >= best[0]):
+                if stamps[ptr] <= m < t_query and (best is None or m >= best[0]):
                     best = (m, b)
             out[s, i] = best[1] if best is not None else boxes[ptr]
     return out

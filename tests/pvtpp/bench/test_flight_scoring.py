@@ -18,7 +18,8 @@ FPS = 30.0
 
 
 def reference(frames, records, init_box, standalone=()):
-    """The per-frame loop the mission summary used before it shared the benchmark's pairing."""
+    """The per-frame loop of the pairing rule (the mission summary's, before it shared the
+    benchmark's pairing; with the benchmark's "no newer information" rule for forecasts)."""
     by_done = sorted(records, key=lambda r: (r.t_done_s, r.frame_index))
     done = [r.t_done_s for r in by_done]
     fc = {}
@@ -36,11 +37,13 @@ def reference(frames, records, init_box, standalone=()):
     out = []
     for j, (f, t) in enumerate(frames):
         deadline = times[j + 1] if j + 1 < len(times) else t + dt
-        cands = [b for m, b in fc.get(f, ()) if m < deadline - 1e-9]
-        if cands and cands[-1] is not None:
-            out.append((cands[-1], "forecast"))
-            continue
         k = bisect.bisect_left(done, deadline - 1e-9)
+        newest_output_s = done[k - 1] if k > 0 else -math.inf
+        cands = [(m, b) for m, b in fc.get(f, ()) if m < deadline - 1e-9]
+        # a forecast stands only if made no earlier than the newest output known by the deadline
+        if cands and cands[-1][1] is not None and cands[-1][0] >= newest_output_s:
+            out.append((cands[-1][1], "forecast"))
+            continue
         if k > 0:
             box = by_done[k - 1].box
             out.append((box, "raw" if box is not None else "none"))

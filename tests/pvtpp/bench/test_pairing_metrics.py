@@ -85,13 +85,51 @@ def test_forecasts_win_when_available_in_time_at_every_sigma():
         forecast_based_on=[2, 2, 2],
     )
     at0, at1 = chosen(raw, 6, [0.0, 1.0])
-    # frame 3 at σ=0: query 0.1 -> only the forecast made at 0.095 (box 30); at σ=1: query 0.133 -> the
-    # fresher one made at 0.11 (box 31). Frame 4: forecast at 0.15 misses 4/30=0.133 but meets 5/30.
-    assert at0 == [0, 0, 0, 30, 2, 2]
+    # frame 3 at σ=0: query 0.1 -> the forecast made at 0.095 (box 30) is older than the output of
+    # frame 2 done at 0.1: that output is newer information and stands; at σ=1: query 0.133 -> the
+    # forecast made at 0.11 (box 31), after that output. Frame 4: forecast at 0.15 misses
+    # 4/30=0.133 but meets 5/30.
+    assert at0 == [0, 0, 0, 2, 2, 2]
     assert at1 == [0, 0, 2, 31, 40, 2]
     assert chosen(raw, 6, [0.0])[0] == at0
     no_fc = pair(raw, 6, np.array([0.0]), FPS, use_forecasts=False)[0, :, 0].astype(int).tolist()
     assert no_fc == [0, 0, 0, 2, 2, 2]
+
+
+def test_a_forecast_stands_only_where_no_newer_information_is_available():
+    # Hand-worked: outputs of frames 0 (init), 1 done at 1.4/30, 2 done at 2.4/30 (under a frame);
+    # after the output of 1 the predictor forecast frame 2 (made at 1.5/30, box 20), after the
+    # output of 2 frame 3 (made at 2.5/30, box 30).
+    raw = raw_of(
+        [0, 1, 2],
+        [0.0, 1.4 / FPS, 2.4 / FPS],
+        forecast_target=[2, 3],
+        forecast_boxes_xywh=[[20, 0, 10, 10], [30, 0, 10, 10]],
+        forecast_t_made_s=[1.5 / FPS, 2.5 / FPS],
+        forecast_based_on=[1, 2],
+    )
+    at0, at_half, at1 = chosen(raw, 4, [0.0, 0.5, 1.0])
+    # σ = 0: frames 2 and 3 (queries 2/30, 3/30) get their forecasts, made after the newest output
+    assert at0 == [0, 0, 20, 30]
+    # σ = 0.5: frame 2 (query 2.5/30): the tracker's own output for frame 2 (done 2.4/30) is newer
+    # than the forecast made at 1.5/30: it stands. Frame 1 (query 1.5/30): its own output. Frame 3:
+    # no output newer than its forecast: the forecast stands.
+    assert at_half == [0, 1, 2, 30]
+    assert at1 == [0, 1, 2, 30]
+    assert np.array_equal(
+        pair(raw, 4, np.array([0.0, 0.5, 1.0]), FPS), pair_loop(raw, 4, np.array([0.0, 0.5, 1.0]), FPS)
+    )
+    # official update_pred: a forecast made exactly at the query time does not count (strict <)
+    exact = raw_of(
+        [0, 1],
+        [0.0, 0.5 / FPS],
+        forecast_target=[2],
+        forecast_boxes_xywh=[[20, 0, 10, 10]],
+        forecast_t_made_s=[2.0 / FPS],
+        forecast_based_on=[1],
+    )
+    assert chosen(exact, 3, [0.0])[0] == [0, 1, 1]
+    assert pair_loop(exact, 3, np.array([0.0]), FPS)[0, :, 0].astype(int).tolist() == [0, 1, 1]
 
 
 def test_vectorised_pairing_equals_the_loop_on_random_runs():
