@@ -17,7 +17,9 @@ the tracker is about to process, which trackers that accept a search centre use 
 search region (:meth:`DualKalmanPredictor.pre_forecast`); its post-forecaster is the filter above.
 
 ``kf-learned`` (KF† in the paper) is the same filter with the diagonals ``q``, ``r``, ``p0`` learned by
-back-propagation through the filter on the training trajectories (:mod:`pvtpp.train.kalman_fit`).
+back-propagation through the filter on the training trajectories
+(:class:`pvtpp.train.actors.KalmanModule` and :class:`~pvtpp.train.actors.KalmanActor`, trained by
+``pvtpp train`` with ``net.kind: kalman``).
 """
 
 from __future__ import annotations
