@@ -82,3 +82,26 @@ def test_learned_kf_loads_its_noise_and_rejects_bad_files(tmp_path):
     torch.save({"format": "pvtpp.kalman", "q_diag": [1.0] * 8}, bad)
     with pytest.raises(CheckpointError, match="lacks 'r_diag'"):
         pvtpp.load_predictor("kf-learned", checkpoint=bad)
+
+
+def test_the_module_docs_name_only_what_exists():
+    # kalman.py once pointed KF† at pvtpp.train.kalman_fit, which never existed
+    import importlib
+    import re
+
+    import pvtpp.predictors.kalman as mod
+
+    refs = re.findall(r":(?:mod|class|func|meth):`~?(pvtpp(?:\.\w+)+)`", mod.__doc__)
+    assert "pvtpp.train.actors.KalmanModule" in refs
+    for ref in refs:
+        parts = ref.split(".")
+        for cut in range(len(parts), 0, -1):  # the longest importable module prefix, then attributes
+            try:
+                obj = importlib.import_module(".".join(parts[:cut]))
+            except ModuleNotFoundError:
+                continue
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+            break
+        else:
+            raise AssertionError(f"{ref} does not exist")
