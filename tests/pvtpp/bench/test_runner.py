@@ -1,3 +1,4 @@
+import dataclasses
 from collections.abc import Sequence as Seq
 
 import numpy as np
@@ -238,3 +239,30 @@ def test_pvt_dual_kf_recentres_the_search_of_a_tracker_that_accepts_it():
     made.clear()
     OnlineRunner(factory, EmulatedTiming(fixed(50.0)), predictor_factory_for("kf")).run_sequence(s)
     assert made[0].hints == []  # the plain KF gives no pre-forecast
+
+
+def test_with_a_tracker_under_half_a_frame_its_own_outputs_beat_stale_forecasts_at_larger_sigma():
+    # the `pvtpp bench demo` symptom: at 10 ms per frame the tracker's output for frame i is there
+    # by (i + 0.5) / 30, so at σ = 0.5 and 1 the pairing is the tracker's own (the forecasts made
+    # for i before it are stale); at σ = 0 the forecasts stand
+    from pvtpp.bench.pairing import pair
+
+    class Off(ConstantVelocity):  # forecasts 5 px off the (exact) tracker's outputs
+        def predict(self, target_frames):
+            return [
+                dataclasses.replace(p, box=Box(p.box.x_px + 5, p.box.y_px, p.box.w_px, p.box.h_px))
+                for p in super().predict(target_frames)
+            ]
+
+    raw = run(fixed(10.0), predictor=Off)
+    n = 30  # frames of seq()
+    assert raw.forecast_target.size > 0
+    sig = np.array([0.0, 0.5, 1.0])
+    with_fc = pair(raw, n, sig, 30.0)
+    without = pair(raw, n, sig, 30.0, use_forecasts=False)
+    assert np.array_equal(with_fc[1:], without[1:])
+    assert not np.array_equal(with_fc[0], without[0])
+    # a tracker slower than a frame: its outputs differ between σ = 0.5 and 1, and so do the pairings
+    slow = run(fixed(45.0), predictor=Off)
+    both = pair(slow, 30, sig[1:], 30.0)
+    assert not np.array_equal(both[0], both[1])
