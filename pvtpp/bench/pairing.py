@@ -10,8 +10,9 @@ information is available: where it was made no earlier than that latest raw outp
 after an output is based on it; an output that arrived after the forecast, e.g. the tracker's own
 box for frame ``i`` at a larger σ, wins). The official code pairs forecasts at σ = 0 only
 (``rt_eva_pre.py``: a stored forecast wins); here they apply at every σ, and at σ = 0 the rule differs
-from the official one only where an output arrived after the last forecast for the frame (the
-predictor made none after it: the gap was not bridged); the official pairing keeps the forecast there.
+from the official one only where an output arrived after the frame's last forecast available by then
+(the forecasts made after that output were not ready in time, were not for this frame, or the gap
+was not bridged); the official pairing keeps the older forecast there.
 
 Everything is vectorised over frames and σ (one ``searchsorted`` per video for the raw outputs, a
 cumulative count per target frame for the forecasts).
