@@ -193,3 +193,75 @@ FOLLOW_CAR_RANDOM = _follow(
     lighting=LightingSpec(gain_variation=0.25, variation_period_s=12.0),
     camera=CameraSpec(jpeg_quality=70),
 )
+
+
+# --- the manoeuvre library (issue 18): scenes that differ from the ones above only where a
+# manoeuvre needs it (look-alikes, trees); the routes themselves are the missions' target overrides.
+
+FOLLOW_CAR_OVERTAKE = dataclasses.replace(
+    FOLLOW_CAR_V1,
+    id="follow-car-overtake-v0",
+    description=(
+        "the gusty road of follow-car-v1 with a red look-alike that overtakes at 13 m/s and cuts into "
+        "the target's lane ahead of it, and a second one crossing the road ahead at 10 m/s"
+    ),
+    seed=9,
+    distractors=(
+        _car(
+            (45, 35, 195),
+            TargetPath(
+                type="waypoints",
+                points_ne_m=((-15.0, -3.5), (45.0, -3.5), (60.0, 0.0), (400.0, 0.0)),
+                speed_m_s=13.0,
+                accel_m_s2=5.0,
+            ),
+        ),
+        _car(
+            (35, 45, 205),
+            TargetPath(
+                type="straight", start_ne_m=(65.0, -60.0), heading_deg=90.0, length_m=200.0, speed_m_s=10.0
+            ),
+        ),
+    ),
+)
+
+
+def _tree(east_m: float, north_m: float) -> OccluderSpec:
+    """A roadside tree whose canopy (8 m across, from 3.5 m up) overhangs the east-west road."""
+    return OccluderSpec(
+        kind="tree",
+        north_m=north_m,
+        east_m=east_m,
+        length_m=8.0,
+        width_m=8.0,
+        height_m=9.0,
+        canopy_base_m=3.5,
+    )
+
+
+FOLLOW_CAR_TREES = dataclasses.replace(
+    FOLLOW_CAR_OCCLUSION,
+    id="follow-car-trees-v0",
+    description=(
+        "the green car of follow-car-occlusion under an avenue of trees early on (gusty, shaky gimbal), "
+        "a green look-alike parked on the shoulder between the trees and another oncoming"
+    ),
+    seed=10,
+    wind=FOLLOW_CAR_V1.wind,
+    gimbal_shake=FOLLOW_CAR_V1.gimbal_shake,
+    occluders=(_tree(25.0, 3.0), _tree(36.0, -3.0), _tree(50.0, 3.0), _tree(62.0, -3.0)),
+    distractors=(
+        _car(
+            (55, 135, 65),
+            TargetPath(
+                type="straight", start_ne_m=(-4.5, 42.0), heading_deg=90.0, length_m=10.0, start_delay_s=300.0
+            ),
+        ),
+        _car(
+            (65, 145, 55),
+            TargetPath(
+                type="straight", start_ne_m=(3.5, 110.0), heading_deg=-90.0, length_m=300.0, speed_m_s=8.0
+            ),
+        ),
+    ),
+)

@@ -272,6 +272,16 @@ SCENARIOS.register(
     f"{_LIB}:FOLLOW_CAR_RANDOM",
     "seeded random manoeuvres: turns, speed changes, stops",
 )
+SCENARIOS.register(
+    "follow-car-overtake-v0",
+    f"{_LIB}:FOLLOW_CAR_OVERTAKE",
+    "gusty road; a look-alike overtakes and cuts in, another crosses ahead",
+)
+SCENARIOS.register(
+    "follow-car-trees-v0",
+    f"{_LIB}:FOLLOW_CAR_TREES",
+    "an avenue of trees over the road, a parked and an oncoming look-alike",
+)
 
 
 def get_scenario(id: str) -> Scenario:

@@ -1,0 +1,155 @@
+"""Issue 18: the manoeuvre mission library (``missions/library/manoeuvre-*.yaml``).
+
+Every mission validates, its scene builds as the simulator builds it, its manoeuvre happens inside
+the 8 s follow that docs/missions.md flies, and its geofence holds the whole flight; one turn is
+flown in lockstep with the noise-free ``gt-noise`` oracle and keeps the target.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import missions
+from flight_sim.scene.scenarios import Scenario
+from flight_sim.scene.targets import Trajectory
+from flight_sim.serve_config import load_scenario
+from missions.launch import GROUND_TRUTH, RunnerOptions, RunnerPorts
+from missions.records import read_truth
+from missions.recovery import run_wrong_object
+from missions.runner import run_mission
+from missions.spec import MissionSpec, load_spec, validate_spec
+
+LIBRARY_DIR = Path(missions.__file__).parent / "library"
+MANOEUVRES = sorted(LIBRARY_DIR.glob("manoeuvre-*.yaml"))
+ACQUIRE_S = 1.0  # the acquisition frame (frame 30): the follow phase starts here
+FLOWN_S = 8.0  # the follow the docs' table flies
+COMPANION_GEOFENCE_M = 150.0  # the companion's default when a mission sets none
+
+
+def _scene(spec: MissionSpec, tmp_path: Path) -> Scenario:
+    """The scenario as `flight-sim serve` builds it (the mission's target override applied)."""
+    override = None
+    if spec.target.path is not None:
+        override = tmp_path / f"{spec.name}.json"
+        override.write_text(json.dumps({"target": {"path": spec.target.path}}))
+    return load_scenario(spec.scenario, None if override is None else str(override))
+
+
+def _window(traj: Trajectory, t0_s: float, t1_s: float, dt_s: float = 0.05):
+    ts = np.arange(t0_s, t1_s + 1e-9, dt_s)
+    states = [traj.state(float(t)) for t in ts]
+    heading = np.unwrap(np.radians([s.heading_deg for s in states]))
+    turned_deg = float(np.degrees(np.sum(np.abs(np.diff(heading)))))
+    speeds = np.array([s.speed_m_s for s in states])
+    pos = np.array([s.position_ned_m[:2] for s in states])
+    return ts, turned_deg, speeds, pos
+
+
+def test_the_library_has_the_issues_manoeuvres_and_each_validates(tmp_path):
+    names = {p.stem for p in MANOEUVRES}
+    assert names >= {
+        "manoeuvre-turn90",
+        "manoeuvre-zigzag",
+        "manoeuvre-loop",
+        "manoeuvre-uturn",
+        "manoeuvre-brake",
+        "manoeuvre-sbend",
+        "manoeuvre-overtake",
+        "manoeuvre-trees",
+        "manoeuvre-person-run",
+    }
+    for p in MANOEUVRES:
+        spec = validate_spec(load_spec(p), str(p))
+        assert spec.name == p.stem and spec.clock == "lockstep"
+        sc = _scene(spec, tmp_path)
+        assert sc.target.path.duration_s >= spec.duration_s
+        traj = Trajectory(sc.target.path)
+        for d in sc.distractors:
+            Trajectory(d.path)
+        # the geofence (around the start) holds the target, plus the stand-off, for the whole flight
+        home = np.asarray(sc.vehicle_start_ned_m[:2])
+        _, _, _, pos = _window(traj, 0.0, ACQUIRE_S + spec.duration_s)
+        reach_m = float(np.max(np.hypot(*(pos - home).T))) + spec.control.standoff_m
+        fence = spec.control.geofence_radius_m or COMPANION_GEOFENCE_M
+        assert reach_m < fence, (p.stem, reach_m, fence)
+
+
+def _load(name: str, tmp_path: Path) -> tuple[MissionSpec, Scenario, Trajectory]:
+    spec = load_spec(LIBRARY_DIR / f"{name}.yaml")
+    sc = _scene(spec, tmp_path)
+    return spec, sc, Trajectory(sc.target.path)
+
+
+@pytest.mark.parametrize(
+    ("name", "min_turn_deg", "min_top_speed_m_s"),
+    [
+        ("manoeuvre-turn90", 85.0, 9.5),
+        ("manoeuvre-zigzag", 130.0, 8.5),
+        ("manoeuvre-loop", 180.0, 6.5),
+        ("manoeuvre-uturn", 175.0, 7.5),
+        ("manoeuvre-sbend", 90.0, 13.5),
+        ("manoeuvre-person-run", 85.0, 3.8),
+    ],
+)
+def test_the_turn_happens_in_the_flown_follow(name, min_turn_deg, min_top_speed_m_s, tmp_path):
+    _, _, traj = _load(name, tmp_path)
+    _, turned_deg, speeds, _ = _window(traj, ACQUIRE_S, ACQUIRE_S + FLOWN_S)
+    assert turned_deg >= min_turn_deg and speeds.max() >= min_top_speed_m_s
+
+
+def test_the_loop_goes_all_the_way_round_and_the_brake_stops(tmp_path):
+    spec, _, loop = _load("manoeuvre-loop", tmp_path)
+    assert _window(loop, 0.0, ACQUIRE_S + spec.duration_s)[1] >= 355.0
+    _, _, brake = _load("manoeuvre-brake", tmp_path)
+    ts, _, v, _ = _window(brake, ACQUIRE_S, ACQUIRE_S + FLOWN_S)
+    top = int(np.argmax(v))
+    assert v[top] >= 11.5 and v[top:].min() == 0.0
+    stop = top + int(np.argmax(v[top:] == 0.0))
+    assert (v[top] - v[stop]) / (ts[stop] - ts[top]) > 5.0  # hard braking, not a roll-out
+
+
+def test_the_look_alikes_overtake_cross_and_meet_the_target_under_the_trees(tmp_path):
+    _, sc, traj = _load("manoeuvre-overtake", tmp_path)
+    _, _, _, pos = _window(traj, ACQUIRE_S, ACQUIRE_S + FLOWN_S)
+    overtaker, crosser = (
+        _window(Trajectory(d.path), ACQUIRE_S, ACQUIRE_S + FLOWN_S)[3] for d in sc.distractors
+    )
+    ahead = overtaker[:, 0] - pos[:, 0]
+    assert ahead[0] < 0.0 < ahead[-1]  # behind at acquisition, ahead by the end
+    assert np.min(np.abs(overtaker[ahead > 0, 1] - pos[ahead > 0, 1])) < 0.5  # cuts into the lane
+    assert crosser[0, 1] < pos[0, 1] < crosser[-1, 1]  # crosses the road ahead
+    assert np.all(crosser[:, 0] > pos[:, 0])
+    _, sc, traj = _load("manoeuvre-trees", tmp_path)
+    _, _, _, pos = _window(traj, ACQUIRE_S, ACQUIRE_S + FLOWN_S)
+    trees = [o for o in sc.occluders if o.kind == "tree"]
+    under = [any(math.hypot(n - o.north_m, e - o.east_m) < o.length_m / 2 for o in trees) for n, e in pos]
+    assert sum(under) > 20  # frames of 50 ms under a canopy
+    for d in sc.distractors:
+        dpos = _window(Trajectory(d.path), ACQUIRE_S, ACQUIRE_S + FLOWN_S)[3]
+        assert np.min(np.hypot(*(dpos - pos).T)) < 6.0  # a look-alike right beside it
+
+
+def test_a_turn_flown_with_the_oracle_keeps_the_target(tmp_path):
+    """90 degrees at 10 m/s, 4 s of follow (the turn from ~3.5 s), lockstep, 45 ms, pvtpp-m."""
+    path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
+    sets = [
+        "duration_s=4",
+        "tracker.name=gt-noise",
+        "tracker.config={center_noise: 0, size_noise: 0, drift: 0}",
+    ]
+    spec = validate_spec(load_spec(path, sets), str(path))
+    opts = RunnerOptions(ports=RunnerPorts.block(14960, 17699), land_timeout_sim_s=1.0)
+    res = run_mission(spec, tmp_path, opts)
+    s = res.summary
+    assert res.exit_code == 0 and s["failure"] is None, (res.failure, s.get("failure"))
+    assert s["target_in_view_ratio"] == 1.0 and s["lost_events"] == 0
+    assert run_wrong_object(tmp_path, s).frames == 0
+    truth = [t for t in read_truth(tmp_path / GROUND_TRUTH) if t.frame_index >= s["frames"]["eval_first"]]
+    ne = np.array([t.target_ned_m[:2] for t in truth])
+    heading = np.degrees(np.unwrap(np.arctan2(*np.diff(ne[::10], axis=0).T[::-1])))
+    assert np.ptp(heading) > 45.0  # the flight did take the corner
