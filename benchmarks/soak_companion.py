@@ -52,7 +52,9 @@ def _count_commands(log: Path, offset: int) -> tuple[int, int, float | None]:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     ap.add_argument("--minutes", type=float, default=30.0, help="soak length (wall minutes)")
     ap.add_argument("--sample-s", type=float, default=10.0, help="sampling window")
     ap.add_argument("--scenario", default="follow-car-v1")
