@@ -105,7 +105,8 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-    steady = [r for r in rows[1:] if r[1] > 0] or rows  # the first window holds the start-up
+    # the first window holds the start-up, a window the companion did not live through its end
+    steady = [r for r in rows[1:] if r[1] > 0 and r[2] is not None] or rows
     if not steady:
         print("no samples: the companion ended at once (see out/soak/companion.log)")
         return 1
