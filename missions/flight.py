@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from companion.mavlink_ids import COMPONENT_CAMERA, MAV_RESULT_TEMPORARILY_REJECTED
 from missions import gcs as g
 from missions.gcs import MissionError
+from missions.landing import LandingWatch
 from missions.launch import RunnerOptions
 from missions.procs import Supervisor
 from missions.spec import MissionSpec
@@ -54,6 +55,7 @@ class FlightState:
     follow_end_t_s: float | None = None
     last_frame: int | None = None
     landed: bool | None = None
+    landing_note: str | None = None  # why the mission did not wait for touchdown (one line)
     airborne_start: bool = False
     sync_fallbacks: int = 0  # lockstep camera commands sent without the companion's heartbeat
     phase_times: list[tuple[Phase, float]] = field(default_factory=list)
@@ -132,6 +134,7 @@ class Flight:
         self._t0_wall = clock.now_s()
         self._acks: list[_AckWait] = []
         self._camera_queue: list[_CameraCommand] = []
+        self._landing: LandingWatch | None = None
         self.tick_index: int | None = None
         self.t_s = -math.inf
         self._t_ns: int | None = None
@@ -333,19 +336,22 @@ class Flight:
 
     def _land(self, truth, t_s: float) -> bool:
         st = self.state
-        alt = _altitude(truth)
-        if alt is not None and alt < 0.5:
+        if not self.opts.wait_landed or st.landing_note is not None:
+            st.landed = None if not self.opts.wait_landed else False
+            return bool(self._camera_queue)  # stop tracking still to go out
+        if self._landing is None:
+            self._landing = LandingWatch(
+                start_t_s=st.phase_entered_t_s, budget_s=self.opts.land_timeout_sim_s
+            )
+        verdict = self._landing.update(t_s, _altitude(truth), self.gcs.state.landed_state)
+        if verdict.landed:
             st.landed = True
             st.enter(Phase.LANDED, t_s)
             return False
-        if not self.opts.wait_landed or t_s - st.phase_entered_t_s > self.opts.land_timeout_sim_s:
-            if self.opts.wait_landed:
-                log.warning(
-                    "not landed %.0f s after the land command (altitude %s m)",
-                    self.opts.land_timeout_sim_s,
-                    alt,
-                )
-            st.landed = False if self.opts.wait_landed else None
+        if verdict.done:
+            log.warning("%s", verdict.note)
+            st.landed = False
+            st.landing_note = verdict.note
             return bool(self._camera_queue)  # stop tracking still to go out
         return True
 

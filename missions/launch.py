@@ -84,7 +84,7 @@ class RunnerOptions:
     stall_timeout_s: float = 60.0  # wall: simulated time not advancing
     ack_timeout_s: float = 30.0  # wall: waiting for a COMMAND_ACK
     takeoff_timeout_sim_s: float = 60.0
-    land_timeout_sim_s: float = 30.0
+    land_timeout_sim_s: float = 60.0  # a bound: the wait ends at touchdown, or early with the reason
     acquire_timeout_sim_s: float = 30.0
     camera_sync_timeout_s: float = 2.0  # wall: waiting for the companion's camera heartbeat (lockstep)
     stop_timeout_s: float = 10.0

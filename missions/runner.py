@@ -197,8 +197,8 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--land-wait-s",
         type=float,
-        default=30.0,
-        help="simulated seconds to wait for touchdown after the land command (0: do not wait)",
+        default=60.0,
+        help="at most this many simulated seconds to wait for touchdown after the land command; the wait ends at touchdown, or early when the descent cannot make it (0: do not wait; default: %(default)s)",
     )
 
 

@@ -102,6 +102,7 @@ def summarize_run(
         if state.acquisition_box is None
         else {"frame_index": state.acquisition_frame, "box_xywh": list(state.acquisition_box.to_xywh())},
         "landed": state.landed,
+        "landing_note": state.landing_note,
         "failure": failure,
         # > 0: a camera command went out without the lockstep sync, the run may not repeat exactly
         "lockstep_sync_fallbacks": state.sync_fallbacks,
