@@ -51,6 +51,7 @@ from missions.launch import (
     udp_url,
 )
 from missions.procs import ChildExited, Supervisor
+from missions.provenance import run_provenance
 from missions.spec import MissionSpec, load_spec, spec_to_dict, validate_spec
 from missions.summary import MissionResult, summarize_run, write_run_info
 from pvtpp.clock import Clock, MonotonicClock
@@ -163,6 +164,7 @@ def run_mission(
         if gcs is not None:
             gcs.close()
     state = flight.state if flight else FlightState()
+    provenance = run_provenance(spec, out, opts.extra_companion_args)
     summary = summarize_run(
         spec,
         out,
@@ -170,10 +172,11 @@ def run_mission(
         failure,
         opts.lost_min_frames,
         video_frames=recorder.video_frames if (recorder is not None and opts.video) else None,
+        provenance=provenance,
     )
     if exit_code == 0 and summary.get("failure"):  # flown, but failed (e.g. tracking never started)
         exit_code = 1
-    write_run_info(out, ports, stops, state, gcs, recorder, exit_code)
+    write_run_info(out, ports, stops, state, gcs, recorder, exit_code, provenance)
     return MissionResult(out, summary, exit_code)
 
 

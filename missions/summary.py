@@ -65,8 +65,12 @@ def summarize_run(
     failure: dict[str, Any] | None,
     lost_min_frames: int = 5,
     video_frames: Sequence[int] | None = None,
+    provenance: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Read the run's files back, compute the metrics, write summary.json and the plots."""
+    """Read the run's files back, compute the metrics, write summary.json and the plots.
+
+    ``provenance`` (:func:`missions.provenance.run_provenance`): its ``checkpoints`` (names, paths,
+    sha256) go into the summary, so runs with different weights are told apart there."""
     from missions.records import read_flight, read_truth
     from missions.report import compute_summary, plot_cle, plot_trajectories, write_json
 
@@ -108,6 +112,8 @@ def summarize_run(
         "lockstep_sync_fallbacks": state.sync_fallbacks,
         "problems": problems,
     }
+    if provenance is not None:
+        meta["checkpoints"] = provenance["checkpoints"]
     summary, pairs = compute_summary(
         truth,
         records,
@@ -141,8 +147,10 @@ def write_run_info(
     gcs: Any,
     recorder: Any,
     exit_code: int,
+    provenance: dict[str, Any] | None = None,
 ) -> None:
-    """``run.json``: how the run went (``gcs`` and ``recorder`` are None when they never opened)."""
+    """``run.json``: how the run went (``gcs`` and ``recorder`` are None when they never opened) and
+    what it was made of (``provenance``: :func:`missions.provenance.run_provenance`)."""
     from missions.report import write_json
 
     run_info = {
@@ -154,5 +162,6 @@ def write_run_info(
         "statustexts": [] if gcs is None else gcs.state.statustexts,
         "recorder_errors": [] if recorder is None else recorder.errors,
         "exit_code": exit_code,
+        "provenance": provenance,
     }
     write_json(out_dir / "run.json", run_info)
