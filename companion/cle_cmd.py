@@ -1,4 +1,5 @@
-"""``companion cle``: centre-location error of a flight log against an annotation file."""
+"""``companion cle``: centre-location error of a flight log against an annotation file, or of a
+mission against its own ``ground_truth.jsonl`` (the numbers of its summary.json)."""
 
 from __future__ import annotations
 
@@ -17,12 +18,25 @@ def add_parser(subparsers) -> None:
         "cle",
         help="score a flight log: CLE summary and a CLE-over-time plot",
         description=(
-            "CLE (px) of a flight log. With --gt, against a UAV123-style annotation file (one x,y,w,h line "
-            "per frame, NaN for absent); without it, the ground truth recorded live in the log (simulation)."
+            "CLE (px) of a flight log. With --mission DIR (or --gt DIR/ground_truth.jsonl), a mission's "
+            "follow phase scored as its summary.json scores it (the frames eval_first..eval_last, the "
+            "same pairing: the same cle_mean_px / dp20 / auc). With --gt FILE.txt, against a UAV123-style "
+            "annotation file (one x,y,w,h line per frame, NaN for absent); without --gt, the ground truth "
+            "recorded live in the log (simulation)."
         ),
     )
-    p.add_argument("--log", required=True, help="flight log (JSON lines)")
-    p.add_argument("--gt", help="annotation file; frame i is line i (0-based)")
+    p.add_argument(
+        "--mission", metavar="DIR", help="a mission's run folder (flight log, ground truth, summary)"
+    )
+    p.add_argument("--log", help="flight log (JSON lines; default with --mission: DIR/flight_log.jsonl)")
+    p.add_argument(
+        "--gt",
+        help="a mission's ground_truth.jsonl, or an annotation file (frame i is line i, 0-based)",
+    )
+    p.add_argument(
+        "--summary",
+        help="the mission's summary.json: its follow phase is scored (default: next to a ground_truth.jsonl)",
+    )
     p.add_argument("--plot", help="PNG path for the CLE-over-time plot (default: LOG with .cle.png)")
     p.add_argument("--json", help="write the summary as JSON here")
     p.set_defaults(func=main)
@@ -34,6 +48,11 @@ def main(args: argparse.Namespace) -> int:
     from pvtpp.records.flightlog import read_flight_log
     from pvtpp.records.raw import RawFormatError
 
+    if args.mission is not None or (args.gt or "").endswith(".jsonl"):
+        return _mission_main(args)
+    if args.log is None:
+        print("companion cle: give --log LOG or --mission DIR")
+        return 2
     try:
         flight = read_flight_log(args.log)
         records = flight.records
@@ -60,6 +79,46 @@ def main(args: argparse.Namespace) -> int:
     print(f"plot               {plot}")
     if args.json:
         Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
+    return 0
+
+
+def _mission_main(args: argparse.Namespace) -> int:
+    """Score a mission's follow phase from its own files, through the summary's code path."""
+    from pvtpp.bench.flight_score import score_mission
+    from pvtpp.records.mission import FLIGHT_LOG, GROUND_TRUTH, SUMMARY
+    from pvtpp.records.raw import RawFormatError
+
+    folder = Path(args.mission) if args.mission else Path(args.gt).parent
+    gt = Path(args.gt) if args.gt else folder / GROUND_TRUTH
+    log_path = Path(args.log) if args.log else folder / FLIGHT_LOG
+    summary = Path(args.summary) if args.summary else folder / SUMMARY
+    if not summary.is_file():
+        if args.summary:
+            print(f"companion cle: {summary} does not exist")
+            return 2
+        print(f"note: no {summary}: every recorded frame is scored (the summary scores the follow phase)")
+        summary = None
+    try:
+        s = score_mission(gt, log_path, summary)
+    except (OSError, RawFormatError, ValueError, KeyError) as exc:
+        print(f"companion cle: {exc}")
+        return 2
+    if s.in_view == 0:
+        print(
+            f"companion cle: no frame of {gt} in frames {s.eval_first}-{s.eval_last} has the target in view"
+        )
+        return 1
+    print(
+        f"frames             {s.eval_first}-{s.eval_last} ({'follow phase of ' + str(summary) if summary else 'all'})"
+    )
+    print(f"evaluated          {s.evaluated} ({s.in_view} in view)")
+    print(f"mean CLE           {s.cle_mean_px:.2f} px")
+    print(f"median CLE         {s.cle_median_px:.2f} px")
+    print(f"DP@20              {s.dp20:.3f}")
+    print(f"AUC                {s.auc:.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
+        print(f"json               {args.json}")
     return 0
 
 

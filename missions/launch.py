@@ -21,6 +21,7 @@ from companion.mavlink_ids import COMPONENT_ONBOARD_COMPUTER
 from missions.gcs import GCS_COMPID, GCS_SYSID
 from missions.procs import ManagedProcess, Supervisor
 from missions.spec import MissionSpec
+from pvtpp.records.mission import FLIGHT_LOG, GROUND_TRUTH, SUMMARY
 
 __all__ = [
     "FLIGHT_LOG",
@@ -44,10 +45,7 @@ log = logging.getLogger(__name__)
 COMPANION_SYSID = 1
 
 # the files of a run folder
-SUMMARY = "summary.json"
 RAW_VIDEO = "camera_raw.mp4"
-FLIGHT_LOG = "flight_log.jsonl"
-GROUND_TRUTH = "ground_truth.jsonl"
 SCENARIO_OVERRIDE = "scenario_override.json"
 
 

@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 
 from missions.records import FrameTruth
-from pvtpp.bench.cle import DP_THRESHOLD_PX, cle_stats
-from pvtpp.bench.pairing import pair_flight
+from pvtpp.bench.cle import DP_THRESHOLD_PX
+from pvtpp.bench.flight_score import FramePairing, follow_window, pair_frames, score_pairs
 from pvtpp.bench.plots import CleMarks, CleSeries, pyplot, save
 from pvtpp.bench.plots import plot_cle as plot_cle_series
 from pvtpp.records.flightlog import FlightRecord, Forecast
@@ -64,44 +64,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 _EPS_S = 1e-9
-
-
-@dataclass(frozen=True)
-class FramePairing:
-    """The estimate paired with one evaluated frame."""
-
-    frame_index: int
-    t_s: float
-    truth: FrameTruth
-    estimate: Box | None
-    source: str  # "forecast" | "raw" | "init" | "none"
-    cle_px: float  # NaN when the target is out of view, inf when there is no estimate
-    iou: float
-
-
-def pair_frames(
-    truth: Sequence[FrameTruth],
-    records: Sequence[FlightRecord],
-    init_box: Box | None,
-    standalone: Sequence[Forecast] = (),
-) -> list[FramePairing]:
-    """Pair every ground-truth frame with the estimate known before the next frame's exposure
-    (:func:`pvtpp.bench.pairing.pair_flight`); ``standalone`` are the log's forecasts made between
-    results (``prediction`` lines)."""
-    truth = sorted(truth, key=lambda t: t.frame_index)
-    chosen = pair_flight([(t.frame_index, t.t_s) for t in truth], records, init_box, standalone)
-    out = []
-    for gt, est in zip(truth, chosen):
-        if not gt.in_view:
-            cle, iou = math.nan, math.nan
-        elif est.box is None:
-            cle, iou = math.inf, 0.0
-        else:
-            assert gt.box is not None
-            cle = est.box.center_distance_px(gt.box)
-            iou = est.box.iou(gt.box)
-        out.append(FramePairing(gt.frame_index, gt.t_s, gt, est.box, est.source, cle, iou))
-    return out
 
 
 def _lost_events(pairs: Sequence[FramePairing], min_frames: int) -> int:
@@ -154,17 +116,12 @@ def compute_summary(
     ``eval_frames`` is the inclusive frame range of the follow phase; None means nothing was
     evaluated (e.g. the mission failed before acquisition): the metrics are then null.
     """
-    truth = sorted(truth, key=lambda t: t.frame_index)
-    if eval_frames is not None:
-        lo, hi = eval_frames
-        window = [t for t in truth if lo <= t.frame_index <= hi]
-    else:
-        lo = hi = None
-        window = []
+    lo, hi = eval_frames if eval_frames is not None else (None, None)
+    window = follow_window(truth, eval_frames)
     pairs = pair_frames(window, records, init_box, forecasts)
     in_view = [p for p in pairs if p.truth.in_view]
     n_in_view = len(in_view)
-    cle = cle_stats([p.cle_px for p in in_view], [p.iou for p in in_view])
+    cle = score_pairs(pairs)
     dists = []
     for p in pairs:
         v = p.truth.vehicle_ned_m

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -118,13 +118,45 @@ def evaluate_raw(
             raise EvalError(
                 f"{raw.source}: video {seq.name!r}: results recorded at {raw.fps} fps, evaluating at {fps}"
             )
-        items.append(
-            (seq.gt_xywh, pair_changes(raw, seq.n_frames, sig, fps, use_forecasts, query), seq.visible)
-        )
+        visible = _follow_phase_only(seq.visible, seq.n_frames, raw)
+        items.append((seq.gt_xywh, pair_changes(raw, seq.n_frames, sig, fps, use_forecasts, query), visible))
     curves = batch_curves(items, strict=strict_precision)
     scores = {seq.name: SequenceScore(seq.name, s, p) for seq, (s, p) in zip(dataset, curves)}
     attrs = {a: [s.name for s in dataset.with_attribute(a)] for a in dataset.attribute_names}
     return TrackerScore(tracker, sig, scores, attrs, warnings)
+
+
+#: a raw sequence's ``meta`` key: the inclusive frame range a flight followed its target
+#: (a mission's summary.json ``frames.eval_first..eval_last``); only those frames are scored
+EVAL_FRAMES_KEY = "eval_frames"
+#: beside ``<video>.jsonl`` in a raw folder: the mission's summary.json, read for its follow phase
+SUMMARY_SUFFIX = ".summary.json"
+
+
+def _follow_phase_only(visible: np.ndarray | None, n_frames: int, raw: RawSequence) -> np.ndarray | None:
+    """``visible`` restricted to the flight's follow phase when the raw sequence knows it."""
+    frames = raw.meta.get(EVAL_FRAMES_KEY)
+    if frames is None:
+        return visible
+    lo, hi = (int(v) for v in frames)
+    idx = np.arange(n_frames)
+    keep = (idx >= lo) & (idx <= hi)
+    log.info("%s: scoring the follow phase only (frames %d-%d)", raw.source or raw.video, lo, hi)
+    return keep if visible is None else keep & np.asarray(visible, dtype=bool)
+
+
+def _with_follow_phase(raw: RawSequence, raw_path: Path) -> RawSequence:
+    """A flight log with its mission's summary beside it (``<video>.summary.json``): the summary's
+    follow phase goes into ``meta[EVAL_FRAMES_KEY]``."""
+    summary = raw_path.with_name(raw_path.stem + SUMMARY_SUFFIX)
+    if EVAL_FRAMES_KEY in raw.meta or not summary.is_file():
+        return raw
+    from pvtpp.bench.flight_score import follow_phase
+
+    frames, _ = follow_phase(summary)
+    if frames is None:
+        return raw
+    return replace(raw, meta={**raw.meta, EVAL_FRAMES_KEY: list(frames)})
 
 
 def _official_names(
@@ -163,7 +195,11 @@ def load_raw_dir(raw_dir: str | Path, fps: float = 30.0) -> dict[str, dict[str, 
     out: dict[str, dict[str, RawSequence]] = {}
     for d in trackers:
         files = sorted(p for p in d.iterdir() if p.is_file() and p.suffix in RAW_SUFFIXES)
-        others = sorted(p.name for p in d.iterdir() if p.is_file() and p.suffix not in RAW_SUFFIXES)
+        others = sorted(
+            p.name
+            for p in d.iterdir()
+            if p.is_file() and p.suffix not in RAW_SUFFIXES and not p.name.endswith(SUMMARY_SUFFIX)
+        )
         if others:
             log.info("%s: ignoring files that are not raw results: %s", d, ", ".join(others[:5]))
         if not files:
@@ -172,6 +208,6 @@ def load_raw_dir(raw_dir: str | Path, fps: float = 30.0) -> dict[str, dict[str, 
         for p in files:
             if p.stem in videos:
                 raise EvalError(f"{d}: two raw files for video {p.stem!r} (.pkl and .jsonl)")
-            videos[p.stem] = read_raw(p, tracker=d.name, fps=fps)
+            videos[p.stem] = _with_follow_phase(read_raw(p, tracker=d.name, fps=fps), p)
         out[d.name] = videos
     return out

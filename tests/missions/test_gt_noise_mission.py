@@ -104,3 +104,24 @@ def test_the_tracker_config_is_checked_and_reaches_the_companion(tmp_path):
         _spec("tracker.name=opencv-mil-v1", "tracker.config={seed: 1}")
     assert spec_to_dict(spec)["tracker"]["config"] == {"center_noise": 0.05, "dropout_prob": 0.1}
     assert "config" not in spec_to_dict(_spec())["tracker"]
+
+
+def test_companion_cle_on_the_mission_folder_gives_the_summary_numbers(flights, tmp_path, capsys):
+    """Issue 17: one flight, one number: ``companion cle`` reads the mission's own ground_truth.jsonl
+    and scores the summary's follow phase with its pairing, to the last digit."""
+    from companion.cli import main as companion_main
+
+    _, out = flights["a"]
+    s = json.loads((out / "summary.json").read_text())
+    for argv in (
+        ["cle", "--mission", str(out)],
+        ["cle", "--log", str(out / "flight_log.jsonl"), "--gt", str(out / "ground_truth.jsonl")],
+    ):
+        got = tmp_path / "cle.json"
+        assert companion_main([*argv, "--json", str(got)]) == 0
+        c = json.loads(got.read_text())
+        assert (c["eval_first"], c["eval_last"]) == (s["frames"]["eval_first"], s["frames"]["eval_last"])
+        assert (c["evaluated"], c["in_view"]) == (s["frames"]["evaluated"], s["frames"]["in_view"])
+        for key in ("cle_mean_px", "cle_median_px", "dp20", "auc"):
+            assert c[key] == s[key], key
+    assert "follow phase of" in capsys.readouterr().out

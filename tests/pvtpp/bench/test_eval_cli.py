@@ -202,3 +202,30 @@ def test_emulated_runs_write_identical_files(tmp_path):
     for name in ("synth000.jsonl", "synth001.jsonl"):
         assert (a / name).read_bytes() == (b / name).read_bytes()
         assert (a / name).read_bytes() != (c / name).read_bytes()
+
+
+def test_a_flight_log_with_its_mission_summary_beside_it_is_scored_on_the_follow_phase(tmp_path, runs):
+    """Issue 17: frames after the follow phase (the landing) do not count when the summary is known."""
+    import dataclasses
+
+    ds, out = runs
+    gt = write_gt_folder(ds, tmp_path / "gt")
+    for name, bad_tail in (("clean", False), ("landing", True)):
+        for video, raw in out["plain"].items():
+            if bad_tail:  # outputs far off the target from frame 80 on, beyond the window's σ reach
+                boxes = raw.boxes_xywh.copy()
+                boxes[raw.frame_index >= 80] = [1.0, 1.0, 2.0, 2.0]
+                raw = dataclasses.replace(raw, boxes_xywh=boxes)
+            path = tmp_path / name / "none" / f"{video}.jsonl"
+            write_raw_jsonl(raw, path)
+            (tmp_path / f"{name}_all" / "none").mkdir(parents=True, exist_ok=True)
+            write_raw_jsonl(raw, tmp_path / f"{name}_all" / "none" / f"{video}.jsonl")
+            summary = {"frames": {"eval_first": 0, "eval_last": 44}, "acquisition": None}
+            path.with_name(f"{video}.summary.json").write_text(json.dumps(summary))
+    clean = evaluate_dirs(gt, tmp_path / "clean", tmp_path / "c.json")["trackers"]["none"]
+    landing = evaluate_dirs(gt, tmp_path / "landing", tmp_path / "l.json")["trackers"]["none"]
+    whole = evaluate_dirs(gt, tmp_path / "landing_all", tmp_path / "w.json")["trackers"]["none"]
+    clean_whole = evaluate_dirs(gt, tmp_path / "clean_all", tmp_path / "cw.json")["trackers"]["none"]
+    assert landing["mAUC"] == clean["mAUC"]  # the tail after the follow phase is not scored
+    assert whole["mAUC"] < clean_whole["mAUC"] - 0.02  # without the summary it is
+    assert clean["mAUC"] != clean_whole["mAUC"]
