@@ -21,6 +21,7 @@ from companion.mavlink_ids import COMPONENT_ONBOARD_COMPUTER
 from missions.gcs import GCS_COMPID, GCS_SYSID
 from missions.procs import ManagedProcess, Supervisor
 from missions.spec import MissionSpec
+from pvtpp.records.mission import FLIGHT_LOG, GROUND_TRUTH, SUMMARY
 
 __all__ = [
     "FLIGHT_LOG",
@@ -44,10 +45,7 @@ log = logging.getLogger(__name__)
 COMPANION_SYSID = 1
 
 # the files of a run folder
-SUMMARY = "summary.json"
 RAW_VIDEO = "camera_raw.mp4"
-FLIGHT_LOG = "flight_log.jsonl"
-GROUND_TRUTH = "ground_truth.jsonl"
 SCENARIO_OVERRIDE = "scenario_override.json"
 
 
@@ -84,7 +82,7 @@ class RunnerOptions:
     stall_timeout_s: float = 60.0  # wall: simulated time not advancing
     ack_timeout_s: float = 30.0  # wall: waiting for a COMMAND_ACK
     takeoff_timeout_sim_s: float = 60.0
-    land_timeout_sim_s: float = 30.0
+    land_timeout_sim_s: float = 60.0  # a bound: the wait ends at touchdown, or early with the reason
     acquire_timeout_sim_s: float = 30.0
     camera_sync_timeout_s: float = 2.0  # wall: waiting for the companion's camera heartbeat (lockstep)
     stop_timeout_s: float = 10.0

@@ -65,8 +65,12 @@ def summarize_run(
     failure: dict[str, Any] | None,
     lost_min_frames: int = 5,
     video_frames: Sequence[int] | None = None,
+    provenance: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Read the run's files back, compute the metrics, write summary.json and the plots."""
+    """Read the run's files back, compute the metrics, write summary.json and the plots.
+
+    ``provenance`` (:func:`missions.provenance.run_provenance`): its ``checkpoints`` (names, paths,
+    sha256) go into the summary, so runs with different weights are told apart there."""
     from missions.records import read_flight, read_truth
     from missions.report import compute_summary, plot_cle, plot_trajectories, write_json
 
@@ -102,11 +106,14 @@ def summarize_run(
         if state.acquisition_box is None
         else {"frame_index": state.acquisition_frame, "box_xywh": list(state.acquisition_box.to_xywh())},
         "landed": state.landed,
+        "landing_note": state.landing_note,
         "failure": failure,
         # > 0: a camera command went out without the lockstep sync, the run may not repeat exactly
         "lockstep_sync_fallbacks": state.sync_fallbacks,
         "problems": problems,
     }
+    if provenance is not None:
+        meta["checkpoints"] = provenance["checkpoints"]
     summary, pairs = compute_summary(
         truth,
         records,
@@ -140,8 +147,10 @@ def write_run_info(
     gcs: Any,
     recorder: Any,
     exit_code: int,
+    provenance: dict[str, Any] | None = None,
 ) -> None:
-    """``run.json``: how the run went (``gcs`` and ``recorder`` are None when they never opened)."""
+    """``run.json``: how the run went (``gcs`` and ``recorder`` are None when they never opened) and
+    what it was made of (``provenance``: :func:`missions.provenance.run_provenance`)."""
     from missions.report import write_json
 
     run_info = {
@@ -153,5 +162,6 @@ def write_run_info(
         "statustexts": [] if gcs is None else gcs.state.statustexts,
         "recorder_errors": [] if recorder is None else recorder.errors,
         "exit_code": exit_code,
+        "provenance": provenance,
     }
     write_json(out_dir / "run.json", run_info)
