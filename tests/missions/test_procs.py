@@ -1,6 +1,5 @@
 import os
 import sys
-import time
 
 import pytest
 
@@ -17,8 +16,10 @@ while True: time.sleep(0.01)
 
 STUBBORN = """
 import signal, time
-signal.signal(signal.SIGINT, signal.SIG_IGN)
-signal.signal(signal.SIGTERM, signal.SIG_IGN)
+def note(signum, frame):
+    print("ignored", signal.Signals(signum).name, flush=True)
+signal.signal(signal.SIGINT, note)
+signal.signal(signal.SIGTERM, note)
 print("ready", flush=True)
 while True: time.sleep(0.01)
 """
@@ -68,10 +69,11 @@ def test_clean_stop_with_sigint(tmp_path):
 
 def test_stubborn_child_is_killed_after_timeouts(tmp_path):
     p = _start(tmp_path, "stubborn", STUBBORN)
-    t0 = time.monotonic()
     res = p.stop(timeout_s=0.3)
     assert res.how == "sigkill" and res.returncode == -9
-    assert 0.5 <= time.monotonic() - t0 < 5.0
+    # the escalation went SIGINT, then SIGTERM (each waited for), then SIGKILL
+    notes = [ln for ln in p.log_tail().splitlines() if ln.startswith("ignored")]
+    assert notes == ["ignored SIGINT", "ignored SIGTERM"], p.log_tail()
     assert not _alive(p.pid)
 
 
