@@ -18,14 +18,13 @@ silently; anything else bad raises :class:`~pvtpp.records.raw.RawFormatError` na
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 from pvtpp.records import flightlog
-from pvtpp.records.flightlog import FlightLog, FlightRecord, Forecast
+from pvtpp.records.flightlog import FlightLog, FlightRecord, Forecast, num_or_none
 from pvtpp.records.jsonl import JsonlFile, scan_jsonl
 from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Box
@@ -60,13 +59,8 @@ def _box_or_none(value: Any) -> Box | None:
     return box if box.is_valid() else None
 
 
-def _num(v: float) -> float | None:
-    """A finite float for JSON, None for NaN / inf (JSON has no NaN)."""
-    return float(v) if math.isfinite(v) else None
-
-
 def _nums(vals: Any) -> list[float | None] | None:
-    return None if vals is None else [_num(float(v)) for v in vals]
+    return None if vals is None else [num_or_none(float(v)) for v in vals]
 
 
 def _floats(value: Any, n: int) -> tuple[float, ...] | None:
@@ -101,7 +95,7 @@ class FrameTruth:
             "t_s": self.t_s,
             "box_xywh": None if self.box is None else _nums(self.box.to_xywh()),
             "visibility": self.visibility,
-            "visible_fraction": _num(self.visible_fraction),
+            "visible_fraction": num_or_none(self.visible_fraction),
             "target_ned_m": _nums(self.target_ned_m),
             "vehicle_ned_m": _nums(self.vehicle_ned_m),
             "image_wh_px": None if self.image_wh_px is None else list(self.image_wh_px),
