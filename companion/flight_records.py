@@ -22,7 +22,7 @@ from typing import Any
 
 from companion.pipeline import Observation, TrackingPipeline
 from companion.sources.base import Frame
-from pvtpp.records.flightlog import FlightLog, FlightRecord, box_or_none, cle_px, num_or_none
+from pvtpp.records.flightlog import FlightLog, FlightRecord, Forecast, box_or_none, cle_px, num_or_none
 from pvtpp.schedule import forecast_horizon
 from pvtpp.types import Box
 
@@ -128,8 +128,8 @@ def redrawn_forecast(pipe: TrackingPipeline, frame: Frame, now_s: float) -> Redr
     return RedrawnForecast(frame.frame_index, p.box.to_xywh(), pipe.world_s(now_s), p.based_on_frame)
 
 
-def forecasts(pipe: TrackingPipeline, o: Observation, n: int | None = None) -> list[dict[str, Any]]:
-    """rawio forecasts made when ``o`` became available, for ``n`` frames from the current one
+def forecasts(pipe: TrackingPipeline, o: Observation, n: int | None = None) -> tuple[Forecast, ...]:
+    """The forecasts made when ``o`` became available, for ``n`` frames from the current one
     (default: enough to reach the next result if it takes as long as this one, at least 3).
 
     The first is the frame being shown at t_done (the newest exposed by then): under the e-LAE
@@ -137,20 +137,20 @@ def forecasts(pipe: TrackingPipeline, o: Observation, n: int | None = None) -> l
     is the freshest one for it; skipping it would score that frame on an older forecast.
     """
     if not pipe.active:
-        return []
+        return ()
     first = math.floor(pipe.frame_at(o.t_done_s) + 1e-6)  # a result exactly at an exposure: that frame
     if n is None:
         n = forecast_count(o.t_done_s - o.t_start_s, pipe.predictor.fps)
     targets = [float(first + k) for k in range(n)]
     preds = pipe.predict_frames(targets)
     if preds is None:
-        return []
+        return ()
     t_made = round(pipe.world_s(o.t_done_s), 9)
-    return [
-        {"target_frame": int(p.target_frame), "box_xywh": box_or_none(p.box), "t_made_s": t_made}
+    return tuple(
+        Forecast(float(int(p.target_frame)), tuple(float(v) for v in p.box.to_xywh()), t_made, o.frame_index)
         for p in preds
         if loggable(p.box)
-    ]
+    )
 
 
 def flight_records(
@@ -194,7 +194,7 @@ def flight_records(
             status=status,
             valid=o.valid,
             reason=o.reason,
-            predictions=forecasts(pipe, o) if o.valid else [],
+            predictions=forecasts(pipe, o) if o.valid else (),
             predictor_latency_s=round(o.predictor_latency_s, 9),
             pred_frame=pred_frame if last else None,
             pred_box_xywh=pbox,

@@ -114,12 +114,15 @@ class FlightRecord:
     status: str  # tracking state after this frame: ACTIVE / COASTING / LOST / IDLE
     valid: bool = True
     reason: str = ""
-    predictions: list[dict[str, Any]] = field(default_factory=list)  # target_frame, box_xywh, t_made_s
+    predictions: tuple[
+        Forecast, ...
+    ] = ()  # made when this result became available (based_on_frame: this one)
     predictor_latency_s: float = 0.0
     pred_frame: float | None = None  # frame index the controller's box is for
     pred_box_xywh: list[float] | None = None
     pred_source: str | None = None
-    commands: list[dict[str, Any]] = field(default_factory=list)  # sent since the previous record
+    # an older log's commands sent since the previous record (new logs write ``command`` records)
+    commands: list[dict[str, Any]] = field(default_factory=list)
     vehicle: dict[str, Any] = field(default_factory=dict)
     gimbal: dict[str, Any] = field(default_factory=dict)
     gt_xywh: list[float] | None = None  # ground truth of frame_index (simulation)
@@ -132,6 +135,9 @@ class FlightRecord:
     def to_json(self) -> str:
         kind = "result" if self.box_xywh is not None else "flight_frame"
         d = {"type": kind, **asdict(self)}
+        d["predictions"] = [_forecast_json(p) for p in self.predictions]
+        if not d["commands"]:
+            del d["commands"]  # only older logs carry commands inside their frame records
         d.update(d.pop("extra"))
         if d["score"] is None:
             d["score"] = 0.0
@@ -159,7 +165,7 @@ class FlightRecord:
         preds = rec.get("predictions") or []
         if not isinstance(preds, list):
             raise RawFormatError(f"{where}: predictions must be a list")
-        rec["predictions"] = [_forecast_entry(p, where, older) for p in preds]
+        rec["predictions"] = tuple(_forecast(p, where, older, rec["frame_index"]) for p in preds)
         names = set(cls.__dataclass_fields__) - {"extra"}
         unknown = [k for k in rec if k not in names]
         if unknown and older:  # an older writer's field: kept, not interpreted
@@ -188,15 +194,7 @@ class FlightRecord:
     @property
     def forecasts(self) -> tuple[Forecast, ...]:
         """The forecasts made when this result became available."""
-        return tuple(
-            Forecast(
-                float(p["target_frame"]),
-                None if p["box_xywh"] is None else tuple(p["box_xywh"]),  # type: ignore[arg-type]
-                float(p["t_made_s"]),
-                self.frame_index,
-            )
-            for p in self.predictions
-        )
+        return self.predictions
 
 
 # field names older writers used, and what they are now
@@ -258,6 +256,18 @@ def _forecast_entry(p: Any, where: str, older: bool = False) -> dict[str, Any]:
     }
 
 
+def _forecast(p: Any, where: str, older: bool, frame_index: int) -> Forecast:
+    e = _forecast_entry(p, where, older)
+    box = e["box_xywh"]
+    return Forecast(float(e["target_frame"]), None if box is None else tuple(box), e["t_made_s"], frame_index)
+
+
+def _forecast_json(p: Forecast) -> dict[str, Any]:
+    """A result's forecast as written: ``based_on_frame`` is the result's own frame, not repeated."""
+    box = None if p.box_xywh is None else list(p.box_xywh)
+    return {"target_frame": int(p.target_frame), "box_xywh": box, "t_made_s": p.t_made_s}
+
+
 def _frame_number(rec: Mapping[str, Any], key: str, where: str) -> int:
     v = field_of(rec, key, _NUM, where)
     if isinstance(v, float) and not (math.isfinite(v) and v == round(v)):
@@ -266,13 +276,7 @@ def _frame_number(rec: Mapping[str, Any], key: str, where: str) -> int:
 
 
 def _standalone(d: Mapping[str, Any], where: str) -> Forecast:
-    e = _forecast_entry(d, where)
-    return Forecast(
-        float(e["target_frame"]),
-        tuple(e["box_xywh"]),
-        e["t_made_s"],
-        _frame_number(d, "based_on_frame", where),
-    )
+    return _forecast(d, where, False, _frame_number(d, "based_on_frame", where))
 
 
 @dataclass(frozen=True)

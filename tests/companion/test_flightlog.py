@@ -160,9 +160,9 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     # (e-LAE: frame i's estimate is whatever is known before frame i + 1 is exposed)
     for rec in ours.records:
         if rec.predictions:
-            first = math.floor(rec.predictions[0]["t_made_s"] * 30.0 + 1e-6)
+            first = math.floor(rec.predictions[0].t_made_s * 30.0 + 1e-6)
             n = forecast_count(rec.t_done_s - rec.t_start_s, 30.0)
-            assert [p["target_frame"] for p in rec.predictions] == [first + k for k in range(n)]
+            assert [p.target_frame for p in rec.predictions] == [first + k for k in range(n)]
     assert all(m < (t + 1) / 30.0 for t, m in zip(raw.forecast_target, raw.forecast_t_made_s))
     r = ours.records[-1]
     cmds = logged_commands(ours)

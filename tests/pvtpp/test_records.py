@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from pvtpp.bench.rawio import read_raw_jsonl, write_raw_jsonl
-from pvtpp.records.flightlog import FlightLogWriter, FlightRecord, read_flight_log
+from pvtpp.records.flightlog import FlightLogWriter, FlightRecord, Forecast, read_flight_log
 from pvtpp.records.raw import RawFormatError, RawSequence
 
 # written by the flight-log and raw-results writers before they were one (commit e1ef279)
 GOLDEN_FLIGHT = [
     '{"type":"header","schema":"pvtpp.raw","version":1,"video":"flight","tracker":"blob","fps":30.0,"meta":{"format":"pvtpp-flightlog/1","clock":"VirtualClock"}}',
     '{"type":"result","frame_index":3,"t_capture_s":0.1,"t_start_s":0.1,"t_done_s":0.145,"box_xywh":[10.0,20.0,30.0,40.0],"score":0.875,"status":"ACTIVE","valid":true,"reason":"","predictions":[{"target_frame":4,"box_xywh":[11.0,20.5,30.0,40.0],"t_made_s":0.145}],"predictor_latency_s":0.0,"pred_frame":4,"pred_box_xywh":[11.0,20.5,30.0,40.0],"pred_source":"predictor","commands":[{"type":"gimbal_rate","pitch_dps":1.5}],"vehicle":{"down_m":-20.0},"gimbal":{"pitch_deg":-30.0,"yaw_deg":0.0},"gt_xywh":null,"gt_pred_xywh":null,"cle_px":null,"cle_pred_px":null,"clock_offset_s":0.0}',
-    '{"type":"flight_frame","frame_index":4,"t_capture_s":0.1333,"t_start_s":0.145,"t_done_s":0.19,"box_xywh":null,"score":0.0,"status":"COASTING","valid":false,"reason":"tracker error","predictions":[],"predictor_latency_s":0.0,"pred_frame":null,"pred_box_xywh":null,"pred_source":null,"commands":[],"vehicle":{},"gimbal":{},"gt_xywh":null,"gt_pred_xywh":null,"cle_px":null,"cle_pred_px":null,"clock_offset_s":0.0}',
+    '{"type":"flight_frame","frame_index":4,"t_capture_s":0.1333,"t_start_s":0.145,"t_done_s":0.19,"box_xywh":null,"score":0.0,"status":"COASTING","valid":false,"reason":"tracker error","predictions":[],"predictor_latency_s":0.0,"pred_frame":null,"pred_box_xywh":null,"pred_source":null,"vehicle":{},"gimbal":{},"gt_xywh":null,"gt_pred_xywh":null,"cle_px":null,"cle_pred_px":null,"clock_offset_s":0.0}',
     '{"type":"prediction","target_frame":6,"box_xywh":[12.123457,21.0,30.0,40.0],"t_made_s":0.2,"based_on_frame":4}',
 ]
 GOLDEN_RAW = [
@@ -37,7 +37,7 @@ def test_a_flight_log_is_written_byte_for_byte_as_before(tmp_path):
                 [10.0, 20.0, 30.0, 40.0],
                 0.875,
                 "ACTIVE",
-                predictions=[{"target_frame": 4, "box_xywh": [11.0, 20.5, 30.0, 40.0], "t_made_s": 0.145}],
+                predictions=(Forecast(4.0, (11.0, 20.5, 30.0, 40.0), 0.145, 3),),
                 pred_frame=4,
                 pred_box_xywh=[11.0, 20.5, 30.0, 40.0],
                 pred_source="predictor",

@@ -59,10 +59,10 @@ def random_flight(rng, n_frames=80):
         t0 = f / FPS + float(rng.uniform(0, 0.01))
         t1 = t0 + float(rng.choice([0.02, 1 / FPS, 0.05, 0.09]))  # some exactly on an exposure
         box = None if rng.random() < 0.1 else [float(f), 1.0, float(rng.choice([0.0, 10.0])), 10.0]
-        preds = [
-            {"target_frame": f + k, "box_xywh": [100.0 + f + k, 2.0, 10.0, 10.0], "t_made_s": t1}
+        preds = tuple(
+            Forecast(float(f + k), (100.0 + f + k, 2.0, 10.0, 10.0), t1, f)
             for k in range(int(rng.integers(0, 4)))
-        ]
+        )
         records.append(FlightRecord(f, t0, t0, round(t1, 9), box, 0.9, "ACTIVE", predictions=preds))
         if rng.random() < 0.3:  # a forecast made when a frame arrived, sometimes at a result's time
             tm = t1 if rng.random() < 0.5 else t1 + 0.013
@@ -122,12 +122,9 @@ def test_a_flight_and_a_bench_run_pair_alike_off_the_boundaries():
             b,
             1.0,
             "ACTIVE",
-            predictions=[
-                {"target_frame": 7, "box_xywh": [70.0, 0, 10, 10], "t_made_s": t},
-                {"target_frame": 8, "box_xywh": [80.0, 0, 10, 10], "t_made_s": t},
-            ]
+            predictions=(Forecast(7.0, (70.0, 0, 10, 10), t, f), Forecast(8.0, (80.0, 0, 10, 10), t, f))
             if f == 5
-            else [],
+            else (),
         )
         for f, t, b in zip(frames, done, boxes)
     ]
