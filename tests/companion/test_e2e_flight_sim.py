@@ -7,16 +7,13 @@ whether the vehicle followed, and a second run whether lockstep is bit-for-bit r
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from pvtpp.records.flightlog import read_flight_log
+from tests.lockstep_pair import fly_pair
 
-ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.slow
 
 
@@ -30,31 +27,20 @@ def fly(
     scenario: str = "follow-car-v0",
     tracker: str = "opencv-mil",
 ) -> Path:
-    env = {**os.environ, "MAVLINK20": "1"}
     log = tmp / f"{name}.jsonl"
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--scenario", scenario,
+    fly_pair(
+        ["serve", "--lockstep", "--scenario", scenario,
          "--mavlink", f"udpout:127.0.0.1:{mport}", "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
          "--lockstep-participant", "companion", "--duration", str(seconds)],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    try:
-        comp = subprocess.run(
-            [sys.executable, "-m", "companion.cli", "run", "--lockstep",
-             "--vehicle", f"udpin:127.0.0.1:{mport}", "--camera", f"zenoh://127.0.0.1:{zport}",
-             "--gcs", f"udpout:127.0.0.1:{mport + 1}", "--log", str(log),
-             "--set", f"tracking.tracker={tracker}", "--set", f"tracking.predictor={predictor}",
-             "--set", "tracking.latency=xavier-siamrpn-mobile", "--set", "tracking.init_from_ground_truth=true",
-             "--set", "lockstep.timeout_s=30"],
-            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
-        )  # fmt: skip
-        out, _ = sim.communicate(timeout=120)
-    finally:
-        if sim.poll() is None:
-            sim.kill()
-            sim.wait()
-    assert comp.returncode == 0, comp.stdout + comp.stderr
-    assert sim.returncode == 0, out
+        ["run", "--lockstep",
+         "--vehicle", f"udpin:127.0.0.1:{mport}", "--camera", f"zenoh://127.0.0.1:{zport}",
+         "--gcs", f"udpout:127.0.0.1:{mport + 1}", "--log", str(log),
+         "--set", f"tracking.tracker={tracker}", "--set", f"tracking.predictor={predictor}",
+         "--set", "tracking.latency=xavier-siamrpn-mobile", "--set", "tracking.init_from_ground_truth=true",
+         "--set", "lockstep.timeout_s=30"],
+        companion_timeout_s=300,
+        sim_timeout_s=120,
+    ).check()  # fmt: skip
     return log
 
 

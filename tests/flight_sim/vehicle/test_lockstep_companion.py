@@ -1,41 +1,33 @@
 """Slow: `flight-sim serve --lockstep` with the real `companion run --lockstep`, twice, same seed."""
 
 import hashlib
-import subprocess
-import sys
 
 import pytest
+
+from tests.lockstep_pair import fly_pair
 
 
 def _run(tmp_path, i: int):
     mav, gcs, cam, zport = 14644 + i, 14646 + i, 14648 + i, 17505 + i
     tlog = tmp_path / f"run{i}.tlog"
-    sim = subprocess.Popen(
+    run = fly_pair(
         [
-            sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--lockstep-participant", "companion",
+            "serve", "--lockstep", "--lockstep-participant", "companion",
             "--duration", "4", "--seed", "5", "--mavlink", f"udpout:127.0.0.1:{mav}",
             "--mavlink", f"udpout:127.0.0.1:{gcs}", "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
             "--lockstep-timeout", "30", "--tlog", str(tlog),
         ],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        [
+            "run", "--lockstep", "--vehicle", f"udpin:127.0.0.1:{mav}",
+            "--camera", f"zenoh://127.0.0.1:{zport}", "--gcs", f"udpout:127.0.0.1:{cam}",
+            "--log", str(tmp_path / f"flight{i}.jsonl"), "--set", "tracking.latency=45ms",
+            "--set", "lockstep.timeout_s=5",
+        ],
+        companion_timeout_s=120,
+        sim_timeout_s=60,
     )  # fmt: skip
-    try:
-        comp = subprocess.run(
-            [
-                sys.executable, "-m", "companion.cli", "run", "--lockstep", "--vehicle", f"udpin:127.0.0.1:{mav}",
-                "--camera", f"zenoh://127.0.0.1:{zport}", "--gcs", f"udpout:127.0.0.1:{cam}",
-                "--log", str(tmp_path / f"flight{i}.jsonl"), "--set", "tracking.latency=45ms",
-                "--set", "lockstep.timeout_s=5",
-            ],
-            capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
-        out, _ = sim.communicate(timeout=60)
-    finally:
-        if sim.poll() is None:
-            sim.kill()
-            sim.wait()
-    assert sim.returncode == 0, out
-    assert comp.returncode == 0, comp.stdout + comp.stderr
+    run.check()
+    comp, out = run.companion, run.sim_output
     assert "201 ticks" in comp.stdout, comp.stdout
     return hashlib.sha256(tlog.read_bytes()).hexdigest(), out
 
