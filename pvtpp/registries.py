@@ -70,6 +70,11 @@ _register_all(
             "project-trained slim SiamRPN++ (shipped weights; the default tracker)",
         ),
         ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
+        (
+            "siamrpn-tiny-onnx-v1",
+            "pvtpp.trackers.onnx_runtime:OnnxSiamRPNTracker",
+            "siamrpn-tiny-v1 exported to ONNX, run by ONNX Runtime (no torch; checkpoint=an export folder)",
+        ),
         ("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)"),
         ("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)"),
         ("opencv-csrt-v1", "pvtpp.trackers.opencv:csrt", "OpenCV TrackerCSRT (needs opencv-contrib)"),

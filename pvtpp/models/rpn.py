@@ -1,4 +1,12 @@
-"""pysot's depth-wise cross-correlation RPN heads (``DepthwiseRPN``, ``MultiRPN``)."""
+"""pysot's depth-wise cross-correlation RPN heads (``DepthwiseRPN``, ``MultiRPN``).
+
+The correlation has two equal forms: :func:`xcorr_depthwise` (pysot's grouped ``F.conv2d`` with the
+template as the kernel, what torch runs) and :func:`xcorr_depthwise_shifted` (a sum of shifted
+element-wise products, only slicing, multiply and add, which exporters and TensorRT take with the
+template as a graph input and the search size dynamic). They agree to float32 rounding, not bit for
+bit, so the torch path keeps the conv form and :func:`use_export_xcorr` switches a model (a copy
+about to be exported) to the shifted form.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +16,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DepthwiseRPN", "DepthwiseXCorr", "MultiRPN", "xcorr_depthwise"]
+__all__ = [
+    "DepthwiseRPN",
+    "DepthwiseXCorr",
+    "MultiRPN",
+    "use_export_xcorr",
+    "xcorr_depthwise",
+    "xcorr_depthwise_shifted",
+]
 
 
 def xcorr_depthwise(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
@@ -20,7 +35,27 @@ def xcorr_depthwise(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     return out.reshape(batch, channel, out.size(2), out.size(3))
 
 
+def xcorr_depthwise_shifted(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """:func:`xcorr_depthwise` as ``sum over (u, v) of x[..., u:u+H', v:v+W'] * kernel[..., u, v]``.
+
+    The kernel's size (h x w) is static (one term per tap); the search size may be symbolic.
+    """
+    kh, kw = int(kernel.size(2)), int(kernel.size(3))
+    out_h = x.size(2) - kh + 1
+    out_w = x.size(3) - kw + 1
+    out = x[:, :, 0:out_h, 0:out_w] * kernel[:, :, 0:1, 0:1]
+    for u in range(kh):
+        for v in range(kw):
+            if u == 0 and v == 0:
+                continue
+            out = out + x[:, :, u : u + out_h, v : v + out_w] * kernel[:, :, u : u + 1, v : v + 1]
+    return out
+
+
 class DepthwiseXCorr(nn.Module):
+    #: the correlation's form: False = :func:`xcorr_depthwise` (torch), True = the shifted sum (export)
+    export_form: bool = False
+
     def __init__(self, in_channels: int, hidden: int, out_channels: int, kernel_size: int = 3) -> None:
         super().__init__()
         self.conv_kernel = nn.Sequential(
@@ -41,7 +76,8 @@ class DepthwiseXCorr(nn.Module):
         )
 
     def forward(self, kernel: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
-        return self.head(xcorr_depthwise(self.conv_search(search), self.conv_kernel(kernel)))
+        xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
+        return self.head(xcorr(self.conv_search(search), self.conv_kernel(kernel)))
 
 
 class DepthwiseRPN(nn.Module):
@@ -96,3 +132,11 @@ class MultiRPN(nn.Module):
             loc_out = sum(loc[i] * lw[i] for i in range(len(loc)))
             return cls_out, loc_out
         return sum(cls) / len(cls), sum(loc) / len(loc)
+
+
+def use_export_xcorr(model: nn.Module) -> nn.Module:
+    """Switch every :class:`DepthwiseXCorr` in ``model`` to the exportable shifted form; returns ``model``."""
+    for m in model.modules():
+        if isinstance(m, DepthwiseXCorr):
+            m.export_form = True
+    return model

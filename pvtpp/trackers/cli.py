@@ -1,4 +1,4 @@
-"""``pvtpp tracker train|eval`` (the default tracker; offline AUC / DP) and ``pvtpp profile``."""
+"""``pvtpp tracker train|eval|export`` (the default tracker; offline AUC / DP; ONNX graphs) and ``pvtpp profile``."""
 
 from __future__ import annotations
 
@@ -64,6 +64,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--threads", type=int, default=1, help="torch / OpenCV threads")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=_cmd_eval)
+
+    x = sub.add_parser(
+        "export",
+        help="write a SiamRPN tracker's network as ONNX graphs (template; search + head) with a manifest",
+        description="Writes template.onnx, search.onnx (search size dynamic) and manifest.json into "
+        "--out; the tracker id siamrpn-tiny-onnx-v1 runs such a folder with ONNX Runtime "
+        "(tracking.tracker_checkpoint: the folder).",
+        formatter_class=_HELP,
+    )
+    x.add_argument("tracker", nargs="?", default="siamrpn-tiny-v1", help="a SiamRPN tracker id")
+    x.add_argument("--checkpoint", type=Path, help="its weights (default: the tracker's shipped weights)")
+    x.add_argument("--format", choices=["onnx"], default="onnx", help="graph format")
+    x.add_argument("--out", type=Path, required=True, help="folder to write")
+    x.set_defaults(func=_cmd_export)
 
 
 def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -167,4 +181,26 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         args.out.write_text(json.dumps([r.to_json() for r in results], indent=2))
         plot = plot_curves(results, args.out.with_suffix(".png"))
         print(f"wrote {args.out} and {plot}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from pvtpp.registries import TRACKERS
+    from pvtpp.trackers import load_tracker
+    from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker
+
+    factory = TRACKERS.load(args.tracker)
+    is_tiny = factory == SiamRPNTracker.tiny
+    if args.checkpoint is None and not is_tiny:
+        print(f"error: {args.tracker} has no shipped weights: give --checkpoint", file=sys.stderr)
+        return 2
+    tracker = load_tracker(args.tracker, checkpoint=args.checkpoint)
+    if not isinstance(tracker, SiamRPNTracker) or tracker.model is None:
+        print(f"error: {args.tracker} is not a torch SiamRPN tracker; only those export", file=sys.stderr)
+        return 2
+    from pvtpp.trackers.onnx_runtime import export_siamrpn
+
+    checkpoint = args.checkpoint if args.checkpoint is not None else DEFAULT_TINY_WEIGHTS
+    manifest = export_siamrpn(tracker.model, args.out, args.tracker, checkpoint)
+    print(f"wrote {args.out}: template.onnx, search.onnx, {manifest.name}")
     return 0

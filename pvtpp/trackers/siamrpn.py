@@ -5,12 +5,17 @@ the last position, scores the 25 x 25 x 5 anchors, applies pysot's scale / aspec
 (``penalty_k``), cosine window (``window_influence``) and size learning rate (``lr``) and clips the
 box to the image. The last neck level of the template (1 x 256 x 7 x 7) and of the search
 region just tracked (1 x 256 x 31 x 31) come from that same forward pass (:meth:`features`).
+
+The network runs behind :class:`SiamRPNNetwork` (crops in, scores and box deltas out): torch here
+(:class:`TorchSiamRPNNet`), ONNX Runtime in :mod:`pvtpp.trackers.onnx_runtime`; the crops, the
+penalties and the box update are the same code for both.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -19,7 +24,7 @@ import numpy as np
 from pvtpp.trackers.base import Tracker, TrackerFeatures, check_bgr_frame
 from pvtpp.types import Box, TrackerOutput
 
-__all__ = ["SiamRPNTracker", "get_subwindow"]
+__all__ = ["SiamRPNNetwork", "SiamRPNTracker", "TorchSiamRPNNet", "get_subwindow"]
 
 log = logging.getLogger(__name__)
 
@@ -76,25 +81,88 @@ def _check_frame(frame: np.ndarray, where: str) -> None:
         raise ValueError(f"{where}: frame of shape {frame.shape} is too small")
 
 
+class SiamRPNNetwork(ABC):
+    """What the tracker asks of its network: a template crop, then search crops (1 x 3 x S x S
+    float32, 0-255 BGR) to per-anchor foreground scores (N) and box deltas (4 x N, pysot's order)."""
+
+    #: the network's configuration (anchors and ``cfg.TRACK`` are the tracker's)
+    config: Any
+
+    @abstractmethod
+    def template(self, z_crop: np.ndarray) -> None:
+        """Set the exemplar."""
+
+    @abstractmethod
+    def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(scores, deltas) of a search crop against the exemplar."""
+
+    @abstractmethod
+    def features(self) -> TrackerFeatures:
+        """The last level's template and search features (search None before the first search)."""
+
+
+class TorchSiamRPNNet(SiamRPNNetwork):
+    """A :class:`pvtpp.models.siamrpn.SiamRPN` run by torch (``num_threads`` intra-op threads while it runs)."""
+
+    def __init__(self, model: Any, num_threads: int | None = None) -> None:
+        import torch
+
+        self.model = model.eval()
+        self.config = model.config
+        self.num_threads = num_threads
+        self._torch = torch
+        self._searched = False
+
+    def _run(self, fn: Any, *args: Any) -> Any:
+        torch = self._torch
+        prev = torch.get_num_threads()
+        if self.num_threads:
+            torch.set_num_threads(self.num_threads)
+        try:
+            with torch.inference_mode():
+                return fn(*args)
+        finally:
+            if self.num_threads:
+                torch.set_num_threads(prev)
+
+    def template(self, z_crop: np.ndarray) -> None:
+        self._run(self.model.template, self._torch.from_numpy(z_crop))
+        self._searched = False
+
+    def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
+        self._searched = True
+        cls, loc = outputs["cls"], outputs["loc"]
+        score = cls.permute(1, 2, 3, 0).contiguous().view(2, -1).permute(1, 0)
+        score = self._torch.softmax(score, dim=1)[:, 1].numpy()
+        delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).numpy().copy()
+        return score, delta
+
+    def features(self) -> TrackerFeatures:
+        search = self.model.xf[-1] if self._searched else None
+        return TrackerFeatures(template=self.model.zf[-1], search=search)
+
+
 class SiamRPNTracker(Tracker):
     """pysot's SiamRPN tracker around a :class:`pvtpp.models.siamrpn.SiamRPN` network.
 
     Build it with :meth:`from_preset` (``siamrpn_mobilev2_l234_dwxcorr``, ``siamrpn_r50_l234_dwxcorr``,
     ``siamrpn_tiny``) and an optional checkpoint, or :meth:`from_checkpoint` for a project
-    checkpoint that carries its own config.
+    checkpoint that carries its own config. ``net`` runs another backend (``model`` is then None).
     """
 
     name: ClassVar[str] = "siamrpn"
     provides_features: ClassVar[bool] = True
     accepts_search_centre: ClassVar[bool] = True
 
-    def __init__(self, model: Any, num_threads: int | None = None) -> None:
-        import torch
+    def __init__(
+        self, model: Any = None, num_threads: int | None = None, *, net: SiamRPNNetwork | None = None
+    ) -> None:
+        from pvtpp.models.siamrpn_config import tracking_anchors
 
-        from pvtpp.models.siamrpn import tracking_anchors
-
-        self.model = model.eval()
-        self.config = model.config
+        self.net = net if net is not None else TorchSiamRPNNet(model, num_threads)
+        self.model = model
+        self.config = self.net.config
         t = self.config.track
         a = self.config.anchor
         self.score_size = (t.instance_size - t.exemplar_size) // a.stride + 1 + t.base_size
@@ -103,7 +171,6 @@ class SiamRPNTracker(Tracker):
         self.window = np.tile(np.outer(hanning, hanning).flatten(), self.anchor_num)
         self.anchors = tracking_anchors(a, self.score_size)
         self.num_threads = num_threads
-        self._torch = torch
         self.center_pos: np.ndarray | None = None
         self.size: np.ndarray | None = None
         self.channel_average: np.ndarray | None = None
@@ -172,18 +239,6 @@ class SiamRPNTracker(Tracker):
         ctx = self.config.track.context_amount * float(np.sum(self.size))
         return float(np.sqrt((self.size[0] + ctx) * (self.size[1] + ctx)))
 
-    def _run(self, fn: Any, *args: Any) -> Any:
-        torch = self._torch
-        prev = torch.get_num_threads()
-        if self.num_threads:
-            torch.set_num_threads(self.num_threads)
-        try:
-            with torch.inference_mode():
-                return fn(*args)
-        finally:
-            if self.num_threads:
-                torch.set_num_threads(prev)
-
     def init(self, frame: np.ndarray, box: Box) -> None:
         _check_frame(frame, f"{type(self).__name__}.init")
         box = box.validated(f"{type(self).__name__}.init box")
@@ -193,15 +248,10 @@ class SiamRPNTracker(Tracker):
         s_z = round(self._z_size())
         self.channel_average = np.mean(frame, axis=(0, 1))
         z_crop = get_subwindow(frame, self.center_pos, t.exemplar_size, s_z, self.channel_average)
-        self._run(self.model.template, self._torch.from_numpy(z_crop))
-        self._features = TrackerFeatures(template=self.model.zf[-1], search=None)
+        self.net.template(z_crop)
+        self._features = self.net.features()
 
-    def _convert_score(self, cls: Any) -> np.ndarray:
-        score = cls.permute(1, 2, 3, 0).contiguous().view(2, -1).permute(1, 0)
-        return self._torch.softmax(score, dim=1)[:, 1].numpy()
-
-    def _convert_bbox(self, loc: Any) -> np.ndarray:
-        delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).numpy().copy()
+    def _convert_bbox(self, delta: np.ndarray) -> np.ndarray:
         a = self.anchors
         delta[0, :] = delta[0, :] * a[:, 2] + a[:, 0]
         delta[1, :] = delta[1, :] * a[:, 3] + a[:, 1]
@@ -225,9 +275,8 @@ class SiamRPNTracker(Tracker):
         scale_z = t.exemplar_size / s_z
         s_x = s_z * (t.instance_size / t.exemplar_size)
         x_crop = get_subwindow(frame, self.center_pos, t.instance_size, round(s_x), self.channel_average)
-        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
-        score = self._convert_score(outputs["cls"])
-        pred_bbox = self._convert_bbox(outputs["loc"])
+        score, delta = self.net.search(x_crop)
+        pred_bbox = self._convert_bbox(delta)
 
         def change(r: np.ndarray) -> np.ndarray:
             return np.maximum(r, 1.0 / r)
@@ -263,7 +312,7 @@ class SiamRPNTracker(Tracker):
         height = max(10.0, min(float(height), im_h))
         self.center_pos = np.array([cx, cy])
         self.size = np.array([width, height])
-        self._features = TrackerFeatures(template=self.model.zf[-1], search=self.model.xf[-1])
+        self._features = self.net.features()
         return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), float(score[best_idx]))
 
     def features(self) -> TrackerFeatures | None:
