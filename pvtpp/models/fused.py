@@ -16,6 +16,9 @@ The ``nn.Module`` stays the source of truth (training, checkpoints, official equ
 :meth:`FusedMotionNet.matches` tells whether the module has changed since (another module, or any
 parameter or buffer modified in place, e.g. by an optimiser step or ``load_state_dict``).
 Evaluation is in float32 like the module's; results equal the module's to float32 rounding.
+:meth:`FusedMotionNet.arrays` / :meth:`FusedMotionNet.from_arrays` round-trip the folded weights
+through plain arrays (the ``.npz`` that :mod:`pvtpp.predictors.loading` ships beside a checkpoint), so
+a fused net can be rebuilt, bit for bit, without torch.
 """
 
 from __future__ import annotations
@@ -27,6 +30,29 @@ import numpy as np
 __all__ = ["FusedMotionNet"]
 
 F32 = np.float32
+
+#: the folded weights, all that :meth:`FusedMotionNet.__call__` reads
+ARRAY_NAMES = (
+    "enc_w",
+    "enc_b",
+    "enc_ln_w",
+    "enc_ln_b",
+    "enc_eps",
+    "mean_h1",
+    "conv_w",
+    "conv_b",
+    "mean_k",
+    "mid_w",
+    "mid_b",
+    "head_w",
+    "head_b",
+    "dec_ln_w",
+    "dec_ln_b",
+    "dec_eps",
+    "mean_h3",
+    "dec_w",
+    "dec_b",
+)
 
 
 def _np(t: Any) -> np.ndarray:
@@ -94,6 +120,28 @@ class FusedMotionNet:
     def from_module(cls, module: Any) -> FusedMotionNet:
         return cls(module)
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The folded weights and the sizes (``k``, ``num_output``, ``h1``, ``h3``) as arrays."""
+        out = {name: np.asarray(getattr(self, name)) for name in ARRAY_NAMES}
+        out.update({n: np.asarray(getattr(self, n), dtype=np.int64) for n in ("k", "num_output", "h1", "h3")})
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Any) -> FusedMotionNet:
+        """A fused net from :meth:`arrays` (a mapping or an open ``.npz``); it matches no module."""
+        net = cls.__new__(cls)
+        for name in ARRAY_NAMES:
+            value = np.asarray(arrays[name])
+            if value.dtype != F32:
+                raise ValueError(f"{name}: expected float32 weights, got {value.dtype}")
+            setattr(net, name, value if value.ndim else F32(value))
+        for name in ("k", "num_output", "h1", "h3"):
+            setattr(net, name, int(arrays[name]))
+        net._module = None
+        net._tensors = []
+        net._versions = 0
+        return net
+
     def _version_sum(self) -> int:
         # a tensor's _version grows with every in-place change (optimiser step, load_state_dict)
         return sum(t._version for t in self._tensors)
@@ -102,7 +150,7 @@ class FusedMotionNet:
         """Whether this evaluation is still that of ``module``: the same module object, and none of
         its parameters or buffers modified in place since. (A parameter *replaced* by assignment
         is not seen: re-derive with :meth:`from_module` after such surgery.)"""
-        return module is self._module and self._version_sum() == self._versions
+        return self._module is not None and module is self._module and self._version_sum() == self._versions
 
     def __call__(self, motion: np.ndarray) -> np.ndarray:
         x = np.asarray(motion, dtype=F32)

@@ -114,11 +114,16 @@ class LearnedPredictor(Predictor):
         fast_path: bool = True,
     ) -> None:
         super().__init__(fps)
-        import torch
+        from pvtpp.predictors.loading import torch_available
 
         self.fast_path = fast_path
         self._fused: Any = None
-        self.device = torch.device(device)
+        if torch_available():
+            import torch
+
+            self.device = torch.device(device)
+        else:  # pvtpp-m's NumPy runtime (an .npz beside the checkpoint; pvtpp.predictors.loading)
+            self.device = device
         self.motion_factor = motion_factor
         self.checkpoint_path: Path | None = None
         if network is None:
@@ -323,9 +328,12 @@ class MotionPredictor(LearnedPredictor):
     def fused_network(self) -> Any:
         """The fused evaluation of ``network`` (current), or None where the module must run."""
         from pvtpp.models.fused import FusedMotionNet
-        from pvtpp.models.predictors import MotionPredictorNet
 
         net = self.network
+        if isinstance(net, FusedMotionNet):
+            return net  # already the fused weights (from an .npz, no torch module behind them)
+        from pvtpp.models.predictors import MotionPredictorNet
+
         if not self.fast_path or net.training or self.device.type != "cpu":
             return None
         if type(net) is not MotionPredictorNet:

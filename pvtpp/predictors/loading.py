@@ -10,31 +10,62 @@ predictor tensors under ``predictor.`` (possibly ``module.predictor.``) next to 
 ``backbone.*`` / ``neck.*`` / ``rpn_head.*``. The layout (motion ``LB_v5``, visual ``LBv_v5``, joint
 ``MV_v16``) is detected from the keys and the network sizes from the tensor shapes. Files are read
 with ``torch.load(weights_only=True)``: a pickle that would run code is refused.
+
+A motion (P_M) checkpoint also ships as ``.npz`` beside its ``.pt`` (:func:`write_numpy_weights`:
+the folded float32 weights of :class:`pvtpp.models.fused.FusedMotionNet`, the schedule and the
+motion-factor flag, and the ``.pt``'s sha256). :func:`read_predictor_checkpoint` reads an ``.npz``
+given by name, and, where torch is not importable, the ``.npz`` beside a ``.pt`` (refusing one
+written from another ``.pt``): ``pvtpp-m`` then runs on :class:`NumpyMotionNet` (NumPy only), with
+the same forecasts as the fused path of the torch module, bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
+import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pvtpp.config import from_dict
+from pvtpp.models.fused import FusedMotionNet
 
 __all__ = [
     "CheckpointError",
     "LoadedNetwork",
+    "NumpyMotionNet",
     "build_network",
     "detect_layout",
     "expected_keys",
     "extract_predictor_state",
     "load_predictor",
     "read_kalman_checkpoint",
+    "read_numpy_weights",
     "read_predictor_checkpoint",
+    "torch_available",
+    "write_numpy_weights",
 ]
+
+log = logging.getLogger(__name__)
 
 PROJECT_FORMAT = "pvtpp.predictor"
 KALMAN_FORMAT = "pvtpp.kalman"
+NUMPY_FORMAT = "pvtpp.predictor.numpy"
+NUMPY_VERSION = 1
+
+
+def torch_available() -> bool:
+    """Whether torch imports here (the onboard install has none)."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _kinds() -> dict[str, Any]:
@@ -165,8 +196,21 @@ def network_from_state(
 
 
 def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) -> LoadedNetwork:
-    """Read a project or official predictor checkpoint into a network (eval mode)."""
+    """Read a project or official predictor checkpoint into a network (eval mode); an ``.npz``
+    (or, without torch, the ``.npz`` beside the ``.pt``) into a :class:`NumpyMotionNet`."""
     path = Path(path)
+    if path.suffix == ".npz":
+        return read_numpy_weights(path, expect_kind)
+    if not torch_available():
+        npz = path.with_suffix(".npz")
+        if not npz.is_file():
+            raise CheckpointError(
+                f"{path}: torch is not installed and there is no {npz.name} beside it "
+                "(write one where torch is: pvtpp.predictors.loading.write_numpy_weights)"
+            )
+        loaded = read_numpy_weights(npz, expect_kind, source=path if path.is_file() else None)
+        log.info("%s: torch is not installed, running %s with NumPy", path, npz.name)
+        return loaded
     obj = _torch_load(path)
     where = str(path)
     if isinstance(obj, dict) and obj.get("format") == KALMAN_FORMAT:
@@ -196,6 +240,82 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
     state = extract_predictor_state(obj, where)
     kind, net, kwargs = network_from_state(state, where, expect_kind)
     return LoadedNetwork(kind, net.eval(), kwargs, True, None, None, "official")
+
+
+class NumpyMotionNet(FusedMotionNet):
+    """P_M's fused evaluation rebuilt from an ``.npz`` (no torch): what :class:`pvtpp.predictors.
+    learned.MotionPredictor` runs as its network when given one (CPU, eval mode only)."""
+
+    training = False
+
+    @property
+    def num_input(self) -> int:
+        return self.k
+
+    def to(self, device: Any) -> NumpyMotionNet:
+        if str(device) != "cpu":
+            raise ValueError(f"the NumPy P_M runs on the CPU only, not {device}")
+        return self
+
+    def eval(self) -> NumpyMotionNet:
+        return self
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_numpy_weights(checkpoint: str | Path, out: str | Path | None = None) -> Path:
+    """Write the ``.npz`` of a motion checkpoint (default: beside it, same stem); needs torch."""
+    src = Path(checkpoint)
+    loaded = read_predictor_checkpoint(src)
+    if loaded.kind != "motion":
+        raise CheckpointError(f"{src}: a {loaded.kind} predictor; only motion (P_M) has a NumPy runtime")
+    fused = FusedMotionNet.from_module(loaded.network.eval())
+    meta = {
+        "format": NUMPY_FORMAT,
+        "version": NUMPY_VERSION,
+        "kind": "motion",
+        "motion_factor": loaded.motion_factor,
+        "schedule": None if loaded.schedule is None else dataclasses.asdict(loaded.schedule),
+        "source": src.name,
+        "source_sha256": _sha256(src),
+    }
+    dst = Path(out) if out is not None else src.with_suffix(".npz")
+    with dst.open("wb") as fh:  # a file object: np.savez would append .npz to a name without it
+        np.savez(fh, meta=np.array(json.dumps(meta, sort_keys=True)), **fused.arrays())
+    return dst
+
+
+def read_numpy_weights(
+    path: str | Path, expect_kind: str | None = None, source: Path | None = None
+) -> LoadedNetwork:
+    """An ``.npz`` from :func:`write_numpy_weights` as a :class:`NumpyMotionNet` (numpy only);
+    with ``source``, it must have been written from that checkpoint."""
+    from pvtpp.predictors.learned import ScheduleConfig
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such weights file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if not isinstance(meta, dict) or meta.get("format") != NUMPY_FORMAT:
+                raise CheckpointError(f"{path}: not a NumPy predictor file (format {NUMPY_FORMAT!r})")
+            if meta.get("version") != NUMPY_VERSION:
+                raise CheckpointError(
+                    f"{path}: version {meta.get('version')!r}, this build reads {NUMPY_VERSION}"
+                )
+            net = NumpyMotionNet.from_arrays(data)
+    except (OSError, KeyError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a readable NumPy predictor file ({exc})") from exc
+    if source is not None and meta.get("source_sha256") != _sha256(source):
+        raise CheckpointError(f"{path}: written from another {source.name} (write it again)")
+    if expect_kind is not None and expect_kind != meta.get("kind"):
+        raise CheckpointError(f"{path}: holds a {meta.get('kind')} predictor, expected {expect_kind}")
+    sched = meta.get("schedule")
+    schedule = from_dict(ScheduleConfig, sched, source=f"{path} schedule") if sched else None
+    return LoadedNetwork("motion", net, {}, bool(meta.get("motion_factor", True)), schedule, None, "numpy")
 
 
 def read_kalman_checkpoint(path: str | Path):
@@ -235,7 +355,7 @@ def load_predictor(path_or_name: str | Path, **overrides: Any):
         raise CheckpointError(
             f"{text}: neither a checkpoint file nor a registered predictor (known: {', '.join(PREDICTORS.ids())})"
         )
-    probe = _torch_load(p)
+    probe = _torch_load(p) if p.suffix != ".npz" and torch_available() else None
     if isinstance(probe, dict) and probe.get("format") == KALMAN_FORMAT:
         return PREDICTORS.load("kf-learned")(checkpoint=p, **overrides)
     loaded = read_predictor_checkpoint(p)
