@@ -1,7 +1,6 @@
 """pvtpp-m without torch: the .npz beside each shipped motion checkpoint gives the torch path's forecasts."""
 
-import subprocess
-import sys
+import io
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,8 @@ from pvtpp.predictors.loading import (
     write_numpy_weights,
 )
 from pvtpp.types import Box, TrackResult
+from tests.blocked_imports import run_without
 
-ROOT = Path(__file__).resolve().parents[3]
 WEIGHTS = DEFAULT_MOTION_CHECKPOINT.parent
 SHIPPED_MOTION = [WEIGHTS / "pvtpp_m.pt", WEIGHTS / "pvtpp_m_raw.pt"]
 
@@ -75,12 +74,6 @@ def test_a_stale_or_foreign_npz_is_refused(tmp_path):
 def test_pvtpp_m_runs_on_its_npz_when_torch_is_not_importable():
     expected = _forecasts(MotionPredictor())
     code = (
-        "import sys\n"
-        "class Block:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] == 'torch':\n"
-        "            raise ImportError('torch blocked')\n"
-        "sys.meta_path.insert(0, Block())\n"
         "import numpy as np, pvtpp\n"
         f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
         "from test_numpy_weights import _forecasts\n"
@@ -88,10 +81,6 @@ def test_pvtpp_m_runs_on_its_npz_when_torch_is_not_importable():
         "np.save(sys.stdout.buffer, _forecasts(p))\n"
         "assert 'torch' not in sys.modules\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, timeout=120, check=False
-    )
+    out = run_without(["torch"], code)
     assert out.returncode == 0, out.stderr.decode()
-    import io
-
     np.testing.assert_array_equal(np.load(io.BytesIO(out.stdout)), expected)

@@ -22,6 +22,7 @@ from pvtpp.trackers.onnx_runtime import (
     sha256_file,
 )
 from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker, get_subwindow
+from tests.blocked_imports import run_without
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -108,12 +109,6 @@ def test_a_bad_export_folder_or_provider_is_named_in_one_line(tmp_path):
 
 def test_the_onnx_tracker_runs_with_torch_blocked():
     code = (
-        "import sys\n"
-        "class Block:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] == 'torch':\n"
-        "            raise ImportError('torch blocked')\n"
-        "sys.meta_path.insert(0, Block())\n"
         "import pvtpp\n"
         "from pvtpp.data.aerial import AerialConfig, generate_sequence\n"
         "seq = generate_sequence(3, AerialConfig(n_frames=3))\n"
@@ -121,11 +116,9 @@ def test_the_onnx_tracker_runs_with_torch_blocked():
         "t.init(seq.frames[0], seq.boxes[0])\n"
         "print(t.track(seq.frames[1]).box.center_distance_px(seq.boxes[1]) < 10, 'torch' in sys.modules)\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False
-    )
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["True", "False"]
+    out = run_without(["torch"], code)
+    assert out.returncode == 0, out.stderr.decode()
+    assert out.stdout.split() == [b"True", b"False"]
 
 
 @pytest.mark.slow
