@@ -8,7 +8,7 @@ from companion import __version__
 from pvtpp.cliutil import Tool
 
 #: the modules that add sub-commands; each imports its heavy dependencies lazily
-SUBCOMMANDS = ("companion.run_cmd", "companion.cle_cmd")
+SUBCOMMANDS = ("companion.run_cmd", "companion.cle_cmd", "companion.doctor")
 TOOL = Tool("companion", __doc__, __version__, SUBCOMMANDS)
 build_parser = TOOL.build_parser
 main = TOOL.main

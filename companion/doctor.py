@@ -1,0 +1,303 @@
+"""``companion doctor``: the pre-flight checks of a companion config, each with a one-line verdict.
+
+Checks, in order: the Python and numpy here; the inference runtime the tracker and predictor need
+(onnxruntime and its providers for an ONNX tracker, torch for the torch ones; pvtpp-m runs on NumPy
+where torch is absent); their weights load; the clock source; free disk where the flight log goes;
+the vehicle link opens and an autopilot HEARTBEAT arrives within ``--timeout`` s (a serial URL: the
+device and its permission first); the camera opens and gives a frame within ``--timeout`` s. Exit
+0 when every check passes, 1 naming the failures, 2 for a bad config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import shutil
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from companion.config import CompanionConfig
+    from pvtpp.clock import Clock
+
+__all__ = ["CHECKS", "CheckResult", "add_parser", "run_checks"]
+
+#: free disk (MiB) below which the log check fails (the log grows ~0.2 MiB per minute)
+MIN_FREE_MIB = 200.0
+#: MAVLink HEARTBEAT fields: MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID (not an autopilot's heartbeat)
+_MAV_TYPE_GCS = 6
+_MAV_AUTOPILOT_INVALID = 8
+MAVLINK2_MAGIC = b"\xfd"
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    name: str
+    ok: bool
+    verdict: str  # one line
+
+    def line(self) -> str:
+        return f"{'ok  ' if self.ok else 'FAIL'}  {self.name:<8} {self.verdict}"
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def check_python(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    import numpy
+
+    v = sys.version_info
+    ok = v >= (3, 11)
+    return CheckResult(
+        "python",
+        ok,
+        f"Python {platform.python_version()} ({platform.machine()}), numpy {numpy.__version__}"
+        + ("" if ok else "; this build needs Python >= 3.11"),
+    )
+
+
+def _tracker_factory(config: CompanionConfig) -> Any:
+    from pvtpp.registries import TRACKERS
+
+    return TRACKERS.load(config.tracking.tracker)
+
+
+def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from pvtpp.predictors.loading import torch_available
+    from pvtpp.trackers.onnx_runtime import OnnxRuntimeConfig, OnnxSiamRPNTracker
+    from pvtpp.trackers.siamrpn import SiamRPNTracker
+
+    factory = _tracker_factory(config)
+    parts = []
+    if factory is OnnxSiamRPNTracker:
+        try:
+            import onnxruntime
+        except ImportError:
+            return CheckResult("runtime", False, "onnxruntime is not installed (pip install .[onboard])")
+        wanted = OnnxRuntimeConfig(**(config.tracking.tracker_config or {})).providers
+        have = onnxruntime.get_available_providers()
+        usable = [p for p in wanted if p in have]
+        if not usable:
+            return CheckResult(
+                "runtime", False, f"onnxruntime {onnxruntime.__version__} has none of {wanted}"
+            )
+        parts.append(
+            f"onnxruntime {onnxruntime.__version__} ({', '.join(usable)}; available {', '.join(have)})"
+        )
+    elif getattr(factory, "__self__", None) is SiamRPNTracker or factory is SiamRPNTracker:
+        if not torch_available():
+            return CheckResult(
+                "runtime", False, f"tracker {config.tracking.tracker} needs torch (or use siamrpn-tiny-onnx)"
+            )
+        import torch
+
+        parts.append(f"torch {torch.__version__}")
+    else:
+        parts.append(f"tracker {config.tracking.tracker} needs no network runtime")
+    parts.append("predictors on " + ("torch" if torch_available() else "NumPy (no torch)"))
+    return CheckResult("runtime", True, "; ".join(parts))
+
+
+def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from companion.factory import load_predictor, load_tracker, tracker_needs_ground_truth, tracker_settings
+
+    t = config.tracking
+    said = []
+    if tracker_needs_ground_truth(t.tracker):
+        said.append(f"tracker {t.tracker} is built from the simulator's ground truth (not checked)")
+    else:
+        settings = tracker_settings(config)
+        kw = {} if settings is None else {"config": settings}
+        try:
+            load_tracker(t.tracker, t.tracker_checkpoint, **kw)
+        except Exception as exc:  # any failure to build is the verdict
+            return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
+        said.append(f"tracker {t.tracker}")
+    try:
+        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    except Exception as exc:  # any failure to build is the verdict
+        return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
+    path = getattr(predictor, "checkpoint_path", None)
+    said.append(f"predictor {t.predictor}" + (f" ({Path(path).name})" if path else ""))
+    return CheckResult("weights", True, ", ".join(said) + " loaded")
+
+
+def check_clock(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    import time
+
+    if config.lockstep.enabled:
+        return CheckResult("clock", True, "lockstep: the simulator's virtual clock")
+    info = time.get_clock_info("monotonic")
+    a = clock.now_ns()
+    b = clock.now_ns()
+    if b < a:
+        return CheckResult("clock", False, f"the monotonic clock ran backwards ({a} -> {b} ns)")
+    return CheckResult(
+        "clock", True, f"monotonic ({info.implementation}, resolution {info.resolution * 1e9:.0f} ns)"
+    )
+
+
+def check_log(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    where = Path(config.log.path).resolve().parent
+    probe = where
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    free_mib = shutil.disk_usage(probe).free / 2**20
+    ok = free_mib >= MIN_FREE_MIB
+    return CheckResult(
+        "log",
+        ok,
+        f"{where}: {free_mib:,.0f} MiB free" + ("" if ok else f" (under {MIN_FREE_MIB:.0f} MiB)"),
+    )
+
+
+def _pymavlink_url(url: str) -> str:
+    """MAVSDK's ``udpin://HOST:PORT`` forms as pymavlink spells them (the doctor listens with pymavlink)."""
+    for scheme in ("udpin", "udpout", "udp", "tcpin", "tcpout", "tcp", "serial"):
+        if url.startswith(f"{scheme}://"):
+            return f"{scheme}:{url[len(scheme) + 3 :]}"
+    return url
+
+
+def check_vehicle(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from companion.mavlink_endpoint import check_endpoint, open_mavlink
+
+    url = _pymavlink_url(config.vehicle.url)
+    try:
+        check_endpoint(url)
+        conn = open_mavlink(
+            url,
+            source_system=config.vehicle.system_id,
+            source_component=config.vehicle.component_id,
+            dialect="common",
+        )
+    except Exception as exc:  # the link's failure to open is the verdict
+        return CheckResult("vehicle", False, f"{url}: cannot open: {_one_line(exc)}")
+    start = clock.now_s()
+    try:
+        while clock.now_s() - start < timeout_s:
+            msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+            if msg is None or msg.type == _MAV_TYPE_GCS or msg.autopilot == _MAV_AUTOPILOT_INVALID:
+                continue
+            version = 2 if bytes(msg.get_msgbuf()[:1]) == MAVLINK2_MAGIC else 1
+            return CheckResult(
+                "vehicle",
+                True,
+                f"{url}: HEARTBEAT from system {msg.get_srcSystem()} (autopilot {msg.autopilot}, "
+                f"type {msg.type}, MAVLink {version}) "
+                f"after {clock.now_s() - start:.1f} s",
+            )
+    finally:
+        conn.close()
+    return CheckResult("vehicle", False, f"{url}: no autopilot HEARTBEAT within {timeout_s:g} s")
+
+
+def check_camera(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from companion.sources import open_source
+
+    url = config.camera.url
+    kwargs: dict[str, Any] = {"namespace": config.namespace} if url.startswith("zenoh:") else {}
+    try:
+        source = open_source(url, clock, **kwargs)
+    except Exception as exc:  # the source's failure to open is the verdict
+        return CheckResult("camera", False, f"{url}: cannot open: {_one_line(exc)}")
+    start = clock.now_s()
+    try:
+        while clock.now_s() - start < timeout_s:
+            source.wait_arrived(1, 0.1)
+            frames = source.poll()
+            if frames:
+                f = frames[-1]
+                return CheckResult(
+                    "camera",
+                    True,
+                    f"{url}: {f.width_px}x{f.height_px} frame after {clock.now_s() - start:.1f} s",
+                )
+            if source.exhausted() or source.failure is not None:
+                return CheckResult("camera", False, f"{url}: {source.failure or 'no frames (source ended)'}")
+    finally:
+        source.close()
+    return CheckResult("camera", False, f"{url}: no frame within {timeout_s:g} s")
+
+
+Check = Callable[["CompanionConfig", "Clock", float], CheckResult]
+CHECKS: dict[str, Check] = {
+    "python": check_python,
+    "runtime": check_runtime,
+    "weights": check_weights,
+    "clock": check_clock,
+    "log": check_log,
+    "vehicle": check_vehicle,
+    "camera": check_camera,
+}
+
+
+def run_checks(
+    config: CompanionConfig, clock: Clock, timeout_s: float, skip: frozenset[str] = frozenset()
+) -> list[CheckResult]:
+    """Every check of :data:`CHECKS` not in ``skip``, in order (a check that raises fails with its error)."""
+    out = []
+    for name, check in CHECKS.items():
+        if name in skip:
+            continue
+        try:
+            out.append(check(config, clock, timeout_s))
+        except Exception as exc:  # a doctor reports, it does not crash
+            out.append(CheckResult(name, False, _one_line(exc)))
+    return out
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "doctor",
+        help="pre-flight checks: runtime, weights, clock, log disk, vehicle HEARTBEAT, camera frame",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    p.add_argument("--config", help="YAML config (as for companion run)")
+    p.add_argument("--vehicle", help="vehicle MAVLink URL (overrides vehicle.url)")
+    p.add_argument("--camera", help="camera URL (overrides camera.url)")
+    p.add_argument("--set", action="append", default=[], metavar="A.B=C", help="override a config key")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=5.0,
+        help="seconds to wait for a HEARTBEAT and for a frame (default 5)",
+    )
+    p.add_argument(
+        "--skip", default="", help=f"comma-separated checks to skip ({', '.join(CHECKS)})", metavar="NAMES"
+    )
+    p.set_defaults(func=main, lockstep=False)
+
+
+def main(args: argparse.Namespace) -> int:
+    from companion.run_cmd import resolve_config
+    from pvtpp.clock import MonotonicClock
+    from pvtpp.config import ConfigError
+
+    skip = frozenset(s for s in args.skip.split(",") if s)
+    unknown = sorted(skip - set(CHECKS))
+    if unknown:
+        print(f"companion doctor: error: unknown check(s) {', '.join(unknown)} (known: {', '.join(CHECKS)})")
+        return 2
+    if not args.timeout > 0:
+        print(f"companion doctor: error: --timeout must be > 0, got {args.timeout}")
+        return 2
+    try:
+        config = resolve_config(args)
+    except ConfigError as exc:
+        print(f"companion doctor: {exc}")
+        return 2
+    results = run_checks(config, MonotonicClock(), args.timeout, skip)
+    for r in results:
+        print(r.line(), flush=True)
+    failed = [r.name for r in results if not r.ok]
+    if failed:
+        print(f"companion doctor: {len(failed)} check(s) failed: {', '.join(failed)}")
+        return 1
+    print(f"companion doctor: all {len(results)} checks passed")
+    return 0

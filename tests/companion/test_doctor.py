@@ -1,0 +1,96 @@
+"""``companion doctor`` against the real simulator (a serial cable of two ptys, frames over zenoh on
+127.0.0.1) and its one-line verdicts and exit codes when something is missing."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+from companion.config import CompanionConfig
+from companion.doctor import CHECKS, run_checks
+from pvtpp.clock import MonotonicClock
+from pvtpp.config import from_dict
+from tests.blocked_imports import run_without
+from tests.companion.test_serial_link import Cable
+
+ZENOH_PORT = 47393
+
+
+def _config(**sections) -> CompanionConfig:
+    return from_dict(CompanionConfig, sections)
+
+
+def test_every_check_passes_against_flight_sim_over_a_serial_cable_and_zenoh():
+    from flight_sim.serve import ServeConfig, SimServer
+
+    cable = Cable()
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            mavlink=(f"serial:{cable.sim_dev}:921600",),
+            zenoh_listen=(f"tcp/127.0.0.1:{ZENOH_PORT}",),
+            duration_s=60,
+        )
+    )
+    sim = threading.Thread(target=srv.run, daemon=True)
+    sim.start()
+    config = _config(
+        vehicle={"url": f"serial:{cable.companion_dev}:921600"},
+        camera={"url": f"zenoh://127.0.0.1:{ZENOH_PORT}"},
+        tracking={"tracker": "siamrpn-tiny-onnx"},
+    )
+    try:
+        results = {r.name: r for r in run_checks(config, MonotonicClock(), timeout_s=20.0)}
+    finally:
+        srv.stop()
+        sim.join(timeout=10)
+        srv.close()
+        cable.close()
+    assert list(results) == list(CHECKS)
+    assert all(r.ok for r in results.values()), [r.line() for r in results.values()]
+    assert all("\n" not in r.line() for r in results.values())
+    assert "HEARTBEAT from system 1" in results["vehicle"].verdict
+    assert "MAVLink 2" in results["vehicle"].verdict
+    assert "640x480 frame" in results["camera"].verdict
+    assert "onnxruntime" in results["runtime"].verdict
+    assert "tracker siamrpn-tiny-onnx" in results["weights"].verdict
+
+
+def test_a_missing_device_silence_and_a_bad_camera_fail_in_one_line_each(tmp_path):
+    config = _config(
+        vehicle={"url": f"serial:{tmp_path / 'ttyTHS1'}:921600"},
+        camera={"url": str(tmp_path / "missing.mp4")},
+        tracking={
+            "tracker": "siamrpn-tiny-onnx",
+            "tracker_config": {"providers": ["TensorrtExecutionProvider"]},
+        },
+    )
+    results = {r.name: r for r in run_checks(config, MonotonicClock(), timeout_s=0.3)}
+    assert not results["vehicle"].ok and "does not exist" in results["vehicle"].verdict
+    assert not results["camera"].ok and "missing.mp4" in results["camera"].verdict
+    assert not results["runtime"].ok and "TensorrtExecutionProvider" in results["runtime"].verdict
+    assert not results["weights"].ok and "none of the providers" in results["weights"].verdict
+    quiet = dataclasses.replace(config.vehicle, url="udpin:127.0.0.1:47394")
+    r = CHECKS["vehicle"](dataclasses.replace(config, vehicle=quiet), MonotonicClock(), 0.3)
+    assert not r.ok and r.verdict == "udpin:127.0.0.1:47394: no autopilot HEARTBEAT within 0.3 s"
+
+
+def test_the_cli_exits_1_naming_the_failures_and_runs_without_the_extras():
+    code = "from companion.cli import main\nsys.exit(main())\n"
+    args = ["doctor", "--skip", "vehicle,camera", "--set", "tracking.tracker=siamrpn-r50"]
+    out = run_without(["torch"], code, args=args)
+    text = out.stdout.decode()
+    assert out.returncode == 1, out.stderr.decode()
+    assert "FAIL  runtime  tracker siamrpn-r50 needs torch" in text
+    assert "check(s) failed: runtime, weights" in text
+    checked = [line.split()[1] for line in text.splitlines() if line.startswith(("ok", "FAIL"))]
+    assert checked == ["python", "runtime", "weights", "clock", "log"]  # vehicle and camera skipped
+    ok = run_without(
+        ["torch", "jsbsim", "zenoh", "mavsdk", "matplotlib"],
+        code,
+        args=["doctor", "--skip", "vehicle,camera", "--set", "tracking.tracker=siamrpn-tiny-onnx"],
+    )
+    assert ok.returncode == 0, ok.stdout.decode() + ok.stderr.decode()
+    assert "predictors on NumPy (no torch)" in ok.stdout.decode()
+    bad = run_without([], code, args=["doctor", "--skip", "nonsense"])
+    assert bad.returncode == 2 and b"unknown check(s) nonsense" in bad.stdout
