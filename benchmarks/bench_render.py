@@ -31,7 +31,8 @@ from flight_sim.scene.chase import ChaseCamera
 from flight_sim.scene.render import PASSES
 from flight_sim.scene.scenarios import SCENARIOS, get_scenario
 from flight_sim.scene.world import World
-from flight_sim.serve import DEFAULT_SCENARIO, choose_rates
+from flight_sim.serve_config import DEFAULT_SCENARIO
+from flight_sim.timebase import choose_rates
 
 STAGES = ("scene", *PASSES, "gt")
 
