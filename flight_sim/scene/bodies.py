@@ -203,14 +203,20 @@ def bodies_faces(
         shade = ambient + (1.0 - ambient) * np.maximum(0.0, normals @ to_sun)
     colors = np.concatenate([np.asarray(b.colors, dtype=np.float64) for b in bodies]) * np.asarray(gains)
     cols = np.minimum(255.0, colors[:, None, :] * shade[..., None]).astype(int)  # (B, 6, 3)
-    for b, f in zip(*np.nonzero(use)):
-        if allin[b, f]:
-            poly_px = px[b, f]
+    bs, fs = np.nonzero(use)
+    # Python numbers for the per-face loop (numpy scalars are slow to index and convert one by one)
+    sel_dist = dist[bs, fs].tolist()
+    sel_cols = [tuple(c) for c in cols[bs, fs].tolist()]
+    sel_allin = allin[bs, fs].tolist()
+    sel_owner = owner[bs].tolist()
+    sel_px = px[bs, fs]
+    for k in range(len(sel_dist)):
+        if sel_allin[k]:
+            poly_px = sel_px[k]
         else:
-            poly = _clip_near(fcam[b, f])
+            poly = _clip_near(fcam[bs[k], fs[k]])
             if len(poly) < 3:
                 continue
             poly_px = camera_to_pixels(poly, intr)
-        col = cols[b, f]
-        out[owner[b]].append((float(dist[b, f]), poly_px, (int(col[0]), int(col[1]), int(col[2]))))
+        out[sel_owner[k]].append((sel_dist[k], poly_px, sel_cols[k]))
     return out

@@ -14,6 +14,7 @@ the intrinsics ``K``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -93,10 +94,12 @@ class CameraPose:
         """Body-to-NED rotation of the optical frame (x forward along the optical axis)."""
         return rotation_matrix(self.roll_deg, self.pitch_deg, self.yaw_deg)
 
-    @property
+    @functools.cached_property
     def world_to_optical(self) -> np.ndarray:
-        """3x3 ``M`` with ``p_cam = M @ (p_ned - c)`` in OpenCV optical axes."""
-        return _BODY_TO_OPTICAL @ self.rotation.T
+        """3x3 ``M`` with ``p_cam = M @ (p_ned - c)`` in OpenCV optical axes (computed once per pose, read-only)."""
+        m = _BODY_TO_OPTICAL @ self.rotation.T
+        m.flags.writeable = False
+        return m
 
     @property
     def forward_ned(self) -> np.ndarray:

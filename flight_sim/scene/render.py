@@ -68,7 +68,19 @@ _LIM = 2.0**26 / (1 << _SHIFT)  # keep fixed-point coordinates well inside int32
 
 
 def _fixed(px: np.ndarray) -> np.ndarray:
-    return np.round(np.clip(px, -_LIM, _LIM) * (1 << _SHIFT)).astype(np.int32)
+    return np.round(np.minimum(np.maximum(px, -_LIM), _LIM) * (1 << _SHIFT)).astype(np.int32)
+
+
+def _gain_lut(gains: tuple[float, float, float]) -> np.ndarray:
+    """The per-channel table of ``cv2.multiply(img, (*gains, 0))`` for every uint8 value (1x256x3).
+
+    Drawn with that very call, so ``cv2.LUT(img, _gain_lut(g))`` gives its pixels exactly, at a
+    fraction of the cost (a scalar multiply converts every pixel to float and back).
+    """
+    return cv2.multiply(_RAMP3, (*gains, 0.0))
+
+
+_RAMP3 = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)  # 1x256x3: every value
 
 
 class Renderer:
@@ -107,6 +119,10 @@ class Renderer:
                     (np.clip(z, 0, 255).astype(np.uint8), np.clip(-z, 0, 255).astype(np.uint8))
                 )
         self._kernels: dict[tuple[int, int], np.ndarray] = {}
+        # ground -> texel of every mip level, inverted once (the homography of a frame composes with it)
+        self._ground_from_tex = tuple(
+            np.linalg.inv(ground.tex_from_ground(k)) for k in range(len(ground.levels))
+        )
         self._clouds = _cloud_map(rng, lighting.cloud_shadow) if lighting.cloud_shadow > 0 else None
 
     # -- lighting -------------------------------------------------------------------------------------
@@ -163,8 +179,9 @@ class Renderer:
         g = self.ground
         level = int(np.clip(math.floor(math.log2(max(fp / g.res_m, 1.0))), 0, len(g.levels) - 1))
         size = (intr.width_px, intr.height_px)
-        h_tex = h_img @ np.linalg.inv(g.tex_from_ground(level))
+        h_tex = h_img @ self._ground_from_tex[level]
         gains = self.light_gains(t_s)
+        lut = _gain_lut(gains)
         # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
         if fp * 2.0 <= g.res_m * (2**level):
@@ -173,11 +190,10 @@ class Renderer:
             sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
             small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
             # the scene's light gains on a quarter of the pixels
-            img = cv2.resize(cv2.multiply(small, (*gains, 0.0)), size, interpolation=cv2.INTER_LINEAR)
+            img = cv2.resize(cv2.LUT(small, lut), size, interpolation=cv2.INTER_LINEAR)
         else:
-            img = cv2.multiply(
-                cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border),
-                (*gains, 0.0),
+            img = cv2.LUT(
+                cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border), lut
             )
         if g.detail is not None and fp < 4 * g.detail_res_m:
             # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
@@ -294,12 +310,20 @@ class Renderer:
         """Painter's algorithm: bodies far to near, each body's faces far to near."""
         cam_pos = pose.position_ned_m
         faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
-        order = sorted(
-            range(len(bodies)), key=lambda i: -float(np.linalg.norm(bodies[i].center_ned_m - cam_pos))
-        )
-        for i in order:
-            for _, poly, col in sorted(faces[i], key=lambda f: -f[0]):
-                cv2.fillConvexPoly(img, _fixed(poly), col, cv2.LINE_AA, _SHIFT)
+        if not bodies:
+            return
+        dist = [float(np.linalg.norm(b.center_ned_m - cam_pos)) for b in bodies]
+        order = sorted(range(len(bodies)), key=lambda i: -dist[i])
+        drawn = [f for i in order for f in sorted(faces[i], key=lambda f: -f[0])]
+        if not drawn:
+            return
+        # every polygon to fixed point in one pass, then split back (the same values as one at a time)
+        fixed = _fixed(np.concatenate([poly for _, poly, _ in drawn]))
+        ends = np.cumsum([len(poly) for _, poly, _ in drawn]).tolist()
+        start = 0
+        for (_, _, col), end in zip(drawn, ends):
+            cv2.fillConvexPoly(img, fixed[start:end], col, cv2.LINE_AA, _SHIFT)
+            start = end
 
     def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:
         """Blur along the image motion of the scene point at the image centre during the exposure."""
