@@ -85,9 +85,12 @@ class CameraPose:
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"CameraPose.{name} must be a finite number, got {v!r}")
 
-    @property
+    @functools.cached_property
     def position_ned_m(self) -> np.ndarray:
-        return np.array([self.north_m, self.east_m, self.down_m], dtype=np.float64)
+        """The optical centre (read-only, computed once per pose)."""
+        c = np.array([self.north_m, self.east_m, self.down_m], dtype=np.float64)
+        c.flags.writeable = False
+        return c
 
     @property
     def rotation(self) -> np.ndarray:
@@ -100,6 +103,11 @@ class CameraPose:
         m = _BODY_TO_OPTICAL @ self.rotation.T
         m.flags.writeable = False
         return m
+
+    @functools.cached_property
+    def _homographies(self) -> dict:
+        """:func:`ground_homography`'s memo for this pose object."""
+        return {}
 
     @property
     def forward_ned(self) -> np.ndarray:
@@ -140,7 +148,22 @@ def project_points(
 
 
 def ground_homography(pose: CameraPose, intr: CameraIntrinsics, ground_down_m: float = 0.0) -> np.ndarray:
-    """3x3 homography from ground-plane coordinates ``(north_m, east_m, 1)`` to image pixels."""
+    """3x3 homography from ground-plane coordinates ``(north_m, east_m, 1)`` to image pixels.
+
+    Read-only and kept on the pose object (a frame's ground pass and its motion blur ask for the same
+    pose's); an equal pose built anew computes it again, so a cached value is always this pose's own.
+    """
+    memo = pose._homographies
+    key = (intr, ground_down_m)
+    h = memo.get(key)
+    if h is None:
+        h = _ground_homography(pose, intr, ground_down_m)
+        h.flags.writeable = False
+        memo[key] = h
+    return h
+
+
+def _ground_homography(pose: CameraPose, intr: CameraIntrinsics, ground_down_m: float) -> np.ndarray:
     m = pose.world_to_optical
     c = pose.position_ned_m
     # p_cam = M @ ([n, e, d0] - c) = M[:, 0] n + M[:, 1] e + M @ ([0, 0, d0] - c)
