@@ -13,7 +13,10 @@ the wall-clock timeout fails the run with a message naming it, the tick and what
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import select
 import threading
 import time
 from dataclasses import dataclass, field
@@ -115,6 +118,13 @@ class Lockstep:
             self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._cond = threading.Condition()
+        # the done callback wakes :meth:`wait` through this pipe, so that it can block in one select on
+        # the MAVLink socket and the pipe together (no polling between a done and its messages)
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self._wake_lock = threading.Lock()  # no write to the pipe once close() has released its fds
+        self._closed = False
         self._done: dict[tuple[str, int], LockstepDone] = {}
         self._errors: list[str] = []
         self._inbox = {p.name: _Inbox() for p in participants}
@@ -133,6 +143,7 @@ class Lockstep:
             with self._cond:
                 self._errors.append(f"participant {name!r}: {exc}")
                 self._cond.notify_all()
+            self._wake()
             return
         if name not in self._names:
             if name not in self._strangers:
@@ -142,6 +153,21 @@ class Lockstep:
         with self._cond:
             self._done[(name, done.tick_index)] = done
             self._cond.notify_all()
+        self._wake()
+
+    def _wake(self) -> None:
+        with self._wake_lock:
+            if self._closed:
+                return
+            with contextlib.suppress(BlockingIOError):  # the pipe is full: a wake-up is pending anyway
+                os.write(self._wake_w, b"\0")
+
+    def _drain_wakes(self) -> None:
+        try:
+            while os.read(self._wake_r, 4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
 
     def wait_for_participants(self, timeout_s: float | None = None, peers_grace_s: float = 10.0) -> None:
         """Block until the participants are there, before anything of tick 0 goes out.
@@ -216,9 +242,18 @@ class Lockstep:
                         )
                 if not missing:
                     break
-            if time.monotonic() > t_end:
+            remaining = t_end - time.monotonic()
+            if remaining <= 0:
                 raise LockstepTimeout(f"lockstep stalled after {self.timeout_s:.0f} s: " + "; ".join(missing))
-            self.sort_incoming(link.poll(0.0005))  # waits up to 0.5 ms for MAVLink bytes
+            # sleep until MAVLink bytes or a done arrive (a done that came since the check above has
+            # already written to the pipe, so this returns at once)
+            fd = link.fileno()
+            if fd is None:  # a link without a descriptor to wait on: look at it every 0.5 ms
+                select.select([self._wake_r], [], [], min(remaining, 0.0005))
+            else:
+                select.select([self._wake_r, fd], [], [], remaining)
+            self._drain_wakes()
+            self.sort_incoming(link.poll())
         out = []
         for p in self.participants:
             with self._cond:
@@ -244,3 +279,8 @@ class Lockstep:
         if self._sub is not None:
             self._sub.undeclare()
         self._pub.undeclare()
+        with self._wake_lock:
+            if not self._closed:
+                self._closed = True
+                os.close(self._wake_r)
+                os.close(self._wake_w)

@@ -1,0 +1,161 @@
+"""The simulator's lockstep wait sleeps until a done or MAVLink bytes arrive (no polling loop).
+
+A fake zenoh session and a fake link stand in for the wire: the tests deliver a participant's done
+(through the subscriber callback, as zenoh's thread would) and its MAVLink datagram (bytes on a
+socket the link reads) and check what :meth:`Lockstep.wait` returns and how it waited.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+from dataclasses import dataclass
+
+from companion.wire import LockstepDone, keys
+from flight_sim.lockstep import Lockstep, Participant
+
+BOUND_S = 20.0  # a hang fails the test instead of blocking the suite (not a timing window)
+
+
+class _Declared:
+    def __init__(self) -> None:
+        self.matching_status = type("M", (), {"matching": True})()
+        self.sent: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.sent.append(payload)
+
+    def undeclare(self) -> None:
+        pass
+
+
+class FakeSession:
+    def __init__(self) -> None:
+        self.callbacks = []
+
+    def declare_publisher(self, key, congestion_control=None):
+        return _Declared()
+
+    def declare_subscriber(self, key, callback):
+        self.callbacks.append(callback)
+        return _Declared()
+
+
+@dataclass
+class _Payload:
+    data: bytes
+
+    def to_bytes(self) -> bytes:
+        return self.data
+
+
+@dataclass
+class _Sample:
+    key_expr: str
+    payload: _Payload
+
+
+@dataclass(frozen=True)
+class Msg:
+    seq: int
+    sysid: int = 1
+    compid: int = 191
+
+    def get_srcSystem(self) -> int:
+        return self.sysid
+
+    def get_srcComponent(self) -> int:
+        return self.compid
+
+    def get_seq(self) -> int:
+        return self.seq
+
+
+class FakeLink:
+    """A MAVLink link whose socket carries one byte per message; ``poll`` returns the messages whose
+    bytes have arrived, and records the timeout it was asked to wait."""
+
+    def __init__(self) -> None:
+        self._rx, self._tx = socket.socketpair()
+        self._rx.setblocking(False)
+        self._queued: list[Msg] = []
+        self._lock = threading.Lock()
+        self.poll_timeouts: list[float] = []
+
+    def send(self, msg: Msg) -> None:
+        with self._lock:
+            self._queued.append(msg)
+        self._tx.send(b"m")
+
+    def fileno(self) -> int:
+        return self._rx.fileno()
+
+    def poll(self, timeout_s: float = 0.0) -> list:
+        self.poll_timeouts.append(timeout_s)
+        try:
+            n = len(self._rx.recv(4096))
+        except BlockingIOError:
+            n = 0
+        with self._lock:
+            out, self._queued = self._queued[:n], self._queued[n:]
+        return out
+
+    def close(self) -> None:
+        self._rx.close()
+        self._tx.close()
+
+
+def _done(session: FakeSession, name: str, tick: int, n_mavlink: int) -> None:
+    sample = _Sample(keys().done(name), _Payload(LockstepDone(tick, n_mavlink, 1).pack()))
+    for cb in session.callbacks:
+        cb(sample)
+
+
+def _wait_in_thread(lockstep: Lockstep, tick: int, link: FakeLink) -> tuple[threading.Thread, list]:
+    result: list = []
+    th = threading.Thread(target=lambda: result.append(lockstep.wait(tick, link)), daemon=True)
+    th.start()
+    return th, result
+
+
+def test_wait_sleeps_until_the_done_and_its_messages_arrive():
+    session, link = FakeSession(), FakeLink()
+    lockstep = Lockstep(session, [Participant("companion", 1, 191)], timeout_s=BOUND_S)
+    try:
+        th, result = _wait_in_thread(lockstep, 0, link)
+        link.send(Msg(5))
+        _done(session, "companion", 0, 1)
+        th.join(BOUND_S)
+        assert not th.is_alive()
+        assert result == [[Msg(5)]]
+        # woken by the datagram and by the done, never a timed poll of the link
+        assert link.poll_timeouts and all(t == 0.0 for t in link.poll_timeouts)
+        assert len(link.poll_timeouts) <= 2
+    finally:
+        lockstep.close()
+        link.close()
+
+
+def test_a_done_ahead_of_its_messages_waits_for_them():
+    session, link = FakeSession(), FakeLink()
+    lockstep = Lockstep(session, [Participant("companion", 1, 191)], timeout_s=BOUND_S)
+    try:
+        _done(session, "companion", 3, 2)  # announced two messages, none here yet
+        th, result = _wait_in_thread(lockstep, 3, link)
+        link.send(Msg(8))
+        link.send(Msg(7))
+        th.join(BOUND_S)
+        assert not th.is_alive()
+        assert result == [[Msg(7), Msg(8)]]  # in sequence order
+        assert all(t == 0.0 for t in link.poll_timeouts)
+    finally:
+        lockstep.close()
+        link.close()
+
+
+def test_a_done_after_close_is_ignored():
+    session = FakeSession()
+    lockstep = Lockstep(session, [Participant("companion", 1, 191)], timeout_s=BOUND_S)
+    lockstep.close()
+    lockstep.close()  # twice is fine
+    _done(session, "companion", 0, 0)  # zenoh's thread may still deliver one: no write to a closed pipe
