@@ -75,6 +75,10 @@ def keys(namespace: str = DEFAULT_NAMESPACE) -> Keys:
     return Keys(namespace)
 
 
+#: how a connecting side retries an endpoint that does not answer yet (zenoh's ``connect/retry``)
+_CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 200, "period_increase_factor": 1.5}
+
+
 def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = None) -> Any:
     """A zenoh peer config bound to explicit endpoints with multicast and gossip scouting off.
 
@@ -90,6 +94,10 @@ def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = No
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("scouting/gossip/enabled", "false")
+    if connect:
+        # retry an endpoint that is not listening yet every 50-200 ms (zenoh's default backs off to
+        # 1-4 s: a side started before its peer connected up to 4 s after the peer was up)
+        cfg.insert_json5("connect/retry", json.dumps(_CONNECT_RETRY))
     return cfg
 
 

@@ -177,3 +177,15 @@ def test_unknown_enum_values_are_named():
     bad_visibility = GOLDEN_GROUND_TRUTH_BYTES[:53] + bytes([7]) + GOLDEN_GROUND_TRUTH_BYTES[54:]
     with pytest.raises(WireError, match="GroundTruth: unknown visibility 7"):
         GroundTruth.unpack(bad_visibility)
+
+
+def test_a_connecting_side_retries_quickly():
+    """A side started before its peer listens retries every 50-200 ms (zenoh's default backs off to
+    seconds, which held every mission's start-up for 1-4 s)."""
+    import json
+
+    from companion.wire import zenoh_config
+
+    retry = json.loads(zenoh_config(connect=["tcp/127.0.0.1:7447"]).get_json("connect/retry"))
+    assert retry["period_init_ms"] <= 50 and retry["period_max_ms"] <= 200
+    assert json.loads(zenoh_config(listen=["tcp/127.0.0.1:7447"]).get_json("connect/retry")) is None
