@@ -81,6 +81,8 @@ def _gain_lut(gains: tuple[float, float, float]) -> np.ndarray:
 
 
 _RAMP3 = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)  # 1x256x3: every value
+#: the sun shadows' darkening, ``cv2.multiply(roi, (SHADOW_FACTOR,) * 3)`` as a table
+_SHADOW_LUT = _gain_lut((SHADOW_FACTOR, SHADOW_FACTOR, SHADOW_FACTOR))
 
 
 class Renderer:
@@ -292,7 +294,7 @@ class Renderer:
         mask = np.zeros(roi.shape[:2], np.uint8)
         for hull in hulls:
             cv2.fillConvexPoly(mask, _fixed(hull - (x0, y0)), 255, cv2.LINE_8, _SHIFT)
-        dark = cv2.multiply(roi, (SHADOW_FACTOR, SHADOW_FACTOR, SHADOW_FACTOR, 0.0))
+        dark = cv2.LUT(roi, _SHADOW_LUT)
         cv2.copyTo(dark, mask, roi)
 
     def body_faces(
