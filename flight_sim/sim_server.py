@@ -75,8 +75,6 @@ class SimServer:
 
             world = World(scenario, seed)
         self.world = world if config.camera else None
-        if self.world is not None and hasattr(self.world, "renderer"):
-            _ = self.world.renderer  # build textures now, not inside the first tick
         fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
         if fps != int(fps):
             raise ValueError(f"camera fps {fps} is not an integer: the frame grid must fall on physics steps")
@@ -128,6 +126,15 @@ class SimServer:
             try:
                 self._open_zenoh()
             except RuntimeError:
+                self.close()
+                raise
+        if self.world is not None and hasattr(self.world, "renderer"):
+            # build the textures now, not inside the first tick, and once zenoh listens: a mission
+            # starts the companion when it sees our lockstep, so the companion's start-up overlaps
+            # this (nothing is published before run(), which waits for the participants)
+            try:
+                _ = self.world.renderer
+            except BaseException:
                 self.close()
                 raise
 

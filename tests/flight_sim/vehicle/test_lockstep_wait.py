@@ -159,3 +159,42 @@ def test_a_done_after_close_is_ignored():
     lockstep.close()
     lockstep.close()  # twice is fine
     _done(session, "companion", 0, 0)  # zenoh's thread may still deliver one: no write to a closed pipe
+
+
+class _WorldThatProbes:
+    """Stands in for the World: when the server builds its textures, it looks whether the server's
+    zenoh endpoint already accepts connections."""
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.listening_when_built: bool | None = None
+
+    @property
+    def renderer(self):
+        try:
+            socket.create_connection(("127.0.0.1", self.port), timeout=BOUND_S).close()
+            self.listening_when_built = True
+        except OSError:
+            self.listening_when_built = False
+        return None
+
+
+def test_the_server_listens_before_it_builds_its_textures():
+    """A mission starts the companion once the simulator's lockstep is on zenoh: the texture build
+    comes after, so the companion's start-up overlaps it."""
+    from flight_sim.serve import ServeConfig, SimServer
+
+    port = 27451
+    world = _WorldThatProbes(port)
+    srv = SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            mode="lockstep",
+            mavlink=("udpout:127.0.0.1:27450",),
+            zenoh_listen=(f"tcp/127.0.0.1:{port}",),
+            participants=("companion",),
+        ),
+        world=world,
+    )
+    srv.close()
+    assert world.listening_when_built is True
