@@ -12,7 +12,8 @@ flight.
 Prints a table per scenario: FPS from the median wall time of a frame (image and ground truth),
 FPS_p10 from the fastest tenth of the frames (closer to an uncontended core on a shared machine),
 FPS_cpu from the median process CPU time per frame (all OpenCV threads; with ``--threads 1`` it is
-what one idle core would give). The ``*_ms`` columns are wall-clock medians of the stages of the same
+what one idle core would give), cpu_best_ms with ``--passes P > 1`` the mean over frames of each
+frame's fastest of P renders' CPU time (what a loaded machine lets through least distorted). The ``*_ms`` columns are wall-clock medians of the stages of the same
 calls (``World.render``'s ``lap`` hook: scene = the bodies placed, then the renderer's passes, then
 the ground truth); ``build_s`` is the ground-texture build, which serve does before its first tick.
 
@@ -41,7 +42,7 @@ def _median_ms(samples: list[float]) -> float:
     return statistics.median(samples) * 1e3
 
 
-def bench(scenario_id: str, frames: int) -> dict[str, float]:
+def bench(scenario_id: str, frames: int, passes: int = 1) -> dict[str, float]:
     sc = get_scenario(scenario_id)
     world = World(sc)
     t0 = time.perf_counter()
@@ -56,7 +57,8 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
     def lap(name: str) -> None:
         laps.append((name, time.perf_counter()))
 
-    for i in range(frames):
+    best_cpu = [float("inf")] * frames
+    for i in [i for _ in range(passes) for i in range(frames)]:
         step = tb.frame_step(i)
         start_step = step - blur_steps
         pose = chase.pose(tb.t_ns(step) / 1e9)
@@ -67,6 +69,7 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
         b, cb = time.perf_counter(), time.process_time()
         samples["full"].append(b - a)
         samples["cpu"].append(cb - ca)
+        best_cpu[i] = min(best_cpu[i], cb - ca)
         prev = a
         for name, t in laps:
             samples[name].append(t - prev)
@@ -77,6 +80,7 @@ def bench(scenario_id: str, frames: int) -> dict[str, float]:
     out["fps_p10"] = 1.0 / float(sorted(samples["full"])[len(samples["full"]) // 10])
     # CPU time of the process per frame (all OpenCV threads): what a core spends, whatever else runs
     out["fps_cpu"] = 1e3 / out["cpu"]
+    out["cpu_best"] = statistics.fmean(best_cpu) * 1e3
     out["build_s"] = build_s
     out["width_px"], out["height_px"] = sc.camera.width_px, sc.camera.height_px
     return out
@@ -90,16 +94,19 @@ def main() -> None:
     )
     parser.add_argument("--all", action="store_true", help="every registered scenario")
     parser.add_argument("--threads", type=int, default=None, help="OpenCV threads (default: OpenCV's choice)")
+    parser.add_argument(
+        "--passes", type=int, default=1, help="render the frames this many times (cpu_best_ms)"
+    )
     args = parser.parse_args()
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
     ids = SCENARIOS.ids() if args.all else (args.scenario or [DEFAULT_SCENARIO])
     print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads; medians over {args.frames} frames")
-    cols = ("full", "cpu", *STAGES)
+    cols = ("full", "cpu", "cpu_best", *STAGES)
     head = f"{'scenario':28s} {'size':>8s} {'FPS':>6s} {'FPS_p10':>8s} {'FPS_cpu':>8s} "
     print(head + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}")
     for sid in ids:
-        r = bench(sid, args.frames)
+        r = bench(sid, args.frames, args.passes)
         size = f"{r['width_px']:.0f}x{r['height_px']:.0f}"
         line = f"{sid:28s} {size:>8s} {r['fps']:6.0f} {r['fps_p10']:8.0f} {r['fps_cpu']:8.0f} "
         print(line + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}")
