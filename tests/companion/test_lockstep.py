@@ -146,7 +146,10 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
                 n_mav = 3
             tick_pub.put(LockstepTick(i, t_ns, n_frames, n_mav).pack())
             with done_cv:
-                assert done_cv.wait_for(lambda i=i: len(dones) > i, timeout=10), f"no done for tick {i}"
+                # the first done waits for the companion's start-up (imports, weights): minutes on a
+                # loaded machine; later ones are one step each
+                bound_s = 120 if i == 0 else 10
+                assert done_cv.wait_for(lambda i=i: len(dones) > i, timeout=bound_s), f"no done for tick {i}"
             want = received_from_companion + dones[i].n_mavlink
             t_wait = time.monotonic() + 5
             while len(ap.received) < want and time.monotonic() < t_wait:
