@@ -69,6 +69,11 @@ _register_all(
             "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
             "project-trained slim SiamRPN++ (shipped weights; the default tracker)",
         ),
+        (
+            "siamrpn-tiny-lt-v1",
+            "pvtpp.trackers.siamrpn_lt:SiamRPNLongTermTracker",
+            "siamrpn-tiny-v1 with long-term re-detection (wide search when unsure) and distractor awareness",
+        ),
         ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
         ("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)"),
         ("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)"),

@@ -17,9 +17,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from pvtpp.trackers.base import Tracker, TrackerFeatures, check_bgr_frame
+from pvtpp.trackers.search import DistractorMemory, Peak, SearchConfig, distractor_weights, find_peaks
 from pvtpp.types import Box, TrackerOutput
 
-__all__ = ["SiamRPNTracker", "get_subwindow"]
+__all__ = ["SiamRPNTracker", "get_subwindow", "load_project_model"]
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +77,36 @@ def _check_frame(frame: np.ndarray, where: str) -> None:
         raise ValueError(f"{where}: frame of shape {frame.shape} is too small")
 
 
+def load_project_model(checkpoint: str | Path) -> Any:
+    """The SiamRPN network of a project checkpoint ``{'config': ..., 'state_dict': ...}``."""
+    from pvtpp.config import ConfigError, from_dict
+    from pvtpp.models.siamrpn import (
+        CheckpointError,
+        SiamRPN,
+        SiamRPNConfig,
+        load_checkpoint_file,
+        load_state_dict_strict,
+    )
+
+    obj = load_checkpoint_file(checkpoint)
+    if not isinstance(obj, dict) or not isinstance(obj.get("config"), dict):
+        raise CheckpointError(f"{checkpoint}: not a project SiamRPN checkpoint (no 'config' mapping)")
+    try:
+        cfg = from_dict(SiamRPNConfig, obj["config"], source=f"{checkpoint}[config]")
+    except ConfigError as exc:
+        raise CheckpointError(str(exc)) from exc
+    model = SiamRPN(cfg)
+    load_state_dict_strict(model, obj, where=str(checkpoint))
+    return model
+
+
+def _centre_crop(feature: Any, side: int) -> Any:
+    """The central ``side`` x ``side`` cells of a 1 x C x N x N feature map (N >= side)."""
+    n = int(feature.shape[-1])
+    o = (n - side) // 2
+    return feature[..., o : o + side, o : o + side]
+
+
 class SiamRPNTracker(Tracker):
     """pysot's SiamRPN tracker around a :class:`pvtpp.models.siamrpn.SiamRPN` network.
 
@@ -88,26 +119,40 @@ class SiamRPNTracker(Tracker):
     provides_features: ClassVar[bool] = True
     accepts_search_centre: ClassVar[bool] = True
 
-    def __init__(self, model: Any, num_threads: int | None = None) -> None:
+    def __init__(
+        self, model: Any, num_threads: int | None = None, search: SearchConfig | None = None
+    ) -> None:
         import torch
-
-        from pvtpp.models.siamrpn import tracking_anchors
 
         self.model = model.eval()
         self.config = model.config
-        t = self.config.track
+        self.search = search or SearchConfig()
         a = self.config.anchor
-        self.score_size = (t.instance_size - t.exemplar_size) // a.stride + 1 + t.base_size
         self.anchor_num = len(a.ratios) * len(a.scales)
-        hanning = np.hanning(self.score_size)
-        self.window = np.tile(np.outer(hanning, hanning).flatten(), self.anchor_num)
-        self.anchors = tracking_anchors(a, self.score_size)
+        self._geometry_cache: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        self.score_size, self.window, self.anchors = self._geometry(self.config.track.instance_size)
         self.num_threads = num_threads
         self._torch = torch
         self.center_pos: np.ndarray | None = None
         self.size: np.ndarray | None = None
         self.channel_average: np.ndarray | None = None
         self._features: TrackerFeatures | None = None
+        #: True while the next search is the wide, long-term one (``search.long_term``)
+        self.lost = False
+        self.distractors = DistractorMemory(max_unseen=self.search.distractor_frames)
+        self._search_side = 0  # side of the last normal search's feature map (what predictors read)
+
+    def _geometry(self, instance_size: int) -> tuple[int, np.ndarray, np.ndarray]:
+        """Score-map side, cosine window and anchors of a search region of ``instance_size`` pixels."""
+        from pvtpp.models.siamrpn import tracking_anchors
+
+        if instance_size not in self._geometry_cache:
+            t, a = self.config.track, self.config.anchor
+            size = (instance_size - t.exemplar_size) // a.stride + 1 + t.base_size
+            hanning = np.hanning(size)
+            window = np.tile(np.outer(hanning, hanning).flatten(), self.anchor_num)
+            self._geometry_cache[instance_size] = (size, window, tracking_anchors(a, size))
+        return self._geometry_cache[instance_size]
 
     # ----- construction ---------------------------------------------------------------------------
     @classmethod
@@ -126,25 +171,7 @@ class SiamRPNTracker(Tracker):
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path, **kw: Any) -> SiamRPNTracker:
         """A project checkpoint ``{'config': ..., 'state_dict': ...}`` (as ``pvtpp tracker train`` writes)."""
-        from pvtpp.config import ConfigError, from_dict
-        from pvtpp.models.siamrpn import (
-            CheckpointError,
-            SiamRPN,
-            SiamRPNConfig,
-            load_checkpoint_file,
-            load_state_dict_strict,
-        )
-
-        obj = load_checkpoint_file(checkpoint)
-        if not isinstance(obj, dict) or not isinstance(obj.get("config"), dict):
-            raise CheckpointError(f"{checkpoint}: not a project SiamRPN checkpoint (no 'config' mapping)")
-        try:
-            cfg = from_dict(SiamRPNConfig, obj["config"], source=f"{checkpoint}[config]")
-        except ConfigError as exc:
-            raise CheckpointError(str(exc)) from exc
-        model = SiamRPN(cfg)
-        load_state_dict_strict(model, obj, where=str(checkpoint))
-        return cls(model, **kw)
+        return cls(load_project_model(checkpoint), **kw)
 
     @classmethod
     def mobilev2(cls, checkpoint: str | Path | None = None, **kw: Any) -> SiamRPNTracker:
@@ -193,16 +220,29 @@ class SiamRPNTracker(Tracker):
         s_z = round(self._z_size())
         self.channel_average = np.mean(frame, axis=(0, 1))
         z_crop = get_subwindow(frame, self.center_pos, t.exemplar_size, s_z, self.channel_average)
+        self._features = TrackerFeatures(template=self._network_template(z_crop), search=None)
+        self.lost = False
+        self.distractors.clear()
+
+    # ----- the network (the one place it is called: a backend replaces these two methods) ----------
+    def _network_template(self, z_crop: np.ndarray) -> Any:
+        """Run the template branch on a 1 x 3 x 127 x 127 crop; returns the last neck level."""
         self._run(self.model.template, self._torch.from_numpy(z_crop))
-        self._features = TrackerFeatures(template=self.model.zf[-1], search=None)
+        return self.model.zf[-1]
+
+    def _network_track(self, x_crop: np.ndarray) -> tuple[Any, Any, Any]:
+        """Run the search branch on a 1 x 3 x S x S crop: ``(cls, loc, search feature)``, the RPN's
+        raw outputs (1 x 2A x N x N, 1 x 4A x N x N) and the last neck level of the search crop."""
+        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
+        return outputs["cls"], outputs["loc"], self.model.xf[-1]
 
     def _convert_score(self, cls: Any) -> np.ndarray:
         score = cls.permute(1, 2, 3, 0).contiguous().view(2, -1).permute(1, 0)
         return self._torch.softmax(score, dim=1)[:, 1].numpy()
 
-    def _convert_bbox(self, loc: Any) -> np.ndarray:
+    def _convert_bbox(self, loc: Any, anchors: np.ndarray | None = None) -> np.ndarray:
         delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).numpy().copy()
-        a = self.anchors
+        a = self.anchors if anchors is None else anchors
         delta[0, :] = delta[0, :] * a[:, 2] + a[:, 0]
         delta[1, :] = delta[1, :] * a[:, 3] + a[:, 1]
         delta[2, :] = np.exp(delta[2, :]) * a[:, 2]
@@ -220,14 +260,17 @@ class SiamRPNTracker(Tracker):
         if self.center_pos is None or self.size is None:
             raise RuntimeError(f"{type(self).__name__}.track called before init")
         _check_frame(frame, f"{type(self).__name__}.track")
-        t = self.config.track
+        t, lt = self.config.track, self.search
+        wide = lt.long_term and self.lost
+        instance_size = lt.lost_instance_size_px if wide else t.instance_size
+        score_size, window, anchors = self._geometry(instance_size)
         s_z = self._z_size()
         scale_z = t.exemplar_size / s_z
-        s_x = s_z * (t.instance_size / t.exemplar_size)
-        x_crop = get_subwindow(frame, self.center_pos, t.instance_size, round(s_x), self.channel_average)
-        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
-        score = self._convert_score(outputs["cls"])
-        pred_bbox = self._convert_bbox(outputs["loc"])
+        s_x = s_z * (instance_size / t.exemplar_size)
+        x_crop = get_subwindow(frame, self.center_pos, instance_size, round(s_x), self.channel_average)
+        cls, loc, search_feature = self._network_track(x_crop)
+        score = self._convert_score(cls)
+        pred_bbox = self._convert_bbox(loc, anchors)
 
         def change(r: np.ndarray) -> np.ndarray:
             return np.maximum(r, 1.0 / r)
@@ -243,11 +286,16 @@ class SiamRPNTracker(Tracker):
             r_c = change((self.size[0] / self.size[1]) / (pred_bbox[2, :] / pred_bbox[3, :]))
             penalty = np.exp(-(r_c * s_c - 1) * t.penalty_k)
         pscore = penalty * score
-        pscore = pscore * (1 - t.window_influence) + self.window * t.window_influence
+        influence = lt.lost_window_influence if wide else t.window_influence
+        pscore = pscore * (1 - influence) + window * influence
         pscore = np.where(np.isfinite(pscore), pscore, -np.inf)
+        peaks: list[Peak] = []
+        if lt.distractor_aware:
+            pscore, peaks = self._weigh_distractors(pscore, penalty * score, pred_bbox, scale_z, score_size)
         best_idx = int(np.argmax(pscore))
         bbox = pred_bbox[:, best_idx] / scale_z
         lr = penalty[best_idx] * score[best_idx] * t.lr
+        best_score = float(score[best_idx])
         cx = bbox[0] + self.center_pos[0]
         cy = bbox[1] + self.center_pos[1]
         width = self.size[0] * (1 - lr) + bbox[2] * lr
@@ -261,10 +309,77 @@ class SiamRPNTracker(Tracker):
         cy = max(0.0, min(float(cy), im_h))
         width = max(10.0, min(float(width), im_w))
         height = max(10.0, min(float(height), im_h))
-        self.center_pos = np.array([cx, cy])
-        self.size = np.array([width, height])
-        self._features = TrackerFeatures(template=self.model.zf[-1], search=self.model.xf[-1])
-        return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), float(score[best_idx]))
+        confident = best_score >= lt.confidence_low
+        if not lt.long_term or confident:  # pysot's long-term tracker keeps its state when unsure
+            if lt.distractor_aware and confident:
+                self._remember_distractors(peaks, best_idx, (cx, cy), scale_z)
+            self.center_pos = np.array([cx, cy])
+            self.size = np.array([width, height])
+        if lt.long_term:
+            if not confident:
+                self.lost = True
+            elif best_score > lt.confidence_high:
+                self.lost = False
+        if wide:  # the centre of a wide search's features covers the normal search region
+            search_feature = _centre_crop(search_feature, self._search_side)
+        else:
+            self._search_side = int(search_feature.shape[-1])
+        assert self._features is not None
+        self._features = TrackerFeatures(template=self._features.template, search=search_feature)
+        return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score)
+
+    # ----- distractors (pvtpp.trackers.search) ---------------------------------------------------------
+    def _peak_radius_cells(self, scale_z: float) -> float:
+        assert self.size is not None
+        return max(
+            2.0, 0.5 * float(np.sqrt(self.size[0] * self.size[1])) * scale_z / self.config.anchor.stride
+        )
+
+    def _gate_px(self) -> float:
+        assert self.size is not None
+        return self.search.distractor_gate * float(np.hypot(self.size[0], self.size[1]))
+
+    def _weigh_distractors(
+        self, pscore: np.ndarray, raw: np.ndarray, pred_bbox: np.ndarray, scale_z: float, score_size: int
+    ) -> tuple[np.ndarray, list[Peak]]:
+        """``pscore`` with the cells of peaks that sit on a remembered distractor scaled down, and
+        this frame's peaks (of the penalised appearance score ``raw``)."""
+        assert self.center_pos is not None
+        lt = self.search
+        centres = pred_bbox[:2, :] / scale_z + self.center_pos[:, None]
+        raw = np.where(np.isfinite(raw), raw, -np.inf)
+        radius = self._peak_radius_cells(scale_z)
+        peaks = find_peaks(
+            raw, centres, self.anchor_num, score_size, radius, lt.distractor_ratio, lt.max_peaks
+        )
+        predicted = self.distractors.predictions()
+        if not predicted or len(peaks) < 2:
+            return pscore, peaks
+        prior = (float(self.center_pos[0]), float(self.center_pos[1]))
+        weights = distractor_weights(peaks, prior, predicted, self._gate_px(), lt.distractor_penalty)
+        if np.all(weights == 1.0):
+            return pscore, peaks
+        cells = np.ones((score_size, score_size))
+        rows, cols = np.mgrid[0:score_size, 0:score_size]
+        for p, w in zip(peaks, weights):
+            if w != 1.0:
+                r, c = divmod(p.index % (score_size * score_size), score_size)
+                cells[(rows - r) ** 2 + (cols - c) ** 2 < radius**2] = w
+        return pscore * np.tile(cells.flatten(), self.anchor_num), peaks
+
+    def _remember_distractors(
+        self, peaks: list[Peak], best_idx: int, chosen_px: tuple[float, float], scale_z: float
+    ) -> None:
+        """The peaks away from the chosen box become (or update) the remembered distractors."""
+        assert self.size is not None
+        keep = float(np.hypot(self.size[0], self.size[1])) * 0.5
+        others = [
+            (p.x_px, p.y_px)
+            for p in peaks
+            if p.index != best_idx and np.hypot(p.x_px - chosen_px[0], p.y_px - chosen_px[1]) > keep
+        ]
+        self.distractors.gate_px = self._gate_px()
+        self.distractors.update(others)
 
     def features(self) -> TrackerFeatures | None:
         return self._features

@@ -1,0 +1,45 @@
+"""``siamrpn-tiny-lt-v1``: the default tiny SiamRPN++ with long-term re-detection and distractor awareness.
+
+The same network and shipped weights as ``siamrpn-tiny-v1``; what differs is where it searches and
+which peak it takes (:mod:`pvtpp.trackers.search`): after an unsure frame it searches a wide region
+(pysot's ``SiamRPNLTTracker``), and a peak on a remembered look-alike's predicted position loses
+to the target's. Its settings are a :class:`~pvtpp.trackers.search.SearchConfig` (a mission's
+``tracker: {config: ...}``, the companion's ``tracking.tracker_config``, ``--tracker-config``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import ClassVar
+
+from pvtpp.trackers.search import SearchConfig
+from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker, load_project_model
+
+__all__ = ["LONG_TERM", "SiamRPNLongTermTracker"]
+
+#: the registered settings: both behaviours on, pysot's wide search, thresholds for the tiny
+#: network's scores (about 0.95-1.0 on a tracked car, below 0.01 once it lost it)
+LONG_TERM = SearchConfig(long_term=True, distractor_aware=True)
+
+
+class SiamRPNLongTermTracker(SiamRPNTracker):
+    """The tiny tracker with a :class:`SearchConfig` (default :data:`LONG_TERM`)."""
+
+    name: ClassVar[str] = "siamrpn-tiny-lt"
+    config_class: ClassVar[type] = SearchConfig
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        config: SearchConfig | None = None,
+        num_threads: int | None = 1,
+    ) -> None:
+        super().__init__(
+            load_project_model(checkpoint or DEFAULT_TINY_WEIGHTS),
+            num_threads=num_threads,
+            search=config or LONG_TERM,
+        )
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | Path, **kw: object) -> SiamRPNLongTermTracker:
+        return cls(checkpoint, **kw)  # type: ignore[arg-type]
