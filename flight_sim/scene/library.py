@@ -1,7 +1,8 @@
 """The scenario library (registered in :mod:`flight_sim.scene.scenarios`).
 
 Every scenario starts the vehicle ``BEHIND_M`` behind the target's start (along its initial heading) at
-``ALTITUDE_M``, yawed along the target's heading, with the gimbal pitched to look at the target.
+``ALTITUDE_M`` (a person: ``PERSON_BEHIND_M`` at ``PERSON_ALTITUDE_M``), yawed along the target's
+heading, with the gimbal pitched to look at the target.
 """
 
 from __future__ import annotations
@@ -24,10 +25,23 @@ from flight_sim.scene.targets import TargetPath, TargetSpec
 ALTITUDE_M = 25.0
 BEHIND_M = 20.0
 RED = (40, 40, 200)
+#: a person is filmed closer and with a longer lens than a car: from 20 m behind at 25 m through the
+#: 80 deg lens a walker is a 7 x 17 px box, too small for the default tracker to hold; 10 m behind at
+#: 10 m through a 60 deg lens it is about 24 x 63 px, about as large as the car is from 20 m / 25 m
+PERSON_BEHIND_M = 10.0
+PERSON_ALTITUDE_M = 10.0
+PERSON_HFOV_DEG = 60.0
 
 
 def _follow(
-    id: str, description: str, target: TargetSpec, seed: int, duration_s: float = 60.0, **kw
+    id: str,
+    description: str,
+    target: TargetSpec,
+    seed: int,
+    duration_s: float = 60.0,
+    behind_m: float = BEHIND_M,
+    altitude_m: float = ALTITUDE_M,
+    **kw,
 ) -> Scenario:
     path = target.path
     if path.type == "waypoints":
@@ -37,14 +51,14 @@ def _follow(
     else:
         p0 = np.asarray(path.start_ne_m, dtype=float)
         heading = math.radians(path.heading_deg)
-    start = p0 - BEHIND_M * np.array([math.cos(heading), math.sin(heading)])
-    pitch = -math.degrees(math.atan2(ALTITUDE_M, BEHIND_M))
+    start = p0 - behind_m * np.array([math.cos(heading), math.sin(heading)])
+    pitch = -math.degrees(math.atan2(altitude_m, behind_m))
     return Scenario(
         id=id,
         description=description,
         seed=seed,
         duration_s=duration_s,
-        vehicle_start_ned_m=(float(start[0]), float(start[1]), -ALTITUDE_M),
+        vehicle_start_ned_m=(float(start[0]), float(start[1]), -altitude_m),
         vehicle_start_yaw_deg=math.degrees(heading),
         gimbal_start_pitch_deg=round(pitch, 3),
         target=target,
@@ -128,6 +142,20 @@ FOLLOW_PERSON = _follow(
     ),
     seed=5,
     duration_s=90.0,
+)
+
+
+# follow-person-v0 as a person is filmed (see PERSON_BEHIND_M): closer, lower, a longer lens
+FOLLOW_PERSON_V1 = _follow(
+    "follow-person-v1",
+    "a person walking at 1.4 m/s along footpaths with right-angle corners, filmed from 10 m behind at "
+    "10 m through a 60 deg lens (a 24 x 63 px box)",
+    FOLLOW_PERSON.target,
+    seed=5,
+    duration_s=90.0,
+    behind_m=PERSON_BEHIND_M,
+    altitude_m=PERSON_ALTITUDE_M,
+    camera=CameraSpec(hfov_deg=PERSON_HFOV_DEG),
 )
 
 

@@ -258,6 +258,11 @@ SCENARIOS.register(
     "follow-person-v0", f"{_LIB}:FOLLOW_PERSON", "a person walking along footpaths with corners"
 )
 SCENARIOS.register(
+    "follow-person-v1",
+    f"{_LIB}:FOLLOW_PERSON_V1",
+    "the walker of follow-person-v0 filmed from 10 m behind at 10 m through a 60 deg lens",
+)
+SCENARIOS.register(
     "follow-car-occlusion-v0",
     f"{_LIB}:FOLLOW_CAR_OCCLUSION",
     "a car under roadside trees and past buildings: partial and full occlusion",

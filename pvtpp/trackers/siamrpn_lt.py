@@ -9,24 +9,30 @@ to the target's. Its settings are a :class:`~pvtpp.trackers.search.SearchConfig`
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
 from pvtpp.trackers.search import SearchConfig
 from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker, load_project_model
 
-__all__ = ["LONG_TERM", "SiamRPNLongTermTracker"]
+__all__ = ["LongTermConfig", "SiamRPNLongTermTracker"]
 
-#: the registered settings: both behaviours on, pysot's wide search, thresholds for the tiny
-#: network's scores (about 0.95-1.0 on a tracked car, below 0.01 once it lost it)
-LONG_TERM = SearchConfig(long_term=True, distractor_aware=True)
+
+@dataclass(frozen=True)
+class LongTermConfig(SearchConfig):
+    """:class:`SearchConfig` with both behaviours on by default: pysot's wide search, thresholds for
+    the tiny network's scores (about 0.95-1.0 on a tracked car, below 0.01 once it lost it)."""
+
+    long_term: bool = True
+    distractor_aware: bool = True
 
 
 class SiamRPNLongTermTracker(SiamRPNTracker):
-    """The tiny tracker with a :class:`SearchConfig` (default :data:`LONG_TERM`)."""
+    """The tiny tracker with a :class:`LongTermConfig`."""
 
     name: ClassVar[str] = "siamrpn-tiny-lt"
-    config_class: ClassVar[type] = SearchConfig
+    config_class: ClassVar[type] = LongTermConfig
 
     def __init__(
         self,
@@ -37,7 +43,7 @@ class SiamRPNLongTermTracker(SiamRPNTracker):
         super().__init__(
             load_project_model(checkpoint or DEFAULT_TINY_WEIGHTS),
             num_threads=num_threads,
-            search=config or LONG_TERM,
+            search=config or LongTermConfig(),
         )
 
     @classmethod

@@ -23,6 +23,9 @@ REQUIRED = {
     "follow-car-occlusion-v0",
 }
 
+#: scenarios that start closer than the library's 20 m behind / 25 m up: (altitude, behind)
+CLOSE_START = {"follow-person-v1": (10.0, 10.0)}
+
 
 def test_library_has_the_required_scenarios():
     assert set(SCENARIOS.ids()) >= REQUIRED
@@ -66,12 +69,13 @@ def test_scenario_conformance(sid):
     sc = get_scenario(sid)
     assert sc.id == sid and sc.description
     assert sc == Scenario.from_dict(sc.to_dict())  # round-trips through the config loader
-    # vehicle ~25 m up, ~20 m behind the target, gimbal looking at it
+    # vehicle ~25 m up, ~20 m behind the target (a filmed person: 10 m, 10 m), gimbal looking at it
+    altitude_m, behind_m = CLOSE_START.get(sid, (25.0, 20.0))
     world = World(sc)
     t0 = world.target_state(0.0)
     v = np.array(sc.vehicle_start_ned_m)
-    assert v[2] == pytest.approx(-25.0, abs=5.0)
-    assert math.hypot(t0.north_m - v[0], t0.east_m - v[1]) == pytest.approx(20.0, abs=5.0)
+    assert v[2] == pytest.approx(-altitude_m, abs=altitude_m / 5)
+    assert math.hypot(t0.north_m - v[0], t0.east_m - v[1]) == pytest.approx(behind_m, abs=behind_m / 4)
     pose = start_pose(sc)
     img, gt = world.render(pose, 0.0, 0)
     assert isinstance(gt, GroundTruth)

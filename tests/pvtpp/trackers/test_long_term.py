@@ -1,0 +1,106 @@
+"""Re-detection and distractor awareness of the SiamRPN tracker (pvtpp.trackers.search)."""
+
+import numpy as np
+import pytest
+import torch
+
+import pvtpp
+from pvtpp.data.aerial import AerialConfig, generate_sequence
+from pvtpp.models.siamrpn import PRESETS, SiamRPN
+from pvtpp.trackers.search import DistractorMemory, SearchConfig
+from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker
+from pvtpp.types import Box
+
+
+@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
+def test_the_long_term_tracker_re_acquires_a_target_that_jumped_out_of_the_search_region():
+    """The camera jerks 170 px: around its last box neither tracker sees the target; the long-term
+    one then searches wide and finds it again, the plain one never does."""
+    seq = generate_sequence(3, AerialConfig(n_frames=8))
+    shift = 170
+    ious: dict[str, list[float]] = {}
+    for name in ("siamrpn-tiny-v1", "siamrpn-tiny-lt-v1"):
+        tracker = pvtpp.load_tracker(name)
+        tracker.init(seq.frames[0], seq.boxes[0])
+        for f in seq.frames[1:5]:
+            tracker.track(f)
+        ious[name] = []
+        for f, g in zip(seq.frames[5:], seq.boxes[5:]):
+            out = tracker.track(np.roll(f, shift, axis=1))
+            ious[name].append(out.box.iou(Box(g.x_px + shift, g.y_px, g.w_px, g.h_px)))
+            assert tuple(tracker.features().search.shape) == (1, 256, 31, 31)  # wide or not
+    plain, lt = np.array(ious["siamrpn-tiny-v1"]), np.array(ious["siamrpn-tiny-lt-v1"])
+    assert (plain < 0.1).all(), plain.round(2)
+    assert lt[0] < 0.1 and (lt[1:] > 0.5).all(), lt.round(2)  # lost on the jump, re-acquired next frame
+    assert not tracker.lost
+
+
+class _Scripted(SiamRPNTracker):
+    """The tracker's own procedure on score maps written by the test (no network)."""
+
+    def __init__(self, search: SearchConfig) -> None:
+        torch.manual_seed(0)
+        super().__init__(SiamRPN(PRESETS["siamrpn_tiny"]), search=search)
+        self.peaks: list[tuple[int, int, float]] = []  # (row, column, score) of this frame
+
+    def _network_template(self, z_crop):
+        return torch.zeros(1, 256, 7, 7)
+
+    def _network_track(self, x_crop):
+        a, s = self.anchor_num, self.score_size
+        cls = torch.full((1, 2 * a, s, s), -8.0)
+        cls[:, :a] = 0.0  # background logits
+        for r, c, p in self.peaks:
+            cls[0, a:, r, c] = float(np.log(p / (1 - p)))
+        return cls, torch.zeros(1, 4 * a, s, s), torch.zeros(1, 256, 31, 31)
+
+
+def test_a_look_alike_that_comes_alongside_does_not_take_the_track():
+    """A look-alike closes in on the target (a separate, weaker peak each frame), then outscores it
+    for one frame (the target half hidden): the plain tracker jumps to it, the distractor-aware
+    one keeps the target, because the strong peak is where the remembered look-alike was heading."""
+    frame = np.zeros((480, 640, 3), np.uint8)
+    chosen = {}
+    for aware in (False, True):
+        tr = _Scripted(SearchConfig(distractor_aware=aware))
+        tr.init(frame, Box(300.0, 220.0, 40.0, 40.0))
+        centre = tr.score_size // 2
+        for offset in (9, 8, 7, 6):
+            tr.peaks = [(centre, centre, 0.99), (centre, centre + offset, 0.6)]
+            assert tr.track(frame).box.cx_px == pytest.approx(319.5, abs=0.5)
+        tr.peaks = [(centre, centre, 0.5), (centre, centre + 5, 0.999)]
+        chosen[aware] = tr.track(frame)
+        assert len(tr.distractors.items) == (1 if aware else 0)
+    assert chosen[False].box.cx_px > 340 and chosen[False].score > 0.99  # took the look-alike
+    assert chosen[True].box.cx_px == pytest.approx(319.5, abs=0.5)
+    assert chosen[True].score == pytest.approx(0.5)  # the half-hidden target
+
+
+def test_the_distractor_memory_follows_a_look_alike_and_forgets_it():
+    mem = DistractorMemory(gate_px=20.0, max_unseen=2)
+    for x in (100.0, 95.0, 90.0):
+        mem.update([(x, 50.0)])
+    assert len(mem.items) == 1 and mem.predictions()[0][0] < 90.0  # heading left
+    mem.update([(300.0, 50.0)])  # far from the prediction: a second look-alike
+    assert len(mem.items) == 2
+    for _ in range(3):
+        mem.update([])
+    assert mem.items == []
+
+
+def test_search_config_is_checked():
+    with pytest.raises(ValueError, match="confidence_high"):
+        SearchConfig(confidence_low=0.9, confidence_high=0.5)
+    with pytest.raises(ValueError, match="lost_instance_size_px"):
+        SearchConfig(lost_instance_size_px=100)
+    with pytest.raises(ValueError, match="max_peaks"):
+        SearchConfig(max_peaks=0)
+
+
+def test_the_long_term_id_has_both_behaviours_on_by_default():
+    """A mission or companion that names the id without settings builds its config_class()."""
+    from pvtpp.registries import TRACKERS
+
+    cfg = TRACKERS.load("siamrpn-tiny-lt").config_class()
+    assert cfg.long_term and cfg.distractor_aware
+    assert not pvtpp.load_tracker("default").search.long_term
