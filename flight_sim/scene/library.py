@@ -25,12 +25,14 @@ from flight_sim.scene.targets import TargetPath, TargetSpec
 ALTITUDE_M = 25.0
 BEHIND_M = 20.0
 RED = (40, 40, 200)
-#: a person is filmed closer and with a longer lens than a car: from 20 m behind at 25 m through the
-#: 80 deg lens a walker is a 7 x 17 px box, too small for the default tracker to hold; 10 m behind at
-#: 10 m through a 60 deg lens it is about 24 x 63 px, about as large as the car is from 20 m / 25 m
-PERSON_BEHIND_M = 10.0
-PERSON_ALTITUDE_M = 10.0
-PERSON_HFOV_DEG = 60.0
+#: a person is filmed closer, steeper and with a longer lens than a car: from 20 m behind at 25 m
+#: through the 80 deg lens a walker is a 7 x 17 px box; 8 m behind at 15 m (62 deg down) through a
+#: 50 deg lens about 25 x 49 px, about as large as the car from 20 m / 25 m. The steep view matters
+#: as much as the size: seen from 10 m / 10 m (24 x 63 px, mostly legs and torso) the default tracker
+#: drifts off the walker within 0.2 s, from 8 m / 15 m it holds it at IoU 0.7-0.97
+PERSON_BEHIND_M = 8.0
+PERSON_ALTITUDE_M = 15.0
+PERSON_HFOV_DEG = 50.0
 
 
 def _follow(
@@ -145,11 +147,11 @@ FOLLOW_PERSON = _follow(
 )
 
 
-# follow-person-v0 as a person is filmed (see PERSON_BEHIND_M): closer, lower, a longer lens
+# follow-person-v0 as a person is filmed (see PERSON_BEHIND_M): closer, steeper, a longer lens
 FOLLOW_PERSON_V1 = _follow(
     "follow-person-v1",
-    "a person walking at 1.4 m/s along footpaths with right-angle corners, filmed from 10 m behind at "
-    "10 m through a 60 deg lens (a 24 x 63 px box)",
+    "a person walking at 1.4 m/s along footpaths with right-angle corners, filmed from 8 m behind at "
+    "15 m through a 50 deg lens (a 25 x 49 px box)",
     FOLLOW_PERSON.target,
     seed=5,
     duration_s=90.0,

@@ -260,7 +260,7 @@ SCENARIOS.register(
 SCENARIOS.register(
     "follow-person-v1",
     f"{_LIB}:FOLLOW_PERSON_V1",
-    "the walker of follow-person-v0 filmed from 10 m behind at 10 m through a 60 deg lens",
+    "the walker of follow-person-v0 filmed from 8 m behind at 15 m through a 50 deg lens",
 )
 SCENARIOS.register(
     "follow-car-occlusion-v0",

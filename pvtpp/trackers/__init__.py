@@ -1,7 +1,8 @@
 """Visual trackers: the contract is in :mod:`pvtpp.trackers.base`; build one with :func:`load_tracker`.
 
 Registered ids (``pvtpp list trackers``): ``siamrpn-mobilev2-v1``, ``siamrpn-r50-v1`` (pysot
-checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``opencv-mil-v1``
+checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``siamrpn-tiny-lt-v1``
+(the same network with long-term re-detection and distractor awareness), ``opencv-mil-v1``
 and, with the contrib wheel, ``opencv-kcf-v1``, ``opencv-csrt-v1``, ``opencv-mosse-v1``.
 """
 

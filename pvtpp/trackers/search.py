@@ -15,6 +15,12 @@
   further from the search centre (the motion prior: the last box or the caller's forecast) than
   that distractor's prediction, is down-weighted by ``distractor_penalty``.
 
+* **Relative score** (``relative_score``): scores are reported as a fraction of the target's own
+  score on its init frame (capped at 1). The tiny network scores a car 0.95-1.0 but a person
+  0.03-0.06 while it localises both (IoU 0.7-0.97); divided by its init-frame score, a person it
+  holds reads about 0.5-1.0 and one it lost about 0.05, so the companion's ``min_score`` and
+  the long-term thresholds mean the same for every kind of target.
+
 Everything here is numpy on the score map; the network call stays in the tracker.
 """
 
@@ -50,6 +56,8 @@ class SearchConfig:
     distractor_frames: int = 15
     #: at most this many peaks are compared each frame
     max_peaks: int = 5
+    #: report scores relative to the target's score on its init frame
+    relative_score: bool = False
 
     def __post_init__(self) -> None:
         where = "siamrpn search"

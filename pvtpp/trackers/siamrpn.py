@@ -24,6 +24,9 @@ __all__ = ["SiamRPNTracker", "get_subwindow", "load_project_model"]
 
 log = logging.getLogger(__name__)
 
+#: the smallest init-frame score ``SearchConfig.relative_score`` divides by
+MIN_SCORE_REFERENCE = 1e-3
+
 #: file the trained default tracker loads when no checkpoint is given
 DEFAULT_TINY_WEIGHTS = Path(__file__).resolve().parent / "weights" / "siamrpn_tiny.pt"
 
@@ -141,6 +144,7 @@ class SiamRPNTracker(Tracker):
         self.lost = False
         self.distractors = DistractorMemory(max_unseen=self.search.distractor_frames)
         self._search_side = 0  # side of the last normal search's feature map (what predictors read)
+        self.score_reference = 1.0  # scores are reported divided by this (SearchConfig.relative_score)
 
     def _geometry(self, instance_size: int) -> tuple[int, np.ndarray, np.ndarray]:
         """Score-map side, cosine window and anchors of a search region of ``instance_size`` pixels."""
@@ -223,6 +227,14 @@ class SiamRPNTracker(Tracker):
         self._features = TrackerFeatures(template=self._network_template(z_crop), search=None)
         self.lost = False
         self.distractors.clear()
+        self.score_reference = 1.0
+        if self.search.relative_score:  # the target's own score on its init frame: 1.0 from now on
+            centre, size, features = self.center_pos, self.size, self._features
+            reference = self.track(frame).score
+            self.center_pos, self.size, self._features = centre, size, features
+            self.lost = False
+            self.distractors.clear()
+            self.score_reference = max(reference, MIN_SCORE_REFERENCE)
 
     # ----- the network (the one place it is called: a backend replaces these two methods) ----------
     def _network_template(self, z_crop: np.ndarray) -> Any:
@@ -295,7 +307,7 @@ class SiamRPNTracker(Tracker):
         best_idx = int(np.argmax(pscore))
         bbox = pred_bbox[:, best_idx] / scale_z
         lr = penalty[best_idx] * score[best_idx] * t.lr
-        best_score = float(score[best_idx])
+        best_score = min(1.0, float(score[best_idx]) / self.score_reference)
         cx = bbox[0] + self.center_pos[0]
         cy = bbox[1] + self.center_pos[1]
         width = self.size[0] * (1 - lr) + bbox[2] * lr

@@ -24,7 +24,7 @@ REQUIRED = {
 }
 
 #: scenarios that start closer than the library's 20 m behind / 25 m up: (altitude, behind)
-CLOSE_START = {"follow-person-v1": (10.0, 10.0)}
+CLOSE_START = {"follow-person-v1": (15.0, 8.0)}
 
 
 def test_library_has_the_required_scenarios():
@@ -69,7 +69,7 @@ def test_scenario_conformance(sid):
     sc = get_scenario(sid)
     assert sc.id == sid and sc.description
     assert sc == Scenario.from_dict(sc.to_dict())  # round-trips through the config loader
-    # vehicle ~25 m up, ~20 m behind the target (a filmed person: 10 m, 10 m), gimbal looking at it
+    # vehicle ~25 m up, ~20 m behind the target (a filmed person: 8 m behind, 15 m up), gimbal looking at it
     altitude_m, behind_m = CLOSE_START.get(sid, (25.0, 20.0))
     world = World(sc)
     t0 = world.target_state(0.0)

@@ -104,3 +104,20 @@ def test_the_long_term_id_has_both_behaviours_on_by_default():
     cfg = TRACKERS.load("siamrpn-tiny-lt").config_class()
     assert cfg.long_term and cfg.distractor_aware
     assert not pvtpp.load_tracker("default").search.long_term
+
+
+def test_relative_scores_are_fractions_of_the_targets_own_init_frame_score():
+    """A target the network localises but scores low (a person: 0.02-0.06) reads about 1 while it is
+    held, and the plain score while the option is off."""
+    frame = np.zeros((480, 640, 3), np.uint8)
+    scores = {}
+    for relative in (False, True):
+        tr = _Scripted(SearchConfig(relative_score=relative))
+        centre = tr.score_size // 2
+        tr.peaks = [(centre, centre, 0.05)]  # what the init frame scores
+        tr.init(frame, Box(300.0, 220.0, 40.0, 40.0))
+        assert tr.center_pos.tolist() == [319.5, 239.5] and not tr.lost  # the reference pass moved nothing
+        tr.peaks = [(centre, centre, 0.04)]
+        scores[relative] = tr.track(frame).score
+    assert scores[False] == pytest.approx(0.04, rel=1e-3)
+    assert scores[True] == pytest.approx(0.8, rel=1e-3)
