@@ -1,6 +1,6 @@
-"""Where a Siamese tracker looks and which peak it takes: long-term re-detection and distractors.
+"""Where a Siamese tracker looks and which peak it takes: long-term re-detection, distractors, scores.
 
-:class:`SearchConfig` holds two optional behaviours of :class:`pvtpp.trackers.siamrpn.SiamRPNTracker`:
+:class:`SearchConfig` holds three optional behaviours of :class:`pvtpp.trackers.siamrpn.SiamRPNTracker`:
 
 * **Long-term re-detection** (pysot's ``SiamRPNLTTracker``): after a frame whose best score is below
   ``confidence_low`` the next search region is ``lost_instance_size_px`` wide instead of the normal
@@ -14,12 +14,11 @@
   pixels); in later frames a peak that lies where a remembered distractor is predicted to be, and
   further from the search centre (the motion prior: the last box or the caller's forecast) than
   that distractor's prediction, is down-weighted by ``distractor_penalty``.
-
 * **Relative score** (``relative_score``): scores are reported as a fraction of the target's own
   score on its init frame (capped at 1). The tiny network scores a car 0.95-1.0 but a person
-  0.03-0.06 while it localises both (IoU 0.7-0.97); divided by its init-frame score, a person it
-  holds reads about 0.5-1.0 and one it lost about 0.05, so the companion's ``min_score`` and
-  the long-term thresholds mean the same for every kind of target.
+  0.02-0.06 while it localises both (IoU 0.7-0.97 offline). Flown on follow-person-v1 it starts
+  the track but does not hold it (background reads above the companion's ``min_score`` too:
+  mean CLE 145 px, docs/missions.md), so no mission uses it.
 
 Everything here is numpy on the score map; the network call stays in the tracker.
 """
