@@ -47,12 +47,15 @@ class _Scripted(SiamRPNTracker):
         return torch.zeros(1, 256, 7, 7)
 
     def _network_track(self, x_crop):
+        """Foreground scores as the network's softmax over (background, foreground) logits gives
+        them (pysot's anchor-major order), no box deltas, a blank search feature."""
         a, s = self.anchor_num, self.score_size
-        cls = torch.full((1, 2 * a, s, s), -8.0)
-        cls[:, :a] = 0.0  # background logits
+        fg = torch.full((a, s, s), -8.0)
         for r, c, p in self.peaks:
-            cls[0, a:, r, c] = float(np.log(p / (1 - p)))
-        return cls, torch.zeros(1, 4 * a, s, s), torch.zeros(1, 256, 31, 31)
+            fg[:, r, c] = float(np.log(p / (1 - p)))
+        logits = torch.stack([torch.zeros(a * s * s), fg.flatten()], dim=1)
+        score = torch.softmax(logits, dim=1)[:, 1].numpy()
+        return score, np.zeros((4, a * s * s), dtype=np.float32), torch.zeros(1, 256, 31, 31)
 
 
 def test_a_look_alike_that_comes_alongside_does_not_take_the_track():
