@@ -6,7 +6,8 @@ the motion labels: the prediction is the network output times the relative motio
 raw output for the ``motion_factor: false`` ablation, which predicts raw motion).
 
 * :class:`MotionActor`: P_M.
-* :class:`VisualActor`: P_V, plus the auxiliary localisation loss on the latest input motion.
+* :class:`VisualActor`: P_V, plus the auxiliary localisation loss: the motion each of the k search
+  crops shows, estimated from its feature, L1 averaged over the k frames (official).
 * :class:`JointActor`: P_MV with the joint weights (motion 0.1, visual 0.1, joint 1.0) and the
   auxiliary loss (official effective weight 0.3 · 0.3 = 0.09).
 * Both visual actors add the tracker's own RPN loss (official 1.0 · cls + 1.2 · loc) when their
@@ -68,6 +69,9 @@ class FeatureSource(Protocol):
     def tracker_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]] | None:
         """The tracker's own (weighted) loss from the latest ``features(batch)``; None if not trained."""
 
+    def modules(self) -> list[nn.Module]:
+        """The tracker modules that train (switched to train mode with the predictor); [] if frozen."""
+
 
 class RandomFeatureSource:
     """Features drawn from a seeded generator (tests; shapes of SiamRPN++'s last neck level)."""
@@ -92,6 +96,9 @@ class RandomFeatureSource:
 
     def tracker_loss(self, batch: Batch) -> None:
         return None
+
+    def modules(self) -> list[nn.Module]:
+        return []
 
 
 def _tensors(batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -165,16 +172,24 @@ class VisualActor(_NetActor):
         """The actor a training config asks for (``loss``: its LossConfig)."""
         return cls(net, features, cls.config_weights(loss), motion_factor, device)
 
-    def _aux(self, template: torch.Tensor, search: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
-        # the auxiliary branch estimates the latest input motion from the latest search feature
-        est = self.net.auxiliary(template, search[:, -1])
-        return l1_sum_mean(est, motion[:, -1, :4])
+    def modules(self) -> list[nn.Module]:
+        """The predictor and the tracker modules its feature source trains (the trainer switches
+        them to train mode: official ``model.train()``, the backbone stays in eval mode)."""
+        return [self.net, *self.features.modules()]
+
+    def _aux(self, template: torch.Tensor, search: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """The auxiliary loss: from each of the k search features the branch estimates the motion
+        its crop shows (``Batch.aux_target``); the L1 losses are averaged over the k frames (the
+        official loss and the paper's L_V)."""
+        label = torch.from_numpy(batch.aux_target).to(self.device)
+        k = search.shape[1]
+        return sum(l1_sum_mean(self.net.auxiliary(template, search[:, j]), label[:, j]) for j in range(k)) / k
 
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
-        motion, scale, target = _tensors(batch, self.device)
+        _, scale, target = _tensors(batch, self.device)
         template, search = self.features.features(batch, self.device)
         l_v = l1_sum_mean(self._scaled(self.net(template, search), scale), target)
-        l_aux = self._aux(template, search, motion)
+        l_aux = self._aux(template, search, batch)
         loss = self.weights.visual * l_v + self.weights.auxiliary * l_aux
         stats = {"l1_v": _f(l_v), "aux": _f(l_aux)}
         return self._with_tracker_loss(batch, loss, stats)
@@ -205,7 +220,7 @@ class JointActor(VisualActor):
         l_m = l1_sum_mean(self._scaled(out_m, scale), target)
         l_v = l1_sum_mean(self._scaled(out_v, scale), target)
         l_mv = l1_sum_mean(self._scaled(out_mv, scale), target)
-        l_aux = self._aux(template, search, motion)
+        l_aux = self._aux(template, search, batch)
         w = self.weights
         loss = w.motion * l_m + w.visual * l_v + w.joint * l_mv + w.auxiliary * l_aux
         stats = {"l1_m": _f(l_m), "l1_v": _f(l_v), "l1_mv": _f(l_mv), "aux": _f(l_aux)}

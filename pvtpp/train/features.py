@@ -2,7 +2,8 @@
 
 :class:`TrackerFeatureSource` crops, for each sample, the template (``exemplar_size`` px, context
 0.5, around the template frame's ground truth) and the k search regions (``instance_size`` px,
-each centred on the *previous* sampled frame's ground truth, with the template's scale rule),
+each centred on the *previous* sampled frame's input box, with the template's scale rule: the
+ground truth, as the official code does, or the noised box with ``input_noise``),
 runs the tracker's frozen backbone and its neck (trainable at ``neck_lr``), and returns the last
 neck level: template B×C×7×7 and search B×k×C×31×31, the tensors the predictors consume at run
 time. Any module with ``backbone`` and ``neck`` attributes works (``pvtpp.models.siamrpn.SiamRPN``).
@@ -15,8 +16,10 @@ anchors are labelled by IoU with the current frame's ground truth in crop coordi
 :class:`pvtpp.trackers.training.SiamRPNActor`), and the loss is cross-entropy on the labelled
 anchors plus the weighted L1 on the positives' box deltas, averaged over the k frames. The
 anchor sampling draws from a generator seeded by the sample's frame indices, so a batch's loss
-is reproducible (and a resumed run matches). BatchNorm layers keep their running statistics
-(the backbone, neck and head stay in eval mode; only their weights train).
+is reproducible (and a resumed run matches). As in the official joint training (``model.train()``
+with the backbone's BatchNorm frozen), the trained neck and head run in train mode while the
+predictor trains (:meth:`TrackerFeatureSource.modules`: batch statistics, running statistics
+updated); the backbone stays in eval mode.
 """
 
 from __future__ import annotations
@@ -108,21 +111,22 @@ class TrackerFeatureSource:
             c, size = _center_size(gt[s.template_frame])
             zs.append(self._crop(seq.frame(s.template_frame), c, self.exemplar_size, self._s_z(size))[0])
             row = []
-            for prev, cur in zip(s.input_frames[:-1], s.input_frames[1:]):
-                c, size = _center_size(gt[prev])
+            for prev_box, cur in zip(s.input_boxes[:-1], s.input_frames[1:]):
+                c, size = _center_size(prev_box)
                 side = self._s_z(size) * self.instance_size / self.exemplar_size
                 row.append(self._crop(seq.frame(cur), c, self.instance_size, side)[0])
             xs.append(np.stack(row))
         return np.stack(zs), np.stack(xs)
 
     def search_boxes(self, batch: Batch) -> np.ndarray:
-        """B×k×4 (cx, cy, w, h): each input frame's ground truth in its search crop's pixels."""
+        """B×k×4 (cx, cy, w, h): each input frame's ground truth in its search crop's pixels (the
+        crop is centred on the previous input box, :meth:`crops`)."""
         out = np.zeros((len(batch.samples), len(batch.samples[0].input_frames) - 1, 4))
         centre = self.instance_size // 2
         for i, s in enumerate(batch.samples):
             gt = self.sequences[s.sequence].gt_xywh
-            for j, (prev, cur) in enumerate(zip(s.input_frames[:-1], s.input_frames[1:])):
-                c_prev, size_prev = _center_size(gt[prev])
+            for j, (prev_box, cur) in enumerate(zip(s.input_boxes[:-1], s.input_frames[1:])):
+                c_prev, size_prev = _center_size(prev_box)
                 c_cur, size_cur = _center_size(gt[cur])
                 side = round(self._s_z(size_prev) * self.instance_size / self.exemplar_size)
                 k = side / self.instance_size  # image px per crop px
@@ -180,6 +184,13 @@ class TrackerFeatureSource:
         if self._last is None or self._last[0] is not batch:
             raise RuntimeError("tracker_loss(batch) must follow features(batch) for the same batch")
         return self._last[1], self._last[2]
+
+    def modules(self) -> list[nn.Module]:
+        """The tracker modules that train: the neck (``train_neck``) and the RPN head (RPN losses)."""
+        out = [self.model.neck] if self.train_neck else []
+        if self._anchors is not None:
+            out.append(self.model.rpn_head)
+        return out
 
     def param_groups(self) -> list[dict[str, Any]]:
         groups = []

@@ -5,8 +5,12 @@ stride ``L = latency + 1 + U{-jitter…jitter}`` (official: 3 + 1 ± 1, so 3, 4 
 k motions, and targets at ``+1 … +N`` frames after the last input frame. The motion labels are the
 raw normalised motions from the last input box to each target box; the relative motion factor is
 ``mean_k |m| / L``. For visual predictors each input frame's search crop is centred on the previous
-sampled frame's box, and the template frame lies within ``template_range_frames`` of the first
-input frame (:class:`Sample` carries those frame indices).
+sampled frame's input box (the ground truth, or with ``input_noise`` the noised box, as a tracker's
+previous output centres its search region at run time), and the template frame lies within
+``template_range_frames`` of the first input frame (:class:`Sample` carries those frame indices).
+The auxiliary label of input frame j (``aux_target``) is the motion its search crop shows: from the
+previous input box (the crop's centre) to frame j's ground truth; without noise it is the input
+motion itself (the official label).
 """
 
 from __future__ import annotations
@@ -67,6 +71,7 @@ class Sample:
     target: np.ndarray  # N × 4 motion labels
     input_boxes: np.ndarray  # (k + 1) × 4 xywh (possibly noised)
     target_boxes: np.ndarray  # N × 4 xywh
+    aux_target: np.ndarray  # k × 4: input box j-1 (the search crop's centre) -> ground truth j
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,7 @@ class Batch:
     stride: np.ndarray  # B
     input_boxes: np.ndarray  # B × (k+1) × 4
     target_boxes: np.ndarray  # B × N × 4
+    aux_target: np.ndarray  # B × k × 4
     samples: tuple[Sample, ...]
 
 
@@ -116,14 +122,18 @@ class TemporalSampler:
         hi = min(len(traj) - 1, start + cfg.template_range_frames)
         template = int(rng.integers(lo, hi + 1))
         boxes = traj[list(inputs)].copy()
-        centers = xywh_to_center(boxes)
-        if cfg.input_noise > 0 and rng.random() < cfg.input_noise_prob:
+        truth = xywh_to_center(boxes)
+        centers = truth
+        noised = cfg.input_noise > 0 and rng.random() < cfg.input_noise_prob
+        if noised:
             # tracker-like errors on the input boxes (they are tracker outputs at run time)
             noise = rng.normal(0.0, cfg.input_noise, (len(boxes), 4))
+            centers = truth.copy()
             centers[:, :2] += noise[:, :2] * centers[:, 2:]
             centers[:, 2:] *= np.exp(noise[:, 2:])
             boxes = np.concatenate([centers[:, :2] - centers[:, 2:] / 2, centers[:, 2:]], axis=1)
         motions = box_motion(centers[:-1], centers[1:])
+        aux = box_motion(centers[:-1], truth[1:]) if noised else motions
         gaps = np.full(cfg.num_input, float(stride))
         tboxes = traj[list(targets)]
         target = box_motion(centers[-1][None, :], xywh_to_center(tboxes))
@@ -138,6 +148,7 @@ class TemporalSampler:
             target,
             boxes,
             tboxes,
+            aux,
         )
 
     def batch(self, rng: np.random.Generator, size: int) -> Batch:
@@ -150,5 +161,6 @@ class TemporalSampler:
             np.array([s.stride for s in samples], dtype=f32),
             np.stack([s.input_boxes for s in samples]).astype(f32),
             np.stack([s.target_boxes for s in samples]).astype(f32),
+            np.stack([s.aux_target for s in samples]).astype(f32),
             samples,
         )

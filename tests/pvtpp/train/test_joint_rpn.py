@@ -107,11 +107,14 @@ def test_joint_loss_decreases_backbone_frozen_neck_and_head_train(tiny_model, ki
         progress=False,
     )
     for _ in range(10):  # the same batch: the combined loss must fall
-        net.train()
+        for m in actor.modules():  # the predictor, the neck and the head train (official model.train())
+            m.train()
         loss, _ = actor(batch)
         trainer.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         trainer.optimizer.step()
+    for m in actor.modules():
+        m.eval()
     after, stats1 = combined()
     assert after < 0.8 * before, (before, after)
     assert stats1["rpn"] < stats0["rpn"], (stats0["rpn"], stats1["rpn"])
@@ -119,10 +122,8 @@ def test_joint_loss_decreases_backbone_frozen_neck_and_head_train(tiny_model, ki
         assert torch.equal(v, backbone[k]), f"backbone tensor {k} changed"
     assert any(not torch.equal(v, neck[k]) for k, v in model.neck.state_dict().items())
     assert any(not torch.equal(v, head[k]) for k, v in model.rpn_head.state_dict().items())
-    # BatchNorm running statistics are kept (eval mode): only weights train
-    for k, v in model.rpn_head.state_dict().items():
-        if "running" in k:
-            assert torch.equal(v, head[k]), k
+    # the head's BatchNorm trains too (running statistics follow the batches); the backbone's is frozen
+    assert any(not torch.equal(v, head[k]) for k, v in model.rpn_head.state_dict().items() if "running" in k)
 
 
 def test_rpn_loss_without_features_call_is_an_error(tiny_model):
