@@ -405,6 +405,7 @@ class TrackingPipeline:
                         float(obs.output.score),  # type: ignore[union-attr]
                         self.world_s(obs.t_start_s),
                         self.world_s(obs.t_done_s),
+                        self._stable_or_none(obs.output.unclipped_box, job.frame),  # type: ignore[union-attr]
                     ),
                     job.features,
                 )
@@ -452,6 +453,9 @@ class TrackingPipeline:
         assert self._ego is not None
         pose = CameraPose.from_header(frame.header) if frame.header is not None else None
         return pose or self._pose_now or self._ego.ref
+
+    def _stable_or_none(self, box: Box | None, frame: Frame) -> Box | None:
+        return None if box is None else self._stable(box, frame)
 
     def _stable(self, box: Box, frame: Frame) -> Box:
         if self._ego is None:

@@ -130,11 +130,14 @@ class TrackerOutput:
     """What a tracker's ``track(frame)`` returns: its box and confidence for that frame.
 
     Trackers never read a clock; the pipeline that runs them stamps the result into a
-    :class:`TrackResult` with the frame index and the world times.
+    :class:`TrackResult` with the frame index and the world times. ``unclipped_box``: the box
+    before the tracker clipped it to the image (and to its minimum size), where it clips (SiamRPN);
+    the official PVT++ predictors take their motions from it.
     """
 
     box: Box
     score: float
+    unclipped_box: Box | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +145,7 @@ class TrackResult:
     """One processed frame: which frame, what box, and when processing started and finished.
 
     ``t_start_s`` and ``t_done_s`` are world-time seconds (frame ``f`` is shown at ``f / fps``).
+    ``unclipped_box``: the tracker's :attr:`TrackerOutput.unclipped_box` (None where it has none).
     """
 
     frame_index: int
@@ -149,6 +153,7 @@ class TrackResult:
     score: float
     t_start_s: float
     t_done_s: float
+    unclipped_box: Box | None = None
 
     def __post_init__(self) -> None:
         if self.frame_index < 0:

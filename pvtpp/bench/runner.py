@@ -234,12 +234,12 @@ class OnlineRunner:
                 return tracker.track(frame)
 
             out, ts, td = self.timing.run("track", step)
-            box, score = out.box, float(out.score)
+            box, score, unclipped = out.box, float(out.score), out.unclipped_box
             if not box.is_finite() or box.w_px < 0 or box.h_px < 0 or not math.isfinite(score):
                 # an unusable output (NaN, negative size): the previous box stands, counted in meta
                 n_invalid += 1
-                box, score = results[-1].box, 0.0
-            res = TrackResult(f, box, score, ts / NS, td / NS)
+                box, score, unclipped = results[-1].box, 0.0, None
+            res = TrackResult(f, box, score, ts / NS, td / NS, unclipped)
             results.append(res)
             if predictor is not None:
                 predictor.update(res, tracker.features() if predictor.requires_features else None)

@@ -6,6 +6,20 @@ the tracker history, the k × 8 motion input, the relative motion factor, the bo
 the schedule (:class:`ScheduleConfig`). One forward pass gives the forecasts for offsets 1…N after
 the latest processed frame; fractional offsets (``predict_at_time``) interpolate linearly between
 neighbouring heads in motion space (offset 0 is the latest box itself).
+
+How the motions are taken from the tracker's outputs (``motion_convention``):
+
+* ``official`` (the official ``SiamRPNTracker_f._update_delta``): the frame-0 centre is the
+  tracker's ``x + (w - 1) / 2``; each later motion is the tracker's pre-clip step, its centre shift
+  from the previous (clipped) state ``d`` and its size ``s_pre``, normalised by
+  ``last = s - (s_pre - s_prev)`` (``s``: the clipped size): ``[d / last, log(s / last)]``. Without
+  clipping (or for a tracker that reports no :attr:`~pvtpp.types.TrackResult.unclipped_box`) this
+  is :func:`~pvtpp.predictors.motion_factor.box_motion` of the output boxes.
+* ``project`` (the convention the shipped weights were trained and measured with): every centre,
+  frame 0's too, is ``x + w / 2``, and the motions come from the clipped output boxes.
+
+A checkpoint records its convention (``motion_convention``; ``pvtpp train`` writes ``official``); a
+project checkpoint without the field is ``project``, an official release ``official``.
 """
 
 from __future__ import annotations
@@ -27,11 +41,13 @@ from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
 __all__ = [
+    "MOTION_CONVENTIONS",
     "JointPredictor",
     "LearnedPredictor",
     "MotionPredictor",
     "ScheduleConfig",
     "VisualPredictor",
+    "official_motion",
 ]
 
 log = logging.getLogger(__name__)
@@ -43,6 +59,22 @@ DEFAULT_MOTION_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m.pt"
 #: trained on the default tracker's (siamrpn-tiny-v1) features: use them with that tracker
 DEFAULT_VISUAL_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_v.pt"
 DEFAULT_JOINT_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_mv.pt"
+
+#: how motions are taken from tracker outputs (see the module docstring); the first is the default
+MOTION_CONVENTIONS = ("official", "project")
+
+
+def official_motion(prev_cxcywh: np.ndarray, box: Box, unclipped: Box | None) -> np.ndarray:
+    """The official tracker's motion (``_update_delta``) from its previous state ``prev`` (centre
+    form) to the clipped output ``box``, from the pre-clip ``unclipped`` box where there is one.
+    A normaliser ``last`` that is not positive (a pre-clip size far beyond the clip) is replaced by
+    the previous size."""
+    prev = np.asarray(prev_cxcywh, dtype=np.float64)
+    cur = np.asarray(box.to_center(), dtype=np.float64)
+    pre = cur if unclipped is None else np.asarray(unclipped.to_center(), dtype=np.float64)
+    last = cur[2:] - (pre[2:] - prev[2:])
+    last = np.where(last > 0, last, prev[2:])
+    return np.concatenate([(pre[:2] - prev[:2]) / last, np.log(cur[2:] / last)])
 
 
 @dataclass(frozen=True)
@@ -112,10 +144,12 @@ class LearnedPredictor(Predictor):
         motion_factor: bool = True,
         device: str = "cpu",
         fast_path: bool = True,
+        motion_convention: str | None = None,
     ) -> None:
         super().__init__(fps)
         import torch
 
+        convention = motion_convention
         self.fast_path = fast_path
         self._fused: Any = None
         self.device = torch.device(device)
@@ -132,15 +166,23 @@ class LearnedPredictor(Predictor):
                 loaded = read_predictor_checkpoint(checkpoint, expect_kind=self.kind)
                 network = loaded.network
                 self.motion_factor = loaded.motion_factor
+                convention = convention or loaded.motion_convention
                 if schedule is None and loaded.schedule is not None:
                     schedule = loaded.schedule
                 self.checkpoint_path = Path(checkpoint)
+        convention = convention or MOTION_CONVENTIONS[0]
+        if convention not in MOTION_CONVENTIONS:
+            raise ValueError(f"motion_convention must be one of {MOTION_CONVENTIONS}, got {convention!r}")
+        #: ``official`` or ``project`` (module docstring)
+        self.motion_convention = convention
         self.network = network.to(self.device).eval()
         self.num_heads = int(network.num_output)
         self.k = int(network.num_input)
         self.schedule = schedule or ScheduleConfig(pad=learned_kind(self.kind).pad)
         self._frames: deque[int] = deque(maxlen=self.k + 1)
         self._boxes: deque[np.ndarray] = deque(maxlen=self.k + 1)
+        self._motions: deque[np.ndarray] = deque(maxlen=self.k)  # official convention
+        self._state: np.ndarray | None = None  # the official tracker's centre / size (cx, cy, w, h)
         self._search: deque[Any] = deque(maxlen=self.k)
         self._template: Any = None
         self._n_motions = 0
@@ -166,6 +208,9 @@ class LearnedPredictor(Predictor):
         self._template = None
         self._frames.append(int(frame_index))
         self._boxes.append(np.asarray(self._box.to_center(), dtype=np.float64))
+        self._motions.clear()
+        b = self._box
+        self._state = np.array([b.x_px + (b.w_px - 1) / 2, b.y_px + (b.h_px - 1) / 2, b.w_px, b.h_px])
         self._n_motions = 0
         self._t_s = float("nan")
         self._cache = None
@@ -180,6 +225,10 @@ class LearnedPredictor(Predictor):
             self._take_features(result.frame_index, features)
         self._frames.append(result.frame_index)
         self._boxes.append(np.asarray(box.to_center(), dtype=np.float64))
+        if self.motion_convention == "official":
+            assert self._state is not None
+            self._motions.append(official_motion(self._state, box, result.unclipped_box))
+            self._state = self._boxes[-1]
         self._box = box
         self._t_s = result.t_done_s
         self._n_motions += 1
@@ -230,8 +279,11 @@ class LearnedPredictor(Predictor):
     def motion_array(self) -> tuple[np.ndarray, np.ndarray]:
         """The current network input (k×8, float32) and motion factor (4,), with padding applied."""
         frames = np.asarray(self._frames, dtype=np.float64)
-        boxes = np.stack(self._boxes)
-        motions = box_motion(boxes[:-1], boxes[1:])
+        if self.motion_convention == "official":
+            motions = np.stack(self._motions) if self._motions else np.zeros((0, 4))
+        else:
+            boxes = np.stack(self._boxes)
+            motions = box_motion(boxes[:-1], boxes[1:])
         gaps = np.diff(frames)
         n = len(gaps)
         x = np.zeros((self.k, 8), dtype=np.float64)

@@ -57,6 +57,9 @@ class LoadedNetwork:
     schedule: Any = None
     config: dict | None = None
     source: str = "project"  # or "official"
+    #: how the predictor takes motions from tracker outputs (``pvtpp.predictors.learned``):
+    #: ``official``, or ``project`` for a project checkpoint that does not record it (the shipped weights)
+    motion_convention: str = "official"
 
 
 def build_network(kind: str, **kwargs: Any) -> Any:
@@ -184,6 +187,7 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
         )
         sched = obj.get("schedule")
         schedule = from_dict(ScheduleConfig, sched, source=f"{where} schedule") if sched else None
+        convention = _motion_convention(obj, where)
         return LoadedNetwork(
             kind,
             net.eval(),
@@ -192,10 +196,22 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
             schedule,
             obj.get("config"),
             "project",
+            convention,
         )
     state = extract_predictor_state(obj, where)
     kind, net, kwargs = network_from_state(state, where, expect_kind)
     return LoadedNetwork(kind, net.eval(), kwargs, True, None, None, "official")
+
+
+def _motion_convention(obj: dict, where: str) -> str:
+    from pvtpp.predictors.learned import MOTION_CONVENTIONS
+
+    convention = obj.get("motion_convention", "project")
+    if convention not in MOTION_CONVENTIONS:
+        raise CheckpointError(
+            f"{where}: motion_convention must be one of {MOTION_CONVENTIONS}, got {convention!r}"
+        )
+    return convention
 
 
 def read_kalman_checkpoint(path: str | Path):
@@ -241,7 +257,11 @@ def load_predictor(path_or_name: str | Path, **overrides: Any):
     loaded = read_predictor_checkpoint(p)
     obj_kind = loaded.kind
     cls = _kinds()[obj_kind].predictor_class()
-    kwargs: dict[str, Any] = {"network": loaded.network, "motion_factor": loaded.motion_factor}
+    kwargs: dict[str, Any] = {
+        "network": loaded.network,
+        "motion_factor": loaded.motion_factor,
+        "motion_convention": loaded.motion_convention,
+    }
     if loaded.schedule is not None:
         kwargs["schedule"] = loaded.schedule
     kwargs.update(overrides)

@@ -256,6 +256,7 @@ class SiamRPNTracker(Tracker):
             raise FloatingPointError(
                 f"{type(self).__name__}.track: network produced a non-finite box {[cx, cy, width, height]}"
             )
+        unclipped = Box(float(cx) - width / 2, float(cy) - height / 2, float(width), float(height))
         im_h, im_w = frame.shape[:2]
         cx = max(0.0, min(float(cx), im_w))
         cy = max(0.0, min(float(cy), im_h))
@@ -264,7 +265,8 @@ class SiamRPNTracker(Tracker):
         self.center_pos = np.array([cx, cy])
         self.size = np.array([width, height])
         self._features = TrackerFeatures(template=self.model.zf[-1], search=self.model.xf[-1])
-        return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), float(score[best_idx]))
+        box = Box(cx - width / 2, cy - height / 2, width, height)
+        return TrackerOutput(box, float(score[best_idx]), unclipped)
 
     def features(self) -> TrackerFeatures | None:
         return self._features

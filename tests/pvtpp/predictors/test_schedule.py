@@ -33,10 +33,11 @@ BOXES = [(100, 100, 40, 20), (104, 99, 42, 20), (110, 97, 44, 21), (112, 98, 45,
 FRAMES = [0, 2, 4, 5]
 
 
-def _fed(net, schedule=None, boxes=BOXES, frames=FRAMES, last_done_frame=None):
+def _fed(net, schedule=None, boxes=BOXES, frames=FRAMES, last_done_frame=None, convention="project"):
     """Fed the outputs of ``frames``, each done when its frame is shown, the last one when frame
-    ``last_done_frame`` is shown (default: its own)."""
-    p = MotionPredictor(network=net, schedule=schedule)
+    ``last_done_frame`` is shown (default: its own); motions in the ``project`` convention (every
+    centre ``x + w / 2``) unless told (the official one: tests/pvtpp/predictors/test_motion_convention.py)."""
+    p = MotionPredictor(network=net, schedule=schedule, motion_convention=convention)
     p.reset(Box(*boxes[0]), frames[0])
     for f, b in zip(frames[1:], boxes[1:]):
         done = f if f != frames[-1] or last_done_frame is None else last_done_frame
