@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from pvtpp.bench.evaluate import EvalError, evaluate_raw, load_raw_dir
+from pvtpp.bench.evaluate import EvalError, _official_names, evaluate_raw, load_raw_dir
 from pvtpp.bench.pairing import pair_changes, parse_sigmas
 from pvtpp.bench.report import build_report, write_csv, write_json
 from pvtpp.bench.runner import (
@@ -115,6 +115,7 @@ def export_official_pairs(
     sig, dataset = _scoring_inputs(gt, sigmas, dataset_format)
     n = 0
     for tracker, videos in sorted(load_raw_dir(raw, fps=fps).items()):
+        videos = _official_names(dataset, tracker, videos)  # UAVDT's <video>_gt.pkl, as bench eval
         names = set(dataset.names())
         missing = sorted(names - set(videos))
         if missing:

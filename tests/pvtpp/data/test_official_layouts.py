@@ -55,12 +55,14 @@ def _dataset(kind, root):
             _write(root / "anno" / "UAV20L" / f"{v}.txt", gts[v])
             _images(root / "data_seq" / "UAV20L" / v, N)
         return gts, {v: v for v in gts}
-    # uav123: split sequences (bird1_1, bird1_2) beside a whole one, attribute flags per sequence
+    # uav123: split sequences (bird1_1, bird1_2) beside a whole one, attribute flags per sequence;
+    # the release keeps the split sequences' frames in one folder per source video (data_seq/UAV123/bird1/)
     for i, v in enumerate(["bird1_1", "bird1_2", "car1"]):
         gts[v] = _gt(i)
         _write(root / "anno" / "UAV123" / f"{v}.txt", gts[v])
         _write(root / "anno" / "UAV123" / "att" / f"{v}.txt", [[1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, i % 2]])
-        _images(root / "data_seq" / "UAV123" / v, N)
+    _images(root / "data_seq" / "UAV123" / "bird1", 3 * N)
+    _images(root / "data_seq" / "UAV123" / "car1", N)
     return gts, {v: v for v in gts}
 
 
@@ -104,9 +106,13 @@ def test_official_layout_loads_and_official_pickles_score(tmp_path, kind):
     assert ds.names() == sorted(gts)
     for v, gt in gts.items():
         np.testing.assert_allclose(ds[v].gt_xywh, gt, rtol=1e-5)
-        assert ds[v].frame(N - 1).shape == (64, 96, 3)
+        if not v.startswith("bird1_"):
+            assert ds[v].frame(N - 1).shape == (64, 96, 3)
     if kind == "uav123":
         assert ds["bird1_1"].attributes == {"SV", "FM"} and ds["bird1_2"].attributes == {"SV", "FM", "SOB"}
+        # a split sequence's frame range is not in the release's folders: scored, but not re-run
+        # (docs/reproduce.md: the e-LAE layout, one image folder per split sequence)
+        assert ds["bird1_1"].frames is None and ds["bird1_2"].frames is None
     if kind == "uavdt":
         assert ds["S0101"].attributes == {"CR", "SO"}
     # the release's raw results: results_rt_raw/<dataset>/<tracker>/<video>.pkl
@@ -130,6 +136,12 @@ def test_official_layout_loads_and_official_pickles_score(tmp_path, kind):
     assert float(rows["PVT_pp"]["AUC@La0"]) == pytest.approx(20 / 21, abs=1e-4)
     assert float(rows["PVT_pp"]["DP@La0"]) == pytest.approx(1.0)
     assert float(rows["Vanilla_late"]["AUC@La0"]) < float(rows["PVT_pp"]["AUC@La0"])
+    # the pairing in the official rt_eva_new.py layout: <tracker>/<sigma>/<video>.txt
+    pair = ["bench", "pair", "--gt", str(root), "--raw", str(raw), "--out", str(tmp_path / "pair")]
+    assert main(pair + ["--sigmas", "0"] + (["--format", "uav20l"] if kind == "uav20l" else [])) == 0
+    v = sorted(gts)[0]
+    rows = np.loadtxt(tmp_path / "pair" / "PVT_pp" / "0.0" / f"{v}.txt", delimiter=",")
+    np.testing.assert_allclose(rows, gts[v], rtol=1e-6)
 
 
 def _csv_rows(path):
@@ -161,8 +173,9 @@ def test_official_release_checkpoint_runs_from_the_command_line(tmp_path):
         "--tracker", "siamrpn-mobilev2-v1", "--tracker-checkpoint", str(ckpt),
         "--predictor", "pvtpp-mv", "--predictor-checkpoint", str(ckpt),
         "--latency", "xavier-siamrpn-mobile-v1", "--raw-format", "pkl", "--out", str(out),
+        "--name", "rpn_mob_mv",
     ]  # fmt: skip
     assert main(args) == 0
-    (pkl,) = out.glob("*/Animal1.pkl")
+    pkl = out / "rpn_mob_mv" / "Animal1.pkl"
     obj = pickle.loads(pkl.read_bytes())
     assert len(obj["results_raw_t"]) >= 2 and "results_raw_p" in obj
