@@ -128,3 +128,47 @@ def test_siamrpn_reports_its_pre_clip_box():
     assert out.box.w_px == 10.0 and out.box.h_px == 10.0
     assert out.unclipped_box is not None and out.unclipped_box.w_px < 10.0
     assert out.unclipped_box.cx_px == pytest.approx(out.box.cx_px, abs=1e-9)
+
+
+def test_bench_runner_passes_the_pre_clip_box_to_the_predictor():
+    from pvtpp.bench.latency import LatencyProfile, LatencySpec
+    from pvtpp.bench.runner import EmulatedTiming, OnlineRunner, RunConfig, tracker_factory_for
+    from pvtpp.data.base import Sequence
+    from pvtpp.predictors.none import NoPredictor
+    from pvtpp.trackers.gt_noise import GtNoiseConfig
+    from pvtpp.types import TrackerOutput
+
+    class Clipping:
+        """The gt-noise tracker with a pre-clip box 2 px to the right of each output."""
+
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+        def track(self, frame):
+            out = self.inner.track(frame)
+            b = out.box
+            return TrackerOutput(b, out.score, Box(b.x_px + 2, b.y_px, b.w_px, b.h_px))
+
+    class Recording(NoPredictor):
+        def update(self, result, features=None):
+            seen.append((result.box, result.unclipped_box))
+            super().update(result, features)
+
+    seen = []
+    exact = GtNoiseConfig(center_noise=0, size_noise=0, drift=0)
+    inner = tracker_factory_for("gt-noise", exact)
+    profile = LatencyProfile(
+        id="t", init=None, track=LatencySpec.fixed(40.0), predictor=LatencySpec.fixed(0.0)
+    )
+    runner = OnlineRunner(
+        lambda seq, seed: Clipping(inner(seq, seed)),
+        EmulatedTiming(profile),
+        lambda fps: Recording(fps),
+        RunConfig(),
+    )
+    gt = np.array([[10.0 + 3 * i, 20.0, 30.0, 40.0] for i in range(12)])
+    runner.run_sequence(Sequence("lin", gt))
+    assert seen and all(u is not None and u.x_px == b.x_px + 2 for b, u in seen)
