@@ -88,6 +88,9 @@ class LoadedNetwork:
     schedule: Any = None
     config: dict | None = None
     source: str = "project"  # or "official"
+    #: how the predictor takes motions from tracker outputs (``pvtpp.predictors.learned``):
+    #: ``official``, or ``project`` for a project checkpoint that does not record it (the shipped weights)
+    motion_convention: str = "official"
 
 
 def build_network(kind: str, **kwargs: Any) -> Any:
@@ -228,6 +231,7 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
         )
         sched = obj.get("schedule")
         schedule = from_dict(ScheduleConfig, sched, source=f"{where} schedule") if sched else None
+        convention = _motion_convention(obj, where)
         return LoadedNetwork(
             kind,
             net.eval(),
@@ -236,6 +240,7 @@ def read_predictor_checkpoint(path: str | Path, expect_kind: str | None = None) 
             schedule,
             obj.get("config"),
             "project",
+            convention,
         )
     state = extract_predictor_state(obj, where)
     kind, net, kwargs = network_from_state(state, where, expect_kind)
@@ -277,6 +282,7 @@ def write_numpy_weights(checkpoint: str | Path, out: str | Path | None = None) -
         "version": NUMPY_VERSION,
         "kind": "motion",
         "motion_factor": loaded.motion_factor,
+        "motion_convention": loaded.motion_convention,
         "schedule": None if loaded.schedule is None else dataclasses.asdict(loaded.schedule),
         "source": src.name,
         "source_sha256": _sha256(src),
@@ -315,7 +321,21 @@ def read_numpy_weights(
         raise CheckpointError(f"{path}: holds a {meta.get('kind')} predictor, expected {expect_kind}")
     sched = meta.get("schedule")
     schedule = from_dict(ScheduleConfig, sched, source=f"{path} schedule") if sched else None
-    return LoadedNetwork("motion", net, {}, bool(meta.get("motion_factor", True)), schedule, None, "numpy")
+    convention = _motion_convention(meta, str(path))  # written from the checkpoint's own convention
+    return LoadedNetwork(
+        "motion", net, {}, bool(meta.get("motion_factor", True)), schedule, None, "numpy", convention
+    )
+
+
+def _motion_convention(obj: dict, where: str) -> str:
+    from pvtpp.predictors.learned import MOTION_CONVENTIONS
+
+    convention = obj.get("motion_convention", "project")
+    if convention not in MOTION_CONVENTIONS:
+        raise CheckpointError(
+            f"{where}: motion_convention must be one of {MOTION_CONVENTIONS}, got {convention!r}"
+        )
+    return convention
 
 
 def read_kalman_checkpoint(path: str | Path):
@@ -361,7 +381,11 @@ def load_predictor(path_or_name: str | Path, **overrides: Any):
     loaded = read_predictor_checkpoint(p)
     obj_kind = loaded.kind
     cls = _kinds()[obj_kind].predictor_class()
-    kwargs: dict[str, Any] = {"network": loaded.network, "motion_factor": loaded.motion_factor}
+    kwargs: dict[str, Any] = {
+        "network": loaded.network,
+        "motion_factor": loaded.motion_factor,
+        "motion_convention": loaded.motion_convention,
+    }
     if loaded.schedule is not None:
         kwargs["schedule"] = loaded.schedule
     kwargs.update(overrides)

@@ -368,6 +368,7 @@ class SiamRPNTracker(Tracker):
             raise FloatingPointError(
                 f"{type(self).__name__}.track: network produced a non-finite box {[cx, cy, width, height]}"
             )
+        unclipped = Box(float(cx) - width / 2, float(cy) - height / 2, float(width), float(height))
         im_h, im_w = frame.shape[:2]
         cx = max(0.0, min(float(cx), im_w))
         cy = max(0.0, min(float(cy), im_h))
@@ -390,7 +391,7 @@ class SiamRPNTracker(Tracker):
             self._search_side = int(search_feature.shape[-1])
         assert self._features is not None
         self._features = TrackerFeatures(template=self._features.template, search=search_feature)
-        return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score)
+        return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score, unclipped)
 
     # ----- distractors (pvtpp.trackers.search) ---------------------------------------------------------
     def _peak_radius_cells(self, scale_z: float) -> float:
