@@ -43,6 +43,7 @@ def test_the_shipped_npz_is_current_and_forecasts_exactly_as_the_torch_checkpoin
     assert isinstance(numpy_path.network, NumpyMotionNet)
     assert numpy_path.schedule == torch_path.schedule
     assert numpy_path.motion_factor == torch_path.motion_factor
+    assert numpy_path.motion_convention == torch_path.motion_convention == "project"
     a, b = _forecasts(torch_path), _forecasts(numpy_path)
     assert np.abs(np.diff(a[:, :, 0], axis=0)).max() > 1  # the forecasts move
     np.testing.assert_array_equal(a, b)
