@@ -46,11 +46,14 @@ from companion.control import GimbalState
 from companion.factory import build_companion
 from companion.flight_records import (
     COMMAND_RECORD,
+    FORECAST_GUARD_RECORD,
     LoggedCommand,
     flight_records,
     forecast_count,
+    guard_record,
     redrawn_forecast,
 )
+from companion.forecast_guard import GuardedPredictor
 from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
@@ -191,6 +194,7 @@ class Companion:
                 commands.handle_request(self, req, now)
         self._maybe_auto_start(now)
         observations = self.pipeline.step(now)
+        self.policy.observe(frames, observations)
         for o in observations:
             self.supervisor.observe(o.t_done_s, o.valid, o.reason)
         sup = self.supervisor
@@ -291,6 +295,15 @@ class Companion:
             self.stats.log_errors += 1
             log.error("flight-log forecast for frame %d not written: %s", frame.frame_index, exc)
 
+    def _write_other(self, kind: str, payload: dict[str, Any], frame_index: int) -> None:
+        if self.log_writer is None:
+            return
+        try:
+            self.log_writer.write_record(kind, payload)
+        except ValueError as exc:
+            self.stats.log_errors += 1
+            log.error("flight-log %s record for frame %d not written: %s", kind, frame_index, exc)
+
     def _write_command(self, cmd: LoggedCommand) -> None:
         """One command, written as it is sent (a kill loses at most the line being written)."""
         if self.log_writer is None:
@@ -306,6 +319,10 @@ class Companion:
     def _write_records(self, observations: list[Observation]) -> None:
         if not observations:
             return
+        guard = self.pipeline.predictor
+        if isinstance(guard, GuardedPredictor):
+            for d in guard.take_decisions():
+                self._write_other(FORECAST_GUARD_RECORD, guard_record(d), d.frame_index)
         g = self.gimbal_state()
         records = flight_records(
             observations,

@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from companion.control import FollowConfig, GimbalConfig
+from companion.forecast_guard import ForecastGuardConfig
 from companion.mavlink_endpoint import parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.safety import SafetyConfig
+from companion.target_state import TargetStateConfig
 from companion.vehicle import LinkBackend, link_backend
 from pvtpp.fieldchecks import require_in_range, require_non_negative, require_positive
 
@@ -121,6 +123,9 @@ class TrackingConfig:
     ego_motion_for_none: bool = False
     # where a Siamese tracker searches each frame: pre-forecast | forecast | off (companion.pipeline.SEARCH_HINTS)
     search_hint: Literal["pre-forecast", "forecast", "off"] = "pre-forecast"
+    # predictor safety: a forecast that disagreed with the next tracker box is blended with it or
+    # replaced by it (companion.forecast_guard; not for "none")
+    forecast_guard: ForecastGuardConfig = field(default_factory=ForecastGuardConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "max_frame_age_s", "fps", where="tracking")
@@ -134,6 +139,9 @@ class ControlConfig:
     loop_hz: float = 100.0  # real-time step rate
     gimbal: GimbalConfig = field(default_factory=GimbalConfig)
     follow: FollowConfig = field(default_factory=FollowConfig)
+    # the target's ground position and velocity (companion.target_state), for the follower's
+    # world feed-forward and the gimbal's slew while coasting
+    target_state: TargetStateConfig = field(default_factory=TargetStateConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "rate_hz", "loop_hz", where="control")

@@ -26,6 +26,12 @@ Vehicle following
     component towards the target (telemetry, NED) plus the range rate (finite differences of the
     range estimate, low-pass filtered with time constant ``range_rate_tau_s``). ``v_los`` is put
     into the body frame along the target's bearing (forward and right components).
+
+    With ``feed_forward: world`` the whole ground velocity of the target (both components, from
+    :mod:`companion.target_state`'s world-frame filter) is fed forward instead, rotated into the
+    body frame by the vehicle's yaw: ``v = Kff_t R(-ψ) v_t + Kd (d - d*) los``. Through a turn the
+    target's velocity across the line of sight is followed at once, not only after the bearing
+    error has built up.
 """
 
 from __future__ import annotations
@@ -107,6 +113,9 @@ class GimbalConfig:
     pitch_max_deg: float = 20.0
     yaw_min_deg: float = -170.0
     yaw_max_deg: float = 170.0
+    # while COASTING, servo on the world-frame target's predicted bearing (companion.target_state)
+    # instead of the predictor's box
+    coast_slew: bool = False
 
     def __post_init__(self) -> None:
         require_positive(self, "max_rate_deg_s", "ff_dt_s", where="gimbal")
@@ -206,6 +215,11 @@ class FollowConfig:
     target_speed_ff: float = 1.0
     range_rate_tau_s: float = 0.5  # low-pass time constant of the range-rate estimate
     range_rate_max_gap_s: float = 1.0  # a longer gap between estimates restarts the estimate
+    # what is fed forward: "range-rate" (the target's speed along the line of sight, above) or
+    # "world" (the target's full ground velocity from companion.target_state, put into the body
+    # frame; the range-rate feed-forward stands in until the world estimate has world_min_fixes)
+    feed_forward: Literal["range-rate", "world"] = "range-rate"
+    world_min_fixes: int = 5
 
     def __post_init__(self) -> None:
         require_positive(
@@ -215,6 +229,7 @@ class FollowConfig:
             "kp_range_per_s",
             "kp_yaw_per_s",
             "range_rate_max_gap_s",
+            "world_min_fixes",
             where="follow",
         )
         require_non_negative(self, "target_speed_ff", "range_rate_tau_s", where="follow")
@@ -289,12 +304,15 @@ class VehicleFollower:
         t_s: float | None = None,
         own_velocity_ne_m_s: tuple[float, float] | None = None,
         yaw_rad: float | None = None,
+        target_velocity_ne_m_s: tuple[float, float] | None = None,
     ) -> VelocitySetpoint:
         """The body-frame velocity setpoint for one control step at clock time ``t_s``.
 
         The target-speed feed-forward needs ``t_s`` (for the range rate), the vehicle's horizontal
         NED velocity and its yaw; without them (or while the range rate is unknown) only the P term
-        acts.
+        acts. With ``feed_forward: world`` and ``target_velocity_ne_m_s`` (the target's ground
+        velocity, NED), that velocity in the body frame is fed forward whole instead (the P term on
+        range still acts along the line of sight).
         """
         c = self.config
         if not c.enabled or estimate is None or not math.isfinite(estimate.range_m):
@@ -317,4 +335,18 @@ class VehicleFollower:
             v_los += c.target_speed_ff * self.target_speed_los_m_s
         b = estimate.bearing_body_rad
         yaw_rate = c.kp_yaw_per_s * b
-        return VelocitySetpoint(v_los * math.cos(b), v_los * math.sin(b), 0.0, yaw_rate)
+        world = (
+            c.feed_forward == "world"
+            and target_velocity_ne_m_s is not None
+            and yaw_rad is not None
+            and all(math.isfinite(v) for v in (*target_velocity_ne_m_s, yaw_rad))
+        )
+        if not world:
+            return VelocitySetpoint(v_los * math.cos(b), v_los * math.sin(b), 0.0, yaw_rate)
+        assert target_velocity_ne_m_s is not None and yaw_rad is not None
+        v_p = c.kp_range_per_s * (estimate.range_m - c.standoff_m)
+        vn, ve = target_velocity_ne_m_s
+        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+        fwd = c.target_speed_ff * (vn * cy + ve * sy) + v_p * math.cos(b)
+        right = c.target_speed_ff * (-vn * sy + ve * cy) + v_p * math.sin(b)
+        return VelocitySetpoint(fwd, right, 0.0, yaw_rate)

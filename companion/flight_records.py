@@ -20,6 +20,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from companion.forecast_guard import GuardDecision
 from companion.pipeline import Observation, TrackingPipeline
 from companion.sources.base import Frame
 from pvtpp.records.flightlog import FlightLog, FlightRecord, box_or_none, cle_px, num_or_none
@@ -28,11 +29,13 @@ from pvtpp.types import Box
 
 __all__ = [
     "COMMAND_RECORD",
+    "FORECAST_GUARD_RECORD",
     "LoggedCommand",
     "RedrawnForecast",
     "flight_records",
     "forecast_count",
     "forecasts",
+    "guard_record",
     "loggable",
     "logged_commands",
     "redrawn_forecast",
@@ -58,6 +61,22 @@ def forecast_count(latency_s: float, fps: float) -> int:
 
 #: the flight-log record type of one command sent to the vehicle
 COMMAND_RECORD = "command"
+
+#: the flight-log record type of the forecast guard's decision on one tracker result
+#: (:mod:`companion.forecast_guard`): ``{"type": "forecast_guard", "frame_index": ..., "guard":
+#: "used" | "blended" | "fallback", "error": ..., "hold_error": ..., "weight": ...}``
+FORECAST_GUARD_RECORD = "forecast_guard"
+
+
+def guard_record(d: GuardDecision) -> dict[str, Any]:
+    """The payload of a ``forecast_guard`` record (disagreements in box sizes, None when unknown)."""
+    return {
+        "frame_index": d.frame_index,
+        "guard": d.state,
+        "error": round_or_none(d.error),
+        "hold_error": round_or_none(d.hold_error),
+        "weight": round_or_none(d.weight),
+    }
 
 
 @dataclass(frozen=True)

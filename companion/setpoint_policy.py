@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from companion.config import CompanionConfig
 from companion.control import (
@@ -32,8 +32,9 @@ from companion.control import (
     VehicleFollower,
     VelocitySetpoint,
 )
+from companion.egomotion import CameraPose
 from companion.flight_records import LoggedCommand
-from companion.pipeline import TrackingPipeline
+from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
 from companion.safety import (
     FenceCheck,
@@ -46,8 +47,10 @@ from companion.safety import (
 )
 from companion.sources.base import Frame
 from companion.stats import CompanionStats
+from companion.target_state import TargetTracker, project_to_image
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 from pvtpp.geo import geodetic_from_ne
+from pvtpp.types import Box
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +82,7 @@ class SetpointPolicy:
         self.say = say
         self.gimbal_ctrl = GimbalController(config.control.gimbal)
         self.follower = VehicleFollower(config.control.follow)
+        self.target = TargetTracker(config.control.target_state)
         self.limiter = Limiter(config.safety.limits)
         self.geofence = Geofence(config.safety.limits)
         self.period_s = 1.0 / config.control.rate_hz
@@ -95,6 +99,16 @@ class SetpointPolicy:
         self.fence_hold = False  # checked again at the next control period
         self.gimbal_ctrl.reset()
         self.follower.reset()
+        self.target.reset()
+
+    def observe(self, frames: Sequence[Frame], observations: Sequence[Observation]) -> None:
+        """What arrived this step: the frames' headers and the valid tracker boxes feed the
+        world-frame target estimate (:mod:`companion.target_state`)."""
+        for f in frames:
+            self.target.note_frame(f.header)
+        for o in observations:
+            if o.valid and o.box is not None:
+                self.target.observe(o.frame_index, o.box)
 
     def resume(self) -> None:
         """Following resumes after a hold (frames or heartbeat back): the control laws start from
@@ -154,14 +168,25 @@ class SetpointPolicy:
             return
         st = self.vehicle.state
         g = gimbal_state(newest, st)
+        box, box2 = p.box, p2.box if p2 is not None else None
+        world = self.target.predict(t_eff)
+        fc = self.config.control.follow
+        target_v = (
+            (world.v_north_m_s, world.v_east_m_s)
+            if world is not None and world.fixes >= fc.world_min_fixes
+            else None
+        )
+        if state == TrackState.COASTING and self.config.control.gimbal.coast_slew and target_v is not None:
+            wb = self._world_box(t_eff, box, newest)
+            if wb is not None:
+                box, box2 = wb, self._world_box(t_eff + self.config.control.gimbal.ff_dt_s, box, newest)
+                self.stats.coast_slews += 1
         # a stabilised forecast moves with the target's world angular rate; the gimbal's angles are
         # body-relative, so the body's own commanded turn is taken off it (a raw-image forecast's
         # motion is already relative to the camera)
         prev = self.limiter.previous
         body_yaw_rate = prev.yaw_rate_rad_s if prev is not None and self.pipeline.stabilised else 0.0
-        gsp = self.gimbal_ctrl.update(
-            p.box, p2.box if p2 is not None else None, intr, g, self.period_s, body_yaw_rate
-        )
+        gsp = self.gimbal_ctrl.update(box, box2, intr, g, self.period_s, body_yaw_rate)
         kin = vehicle_kinematics(st, newest)
         fence = self.fence_check(newest, kin)
         if fence is not None and fence.outside and not self.fence_hold:
@@ -183,13 +208,32 @@ class SetpointPolicy:
             return
         height = -kin.down_m if kin is not None else math.nan
         est = self.follower.estimate(
-            p.box, intr, g, height, st.pitch_deg if math.isfinite(st.pitch_deg) else 0.0
+            box, intr, g, height, st.pitch_deg if math.isfinite(st.pitch_deg) else 0.0
         )
         v_ne = (st.vn_m_s, st.ve_m_s) if all_finite((st.vn_m_s, st.ve_m_s)) else None
-        fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None)
+        fsp = self.follower.update(est, now_s, v_ne, kin.yaw_rad if kin is not None else None, target_v)
         vsp = self.limiter.apply(fsp, kin, self.period_s, fence)
         if self._send(vsp, gsp, now_s):
             self._maybe_follow_target(est, kin, now_s)
+
+    def _world_box(self, t_s: float, like: Box, newest: Frame | None) -> Box | None:
+        """The world-frame target at ``t_s`` drawn in the newest frame's camera (``like``'s size)."""
+        world = self.target.predict(t_s)
+        h = newest.header if newest is not None else None
+        pose = CameraPose.from_header(h) if h is not None else None
+        if world is None or h is None or pose is None:
+            return None
+        uv = project_to_image(
+            world.north_m,
+            world.east_m,
+            (h.vehicle_north_m, h.vehicle_east_m, h.vehicle_down_m),
+            pose,
+            h.fx_px,
+            h.fy_px,
+            h.cx_px,
+            h.cy_px,
+        )
+        return None if uv is None else Box.from_center((uv[0], uv[1], like.w_px, like.h_px))
 
     # ----- sending ---------------------------------------------------------------------------------------
     def _log(self, now_s: float, kind: str, values: tuple[float, ...]) -> None:

@@ -25,3 +25,4 @@ class CompanionStats:
     frame_timeouts: int = 0  # times the frame watchdog fired while following
     reacquisitions: int = 0  # tracks restarted on the last good box when frames came back
     source_failures: int = 0  # times the camera failed (each then reopened or fatal)
+    coast_slews: int = 0  # control periods the gimbal slewed on the world-frame target while coasting

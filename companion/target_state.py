@@ -1,0 +1,210 @@
+"""The target's state on the ground, in the local NED frame: position and velocity, filtered.
+
+Each valid tracker box becomes a ground point: the ray through the box centre, with the camera's
+world attitude at that frame's exposure (vehicle yaw / pitch / roll plus the body-relative gimbal
+angles, :class:`companion.egomotion.CameraPose`) and the vehicle's position then, meets the flat
+ground (``down = 0``, the plane the follower's depression range assumes too)::
+
+    ray  = R(pose) @ (1, (u - cx) / fx, (v - cy) / fy)        (forward, right, down)
+    p    = vehicle + ray * (-vehicle_down / ray_down)          (ray_down > 0: it points below the horizon)
+
+A ray that meets the ground further than ``max_range_m`` away (or not at all) is no measurement.
+A constant-velocity Kalman filter in world coordinates (state ``north, east, v_north, v_east``;
+white-acceleration process noise ``accel_noise_m_s2``; a position noise that grows with range,
+``position_noise_m + angle_noise_rad * range * range / height``: one angle error on a grazing
+ray moves the ground point by that much) smooths the points; a gap longer than ``max_gap_s``
+starts it afresh. :meth:`TargetTracker.predict` extrapolates the state to any later time, in
+clock seconds (the times of the frames' exposures). Nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.egomotion import CameraPose
+from companion.wire import FrameHeader
+from pvtpp.fieldchecks import require_non_negative, require_positive
+from pvtpp.types import Box
+
+__all__ = ["GroundFix", "TargetStateConfig", "TargetTracker", "WorldTarget", "ground_fix", "project_to_image"]
+
+# a ray must point at least this far below the horizon (its down component) to meet the ground
+_MIN_RAY_DOWN = 1e-3
+
+
+@dataclass
+class TargetStateConfig:
+    """``control.target_state``: the world-frame target estimator (see the module docstring)."""
+
+    accel_noise_m_s2: float = 4.0  # std of the target's white acceleration (turns, braking)
+    position_noise_m: float = 0.5  # std of a ground fix right below a steep ray
+    angle_noise_rad: float = 0.01  # std of the ray's direction (box centre jitter, attitude)
+    max_range_m: float = 150.0  # a ground fix further away than this is ignored
+    max_gap_s: float = 1.5  # a longer gap between fixes restarts the filter
+    init_speed_std_m_s: float = 10.0  # std of the velocity of a freshly started filter
+
+    def __post_init__(self) -> None:
+        require_positive(
+            self,
+            "accel_noise_m_s2",
+            "position_noise_m",
+            "max_range_m",
+            "max_gap_s",
+            "init_speed_std_m_s",
+            where="control.target_state",
+        )
+        require_non_negative(self, "angle_noise_rad", where="control.target_state")
+
+
+@dataclass(frozen=True)
+class GroundFix:
+    """Where one box centre's ray meets the ground (local NED, metres) and how far that is."""
+
+    north_m: float
+    east_m: float
+    range_m: float  # horizontal distance from the vehicle
+    height_m: float  # the vehicle's height above the ground
+
+
+@dataclass(frozen=True)
+class WorldTarget:
+    """The filtered target at ``t_s`` (clock seconds): position and ground velocity, NED."""
+
+    t_s: float
+    north_m: float
+    east_m: float
+    v_north_m_s: float
+    v_east_m_s: float
+    fixes: int  # ground fixes since the filter (re)started
+
+
+def _ray_world(u: float, v: float, h: FrameHeader, pose: CameraPose) -> tuple[float, float, float]:
+    d = (1.0, (u - h.cx_px) / h.fx_px, (v - h.cy_px) / h.fy_px)
+    r = pose.matrix()
+    n, e, dn = (r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] for i in range(3))
+    return n, e, dn
+
+
+def ground_fix(box: Box, header: FrameHeader, max_range_m: float = math.inf) -> GroundFix | None:
+    """The ground point under ``box``'s centre in the frame of ``header`` (None: the ray does not
+    meet the ground within ``max_range_m``, or the header is not usable)."""
+    pose = CameraPose.from_header(header)
+    height = -header.vehicle_down_m
+    if pose is None or not (height > 0 and header.fx_px > 0 and header.fy_px > 0):
+        return None
+    n, e, dn = _ray_world(box.cx_px, box.cy_px, header, pose)
+    if not dn > _MIN_RAY_DOWN * math.sqrt(n * n + e * e + dn * dn):
+        return None
+    s = height / dn
+    dn_m, de_m = n * s, e * s
+    rng = math.hypot(dn_m, de_m)
+    if not (math.isfinite(rng) and rng <= max_range_m):
+        return None
+    return GroundFix(header.vehicle_north_m + dn_m, header.vehicle_east_m + de_m, rng, height)
+
+
+def project_to_image(
+    north_m: float,
+    east_m: float,
+    vehicle_ned_m: tuple[float, float, float],
+    pose: CameraPose,
+    fx_px: float,
+    fy_px: float,
+    cx_px: float,
+    cy_px: float,
+) -> tuple[float, float] | None:
+    """The pixel where the ground point ``(north, east, 0)`` appears for a camera at ``vehicle_ned_m``
+    with attitude ``pose`` (None: behind the camera)."""
+    w = (north_m - vehicle_ned_m[0], east_m - vehicle_ned_m[1], -vehicle_ned_m[2])
+    r = pose.matrix()
+    fwd, right, down = (r[0][j] * w[0] + r[1][j] * w[1] + r[2][j] * w[2] for j in range(3))
+    if fwd <= 1e-6:
+        return None
+    return cx_px + fx_px * right / fwd, cy_px + fy_px * down / fwd
+
+
+class TargetTracker:
+    """The constant-velocity Kalman filter of the target's ground position (module docstring).
+
+    :meth:`note_frame` keeps the headers of the recent frames (a box is located with the header of
+    the frame it was found in); :meth:`observe` adds one box; :meth:`predict` extrapolates.
+    """
+
+    def __init__(self, config: TargetStateConfig | None = None, max_headers: int = 128) -> None:
+        self.config = config or TargetStateConfig()
+        self._headers: collections.OrderedDict[int, FrameHeader] = collections.OrderedDict()
+        self._max_headers = max_headers
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the target (a new track)."""
+        self._x = np.zeros(4)
+        self._p = np.eye(4)
+        self._t_s: float | None = None
+        self.fixes = 0
+        self.last_fix: GroundFix | None = None
+
+    def note_frame(self, header: FrameHeader | None) -> None:
+        if header is None:
+            return
+        self._headers[header.frame_index] = header
+        while len(self._headers) > self._max_headers:
+            self._headers.popitem(last=False)
+
+    def header(self, frame_index: int) -> FrameHeader | None:
+        return self._headers.get(frame_index)
+
+    def observe(self, frame_index: int, box: Box) -> bool:
+        """Add the tracker's box of frame ``frame_index`` (True: it gave a ground fix)."""
+        h = self._headers.get(frame_index)
+        if h is None or not box.is_finite():
+            return False
+        fix = ground_fix(box, h, self.config.max_range_m)
+        if fix is None:
+            return False
+        self.add_fix(fix, h.t_capture_s)
+        return True
+
+    def add_fix(self, fix: GroundFix, t_s: float) -> None:
+        c = self.config
+        sigma = c.position_noise_m + c.angle_noise_rad * fix.range_m * max(fix.range_m / fix.height_m, 1.0)
+        z = np.array([fix.north_m, fix.east_m])
+        if self._t_s is None or t_s - self._t_s > c.max_gap_s or t_s < self._t_s:
+            self._x = np.array([fix.north_m, fix.east_m, 0.0, 0.0])
+            self._p = np.diag([sigma**2, sigma**2, c.init_speed_std_m_s**2, c.init_speed_std_m_s**2])
+            self._t_s = t_s
+            self.fixes = 1
+            self.last_fix = fix
+            return
+        x, p = self._propagate(t_s - self._t_s)
+        s = p[:2, :2] + np.eye(2) * sigma**2
+        k = p[:, :2] @ np.linalg.inv(s)
+        self._x = x + k @ (z - x[:2])
+        self._p = (np.eye(4) - k[:, :2] @ np.eye(2, 4)) @ p
+        self._t_s = t_s
+        self.fixes += 1
+        self.last_fix = fix
+
+    def _propagate(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt
+        q1 = self.config.accel_noise_m_s2**2
+        q = np.zeros((4, 4))
+        for i in (0, 1):
+            q[i, i] = q1 * dt**4 / 4
+            q[i, i + 2] = q[i + 2, i] = q1 * dt**3 / 2
+            q[i + 2, i + 2] = q1 * dt**2
+        return f @ self._x, f @ self._p @ f.T + q
+
+    def predict(self, t_s: float) -> WorldTarget | None:
+        """The state extrapolated to clock time ``t_s`` (None: no fix yet, or the last one is
+        older than ``max_gap_s``)."""
+        if self._t_s is None or t_s - self._t_s > self.config.max_gap_s:
+            return None
+        dt = max(t_s - self._t_s, 0.0)
+        n, e, vn, ve = (float(v) for v in self._x)
+        return WorldTarget(t_s, n + vn * dt, e + ve * dt, vn, ve, self.fixes)
