@@ -5,8 +5,15 @@ CLE_zero)`` with ``CLE_none`` the mean CLE of ``none`` at ``L`` and ``CLE_zero``
 zero-latency reference (``none`` at ``fixed_ms: 0``): 0 for ``none`` itself, 1 when the predictor
 flies as well as without latency. It is undefined (null) when latency did not cost anything
 (``CLE_none <= CLE_zero``) or a run has no mean CLE. ``DIR/recovery.md`` / ``.csv`` show it beside
-mean CLE, DP@20, AUC, time in view, lost events and the wrong-object time
-(:func:`missions.report.wrong_object_time`, recomputed from each run's files).
+mean CLE, DP@20, AUC, time in view, lost events and the wrong-object time.
+
+The wrong-object time (:func:`tracked_wrong_object`, summary.json's ``wrong_object``) counts the
+evaluated frames, with the target in view, during which the tracker's latest valid box (the
+newest result for a frame at or before that one) did not overlap the target's ground-truth box of
+its own frame (IoU 0): the tracker was on something else. Frames before the first result, and
+results whose own frame had the target out of view, do not count. In seconds it is frames times
+the median frame interval; ``ratio`` is of the in-view frames. A run whose summary predates the
+key has it recomputed from its files (:func:`run_wrong_object`).
 """
 
 from __future__ import annotations
@@ -17,8 +24,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from missions.report import WrongObject, pair_frames, wrong_object_time
+import numpy as np
+
+from missions.records import FrameTruth
+from missions.report import WrongObject
 from missions.spec import MissionSpec
+from pvtpp.records.flightlog import FlightRecord
 
 __all__ = [
     "RECOVERY_COLUMNS",
@@ -26,7 +37,9 @@ __all__ = [
     "recovery",
     "recovery_rows",
     "run_wrong_object",
+    "tracked_wrong_object",
     "write_recovery",
+    "wrong_object_entry",
 ]
 
 RECOVERY_COLUMNS = (
@@ -55,25 +68,54 @@ def recovery(cle_none: float | None, cle_p: float | None, cle_zero: float | None
     return (cle_none - cle_p) / cost
 
 
+def tracked_wrong_object(window: Sequence[FrameTruth], records: Sequence[FlightRecord]) -> WrongObject:
+    """The wrong-object time of the evaluated frames ``window`` (module docstring)."""
+    truth = {t.frame_index: t for t in window}
+    frames = sorted(truth)
+    results = sorted((r for r in records if r.valid and r.box is not None), key=lambda r: r.frame_index)
+    n = in_view = 0
+    k = -1
+    for f in frames:
+        while k + 1 < len(results) and results[k + 1].frame_index <= f:
+            k += 1
+        if not truth[f].in_view:
+            continue
+        in_view += 1
+        if k < 0:
+            continue
+        r = results[k]
+        own = truth.get(r.frame_index)
+        if own is None or not own.in_view or own.box is None or r.box is None:
+            continue
+        if not (r.box.iou(own.box) > 0.0):
+            n += 1
+    dts = np.diff([truth[f].t_s for f in frames])
+    dt = float(np.median(dts)) if len(dts) else 0.0
+    return WrongObject(n, n * dt, (n / in_view) if in_view else None)
+
+
+def wrong_object_entry(w: WrongObject) -> dict[str, Any]:
+    """summary.json's ``wrong_object``."""
+    return {"frames": w.frames, "time_s": w.time_s, "ratio": w.ratio}
+
+
 def run_wrong_object(out_dir: Path, summary: Mapping[str, Any]) -> WrongObject | None:
-    """The wrong-object time of a flown run, from its ground truth and flight log over the frames
-    its summary evaluated (the same pairing as the summary's); None without those files."""
+    """The wrong-object time of a flown run: its summary's ``wrong_object``, else recomputed from
+    its ground truth and flight log over the frames its summary evaluated; None without them."""
     from missions.launch import FLIGHT_LOG, GROUND_TRUTH
     from missions.records import read_flight, read_truth
-    from pvtpp.types import Box
 
+    got = summary.get("wrong_object")
+    if isinstance(got, Mapping) and got.get("frames") is not None:
+        return WrongObject(int(got["frames"]), float(got["time_s"]), got.get("ratio"))
     frames = summary.get("frames") or {}
     lo, hi = frames.get("eval_first"), frames.get("eval_last")
     truth_path, log_path = out_dir / GROUND_TRUTH, out_dir / FLIGHT_LOG
     if lo is None or hi is None or not truth_path.exists() or not log_path.exists():
         return None
-    window = sorted(
-        (t for t in read_truth(truth_path) if lo <= t.frame_index <= hi), key=lambda t: t.frame_index
-    )
-    records, forecasts = read_flight(log_path)
-    acq = summary.get("acquisition")
-    init_box = Box.from_xywh(acq["box_xywh"]) if acq else None
-    return wrong_object_time(pair_frames(window, records, init_box, forecasts))
+    window = [t for t in read_truth(truth_path) if lo <= t.frame_index <= hi]
+    records, _ = read_flight(log_path)
+    return tracked_wrong_object(window, records)
 
 
 def _failure(s: Mapping[str, Any]) -> str:

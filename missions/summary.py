@@ -124,6 +124,13 @@ def summarize_run(
         meta=meta,
         forecasts=forecasts,
     )
+    summary["wrong_object"] = None
+    if eval_frames is not None:
+        from missions.recovery import tracked_wrong_object, wrong_object_entry
+
+        lo, hi = eval_frames
+        window = [t for t in truth if lo <= t.frame_index <= hi]
+        summary["wrong_object"] = wrong_object_entry(tracked_wrong_object(window, records))
     write_json(out_dir / SUMMARY, summary)
     title = f"{spec.name}: {spec.predictor.name} @ {spec.latency_spec.label}"
     if pairs:
