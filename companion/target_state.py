@@ -23,8 +23,6 @@ import collections
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from companion.egomotion import CameraPose
 from companion.wire import FrameHeader
 from pvtpp.fieldchecks import require_non_negative, require_positive
@@ -142,8 +140,9 @@ class TargetTracker:
 
     def reset(self) -> None:
         """Forget the target (a new track)."""
-        self._x = np.zeros(4)
-        self._p = np.eye(4)
+        # the two axes share one covariance (same model, same isotropic noise): (pos, vel) each
+        self._n = self._vn = self._e = self._ve = 0.0
+        self._p00 = self._p01 = self._p11 = 0.0
         self._t_s: float | None = None
         self.fixes = 0
         self.last_fix: GroundFix | None = None
@@ -172,33 +171,29 @@ class TargetTracker:
     def add_fix(self, fix: GroundFix, t_s: float) -> None:
         c = self.config
         sigma = c.position_noise_m + c.angle_noise_rad * fix.range_m * max(fix.range_m / fix.height_m, 1.0)
-        z = np.array([fix.north_m, fix.east_m])
+        r = sigma * sigma
+        self.last_fix = fix
         if self._t_s is None or t_s - self._t_s > c.max_gap_s or t_s < self._t_s:
-            self._x = np.array([fix.north_m, fix.east_m, 0.0, 0.0])
-            self._p = np.diag([sigma**2, sigma**2, c.init_speed_std_m_s**2, c.init_speed_std_m_s**2])
+            self._n, self._e, self._vn, self._ve = fix.north_m, fix.east_m, 0.0, 0.0
+            self._p00, self._p01, self._p11 = r, 0.0, c.init_speed_std_m_s**2
             self._t_s = t_s
             self.fixes = 1
-            self.last_fix = fix
             return
-        x, p = self._propagate(t_s - self._t_s)
-        s = p[:2, :2] + np.eye(2) * sigma**2
-        k = p[:, :2] @ np.linalg.inv(s)
-        self._x = x + k @ (z - x[:2])
-        self._p = (np.eye(4) - k[:, :2] @ np.eye(2, 4)) @ p
+        dt = t_s - self._t_s
+        q = c.accel_noise_m_s2**2
+        # predict: x' = F x, P' = F P F^T + Q (white acceleration)
+        n, e = self._n + self._vn * dt, self._e + self._ve * dt
+        p00 = self._p00 + 2.0 * dt * self._p01 + dt * dt * self._p11 + q * dt**4 / 4.0
+        p01 = self._p01 + dt * self._p11 + q * dt**3 / 2.0
+        p11 = self._p11 + q * dt * dt
+        # update with the position fix
+        k0, k1 = p00 / (p00 + r), p01 / (p00 + r)
+        yn, ye = fix.north_m - n, fix.east_m - e
+        self._n, self._vn = n + k0 * yn, self._vn + k1 * yn
+        self._e, self._ve = e + k0 * ye, self._ve + k1 * ye
+        self._p00, self._p01, self._p11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01
         self._t_s = t_s
         self.fixes += 1
-        self.last_fix = fix
-
-    def _propagate(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        q1 = self.config.accel_noise_m_s2**2
-        q = np.zeros((4, 4))
-        for i in (0, 1):
-            q[i, i] = q1 * dt**4 / 4
-            q[i, i + 2] = q[i + 2, i] = q1 * dt**3 / 2
-            q[i + 2, i + 2] = q1 * dt**2
-        return f @ self._x, f @ self._p @ f.T + q
 
     def predict(self, t_s: float) -> WorldTarget | None:
         """The state extrapolated to clock time ``t_s`` (None: no fix yet, or the last one is
@@ -206,5 +201,6 @@ class TargetTracker:
         if self._t_s is None or t_s - self._t_s > self.config.max_gap_s:
             return None
         dt = max(t_s - self._t_s, 0.0)
-        n, e, vn, ve = (float(v) for v in self._x)
-        return WorldTarget(t_s, n + vn * dt, e + ve * dt, vn, ve, self.fixes)
+        return WorldTarget(
+            t_s, self._n + self._vn * dt, self._e + self._ve * dt, self._vn, self._ve, self.fixes
+        )
