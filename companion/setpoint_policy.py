@@ -176,16 +176,18 @@ class SetpointPolicy:
             if world is not None and world.fixes >= fc.world_min_fixes
             else None
         )
+        stabilised = self.pipeline.stabilised
         if state == TrackState.COASTING and self.config.control.gimbal.coast_slew and target_v is not None:
             wb = self._world_box(t_eff, box, newest)
             if wb is not None:
                 box, box2 = wb, self._world_box(t_eff + self.config.control.gimbal.ff_dt_s, box, newest)
+                stabilised = True  # both drawn for the newest frame's camera, as a stabilised forecast
                 self.stats.coast_slews += 1
         # a stabilised forecast moves with the target's world angular rate; the gimbal's angles are
         # body-relative, so the body's own commanded turn is taken off it (a raw-image forecast's
         # motion is already relative to the camera)
         prev = self.limiter.previous
-        body_yaw_rate = prev.yaw_rate_rad_s if prev is not None and self.pipeline.stabilised else 0.0
+        body_yaw_rate = prev.yaw_rate_rad_s if prev is not None and stabilised else 0.0
         gsp = self.gimbal_ctrl.update(box, box2, intr, g, self.period_s, body_yaw_rate)
         kin = vehicle_kinematics(st, newest)
         fence = self.fence_check(newest, kin)

@@ -8,11 +8,18 @@ import math
 import numpy as np
 import pytest
 
+from companion.config import CompanionConfig
 from companion.control import FollowConfig, TargetEstimate, VehicleFollower
+from companion.pipeline import Observation
+from companion.safety import TrackState
+from companion.setpoint_policy import SetpointPolicy
+from companion.sources.base import Frame
+from companion.stats import CompanionStats
 from companion.target_state import TargetStateConfig, TargetTracker, ground_fix
+from companion.vehicle.base import VehicleState
 from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
 from flight_sim.scene.camera import camera_pose_from_gimbal, project_points
-from pvtpp.types import Box
+from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput
 
 INTR = CameraIntrinsics(640, 480, 400.0, 400.0, 320.0, 240.0)
 FPS = 30.0
@@ -125,3 +132,75 @@ def test_the_follower_feeds_the_whole_ground_velocity_forward_in_the_body_frame(
     los = VehicleFollower(FollowConfig(standoff_m=20.0))
     sp = los.update(est, 1.0, (0.0, 0.0), 0.0, (0.0, 5.0))
     assert sp.right_m_s == pytest.approx(0.0, abs=1e-9)
+
+
+class _Vehicle:
+    """The link as the policy sees it: telemetry and what was sent."""
+
+    def __init__(self, h: FrameHeader) -> None:
+        self.state = VehicleState(
+            north_m=h.vehicle_north_m,
+            east_m=h.vehicle_east_m,
+            down_m=h.vehicle_down_m,
+            vn_m_s=0.0,
+            ve_m_s=0.0,
+            roll_deg=0.0,
+            pitch_deg=0.0,
+            yaw_deg=h.vehicle_yaw_deg,
+        )
+        self.gimbal: list = []
+
+    def send_velocity(self, sp, now_s):
+        pass
+
+    def send_gimbal(self, sp, now_s):
+        self.gimbal.append(sp)
+
+    def take_gimbal_control(self, now_s):
+        pass
+
+    def engage(self, now_s):
+        pass
+
+
+class _Pipeline:
+    """Coasting with a held box at the image centre (``none`` after the tracker lost the target)."""
+
+    stabilised = False
+
+    def predict_at(self, t_s):
+        return Prediction(0.0, Box.from_center((320.0, 240.0, 30.0, 20.0)), PredictionSource.TRACKER, 0)
+
+
+class _Supervisor:
+    following = True
+
+    def __init__(self) -> None:
+        self.state = TrackState.COASTING
+
+
+@pytest.mark.parametrize("coast_slew", [False, True])
+def test_while_coasting_the_gimbal_slews_towards_the_world_targets_predicted_bearing(coast_slew):
+    """The target drove east (to the camera's right) at 6 m/s; the tracker is coasting on a box at
+    the image centre. Holding, the gimbal does not turn; slewing, it turns right, onto where the
+    world estimate says the target is by now."""
+    cfg = CompanionConfig()
+    cfg.control.gimbal.coast_slew = coast_slew
+    vehicle_ne = (0.0, 0.0, -20.0)
+    headers = [header(i, vehicle_ne, 0.0, -40.0, 0.0) for i in range(30)]
+    h_last = headers[-1]
+    veh = _Vehicle(h_last)
+    policy = SetpointPolicy(cfg, veh, _Pipeline(), _Supervisor(), CompanionStats(), lambda s: None)
+    frames = [Frame(h.frame_index, h.t_capture_s, np.zeros((480, 640, 3), np.uint8), h) for h in headers]
+    obs = [
+        Observation(i, i / FPS, i / FPS, i / FPS, TrackerOutput(box_of((23.8, 6.0 * i / FPS), h), 1.0), True)
+        for i, h in enumerate(headers[:20])  # seen until frame 19, then the tracker lost it
+    ]
+    policy.observe(frames, obs)
+    policy.control(1.0, True, frames[-1])
+    sp = veh.gimbal[-1]
+    if coast_slew:
+        assert policy.stats.coast_slews == 1
+        assert sp.yaw_rate_rad_s > 0.1  # right, towards the east
+    else:
+        assert policy.stats.coast_slews == 0 and sp.yaw_rate_rad_s == pytest.approx(0.0, abs=1e-9)
