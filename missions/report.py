@@ -20,9 +20,10 @@ How each number is computed (also in docs/missions.md):
   target is out of view or the estimate does not overlap it (IoU 0), each counted once.
 * ``follow_distance_rmse_m``: RMSE of (horizontal vehicle-target distance - standoff_m) over the
   evaluated frames with a known vehicle position.
-* ``wrong_object`` (:func:`wrong_object_time`; reported by ``mission compare`` beside the latency
-  recovery, not in summary.json): the in-view frames whose estimate does not overlap the target's
+* :func:`wrong_object_time`: the in-view frames whose *estimate* does not overlap the target's
   ground-truth box (IoU 0), as a count, in seconds and as a fraction of the in-view frames.
+  summary.json's ``wrong_object`` is the tracker's box instead
+  (:func:`missions.recovery.tracked_wrong_object`, added by :mod:`missions.summary`).
 * ``latency_ms``: median and 90th percentile of tracker + predictor time (``t_done_s - t_start_s``;
   the companion's ``t_done_s`` includes the predictor's cost) of the flight-log records that
   started within the evaluated window.
