@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig, VehicleLinkConfig, lockstep_problem
-from companion.forecast_guard import GuardedPredictor
+from companion.forecast_guard import with_guard
 from companion.mavlink_endpoint import check_endpoint
 from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.vehicle import open_link
@@ -159,8 +159,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     else:
         tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
     predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
-    if t.forecast_guard.enabled and not t.predictor.startswith("none"):
-        predictor = GuardedPredictor(predictor, t.forecast_guard)
+    predictor = with_guard(predictor, t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:
         session = None

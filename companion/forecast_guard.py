@@ -30,7 +30,7 @@ from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
-__all__ = ["GUARD_STATES", "ForecastGuardConfig", "GuardDecision", "GuardedPredictor"]
+__all__ = ["GUARD_STATES", "ForecastGuardConfig", "GuardDecision", "GuardedPredictor", "with_guard"]
 
 #: the values of a ``forecast_guard`` record's ``guard`` field
 GUARD_STATES = ("used", "blended", "fallback")
@@ -158,3 +158,11 @@ class GuardedPredictor(Predictor):
 
     def pre_forecast(self, frame_index: int) -> Box | None:
         return self.inner.pre_forecast(frame_index)
+
+
+def with_guard(predictor: Predictor, predictor_id: str, config: ForecastGuardConfig) -> Predictor:
+    """The flight's predictor: ``predictor`` behind the guard when it is enabled, as it is
+    otherwise (and for ``none``, whose forecast is the tracker's box already)."""
+    if not config.enabled or predictor_id.startswith("none"):
+        return predictor
+    return GuardedPredictor(predictor, config)

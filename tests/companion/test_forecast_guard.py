@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from companion.flight_records import FORECAST_GUARD_RECORD, guard_record
-from companion.forecast_guard import ForecastGuardConfig, GuardedPredictor
+from companion.forecast_guard import ForecastGuardConfig, GuardedPredictor, with_guard
 from pvtpp.records.flightlog import FlightLogWriter, read_flight_log
 from pvtpp.types import Box, PredictionSource, TrackResult
 from tests.companion.doubles import ConstantVelocityPredictor
@@ -83,3 +83,12 @@ def test_a_disagreement_between_the_thresholds_blends():
 def test_thresholds_are_checked():
     with pytest.raises(ValueError, match="blend_error"):
         ForecastGuardConfig(blend_error=2.0, fallback_error=1.0)
+
+
+def test_the_guard_stands_in_front_of_the_flights_predictor_only_when_enabled():
+    cv = ConstantVelocityPredictor()
+    assert with_guard(cv, "kf", ForecastGuardConfig()) is cv  # off by default
+    on = ForecastGuardConfig(enabled=True)
+    g = with_guard(cv, "pvtpp-m", on)
+    assert isinstance(g, GuardedPredictor) and g.inner is cv and g.fps == cv.fps
+    assert with_guard(cv, "none", on) is cv  # none's forecast is the tracker box already
