@@ -9,7 +9,7 @@ from pvtpp.models.predictors import JointPredictorNet, VisualPredictorNet
 from pvtpp.train.actors import JointActor, VisualActor
 from pvtpp.train.features import TrackerFeatureSource
 from pvtpp.train.sampling import SamplingConfig, TemporalSampler
-from pvtpp.train.trainer import Trainer
+from tests.pvtpp.train.trainers import quiet_trainer
 
 
 @pytest.fixture(scope="module")
@@ -92,20 +92,7 @@ def test_joint_loss_decreases_backbone_frozen_neck_and_head_train(tiny_model, ki
 
     before, stats0 = combined()
     assert {"rpn", "rpn_cls", "rpn_loc"} <= stats0.keys()
-    trainer = Trainer(
-        actor,
-        groups,
-        sampler,
-        epochs=1,
-        batch_size=8,
-        samples_per_epoch=8,
-        weight_decay=0.0,
-        grad_clip=10.0,
-        decay_epochs=[],
-        decay_factor=0.1,
-        seed=0,
-        progress=False,
-    )
+    trainer = quiet_trainer(actor, groups, sampler, batch_size=8)
     for _ in range(10):  # the same batch: the combined loss must fall
         for m in actor.modules():  # the predictor, the neck and the head train (official model.train())
             m.train()

@@ -14,7 +14,7 @@ from pvtpp.trackers.siamrpn import get_subwindow
 from pvtpp.train.actors import VisualActor, l1_sum_mean
 from pvtpp.train.features import TrackerFeatureSource
 from pvtpp.train.sampling import SamplingConfig, TemporalSampler, xywh_to_center
-from pvtpp.train.trainer import Trainer
+from tests.pvtpp.train.trainers import quiet_trainer
 
 
 class _FixedFeatures:
@@ -119,19 +119,8 @@ def test_joint_training_updates_neck_and_head_batchnorm_but_not_the_backbones():
     assert actor.modules() == [net, model.neck, model.rpn_head]
     before = {name: _running(getattr(model, name)) for name in ("backbone", "neck", "rpn_head")}
     assert all(before.values())
-    trainer = Trainer(
-        actor,
-        [{"params": list(net.parameters()), "lr": 1e-3}, *src.param_groups()],
-        sampler,
-        epochs=1,
-        batch_size=2,
-        samples_per_epoch=2,
-        weight_decay=0.0,
-        grad_clip=10.0,
-        decay_epochs=[],
-        decay_factor=0.1,
-        seed=0,
-        progress=False,
+    trainer = quiet_trainer(
+        actor, [{"params": list(net.parameters()), "lr": 1e-3}, *src.param_groups()], sampler, batch_size=2
     )
     trainer.run_epoch(0)
     for name in ("neck", "rpn_head"):

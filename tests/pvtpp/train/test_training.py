@@ -13,9 +13,10 @@ from pvtpp.train.actors import JointActor, KalmanActor, KalmanModule, MotionActo
 from pvtpp.train.config import TrainConfig
 from pvtpp.train.run import train
 from pvtpp.train.sampling import SamplingConfig, TemporalSampler
-from pvtpp.train.trainer import Trainer, lr_factor
+from pvtpp.train.trainer import lr_factor
 from pvtpp.train.trajectories import TrajectoryConfig, make_trajectories
 from pvtpp.types import Box, TrackResult
+from tests.pvtpp.train.trainers import quiet_trainer
 
 TINY = {
     "data": {"synthetic": {"n_sequences": 20, "n_frames": 60}},
@@ -30,7 +31,7 @@ def _sampler(n_targets=3):
 
 
 def _trainer(actor, params, sampler, epochs, lr=0.01, **kw):
-    return Trainer(
+    return quiet_trainer(
         actor,
         [{"params": params, "lr": lr}],
         sampler,
@@ -38,11 +39,7 @@ def _trainer(actor, params, sampler, epochs, lr=0.01, **kw):
         batch_size=64,
         samples_per_epoch=640,
         weight_decay=1e-4,
-        grad_clip=10.0,
-        decay_epochs=[],
-        decay_factor=0.1,
         seed=5,
-        progress=False,
         **kw,
     )
 
