@@ -69,7 +69,7 @@ def compare_argv(
     spec: Path, out: Path, tracker: str, args: argparse.Namespace, port_base: int | None
 ) -> list[str]:
     argv = [sys.executable, "-m", "missions.cli", "compare", str(spec), "--out", str(out)]
-    argv += ["--predictors", ",".join(args.predictors), "--latency", latency_arg(args.latency)]
+    argv += ["--predictor", ",".join(args.predictors), "--latency", latency_arg(args.latency)]
     argv += ["--jobs", str(args.jobs), "--land-wait-s", "1"]
     if tracker != DEFAULT_TRACKER:
         argv += ["--set", f"tracker.name={tracker}"]

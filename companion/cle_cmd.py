@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pvtpp.cliutil import DeprecatedAlias
+
 if TYPE_CHECKING:
     from pvtpp.records.flightlog import FlightRecord
 
@@ -37,9 +39,24 @@ def add_parser(subparsers) -> None:
         "--summary",
         help="the mission's summary.json: its follow phase is scored (default: next to a ground_truth.jsonl)",
     )
-    p.add_argument("--plot", help="PNG path for the CLE-over-time plot (default: LOG with .cle.png)")
-    p.add_argument("--json", help="write the summary as JSON here")
+    p.add_argument(
+        "--out",
+        metavar="FILE.json",
+        help="write the summary as JSON here, and the CLE-over-time plot beside it (FILE.png; "
+        "without --out the plot is LOG with .cle.png)",
+    )
+    p.add_argument("--json", action=DeprecatedAlias, new="--out FILE.json", help=argparse.SUPPRESS)
+    p.add_argument(
+        "--plot", action=DeprecatedAlias, new="--out (the plot is written beside it)", help=argparse.SUPPRESS
+    )
     p.set_defaults(func=main)
+
+
+def _outputs(args: argparse.Namespace) -> tuple[Path | None, Path | None]:
+    """The JSON summary and plot paths: ``--out FILE.json`` (plot beside it), or the old spellings."""
+    json_path = Path(args.out) if args.out else (Path(args.json) if args.json else None)
+    plot = Path(args.plot) if args.plot else (json_path.with_suffix(".png") if args.out else None)
+    return json_path, plot
 
 
 def main(args: argparse.Namespace) -> int:
@@ -74,11 +91,13 @@ def main(args: argparse.Namespace) -> int:
     print(f"DP@20 (raw)        {s.dp20:.3f}")
     print(f"mean CLE (used)    {s.mean_cle_pred_px:.2f} px")
     print(f"DP@20 (used)       {s.dp20_pred:.3f}")
-    plot = Path(args.plot) if args.plot else Path(args.log).with_suffix(".cle.png")
+    json_path, plot = _outputs(args)
+    plot = plot or Path(args.log).with_suffix(".cle.png")
     plot_cle(records, plot, title=f"CLE over time: {Path(args.log).name}")
     print(f"plot               {plot}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
+    if json_path is not None:
+        json_path.write_text(json.dumps(s.as_dict(), indent=2))
+        print(f"json               {json_path}")
     return 0
 
 
@@ -116,9 +135,10 @@ def _mission_main(args: argparse.Namespace) -> int:
     print(f"median CLE         {s.cle_median_px:.2f} px")
     print(f"DP@20              {s.dp20:.3f}")
     print(f"AUC                {s.auc:.3f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(s.as_dict(), indent=2))
-        print(f"json               {args.json}")
+    json_path, _ = _outputs(args)
+    if json_path is not None:
+        json_path.write_text(json.dumps(s.as_dict(), indent=2))
+        print(f"json               {json_path}")
     return 0
 
 

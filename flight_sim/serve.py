@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from flight_sim.serve_config import DEFAULT_MAVLINK, ServeConfig
+from flight_sim.serve_config import DEFAULT_MAVLINK, ServeConfig, config_yaml
 from flight_sim.sim_server import SimServer
 from flight_sim.timebase import choose_rates
 
@@ -86,6 +86,11 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--config", default=None, metavar="FILE", help="YAML ServeConfig (unknown keys rejected)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved ServeConfig (--config, --set and the options above applied) as YAML and exit",
+    )
     p.set_defaults(func=_run_cli)
 
 
@@ -115,6 +120,9 @@ def _run_cli(args: argparse.Namespace) -> int:
         "tlog": args.tlog,
     }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
+    if args.print_config:
+        print(config_yaml(cfg), end="")
+        return 0
     try:
         server = SimServer(cfg)
     except (ValueError, KeyError, RatesError, RuntimeError) as exc:

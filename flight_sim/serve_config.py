@@ -7,7 +7,7 @@ from typing import Literal
 
 from companion.mavlink_endpoint import parse_serial
 
-__all__ = ["DEFAULT_MAVLINK", "DEFAULT_SCENARIO", "ServeConfig", "load_scenario"]
+__all__ = ["DEFAULT_MAVLINK", "DEFAULT_SCENARIO", "ServeConfig", "config_yaml", "load_scenario"]
 
 DEFAULT_MAVLINK = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"]
 
@@ -39,6 +39,15 @@ class ServeConfig:
 
 
 DEFAULT_SCENARIO = "follow-car-v0"
+
+
+def config_yaml(cfg: ServeConfig) -> str:
+    """``flight-sim serve --print-config``: the resolved config as YAML (loads back with ``--config``)."""
+    import yaml
+
+    from pvtpp.config import to_dict
+
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
 
 
 def load_scenario(name: str | None, override_path: str | None = None):

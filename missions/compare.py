@@ -1,4 +1,4 @@
-"""`mission compare SPEC --predictors none,kf,pvtpp-m [--latency ...] --out DIR [--jobs N]`.
+"""`mission compare SPEC --predictor none,kf,pvtpp-m [--latency ...] --out DIR [--jobs N]`.
 
 Flies the same mission (same seed) once per predictor (and per latency, if several are given),
 each in ``DIR/<predictor>@<latency>/``, then writes ``DIR/comparison.csv``, ``DIR/comparison.md``
@@ -307,24 +307,52 @@ def check_grid(specs: Sequence[MissionSpec], source: str) -> None:
         validate_spec(s, f"{source} [{run_label(s)}]")
 
 
+def print_grid_config(spec: MissionSpec, specs: Sequence[MissionSpec], zero_latency: bool) -> None:
+    """``--print-config`` of compare / demo: the resolved mission spec and the runs of the grid, as YAML."""
+    import yaml
+
+    from missions.spec import spec_to_dict
+
+    runs = [run_label(s) for s in specs]
+    zero = run_label(zero_latency_spec(spec))
+    if zero_latency and zero not in runs:
+        runs.append(zero)
+    print(yaml.safe_dump({"mission": spec_to_dict(spec), "runs": runs}, sort_keys=False), end="")
+
+
 def _cmd(args: argparse.Namespace) -> int:
     from missions.runner import load_and_validate, options_from_args
+    from pvtpp.cliutil import flat
     from pvtpp.config import ConfigError
 
+    predictors = flat(args.predictor, required="--predictor")
+    zero = not args.no_zero_latency
     try:
         spec = load_and_validate(args.spec, args.set)
         lats = parse_latencies(args.latency)
-        check_grid(grid(spec, args.predictors, lats), args.spec)
+        specs = grid(spec, predictors, lats)
+        check_grid(specs, args.spec)
     except (ConfigError, argparse.ArgumentTypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.print_config:
+        print_grid_config(spec, specs, zero)
+        return 0
+    if args.out is None:
+        raise ValueError("--out is required (unless --print-config)")
     run = FlyRun(options_from_args(args))
-    zero = not args.no_zero_latency
-    rows = compare(spec, args.predictors, args.out, lats, run, jobs=args.jobs, zero_latency=zero)
+    rows = compare(spec, predictors, args.out, lats, run, jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
     if zero:
         print(Path(args.out, "recovery.md").read_text())
+    print_report_paths(Path(args.out), zero)
     return 1 if any(r["failure"] for r in rows) else 0
+
+
+def print_report_paths(out: Path, zero_latency: bool) -> None:
+    """Where the comparison's report is (the last lines compare and demo print)."""
+    files = ["comparison.md", "comparison.csv", "comparison.png"] + (["recovery.md"] if zero_latency else [])
+    print(f"report: {out.resolve()}/ ({', '.join(files)}; each run's summary.json in <run>/)")
 
 
 def add_flight_arguments(p: argparse.ArgumentParser) -> None:
@@ -333,7 +361,12 @@ def add_flight_arguments(p: argparse.ArgumentParser) -> None:
         "--jobs",
         type=int,
         default=default_jobs(),
-        help="flights at once, each in its own port block (default: the core count)",
+        help="flights at once, each in its own port block (default: the core count, here %(default)s)",
+    )
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved mission spec (--set applied) and the runs of the grid as YAML, and exit",
     )
     p.add_argument(
         "--no-zero-latency",
@@ -344,12 +377,17 @@ def add_flight_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_parser(subparsers) -> None:
     from missions.runner import add_runner_arguments
+    from pvtpp.cliutil import add_list_option
 
     p = subparsers.add_parser("compare", help="fly one mission per predictor (same seed) and compare them")
     p.add_argument("spec", help="mission YAML file")
-    p.add_argument("--predictors", type=parse_list, required=True, help="comma-separated predictor ids")
-    p.add_argument("--latency", default=None, help="comma-separated latencies: profile ids or e.g. 45ms")
-    p.add_argument("--out", required=True, help="output directory")
+    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
+    p.add_argument(
+        "--latency",
+        default=None,
+        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: the spec's)",
+    )
+    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
     add_flight_arguments(p)
     add_runner_arguments(p)
     p.set_defaults(func=_cmd)

@@ -22,6 +22,8 @@ log = logging.getLogger(__name__)
 
 #: companion overrides the demo flies with (none: the companion's shipped defaults)
 DEMO_COMPANION_SET: tuple[str, ...] = ()
+#: the predictors the demo compares
+DEMO_PREDICTORS = ("none", "pvtpp-m")
 FALLBACK_TRACKER = "opencv-mil-v1"
 
 
@@ -46,10 +48,11 @@ def _tracker_usable(name: str) -> str | None:
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from missions.compare import FlyRun, compare, parse_list
+    from missions.compare import FlyRun, compare, grid, print_grid_config, print_report_paths
     from missions.launch import RunnerOptions, RunnerPorts
     from missions.recovery import read_recovery
     from missions.spec import load_spec, validate_spec
+    from pvtpp.cliutil import flat
     from pvtpp.config import ConfigError
 
     path = library_spec_path(args.mission)
@@ -67,6 +70,13 @@ def _cmd(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         spec = dataclasses.replace(spec, tracker=dataclasses.replace(spec.tracker, name=FALLBACK_TRACKER))
+    zero = not args.no_zero_latency
+    predictors = flat(args.predictor, DEMO_PREDICTORS)
+    if args.print_config:
+        print_grid_config(spec, grid(spec, predictors, ()), zero)
+        return 0
+    if args.out is None:
+        raise ValueError("--out is required (unless --print-config)")
     opts = RunnerOptions(
         ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
         extra_companion_args=tuple(
@@ -75,9 +85,6 @@ def _cmd(args: argparse.Namespace) -> int:
         land_timeout_sim_s=args.land_wait_s,
         wait_landed=args.land_wait_s > 0,
     )
-
-    zero = not args.no_zero_latency
-    predictors = parse_list(args.predictors)
     rows = compare(spec, predictors, args.out, run_fn=FlyRun(opts), jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
     if zero:
@@ -91,27 +98,30 @@ def _cmd(args: argparse.Namespace) -> int:
         rec = {r["predictor"]: r["recovery"] for r in read_recovery(Path(args.out))}
         if rec.get("pvtpp-m") is not None:
             print(f"latency recovery of pvtpp-m: {100 * rec['pvtpp-m']:.1f} % (recovery.md)")
-    print(f"report: {Path(args.out).resolve()}/comparison.md, comparison.png, <run>/summary.json")
+    print_report_paths(Path(args.out), zero)
     return 1 if any(r["failure"] for r in rows) else 0
 
 
 def add_parser(subparsers) -> None:
-    from missions.compare import add_flight_arguments
+    from missions.compare import add_flight_arguments, parse_list
+    from pvtpp.cliutil import add_list_option
 
     p = subparsers.add_parser(
         "demo", help="fly follow-car (Xavier SiamRPN++ Mobile latency) with none vs pvtpp-m and compare"
     )
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--mission", default="follow-car", help="library mission (default follow-car)")
+    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+    p.add_argument("--mission", default="follow-car", help="library mission")
     p.add_argument("--duration", type=float, default=15.0, help="follow time in simulated seconds")
-    p.add_argument("--predictors", default="none,pvtpp-m", help="comma-separated predictor ids")
+    add_list_option(
+        p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], default=DEMO_PREDICTORS
+    )
     p.add_argument("--land-wait-s", type=float, default=3.0, help="simulated seconds to wait for touchdown")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.add_argument("--companion-set", action="append", default=[], metavar="A.B=C", help="companion override")
     add_flight_arguments(p)
     g = p.add_argument_group("ports")
-    g.add_argument("--vehicle-port", type=int, default=14540)
-    g.add_argument("--gcs-port", type=int, default=14550)
-    g.add_argument("--camera-port", type=int, default=14551)
-    g.add_argument("--zenoh", default="tcp/127.0.0.1:7447")
+    g.add_argument("--vehicle-port", type=int, default=14540, help="sim <-> companion MAVLink UDP port")
+    g.add_argument("--gcs-port", type=int, default=14550, help="sim -> GCS MAVLink UDP port")
+    g.add_argument("--camera-port", type=int, default=14551, help="companion camera -> GCS MAVLink UDP port")
+    g.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="zenoh endpoint the sim listens on")
     p.set_defaults(func=_cmd)

@@ -188,7 +188,9 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--camera-port", type=int, default=14551, help="companion camera -> GCS MAVLink UDP port")
     g.add_argument("--zenoh", default="tcp/127.0.0.1:7447", help="zenoh endpoint the sim listens on")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
-    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument(
+        "--autopilot", choices=["px4", "ardupilot"], default="px4", help="the simulator's mode profile"
+    )
     p.add_argument(
         "--companion-set",
         action="append",
@@ -234,6 +236,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.print_config:
+        print(yaml.safe_dump(spec_to_dict(spec), sort_keys=False), end="")
+        return 0
+    if args.out is None:
+        raise ValueError("--out is required (unless --print-config)")
     _install_sigterm()
     res = run_mission(spec, args.out, options_from_args(args))
     s = res.summary
@@ -249,6 +256,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("run", help="fly one mission (sim + companion) and write its report")
     p.add_argument("spec", help="mission YAML file")
-    p.add_argument("--out", required=True, help="output directory (summary.json, logs, plots)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output directory (summary.json, logs, plots); required unless --print-config",
+    )
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved mission spec (--set applied) as YAML and exit",
+    )
     add_runner_arguments(p)
     p.set_defaults(func=_cmd_run)

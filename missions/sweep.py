@@ -1,4 +1,4 @@
-"""`mission sweep --specs GLOB --predictor ... --latency ... --out DIR [--workers N] [--address RAY]
+"""`mission sweep --specs GLOB --predictor ID[,ID] --latency ... --out DIR [--workers N] [--address RAY]
 [--set KEY=VALUE] [--companion-set A.B=C]`.
 
 The grid (every mission file matching GLOB x every predictor x every latency) runs in parallel:
@@ -168,13 +168,14 @@ def sweep(
 def _cmd(args: argparse.Namespace) -> int:
     from missions.compare import check_grid, parse_latencies
     from missions.spec import load_spec, validate_spec
+    from pvtpp.cliutil import flat
     from pvtpp.config import ConfigError
 
     paths = sorted(glob.glob(args.specs, recursive=True))
     if not paths:
         print(f"error: no mission files match {args.specs!r}", file=sys.stderr)
         return 2
-    predictors = [p for group in args.predictors for p in group]
+    predictors = flat(args.predictor, required="--predictor")
     options = {"extra_companion_args": tuple(a for kv in args.companion_set for a in ("--set", kv))}
     try:
         specs = [validate_spec(load_spec(p, args.set), p) for p in paths]
@@ -202,25 +203,15 @@ def _cmd(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="fly a grid of missions x predictors x latencies in parallel",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    from pvtpp.cliutil import add_list_option
+
+    p = subparsers.add_parser("sweep", help="fly a grid of missions x predictors x latencies in parallel")
     p.add_argument("--specs", required=True, help="glob of mission YAML files (quote it)")
-    p.add_argument(
-        "--predictor",
-        "--predictors",
-        dest="predictors",
-        type=parse_list,
-        action="append",
-        required=True,
-        help="predictor ids, comma-separated or repeated",
-    )
+    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
     p.add_argument(
         "--latency",
         default=None,
-        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured; unset: each spec's own",
+        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: each spec's own)",
     )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--workers", type=int, default=1, help="parallel runs (each uses ~2 processes)")

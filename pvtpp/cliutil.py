@@ -20,8 +20,92 @@ def setup_logging(verbose: int = 0) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Shows every option's default in ``--help`` (``(default: X)``) unless its help already says
+    it; options without a default (None, off switches, empty lists) get nothing added."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "%(default)" in text or "default" in text.lower() or not shows_default(action):
+            return action.help
+        return f"{text} (default: %(default)s)"
+
+
+def shows_default(action: argparse.Action) -> bool:
+    """Whether ``--help`` should name ``action``'s default: an option whose default is a value."""
+    default = action.default
+    if not action.option_strings or default is None or default is argparse.SUPPRESS:
+        return False
+    if (isinstance(default, bool) and action.nargs == 0) or isinstance(action, argparse._CountAction):
+        return False  # switches (store_true / store_false) and counters (-v)
+    return not (isinstance(default, (list, tuple)) and not default)
+
+
+class ToolParser(argparse.ArgumentParser):
+    """The parser of every tool and of all its sub-commands: ``--help`` shows the defaults
+    (:class:`DefaultsHelpFormatter`, also where a sub-command asks for argparse's own)."""
+
+    def __init__(self, *args: Any, formatter_class: type = DefaultsHelpFormatter, **kwargs: Any) -> None:
+        if formatter_class in (argparse.HelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+            formatter_class = DefaultsHelpFormatter
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
+
+
+class DeprecatedAlias(argparse.Action):
+    """An old spelling of an option: works as the new one (``dest``, ``type``, append or store, as
+    ``append`` says) and warns on stderr once per use."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, new: str, append: bool = False, **kw: Any):
+        self.new, self.append = new, append
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"{parser.prog}: warning: {option_string} is deprecated, use {self.new}", file=sys.stderr)
+        if self.append:
+            items = list(getattr(namespace, self.dest, None) or [])
+            setattr(namespace, self.dest, [*items, values])
+        else:
+            setattr(namespace, self.dest, values)
+
+
+def add_list_option(
+    p: argparse.ArgumentParser,
+    flag: str,
+    parse: Callable[[str], list[str]],
+    help: str,
+    *,
+    deprecated: Sequence[str] = (),
+    required: bool = False,
+    default: Sequence[str] = (),
+) -> None:
+    """``flag`` repeated or comma-separated (``--predictor a,b --predictor c``: ``[[a, b], [c]]``,
+    flatten with :func:`flat`), with old spellings that still work but warn. ``default`` is only
+    shown in the help: pass it to :func:`flat` too. A ``required`` flag with old spellings is
+    checked by :func:`flat` (argparse would not count the old spelling as the flag given)."""
+    dest = flag.lstrip("-").replace("-", "_")
+    shown = f"{help}, comma-separated or repeated" + (f" (default: {','.join(default)})" if default else "")
+    p.add_argument(
+        flag, dest=dest, type=parse, action="append", required=required and not deprecated, help=shown
+    )
+    for old in deprecated:
+        p.add_argument(
+            old, dest=dest, type=parse, action=DeprecatedAlias, new=flag, append=True, help=argparse.SUPPRESS
+        )
+
+
+def flat(
+    groups: Sequence[Sequence[str]] | None, default: Sequence[str] = (), required: str = ""
+) -> list[str]:
+    """The items of a repeated list option (see :func:`add_list_option`), or ``default``; with
+    ``required`` (the flag's name) none given is a ``ValueError`` (one line and exit 2)."""
+    items = [x for g in groups for x in g] if groups else list(default)
+    if required and not items:
+        raise ValueError(f"{required} is required")
+    return items
+
+
 def make_parser(prog: str, description: str, version: str) -> tuple[argparse.ArgumentParser, object]:
-    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser = ToolParser(prog=prog, description=description)
     parser.add_argument("--version", action="version", version=f"{prog} {version}")
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="debug logging (anywhere on the line)"

@@ -8,6 +8,8 @@ import logging
 import sys
 from pathlib import Path
 
+from pvtpp.cliutil import DeprecatedAlias
+
 log = logging.getLogger(__name__)
 
 
@@ -31,11 +33,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="dataset root (format detected) or a folder of <video>.txt (bench run writes one: OUT/<name>/gt)",
     )
     e.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
-    e.add_argument("--out", required=True, help="report JSON file (the CSV table beside it, .csv)")
+    e.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.json",
+        help="report JSON file; the CSV table (FILE.csv) and the e-LAE figure (FILE.png) go beside it",
+    )
     e.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
     e.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
-    e.add_argument("--plot", help="write the e-LAE figure (PNG) here")
-    e.add_argument("--csv", help="CSV table (default: the JSON path with .csv)")
+    e.add_argument(
+        "--plot", action=DeprecatedAlias, new="--out (the figure goes beside it)", help=argparse.SUPPRESS
+    )
+    e.add_argument(
+        "--csv", action=DeprecatedAlias, new="--out (the table goes beside it)", help=argparse.SUPPRESS
+    )
     e.add_argument(
         "--format", help="dataset format: uav123, uav20l, dtb70, uavdt, folder (default: detected)"
     )
@@ -140,7 +151,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             args.out,
             fps=args.fps,
             sigmas=args.sigmas,
-            plot=args.plot,
+            plot=args.plot or Path(args.out).with_suffix(".png"),
             csv_path=args.csv,
             dataset_format=args.format,
             strict_precision=args.strict_precision,
@@ -150,7 +161,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from pvtpp.bench.report import format_table
 
     print(format_table(report))
-    print(f"wrote {args.out}")
+    out = Path(args.out)
+    print(f"wrote {out}, {args.csv or out.with_suffix('.csv')} and {args.plot or out.with_suffix('.png')}")
     return 0
 
 

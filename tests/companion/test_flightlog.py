@@ -90,18 +90,31 @@ def test_cle_cli_summary_and_plot(tmp_path, capsys):
             str(log),
             "--gt",
             str(gt),
-            "--plot",
-            str(tmp_path / "c.png"),
-            "--json",
+            "--out",
             str(out_json),
         ]
     )
     assert rc == 0
     text = capsys.readouterr().out
     assert "mean CLE (raw)     5.00 px" in text
-    assert (tmp_path / "c.png").stat().st_size > 5000
+    assert (tmp_path / "s.png").stat().st_size > 5000  # the plot beside --out
     s = json.loads(out_json.read_text())
     assert s["mean_cle_px"] == pytest.approx(5.0) and s["mean_cle_pred_px"] == pytest.approx(5.0)
+
+
+def test_cle_cli_old_output_flags_still_work_and_warn(tmp_path, capsys):
+    log = tmp_path / "f.jsonl"
+    with FlightLogWriter(log, {"fps": 30}) as w:
+        for i in range(5):
+            w.write(rec(i, [i, 0, 10, 10], [i + 1, 0, 10, 10]))
+    gt = tmp_path / "gt.txt"
+    gt.write_text("".join(f"{i + 3},4,10,10\n" for i in range(5)))
+    argv = ["cle", "--log", str(log), "--gt", str(gt), "--plot", str(tmp_path / "c.png")]
+    argv += ["--json", str(tmp_path / "j.json")]
+    assert cli_main(argv) == 0
+    assert (tmp_path / "c.png").is_file() and json.loads((tmp_path / "j.json").read_text())["n_scored"] == 5
+    err = capsys.readouterr().err
+    assert "--plot is deprecated, use --out" in err and "--json is deprecated, use --out" in err
 
 
 def test_kill_minus_9_mid_flight_leaves_a_readable_log(tmp_path):

@@ -118,7 +118,7 @@ def test_companion_cle_on_the_mission_folder_gives_the_summary_numbers(flights, 
         ["cle", "--log", str(out / "flight_log.jsonl"), "--gt", str(out / "ground_truth.jsonl")],
     ):
         got = tmp_path / "cle.json"
-        assert companion_main([*argv, "--json", str(got)]) == 0
+        assert companion_main([*argv, "--out", str(got)]) == 0
         c = json.loads(got.read_text())
         assert (c["eval_first"], c["eval_last"]) == (s["frames"]["eval_first"], s["frames"]["eval_last"])
         assert (c["evaluated"], c["in_view"]) == (s["frames"]["evaluated"], s["frames"]["in_view"])

@@ -70,7 +70,7 @@ def test_cli_eval_writes_json_csv_plot(tmp_path, runs, capsys):
     rc = main(
         [
             "bench", "eval", "--gt", str(gt), "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "r.json"),
-            "--sigmas", "0:1:0.5", "--plot", str(tmp_path / "r.png"),
+            "--sigmas", "0:1:0.5",
         ]
     )  # fmt: skip
     assert rc == 0
@@ -79,6 +79,24 @@ def test_cli_eval_writes_json_csv_plot(tmp_path, runs, capsys):
     assert (tmp_path / "r.png").stat().st_size > 10_000
     assert (tmp_path / "r.csv").read_text().startswith("tracker,subset,n_sequences,mAUC,mDP")
     assert "plain" in capsys.readouterr().out
+
+
+def test_cli_eval_old_output_flags_still_work_and_warn(tmp_path, runs, capsys):
+    ds, out = runs
+    gt = write_gt_folder(ds, tmp_path / "gt")
+    for video, raw in out["plain"].items():
+        write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    rc = main(
+        [
+            "bench", "eval", "--gt", str(gt), "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "r.json"),
+            "--sigmas", "0:1:0.5", "--plot", str(tmp_path / "fig.png"), "--csv", str(tmp_path / "t.csv"),
+        ]
+    )  # fmt: skip
+    assert rc == 0
+    assert (tmp_path / "fig.png").is_file() and (tmp_path / "t.csv").is_file()
+    assert not (tmp_path / "r.png").exists()
+    err = capsys.readouterr().err
+    assert "--plot is deprecated, use --out" in err and "--csv is deprecated, use --out" in err
 
 
 def _eval(tmp_path, gt):
