@@ -165,6 +165,19 @@ def sweep(
     return rows
 
 
+def print_sweep_config(
+    specs: Sequence[MissionSpec], predictors: Sequence[str], latencies: Sequence[LatencyChoice]
+) -> None:
+    """``--print-config``: every resolved mission spec and the runs of the grid, as YAML."""
+    import yaml
+
+    from missions.spec import spec_to_dict
+
+    runs = [f"{s.name}/{run_label(g)}" for s in specs for g in grid(s, predictors, latencies)]
+    doc = {"missions": [spec_to_dict(s) for s in specs], "runs": runs}
+    print(yaml.safe_dump(doc, sort_keys=False), end="")
+
+
 def _cmd(args: argparse.Namespace) -> int:
     from missions.compare import check_grid, parse_latencies
     from missions.spec import load_spec, validate_spec
@@ -182,6 +195,11 @@ def _cmd(args: argparse.Namespace) -> int:
         lats = parse_latencies(args.latency)
         for p, s in zip(paths, specs):
             check_grid(grid(s, predictors, lats), p)
+        if args.print_config:
+            print_sweep_config(specs, predictors, lats)
+            return 0
+        if args.out is None:
+            raise ValueError("--out is required (unless --print-config)")
         rows = sweep(
             specs,
             predictors,
@@ -213,7 +231,12 @@ def add_parser(subparsers) -> None:
         default=None,
         help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: each spec's own)",
     )
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print every resolved mission spec (--set applied) and the runs of the grid as YAML, and exit",
+    )
     p.add_argument("--workers", type=int, default=1, help="parallel runs (each uses ~2 processes)")
     p.add_argument(
         "--backend", choices=["auto", "ray", "local"], default="auto", help="auto: Ray if installed"

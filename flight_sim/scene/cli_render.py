@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from flight_sim.scene.cli_scenario import add_scenario_arguments, scenario_from_args
 
@@ -45,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"flight-sim render: {exc}", file=sys.stderr)
         return 2
     intr = world.intrinsics
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # like every other --out
     fourcc = cv2.VideoWriter_fourcc(*("MJPG" if args.out.lower().endswith(".avi") else "mp4v"))
     writer = cv2.VideoWriter(args.out, fourcc, world.fps, (intr.width_px, intr.height_px))
     if not writer.isOpened():

@@ -90,6 +90,16 @@ def test_mission_compare_and_demo_print_config_list_the_runs(capsys):
     assert cfg["mission"]["duration_s"] == 4.0 and len(cfg["runs"]) == 2
 
 
+def test_mission_sweep_print_config_lists_every_mission_and_run(capsys):
+    argv = ["sweep", "--specs", "missions/library/follow-car*.yaml", "--predictor", "none", "--print-config"]
+    assert mission_main([*argv, "--set", "duration_s=5"]) == 0
+    cfg = _yaml(capsys)
+    assert len(cfg["missions"]) >= 2 and {m["duration_s"] for m in cfg["missions"]} == {5.0}
+    assert len(cfg["runs"]) == len(cfg["missions"]) and cfg["runs"][0].endswith(
+        "/none@" + cfg["runs"][0].split("@")[1]
+    )
+
+
 def test_flight_sim_serve_print_config_round_trips(tmp_path, capsys):
     assert sim_main(["serve", "--lockstep", "--seed", "5", "--set", "control_hz=25", "--print-config"]) == 0
     text = capsys.readouterr().out
