@@ -44,6 +44,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: bar fills of the comparison chart, one per run (with its colour), so runs differ in grey print
+HATCHES = ("", "//", "..", "xx", "\\\\", "--", "++", "oo", "||", "**")
+
 #: summary fields shown in comparison / sweep tables, in order
 TABLE_COLUMNS = (
     "cle_mean_px",
@@ -136,11 +139,9 @@ def plot_comparison(
 ) -> Path:
     """Bars of mean CLE, DP@20 and AUC per run; with ``recovery`` (one per row, a fraction) a
     fourth panel of the latency recovery in %."""
-    import matplotlib
+    from pvtpp.bench.plots import pyplot, save, series_styles
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     latencies = {r["latency"] for r in rows}
     if len(latencies) == 1:  # one latency: name it once in the title, keep the bar labels short
         labels = [str(r["predictor"]) for r in rows]
@@ -158,19 +159,20 @@ def plot_comparison(
         columns.append([None if v is None else 100.0 * v for v in recovery])
         names.append("latency recovery (%)")
     fig, axes = plt.subplots(1, len(columns), figsize=(4 + 0.4 * len(columns) * len(rows) * 1.5, 3.6))
+    styles = series_styles(len(rows))
     for ax, column, name in zip(axes, columns, names):
         vals = [v if v is not None else 0.0 for v in column]
-        bars = ax.bar(range(len(rows)), vals, color=[f"C{i}" for i in range(len(rows))])
+        bars = ax.bar(range(len(rows)), vals, color=[s["color"] for s in styles], edgecolor="black")
+        for b, hatch in zip(bars, HATCHES * (1 + len(rows) // len(HATCHES))):
+            b.set_hatch(hatch)  # told apart without colour too
         for b, v in zip(bars, vals):
             ax.annotate(f"{v:.3g}", (b.get_x() + b.get_width() / 2, v), ha="center", va="bottom", fontsize=7)
         ax.set_xticks(range(len(rows)))
         ax.set_xticklabels(labels, fontsize=7, rotation=0 if len(latencies) == 1 else 25, ha="center")
         ax.set_title(name, fontsize=9)
+        ax.set_ylim(bottom=0.0)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def grid(

@@ -24,7 +24,7 @@ from missions.spec import MissionSpec
 from pvtpp.clock import Clock
 from pvtpp.types import Box
 
-__all__ = ["CAMERA_RETRIES", "Flight", "FlightState", "Phase"]
+__all__ = ["CAMERA_RETRIES", "Flight", "FlightState", "FollowProgress", "Phase"]
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,26 @@ class Phase(enum.Enum):
 
 
 @dataclass
+class FollowProgress:
+    """How far a run's follow phase is, in simulated seconds: a line every ``every_s`` (default: 5 s,
+    or half the phase when it is shorter; mission compare / sweep fly many runs at once, the label
+    tells them apart)."""
+
+    def __init__(self, label: str, start_s: float, duration_s: float, every_s: float | None = None) -> None:
+        self.label, self.start_s, self.duration_s = label, start_s, duration_s
+        self.every_s = every_s if every_s is not None else min(5.0, max(duration_s, 1e-3) / 2)
+        self._next_s = self.every_s
+
+    def update(self, t_s: float) -> str | None:
+        """The line to log when ``t_s`` has passed the next mark (at most one per call), else None."""
+        done = min(t_s - self.start_s, self.duration_s)
+        if done < self._next_s or self._next_s > self.duration_s:
+            return None
+        while self._next_s <= done:
+            self._next_s += self.every_s
+        return f"{self.label}: follow {done:.1f} / {self.duration_s:g} s simulated ({100 * done / self.duration_s:.0f} %)"
+
+
 class FlightState:
     phase: Phase = Phase.START
     acquisition_frame: int | None = None
@@ -135,6 +155,7 @@ class Flight:
         self._acks: list[_AckWait] = []
         self._camera_queue: list[_CameraCommand] = []
         self._landing: LandingWatch | None = None
+        self._progress: FollowProgress | None = None
         self.tick_index: int | None = None
         self.t_s = -math.inf
         self._t_ns: int | None = None
@@ -327,6 +348,16 @@ class Flight:
 
     def _follow(self, truth, t_s: float) -> bool:
         assert self.state.follow_end_t_s is not None
+        if self._progress is None:
+            self._progress = FollowProgress(
+                f"{self.spec.name} {self.spec.predictor.name}@{self.spec.latency_spec.label}",
+                self.state.follow_end_t_s - self.spec.duration_s,
+                self.spec.duration_s,
+            )
+        if truth is not None:
+            line = self._progress.update(truth.t_s)
+            if line is not None:
+                log.info("%s", line)
         if truth is not None and truth.t_s >= self.state.follow_end_t_s:
             self._camera("STOP_TRACKING", self.gcs.stop_tracking, g.MAV_CMD_CAMERA_STOP_TRACKING)
             since = self.gcs.land()

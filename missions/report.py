@@ -43,7 +43,7 @@ import numpy as np
 from missions.records import FrameTruth
 from pvtpp.bench.cle import DP_THRESHOLD_PX
 from pvtpp.bench.flight_score import FramePairing, follow_window, pair_frames, score_pairs
-from pvtpp.bench.plots import CleMarks, CleSeries, pyplot, save
+from pvtpp.bench.plots import CleMarks, CleSeries, pyplot, save, series_styles
 from pvtpp.bench.plots import plot_cle as plot_cle_series
 from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.types import Box
@@ -241,23 +241,39 @@ def annotate_video(
     return Path(out_path)
 
 
-def plot_trajectories(truth: Sequence[FrameTruth], path: str | Path, title: str = "") -> Path:
-    """Top view (east right, north up) of the vehicle and target tracks."""
+def plot_trajectories(
+    truth: Sequence[FrameTruth],
+    path: str | Path,
+    title: str = "",
+    frames: tuple[int, int] | None = None,
+) -> Path:
+    """Top view (east right, north up) of the vehicle and target tracks; with ``frames`` (the
+    follow phase, first and last frame index) only those frames, so take-off and landing do not
+    stretch the picture. Start points are dots, end points crosses."""
     plt = pyplot()
+    if frames is not None:
+        truth = [t for t in truth if frames[0] <= t.frame_index <= frames[1]]
     fig, ax = plt.subplots(figsize=(6, 6))
+    target, vehicle = series_styles(2)
     tn = [t.target_ned_m[0] for t in truth]
     te = [t.target_ned_m[1] for t in truth]
-    ax.plot(te, tn, label="target", color="tab:red")
+    ax.plot(te, tn, label="target", **target)
     veh = [t.vehicle_ned_m for t in truth if t.vehicle_ned_m is not None]
     if veh:
-        ax.plot([v[1] for v in veh], [v[0] for v in veh], label="vehicle", color="tab:blue")
-        ax.scatter([veh[0][1]], [veh[0][0]], color="tab:blue", marker="o", s=20)
+        ax.plot([v[1] for v in veh], [v[0] for v in veh], label="vehicle", **vehicle)
+        ax.scatter([veh[0][1]], [veh[0][0]], color=vehicle["color"], marker="o", s=20)
+        ax.scatter([veh[-1][1]], [veh[-1][0]], color=vehicle["color"], marker="x", s=30)
     if tn:
-        ax.scatter([te[0]], [tn[0]], color="tab:red", marker="o", s=20)
+        ax.scatter([te[0]], [tn[0]], color=target["color"], marker="o", s=20)
+        ax.scatter([te[-1]], [tn[-1]], color=target["color"], marker="x", s=30)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title or "top view")
+    if frames is not None and truth:
+        span = f"follow phase, {truth[-1].t_s - truth[0].t_s:.1f} s (frames {frames[0]}-{frames[1]})"
+    else:
+        span = "whole flight"
+    ax.set_title(f"{title or 'top view'}\n{span}", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return save(fig, path)

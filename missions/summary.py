@@ -129,7 +129,7 @@ def summarize_run(
     if pairs:
         plot_cle(pairs, out_dir / "cle.png", title)
     if truth:
-        plot_trajectories(truth, out_dir / "trajectory.png", title)
+        plot_trajectories(truth, out_dir / "trajectory.png", title, frames=eval_frames)
     raw = out_dir / RAW_VIDEO
     if video_frames and raw.exists():
         from missions.report import annotate_video

@@ -27,7 +27,7 @@ from typing import Any
 from missions.compare import grid, parse_list, run_label, table_rows, write_table
 from missions.spec import LatencyChoice, MissionSpec
 
-__all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
+__all__ = ["SweepJob", "add_parser", "build_jobs", "plot_sweep", "run_job", "sweep"]
 
 log = logging.getLogger(__name__)
 
@@ -162,7 +162,47 @@ def sweep(
         summaries = _run_local(jobs, workers)
     rows = table_rows([(j.spec, s) for j, s in zip(jobs, summaries)])
     write_table(rows, out / "sweep.csv", out / "sweep.md", f"sweep: {len(jobs)} runs")
+    plot_sweep(rows, out / "sweep.png", f"sweep: {len(jobs)} runs")
     return rows
+
+
+#: the metrics drawn per mission: (summary key, axis label)
+SWEEP_METRICS = (("cle_mean_px", "mean CLE (px, lower is better)"), ("dp20", "DP@20 px"))
+
+
+def plot_sweep(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -> Path:
+    """The grid as lines: per mission a row of panels (mean CLE, DP@20) against latency, one line
+    per predictor (its own colour and line style); every axis from 0; failed runs are gaps."""
+    from pvtpp.bench.plots import pyplot, save, series_styles
+
+    plt = pyplot()
+    missions = list(dict.fromkeys(r["mission"] for r in rows))
+    predictors = list(dict.fromkeys(r["predictor"] for r in rows))
+    latencies = list(dict.fromkeys(r["latency"] for r in rows))
+    styles = dict(zip(predictors, series_styles(len(predictors))))
+    fig, axes = plt.subplots(
+        len(missions),
+        len(SWEEP_METRICS),
+        figsize=(5 * len(SWEEP_METRICS), 2.8 * len(missions) + 0.6),
+        squeeze=False,
+    )
+    for axrow, mission in zip(axes, missions):
+        for ax, (key, label) in zip(axrow, SWEEP_METRICS):
+            for p in predictors:
+                by_lat = {
+                    r["latency"]: r[key] for r in rows if r["mission"] == mission and r["predictor"] == p
+                }
+                ys = [float("nan") if by_lat.get(lat) is None else by_lat[lat] for lat in latencies]
+                ax.plot(range(len(latencies)), ys, marker="o", label=p, **styles[p])
+            ax.set_xticks(range(len(latencies)))
+            ax.set_xticklabels(latencies, fontsize=7, rotation=15)
+            ax.set_ylim(bottom=0.0)
+            ax.set_title(f"{mission}: {label}", fontsize=9)
+            ax.set_xlabel("latency", fontsize=8)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, title="predictor", title_fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    return save(fig, path)
 
 
 def print_sweep_config(
@@ -216,7 +256,9 @@ def _cmd(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(Path(args.out, "sweep.md").read_text())
-    print(f"wrote {Path(args.out, 'sweep.md')} and {Path(args.out, 'sweep.csv')}")
+    print(
+        f"report: {Path(args.out).resolve()}/ (sweep.md, sweep.csv, sweep.png; each run in <mission>/<run>/)"
+    )
     return 1 if any(r["failure"] for r in rows) else 0
 
 

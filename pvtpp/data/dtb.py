@@ -27,4 +27,17 @@ def load_dtb70(root: str | Path) -> Dataset:
         gt = read_annotation(f)
         frames = image_frames(f.parent / "img", len(gt), str(f))
         seqs.append(Sequence(f.parent.name, gt, 30.0, frozenset(), None, None, frames, str(f)))
-    return Dataset("DTB70", tuple(seqs), str(root))
+    return Dataset(_name(root), tuple(seqs), str(root))
+
+
+def _name(root: Path) -> str:
+    """``DTB70``, or for the simulator's export in this layout (``flight-sim dataset`` writes a
+    ``dataset.json`` naming its scenario) what it is: reports and plots are titled by it."""
+    import json
+
+    try:
+        meta = json.loads((root / "dataset.json").read_text())
+    except (OSError, ValueError):
+        return "DTB70"
+    scenario = meta.get("scenario") if isinstance(meta, dict) else None
+    return f"flight-sim {scenario} (DTB70 layout)" if isinstance(scenario, str) else "DTB70"

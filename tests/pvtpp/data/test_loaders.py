@@ -77,6 +77,15 @@ def test_dtb70_and_uavdt_layouts(tmp_path):
     assert ds["S0101"].attributes == {"CR", "SO"}
 
 
+def test_a_simulator_export_is_named_by_its_scenario_not_dtb70(tmp_path):
+    sim = tmp_path / "simdata"
+    _write(sim / "follow-car-v0_000/groundtruth_rect.txt", [[1, 2, 3, 4]] * 3)
+    (sim / "dataset.json").write_text(json.dumps({"scenario": "follow-car-v0", "seed": 0}))
+    assert open_dataset(sim).name == "flight-sim follow-car-v0 (DTB70 layout)"
+    (sim / "dataset.json").write_text("not json")
+    assert open_dataset(sim).name == "DTB70"
+
+
 def test_plain_folder_with_absent_flags_and_attributes(tmp_path):
     _write(tmp_path / "v1.txt", [[1, 2, 3, 4]] * 3, sep=" ")
     (tmp_path / "v1.absent.txt").write_text("0\n1\n0\n")
