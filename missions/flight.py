@@ -46,7 +46,6 @@ class Phase(enum.Enum):
     LANDED = "landed"
 
 
-@dataclass
 class FollowProgress:
     """How far a run's follow phase is, in simulated seconds: a line every ``every_s`` (default: 5 s,
     or half the phase when it is shorter; mission compare / sweep fly many runs at once, the label
@@ -67,6 +66,7 @@ class FollowProgress:
         return f"{self.label}: follow {done:.1f} / {self.duration_s:g} s simulated ({100 * done / self.duration_s:.0f} %)"
 
 
+@dataclass
 class FlightState:
     phase: Phase = Phase.START
     acquisition_frame: int | None = None
