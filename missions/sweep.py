@@ -1,4 +1,4 @@
-"""`mission sweep --specs GLOB --predictor ... --latency ... --out DIR [--workers N] [--address RAY]
+"""`mission sweep --specs GLOB --predictor ID[,ID] --latency ... --out DIR [--workers N] [--address RAY]
 [--set KEY=VALUE] [--companion-set A.B=C]`.
 
 The grid (every mission file matching GLOB x every predictor x every latency) runs in parallel:
@@ -27,7 +27,7 @@ from typing import Any
 from missions.compare import grid, parse_list, run_label, table_rows, write_table
 from missions.spec import LatencyChoice, MissionSpec
 
-__all__ = ["SweepJob", "add_parser", "build_jobs", "run_job", "sweep"]
+__all__ = ["SweepJob", "add_parser", "build_jobs", "plot_sweep", "run_job", "sweep"]
 
 log = logging.getLogger(__name__)
 
@@ -162,25 +162,84 @@ def sweep(
         summaries = _run_local(jobs, workers)
     rows = table_rows([(j.spec, s) for j, s in zip(jobs, summaries)])
     write_table(rows, out / "sweep.csv", out / "sweep.md", f"sweep: {len(jobs)} runs")
+    plot_sweep(rows, out / "sweep.png", f"sweep: {len(jobs)} runs")
     return rows
+
+
+#: the metrics drawn per mission: (summary key, axis label)
+SWEEP_METRICS = (("cle_mean_px", "mean CLE (px, lower is better)"), ("dp20", "DP@20 px"))
+
+
+def plot_sweep(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -> Path:
+    """The grid as lines: per mission a row of panels (mean CLE, DP@20) against latency, one line
+    per predictor (its own colour and line style); every axis from 0; failed runs are gaps."""
+    from pvtpp.bench.plots import pyplot, save, series_styles
+
+    plt = pyplot()
+    missions = list(dict.fromkeys(r["mission"] for r in rows))
+    predictors = list(dict.fromkeys(r["predictor"] for r in rows))
+    latencies = list(dict.fromkeys(r["latency"] for r in rows))
+    styles = dict(zip(predictors, series_styles(len(predictors))))
+    fig, axes = plt.subplots(
+        len(missions),
+        len(SWEEP_METRICS),
+        figsize=(5 * len(SWEEP_METRICS), 2.8 * len(missions) + 0.6),
+        squeeze=False,
+    )
+    for axrow, mission in zip(axes, missions):
+        for ax, (key, label) in zip(axrow, SWEEP_METRICS):
+            for p in predictors:
+                by_lat = {
+                    r["latency"]: r[key] for r in rows if r["mission"] == mission and r["predictor"] == p
+                }
+                ys = [float("nan") if by_lat.get(lat) is None else by_lat[lat] for lat in latencies]
+                ax.plot(range(len(latencies)), ys, marker="o", label=p, **styles[p])
+            ax.set_xticks(range(len(latencies)))
+            ax.set_xticklabels(latencies, fontsize=7, rotation=15)
+            ax.set_ylim(bottom=0.0)
+            ax.set_title(f"{mission}: {label}", fontsize=9)
+            ax.set_xlabel("latency", fontsize=8)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, title="predictor", title_fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    return save(fig, path)
+
+
+def print_sweep_config(
+    specs: Sequence[MissionSpec], predictors: Sequence[str], latencies: Sequence[LatencyChoice]
+) -> None:
+    """``--print-config``: every resolved mission spec and the runs of the grid, as YAML."""
+    import yaml
+
+    from missions.spec import spec_to_dict
+
+    runs = [f"{s.name}/{run_label(g)}" for s in specs for g in grid(s, predictors, latencies)]
+    doc = {"missions": [spec_to_dict(s) for s in specs], "runs": runs}
+    print(yaml.safe_dump(doc, sort_keys=False), end="")
 
 
 def _cmd(args: argparse.Namespace) -> int:
     from missions.compare import check_grid, parse_latencies
     from missions.spec import load_spec, validate_spec
+    from pvtpp.cliutil import flat
     from pvtpp.config import ConfigError
 
     paths = sorted(glob.glob(args.specs, recursive=True))
     if not paths:
         print(f"error: no mission files match {args.specs!r}", file=sys.stderr)
         return 2
-    predictors = [p for group in args.predictors for p in group]
+    predictors = flat(args.predictor, required="--predictor")
     options = {"extra_companion_args": tuple(a for kv in args.companion_set for a in ("--set", kv))}
     try:
         specs = [validate_spec(load_spec(p, args.set), p) for p in paths]
         lats = parse_latencies(args.latency)
         for p, s in zip(paths, specs):
             check_grid(grid(s, predictors, lats), p)
+        if args.print_config:
+            print_sweep_config(specs, predictors, lats)
+            return 0
+        if args.out is None:
+            raise ValueError("--out is required (unless --print-config)")
         rows = sweep(
             specs,
             predictors,
@@ -197,32 +256,29 @@ def _cmd(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(Path(args.out, "sweep.md").read_text())
-    print(f"wrote {Path(args.out, 'sweep.md')} and {Path(args.out, 'sweep.csv')}")
+    print(
+        f"report: {Path(args.out).resolve()}/ (sweep.md, sweep.csv, sweep.png; each run in <mission>/<run>/)"
+    )
     return 1 if any(r["failure"] for r in rows) else 0
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="fly a grid of missions x predictors x latencies in parallel",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    from pvtpp.cliutil import add_list_option
+
+    p = subparsers.add_parser("sweep", help="fly a grid of missions x predictors x latencies in parallel")
     p.add_argument("--specs", required=True, help="glob of mission YAML files (quote it)")
-    p.add_argument(
-        "--predictor",
-        "--predictors",
-        dest="predictors",
-        type=parse_list,
-        action="append",
-        required=True,
-        help="predictor ids, comma-separated or repeated",
-    )
+    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
     p.add_argument(
         "--latency",
         default=None,
-        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured; unset: each spec's own",
+        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: each spec's own)",
     )
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print every resolved mission spec (--set applied) and the runs of the grid as YAML, and exit",
+    )
     p.add_argument("--workers", type=int, default=1, help="parallel runs (each uses ~2 processes)")
     p.add_argument(
         "--backend", choices=["auto", "ray", "local"], default="auto", help="auto: Ray if installed"
