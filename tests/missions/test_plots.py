@@ -8,27 +8,18 @@ import pytest
 from matplotlib.colors import to_rgba
 
 import missions.report as report
-import pvtpp.bench.plots as plots
 from missions.compare import plot_comparison
 from missions.flight import FollowProgress
 from missions.sweep import plot_sweep
 from pvtpp.records.mission import FrameTruth
 from pvtpp.types import Box
+from tests.figures import captured_figures
 
 
 @pytest.fixture
 def figures(monkeypatch):
-    figs = []
-
-    def keep(fig, path):
-        figs.append(fig)
-        return path
-
-    monkeypatch.setattr(plots, "save", keep)
-    monkeypatch.setattr(report, "save", keep)
-    yield figs
-    for fig in figs:
-        plots.pyplot().close(fig)
+    with captured_figures(monkeypatch, report) as figs:
+        yield figs
 
 
 def _truth(n: int) -> list[FrameTruth]:

@@ -62,11 +62,17 @@ def test_round_trip_official_pickle_and_jsonl_give_the_same_numbers(tmp_path, ru
     assert set(t["attributes"]) == attrs
 
 
-def test_cli_eval_writes_json_csv_plot(tmp_path, runs, capsys):
-    ds, out = runs
+def _plain_run(tmp_path, ds, out):
+    """The dataset's ground truth folder, and the "plain" tracker's raw results under raw/plain."""
     gt = write_gt_folder(ds, tmp_path / "gt")
     for video, raw in out["plain"].items():
         write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    return gt
+
+
+def test_cli_eval_writes_json_csv_plot(tmp_path, runs, capsys):
+    ds, out = runs
+    gt = _plain_run(tmp_path, ds, out)
     rc = main(
         [
             "bench", "eval", "--gt", str(gt), "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "r.json"),
@@ -83,9 +89,7 @@ def test_cli_eval_writes_json_csv_plot(tmp_path, runs, capsys):
 
 def test_cli_eval_old_output_flags_still_work_and_warn(tmp_path, runs, capsys):
     ds, out = runs
-    gt = write_gt_folder(ds, tmp_path / "gt")
-    for video, raw in out["plain"].items():
-        write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    gt = _plain_run(tmp_path, ds, out)
     rc = main(
         [
             "bench", "eval", "--gt", str(gt), "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "r.json"),
@@ -184,9 +188,7 @@ def test_official_uavdt_pickle_names_map_to_videos(runs):
 
 def test_cli_pair_writes_the_official_per_sigma_layout(tmp_path, runs):
     ds, out = runs
-    gt = write_gt_folder(ds, tmp_path / "gt")
-    for video, raw in out["plain"].items():
-        write_raw_jsonl(raw, tmp_path / "raw" / "plain" / f"{video}.jsonl")
+    gt = _plain_run(tmp_path, ds, out)
     rc = main(
         [
             "bench",

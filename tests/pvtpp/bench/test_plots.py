@@ -10,6 +10,7 @@ from matplotlib.colors import to_rgba
 
 import pvtpp.bench.plots as plots
 from pvtpp.bench.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS
+from tests.figures import captured_figures
 
 
 def _dashes(line) -> str:
@@ -20,16 +21,8 @@ def _dashes(line) -> str:
 @pytest.fixture
 def figures(monkeypatch):
     """The figures the plot functions would save, kept open for the test."""
-    figs = []
-
-    def keep(fig, path):
-        figs.append(fig)
-        return path
-
-    monkeypatch.setattr(plots, "save", keep)
-    yield figs
-    for fig in figs:
-        plots.pyplot().close(fig)
+    with captured_figures(monkeypatch) as figs:
+        yield figs
 
 
 def _report(n: int, dataset: str = "DTB70") -> dict:
