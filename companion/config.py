@@ -15,6 +15,7 @@ from companion.control import FollowConfig, GimbalConfig
 from companion.forecast_guard import ForecastGuardConfig
 from companion.mavlink_endpoint import parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
+from companion.mavlink_signing import load_signing_key
 from companion.safety import SafetyConfig
 from companion.target_state import TargetStateConfig
 from companion.vehicle import LinkBackend, link_backend
@@ -30,6 +31,7 @@ __all__ = [
     "GcsConfig",
     "LockstepConfig",
     "LogConfig",
+    "SigningConfig",
     "TrackingConfig",
     "VehicleLinkConfig",
     "lockstep_problem",
@@ -38,6 +40,30 @@ __all__ = [
 #: the shipped defaults (registry ids); see docs/companion.md
 DEFAULT_TRACKER = "default"  # the trackers package's trained default (siamrpn-tiny today)
 DEFAULT_PREDICTOR = "pvtpp-m"
+
+
+@dataclass
+class SigningConfig:
+    """MAVLink 2 signing on the vehicle link (YAML key ``vehicle.signing``; off while ``key_file`` is empty).
+
+    ``require_signed`` defaults to true: a configured key means the link is meant to be
+    authenticated, and accepting unsigned messages would let anyone on the link command the
+    companion; false signs what is sent but accepts (and counts) unsigned messages, for a
+    migration where the autopilot does not sign yet.
+    """
+
+    key_file: str = ""  # 64 hex characters: the 32-byte secret
+    link_id: int = 1
+    require_signed: bool = True
+
+    def __post_init__(self) -> None:
+        require_in_range(self, "link_id", 0, 255, where="vehicle.signing")
+        if self.key_file:
+            load_signing_key(self.key_file)  # a missing or malformed key file is said at load
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.key_file)
 
 
 @dataclass
@@ -69,10 +95,13 @@ class VehicleLinkConfig:
     # the autopilot's system id: telemetry and ACKs are read from it alone (0: learned from the
     # first autopilot heartbeat; pymavlink backend only: MAVSDK reads its first autopilot's system)
     autopilot_system_id: int = 0
+    signing: SigningConfig = field(default_factory=SigningConfig)
 
     def __post_init__(self) -> None:
         require_in_range(self, "autopilot_system_id", 0, 255, where="vehicle")
         self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
+        if self.signing.enabled and self.link_backend() == "mavsdk":
+            raise ValueError("vehicle.signing: MAVLink signing is supported on the pymavlink backend only")
         parse_serial(self.url, "vehicle.url")  # so is a bad serial baud (serial:/dev/ttyTHS1:921600)
 
     def link_backend(self) -> LinkBackend:

@@ -20,9 +20,10 @@ import logging
 from typing import TYPE_CHECKING, Any
 
 from companion.camera_component import CameraComponent
-from companion.config import CompanionConfig, VehicleLinkConfig, lockstep_problem
+from companion.config import CompanionConfig, SigningConfig, VehicleLinkConfig, lockstep_problem
 from companion.forecast_guard import with_guard
 from companion.mavlink_endpoint import check_endpoint
+from companion.mavlink_signing import LinkSigning, load_signing_key
 from companion.pipeline import TrackingPipeline, resolve_latency
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
@@ -125,6 +126,20 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         stream_before_mode=vc.stream_before_mode,
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
         autopilot_system_id=vc.autopilot_system_id or None,
+        signing=_vehicle_signing(vc.signing, clock),
+    )
+
+
+def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
+    """The vehicle link's signing (``vehicle.signing``), None while no key file is configured."""
+    if not sc.enabled:
+        return None
+    return LinkSigning(
+        load_signing_key(sc.key_file),
+        clock,
+        link_id=sc.link_id,
+        require_signed=sc.require_signed,
+        name="vehicle link",
     )
 
 

@@ -84,6 +84,12 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--tlog", default=None, metavar="FILE", help="write the companion link's traffic (.tlog, sim time)"
     )
+    p.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key file (64 hex characters): sign every message, accept only signed ones",
+    )
     p.add_argument("--config", default=None, metavar="FILE", help="YAML ServeConfig (unknown keys rejected)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument(
@@ -118,6 +124,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         "physics_hz": args.physics_hz,
         "control_hz": args.control_hz,
         "tlog": args.tlog,
+        "signing_key": args.signing_key,
     }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
     if args.print_config:

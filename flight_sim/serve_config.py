@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from companion.mavlink_endpoint import parse_serial
+from companion.mavlink_signing import load_signing_key
 
 __all__ = ["DEFAULT_MAVLINK", "DEFAULT_SCENARIO", "ServeConfig", "config_yaml", "load_scenario"]
 
@@ -32,10 +33,15 @@ class ServeConfig:
     physics_hz: int | None = None
     control_hz: int = 50
     tlog: str | None = None
+    # MAVLink 2 signing on every link (64 hex characters: the 32-byte secret): sign all that is
+    # sent, accept only correctly signed messages
+    signing_key: str | None = None
 
     def __post_init__(self) -> None:
         for url in self.mavlink:  # a bad serial baud is said when the config loads
             parse_serial(url, "mavlink")
+        if self.signing_key:
+            load_signing_key(self.signing_key)  # so is a missing or malformed key file
 
 
 DEFAULT_SCENARIO = "follow-car-v0"

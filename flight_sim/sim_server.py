@@ -21,6 +21,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
+from companion.mavlink_signing import LinkSigning, load_signing_key
 from flight_sim.serve_config import ServeConfig, load_scenario
 from flight_sim.timebase import choose_rates
 from pvtpp.clock import Clock, MonotonicClock
@@ -102,12 +103,20 @@ class SimServer:
                 f"lockstep participants need the first --mavlink to send from the start (udpout: or tcp:), "
                 f"not {config.mavlink[0]!r}: a udpin link drops everything until its peer speaks"
             )
+        self.clock = clock or MonotonicClock()
+        key = load_signing_key(config.signing_key) if config.signing_key else None
         self.links = [
-            MavlinkLink(url, i, tlog_path=config.tlog if i == 0 else None)
+            MavlinkLink(
+                url,
+                i,
+                tlog_path=config.tlog if i == 0 else None,
+                signing=None
+                if key is None
+                else LinkSigning(key, self.clock, link_id=i, name=f"MAVLink {url}"),
+            )
             for i, url in enumerate(config.mavlink)
         ]
         self.mav = VehicleMavlink(self.vehicle, self.links, self.tb)
-        self.clock = clock or MonotonicClock()
         self.wall = wall_clock or (self.clock if config.mode == "realtime" else MonotonicClock())
         self.stats = RunStats()
         self._stop = threading.Event()

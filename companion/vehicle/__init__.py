@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+from companion.mavlink_signing import LinkSigning
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink, VehicleState
 from pvtpp.clock import Clock
 
@@ -71,12 +72,15 @@ def open_link(
     stream_before_mode: int = 10,
     follow_system_id: int | None = None,
     autopilot_system_id: int | None = None,
+    signing: LinkSigning | None = None,
 ) -> VehicleLink:
     """Open the vehicle link ``url`` names (see the module docstring); ``autopilot``,
     ``stream_before_mode`` and ``autopilot_system_id`` (None: learned from the first autopilot
-    heartbeat) are the pymavlink link's: MAVSDK finds the autopilot itself and reads telemetry
+    heartbeat) and ``signing`` are the pymavlink link's: MAVSDK finds the autopilot itself and reads telemetry
     from that system alone."""
     if link_backend(url, backend) == "mavsdk":
+        if signing is not None:
+            raise LinkError("MAVLink signing is supported on the pymavlink backend only")
         from companion.vehicle.mavsdk_link import MavsdkVehicleLink
 
         return MavsdkVehicleLink(
@@ -92,4 +96,5 @@ def open_link(
         stream_before_mode=stream_before_mode,
         follow_system_id=follow_system_id,
         autopilot_system_id=autopilot_system_id,
+        signing=signing,
     )

@@ -21,6 +21,10 @@ home too), COMMAND_ACKs and later heartbeats are read from that system's compone
 GIMBAL_DEVICE_ATTITUDE_STATUS from any component of that system. Anything else of those types is
 ignored, counted per (sysid, compid, type) in ``foreign`` and logged once per source.
 
+With a :class:`~companion.mavlink_signing.LinkSigning` (``vehicle.signing``) every message sent is
+signed (FOLLOW_TARGET's encoder too), the timestamp follows the injected clock at each heartbeat,
+and unsigned or wrongly signed messages are dropped and counted (``signing.n_rejected``).
+
 Garbage on the link is counted (``n_bad``), logged, and never stops the loop; a message whose
 handling raises anyway is counted (``n_errors``), logged once per type, and skipped.
 """
@@ -39,6 +43,7 @@ from companion.mavlink_ids import (
     COMPONENT_ONBOARD_COMPUTER,
     MAV_RESULT_ACCEPTED,
 )
+from companion.mavlink_signing import LinkSigning
 from companion.safety import all_finite
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
 
@@ -82,6 +87,7 @@ class MavlinkVehicleLink(VehicleLink):
         follow_system_id: int | None = None,
         gimbal_status_hz: float = 50.0,
         autopilot_system_id: int | None = None,
+        signing: LinkSigning | None = None,
     ) -> None:
         super().__init__()
         mavutil = _mavutil()
@@ -94,6 +100,9 @@ class MavlinkVehicleLink(VehicleLink):
             )
         except (OSError, ValueError) as exc:  # a missing / forbidden serial device, a bad baud
             raise LinkError(f"vehicle link {url!r}: {exc}") from exc
+        self.signing = signing
+        if signing is not None:
+            signing.install(self.conn)
         self.url = url
         self.system_id = system_id
         self.component_id = component_id
@@ -116,6 +125,8 @@ class MavlinkVehicleLink(VehicleLink):
             self._follow_mav = self._m.MAVLink(
                 self.conn, srcSystem=follow_system_id, srcComponent=component_id
             )
+            if signing is not None:
+                signing.share_with(self._follow_mav)
         self.received_types: dict[str, int] = {}
         self.camera_inbox = None  # set by a CameraComponent sharing this link
         self.camera_component_id = COMPONENT_CAMERA
@@ -309,6 +320,8 @@ class MavlinkVehicleLink(VehicleLink):
 
     def heartbeat(self, now_s: float) -> None:
         m = self._m
+        if self.signing is not None:
+            self.signing.tick()
         self.conn.mav.heartbeat_send(
             m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE
         )
@@ -446,4 +459,6 @@ class MavlinkVehicleLink(VehicleLink):
         self.n_sent += 1
 
     def close(self) -> None:
+        if self.signing is not None:
+            self.signing.close()
         self.conn.close()

@@ -4,7 +4,8 @@ Any pymavlink URL (``udpout:127.0.0.1:14540``, ``udpin:0.0.0.0:14550``, ``tcpin:
 port (``serial:/dev/ttyS0:921600``, see :mod:`companion.mavlink_endpoint`); it counts
 what it sends (the lockstep protocol needs the count on the companion link), survives garbage bytes
 (robust parsing: bad bytes are counted, never raised) and can write a ``.tlog`` stamped with
-simulated time.
+simulated time. With a :class:`~companion.mavlink_signing.LinkSigning` it signs everything it
+sends and drops (and counts, in ``signing.n_rejected`` and ``bad_data``) what is not correctly signed.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pymavlink import mavutil
 
 from companion.mavlink_endpoint import open_mavlink
 from companion.mavlink_ids import COMPONENT_AUTOPILOT
+from companion.mavlink_signing import LinkSigning
 from flight_sim.mavlink.ids import SYSTEM_ID
 
 __all__ = ["MavlinkLink", "ReceivedMessage"]
@@ -37,7 +39,13 @@ class ReceivedMessage:
 class MavlinkLink:
     """One MAVLink endpoint of the simulated vehicle."""
 
-    def __init__(self, url: str, index: int = 0, tlog_path: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        url: str,
+        index: int = 0,
+        tlog_path: str | Path | None = None,
+        signing: LinkSigning | None = None,
+    ) -> None:
         self.url = url
         self.index = index
         try:
@@ -51,6 +59,9 @@ class MavlinkLink:
         except Exception as exc:  # pymavlink raises bare Exceptions for bad URLs
             raise ValueError(f"MAVLink endpoint {url!r} could not be opened: {exc}") from exc
         self.conn.mav.robust_parsing = True
+        self.signing = signing
+        if signing is not None:
+            signing.install(self.conn)
         self.sent = 0
         self.received = 0
         self.bad_data = 0
@@ -59,6 +70,8 @@ class MavlinkLink:
 
     def set_time_us(self, t_us: int) -> None:
         self._t_us = t_us
+        if self.signing is not None:
+            self.signing.tick()
 
     def send(self, msg, compid: int = COMPONENT_AUTOPILOT) -> None:
         mav = self.conn.mav
@@ -104,6 +117,8 @@ class MavlinkLink:
             return None
 
     def close(self) -> None:
+        if self.signing is not None:
+            self.signing.close()
         if self._tlog is not None:
             self._tlog.close()
             self._tlog = None
