@@ -163,3 +163,30 @@ def test_a_signed_companion_and_a_signed_sim_talk_and_refuse_the_rest(tmp_path):
         sim.join(timeout=10)
         srv.close()
         link.close()
+
+
+def test_the_config_key_signs_the_vehicle_link_and_mavsdk_refuses_it(tmp_path):
+    from companion.factory import open_vehicle
+
+    key_file = _key_file(tmp_path, KEY.hex())
+    cfg = from_dict(
+        CompanionConfig,
+        {
+            "vehicle": {
+                "url": f"udpin:127.0.0.1:{PORT + 6}",
+                "signing": {"key_file": str(key_file), "link_id": 7},
+            }
+        },
+    )
+    link = open_vehicle(cfg.vehicle, VirtualClock())
+    try:
+        state = link.conn.mav.signing
+        assert (state.secret_key, state.link_id, state.sign_outgoing) == (KEY, 7, True)
+        assert link.signing.require_signed
+    finally:
+        link.close()
+    with pytest.raises(ConfigError, match="signing is supported on the pymavlink backend only"):
+        from_dict(
+            CompanionConfig,
+            {"vehicle": {"url": "udpin://0.0.0.0:14540", "signing": {"key_file": str(key_file)}}},
+        )
