@@ -5,12 +5,13 @@ events, wrong-object time and the latency recovery.
 
     python benchmarks/manoeuvre_grid.py --out out/grid                      # the whole grid (hours)
     python benchmarks/manoeuvre_grid.py --out out/grid --missions turn90 --latency 45 \\
-        --predictors none,pvtpp-m --trackers gt-noise --duration 4          # a tiny subset
+        --predictor none,pvtpp-m --tracker gt-noise --duration 4            # a tiny subset
 
 Missions are ``missions/library/manoeuvre-<name>.yaml`` (``--missions`` takes the names with or
 without the prefix); ``--latency`` takes 45 / 71 / 166 (bare numbers: the emulated Jetson AGX Xavier profiles of
 SiamRPN++ Mobile, SiamMask and SiamRPN++ R50) or anything ``mission compare --latency`` takes (``45ms``: a fixed 45 ms);
-``--trackers``: ``default`` (the mission's own) and ``gt-noise`` (the oracle with its default noise,
+``--predictor`` and ``--tracker`` are repeated or comma-separated (``--predictors`` / ``--trackers`` still
+work and warn); trackers: ``default`` (the mission's own) and ``gt-noise`` (the oracle with its default noise,
 drift and dropouts). Writes ``OUT/<mission>/<tracker>/`` (the compare outputs) and
 ``OUT/manoeuvre_grid.csv`` / ``.md``; prints the table. Exit code 1 when a flight failed.
 Run it inside a network namespace or with ``--port-base`` when other flights share the machine.
@@ -26,9 +27,11 @@ from typing import Any
 
 from missions.compare import default_jobs, parse_list, write_table
 from missions.recovery import read_recovery
+from pvtpp.cliutil import add_list_option, flat
 
 LIBRARY_DIR = Path(__file__).resolve().parent.parent / "missions" / "library"
 PREFIX = "manoeuvre-"
+PREDICTORS = ("none", "kf", "pvtpp-m", "pvtpp-mv")
 #: the issue's latency profiles by their nominal milliseconds
 PROFILES = {"45": "xavier-siamrpn-mobile-v1", "71": "xavier-siammask-v1", "166": "xavier-siamrpn-r50-v1"}
 DEFAULT_TRACKER = "default"
@@ -69,7 +72,7 @@ def compare_argv(
     spec: Path, out: Path, tracker: str, args: argparse.Namespace, port_base: int | None
 ) -> list[str]:
     argv = [sys.executable, "-m", "missions.cli", "compare", str(spec), "--out", str(out)]
-    argv += ["--predictor", ",".join(args.predictors), "--latency", latency_arg(args.latency)]
+    argv += ["--predictor", ",".join(args.predictor), "--latency", latency_arg(args.latency)]
     argv += ["--jobs", str(args.jobs), "--land-wait-s", "1"]
     if tracker != DEFAULT_TRACKER:
         argv += ["--set", f"tracker.name={tracker}"]
@@ -104,23 +107,34 @@ def _value(v: Any) -> Any:
         return v
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line, ``predictor`` and ``tracker`` flattened to lists (their defaults filled in)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--missions", type=parse_list, default=None, help="manoeuvre names (default: all)")
     ap.add_argument("--latency", type=parse_list, default=["45", "71", "166"], help="default 45,71,166")
-    ap.add_argument("--predictors", type=parse_list, default=["none", "kf", "pvtpp-m", "pvtpp-mv"])
-    ap.add_argument("--trackers", type=parse_list, default=[DEFAULT_TRACKER, "gt-noise"])
+    add_list_option(
+        ap, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], default=PREDICTORS
+    )
+    trackers = (DEFAULT_TRACKER, "gt-noise")
+    add_list_option(ap, "--tracker", parse_list, "tracker ids", deprecated=["--trackers"], default=trackers)
     ap.add_argument("--duration", type=float, default=None, help="follow seconds (default: the mission's)")
     ap.add_argument(
         "--jobs", type=int, default=default_jobs(), help="flights at once (mission compare --jobs)"
     )
     ap.add_argument("--port-base", type=int, default=None, help="first MAVLink port (zenoh: +5 and up)")
     args = ap.parse_args(argv)
+    args.predictor = flat(args.predictor, PREDICTORS)
+    args.tracker = flat(args.tracker, trackers)
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     rows: list[dict[str, Any]] = []
     failed = False
     for spec in mission_paths(args.missions):
-        for tracker in args.trackers:
+        for tracker in args.tracker:
             out = args.out / spec.stem / tracker
             print(f"flying {spec.stem} with {tracker} -> {out}", file=sys.stderr, flush=True)
             out.mkdir(parents=True, exist_ok=True)
