@@ -9,7 +9,7 @@ A mission is one YAML file loaded with :func:`pvtpp.config.load_config` into :cl
     scenario: follow-car-scurve-v0                # flight_sim scenario id
     target: {path: {type: waypoints, points_ne_m: [[0, 0], [80, 0], [120, 40]], speed_m_s: 8}}
     tracker: {name: siamrpn-mobilev2, checkpoint: null}
-    latency: {profile: xavier-siamrpn-mobilev2}   # or {fixed_ms: 45}, or "measured" / {profile: measured}
+    latency: {profile: xavier-siamrpn-mobilev2}   # or {profile: 45ms} = {fixed_ms: 45}, or "measured" / {profile: measured}
     predictor: {name: pvtpp-m}
     control: {standoff_m: 20, altitude_m: 25}
     clock: lockstep                               # or realtime
@@ -73,16 +73,33 @@ class PredictorSpec:
 
 @dataclass(frozen=True)
 class LatencyChoice:
-    """Exactly one of a registered profile id (or ``measured``) and a fixed latency in ms."""
+    """Exactly one of a registered profile id (or ``measured``) and a fixed latency in ms.
+
+    ``profile`` also takes the one fixed-latency syntax (``45ms``, also ``fixed:45``;
+    :func:`pvtpp.bench.latency.parse_fixed_ms`): ``{profile: 45ms}`` is ``{fixed_ms: 45}``."""
 
     profile: str | None = None
     fixed_ms: float | None = None
 
     def __post_init__(self) -> None:
+        from pvtpp.bench.latency import parse_fixed_ms
+
         if (self.profile is None) == (self.fixed_ms is None):
             raise ValueError(
                 "latency: give exactly one of 'profile' (a profile id or 'measured') and 'fixed_ms'"
             )
+        if self.profile is not None:
+            try:
+                ms = parse_fixed_ms(self.profile.strip())
+            except ValueError as exc:
+                raise ValueError(f"latency.profile: {exc}") from None
+            if ms is not None:
+                if not (math.isfinite(ms) and ms >= 0.0):
+                    raise ValueError(
+                        f"latency.profile {self.profile!r}: a fixed latency must be finite and >= 0 ms"
+                    )
+                object.__setattr__(self, "profile", None)
+                object.__setattr__(self, "fixed_ms", ms)
         if self.fixed_ms is not None and not (math.isfinite(self.fixed_ms) and self.fixed_ms >= 0.0):
             raise ValueError(f"latency.fixed_ms must be a finite number >= 0, got {self.fixed_ms!r}")
         if self.profile is not None and not self.profile.strip():
@@ -103,11 +120,7 @@ class LatencyChoice:
     def parse(cls, text: str) -> LatencyChoice:
         """A command-line value: a fixed latency in the one syntax (``45ms``, also ``fixed:45``;
         :func:`pvtpp.bench.latency.parse_fixed_ms`), ``measured`` or a profile id."""
-        from pvtpp.bench.latency import parse_fixed_ms
-
-        t = text.strip()
-        ms = parse_fixed_ms(t)
-        return cls(fixed_ms=ms) if ms is not None else cls(profile=t)
+        return cls(profile=text.strip())
 
 
 @dataclass(frozen=True)

@@ -159,3 +159,28 @@ def test_geofence_radius_reaches_the_companion_config(tmp_path):
 def test_altitude_out_of_range_is_refused(tmp_path, value):
     with pytest.raises(ConfigError, match=r"control.altitude_m must be in \[1.0, 120.0\]"):
         load_spec(_write(tmp_path, GOOD.replace("altitude_m: 25", f"altitude_m: {value}")))
+
+
+@pytest.mark.parametrize("spelling", ["45ms", "fixed:45", " 45ms "])
+def test_profile_takes_the_fixed_latency_syntax(tmp_path, spelling):
+    from missions.launch import RunnerPorts, companion_config
+
+    ports = RunnerPorts.block(15000, 17000)
+    old = "latency: {profile: xavier-mobile-v0}"
+    as_profile = load_spec(
+        _write(tmp_path, GOOD.replace(old, f"latency: {{profile: '{spelling}'}}"), "p.yaml")
+    )
+    as_fixed = load_spec(_write(tmp_path, GOOD.replace(old, "latency: {fixed_ms: 45}"), "f.yaml"))
+    assert as_profile == as_fixed and as_profile.latency_spec == LatencyChoice(fixed_ms=45.0)
+    assert _validate_ids(as_profile) is as_profile  # not looked up as a profile id
+    assert companion_config(as_profile, ports, tmp_path) == companion_config(as_fixed, ports, tmp_path)
+    assert spec_to_dict(as_profile)["latency"] == {"fixed_ms": 45.0}
+
+
+@pytest.mark.parametrize("spelling", ["fixed:abc", "-5ms"])
+def test_a_bad_fixed_latency_spelling_names_the_field(tmp_path, spelling):
+    text = GOOD.replace("latency: {profile: xavier-mobile-v0}", f"latency: {{profile: '{spelling}'}}")
+    with pytest.raises(ConfigError) as exc:
+        load_spec(_write(tmp_path, text))
+    msg = str(exc.value)
+    assert "latency.profile" in msg and spelling in msg and "\n" not in msg
