@@ -1,6 +1,6 @@
-"""Export rendered sequences in the UAV123 / DTB70 folder layout (for training and e-LAE).
+"""Export rendered sequences in the DTB70 or the UAV123 folder layout (for training and e-LAE).
 
-Layout written by :func:`export_dataset` (``flight-sim dataset``)::
+The DTB70 layout (``layout="dtb70"``, the default; read by :func:`pvtpp.data.dtb.load_dtb70`)::
 
     DIR/dataset.json                 what was rendered: scenario, seeds, camera intrinsics, fps, chase set-ups
     DIR/attributes.csv               one row per sequence: name, frames, then the attribute flags (0/1)
@@ -12,6 +12,17 @@ Layout written by :func:`export_dataset` (``flight-sim dataset``)::
     DIR/<seq>/frames.csv             per frame: frame,t_s,visibility (0 in view, 1 partial, 2 out of view),
                                      visible_fraction,inside_fraction,cx_px,cy_px,motion_px
     DIR/<seq>/camera.csv             per frame: the camera pose (north_m,east_m,down_m,roll_deg,pitch_deg,yaw_deg)
+
+The UAV123 layout (``layout="uav123"``, the e-LAE toolkit's flat copy; read by
+:func:`pvtpp.data.uav.load_uav123`) holds the same files elsewhere::
+
+    DIR/dataset.json, DIR/attributes.csv         as above
+    DIR/anno/<seq>.txt                           the ground truth (as groundtruth_rect.txt above)
+    DIR/anno/att/<seq>.txt                       the 12 UAV123 flags in its order (UAV123_ATTRIBUTES); BC
+                                                 (background clutter) and VC (viewpoint change) are not
+                                                 computed here and written 0
+    DIR/data_seq/<seq>/000001.jpg ...            the frames, 1-based 6-digit names (UAV123 style)
+    DIR/meta/<seq>/attributes.txt, frames.csv, camera.csv   as above
 
 Sequence ``i`` of ``N`` is named ``<scenario>_<i:03d>`` and differs from the others by its world seed
 (ground texture, noise, lighting), its chase camera (distance, altitude, side offset, lag, pointing
@@ -47,10 +58,13 @@ from flight_sim.scene.chase import ChaseCamera, ChaseSpec
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.world import IN_VIEW_FRACTION, World
 from pvtpp.config import to_dict
+from pvtpp.data.uav import UAV123_ATTRIBUTES
 
 __all__ = [
     "ATTRIBUTES",
+    "LAYOUTS",
     "SequenceInfo",
+    "SequencePaths",
     "export_dataset",
     "render_sequence",
     "sequence_attributes",
@@ -59,6 +73,43 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 ATTRIBUTES = ("SV", "ARC", "LR", "FM", "POC", "FOC", "OV", "IV", "SOB", "CM")
+#: the folder layouts :func:`export_dataset` writes (the first is the default)
+LAYOUTS = ("dtb70", "uav123")
+
+
+@dataclass(frozen=True)
+class SequencePaths:
+    """Where one sequence's files go: frames, ground truth, the extra per-frame files
+    (``attributes.txt``, ``frames.csv``, ``camera.csv``) and, for UAV123, its 12-flag attribute file."""
+
+    img_dir: Path
+    image_digits: int
+    gt_file: Path
+    extras_dir: Path
+    uav123_att_file: Path | None = None
+
+    @classmethod
+    def dtb70(cls, seq_dir: Path) -> SequencePaths:
+        return cls(seq_dir / "img", 5, seq_dir / "groundtruth_rect.txt", seq_dir)
+
+    @classmethod
+    def uav123(cls, root: Path, name: str) -> SequencePaths:
+        anno = root / "anno"
+        return cls(
+            root / "data_seq" / name,
+            6,
+            anno / f"{name}.txt",
+            root / "meta" / name,
+            anno / "att" / f"{name}.txt",
+        )
+
+    @classmethod
+    def for_layout(cls, layout: str, root: Path, name: str) -> SequencePaths:
+        if layout == "dtb70":
+            return cls.dtb70(root / name)
+        if layout == "uav123":
+            return cls.uav123(root, name)
+        raise ValueError(f"unknown dataset layout {layout!r} (known: {', '.join(LAYOUTS)})")
 
 
 @dataclass(frozen=True)
@@ -109,17 +160,21 @@ def sequence_attributes(
 def render_sequence(
     world: World,
     chase: ChaseCamera,
-    out_dir: Path,
+    out_dir: Path | SequencePaths,
     n_frames: int,
     start_s: float,
     jpeg_quality: int,
     progress=None,
 ) -> dict[str, int]:
-    """Render ``n_frames`` frames from ``start_s`` into ``out_dir`` (UAV123/DTB70 layout); returns the flags."""
+    """Render ``n_frames`` frames from ``start_s`` into ``out_dir`` (a DTB70 sequence folder, or the
+    :class:`SequencePaths` of a layout); returns the flags."""
     import cv2
 
-    img_dir = out_dir / "img"
+    paths = out_dir if isinstance(out_dir, SequencePaths) else SequencePaths.dtb70(Path(out_dir))
+    img_dir = paths.img_dir
     img_dir.mkdir(parents=True, exist_ok=True)
+    paths.extras_dir.mkdir(parents=True, exist_ok=True)
+    paths.gt_file.parent.mkdir(parents=True, exist_ok=True)
     fps = world.fps
     exposure = world.scenario.camera.exposure_s
     boxes = np.full((n_frames, 4), np.nan)
@@ -132,9 +187,9 @@ def render_sequence(
         t = start_s + i / fps
         pose = chase.pose(t)
         img, gt = world.render(pose, t, i, chase.pose(t - exposure))
-        ok = cv2.imwrite(str(img_dir / f"{i + 1:05d}.jpg"), img, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
-        if not ok:
-            raise OSError(f"cannot write {img_dir / f'{i + 1:05d}.jpg'}")
+        img_file = img_dir / f"{i + 1:0{paths.image_digits}d}.jpg"
+        if not cv2.imwrite(str(img_file), img, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]):
+            raise OSError(f"cannot write {img_file}")
         ext, inside[i], visible[i] = world.visibility_detail(pose, t)
         if ext is not None:
             extents[i] = ext
@@ -145,12 +200,12 @@ def render_sequence(
         poses.append((i, pose.north_m, pose.east_m, pose.down_m, pose.roll_deg, pose.pitch_deg, pose.yaw_deg))
         if progress is not None:
             progress.update(1)
-    with open(out_dir / "groundtruth_rect.txt", "w") as f:
+    with open(paths.gt_file, "w") as f:
         for b in boxes:
             f.write("NaN,NaN,NaN,NaN\n" if np.isnan(b[0]) else ",".join(f"{v:.2f}" for v in b) + "\n")
     centres = boxes[:, :2] + boxes[:, 2:] / 2
     motion = np.concatenate([[np.nan], np.hypot(*np.diff(centres, axis=0).T)])
-    with open(out_dir / "frames.csv", "w", newline="") as f:
+    with open(paths.extras_dir / "frames.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
             [
@@ -168,13 +223,16 @@ def render_sequence(
             w.writerow(
                 [i + 1, f"{t:.6f}", vis, f"{vf:.4f}", f"{inf:.4f}", f"{c[0]:.2f}", f"{c[1]:.2f}", f"{m:.2f}"]
             )
-    with open(out_dir / "camera.csv", "w", newline="") as f:
+    with open(paths.extras_dir / "camera.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["frame", "north_m", "east_m", "down_m", "roll_deg", "pitch_deg", "yaw_deg"])
         for p in poses:
             w.writerow([p[0] + 1, *(f"{v:.4f}" for v in p[1:])])
     flags = sequence_attributes(extents, boxes, inside, visible, gains, bool(world.scenario.distractors))
-    (out_dir / "attributes.txt").write_text(",".join(str(flags[a]) for a in ATTRIBUTES) + "\n")
+    (paths.extras_dir / "attributes.txt").write_text(",".join(str(flags[a]) for a in ATTRIBUTES) + "\n")
+    if paths.uav123_att_file is not None:
+        paths.uav123_att_file.parent.mkdir(parents=True, exist_ok=True)
+        paths.uav123_att_file.write_text(",".join(str(flags.get(a, 0)) for a in UAV123_ATTRIBUTES) + "\n")
     return flags
 
 
@@ -212,10 +270,14 @@ def export_dataset(
     n_frames: int | None = None,
     jpeg_quality: int = 95,
     show_progress: bool = True,
+    layout: str = LAYOUTS[0],
 ) -> list[SequenceInfo]:
-    """Render ``n_sequences`` sequences of ``scenario`` into ``out_dir`` (see the module docstring)."""
+    """Render ``n_sequences`` sequences of ``scenario`` into ``out_dir`` in ``layout`` (one of
+    :data:`LAYOUTS`; see the module docstring)."""
     from tqdm import tqdm
 
+    if layout not in LAYOUTS:
+        raise ValueError(f"export_dataset: unknown layout {layout!r} (known: {', '.join(LAYOUTS)})")
     if n_sequences < 1:
         raise ValueError(f"export_dataset: n_sequences must be >= 1, got {n_sequences}")
     if not 1 <= jpeg_quality <= 100:
@@ -233,7 +295,13 @@ def export_dataset(
             name = f"{scenario.id}_{i:03d}"
             world = World(sc, world_seed)
             flags = render_sequence(
-                world, ChaseCamera(world, chase_spec), out / name, n, start, jpeg_quality, bar
+                world,
+                ChaseCamera(world, chase_spec),
+                SequencePaths.for_layout(layout, out, name),
+                n,
+                start,
+                jpeg_quality,
+                bar,
             )
             infos.append(SequenceInfo(name, n, world_seed, start, chase_spec, flags))
             log.info(
@@ -246,7 +314,7 @@ def export_dataset(
             w.writerow([info.name, info.n_frames, *(info.attributes[a] for a in ATTRIBUTES)])
     intr = World(scenario).intrinsics
     meta = {
-        "format": "uav123-dtb70",
+        "format": layout,
         "scenario": scenario.id,
         "seed": seed,
         "fps": scenario.camera.fps,

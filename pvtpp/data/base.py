@@ -33,6 +33,7 @@ __all__ = [
     "FrameSource",
     "ImageFileFrames",
     "Sequence",
+    "export_name",
     "image_frames",
     "read_annotation",
     "read_attributes",
@@ -247,3 +248,17 @@ def image_frames(folder: Path, n_annotated: int, where: str) -> ImageFileFrames 
         )
         return None
     return ImageFileFrames(paths[:n_annotated])
+
+
+def export_name(root: Path, layout: str) -> str | None:
+    """For the simulator's export (``flight-sim dataset`` writes a ``dataset.json`` naming its
+    scenario): ``flight-sim <scenario> (<layout> layout)``, so reports and plots are titled by what
+    it is; None for any other dataset."""
+    import json
+
+    try:
+        meta = json.loads((Path(root) / "dataset.json").read_text())
+    except (OSError, ValueError):
+        return None
+    scenario = meta.get("scenario") if isinstance(meta, dict) else None
+    return f"flight-sim {scenario} ({layout} layout)" if isinstance(scenario, str) else None

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pvtpp.data.base import Dataset, DatasetError, Sequence, image_frames, read_annotation
+from pvtpp.data.base import Dataset, DatasetError, Sequence, export_name, image_frames, read_annotation
 
 __all__ = ["load_dtb70"]
 
@@ -27,17 +27,4 @@ def load_dtb70(root: str | Path) -> Dataset:
         gt = read_annotation(f)
         frames = image_frames(f.parent / "img", len(gt), str(f))
         seqs.append(Sequence(f.parent.name, gt, 30.0, frozenset(), None, None, frames, str(f)))
-    return Dataset(_name(root), tuple(seqs), str(root))
-
-
-def _name(root: Path) -> str:
-    """``DTB70``, or for the simulator's export in this layout (``flight-sim dataset`` writes a
-    ``dataset.json`` naming its scenario) what it is: reports and plots are titled by it."""
-    import json
-
-    try:
-        meta = json.loads((root / "dataset.json").read_text())
-    except (OSError, ValueError):
-        return "DTB70"
-    scenario = meta.get("scenario") if isinstance(meta, dict) else None
-    return f"flight-sim {scenario} (DTB70 layout)" if isinstance(scenario, str) else "DTB70"
+    return Dataset(export_name(root, "DTB70") or "DTB70", tuple(seqs), str(root))

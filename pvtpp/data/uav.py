@@ -17,7 +17,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pvtpp.data.base import Dataset, DatasetError, Sequence, image_frames, read_annotation, read_attributes
+from pvtpp.data.base import (
+    Dataset,
+    DatasetError,
+    Sequence,
+    export_name,
+    image_frames,
+    read_annotation,
+    read_attributes,
+)
 
 __all__ = ["UAV123_ATTRIBUTES", "load_uav20l", "load_uav123"]
 
@@ -45,7 +53,8 @@ def _load(root: str | Path, subset: str) -> Dataset:
         attrs = read_attributes(att_file, UAV123_ATTRIBUTES) if att_file.is_file() else frozenset()
         frames = image_frames(images / f.stem, len(gt), str(f))
         seqs.append(Sequence(f.stem, gt, 30.0, attrs, None, None, frames, str(f)))
-    return Dataset(subset, tuple(seqs), str(root), UAV123_ATTRIBUTES if att_dir.is_dir() else ())
+    name = export_name(root, subset) or subset
+    return Dataset(name, tuple(seqs), str(root), UAV123_ATTRIBUTES if att_dir.is_dir() else ())
 
 
 def load_uav123(root: str | Path) -> Dataset:

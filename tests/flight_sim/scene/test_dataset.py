@@ -130,3 +130,54 @@ def test_export_loads_with_the_benchmark_dtb70_loader(exported):
     np.testing.assert_array_equal(seq.gt_xywh, read_annotation(out / infos[0].name / "groundtruth_rect.txt"))
     img = seq.frames.read(0)
     assert img.shape == (480, 640, 3)
+
+
+def test_cli_and_module_name_the_same_layouts():
+    from flight_sim.scene import cli_dataset, dataset
+
+    assert cli_dataset.LAYOUTS == dataset.LAYOUTS
+
+
+@pytest.mark.parametrize(
+    ("layout", "gt", "image"),
+    [
+        ("dtb70", "{seq}/groundtruth_rect.txt", "{seq}/img/00001.jpg"),
+        ("uav123", "anno/{seq}.txt", "data_seq/{seq}/000001.jpg"),
+    ],
+)
+def test_flight_sim_dataset_layout_loads_with_pvtpp(tmp_path, capsys, layout, gt, image):
+    from flight_sim.cli import main as flight_sim
+    from pvtpp.cli import main as pvtpp
+    from pvtpp.data.formats import detect_format, open_dataset
+
+    out = tmp_path / layout
+    argv = ["dataset", "--scenario", "follow-car-distractors-v0", "--sequences", "1", "--frames", "6"]
+    assert flight_sim([*argv, "--seed", "5", "--layout", layout, "--out", str(out)]) == 0
+    seq = "follow-car-distractors-v0_000"
+    assert (out / gt.format(seq=seq)).is_file() and (out / image.format(seq=seq)).is_file()
+    assert json.loads((out / "dataset.json").read_text())["format"] == layout
+    assert detect_format(out) == layout
+    ds = open_dataset(out, layout)
+    assert ds.names() == [seq] and ds[seq].n_frames == 6 and ds[seq].frame(0).shape == (480, 640, 3)
+    assert ds.name == f"flight-sim follow-car-distractors-v0 ({layout.upper()} layout)"
+    if layout == "uav123":  # the 12 UAV123 flags, SOB (distractors) and CM set, BC / VC not computed
+        assert {"SOB", "CM"} <= ds[seq].attributes and not {"BC", "VC"} & ds[seq].attributes
+    report = tmp_path / f"{layout}.json"
+    rc = pvtpp(
+        ["tracker", "eval", "opencv-mil", "--dataset", str(out), "--format", layout, "--out", str(report)]
+    )
+    assert rc == 0
+    res = json.loads(report.read_text())
+    assert list(res[0]["per_sequence_auc"]) == [seq]
+    capsys.readouterr()
+
+
+def test_an_unknown_layout_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown layout 'got10k'"):
+        export_dataset(get_scenario("follow-car-v0"), 1, tmp_path, n_frames=2, layout="got10k")
+    with pytest.raises(SystemExit):
+        from flight_sim.cli import main
+
+        main(
+            ["dataset", "--scenario", "follow-car-v0", "--sequences", "1", "--layout", "got10k", "--out", "x"]
+        )
