@@ -8,6 +8,7 @@ fails the mission instead of hanging it; every wait keeps checking the children.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -17,11 +18,13 @@ from missions.flight import Flight
 from missions.gcs import MissionError
 from missions.launch import RunnerOptions
 from missions.procs import Supervisor
+from missions.wake import Waker
 from pvtpp.clock import Clock
 
 __all__ = [
     "MISSION_PARTICIPANT",
     "MISSION_PARTICIPANT_ID",
+    "flight_waker",
     "fly_lockstep",
     "fly_realtime",
     "mission_participant",
@@ -34,27 +37,49 @@ log = logging.getLogger(__name__)
 MISSION_PARTICIPANT = "mission"
 MISSION_PARTICIPANT_ID = 2
 _TICK_WAIT_S = 0.05  # wall: how often the children are checked while no tick comes
-_CHECK_EVERY_S = 0.02  # wall: how often wait_supervised checks the children (a crash is seen this late)
-_RECHECK_S = 0.0005  # wall: how often wait_supervised looks at its predicate
+_CHECK_EVERY_S = 0.02  # wall: the bound of one wait (a child's fatal log line is seen this late)
 
 
-def wait_supervised(sup: Supervisor, clock: Clock, predicate: Callable[[], bool], timeout_s: float) -> bool:
+def flight_waker(flight: Flight, *, truth: bool, mavlink: bool) -> Waker:
+    """What one of the flight's waits sleeps on, besides the children's exits: the recorder's
+    doorbell (ground truth, frame headers) and/or the GCS sockets (MAVLink). Only a wait whose
+    predicate drains the links (``gcs.poll()``) may sleep on their sockets: a datagram nobody
+    reads keeps its socket readable."""
+    gcs, sup = flight.gcs, flight.sup
+    bells = [flight.rec.doorbell] if truth else []
+    if mavlink:
+        return Waker(bells, lambda: [*gcs.fds(), *sup.exit_fds()])
+    return Waker(bells, sup.exit_fds)
+
+
+def wait_supervised(
+    sup: Supervisor,
+    clock: Clock,
+    predicate: Callable[[], bool],
+    timeout_s: float,
+    waker: Waker | None = None,
+) -> bool:
     """Wall-bounded wait that keeps checking the children (supervision only, not mission time);
-    False on timeout. The predicate is cheap and looked at often (what it waits for arrives on
-    other threads or sockets); the children, whose check costs system calls, every
-    :data:`_CHECK_EVERY_S` only."""
+    False on timeout. It sleeps on ``waker`` (default: the children's exits only) and looks at the
+    predicate each time something arrived; the children, whose check costs system calls, are
+    checked on an exit and every :data:`_CHECK_EVERY_S` at most."""
+    waker = waker or Waker(fds=sup.exit_fds)
     now = clock.now_s()
     t_end = now + timeout_s
     next_check = now
-    while not predicate():
+    while True:
+        waker.drain()  # before the look: a ring after it wakes the wait below
+        if predicate():
+            return True
         now = clock.now_s()
         if now >= next_check:
             sup.check()
             next_check = now + _CHECK_EVERY_S
         if now > t_end:
             return False
-        clock.wait_until(now + _RECHECK_S)
-    return True
+        ready = waker.wait(min(t_end - now, _CHECK_EVERY_S))
+        if not ready or not ready.isdisjoint(sup.exit_fds()):
+            next_check = -math.inf  # a quiet bound, or a child exited: check the children now
 
 
 def require(
@@ -64,20 +89,24 @@ def require(
     predicate: Callable[[], bool],
     timeout_s: float,
     phase: str = "start",
+    waker: Waker | None = None,
 ) -> None:
     """:func:`wait_supervised` that fails the mission on timeout."""
-    if not wait_supervised(sup, clock, predicate, timeout_s):
+    if not wait_supervised(sup, clock, predicate, timeout_s, waker):
         raise MissionError(f"{what} (waited {timeout_s:.0f} s, phase {phase})")
 
 
 def fly_realtime(flight: Flight) -> None:
-    clock = flight.clock
+    """One step per arrival (ground truth, a MAVLink message, a child's exit), and at least every
+    :data:`_CHECK_EVERY_S` (the wall-clock timeouts and heartbeats)."""
+    waker = flight_waker(flight, truth=True, mavlink=True)
     while True:
+        waker.drain()
         flight.gcs.poll()
         if not flight.step(flight.rec.sim_time_s()):
             break
         flight.flush_camera()
-        clock.wait_until(clock.now_s() + 0.002)
+        waker.wait(_CHECK_EVERY_S)
     flight.flush_camera()
 
 
@@ -102,10 +131,13 @@ class _GroundStationTicks(TickHandler):
         self.opts = opts
         self._prev_ns: int | None = None
         self._last_wall = flight.clock.now_s()
+        self._truth_waker = flight_waker(flight, truth=True, mavlink=False)
+        self._mavlink_waker = flight_waker(flight, truth=False, mavlink=True)
 
     def _require(self, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
+        """A wait for ground truth (its predicate does not read the links)."""
         fl = self.flight
-        require(fl.sup, fl.clock, what, predicate, timeout_s, fl.state.phase.value)
+        require(fl.sup, fl.clock, what, predicate, timeout_s, fl.state.phase.value, self._truth_waker)
 
     def on_quiet(self) -> bool:
         fl = self.flight
@@ -150,7 +182,9 @@ class _GroundStationTicks(TickHandler):
             gcs.poll()
             return gcs.camera_heartbeats >= want
 
-        if not wait_supervised(fl.sup, fl.clock, heartbeat_in, opts.camera_sync_timeout_s):
+        if not wait_supervised(
+            fl.sup, fl.clock, heartbeat_in, opts.camera_sync_timeout_s, self._mavlink_waker
+        ):
             # the companion's clock runs on our ticks, so its heartbeat should be here; go on
             # rather than stall the run (the companion gives up after its own lockstep timeout),
             # and say that this run may not repeat exactly
@@ -179,6 +213,7 @@ def fly_lockstep(flight: Flight, participant: LockstepParticipant, opts: RunnerO
             lambda: (gcs.poll() or True) and flight.rec.n_ground_truth > 0,
             opts.connect_timeout_s,
             flight.state.phase.value,
+            flight_waker(flight, truth=True, mavlink=True),
         )
         participant.listen()
         # tick 0 may have gone out before we listened; nothing is ever sent at tick 0, so answer it now

@@ -113,6 +113,10 @@ class GcsLink:
             self.heartbeat()
         return n
 
+    def fds(self) -> list[int]:
+        """The links' sockets, readable when a datagram came in (what a wait may sleep on)."""
+        return [c.fd for c in (self.autopilot, self.camera) if getattr(c, "fd", None) is not None]
+
     def heartbeat(self) -> None:
         for conn in (self.autopilot, self.camera):
             if self._peer_known(conn):

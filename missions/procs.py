@@ -125,6 +125,13 @@ class ManagedProcess:
             self._pidfd = None
 
     @property
+    def exit_fd(self) -> int | None:
+        """The pidfd (readable once the child exited) while it runs and is not being stopped."""
+        if self._stopping or self._popen is None or self._popen.returncode is not None:
+            return None
+        return self._pidfd
+
+    @property
     def pid(self) -> int:
         if self._popen is None:
             raise RuntimeError(f"{self.name} was not started")
@@ -222,6 +229,10 @@ class Supervisor:
                 raise ChildExited(child.name, child.poll(), child.log_tail())
             if child.reported_fatal() is not None:
                 raise ChildExited(child.name, child.poll(), child.log_tail())
+
+    def exit_fds(self) -> list[int]:
+        """The pidfds of the running children: a ``select`` on them wakes when one exits."""
+        return [fd for fd in (c.exit_fd for c in self.children) if fd is not None]
 
     def stop_all(self, reverse: bool = True) -> list[StopResult]:
         """Stop every child (last started first, unless ``reverse`` is False); results in start order."""

@@ -16,6 +16,7 @@ from typing import Any
 
 from companion import wire
 from missions.records import FrameTruth, TruthWriter
+from missions.wake import Doorbell
 from pvtpp.types import Box
 
 __all__ = ["SimRecorder"]
@@ -75,6 +76,8 @@ class SimRecorder:
         self._gt_times_ns: list[int] = []
         self._joined: list[FrameTruth] = []  # written frames, in order
         self.errors: list[str] = []
+        #: rung after each ground truth and frame header is stored (the ground station waits on it)
+        self.doorbell = Doorbell()
         self._subs = [
             session.declare_subscriber(self.keys.ground_truth, self._on_gt),
             session.declare_subscriber(self.keys.frames, self._on_frame),
@@ -92,6 +95,7 @@ class SimRecorder:
             self._gt_times_ns.append(gt.t_capture_ns)
             self.n_ground_truth += 1
             self._flush_locked(final=False)
+        self.doorbell.ring()
 
     def _on_frame(self, sample: Any) -> None:
         data = sample.payload.to_bytes()
@@ -106,6 +110,7 @@ class SimRecorder:
             self._hdr[hdr.frame_index] = hdr
             self.latest_header = hdr
             self._flush_locked(final=False)
+        self.doorbell.ring()
 
     def _write_video(self, data: bytes) -> None:
         import cv2
@@ -197,3 +202,4 @@ class SimRecorder:
             if self._video is not None:
                 self._video.release()
                 self._video = None
+        self.doorbell.close()
