@@ -116,7 +116,13 @@ class LockstepParticipant:
         self._last_tick: int | None = None
         if listen:
             self.listen()
-        self._pub = session.declare_publisher(self._keys.done(participant))
+        # the simulator waits for every done: a full queue must block the put, never drop it
+        # (zenoh drops a put under congestion by default)
+        import zenoh
+
+        self._pub = session.declare_publisher(
+            self._keys.done(participant), congestion_control=zenoh.CongestionControl.BLOCK
+        )
 
     @property
     def sim_listening(self) -> bool:

@@ -73,9 +73,12 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
             done_cv.notify_all()
 
     sub = sim.declare_subscriber(k.done("companion"), on_done)
-    frames_pub = sim.declare_publisher(k.frames)
-    gt_pub = sim.declare_publisher(k.ground_truth)
-    tick_pub = sim.declare_publisher(k.tick)
+    # as the simulator declares them in lockstep: a full queue blocks, it never drops a frame the
+    # tick then counts (zenoh's default for put is to drop under congestion)
+    block = zenoh.CongestionControl.BLOCK
+    frames_pub = sim.declare_publisher(k.frames, congestion_control=block)
+    gt_pub = sim.declare_publisher(k.ground_truth, congestion_control=block)
+    tick_pub = sim.declare_publisher(k.tick, congestion_control=block)
     deadline = time.monotonic() + 10
     while not tick_pub.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -294,7 +297,8 @@ class _FakeSession:
         self.callbacks[key] = cb
         return self._Handle(self, key)
 
-    def declare_publisher(self, key):
+    def declare_publisher(self, key, congestion_control=None):
+        assert congestion_control is not None, "a lockstep done must never be dropped"
         self.put_on[key] = []
         return self._Handle(self, key)
 

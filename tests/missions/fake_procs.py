@@ -47,7 +47,10 @@ def sim(argv: list[str]) -> int:
     a = p.parse_args(argv)
     sess = zenoh.open(wire.zenoh_config(listen=[a.zenoh_listen]))
     k = wire.keys()
-    pub_gt, pub_fr, pub_tick = (sess.declare_publisher(x) for x in (k.ground_truth, k.frames, k.tick))
+    block = zenoh.CongestionControl.BLOCK  # as the real simulator: lockstep never drops a message
+    pub_gt, pub_fr, pub_tick = (
+        sess.declare_publisher(x, congestion_control=block) for x in (k.ground_truth, k.frames, k.tick)
+    )
     gcs = mavutil.mavlink_connection(a.mavlink[1], source_system=1, source_component=1, dialect="common")
     alt, alt_target, armed = 0.0, 0.0, False
     i = 0
