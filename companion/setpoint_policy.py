@@ -83,6 +83,10 @@ class SetpointPolicy:
         self.gimbal_ctrl = GimbalController(config.control.gimbal)
         self.follower = VehicleFollower(config.control.follow)
         self.target = TargetTracker(config.control.target_state)
+        # the world-frame estimate's only readers: with both off it is not kept (no cost per frame)
+        self.uses_world_target = (
+            config.control.follow.feed_forward == "world" or config.control.gimbal.coast_slew
+        )
         self.limiter = Limiter(config.safety.limits)
         self.geofence = Geofence(config.safety.limits)
         self.period_s = 1.0 / config.control.rate_hz
@@ -103,7 +107,9 @@ class SetpointPolicy:
 
     def observe(self, frames: Sequence[Frame], observations: Sequence[Observation]) -> None:
         """What arrived this step: the frames' headers and the valid tracker boxes feed the
-        world-frame target estimate (:mod:`companion.target_state`)."""
+        world-frame target estimate (:mod:`companion.target_state`), when a control law reads it."""
+        if not self.uses_world_target:
+            return
         for f in frames:
             self.target.note_frame(f.header)
         for o in observations:
@@ -169,7 +175,7 @@ class SetpointPolicy:
         st = self.vehicle.state
         g = gimbal_state(newest, st)
         box, box2 = p.box, p2.box if p2 is not None else None
-        world = self.target.predict(t_eff)
+        world = self.target.predict(t_eff) if self.uses_world_target else None
         fc = self.config.control.follow
         target_v = (
             (world.v_north_m_s, world.v_east_m_s)

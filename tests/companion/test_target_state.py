@@ -204,3 +204,5 @@ def test_while_coasting_the_gimbal_slews_towards_the_world_targets_predicted_bea
         assert sp.yaw_rate_rad_s > 0.1  # right, towards the east
     else:
         assert policy.stats.coast_slews == 0 and sp.yaw_rate_rad_s == pytest.approx(0.0, abs=1e-9)
+        # nothing reads the world estimate (feed-forward range-rate, no slew): it is not kept
+        assert policy.target.fixes == 0
