@@ -75,13 +75,19 @@ def test_annotations_and_cle(tmp_path):
         read_annotations(bad)
 
 
-def test_cle_cli_summary_and_plot(tmp_path, capsys):
+def _log_and_gt(tmp_path, n_frames: int, n_gt: int):
+    """A flight log of ``n_frames`` results 5 px off a ground truth of ``n_gt`` rows (x + 3, y 4)."""
     log = tmp_path / "f.jsonl"
     with FlightLogWriter(log, {"fps": 30}) as w:
-        for i in range(20):
+        for i in range(n_frames):
             w.write(rec(i, [i, 0, 10, 10], [i + 1, 0, 10, 10]))
     gt = tmp_path / "gt.txt"
-    gt.write_text("".join(f"{i + 3},4,10,10\n" for i in range(25)))
+    gt.write_text("".join(f"{i + 3},4,10,10\n" for i in range(n_gt)))
+    return log, gt
+
+
+def test_cle_cli_summary_and_plot(tmp_path, capsys):
+    log, gt = _log_and_gt(tmp_path, 20, 25)
     out_json = tmp_path / "s.json"
     rc = cli_main(
         [
@@ -103,12 +109,7 @@ def test_cle_cli_summary_and_plot(tmp_path, capsys):
 
 
 def test_cle_cli_old_output_flags_still_work_and_warn(tmp_path, capsys):
-    log = tmp_path / "f.jsonl"
-    with FlightLogWriter(log, {"fps": 30}) as w:
-        for i in range(5):
-            w.write(rec(i, [i, 0, 10, 10], [i + 1, 0, 10, 10]))
-    gt = tmp_path / "gt.txt"
-    gt.write_text("".join(f"{i + 3},4,10,10\n" for i in range(5)))
+    log, gt = _log_and_gt(tmp_path, 5, 5)
     argv = ["cle", "--log", str(log), "--gt", str(gt), "--plot", str(tmp_path / "c.png")]
     argv += ["--json", str(tmp_path / "j.json")]
     assert cli_main(argv) == 0
