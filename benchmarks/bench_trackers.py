@@ -1,6 +1,6 @@
 """Per-frame ``track`` latency (median, p90) and FPS of each tracker at 640x480, side by side.
 
-    nice -n 10 /tmp/venvprobe/bin/python benchmarks/bench_trackers.py [--frames 40] [--threads 1]
+    MAVLINK20=1 .venv/bin/python benchmarks/bench_trackers.py [--frames 40] [--threads 1] [--trackers ID ...]
 
 All trackers run on the same synthetic aerial sequence in one process, frame by frame in turn
 (round robin); untrained pysot ids (no checkpoint) are randomly initialised, which does not change
@@ -32,6 +32,7 @@ def main() -> int:
         nargs="+",
         default=[
             "siamrpn-tiny",
+            "siamrpn-tiny-onnx",
             "siamrpn-mobilev2",
             "siamrpn-r50",
             "opencv-mil",
