@@ -149,8 +149,9 @@ class FrameEncoding(IntEnum):
 
 
 @dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics in pixels."""
+class _Pinhole:
+    """The pinhole intrinsics' fields (pixels), declared once for :class:`CameraIntrinsics` and
+    :class:`FrameHeader`."""
 
     width_px: int
     height_px: int
@@ -158,6 +159,11 @@ class CameraIntrinsics:
     fy_px: float
     cx_px: float
     cy_px: float
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics(_Pinhole):
+    """Pinhole intrinsics in pixels."""
 
     @classmethod
     def from_hfov(cls, width_px: int, height_px: int, hfov_deg: float) -> CameraIntrinsics:
@@ -166,22 +172,26 @@ class CameraIntrinsics:
 
 
 @dataclass(frozen=True)
-class FrameHeader(_Packed):
-    """Everything a consumer needs to know about one camera frame, except the pixels.
-
-    Angles are degrees. Gimbal angles are relative to the vehicle body (pitch negative = down);
-    vehicle attitude and position are in the local NED frame at the time of exposure.
-    """
+class _FrameStamp:
+    """Which frame, when, and how its pixels are encoded: the first fields of :class:`FrameHeader`."""
 
     frame_index: int
     t_capture_ns: int
     encoding: FrameEncoding
-    width_px: int
-    height_px: int
-    fx_px: float
-    fy_px: float
-    cx_px: float
-    cy_px: float
+
+
+@dataclass(frozen=True)
+class FrameHeader(_Packed, _Pinhole, _FrameStamp):
+    """Everything a consumer needs to know about one camera frame, except the pixels.
+
+    Angles are degrees. Gimbal angles are relative to the vehicle body (pitch negative = down);
+    vehicle attitude and position are in the local NED frame at the time of exposure.
+
+    Fields, in wire order (a dataclass lists its bases' fields last base first): the stamp
+    (``frame_index``, ``t_capture_ns``, ``encoding``), the intrinsics (``width_px`` ... ``cy_px``),
+    then the pose and ``payload_len`` below.
+    """
+
     gimbal_roll_deg: float
     gimbal_pitch_deg: float
     gimbal_yaw_deg: float
@@ -203,7 +213,7 @@ class FrameHeader(_Packed):
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
-        return CameraIntrinsics(self.width_px, self.height_px, self.fx_px, self.fy_px, self.cx_px, self.cy_px)
+        return CameraIntrinsics(*(getattr(self, f.name) for f in fields(_Pinhole)))
 
     @classmethod
     def packed_size(cls) -> int:

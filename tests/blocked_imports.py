@@ -51,3 +51,10 @@ def run_without(
         timeout=timeout_s,
         check=False,
     )
+
+
+def stdout_without(blocked: Iterable[str], code: str, **kw) -> bytes:
+    """:func:`run_without` for code that must succeed: its stdout; the child's stderr fails the test."""
+    out = run_without(blocked, code, **kw)
+    assert out.returncode == 0, out.stderr.decode()
+    return out.stdout

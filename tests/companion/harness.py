@@ -54,6 +54,12 @@ class Rig:
         self.autopilot.close()
         self.gcs.close()
 
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
 
 def make_rig(
     vehicle_port: int,

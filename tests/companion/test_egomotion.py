@@ -151,29 +151,25 @@ def test_gimbal_stop_does_not_fool_the_predictor(ego):
     def cam_yaw(i: int) -> float:
         return 3.0 * min(i, 10)
 
+    def pan_pipeline(clock: VirtualClock) -> TrackingPipeline:
+        return TrackingPipeline(
+            WorldFixedTracker(cam_yaw),
+            ConstantVelocityPredictor(),
+            clock,
+            latency=FixedLatency(0.0),
+            ego_motion=ego,
+        )
+
     clock = VirtualClock()
-    pipe = TrackingPipeline(
-        WorldFixedTracker(cam_yaw),
-        ConstantVelocityPredictor(),
-        clock,
-        latency=FixedLatency(0.0),
-        ego_motion=ego,
-    )
+    pipe = pan_pipeline(clock)
     frames = pan_frames(16, cam_yaw)
     fly_pan(pipe, frames, clock)
     # after the stop the forecast sits on the target (in image-space extrapolation too: the last
     # two results are both from the stopped camera), so only the mid-pan check below tells apart
     assert pipe.predict_at(17 / 30).box.cx_px == pytest.approx(image_u(20.0, 30.0), abs=0.5)
     # mid-pan: compensation keeps forecasts on the target while the image moves
-    pipe2 = TrackingPipeline(
-        WorldFixedTracker(cam_yaw),
-        ConstantVelocityPredictor(),
-        clock,
-        latency=FixedLatency(0.0),
-        ego_motion=ego,
-    )
     c2 = VirtualClock()
-    pipe2.clock = c2
+    pipe2 = pan_pipeline(c2)
     fly_pan(pipe2, frames[:10], c2)
     # forecast for frame 12 made at frame 9 with the newest attitude (frame 9's, 27 deg)
     p = pipe2.predict_at(12 / 30).box.cx_px

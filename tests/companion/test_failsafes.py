@@ -24,8 +24,7 @@ def setpoints(rig, t0=-1.0, t1=1e9):
 
 
 def test_setpoint_stream_format_rate_and_px4_handshake():
-    rig = make_rig(14721, 14722)
-    try:
+    with make_rig(14721, 14722) as rig:
         start_tracking(rig)
         rig.step(n=200)  # 2 s
         sps = setpoints(rig, 1.0, 2.0)
@@ -58,13 +57,10 @@ def test_setpoint_stream_format_rate_and_px4_handshake():
         assert math.isnan(g.pitch) and math.isnan(g.yaw) and math.isfinite(g.yaw_rate)
         # the target sweeps right: the gimbal yaws right
         assert sum(msg.yaw_rate for _, msg in gim) > 0
-    finally:
-        rig.close()
 
 
 def test_heartbeat_lost_stops_setpoints_and_says_so():
-    rig = make_rig(14723, 14724)
-    try:
+    with make_rig(14723, 14724) as rig:
         start_tracking(rig)
         rig.step(n=150)
         assert len(setpoints(rig, 0.5, 1.5)) >= 19
@@ -85,16 +81,13 @@ def test_heartbeat_lost_stops_setpoints_and_says_so():
         t_on = rig.clock.now_s()
         rig.step(n=100)
         assert len(setpoints(rig, t_on)) > 5
-    finally:
-        rig.close()
 
 
 def test_tracker_nan_never_reaches_mavlink_nor_predictor():
     pred = ConstantVelocityPredictor()
     cfg = CompanionConfig()
     cfg.safety.coast_s = 0.5
-    rig = make_rig(14725, 14726, tracker=BlobTracker(nan_after_init=True), predictor=pred, config=cfg)
-    try:
+    with make_rig(14725, 14726, tracker=BlobTracker(nan_after_init=True), predictor=pred, config=cfg) as rig:
         start_tracking(rig)
         rig.step(n=200)
         assert rig.companion.pipeline.stats.invalid.get("non_finite", 0) > 10
@@ -111,28 +104,22 @@ def test_tracker_nan_never_reaches_mavlink_nor_predictor():
         assert any("target lost" in msg.text for _, msg in rig.gcs_of_type("STATUSTEXT"))
         st = rig.gcs_of_type("CAMERA_TRACKING_IMAGE_STATUS")
         assert not st or st[-1][1].tracking_status == m.CAMERA_TRACKING_STATUS_FLAGS_ERROR
-    finally:
-        rig.close()
 
 
 def test_predictor_nan_means_nothing_is_sent():
     pred = ConstantVelocityPredictor()
     pred.return_nan = True
-    rig = make_rig(14727, 14728, predictor=pred)
-    try:
+    with make_rig(14727, 14728, predictor=pred) as rig:
         start_tracking(rig)
         rig.step(n=100)
         assert setpoints(rig) == []
         assert rig.autopilot.of_type("GIMBAL_MANAGER_SET_PITCHYAW") == []
         assert rig.companion.stats.suppressed_non_finite >= 15
         assert rig.autopilot.of_type("HEARTBEAT")  # the link itself stays up
-    finally:
-        rig.close()
 
 
 def test_stop_sends_zero_velocity_at_once():
-    rig = make_rig(14729, 14730)
-    try:
+    with make_rig(14729, 14730) as rig:
         start_tracking(rig)
         rig.step(n=100)
         assert any(abs(sp.yaw_rate) > 0.01 for sp in setpoints(rig))
@@ -151,8 +138,6 @@ def test_stop_sends_zero_velocity_at_once():
         assert (sps[-1].vx, sps[-1].vy, sps[-1].vz, sps[-1].yaw_rate) == (0.0, 0.0, 0.0, 0.0)
         rig.step(n=50)  # hold: keeps streaming zeros so the autopilot stays in OFFBOARD
         assert all((sp.vx, sp.yaw_rate) == (0.0, 0.0) for sp in setpoints(rig)[n_before:])
-    finally:
-        rig.close()
 
 
 def test_bad_frames_skipped_and_counted():
@@ -163,33 +148,26 @@ def test_bad_frames_skipped_and_counted():
         6: np.zeros((100, 100, 3), np.uint8),
         7: np.zeros((240, 320), np.uint8),
     }
-    rig = make_rig(14731, 14732, bad_frames=bad)
-    try:
+    with make_rig(14731, 14732, bad_frames=bad) as rig:
         start_tracking(rig)
         rig.step(n=50)
         sk = rig.companion.source.stats.skipped
         assert sk == {"empty": 1, "wrong_shape": 2}
         assert rig.companion.supervisor.state.value == "ACTIVE"
-    finally:
-        rig.close()
 
 
 def test_emulated_latency_model_is_used():
-    rig = make_rig(14733, 14734, latency_s=0.1)
-    try:
+    with make_rig(14733, 14734, latency_s=0.1) as rig:
         start_tracking(rig)
         rig.step(n=100)
         p = rig.companion.pipeline
         assert isinstance(p.latency, FixedLatency)
         assert p.stats.processed in (9, 10)  # 100 ms per frame for 1 s
         assert p.stats.dropped_stale >= 15
-    finally:
-        rig.close()
 
 
 def test_a_mode_change_by_the_pilot_is_not_fought_until_tracking_restarts():
-    rig = make_rig(14791, 14792)
-    try:
+    with make_rig(14791, 14792) as rig:
         start_tracking(rig)
         rig.step(n=150)  # 1.5 s: streaming, then OFFBOARD requested and reached
 
@@ -217,13 +195,10 @@ def test_a_mode_change_by_the_pilot_is_not_fought_until_tracking_restarts():
         rig.step(n=80)  # the target leaves the 320 px image at t = 3.7 s
         assert mode_requests(t_new), "a new tracking session did not engage again"
         assert not rig.companion.vehicle.yielded_mode
-    finally:
-        rig.close()
 
 
 def test_stop_tracking_does_not_request_the_mode_again():
-    rig = make_rig(14793, 14794)
-    try:
+    with make_rig(14793, 14794) as rig:
         start_tracking(rig)
         rig.step(n=150)
         rig.companion.request_stop(rig.clock.now_s())
@@ -238,5 +213,3 @@ def test_stop_tracking_does_not_request_the_mode_again():
         assert late == []
         # zero-velocity hold setpoints went on being streamed after the stop
         assert all(abs(sp.vx) < 1e-9 and abs(sp.vy) < 1e-9 for sp in setpoints(rig, t_land))
-    finally:
-        rig.close()

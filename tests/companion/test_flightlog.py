@@ -155,13 +155,10 @@ def test_a_flight_log_is_a_bench_raw_result_and_a_missions_log(tmp_path):
     from tests.companion.harness import make_rig
 
     log = tmp_path / "flight.jsonl"
-    rig = make_rig(14743, 14744, log_path=log)
-    try:
+    with make_rig(14743, 14744, log_path=log) as rig:
         rig.step(n=3)
         rig.companion.request_track(rig.camera_src.true_box(rig.clock.now_s()), rig.clock.now_s())
         rig.step(n=150)
-    finally:
-        rig.close()
     ours = read_flight_log(log)
     raw = read_raw_jsonl(log)
     theirs, _ = read_flight(log)
@@ -196,14 +193,11 @@ def test_pvtpp_bench_eval_scores_a_flight(tmp_path, capsys):
     raw = tmp_path / "raw" / "test-blob"
     raw.mkdir(parents=True)
     log = raw / "flight.jsonl"
-    rig = make_rig(14745, 14746, log_path=log)
-    try:
+    with make_rig(14745, 14746, log_path=log) as rig:
         rig.step(n=3)
         rig.companion.request_track(rig.camera_src.true_box(0.0), rig.clock.now_s())
         rig.step(n=200)
         n_frames = rig.companion.newest.frame_index + 1
-    finally:
-        rig.close()
     gt = tmp_path / "gt"
     gt.mkdir()
     cam = SyntheticCamera(None)

@@ -78,8 +78,7 @@ def test_breach_holds_reports_and_stops_following_until_a_new_track():
     cfg = CompanionConfig()
     cfg.safety.limits.geofence_radius_m = 50.0
     cfg.control.follow.standoff_m = 5.0  # the synthetic target reads as far away: the follower drives
-    rig = make_rig(47211, 47212, config=cfg)
-    try:
+    with make_rig(47211, 47212, config=cfg) as rig:
         ap = rig.autopilot
         ap.north_m = 130.0  # 130 m from the origin, 30 m from home: inside a 50 m fence around home
         rig.step(n=5)
@@ -121,15 +120,12 @@ def test_breach_holds_reports_and_stops_following_until_a_new_track():
         rig.step(n=100)
         assert max(math.hypot(v[0], v[1]) for v in _velocities(rig, now + 0.3)) > 0.5
         assert not rig.companion.fence_hold
-    finally:
-        rig.close()
 
 
 def test_without_home_the_fence_is_measured_from_the_origin():
     cfg = CompanionConfig()
     cfg.safety.limits.geofence_radius_m = 50.0
-    rig = make_rig(47213, 47214, config=cfg)
-    try:
+    with make_rig(47213, 47214, config=cfg) as rig:
         rig.autopilot.north_m = 60.0
         rig.step(n=5)
         now = rig.clock.now_s()
@@ -138,8 +134,6 @@ def test_without_home_the_fence_is_measured_from_the_origin():
         texts = [msg.text for _, msg in rig.gcs_of_type("STATUSTEXT")]
         assert any("geofence: 60 m from origin, holding" in t for t in texts), texts
         assert all(v == (0.0, 0.0, 0.0, 0.0) for v in _velocities(rig, now))
-    finally:
-        rig.close()
 
 
 def test_limiter_takes_the_outward_speed_off_relative_to_the_fence_centre():

@@ -80,8 +80,7 @@ def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
 
     cfg = CompanionConfig()
     cfg.vehicle.follow_target.enabled = True
-    rig = make_rig(47221, 47222, config=cfg, follow_system_id=2, backend="mavsdk")
-    try:
+    with make_rig(47221, 47222, config=cfg, follow_system_id=2, backend="mavsdk") as rig:
         link = rig.companion.vehicle
         st = link.state
         # MAVSDK discovers the autopilot and its telemetry subscriptions fill the state
@@ -111,8 +110,6 @@ def test_mavsdk_follow_target_own_sysid_rate_and_amsl_altitude():
         # every message of the MAVSDK link carries the one identity MAVSDK stamps on it
         sps = rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")
         assert sps and all(s.get_srcSystem() == 2 for _, s in sps)
-    finally:
-        rig.close()
 
 
 def test_mavsdk_follow_target_refuses_bad_fixes_and_a_link_without_it():

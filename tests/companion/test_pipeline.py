@@ -16,15 +16,20 @@ from pvtpp.types import Box, TrackerOutput
 from tests.companion.doubles import BlobTracker, ConstantVelocityPredictor, SyntheticCamera
 
 
-def run_emulated(latency_s: float, seconds: float, dt_s: float = 0.01):
+def started_pipeline(tracker: Tracker, latency, box: Box | None = None):
+    """A pipeline on a virtual clock and a synthetic camera, started on the camera's first frame
+    (on the true box unless ``box`` is given): ``(clock, camera, pipeline)``."""
     clock = VirtualClock()
     cam = SyntheticCamera(clock)
-    pipe = TrackingPipeline(
-        BlobTracker(), ConstantVelocityPredictor(), clock, latency=FixedLatency(latency_s)
-    )
+    pipe = TrackingPipeline(tracker, ConstantVelocityPredictor(), clock, latency=latency)
     frames = cam.poll()
     pipe.feed(frames)
-    pipe.start(frames[0], cam.true_box(0.0))
+    pipe.start(frames[0], cam.true_box(0.0) if box is None else box)
+    return clock, cam, pipe
+
+
+def run_emulated(latency_s: float, seconds: float, dt_s: float = 0.01):
+    clock, cam, pipe = started_pipeline(BlobTracker(), FixedLatency(latency_s))
     obs = []
     for _ in range(round(seconds / dt_s)):
         clock.advance_s(dt_s)
@@ -52,12 +57,7 @@ def test_newest_frame_when_free_and_stale_frames_counted():
 
 
 def test_results_are_available_only_after_the_emulated_latency():
-    clock = VirtualClock()
-    cam = SyntheticCamera(clock)
-    pipe = TrackingPipeline(BlobTracker(), ConstantVelocityPredictor(), clock, latency=FixedLatency(0.1))
-    f0 = cam.poll()
-    pipe.feed(f0)
-    pipe.start(f0[0], cam.true_box(0.0))
+    clock, cam, pipe = started_pipeline(BlobTracker(), FixedLatency(0.1))
     clock.set_s(0.05)
     pipe.feed(cam.poll())
     assert pipe.step(0.05) == []  # frame 1 started at 33.3 ms, done at 133.3 ms
@@ -165,12 +165,7 @@ class RaisingTracker(Tracker):
 
 
 def test_tracker_exception_is_an_invalid_observation():
-    clock = VirtualClock()
-    cam = SyntheticCamera(clock)
-    pipe = TrackingPipeline(RaisingTracker(), ConstantVelocityPredictor(), clock, latency=FixedLatency(0.02))
-    f = cam.poll()
-    pipe.feed(f)
-    pipe.start(f[0], Box(1, 1, 5, 5))
+    clock, cam, pipe = started_pipeline(RaisingTracker(), FixedLatency(0.02), Box(1, 1, 5, 5))
     clock.set_s(0.2)
     pipe.feed(cam.poll())
     obs = pipe.step(0.2)
@@ -194,13 +189,7 @@ def test_bench_profiles_are_seeded_and_add_the_predictor_cost():
     assert xs == [b.sample_s(i) for i in range(20)]
     assert xs != [c.sample_s(i) for i in range(20)]
     assert 0.03 < float(np.median(xs)) < 0.06
-    clock = VirtualClock()
-    cam = SyntheticCamera(clock)
-    lat = resolve_latency("xavier-siamrpn-mobile", seed=1)
-    pipe = TrackingPipeline(BlobTracker(), ConstantVelocityPredictor(), clock, latency=lat)
-    f = cam.poll()
-    pipe.feed(f)
-    pipe.start(f[0], cam.true_box(0.0))
+    clock, cam, pipe = started_pipeline(BlobTracker(), resolve_latency("xavier-siamrpn-mobile", seed=1))
     clock.set_s(0.5)
     pipe.feed(cam.poll())
     obs = pipe.step(0.5)

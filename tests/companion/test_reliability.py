@@ -73,10 +73,9 @@ def slow_rig(vehicle_port: int, gcs_port: int, **kw):
 
 # ----- finding 3: frames stop while MAVLink is alive ---------------------------------------------------
 def test_frames_stopped_for_8_s_coast_then_hold_then_reacquire():
-    rig = slow_rig(14801, 14802)
-    sup = rig.companion.supervisor
-    coast_s = rig.companion.config.safety.coast_s
-    try:
+    with slow_rig(14801, 14802) as rig:
+        sup = rig.companion.supervisor
+        coast_s = rig.companion.config.safety.coast_s
         start_tracking(rig)
         rig.step(n=150)
         assert sup.state == TrackState.ACTIVE and any(moving(sp) for _, sp in setpoints(rig, 1.0))
@@ -106,14 +105,11 @@ def test_frames_stopped_for_8_s_coast_then_hold_then_reacquire():
         assert sup.state == TrackState.ACTIVE
         assert next(c.why for c in sup.changes if c.t_s >= t_back) == "frames back: re-acquiring"
         assert any(moving(sp) for _, sp in setpoints(rig, t_back))
-    finally:
-        rig.close()
 
 
 def test_a_short_stall_coasts_and_goes_on_without_holding():
-    rig = make_rig(14803, 14804)
-    sup = rig.companion.supervisor
-    try:
+    with make_rig(14803, 14804) as rig:
+        sup = rig.companion.supervisor
         start_tracking(rig)
         rig.step(n=100)
         rig.camera_src.paused = True
@@ -124,8 +120,6 @@ def test_a_short_stall_coasts_and_goes_on_without_holding():
         assert sup.state == TrackState.ACTIVE
         assert "video back: tracking" in texts(rig)
         assert rig.companion.stats.reacquisitions == 0
-    finally:
-        rig.close()
 
 
 def test_supervisor_frame_watchdog_on_its_own():
@@ -190,10 +184,9 @@ class FlakyCamera(SlowCamera):
 
 
 def test_a_camera_that_fails_is_held_for_reported_and_reopened_with_back_off():
-    rig = slow_rig(14805, 14806)
-    cam = FlakyCamera(rig.clock, fail_at_s=1.5, bad_reopens=2)
-    rig.companion.source = rig.camera_src = cam
-    try:
+    with slow_rig(14805, 14806) as rig:
+        cam = FlakyCamera(rig.clock, fail_at_s=1.5, bad_reopens=2)
+        rig.companion.source = rig.camera_src = cam
         start_tracking(rig)
         rig.step(n=600)  # fails at 1.5 s; reopenings at 2.0 (fails), 3.0 (fails), 5.0 s
         assert [round(t, 2) for t in cam.reopen_times] == [2.0, 3.0, 5.0]
@@ -205,8 +198,6 @@ def test_a_camera_that_fails_is_held_for_reported_and_reopened_with_back_off():
         assert not any(moving(sp) for _, sp in setpoints(rig, 1.5 + 2.1, 5.0))
         assert rig.companion.stats.reacquisitions == 1
         assert any(moving(sp) for _, sp in setpoints(rig, 5.1))
-    finally:
-        rig.close()
 
 
 def _self_paced(rig) -> None:
@@ -220,8 +211,7 @@ def _self_paced(rig) -> None:
 
 
 def test_a_camera_that_cannot_come_back_holds_and_exits_with_a_failure_code():
-    rig = make_rig(14807, 14808)
-    try:
+    with make_rig(14807, 14808) as rig:
         start_tracking(rig)
         rig.step(n=100)
         assert moving(setpoints(rig)[-1][1])
@@ -234,13 +224,10 @@ def test_a_camera_that_cannot_come_back_holds_and_exits_with_a_failure_code():
         assert not moving(last), "no hold before the exit"
         rig.gcs_msgs.extend((rig.clock.now_s(), msg) for msg in drain(rig.gcs))
         assert any("camera lost: holding" in t for t in texts(rig)), texts(rig)
-    finally:
-        rig.close()
 
 
 def test_a_file_that_ends_holds_and_exits_0():
-    rig = make_rig(14809, 14810)
-    try:
+    with make_rig(14809, 14810) as rig:
         start_tracking(rig)
         rig.step(n=100)
         rig.camera_src.exhausted = lambda: True
@@ -248,8 +235,6 @@ def test_a_file_that_ends_holds_and_exits_0():
         assert run_realtime(rig.companion, threading.Event()) == 0
         pump_until_quiet(rig)
         assert not moving(setpoints(rig)[-1][1])
-    finally:
-        rig.close()
 
 
 def test_source_recovery_back_off_is_bounded_and_clocked():
@@ -279,10 +264,9 @@ def test_a_poll_that_raises_is_a_failure_not_a_crash():
 
 # ----- finding 5: the autopilot's heartbeat stops ---------------------------------------------------------
 def test_link_loss_one_hold_within_one_control_period_then_silence_then_resume_from_rest():
-    rig = make_rig(14811, 14812)
-    cfg = rig.companion.config
-    period = 1.0 / cfg.control.rate_hz
-    try:
+    with make_rig(14811, 14812) as rig:
+        cfg = rig.companion.config
+        period = 1.0 / cfg.control.rate_hz
         start_tracking(rig)
         rig.step(n=150)
         rig.autopilot.heartbeats_on = False
@@ -304,15 +288,12 @@ def test_link_loss_one_hold_within_one_control_period_then_silence_then_resume_f
         assert (
             first.vx**2 + first.vy**2 + first.vz**2
         ) ** 0.5 <= cfg.safety.limits.max_accel_m_s2 * period + 1e-6
-    finally:
-        rig.close()
 
 
 # ----- finding 6: commands are written when sent ---------------------------------------------------------
 def test_commands_are_logged_as_sent_during_a_frame_stall(tmp_path):
     path = tmp_path / "flight.jsonl"
-    rig = make_rig(14813, 14814, log_path=path)
-    try:
+    with make_rig(14813, 14814, log_path=path) as rig:
         start_tracking(rig)
         rig.step(n=100)
         rig.camera_src.paused = True
@@ -325,8 +306,6 @@ def test_commands_are_logged_as_sent_during_a_frame_stall(tmp_path):
         lines = path.read_text().splitlines()
         cmd_lines = [ln for ln in lines if '"type":"command"' in ln]
         assert len(cmd_lines) == len(cmds) and max(len(ln) for ln in cmd_lines) < 200
-    finally:
-        rig.close()
 
 
 def test_the_frame_timeout_must_cover_two_frame_periods():

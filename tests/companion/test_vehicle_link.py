@@ -22,8 +22,7 @@ def start(rig):
 
 
 def test_ardupilot_gets_guided_without_waiting_for_a_stream():
-    rig = make_rig(14781, 14782, autopilot="ardupilot")
-    try:
+    with make_rig(14781, 14782, autopilot="ardupilot") as rig:
         start(rig)
         rig.step(n=50)
         modes = [
@@ -32,15 +31,12 @@ def test_ardupilot_gets_guided_without_waiting_for_a_stream():
         assert modes and modes[0].param1 == m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and modes[0].param2 == 4
         assert rig.companion.vehicle.state.autopilot == "ardupilot" and rig.companion.vehicle.engaged
         assert len(modes) == 1  # the heartbeat showed GUIDED: no repeats
-    finally:
-        rig.close()
 
 
 def test_follow_target_own_sysid_rate_and_amsl_altitude():
     cfg = CompanionConfig()
     cfg.vehicle.follow_target.enabled = True
-    rig = make_rig(14783, 14784, config=cfg, follow_system_id=2)
-    try:
+    with make_rig(14783, 14784, config=cfg, follow_system_id=2) as rig:
         start(rig)
         rig.step(n=200)
         ft = rig.autopilot.of_type("FOLLOW_TARGET")
@@ -55,8 +51,6 @@ def test_follow_target_own_sysid_rate_and_amsl_altitude():
         assert 1.0 < d < 200.0
         sps = rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")
         assert all(s.get_srcSystem() == 1 for _, s in sps)
-    finally:
-        rig.close()
 
 
 def test_follow_target_must_not_share_the_vehicle_sysid():
@@ -65,8 +59,7 @@ def test_follow_target_must_not_share_the_vehicle_sysid():
 
 
 def test_garbage_bytes_are_counted_not_fatal():
-    rig = make_rig(14786, 14787)
-    try:
+    with make_rig(14786, 14787) as rig:
         start(rig)
         rig.step(n=20)
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -77,8 +70,6 @@ def test_garbage_bytes_are_counted_not_fatal():
         rig.step(n=50)
         assert rig.companion.vehicle.n_bad > 0
         assert len(rig.autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED")) > n_before + 5
-    finally:
-        rig.close()
 
 
 def test_gimbal_attitude_status_is_read_in_the_body_frame():

@@ -15,7 +15,7 @@ from pvtpp.predictors.loading import (
     write_numpy_weights,
 )
 from pvtpp.types import Box, TrackResult
-from tests.blocked_imports import run_without
+from tests.blocked_imports import stdout_without
 
 WEIGHTS = DEFAULT_MOTION_CHECKPOINT.parent
 SHIPPED_MOTION = [WEIGHTS / "pvtpp_m.pt", WEIGHTS / "pvtpp_m_raw.pt"]
@@ -82,6 +82,4 @@ def test_pvtpp_m_runs_on_its_npz_when_torch_is_not_importable():
         "np.save(sys.stdout.buffer, _forecasts(p))\n"
         "assert 'torch' not in sys.modules\n"
     )
-    out = run_without(["torch"], code)
-    assert out.returncode == 0, out.stderr.decode()
-    np.testing.assert_array_equal(np.load(io.BytesIO(out.stdout)), expected)
+    np.testing.assert_array_equal(np.load(io.BytesIO(stdout_without(["torch"], code))), expected)

@@ -22,7 +22,7 @@ from pvtpp.trackers.onnx_runtime import (
     sha256_file,
 )
 from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker, get_subwindow
-from tests.blocked_imports import run_without
+from tests.blocked_imports import stdout_without
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -116,9 +116,7 @@ def test_the_onnx_tracker_runs_with_torch_blocked():
         "t.init(seq.frames[0], seq.boxes[0])\n"
         "print(t.track(seq.frames[1]).box.center_distance_px(seq.boxes[1]) < 10, 'torch' in sys.modules)\n"
     )
-    out = run_without(["torch"], code)
-    assert out.returncode == 0, out.stderr.decode()
-    assert out.stdout.split() == [b"True", b"False"]
+    assert stdout_without(["torch"], code).split() == [b"True", b"False"]
 
 
 @pytest.mark.slow
