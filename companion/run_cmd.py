@@ -8,6 +8,8 @@ import signal
 import threading
 from typing import TYPE_CHECKING
 
+from pvtpp.cliutil import add_config_arguments
+
 if TYPE_CHECKING:
     from companion.app import Companion
     from companion.config import CompanionConfig
@@ -26,15 +28,19 @@ def add_parser(subparsers) -> None:
             "GCS udpout:127.0.0.1:14550."
         ),
     )
-    p.add_argument("--config", help="YAML config (unknown keys are rejected)")
     p.add_argument("--vehicle", help="vehicle MAVLink URL (overrides vehicle.url)")
     p.add_argument("--camera", help="camera URL: zenoh:, file:, device:N, rtsp://, gst:, replay:")
     p.add_argument("--gcs", help="GCS MAVLink URL for the camera component (overrides gcs.url)")
     p.add_argument("--log", help="flight log path (overrides log.path)")
     p.add_argument("--lockstep", action="store_true", help="lockstep with flight_sim on a virtual clock")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--set", action="append", default=[], metavar="A.B=C", help="override a config key")
-    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    add_config_arguments(
+        p,
+        "YAML CompanionConfig (unknown keys are rejected)",
+        "CompanionConfig",
+        "tracking.predictor=kf",
+        applied="--config, --set and the options above",
+    )
     p.set_defaults(func=main)
 
 

@@ -12,6 +12,7 @@ import dataclasses
 from flight_sim.serve_config import DEFAULT_MAVLINK, ServeConfig, config_yaml
 from flight_sim.sim_server import SimServer
 from flight_sim.timebase import choose_rates
+from pvtpp.cliutil import add_config_arguments
 
 __all__ = ["ServeConfig", "SimServer", "add_parser", "choose_rates"]
 
@@ -90,12 +91,12 @@ def add_parser(subparsers) -> None:
         metavar="FILE",
         help="MAVLink 2 signing key file (64 hex characters): sign every message, accept only signed ones",
     )
-    p.add_argument("--config", default=None, metavar="FILE", help="YAML ServeConfig (unknown keys rejected)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    p.add_argument(
-        "--print-config",
-        action="store_true",
-        help="print the resolved ServeConfig (--config, --set and the options above applied) as YAML and exit",
+    add_config_arguments(
+        p,
+        "YAML ServeConfig (unknown keys rejected)",
+        "ServeConfig",
+        "physics_hz=240",
+        applied="--config, --set and the options above",
     )
     p.set_defaults(func=_run_cli)
 

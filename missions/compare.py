@@ -358,6 +358,20 @@ def print_report_paths(out: Path, zero_latency: bool) -> None:
     print(f"report: {out.resolve()}/ ({', '.join(files)}; each run's summary.json in <run>/)")
 
 
+def add_grid_arguments(p: argparse.ArgumentParser, latency_default: str) -> None:
+    """``--predictor`` (required), ``--latency`` and ``--out``: the axes of a grid of flights and
+    where they go (compare and sweep)."""
+    from pvtpp.cliutil import add_list_option
+
+    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
+    p.add_argument(
+        "--latency",
+        default=None,
+        help=f"comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: {latency_default})",
+    )
+    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+
+
 def add_flight_arguments(p: argparse.ArgumentParser) -> None:
     """``--jobs`` and ``--no-zero-latency`` (compare and demo)."""
     p.add_argument(
@@ -380,17 +394,10 @@ def add_flight_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_parser(subparsers) -> None:
     from missions.runner import add_runner_arguments
-    from pvtpp.cliutil import add_list_option
 
     p = subparsers.add_parser("compare", help="fly one mission per predictor (same seed) and compare them")
     p.add_argument("spec", help="mission YAML file")
-    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
-    p.add_argument(
-        "--latency",
-        default=None,
-        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: the spec's)",
-    )
-    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+    add_grid_arguments(p, "the spec's")
     add_flight_arguments(p)
     add_runner_arguments(p)
     p.set_defaults(func=_cmd)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from missions.compare import grid, parse_list, run_label, table_rows, write_table
+from missions.compare import add_grid_arguments, grid, run_label, table_rows, write_table
 from missions.spec import LatencyChoice, MissionSpec
 
 __all__ = ["SweepJob", "add_parser", "build_jobs", "plot_sweep", "run_job", "sweep"]
@@ -263,17 +263,9 @@ def _cmd(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers) -> None:
-    from pvtpp.cliutil import add_list_option
-
     p = subparsers.add_parser("sweep", help="fly a grid of missions x predictors x latencies in parallel")
     p.add_argument("--specs", required=True, help="glob of mission YAML files (quote it)")
-    add_list_option(p, "--predictor", parse_list, "predictor ids", deprecated=["--predictors"], required=True)
-    p.add_argument(
-        "--latency",
-        default=None,
-        help="comma-separated latencies: 45ms (also fixed:45), profile ids, measured (default: each spec's own)",
-    )
-    p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
+    add_grid_arguments(p, "each spec's own")
     p.add_argument(
         "--print-config",
         action="store_true",

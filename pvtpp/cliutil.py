@@ -237,13 +237,15 @@ def _message(exc: BaseException) -> str:
     return text if len(text) <= 500 else f"{text[:497]}..."
 
 
-def add_config_arguments(p: argparse.ArgumentParser, config_help: str, what: str, example: str) -> None:
-    """``--config FILE``, ``--set KEY=VALUE`` (repeatable) and ``--print-config`` for a command
-    driven by the dataclass config ``what`` (read back with :func:`resolved_config`)."""
-    p.add_argument("--config", help=config_help)
+def add_config_arguments(
+    p: argparse.ArgumentParser, config_help: str, what: str, example: str, applied: str = "--config and --set"
+) -> None:
+    """``--config FILE``, ``--set KEY=VALUE`` (repeatable; ``args.set``) and ``--print-config`` for a
+    command driven by the dataclass config ``what`` (read back with :func:`resolved_config`, or by the
+    command's own code where options of its own apply too: ``applied`` says which, in the help)."""
+    p.add_argument("--config", metavar="FILE", help=config_help)
     p.add_argument(
         "--set",
-        dest="overrides",
         action="append",
         default=[],
         metavar="KEY=VALUE",
@@ -252,7 +254,7 @@ def add_config_arguments(p: argparse.ArgumentParser, config_help: str, what: str
     p.add_argument(
         "--print-config",
         action="store_true",
-        help=f"print the resolved {what} (--config and --set applied) as YAML and exit",
+        help=f"print the resolved {what} ({applied} applied) as YAML and exit",
     )
 
 
@@ -264,7 +266,7 @@ def resolved_config(cls: type, args: argparse.Namespace) -> Any | None:
 
     from pvtpp.config import load_config, to_dict
 
-    cfg = load_config(cls, args.config, args.overrides)
+    cfg = load_config(cls, args.config, args.set)
     if args.print_config:
         print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
         return None

@@ -17,6 +17,14 @@ log = logging.getLogger(__name__)
 _HELP = argparse.ArgumentDefaultsHelpFormatter
 
 
+def _add_pairing_inputs(p: argparse.ArgumentParser, gt_help: str) -> None:
+    """``--gt``, ``--raw``, ``--fps`` and ``--sigmas``: what ``bench eval`` and ``bench pair`` pair."""
+    p.add_argument("--gt", required=True, help=gt_help)
+    p.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
+    p.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("bench", help="e-LAE benchmark: run, eval, pair, demo")
     sub = p.add_subparsers(dest="bench_command", metavar="BENCH_COMMAND")
@@ -27,20 +35,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="score raw results (<raw>/<tracker>/<video>.pkl|.jsonl) with e-LAE",
         formatter_class=_HELP,
     )
-    e.add_argument(
-        "--gt",
-        required=True,
-        help="dataset root (format detected) or a folder of <video>.txt (bench run writes one: OUT/<name>/gt)",
+    _add_pairing_inputs(
+        e, "dataset root (format detected) or a folder of <video>.txt (bench run writes one: OUT/<name>/gt)"
     )
-    e.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
     e.add_argument(
         "--out",
         required=True,
         metavar="FILE.json",
         help="report JSON file; the CSV table (FILE.csv) and the e-LAE figure (FILE.png) go beside it",
     )
-    e.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
-    e.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
     e.add_argument(
         "--plot", action=DeprecatedAlias, new="--out (the figure goes beside it)", help=argparse.SUPPRESS
     )
@@ -62,11 +65,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt",
         formatter_class=_HELP,
     )
-    x.add_argument("--gt", required=True, help="dataset root or a folder of <video>.txt")
-    x.add_argument("--raw", required=True, help="folder with one sub-folder per tracker")
+    _add_pairing_inputs(x, "dataset root or a folder of <video>.txt")
     x.add_argument("--out", required=True, help="output folder")
-    x.add_argument("--fps", type=float, default=30.0, help="frame rate of the raw results")
-    x.add_argument("--sigmas", default="0:1:0.02", help="start:stop:step (stop included) or a comma list")
     x.add_argument("--format", help="dataset format (default: detected)")
     x.set_defaults(func=_cmd_pair)
 
@@ -141,19 +141,22 @@ def _fail(exc: BaseException) -> int:
     return 2
 
 
+def _scoring_inputs(args: argparse.Namespace):
+    """The inputs of ``bench eval`` / ``bench pair`` (options of :func:`_add_pairing_inputs` and ``--format``)."""
+    from pvtpp.bench.workflow import ScoringInputs
+
+    return ScoringInputs(args.gt, args.raw, args.fps, args.sigmas, args.format)
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     try:
         from pvtpp.bench.workflow import evaluate_dirs
 
         report = evaluate_dirs(
-            args.gt,
-            args.raw,
+            _scoring_inputs(args),
             args.out,
-            fps=args.fps,
-            sigmas=args.sigmas,
             plot=args.plot or Path(args.out).with_suffix(".png"),
             csv_path=args.csv,
-            dataset_format=args.format,
             strict_precision=args.strict_precision,
         )
     except _errors() as exc:
@@ -170,7 +173,7 @@ def _cmd_pair(args: argparse.Namespace) -> int:
     try:
         from pvtpp.bench.workflow import export_official_pairs
 
-        n = export_official_pairs(args.gt, args.raw, args.out, args.fps, args.sigmas, args.format)
+        n = export_official_pairs(_scoring_inputs(args), args.out)
     except _errors() as exc:
         return _fail(exc)
     print(f"wrote {n} paired result files under {args.out}")

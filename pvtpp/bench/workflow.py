@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -25,9 +26,11 @@ from pvtpp.bench.runner import (
 )
 from pvtpp.data.base import Dataset
 from pvtpp.predictors.base import Predictor
+from pvtpp.records.raw import RawSequence
 
 __all__ = [
     "GT_FOLDER",
+    "ScoringInputs",
     "demo",
     "evaluate_dirs",
     "export_official_pairs",
@@ -58,32 +61,40 @@ def open_any_dataset(
     return open_dataset(spec, dataset_format)
 
 
-def _scoring_inputs(
-    gt: str | Path, sigmas: str | np.ndarray, dataset_format: str | None
-) -> tuple[np.ndarray, Dataset]:
-    """The σ list (``start:stop:step``, a comma list, or values) and the dataset to score against."""
-    from pvtpp.data.formats import open_dataset
+@dataclass(frozen=True)
+class ScoringInputs:
+    """What a benchmark pairing reads, for :func:`evaluate_dirs` and :func:`export_official_pairs`:
+    the dataset at ``gt`` (``dataset_format``: detected when None), every tracker's raw results
+    under ``raw`` (at ``fps``), and the σ list (``start:stop:step``, a comma list, or values)."""
 
-    sig = parse_sigmas(sigmas) if isinstance(sigmas, str) else np.asarray(sigmas, dtype=np.float64)
-    return sig, open_dataset(gt, dataset_format)
+    gt: str | Path
+    raw: str | Path
+    fps: float = 30.0
+    sigmas: str | np.ndarray = "0:1:0.02"
+    dataset_format: str | None = None
+
+    def load(self) -> tuple[np.ndarray, Dataset, dict[str, dict[str, RawSequence]]]:
+        """The σ values, the dataset and the raw results (tracker -> video -> sequence)."""
+        from pvtpp.data.formats import open_dataset
+
+        s = self.sigmas
+        sig = parse_sigmas(s) if isinstance(s, str) else np.asarray(s, dtype=np.float64)
+        return sig, open_dataset(self.gt, self.dataset_format), load_raw_dir(self.raw, fps=self.fps)
 
 
 def evaluate_dirs(
-    gt: str | Path,
-    raw: str | Path,
+    inputs: ScoringInputs,
     out: str | Path,
-    fps: float = 30.0,
-    sigmas: str | np.ndarray = "0:1:0.02",
     plot: str | Path | None = None,
     csv_path: str | Path | None = None,
-    dataset_format: str | None = None,
     strict_precision: bool = False,
 ) -> dict[str, Any]:
-    """Score every tracker under ``raw`` against the dataset at ``gt``; write JSON, CSV (and plot)."""
+    """Score every tracker under ``inputs.raw`` against the dataset at ``inputs.gt``; write JSON,
+    CSV (and plot)."""
     from tqdm import tqdm
 
-    sig, dataset = _scoring_inputs(gt, sigmas, dataset_format)
-    raws = load_raw_dir(raw, fps=fps)
+    sig, dataset, raws = inputs.load()
+    fps = inputs.fps
     scores = [
         evaluate_raw(dataset, name, videos, sig, fps, strict_precision)
         for name, videos in tqdm(sorted(raws.items()), desc="eval", unit="tracker", leave=False)
@@ -101,27 +112,20 @@ def evaluate_dirs(
     return report
 
 
-def export_official_pairs(
-    gt: str | Path,
-    raw: str | Path,
-    out: str | Path,
-    fps: float = 30.0,
-    sigmas: str | np.ndarray = "0:1:0.02",
-    dataset_format: str | None = None,
-) -> int:
+def export_official_pairs(inputs: ScoringInputs, out: str | Path) -> int:
     """Write the pairing in the official ``rt_eva_new.py`` layout, ``out/<tracker>/<σ>/<video>.txt``
     (σ as ``str(round(σ, 2))``, one ``x,y,w,h`` row per ground-truth frame), so that the official
     e-LAE toolkit can score exactly the pairing used here. Returns the number of files written."""
-    sig, dataset = _scoring_inputs(gt, sigmas, dataset_format)
+    sig, dataset, raws = inputs.load()
     n = 0
-    for tracker, videos in sorted(load_raw_dir(raw, fps=fps).items()):
+    for tracker, videos in sorted(raws.items()):
         videos = _official_names(dataset, tracker, videos)  # UAVDT's <video>_gt.pkl, as bench eval
         names = set(dataset.names())
         missing = sorted(names - set(videos))
         if missing:
             raise EvalError(f"tracker {tracker!r}: no raw results for {', '.join(missing[:10])}")
         for seq in dataset:
-            boxes = pair_changes(videos[seq.name], seq.n_frames, sig, fps).chosen_boxes()
+            boxes = pair_changes(videos[seq.name], seq.n_frames, sig, inputs.fps).chosen_boxes()
             for k, s in enumerate(sig):
                 path = Path(out) / tracker / str(round(float(s), 2)) / f"{seq.name}.txt"
                 path.parent.mkdir(parents=True, exist_ok=True)
@@ -304,6 +308,6 @@ def demo(out: Path, n_sequences: int = 8, n_frames: int = 300, seed: int = 0) ->
             )
             run_dataset(runner, ds, raw_root / name, "jsonl")
     report = evaluate_dirs(
-        gt_dir, raw_root, out / "elae.json", plot=out / "elae.png", csv_path=out / "elae.csv"
+        ScoringInputs(gt_dir, raw_root), out / "elae.json", plot=out / "elae.png", csv_path=out / "elae.csv"
     )
     return report

@@ -9,7 +9,7 @@ from pvtpp.bench.evaluate import EvalError, evaluate_raw
 from pvtpp.bench.latency import resolve_profile
 from pvtpp.bench.rawio import write_raw_jsonl
 from pvtpp.bench.runner import EmulatedTiming, OnlineRunner, RunConfig, run_dataset, tracker_factory_for
-from pvtpp.bench.workflow import evaluate_dirs, write_gt_folder
+from pvtpp.bench.workflow import ScoringInputs, evaluate_dirs, write_gt_folder
 from pvtpp.cli import main
 from pvtpp.data.synthetic import make_synthetic
 from pvtpp.records.official import write_official_pickle
@@ -42,8 +42,8 @@ def test_round_trip_official_pickle_and_jsonl_give_the_same_numbers(tmp_path, ru
             for video, raw in raws.items():
                 path = tmp_path / fmt / name / f"{video}.{fmt}"
                 (write_official_pickle if fmt == "pkl" else write_raw_jsonl)(raw, path)
-    a = evaluate_dirs(gt, tmp_path / "pkl", tmp_path / "a.json")
-    b = evaluate_dirs(gt, tmp_path / "jsonl", tmp_path / "b.json")
+    a = evaluate_dirs(ScoringInputs(gt, tmp_path / "pkl"), tmp_path / "a.json")
+    b = evaluate_dirs(ScoringInputs(gt, tmp_path / "jsonl"), tmp_path / "b.json")
     assert a["trackers"] == b["trackers"]
     mem = evaluate_raw(ds, "cv", out["cv"])
     assert mem.summary()["mAUC"] == a["trackers"]["cv"]["mAUC"]
@@ -242,10 +242,14 @@ def test_a_flight_log_with_its_mission_summary_beside_it_is_scored_on_the_follow
             write_raw_jsonl(raw, tmp_path / f"{name}_all" / "none" / f"{video}.jsonl")
             summary = {"frames": {"eval_first": 0, "eval_last": 44}, "acquisition": None}
             path.with_name(f"{video}.summary.json").write_text(json.dumps(summary))
-    clean = evaluate_dirs(gt, tmp_path / "clean", tmp_path / "c.json")["trackers"]["none"]
-    landing = evaluate_dirs(gt, tmp_path / "landing", tmp_path / "l.json")["trackers"]["none"]
-    whole = evaluate_dirs(gt, tmp_path / "landing_all", tmp_path / "w.json")["trackers"]["none"]
-    clean_whole = evaluate_dirs(gt, tmp_path / "clean_all", tmp_path / "cw.json")["trackers"]["none"]
+    clean = evaluate_dirs(ScoringInputs(gt, tmp_path / "clean"), tmp_path / "c.json")["trackers"]["none"]
+    landing = evaluate_dirs(ScoringInputs(gt, tmp_path / "landing"), tmp_path / "l.json")["trackers"]["none"]
+    whole = evaluate_dirs(ScoringInputs(gt, tmp_path / "landing_all"), tmp_path / "w.json")["trackers"][
+        "none"
+    ]
+    clean_whole = evaluate_dirs(ScoringInputs(gt, tmp_path / "clean_all"), tmp_path / "cw.json")["trackers"][
+        "none"
+    ]
     assert landing["mAUC"] == clean["mAUC"]  # the tail after the follow phase is not scored
     assert whole["mAUC"] < clean_whole["mAUC"] - 0.02  # without the summary it is
     assert clean["mAUC"] != clean_whole["mAUC"]
