@@ -35,11 +35,13 @@ construction from a config in :mod:`companion.factory`.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 from typing import Any
 
 from companion import commands
+from companion.attitude import ATTITUDE_SOURCE_RECORD
 from companion.camera_component import CameraComponent, TrackingReport, TrackOutcome
 from companion.config import CompanionConfig
 from companion.control import GimbalState
@@ -55,11 +57,12 @@ from companion.flight_records import (
 )
 from companion.forecast_guard import GuardedPredictor
 from companion.pipeline import Observation, TrackingPipeline
-from companion.pose import camera_intrinsics, gimbal_state, vehicle_kinematics
+from companion.pose import AttitudeSource, camera_intrinsics, gimbal_state, vehicle_kinematics, with_attitude
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
 from companion.setpoint_policy import SetpointPolicy
 from companion.sources.base import Frame, FrameSource
 from companion.sources.recovery import SourceEvent, SourceRecovery
+from companion.sources.stamps import CAMERA_STAMP_RECORD
 from companion.stats import CompanionStats
 from companion.vehicle.base import VehicleLink
 from companion.wire import CameraIntrinsics
@@ -120,6 +123,8 @@ class Companion:
         self._t_next_sp: float | None = None
         self._t_next_hb: float | None = None
         self._auto_started = False
+        self._attitude_source: AttitudeSource | None = None
+        self._stamp_logged = False
 
     @property
     def fence_hold(self) -> bool:
@@ -182,6 +187,9 @@ class Companion:
         frames, events = self.recovery.poll(self.source, now)
         for ev in events:
             self._on_source_event(ev)
+        frames = [self._with_attitude(f) for f in frames]
+        if frames and not self._stamp_logged:
+            self._log_camera_stamp(frames[0])
         if frames:
             self.pipeline.feed(frames)
             self._frames_back(frames[-1], now)
@@ -255,6 +263,28 @@ class Companion:
         self.policy.resume()
         sup.start(now_s, "frames back: re-acquiring")
         self.say("video back: re-acquiring")
+
+    def _with_attitude(self, frame: Frame) -> Frame:
+        """The frame with its camera attitude (``camera.attitude``); a change of where it came from
+        is one ``attitude_source`` record (none while every frame carries its own, the default)."""
+        cam = self.config.camera
+        frame, src = with_attitude(frame, cam.attitude, self.vehicle.attitude, cam.hfov_deg)
+        if src != self._attitude_source:
+            if not (self._attitude_source is None and src == "header"):
+                log.info("frame %d: camera attitude from %s", frame.frame_index, src)
+                payload = {"frame_index": frame.frame_index, "source": src}
+                self._write_other(ATTITUDE_SOURCE_RECORD, payload, frame.frame_index)
+            self._attitude_source = src
+        return frame
+
+    def _log_camera_stamp(self, frame: Frame) -> None:
+        """One ``camera_stamp`` record for a camera without exposure times: how its frames are
+        stamped and the stamp's uncertainty (none for frames that carry their own times)."""
+        self._stamp_logged = True
+        a = self.source.arrival_stamp
+        if a is not None:
+            payload = {"frame_index": frame.frame_index, "stamp": "arrival", **dataclasses.asdict(a)}
+            self._write_other(CAMERA_STAMP_RECORD, payload, frame.frame_index)
 
     def _on_source_event(self, ev: SourceEvent) -> None:
         if ev.kind == "failed":

@@ -111,10 +111,30 @@ class VehicleLinkConfig:
 
 @dataclass
 class CameraConfig:
+    """The camera (YAML key ``camera``): its URL (:func:`companion.sources.open_source`), how its
+    frames are stamped, and where each frame's camera attitude comes from.
+
+    ``attitude``: ``auto`` takes a frame header's attitude when the frame has one (the simulator)
+    and builds it from the autopilot's ATTITUDE and the gimbal's GIMBAL_DEVICE_ATTITUDE_STATUS,
+    interpolated to the frame's capture time, when it has none (a real camera;
+    :mod:`companion.attitude`); ``header`` never builds one; ``telemetry`` always does, even over a
+    header's attitude (its intrinsics and stamp are kept). The flight log's ``attitude_source``
+    records say which was used.
+    """
+
     url: str = "zenoh:"
     # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
     stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
+    attitude: Literal["auto", "header", "telemetry"] = "auto"
+    # cameras without exposure times (device:, csi:, gst:, rtsp://, http:// MJPEG): a frame is
+    # stamped at its arrival minus this exposure-to-arrival delay, known to within the uncertainty
+    exposure_delay_ms: float = 0.0
+    exposure_delay_uncertainty_ms: float = 10.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "hfov_deg", where="camera")
+        require_non_negative(self, "exposure_delay_ms", "exposure_delay_uncertainty_ms", where="camera")
 
 
 @dataclass

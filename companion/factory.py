@@ -19,12 +19,14 @@ import dataclasses
 import logging
 from typing import TYPE_CHECKING, Any
 
+from companion.attitude import TelemetryAttitude
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig, SigningConfig, VehicleLinkConfig, lockstep_problem
 from companion.forecast_guard import with_guard
 from companion.mavlink_endpoint import check_endpoint
 from companion.mavlink_signing import LinkSigning, load_signing_key
 from companion.pipeline import TrackingPipeline, resolve_latency
+from companion.sources.stamps import ArrivalStamp
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
 from pvtpp.clock import Clock
@@ -179,7 +181,13 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     try:
         session = None
         gt = None
-        src_kwargs: dict[str, Any] = {}
+        cam = config.camera
+        # cameras without exposure times: arrival less the configured delay (zenoh frames carry theirs)
+        src_kwargs: dict[str, Any] = {
+            "exposure": ArrivalStamp(
+                cam.exposure_delay_ms / 1000.0, cam.exposure_delay_uncertainty_ms / 1000.0
+            )
+        }
         if config.camera.url.startswith("zenoh:"):
             import zenoh
 
@@ -223,6 +231,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)
+        # telemetry time stamps (for frames without attitude headers): the sender's in lockstep,
+        # where the simulator's clock is ours, else mapped onto our clock
+        vehicle.attitude = TelemetryAttitude("sender" if lockstep else "synced")
         camera = None
         if config.gcs.enabled:
             camera = CameraComponent(

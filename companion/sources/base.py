@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.sources.stamps import ArrivalStamp
 from companion.wire import CameraIntrinsics, FrameHeader
 
 log = logging.getLogger(__name__)
@@ -155,6 +156,12 @@ class FrameSource(ABC):
         """Block (wall time) until ``n`` payloads have arrived in total; False on timeout. A source
         that reads its frames on demand has nothing to wait for: True."""
         return True
+
+    @property
+    def arrival_stamp(self) -> ArrivalStamp | None:
+        """How a camera without exposure times stamps its frames (arrival less a delay, and the
+        stamp's uncertainty); None when the frames carry their own times or follow a file's schedule."""
+        return None
 
     def exhausted(self) -> bool:
         """True when a finite source (a file, a replay) has no more frames."""

@@ -1,12 +1,15 @@
 """OpenCV ``VideoCapture`` sources: a video file, a V4L2 device, an RTSP stream, a GStreamer pipeline.
 
 URL forms: ``file:clip.mp4`` (or a bare path ending in a video extension), ``device:0`` or
-``/dev/video0``, ``rtsp://...``, ``gst:<pipeline ending in appsink>``.
+``/dev/video0``, ``rtsp://...``, ``gst:<pipeline ending in appsink>``, and ``csi:N`` (a Jetson CSI
+camera: :func:`csi_pipeline` builds the ``nvarguscamerasrc`` pipeline; ``csi:0?width=1920&height=1080&fps=30&flip=0``).
 
 A video file is read on the clock's schedule: frame ``i`` becomes available at
 ``t0 + i / fps`` (``t0`` is the clock at the first poll), so a file replays like a camera and, on a
 virtual clock, deterministically. Live devices are read by a grab thread and stamped with the clock
-when each frame is grabbed.
+when each frame is grabbed, less the configured exposure-to-arrival delay
+(:class:`~companion.sources.stamps.ArrivalStamp`). GStreamer pipelines need an OpenCV built with
+GStreamer (JetPack's ``python3-opencv``; the pip wheels have none): said in one line when it is not.
 """
 
 from __future__ import annotations
@@ -14,8 +17,10 @@ from __future__ import annotations
 import logging
 import threading
 from pathlib import Path
+from urllib.parse import parse_qs
 
 from companion.sources.base import FrameSource, RawFrame, SourceError
+from companion.sources.stamps import ArrivalStamp
 from pvtpp.clock import Clock
 
 log = logging.getLogger(__name__)
@@ -64,6 +69,57 @@ class VideoFileSource(FrameSource):
         self._cap.release()
 
 
+#: what ``csi:N?KEY=VALUE`` may set, and the defaults (a 1080p30 IMX219 / IMX477 mode)
+CSI_DEFAULTS = {"width": 1920, "height": 1080, "fps": 30, "flip": 0}
+
+
+def csi_pipeline(spec: str) -> str:
+    """The GStreamer pipeline of a Jetson CSI camera ``spec`` (``N[?width=W&height=H&fps=F&flip=M]``):
+    ``nvarguscamerasrc`` into NVMM NV12, ``nvvidconv`` (flip-method) to BGRx, ``videoconvert`` to
+    BGR, and an ``appsink`` that keeps only the newest frame."""
+    sensor, _, query = spec.partition("?")
+    if not sensor.isdigit():
+        raise SourceError(f"csi:{spec}: expected csi:SENSOR_ID (a number), e.g. csi:0")
+    opts = dict(CSI_DEFAULTS)
+    for key, values in parse_qs(query, keep_blank_values=True).items():
+        if key not in opts:
+            raise SourceError(f"csi:{spec}: unknown option {key!r} (known: {', '.join(CSI_DEFAULTS)})")
+        if not values[-1].isdigit():
+            raise SourceError(f"csi:{spec}: {key} must be a whole number, got {values[-1]!r}")
+        opts[key] = int(values[-1])
+    if not (opts["width"] > 0 and opts["height"] > 0 and opts["fps"] > 0 and 0 <= opts["flip"] <= 7):
+        raise SourceError(f"csi:{spec}: width, height and fps must be > 0, flip 0..7")
+    w, h, fps = opts["width"], opts["height"], opts["fps"]
+    return (
+        f"nvarguscamerasrc sensor-id={int(sensor)} ! "
+        f"video/x-raw(memory:NVMM),width={w},height={h},framerate={fps}/1,format=NV12 ! "
+        f"nvvidconv flip-method={opts['flip']} ! video/x-raw,width={w},height={h},format=BGRx ! "
+        "videoconvert ! video/x-raw,format=BGR ! appsink drop=true max-buffers=1 sync=false"
+    )
+
+
+def opencv_has_gstreamer() -> bool:
+    """Whether this OpenCV was built with GStreamer (its build information says ``GStreamer: YES``)."""
+    import cv2
+
+    for line in cv2.getBuildInformation().splitlines():
+        if line.strip().startswith("GStreamer:"):
+            return "YES" in line.split(":", 1)[1]
+    return False
+
+
+def check_gstreamer_pipeline(pipeline: str) -> None:
+    """A pipeline OpenCV can read: it ends in ``appsink`` and this OpenCV has GStreamer."""
+    last = pipeline.rsplit("!", 1)[-1].split()
+    if not last or last[0] != "appsink":
+        raise SourceError(f"GStreamer pipeline must end in appsink: {pipeline!r}")
+    if not opencv_has_gstreamer():
+        raise SourceError(
+            "this OpenCV has no GStreamer (the pip wheels are built without it): use the system "
+            "OpenCV (JetPack's python3-opencv) for gst: and csi: cameras"
+        )
+
+
 class LiveCaptureSource(FrameSource):
     """A device, RTSP stream or GStreamer pipeline read by a background grab thread.
 
@@ -73,11 +129,22 @@ class LiveCaptureSource(FrameSource):
 
     reopenable = True
 
-    def __init__(self, target: str | int, clock: Clock, *, gstreamer: bool = False, expected_hw=None) -> None:
+    def __init__(
+        self,
+        target: str | int,
+        clock: Clock,
+        *,
+        gstreamer: bool = False,
+        expected_hw=None,
+        exposure: ArrivalStamp | None = None,
+    ) -> None:
         super().__init__(expected_hw)
+        if gstreamer:
+            check_gstreamer_pipeline(str(target))
         self.target = target
         self.gstreamer = gstreamer
         self.clock = clock
+        self.exposure = exposure or ArrivalStamp()
         self._lock = threading.Lock()
         self._pending: list[RawFrame] = []
         self._stop = threading.Event()
@@ -85,6 +152,11 @@ class LiveCaptureSource(FrameSource):
         self._failed: str | None = None
         self._cap = self._open()
         self._thread = self._start_grab()
+        log.info("camera %r: %s", target, self.exposure.describe())
+
+    @property
+    def arrival_stamp(self) -> ArrivalStamp:
+        return self.exposure
 
     def _open(self):
         import cv2
@@ -118,7 +190,7 @@ class LiveCaptureSource(FrameSource):
     def _grab_loop(self) -> None:
         while not self._stop.is_set():
             ok, img = self._cap.read()
-            t = self.clock.now_s()
+            t = self.exposure.stamp(self.clock.now_s())
             if not ok:
                 log.warning("camera %r: read failed; stopping the grab thread", self.target)
                 self._failed = "read failed"

@@ -15,6 +15,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from companion.sources.base import FrameSource, RawFrame, SourceError
+from companion.sources.stamps import CaptureSync
 from companion.wire import DEFAULT_ZENOH_ENDPOINT, WireError, decode_frame, keys, zenoh_config
 from pvtpp.clock import Clock
 
@@ -45,18 +46,6 @@ def parse_zenoh_url(url: str, namespace: str = "pvtpp") -> ZenohUrl:
     q = parse_qs(parts.query)
     listen = q.get("listen", ["0"])[0] in ("1", "true", "yes")
     return ZenohUrl(f"tcp/{host}:{port}", key, listen)
-
-
-class CaptureSync:
-    """Maps a sender's capture times onto our clock: ``t_capture + min(arrival - capture)`` over
-    the last ``window`` frames (never later than arrival; follows a drifting sender clock)."""
-
-    def __init__(self, window: int = 30) -> None:
-        self._d: collections.deque[float] = collections.deque(maxlen=max(1, int(window)))
-
-    def stamp(self, t_arrival_s: float, t_capture_s: float) -> float:
-        self._d.append(t_arrival_s - t_capture_s)
-        return t_capture_s + min(self._d)
 
 
 class ZenohFrameSource(FrameSource):

@@ -10,6 +10,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
+from companion.attitude import TelemetryAttitude
 from companion.control import GimbalSetpoint, VelocitySetpoint
 
 __all__ = ["FollowTargetFix", "LinkError", "VehicleLink", "VehicleState"]
@@ -97,6 +98,9 @@ class VehicleLink(ABC):
 
     def __init__(self) -> None:
         self.state = VehicleState()
+        #: the recent vehicle and gimbal attitudes and positions with their time stamps, for
+        #: frames without attitude headers (a backend that fills it says so; empty otherwise)
+        self.attitude = TelemetryAttitude()
         self.n_sent = 0
         self.n_received = 0
 

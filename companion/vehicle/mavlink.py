@@ -35,6 +35,7 @@ import logging
 import math
 import os
 
+from companion.attitude import gimbal_yaw_in_earth_frame
 from companion.control import GimbalSetpoint, VelocitySetpoint
 from companion.mavlink_endpoint import open_mavlink
 from companion.mavlink_ids import (
@@ -281,11 +282,23 @@ class MavlinkVehicleLink(VehicleLink):
         st = self.state
         st.north_m, st.east_m, st.down_m = float(msg.x), float(msg.y), float(msg.z)
         st.vn_m_s, st.ve_m_s, st.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
+        self.attitude.add_position(
+            msg.time_boot_ms / 1000.0,
+            now_s,
+            (st.north_m, st.east_m, st.down_m),
+            (st.vn_m_s, st.ve_m_s, st.vd_m_s),
+        )
 
     def _on_attitude(self, msg, now_s: float) -> None:
         st = self.state
         st.roll_deg, st.pitch_deg, st.yaw_deg = (
             math.degrees(float(v)) for v in (msg.roll, msg.pitch, msg.yaw)
+        )
+        self.attitude.add_vehicle(
+            msg.time_boot_ms / 1000.0,
+            now_s,
+            (float(msg.roll), float(msg.pitch), float(msg.yaw)),
+            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
         )
 
     def _on_global_position(self, msg, now_s: float) -> None:
@@ -302,10 +315,21 @@ class MavlinkVehicleLink(VehicleLink):
 
     def _on_gimbal_status(self, msg, now_s: float) -> None:
         st = self.state
+        m = self._m
         _, pitch, yaw = quat_to_euler_deg(list(msg.q))
-        if msg.flags & self._m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and math.isfinite(st.yaw_deg):
+        earth = gimbal_yaw_in_earth_frame(
+            int(msg.flags),
+            in_vehicle=m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME,
+            in_earth=m.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME,
+            yaw_lock=m.GIMBAL_DEVICE_FLAGS_YAW_LOCK,
+        )
+        if earth and math.isfinite(st.yaw_deg):
             yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
         st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
+        rates = (float(msg.angular_velocity_x), float(msg.angular_velocity_y), float(msg.angular_velocity_z))
+        self.attitude.add_gimbal(
+            msg.time_boot_ms / 1000.0, now_s, tuple(float(v) for v in msg.q), rates, earth
+        )
 
     def _on_command_ack(self, msg, now_s: float) -> None:
         self.acks[int(msg.command)] = int(msg.result)
