@@ -9,8 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from pvtpp.records.flightlog import read_flight_log
 from tests.lockstep_pair import fly_pair
+
+pytestmark = pytest.mark.slow  # two 5 s lockstep flights: ~95 s here
 
 
 def fly(tmp: Path, name: str, zport: int, mport: int, attitude: str) -> Path:
