@@ -45,6 +45,7 @@ from companion.attitude import ATTITUDE_SOURCE_RECORD
 from companion.camera_component import CameraComponent, TrackingReport, TrackOutcome
 from companion.config import CompanionConfig
 from companion.control import GimbalState
+from companion.egomotion import CameraPose
 from companion.factory import build_companion
 from companion.flight_records import (
     COMMAND_RECORD,
@@ -82,6 +83,10 @@ __all__ = [
     "forecast_count",
     "run_realtime",
 ]
+
+
+#: frames whose telemetry-built attitude is kept for the pipeline's second look-up (a few seconds)
+_BUILT_ATTITUDE_KEPT = 256
 
 
 class CameraFailed(RuntimeError):
@@ -124,6 +129,10 @@ class Companion:
         self._t_next_hb: float | None = None
         self._auto_started = False
         self._attitude_source: AttitudeSource | None = None
+        # frames whose attitude was built from telemetry (their intrinsics), newest last: the
+        # pipeline asks again when it uses their box, with the telemetry after their exposure in
+        self._built_attitude: dict[int, CameraIntrinsics] = {}
+        pipeline.pose_source = self._pose_at_exposure
         self._stamp_logged = False
 
     @property
@@ -269,6 +278,10 @@ class Companion:
         is one ``attitude_source`` record (none while every frame carries its own, the default)."""
         cam = self.config.camera
         frame, src = with_attitude(frame, cam.attitude, self.vehicle.attitude, cam.hfov_deg)
+        if src == "telemetry" and frame.header is not None:
+            self._built_attitude[frame.frame_index] = frame.header.intrinsics
+            if len(self._built_attitude) > _BUILT_ATTITUDE_KEPT:
+                del self._built_attitude[next(iter(self._built_attitude))]
         if src != self._attitude_source:
             if not (self._attitude_source is None and src == "header"):
                 log.info("frame %d: camera attitude from %s", frame.frame_index, src)
@@ -276,6 +289,15 @@ class Companion:
                 self._write_other(ATTITUDE_SOURCE_RECORD, payload, frame.frame_index)
             self._attitude_source = src
         return frame
+
+    def _pose_at_exposure(self, frame: Frame) -> CameraPose | None:
+        """The camera attitude at ``frame``'s exposure from the telemetry buffered now (None: the
+        frame's attitude is its own header's)."""
+        intr = self._built_attitude.get(frame.frame_index)
+        if intr is None:
+            return None
+        h = self.vehicle.attitude.header_for(frame.frame_index, frame.t_capture_s, intr, count=False)
+        return CameraPose.from_header(h) if h is not None else None
 
     def _log_camera_stamp(self, frame: Frame) -> None:
         """One ``camera_stamp`` record for a camera without exposure times: how its frames are

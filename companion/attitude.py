@@ -36,7 +36,7 @@ import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from companion.sources.stamps import CaptureSync
 from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
@@ -62,9 +62,10 @@ __all__ = [
 #: (a flight whose frames all carry their attitude, as the simulator's, writes none)
 ATTITUDE_SOURCE_RECORD = "attitude_source"
 
-Quat = tuple[float, float, float, float]  # (w, x, y, z)
-Vec3 = tuple[float, float, float]
-How = Literal["interpolated", "extrapolated", "held"]
+if TYPE_CHECKING:  # annotations only: not evaluated at import (the onboard part runs on Python 3.8)
+    Quat = tuple[float, float, float, float]  # (w, x, y, z)
+    Vec3 = tuple[float, float, float]
+    How = Literal["interpolated", "extrapolated", "held"]
 
 
 def euler_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
@@ -303,14 +304,19 @@ class TelemetryAttitude:
         t = self._time("position", t_sent_s, t_arrival_s)
         self.position.add(PositionSample(t, tuple(ned_m), tuple(vel_ned_m_s)))  # type: ignore[arg-type]
 
+    def _count(self, how: str, count: bool) -> None:
+        if count:
+            self.counts[how] += 1
+
     def header_for(
-        self, frame_index: int, t_capture_s: float, intrinsics: CameraIntrinsics
+        self, frame_index: int, t_capture_s: float, intrinsics: CameraIntrinsics, *, count: bool = True
     ) -> FrameHeader | None:
         """A frame header with the attitude and position at ``t_capture_s`` (None: no vehicle
-        attitude recent enough); the gimbal angles relative to the body, as the simulator writes them."""
+        attitude recent enough); the gimbal angles relative to the body, as the simulator writes
+        them. ``count``: add how it was found to :attr:`counts` (a frame's first look-up)."""
         v = self.vehicle.at(t_capture_s)
         if v is None:
-            self.counts["missing"] += 1
+            self._count("missing", count)
             return None
         vr, vp, vy = (math.degrees(a) for a in quat_to_euler(v[0]))
         how: str = v[2]
@@ -319,7 +325,7 @@ class TelemetryAttitude:
         else:
             g = self.gimbal.at(t_capture_s)
             if g is None:
-                self.counts["missing"] += 1
+                self._count("missing", count)
                 return None
             er, ep, ey = (math.degrees(a) for a in quat_to_euler(g[0]))
             yaw_rel = _wrap_deg(ey - vy) if g[1] else ey
@@ -328,7 +334,7 @@ class TelemetryAttitude:
             how = max(how, g[2], key=_HOW_RANK.index)  # the worse of the two
         pos = self.position.at(t_capture_s)
         ned = pos[0] if pos is not None else (math.nan, math.nan, math.nan)
-        self.counts[how] += 1
+        self._count(how, count)
         return FrameHeader(
             frame_index=frame_index,
             t_capture_ns=round(t_capture_s * 1e9),

@@ -28,6 +28,7 @@ import concurrent.futures
 import dataclasses
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -182,6 +183,10 @@ class TrackingPipeline:
         self.search_hint = search_hint
         self._ego: EgoMotion | None = None
         self._pose_now: CameraPose | None = None
+        #: the owner's attitude at a frame's exposure, asked when the frame's box is used (None:
+        #: the frame's header): a header built from telemetry at arrival is refined once the
+        #: telemetry after the exposure is in (companion.attitude)
+        self.pose_source: Callable[[Frame], CameraPose | None] | None = None
         self.min_score = float(min_score)
         self.stats = PipelineStats()
         self._buffer: collections.deque[Frame] = collections.deque(maxlen=max_buffer)
@@ -449,9 +454,12 @@ class TrackingPipeline:
 
     # ----- prediction ----------------------------------------------------------------------------------
     def _pose_of(self, frame: Frame) -> CameraPose:
-        """The camera attitude at ``frame``'s exposure (its header; else the newest known one)."""
+        """The camera attitude at ``frame``'s exposure (:attr:`pose_source`'s, else its header's,
+        else the newest known one)."""
         assert self._ego is not None
-        pose = CameraPose.from_header(frame.header) if frame.header is not None else None
+        pose = self.pose_source(frame) if self.pose_source is not None else None
+        if pose is None and frame.header is not None:
+            pose = CameraPose.from_header(frame.header)
         return pose or self._pose_now or self._ego.ref
 
     def _stable_or_none(self, box: Box | None, frame: Frame) -> Box | None:

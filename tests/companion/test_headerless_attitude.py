@@ -1,4 +1,6 @@
-"""Headerless attitude against ``flight-sim serve`` in lockstep: the same short flight twice, once
+"""Headerless attitude against ``flight-sim serve`` in lockstep: the same short flight twice (the
+``follow-car-v1`` road, whose light gimbal shakes 0.75 deg RMS, so a frame's attitude matters:
+without ego-motion compensation its CLE is 11.3 px against 3.7 px), once
 with the frame headers' attitude (the simulator's) and once with it stripped
 (``camera.attitude=telemetry``: each frame's attitude and position rebuilt from ATTITUDE,
 GIMBAL_DEVICE_ATTITUDE_STATUS and LOCAL_POSITION_NED, interpolated to its capture time). The
@@ -20,7 +22,7 @@ pytestmark = pytest.mark.slow  # two 5 s lockstep flights: ~95 s here
 def fly(tmp: Path, name: str, zport: int, mport: int, attitude: str) -> Path:
     log = tmp / f"{name}.jsonl"
     fly_pair(
-        ["serve", "--lockstep", "--scenario", "follow-car-v0",
+        ["serve", "--lockstep", "--scenario", "follow-car-v1",
          "--mavlink", f"udpout:127.0.0.1:{mport}", "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
          "--lockstep-participant", "companion", "--duration", "5"],
         ["run", "--lockstep",
