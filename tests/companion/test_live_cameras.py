@@ -72,26 +72,31 @@ def test_parts_with_and_without_length_are_frames_stamped_at_arrival_less_the_de
         src.close()
 
 
-def test_a_server_that_goes_away_is_a_failure_reopened_when_it_is_back(server):
+@pytest.fixture
+def mjpeg(server):
+    """(clock, source) reading ``server`` on a virtual clock."""
     clock = VirtualClock()
     src = MjpegSource(server.url, clock)
-    try:
-        server.push(jpeg(image(0)))
-        assert src.wait_arrived(1, WAIT_S) and len(src.poll()) == 1
-        assert src.failure is None
-        server.stop()
-        assert not src.wait_arrived(2, WAIT_S)  # returns at the failure, not at the guard
-        assert "stream ended" in src.failure
-        with pytest.raises(SourceError, match="cannot connect"):
-            src.reopen()
-        server.start()
+    yield clock, src
+    src.close()
+
+
+def test_a_server_that_goes_away_is_a_failure_reopened_when_it_is_back(server, mjpeg):
+    _, src = mjpeg
+    server.push(jpeg(image(0)))
+    assert src.wait_arrived(1, WAIT_S) and len(src.poll()) == 1
+    assert src.failure is None
+    server.stop()
+    assert not src.wait_arrived(2, WAIT_S)  # returns at the failure, not at the guard
+    assert "stream ended" in src.failure
+    with pytest.raises(SourceError, match="cannot connect"):
         src.reopen()
-        assert src.failure is None and server.connections == 2
-        server.push(jpeg(image(1)))
-        assert src.wait_arrived(2, WAIT_S)
-        assert [f.frame_index for f in src.poll()] == [1]  # indices go on across reconnections
-    finally:
-        src.close()
+    server.start()
+    src.reopen()
+    assert src.failure is None and server.connections == 2
+    server.push(jpeg(image(1)))
+    assert src.wait_arrived(2, WAIT_S)
+    assert [f.frame_index for f in src.poll()] == [1]  # indices go on across reconnections
 
 
 def test_a_server_that_answers_something_else_is_refused():
@@ -103,22 +108,18 @@ def test_a_server_that_answers_something_else_is_refused():
         s.stop()
 
 
-def test_the_mjpeg_source_keeps_the_frame_source_contract(server):
-    clock = VirtualClock()
-    src = MjpegSource(server.url, clock)
-    try:
+def test_the_mjpeg_source_keeps_the_frame_source_contract(server, mjpeg):
+    clock, src = mjpeg
 
-        def deliver() -> None:
-            n = src.n_arrived
-            server.push(jpeg(image(n % 20)))
-            assert src.wait_arrived(n + 1, WAIT_S)
-            clock.advance_s(1 / 30)
+    def deliver() -> None:
+        n = src.n_arrived
+        server.push(jpeg(image(n % 20)))
+        assert src.wait_arrived(n + 1, WAIT_S)
+        clock.advance_s(1 / 30)
 
-        deliver()
-        frames = check_frame_source(src, deliver, min_frames=5)
-        assert [f.frame_index for f in frames] == [0, 1, 2, 3, 4]
-    finally:
-        src.close()
+    deliver()
+    frames = check_frame_source(src, deliver, min_frames=5)
+    assert [f.frame_index for f in frames] == [0, 1, 2, 3, 4]
 
 
 def test_csi_builds_the_nvargus_pipeline():
