@@ -276,3 +276,45 @@ def test_mjpeg_camera_lost_mid_flight_holds_says_so_reconnects_and_tracks_after_
     finally:
         rig.gcs_msgs.extend((rig.clock.now_s(), msg) for msg in drain(rig.gcs))
         rig.close()
+
+
+def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_logs_it(server, tmp_path):
+    from companion.config import (
+        CameraConfig,
+        CompanionConfig,
+        GcsConfig,
+        LogConfig,
+        TrackingConfig,
+        VehicleLinkConfig,
+    )
+    from companion.factory import build_companion
+    from pvtpp.records.flightlog import read_flight_log
+
+    cfg = CompanionConfig(
+        vehicle=VehicleLinkConfig(url="udpin:127.0.0.1:14851"),
+        camera=CameraConfig(url=server.url, exposure_delay_ms=30.0, exposure_delay_uncertainty_ms=4.0),
+        gcs=GcsConfig(enabled=False),
+        tracking=TrackingConfig(tracker="opencv-mil", predictor="none", latency="45ms"),
+        log=LogConfig(path=str(tmp_path / "f.jsonl")),
+    )
+    clock = VirtualClock()
+    clock.set_s(5.0)
+    comp = build_companion(cfg, clock)
+    try:
+        assert isinstance(comp.source, MjpegSource)
+        server.push(jpeg(image(0)))
+        assert comp.source.wait_arrived(1, WAIT_S)
+        comp.step()
+        assert comp.newest is not None and comp.newest.t_capture_s == pytest.approx(4.970)
+    finally:
+        comp.close()
+    other = read_flight_log(tmp_path / "f.jsonl").other_records
+    assert {
+        "type": "camera_stamp",
+        "frame_index": 0,
+        "stamp": "arrival",
+        "delay_s": 0.03,
+        "uncertainty_s": 0.004,
+    } in other
+    # a headerless frame and no autopilot telemetry yet: said in the log, the frame used without attitude
+    assert {"type": "attitude_source", "frame_index": 0, "source": "none"} in other
