@@ -1,14 +1,18 @@
-# Two commands do everything on a fresh machine (Python 3.11+):
+# Two commands do everything on a fresh machine (Python 3.11+; `make test` also needs a Python 3.8):
 #   make demo   - create .venv, install, and fly the follow-car mission (none vs pvtpp-m) in lockstep
-#   make test   - create .venv, install, and run the test suite
+#   make test   - create .venv, install, and run the test suite; then the onboard selection on
+#                 Python 3.8 (JetPack 5's) in .venv38 with only `.[onboard]` (PY38=... picks the interpreter)
 #   make bench-demo - the e-LAE benchmark demo (pvtpp bench demo)
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out/demo
 STAMP  := $(VENV)/.installed
+PY38   ?= $(shell pyenv root 2>/dev/null || echo $(HOME)/.pyenv)/versions/3.8.18/bin/python3.8
+VENV38 ?= .venv38
+STAMP38 := $(VENV38)/.installed
 
-.PHONY: demo bench-demo test test-slow lint bench clean
+.PHONY: demo bench-demo test test-onboard test-slow lint bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -16,14 +20,24 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[all,dev]'
 	touch $(STAMP)
 
+$(STAMP38): pyproject.toml constraints.txt
+	@test -x "$(PY38)" || { echo "make: no Python 3.8 at $(PY38) (the onboard tests need one: 'pyenv install 3.8.18', or make PY38=/path/to/python3.8)" >&2; exit 2; }
+	$(PY38) -m venv $(VENV38)
+	$(VENV38)/bin/python -m pip install --quiet -c constraints.txt -e '.[onboard]' 'pytest>=8'
+	touch $(STAMP38)
+
 demo: $(STAMP)
 	MAVLINK20=1 $(VENV)/bin/mission demo --out $(OUT)
 
 bench-demo: $(STAMP)
 	MAVLINK20=1 $(VENV)/bin/pvtpp bench demo --out out/bench-demo
 
-test: $(STAMP)
+test: $(STAMP) $(STAMP38)
 	MAVLINK20=1 $(PY) -m pytest -q
+	$(MAKE) --no-print-directory test-onboard
+
+test-onboard: $(STAMP38)
+	MAVLINK20=1 $(VENV38)/bin/python -m pytest -q -p tests.onboard.selection
 
 test-slow: $(STAMP)
 	MAVLINK20=1 $(PY) -m pytest -q -m slow
@@ -33,4 +47,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(VENV38) out

@@ -14,10 +14,9 @@ import argparse
 import platform
 import shutil
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable  # typing.Callable: subscriptable at run time on 3.8
 
 if TYPE_CHECKING:
     from companion.config import CompanionConfig
@@ -52,12 +51,12 @@ def check_python(config: CompanionConfig, clock: Clock, timeout_s: float) -> Che
     import numpy
 
     v = sys.version_info
-    ok = v >= (3, 11)
+    ok = v >= (3, 8)
     return CheckResult(
         "python",
         ok,
         f"Python {platform.python_version()} ({platform.machine()}), numpy {numpy.__version__}"
-        + ("" if ok else "; this build needs Python >= 3.11"),
+        + ("" if ok else "; this build needs Python >= 3.8"),
     )
 
 

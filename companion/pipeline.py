@@ -34,6 +34,7 @@ from typing import Protocol, runtime_checkable
 from companion.egomotion import CameraPose, EgoMotion
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
+from pvtpp.compat import shutdown_cancelling
 from pvtpp.fieldchecks import require_non_negative
 from pvtpp.predictors.base import Predictor
 from pvtpp.schedule import pick_newest
@@ -279,7 +280,7 @@ class TrackingPipeline:
     def close(self) -> None:
         self.stop()
         if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+            shutdown_cancelling(self._executor, wait=True)
             self._executor = None
 
     # ----- time mapping ------------------------------------------------------------------------------

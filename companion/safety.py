@@ -26,10 +26,10 @@ import logging
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Literal
 
 from companion.control import VelocitySetpoint
+from pvtpp.compat import StrEnum
 from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
 from pvtpp.geo import ne_from_geodetic
 

@@ -14,12 +14,13 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-import types
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+from typing import Any, Literal, TypeVar, get_args, get_origin
 
 import yaml
+
+from pvtpp.compat import UNION_TYPES, get_type_hints
 
 __all__ = [
     "ConfigError",
@@ -107,7 +108,7 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
     origin = get_origin(tp)
     if tp is Any:
         return value
-    if origin in (Union, types.UnionType):
+    if origin in UNION_TYPES:
         args = get_args(tp)
         if value is None and type(None) in args:
             return None

@@ -65,7 +65,7 @@ class FrameGrid:
         return _GridTimes(self, start, max(start, stop))
 
 
-class _GridTimes(Sequence[int]):
+class _GridTimes(Sequence):  # of int (Sequence[int] is not subscriptable at run time on 3.8)
     def __init__(self, grid: FrameGrid, start: int, stop: int) -> None:
         self._grid, self._start, self._len = grid, start, stop - start
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import StrEnum
+
+from pvtpp.compat import SLOTS, StrEnum
 
 __all__ = ["Box", "Prediction", "PredictionSource", "TrackResult", "TrackerOutput"]
 
@@ -32,7 +33,7 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **SLOTS)
 class Box:
     """An axis-aligned box in image pixels, stored as top-left corner and size."""
 
@@ -125,7 +126,7 @@ def _four(form: str, values: Sequence[float]) -> tuple[float, float, float, floa
     return vals  # type: ignore[return-value]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **SLOTS)
 class TrackerOutput:
     """What a tracker's ``track(frame)`` returns: its box and confidence for that frame.
 
@@ -140,7 +141,7 @@ class TrackerOutput:
     unclipped_box: Box | None = None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **SLOTS)
 class TrackResult:
     """One processed frame: which frame, what box, and when processing started and finished.
 
@@ -176,7 +177,7 @@ class PredictionSource(StrEnum):
     INIT = "init"  # the initial (ground-truth) box
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, **SLOTS)
 class Prediction:
     """A forecast box for a target frame index (and its world time), made at ``t_made_s``.
 

@@ -169,7 +169,7 @@ class FlightRecord:
         names = set(cls.__dataclass_fields__) - {"extra"}
         unknown = [k for k in rec if k not in names]
         if unknown and older:  # an older writer's field: kept, not interpreted
-            rec = {k: v for k, v in rec.items() if k in names} | {"extra": {k: rec[k] for k in unknown}}
+            rec = {**{k: v for k, v in rec.items() if k in names}, "extra": {k: rec[k] for k in unknown}}
         elif unknown:
             raise RawFormatError(f"{where}: unknown field {unknown[0]!r}")
         try:

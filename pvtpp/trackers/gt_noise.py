@@ -35,10 +35,9 @@ with score 0.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import Callable, ClassVar, Optional, Union
 
 import numpy as np
 
@@ -68,7 +67,7 @@ class GtNoiseConfig:
             raise ValueError(f"gt-noise dropout_frames must be >= 1, got {self.dropout_frames}")
 
 
-GroundTruth = np.ndarray | Callable[[int], Box | None]
+GroundTruth = Union[np.ndarray, Callable[[int], Optional[Box]]]  # typing forms: evaluated on 3.8 too
 
 
 class GtNoiseTracker(Tracker):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 import statistics
 
@@ -178,7 +177,7 @@ def test_follower_holds_the_standoff_behind_a_target_at_8_m_s():
     assert statistics.fmean(sp.forward_m_s for sp in sps[-200:]) == pytest.approx(8.0, abs=0.3)
     assert max(math.hypot(sp.forward_m_s, sp.right_m_s) for sp in sps) <= limits.max_speed_m_s + 1e-9
     # the acceleration limit holds on every step
-    for a, b in itertools.pairwise(sps):
+    for a, b in zip(sps, sps[1:]):  # (itertools.pairwise: Python 3.10; this test runs on 3.8 too)
         dv = math.dist(a.values()[:3], b.values()[:3])
         assert dv <= limits.max_accel_m_s2 * 0.05 + 1e-9
 

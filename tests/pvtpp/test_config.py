@@ -1,3 +1,5 @@
+from __future__ import annotations  # (the PEP 585 / 604 annotations below then load on Python 3.8 too)
+
 from dataclasses import dataclass, field
 from typing import Literal
 

@@ -1,5 +1,7 @@
 """pvtpp.fieldchecks: the messages name the class (or label), the field (with its index) and the value."""
 
+from __future__ import annotations  # (the PEP 585 / 604 annotations below then load on Python 3.8 too)
+
 import math
 from dataclasses import dataclass
 
