@@ -127,8 +127,18 @@ def test_a_live_capture_whose_read_fails_reports_it_and_reopens(video):
         assert src.failure == "read failed" and not src.exhausted()
         first = src.poll()
         assert [f.frame_index for f in first] == list(range(12))
+        # the failure is cleared before the new grab thread starts (read at that moment: the new
+        # thread may read the whole clip and fail again before reopen() even returns)
+        failure_at_restart = []
+        start_grab = src._start_grab
+
+        def start_and_record():
+            failure_at_restart.append(src.failure)
+            return start_grab()
+
+        src._start_grab = start_and_record
         src.reopen()
-        assert src.failure is None
+        assert failure_at_restart == [None]
         src._thread.join(timeout=10)
         again = src.poll()
         assert [f.frame_index for f in again] == list(range(12, 24)) and src.failure == "read failed"

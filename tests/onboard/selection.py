@@ -83,9 +83,6 @@ LEFT_OUT = {
     "tests/companion/test_signing.py::test_a_signed_companion_and_a_signed_sim_*": "flight_sim",
     "tests/companion/test_sources.py::test_zenoh_*": "zenoh",
     "tests/companion/test_wire.py::test_a_connecting_side_retries_quickly": "zenoh",
-    # racy as written: the restarted grab thread can reach the 12-frame clip's end (failure set again)
-    # before the test asserts `failure is None` after reopen(); failed 1 run in 3 on 3.8 here
-    "tests/companion/test_sources.py::test_a_live_capture_whose_read_fails_reports_it_and_reopens": "race",
 }
 
 _SELECTED = frozenset(ROOT / f for f in ONBOARD_FILES)
