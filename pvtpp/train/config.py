@@ -9,6 +9,7 @@ from pvtpp.train.trajectories import TrajectoryConfig
 
 __all__ = [
     "KALMAN",
+    "KALMAN_JOINT",
     "DataConfig",
     "LossConfig",
     "NetConfig",
@@ -21,12 +22,15 @@ __all__ = [
 
 #: ``net.kind`` of the learnable Kalman filter (KF†), the one trained model that is not a network
 KALMAN = "kalman"
+#: ``net.kind`` of KF‡: the learnable KF trained jointly with the tracker (:mod:`pvtpp.train.kalman_joint`)
+KALMAN_JOINT = "kalman-joint"
 
 
 @dataclass(frozen=True)
 class NetConfig:
     """Which model to train: a registered learned kind (``motion``, ``visual``, ``joint``: see
-    :mod:`pvtpp.predictors.kinds`) or the learnable KF (``kalman``)."""
+    :mod:`pvtpp.predictors.kinds`), the learnable KF (``kalman``, KF†) or the learnable KF
+    trained jointly with a tracker (``kalman-joint``, KF‡; needs ``features: tracker``)."""
 
     kind: str = "motion"
     hidden_1: int = 64
@@ -49,8 +53,8 @@ class NetConfig:
             raise ValueError(
                 f"net.schedule_targets must be 'heads' or 'official', got {self.schedule_targets!r}"
             )
-        if self.kind != KALMAN and self.kind not in LEARNED_KINDS:
-            known = ", ".join(repr(k) for k in (*LEARNED_KINDS, KALMAN))
+        if self.kind not in (KALMAN, KALMAN_JOINT) and self.kind not in LEARNED_KINDS:
+            known = ", ".join(repr(k) for k in (*LEARNED_KINDS, KALMAN, KALMAN_JOINT))
             raise ValueError(f"net.kind must be one of {known}, got {self.kind!r}")
 
     def network_kwargs(self) -> dict[str, int]:
@@ -68,6 +72,9 @@ class SamplingSection:
     samples_per_epoch: int = 10000
     input_noise: float = 0.0  # tracker-like noise on input boxes: centre std (x size), log-size std
     input_noise_prob: float = 1.0  # fraction of the samples that get the input noise
+    #: the noised input boxes centre the search crops; false: the ground truth does (the noise
+    #: stays on the motion inputs), which ``data.feature_cache`` needs
+    noise_crops: bool = True
 
 
 @dataclass(frozen=True)
@@ -86,7 +93,9 @@ class DataConfig:
     ``smooth``: the smoother seeded trajectories of :mod:`pvtpp.train.trajectories`;
     ``pysot-json``: a PySOT ``train.json``; ``got10k`` / ``lasot``: the raw folder layouts
     (``path`` is the file or dataset root). ``smooth_extra`` smooth trajectories are added to any
-    source.
+    source. ``feature_cache``: a folder for the frozen backbone's features of visual training
+    (:mod:`pvtpp.train.feature_cache`; built on first use, one sub-folder per tracker checkpoint
+    and data config), stored as ``feature_cache_dtype``.
     """
 
     source: Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot"] = "synthetic"
@@ -95,6 +104,8 @@ class DataConfig:
     synthetic: SyntheticSection = field(default_factory=SyntheticSection)
     smooth: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     smooth_extra: int = 0
+    feature_cache: str = ""
+    feature_cache_dtype: Literal["float16", "float32"] = "float16"
 
 
 @dataclass(frozen=True)

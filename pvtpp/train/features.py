@@ -102,20 +102,26 @@ class TrackerFeatureSource:
 
         return get_subwindow(frame, center, out, round(side), np.mean(frame, axis=(0, 1)))
 
+    def template_crop(self, sequence: int, frame: int) -> np.ndarray:
+        """1×3×Z×Z: the template crop of ``frame`` around its ground truth (context 0.5)."""
+        seq = self.sequences[sequence]
+        c, size = _center_size(seq.gt_xywh[frame])
+        return self._crop(seq.frame(frame), c, self.exemplar_size, self._s_z(size))
+
+    def search_crop(self, sequence: int, frame: int, centre_box: np.ndarray) -> np.ndarray:
+        """1×3×X×X: the search crop of ``frame`` centred on ``centre_box`` (xywh) with the
+        template's scale rule (the tracker's search region around its previous box)."""
+        c, size = _center_size(centre_box)
+        side = self._s_z(size) * self.instance_size / self.exemplar_size
+        return self._crop(self.sequences[sequence].frame(frame), c, self.instance_size, side)
+
     def crops(self, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
         """(template crops B×3×Z×Z, search crops B×k×3×X×X), float32 0-255 BGR."""
         zs, xs = [], []
         for s in batch.samples:
-            seq = self.sequences[s.sequence]
-            gt = seq.gt_xywh
-            c, size = _center_size(gt[s.template_frame])
-            zs.append(self._crop(seq.frame(s.template_frame), c, self.exemplar_size, self._s_z(size))[0])
-            row = []
-            for prev_box, cur in zip(s.input_boxes[:-1], s.input_frames[1:]):
-                c, size = _center_size(prev_box)
-                side = self._s_z(size) * self.instance_size / self.exemplar_size
-                row.append(self._crop(seq.frame(cur), c, self.instance_size, side)[0])
-            xs.append(np.stack(row))
+            zs.append(self.template_crop(s.sequence, s.template_frame)[0])
+            pairs = zip(s.crop_boxes[:-1], s.input_frames[1:])
+            xs.append(np.stack([self.search_crop(s.sequence, cur, prev)[0] for prev, cur in pairs]))
         return np.stack(zs), np.stack(xs)
 
     def search_boxes(self, batch: Batch) -> np.ndarray:
@@ -125,7 +131,7 @@ class TrackerFeatureSource:
         centre = self.instance_size // 2
         for i, s in enumerate(batch.samples):
             gt = self.sequences[s.sequence].gt_xywh
-            for j, (prev_box, cur) in enumerate(zip(s.input_boxes[:-1], s.input_frames[1:])):
+            for j, (prev_box, cur) in enumerate(zip(s.crop_boxes[:-1], s.input_frames[1:])):
                 c_prev, size_prev = _center_size(prev_box)
                 c_cur, size_cur = _center_size(gt[cur])
                 side = round(self._s_z(size_prev) * self.instance_size / self.exemplar_size)
@@ -134,25 +140,42 @@ class TrackerFeatureSource:
                 out[i, j, 2:] = size_cur / k
         return out
 
-    def _levels(self, x: torch.Tensor) -> list[torch.Tensor]:
+    def backbone(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """The frozen backbone's output levels (eval mode, no gradient)."""
         self.model.backbone.eval()
         with torch.no_grad():
             feats = self.model.backbone(x)
-        with torch.set_grad_enabled(self.train_neck and torch.is_grad_enabled()):
-            out = self.model.neck(feats)
-        return list(out) if isinstance(out, (list, tuple)) else [out]
+        return list(feats) if isinstance(feats, (list, tuple)) else [feats]
 
-    def features(self, batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    def backbone_features(
+        self, batch: Batch, device: torch.device
+    ) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """The backbone levels of the batch's template crops (B×…) and search crops (B·k×…)."""
         z, x = self.crops(batch)
         b, k = x.shape[:2]
         zt = torch.from_numpy(z).to(device)
         xt = torch.from_numpy(x.reshape(b * k, *x.shape[2:])).to(device)
-        zf = self._levels(zt)
-        xf = self._levels(xt)
+        return self.backbone(zt), self.backbone(xt)
+
+    def _neck(self, feats: list[torch.Tensor]) -> list[torch.Tensor]:
+        with torch.set_grad_enabled(self.train_neck and torch.is_grad_enabled()):
+            out = self.model.neck(feats if len(feats) > 1 else feats[0])
+        return list(out) if isinstance(out, (list, tuple)) else [out]
+
+    def levels(self, batch: Batch, device: torch.device) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """All neck levels of the template (B×…) and search crops (B·k×…); records the RPN loss of
+        the batch when it is enabled (:meth:`tracker_loss`)."""
+        zb, xb = self.backbone_features(batch, device)
+        zf, xf = self._neck(zb), self._neck(xb)
         self._last = None
         if self._anchors is not None:
             self._last = (batch, *self._rpn_loss(batch, zf, xf, device))
-        return zf[-1], xf[-1].reshape(b, k, *xf[-1].shape[1:])
+        return zf, xf
+
+    def features(self, batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        zf, xf = self.levels(batch, device)
+        b = len(batch.samples)
+        return zf[-1], xf[-1].reshape(b, xf[-1].shape[0] // b, *xf[-1].shape[1:])
 
     def _rpn_loss(
         self, batch: Batch, zf: list[torch.Tensor], xf: list[torch.Tensor], device: torch.device

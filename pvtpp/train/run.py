@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from pvtpp.config import to_dict
-from pvtpp.train.config import KALMAN, TrainConfig
+from pvtpp.train.config import KALMAN, KALMAN_JOINT, TrainConfig
 
 __all__ = ["load_trajectories", "train"]
 
@@ -73,27 +73,41 @@ def _image_sequences(cfg: TrainConfig) -> list[Any]:
     return seqs
 
 
-def _tracker_features(cfg: TrainConfig, device: str) -> Any:
-    """Features from the configured tracker's frozen backbone and trainable neck on the project's
-    synthetic frames (and the rendered smooth trajectories)."""
+def _tracker(cfg: TrainConfig) -> Any:
     from pvtpp.registries import TRACKERS
-    from pvtpp.train.features import TrackerFeatureSource
 
     factory = TRACKERS.load(cfg.tracker)
-    tracker = factory(checkpoint=cfg.tracker_checkpoint) if cfg.tracker_checkpoint else factory()
+    return factory(checkpoint=cfg.tracker_checkpoint) if cfg.tracker_checkpoint else factory()
+
+
+def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None) -> Any:
+    """Features from the configured tracker's frozen backbone and trainable neck on the project's
+    synthetic frames (and the rendered smooth trajectories)."""
+    from pvtpp.train.features import TrackerFeatureSource
+
+    tracker = tracker if tracker is not None else _tracker(cfg)
     model = getattr(tracker, "model", None)
     if model is None:
         raise ValueError(f"tracker {cfg.tracker!r} has no .model with backbone and neck")
     w = cfg.loss
     rpn = (w.rpn_cls, w.rpn_loc) if (w.rpn_cls or w.rpn_loc) else None
-    return TrackerFeatureSource(
-        model.to(device),
-        _image_sequences(cfg),
-        neck_lr=cfg.optim.neck_lr,
-        train_neck=cfg.optim.neck_lr > 0,
-        head_lr=cfg.optim.head_lr,
-        rpn_weights=rpn,
-        seed=cfg.seed,
+    kw = {
+        "neck_lr": cfg.optim.neck_lr,
+        "train_neck": cfg.optim.neck_lr > 0,
+        "head_lr": cfg.optim.head_lr,
+        "rpn_weights": rpn,
+        "seed": cfg.seed,
+    }
+    d = cfg.data
+    if not d.feature_cache:
+        return TrackerFeatureSource(model.to(device), _image_sequences(cfg), **kw)
+    from pvtpp.train.feature_cache import CachedFeatureSource
+
+    s = cfg.sampling
+    strides = range(s.latency_frames + 1 - s.jitter_frames, s.latency_frames + 2 + s.jitter_frames)
+    data = {k: v for k, v in to_dict(d).items() if k not in ("feature_cache", "feature_cache_dtype")}
+    return CachedFeatureSource(
+        model.to(device), _image_sequences(cfg), d.feature_cache, data, strides, d.feature_cache_dtype, **kw
     )
 
 
@@ -129,6 +143,16 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
     from pvtpp.train import actors
 
     n = cfg.net
+    if n.kind == KALMAN_JOINT:
+        from pvtpp.train.kalman_joint import JointKalmanActor
+
+        if cfg.features != "tracker":
+            raise ValueError("net.kind=kalman-joint (KF‡) trains with a tracker: set features=tracker")
+        model = actors.KalmanModule()
+        tracker = _tracker(cfg)
+        feats = _tracker_features(cfg, device, tracker)
+        groups = [{"params": list(model.parameters()), "lr": cfg.optim.lr}, *feats.param_groups()]
+        return model, JointKalmanActor.from_config(model, feats, tracker, device), groups
     if n.kind == KALMAN:
         model = actors.KalmanModule()
         return (
@@ -215,6 +239,7 @@ def train(
             samples_per_epoch=s.samples_per_epoch,
             input_noise=s.input_noise,
             input_noise_prob=s.input_noise_prob,
+            noise_crops=s.noise_crops,
         ),
     )
     model, actor, groups = _build(cfg, device)
@@ -243,15 +268,15 @@ def train(
             "optimizer": trainer.optimizer.state_dict(),
             "config": config,
         }
-        if cfg.net.kind == KALMAN:
-            return {"format": KALMAN_FORMAT, **model.diagonals(), "state_dict": model.state_dict(), **common}
-        sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
         feats = getattr(actor, "features", None)
         if feats is not None and hasattr(feats, "model"):
             # joint training changed the tracker's neck (and RPN head): keep them, in pysot naming
             common["tracker"] = cfg.tracker
             if _tracker_parts(feats):
                 common["tracker_state_dict"] = _trained_tracker_state(feats)
+        if cfg.net.kind in (KALMAN, KALMAN_JOINT):
+            return {"format": KALMAN_FORMAT, **model.diagonals(), "state_dict": model.state_dict(), **common}
+        sd = {f"predictor.{k}": v.detach().cpu() for k, v in model.state_dict().items()}
         return {
             "format": PROJECT_FORMAT,
             "kind": cfg.net.kind,
@@ -269,13 +294,13 @@ def train(
         ckpt = _torch_load(out_path)
         if _without_epochs(ckpt.get("config")) != _without_epochs(config):
             raise ValueError(f"{out_path}: cannot resume: the checkpoint was written with a different config")
-        if cfg.net.kind == KALMAN:
+        if cfg.net.kind in (KALMAN, KALMAN_JOINT):
             model.load_state_dict(ckpt["state_dict"])
         else:
             model.load_state_dict({k[len("predictor.") :]: v for k, v in ckpt["state_dict"].items()})
-            feats = getattr(actor, "features", None)
-            if "tracker_state_dict" in ckpt and feats is not None and hasattr(feats, "model"):
-                _load_tracker_state(feats, ckpt["tracker_state_dict"])
+        feats = getattr(actor, "features", None)
+        if "tracker_state_dict" in ckpt and feats is not None and hasattr(feats, "model"):
+            _load_tracker_state(feats, ckpt["tracker_state_dict"])
         trainer.load_state(ckpt)
         log.info("resuming %s after epoch %d", out_path, trainer.state.epoch)
     trainer.fit()

@@ -10,7 +10,10 @@ previous output centres its search region at run time), and the template frame l
 ``template_range_frames`` of the first input frame (:class:`Sample` carries those frame indices).
 The auxiliary label of input frame j (``aux_target``) is the motion its search crop shows: from the
 previous input box (the crop's centre) to frame j's ground truth; without noise it is the input
-motion itself (the official label).
+motion itself (the official label). With ``noise_crops = False`` the noise stays on the motion
+inputs and the crops are centred on the ground truth (their auxiliary label is then the clean
+motion): the crops are then a function of (frame, stride) alone, which a feature cache can hold
+(:mod:`pvtpp.train.feature_cache`).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ class SamplingConfig:
     samples_per_epoch: int = 10000
     input_noise: float = 0.0  # tracker-like noise on input boxes: centre std (x size), log-size std
     input_noise_prob: float = 1.0  # fraction of the samples that get the input noise
+    noise_crops: bool = True  # the noised input boxes centre the search crops (False: the ground truth)
 
     def __post_init__(self) -> None:
         if self.num_input < 1 or self.num_targets < 1:
@@ -71,7 +75,8 @@ class Sample:
     target: np.ndarray  # N × 4 motion labels
     input_boxes: np.ndarray  # (k + 1) × 4 xywh (possibly noised)
     target_boxes: np.ndarray  # N × 4 xywh
-    aux_target: np.ndarray  # k × 4: input box j-1 (the search crop's centre) -> ground truth j
+    aux_target: np.ndarray  # k × 4: crop box j-1 (the search crop's centre) -> ground truth j
+    crop_boxes: np.ndarray  # (k + 1) × 4 xywh: box j-1 centres and sizes the search crop of frame j
 
 
 @dataclass(frozen=True)
@@ -133,7 +138,13 @@ class TemporalSampler:
             centers[:, 2:] *= np.exp(noise[:, 2:])
             boxes = np.concatenate([centers[:, :2] - centers[:, 2:] / 2, centers[:, 2:]], axis=1)
         motions = box_motion(centers[:-1], centers[1:])
-        aux = box_motion(centers[:-1], truth[1:]) if noised else motions
+        crop_boxes = boxes
+        aux = motions
+        if noised and cfg.noise_crops:
+            aux = box_motion(centers[:-1], truth[1:])
+        elif noised:
+            crop_boxes = traj[list(inputs)].copy()
+            aux = box_motion(truth[:-1], truth[1:])
         gaps = np.full(cfg.num_input, float(stride))
         tboxes = traj[list(targets)]
         target = box_motion(centers[-1][None, :], xywh_to_center(tboxes))
@@ -149,6 +160,7 @@ class TemporalSampler:
             boxes,
             tboxes,
             aux,
+            crop_boxes,
         )
 
     def batch(self, rng: np.random.Generator, size: int) -> Batch:
