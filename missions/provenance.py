@@ -23,7 +23,7 @@ def shipped_checkpoint(kind: str, name: str) -> Path | None:
         from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
 
         return DEFAULT_TINY_WEIGHTS if name in ("siamrpn-tiny-v1", "siamrpn-tiny", "default") else None
-    from pvtpp.predictors.kalman import DEFAULT_LEARNED_PATH
+    from pvtpp.predictors.kalman import DEFAULT_JOINT_PATH, DEFAULT_LEARNED_PATH
     from pvtpp.predictors.learned import (
         DEFAULT_JOINT_CHECKPOINT,
         DEFAULT_MOTION_CHECKPOINT,
@@ -32,6 +32,7 @@ def shipped_checkpoint(kind: str, name: str) -> Path | None:
 
     return {
         "kf-learned": DEFAULT_LEARNED_PATH,
+        "kf-joint": DEFAULT_JOINT_PATH,
         "pvtpp-m": DEFAULT_MOTION_CHECKPOINT,
         "pvtpp-v": DEFAULT_VISUAL_CHECKPOINT,
         "pvtpp-mv": DEFAULT_JOINT_CHECKPOINT,

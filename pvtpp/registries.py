@@ -154,6 +154,11 @@ _register_all(
             "pvtpp.predictors.kalman:LearnedKalmanPredictor",
             "KF with learned noise matrices (KF†)",
         ),
+        (
+            "kf-joint",
+            "pvtpp.predictors.kalman:JointKalmanPredictor",
+            "KF with noise matrices learned jointly with the tracker (KF‡)",
+        ),
     ],
 )
 

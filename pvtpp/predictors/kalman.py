@@ -20,6 +20,12 @@ search region (:meth:`DualKalmanPredictor.pre_forecast`); its post-forecaster is
 back-propagation through the filter on the training trajectories
 (:class:`pvtpp.train.actors.KalmanModule` and :class:`~pvtpp.train.actors.KalmanActor`, trained by
 ``pvtpp train`` with ``net.kind: kalman``).
+
+``kf-joint`` (KF‡ in the paper) is the same filter with its diagonals learned jointly with the
+tracker, as the paper's row (Backprop KF): the filter's measurements in training are the
+tracker's own boxes on its search crops, differentiable through its RPN outputs, and the loss
+reaches the tracker's neck and head when they train (:mod:`pvtpp.train.kalman_joint`,
+``net.kind: kalman-joint``). The shipped diagonals were trained with the default tracker frozen.
 """
 
 from __future__ import annotations
@@ -35,11 +41,18 @@ from pvtpp.predictors.base import Predictor
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
-__all__ = ["DualKalmanPredictor", "KalmanParams", "KalmanPredictor", "LearnedKalmanPredictor"]
+__all__ = [
+    "DualKalmanPredictor",
+    "JointKalmanPredictor",
+    "KalmanParams",
+    "KalmanPredictor",
+    "LearnedKalmanPredictor",
+]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LEARNED_PATH = Path(__file__).parent / "weights" / "kf_learned.pt"
+DEFAULT_JOINT_PATH = Path(__file__).parent / "weights" / "kf_joint.pt"
 
 
 @dataclass(frozen=True)
@@ -185,10 +198,22 @@ class LearnedKalmanPredictor(KalmanPredictor):
     """
 
     name = "kf-learned"
+    default_checkpoint = DEFAULT_LEARNED_PATH
 
     def __init__(self, fps: float = 30.0, checkpoint: str | Path | None = None) -> None:
         from pvtpp.predictors.loading import read_kalman_checkpoint
 
-        path = Path(checkpoint) if checkpoint is not None else DEFAULT_LEARNED_PATH
+        path = Path(checkpoint) if checkpoint is not None else self.default_checkpoint
         super().__init__(fps, read_kalman_checkpoint(path))
         self.checkpoint_path = path
+
+
+class JointKalmanPredictor(LearnedKalmanPredictor):
+    """``kf-joint`` (KF‡): the Kalman filter with noise diagonals learned jointly with the tracker.
+
+    ``checkpoint`` defaults to the shipped ``weights/kf_joint.pt`` (written by
+    ``pvtpp train --config pvtpp/predictors/weights/kf_joint.yaml``).
+    """
+
+    name = "kf-joint"
+    default_checkpoint = DEFAULT_JOINT_PATH

@@ -130,7 +130,7 @@ def test_wrong_kind_for_predictor_class(tmp_path):
 
 
 def test_registry_ids_build_predictors():
-    for pid in ("none", "kf", "pvt-dual-kf", "kf-learned", "pvtpp-m"):
+    for pid in ("none", "kf", "pvt-dual-kf", "kf-learned", "kf-joint", "pvtpp-m"):
         p = pvtpp.load_predictor(pid)
         assert p.name == pid
     p = pvtpp.load_predictor("pvtpp-m")
