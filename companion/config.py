@@ -194,6 +194,11 @@ class LockstepConfig:
     participant_id: int = 1
     timeout_s: float = 30.0
     wait_ground_truth: bool = True  # one GroundTruth per frame before each tick is handled
+    #: wall seconds to wait for the simulator's lockstep to come up (it may start after us)
+    start_timeout_s: float = 120.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "start_timeout_s", where="lockstep")
 
 
 @dataclass

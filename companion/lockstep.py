@@ -15,6 +15,12 @@ waits for every participant's done before the next tick. What a participant does
   become available according to the emulated latency) and announces the MAVLink messages it sent;
 * the mission's ground station (``missions.drive``) steps its flight state machine.
 
+A participant sees the simulator's lockstep come and go as the matching status of its done
+publisher (the simulator subscribes to every done): before the first tick, "not up yet" (no match:
+the simulator is still starting, wait up to ``start_timeout_s``) is told apart from "gone" (it
+matched, then stopped matching: the simulator closed its lockstep, :meth:`TickHandler.on_sim_gone`
+at once, without waiting out ``wait_s``). So a participant may start before the simulator.
+
 Nothing here depends on wall time except the stall guards: a run with the same scenario, seed and
 latency profile gives the same flight log, bit for bit.
 """
@@ -25,13 +31,14 @@ import logging
 import queue
 import threading
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from companion.app import Companion
 from companion.vehicle.base import LinkError
 from companion.wire import LockstepDone, LockstepTick, WireError, keys
-from pvtpp.clock import VirtualClock
+from pvtpp.clock import Clock, MonotonicClock, VirtualClock
 
 __all__ = [
     "LockstepDriver",
@@ -86,6 +93,11 @@ class TickHandler(ABC):
         the sim stopped). May raise to fail the run."""
         return False
 
+    def on_sim_gone(self) -> bool:
+        """The simulator's lockstep, seen before, no longer listens (it closed or its process
+        ended): True to wait on, False to stop (default: as :meth:`on_quiet`)."""
+        return self.on_quiet()
+
 
 class LockstepParticipant:
     """One participant of the simulator's lockstep: receives the ticks, checks their order, counts
@@ -93,6 +105,12 @@ class LockstepParticipant:
 
     ``listen=False`` declares only the done publisher (the sim sees the participant) and leaves
     listening to the ticks to :meth:`listen`, for a participant that must not make the sim start.
+
+    ``start_timeout_s`` (None: no start wait): while the simulator's lockstep has not yet matched
+    the done publisher and no tick came, :meth:`run` waits up to this many seconds of ``wall``
+    time for it (the simulator's start-up) before the tick wait ``wait_s`` applies.
+    ``on_sim(listening)`` is called from zenoh's thread each time the simulator's lockstep comes
+    or goes (a doorbell for a waiter, see :meth:`watch_sim`).
     """
 
     def __init__(
@@ -104,9 +122,13 @@ class LockstepParticipant:
         wait_s: float,
         namespace: str = "pvtpp",
         listen: bool = True,
+        start_timeout_s: float | None = None,
+        wall: Clock | None = None,
     ) -> None:
         self.participant_id = participant_id
         self.wait_s = wait_s
+        self.start_timeout_s = start_timeout_s
+        self._wall = wall or MonotonicClock()
         self.stats = LockstepStats()
         self._session = session
         self._keys = keys(namespace)
@@ -123,11 +145,35 @@ class LockstepParticipant:
         self._pub = session.declare_publisher(
             self._keys.done(participant), congestion_control=zenoh.CongestionControl.BLOCK
         )
+        self._watchers: list[Callable[[bool], None]] = []
+        self._sim_up = threading.Event()  # the simulator's lockstep matches our done publisher
+        self._sim_seen = False  # ... it did at some time (so a lost match means: it is gone)
+        self._matching = self._pub.declare_matching_listener(self._on_matching)
+        if self.sim_listening:  # matched before the listener was there: it reports changes only
+            self._sim_up.set()
+            self._sim_seen = True
 
     @property
     def sim_listening(self) -> bool:
         """The simulator's lockstep subscribes to this participant's done (it waits for it)."""
         return bool(self._pub.matching_status.matching)
+
+    def watch_sim(self, on_sim: Callable[[bool], None]) -> None:
+        """Call ``on_sim(listening)`` (from zenoh's thread) whenever the simulator's lockstep comes
+        or goes; a waiter rings its doorbell there and reads :attr:`sim_listening` again."""
+        self._watchers.append(on_sim)
+
+    # zenoh callback thread
+    def _on_matching(self, status: Any) -> None:
+        up = bool(status.matching)
+        if up:
+            self._sim_seen = True
+            self._sim_up.set()
+        else:
+            self._sim_up.clear()
+        for fn in self._watchers:
+            fn(up)
+        self._ticks.put(_WAKE)  # a waiting run() looks again (start wait over, or the sim gone)
 
     def listen(self) -> None:
         """Start receiving ticks (the simulator starts ticking once someone listens)."""
@@ -166,15 +212,32 @@ class LockstepParticipant:
         no tick came within ``wait_s`` and the handler's :meth:`~TickHandler.on_quiet` says stop."""
         self.listen()
         stop = stop or threading.Event()
+        start_end: float | None = None  # wall: the end of the wait for the simulator to come up
         while not stop.is_set() and (max_ticks is None or self.stats.ticks < max_ticks):
+            timeout = self.wait_s
+            starting = (
+                self.start_timeout_s is not None and self._last_tick is None and not self._sim_up.is_set()
+            )
+            if starting:  # the simulator is not up yet: its start-up, not a stall
+                now = self._wall.now_s()
+                if start_end is None:
+                    start_end = now + self.start_timeout_s
+                timeout = start_end - now
+                if timeout <= 0:
+                    raise LockstepError(
+                        f"the simulator's lockstep did not come up within {self.start_timeout_s:g} s "
+                        f"(nobody subscribed to {self._keys.done('*')!r})"
+                    )
             try:
-                payload = self._ticks.get(timeout=self.wait_s)
+                payload = self._ticks.get(timeout=timeout)
             except queue.Empty:
-                if handler.on_quiet():
+                if starting or handler.on_quiet():
                     continue
                 break
-            if payload is _WAKE:
-                continue  # the loop condition reads stop
+            if payload is _WAKE:  # the loop condition reads stop; the start wait reads the match
+                if self._sim_seen and not self._sim_up.is_set() and not handler.on_sim_gone():
+                    break
+                continue
             tick = self._receive(payload)
             reply = handler.on_tick(tick, self.stats)
             if reply is None:
@@ -190,12 +253,15 @@ class LockstepParticipant:
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
+        self._matching.undeclare()
         self._pub.undeclare()
 
 
 class LockstepDriver(TickHandler):
     """The companion as a lockstep participant: per tick, wait for the tick's frames, ground truth
-    and MAVLink messages, set the virtual clock, run one :meth:`Companion.step`."""
+    and MAVLink messages, set the virtual clock, run one :meth:`Companion.step`. It may start
+    before the simulator (``start_timeout_s``, see :class:`LockstepParticipant`) and stops as soon
+    as the simulator closes its lockstep."""
 
     def __init__(
         self,
@@ -208,6 +274,7 @@ class LockstepDriver(TickHandler):
         participant_id: int = 1,
         timeout_s: float = 30.0,
         wait_ground_truth: bool = True,
+        start_timeout_s: float | None = None,
     ) -> None:
         if not isinstance(clock, VirtualClock):
             raise TypeError("lockstep needs a VirtualClock")
@@ -230,6 +297,7 @@ class LockstepDriver(TickHandler):
             participant_id=participant_id,
             wait_s=timeout_s,
             namespace=namespace,
+            start_timeout_s=start_timeout_s,
         )
         self._mav_base = vehicle.n_received
         self._frames_base = companion.source.n_arrived
@@ -265,6 +333,10 @@ class LockstepDriver(TickHandler):
 
     def on_quiet(self) -> bool:
         log.info("no lockstep tick for %.0f s: the sim stopped", self.timeout_s)
+        return False
+
+    def on_sim_gone(self) -> bool:
+        log.info("the simulator closed its lockstep: stopping")
         return False
 
     def run(self, stop: threading.Event | None = None, max_ticks: int | None = None) -> LockstepStats:

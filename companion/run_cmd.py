@@ -109,6 +109,9 @@ def main(args: argparse.Namespace) -> int:
                 print("companion run: --lockstep needs a zenoh camera (camera.url zenoh:...)")
                 return 2
             code = run_lockstep(companion, config, clock, stop, wakers)
+            # the flight is over (the simulator left, or we were told to stop): a stop request
+            # during the interpreter's exit would only turn this exit code into -2
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         else:
             code = run_realtime(companion, stop, args.duration)  # it held the vehicle on the way out
             if code != 0:
@@ -122,6 +125,9 @@ def main(args: argparse.Namespace) -> int:
             f"skipped {companion.source.stats.skipped}, setpoints {s.velocity_sent}, records {s.records} "
             f"-> {config.log.path}"
         )
+    from pvtpp.cliutil import skip_interpreter_teardown
+
+    skip_interpreter_teardown()  # all closed and written: `python -m companion.cli` ends at once
     return code
 
 
@@ -149,6 +155,9 @@ def run_lockstep(
         participant_id=config.lockstep.participant_id,
         timeout_s=config.lockstep.timeout_s,
         wait_ground_truth=config.lockstep.wait_ground_truth,
+        # the simulator may start with us (a mission starts both at once): "not up yet" waits up to
+        # start_timeout_s, a tick that does not come once it is up waits timeout_s
+        start_timeout_s=config.lockstep.start_timeout_s,
     )
     if wakers is not None:
         wakers.append(driver.wake)  # a stop request ends the tick wait at once

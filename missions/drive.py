@@ -18,7 +18,7 @@ from missions.flight import Flight
 from missions.gcs import MissionError
 from missions.launch import RunnerOptions
 from missions.procs import Supervisor
-from missions.wake import Waker
+from missions.wake import Doorbell, Waker
 from pvtpp.clock import Clock
 
 __all__ = [
@@ -29,6 +29,7 @@ __all__ = [
     "fly_realtime",
     "mission_participant",
     "require",
+    "wait_sim_lockstep",
     "wait_supervised",
 ]
 
@@ -120,6 +121,26 @@ def mission_participant(session: Any) -> LockstepParticipant:
         wait_s=_TICK_WAIT_S,
         listen=False,
     )
+
+
+def wait_sim_lockstep(
+    sup: Supervisor, clock: Clock, participant: LockstepParticipant, timeout_s: float
+) -> None:
+    """Wait until the simulator's lockstep listens to our done (woken by zenoh's matching listener,
+    and by the children's exits); a :class:`MissionError` after ``timeout_s`` wall seconds."""
+    bell = Doorbell()
+    participant.watch_sim(lambda _listening: bell.ring())
+    try:
+        require(
+            sup,
+            clock,
+            "the simulator's lockstep did not come up on zenoh",
+            lambda: participant.sim_listening,
+            timeout_s,
+            waker=Waker([bell], sup.exit_fds),
+        )
+    finally:
+        bell.close()
 
 
 class _GroundStationTicks(TickHandler):

@@ -28,13 +28,14 @@ import json
 import logging
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from missions.drive import fly_lockstep, fly_realtime, mission_participant, require
+from missions.drive import fly_lockstep, fly_realtime, mission_participant, wait_sim_lockstep
 from missions.flight import Flight, FlightState
 from missions.gcs import MissionError
 from missions.launch import (
@@ -82,6 +83,24 @@ def _phase(flight: Flight | None) -> str:
     return flight.state.phase.value if flight else "start"
 
 
+def _warm_report() -> threading.Thread:
+    """Import the summary's plotting (matplotlib: most of the summary's time) in a thread while
+    the children stop, which is all waiting here; a failure shows again in the summary's import."""
+
+    def warm() -> None:
+        try:
+            import missions.report  # noqa: F401
+            from pvtpp.bench.plots import pyplot
+
+            pyplot()
+        except Exception as exc:  # the summary imports them again and reports it there
+            log.debug("report imports: %s", exc)
+
+    th = threading.Thread(target=warm, name="report-imports", daemon=True)
+    th.start()
+    return th
+
+
 def run_mission(
     spec: MissionSpec,
     out_dir: str | Path,
@@ -115,20 +134,14 @@ def run_mission(
         recorder = SimRecorder(
             session, out / GROUND_TRUTH, video_path=out / RAW_VIDEO if opts.video else None
         )
+        participant = mission_participant(session) if spec.clock == "lockstep" else None
+        # both children at once: the companion's imports and model load overlap the simulator's
+        # start-up; in lockstep the simulator holds tick 0 until both participants are there, and
+        # the companion waits for the simulator's lockstep to come up (lockstep.start_timeout_s)
         start_simulator(sup, spec, out, opts)
-        participant = None
-        if spec.clock == "lockstep":
-            # start the companion only once we reach the simulator's lockstep (our done publisher
-            # matches its subscriber): then nobody is still connecting when the ticks begin
-            participant = mission_participant(session)
-            require(
-                sup,
-                clock,
-                "the simulator's lockstep did not come up on zenoh",
-                lambda: participant.sim_listening,
-                opts.connect_timeout_s,
-            )
         start_companion(sup, spec, out, opts)
+        if participant is not None:
+            wait_sim_lockstep(sup, clock, participant, opts.connect_timeout_s)
         if on_started is not None:
             on_started(sup)
         flight = Flight(spec, gcs, recorder, sup, clock, opts)
@@ -156,6 +169,7 @@ def run_mission(
         log.warning("interrupted: stopping the simulator and the companion")
         exit_code = 130
     finally:
+        warm = _warm_report()
         stops = sup.stop_all(reverse=False)  # the simulator first: the companion then sees its clock stop
         if recorder is not None:
             recorder.close()
@@ -163,6 +177,7 @@ def run_mission(
             session.close()
         if gcs is not None:
             gcs.close()
+    warm.join()
     state = flight.state if flight else FlightState()
     provenance = run_provenance(spec, out, opts.extra_companion_args)
     summary = summarize_run(

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 
 import pytest
 
@@ -288,10 +289,30 @@ class _FakeSession:
         def undeclare(self) -> None:
             self.session.undeclared.append(self.key)
 
-    def __init__(self) -> None:
+        @property
+        def matching_status(self):
+            return self.session.Matching(self.session.sim_listening)
+
+        def declare_matching_listener(self, cb):
+            self.session.matching_listeners.append(cb)
+            return self.session._Handle(self.session, ("matching", self.key))
+
+    @dataclass(frozen=True)
+    class Matching:
+        matching: bool
+
+    def __init__(self, sim_listening: bool = True) -> None:
         self.callbacks: dict = {}
         self.put_on: dict = {}
         self.undeclared: list = []
+        self.sim_listening = sim_listening
+        self.matching_listeners: list = []
+
+    def set_sim_listening(self, up: bool) -> None:
+        """The simulator's lockstep comes or goes (zenoh calls the matching listeners)."""
+        self.sim_listening = up
+        for cb in self.matching_listeners:
+            cb(self.Matching(up))
 
     def declare_subscriber(self, key, cb):
         self.callbacks[key] = cb
@@ -376,3 +397,86 @@ def test_a_stop_request_ends_the_tick_wait_at_once():
     p.wake()  # what the companion's signal handler does after setting stop
     th.join(timeout=30.0)  # a bound for a broken wake (it would wait 600 s), not a timing window
     assert not th.is_alive() and result and result[0].ticks == 0
+
+
+class _StepClock:
+    """A wall clock that moves ``step_s`` at each look (the start wait's deadline, without waiting)."""
+
+    def __init__(self, step_s: float) -> None:
+        self.t, self.step_s = 0.0, step_s
+
+    def now_s(self) -> float:
+        t, self.t = self.t, self.t + self.step_s
+        return t
+
+
+def test_a_participant_started_before_the_simulator_waits_for_it_not_for_a_tick():
+    """Before the simulator's lockstep is up, a quiet queue is its start-up, not its end: the
+    participant waits (start_timeout_s) and handles tick 0 once the simulator is there."""
+    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+
+    class FirstTick(TickHandler):
+        def on_tick(self, tick, stats):
+            return TickReply(finished=True)
+
+        def on_quiet(self):
+            raise AssertionError("a simulator that is not up yet is not a quiet one")
+
+    session = _FakeSession(sim_listening=False)
+    p = LockstepParticipant(
+        session, participant="companion", participant_id=1, wait_s=0.01, start_timeout_s=600.0,
+        wall=_StepClock(0.0),
+    )  # fmt: skip
+    result = []
+    th = threading.Thread(target=lambda: result.append(p.run(FirstTick())), daemon=True)
+    th.start()
+    session.set_sim_listening(True)
+    session.tick(LockstepTick(0, 0, frames_in_tick=0, n_mavlink=0))
+    th.join(timeout=30.0)  # a bound for a broken wait, not a timing window
+    assert not th.is_alive() and result and result[0].ticks == 1
+    assert [d.tick_index for d in session.put_on[keys().done("companion")]] == [0]
+
+
+def test_the_start_wait_is_bounded_by_wall_time():
+    from companion.lockstep import LockstepError, LockstepParticipant, TickHandler
+
+    class NoTicks(TickHandler):
+        def on_tick(self, tick, stats):
+            raise AssertionError("no tick was sent")
+
+    session = _FakeSession(sim_listening=False)
+    p = LockstepParticipant(
+        session, participant="companion", participant_id=1, wait_s=600.0, start_timeout_s=5.0,
+        wall=_StepClock(10.0),
+    )  # fmt: skip
+    p.wake()  # the first look sets the deadline (t=5); the wake-up makes it look again (t=10)
+    with pytest.raises(LockstepError, match="did not come up within 5 s"):
+        p.run(NoTicks())
+
+
+def test_a_participant_stops_when_the_simulator_leaves_without_waiting_out_the_tick_wait():
+    """The simulator closing its lockstep (its done subscriber gone) ends the wait at once; the
+    ticks it sent before are still handled."""
+    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+
+    class Counts(TickHandler):
+        def __init__(self):
+            self.seen = []
+
+        def on_tick(self, tick, stats):
+            self.seen.append(tick.tick_index)
+            return TickReply()
+
+    session = _FakeSession(sim_listening=True)
+    p = LockstepParticipant(
+        session, participant="companion", participant_id=1, wait_s=600.0, start_timeout_s=600.0
+    )
+    h = Counts()
+    result = []
+    th = threading.Thread(target=lambda: result.append(p.run(h)), daemon=True)
+    th.start()
+    for i in range(2):
+        session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
+    session.set_sim_listening(False)
+    th.join(timeout=30.0)  # a bound for a broken wake (it would wait 600 s), not a timing window
+    assert not th.is_alive() and result and result[0].ticks == 2 and h.seen == [0, 1]
