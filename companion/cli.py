@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-
 from companion import __version__
-from pvtpp.cliutil import Tool
+from pvtpp.cliutil import Tool, exit_process
 
 #: the modules that add sub-commands; each imports its heavy dependencies lazily
 SUBCOMMANDS = ("companion.run_cmd", "companion.cle_cmd", "companion.doctor")
@@ -14,4 +12,4 @@ build_parser = TOOL.build_parser
 main = TOOL.main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-
 from flight_sim import __version__
-from pvtpp.cliutil import Tool
+from pvtpp.cliutil import Tool, exit_process
 
 #: the modules that add sub-commands; each imports its heavy dependencies lazily
 SUBCOMMANDS = (
@@ -19,4 +17,4 @@ build_parser = TOOL.build_parser
 main = TOOL.main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -12,6 +12,7 @@ import dataclasses
 from flight_sim.serve_config import DEFAULT_MAVLINK, ServeConfig, config_yaml
 from flight_sim.sim_server import SimServer
 from flight_sim.timebase import choose_rates
+from pvtpp.cliutil import skip_interpreter_teardown
 
 __all__ = ["ServeConfig", "SimServer", "add_parser", "choose_rates"]
 
@@ -155,4 +156,5 @@ def _run_cli(args: argparse.Namespace) -> int:
         f"(x{stats.real_time_factor:.1f}), {stats.frames} frames, MAVLink sent {stats.mavlink_sent}, "
         f"received {stats.mavlink_received}, bad data {stats.bad_data}"
     )
+    skip_interpreter_teardown()  # closed and written: `python -m flight_sim.cli` ends at once
     return 0

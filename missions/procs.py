@@ -81,6 +81,7 @@ class ManagedProcess:
         self._log_scanned = 0  # bytes of the log already searched for the fatal markers
         self._fatal: str | None = None
         self._stopping = False
+        self._unexpected: bool | None = None  # noted by begin_stop()
         self.result: StopResult | None = None
 
     def start(self) -> ManagedProcess:
@@ -174,6 +175,14 @@ class ManagedProcess:
             return ""
         return data[-n_chars:].decode("utf-8", "replace")
 
+    def begin_stop(self) -> None:
+        """Note now whether the child ended on its own (before anyone was stopped): a child that
+        ends because another one was stopped first (the companion when the simulator leaves the
+        lockstep) is then not reported as unexpected."""
+        if self._popen is not None and self._unexpected is None:
+            self._unexpected = self.exited_unexpectedly()
+            self._stopping = True
+
     def _signal_group(self, sig: int) -> None:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(self.pid, sig)
@@ -184,7 +193,7 @@ class ManagedProcess:
             return self.result
         if self._popen is None:
             raise RuntimeError(f"{self.name} was not started")
-        unexpected = self._popen.poll() is not None and not self._stopping
+        unexpected = self.exited_unexpectedly() if self._unexpected is None else self._unexpected
         self._stopping = True
         how = "exited"
         if self._popen.poll() is None:
@@ -238,6 +247,8 @@ class Supervisor:
         """Stop every child (last started first, unless ``reverse`` is False); results in start order."""
         results: dict[int, StopResult] = {}
         order = list(enumerate(self.children))
+        for child in self.children:
+            child.begin_stop()
         for i, child in reversed(order) if reverse else order:
             try:
                 results[i] = child.stop(self.stop_timeout_s)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -143,6 +145,30 @@ class Tool:
 
     def main(self, argv: Sequence[str] | None = None) -> int:
         return run(self.build_parser(), argv)
+
+
+#: set by a sub-command that has closed and flushed everything it opened (see :func:`exit_process`)
+_SKIP_TEARDOWN = False
+
+
+def skip_interpreter_teardown() -> None:
+    """Say that this process has closed every file, session and thread it opened: :func:`exit_process`
+    may then end it without the interpreter's teardown (after a flight, torch's alone takes 0.3-3 s).
+    For a long-running sub-command (``companion run``, ``flight-sim serve``) once it is done."""
+    global _SKIP_TEARDOWN
+    _SKIP_TEARDOWN = True
+
+
+def exit_process(code: int) -> None:
+    """End a tool run as ``python -m``: ``sys.exit(code)``, or, after :func:`skip_interpreter_teardown`,
+    flush the standard streams and the logging handlers and end the process at once."""
+    if not _SKIP_TEARDOWN:
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # closed or broken: nothing more to write there
+            stream.flush()
+    logging.shutdown()
+    os._exit(code)
 
 
 def make_tool_parser(

@@ -146,3 +146,27 @@ def test_fatal_marker_is_found_however_much_output_follows(tmp_path):
         assert p.reported_fatal() == "cannot start"  # it stays reported
     finally:
         p.stop(timeout_s=0.3)
+
+
+def test_a_child_that_ends_because_another_was_stopped_first_is_not_unexpected(tmp_path):
+    """The companion leaves when the simulator closes its lockstep, i.e. while the supervisor is
+    still stopping the simulator: that exit answers the stop, it is not a crash."""
+    flag = tmp_path / "go"
+    sup = Supervisor(stop_timeout_s=5.0)
+    first = sup.start(ManagedProcess("first", [sys.executable, "-c", CLEAN], tmp_path / "first.log"))
+    second = sup.start(
+        ManagedProcess("second", [sys.executable, "-c", EXIT_ON_FILE, str(flag)], tmp_path / "second.log")
+    )
+    assert wait_until(lambda: "ready" in first.log_tail() and "ready" in second.log_tail(), 10.0)
+    stop_first = first.stop
+
+    def stop_and_let_the_second_leave(timeout_s):
+        result = stop_first(timeout_s)
+        flag.write_text("")  # the second one ends on its own now ...
+        assert second.wait_exit(10.0)  # ... before the supervisor comes to it
+        return result
+
+    first.stop = stop_and_let_the_second_leave
+    a, b = sup.stop_all(reverse=False)
+    assert a.how == "sigint" and not a.unexpected
+    assert b.how == "exited" and b.returncode == 0 and not b.unexpected

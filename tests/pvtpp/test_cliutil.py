@@ -1,5 +1,8 @@
 """The tools' shared entry point: one-line errors, exit codes, global flags anywhere."""
 
+import subprocess
+import sys
+
 import pytest
 
 from pvtpp.cliutil import make_parser, run
@@ -64,3 +67,23 @@ def test_a_double_dash_ends_the_global_flags(capsys):
     p.set_defaults(func=lambda a: seen.append(a.rest))
     assert run(parser, ["echo", "--", "--debug"]) == 0
     assert seen == [["--debug"]]
+
+
+_EXIT = """
+import atexit, sys
+from pvtpp import cliutil
+atexit.register(lambda: print("teardown ran", flush=True))
+print("written", end="")  # no newline, no flush: exit_process must flush it
+if sys.argv[1] == "skip":
+    cliutil.skip_interpreter_teardown()
+cliutil.exit_process(3)
+"""
+
+
+@pytest.mark.parametrize("mode", ["skip", "keep"])
+def test_exit_process_skips_the_teardown_only_when_a_sub_command_asked_for_it(mode):
+    out = subprocess.run(
+        [sys.executable, "-c", _EXIT, mode], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert out.returncode == 3
+    assert out.stdout == ("written" if mode == "skip" else "writtenteardown ran\n")
