@@ -117,6 +117,11 @@ class Lockstep:
         self._pub = session.declare_publisher(
             self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
         )
+        # someone subscribes to the ticks: zenoh's matching listener sets it (no polling)
+        self._listened = threading.Event()
+        self._matching = self._pub.declare_matching_listener(
+            lambda status: self._listened.set() if status.matching else self._listened.clear()
+        )
         self._cond = threading.Condition()
         # the done callback wakes :meth:`wait` through this pipe, so that it can block in one select on
         # the MAVLink socket and the pipe together (no polling between a done and its messages)
@@ -180,15 +185,12 @@ class Lockstep:
         if not self.participants:
             return
         limit = self.timeout_s if timeout_s is None else timeout_s
-        t_end = time.monotonic() + limit
-        while not self._pub.matching_status.matching:
-            if time.monotonic() > t_end:
-                names = ", ".join(p.name for p in self.participants)
-                raise LockstepTimeout(
-                    f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
-                    f"(expected: {names})"
-                )
-            time.sleep(0.01)
+        if not (self._listened.wait(limit) or self._pub.matching_status.matching):
+            names = ", ".join(p.name for p in self.participants)
+            raise LockstepTimeout(
+                f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
+                f"(expected: {names})"
+            )
         want = len(self.participants)
         t_grace = time.monotonic() + min(peers_grace_s, limit)
         while (n := self._n_peers()) < want:
@@ -278,6 +280,7 @@ class Lockstep:
     def close(self) -> None:
         if self._sub is not None:
             self._sub.undeclare()
+        self._matching.undeclare()
         self._pub.undeclare()
         with self._wake_lock:
             if not self._closed:

@@ -11,16 +11,24 @@ import socket
 import threading
 from dataclasses import dataclass
 
+import pytest
+
 from companion.wire import LockstepDone, keys
-from flight_sim.lockstep import Lockstep, Participant
+from flight_sim.lockstep import Lockstep, LockstepTimeout, Participant
 
 BOUND_S = 20.0  # a hang fails the test instead of blocking the suite (not a timing window)
 
 
+@dataclass(frozen=True)
+class _Matching:
+    matching: bool
+
+
 class _Declared:
-    def __init__(self) -> None:
-        self.matching_status = type("M", (), {"matching": True})()
+    def __init__(self, matching: bool = True) -> None:
+        self.matching_status = _Matching(matching)
         self.sent: list[bytes] = []
+        self.listeners: list = []
 
     def put(self, payload: bytes) -> None:
         self.sent.append(payload)
@@ -28,13 +36,27 @@ class _Declared:
     def undeclare(self) -> None:
         pass
 
+    def declare_matching_listener(self, callback):
+        """As zenoh 1.x: the current status first, then each change (see :meth:`set_matching`)."""
+        self.listeners.append(callback)
+        callback(self.matching_status)
+        return _Declared()
+
+    def set_matching(self, matching: bool) -> None:
+        self.matching_status = _Matching(matching)
+        for cb in self.listeners:
+            cb(self.matching_status)
+
 
 class FakeSession:
-    def __init__(self) -> None:
+    def __init__(self, tick_matching: bool = True) -> None:
         self.callbacks = []
+        self.tick_matching = tick_matching
+        self.publishers: list[_Declared] = []
 
     def declare_publisher(self, key, congestion_control=None):
-        return _Declared()
+        self.publishers.append(_Declared(self.tick_matching))
+        return self.publishers[-1]
 
     def declare_subscriber(self, key, callback):
         self.callbacks.append(callback)
@@ -198,3 +220,18 @@ def test_the_server_listens_before_it_builds_its_textures():
     )
     srv.close()
     assert world.listening_when_built is True
+
+
+def test_the_start_waits_on_zenohs_matching_listener_for_a_tick_subscriber():
+    """No 10 ms polling of the matching status: the listener's report ends the wait."""
+    session = FakeSession(tick_matching=False)
+    lockstep = Lockstep(session, [Participant("companion", 1, 191)], timeout_s=BOUND_S)
+    with pytest.raises(LockstepTimeout, match="no lockstep participant subscribed"):
+        lockstep.wait_for_participants(timeout_s=0.01, peers_grace_s=0.0)
+    (tick_pub,) = session.publishers
+    th = threading.Thread(target=lockstep.wait_for_participants, kwargs={"peers_grace_s": 0.0}, daemon=True)
+    th.start()
+    tick_pub.set_matching(True)  # a participant subscribed to the ticks
+    th.join(timeout=BOUND_S)  # a bound for a broken wait, not a timing window
+    assert not th.is_alive()
+    lockstep.close()
