@@ -5,6 +5,8 @@ Real processes (the sim and ``companion run``), the project's default tracker an
 ``follow-car-v1`` road (gusty crosswind, a light gimbal that shakes 0.75 deg RMS): the image moves
 several pixels a frame, so the tracker's latency shows. (With a perfect gimbal the closed loop
 keeps the car within ~0.2 px/frame and neither predictor has anything to win: docs/companion.md.)
+The flights are the session's follow-car missions (``tests/conftest.py``), which the missions'
+acceptance reads too: flown once, not once per module.
 """
 
 from __future__ import annotations
@@ -12,7 +14,6 @@ from __future__ import annotations
 import pytest
 
 from pvtpp.records.flightlog import read_flight_log
-from tests.companion.test_e2e_flight_sim import fly
 
 
 def _used_cle(log):
@@ -23,13 +24,10 @@ def _used_cle(log):
 
 
 @pytest.fixture(scope="module")
-def flights(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("e2e-latency")
-    kw = dict(seconds=8.0, scenario="follow-car-v1", tracker="siamrpn-tiny-v1")
-    return {
-        "none": _used_cle(fly(tmp, "none", 17641, 14801, "none", **kw)),
-        "pvtpp-m": _used_cle(fly(tmp, "pvtpp", 17642, 14803, "pvtpp-m", **kw)),
-    }
+def flights(follow_car_flights):
+    """The companion's flight logs of the session's follow-car missions (tests/conftest.py: the
+    real processes, 8 s of follow, tracker started on the ground-truth box by the ground station)."""
+    return {name: _used_cle(follow_car_flights[name] / "flight_log.jsonl") for name in ("none", "pvtpp-m")}
 
 
 def test_pvtpp_m_lowers_the_cle_at_45ms(flights):

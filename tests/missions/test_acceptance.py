@@ -1,7 +1,8 @@
 """Issue 8 acceptance: real `flight-sim serve` and `companion run` processes, lockstep, loopback.
 
-One module-scoped set of flights (three short follow-car missions at the Xavier SiamRPN++ Mobile
-45 ms profile): pvtpp-m twice (determinism) and none once (the comparison).
+One set of flights (three short follow-car missions at the Xavier SiamRPN++ Mobile 45 ms profile,
+flown once per session in tests/conftest.py and read by the companion's latency acceptance too):
+pvtpp-m twice (determinism) and none once (the comparison).
 """
 
 import json
@@ -14,36 +15,16 @@ from missions.demo import library_spec_path
 from missions.launch import RunnerOptions, RunnerPorts
 from missions.records import read_flight, read_truth
 from missions.runner import run_mission
-from missions.spec import load_spec, validate_spec
+from missions.spec import load_spec
+from tests.conftest import FOLLOW_CAR_FOLLOW_S
 
-FOLLOW_S = 8.0
-
-
-def _fly(tmp_path_factory, predictor, i):
-    path = library_spec_path("follow-car")
-    spec = validate_spec(
-        load_spec(path, [f"duration_s={FOLLOW_S}", f"predictor.name={predictor}"]),
-        str(path),
-    )
-    assert spec.latency_spec.profile == "xavier-siamrpn-mobile-v1" and spec.clock == "lockstep"
-    assert spec.tracker.name == "siamrpn-tiny-v1"  # the project's trained default tracker
-    out = tmp_path_factory.mktemp(f"{predictor}-{i}")
-    opts = RunnerOptions(
-        ports=RunnerPorts.block(14870 + 5 * i, 17671 + i),
-        land_timeout_sim_s=1.0,
-    )
-    res = run_mission(spec, out, opts)
-    assert res.exit_code == 0, (res.summary.get("failure"), (out / "companion.log").read_text()[-2000:])
-    return out
+FOLLOW_S = FOLLOW_CAR_FOLLOW_S
 
 
 @pytest.fixture(scope="module")
-def flights(tmp_path_factory):
-    return {
-        "pvtpp-m": _fly(tmp_path_factory, "pvtpp-m", 0),
-        "pvtpp-m-again": _fly(tmp_path_factory, "pvtpp-m", 1),
-        "none": _fly(tmp_path_factory, "none", 2),
-    }
+def flights(follow_car_flights):
+    """The session's follow-car flights (tests/conftest.py): pvtpp-m twice and none once."""
+    return follow_car_flights
 
 
 def _summary(d):
