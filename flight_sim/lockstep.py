@@ -117,11 +117,6 @@ class Lockstep:
         self._pub = session.declare_publisher(
             self.keys.tick, congestion_control=zenoh.CongestionControl.BLOCK
         )
-        # someone subscribes to the ticks: zenoh's matching listener sets it (no polling)
-        self._listened = threading.Event()
-        self._matching = self._pub.declare_matching_listener(
-            lambda status: self._listened.set() if status.matching else self._listened.clear()
-        )
         self._cond = threading.Condition()
         # the done callback wakes :meth:`wait` through this pipe, so that it can block in one select on
         # the MAVLink socket and the pipe together (no polling between a done and its messages)
@@ -138,6 +133,23 @@ class Lockstep:
         self._names = {p.name for p in participants}
         self._strangers: set[str] = set()
         self._sub = session.declare_subscriber(self.keys.done_any, self._on_done) if participants else None
+        # someone subscribes to the ticks: zenoh's matching listener says so and rings the pipe
+        self._listened = threading.Event()
+        self._matching = self._pub.declare_matching_listener(self._on_matching)
+
+    @property
+    def wake_fd(self) -> int:
+        """The write end of the pipe the waits sleep on: ``signal.set_wakeup_fd`` it in the main
+        thread, so that a SIGINT delivered to one of zenoh's threads still ends a wait at once."""
+        return self._wake_w
+
+    # zenoh callback thread
+    def _on_matching(self, status) -> None:
+        if status.matching:
+            self._listened.set()
+        else:
+            self._listened.clear()
+        self._wake()
 
     # zenoh callback thread
     def _on_done(self, sample) -> None:
@@ -185,12 +197,17 @@ class Lockstep:
         if not self.participants:
             return
         limit = self.timeout_s if timeout_s is None else timeout_s
-        if not (self._listened.wait(limit) or self._pub.matching_status.matching):
-            names = ", ".join(p.name for p in self.participants)
-            raise LockstepTimeout(
-                f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
-                f"(expected: {names})"
-            )
+        t_end = time.monotonic() + limit
+        while not self._listened.is_set():
+            remaining = t_end - time.monotonic()
+            if remaining <= 0:
+                names = ", ".join(p.name for p in self.participants)
+                raise LockstepTimeout(
+                    f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
+                    f"(expected: {names})"
+                )
+            select.select([self._wake_r], [], [], remaining)  # the matching listener rings it
+            self._drain_wakes()
         want = len(self.participants)
         t_grace = time.monotonic() + min(peers_grace_s, limit)
         while (n := self._n_peers()) < want:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
+import threading
 
 from flight_sim.serve_config import DEFAULT_MAVLINK, ServeConfig, config_yaml
 from flight_sim.sim_server import SimServer
@@ -131,18 +133,28 @@ def _run_cli(args: argparse.Namespace) -> int:
     if args.print_config:
         print(config_yaml(cfg), end="")
         return 0
+    main_thread = threading.current_thread() is threading.main_thread()
+    if main_thread:
+        # SIGINT stops the server (a mission's stop, Ctrl-C) even when it was started with SIGINT
+        # ignored, as a non-interactive shell starts a background job: Python then installs no
+        # handler, and the stop waited for the SIGTERM that follows 10 s later
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         server = SimServer(cfg)
     except (ValueError, KeyError, RatesError, RuntimeError) as exc:
         print(f"flight-sim serve: {exc}")
         return 2
-    print(
-        f"flight-sim serve: {cfg.mode}, autopilot {cfg.autopilot}, MAVLink {', '.join(cfg.mavlink)}, "
-        f"physics {server.tb.physics_hz} Hz, control {server.tb.rates.control_hz} Hz, camera "
-        f"{server.tb.rates.camera_fps if server.world is not None else 'off'}",
-        flush=True,
-    )
-    try:
+    old_wakeup = None
+    try:  # from here on a SIGINT ends the run with the server closed
+        if main_thread and server.lockstep is not None:
+            # a signal that zenoh's threads receive still ends the lockstep's waits (they select on this pipe)
+            old_wakeup = signal.set_wakeup_fd(server.lockstep.wake_fd)
+        print(
+            f"flight-sim serve: {cfg.mode}, autopilot {cfg.autopilot}, MAVLink {', '.join(cfg.mavlink)}, "
+            f"physics {server.tb.physics_hz} Hz, control {server.tb.rates.control_hz} Hz, camera "
+            f"{server.tb.rates.camera_fps if server.world is not None else 'off'}",
+            flush=True,
+        )
         stats = server.run()
     except KeyboardInterrupt:
         stats = server.stats
@@ -150,6 +162,8 @@ def _run_cli(args: argparse.Namespace) -> int:
         print(f"flight-sim serve: {exc}")
         return 3
     finally:
+        if old_wakeup is not None:
+            signal.set_wakeup_fd(old_wakeup)
         server.close()
     print(
         f"flight-sim serve: {stats.sim_s:.2f} s simulated in {stats.wall_s:.2f} s wall "

@@ -135,3 +135,35 @@ def test_yaml_config_with_set_and_cli_precedence(tmp_path):
     bad.write_text("mode: lockstep\nphysics_hertz: 300\n")
     out = _cli("--config", str(bad))
     assert out.returncode == 2 and "flight-sim: error:" in out.stderr and "physics_hertz" in out.stderr
+
+
+def test_sigint_stops_a_server_started_with_sigint_ignored():
+    """A background job of a non-interactive shell (or a mission started from one) inherits SIGINT
+    ignored; the server must still stop on it (the supervisor's first stop step), not wait for the
+    SIGTERM that follows."""
+    import os
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flight_sim.cli", "serve", "--lockstep", "--no-camera",
+         "--lockstep-participant", "companion", "--mavlink", "udpout:127.0.0.1:14653",
+         "--zenoh-listen", "tcp/127.0.0.1:17653"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )  # fmt: skip
+    try:
+        first = ""  # up to our banner (JSBSim's comes first): printed once the server is built
+        for line in proc.stdout:
+            first += line
+            if line.startswith("flight-sim serve: lockstep"):
+                break
+        assert "flight-sim serve: lockstep" in first, first
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=30)  # a bound: ignored, it would wait 60 s for the participant
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, first + rest
+    assert "s simulated in" in rest
