@@ -139,8 +139,8 @@ class SimServer:
                 raise
         if self.world is not None and hasattr(self.world, "renderer"):
             # build the textures now, not inside the first tick, and once zenoh listens: a mission
-            # starts the companion when it sees our lockstep, so the companion's start-up overlaps
-            # this (nothing is published before run(), which waits for the participants)
+            # starts the companion with us, so the companion's start-up overlaps this (nothing is
+            # published before run(), which waits for the participants)
             try:
                 _ = self.world.renderer
             except BaseException:

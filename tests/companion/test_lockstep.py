@@ -410,10 +410,22 @@ class _StepClock:
         return t
 
 
+def _started_before_the_sim(wait_s: float, start_timeout_s: float, step_s: float):
+    """A companion participant whose simulator is not up yet, on a :class:`_StepClock`."""
+    from companion.lockstep import LockstepParticipant
+
+    session = _FakeSession(sim_listening=False)
+    p = LockstepParticipant(
+        session, participant="companion", participant_id=1, wait_s=wait_s,
+        start_timeout_s=start_timeout_s, wall=_StepClock(step_s),
+    )  # fmt: skip
+    return session, p
+
+
 def test_a_participant_started_before_the_simulator_waits_for_it_not_for_a_tick():
     """Before the simulator's lockstep is up, a quiet queue is its start-up, not its end: the
     participant waits (start_timeout_s) and handles tick 0 once the simulator is there."""
-    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+    from companion.lockstep import TickHandler, TickReply
 
     class FirstTick(TickHandler):
         def on_tick(self, tick, stats):
@@ -422,11 +434,7 @@ def test_a_participant_started_before_the_simulator_waits_for_it_not_for_a_tick(
         def on_quiet(self):
             raise AssertionError("a simulator that is not up yet is not a quiet one")
 
-    session = _FakeSession(sim_listening=False)
-    p = LockstepParticipant(
-        session, participant="companion", participant_id=1, wait_s=0.01, start_timeout_s=600.0,
-        wall=_StepClock(0.0),
-    )  # fmt: skip
+    session, p = _started_before_the_sim(wait_s=0.01, start_timeout_s=600.0, step_s=0.0)
     result = []
     th = threading.Thread(target=lambda: result.append(p.run(FirstTick())), daemon=True)
     th.start()
@@ -438,17 +446,13 @@ def test_a_participant_started_before_the_simulator_waits_for_it_not_for_a_tick(
 
 
 def test_the_start_wait_is_bounded_by_wall_time():
-    from companion.lockstep import LockstepError, LockstepParticipant, TickHandler
+    from companion.lockstep import LockstepError, TickHandler
 
     class NoTicks(TickHandler):
         def on_tick(self, tick, stats):
             raise AssertionError("no tick was sent")
 
-    session = _FakeSession(sim_listening=False)
-    p = LockstepParticipant(
-        session, participant="companion", participant_id=1, wait_s=600.0, start_timeout_s=5.0,
-        wall=_StepClock(10.0),
-    )  # fmt: skip
+    _, p = _started_before_the_sim(wait_s=600.0, start_timeout_s=5.0, step_s=10.0)
     p.wake()  # the first look sets the deadline (t=5); the wake-up makes it look again (t=10)
     with pytest.raises(LockstepError, match="did not come up within 5 s"):
         p.run(NoTicks())
