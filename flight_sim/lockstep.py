@@ -133,6 +133,23 @@ class Lockstep:
         self._names = {p.name for p in participants}
         self._strangers: set[str] = set()
         self._sub = session.declare_subscriber(self.keys.done_any, self._on_done) if participants else None
+        # someone subscribes to the ticks: zenoh's matching listener says so and rings the pipe
+        self._listened = threading.Event()
+        self._matching = self._pub.declare_matching_listener(self._on_matching)
+
+    @property
+    def wake_fd(self) -> int:
+        """The write end of the pipe the waits sleep on: ``signal.set_wakeup_fd`` it in the main
+        thread, so that a SIGINT delivered to one of zenoh's threads still ends a wait at once."""
+        return self._wake_w
+
+    # zenoh callback thread
+    def _on_matching(self, status) -> None:
+        if status.matching:
+            self._listened.set()
+        else:
+            self._listened.clear()
+        self._wake()
 
     # zenoh callback thread
     def _on_done(self, sample) -> None:
@@ -181,14 +198,16 @@ class Lockstep:
             return
         limit = self.timeout_s if timeout_s is None else timeout_s
         t_end = time.monotonic() + limit
-        while not self._pub.matching_status.matching:
-            if time.monotonic() > t_end:
+        while not self._listened.is_set():
+            remaining = t_end - time.monotonic()
+            if remaining <= 0:
                 names = ", ".join(p.name for p in self.participants)
                 raise LockstepTimeout(
                     f"no lockstep participant subscribed to {self.keys.tick!r} within {limit:.0f} s "
                     f"(expected: {names})"
                 )
-            time.sleep(0.01)
+            select.select([self._wake_r], [], [], remaining)  # the matching listener rings it
+            self._drain_wakes()
         want = len(self.participants)
         t_grace = time.monotonic() + min(peers_grace_s, limit)
         while (n := self._n_peers()) < want:
@@ -278,6 +297,7 @@ class Lockstep:
     def close(self) -> None:
         if self._sub is not None:
             self._sub.undeclare()
+        self._matching.undeclare()
         self._pub.undeclare()
         with self._wake_lock:
             if not self._closed:
