@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from companion.box_gate import BoxGateConfig
 from companion.control import FollowConfig, GimbalConfig
 from companion.forecast_guard import ForecastGuardConfig
 from companion.mavlink_endpoint import parse_serial
@@ -155,6 +156,9 @@ class TrackingConfig:
     # predictor safety: a forecast that disagreed with the next tracker box is blended with it or
     # replaced by it (companion.forecast_guard; not for "none")
     forecast_guard: ForecastGuardConfig = field(default_factory=ForecastGuardConfig)
+    # a tracker box that grows over the scene or jumps is refused and the tracker put back on the
+    # last trusted box (companion.box_gate)
+    box_gate: BoxGateConfig = field(default_factory=BoxGateConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "max_frame_age_s", "fps", where="tracking")

@@ -19,6 +19,7 @@ import dataclasses
 import logging
 from typing import TYPE_CHECKING, Any
 
+from companion.box_gate import with_box_gate
 from companion.camera_component import CameraComponent
 from companion.config import CompanionConfig, SigningConfig, VehicleLinkConfig, lockstep_problem
 from companion.forecast_guard import with_guard
@@ -207,6 +208,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
                 **tracker_kw,
             )
         assert tracker is not None
+        tracker = with_box_gate(tracker, t.box_gate, t.fps)
         source = open_source(config.camera.url, clock, **src_kwargs)
         opened.append(source)
         pipeline = TrackingPipeline(

@@ -321,6 +321,13 @@ class SiamRPNTracker(Tracker):
             raise ValueError(f"{type(self).__name__}: search centre ({cx_px}, {cy_px}) is not finite")
         self.center_pos = np.array([float(cx_px), float(cy_px)])
 
+    def set_search_box(self, box: Box) -> None:
+        """Search the next :meth:`track` around ``box``, centre and size (the template is kept): an
+        owner that refused the last boxes puts the tracker back on the last one it trusted."""
+        box = box.validated(f"{type(self).__name__}.set_search_box box")
+        self.set_search_centre(box.cx_px, box.cy_px)
+        self.size = np.array([box.w_px, box.h_px])
+
     def track(self, frame: np.ndarray) -> TrackerOutput:
         if self.center_pos is None or self.size is None:
             raise RuntimeError(f"{type(self).__name__}.track called before init")

@@ -1,0 +1,125 @@
+"""The box gate (companion.box_gate): a box that balloons or jumps is refused and the tracker is put
+back on the last trusted box."""
+
+import numpy as np
+import pytest
+
+import pvtpp
+from companion.box_gate import REFUSED_SCORE, BoxGate, BoxGateConfig, GatedTracker, with_box_gate
+from pvtpp.data.aerial import AerialConfig, generate_sequence
+from pvtpp.trackers.base import Tracker
+from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
+from pvtpp.types import Box, TrackerOutput
+
+FPS = 30.0
+
+
+def _car(cx: float, cy: float, w: float = 24.0, h: float = 40.0) -> Box:
+    return Box(cx - w / 2, cy - h / 2, w, h)
+
+
+def test_a_steady_and_a_turning_target_pass_a_ballooning_box_and_a_jump_do_not():
+    gate = BoxGate(BoxGateConfig(enabled=True))
+    gate.reset(_car(320, 240), 0.0)
+    # a car drifting across the image and turning (its box 24x40 -> 40x30: area x1.25)
+    t = 0.0
+    for i in range(1, 20):
+        t = i * 0.05
+        k = i / 19
+        assert gate.check(_car(320 + 3 * i, 240 - i, 24 + 16 * k, 40 - 10 * k), t) is None
+    last = gate.last
+    assert last is not None
+    # the turn90 flight's failure: the box grows over the turning car (x4 area), then jumps 250 px
+    why = gate.check(_car(last.cx_px, last.cy_px, 80, 72), t + 0.05)
+    assert why is not None and "area" in why
+    why = gate.check(_car(last.cx_px + 240, last.cy_px - 70, 40, 30), t + 0.1)
+    assert why is not None and "jump" in why
+    assert gate.last is last  # refused boxes are not remembered
+    # the target moves on while boxes are refused: the allowance grows with the time since
+    assert gate.check(_car(last.cx_px + 70, last.cy_px, 40, 30), t + 0.1) is not None
+    assert gate.check(_car(last.cx_px + 70, last.cy_px, 40, 30), t + 0.4) is None
+
+
+def test_the_restore_box_is_the_last_centre_at_the_reference_size():
+    gate = BoxGate(BoxGateConfig(enabled=True, reference_results=3))
+    gate.reset(_car(100, 100, 20, 20), 0.0)
+    for i, s in enumerate((20.0, 30.0, 30.0), start=1):
+        assert gate.check(_car(100 + i, 100, s, s), i / FPS) is None
+    back = gate.restore_box()
+    assert back is not None
+    assert back.cx_px == pytest.approx(103) and back.cy_px == pytest.approx(100)
+    assert back.area_px2 == pytest.approx(900.0)  # the median of the last three areas
+
+
+class _Scripted(Tracker):
+    """Returns the scripted boxes in turn (score 0.98, as the turn90 flight's wrong box had) and
+    records where it was told to search."""
+
+    name = "scripted"
+    accepts_search_centre = True
+
+    def __init__(self, boxes):
+        self.boxes = list(boxes)
+        self.search_boxes: list[Box] = []
+
+    def init(self, frame, box):
+        pass
+
+    def track(self, frame):
+        return TrackerOutput(self.boxes.pop(0), 0.98)
+
+    def set_search_centre(self, cx_px, cy_px):
+        raise AssertionError("the gate restores centre and size together")
+
+    def set_search_box(self, box):
+        self.search_boxes.append(box)
+
+
+def test_the_gated_tracker_refuses_the_jump_and_puts_the_tracker_back():
+    boxes = [_car(320 + 2 * i, 240) for i in range(1, 6)] + [_car(560, 120), _car(332, 240)]
+    inner = _Scripted(boxes)
+    gated = with_box_gate(inner, BoxGateConfig(enabled=True), FPS)
+    assert isinstance(gated, GatedTracker) and gated.needs_frame_index and gated.accepts_search_centre
+    frame = np.zeros((480, 640, 3), np.uint8)
+    gated.set_frame_index(0)
+    gated.init(frame, _car(320, 240))
+    scores = []
+    for f in range(1, 8):
+        gated.set_frame_index(f)
+        scores.append(gated.track(frame).score)
+    assert scores == [0.98] * 5 + [REFUSED_SCORE, 0.98]
+    assert gated.refusals == 1
+    assert len(inner.search_boxes) == 1
+    back = inner.search_boxes[0]
+    assert (back.cx_px, back.cy_px, back.w_px, back.h_px) == pytest.approx((330, 240, 24, 40))
+    # off by default: the flight's tracker as it is
+    assert with_box_gate(inner, BoxGateConfig(), FPS) is inner
+
+
+def test_the_gate_config_is_checked():
+    with pytest.raises(ValueError, match="max_area_ratio must be above 1"):
+        BoxGateConfig(max_area_ratio=1.0)
+    with pytest.raises(ValueError, match="max_jump_sizes"):
+        BoxGateConfig(max_jump_sizes=0.0)
+
+
+@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
+def test_siamrpn_put_back_on_a_box_tracks_at_that_scale_again():
+    """A SiamRPN whose box has ballooned (its search region at 4x the target's size) loses the
+    target's scale; set_search_box puts centre and size back, and it tracks again."""
+    seq = generate_sequence(3, AerialConfig(n_frames=12))
+    results = {}
+    for restored in (False, True):
+        tracker = pvtpp.load_tracker("default")
+        tracker.init(seq.frames[0], seq.boxes[0])
+        for f in seq.frames[1:6]:
+            tracker.track(f)
+        g = seq.boxes[5]
+        tracker.set_search_box(Box(g.cx_px - 2.5 * g.w_px, g.cy_px - 2.5 * g.h_px, 5 * g.w_px, 5 * g.h_px))
+        if restored:
+            tracker.set_search_box(g)
+            assert tuple(tracker.size) == pytest.approx((g.w_px, g.h_px))
+        results[restored] = tracker.track(seq.frames[6]).box.iou(seq.boxes[6])
+    assert results[False] < 0.3 < 0.6 < results[True], results
+    with pytest.raises(ValueError, match="set_search_box"):
+        tracker.set_search_box(Box(0.0, 0.0, 0.0, 5.0))
