@@ -1,36 +1,35 @@
-"""A plausibility gate on the tracker's boxes: a box that grows over the scene or jumps is refused.
+"""A plausibility gate on the tracker's boxes: a box may not balloon over the scene or jump.
 
 Flown through a turn (docs/missions.md, "Keeping a turning target"), the tiny SiamRPN's box grows
-over the turning car within half a second (4x its area) and then jumps 250 px onto the background
-or a look-alike with a score of 0.98; the loop follows the wrong box and the car leaves the view.
-Neither the box's growth nor the jump is physical: the range to the target changes by a few per
-cent a second, and the target moves across the image by a fraction of its size per result.
+over the turning car (x8 its area in 0.8 s, 13x a second, while the car's own box changes by
+1.2x) and then jumps 150-250 px onto the background or a look-alike with a score of 0.9; the loop
+follows the wrong box and the car leaves the view. A real target's box changes its area by up to
+2-9x a second (turns seen close, the gimbal pitching; measured on the manoeuvre flights' ground
+truth over 0.3 s windows) and moves by a fraction of its size per result.
 
-:class:`GatedTracker` wraps the flight's tracker. Each box it returns is compared with the boxes it
-accepted before:
+:class:`GatedTracker` wraps the flight's tracker. Each box it returns is compared with the last
+box it accepted (at ``t_last``):
 
-* **size**: the box's area against the reference area, the median of the last
-  ``reference_results`` accepted boxes; outside ``[1 / max_area_ratio, max_area_ratio]`` it is
-  refused;
-* **jump**: the distance of its centre from the last accepted centre, in reference sizes
-  (``sqrt`` of the reference area); the allowance is ``max_jump_sizes`` plus
-  ``max_jump_sizes_per_s`` for every second since the last accepted box (the target moves on while
-  boxes are refused).
+* **jump**: the distance of its centre from the last accepted centre, in sizes of that box
+  (``sqrt(w h)``); the allowance is ``max_jump_sizes`` plus ``max_jump_sizes_per_s`` for every
+  second since the last accepted box (the target moves on while boxes are refused). Beyond it the
+  box is **refused**: returned with score -1, below any ``tracking.min_score`` (the pipeline's
+  ``low_score``: not fed to the predictor, the supervisor coasts and, after ``safety.coast_s`` of
+  refusals, holds), and the tracker is put back on the last accepted box, centre and size
+  (:meth:`SiamRPNTracker.set_search_box`; the predictor's search hint, where there is one, still
+  moves the centre).
+* **size**: its area may differ from the last accepted one by at most a factor
+  ``max_area_rate_per_s`` per second since; beyond, the box is **clamped** to that area (its
+  centre and aspect kept), returned so, and the tracker's own size is set to it, so that its next
+  search is at a scale the target can have.
 
-A refused box is returned with score -1, below any ``tracking.min_score`` (the pipeline's
-``low_score``: not fed to the predictor,
-the supervisor coasts and, after ``safety.coast_s`` of refusals, holds), and the tracker is put
-back on the last accepted box, centre and size (:meth:`SiamRPNTracker.set_search_box`), so its next
-search is at the target's scale around where it was last seen (the predictor's search hint, where
-there is one, still moves the centre). The refusals are counted and logged.
+Refusals and clamps are counted (``refusals``, ``clamps``) and logged.
 """
 
 from __future__ import annotations
 
-import collections
 import logging
 import math
-import statistics
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +40,7 @@ from pvtpp.types import Box, TrackerOutput
 
 log = logging.getLogger(__name__)
 
-__all__ = ["REFUSED_SCORE", "BoxGate", "BoxGateConfig", "GatedTracker", "with_box_gate"]
+__all__ = ["REFUSED_SCORE", "BoxGate", "BoxGateConfig", "GateDecision", "GatedTracker", "with_box_gate"]
 
 #: the score a refused box is returned with (below every min_score, which is in [0, 1])
 REFUSED_SCORE = -1.0
@@ -52,25 +51,30 @@ class BoxGateConfig:
     """``tracking.box_gate`` (see the module docstring)."""
 
     enabled: bool = False
-    max_area_ratio: float = 3.0  # refused beyond this factor of the reference area (either way)
-    max_jump_sizes: float = 1.0  # centre jump allowed at once, in reference sizes
+    max_jump_sizes: float = 1.0  # centre jump allowed at once, in sizes of the last accepted box
     max_jump_sizes_per_s: float = 10.0  # more allowed per second since the last accepted box
-    reference_results: int = 10  # accepted boxes the reference area is the median of
+    max_area_rate_per_s: float = 4.0  # the area may change by at most this factor a second
 
     def __post_init__(self) -> None:
-        require_positive(
-            self,
-            "max_jump_sizes",
-            "max_jump_sizes_per_s",
-            "reference_results",
-            where="tracking.box_gate",
-        )
-        if not self.max_area_ratio > 1.0:
-            raise ValueError(f"tracking.box_gate.max_area_ratio must be above 1, got {self.max_area_ratio:g}")
+        require_positive(self, "max_jump_sizes", "max_jump_sizes_per_s", where="tracking.box_gate")
+        if not self.max_area_rate_per_s > 1.0:
+            raise ValueError(
+                f"tracking.box_gate.max_area_rate_per_s must be above 1, got {self.max_area_rate_per_s:g}"
+            )
+
+
+@dataclass(frozen=True)
+class GateDecision:
+    """What the gate made of one box: ``box`` as accepted (clamped where ``clamped``), or None
+    when ``refused`` (``why`` says why)."""
+
+    box: Box | None
+    clamped: bool = False
+    why: str = ""
 
 
 class BoxGate:
-    """The decision alone: :meth:`check` a box seen at ``t_s`` against the accepted ones."""
+    """The decision alone: :meth:`check` a box seen at ``t_s`` against the last accepted one."""
 
     def __init__(self, config: BoxGateConfig) -> None:
         self.config = config
@@ -78,45 +82,30 @@ class BoxGate:
 
     def reset(self, box: Box | None, t_s: float) -> None:
         """A new track starts on ``box`` (its init box) at ``t_s``."""
-        self._areas: collections.deque[float] = collections.deque(maxlen=self.config.reference_results)
-        self.last: Box | None = None
+        self.last = box
         self.t_last_s = t_s
-        if box is not None:
-            self._accept(box, t_s)
 
-    def _accept(self, box: Box, t_s: float) -> None:
-        self._areas.append(box.area_px2)
-        self.last, self.t_last_s = box, t_s
-
-    @property
-    def reference_area_px2(self) -> float:
-        return statistics.median(self._areas) if self._areas else math.nan
-
-    def check(self, box: Box, t_s: float) -> str | None:
-        """None when ``box`` is accepted (and remembered), else why it is refused."""
+    def check(self, box: Box, t_s: float) -> GateDecision:
         c = self.config
-        if self.last is None:
-            self._accept(box, t_s)
-            return None
-        ref = self.reference_area_px2
-        ratio = box.area_px2 / ref if ref > 0 else math.inf
-        if not (1.0 / c.max_area_ratio <= ratio <= c.max_area_ratio):
-            return f"area {ratio:.2f}x the reference"
-        size = math.sqrt(ref)
-        jump = math.hypot(box.cx_px - self.last.cx_px, box.cy_px - self.last.cy_px) / size
-        allowed = c.max_jump_sizes + c.max_jump_sizes_per_s * max(t_s - self.t_last_s, 0.0)
+        last = self.last
+        if last is None or last.area_px2 <= 0:
+            self.last, self.t_last_s = box, t_s
+            return GateDecision(box)
+        dt = max(t_s - self.t_last_s, 0.0)
+        size = math.sqrt(last.area_px2)
+        jump = math.hypot(box.cx_px - last.cx_px, box.cy_px - last.cy_px) / size
+        allowed = c.max_jump_sizes + c.max_jump_sizes_per_s * dt
         if jump > allowed:
-            return f"jump of {jump:.1f} sizes (allowed {allowed:.1f})"
-        self._accept(box, t_s)
-        return None
-
-    def restore_box(self) -> Box | None:
-        """The last accepted centre at the reference size (its aspect kept)."""
-        if self.last is None:
-            return None
-        k = math.sqrt(self.reference_area_px2 / self.last.area_px2) if self.last.area_px2 > 0 else 1.0
-        w, h = self.last.w_px * k, self.last.h_px * k
-        return Box(self.last.cx_px - w / 2, self.last.cy_px - h / 2, w, h)
+            return GateDecision(None, why=f"jump of {jump:.1f} sizes (allowed {allowed:.1f})")
+        step = math.log(c.max_area_rate_per_s) * dt
+        change = math.log(max(box.area_px2, 1e-9) / last.area_px2)
+        clamped = abs(change) > step
+        if clamped:
+            k = math.exp((min(max(change, -step), step) - change) / 2)  # the side lengths' factor
+            w, h = box.w_px * k, box.h_px * k
+            box = Box(box.cx_px - w / 2, box.cy_px - h / 2, w, h)
+        self.last, self.t_last_s = box, t_s
+        return GateDecision(box, clamped)
 
 
 class GatedTracker(Tracker):
@@ -137,6 +126,7 @@ class GatedTracker(Tracker):
         self.needs_ground_truth = inner.needs_ground_truth
         self._frame_index = 0
         self.refusals = 0
+        self.clamps = 0
 
     def set_frame_index(self, frame_index: int) -> None:
         self._frame_index = int(frame_index)
@@ -157,18 +147,25 @@ class GatedTracker(Tracker):
         out = self.inner.track(frame)
         if not (out.box.is_finite() and out.box.is_valid() and math.isfinite(out.score)):
             return out  # the pipeline refuses it on its own
-        why = self.gate.check(out.box, self._frame_index / self.fps)
-        if why is None:
+        d = self.gate.check(out.box, self._frame_index / self.fps)
+        if d.box is not None and not d.clamped:
             return out
+        if d.box is not None:
+            self.clamps += 1
+            self._put_back(d.box)
+            return TrackerOutput(d.box, out.score, d.box)
         self.refusals += 1
-        log.info("box gate: frame %d's box %s refused (%s)", self._frame_index, out.box.to_xywh(), why)
-        back = self.gate.restore_box()
-        set_box = getattr(self.inner, "set_search_box", None)
-        if back is not None and set_box is not None:
-            set_box(back)
-        elif back is not None and self.inner.accepts_search_centre:
-            self.inner.set_search_centre(back.cx_px, back.cy_px)
+        log.info("box gate: frame %d's box %s refused (%s)", self._frame_index, out.box.to_xywh(), d.why)
+        if self.gate.last is not None:
+            self._put_back(self.gate.last)
         return TrackerOutput(out.box, REFUSED_SCORE, out.unclipped_box)
+
+    def _put_back(self, box: Box) -> None:
+        set_box = getattr(self.inner, "set_search_box", None)
+        if set_box is not None:
+            set_box(box)
+        elif self.inner.accepts_search_centre:
+            self.inner.set_search_centre(box.cx_px, box.cy_px)
 
 
 def with_box_gate(tracker: Tracker, config: BoxGateConfig, fps: float) -> Tracker:

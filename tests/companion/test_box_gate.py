@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 import pvtpp
-from companion.box_gate import REFUSED_SCORE, BoxGate, BoxGateConfig, GatedTracker, with_box_gate
+from companion.box_gate import (
+    REFUSED_SCORE,
+    BoxGate,
+    BoxGateConfig,
+    GateDecision,
+    GatedTracker,
+    with_box_gate,
+)
 from pvtpp.data.aerial import AerialConfig, generate_sequence
 from pvtpp.trackers.base import Tracker
 from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
@@ -18,37 +25,45 @@ def _car(cx: float, cy: float, w: float = 24.0, h: float = 40.0) -> Box:
     return Box(cx - w / 2, cy - h / 2, w, h)
 
 
-def test_a_steady_and_a_turning_target_pass_a_ballooning_box_and_a_jump_do_not():
+def test_a_steady_and_a_turning_target_pass_a_jump_is_refused():
     gate = BoxGate(BoxGateConfig(enabled=True))
     gate.reset(_car(320, 240), 0.0)
-    # a car drifting across the image and turning (its box 24x40 -> 40x30: area x1.25)
+    # a car drifting across the image and turning (its box 24x40 -> 40x30: area x1.25 in 1 s)
     t = 0.0
     for i in range(1, 20):
         t = i * 0.05
         k = i / 19
-        assert gate.check(_car(320 + 3 * i, 240 - i, 24 + 16 * k, 40 - 10 * k), t) is None
+        box = _car(320 + 3 * i, 240 - i, 24 + 16 * k, 40 - 10 * k)
+        assert gate.check(box, t) == GateDecision(box)
     last = gate.last
     assert last is not None
-    # the turn90 flight's failure: the box grows over the turning car (x4 area), then jumps 250 px
-    why = gate.check(_car(last.cx_px, last.cy_px, 80, 72), t + 0.05)
-    assert why is not None and "area" in why
-    why = gate.check(_car(last.cx_px + 240, last.cy_px - 70, 40, 30), t + 0.1)
-    assert why is not None and "jump" in why
+    # the turn90 flight's failure: a jump of 150-250 px onto the background
+    d = gate.check(_car(last.cx_px + 240, last.cy_px - 70, 40, 30), t + 0.05)
+    assert d.box is None and "jump" in d.why
     assert gate.last is last  # refused boxes are not remembered
     # the target moves on while boxes are refused: the allowance grows with the time since
-    assert gate.check(_car(last.cx_px + 70, last.cy_px, 40, 30), t + 0.1) is not None
-    assert gate.check(_car(last.cx_px + 70, last.cy_px, 40, 30), t + 0.4) is None
+    assert gate.check(_car(last.cx_px + 80, last.cy_px, 40, 30), t + 0.1).box is None
+    assert gate.check(_car(last.cx_px + 80, last.cy_px, 40, 30), t + 0.4).box is not None
 
 
-def test_the_restore_box_is_the_last_centre_at_the_reference_size():
-    gate = BoxGate(BoxGateConfig(enabled=True, reference_results=3))
-    gate.reset(_car(100, 100, 20, 20), 0.0)
-    for i, s in enumerate((20.0, 30.0, 30.0), start=1):
-        assert gate.check(_car(100 + i, 100, s, s), i / FPS) is None
-    back = gate.restore_box()
-    assert back is not None
-    assert back.cx_px == pytest.approx(103) and back.cy_px == pytest.approx(100)
-    assert back.area_px2 == pytest.approx(900.0)  # the median of the last three areas
+def test_a_ballooning_box_is_clamped_to_the_area_rate():
+    """The turn90 flight's box grew x1.08 in area per 33 ms result (13x a second); the gate lets
+    the area change by max_area_rate_per_s (4x) a second, centre and aspect kept."""
+    gate = BoxGate(BoxGateConfig(enabled=True))
+    gate.reset(_car(320, 240, 30, 30), 0.0)
+    box = _car(320, 240, 30, 30)
+    for i in range(1, 25):
+        box = _car(320 + i, 240, box.w_px * 1.08**0.5, box.h_px * 1.08**0.5)
+        d = gate.check(box, i / FPS)
+        assert d.clamped and d.box is not None
+        assert d.box.area_px2 == pytest.approx(900 * 4 ** (i / FPS))
+        assert (d.box.cx_px, d.box.cy_px) == pytest.approx((box.cx_px, box.cy_px))
+        assert d.box.w_px / d.box.h_px == pytest.approx(1.0)
+        box = d.box  # the tracker was put back on the clamped box
+    # and it shrinks no faster either
+    small = _car(box.cx_px, box.cy_px, 5, 5)
+    d = gate.check(small, 25 / FPS)
+    assert d.clamped and d.box is not None and d.box.area_px2 == pytest.approx(box.area_px2 / 4 ** (1 / FPS))
 
 
 class _Scripted(Tracker):
@@ -76,7 +91,7 @@ class _Scripted(Tracker):
 
 
 def test_the_gated_tracker_refuses_the_jump_and_puts_the_tracker_back():
-    boxes = [_car(320 + 2 * i, 240) for i in range(1, 6)] + [_car(560, 120), _car(332, 240)]
+    boxes = [_car(320 + 2 * i, 240) for i in range(1, 6)] + [_car(560, 120), _car(332, 240, 48, 80)]
     inner = _Scripted(boxes)
     gated = with_box_gate(inner, BoxGateConfig(enabled=True), FPS)
     assert isinstance(gated, GatedTracker) and gated.needs_frame_index and gated.accepts_search_centre
@@ -88,17 +103,19 @@ def test_the_gated_tracker_refuses_the_jump_and_puts_the_tracker_back():
         gated.set_frame_index(f)
         scores.append(gated.track(frame).score)
     assert scores == [0.98] * 5 + [REFUSED_SCORE, 0.98]
-    assert gated.refusals == 1
-    assert len(inner.search_boxes) == 1
-    back = inner.search_boxes[0]
+    assert gated.refusals == 1 and gated.clamps == 1
+    back, clamped = inner.search_boxes
     assert (back.cx_px, back.cy_px, back.w_px, back.h_px) == pytest.approx((330, 240, 24, 40))
+    # the box after it is back on the car but 4x the area 2 frames later: clamped to 4 ** (2 / 30)
+    assert (clamped.cx_px, clamped.cy_px) == pytest.approx((332, 240))
+    assert clamped.area_px2 == pytest.approx(24 * 40 * 4 ** (2 / FPS))
     # off by default: the flight's tracker as it is
     assert with_box_gate(inner, BoxGateConfig(), FPS) is inner
 
 
 def test_the_gate_config_is_checked():
-    with pytest.raises(ValueError, match="max_area_ratio must be above 1"):
-        BoxGateConfig(max_area_ratio=1.0)
+    with pytest.raises(ValueError, match="max_area_rate_per_s must be above 1"):
+        BoxGateConfig(max_area_rate_per_s=1.0)
     with pytest.raises(ValueError, match="max_jump_sizes"):
         BoxGateConfig(max_jump_sizes=0.0)
 
