@@ -140,3 +140,16 @@ def test_siamrpn_put_back_on_a_box_tracks_at_that_scale_again():
     assert results[False] < 0.3 < 0.6 < results[True], results
     with pytest.raises(ValueError, match="set_search_box"):
         tracker.set_search_box(Box(0.0, 0.0, 0.0, 5.0))
+
+
+def test_the_companion_config_takes_the_gate_and_checks_it():
+    from companion.config import CompanionConfig
+    from pvtpp.config import ConfigError, load_config
+
+    c = load_config(
+        CompanionConfig, overrides=["tracking.box_gate.enabled=true", "tracking.box_gate.max_jump_sizes=2"]
+    )
+    assert c.tracking.box_gate == BoxGateConfig(enabled=True, max_jump_sizes=2.0)
+    assert CompanionConfig().tracking.box_gate.enabled is False
+    with pytest.raises(ConfigError, match="max_area_rate_per_s"):
+        load_config(CompanionConfig, overrides=["tracking.box_gate.max_area_rate_per_s=0.5"])
