@@ -3,9 +3,10 @@
 Flown through a turn (docs/missions.md, "Keeping a turning target"), the tiny SiamRPN's box grows
 over the turning car (x8 its area in 0.8 s, 13x a second, while the car's own box changes by
 1.2x) and then jumps 150-250 px onto the background or a look-alike with a score of 0.9; the loop
-follows the wrong box and the car leaves the view. A real target's box changes its area by up to
-2-9x a second (turns seen close, the gimbal pitching; measured on the manoeuvre flights' ground
-truth over 0.3 s windows) and moves by a fraction of its size per result.
+follows the wrong box and the car leaves the view. A real target's box changes its area far more
+slowly while it is tracked (x1.4 over 1.1 s through turn90's corner; faster only in short spells,
+over 0.3 s windows of the manoeuvre flights' ground truth up to 2-9x a second as the gimbal pitches
+or the car leaves the view) and moves by a fraction of its size per result.
 
 :class:`GatedTracker` wraps the flight's tracker. Each box it returns is compared with the last
 box it accepted (at ``t_last``):
@@ -53,7 +54,7 @@ class BoxGateConfig:
     enabled: bool = False
     max_jump_sizes: float = 1.0  # centre jump allowed at once, in sizes of the last accepted box
     max_jump_sizes_per_s: float = 10.0  # more allowed per second since the last accepted box
-    max_area_rate_per_s: float = 4.0  # the area may change by at most this factor a second
+    max_area_rate_per_s: float = 1.5  # the area may change by at most this factor a second
 
     def __post_init__(self) -> None:
         require_positive(self, "max_jump_sizes", "max_jump_sizes_per_s", where="tracking.box_gate")

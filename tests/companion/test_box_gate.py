@@ -19,6 +19,7 @@ from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
 from pvtpp.types import Box, TrackerOutput
 
 FPS = 30.0
+RATE = BoxGateConfig().max_area_rate_per_s
 
 
 def _car(cx: float, cy: float, w: float = 24.0, h: float = 40.0) -> Box:
@@ -28,11 +29,11 @@ def _car(cx: float, cy: float, w: float = 24.0, h: float = 40.0) -> Box:
 def test_a_steady_and_a_turning_target_pass_a_jump_is_refused():
     gate = BoxGate(BoxGateConfig(enabled=True))
     gate.reset(_car(320, 240), 0.0)
-    # a car drifting across the image and turning (its box 24x40 -> 40x30: area x1.25 in 1 s)
+    # a car drifting across the image and turning (its box 24x40 -> 40x30: area x1.25 in 2 s)
     t = 0.0
-    for i in range(1, 20):
+    for i in range(1, 40):
         t = i * 0.05
-        k = i / 19
+        k = i / 39
         box = _car(320 + 3 * i, 240 - i, 24 + 16 * k, 40 - 10 * k)
         assert gate.check(box, t) == GateDecision(box)
     last = gate.last
@@ -48,7 +49,7 @@ def test_a_steady_and_a_turning_target_pass_a_jump_is_refused():
 
 def test_a_ballooning_box_is_clamped_to_the_area_rate():
     """The turn90 flight's box grew x1.08 in area per 33 ms result (13x a second); the gate lets
-    the area change by max_area_rate_per_s (4x) a second, centre and aspect kept."""
+    the area change by max_area_rate_per_s (1.5x) a second, centre and aspect kept."""
     gate = BoxGate(BoxGateConfig(enabled=True))
     gate.reset(_car(320, 240, 30, 30), 0.0)
     box = _car(320, 240, 30, 30)
@@ -56,14 +57,16 @@ def test_a_ballooning_box_is_clamped_to_the_area_rate():
         box = _car(320 + i, 240, box.w_px * 1.08**0.5, box.h_px * 1.08**0.5)
         d = gate.check(box, i / FPS)
         assert d.clamped and d.box is not None
-        assert d.box.area_px2 == pytest.approx(900 * 4 ** (i / FPS))
+        assert d.box.area_px2 == pytest.approx(900 * RATE ** (i / FPS))
         assert (d.box.cx_px, d.box.cy_px) == pytest.approx((box.cx_px, box.cy_px))
         assert d.box.w_px / d.box.h_px == pytest.approx(1.0)
         box = d.box  # the tracker was put back on the clamped box
     # and it shrinks no faster either
     small = _car(box.cx_px, box.cy_px, 5, 5)
     d = gate.check(small, 25 / FPS)
-    assert d.clamped and d.box is not None and d.box.area_px2 == pytest.approx(box.area_px2 / 4 ** (1 / FPS))
+    assert (
+        d.clamped and d.box is not None and d.box.area_px2 == pytest.approx(box.area_px2 / RATE ** (1 / FPS))
+    )
 
 
 class _Scripted(Tracker):
@@ -106,9 +109,9 @@ def test_the_gated_tracker_refuses_the_jump_and_puts_the_tracker_back():
     assert gated.refusals == 1 and gated.clamps == 1
     back, clamped = inner.search_boxes
     assert (back.cx_px, back.cy_px, back.w_px, back.h_px) == pytest.approx((330, 240, 24, 40))
-    # the box after it is back on the car but 4x the area 2 frames later: clamped to 4 ** (2 / 30)
+    # the box after it is back on the car but 4x the area 2 frames later: clamped to RATE ** (2 / 30)
     assert (clamped.cx_px, clamped.cy_px) == pytest.approx((332, 240))
-    assert clamped.area_px2 == pytest.approx(24 * 40 * 4 ** (2 / FPS))
+    assert clamped.area_px2 == pytest.approx(24 * 40 * RATE ** (2 / FPS))
     # off by default: the flight's tracker as it is
     assert with_box_gate(inner, BoxGateConfig(), FPS) is inner
 
