@@ -24,7 +24,8 @@ box it accepted (at ``t_last``):
   centre and aspect kept), returned so, and the tracker's own size is set to it, so that its next
   search is at a scale the target can have.
 
-Refusals and clamps are counted (``refusals``, ``clamps``) and logged.
+Refusals are counted (``refusals``) and logged (INFO), clamps counted (``clamps``); neither is a
+flight-log record yet (a refusal shows there as ``low_score`` with score -1).
 """
 
 from __future__ import annotations
