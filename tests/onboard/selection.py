@@ -37,6 +37,7 @@ ONBOARD_FILES = (
     "tests/pvtpp/predictors/test_kalman.py",
     "tests/pvtpp/predictors/test_numpy_weights.py",
     "tests/companion/test_attitude.py",
+    "tests/companion/test_box_gate.py",
     "tests/companion/test_camera_commands_hostile.py",
     "tests/companion/test_camera_protocol.py",
     "tests/companion/test_cli.py",
@@ -65,6 +66,7 @@ ONBOARD_FILES = (
 
 #: tests in those files left out on 3.8 (node-id patterns: why): most need more than the onboard install
 LEFT_OUT = {
+    "tests/companion/test_box_gate.py::test_siamrpn_put_back_on_a_box_tracks_at_that_scale_again": "torch",
     "tests/pvtpp/predictors/test_constant_velocity.py::*kf-learned*": "torch (the learned KF's .pt)",
     "tests/pvtpp/predictors/test_constant_velocity.py::test_joint_predictor_warm_started_from_pm_*": "torch",
     "tests/pvtpp/predictors/test_constant_velocity.py::test_shipped_*_real_tracker_features": "torch",
