@@ -125,6 +125,7 @@ class GatedTracker(Tracker):
         self.provides_features = inner.provides_features
         self.deterministic = inner.deterministic
         self.accepts_search_centre = inner.accepts_search_centre
+        self.accepts_search_box = inner.accepts_search_box
         self.needs_ground_truth = inner.needs_ground_truth
         self._frame_index = 0
         self.refusals = 0
@@ -137,6 +138,9 @@ class GatedTracker(Tracker):
 
     def set_search_centre(self, cx_px: float, cy_px: float) -> None:
         self.inner.set_search_centre(cx_px, cy_px)
+
+    def set_search_box(self, box: Box) -> None:
+        self.inner.set_search_box(box)
 
     def features(self) -> TrackerFeatures | None:
         return self.inner.features()
@@ -163,9 +167,8 @@ class GatedTracker(Tracker):
         return TrackerOutput(out.box, REFUSED_SCORE, out.unclipped_box)
 
     def _put_back(self, box: Box) -> None:
-        set_box = getattr(self.inner, "set_search_box", None)
-        if set_box is not None:
-            set_box(box)
+        if self.inner.accepts_search_box:
+            self.inner.set_search_box(box)
         elif self.inner.accepts_search_centre:
             self.inner.set_search_centre(box.cx_px, box.cy_px)
 

@@ -53,6 +53,9 @@ class Tracker(ABC):
     #: True when :meth:`set_search_centre` moves the search region of the next :meth:`track`
     #: (Siamese trackers; what the 2021 PVT pre-forecaster uses)
     accepts_search_centre: ClassVar[bool] = False
+    #: True when :meth:`set_search_box` sets the next :meth:`track`'s search centre and target size
+    #: (an owner that refused boxes puts the tracker back on the last one it trusted)
+    accepts_search_box: ClassVar[bool] = False
     #: True when a runner must call :meth:`set_frame_index` with the index of the frame it passes to
     #: the next ``init`` / ``track`` (the ``gt-noise`` oracle's side channel)
     needs_frame_index: ClassVar[bool] = False
@@ -73,6 +76,11 @@ class Tracker(ABC):
         """Centre the next :meth:`track`'s search region on (cx, cy) instead of the last box's centre
         (the target's size is kept). Only for trackers with ``accepts_search_centre``."""
         raise NotImplementedError(f"tracker {self.name!r} cannot move its search region")
+
+    def set_search_box(self, box: Box) -> None:
+        """Search the next :meth:`track` around ``box``, centre and size (the template is kept).
+        Only for trackers with ``accepts_search_box``."""
+        raise NotImplementedError(f"tracker {self.name!r} cannot be put back on a box")
 
     def set_frame_index(self, frame_index: int) -> None:
         """The index of the frame passed to the next ``init`` / ``track``. Only for trackers with

@@ -188,6 +188,7 @@ class SiamRPNTracker(Tracker):
     name: ClassVar[str] = "siamrpn"
     provides_features: ClassVar[bool] = True
     accepts_search_centre: ClassVar[bool] = True
+    accepts_search_box: ClassVar[bool] = True
 
     def __init__(
         self,

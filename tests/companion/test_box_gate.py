@@ -75,6 +75,7 @@ class _Scripted(Tracker):
 
     name = "scripted"
     accepts_search_centre = True
+    accepts_search_box = True
 
     def __init__(self, boxes):
         self.boxes = list(boxes)
@@ -156,3 +157,39 @@ def test_the_companion_config_takes_the_gate_and_checks_it():
     assert CompanionConfig().tracking.box_gate.enabled is False
     with pytest.raises(ConfigError, match="max_area_rate_per_s"):
         load_config(CompanionConfig, overrides=["tracking.box_gate.max_area_rate_per_s=0.5"])
+
+
+def test_a_tracker_that_cannot_be_put_back_on_a_box_says_so_and_the_gate_moves_only_its_centre():
+    """The capability is declared, not probed: a tracker without it refuses ``set_search_box``;
+    behind the gate, a refused box puts a centre-only tracker back on the accepted centre."""
+
+    class CentreOnly(Tracker):
+        name = "centre-only"
+        accepts_search_centre = True
+
+        def __init__(self, boxes):
+            self.boxes = list(boxes)
+            self.centres = []
+
+        def init(self, frame, box):
+            pass
+
+        def track(self, frame):
+            return TrackerOutput(self.boxes.pop(0), 0.98)
+
+        def set_search_centre(self, cx_px, cy_px):
+            self.centres.append((cx_px, cy_px))
+
+    start = _car(100, 100)
+    inner = CentreOnly([_car(400, 300)])  # a jump of ~13 sizes in one frame: refused
+    assert not inner.accepts_search_box
+    with pytest.raises(NotImplementedError, match="cannot be put back on a box"):
+        inner.set_search_box(start)
+    gated = with_box_gate(inner, BoxGateConfig(enabled=True), FPS)
+    assert not gated.accepts_search_box
+    frame = np.zeros((480, 640, 3), np.uint8)
+    gated.set_frame_index(0)
+    gated.init(frame, start)
+    gated.set_frame_index(1)
+    assert gated.track(frame).score == REFUSED_SCORE
+    assert inner.centres == [(start.cx_px, start.cy_px)]
