@@ -52,7 +52,7 @@ REFUSED_SCORE = -1.0
 class BoxGateConfig:
     """``tracking.box_gate`` (see the module docstring)."""
 
-    enabled: bool = False
+    enabled: bool = True
     max_jump_sizes: float = 1.0  # centre jump allowed at once, in sizes of the last accepted box
     max_jump_sizes_per_s: float = 10.0  # more allowed per second since the last accepted box
     max_area_rate_per_s: float = 1.5  # the area may change by at most this factor a second

@@ -113,8 +113,8 @@ def test_the_gated_tracker_refuses_the_jump_and_puts_the_tracker_back():
     # the box after it is back on the car but 4x the area 2 frames later: clamped to RATE ** (2 / 30)
     assert (clamped.cx_px, clamped.cy_px) == pytest.approx((332, 240))
     assert clamped.area_px2 == pytest.approx(24 * 40 * RATE ** (2 / FPS))
-    # off by default: the flight's tracker as it is
-    assert with_box_gate(inner, BoxGateConfig(), FPS) is inner
+    # switched off: the flight's tracker as it is
+    assert with_box_gate(inner, BoxGateConfig(enabled=False), FPS) is inner
 
 
 def test_the_gate_config_is_checked():
@@ -154,7 +154,7 @@ def test_the_companion_config_takes_the_gate_and_checks_it():
         CompanionConfig, overrides=["tracking.box_gate.enabled=true", "tracking.box_gate.max_jump_sizes=2"]
     )
     assert c.tracking.box_gate == BoxGateConfig(enabled=True, max_jump_sizes=2.0)
-    assert CompanionConfig().tracking.box_gate.enabled is False
+    assert CompanionConfig().tracking.box_gate.enabled is True  # on by default (docs/missions.md)
     with pytest.raises(ConfigError, match="max_area_rate_per_s"):
         load_config(CompanionConfig, overrides=["tracking.box_gate.max_area_rate_per_s=0.5"])
 
