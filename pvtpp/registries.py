@@ -104,6 +104,11 @@ _register_all(
         ("uav123-v1", "pvtpp.data.uav:load_uav123", "UAV123 annotations (loader: root -> Dataset)"),
         ("uav20l-v1", "pvtpp.data.uav:load_uav20l", "UAV20L annotations (loader: root -> Dataset)"),
         ("dtb70-v1", "pvtpp.data.dtb:load_dtb70", "DTB70 annotations (loader: root -> Dataset)"),
+        (
+            "sim-renders-v1",
+            "pvtpp.data.renders:load_renders",
+            "flight-sim dataset export (DTB70 layout, look-alike boxes; loader: root -> Dataset)",
+        ),
         ("uavdt-v1", "pvtpp.data.uavdt:load_uavdt", "UAVDT SOT annotations (loader: root -> Dataset)"),
         (
             "folder-v1",

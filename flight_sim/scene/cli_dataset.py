@@ -7,8 +7,10 @@ import sys
 
 from flight_sim.scene.cli_scenario import add_scenario_arguments, scenario_from_args
 
-#: flight_sim.scene.dataset.LAYOUTS, spelled here so the parser does not import the renderer
+#: flight_sim.scene.dataset.LAYOUTS and dataset_routes.ROUTE_MODES, spelled here so the parser does
+#: not import the renderer
 LAYOUTS = ("dtb70", "uav123")
+ROUTES = ("scenario", "random-turns")
 
 
 def add_parser(subparsers) -> None:
@@ -25,6 +27,18 @@ def add_parser(subparsers) -> None:
         default=LAYOUTS[0],
         help=f"folder layout: {' or '.join(LAYOUTS)} (pvtpp --format reads either; default: {LAYOUTS[0]})",
     )
+    p.add_argument(
+        "--routes",
+        choices=ROUTES,
+        default=ROUTES[0],
+        help="the scenario's own route, or a random manoeuvre per sequence (turns, U-turns, S-bends, loops, "
+        "braking; look-alikes, trees; the missions' chase geometry)",
+    )
+    p.add_argument(
+        "--targets",
+        default="car",
+        help="with --routes random-turns: target kinds, comma-separated, cycled over the sequences (car,person)",
+    )
     p.add_argument("--jpeg-quality", type=int, default=95, help="quality of the written JPEG frames (1..100)")
     p.set_defaults(func=run)
 
@@ -35,7 +49,15 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     try:
         infos = export_dataset(
-            scenario, args.sequences, args.out, args.seed, args.frames, args.jpeg_quality, layout=args.layout
+            scenario,
+            args.sequences,
+            args.out,
+            args.seed,
+            args.frames,
+            args.jpeg_quality,
+            layout=args.layout,
+            routes=args.routes,
+            targets=tuple(k.strip() for k in args.targets.split(",") if k.strip()),
         )
     except ValueError as exc:
         print(f"flight-sim dataset: {exc}", file=sys.stderr)

@@ -12,6 +12,8 @@ The DTB70 layout (``layout="dtb70"``, the default; read by :func:`pvtpp.data.dtb
     DIR/<seq>/frames.csv             per frame: frame,t_s,visibility (0 in view, 1 partial, 2 out of view),
                                      visible_fraction,inside_fraction,cx_px,cy_px,motion_px
     DIR/<seq>/camera.csv             per frame: the camera pose (north_m,east_m,down_m,roll_deg,pitch_deg,yaw_deg)
+    DIR/<seq>/lookalikes.csv         per frame and look-alike in the image: frame,index,x,y,w,h (the
+                                     distractor's extent clipped to the image; hard negatives for training)
 
 The UAV123 layout (``layout="uav123"``, the e-LAE toolkit's flat copy; read by
 :func:`pvtpp.data.uav.load_uav123`) holds the same files elsewhere::
@@ -28,6 +30,11 @@ Sequence ``i`` of ``N`` is named ``<scenario>_<i:03d>`` and differs from the oth
 (ground texture, noise, lighting), its chase camera (distance, altitude, side offset, lag, pointing
 jitter), its start time within the scenario and, for random-manoeuvre paths, the path seed; all drawn
 from the export seed, so an export is reproducible.
+
+With ``routes="random-turns"`` every sequence instead gets a random manoeuvre of its own: target
+(``targets``: car, person), route, look-alikes, trees and a chase camera in the missions' geometry
+(:mod:`flight_sim.scene.dataset_routes`), starting at the route's start; ``dataset.json`` records each
+sequence's target kind and route type.
 
 Attributes (after UAV123's definitions, computed from the ground truth):
 
@@ -55,6 +62,7 @@ import numpy as np
 
 from companion.wire import Visibility
 from flight_sim.scene.chase import ChaseCamera, ChaseSpec
+from flight_sim.scene.dataset_routes import ROUTE_MODES, manoeuvre_sequence
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.world import IN_VIEW_FRACTION, World
 from pvtpp.config import to_dict
@@ -63,6 +71,7 @@ from pvtpp.data.uav import UAV123_ATTRIBUTES
 __all__ = [
     "ATTRIBUTES",
     "LAYOUTS",
+    "ROUTE_MODES",
     "SequenceInfo",
     "SequencePaths",
     "export_dataset",
@@ -120,6 +129,8 @@ class SequenceInfo:
     start_s: float
     chase: ChaseSpec
     attributes: dict[str, int]
+    target_kind: str = "car"
+    route_type: str = ""
 
 
 def sequence_attributes(
@@ -182,11 +193,13 @@ def render_sequence(
     inside = np.zeros(n_frames)
     visible = np.zeros(n_frames)
     gains = np.zeros(n_frames)
-    rows, poses = [], []
+    rows, poses, alikes = [], [], []
+    shadows = _look_alike_worlds(world)
     for i in range(n_frames):
         t = start_s + i / fps
         pose = chase.pose(t)
         img, gt = world.render(pose, t, i, chase.pose(t - exposure))
+        alikes.extend((i + 1, k, *b) for k, b in _look_alike_boxes(shadows, pose, t))
         img_file = img_dir / f"{i + 1:0{paths.image_digits}d}.jpg"
         if not cv2.imwrite(str(img_file), img, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]):
             raise OSError(f"cannot write {img_file}")
@@ -228,6 +241,11 @@ def render_sequence(
         w.writerow(["frame", "north_m", "east_m", "down_m", "roll_deg", "pitch_deg", "yaw_deg"])
         for p in poses:
             w.writerow([p[0] + 1, *(f"{v:.4f}" for v in p[1:])])
+    with open(paths.extras_dir / "lookalikes.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", "index", "x", "y", "w", "h"])
+        for row in alikes:
+            w.writerow([*row[:2], *(f"{v:.2f}" for v in row[2:])])
     flags = sequence_attributes(extents, boxes, inside, visible, gains, bool(world.scenario.distractors))
     (paths.extras_dir / "attributes.txt").write_text(",".join(str(flags[a]) for a in ATTRIBUTES) + "\n")
     if paths.uav123_att_file is not None:
@@ -236,11 +254,40 @@ def render_sequence(
     return flags
 
 
+def _look_alike_worlds(world: World) -> list[World]:
+    """One world per distractor with that distractor as its target (for its projected extent only)."""
+    sc = world.scenario
+    return [World(replace(sc, target=d, distractors=(), occluders=()), world.seed) for d in sc.distractors]
+
+
+def _look_alike_boxes(shadows: list[World], pose, t_s: float) -> list[tuple[int, np.ndarray]]:
+    """(index, clipped x, y, w, h) of every look-alike at least 4 x 4 px inside the image."""
+    out = []
+    for k, shadow in enumerate(shadows):
+        uv = shadow.projected_extent(pose, t_s)
+        if uv is None or len(uv) < 3:
+            continue
+        w, h = shadow.intrinsics.width_px, shadow.intrinsics.height_px
+        x0, y0 = np.maximum(uv.min(axis=0), 0.0)
+        x1, y1 = np.minimum(uv.max(axis=0), (float(w), float(h)))
+        if x1 - x0 >= 4.0 and y1 - y0 >= 4.0:
+            out.append((k, np.array([x0, y0, x1 - x0, y1 - y0])))
+    return out
+
+
 def _sequence_setup(
-    scenario: Scenario, seed: int, i: int, n_frames: int
+    scenario: Scenario,
+    seed: int,
+    i: int,
+    n_frames: int,
+    routes: str = ROUTE_MODES[0],
+    targets: tuple[str, ...] = ("car",),
 ) -> tuple[Scenario, int, float, ChaseSpec]:
     rng = np.random.default_rng([seed, i, 0xDA7A])
     world_seed = int(rng.integers(0, 2**31 - 1))
+    if routes == "random-turns":
+        sc, chase = manoeuvre_sequence(scenario, targets, rng, i, n_frames, world_seed)
+        return sc, world_seed, 0.0, chase
     sc = scenario
     if sc.target.path.type == "random":
         sc = replace(
@@ -271,11 +318,16 @@ def export_dataset(
     jpeg_quality: int = 95,
     show_progress: bool = True,
     layout: str = LAYOUTS[0],
+    routes: str = ROUTE_MODES[0],
+    targets: tuple[str, ...] = ("car",),
 ) -> list[SequenceInfo]:
     """Render ``n_sequences`` sequences of ``scenario`` into ``out_dir`` in ``layout`` (one of
-    :data:`LAYOUTS`; see the module docstring)."""
+    :data:`LAYOUTS`; see the module docstring); ``routes`` (one of :data:`ROUTE_MODES`) and
+    ``targets`` choose random manoeuvres instead of the scenario's own route."""
     from tqdm import tqdm
 
+    if routes not in ROUTE_MODES:
+        raise ValueError(f"export_dataset: unknown routes {routes!r} (known: {', '.join(ROUTE_MODES)})")
     if layout not in LAYOUTS:
         raise ValueError(f"export_dataset: unknown layout {layout!r} (known: {', '.join(LAYOUTS)})")
     if n_sequences < 1:
@@ -291,7 +343,7 @@ def export_dataset(
     infos: list[SequenceInfo] = []
     with tqdm(total=n * n_sequences, unit="frame", disable=not show_progress, desc=scenario.id) as bar:
         for i in range(n_sequences):
-            sc, world_seed, start, chase_spec = _sequence_setup(scenario, seed, i, n)
+            sc, world_seed, start, chase_spec = _sequence_setup(scenario, seed, i, n, routes, tuple(targets))
             name = f"{scenario.id}_{i:03d}"
             world = World(sc, world_seed)
             flags = render_sequence(
@@ -303,7 +355,11 @@ def export_dataset(
                 jpeg_quality,
                 bar,
             )
-            infos.append(SequenceInfo(name, n, world_seed, start, chase_spec, flags))
+            infos.append(
+                SequenceInfo(
+                    name, n, world_seed, start, chase_spec, flags, sc.target.kind, sc.target.path.type
+                )
+            )
             log.info(
                 "%s: %d frames, attributes %s", name, n, " ".join(a for a in ATTRIBUTES if flags[a]) or "-"
             )
@@ -317,6 +373,7 @@ def export_dataset(
         "format": layout,
         "scenario": scenario.id,
         "seed": seed,
+        "routes": routes,
         "fps": scenario.camera.fps,
         "intrinsics": to_dict(intr),
         "box_convention": "x,y,w,h; 0-based pixels; top-left corner; clipped to the image; NaN = not visible",
@@ -328,6 +385,8 @@ def export_dataset(
                 "world_seed": s.world_seed,
                 "start_s": s.start_s,
                 "chase": to_dict(s.chase),
+                "target_kind": s.target_kind,
+                "route_type": s.route_type,
             }
             for s in infos
         ],

@@ -173,9 +173,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         if sequences is not None
         else f"{len(seeds)} sequences x {args.frames} frames"
     )
-    print(f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'FPS':>6}  ({where})")
+    print(f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'score':>6} {'FPS':>6}  ({where})")
     for r in results:
-        print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.fps:6.1f}")
+        print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.mean_score:6.3f} {r.fps:6.1f}")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps([r.to_json() for r in results], indent=2))

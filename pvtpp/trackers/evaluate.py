@@ -7,7 +7,9 @@ Success AUC: mean over IoU thresholds ``0, 0.05, ..., 1`` of the fraction of fra
 is at most 20 px (centres ``x + (w - 1) / 2``, as the e-LAE toolkit). The tracker is initialised on
 the first frame with a valid ground truth; that frame, and frames whose ground truth is missing
 (NaN: out of view, fully occluded) or empty, are excluded from both. FPS is measured per ``track``
-call with an injected clock.
+call with an injected clock. The mean score is the tracker's own confidence over the scored frames
+(a network that localises a person but scores it 0.05 cannot start a track in the companion, whose
+``tracking.min_score`` is 0.2).
 """
 
 from __future__ import annotations
@@ -139,6 +141,8 @@ class EvalResult:
     success: list[float]
     precision: list[float]
     per_sequence_auc: dict[str, float]
+    mean_score: float = math.nan
+    per_sequence_score: dict[str, float] | None = None
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -153,10 +157,10 @@ def first_valid_frame(seq: EvalSequence) -> int:
 
 
 def run_sequence(
-    tracker: object, seq: EvalSequence, clock: Clock, start: int = 0
+    tracker: object, seq: EvalSequence, clock: Clock, start: int = 0, scores: list[float] | None = None
 ) -> tuple[list[Box], list[float]]:
     """Init on frame ``start`` with the ground truth, track the rest; boxes (from ``start``) and
-    per-frame seconds."""
+    per-frame seconds (each frame's score appended to ``scores`` when given)."""
     tracker.init(seq.frames[start], seq.boxes[start])  # type: ignore[attr-defined]
     boxes = [seq.boxes[start]]
     times = []
@@ -166,6 +170,8 @@ def run_sequence(
         out = tracker.track(frame)  # type: ignore[attr-defined]
         times.append(clock.now_s() - t0)
         boxes.append(out.box)
+        if scores is not None:
+            scores.append(float(out.score))
     return boxes, times
 
 
@@ -199,16 +205,20 @@ def evaluate_trackers(
         ]
     results = []
     for tid in tracker_ids:
-        pred_all, gt_all, times, per_seq = [], [], [], {}
+        pred_all, gt_all, times, per_seq, score_all, per_seq_score = [], [], [], {}, [], {}
         for seq in tqdm(sequences, desc=tid, disable=not progress):
             start = first_valid_frame(seq)
             tracker = load_tracker(tid, checkpoint=checkpoint)
-            boxes, t = run_sequence(tracker, seq, clock, start)
+            scores: list[float] = []
+            boxes, t = run_sequence(tracker, seq, clock, start, scores)
             pred, gt = _scored(boxes[1:], list(seq.boxes[start + 1 :]))
+            kept = [sc for sc, g in zip(scores, seq.boxes[start + 1 :]) if _valid(g)]
             pred_all += pred
             gt_all += gt
             times += t
+            score_all += kept
             per_seq[seq.name] = float(success_curve(pred, gt).mean())
+            per_seq_score[seq.name] = float(np.mean(kept)) if kept else math.nan
         succ = success_curve(pred_all, gt_all)
         prec = precision_curve(pred_all, gt_all)
         iou = np.array([p.iou(g) for p, g in zip(pred_all, gt_all)])
@@ -222,8 +232,10 @@ def evaluate_trackers(
             success=[float(v) for v in succ],
             precision=[float(v) for v in prec],
             per_sequence_auc=per_seq,
+            mean_score=float(np.mean(score_all)) if score_all else math.nan,
+            per_sequence_score=per_seq_score,
         )
-        log.info("%s: AUC %.3f DP %.3f FPS %.1f", tid, res.auc, res.dp, res.fps)
+        log.info("%s: AUC %.3f DP %.3f score %.3f FPS %.1f", tid, res.auc, res.dp, res.mean_score, res.fps)
         results.append(res)
     return results
 

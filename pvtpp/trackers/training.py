@@ -1,10 +1,19 @@
-"""Training of SiamRPN++-style trackers on synthetic aerial sequences (the project's default).
+"""Training of SiamRPN++-style trackers on synthetic aerial sequences (the project's default) and,
+with ``source: renders``, on the simulator's rendered flights as well.
 
 The model-specific part (:class:`SiamRPNActor`: anchor targets and the RPN loss, as pysot's
 ``AnchorTarget`` / ``select_cross_entropy_loss`` / ``weight_l1_loss``) is kept apart from the loop
 (:func:`train`). Pairs are cropped exactly as the tracker crops (:func:`get_subwindow`), with the
 search centre shifted and its scale jittered. Checkpoints carry the model config and are written
 atomically (temp file + rename).
+
+``source: renders`` mixes pairs from a ``flight-sim dataset`` export (``renders_dir``, read by
+:mod:`pvtpp.data.renders`) into the synthetic ones (``renders_fraction`` of each batch): positives
+from a template on which the target is visible and a search frame within ``max_gap_frames`` on which
+at least half of it is, and hard negatives (``hard_negative_prob``, pysot / DaSiamRPN style): the
+template of the target against a search region centred on a look-alike, whose anchors there are
+labelled background (the target keeps its positive labels where it is in the same crop).
+``init_checkpoint`` starts from a project checkpoint instead of random weights (fine-tuning).
 """
 
 from __future__ import annotations
@@ -21,6 +30,7 @@ import numpy as np
 
 from pvtpp.clock import Clock
 from pvtpp.data.aerial import AerialConfig, AerialSequence, generate_sequence
+from pvtpp.fieldchecks import require_in_range
 
 __all__ = ["SiamRPNActor", "TrackerTrainConfig", "TrainResult", "save_checkpoint", "train"]
 
@@ -28,6 +38,11 @@ log = logging.getLogger(__name__)
 
 #: training sequences use seeds from here upwards; evaluation uses small seeds (held out)
 TRAIN_SEED_BASE = 1_000_000
+#: ``TrackerTrainConfig.source``: synthetic pairs alone, or mixed with a rendered export's
+SOURCES = ("synthetic", "renders")
+#: a template frame shows at least this share of the target; a positive search frame at least half
+_TEMPLATE_VISIBLE = 0.9
+_SEARCH_VISIBLE = 0.5
 
 
 @dataclass(frozen=True)
@@ -62,6 +77,23 @@ class TrackerTrainConfig:
     #: Reproduces a run that the time budget cut short (its checkpoint records ``steps_done``).
     stop_at_step: int = 0
     sequences: AerialConfig = field(default_factory=lambda: AerialConfig(n_frames=40))
+    #: where the pairs come from (one of SOURCES); ``renders`` reads ``renders_dir``
+    source: str = "synthetic"
+    renders_dir: str = ""
+    #: share of the pairs drawn from the renders (the rest synthetic, so nothing is forgotten)
+    renders_fraction: float = 0.6
+    #: share of the render pairs that are hard negatives (the search centred on a look-alike)
+    hard_negative_prob: float = 0.2
+    #: a project checkpoint to start from (fine-tuning); empty: random initialisation
+    init_checkpoint: str = ""
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise ValueError(f"source: unknown {self.source!r} (known: {', '.join(SOURCES)})")
+        if self.source == "renders" and not self.renders_dir:
+            raise ValueError("renders_dir: source 'renders' needs the folder of a flight-sim dataset export")
+        require_in_range(self, "renders_fraction", 0, 1)
+        require_in_range(self, "hard_negative_prob", 0, 1)
 
 
 @dataclass(frozen=True)
@@ -174,48 +206,155 @@ class SiamRPNActor:
         return total, {"cls": cls_loss.item(), "loc": loc_loss.item(), "total": total.item()}
 
 
+def _s_of(t: Any, w: float, h: float) -> float:
+    """The template's side in image pixels for a ``w`` x ``h`` target (pysot's context rule)."""
+    p = t.context_amount * (w + h)
+    return math.sqrt((w + p) * (h + p))
+
+
+def _centre(b: Any) -> np.ndarray:
+    return np.array([b[0] + (b[2] - 1) / 2, b[1] + (b[3] - 1) / 2])
+
+
+def _template(actor: SiamRPNActor, frame: np.ndarray, box: Any) -> np.ndarray:
+    from pvtpp.trackers.siamrpn import get_subwindow
+
+    t = actor.model.config.track
+    side = round(_s_of(t, box[2], box[3]))
+    return get_subwindow(frame, _centre(box), t.exemplar_size, side, np.mean(frame, axis=(0, 1)))[0]
+
+
+def _search(
+    actor: SiamRPNActor, frame: np.ndarray, xc: np.ndarray, s_x: int, box: Any, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The search crop of side ``s_x`` image px around ``xc`` and its anchor targets for the target
+    at ``box`` (image x, y, w, h; None: not in this search)."""
+    from pvtpp.trackers.siamrpn import get_subwindow
+
+    t = actor.model.config.track
+    x = get_subwindow(frame, xc, t.instance_size, s_x, np.mean(frame, axis=(0, 1)))[0]
+    if box is None:
+        return (x, *actor.targets(None, rng))
+    k = s_x / t.instance_size  # image px per crop px
+    gt_c = _centre(box)
+    centre = t.instance_size // 2
+    crop_box = np.array(
+        [centre + (gt_c[0] - xc[0]) / k, centre + (gt_c[1] - xc[1]) / k, box[2] / k, box[3] / k]
+    )
+    return (x, *actor.targets(crop_box, rng))
+
+
+def _positive_search(
+    actor: SiamRPNActor, frame: np.ndarray, box: Any, cfg: TrackerTrainConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A search around the target's ``box`` with the centre shifted and the scale jittered."""
+    t = actor.model.config.track
+    scale = math.exp(rng.uniform(-cfg.scale_jitter, cfg.scale_jitter))
+    s_x = round(_s_of(t, box[2], box[3]) * t.instance_size / t.exemplar_size * scale)
+    shift = rng.uniform(-cfg.shift_px, cfg.shift_px, 2) * s_x / t.instance_size
+    return _search(actor, frame, _centre(box) + shift, s_x, box, rng)
+
+
 def _sample_pair(
     rng: np.random.Generator, pool: list[AerialSequence], cfg: TrackerTrainConfig, actor: SiamRPNActor
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    from pvtpp.trackers.siamrpn import get_subwindow
-
     t = actor.model.config.track
     seq = pool[int(rng.integers(len(pool)))]
     n = len(seq)
     i = int(rng.integers(n))
     j = int(np.clip(i + rng.integers(-cfg.max_gap_frames, cfg.max_gap_frames + 1), 0, n - 1))
     zb, xb = seq.boxes[i], seq.boxes[j]
-
-    def s_of(w: float, h: float) -> float:
-        p = t.context_amount * (w + h)
-        return math.sqrt((w + p) * (h + p))
-
-    frame_z = seq.frames[i]
-    avg = np.mean(frame_z, axis=(0, 1))
-    zc = np.array([zb.x_px + (zb.w_px - 1) / 2, zb.y_px + (zb.h_px - 1) / 2])
-    z = get_subwindow(frame_z, zc, t.exemplar_size, round(s_of(zb.w_px, zb.h_px)), avg)[0]
+    zbox = (zb.x_px, zb.y_px, zb.w_px, zb.h_px)
+    z = _template(actor, seq.frames[i], zbox)
     negative = rng.random() < cfg.neg_prob
     if negative:
         other = pool[int(rng.integers(len(pool)))]
         frame_x = other.frames[int(rng.integers(len(other)))]
         h, w = frame_x.shape[:2]
         xc = rng.uniform([w * 0.2, h * 0.2], [w * 0.8, h * 0.8])
-        s_x = s_of(zb.w_px, zb.h_px) * t.instance_size / t.exemplar_size
-        x = get_subwindow(frame_x, xc, t.instance_size, round(s_x), np.mean(frame_x, axis=(0, 1)))[0]
-        cls, delta, weight = actor.targets(None, rng)
+        s_x = round(_s_of(t, zb.w_px, zb.h_px) * t.instance_size / t.exemplar_size)
+        return (z, *_search(actor, frame_x, xc, s_x, None, rng))
+    xbox = (xb.x_px, xb.y_px, xb.w_px, xb.h_px)
+    return (z, *_positive_search(actor, seq.frames[j], xbox, cfg, rng))
+
+
+def _usable(rs: Any, share: float) -> np.ndarray:
+    gt = rs.sequence.gt_xywh
+    ok = np.all(np.isfinite(gt), axis=1) & (np.nan_to_num(gt[:, 2]) >= 4) & (np.nan_to_num(gt[:, 3]) >= 4)
+    return ok & (rs.visible_fraction >= share)
+
+
+def _render_pair(
+    rng: np.random.Generator, renders: list[Any], cfg: TrackerTrainConfig, actor: SiamRPNActor
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A pair from the rendered flights: a positive, or a hard negative on a look-alike."""
+    t = actor.model.config.track
+    rs = renders[int(rng.integers(len(renders)))]
+    gt = rs.sequence.gt_xywh
+    templates = np.flatnonzero(_usable(rs, _TEMPLATE_VISIBLE))
+    i = int(templates[rng.integers(len(templates))])
+    n = rs.sequence.n_frames
+    window = np.arange(max(0, i - cfg.max_gap_frames), min(n, i + cfg.max_gap_frames + 1))
+    z = _template(actor, rs.sequence.frame(i), gt[i])
+    alike = [j for j in window if len(rs.lookalikes[j])]
+    if alike and rng.random() < cfg.hard_negative_prob:
+        j = int(alike[rng.integers(len(alike))])
+        ab = rs.lookalikes[j][int(rng.integers(len(rs.lookalikes[j])))]
+        s_x = round(_s_of(t, gt[i][2], gt[i][3]) * t.instance_size / t.exemplar_size)
+        xc = _centre(ab) + rng.uniform(-8.0, 8.0, 2) * s_x / t.instance_size
+        target = gt[j] if _usable(rs, _SEARCH_VISIBLE)[j] else None
+        x, cls, delta, weight = _search(actor, rs.sequence.frame(j), xc, s_x, target, rng)
+        _label_background(actor, cls, ab, xc, s_x)
         return z, x, cls, delta, weight
-    frame_x = seq.frames[j]
-    scale = math.exp(rng.uniform(-cfg.scale_jitter, cfg.scale_jitter))
-    s_x = round(s_of(xb.w_px, xb.h_px) * t.instance_size / t.exemplar_size * scale)
-    k = s_x / t.instance_size  # image px per crop px
-    shift = rng.uniform(-cfg.shift_px, cfg.shift_px, 2) * k
-    gt_c = np.array([xb.x_px + (xb.w_px - 1) / 2, xb.y_px + (xb.h_px - 1) / 2])
-    xc = gt_c + shift
-    x = get_subwindow(frame_x, xc, t.instance_size, s_x, np.mean(frame_x, axis=(0, 1)))[0]
-    centre = t.instance_size // 2
-    box = np.array([centre + (gt_c[0] - xc[0]) / k, centre + (gt_c[1] - xc[1]) / k, xb.w_px / k, xb.h_px / k])
-    cls, delta, weight = actor.targets(box, rng)
-    return z, x, cls, delta, weight
+    searches = window[_usable(rs, _SEARCH_VISIBLE)[window]]
+    j = int(searches[rng.integers(len(searches))])
+    return (z, *_positive_search(actor, rs.sequence.frame(j), gt[j], cfg, rng))
+
+
+def _label_background(actor: SiamRPNActor, cls: np.ndarray, box: Any, xc: np.ndarray, s_x: int) -> None:
+    """Anchors centred on the look-alike ``box`` (image px; the crop of side ``s_x`` around ``xc``)
+    that are not positives of the target become negatives (in place)."""
+    t = actor.model.config.track
+    k = s_x / t.instance_size
+    c = t.instance_size // 2 + (_centre(box) - xc) / k
+    half = np.maximum(np.asarray(box[2:], dtype=float) / k / 2, actor.model.config.anchor.stride)
+    cx, cy = actor.anchor_center[0], actor.anchor_center[1]
+    on = (np.abs(cx - c[0]) <= half[0]) & (np.abs(cy - c[1]) <= half[1]) & (cls != 1)
+    cls[on] = 0
+
+
+def _load_renders(cfg: TrackerTrainConfig) -> list[Any]:
+    from pvtpp.data.renders import load_render_training_set
+
+    renders = [r for r in load_render_training_set(cfg.renders_dir) if _usable(r, _TEMPLATE_VISIBLE).any()]
+    if not renders:
+        raise ValueError(f"renders_dir: {cfg.renders_dir} holds no sequence with a visible target")
+    kinds = sorted({r.target_kind for r in renders})
+    log.info("renders: %d sequences from %s (%s)", len(renders), cfg.renders_dir, ", ".join(kinds))
+    return renders
+
+
+def _sha256(path: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _initial_model(cfg: TrackerTrainConfig) -> Any:
+    from pvtpp.models.siamrpn import PRESETS, SiamRPN
+
+    if cfg.preset not in PRESETS:
+        raise ValueError(f"train.preset: unknown preset {cfg.preset!r} (known: {', '.join(sorted(PRESETS))})")
+    if not cfg.init_checkpoint:
+        return SiamRPN(PRESETS[cfg.preset])
+    from pvtpp.config import to_dict
+    from pvtpp.trackers.siamrpn import load_project_model
+
+    model = load_project_model(cfg.init_checkpoint)
+    if to_dict(model.config) != to_dict(PRESETS[cfg.preset]):
+        raise ValueError(f"init_checkpoint: {cfg.init_checkpoint} is not a {cfg.preset} network")
+    log.info("fine-tuning from %s", cfg.init_checkpoint)
+    return model
 
 
 def save_checkpoint(path: str | Path, model: Any, extra: dict[str, Any] | None = None) -> Path:
@@ -238,19 +377,17 @@ def save_checkpoint(path: str | Path, model: Any, extra: dict[str, Any] | None =
 
 
 def train(cfg: TrackerTrainConfig, out: str | Path, clock: Clock, progress: bool = True) -> TrainResult:
-    """Train ``cfg.preset`` from scratch and write the checkpoint to ``out``."""
+    """Train ``cfg.preset`` (from scratch, or from ``cfg.init_checkpoint``) and write the checkpoint to ``out``."""
     import torch
     from tqdm import tqdm
 
     from pvtpp.config import to_dict
-    from pvtpp.models.siamrpn import PRESETS, SiamRPN
 
-    if cfg.preset not in PRESETS:
-        raise ValueError(f"train.preset: unknown preset {cfg.preset!r} (known: {', '.join(sorted(PRESETS))})")
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = SiamRPN(PRESETS[cfg.preset])
+    model = _initial_model(cfg)
+    renders = _load_renders(cfg) if cfg.source == "renders" else []
     model.train()
     actor = SiamRPNActor(model, cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -271,7 +408,13 @@ def train(cfg: TrackerTrainConfig, out: str | Path, clock: Clock, progress: bool
         lr *= 0.5 * (1 + math.cos(math.pi * step / cfg.steps)) * 0.98 + 0.02
         for g in opt.param_groups:
             g["lr"] = lr
-        samples = [_sample_pair(rng, list(pool), cfg, actor) for _ in range(cfg.batch_size)]
+        seqs = list(pool)
+        samples = [
+            _render_pair(rng, renders, cfg, actor)
+            if renders and rng.random() < cfg.renders_fraction
+            else _sample_pair(rng, seqs, cfg, actor)
+            for _ in range(cfg.batch_size)
+        ]
         batch = {
             "template": torch.from_numpy(np.stack([s[0] for s in samples])),
             "search": torch.from_numpy(np.stack([s[1] for s in samples])),
@@ -310,7 +453,12 @@ def train(cfg: TrackerTrainConfig, out: str | Path, clock: Clock, progress: bool
         model,
         {
             "train_config": to_dict(cfg),
-            "meta": {"steps_done": step + 1, "final_loss": final, "elapsed_s": elapsed},
+            "meta": {
+                "steps_done": step + 1,
+                "final_loss": final,
+                "elapsed_s": elapsed,
+                **({"init_checkpoint_sha256": _sha256(cfg.init_checkpoint)} if cfg.init_checkpoint else {}),
+            },
         },
     )
     log.info("wrote %s after %d steps (%.0f s, loss %.4f)", ckpt, step + 1, elapsed, final)
