@@ -20,9 +20,13 @@ _REPO_ROOT = Path(__file__).resolve().parents[1]
 def shipped_checkpoint(kind: str, name: str) -> Path | None:
     """The weights file a registry id loads when no checkpoint is given (None: it has none)."""
     if kind == "tracker":
+        from pvtpp.registries import TRACKERS
         from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
+        from pvtpp.trackers.siamrpn_tiny_v2 import TINY_V2_WEIGHTS
 
-        return DEFAULT_TINY_WEIGHTS if name in ("siamrpn-tiny-v1", "siamrpn-tiny", "default") else None
+        weights = {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "default": DEFAULT_TINY_WEIGHTS}
+        weights["siamrpn-tiny-v2"] = TINY_V2_WEIGHTS
+        return weights.get(TRACKERS.resolve(name).id if name in TRACKERS else name)
     from pvtpp.predictors.kalman import DEFAULT_LEARNED_PATH
     from pvtpp.predictors.learned import (
         DEFAULT_JOINT_CHECKPOINT,

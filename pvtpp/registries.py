@@ -74,6 +74,11 @@ _register_all(
             "pvtpp.trackers.siamrpn_lt:SiamRPNLongTermTracker",
             "siamrpn-tiny-v1 with long-term re-detection (wide search when unsure) and distractor awareness",
         ),
+        (
+            "siamrpn-tiny-v2",
+            "pvtpp.trackers.siamrpn_tiny_v2:tiny_v2",
+            "siamrpn-tiny-v1 fine-tuned on the simulator's rendered flights (turning cars, look-alikes, persons)",
+        ),
         ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
         (
             "siamrpn-tiny-onnx-v1",

@@ -24,8 +24,10 @@ def test_default_tracker_follows_a_moving_target_on_a_held_out_sequence():
 def test_default_resolves_to_the_tiny_tracker():
     from pvtpp.registries import TRACKERS
 
-    assert TRACKERS.resolve("default").target == TRACKERS.resolve("siamrpn-tiny").target
-    assert TRACKERS.resolve("siamrpn-tiny").id == "siamrpn-tiny-v1"
+    assert TRACKERS.resolve("default").target == TRACKERS.resolve("siamrpn-tiny-v1").target
+    # the bare name is the newest version (the renders-trained v2); the default stays v1
+    assert TRACKERS.resolve("siamrpn-tiny").id == "siamrpn-tiny-v2"
+    assert TRACKERS.resolve("default").target != TRACKERS.resolve("siamrpn-tiny-v2").target
 
 
 @pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
