@@ -20,9 +20,9 @@ _REPO_ROOT = Path(__file__).resolve().parents[1]
 def shipped_checkpoint(kind: str, name: str) -> Path | None:
     """The weights file a registry id loads when no checkpoint is given (None: it has none)."""
     if kind == "tracker":
-        from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
+        from pvtpp.trackers import shipped_weights
 
-        return DEFAULT_TINY_WEIGHTS if name in ("siamrpn-tiny-v1", "siamrpn-tiny", "default") else None
+        return shipped_weights(name)
     from pvtpp.predictors.kalman import DEFAULT_JOINT_PATH, DEFAULT_LEARNED_PATH
     from pvtpp.predictors.learned import (
         DEFAULT_JOINT_CHECKPOINT,

@@ -74,6 +74,11 @@ _register_all(
             "pvtpp.trackers.siamrpn_lt:SiamRPNLongTermTracker",
             "siamrpn-tiny-v1 with long-term re-detection (wide search when unsure) and distractor awareness",
         ),
+        (
+            "siamrpn-tiny-v2",
+            "pvtpp.trackers.siamrpn_tiny_v2:tiny_v2",
+            "siamrpn-tiny-v1 fine-tuned on the simulator's rendered flights (turning cars, look-alikes, persons)",
+        ),
         ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
         (
             "siamrpn-tiny-onnx-v1",
@@ -104,6 +109,11 @@ _register_all(
         ("uav123-v1", "pvtpp.data.uav:load_uav123", "UAV123 annotations (loader: root -> Dataset)"),
         ("uav20l-v1", "pvtpp.data.uav:load_uav20l", "UAV20L annotations (loader: root -> Dataset)"),
         ("dtb70-v1", "pvtpp.data.dtb:load_dtb70", "DTB70 annotations (loader: root -> Dataset)"),
+        (
+            "sim-renders-v1",
+            "pvtpp.data.renders:load_renders",
+            "flight-sim dataset export (DTB70 layout, look-alike boxes; loader: root -> Dataset)",
+        ),
         ("uavdt-v1", "pvtpp.data.uavdt:load_uavdt", "UAVDT SOT annotations (loader: root -> Dataset)"),
         (
             "folder-v1",

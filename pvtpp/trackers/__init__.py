@@ -1,7 +1,8 @@
 """Visual trackers: the contract is in :mod:`pvtpp.trackers.base`; build one with :func:`load_tracker`.
 
 Registered ids (``pvtpp list trackers``): ``siamrpn-mobilev2-v1``, ``siamrpn-r50-v1`` (pysot
-checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``siamrpn-tiny-lt-v1``
+checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``siamrpn-tiny-v2`` (v1 fine-tuned
+on the simulator's renders; the bare ``siamrpn-tiny`` is v2), ``siamrpn-tiny-lt-v1``
 (the same network with long-term re-detection and distractor awareness), ``opencv-mil-v1``
 and, with the contrib wheel, ``opencv-kcf-v1``, ``opencv-csrt-v1``, ``opencv-mosse-v1``.
 """
@@ -13,7 +14,7 @@ from typing import Any
 
 from pvtpp.trackers.base import Tracker, TrackerFeatures
 
-__all__ = ["Tracker", "TrackerFeatures", "load_tracker"]
+__all__ = ["Tracker", "TrackerFeatures", "load_tracker", "shipped_weights"]
 
 
 def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> Tracker:
@@ -32,3 +33,17 @@ def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> 
     if not isinstance(tracker, Tracker):
         raise TypeError(f"tracker {name!r} built a {type(tracker).__name__}, not a Tracker")
     return tracker
+
+
+def shipped_weights(name: str) -> Path | None:
+    """The weights file the registered tracker ``name`` (an id, alias or bare name) loads when no
+    checkpoint is given; None for trackers without shipped weights."""
+    from pvtpp.registries import TRACKERS
+    from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
+    from pvtpp.trackers.siamrpn_tiny_v2 import TINY_V2_WEIGHTS
+
+    if name not in TRACKERS:
+        return None
+    return {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "siamrpn-tiny-v2": TINY_V2_WEIGHTS}.get(
+        TRACKERS.resolve(name).id
+    )

@@ -173,9 +173,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         if sequences is not None
         else f"{len(seeds)} sequences x {args.frames} frames"
     )
-    print(f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'FPS':>6}  ({where})")
+    print(f"{'tracker':<22} {'AUC':>6} {'DP@20':>6} {'mean IoU':>8} {'score':>6} {'FPS':>6}  ({where})")
     for r in results:
-        print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.fps:6.1f}")
+        print(f"{r.tracker:<22} {r.auc:6.3f} {r.dp:6.3f} {r.mean_iou:8.3f} {r.mean_score:6.3f} {r.fps:6.1f}")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps([r.to_json() for r in results], indent=2))
@@ -185,13 +185,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from pvtpp.registries import TRACKERS
-    from pvtpp.trackers import load_tracker
-    from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker
+    from pvtpp.trackers import load_tracker, shipped_weights
+    from pvtpp.trackers.siamrpn import SiamRPNTracker
 
-    factory = TRACKERS.load(args.tracker)
-    is_tiny = factory == SiamRPNTracker.tiny
-    if args.checkpoint is None and not is_tiny:
+    shipped = shipped_weights(args.tracker)
+    if args.checkpoint is None and shipped is None:
         print(f"error: {args.tracker} has no shipped weights: give --checkpoint", file=sys.stderr)
         return 2
     tracker = load_tracker(args.tracker, checkpoint=args.checkpoint)
@@ -200,7 +198,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         return 2
     from pvtpp.trackers.onnx_runtime import export_siamrpn
 
-    checkpoint = args.checkpoint if args.checkpoint is not None else DEFAULT_TINY_WEIGHTS
+    checkpoint = args.checkpoint if args.checkpoint is not None else shipped
     manifest = export_siamrpn(tracker.model, args.out, args.tracker, checkpoint)
     print(f"wrote {args.out}: template.onnx, search.onnx, {manifest.name}")
     return 0
