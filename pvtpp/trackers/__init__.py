@@ -44,6 +44,6 @@ def shipped_weights(name: str) -> Path | None:
 
     if name not in TRACKERS:
         return None
-    return {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "siamrpn-tiny-v2": TINY_V2_WEIGHTS}.get(
-        TRACKERS.resolve(name).id
-    )
+    weights = {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "default": DEFAULT_TINY_WEIGHTS}
+    weights["siamrpn-tiny-v2"] = TINY_V2_WEIGHTS
+    return weights.get(TRACKERS.resolve(name).id)
