@@ -20,6 +20,7 @@ import dataclasses
 import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -219,16 +220,43 @@ def _worker_logging(level: int) -> None:  # runs in each worker process
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
 
 
-def run_requests(requests: Sequence[RunRequest], run_fn: RunFn, jobs: int = 1) -> list[Mapping[str, Any]]:
+def _warm_plotting() -> threading.Thread:
+    """Import matplotlib in a thread while this process only waits for its workers' flights, so
+    that the comparison chart at the end does not wait for the import."""
+
+    def warm() -> None:
+        try:
+            from pvtpp.bench.plots import pyplot
+
+            pyplot()
+        except Exception as exc:  # plot_comparison imports it again and reports it there
+            log.debug("plotting imports: %s", exc)
+
+    th = threading.Thread(target=warm, name="plotting-imports", daemon=True)
+    th.start()
+    return th
+
+
+def run_requests(
+    requests: Sequence[RunRequest],
+    run_fn: RunFn,
+    jobs: int = 1,
+    then: Callable[[list[Mapping[str, Any]]], None] | None = None,
+) -> list[Mapping[str, Any]]:
     """The summaries of ``requests`` (in their order): one after the other in this process when
     ``jobs`` is 1, else in up to ``jobs`` worker processes (``run_fn`` and the requests must then
     pickle: a module-level function or a value such as :class:`FlyRun`). A worker that raises is
-    recorded as a failed run (``failure.kind`` ``worker-error``), not lost."""
+    recorded as a failed run (``failure.kind`` ``worker-error``), not lost.
+
+    ``then`` (optional) is called with the summaries as soon as all are in, while the workers may
+    still be finishing (drawing a run's plots in the background): the two overlap."""
     if jobs <= 1 or len(requests) <= 1:
         out = []
         for i, req in enumerate(requests):
             log.info("run %d/%d: %s", i + 1, len(requests), req.out_dir.name)
             out.append(run_fn(req))
+        if then is not None:
+            then(out)
         return out
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -238,6 +266,7 @@ def run_requests(requests: Sequence[RunRequest], run_fn: RunFn, jobs: int = 1) -
     log.info("%d runs in %d parallel worker processes", len(requests), workers)
     level = logging.getLogger().getEffectiveLevel()
     results: list[Mapping[str, Any]] = []
+    warm = _warm_plotting() if then is not None else None
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_logging, initargs=(level,)) as pool:
         futures = [pool.submit(run_fn, req) for req in requests]
         for req, fut in zip(requests, futures):
@@ -247,6 +276,10 @@ def run_requests(requests: Sequence[RunRequest], run_fn: RunFn, jobs: int = 1) -
                 log.error("run %s failed: %s", req.out_dir, exc)
                 message = f"{type(exc).__name__}: {exc}"
                 results.append({"failure": {"kind": "worker-error", "message": message}})
+        if then is not None:
+            if warm is not None:
+                warm.join()
+            then(results)
     return results
 
 
@@ -268,6 +301,7 @@ def compare(
     """Fly the grid (up to ``jobs`` runs at once; with ``zero_latency`` also the reference run of
     :func:`zero_latency_spec`); write the tables and chart; return the comparison rows."""
     from missions.recovery import recovery_rows, write_recovery
+    from missions.summary import wait_for_plots
 
     out = Path(out_dir)
     specs = grid(spec, predictors, latencies)
@@ -277,18 +311,24 @@ def compare(
     if zero is not None and run_label(zero) not in labels:
         all_specs.append(zero)
     requests = [RunRequest(s, out / run_label(s), i) for i, s in enumerate(all_specs)]
-    summaries = run_requests(requests, run_fn or default_run_fn(), jobs)
-    rows = table_rows(list(zip(specs, summaries)))
     title = f"{spec.name} ({spec.scenario}, seed {spec.seed}, {spec.duration_s:g} s, {spec.clock})"
-    write_table(rows, out / "comparison.csv", out / "comparison.md", title)
-    recovery = None
-    if zero is not None:
-        runs = [(r.spec, r.out_dir, s) for r, s in zip(requests, summaries)]
-        rec_rows = recovery_rows(runs, run_label(zero))
-        write_recovery(rec_rows, out, f"{title}: latency recovery")
-        by_label = {r["run"]: r["recovery"] for r in rec_rows}
-        recovery = [by_label.get(label) for label in labels]
-    plot_comparison(rows, out / "comparison.png", title, recovery)
+    rows: list[dict[str, Any]] = []
+
+    def report(summaries: list[Mapping[str, Any]]) -> None:
+        rows.extend(table_rows(list(zip(specs, summaries))))
+        write_table(rows, out / "comparison.csv", out / "comparison.md", title)
+        recovery = None
+        if zero is not None:
+            runs = [(r.spec, r.out_dir, s) for r, s in zip(requests, summaries)]
+            rec_rows = recovery_rows(runs, run_label(zero))
+            write_recovery(rec_rows, out, f"{title}: latency recovery")
+            by_label = {r["run"]: r["recovery"] for r in rec_rows}
+            recovery = [by_label.get(label) for label in labels]
+        wait_for_plots()  # the runs flown in this process (jobs 1): one figure at a time
+        plot_comparison(rows, out / "comparison.png", title, recovery)
+
+    # with several workers the table and chart are made while the last runs' plots are drawn
+    run_requests(requests, run_fn or default_run_fn(), jobs, then=report)
     return rows
 
 
@@ -343,7 +383,7 @@ def _cmd(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise ValueError("--out is required (unless --print-config)")
-    run = FlyRun(options_from_args(args))
+    run = FlyRun(dataclasses.replace(options_from_args(args), background_plots=True))
     rows = compare(spec, predictors, args.out, lats, run, jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
     if zero:

@@ -36,15 +36,48 @@ def library_spec_path(name: str) -> Path:
     return p
 
 
+def _weights_readable(path: Path) -> str | None:
+    """None if ``path`` is a torch checkpoint whose archive header reads (a zip holding a
+    ``data.pkl``, what ``torch.save`` writes); otherwise why not. Reads the zip's directory only."""
+    import zipfile
+
+    if not path.is_file():
+        return f"FileNotFoundError: {path} does not exist"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (OSError, zipfile.BadZipFile) as exc:
+        return f"{type(exc).__name__}: {path}: {exc}"
+    if not any(n == "data.pkl" or n.endswith("/data.pkl") for n in names):
+        return f"ValueError: {path} is not a torch checkpoint (no data.pkl)"
+    return None
+
+
 def _tracker_usable(name: str) -> str | None:
-    """None if the tracker builds here; otherwise why not (e.g. its weights are not shipped)."""
-    import pvtpp
+    """None if the tracker builds here; otherwise why not (e.g. its weights are not shipped).
+
+    A tracker with shipped weights is checked without building it (no torch import in this
+    process, which flies nothing itself): torch is installed and the weights file's header reads.
+    Any other tracker is built once."""
+    import importlib.util
+
+    from pvtpp.trackers import shipped_weights
 
     try:
-        pvtpp.load_tracker(name)
-    except Exception as exc:  # any failure to build means: not usable for the demo
+        weights = shipped_weights(name)
+    except Exception as exc:  # an id the registry cannot resolve: not usable
         return f"{type(exc).__name__}: {exc}"
-    return None
+    if weights is None:
+        import pvtpp
+
+        try:
+            pvtpp.load_tracker(name)
+        except Exception as exc:  # any failure to build means: not usable for the demo
+            return f"{type(exc).__name__}: {exc}"
+        return None
+    if importlib.util.find_spec("torch") is None:
+        return "ModuleNotFoundError: torch is not installed"
+    return _weights_readable(weights)
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -84,6 +117,7 @@ def _cmd(args: argparse.Namespace) -> int:
         ),
         land_timeout_sim_s=args.land_wait_s,
         wait_landed=args.land_wait_s > 0,
+        background_plots=True,  # a worker flies its next run while its last run's plots are drawn
     )
     rows = compare(spec, predictors, args.out, run_fn=FlyRun(opts), jobs=args.jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())

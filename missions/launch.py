@@ -93,6 +93,9 @@ class RunnerOptions:
     lost_min_frames: int = 5
     #: record the camera stream and write DIR/annotated.mp4 (ground truth, estimate, CLE)
     video: bool = False
+    #: draw the run's plots (cle.png, trajectory.png) in a thread, so that the caller can fly its
+    #: next run meanwhile; :func:`missions.summary.wait_for_plots` waits for them (compare, demo)
+    background_plots: bool = False
     #: the modules run as ``python -m MODULE``; tests substitute small stand-ins
     sim_module: str = "flight_sim.cli"
     companion_module: str = "companion.cli"

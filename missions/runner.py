@@ -188,6 +188,7 @@ def run_mission(
         opts.lost_min_frames,
         video_frames=recorder.video_frames if (recorder is not None and opts.video) else None,
         provenance=provenance,
+        background_plots=opts.background_plots,
     )
     if exit_code == 0 and summary.get("failure"):  # flown, but failed (e.g. tracking never started)
         exit_code = 1

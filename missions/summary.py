@@ -5,7 +5,9 @@ phases, acknowledgements, status texts)."""
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +18,21 @@ from missions.launch import FLIGHT_LOG, GROUND_TRUTH, RAW_VIDEO, SUMMARY, Runner
 from missions.spec import MissionSpec
 from pvtpp.records.flightlog import FlightRecord
 
-__all__ = ["TRACKING_NEVER_STARTED", "MissionResult", "summarize_run", "tracking_failure", "write_run_info"]
+__all__ = [
+    "TRACKING_NEVER_STARTED",
+    "MissionResult",
+    "summarize_run",
+    "tracking_failure",
+    "wait_for_plots",
+    "write_run_info",
+]
+
+log = logging.getLogger(__name__)
+
+#: the plot threads of :func:`summarize_run` (``background_plots``) not yet waited for
+_PLOTTERS: list[threading.Thread] = []
+#: one figure at a time in this process (pyplot's state is shared by its threads)
+_PLOT_LOCK = threading.Lock()
 
 #: ``failure.kind`` of a mission whose tracker never gave a valid box while following
 TRACKING_NEVER_STARTED = "tracking-never-started"
@@ -66,8 +82,13 @@ def summarize_run(
     lost_min_frames: int = 5,
     video_frames: Sequence[int] | None = None,
     provenance: dict[str, Any] | None = None,
+    background_plots: bool = False,
 ) -> dict[str, Any]:
     """Read the run's files back, compute the metrics, write summary.json and the plots.
+
+    With ``background_plots`` the plots are drawn in a thread after this returns (summary.json is
+    written already): :func:`wait_for_plots` waits for them, and so does this process's exit
+    (a non-daemon thread; a worker process of a pool joins it before it ends).
 
     ``provenance`` (:func:`missions.provenance.run_provenance`): its ``checkpoints`` (names, paths,
     sha256) go into the summary, so runs with different weights are told apart there."""
@@ -133,10 +154,20 @@ def summarize_run(
         summary["wrong_object"] = wrong_object_entry(tracked_wrong_object(window, records))
     write_json(out_dir / SUMMARY, summary)
     title = f"{spec.name}: {spec.predictor.name} @ {spec.latency_spec.label}"
-    if pairs:
-        plot_cle(pairs, out_dir / "cle.png", title)
-    if truth:
-        plot_trajectories(truth, out_dir / "trajectory.png", title, frames=eval_frames)
+
+    def plots() -> None:
+        with _PLOT_LOCK:
+            if pairs:
+                plot_cle(pairs, out_dir / "cle.png", title)
+            if truth:
+                plot_trajectories(truth, out_dir / "trajectory.png", title, frames=eval_frames)
+
+    if background_plots:
+        th = threading.Thread(target=_logged(plots, out_dir), name=f"plots-{out_dir.name}")
+        _PLOTTERS.append(th)
+        th.start()
+    else:
+        plots()
     raw = out_dir / RAW_VIDEO
     if video_frames and raw.exists():
         from missions.report import annotate_video
@@ -144,6 +175,28 @@ def summarize_run(
         annotate_video(raw, video_frames, pairs, out_dir / "annotated.mp4")
         raw.unlink()
     return summary
+
+
+def _logged(fn: Any, out_dir: Path) -> Any:
+    def run() -> None:
+        try:
+            fn()
+        except Exception:  # a thread's error would go to stderr only: log it with the run's name
+            log.exception("%s: drawing the plots failed", out_dir)
+
+    return run
+
+
+def wait_for_plots(timeout_s: float | None = None) -> bool:
+    """Wait for the plots that :func:`summarize_run` draws in the background in this process;
+    True when all are drawn."""
+    while _PLOTTERS:
+        th = _PLOTTERS[0]
+        th.join(timeout_s)
+        if th.is_alive():
+            return False
+        _PLOTTERS.remove(th)
+    return True
 
 
 def write_run_info(
