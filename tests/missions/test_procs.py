@@ -69,7 +69,9 @@ def test_clean_stop_with_sigint(tmp_path):
 
 def test_stubborn_child_is_killed_after_timeouts(tmp_path):
     p = _start(tmp_path, "stubborn", STUBBORN)
-    res = p.stop(timeout_s=0.3)
+    # each stage waits timeout_s; the child must get the CPU within it to print its note (0.3 s was
+    # too short on a loaded 2-core machine: SIGKILL came before "ignored SIGTERM" was written)
+    res = p.stop(timeout_s=1.5)
     assert res.how == "sigkill" and res.returncode == -9
     # the escalation went SIGINT, then SIGTERM (each waited for), then SIGKILL
     notes = [ln for ln in p.log_tail().splitlines() if ln.startswith("ignored")]
