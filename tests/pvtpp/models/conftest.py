@@ -1,0 +1,1 @@
+from tests.pvtpp.torch_threads import one_torch_thread  # noqa: F401  (autouse)
