@@ -65,6 +65,11 @@ _register_all(
             "SiamRPN++ ResNet-50 (pysot siamrpn_r50_l234_dwxcorr; pass checkpoint=model.pth)",
         ),
         (
+            "siammask-r50-v1",
+            "pvtpp.trackers.siammask:SiamMaskTracker.r50",
+            "SiamMask ResNet-50 (pysot siammask_r50_l3, mask refine branch; needs checkpoint=model.pth)",
+        ),
+        (
             "siamrpn-tiny-v1",
             "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
             "project-trained slim SiamRPN++ (shipped weights; the default tracker)",

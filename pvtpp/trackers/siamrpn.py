@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -25,7 +26,14 @@ from pvtpp.trackers.base import Tracker, TrackerFeatures, check_bgr_frame
 from pvtpp.trackers.search import DistractorMemory, Peak, SearchConfig, distractor_weights, find_peaks
 from pvtpp.types import Box, TrackerOutput
 
-__all__ = ["SiamRPNNetwork", "SiamRPNTracker", "TorchSiamRPNNet", "get_subwindow", "load_project_model"]
+__all__ = [
+    "SearchRecord",
+    "SiamRPNNetwork",
+    "SiamRPNTracker",
+    "TorchSiamRPNNet",
+    "get_subwindow",
+    "load_project_model",
+]
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +121,24 @@ def _centre_crop(feature: Any, side: int) -> Any:
     n = int(feature.shape[-1])
     o = (n - side) // 2
     return feature[..., o : o + side, o : o + side]
+
+
+@dataclass(frozen=True)
+class SearchRecord:
+    """Where the last :meth:`SiamRPNTracker.track` searched and which anchor it chose (pysot's
+    ``crop_box`` and ``best_idx``; what SiamMask's mask branch needs)."""
+
+    #: the chosen anchor's index in the flattened (anchor, row, col) score map
+    best_index: int
+    #: the search centre in the frame (before this track's update)
+    centre_x_px: float
+    centre_y_px: float
+    #: the search square's side in the frame (pysot's rounded ``s_x``)
+    side_px: int
+    #: the crop's side after resizing (the network's input)
+    instance_size_px: int
+    #: the score map's side
+    score_size: int
 
 
 class SiamRPNNetwork(ABC):
@@ -216,6 +242,8 @@ class SiamRPNTracker(Tracker):
         self.distractors = DistractorMemory(max_unseen=self.search.distractor_frames)
         self._search_side = 0  # side of the last normal search's feature map (what predictors read)
         self.score_reference = 1.0  # scores are reported divided by this (SearchConfig.relative_score)
+        #: the last :meth:`track`'s search and choice (None before the first)
+        self.last_search: SearchRecord | None = None
 
     def _geometry(self, instance_size: int) -> tuple[int, np.ndarray, np.ndarray]:
         """Score-map side, cosine window and anchors of a search region of ``instance_size`` pixels."""
@@ -365,6 +393,14 @@ class SiamRPNTracker(Tracker):
         if lt.distractor_aware:
             pscore, peaks = self._weigh_distractors(pscore, penalty * score, pred_bbox, scale_z, score_size)
         best_idx = int(np.argmax(pscore))
+        self.last_search = SearchRecord(
+            best_idx,
+            float(self.center_pos[0]),
+            float(self.center_pos[1]),
+            round(s_x),
+            instance_size,
+            score_size,
+        )
         bbox = pred_bbox[:, best_idx] / scale_z
         lr = penalty[best_idx] * score[best_idx] * t.lr
         best_score = min(1.0, float(score[best_idx]) / self.score_reference)
