@@ -10,6 +10,7 @@ import torch
 from pvtpp.models.rpn import xcorr_depthwise
 from pvtpp.models.siammask import MaskCorr, Refine, SiamMask
 from pvtpp.models.siamrpn import CheckpointError, load_state_dict_strict
+from tests.pvtpp.trackers.test_siamrpn_checkpoint import _random_state_dict  # one layout -> tensors rule
 
 REF = Path(__file__).resolve().parents[2] / "fixtures" / "reference" / "pysot_siammask_r50_l3_keys.json"
 
@@ -23,19 +24,6 @@ def layout():
 def model():
     torch.manual_seed(0)
     return SiamMask().eval()
-
-
-def _random_state_dict(layout, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    sd = {}
-    for e in layout["state_dict"]:
-        if e["dtype"] == "int64":
-            sd[e["key"]] = torch.randint(0, 1000, e["shape"], generator=g, dtype=torch.int64)
-        elif e["key"].endswith("running_var"):
-            sd[e["key"]] = torch.rand(e["shape"], generator=g) + 0.5
-        else:
-            sd[e["key"]] = torch.randn(e["shape"], generator=g)
-    return sd
 
 
 def test_model_has_exactly_the_pysot_keys_and_shapes(model, layout):
