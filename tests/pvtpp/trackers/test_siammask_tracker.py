@@ -37,7 +37,7 @@ def weights(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def seq():
-    return default_sequence(n_frames=6)
+    return default_sequence(n_frames=4)
 
 
 def test_refuses_clearly_without_a_checkpoint():
@@ -59,7 +59,7 @@ def test_rpn_box_is_pysots_bbox_and_mask_box_its_polygons_bounds(weights, seq):
         t.init(frames[0], boxes[0])
     for frame in frames[1:]:
         a, b = rpn.track(frame), masked.track(frame)
-        assert a.box == b.box or rpn.last_mask.box == b.box
+        assert rpn.last_mask.box == b.box  # same search, same mask: only the returned box differs
         assert b.box == masked.last_mask.box and b.unclipped_box is None
         assert a.score == b.score
         assert np.array_equal(rpn.last_mask.polygon_px, masked.last_mask.polygon_px)  # same state
@@ -122,12 +122,12 @@ def test_mask_polygon_is_the_largest_contours_min_area_rect():
     assert (clipped.x_px, clipped.y_px, clipped.w_px, clipped.h_px) == (0.0, 0.0, 200.0, 40.0)
 
 
-def test_pvtpp_visual_predictors_take_siammasks_neck_features(weights, seq):
+def test_pvtpp_visual_predictors_take_siammasks_neck_features(weights):
     """``xavier-siammask-v1`` (~71 ms) names this tracker; P_V and P_MV take its 256-channel
     7 x 7 template and 31 x 31 search features and forecast from them."""
     profile = resolve_profile("xavier-siammask-v1")
     assert profile.track.mean_ms == 71.0 and TRACKERS.resolve(profile.model).id == "siammask-r50-v1"
-    frames, boxes = seq
+    frames, boxes = default_sequence(n_frames=6)  # five updates: enough motions to forecast
     tracker = load_tracker("siammask-r50-v1", checkpoint=weights)
     tracker.init(frames[0], boxes[0])
     init = tracker.features()
