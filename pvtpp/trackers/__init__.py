@@ -2,7 +2,8 @@
 
 Registered ids (``pvtpp list trackers``): ``siamrpn-mobilev2-v1``, ``siamrpn-r50-v1`` (pysot
 checkpoints), ``siamrpn-tiny-v1`` / ``default`` (the project-trained default), ``siamrpn-tiny-v2`` (v1 fine-tuned
-on the simulator's renders; the bare ``siamrpn-tiny`` is v2), ``siamrpn-tiny-lt-v1``
+on the simulator's renders; the bare ``siamrpn-tiny`` is v2), ``siammask-r50-v1`` (pysot's
+``siammask_r50_l3``; needs its checkpoint), ``siamrpn-tiny-lt-v1``
 (the same network with long-term re-detection and distractor awareness), ``opencv-mil-v1``
 and, with the contrib wheel, ``opencv-kcf-v1``, ``opencv-csrt-v1``, ``opencv-mosse-v1``.
 """
