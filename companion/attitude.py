@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Literal
 
 from companion.sources.stamps import CaptureSync
 from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
+from pvtpp.geo import euler_to_quaternion as euler_to_quat
 
 log = logging.getLogger(__name__)
 
@@ -66,19 +67,6 @@ if TYPE_CHECKING:  # annotations only: not evaluated at import (the onboard part
     Quat = tuple[float, float, float, float]  # (w, x, y, z)
     Vec3 = tuple[float, float, float]
     How = Literal["interpolated", "extrapolated", "held"]
-
-
-def euler_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
-    """Aerospace Z-Y-X (yaw, pitch, roll) angles to a unit quaternion (w, x, y, z)."""
-    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
-    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
-    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
 
 
 def quat_to_euler(q: Quat) -> Vec3:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flight_sim.numeric import clamp, wrap_180_deg
+from pvtpp.geo import euler_to_quaternion
 
 __all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits", "GimbalShake"]
 
@@ -228,19 +229,6 @@ class Gimbal:
         return euler_to_quaternion(
             0.0, math.radians(self.actual_pitch_deg), math.radians(self.actual_yaw_deg)
         )
-
-
-def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """ZYX (yaw, pitch, roll) Euler angles in radians to a (w, x, y, z) quaternion."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
 
 
 def quaternion_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:

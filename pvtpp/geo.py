@@ -1,4 +1,6 @@
-"""Geodesy shared by the vehicle side and the companion: one Earth radius, one tangent-plane mapping.
+"""Geodesy shared by the vehicle side and the companion: one Earth radius, one tangent-plane mapping,
+one Euler-to-quaternion conversion (the simulator encodes the gimbal's attitude with it, the
+companion rebuilds a headerless frame's attitude with it).
 
 Positions near a reference point are mapped to local north / east metres with the equirectangular
 approximation (exact enough over a few km, which is what a follow flight spans). The simulator's
@@ -10,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["EARTH_RADIUS_M", "geodetic_from_ne", "ne_from_geodetic"]
+__all__ = ["EARTH_RADIUS_M", "euler_to_quaternion", "geodetic_from_ne", "ne_from_geodetic"]
 
 #: WGS-84 equatorial radius, the sphere of the tangent-plane mapping
 EARTH_RADIUS_M = 6_378_137.0
@@ -35,3 +37,18 @@ def geodetic_from_ne(lat0_deg: float, lon0_deg: float, north_m: float, east_m: f
     lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
     lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
     return lat, lon
+
+
+def euler_to_quaternion(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> tuple[float, float, float, float]:
+    """Aerospace Z-Y-X (yaw, then pitch, then roll) angles in radians to a unit quaternion (w, x, y, z)."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
