@@ -121,7 +121,7 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
         predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
-    path = getattr(predictor, "checkpoint_path", None)
+    path = predictor.checkpoint_path
     said.append(f"predictor {t.predictor}" + (f" ({Path(path).name})" if path else ""))
     return CheckResult("weights", True, ", ".join(said) + " loaded")
 

@@ -20,23 +20,12 @@ _REPO_ROOT = Path(__file__).resolve().parents[1]
 def shipped_checkpoint(kind: str, name: str) -> Path | None:
     """The weights file a registry id loads when no checkpoint is given (None: it has none)."""
     if kind == "tracker":
-        from pvtpp.trackers import shipped_weights
+        from pvtpp.trackers import shipped_weights as tracker_weights
 
-        return shipped_weights(name)
-    from pvtpp.predictors.kalman import DEFAULT_JOINT_PATH, DEFAULT_LEARNED_PATH
-    from pvtpp.predictors.learned import (
-        DEFAULT_JOINT_CHECKPOINT,
-        DEFAULT_MOTION_CHECKPOINT,
-        DEFAULT_VISUAL_CHECKPOINT,
-    )
+        return tracker_weights(name)
+    from pvtpp.predictors import shipped_weights as predictor_weights
 
-    return {
-        "kf-learned": DEFAULT_LEARNED_PATH,
-        "kf-joint": DEFAULT_JOINT_PATH,
-        "pvtpp-m": DEFAULT_MOTION_CHECKPOINT,
-        "pvtpp-v": DEFAULT_VISUAL_CHECKPOINT,
-        "pvtpp-mv": DEFAULT_JOINT_CHECKPOINT,
-    }.get(name)
+    return predictor_weights(name)
 
 
 def checkpoint_entry(kind: str, name: str, checkpoint: str | None) -> dict[str, Any]:

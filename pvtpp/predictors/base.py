@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from pathlib import Path
 from typing import ClassVar
 
 from pvtpp.trackers.base import TrackerFeatures
@@ -21,6 +22,11 @@ class Predictor(ABC):
     name: ClassVar[str] = ""
     #: True when :meth:`update` needs the tracker's features
     requires_features: ClassVar[bool] = False
+    #: the shipped weights file loaded when no checkpoint is given (None: no weights, or none
+    #: shipped); read by :func:`pvtpp.predictors.shipped_weights` for every registered id
+    default_checkpoint: ClassVar[Path | None] = None
+    #: the weights file this instance loaded (None: none)
+    checkpoint_path: Path | None = None
 
     def __init__(self, fps: float = 30.0) -> None:
         if not fps > 0:

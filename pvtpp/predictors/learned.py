@@ -134,6 +134,9 @@ class LearnedPredictor(Predictor):
     """Shared machinery of the learned predictors; subclasses define :meth:`_raw_output`."""
 
     kind: ClassVar[str] = ""
+    #: True: without the shipped ``default_checkpoint`` file, a randomly initialised network (with
+    #: a warning) instead of an error
+    weights_optional: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -197,7 +200,10 @@ class LearnedPredictor(Predictor):
 
     # ----- construction hooks ----------------------------------------------------------------------
     def _default_checkpoint(self) -> Path | None:
-        return None
+        path = self.default_checkpoint
+        if path is not None and self.weights_optional and not path.exists():
+            return None
+        return path
 
     def _build_default_network(self) -> Any:
         return learned_kind(self.kind).network_class()()
@@ -370,9 +376,7 @@ class MotionPredictor(LearnedPredictor):
 
     name = "pvtpp-m"
     kind = "motion"
-
-    def _default_checkpoint(self) -> Path | None:
-        return DEFAULT_MOTION_CHECKPOINT
+    default_checkpoint = DEFAULT_MOTION_CHECKPOINT
 
     def _raw_output(self, motion: Any) -> Any:
         return self.network(motion)
@@ -408,9 +412,8 @@ class VisualPredictor(LearnedPredictor):
     name = "pvtpp-v"
     kind = "visual"
     requires_features = True
-
-    def _default_checkpoint(self) -> Path | None:
-        return DEFAULT_VISUAL_CHECKPOINT if DEFAULT_VISUAL_CHECKPOINT.exists() else None
+    default_checkpoint = DEFAULT_VISUAL_CHECKPOINT
+    weights_optional = True
 
     def _raw_output(self, motion: Any) -> Any:
         return self.network(self._template.unsqueeze(0), self._search_stack())
@@ -423,9 +426,8 @@ class JointPredictor(LearnedPredictor):
     name = "pvtpp-mv"
     kind = "joint"
     requires_features = True
-
-    def _default_checkpoint(self) -> Path | None:
-        return DEFAULT_JOINT_CHECKPOINT if DEFAULT_JOINT_CHECKPOINT.exists() else None
+    default_checkpoint = DEFAULT_JOINT_CHECKPOINT
+    weights_optional = True
 
     def _raw_output(self, motion: Any) -> Any:
         return self.network(motion, self._template.unsqueeze(0), self._search_stack())

@@ -3,6 +3,7 @@
 import hashlib
 from pathlib import Path
 
+import pytest
 import yaml
 
 from missions.launch import RunnerPorts, companion_config
@@ -66,3 +67,17 @@ def test_git_commit_follows_a_worktree_and_packed_refs(tmp_path):
     (wt / ".git").write_text(f"gitdir: {main / 'worktrees' / 'wt'}\n")
     assert git_commit(wt) == sha
     assert git_commit(tmp_path / "nowhere") is None
+
+
+@pytest.mark.parametrize("name", ["kf-learned", "kf-joint", "pvtpp-m", "pvtpp-v", "pvtpp-mv"])
+def test_provenance_names_the_shipped_weights_of_every_learned_predictor(tmp_path, name):
+    from pvtpp.predictors import shipped_weights
+
+    spec = load_spec(LIBRARY / "follow-car.yaml", ["duration_s=8"])
+    entry = run_provenance(spec, _run_dir(tmp_path, spec), ("--set", f"tracking.predictor={name}"))[
+        "checkpoints"
+    ]["predictor"]
+    path = shipped_weights(name)
+    assert entry["name"] == name and entry["shipped"] is True
+    assert entry["checkpoint"] == f"pvtpp/predictors/weights/{path.name}"
+    assert entry["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
