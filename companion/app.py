@@ -294,9 +294,10 @@ class Companion:
         """The camera attitude at ``frame``'s exposure from the telemetry buffered now (None: the
         frame's attitude is its own header's)."""
         intr = self._built_attitude.get(frame.frame_index)
-        if intr is None:
+        telemetry = self.vehicle.attitude
+        if intr is None or telemetry is None:
             return None
-        h = self.vehicle.attitude.header_for(frame.frame_index, frame.t_capture_s, intr, count=False)
+        h = telemetry.header_for(frame.frame_index, frame.t_capture_s, intr, count=False)
         return CameraPose.from_header(h) if h is not None else None
 
     def _log_camera_stamp(self, frame: Frame) -> None:

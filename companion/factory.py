@@ -47,6 +47,7 @@ __all__ = [
     "load_predictor",
     "load_tracker",
     "open_vehicle",
+    "telemetry_attitude",
     "tracker_needs_ground_truth",
     "tracker_settings",
 ]
@@ -146,6 +147,16 @@ def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
     )
 
 
+def telemetry_attitude(config: CompanionConfig) -> TelemetryAttitude | None:
+    """The buffer of ATTITUDE, gimbal status and position for frames without attitude headers,
+    where ``camera.attitude`` can read it (``auto``, ``telemetry``); None for ``header``, which
+    never does. Its stamps are the sender's in lockstep (the simulator's clock is ours), else
+    mapped onto our clock."""
+    if config.camera.attitude == "header":
+        return None
+    return TelemetryAttitude("sender" if config.lockstep.enabled else "synced")
+
+
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
 
@@ -233,9 +244,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         )
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)
-        # telemetry time stamps (for frames without attitude headers): the sender's in lockstep,
-        # where the simulator's clock is ours, else mapped onto our clock
-        vehicle.attitude = TelemetryAttitude("sender" if lockstep else "synced")
+        vehicle.attitude = telemetry_attitude(config)
         camera = None
         if config.gcs.enabled:
             camera = CameraComponent(

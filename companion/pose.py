@@ -59,12 +59,13 @@ def vehicle_kinematics(st: VehicleState, frame: Frame | None) -> VehicleKinemati
 
 
 def with_attitude(
-    frame: Frame, mode: str, telemetry: TelemetryAttitude, hfov_deg: float
+    frame: Frame, mode: str, telemetry: TelemetryAttitude | None, hfov_deg: float
 ) -> tuple[Frame, AttitudeSource]:
     """``frame`` with the camera attitude ``mode`` asks for (``camera.attitude``: auto / header /
     telemetry), and where it came from. A header built from telemetry keeps the frame's own
-    intrinsics (else a pinhole of ``hfov_deg``) and its index and stamp."""
-    if mode == "header" or (mode == "auto" and frame.header is not None):
+    intrinsics (else a pinhole of ``hfov_deg``) and its index and stamp; ``telemetry`` None: none
+    is buffered (the frame keeps what it has)."""
+    if mode == "header" or (mode == "auto" and frame.header is not None) or telemetry is None:
         return frame, ("header" if frame.header is not None else "none")
     intr = camera_intrinsics(frame, hfov_deg)
     assert intr is not None

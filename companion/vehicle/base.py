@@ -99,8 +99,10 @@ class VehicleLink(ABC):
     def __init__(self) -> None:
         self.state = VehicleState()
         #: the recent vehicle and gimbal attitudes and positions with their time stamps, for
-        #: frames without attitude headers (a backend that fills it says so; empty otherwise)
-        self.attitude = TelemetryAttitude()
+        #: frames without attitude headers (a backend that fills it says so; empty otherwise).
+        #: None: nothing is buffered (set by :func:`companion.factory.telemetry_attitude` only
+        #: where the configured camera attitude can read it)
+        self.attitude: TelemetryAttitude | None = None
         self.n_sent = 0
         self.n_received = 0
 

@@ -282,24 +282,26 @@ class MavlinkVehicleLink(VehicleLink):
         st = self.state
         st.north_m, st.east_m, st.down_m = float(msg.x), float(msg.y), float(msg.z)
         st.vn_m_s, st.ve_m_s, st.vd_m_s = float(msg.vx), float(msg.vy), float(msg.vz)
-        self.attitude.add_position(
-            msg.time_boot_ms / 1000.0,
-            now_s,
-            (st.north_m, st.east_m, st.down_m),
-            (st.vn_m_s, st.ve_m_s, st.vd_m_s),
-        )
+        if self.attitude is not None:
+            self.attitude.add_position(
+                msg.time_boot_ms / 1000.0,
+                now_s,
+                (st.north_m, st.east_m, st.down_m),
+                (st.vn_m_s, st.ve_m_s, st.vd_m_s),
+            )
 
     def _on_attitude(self, msg, now_s: float) -> None:
         st = self.state
         st.roll_deg, st.pitch_deg, st.yaw_deg = (
             math.degrees(float(v)) for v in (msg.roll, msg.pitch, msg.yaw)
         )
-        self.attitude.add_vehicle(
-            msg.time_boot_ms / 1000.0,
-            now_s,
-            (float(msg.roll), float(msg.pitch), float(msg.yaw)),
-            (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
-        )
+        if self.attitude is not None:
+            self.attitude.add_vehicle(
+                msg.time_boot_ms / 1000.0,
+                now_s,
+                (float(msg.roll), float(msg.pitch), float(msg.yaw)),
+                (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)),
+            )
 
     def _on_global_position(self, msg, now_s: float) -> None:
         st = self.state
@@ -326,10 +328,15 @@ class MavlinkVehicleLink(VehicleLink):
         if earth and math.isfinite(st.yaw_deg):
             yaw = (yaw - st.yaw_deg + 180.0) % 360.0 - 180.0
         st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.t_gimbal_s = pitch, yaw, now_s
-        rates = (float(msg.angular_velocity_x), float(msg.angular_velocity_y), float(msg.angular_velocity_z))
-        self.attitude.add_gimbal(
-            msg.time_boot_ms / 1000.0, now_s, tuple(float(v) for v in msg.q), rates, earth
-        )
+        if self.attitude is not None:
+            rates = (
+                float(msg.angular_velocity_x),
+                float(msg.angular_velocity_y),
+                float(msg.angular_velocity_z),
+            )
+            self.attitude.add_gimbal(
+                msg.time_boot_ms / 1000.0, now_s, tuple(float(v) for v in msg.q), rates, earth
+            )
 
     def _on_command_ack(self, msg, now_s: float) -> None:
         self.acks[int(msg.command)] = int(msg.result)

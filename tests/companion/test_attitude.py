@@ -161,6 +161,7 @@ def test_with_attitude_per_mode():
     assert f.header.fx_px == pytest.approx(320.0)  # 90 deg over 640 px
     assert with_attitude(plain, "header", tel, 90.0) == (plain, "none")
     assert with_attitude(plain, "auto", TelemetryAttitude(), 90.0) == (plain, "none")
+    assert with_attitude(plain, "telemetry", None, 90.0) == (plain, "none")  # nothing buffered
     sim = tel.header_for(3, 1.02, CameraIntrinsics(640, 480, 400.0, 400.0, 321.0, 241.0))
     sim = FrameHeader(
         **{**sim.__dict__, "vehicle_yaw_deg": 0.0, "encoding": FrameEncoding.JPEG, "payload_len": 9}
@@ -203,5 +204,55 @@ def test_the_pymavlink_link_buffers_attitude_gimbal_and_position_with_their_stam
         h = link.attitude.header_for(0, 1.02, INTR)
         assert h.vehicle_yaw_deg == pytest.approx(92.0) and h.vehicle_north_m == pytest.approx(10.2)
         assert (h.gimbal_pitch_deg, h.gimbal_yaw_deg) == pytest.approx((-34.0, 10.0))
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize(
+    ("mode", "lockstep", "stamp"),
+    [
+        ("header", False, None),
+        ("auto", False, "synced"),
+        ("telemetry", False, "synced"),
+        ("auto", True, "sender"),
+    ],
+)
+def test_telemetry_is_buffered_only_where_the_camera_attitude_can_read_it(mode, lockstep, stamp):
+    import dataclasses
+
+    from companion.config import CameraConfig, CompanionConfig
+    from companion.factory import telemetry_attitude
+
+    cfg = CompanionConfig(camera=CameraConfig(attitude=mode))
+    if lockstep:  # the stamp rule alone (no lockstep flight is built from this config)
+        cfg = dataclasses.replace(cfg, lockstep=dataclasses.replace(cfg.lockstep, enabled=True))
+    tel = telemetry_attitude(cfg)
+    assert (None if tel is None else tel.stamp) == stamp
+
+
+def test_a_link_without_a_telemetry_buffer_still_reads_its_state():
+    from pymavlink.dialects.v20 import ardupilotmega as m
+
+    from companion.vehicle.mavlink import MavlinkVehicleLink
+
+    link = MavlinkVehicleLink("udpin:127.0.0.1:0")
+    try:
+        assert link.attitude is None  # nothing is buffered unless the factory asks for it
+        link.autopilot_system_id = 1
+        parser = m.MAVLink(None)
+        parser.robust_parsing = True
+        flags = m.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+        q = euler_to_quat(0.0, D(-30), D(10))
+        for msg, compid in (
+            (m.MAVLink_attitude_message(1000, D(1), D(4), D(90.0), 0.0, 0.0, 0.0), 1),
+            (m.MAVLink_local_position_ned_message(1000, 10.0, 0.0, -20.0, 0, 0, 0), 1),
+            (m.MAVLink_gimbal_device_attitude_status_message(0, 0, 990, flags, q, *NAN3, 0, 0.0, 0.0), 154),
+        ):
+            for got in parser.parse_buffer(msg.pack(m.MAVLink(None, srcSystem=1, srcComponent=compid))) or []:
+                link._handle(got, 5.0)
+        st = link.state
+        assert st.yaw_deg == pytest.approx(90.0) and st.north_m == pytest.approx(10.0)
+        assert (st.gimbal_pitch_deg, st.gimbal_yaw_deg) == pytest.approx((-30.0, 10.0))
+        assert link.attitude is None
     finally:
         link.close()

@@ -318,3 +318,35 @@ def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_
     } in other
     # a headerless frame and no autopilot telemetry yet: said in the log, the frame used without attitude
     assert {"type": "attitude_source", "frame_index": 0, "source": "none"} in other
+
+
+def test_a_companion_reading_only_frame_headers_buffers_no_telemetry(server, tmp_path):
+    from companion.config import (
+        CameraConfig,
+        CompanionConfig,
+        GcsConfig,
+        LogConfig,
+        TrackingConfig,
+        VehicleLinkConfig,
+    )
+    from companion.factory import build_companion
+    from pvtpp.records.flightlog import read_flight_log
+
+    cfg = CompanionConfig(
+        vehicle=VehicleLinkConfig(url="udpin:127.0.0.1:14852"),
+        camera=CameraConfig(url=server.url, attitude="header"),
+        gcs=GcsConfig(enabled=False),
+        tracking=TrackingConfig(tracker="opencv-mil", predictor="none", latency="45ms"),
+        log=LogConfig(path=str(tmp_path / "f.jsonl")),
+    )
+    comp = build_companion(cfg, VirtualClock())
+    try:
+        assert comp.vehicle.attitude is None
+        server.push(jpeg(image(0)))
+        assert comp.source.wait_arrived(1, WAIT_S)
+        comp.step()
+        assert comp.newest is not None and comp.newest.header is None
+    finally:
+        comp.close()
+    other = read_flight_log(tmp_path / "f.jsonl").other_records
+    assert {"type": "attitude_source", "frame_index": 0, "source": "none"} in other
