@@ -27,6 +27,7 @@ import threading
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
+from companion.sources.arrivals import ArrivalCounter
 from companion.sources.base import FrameSource, RawFrame, SourceError
 from companion.sources.stamps import ArrivalStamp
 from pvtpp.clock import Clock
@@ -94,9 +95,8 @@ class MjpegSource(FrameSource):
         self.exposure = exposure or ArrivalStamp()
         self.timeout_s = float(timeout_s)
         self._max_queue = int(max_queue)
-        self._cond = threading.Condition()
+        self._arrivals = ArrivalCounter()  # its lock also guards the queue and the index
         self._queue: list[tuple[int, float, bytes]] = []
-        self._n_arrived = 0
         self._index = 0  # frame indices go on across reconnections
         self._failed: str | None = None
         self._stop = threading.Event()
@@ -169,39 +169,34 @@ class MjpegSource(FrameSource):
             while not self._stop.is_set():
                 data = reader.next_part()
                 t = self.exposure.stamp(self.clock.now_s())
-                with self._cond:
+                with self._arrivals.cond:
                     self._queue.append((self._index, t, data))
                     if len(self._queue) > self._max_queue:  # the pipeline only wants the newest
                         self._queue.pop(0)
                         self.stats.skip("queue_overflow")
                     self._index += 1
-                    self._n_arrived += 1
-                    self._cond.notify_all()
+                    self._arrivals.arrived()
         except (OSError, ValueError, http.client.HTTPException, _StreamEnded) as exc:
             if not self._stop.is_set():
                 why = str(exc) or type(exc).__name__
                 log.warning("MJPEG camera %s: %s; stopping the read thread", self.url, why)
                 self._failed = f"stream ended: {why}"
-                with self._cond:
-                    self._cond.notify_all()
+                self._arrivals.wake()
 
     # ----- frames ------------------------------------------------------------------------------
     @property
     def n_arrived(self) -> int:
-        with self._cond:
-            return self._n_arrived
+        return self._arrivals.n
 
     def wait_arrived(self, n: int, timeout_s: float) -> bool:
         """Block (wall time) until ``n`` parts have arrived in all, or the stream failed."""
-        with self._cond:
-            self._cond.wait_for(lambda: self._n_arrived >= n or self._failed is not None, timeout=timeout_s)
-            return self._n_arrived >= n
+        return self._arrivals.wait(n, timeout_s, ended=lambda: self._failed is not None)
 
     def _poll_raw(self) -> list[RawFrame]:
         import cv2
         import numpy as np
 
-        with self._cond:
+        with self._arrivals.cond:
             items, self._queue = self._queue, []
         out = []
         for index, t, data in items:

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import collections
 import logging
-import threading
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
+from companion.sources.arrivals import ArrivalCounter
 from companion.sources.base import FrameSource, RawFrame, SourceError
 from companion.sources.stamps import CaptureSync
 from companion.wire import DEFAULT_ZENOH_ENDPOINT, WireError, decode_frame, keys, zenoh_config
@@ -84,9 +84,7 @@ class ZenohFrameSource(FrameSource):
         self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
         self._max_queue = max_queue
         self._overflow = 0
-        self._lock = threading.Lock()
-        self._arrived = threading.Condition(self._lock)
-        self._n_arrived = 0
+        self._arrivals = ArrivalCounter()  # its lock also guards the queue
         import zenoh
 
         self._own_session = session is None
@@ -104,27 +102,24 @@ class ZenohFrameSource(FrameSource):
     def _on_sample(self, sample: Any) -> None:
         data = sample.payload.to_bytes()
         t = self.clock.now_s()
-        with self._arrived:
+        with self._arrivals.cond:
             if len(self._queue) >= self._max_queue:
                 self._queue.popleft()
                 self._overflow += 1
             self._queue.append((t, data))
-            self._n_arrived += 1
-            self._arrived.notify_all()
+            self._arrivals.arrived()
 
     @property
     def n_arrived(self) -> int:
         """Payloads received so far (including ones that will not decode); used by lockstep."""
-        with self._lock:
-            return self._n_arrived
+        return self._arrivals.n
 
     def wait_arrived(self, n: int, timeout_s: float) -> bool:
         """Block (wall time) until ``n`` payloads have arrived in total."""
-        with self._arrived:
-            return self._arrived.wait_for(lambda: self._n_arrived >= n, timeout=timeout_s)
+        return self._arrivals.wait(n, timeout_s)
 
     def _poll_raw(self) -> list[RawFrame]:
-        with self._lock:
+        with self._arrivals.cond:
             items = list(self._queue)
             self._queue.clear()
             overflow, self._overflow = self._overflow, 0

@@ -36,6 +36,7 @@ ONBOARD_FILES = (
     "tests/pvtpp/predictors/test_constant_velocity.py",
     "tests/pvtpp/predictors/test_kalman.py",
     "tests/pvtpp/predictors/test_numpy_weights.py",
+    "tests/companion/test_arrivals.py",
     "tests/companion/test_attitude.py",
     "tests/companion/test_box_gate.py",
     "tests/companion/test_camera_commands_hostile.py",
