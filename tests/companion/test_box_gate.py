@@ -15,7 +15,6 @@ from companion.box_gate import (
 )
 from pvtpp.data.aerial import AerialConfig, generate_sequence
 from pvtpp.trackers.base import Tracker
-from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
 from pvtpp.types import Box, TrackerOutput
 
 FPS = 30.0
@@ -124,7 +123,6 @@ def test_the_gate_config_is_checked():
         BoxGateConfig(max_jump_sizes=0.0)
 
 
-@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
 def test_siamrpn_put_back_on_a_box_tracks_at_that_scale_again():
     """A SiamRPN whose box has ballooned (its search region at 4x the target's size) loses the
     target's scale; set_search_box puts centre and size back, and it tracks again."""

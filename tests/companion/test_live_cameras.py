@@ -278,7 +278,8 @@ def test_mjpeg_camera_lost_mid_flight_holds_says_so_reconnects_and_tracks_after_
         rig.close()
 
 
-def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_logs_it(server, tmp_path):
+def _mjpeg_companion_config(server, tmp_path, port: int, **camera):
+    """A companion on the MJPEG server's stream (no GCS, opencv-mil, no predictor, 45 ms)."""
     from companion.config import (
         CameraConfig,
         CompanionConfig,
@@ -287,15 +288,22 @@ def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_
         TrackingConfig,
         VehicleLinkConfig,
     )
-    from companion.factory import build_companion
-    from pvtpp.records.flightlog import read_flight_log
 
-    cfg = CompanionConfig(
-        vehicle=VehicleLinkConfig(url="udpin:127.0.0.1:14851"),
-        camera=CameraConfig(url=server.url, exposure_delay_ms=30.0, exposure_delay_uncertainty_ms=4.0),
+    return CompanionConfig(
+        vehicle=VehicleLinkConfig(url=f"udpin:127.0.0.1:{port}"),
+        camera=CameraConfig(url=server.url, **camera),
         gcs=GcsConfig(enabled=False),
         tracking=TrackingConfig(tracker="opencv-mil", predictor="none", latency="45ms"),
         log=LogConfig(path=str(tmp_path / "f.jsonl")),
+    )
+
+
+def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_logs_it(server, tmp_path):
+    from companion.factory import build_companion
+    from pvtpp.records.flightlog import read_flight_log
+
+    cfg = _mjpeg_companion_config(
+        server, tmp_path, 14851, exposure_delay_ms=30.0, exposure_delay_uncertainty_ms=4.0
     )
     clock = VirtualClock()
     clock.set_s(5.0)
@@ -321,25 +329,12 @@ def test_a_companion_built_on_an_mjpeg_url_stamps_with_the_configured_delay_and_
 
 
 def test_a_companion_reading_only_frame_headers_buffers_no_telemetry(server, tmp_path):
-    from companion.config import (
-        CameraConfig,
-        CompanionConfig,
-        GcsConfig,
-        LogConfig,
-        TrackingConfig,
-        VehicleLinkConfig,
-    )
     from companion.factory import build_companion
     from pvtpp.records.flightlog import read_flight_log
 
-    cfg = CompanionConfig(
-        vehicle=VehicleLinkConfig(url="udpin:127.0.0.1:14852"),
-        camera=CameraConfig(url=server.url, attitude="header"),
-        gcs=GcsConfig(enabled=False),
-        tracking=TrackingConfig(tracker="opencv-mil", predictor="none", latency="45ms"),
-        log=LogConfig(path=str(tmp_path / "f.jsonl")),
+    comp = build_companion(
+        _mjpeg_companion_config(server, tmp_path, 14852, attitude="header"), VirtualClock()
     )
-    comp = build_companion(cfg, VirtualClock())
     try:
         assert comp.vehicle.attitude is None
         server.push(jpeg(image(0)))

@@ -6,14 +6,12 @@ docs/trackers.md; training used seeds from 1,000,000), 45 frames each.
 """
 
 import numpy as np
-import pytest
 
 import pvtpp
 from flight_sim.scene.chase import ChaseCamera
 from flight_sim.scene.dataset import _sequence_setup
 from flight_sim.scene.scenarios import get_scenario
 from flight_sim.scene.world import World
-from pvtpp.trackers.siamrpn_tiny_v2 import TINY_V2_WEIGHTS
 from pvtpp.types import Box
 
 HELD_OUT_SEED = 500_000
@@ -47,7 +45,6 @@ def _run(tracker_id: str, frames, boxes) -> tuple[float, float]:
     return float(np.mean(ious)), float(np.mean([o.score for o in outs]))
 
 
-@pytest.mark.skipif(not TINY_V2_WEIGHTS.is_file(), reason="v2 weights not shipped")
 def test_v2_keeps_a_turning_car_that_v1_loses():
     frames, boxes = _sequence(0)  # a car turning at a corner, with look-alikes about
     iou_v1, _ = _run("siamrpn-tiny-v1", frames, boxes)
@@ -55,7 +52,6 @@ def test_v2_keeps_a_turning_car_that_v1_loses():
     assert iou_v1 < BOUND_CAR < iou_v2, (iou_v1, iou_v2)
 
 
-@pytest.mark.skipif(not TINY_V2_WEIGHTS.is_file(), reason="v2 weights not shipped")
 def test_v2_scores_a_person_above_the_companions_min_score():
     frames, boxes = _sequence(1)  # a person walking a corner, 8 m behind at 15 m, 50 deg lens
     _, score_v1 = _run("siamrpn-tiny-v1", frames, boxes)

@@ -2,7 +2,6 @@
 
 import itertools
 import math
-import time
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -35,16 +34,17 @@ def test_nan_setpoint_rejected_and_not_proof_of_life(realtime_sim):
         c.mav.set_position_target_local_ned_send(
             0, 1, 1, 8, VEL_YAWRATE, 0, 0, 0, NAN, 0.0, 0.0, 0, 0, 0, 0, 0
         )
-        time.sleep(0.05)
     txt = c.recv("STATUSTEXT", 2.0, cond=lambda m: "setpoint rejected" in m.text)
     assert "vx" in txt.text
+    # the link handles messages in order: once a PING sent after them is answered, all five are in
+    assert c.ping(1) is not None
     assert srv.mav.rejected_setpoints == 5
     assert srv.vehicle.autopilot.setpoints_received == 0
     # PX4 wants a (valid) setpoint stream before OFFBOARD: NaN ones do not count
     ack = c.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0)
     assert ack.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     c.mav.set_position_target_local_ned_send(0, 1, 1, 8, VEL_YAWRATE, 0, 0, 0, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0)
-    time.sleep(0.1)
+    assert c.ping(2) is not None  # handled before the mode change that follows it
     assert c.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == mavlink.MAV_RESULT_ACCEPTED
     hb = c.recv("HEARTBEAT", 2.0, cond=lambda m: m.get_srcComponent() == 1 and m.custom_mode == 6 << 16)
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED

@@ -41,7 +41,11 @@ def test_realtime_frames_follow_the_exposure_grid():
     k = keys()
     session.declare_subscriber(k.frames, lambda s: headers.append(decode_frame(s.payload.to_bytes())[0]))
     session.declare_subscriber(k.ground_truth, lambda s: gts.append(GroundTruth.unpack(s.payload.to_bytes())))
-    time.sleep(0.3)  # let the subscribers meet the publishers
+    # the subscribers have met the publishers (zenoh's matching status), so no frame is put unseen
+    _wait_for(
+        lambda: srv._frames_pub.matching_status.matching and srv._gt_pub.matching_status.matching,
+        "the subscribers",
+    )
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()
     try:

@@ -8,11 +8,10 @@ import pvtpp
 from pvtpp.data.aerial import AerialConfig, generate_sequence
 from pvtpp.models.siamrpn import PRESETS, SiamRPN
 from pvtpp.trackers.search import DistractorMemory, SearchConfig
-from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker
+from pvtpp.trackers.siamrpn import SiamRPNTracker
 from pvtpp.types import Box
 
 
-@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
 def test_the_long_term_tracker_re_acquires_a_target_that_jumped_out_of_the_search_region():
     """The camera jerks 170 px: around its last box neither tracker sees the target; the long-term
     one then searches wide and finds it again, the plain one never does."""

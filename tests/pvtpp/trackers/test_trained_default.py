@@ -5,10 +5,8 @@ import pytest
 
 import pvtpp
 from pvtpp.data.aerial import AerialConfig, generate_sequence
-from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
 
 
-@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
 def test_default_tracker_follows_a_moving_target_on_a_held_out_sequence():
     # seed 3 is outside the training seeds (those start at 1_000_000)
     seq = generate_sequence(3, AerialConfig(n_frames=60))
@@ -30,7 +28,6 @@ def test_default_resolves_to_the_tiny_tracker():
     assert TRACKERS.resolve("default").target != TRACKERS.resolve("siamrpn-tiny-v2").target
 
 
-@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
 def test_a_search_centre_hint_finds_a_target_that_jumped_out_of_the_search_region():
     """The camera jerks 170 px between two frames: around its last box the tracker cannot see the
     target; centred on a pre-forecast of where it went (the 2021 PVT pre-forecaster) it can."""
