@@ -30,7 +30,7 @@ from typing import Literal
 
 from companion.control import VelocitySetpoint
 from pvtpp.compat import StrEnum
-from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
+from pvtpp.fieldchecks import require_finite, require_integer, require_non_negative, require_positive
 from pvtpp.geo import ne_from_geodetic
 
 log = logging.getLogger(__name__)
@@ -142,12 +142,7 @@ class SafetyConfig:
                 f"safety.source_retry_max_s ({self.source_retry_max_s}) must be >= "
                 f"safety.source_retry_s ({self.source_retry_s})"
             )
-        if isinstance(self.source_retry_attempts, bool) or not isinstance(self.source_retry_attempts, int):
-            raise ValueError(
-                f"safety.source_retry_attempts must be an integer, got {self.source_retry_attempts!r}"
-            )
-        if self.source_retry_attempts < 1:
-            raise ValueError(f"safety.source_retry_attempts must be >= 1, got {self.source_retry_attempts}")
+        require_integer(self, "source_retry_attempts", minimum=1, where="safety")
 
 
 @dataclass(frozen=True)

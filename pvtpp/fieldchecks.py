@@ -14,7 +14,8 @@ holds a tuple (``start_ne_m``, ``points_ne_m``) is checked element by element an
 index (``TargetPath.points_ne_m[2][1] must be finite, got nan``). ``where`` replaces the class name in
 the message where a better label exists (a config section such as ``tracking``).
 ``require_in_range(self, "hfov_deg", 1, 170)`` checks one field against closed (or, with ``hi_open``,
-half-open) bounds.
+half-open) bounds; ``require_integer(self, "max_peaks", minimum=1)`` that a count is a whole number
+(an ``int``, never a ``bool``), at least ``minimum``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
-__all__ = ["require_finite", "require_in_range", "require_non_negative", "require_positive"]
+__all__ = [
+    "require_finite",
+    "require_in_range",
+    "require_integer",
+    "require_non_negative",
+    "require_positive",
+]
 
 
 def _values(label: str, value: object) -> Iterator[tuple[str, float]]:
@@ -69,3 +76,14 @@ def require_positive(obj: object, *names: str, where: str | None = None) -> None
 def require_non_negative(obj: object, *names: str, where: str | None = None) -> None:
     """Every named field is finite and >= 0."""
     _require(obj, names, where, ">= 0")
+
+
+def require_integer(obj: object, *names: str, minimum: int | None = None, where: str | None = None) -> None:
+    """Every named field is an ``int`` (a ``bool`` is not), and at least ``minimum`` where given."""
+    owner = where or type(obj).__name__
+    for name in names:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"{owner}.{name} must be an integer, got {v!r}")
+        if minimum is not None and v < minimum:
+            raise ValueError(f"{owner}.{name} must be >= {minimum}, got {v!r}")

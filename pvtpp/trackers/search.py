@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pvtpp.fieldchecks import require_in_range, require_positive
+from pvtpp.fieldchecks import require_in_range, require_integer, require_positive
 
 __all__ = ["DistractorMemory", "Peak", "SearchConfig", "distractor_weights", "find_peaks"]
 
@@ -60,10 +60,7 @@ class SearchConfig:
 
     def __post_init__(self) -> None:
         where = "siamrpn search"
-        if isinstance(self.lost_instance_size_px, bool) or not isinstance(self.lost_instance_size_px, int):
-            raise ValueError(
-                f"{where}: lost_instance_size_px must be an integer, got {self.lost_instance_size_px!r}"
-            )
+        require_integer(self, "lost_instance_size_px", where=where)
         require_in_range(self, "lost_instance_size_px", 255, 2047, where=where)
         require_in_range(self, "confidence_low", 0.0, 1.0, where=where)
         require_in_range(self, "confidence_high", 0.0, 1.0, where=where)
@@ -75,10 +72,7 @@ class SearchConfig:
         require_in_range(self, "distractor_ratio", 0.0, 1.0, where=where)
         require_in_range(self, "distractor_penalty", 0.0, 1.0, where=where)
         require_positive(self, "distractor_gate", where=where)
-        for name in ("distractor_frames", "max_peaks"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{where}: {name} must be an integer >= 1, got {v!r}")
+        require_integer(self, "distractor_frames", "max_peaks", minimum=1, where=where)
 
 
 @dataclass(frozen=True)

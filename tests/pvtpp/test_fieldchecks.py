@@ -7,7 +7,13 @@ from dataclasses import dataclass
 
 import pytest
 
-from pvtpp.fieldchecks import require_finite, require_in_range, require_non_negative, require_positive
+from pvtpp.fieldchecks import (
+    require_finite,
+    require_in_range,
+    require_integer,
+    require_non_negative,
+    require_positive,
+)
 
 
 @dataclass(frozen=True)
@@ -73,3 +79,16 @@ def test_range_check_shows_the_bounds(value, hi_open, message):
     require_in_range(Spec(a_m=10.0), "a_m", 1, 10)
     with pytest.raises(ValueError, match=message):
         require_in_range(Spec(a_m=value), "a_m", 1, 10, hi_open=hi_open)
+
+
+def test_integer_fields_are_whole_numbers_not_bools_and_at_least_the_minimum():
+    require_integer(Spec(), "n")
+    require_integer(Spec(n=1), "n", minimum=1)
+    for bad, where, message in (
+        (Spec(n=True), None, "Spec.n must be an integer, got True"),
+        (Spec(n=2.0), None, "Spec.n must be an integer, got 2.0"),
+        (Spec(n=0), "search", "search.n must be >= 1, got 0"),
+    ):
+        with pytest.raises(ValueError) as err:
+            require_integer(bad, "n", minimum=1, where=where)
+        assert str(err.value) == message
