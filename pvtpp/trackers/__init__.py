@@ -46,5 +46,6 @@ def shipped_weights(name: str) -> Path | None:
     if name not in TRACKERS:
         return None
     weights = {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "default": DEFAULT_TINY_WEIGHTS}
+    weights["siamrpn-tiny-lt-v1"] = DEFAULT_TINY_WEIGHTS  # v1's network with the long-term search
     weights["siamrpn-tiny-v2"] = TINY_V2_WEIGHTS
     return weights.get(TRACKERS.resolve(name).id)

@@ -10,6 +10,7 @@ def test_ids_aliases_and_bare_names_resolve_to_their_own_weights():
     assert shipped_weights("default") == DEFAULT_TINY_WEIGHTS  # the companion's default tracker
     assert shipped_weights("siamrpn-tiny-v2") == TINY_V2_WEIGHTS
     assert shipped_weights("siamrpn-tiny") == TINY_V2_WEIGHTS  # a bare name is its newest version
+    assert shipped_weights("siamrpn-tiny-lt-v1") == DEFAULT_TINY_WEIGHTS  # v1's network, long-term search
     assert DEFAULT_TINY_WEIGHTS.is_file() and TINY_V2_WEIGHTS.is_file()
     assert DEFAULT_TINY_WEIGHTS != TINY_V2_WEIGHTS
 
