@@ -138,6 +138,15 @@ class LearnedPredictor(Predictor):
     #: a warning) instead of an error
     weights_optional: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """A subclass's registry id (``name``) and whether it reads the tracker's features come
+        from its kind's registration (:mod:`pvtpp.registries`), not a second declaration."""
+        super().__init_subclass__(**kwargs)
+        if cls.kind:
+            spec = learned_kind(cls.kind)
+            cls.name = spec.predictor_id
+            cls.requires_features = spec.uses_visual_features
+
     def __init__(
         self,
         fps: float = 30.0,
@@ -374,7 +383,6 @@ class MotionPredictor(LearnedPredictor):
     class goes through the module.
     """
 
-    name = "pvtpp-m"
     kind = "motion"
     default_checkpoint = DEFAULT_MOTION_CHECKPOINT
 
@@ -409,9 +417,7 @@ class VisualPredictor(LearnedPredictor):
     """``pvtpp-v``: visual P_V, fed the tracker's template and search features. Defaults to the
     shipped ``weights/pvtpp_v.pt`` (trained on the default tracker's features)."""
 
-    name = "pvtpp-v"
     kind = "visual"
-    requires_features = True
     default_checkpoint = DEFAULT_VISUAL_CHECKPOINT
     weights_optional = True
 
@@ -423,9 +429,7 @@ class JointPredictor(LearnedPredictor):
     """``pvtpp-mv``: joint P_MV (motion and visual cues, late fusion). Defaults to the shipped
     ``weights/pvtpp_mv.pt`` (trained on the default tracker's features)."""
 
-    name = "pvtpp-mv"
     kind = "joint"
-    requires_features = True
     default_checkpoint = DEFAULT_JOINT_CHECKPOINT
     weights_optional = True
 
