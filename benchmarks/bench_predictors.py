@@ -4,7 +4,9 @@ Measured side by side in one run, on this machine's CPU with 2 torch threads, ba
 ``torch.no_grad``: the median over ``--repeats`` timed calls after a warm-up. P_M is timed both
 as the ``nn.Module`` and through its fused NumPy evaluation (``pvtpp.models.fused``, what the
 ``pvtpp-m`` predictor runs), with their ratio. Also the full ``predict`` step of the ``pvtpp-m``
-predictor (history to boxes; fused path and module path) and of ``kf``. The ratio to the
+predictor (history to boxes; fused path and module path) and of ``kf``. The shipped P_M, P_V
+and P_MV are timed as torch modules and as their ONNX exports on ONNX Runtime (CPU provider, one
+thread; ``pvtpp.predictors.onnx_runtime``), interleaved call by call. The ratio to the
 tracker uses the default registered tracker's ``track`` step on a 640×480 frame when a tracker is
 registered and loadable (``pvtpp list trackers``), else SiamRPN++ MobileNetV2 with random weights
 (the same compute), on a random frame.
@@ -120,6 +122,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows.insert(1, ("P_M, fused NumPy path", count_macs(pm_net, m_in), fused_ms))
 
+    # the shipped P_M / P_V / P_MV: the torch module and its ONNX export on ONNX Runtime (CPU
+    # provider, one thread), interleaved call by call on the same inputs
+    from pvtpp.predictors.onnx_runtime import DEFAULT_EXPORTS, GRAPH_INPUTS, OnnxPredictorNetwork
+
+    onnx_rows = []
+    for kind, pid in (("motion", "pvtpp-m"), ("visual", "pvtpp-v"), ("joint", "pvtpp-mv")):
+        module = load_predictor(pid).network
+        onnx_net = OnnxPredictorNetwork(DEFAULT_EXPORTS[kind])
+        torch_in = {"motion": m_in, "template": z, "search": x}
+        args_t = tuple(torch_in[n] for n in GRAPH_INPUTS[kind])
+        feeds = {n: torch_in[n].numpy() for n in GRAPH_INPUTS[kind]}
+        t_ms, o_ms = _paired_median_ms(
+            lambda module=module, args_t=args_t: module(*args_t),
+            lambda onnx_net=onnx_net, feeds=feeds: onnx_net.run(feeds),
+            args.repeats,
+            no_grad=True,
+        )
+        onnx_rows.append((pid, t_ms, o_ms))
+
     steps = {}
     for pid, kwargs in (("pvtpp-m", {}), ("pvtpp-m, module path", {"fast_path": False}), ("kf", {})):
         pred = load_predictor(pid.split(",")[0], **kwargs)
@@ -146,6 +167,13 @@ def main(argv: list[str] | None = None) -> int:
     for name, macs, ms in rows:
         share = f"{100 * ms / tracker[1]:.2f} %" if tracker else "no tracker registered"
         print(f"| {name} | {macs / 1e6:.3f} M | {ms:.3f} | {share} |")
+    print()
+    print(
+        f"| shipped network | torch module (ms, {args.threads} threads) | ONNX Runtime (ms, CPU, 1 thread) | ratio |"
+    )
+    print("|---|---|---|---|")
+    for pid, t_ms, o_ms in onnx_rows:
+        print(f"| {pid} | {t_ms:.3f} | {o_ms:.3f} | {o_ms / t_ms:.2f} |")
     print()
     print("| predictor step (update + predict 3 offsets) | ms | ratio to tracker step |")
     print("|---|---|---|")

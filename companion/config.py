@@ -156,6 +156,9 @@ class TrackingConfig:
     tracker_config: dict[str, Any] | None = None
     predictor: str = DEFAULT_PREDICTOR
     predictor_checkpoint: str | None = None
+    # the predictor's own settings, the fields of its config_class (the ONNX predictors: the ONNX
+    # Runtime providers and threads)
+    predictor_config: dict[str, Any] | None = None
     fps: float = 30.0
     min_score: float = 0.2
     latency: str = "measured"  # or "45ms" / a LATENCY_PROFILES id (emulated)

@@ -66,44 +66,69 @@ def _tracker_factory(config: CompanionConfig) -> Any:
     return TRACKERS.load(config.tracking.tracker)
 
 
+def _onnx_providers(what: str, settings: dict[str, Any] | None) -> tuple[bool, str]:
+    """Whether this onnxruntime has one of the providers ``settings`` (an OnnxRuntimeConfig
+    mapping) asks for, and what to say of it."""
+    from pvtpp.onnxrt import OnnxRuntimeConfig
+
+    try:
+        import onnxruntime
+    except ImportError:
+        return False, f"{what}: onnxruntime is not installed (pip install .[onboard])"
+    wanted = OnnxRuntimeConfig(**(settings or {})).providers
+    have = onnxruntime.get_available_providers()
+    usable = [p for p in wanted if p in have]
+    if not usable:
+        return False, f"{what}: onnxruntime {onnxruntime.__version__} has none of {wanted}"
+    return (
+        True,
+        f"{what} on onnxruntime {onnxruntime.__version__} ({', '.join(usable)}; available {', '.join(have)})",
+    )
+
+
 def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from pvtpp.onnxrt import OnnxRuntimeConfig
     from pvtpp.predictors.loading import torch_available
-    from pvtpp.trackers.onnx_runtime import OnnxRuntimeConfig, OnnxSiamRPNTracker
+    from pvtpp.registries import PREDICTORS
+    from pvtpp.trackers.onnx_runtime import OnnxSiamRPNTracker
     from pvtpp.trackers.siamrpn import SiamRPNTracker
 
+    t = config.tracking
     factory = _tracker_factory(config)
     parts = []
     if factory is OnnxSiamRPNTracker:
-        try:
-            import onnxruntime
-        except ImportError:
-            return CheckResult("runtime", False, "onnxruntime is not installed (pip install .[onboard])")
-        wanted = OnnxRuntimeConfig(**(config.tracking.tracker_config or {})).providers
-        have = onnxruntime.get_available_providers()
-        usable = [p for p in wanted if p in have]
-        if not usable:
-            return CheckResult(
-                "runtime", False, f"onnxruntime {onnxruntime.__version__} has none of {wanted}"
-            )
-        parts.append(
-            f"onnxruntime {onnxruntime.__version__} ({', '.join(usable)}; available {', '.join(have)})"
-        )
+        ok, said = _onnx_providers(f"tracker {t.tracker}", t.tracker_config)
+        if not ok:
+            return CheckResult("runtime", False, said)
+        parts.append(said)
     elif getattr(factory, "__self__", None) is SiamRPNTracker or factory is SiamRPNTracker:
         if not torch_available():
             return CheckResult(
-                "runtime", False, f"tracker {config.tracking.tracker} needs torch (or use siamrpn-tiny-onnx)"
+                "runtime", False, f"tracker {t.tracker} needs torch (or use siamrpn-tiny-onnx)"
             )
         import torch
 
         parts.append(f"torch {torch.__version__}")
     else:
-        parts.append(f"tracker {config.tracking.tracker} needs no network runtime")
-    parts.append("predictors on " + ("torch" if torch_available() else "NumPy (no torch)"))
+        parts.append(f"tracker {t.tracker} needs no network runtime")
+    if getattr(PREDICTORS.load(t.predictor), "config_class", None) is OnnxRuntimeConfig:
+        ok, said = _onnx_providers(f"predictor {t.predictor}", t.predictor_config)
+        if not ok:
+            return CheckResult("runtime", False, said)
+        parts.append(said)
+    else:
+        parts.append("predictors on " + ("torch" if torch_available() else "NumPy (no torch)"))
     return CheckResult("runtime", True, "; ".join(parts))
 
 
 def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
-    from companion.factory import load_predictor, load_tracker, tracker_needs_ground_truth, tracker_settings
+    from companion.factory import (
+        load_predictor,
+        load_tracker,
+        predictor_settings,
+        tracker_needs_ground_truth,
+        tracker_settings,
+    )
 
     t = config.tracking
     said = []
@@ -118,7 +143,9 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")
     try:
-        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+        p_settings = predictor_settings(config)
+        p_kw = {} if p_settings is None else {"config": p_settings}
+        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **p_kw)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
     path = getattr(predictor, "checkpoint_path", None)

@@ -47,6 +47,7 @@ __all__ = [
     "load_predictor",
     "load_tracker",
     "open_vehicle",
+    "predictor_settings",
     "tracker_needs_ground_truth",
     "tracker_settings",
 ]
@@ -86,6 +87,19 @@ def ground_truth_problem(config: CompanionConfig) -> str | None:
     return None
 
 
+def _component_settings(
+    registry: Any, what: str, name: str, data: dict[str, Any] | None, key: str
+) -> Any | None:
+    """The ``config=`` of registered component ``name`` from its ``tracking.<key>`` mapping (None
+    when its class has no ``config_class``; a mapping for one without it is an error naming ``key``)."""
+    config_class = getattr(registry.load(name), "config_class", None)
+    if config_class is None:
+        if data is not None:
+            raise ConfigError(_CONFIG_SOURCE, f"tracking.{key}", f"{what} {name!r} takes no config")
+        return None
+    return from_dict(config_class, dict(data or {}), _CONFIG_SOURCE, f"tracking.{key}")
+
+
 def tracker_settings(config: CompanionConfig) -> Any | None:
     """The ``config=`` of a tracker with a ``config_class``, from ``tracking.tracker_config``
     (type-checked; its ``seed`` defaults to ``tracking.seed``); None for the others, or when the
@@ -94,27 +108,32 @@ def tracker_settings(config: CompanionConfig) -> Any | None:
 
     t = config.tracking
     config_class = getattr(TRACKERS.load(t.tracker), "config_class", None)
-    if config_class is None:
-        if t.tracker_config is not None:
-            raise ConfigError(
-                _CONFIG_SOURCE, "tracking.tracker_config", f"tracker {t.tracker!r} takes no config"
-            )
-        return None
-    if t.tracker_config is None and t.tracker_checkpoint is not None:
+    if config_class is not None and t.tracker_config is None and t.tracker_checkpoint is not None:
         return None  # the checkpoint is the tracker's config file (gt-noise: a GtNoiseConfig YAML)
-    data = dict(t.tracker_config or {})
-    if "seed" in {f.name for f in dataclasses.fields(config_class)}:
+    data = None if t.tracker_config is None else dict(t.tracker_config)
+    if config_class is not None and "seed" in {f.name for f in dataclasses.fields(config_class)}:
+        data = dict(data or {})
         data.setdefault("seed", t.seed)
-    return from_dict(config_class, data, _CONFIG_SOURCE, "tracking.tracker_config")
+    return _component_settings(TRACKERS, "tracker", t.tracker, data, "tracker_config")
 
 
-def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
-    """A predictor by registry id, with an optional checkpoint, through :func:`pvtpp.load_predictor`."""
+def predictor_settings(config: CompanionConfig) -> Any | None:
+    """The ``config=`` of a predictor with a ``config_class`` (the ONNX predictors' runtime:
+    providers, threads), from ``tracking.predictor_config``; None for the others."""
+    from pvtpp.registries import PREDICTORS
+
+    t = config.tracking
+    return _component_settings(PREDICTORS, "predictor", t.predictor, t.predictor_config, "predictor_config")
+
+
+def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, **kw: Any):
+    """A predictor by registry id, with an optional checkpoint (other keywords to its factory),
+    through :func:`pvtpp.load_predictor`."""
     import pvtpp
 
     if checkpoint:
-        return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps)
-    return pvtpp.load_predictor(name, fps=fps)
+        return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps, **kw)
+    return pvtpp.load_predictor(name, fps=fps, **kw)
 
 
 def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
@@ -176,7 +195,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    p_settings = predictor_settings(config)
+    predictor_kw = {} if p_settings is None else {"config": p_settings}
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **predictor_kw)
     predictor = with_guard(predictor, t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:

@@ -25,7 +25,7 @@ def _add_list(sub) -> None:
 
 
 #: the modules that add sub-commands; each imports its heavy dependencies lazily
-SUBCOMMANDS = ("pvtpp.bench.cli", "pvtpp.trackers.cli", "pvtpp.train.cli")
+SUBCOMMANDS = ("pvtpp.bench.cli", "pvtpp.trackers.cli", "pvtpp.predictors.cli", "pvtpp.train.cli")
 TOOL = Tool("pvtpp", __doc__, __version__, SUBCOMMANDS, extra=_add_list)
 build_parser = TOOL.build_parser
 main = TOOL.main

@@ -174,6 +174,21 @@ _register_all(
             "pvtpp.predictors.kalman:JointKalmanPredictor",
             "KF with noise matrices learned jointly with the tracker (KF‡)",
         ),
+        (
+            "pvtpp-m-onnx",
+            "pvtpp.predictors.onnx_runtime:OnnxMotionPredictor",
+            "pvtpp-m's ONNX export run by ONNX Runtime (no torch)",
+        ),
+        (
+            "pvtpp-v-onnx",
+            "pvtpp.predictors.onnx_runtime:OnnxVisualPredictor",
+            "pvtpp-v's ONNX export run by ONNX Runtime (no torch; the ONNX tracker's features)",
+        ),
+        (
+            "pvtpp-mv-onnx",
+            "pvtpp.predictors.onnx_runtime:OnnxJointPredictor",
+            "pvtpp-mv's ONNX export run by ONNX Runtime (no torch; the ONNX tracker's features)",
+        ),
     ],
 )
 

@@ -26,8 +26,9 @@ from __future__ import annotations
 import copy
 
 import torch
-import torch.nn.functional as F
 from torch import nn
+
+from pvtpp.models.rpn import xcorr_depthwise, xcorr_depthwise_shifted
 
 __all__ = [
     "JointPredictorNet",
@@ -42,17 +43,6 @@ __all__ = [
 _MAC_COUNT: list[int] = []
 
 MOTION_INPUT_DIM = 8  # [dx/w, dy/h, log w ratio, log h ratio] and the same divided by the frame gap
-
-
-def xcorr_depthwise(search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
-    """Channel-wise cross-correlation of ``search`` (B×C×H×W) with ``kernel`` (B×C×h×w)."""
-    b, c = kernel.shape[:2]
-    out = F.conv2d(
-        search.reshape(1, b * c, search.shape[2], search.shape[3]),
-        kernel.reshape(b * c, 1, kernel.shape[2], kernel.shape[3]),
-        groups=b * c,
-    )
-    return out.reshape(b, c, out.shape[2], out.shape[3])
 
 
 def _decoder(hidden_3: int) -> nn.Sequential:
@@ -184,6 +174,9 @@ class _VisualEncoder(nn.Module):
     """
 
     pred_loc_head: nn.Sequential
+    #: the correlation in its exportable shifted-sum form (:func:`pvtpp.models.rpn.use_export_xcorr`
+    #: sets it on a copy about to be exported); the grouped-conv form otherwise
+    export_form: bool = False
 
     def __init__(
         self, dwconv_k: int, dwconv_id: int, dwconv_hd: int, num_input: int, num_output: int
@@ -214,7 +207,8 @@ class _VisualEncoder(nn.Module):
         kern = self.conv_kernel(template)
         kern = kern.unsqueeze(1).expand(-1, k, -1, -1, -1).reshape(b * k, *kern.shape[1:])
         srch = self.conv_search(search.reshape(b * k, *search.shape[2:]))
-        sim = self.hidden_conv(xcorr_depthwise(srch, kern))
+        xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
+        sim = self.hidden_conv(xcorr(srch, kern))
         return sim.reshape(b, k, *sim.shape[1:]).transpose(1, 2)
 
     def auxiliary(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
@@ -222,7 +216,8 @@ class _VisualEncoder(nn.Module):
         -> B×4 estimate of the current frame's motion."""
         _check("template", template, 4)
         _check("search", search, 4)
-        sim = xcorr_depthwise(self.conv_search(search), self.conv_kernel(template))
+        xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
+        sim = xcorr(self.conv_search(search), self.conv_kernel(template))
         return self.pred_loc_head(sim).mean(dim=(2, 3))
 
 

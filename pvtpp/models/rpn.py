@@ -135,8 +135,10 @@ class MultiRPN(nn.Module):
 
 
 def use_export_xcorr(model: nn.Module) -> nn.Module:
-    """Switch every :class:`DepthwiseXCorr` in ``model`` to the exportable shifted form; returns ``model``."""
+    """Switch every correlation in ``model`` (each module with an ``export_form`` flag: the RPN's
+    :class:`DepthwiseXCorr`, the PVT++ predictors' visual encoder) to the exportable shifted form;
+    returns ``model``."""
     for m in model.modules():
-        if isinstance(m, DepthwiseXCorr):
+        if hasattr(m, "export_form"):
             m.export_form = True
     return model

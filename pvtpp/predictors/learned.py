@@ -244,10 +244,14 @@ class LearnedPredictor(Predictor):
         if features is None or features.search is None:
             raise ValueError(f"{where}: this predictor needs the tracker's template and search features")
         if features.template is not None:
-            self._template = _as_tensor(features.template, f"{where} (template)", 3).to(self.device)
+            self._template = self._feature(features.template, f"{where} (template)")
         if self._template is None:
             raise ValueError(f"{where}: no template feature was ever given")
-        self._search.append(_as_tensor(features.search, f"{where} (search)", 3).to(self.device))
+        self._search.append(self._feature(features.search, f"{where} (search)"))
+
+    def _feature(self, x: Any, where: str) -> Any:
+        """One C×H×W feature as the network takes it (a torch tensor on :attr:`device`)."""
+        return _as_tensor(x, where, 3).to(self.device)
 
     def next_frame(self) -> int:
         """The frame the tracker processes next: the newest frame shown when the latest output was
@@ -299,14 +303,24 @@ class LearnedPredictor(Predictor):
         scale = np.abs(x[:, 4:]).mean(axis=0)
         return x.astype(np.float32), scale
 
+    def _padded_search(self) -> list[Any]:
+        """The k newest search features, oldest first, padded at the front by :attr:`schedule`'s rule."""
+        items = list(self._search)
+        if len(items) < self.k:
+            pad = items[0] if self.schedule.pad == "replicate" else self._zeros_like(items[0])
+            items = [pad] * (self.k - len(items)) + items
+        return items
+
+    @staticmethod
+    def _zeros_like(x: Any) -> Any:
+        import torch
+
+        return torch.zeros_like(x)
+
     def _search_stack(self) -> Any:
         import torch
 
-        items = list(self._search)
-        if len(items) < self.k:
-            pad = items[0] if self.schedule.pad == "replicate" else torch.zeros_like(items[0])
-            items = [pad] * (self.k - len(items)) + items
-        return torch.stack(items, dim=0).unsqueeze(0)
+        return torch.stack(self._padded_search(), dim=0).unsqueeze(0)
 
     def _raw_output(self, motion: Any) -> Any:
         raise NotImplementedError

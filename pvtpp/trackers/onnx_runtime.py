@@ -17,16 +17,22 @@ in order of preference, intra-op threads).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from pvtpp.fieldchecks import require_positive
+from pvtpp.onnxrt import (
+    MANIFEST_NAME,
+    OPSET,
+    OnnxExportError,
+    OnnxRuntimeConfig,
+    read_manifest_of,
+    session,
+    sha256_file,
+)
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.trackers.siamrpn import SiamRPNNetwork, SiamRPNTracker
 
@@ -44,41 +50,11 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-MANIFEST_NAME = "manifest.json"
 #: what ``manifest.json``'s ``format`` says; ``version`` changes when the graphs' interface does
 MANIFEST_FORMAT = "pvtpp-siamrpn-onnx"
 MANIFEST_VERSION = 1
-OPSET = 17
 #: the shipped export of the default tracker (``pvtpp tracker export siamrpn-tiny-v1 --out ...``)
 DEFAULT_TINY_EXPORT = Path(__file__).resolve().parent / "weights" / "siamrpn_tiny_onnx"
-
-
-class OnnxExportError(ValueError):
-    """An export folder that cannot be used (missing file, wrong manifest); the message names it."""
-
-
-@dataclass(frozen=True)
-class OnnxRuntimeConfig:
-    """How ONNX Runtime runs the graphs (``tracking.tracker_config`` of an ONNX tracker)."""
-
-    #: execution providers in order of preference; those this onnxruntime lacks are skipped
-    #: (``CUDAExecutionProvider``, ``TensorrtExecutionProvider`` on a Jetson build)
-    providers: list[str] = field(default_factory=lambda: ["CPUExecutionProvider"])
-    #: intra-op threads (1: the default tracker is small, threads cost more than they gain on a busy CPU)
-    threads: int = 1
-
-    def __post_init__(self) -> None:
-        if not self.providers or not all(isinstance(p, str) and p for p in self.providers):
-            raise ValueError(
-                f"providers: expected a non-empty list of provider names, got {self.providers!r}"
-            )
-        if not isinstance(self.threads, int) or isinstance(self.threads, bool):
-            raise ValueError(f"threads: expected an integer, got {self.threads!r}")
-        require_positive(self, "threads")
-
-
-def sha256_file(path: str | Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # ----- export (needs torch) ------------------------------------------------------------------------
@@ -172,43 +148,10 @@ def export_siamrpn(model: Any, out_dir: str | Path, tracker_id: str, checkpoint:
 
 # ----- runtime (onnxruntime and numpy only) --------------------------------------------------------
 def read_manifest(export_dir: str | Path) -> dict[str, Any]:
-    """The manifest of an export folder, checked (format, version, both graph files present)."""
-    d = Path(export_dir)
-    path = d / MANIFEST_NAME
-    if not path.is_file():
-        raise OnnxExportError(
-            f"{d}: not an ONNX export folder (no {MANIFEST_NAME}; write one with `pvtpp tracker export`)"
-        )
-    try:
-        manifest = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise OnnxExportError(f"{path}: cannot be read as JSON: {exc}") from exc
-    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
-        raise OnnxExportError(f"{path}: format is not {MANIFEST_FORMAT!r}")
-    if manifest.get("version") != MANIFEST_VERSION:
-        raise OnnxExportError(
-            f"{path}: version {manifest.get('version')!r}, this build reads {MANIFEST_VERSION} (export again)"
-        )
-    for key in ("template", "search"):
-        if not (d / str(manifest.get(key))).is_file():
-            raise OnnxExportError(f"{path}: its {key} graph {manifest.get(key)!r} is missing")
-    return manifest
-
-
-def _session(path: Path, runtime: OnnxRuntimeConfig) -> Any:
-    import onnxruntime as ort
-
-    available = set(ort.get_available_providers())
-    providers = [p for p in runtime.providers if p in available]
-    if not providers:
-        raise OnnxExportError(
-            f"none of the providers {runtime.providers} is available in this onnxruntime "
-            f"(it has {sorted(available)})"
-        )
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = runtime.threads
-    opts.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), sess_options=opts, providers=providers)
+    """The manifest of a tracker export folder, checked (format, version, both graph files present)."""
+    return read_manifest_of(
+        export_dir, MANIFEST_FORMAT, MANIFEST_VERSION, ("template", "search"), "pvtpp tracker export"
+    )
 
 
 class OnnxSiamRPNNet(SiamRPNNetwork):
@@ -228,8 +171,8 @@ class OnnxSiamRPNNet(SiamRPNNetwork):
             raise OnnxExportError(str(exc)) from exc
         self.runtime = runtime or OnnxRuntimeConfig()
         self.manifest = manifest
-        self._template = _session(d / manifest["template"], self.runtime)
-        self._search = _session(d / manifest["search"], self.runtime)
+        self._template = session(d / manifest["template"], self.runtime)
+        self._search = session(d / manifest["search"], self.runtime)
         self.providers: list[str] = list(self._search.get_providers())
         self._levels = [o.name for o in self._template.get_outputs()]
         self._zf: list[np.ndarray] | None = None

@@ -6,10 +6,13 @@ from __future__ import annotations
 import dataclasses
 import threading
 
+import pytest
+
 from companion.config import CompanionConfig
 from companion.doctor import CHECKS, run_checks
+from companion.factory import predictor_settings
 from pvtpp.clock import MonotonicClock
-from pvtpp.config import from_dict
+from pvtpp.config import ConfigError, from_dict
 from tests.blocked_imports import run_without
 from tests.companion.test_serial_link import Cable
 
@@ -94,3 +97,37 @@ def test_the_cli_exits_1_naming_the_failures_and_runs_without_the_extras():
     assert "predictors on NumPy (no torch)" in ok.stdout.decode()
     bad = run_without([], code, args=["doctor", "--skip", "nonsense"])
     assert bad.returncode == 2 and b"unknown check(s) nonsense" in bad.stdout
+
+
+def test_the_onnx_predictors_runtime_and_weights_are_checked_with_their_providers():
+    config = _config(
+        tracking={
+            "tracker": "siamrpn-tiny-onnx",
+            "predictor": "pvtpp-mv-onnx",
+            "predictor_config": {"providers": ["TensorrtExecutionProvider", "CPUExecutionProvider"]},
+        }
+    )
+    ok = {
+        r.name: r
+        for r in run_checks(config, MonotonicClock(), timeout_s=0.3, skip=frozenset({"vehicle", "camera"}))
+    }
+    assert ok["runtime"].ok and "predictor pvtpp-mv-onnx on onnxruntime" in ok["runtime"].verdict
+    assert ok["weights"].ok and "predictor pvtpp-mv-onnx (pvtpp_mv_onnx)" in ok["weights"].verdict
+    only_trt = dataclasses.replace(
+        config.tracking, predictor_config={"providers": ["TensorrtExecutionProvider"]}
+    )
+    bad = {
+        r.name: r
+        for r in run_checks(
+            dataclasses.replace(config, tracking=only_trt),
+            MonotonicClock(),
+            0.3,
+            skip=frozenset({"vehicle", "camera"}),
+        )
+    }
+    assert not bad["runtime"].ok
+    assert bad["runtime"].verdict.startswith("predictor pvtpp-mv-onnx: onnxruntime")
+    assert not bad["weights"].ok and "none of the providers" in bad["weights"].verdict
+    typo = dataclasses.replace(config.tracking, predictor="pvtpp-m", predictor_config={"threads": 2})
+    with pytest.raises(ConfigError, match="tracking.predictor_config.*takes no config"):
+        predictor_settings(dataclasses.replace(config, tracking=typo))
