@@ -4,7 +4,8 @@ Checks, in order: the Python and numpy here; the inference runtime the tracker a
 (onnxruntime and its providers for an ONNX tracker, torch for the torch ones; pvtpp-m runs on NumPy
 where torch is absent); their weights load; the clock source; free disk where the flight log goes;
 the vehicle link opens and an autopilot HEARTBEAT arrives within ``--timeout`` s (a serial URL: the
-device and its permission first); the camera opens and gives a frame within ``--timeout`` s. Exit
+device and its permission first); the camera opens and gives a frame within ``--timeout`` s; on a
+Jetson, its model, L4T release and power mode (``nvpmodel -q``) are read. Exit
 0 when every check passes, 1 naming the failures, 2 for a bad config.
 """
 
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     from companion.config import CompanionConfig
     from pvtpp.clock import Clock
 
-__all__ = ["CHECKS", "CheckResult", "add_parser", "run_checks"]
+__all__ = ["CHECKS", "CheckResult", "add_parser", "board_verdict", "run_checks"]
 
 #: free disk (MiB) below which the log check fails (the log grows ~0.2 MiB per minute)
 MIN_FREE_MIB = 200.0
@@ -182,6 +183,57 @@ def check_log(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckR
     )
 
 
+#: where a Jetson says what it is: the device-tree model and L4T's release file (JetPack 5 is L4T R35)
+JETSON_MODEL = Path("proc/device-tree/model")
+L4T_RELEASE = Path("etc/nv_tegra_release")
+
+
+def _l4t_release(text: str) -> str | None:
+    """``# R35 (release), REVISION: 4.1, GCID: ...`` -> ``R35.4.1`` (None when it is not that shape)."""
+    head = text.splitlines()[0] if text else ""
+    parts = [p.strip() for p in head.lstrip("# ").split(",")]
+    if not parts or not parts[0].startswith("R"):
+        return None
+    major = parts[0].split()[0]
+    revision = next((p.split(":", 1)[1].strip() for p in parts if p.startswith("REVISION:")), "")
+    return f"{major}.{revision}" if revision else major
+
+
+def board_verdict(root: Path = Path("/"), nvpmodel: str = "nvpmodel", timeout_s: float = 5.0) -> CheckResult:
+    """The board: on a Jetson its model, L4T release and power mode (``nvpmodel -q``); elsewhere
+    that it is not one. Fails only on a Jetson whose power mode cannot be read (latency figures
+    are only comparable at a known mode)."""
+    import subprocess
+
+    model_file, release_file = root / JETSON_MODEL, root / L4T_RELEASE
+    if not model_file.exists() and not release_file.exists():
+        return CheckResult(
+            "board", True, f"not a Jetson ({platform.machine()}): no L4T release, no power mode"
+        )
+    model = (
+        model_file.read_bytes().decode(errors="replace").strip("\x00 \n") if model_file.exists() else "Jetson"
+    )
+    release = _l4t_release(release_file.read_text(errors="replace")) if release_file.exists() else None
+    what = f"{model}, L4T {release or 'unknown'}"
+    if release is not None and not release.startswith("R35"):
+        what += " (not JetPack 5: untested)"
+    try:
+        out = subprocess.run([nvpmodel, "-q"], capture_output=True, text=True, timeout=timeout_s, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return CheckResult("board", False, f"{what}; power mode unreadable: {_one_line(exc)}")
+    lines = [line.strip() for line in out.stdout.splitlines() if line.strip()]
+    mode = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("NV Power Mode")), None)
+    if out.returncode != 0 or mode is None:
+        said = " ".join((out.stderr or out.stdout).split())[:80] or f"exit {out.returncode}"
+        return CheckResult("board", False, f"{what}; power mode unreadable: nvpmodel -q: {said}")
+    number = next((line for line in lines if line.isdigit()), None)
+    return CheckResult("board", True, f"{what}; power mode {mode}" + (f" ({number})" if number else ""))
+
+
+def check_board(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    return board_verdict(timeout_s=timeout_s)
+
+
 def _pymavlink_url(url: str) -> str:
     """MAVSDK's ``udpin://HOST:PORT`` forms as pymavlink spells them (the doctor listens with pymavlink)."""
     for scheme in ("udpin", "udpout", "udp", "tcpin", "tcpout", "tcp", "serial"):
@@ -258,6 +310,7 @@ CHECKS: dict[str, Check] = {
     "weights": check_weights,
     "clock": check_clock,
     "log": check_log,
+    "board": check_board,
     "vehicle": check_vehicle,
     "camera": check_camera,
 }

@@ -9,7 +9,7 @@ import threading
 import pytest
 
 from companion.config import CompanionConfig
-from companion.doctor import CHECKS, run_checks
+from companion.doctor import CHECKS, board_verdict, run_checks
 from companion.factory import predictor_settings
 from pvtpp.clock import MonotonicClock
 from pvtpp.config import ConfigError, from_dict
@@ -87,7 +87,7 @@ def test_the_cli_exits_1_naming_the_failures_and_runs_without_the_extras():
     assert "FAIL  runtime  tracker siamrpn-r50 needs torch" in text
     assert "check(s) failed: runtime, weights" in text
     checked = [line.split()[1] for line in text.splitlines() if line.startswith(("ok", "FAIL"))]
-    assert checked == ["python", "runtime", "weights", "clock", "log"]  # vehicle and camera skipped
+    assert checked == ["python", "runtime", "weights", "clock", "log", "board"]  # vehicle and camera skipped
     ok = run_without(
         ["torch", "jsbsim", "zenoh", "mavsdk", "matplotlib"],
         code,
@@ -131,3 +131,52 @@ def test_the_onnx_predictors_runtime_and_weights_are_checked_with_their_provider
     typo = dataclasses.replace(config.tracking, predictor="pvtpp-m", predictor_config={"threads": 2})
     with pytest.raises(ConfigError, match="tracking.predictor_config.*takes no config"):
         predictor_settings(dataclasses.replace(config, tracking=typo))
+
+
+def _jetson_root(
+    tmp_path, release="# R35 (release), REVISION: 4.1, GCID: 33958178, BOARD: t186ref, EABI: aarch64"
+):
+    (tmp_path / "proc/device-tree").mkdir(parents=True)
+    (tmp_path / "proc/device-tree/model").write_bytes(b"NVIDIA Jetson AGX Xavier Developer Kit\x00")
+    (tmp_path / "etc").mkdir()
+    (tmp_path / "etc/nv_tegra_release").write_text(release + "\n")
+    return tmp_path
+
+
+def _script(path, body):
+    path.write_text("#!/bin/sh\n" + body + "\n")
+    path.chmod(0o755)
+    return str(path)
+
+
+def test_the_board_check_reads_a_jetsons_model_release_and_power_mode(tmp_path):
+    root = _jetson_root(tmp_path / "root")
+    maxn = _script(tmp_path / "nvpmodel", 'echo "NV Power Mode: MAXN"; echo 0')
+    r = board_verdict(root, maxn)
+    assert r.ok and r.verdict == "NVIDIA Jetson AGX Xavier Developer Kit, L4T R35.4.1; power mode MAXN (0)"
+    mode30 = _script(
+        tmp_path / "nvp30",
+        'echo "NVPM WARN: fan mode is not set!"; echo "NV Power Mode: MODE_30W_ALL"; echo 3',
+    )
+    assert board_verdict(root, mode30).verdict.endswith("power mode MODE_30W_ALL (3)")
+    jp4 = _jetson_root(tmp_path / "jp4", "# R32 (release), REVISION: 7.1, GCID: 29818004")
+    assert "L4T R32.7.1 (not JetPack 5: untested); power mode MAXN" in board_verdict(jp4, maxn).verdict
+
+
+def test_the_board_check_fails_on_a_jetson_whose_power_mode_cannot_be_read(tmp_path):
+    root = _jetson_root(tmp_path / "root")
+    denied = _script(tmp_path / "nvpmodel", 'echo "NVPM ERROR: failed to open /dev/nvpmodel" >&2; exit 1')
+    r = board_verdict(root, denied)
+    assert not r.ok
+    assert r.verdict.endswith("power mode unreadable: nvpmodel -q: NVPM ERROR: failed to open /dev/nvpmodel")
+    gone = board_verdict(root, str(tmp_path / "no-such-nvpmodel"))
+    assert not gone.ok and "power mode unreadable: FileNotFoundError" in gone.verdict
+
+
+def test_the_board_check_passes_off_a_jetson(tmp_path):
+    r = board_verdict(tmp_path, str(tmp_path / "never-run"))
+    assert (
+        r.ok
+        and r.verdict.startswith("not a Jetson (")
+        and r.verdict.endswith("no L4T release, no power mode")
+    )
