@@ -42,7 +42,8 @@ from typing import Any
 
 from companion import commands
 from companion.attitude import ATTITUDE_SOURCE_RECORD
-from companion.camera_component import CameraComponent, TrackingReport, TrackOutcome
+from companion.camera_component import CameraComponent
+from companion.camera_requests import TrackingReport, TrackOutcome
 from companion.config import CompanionConfig
 from companion.control import GimbalState
 from companion.egomotion import CameraPose

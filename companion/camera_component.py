@@ -26,7 +26,9 @@ Links: its own connection (``url``, e.g. ``udpout:GCS:14550``), or ``url="vehicl
 ``shared_link=`` the vehicle link, for a GCS that reaches the companion through the autopilot's
 routing (serial telemetry radio): the vehicle link hands it the commands addressed to component
 100 and it sends on the same connection under its own component id (counted in the link's
-``n_sent``, so lockstep stays exact).
+``n_sent``, so lockstep stays exact). Signing: on its own connection with ``signing=`` (the
+``gcs.signing`` key; unsigned or wrongly signed commands are dropped and counted), on the shared
+link with the vehicle link's signing state (what it sends is signed as the link's own messages).
 """
 
 from __future__ import annotations
@@ -34,9 +36,16 @@ from __future__ import annotations
 import collections
 import logging
 import math
-from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING
 
+from companion.camera_requests import (
+    CommandOrigin,
+    StopRequest,
+    TrackingReport,
+    TrackOutcome,
+    TrackPointRequest,
+    TrackRectRequest,
+)
 from companion.command_params import CommandParams, command_params, whole_number
 from companion.mavlink_ids import (
     COMPONENT_CAMERA,
@@ -47,84 +56,19 @@ from companion.mavlink_ids import (
     MAV_RESULT_UNSUPPORTED,
 )
 from companion.vehicle.mavlink import _mavutil
-from pvtpp.types import Box
+
+if TYPE_CHECKING:
+    from companion.mavlink_signing import LinkSigning
 
 log = logging.getLogger(__name__)
 
-__all__ = [
-    "CameraComponent",
-    "CommandOrigin",
-    "StopRequest",
-    "TrackOutcome",
-    "TrackPointRequest",
-    "TrackRectRequest",
-    "TrackingReport",
-]
+__all__ = ["CameraComponent"]  # its requests and report: companion.camera_requests
 
 
 #: the largest MAVLink message id (24 bits)
 MAX_MESSAGE_ID = 2**24 - 1
 #: the longest status interval SET_MESSAGE_INTERVAL may set: one hour
 MAX_INTERVAL_US = 3.6e9
-
-#: how the owner answers a track request (see :meth:`CameraComponent.answer`)
-TrackOutcome = Literal["accepted", "temporarily_rejected", "failed"]
-
-
-@dataclass(frozen=True)
-class CommandOrigin:
-    """Who sent a command (LONG or INT), so its COMMAND_ACK can be sent once the outcome is known."""
-
-    command: int
-    system_id: int
-    component_id: int
-
-
-@dataclass(frozen=True)
-class TrackRectRequest:
-    top_x: float
-    top_y: float
-    bottom_x: float
-    bottom_y: float
-    origin: CommandOrigin | None = field(default=None, compare=False)
-
-    def to_box(self, width_px: int, height_px: int) -> Box:
-        return Box.from_corners(
-            (
-                self.top_x * width_px,
-                self.top_y * height_px,
-                self.bottom_x * width_px,
-                self.bottom_y * height_px,
-            )
-        )
-
-
-@dataclass(frozen=True)
-class TrackPointRequest:
-    x: float
-    y: float
-    radius: float  # normalised to the image width
-    origin: CommandOrigin | None = field(default=None, compare=False)
-
-    def to_box(self, width_px: int, height_px: int, min_size_px: float = 24.0) -> Box:
-        r = max(self.radius * width_px, min_size_px / 2.0)
-        return Box.from_center((self.x * width_px, self.y * height_px, 2 * r, 2 * r))
-
-
-@dataclass(frozen=True)
-class StopRequest:
-    pass
-
-
-@dataclass(frozen=True)
-class TrackingReport:
-    """What CAMERA_TRACKING_IMAGE_STATUS reports. ``status``: IDLE / ACTIVE / COASTING / ERROR."""
-
-    status: str
-    mode: str = "none"  # none / point / rectangle
-    box: Box | None = None
-    width_px: int = 0
-    height_px: int = 0
 
 
 class CameraComponent:
@@ -143,6 +87,7 @@ class CameraComponent:
         sensor_width_mm: float = 6.17,
         vendor: str = "pvtpp",
         model: str = "pvtpp-companion",
+        signing: LinkSigning | None = None,
     ) -> None:
         mavutil = _mavutil()
         self._m = mavutil.mavlink
@@ -151,8 +96,15 @@ class CameraComponent:
         if url == "vehicle":
             if shared_link is None or not hasattr(shared_link, "conn"):
                 raise ValueError("camera component on 'vehicle' needs the pymavlink vehicle link to share")
+            if signing is not None:
+                raise ValueError("camera component on 'vehicle': the shared link's own signing applies")
             self.conn = shared_link.conn
             self.mav = self._m.MAVLink(self.conn, srcSystem=system_id, srcComponent=component_id)
+            # our own encoder on the vehicle's connection: it signs with the link's state, or the
+            # autopilot (which requires signing once the link has a key) would drop what we send
+            self.signing = getattr(shared_link, "signing", None)
+            if self.signing is not None:
+                self.signing.share_with(self.mav)
             shared_link.camera_inbox = collections.deque()
             shared_link.camera_component_id = component_id
         else:
@@ -160,6 +112,9 @@ class CameraComponent:
                 url, source_system=system_id, source_component=component_id, dialect="ardupilotmega"
             )
             self.mav = self.conn.mav
+            self.signing = signing
+            if signing is not None:  # the GCS link's own key (``gcs.signing``)
+                signing.install(self.conn)
         self.url = url
         self.component_id = component_id
         self.camera_device_id = int(camera_device_id)
@@ -425,6 +380,8 @@ class CameraComponent:
     # ----- send --------------------------------------------------------------------------------------
     def heartbeat(self) -> None:
         m = self._m
+        if self.signing is not None:
+            self.signing.tick()
         self.mav.heartbeat_send(m.MAV_TYPE_CAMERA, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE)
         self._count()
 
@@ -496,4 +453,6 @@ class CameraComponent:
 
     def close(self) -> None:
         if self._shared is None:
+            if self.signing is not None:
+                self.signing.close()
             self.conn.close()

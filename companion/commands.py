@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
-from companion.camera_component import StopRequest, TrackOutcome, TrackPointRequest, TrackRectRequest
+from companion.camera_requests import StopRequest, TrackOutcome, TrackPointRequest, TrackRectRequest
 from companion.sources.base import Frame
 from pvtpp.types import Box
 

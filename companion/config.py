@@ -9,7 +9,7 @@ check see them too.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from companion.box_gate import BoxGateConfig
 from companion.control import FollowConfig, GimbalConfig
@@ -56,9 +56,11 @@ class SigningConfig:
     key_file: str = ""  # 64 hex characters: the 32-byte secret
     link_id: int = 1
     require_signed: bool = True
+    #: the config key errors name
+    where: ClassVar[str] = "vehicle.signing"
 
     def __post_init__(self) -> None:
-        require_in_range(self, "link_id", 0, 255, where="vehicle.signing")
+        require_in_range(self, "link_id", 0, 255, where=self.where)
         if self.key_file:
             load_signing_key(self.key_file)  # a missing or malformed key file is said at load
 
@@ -139,12 +141,28 @@ class CameraConfig:
 
 
 @dataclass
+class GcsSigningConfig(SigningConfig):
+    """MAVLink 2 signing on the GCS's own link (``gcs.signing``; a GCS on ``gcs.url: vehicle``
+    shares the vehicle link and its ``vehicle.signing``). The GCS's key may differ from the
+    autopilot's; ``link_id`` is this link's own."""
+
+    where: ClassVar[str] = "gcs.signing"
+
+
+@dataclass
 class GcsConfig:
     url: str = "udpout:127.0.0.1:14550"  # or "vehicle": share the autopilot link (GCS via its routing)
     enabled: bool = True
     component_id: int = COMPONENT_CAMERA
     camera_device_id: int = 0
     status_interval_s: float = 0.0  # until a GCS asks with SET_MESSAGE_INTERVAL
+    signing: GcsSigningConfig = field(default_factory=GcsSigningConfig)
+
+    def __post_init__(self) -> None:
+        if self.signing.enabled and self.url == "vehicle":
+            raise ValueError(
+                "gcs.signing: the GCS shares the vehicle link (gcs.url: vehicle), which signs with vehicle.signing"
+            )
 
 
 @dataclass

@@ -148,12 +148,12 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         stream_before_mode=vc.stream_before_mode,
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
         autopilot_system_id=vc.autopilot_system_id or None,
-        signing=_vehicle_signing(vc.signing, clock),
+        signing=link_signing(vc.signing, clock, "vehicle link"),
     )
 
 
-def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
-    """The vehicle link's signing (``vehicle.signing``), None while no key file is configured."""
+def link_signing(sc: SigningConfig, clock: Clock, name: str) -> LinkSigning | None:
+    """A link's signing (``vehicle.signing``, ``gcs.signing``), None while no key file is configured."""
     if not sc.enabled:
         return None
     return LinkSigning(
@@ -161,7 +161,7 @@ def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
         clock,
         link_id=sc.link_id,
         require_signed=sc.require_signed,
-        name="vehicle link",
+        name=name,
     )
 
 
@@ -266,6 +266,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
                 component_id=config.gcs.component_id,
                 camera_device_id=config.gcs.camera_device_id,
                 status_interval_s=config.gcs.status_interval_s,
+                signing=link_signing(config.gcs.signing, clock, "GCS link"),
             )
             opened.append(camera)
         from pvtpp.config import to_dict

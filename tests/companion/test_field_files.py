@@ -1,5 +1,7 @@
 """The field deployment files: the example config loads, the unit runs the doctor before the companion."""
 
+from __future__ import annotations
+
 import configparser
 
 from companion.config import CompanionConfig

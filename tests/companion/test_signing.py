@@ -10,6 +10,8 @@ import time
 import pytest
 from pymavlink import mavutil
 
+from companion.camera_component import CameraComponent
+from companion.camera_requests import TrackingReport, TrackRectRequest
 from companion.config import CompanionConfig
 from companion.mavlink_signing import LinkSigning, load_signing_key, signing_timestamp_10us
 from companion.vehicle import open_link
@@ -190,3 +192,99 @@ def test_the_config_key_signs_the_vehicle_link_and_mavsdk_refuses_it(tmp_path):
             CompanionConfig,
             {"vehicle": {"url": "udpin://0.0.0.0:14540", "signing": {"key_file": str(key_file)}}},
         )
+
+
+def test_gcs_signing_is_its_own_config_section_and_refused_on_the_shared_link(tmp_path):
+    key_file = str(_key_file(tmp_path, KEY.hex()))
+    cfg = from_dict(CompanionConfig, {"gcs": {"signing": {"key_file": key_file, "link_id": 2}}})
+    assert cfg.gcs.signing.enabled and cfg.gcs.signing.require_signed and not cfg.vehicle.signing.enabled
+    with pytest.raises(ConfigError, match="gcs.signing: the GCS shares the vehicle link"):
+        from_dict(CompanionConfig, {"gcs": {"url": "vehicle", "signing": {"key_file": key_file}}})
+    with pytest.raises(ConfigError, match="gcs.signing.link_id must be in"):
+        from_dict(CompanionConfig, {"gcs": {"signing": {"link_id": 300}}})
+
+
+def _is(x, mtype: str) -> bool:
+    return hasattr(x, "get_type") and x.get_type() == mtype
+
+
+def _gcs_pump(camera, gcs, clock, until, what: str, wall_s: float = 10.0) -> list:
+    """Step the camera component on ``clock`` and read what reaches ``gcs`` until ``until(received)``."""
+    received: list = []
+    stall = time.monotonic() + wall_s  # guards a stall only
+    while not until(received):
+        assert time.monotonic() < stall, f"no {what}"
+        clock.advance_s(0.05)
+        camera.tick(clock.now_s(), TrackingReport("IDLE"))
+        received.extend(camera.poll(clock.now_s(), TrackingReport("IDLE")))
+        while (msg := gcs.recv_match(blocking=False)) is not None:
+            received.append(msg)
+        time.sleep(0.01)
+    return received
+
+
+def test_the_camera_component_signs_its_gcs_link_and_refuses_unsigned_commands():
+    """On its own link with ``gcs.signing``: its HEARTBEAT and ACK are signed; a signed TRACK is
+    handed to the owner, the same command unsigned or signed with another key is dropped and counted."""
+    clock = VirtualClock()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{PORT + 7}", source_system=255, source_component=190)
+    gcs.setup_signing(KEY, sign_outgoing=True, initial_timestamp=10**7, link_id=4)
+    signing = LinkSigning(KEY, clock, link_id=2, name="GCS link")
+    camera = CameraComponent(f"udpout:127.0.0.1:{PORT + 7}", system_id=1, signing=signing)
+    try:
+        first = _gcs_pump(camera, gcs, clock, lambda r: any(_is(x, "HEARTBEAT") for x in r), "HEARTBEAT")
+        beat = next(x for x in first if _is(x, "HEARTBEAT"))
+        assert beat.get_signed() and beat.get_link_id() == 2
+        track = (m.MAV_CMD_CAMERA_TRACK_RECTANGLE, 0, 0.4, 0.4, 0.6, 0.6, 0, 0, 0)
+        wrong = _sender(WRONG_KEY)
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        target = camera.conn.port.getsockname()
+        for sender in (_sender(None), wrong):  # unsigned, then signed with another key
+            raw.sendto(_packed(sender, sender.command_long_encode(1, 100, *track)), target)
+        gcs.mav.command_long_send(1, 100, *track)  # signed with the key
+        got = _gcs_pump(
+            camera, gcs, clock, lambda r: any(isinstance(x, TrackRectRequest) for x in r), "request"
+        )
+        requests = [x for x in got if isinstance(x, TrackRectRequest)]
+        assert len(requests) == 1 and requests[0].origin.system_id == 255
+        assert signing.n_rejected == 2  # the unsigned and the wrongly signed command
+        camera.answer(requests[0], clock.now_s(), "accepted")
+        acks = _gcs_pump(
+            camera,
+            gcs,
+            clock,
+            lambda r: any(getattr(x, "get_type", lambda: "")() == "COMMAND_ACK" for x in r),
+            "ACK",
+        )
+        ack = next(x for x in acks if getattr(x, "get_type", lambda: "")() == "COMMAND_ACK")
+        assert ack.get_signed() and ack.result == m.MAV_RESULT_ACCEPTED
+        raw.close()
+    finally:
+        camera.close()
+        gcs.close()
+
+
+def test_the_camera_component_on_a_signed_vehicle_link_signs_with_the_links_state():
+    clock = VirtualClock()
+    autopilot = mavutil.mavlink_connection(f"udpin:127.0.0.1:{PORT + 8}", source_system=1, source_component=1)
+    autopilot.setup_signing(KEY, sign_outgoing=True, initial_timestamp=0, link_id=1)
+    signing = LinkSigning(KEY, clock, link_id=1, name="vehicle link")
+    link = open_link(f"udpout:127.0.0.1:{PORT + 8}", clock, system_id=1, component_id=191, signing=signing)
+    camera = CameraComponent("vehicle", shared_link=link, system_id=1)
+    try:
+        stall = time.monotonic() + 10.0
+        camera_beats = []
+        while not camera_beats:
+            assert time.monotonic() < stall, "no camera HEARTBEAT at the autopilot"
+            clock.advance_s(0.05)
+            camera.tick(clock.now_s(), TrackingReport("IDLE"))
+            msg = autopilot.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+            if msg is not None and msg.get_srcComponent() == 100:
+                camera_beats.append(msg)
+        assert camera_beats[0].get_signed()  # before: the camera's own encoder sent it unsigned
+        assert autopilot.mav.signing.badsig_count == 0
+        with pytest.raises(ValueError, match="the shared link's own signing applies"):
+            CameraComponent("vehicle", shared_link=link, signing=signing)
+    finally:
+        link.close()
+        autopilot.close()
