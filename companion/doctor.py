@@ -4,7 +4,8 @@ Checks, in order: the Python and numpy here; the inference runtime the tracker a
 (onnxruntime and its providers for an ONNX tracker, torch for the torch ones; pvtpp-m runs on NumPy
 where torch is absent); their weights load; the clock source; free disk where the flight log goes;
 the vehicle link opens and an autopilot HEARTBEAT arrives within ``--timeout`` s (a serial URL: the
-device and its permission first); the camera opens and gives a frame within ``--timeout`` s. Exit
+device and its permission first); the camera opens and gives a frame within ``--timeout`` s; on a
+Jetson, its model, L4T release and power mode (``nvpmodel -q``) are read. Exit
 0 when every check passes, 1 naming the failures, 2 for a bad config.
 """
 
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     from companion.config import CompanionConfig
     from pvtpp.clock import Clock
 
-__all__ = ["CHECKS", "CheckResult", "add_parser", "run_checks"]
+__all__ = ["CHECKS", "CheckResult", "add_parser", "board_verdict", "run_checks"]
 
 #: free disk (MiB) below which the log check fails (the log grows ~0.2 MiB per minute)
 MIN_FREE_MIB = 200.0
@@ -66,44 +67,69 @@ def _tracker_factory(config: CompanionConfig) -> Any:
     return TRACKERS.load(config.tracking.tracker)
 
 
+def _onnx_providers(what: str, settings: dict[str, Any] | None) -> tuple[bool, str]:
+    """Whether this onnxruntime has one of the providers ``settings`` (an OnnxRuntimeConfig
+    mapping) asks for, and what to say of it."""
+    from pvtpp.onnxrt import OnnxRuntimeConfig
+
+    try:
+        import onnxruntime
+    except ImportError:
+        return False, f"{what}: onnxruntime is not installed (pip install .[onboard])"
+    wanted = OnnxRuntimeConfig(**(settings or {})).providers
+    have = onnxruntime.get_available_providers()
+    usable = [p for p in wanted if p in have]
+    if not usable:
+        return False, f"{what}: onnxruntime {onnxruntime.__version__} has none of {wanted}"
+    return (
+        True,
+        f"{what} on onnxruntime {onnxruntime.__version__} ({', '.join(usable)}; available {', '.join(have)})",
+    )
+
+
 def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    from pvtpp.onnxrt import OnnxRuntimeConfig
     from pvtpp.predictors.loading import torch_available
-    from pvtpp.trackers.onnx_runtime import OnnxRuntimeConfig, OnnxSiamRPNTracker
+    from pvtpp.registries import PREDICTORS
+    from pvtpp.trackers.onnx_runtime import OnnxSiamRPNTracker
     from pvtpp.trackers.siamrpn import SiamRPNTracker
 
+    t = config.tracking
     factory = _tracker_factory(config)
     parts = []
     if factory is OnnxSiamRPNTracker:
-        try:
-            import onnxruntime
-        except ImportError:
-            return CheckResult("runtime", False, "onnxruntime is not installed (pip install .[onboard])")
-        wanted = OnnxRuntimeConfig(**(config.tracking.tracker_config or {})).providers
-        have = onnxruntime.get_available_providers()
-        usable = [p for p in wanted if p in have]
-        if not usable:
-            return CheckResult(
-                "runtime", False, f"onnxruntime {onnxruntime.__version__} has none of {wanted}"
-            )
-        parts.append(
-            f"onnxruntime {onnxruntime.__version__} ({', '.join(usable)}; available {', '.join(have)})"
-        )
+        ok, said = _onnx_providers(f"tracker {t.tracker}", t.tracker_config)
+        if not ok:
+            return CheckResult("runtime", False, said)
+        parts.append(said)
     elif getattr(factory, "__self__", None) is SiamRPNTracker or factory is SiamRPNTracker:
         if not torch_available():
             return CheckResult(
-                "runtime", False, f"tracker {config.tracking.tracker} needs torch (or use siamrpn-tiny-onnx)"
+                "runtime", False, f"tracker {t.tracker} needs torch (or use siamrpn-tiny-onnx)"
             )
         import torch
 
         parts.append(f"torch {torch.__version__}")
     else:
-        parts.append(f"tracker {config.tracking.tracker} needs no network runtime")
-    parts.append("predictors on " + ("torch" if torch_available() else "NumPy (no torch)"))
+        parts.append(f"tracker {t.tracker} needs no network runtime")
+    if getattr(PREDICTORS.load(t.predictor), "config_class", None) is OnnxRuntimeConfig:
+        ok, said = _onnx_providers(f"predictor {t.predictor}", t.predictor_config)
+        if not ok:
+            return CheckResult("runtime", False, said)
+        parts.append(said)
+    else:
+        parts.append("predictors on " + ("torch" if torch_available() else "NumPy (no torch)"))
     return CheckResult("runtime", True, "; ".join(parts))
 
 
 def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
-    from companion.factory import load_predictor, load_tracker, tracker_needs_ground_truth, tracker_settings
+    from companion.factory import (
+        load_predictor,
+        load_tracker,
+        predictor_settings,
+        tracker_needs_ground_truth,
+        tracker_settings,
+    )
 
     t = config.tracking
     said = []
@@ -118,7 +144,9 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")
     try:
-        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+        p_settings = predictor_settings(config)
+        p_kw = {} if p_settings is None else {"config": p_settings}
+        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **p_kw)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
     path = predictor.checkpoint_path
@@ -153,6 +181,57 @@ def check_log(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckR
         ok,
         f"{where}: {free_mib:,.0f} MiB free" + ("" if ok else f" (under {MIN_FREE_MIB:.0f} MiB)"),
     )
+
+
+#: where a Jetson says what it is: the device-tree model and L4T's release file (JetPack 5 is L4T R35)
+JETSON_MODEL = Path("proc/device-tree/model")
+L4T_RELEASE = Path("etc/nv_tegra_release")
+
+
+def _l4t_release(text: str) -> str | None:
+    """``# R35 (release), REVISION: 4.1, GCID: ...`` -> ``R35.4.1`` (None when it is not that shape)."""
+    head = text.splitlines()[0] if text else ""
+    parts = [p.strip() for p in head.lstrip("# ").split(",")]
+    if not parts or not parts[0].startswith("R"):
+        return None
+    major = parts[0].split()[0]
+    revision = next((p.split(":", 1)[1].strip() for p in parts if p.startswith("REVISION:")), "")
+    return f"{major}.{revision}" if revision else major
+
+
+def board_verdict(root: Path = Path("/"), nvpmodel: str = "nvpmodel", timeout_s: float = 5.0) -> CheckResult:
+    """The board: on a Jetson its model, L4T release and power mode (``nvpmodel -q``); elsewhere
+    that it is not one. Fails only on a Jetson whose power mode cannot be read (latency figures
+    are only comparable at a known mode)."""
+    import subprocess
+
+    model_file, release_file = root / JETSON_MODEL, root / L4T_RELEASE
+    if not model_file.exists() and not release_file.exists():
+        return CheckResult(
+            "board", True, f"not a Jetson ({platform.machine()}): no L4T release, no power mode"
+        )
+    model = (
+        model_file.read_bytes().decode(errors="replace").strip("\x00 \n") if model_file.exists() else "Jetson"
+    )
+    release = _l4t_release(release_file.read_text(errors="replace")) if release_file.exists() else None
+    what = f"{model}, L4T {release or 'unknown'}"
+    if release is not None and not release.startswith("R35"):
+        what += " (not JetPack 5: untested)"
+    try:
+        out = subprocess.run([nvpmodel, "-q"], capture_output=True, text=True, timeout=timeout_s, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return CheckResult("board", False, f"{what}; power mode unreadable: {_one_line(exc)}")
+    lines = [line.strip() for line in out.stdout.splitlines() if line.strip()]
+    mode = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("NV Power Mode")), None)
+    if out.returncode != 0 or mode is None:
+        said = " ".join((out.stderr or out.stdout).split())[:80] or f"exit {out.returncode}"
+        return CheckResult("board", False, f"{what}; power mode unreadable: nvpmodel -q: {said}")
+    number = next((line for line in lines if line.isdigit()), None)
+    return CheckResult("board", True, f"{what}; power mode {mode}" + (f" ({number})" if number else ""))
+
+
+def check_board(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
+    return board_verdict(timeout_s=timeout_s)
 
 
 def _pymavlink_url(url: str) -> str:
@@ -231,6 +310,7 @@ CHECKS: dict[str, Check] = {
     "weights": check_weights,
     "clock": check_clock,
     "log": check_log,
+    "board": check_board,
     "vehicle": check_vehicle,
     "camera": check_camera,
 }

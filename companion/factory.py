@@ -47,6 +47,7 @@ __all__ = [
     "load_predictor",
     "load_tracker",
     "open_vehicle",
+    "predictor_settings",
     "telemetry_attitude",
     "tracker_needs_ground_truth",
     "tracker_settings",
@@ -87,6 +88,19 @@ def ground_truth_problem(config: CompanionConfig) -> str | None:
     return None
 
 
+def _component_settings(
+    registry: Any, what: str, name: str, data: dict[str, Any] | None, key: str
+) -> Any | None:
+    """The ``config=`` of registered component ``name`` from its ``tracking.<key>`` mapping (None
+    when its class has no ``config_class``; a mapping for one without it is an error naming ``key``)."""
+    config_class = getattr(registry.load(name), "config_class", None)
+    if config_class is None:
+        if data is not None:
+            raise ConfigError(_CONFIG_SOURCE, f"tracking.{key}", f"{what} {name!r} takes no config")
+        return None
+    return from_dict(config_class, dict(data or {}), _CONFIG_SOURCE, f"tracking.{key}")
+
+
 def tracker_settings(config: CompanionConfig) -> Any | None:
     """The ``config=`` of a tracker with a ``config_class``, from ``tracking.tracker_config``
     (type-checked; its ``seed`` defaults to ``tracking.seed``); None for the others, or when the
@@ -95,27 +109,32 @@ def tracker_settings(config: CompanionConfig) -> Any | None:
 
     t = config.tracking
     config_class = getattr(TRACKERS.load(t.tracker), "config_class", None)
-    if config_class is None:
-        if t.tracker_config is not None:
-            raise ConfigError(
-                _CONFIG_SOURCE, "tracking.tracker_config", f"tracker {t.tracker!r} takes no config"
-            )
-        return None
-    if t.tracker_config is None and t.tracker_checkpoint is not None:
+    if config_class is not None and t.tracker_config is None and t.tracker_checkpoint is not None:
         return None  # the checkpoint is the tracker's config file (gt-noise: a GtNoiseConfig YAML)
-    data = dict(t.tracker_config or {})
-    if "seed" in {f.name for f in dataclasses.fields(config_class)}:
+    data = None if t.tracker_config is None else dict(t.tracker_config)
+    if config_class is not None and "seed" in {f.name for f in dataclasses.fields(config_class)}:
+        data = dict(data or {})
         data.setdefault("seed", t.seed)
-    return from_dict(config_class, data, _CONFIG_SOURCE, "tracking.tracker_config")
+    return _component_settings(TRACKERS, "tracker", t.tracker, data, "tracker_config")
 
 
-def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0):
-    """A predictor by registry id, with an optional checkpoint, through :func:`pvtpp.load_predictor`."""
+def predictor_settings(config: CompanionConfig) -> Any | None:
+    """The ``config=`` of a predictor with a ``config_class`` (the ONNX predictors' runtime:
+    providers, threads), from ``tracking.predictor_config``; None for the others."""
+    from pvtpp.registries import PREDICTORS
+
+    t = config.tracking
+    return _component_settings(PREDICTORS, "predictor", t.predictor, t.predictor_config, "predictor_config")
+
+
+def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, **kw: Any):
+    """A predictor by registry id, with an optional checkpoint (other keywords to its factory),
+    through :func:`pvtpp.load_predictor`."""
     import pvtpp
 
     if checkpoint:
-        return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps)
-    return pvtpp.load_predictor(name, fps=fps)
+        return pvtpp.load_predictor(name, checkpoint=checkpoint, fps=fps, **kw)
+    return pvtpp.load_predictor(name, fps=fps, **kw)
 
 
 def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
@@ -130,12 +149,12 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         stream_before_mode=vc.stream_before_mode,
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
         autopilot_system_id=vc.autopilot_system_id or None,
-        signing=_vehicle_signing(vc.signing, clock),
+        signing=link_signing(vc.signing, clock, "vehicle link"),
     )
 
 
-def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
-    """The vehicle link's signing (``vehicle.signing``), None while no key file is configured."""
+def link_signing(sc: SigningConfig, clock: Clock, name: str) -> LinkSigning | None:
+    """A link's signing (``vehicle.signing``, ``gcs.signing``), None while no key file is configured."""
     if not sc.enabled:
         return None
     return LinkSigning(
@@ -143,7 +162,7 @@ def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
         clock,
         link_id=sc.link_id,
         require_signed=sc.require_signed,
-        name="vehicle link",
+        name=name,
     )
 
 
@@ -187,7 +206,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps)
+    p_settings = predictor_settings(config)
+    predictor_kw = {} if p_settings is None else {"config": p_settings}
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **predictor_kw)
     predictor = with_guard(predictor, t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:
@@ -254,6 +275,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
                 component_id=config.gcs.component_id,
                 camera_device_id=config.gcs.camera_device_id,
                 status_interval_s=config.gcs.status_interval_s,
+                signing=link_signing(config.gcs.signing, clock, "GCS link"),
             )
             opened.append(camera)
         from pvtpp.config import to_dict

@@ -33,7 +33,8 @@ def test_companion_doctor_runs_every_check_and_names_the_failures(tmp_path):
     lines = out.stdout.decode().splitlines()
     assert out.returncode == 1, out.stdout.decode() + out.stderr.decode()
     verdicts = {line.split()[1]: line.split()[0] for line in lines if line.startswith(("ok", "FAIL"))}
-    assert list(verdicts) == ["python", "runtime", "weights", "clock", "log", "vehicle", "camera"]
+    assert list(verdicts) == ["python", "runtime", "weights", "clock", "log", "board", "vehicle", "camera"]
+    assert verdicts["board"] == "ok"  # not a Jetson here
     python = next(line for line in lines if line.split()[1:2] == ["python"])
     assert python.startswith("ok") and f"Python {sys.version_info[0]}.{sys.version_info[1]}." in python
     failed = [name for name, verdict in verdicts.items() if verdict == "FAIL"]

@@ -15,7 +15,11 @@ from pvtpp.registry import Registry
 
 REPO = Path(__file__).resolve().parents[3]
 #: the learned predictors: every registered kind, and the Kalman filters with learned noise
-LEARNED = sorted({k.predictor_id for k in LEARNED_KINDS.values()} | {"kf-learned", "kf-joint"})
+LEARNED = sorted(
+    {k.predictor_id for k in LEARNED_KINDS.values()}
+    | {f"{k.predictor_id}-onnx" for k in LEARNED_KINDS.values()}  # their ONNX exports' graphs
+    | {"kf-learned", "kf-joint"}
+)
 
 
 @pytest.mark.parametrize("name", LEARNED)
@@ -23,7 +27,7 @@ def test_every_learned_predictor_id_resolves_to_a_shipped_file(name):
     path = shipped_weights(name)
     assert path is not None and path.is_file()
     assert path == PREDICTORS.load(name).default_checkpoint
-    assert path.parent == REPO / "pvtpp" / "predictors" / "weights"
+    assert REPO / "pvtpp" / "predictors" / "weights" in path.parents
 
 
 def test_predictors_without_weights_and_unknown_ids_have_none():
