@@ -59,6 +59,7 @@ from companion.flight_records import (
 from companion.forecast_guard import GuardedPredictor
 from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import AttitudeSource, camera_intrinsics, gimbal_state, vehicle_kinematics, with_attitude
+from companion.reacquire import REACQUIRE_RECORD, REACQUIRED_REASON, decision_record
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
 from companion.setpoint_policy import SetpointPolicy
 from companion.sources.base import Frame, FrameSource
@@ -211,15 +212,24 @@ class Companion:
                 commands.handle_request(self, req, now)
         self._maybe_auto_start(now)
         observations = self.pipeline.step(now)
-        self.policy.observe(frames, observations)
         for o in observations:
+            if o.reason == REACQUIRED_REASON:
+                self._reacquired(o)
             self.supervisor.observe(o.t_done_s, o.valid, o.reason)
+        self.policy.observe(frames, observations)
         sup = self.supervisor
         was_blind = sup.blind
         ch = sup.update(now)
         if ch is not None and ch.new == TrackState.LOST:
-            self.pipeline.stop()
             self.say(f"{'video' if sup.lost_blind else 'target'} lost: holding ({ch.why})"[:50])
+            if sup.lost_blind or not self.pipeline.begin_search(now):
+                self.pipeline.stop()
+            else:
+                self.say(f"searching for the target (up to {self.config.tracking.reacquire.max_s:g} s)"[:50])
+        elif self.pipeline.searching and self.pipeline.reacquire.expired(now):  # type: ignore[union-attr]
+            self.pipeline.stop()
+            log.info("target not re-acquired at t=%.3f: holding", now)
+            self.say(f"target not re-acquired in {self.config.tracking.reacquire.max_s:g} s: holding"[:50])
         elif sup.blind and not was_blind:
             self.stats.frame_timeouts += 1
             self.say(f"video stalled: coasting (no frame for {now - (sup.t_last_frame_s or now):.1f} s)"[:50])
@@ -244,6 +254,15 @@ class Companion:
         if self.recovery.fatal is not None:
             raise CameraFailed(self.recovery.fatal)
         return observations
+
+    def _reacquired(self, o: Observation) -> None:
+        """The lost target was re-acquired on ``o`` (:mod:`companion.reacquire`): ACTIVE, and
+        following resumes from rest (the world-frame target estimate too: nothing across the gap)."""
+        self.stats.target_reacquisitions += 1
+        self.policy.resume()
+        self.policy.target.reset()
+        self.supervisor.start(o.t_done_s, "target re-acquired")
+        self.say("target re-acquired: following")
 
     # ----- frames stopped, camera failed ------------------------------------------------------------
     def _frames_back(self, frame: Frame, now_s: float) -> None:
@@ -375,6 +394,10 @@ class Companion:
         if isinstance(guard, GuardedPredictor):
             for d in guard.take_decisions():
                 self._write_other(FORECAST_GUARD_RECORD, guard_record(d), d.frame_index)
+        reacq = self.pipeline.reacquire
+        if reacq is not None:
+            for r in reacq.take_decisions():
+                self._write_other(REACQUIRE_RECORD, decision_record(r, reacq.config.frames), r.frame_index)
         g = self.gimbal_state()
         records = flight_records(
             observations,

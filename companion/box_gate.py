@@ -42,7 +42,15 @@ from pvtpp.types import Box, TrackerOutput
 
 log = logging.getLogger(__name__)
 
-__all__ = ["REFUSED_SCORE", "BoxGate", "BoxGateConfig", "GateDecision", "GatedTracker", "with_box_gate"]
+__all__ = [
+    "REFUSED_SCORE",
+    "BoxGate",
+    "BoxGateConfig",
+    "GateDecision",
+    "GatedTracker",
+    "jump_refusal",
+    "with_box_gate",
+]
 
 #: the score a refused box is returned with (below every min_score, which is in [0, 1])
 REFUSED_SCORE = -1.0
@@ -75,6 +83,16 @@ class GateDecision:
     why: str = ""
 
 
+def jump_refusal(config: BoxGateConfig, last: Box, box: Box, dt_s: float) -> str:
+    """Why ``box`` is too far from ``last`` (seen ``dt_s`` earlier) to be the same target: its
+    centre moved more than ``max_jump_sizes + max_jump_sizes_per_s * dt_s`` sizes (``sqrt(w h)``)
+    of ``last``; "" when it is not (``last`` must have a positive area)."""
+    size = math.sqrt(last.area_px2)
+    jump = math.hypot(box.cx_px - last.cx_px, box.cy_px - last.cy_px) / size
+    allowed = config.max_jump_sizes + config.max_jump_sizes_per_s * dt_s
+    return f"jump of {jump:.1f} sizes (allowed {allowed:.1f})" if jump > allowed else ""
+
+
 class BoxGate:
     """The decision alone: :meth:`check` a box seen at ``t_s`` against the last accepted one."""
 
@@ -94,11 +112,9 @@ class BoxGate:
             self.last, self.t_last_s = box, t_s
             return GateDecision(box)
         dt = max(t_s - self.t_last_s, 0.0)
-        size = math.sqrt(last.area_px2)
-        jump = math.hypot(box.cx_px - last.cx_px, box.cy_px - last.cy_px) / size
-        allowed = c.max_jump_sizes + c.max_jump_sizes_per_s * dt
-        if jump > allowed:
-            return GateDecision(None, why=f"jump of {jump:.1f} sizes (allowed {allowed:.1f})")
+        why = jump_refusal(c, last, box, dt)
+        if why:
+            return GateDecision(None, why=why)
         step = math.log(c.max_area_rate_per_s) * dt
         change = math.log(max(box.area_px2, 1e-9) / last.area_px2)
         clamped = abs(change) > step
@@ -126,6 +142,7 @@ class GatedTracker(Tracker):
         self.deterministic = inner.deterministic
         self.accepts_search_centre = inner.accepts_search_centre
         self.accepts_search_box = inner.accepts_search_box
+        self.can_redetect = inner.can_redetect
         self.needs_ground_truth = inner.needs_ground_truth
         self._frame_index = 0
         self.refusals = 0
@@ -140,7 +157,14 @@ class GatedTracker(Tracker):
         self.inner.set_search_centre(cx_px, cy_px)
 
     def set_search_box(self, box: Box) -> None:
+        """The owner puts the track back on ``box`` (re-acquired): the inner tracker searches
+        there next, and the gate judges the next boxes against it (at the current frame's time)."""
         self.inner.set_search_box(box)
+        self.gate.reset(box, self._frame_index / self.fps)
+
+    def redetect(self, frame: np.ndarray, around: Box, widen: float) -> list[TrackerOutput]:
+        """The inner tracker's candidates, ungated (the owner judges them)."""
+        return self.inner.redetect(frame, around, widen)
 
     def features(self) -> TrackerFeatures | None:
         return self.inner.features()

@@ -17,6 +17,7 @@ from companion.forecast_guard import ForecastGuardConfig
 from companion.mavlink_endpoint import parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.mavlink_signing import load_signing_key
+from companion.reacquire import ReacquireConfig
 from companion.safety import SafetyConfig
 from companion.target_state import TargetStateConfig
 from companion.vehicle import LinkBackend, link_backend
@@ -179,6 +180,9 @@ class TrackingConfig:
     # a tracker box that grows over the scene or jumps is refused and the tracker put back on the
     # last trusted box (companion.box_gate)
     box_gate: BoxGateConfig = field(default_factory=BoxGateConfig)
+    # after LOST (the target, not the video) the tracker re-detects around the last box and the
+    # track resumes on consistent evidence (companion.reacquire)
+    reacquire: ReacquireConfig = field(default_factory=ReacquireConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "max_frame_age_s", "fps", where="tracking")

@@ -22,11 +22,18 @@ from typing import TYPE_CHECKING, Any
 from companion.attitude import TelemetryAttitude
 from companion.box_gate import with_box_gate
 from companion.camera_component import CameraComponent
-from companion.config import CompanionConfig, SigningConfig, VehicleLinkConfig, lockstep_problem
+from companion.config import (
+    CompanionConfig,
+    SigningConfig,
+    TrackingConfig,
+    VehicleLinkConfig,
+    lockstep_problem,
+)
 from companion.forecast_guard import with_guard
 from companion.mavlink_endpoint import check_endpoint
 from companion.mavlink_signing import LinkSigning, load_signing_key
 from companion.pipeline import TrackingPipeline, resolve_latency
+from companion.reacquire import Reacquirer
 from companion.sources.stamps import ArrivalStamp
 from companion.vehicle import open_link
 from companion.vehicle.base import VehicleLink
@@ -146,6 +153,21 @@ def _vehicle_signing(sc: SigningConfig, clock: Clock) -> LinkSigning | None:
     )
 
 
+def reacquirer(t: TrackingConfig, tracker: Tracker) -> Reacquirer | None:
+    """The re-acquisition rule after LOST (``tracking.reacquire``), None when it is off or the
+    tracker cannot re-detect (said at start-up: a lost target is then held until a new track)."""
+    if not t.reacquire.enabled:
+        return None
+    if not tracker.can_redetect:
+        log.warning(
+            "tracker %s cannot re-detect a lost target: after LOST the companion holds until a new "
+            "track command (tracking.reacquire needs a tracker with can_redetect)",
+            t.tracker,
+        )
+        return None
+    return Reacquirer(t.reacquire, t.box_gate)
+
+
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
 
@@ -231,6 +253,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             # none: the plain latest box (unless the ablation asks for it held in the world frame)
             ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),
         )
+        pipeline.reacquire = reacquirer(t, tracker)
         vehicle = open_vehicle(config.vehicle, clock)
         opened.append(vehicle)
         # telemetry time stamps (for frames without attitude headers): the sender's in lockstep,

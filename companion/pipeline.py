@@ -30,13 +30,14 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 from companion.egomotion import CameraPose, EgoMotion
+from companion.latency import FixedLatency, LatencyModel, ProfileLatency, resolve_latency
+from companion.observation import Observation, PipelineStats, unusable
+from companion.reacquire import REACQUIRED_REASON, Reacquirer, redetect_into, resume_tracker
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.compat import shutdown_cancelling
-from pvtpp.fieldchecks import require_non_negative
 from pvtpp.predictors.base import Predictor
 from pvtpp.schedule import pick_newest
 from pvtpp.trackers.base import Tracker, TrackerFeatures
@@ -61,90 +62,6 @@ __all__ = [
 ]
 
 
-@runtime_checkable
-class LatencyModel(Protocol):
-    """Per-frame emulated tracker latency in seconds (deterministic for a given seed)."""
-
-    def sample_s(self, frame_index: int) -> float: ...
-
-
-@dataclass(frozen=True)
-class FixedLatency:
-    latency_s: float
-
-    def __post_init__(self) -> None:
-        require_non_negative(self, "latency_s", where="latency")
-
-    def sample_s(self, frame_index: int) -> float:
-        return self.latency_s
-
-
-class ProfileLatency:
-    """A bench :class:`~pvtpp.bench.latency.LatencyProfile` drawn with the run's seed.
-
-    ``sample_s`` gives the tracker's per-frame latency (the profile's ``track`` stream, in frame
-    order); ``predictor_sample_s`` the predictor step's cost (its ``predictor`` stream).
-    """
-
-    def __init__(self, profile, seed: int = 0) -> None:
-        self.profile = profile
-        self._sampler = profile.sampler(seed)
-
-    def sample_s(self, frame_index: int) -> float:
-        return self._sampler.track_s()
-
-    def predictor_sample_s(self) -> float:
-        return self._sampler.predictor_s()
-
-
-def resolve_latency(spec: str, seed: int = 0) -> LatencyModel | None:
-    """``"measured"`` -> None (measure on the clock); a fixed latency (``"45ms"``, also spelled
-    ``"fixed:45"``: :func:`pvtpp.bench.latency.parse_fixed_ms`) -> :class:`FixedLatency`; anything
-    else goes to :func:`pvtpp.bench.latency.resolve_profile` (a LATENCY_PROFILES id such as
-    ``xavier-siamrpn-mobile``, or a profile YAML), sampled with ``seed``."""
-    from pvtpp.bench.latency import parse_fixed_ms, resolve_profile
-
-    s = spec.strip()
-    if s == "measured":
-        return None
-    ms = parse_fixed_ms(s)
-    if ms is not None:
-        return FixedLatency(ms / 1000.0)
-    return ProfileLatency(resolve_profile(s), seed)
-
-
-@dataclass(frozen=True)
-class Observation:
-    """One tracker result, available to the controller from ``t_done_s`` on.
-
-    ``valid`` is False when the tracker raised, returned a non-finite or empty box, a score below
-    the threshold, or a box outside the image; ``reason`` says which. Invalid observations are
-    never fed to the predictor.
-    """
-
-    frame_index: int
-    t_capture_s: float
-    t_start_s: float
-    t_done_s: float
-    output: TrackerOutput | None
-    valid: bool
-    reason: str = ""
-    predictor_latency_s: float = 0.0  # emulated predictor cost included in t_done_s
-
-    @property
-    def box(self) -> Box | None:
-        return self.output.box if self.output is not None else None
-
-
-@dataclass
-class PipelineStats:
-    frames_in: int = 0
-    processed: int = 0
-    dropped_stale: int = 0
-    invalid: dict[str, int] = field(default_factory=dict)
-    prediction_failures: int = 0
-
-
 @dataclass
 class _Job:
     frame: Frame
@@ -155,6 +72,9 @@ class _Job:
     error: str
     future: concurrent.futures.Future | None = None
     predictor_latency_s: float = 0.0
+    #: a re-detection job: the box searched around and how wide (None: a normal track)
+    search: tuple[Box, float] | None = None
+    candidates: list[TrackerOutput] = field(default_factory=list)
 
 
 class TrackingPipeline:
@@ -199,6 +119,9 @@ class TrackingPipeline:
         self._image_hw: tuple[int, int] | None = None
         self.active = False
         self.last_valid: Observation | None = None
+        self._anchor_stable: Box | None = None  # last_valid's box in the predictor's coordinates
+        #: the re-acquisition rule after LOST (companion.reacquire; None: the owner stops at LOST)
+        self.reacquire: Reacquirer | None = None
         self._executor: concurrent.futures.ThreadPoolExecutor | None = None
 
     # ----- frames ----------------------------------------------------------------------------------
@@ -243,18 +166,9 @@ class TrackingPipeline:
             self.tracker.set_frame_index(frame.frame_index)
         self.tracker.init(frame.image, box)
         self._image_hw = (frame.height_px, frame.width_px)
-        self._ego = None
-        if self.ego_motion and frame.header is not None:
-            try:
-                self._ego = EgoMotion(frame.header)
-                self._pose_now = CameraPose.from_header(frame.header)
-            except ValueError as exc:
-                log.warning("ego-motion compensation off for this track: %s", exc)
-        if self._ego is not None:
-            # stabilised coordinates may leave the image: no image size, so nothing clips them
-            self.predictor.reset(self._stable(box, frame), frame.frame_index, None)
-        else:
-            self.predictor.reset(box, frame.frame_index, (frame.width_px, frame.height_px))
+        if self.reacquire is not None:
+            self.reacquire.end()
+        self._reset_prediction(frame, box)
         self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
         self._last_started = frame.frame_index
         self._free_at_s = frame.t_capture_s
@@ -273,9 +187,89 @@ class TrackingPipeline:
         )
         log.info("tracking started on frame %d with box %s", frame.frame_index, box.to_xywh())
 
+    def _reset_prediction(self, frame: Frame, box: Box) -> None:
+        """The predictor starts afresh on ``box`` in ``frame`` (a new ego-motion reference)."""
+        self._ego = None
+        if self.ego_motion and frame.header is not None:
+            try:
+                self._ego = EgoMotion(frame.header)
+                self._pose_now = CameraPose.from_header(frame.header)
+            except ValueError as exc:
+                log.warning("ego-motion compensation off for this track: %s", exc)
+        self._anchor_stable = self._stable(box, frame)
+        if self._ego is not None:
+            # stabilised coordinates may leave the image: no image size, so nothing clips them
+            self.predictor.reset(self._anchor_stable, frame.frame_index, None)
+        else:
+            self.predictor.reset(box, frame.frame_index, (frame.width_px, frame.height_px))
+
     def stop(self) -> None:
         self._abandon_job()
         self.active = False
+        if self.reacquire is not None:
+            self.reacquire.end()
+
+    # ----- re-acquisition after LOST (companion.reacquire) ----------------------------------------------
+    @property
+    def searching(self) -> bool:
+        """True while the tracker re-detects around the last accepted box (no forecasts)."""
+        return self.reacquire is not None and self.reacquire.searching
+
+    def begin_search(self, now_s: float) -> bool:
+        """The target was lost: search for it from the next frame on (False: this pipeline has no
+        re-acquisition, the owner stops it)."""
+        last = self.last_valid
+        if self.reacquire is None or not self.active or last is None or last.box is None:
+            return False
+        self._abandon_job()
+        self.reacquire.begin(last.box, now_s)
+        log.info("target lost at t=%.3f: re-detecting around %s", now_s, last.box.to_xywh())
+        return True
+
+    def _search_around(self, frame: Frame) -> tuple[Box, float]:
+        """Where to re-detect in ``frame``: the last accepted box, redrawn for the frame's camera
+        attitude when the track is stabilised, and how wide (:meth:`Reacquirer.widen`)."""
+        assert self.reacquire is not None and self.last_valid is not None and self.last_valid.box is not None
+        box = self.last_valid.box
+        if self._ego is not None and self._anchor_stable is not None:
+            drawn = self._ego.to_image(self._anchor_stable, self._pose_of(frame))
+            box = drawn if drawn.is_finite() and drawn.is_valid() else box
+        return box, self.reacquire.widen(frame.t_capture_s)
+
+    def _judge_search(self, job: _Job) -> Observation:
+        f, reacq = job.frame, self.reacquire
+        assert job.search is not None and reacq is not None and job.t_done_s is not None
+        d = reacq.judge(f.frame_index, f.t_capture_s, job.candidates, *job.search)
+        out = (
+            TrackerOutput(d.candidate, float(d.score))
+            if d.candidate is not None and d.score is not None
+            else None
+        )
+        reason = REACQUIRED_REASON if d.accepted else f"reacquire_{d.state}"
+        obs = Observation(
+            f.frame_index,
+            f.t_capture_s,
+            job.t_start_s,
+            job.t_done_s,
+            out,
+            d.accepted,
+            reason,
+            job.predictor_latency_s,
+        )
+        if not d.accepted or d.candidate is None:
+            self.stats.invalid[reason] = self.stats.invalid.get(reason, 0) + 1
+            return obs
+        reacq.end()
+        try:  # the track goes on from the candidate, with its template; the predictor starts afresh
+            resume_tracker(self.tracker, f, d.candidate)
+            self._reset_prediction(f, d.candidate)
+        except Exception as exc:  # the hold goes on: the owner sees no re-acquisition
+            log.warning("re-acquisition on frame %d failed: %s", f.frame_index, exc)
+            self.stop()
+            return dataclasses.replace(obs, valid=False, reason="reacquire_failed")
+        self.last_valid = obs
+        log.info("target re-acquired on frame %d at %s (%s)", f.frame_index, d.candidate.to_xywh(), d.why)
+        return obs
 
     def _abandon_job(self) -> None:
         if self._job is not None and self._job.future is not None:
@@ -331,14 +325,20 @@ class TrackingPipeline:
         while self._buffer and self._buffer[0].frame_index <= frame.frame_index:
             self._buffer.popleft()
         self._last_started = frame.frame_index
-        hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
+        search = self._search_around(frame) if self.searching else None
+        cands: list[TrackerOutput] = []
+        if search is not None:
+            run: Callable[[], tuple] = lambda: redetect_into(self.tracker, frame, *search, cands, self.clock)  # noqa: E731
+        else:
+            hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
+            run = lambda: self._run_tracker(frame, hint)  # noqa: E731
         if self.latency is None:
             if self._executor is None:
                 self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
             job = _Job(frame, self.clock.now_s(), None, None, None, "")
-            job.future = self._executor.submit(self._run_tracker, frame, hint)
+            job.future = self._executor.submit(run)
         else:
-            output, features, error = self._run_tracker(frame, hint)[:3]
+            output, features, error = run()[:3]
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
@@ -348,6 +348,7 @@ class TrackingPipeline:
                 pred_lat += float(sample_pred())
             job = _Job(frame, t_start, t_start + lat + pred_lat, output, features, error)
             job.predictor_latency_s = pred_lat
+        job.search, job.candidates = search, cands
         self._job = job
         return True
 
@@ -399,15 +400,18 @@ class TrackingPipeline:
             return None
         self._job = None
         self._free_at_s = job.t_done_s
-        obs = self._judge(job)
         self.stats.processed += 1
+        if job.search is not None:
+            return self._judge_search(job)
+        obs = self._judge(job)
         if obs.valid:
             self.last_valid = obs
+            self._anchor_stable = self._stable(obs.output.box, job.frame)  # type: ignore[union-attr]
             try:
                 self.predictor.update(
                     TrackResult(
                         obs.frame_index,
-                        self._stable(obs.output.box, job.frame),  # type: ignore[union-attr]
+                        self._anchor_stable,
                         float(obs.output.score),  # type: ignore[union-attr]
                         self.world_s(obs.t_start_s),
                         self.world_s(obs.t_done_s),
@@ -426,32 +430,17 @@ class TrackingPipeline:
         f = job.frame
         assert job.t_done_s is not None
 
-        def make(valid: bool, reason: str) -> Observation:
-            return Observation(
-                f.frame_index,
-                f.t_capture_s,
-                job.t_start_s,
-                job.t_done_s,  # type: ignore[arg-type]
-                job.output,
-                valid,
-                reason,
-                job.predictor_latency_s,
-            )
-
-        if job.output is None:
-            return make(False, job.error or "no_output")
-        box, score = job.output.box, job.output.score
-        if not box.is_finite() or not math.isfinite(score):
-            return make(False, "non_finite")
-        if not box.is_valid():
-            return make(False, "empty_box")
-        if score < self.min_score:
-            return make(False, "low_score")
-        if self._image_hw is not None:
-            h, w = self._image_hw
-            if box.clipped(w, h).area_px2 <= 0.0:
-                return make(False, "out_of_view")
-        return make(True, "")
+        reason = unusable(job.output, job.error, self.min_score, self._image_hw)
+        return Observation(
+            f.frame_index,
+            f.t_capture_s,
+            job.t_start_s,
+            job.t_done_s,
+            job.output,
+            not reason,
+            reason,
+            job.predictor_latency_s,
+        )
 
     # ----- prediction ----------------------------------------------------------------------------------
     def _pose_of(self, frame: Frame) -> CameraPose:
@@ -472,8 +461,9 @@ class TrackingPipeline:
         return self._ego.to_stable(box, self._pose_of(frame))
 
     def predict_frames(self, target_frames: list[float]) -> list[Prediction] | None:
-        """Forecasts in image pixels for the camera attitude of the newest frame; None on failure."""
-        if not self.active:
+        """Forecasts in image pixels for the camera attitude of the newest frame; None on failure
+        (and while re-detecting: no forecast across the gap)."""
+        if not self.active or self.searching:
             return None
         try:
             preds = self.predictor.predict(target_frames)

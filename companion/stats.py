@@ -24,5 +24,6 @@ class CompanionStats:
     link_loss_holds: int = 0  # holds sent when the autopilot's heartbeat was lost
     frame_timeouts: int = 0  # times the frame watchdog fired while following
     reacquisitions: int = 0  # tracks restarted on the last good box when frames came back
+    target_reacquisitions: int = 0  # lost targets re-acquired by re-detection (companion.reacquire)
     source_failures: int = 0  # times the camera failed (each then reopened or fatal)
     coast_slews: int = 0  # control periods the gimbal slewed on the world-frame target while coasting

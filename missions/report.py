@@ -18,6 +18,8 @@ How each number is computed (also in docs/missions.md):
 * ``target_in_view_ratio``: fraction of evaluated frames whose ground truth is not OUT_OF_VIEW.
 * ``lost_events``: runs of at least ``lost_min_frames`` consecutive evaluated frames in which the
   target is out of view or the estimate does not overlap it (IoU 0), each counted once.
+* ``reacquired_events``: the times the companion re-acquired a lost target by re-detection in the
+  evaluated frames (flight-log records with reason ``reacquired``, :mod:`companion.reacquire`).
 * ``follow_distance_rmse_m``: RMSE of (horizontal vehicle-target distance - standoff_m) over the
   evaluated frames with a known vehicle position.
 * :func:`wrong_object_time`: the in-view frames whose *estimate* does not overlap the target's
@@ -41,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from companion.reacquire import REACQUIRED_REASON
 from missions.records import FrameTruth
 from pvtpp.bench.cle import DP_THRESHOLD_PX
 from pvtpp.bench.flight_score import FramePairing, follow_window, pair_frames, score_pairs
@@ -76,6 +79,14 @@ def _lost_events(pairs: Sequence[FramePairing], min_frames: int) -> int:
         if run == min_frames:
             events += 1
     return events
+
+
+def _reacquired_events(records: Sequence[FlightRecord], lo: int | None, hi: int | None) -> int:
+    return sum(
+        1
+        for r in records
+        if r.reason == REACQUIRED_REASON and lo is not None and hi is not None and lo <= r.frame_index <= hi
+    )
 
 
 @dataclass(frozen=True)
@@ -145,6 +156,7 @@ def compute_summary(
         "auc": cle.auc,
         "target_in_view_ratio": (n_in_view / len(pairs)) if pairs else None,
         "lost_events": _lost_events(pairs, lost_min_frames) if pairs else None,
+        "reacquired_events": _reacquired_events(records, lo, hi) if pairs else None,
         "follow_distance_rmse_m": rmse,
         "latency_ms": {
             "median": _stat(lat_ms, np.median),

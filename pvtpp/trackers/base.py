@@ -56,6 +56,9 @@ class Tracker(ABC):
     #: True when :meth:`set_search_box` sets the next :meth:`track`'s search centre and target size
     #: (an owner that refused boxes puts the tracker back on the last one it trusted)
     accepts_search_box: ClassVar[bool] = False
+    #: True when :meth:`redetect` looks for a lost target in a wider region than :meth:`track`'s
+    #: (pysot's long-term re-detection; the companion's re-acquisition after LOST)
+    can_redetect: ClassVar[bool] = False
     #: True when a runner must call :meth:`set_frame_index` with the index of the frame it passes to
     #: the next ``init`` / ``track`` (the ``gt-noise`` oracle's side channel)
     needs_frame_index: ClassVar[bool] = False
@@ -81,6 +84,13 @@ class Tracker(ABC):
         """Search the next :meth:`track` around ``box``, centre and size (the template is kept).
         Only for trackers with ``accepts_search_box``."""
         raise NotImplementedError(f"tracker {self.name!r} cannot be put back on a box")
+
+    def redetect(self, frame: np.ndarray, around: Box, widen: float) -> list[TrackerOutput]:
+        """Candidate boxes of the lost target in ``frame``, best first (possibly none), searched
+        around ``around`` (centre and size) in a region that grows with ``widen`` from 0 (the normal
+        search) to 1 (the tracker's widest); the track itself is not moved and the template is
+        kept. Only for trackers with ``can_redetect``."""
+        raise NotImplementedError(f"tracker {self.name!r} cannot re-detect a lost target")
 
     def set_frame_index(self, frame_index: int) -> None:
         """The index of the frame passed to the next ``init`` / ``track``. Only for trackers with

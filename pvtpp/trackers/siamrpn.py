@@ -6,17 +6,17 @@ the last position, scores the 25 x 25 x 5 anchors, applies pysot's scale / aspec
 box to the image. The last neck level of the template (1 x 256 x 7 x 7) and of the search
 region just tracked (1 x 256 x 31 x 31) come from that same forward pass (:meth:`features`).
 
-The network runs behind :class:`SiamRPNNetwork` (crops in, scores and box deltas out): torch here
-(:class:`TorchSiamRPNNet`), ONNX Runtime in :mod:`pvtpp.trackers.onnx_runtime`; the crops, the
-penalties and the box update are the same code for both.
+The network runs behind :class:`SiamRPNNetwork` (crops in, scores and box deltas out;
+:mod:`pvtpp.trackers.siamrpn_net`): torch (:class:`TorchSiamRPNNet`), ONNX Runtime in
+:mod:`pvtpp.trackers.onnx_runtime`; the crops, the penalties and the box update are the same code
+for both. :meth:`SiamRPNTracker.redetect` looks for a lost target in a wider region (the
+``search.lost_instance_size_px`` of pysot's long-term tracker) without moving the track.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -24,6 +24,7 @@ import numpy as np
 
 from pvtpp.trackers.base import Tracker, TrackerFeatures, check_bgr_frame
 from pvtpp.trackers.search import DistractorMemory, Peak, SearchConfig, distractor_weights, find_peaks
+from pvtpp.trackers.siamrpn_net import SearchRecord, SiamRPNNetwork, TorchSiamRPNNet
 from pvtpp.types import Box, TrackerOutput
 
 __all__ = [
@@ -123,86 +124,6 @@ def _centre_crop(feature: Any, side: int) -> Any:
     return feature[..., o : o + side, o : o + side]
 
 
-@dataclass(frozen=True)
-class SearchRecord:
-    """Where the last :meth:`SiamRPNTracker.track` searched and which anchor it chose (pysot's
-    ``crop_box`` and ``best_idx``; what SiamMask's mask branch needs)."""
-
-    #: the chosen anchor's index in the flattened (anchor, row, col) score map
-    best_index: int
-    #: the search centre in the frame (before this track's update)
-    centre_x_px: float
-    centre_y_px: float
-    #: the search square's side in the frame (pysot's rounded ``s_x``)
-    side_px: int
-    #: the crop's side after resizing (the network's input)
-    instance_size_px: int
-    #: the score map's side
-    score_size: int
-
-
-class SiamRPNNetwork(ABC):
-    """What the tracker asks of its network: a template crop, then search crops (1 x 3 x S x S
-    float32, 0-255 BGR) to per-anchor foreground scores (N) and box deltas (4 x N, pysot's order)."""
-
-    #: the network's configuration (anchors and ``cfg.TRACK`` are the tracker's)
-    config: Any
-
-    @abstractmethod
-    def template(self, z_crop: np.ndarray) -> None:
-        """Set the exemplar."""
-
-    @abstractmethod
-    def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(scores, deltas) of a search crop against the exemplar."""
-
-    @abstractmethod
-    def features(self) -> TrackerFeatures:
-        """The last level's template and search features (search None before the first search)."""
-
-
-class TorchSiamRPNNet(SiamRPNNetwork):
-    """A :class:`pvtpp.models.siamrpn.SiamRPN` run by torch (``num_threads`` intra-op threads while it runs)."""
-
-    def __init__(self, model: Any, num_threads: int | None = None) -> None:
-        import torch
-
-        self.model = model.eval()
-        self.config = model.config
-        self.num_threads = num_threads
-        self._torch = torch
-        self._searched = False
-
-    def _run(self, fn: Any, *args: Any) -> Any:
-        torch = self._torch
-        prev = torch.get_num_threads()
-        if self.num_threads:
-            torch.set_num_threads(self.num_threads)
-        try:
-            with torch.inference_mode():
-                return fn(*args)
-        finally:
-            if self.num_threads:
-                torch.set_num_threads(prev)
-
-    def template(self, z_crop: np.ndarray) -> None:
-        self._run(self.model.template, self._torch.from_numpy(z_crop))
-        self._searched = False
-
-    def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
-        self._searched = True
-        cls, loc = outputs["cls"], outputs["loc"]
-        score = cls.permute(1, 2, 3, 0).contiguous().view(2, -1).permute(1, 0)
-        score = self._torch.softmax(score, dim=1)[:, 1].numpy()
-        delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).numpy().copy()
-        return score, delta
-
-    def features(self) -> TrackerFeatures:
-        search = self.model.xf[-1] if self._searched else None
-        return TrackerFeatures(template=self.model.zf[-1], search=search)
-
-
 class SiamRPNTracker(Tracker):
     """pysot's SiamRPN tracker around a :class:`pvtpp.models.siamrpn.SiamRPN` network.
 
@@ -215,6 +136,7 @@ class SiamRPNTracker(Tracker):
     provides_features: ClassVar[bool] = True
     accepts_search_centre: ClassVar[bool] = True
     accepts_search_box: ClassVar[bool] = True
+    can_redetect: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -297,10 +219,26 @@ class SiamRPNTracker(Tracker):
         return cls.from_checkpoint(checkpoint or DEFAULT_TINY_WEIGHTS, num_threads=num_threads, **kw)
 
     # ----- tracking ------------------------------------------------------------------------------
-    def _z_size(self) -> float:
-        assert self.size is not None
-        ctx = self.config.track.context_amount * float(np.sum(self.size))
-        return float(np.sqrt((self.size[0] + ctx) * (self.size[1] + ctx)))
+    def _z_size(self, size: np.ndarray | None = None) -> float:
+        size = self.size if size is None else size
+        assert size is not None
+        ctx = self.config.track.context_amount * float(np.sum(size))
+        return float(np.sqrt((size[0] + ctx) * (size[1] + ctx)))
+
+    def _penalty(self, pred_bbox: np.ndarray, size: np.ndarray, scale_z: float) -> np.ndarray:
+        """pysot's scale / aspect-ratio penalty of each anchor's box against a target of ``size``."""
+
+        def change(r: np.ndarray) -> np.ndarray:
+            return np.maximum(r, 1.0 / r)
+
+        def sz(w: Any, h: Any) -> Any:
+            pad = (w + h) * 0.5
+            return np.sqrt((w + pad) * (h + pad))
+
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            s_c = change(sz(pred_bbox[2, :], pred_bbox[3, :]) / sz(size[0] * scale_z, size[1] * scale_z))
+            r_c = change((size[0] / size[1]) / (pred_bbox[2, :] / pred_bbox[3, :]))
+            return np.exp(-(r_c * s_c - 1) * self.config.track.penalty_k)
 
     def init(self, frame: np.ndarray, box: Box) -> None:
         _check_frame(frame, f"{type(self).__name__}.init")
@@ -371,20 +309,7 @@ class SiamRPNTracker(Tracker):
         x_crop = get_subwindow(frame, self.center_pos, instance_size, round(s_x), self.channel_average)
         score, delta, search_feature = self._network_track(x_crop)
         pred_bbox = self._convert_bbox(delta, anchors)
-
-        def change(r: np.ndarray) -> np.ndarray:
-            return np.maximum(r, 1.0 / r)
-
-        def sz(w: Any, h: Any) -> Any:
-            pad = (w + h) * 0.5
-            return np.sqrt((w + pad) * (h + pad))
-
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            s_c = change(
-                sz(pred_bbox[2, :], pred_bbox[3, :]) / sz(self.size[0] * scale_z, self.size[1] * scale_z)
-            )
-            r_c = change((self.size[0] / self.size[1]) / (pred_bbox[2, :] / pred_bbox[3, :]))
-            penalty = np.exp(-(r_c * s_c - 1) * t.penalty_k)
+        penalty = self._penalty(pred_bbox, self.size, scale_z)
         pscore = penalty * score
         influence = lt.lost_window_influence if wide else t.window_influence
         pscore = pscore * (1 - influence) + window * influence
@@ -436,6 +361,59 @@ class SiamRPNTracker(Tracker):
         assert self._features is not None
         self._features = TrackerFeatures(template=self._features.template, search=search_feature)
         return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score, unclipped)
+
+    # ----- re-detection (Tracker.redetect) -------------------------------------------------------------
+    def redetect(self, frame: np.ndarray, around: Box, widen: float) -> list[TrackerOutput]:
+        """Candidates for a lost target around ``around`` (centre and size), best first.
+
+        The search region grows with ``widen`` (0..1) from the normal instance size to
+        ``search.lost_instance_size_px`` (pysot's long-term 831: 3.3 times as wide), on the stride's
+        grid; the cosine window is almost flat (``search.lost_window_influence``), the scale and
+        aspect penalty is against ``around``'s size, and each of the strongest peaks
+        (``search.max_peaks``, at least ``search.distractor_ratio`` of the best) is a candidate box,
+        sized by the tracker's own rule. The track is not moved: the next :meth:`track` searches
+        where it would have."""
+        if self.channel_average is None:
+            raise RuntimeError(f"{type(self).__name__}.redetect called before init")
+        _check_frame(frame, f"{type(self).__name__}.redetect")
+        around = around.validated(f"{type(self).__name__}.redetect box")
+        t, lt = self.config.track, self.search
+        stride = self.config.anchor.stride
+        steps = round(
+            min(max(float(widen), 0.0), 1.0) * (lt.lost_instance_size_px - t.instance_size) / stride
+        )
+        instance_size = t.instance_size + steps * stride
+        score_size, window, anchors = self._geometry(instance_size)
+        centre = np.array([around.x_px + (around.w_px - 1) / 2, around.y_px + (around.h_px - 1) / 2])
+        size = np.array([around.w_px, around.h_px])
+        s_z = self._z_size(size)
+        scale_z = t.exemplar_size / s_z
+        x_crop = get_subwindow(
+            frame, centre, instance_size, round(s_z * instance_size / t.exemplar_size), self.channel_average
+        )
+        score, delta, _ = self._network_track(x_crop)
+        pred_bbox = self._convert_bbox(delta, anchors)
+        penalty = self._penalty(pred_bbox, size, scale_z)
+        pscore = penalty * score * (1 - lt.lost_window_influence) + window * lt.lost_window_influence
+        pscore = np.where(np.isfinite(pscore), pscore, -np.inf)
+        radius = max(2.0, 0.5 * float(np.sqrt(size[0] * size[1])) * scale_z / stride)
+        centres = pred_bbox[:2, :] / scale_z + centre[:, None]
+        peaks = find_peaks(
+            pscore, centres, self.anchor_num, score_size, radius, lt.distractor_ratio, lt.max_peaks
+        )
+        im_h, im_w = frame.shape[:2]
+        out = []
+        for p in peaks:
+            lr = penalty[p.index] * score[p.index] * t.lr
+            w = size[0] * (1 - lr) + pred_bbox[2, p.index] / scale_z * lr
+            h = size[1] * (1 - lr) + pred_bbox[3, p.index] / scale_z * lr
+            if not all(np.isfinite([p.x_px, p.y_px, w, h])):
+                continue
+            cx, cy = max(0.0, min(p.x_px, im_w)), max(0.0, min(p.y_px, im_h))
+            w, h = max(10.0, min(float(w), im_w)), max(10.0, min(float(h), im_h))
+            s = min(1.0, float(score[p.index]) / self.score_reference)
+            out.append(TrackerOutput(Box(cx - w / 2, cy - h / 2, w, h), s))
+        return out
 
     # ----- distractors (pvtpp.trackers.search) ---------------------------------------------------------
     def _peak_radius_cells(self, scale_z: float) -> float:

@@ -210,3 +210,16 @@ def test_standalone_forecasts_count_when_made_before_the_next_exposure(tmp_path)
     assert pairs[5].source == "forecast" and pairs[5].cle_px == pytest.approx(1.0)
     assert pairs[6].source == base[6].source and pairs[6].cle_px == base[6].cle_px  # too late for frame 6
     assert pairs[7].cle_px == base[7].cle_px  # no time: not placed
+
+
+def test_reacquired_events_count_the_re_acquisitions_in_the_follow_phase(tmp_path):
+    truth = _truth(60)
+    lines = [json.loads(s) for s in _log_lines(truth, 2, 0.0)]
+    for rec in lines:
+        if rec["frame_index"] in (10, 12, 30, 58):
+            rec["reason"] = "reacquired"
+    recs = records_of(_write_log(tmp_path / "f.jsonl", [json.dumps(x) for x in lines]))
+    s, _ = compute_summary(truth, recs, init_box=truth[0].box, eval_frames=(11, 40), standoff_m=20.0)
+    assert s["reacquired_events"] == 2  # frames 12 and 30; 10 and 58 are outside the follow phase
+    s, _ = compute_summary(truth, recs, init_box=truth[0].box, eval_frames=None, standoff_m=20.0)
+    assert s["reacquired_events"] is None

@@ -124,3 +124,26 @@ def test_relative_scores_are_fractions_of_the_targets_own_init_frame_score():
         scores[relative] = tr.track(frame).score
     assert scores[False] == pytest.approx(0.04, rel=1e-3)
     assert scores[True] == pytest.approx(0.8, rel=1e-3)
+
+
+@pytest.mark.skipif(not DEFAULT_TINY_WEIGHTS.is_file(), reason="default weights not trained yet")
+def test_redetect_finds_a_target_outside_the_normal_search_and_leaves_the_track_alone():
+    """The camera jerks 170 px: the plain tracker's normal search misses the target; its wide
+    re-detection around the last box finds it (the companion's re-acquisition), the narrow one
+    does not, and neither moves the track."""
+    seq = generate_sequence(3, AerialConfig(n_frames=8))
+    shift = 170
+    tracker = pvtpp.load_tracker("siamrpn-tiny-v1")
+    assert tracker.can_redetect
+    tracker.init(seq.frames[0], seq.boxes[0])
+    for f in seq.frames[1:5]:
+        last = tracker.track(f).box
+    centre, size = tracker.center_pos.copy(), tracker.size.copy()
+    frame, g = np.roll(seq.frames[5], shift, axis=1), seq.boxes[5]
+    truth = Box(g.x_px + shift, g.y_px, g.w_px, g.h_px)
+    wide = tracker.redetect(frame, last, 1.0)
+    assert wide and wide[0].score > 0.6 and wide[0].box.iou(truth) > 0.5, wide[:2]
+    narrow = tracker.redetect(frame, last, 0.0)
+    assert all(c.box.iou(truth) < 0.1 for c in narrow), narrow
+    assert (tracker.center_pos == centre).all() and (tracker.size == size).all()
+    assert tracker.track(frame).box.iou(truth) < 0.1  # the normal search still misses it
