@@ -59,7 +59,7 @@ from companion.flight_records import (
 from companion.forecast_guard import GuardedPredictor
 from companion.pipeline import Observation, TrackingPipeline
 from companion.pose import AttitudeSource, camera_intrinsics, gimbal_state, vehicle_kinematics, with_attitude
-from companion.reacquire import REACQUIRE_RECORD, REACQUIRED_REASON, decision_record
+from companion.reacquire import REACQUIRE_RECORD, REACQUIRED_REASON, SEARCH_REASONS, decision_record
 from companion.safety import FenceCheck, HeartbeatWatchdog, Supervisor, TrackState, VehicleKinematics
 from companion.setpoint_policy import SetpointPolicy
 from companion.sources.base import Frame, FrameSource
@@ -398,6 +398,11 @@ class Companion:
         if reacq is not None:
             for r in reacq.take_decisions():
                 self._write_other(REACQUIRE_RECORD, decision_record(r, reacq.config.frames), r.frame_index)
+            # a search frame is its reacquire record alone: no frame record, so the estimate scored
+            # meanwhile stays what it was at LOST (as without re-acquisition), not a refused candidate
+            observations = [o for o in observations if o.reason not in SEARCH_REASONS]
+            if not observations:
+                return
         g = self.gimbal_state()
         records = flight_records(
             observations,

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from companion.egomotion import CameraPose, EgoMotion
 from companion.latency import FixedLatency, LatencyModel, ProfileLatency, resolve_latency
 from companion.observation import Observation, PipelineStats, unusable
-from companion.reacquire import REACQUIRED_REASON, Reacquirer, redetect_into, resume_tracker
+from companion.reacquire import Reacquirer, redetect_into, resume_tracker
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
 from pvtpp.compat import shutdown_cancelling
@@ -245,7 +245,7 @@ class TrackingPipeline:
             if d.candidate is not None and d.score is not None
             else None
         )
-        reason = REACQUIRED_REASON if d.accepted else f"reacquire_{d.state}"
+        reason = d.reason
         obs = Observation(
             f.frame_index,
             f.t_capture_s,

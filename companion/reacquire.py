@@ -48,6 +48,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "REACQUIRED_REASON",
     "REACQUIRE_RECORD",
+    "SEARCH_REASONS",
     "ReacquireConfig",
     "ReacquireDecision",
     "Reacquirer",
@@ -60,6 +61,8 @@ __all__ = [
 REACQUIRE_RECORD = "reacquire"
 #: the ``reason`` of the observation (and frame record) on which the target was re-acquired
 REACQUIRED_REASON = "reacquired"
+#: the ``reason`` of the other observations of a search (logged as ``reacquire`` records only)
+SEARCH_REASONS = ("reacquire_refused", "reacquire_pending")
 
 
 @dataclass
@@ -68,7 +71,9 @@ class ReacquireConfig:
 
     enabled: bool = True
     max_s: float = 10.0  # give up (stay LOST) after this long without re-acquiring
-    min_score: float = 0.6  # a candidate's tracker score must be at least this
+    # a candidate's tracker score must be at least this (pysot's long-term confidence_high: the
+    # tiny network scores a car it sees 0.95-1.0, background it settled on 0.86-0.89 in a flight)
+    min_score: float = 0.95
     frames: int = 3  # consecutive processed frames with a consistent candidate
     max_size_factor: float = 2.0  # sqrt(w h) within this factor of the last accepted box's
     widen_s: float = 1.0  # the search grows from the normal region to the widest over this
@@ -105,12 +110,19 @@ class ReacquireDecision:
     def accepted(self) -> bool:
         return self.state == "accepted"
 
+    @property
+    def reason(self) -> str:
+        """The observation's ``reason``: :data:`REACQUIRED_REASON` or one of :data:`SEARCH_REASONS`."""
+        return REACQUIRED_REASON if self.accepted else f"reacquire_{self.state}"
+
 
 def decision_record(d: ReacquireDecision, needed: int) -> dict[str, Any]:
     """The payload of a ``reacquire`` flight-log record."""
     box = d.candidate
     return {
         "frame_index": d.frame_index,
+        "status": "ACTIVE" if d.accepted else "LOST",
+        "reason": d.reason,
         "candidate_xywh": None if box is None else [round(v, 3) for v in box.to_xywh()],
         "score": None if d.score is None or not math.isfinite(d.score) else round(d.score, 6),
         "candidates": d.candidates,

@@ -19,7 +19,7 @@ from tests.companion.harness import make_rig
 LAST = Box.from_center((100.0, 100.0, 20.0, 20.0))
 
 
-def cand(cx: float, cy: float, score: float = 0.9, side: float = 20.0) -> TrackerOutput:
+def cand(cx: float, cy: float, score: float = 0.97, side: float = 20.0) -> TrackerOutput:
     return TrackerOutput(Box.from_center((cx, cy, side, side)), score)
 
 
@@ -68,10 +68,10 @@ def test_a_candidate_of_another_size_is_refused():
 
 def test_the_nearest_eligible_candidate_is_taken_not_the_best_scoring():
     r = rule(frames=2)
-    far, near = cand(300, 100, score=0.99), cand(120, 100, score=0.7)
+    far, near = cand(300, 100, score=0.99), cand(120, 100, score=0.96)
     assert judge(r, 0, [far, near]).candidate == near.box
     # the run goes on from its own last candidate: the look-alike still loses
-    assert judge(r, 1, [cand(302, 100, 0.99), cand(123, 100, 0.7)]).candidate == cand(123, 100).box
+    assert judge(r, 1, [cand(302, 100, 0.99), cand(123, 100, 0.96)]).candidate == cand(123, 100).box
 
 
 def test_the_search_widens_with_time_and_expires():
@@ -172,11 +172,16 @@ def test_a_hidden_target_is_lost_held_searched_for_and_re_acquired(tmp_path):
     recs = [x for x in lines if x.get("type") == REACQUIRE_RECORD]
     assert [r["state"] for r in recs[-3:]] == ["pending", "pending", "accepted"]
     assert any(r["state"] == "refused" and r["why"] == "no candidate" for r in recs)
-    frames = [x for x in lines if "frame_index" in x and "status" in x]
+    assert all(r["status"] == "LOST" and r["reason"].startswith("reacquire_") for r in recs[:-1])
+    assert (recs[-1]["status"], recs[-1]["reason"]) == ("ACTIVE", REACQUIRED_REASON)
+    # the frame records: none for the search frames (the estimate stays what it was at LOST), one
+    # valid record for the frame the target was re-acquired on
+    frames = [x for x in lines if x.get("type") in ("result", "flight_frame")]
     back = [x for x in frames if x.get("reason") == REACQUIRED_REASON]
     assert len(back) == 1 and back[0]["status"] == "ACTIVE" and back[0]["valid"]
-    searching = [x for x in frames if str(x.get("reason", "")).startswith("reacquire_")]
-    assert searching and all(x["status"] == "LOST" for x in searching)
+    assert back[0]["frame_index"] == recs[-1]["frame_index"]
+    searched = {r["frame_index"] for r in recs[:-1]}
+    assert not any(x["frame_index"] in searched for x in frames)
 
 
 def test_a_target_that_does_not_come_back_is_given_up_after_max_s():
