@@ -37,7 +37,7 @@ from typing import Any
 
 from companion.app import Companion
 from companion.vehicle.base import LinkError
-from companion.wire import LockstepDone, LockstepTick, WireError, keys
+from companion.wire import LOCKSTEP_READY_TICK, LockstepDone, LockstepTick, WireError, keys
 from pvtpp.clock import Clock, MonotonicClock, VirtualClock
 
 __all__ = [
@@ -111,6 +111,10 @@ class LockstepParticipant:
     time for it (the simulator's start-up) before the tick wait ``wait_s`` applies.
     ``on_sim(listening)`` is called from zenoh's thread each time the simulator's lockstep comes
     or goes (a doorbell for a waiter, see :meth:`watch_sim`).
+
+    ``ready=True``: :meth:`run` says ready (:meth:`say_ready`) as soon as the simulator's lockstep
+    listens, for a participant whose subscriptions are all declared when it runs; the simulator
+    starts tick 0 once every participant has said ready.
     """
 
     def __init__(
@@ -124,8 +128,11 @@ class LockstepParticipant:
         listen: bool = True,
         start_timeout_s: float | None = None,
         wall: Clock | None = None,
+        ready: bool = False,
     ) -> None:
         self.participant_id = participant_id
+        self.ready = ready
+        self._ready_said = False
         self.wait_s = wait_s
         self.start_timeout_s = start_timeout_s
         self._wall = wall or MonotonicClock()
@@ -188,6 +195,16 @@ class LockstepParticipant:
         from a signal handler."""
         self._ticks.put(_WAKE)
 
+    def say_ready(self) -> bool:
+        """Tell the simulator's lockstep, once, that every subscription this participant needs from
+        tick 0 on is declared (call it after declaring them, on the same session: zenoh delivers
+        them to the simulator before the ready). Only once the simulator listens to our done (a put
+        before that reaches nobody); True once said."""
+        if not self._ready_said and self.sim_listening:
+            self._pub.put(LockstepDone(LOCKSTEP_READY_TICK, 0, self.participant_id).pack())
+            self._ready_said = True
+        return self._ready_said
+
     def answer(self, tick_index: int, n_mavlink_sent: int = 0) -> LockstepDone:
         done = LockstepDone(tick_index, n_mavlink_sent, self.participant_id)
         self._pub.put(done.pack())
@@ -214,6 +231,8 @@ class LockstepParticipant:
         stop = stop or threading.Event()
         start_end: float | None = None  # wall: the end of the wait for the simulator to come up
         while not stop.is_set() and (max_ticks is None or self.stats.ticks < max_ticks):
+            if self.ready:  # the simulator coming up wakes this loop (its matching listener)
+                self.say_ready()
             timeout = self.wait_s
             starting = (
                 self.start_timeout_s is not None and self._last_tick is None and not self._sim_up.is_set()
@@ -298,6 +317,7 @@ class LockstepDriver(TickHandler):
             wait_s=timeout_s,
             namespace=namespace,
             start_timeout_s=start_timeout_s,
+            ready=True,  # the camera, ground truth and tick subscriptions are declared by now
         )
         self._mav_base = vehicle.n_received
         self._frames_base = companion.source.n_arrived

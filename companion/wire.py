@@ -22,6 +22,7 @@ import numpy as np
 __all__ = [
     "DEFAULT_NAMESPACE",
     "DEFAULT_ZENOH_ENDPOINT",
+    "LOCKSTEP_READY_TICK",
     "CameraIntrinsics",
     "FrameEncoding",
     "FrameHeader",
@@ -296,6 +297,10 @@ class GroundTruth(_Packed):
     _ENUMS: ClassVar[dict[str, tuple[type[IntEnum], str]]] = {"visibility": (Visibility, "visibility")}
 
 
+#: the ``tick_index`` of a participant's ready (a :class:`LockstepDone` before tick 0)
+LOCKSTEP_READY_TICK = -1
+
+
 @dataclass(frozen=True)
 class LockstepTick(_Packed):
     """The sim's virtual clock reached ``t_ns``; participants handle tick ``tick_index`` and answer.
@@ -316,7 +321,11 @@ class LockstepTick(_Packed):
 
 @dataclass(frozen=True)
 class LockstepDone(_Packed):
-    """A participant finished tick ``tick_index`` after sending ``n_mavlink`` MAVLink messages at it."""
+    """A participant finished tick ``tick_index`` after sending ``n_mavlink`` MAVLink messages at it.
+
+    ``tick_index`` :data:`LOCKSTEP_READY_TICK` (the tick before tick 0) says "ready": every zenoh
+    subscription the participant needs from tick 0 on is declared (on the session it answers on).
+    """
 
     tick_index: int
     n_mavlink: int

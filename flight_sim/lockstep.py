@@ -21,7 +21,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from companion.wire import LockstepDone, LockstepTick, WireError, keys
+from companion.wire import LOCKSTEP_READY_TICK, LockstepDone, LockstepTick, WireError, keys
 from flight_sim.mavlink.ids import OWN_COMPONENTS, SYSTEM_ID
 
 __all__ = ["Lockstep", "LockstepTimeout", "Participant", "parse_participant"]
@@ -126,6 +126,7 @@ class Lockstep:
         self._wake_lock = threading.Lock()  # no write to the pipe once close() has released its fds
         self._closed = False
         self._done: dict[tuple[str, int], LockstepDone] = {}
+        self._ready: set[str] = set()  # the participants that said ready (a done for tick -1)
         self._errors: list[str] = []
         self._inbox = {p.name: _Inbox() for p in participants}
         self.others: list = []
@@ -168,7 +169,10 @@ class Lockstep:
                 log.warning("lockstep: done from undeclared participant %r ignored", name)
             return
         with self._cond:
-            self._done[(name, done.tick_index)] = done
+            if done.tick_index == LOCKSTEP_READY_TICK:
+                self._ready.add(name)
+            else:
+                self._done[(name, done.tick_index)] = done
             self._cond.notify_all()
         self._wake()
 
@@ -186,13 +190,19 @@ class Lockstep:
         except (BlockingIOError, OSError):
             pass
 
-    def wait_for_participants(self, timeout_s: float | None = None, peers_grace_s: float = 10.0) -> None:
+    def wait_for_participants(
+        self, timeout_s: float | None = None, peers_grace_s: float = 10.0, declare_grace_s: float = 0.2
+    ) -> None:
         """Block until the participants are there, before anything of tick 0 goes out.
 
         Required: someone subscribes to the tick key (within ``timeout_s``, else
-        :class:`LockstepTimeout`). Then, for up to ``peers_grace_s``, wait until as many zenoh peer
-        sessions are connected as there are participants (each normally has its own session), so a
-        participant that connects a little later than the first does not miss frame 0.
+        :class:`LockstepTimeout`). Then it starts as soon as every participant has said ready
+        (a :class:`LockstepDone` for :data:`~companion.wire.LOCKSTEP_READY_TICK`: its subscriptions
+        are declared, and they reached us before its ready did). A participant that never says
+        ready (one written before the ready) is waited for as before: up to ``peers_grace_s`` until
+        as many zenoh peer sessions are connected as there are participants (each normally has its
+        own session, so one that connects a little later than the first does not miss frame 0),
+        then ``declare_grace_s`` more for the declarations to propagate.
         """
         if not self.participants:
             return
@@ -210,14 +220,32 @@ class Lockstep:
             self._drain_wakes()
         want = len(self.participants)
         t_grace = time.monotonic() + min(peers_grace_s, limit)
-        while (n := self._n_peers()) < want:
-            if time.monotonic() > t_grace:
-                log.warning(
-                    "lockstep: %d zenoh peer(s) connected for %d participants; starting anyway", n, want
-                )
+        t_start: float | None = None  # without every ready: when the old start-up rule lets us go
+        while not self._all_ready():
+            now = time.monotonic()
+            if t_start is None:
+                n = self._n_peers()
+                if n >= want or now > t_grace:
+                    if n < want:
+                        log.warning(
+                            "lockstep: %d zenoh peer(s) connected for %d participants; starting anyway",
+                            n,
+                            want,
+                        )
+                    t_start = now + declare_grace_s
+            if t_start is not None and now >= t_start:
+                with self._cond:
+                    silent = sorted(p.name for p in self.participants if p.name not in self._ready)
+                log.info("lockstep: starting without a ready from %s", ", ".join(silent))
                 break
-            time.sleep(0.01)
-        time.sleep(0.2)  # let the participants' declarations (frames, ground truth, ticks) propagate
+            # a ready rings the pipe; zenoh has no event for a new peer session: look every 10 ms
+            timeout = 0.01 if t_start is None else t_start - now
+            select.select([self._wake_r], [], [], timeout)
+            self._drain_wakes()
+
+    def _all_ready(self) -> bool:
+        with self._cond:
+            return all(p.name in self._ready for p in self.participants)
 
     def _n_peers(self) -> int:
         try:

@@ -141,6 +141,9 @@ def wait_sim_lockstep(
         )
     finally:
         bell.close()
+    # the recorder's frame and ground-truth subscriptions were declared on this session before:
+    # the simulator holds tick 0 until every participant is ready, and no longer than that
+    participant.say_ready()
 
 
 class _GroundStationTicks(TickHandler):

@@ -21,6 +21,7 @@ from companion.sources.zenoh_stream import ZenohFrameSource
 from companion.vehicle.base import LinkError, VehicleLink
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from companion.wire import (
+    LOCKSTEP_READY_TICK,
     FrameEncoding,
     FrameHeader,
     GroundTruth,
@@ -66,11 +67,16 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
     driver = LockstepDriver(comp, comp_session, clock, timeout_s=10.0)
     ap = FakeAutopilot(mport)
     dones: list[LockstepDone] = []
+    readies: list[int] = []  # len(dones) when each ready came: the companion says it before tick 0's done
     done_cv = threading.Condition()
 
     def on_done(sample):
         with done_cv:
-            dones.append(LockstepDone.unpack(sample.payload.to_bytes()))
+            done = LockstepDone.unpack(sample.payload.to_bytes())
+            if done.tick_index == LOCKSTEP_READY_TICK:  # a ready is no tick's done
+                readies.append(len(dones))
+            else:
+                dones.append(done)
             done_cv.notify_all()
 
     sub = sim.declare_subscriber(k.done("companion"), on_done)
@@ -170,6 +176,7 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
         comp_session.close()
         ap.close()
     assert not errors, errors
+    assert readies == [0]
     return dones, ap
 
 
@@ -484,3 +491,27 @@ def test_a_participant_stops_when_the_simulator_leaves_without_waiting_out_the_t
     session.set_sim_listening(False)
     th.join(timeout=30.0)  # a bound for a broken wake (it would wait 600 s), not a timing window
     assert not th.is_alive() and result and result[0].ticks == 2 and h.seen == [0, 1]
+
+
+def test_a_ready_participant_says_so_once_the_simulator_listens_and_before_its_first_done():
+    """The simulator starts tick 0 on the readies instead of a fixed 0.2 s after the peers connect."""
+    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+    from companion.wire import LOCKSTEP_READY_TICK
+
+    class Once(TickHandler):
+        def on_tick(self, tick, stats):
+            return TickReply(finished=True)
+
+    session = _FakeSession(sim_listening=False)
+    p = LockstepParticipant(session, participant="companion", participant_id=1, wait_s=600.0, ready=True)
+    assert p.say_ready() is False  # nobody listens yet: a put would reach no one
+    assert session.put_on[keys().done("companion")] == []
+    session.set_sim_listening(True)  # wakes run(), which says ready at once
+    session.tick(LockstepTick(0, 0, frames_in_tick=0, n_mavlink=0))
+    assert p.run(Once()).ticks == 1
+    assert p.say_ready() is True  # said once only
+    dones = [(d.tick_index, d.participant_id) for d in session.put_on[keys().done("companion")]]
+    assert dones == [(LOCKSTEP_READY_TICK, 1), (0, 1)]
+    # a participant built without ready=True (the mission's) says it only when told to
+    quiet = LockstepParticipant(_FakeSession(), participant="mission", participant_id=2, wait_s=0.01)
+    assert quiet.run(Once()).ticks == 0 and quiet._ready_said is False

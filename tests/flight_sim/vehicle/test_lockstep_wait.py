@@ -235,3 +235,62 @@ def test_the_start_waits_on_zenohs_matching_listener_for_a_tick_subscriber():
     th.join(timeout=BOUND_S)  # a bound for a broken wait, not a timing window
     assert not th.is_alive()
     lockstep.close()
+
+
+def _no_fixed_waits(monkeypatch, lockstep: Lockstep) -> None:
+    """No sleep, and never as many peer sessions as participants: only the readies can end the start."""
+    import flight_sim.lockstep as mod
+
+    def no_sleep(s):
+        raise AssertionError(f"a fixed sleep of {s} s in the lockstep start")
+
+    monkeypatch.setattr(mod.time, "sleep", no_sleep)
+    monkeypatch.setattr(lockstep, "_n_peers", lambda: 0)
+
+
+def test_the_start_goes_at_once_when_every_participant_said_ready(monkeypatch):
+    """Before: the start polled the peer count every 10 ms, then slept 0.2 s whatever happened."""
+    from companion.wire import LOCKSTEP_READY_TICK
+
+    session = FakeSession()
+    lockstep = Lockstep(
+        session, [Participant("companion"), Participant("mission", 255, 190)], timeout_s=BOUND_S
+    )
+    _no_fixed_waits(monkeypatch, lockstep)
+    try:
+        started: list = []
+
+        def start() -> None:
+            lockstep.wait_for_participants(peers_grace_s=10 * BOUND_S)
+            started.append(True)
+
+        th = threading.Thread(target=start, daemon=True)
+        th.start()
+        _done(session, "mission", LOCKSTEP_READY_TICK, 0)
+        _done(session, "companion", LOCKSTEP_READY_TICK, 0)  # the last ready rings the wait awake
+        th.join(BOUND_S)  # a bound for a broken wait (the peer grace is 200 s), not a timing window
+        assert started == [True]
+        # a ready is no done: tick 0 still waits for each participant's done
+        link = FakeLink()
+        try:
+            th, result = _wait_in_thread(lockstep, 0, link)
+            _done(session, "companion", 0, 0)
+            _done(session, "mission", 0, 0)
+            th.join(BOUND_S)
+            assert result == [[]]
+        finally:
+            link.close()
+    finally:
+        lockstep.close()
+
+
+def test_a_participant_that_never_says_ready_starts_by_the_old_rule(caplog):
+    session = FakeSession()
+    lockstep = Lockstep(session, [Participant("companion")], timeout_s=BOUND_S)
+    lockstep._n_peers = lambda: 1  # its peer session is connected
+    try:
+        with caplog.at_level("INFO", logger="flight_sim.lockstep"):
+            lockstep.wait_for_participants(declare_grace_s=0.0)
+        assert "starting without a ready from companion" in caplog.text
+    finally:
+        lockstep.close()
