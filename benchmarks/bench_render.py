@@ -17,14 +17,19 @@ frame's fastest of P renders' CPU time (what a loaded machine lets through least
 calls (``World.render``'s ``lap`` hook: scene = the bodies placed, then the renderer's passes, then
 the ground truth); ``build_s`` is the ground-texture build, which serve does before its first tick.
 
-    python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...] [--all]   (from the repository root)
+``--overlap`` renders as ``serve`` does: the ground pass of each frame on a second thread while the
+bodies and the ground truth are computed (:meth:`World.capture`'s ``pool``, the same pixels).
+
+    python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...] [--all] [--overlap]   (from the repository root)
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
+from concurrent.futures import Executor, ThreadPoolExecutor
 
 import cv2
 
@@ -42,7 +47,7 @@ def _median_ms(samples: list[float]) -> float:
     return statistics.median(samples) * 1e3
 
 
-def bench(scenario_id: str, frames: int, passes: int = 1) -> dict[str, float]:
+def bench(scenario_id: str, frames: int, passes: int = 1, pool: Executor | None = None) -> dict[str, float]:
     sc = get_scenario(scenario_id)
     world = World(sc)
     t0 = time.perf_counter()
@@ -65,7 +70,10 @@ def bench(scenario_id: str, frames: int, passes: int = 1) -> dict[str, float]:
         start = chase.pose(tb.t_ns(start_step) / 1e9) if start_step != step and start_step >= 0 else None
         laps.clear()
         a, ca = time.perf_counter(), time.process_time()
-        world.capture(tb.t_ns(step), tb.frame_at_step(step), pose, start, lap)
+        if pool is None:
+            world.capture(tb.t_ns(step), tb.frame_at_step(step), pose, start, lap)
+        else:  # as serve renders: the ground pass on the pool's thread (no stage laps)
+            world.capture(tb.t_ns(step), tb.frame_at_step(step), pose, start, pool=pool)
         b, cb = time.perf_counter(), time.process_time()
         samples["full"].append(b - a)
         samples["cpu"].append(cb - ca)
@@ -74,7 +82,7 @@ def bench(scenario_id: str, frames: int, passes: int = 1) -> dict[str, float]:
         for name, t in laps:
             samples[name].append(t - prev)
             prev = t
-    out = {k: _median_ms(v) for k, v in samples.items()}
+    out = {k: _median_ms(v) if v else math.nan for k, v in samples.items()}
     out["fps"] = 1e3 / out["full"]
     # the fastest tenth: what an uncontended core gives (the machine is shared)
     out["fps_p10"] = 1.0 / float(sorted(samples["full"])[len(samples["full"]) // 10])
@@ -97,16 +105,24 @@ def main() -> None:
     parser.add_argument(
         "--passes", type=int, default=1, help="render the frames this many times (cpu_best_ms)"
     )
+    parser.add_argument(
+        "--overlap",
+        action="store_true",
+        help="render as serve does: each frame's ground pass on a second thread while the bodies and "
+        "the ground truth are computed (the same pixels; the stage columns are then empty)",
+    )
     args = parser.parse_args()
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
+    pool = ThreadPoolExecutor(max_workers=1) if args.overlap else None
     ids = SCENARIOS.ids() if args.all else (args.scenario or [DEFAULT_SCENARIO])
-    print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads; medians over {args.frames} frames")
+    how = ", the ground pass overlapped (serve's way)" if pool is not None else ""
+    print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads{how}; medians over {args.frames} frames")
     cols = ("full", "cpu", "cpu_best", *STAGES)
     head = f"{'scenario':28s} {'size':>8s} {'FPS':>6s} {'FPS_p10':>8s} {'FPS_cpu':>8s} "
     print(head + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}")
     for sid in ids:
-        r = bench(sid, args.frames, args.passes)
+        r = bench(sid, args.frames, args.passes, pool)
         size = f"{r['width_px']:.0f}x{r['height_px']:.0f}"
         line = f"{sid:28s} {size:>8s} {r['fps']:6.0f} {r['fps_p10']:8.0f} {r['fps_cpu']:8.0f} "
         print(line + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}")

@@ -18,6 +18,7 @@ import logging
 import math
 import select
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -128,6 +129,11 @@ class SimServer:
         self._t0_ns = 0
         self._next_lag_warning_ns = 0
         self._mounts: dict = {}
+        # the ground pass of each frame runs on this thread while the main one places the bodies and
+        # computes the ground truth (the same bytes: World.render's ``pool``)
+        self._render_pool = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if self.world is not None else None
+        )
         # motion blur needs the mount pose this many physics steps before the frame's step
         self._blur_steps = scenario.camera.exposure_steps(self.tb.physics_hz) if self.world is not None else 0
         self._mount_history = max(2, self._blur_steps + 2)
@@ -195,6 +201,7 @@ class SimServer:
             frame_index,
             self._as_pose(self._mounts[step]),
             None if start is None else self._as_pose(start),
+            pool=self._render_pool,
         )
         intr = self.world.intrinsics
         s = self.vehicle.state
@@ -330,6 +337,9 @@ class SimServer:
         return self.stats
 
     def close(self) -> None:
+        if getattr(self, "_render_pool", None) is not None:
+            self._render_pool.shutdown()
+            self._render_pool = None
         for link in self.links:
             link.close()
         if self.lockstep is not None:

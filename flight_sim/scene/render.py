@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -45,6 +47,11 @@ __all__ = ["CLOUD_RES_M", "PASSES", "SHADOW_FACTOR", "Lap", "Renderer"]
 PASSES = ("ground", "shadows", "bodies", "post")
 #: a callback told the name of each pass as it ends
 Lap = Callable[[str], None]
+
+
+_T = TypeVar("_T")
+#: a frame's body faces ready to fill: fixed-point vertices, each polygon's end, each polygon's colour
+_Polygons = tuple[np.ndarray, list[int], list[tuple[int, int, int]]]
 
 
 def _no_lap(name: str) -> None:
@@ -279,9 +286,13 @@ class Renderer:
             return None
         return hull
 
-    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
-        """Darken the ground under every body's shadow (one mask over the shadows' joint bounding box)."""
-        hulls = [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+    def _shadow_hulls(self, pose: CameraPose, bodies: list[Body]) -> list[np.ndarray]:
+        """The image polygons of the bodies' sun shadows (no pixels touched)."""
+        return [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+
+    @staticmethod
+    def _darken(img: np.ndarray, hulls: list[np.ndarray]) -> None:
+        """Darken the ground under every shadow polygon (one mask over their joint bounding box)."""
         if not hulls:
             return
         allp = np.vstack(hulls)
@@ -297,10 +308,43 @@ class Renderer:
         dark = cv2.LUT(roi, _SHADOW_LUT)
         cv2.copyTo(dark, mask, roi)
 
+    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+        """Darken the ground under every body's shadow."""
+        self._darken(img, self._shadow_hulls(pose, bodies))
+
     def body_faces(
         self, pose: CameraPose, body: Body, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
     ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
         return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient, gains)
+
+    def _body_polygons(
+        self, pose: CameraPose, bodies: list[Body], gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ) -> _Polygons | None:
+        """The bodies' visible faces in painter's order (bodies far to near, each body's faces far to
+        near) as fixed-point polygons and colours; None when nothing is to be drawn (no pixels touched)."""
+        cam_pos = pose.position_ned_m
+        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
+        if not bodies:
+            return None
+        dist = [float(np.linalg.norm(b.center_ned_m - cam_pos)) for b in bodies]
+        order = sorted(range(len(bodies)), key=lambda i: -dist[i])
+        drawn = [f for i in order for f in sorted(faces[i], key=lambda f: -f[0])]
+        if not drawn:
+            return None
+        # every polygon to fixed point in one pass, then split back (the same values as one at a time)
+        fixed = _fixed(np.concatenate([poly for _, poly, _ in drawn]))
+        ends = np.cumsum([len(poly) for _, poly, _ in drawn]).tolist()
+        return fixed, ends, [col for _, _, col in drawn]
+
+    @staticmethod
+    def _fill(img: np.ndarray, polygons: _Polygons | None) -> None:
+        if polygons is None:
+            return
+        fixed, ends, colours = polygons
+        start = 0
+        for col, end in zip(colours, ends):
+            cv2.fillConvexPoly(img, fixed[start:end], col, cv2.LINE_AA, _SHIFT)
+            start = end
 
     def _draw_bodies(
         self,
@@ -310,22 +354,7 @@ class Renderer:
         gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> None:
         """Painter's algorithm: bodies far to near, each body's faces far to near."""
-        cam_pos = pose.position_ned_m
-        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
-        if not bodies:
-            return
-        dist = [float(np.linalg.norm(b.center_ned_m - cam_pos)) for b in bodies]
-        order = sorted(range(len(bodies)), key=lambda i: -dist[i])
-        drawn = [f for i in order for f in sorted(faces[i], key=lambda f: -f[0])]
-        if not drawn:
-            return
-        # every polygon to fixed point in one pass, then split back (the same values as one at a time)
-        fixed = _fixed(np.concatenate([poly for _, poly, _ in drawn]))
-        ends = np.cumsum([len(poly) for _, poly, _ in drawn]).tolist()
-        start = 0
-        for (_, _, col), end in zip(drawn, ends):
-            cv2.fillConvexPoly(img, fixed[start:end], col, cv2.LINE_AA, _SHIFT)
-            start = end
+        self._fill(img, self._body_polygons(pose, bodies, gains))
 
     def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:
         """Blur along the image motion of the scene point at the image centre during the exposure."""
@@ -410,3 +439,27 @@ class Renderer:
         img = self.post(img, pose, t_s, pose_exposure_start)
         lap("post")
         return img
+
+    def render_overlapped(
+        self,
+        pool: Executor,
+        pose: CameraPose,
+        t_s: float,
+        bodies: list[Body],
+        pose_exposure_start: CameraPose | None = None,
+        meanwhile: Callable[[], _T] | None = None,
+    ) -> tuple[np.ndarray, _T | None]:
+        """:meth:`render`'s frame, with the ground pass (mostly OpenCV, which lets go of the GIL) on
+        ``pool``'s thread while this thread places the shadows and the bodies' faces and runs
+        ``meanwhile`` (the world's ground truth); the same calls on the same inputs, so the same
+        pixels. Returns the frame and what ``meanwhile`` returned."""
+        ground = pool.submit(self._draw_ground, pose, t_s)
+        try:
+            hulls = self._shadow_hulls(pose, bodies)
+            polygons = self._body_polygons(pose, bodies, self.light_gains(t_s))
+            extra = meanwhile() if meanwhile is not None else None
+        finally:
+            img = ground.result()  # also when this thread failed: nothing is left drawing
+        self._darken(img, hulls)
+        self._fill(img, polygons)
+        return self.post(img, pose, t_s, pose_exposure_start), extra

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from concurrent.futures import Executor
 
 import cv2
 import numpy as np
@@ -244,15 +245,28 @@ class World:
         frame_index: int | None = None,
         cam_exposure_start: CameraPose | None = None,
         lap: Lap | None = None,
+        pool: Executor | None = None,
     ) -> tuple[np.ndarray, GroundTruth]:
         """The frame exposed at ``t_s`` from ``cam`` (HxWx3 uint8 BGR) and its ground truth.
 
         ``cam_exposure_start`` is the pose at ``t_s - camera.exposure_s``; with it, the camera's motion
         during the exposure blurs the image (when the scenario's camera has ``motion_blur``). ``lap``
         (optional) is told the end of each stage: ``"scene"`` (the bodies placed), the renderer's
-        passes (:data:`flight_sim.scene.render.PASSES`), then ``"gt"``.
+        passes (:data:`flight_sim.scene.render.PASSES`), then ``"gt"``. ``pool`` (a one-thread
+        executor): the ground pass runs on its thread while this one computes the rest and the
+        ground truth (:meth:`Renderer.render_overlapped`: the same bytes, sooner on a second
+        core; no ``lap`` then).
         """
         target, others = self.bodies(t_s)
+        if pool is not None:  # the ground pass on pool's thread, the ground truth meanwhile here
+            return self.renderer.render_overlapped(
+                pool,
+                cam,
+                t_s,
+                [target, *others],
+                cam_exposure_start,
+                lambda: self.ground_truth(cam, t_s, frame_index, (target, others)),
+            )
         if lap is not None:
             lap("scene")
         img = self.renderer.render(cam, t_s, [target, *others], cam_exposure_start, lap)
@@ -268,6 +282,7 @@ class World:
         cam: CameraPose,
         cam_exposure_start: CameraPose | None = None,
         lap: Lap | None = None,
+        pool: Executor | None = None,
     ) -> tuple[np.ndarray, GroundTruth]:
         """What the simulator publishes for camera frame ``frame_index`` exposed at ``t_ns`` (integer
         simulated ns): the world stepped there, the frame rendered from ``cam`` and its ground truth
@@ -276,5 +291,5 @@ class World:
         """
         t_s = t_ns / 1e9
         self.step_to(t_s)
-        image, gt = self.render(cam, t_s, frame_index, cam_exposure_start, lap)
+        image, gt = self.render(cam, t_s, frame_index, cam_exposure_start, lap, pool)
         return image, dataclasses.replace(gt, frame_index=frame_index, t_capture_ns=t_ns)

@@ -8,6 +8,7 @@ ground-truth byte as it was (lockstep flights and the demo's numbers depend on i
 from __future__ import annotations
 
 import hashlib
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -30,8 +31,9 @@ CASES = (
 )
 
 
-def frames_digest(scenario_id: str, frames: tuple[int, ...], altitude_m: float) -> str:
-    """SHA-256 over the images and packed ground truths of ``frames`` captured as serve does."""
+def frames_digest(scenario_id: str, frames: tuple[int, ...], altitude_m: float, pool=None) -> str:
+    """SHA-256 over the images and packed ground truths of ``frames`` captured as serve does
+    (``pool``: the ground pass on its thread, as serve renders)."""
     world = World(get_scenario(scenario_id))
     chase = ChaseCamera(world, ChaseSpec(altitude_m=altitude_m, seed=world.seed))
     tb = choose_rates(int(world.fps))
@@ -40,7 +42,7 @@ def frames_digest(scenario_id: str, frames: tuple[int, ...], altitude_m: float) 
     for f in frames:
         step = tb.frame_step(f)
         start = chase.pose(tb.t_ns(step - blur) / 1e9) if step - blur >= 0 else None
-        img, gt = world.capture(tb.t_ns(step), f, chase.pose(tb.t_ns(step) / 1e9), start)
+        img, gt = world.capture(tb.t_ns(step), f, chase.pose(tb.t_ns(step) / 1e9), start, pool=pool)
         h.update(np.ascontiguousarray(img).tobytes())
         h.update(gt.pack())
     return h.hexdigest()
@@ -58,6 +60,22 @@ def test_sky_and_horizon_frame_is_exact():
 def test_frames_match_the_reference_renderer(case):
     sid, frames, alt = CASES[case]
     assert frames_digest(sid, frames, alt) == GOLDEN[case]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_the_overlapped_render_draws_the_reference_frames(case):
+    """serve draws the ground on a second thread while it places the bodies and computes the
+    ground truth: every byte as the serial path's."""
+    sid, frames, alt = CASES[case]
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        assert frames_digest(sid, frames, alt, pool) == GOLDEN[case]
+
+
+def test_the_overlapped_render_of_the_horizon_frame_is_exact():
+    world = World(get_scenario("follow-car-v0"))
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        img, gt = world.capture(1_000_000_000, 30, CameraPose(-30.0, 0.0, -20.0, 3.0, -4.0, 10.0), pool=pool)
+    assert hashlib.sha256(img.tobytes() + gt.pack()).hexdigest() == GOLDEN["horizon"]
 
 
 def test_frames_do_not_depend_on_opencv_threads():
