@@ -81,6 +81,13 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-camera", action="store_true", help="MAVLink only: render and publish no frames")
+    p.add_argument(
+        "--render-overlap",
+        action="store_true",
+        default=None,
+        help="draw each frame's ground on a second thread while the bodies and the ground truth are "
+        "computed (the same pixels; faster only with a free core)",
+    )
     p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default=None)
     p.add_argument("--physics-hz", type=int, default=None)
     p.add_argument("--control-hz", type=int, default=None)
@@ -128,6 +135,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         "control_hz": args.control_hz,
         "tlog": args.tlog,
         "signing_key": args.signing_key,
+        "render_overlap": args.render_overlap,
     }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
     if args.print_config:

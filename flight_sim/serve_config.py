@@ -36,6 +36,9 @@ class ServeConfig:
     # MAVLink 2 signing on every link (64 hex characters: the 32-byte secret): sign all that is
     # sent, accept only correctly signed messages
     signing_key: str | None = None
+    # draw each frame's ground pass on a second thread while the main one places the bodies and
+    # computes the ground truth (the same bytes; sooner only where a second core is free)
+    render_overlap: bool = False
 
     def __post_init__(self) -> None:
         for url in self.mavlink:  # a bad serial baud is said when the config loads

@@ -129,10 +129,12 @@ class SimServer:
         self._t0_ns = 0
         self._next_lag_warning_ns = 0
         self._mounts: dict = {}
-        # the ground pass of each frame runs on this thread while the main one places the bodies and
-        # computes the ground truth (the same bytes: World.render's ``pool``)
+        # render_overlap: the ground pass of each frame runs on this thread while the main one places
+        # the bodies and computes the ground truth (the same bytes: World.render's ``pool``)
         self._render_pool = (
-            ThreadPoolExecutor(max_workers=1, thread_name_prefix="render") if self.world is not None else None
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
+            if self.world is not None and config.render_overlap
+            else None
         )
         # motion blur needs the mount pose this many physics steps before the frame's step
         self._blur_steps = scenario.camera.exposure_steps(self.tb.physics_hz) if self.world is not None else 0

@@ -130,7 +130,15 @@ class Participant:
         self.client.close()
 
 
-def _run(tmp_path, tag: str, mav_port: int, zenoh_port: int, seed: int, duration_s: float = 3.0):
+def _run(
+    tmp_path,
+    tag: str,
+    mav_port: int,
+    zenoh_port: int,
+    seed: int,
+    duration_s: float = 3.0,
+    render_overlap: bool = False,
+):
     from flight_sim.serve import ServeConfig, SimServer
 
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
@@ -146,6 +154,7 @@ def _run(tmp_path, tag: str, mav_port: int, zenoh_port: int, seed: int, duration
             lockstep_timeout_s=20.0,
             duration_s=duration_s,
             tlog=str(tlog),
+            render_overlap=render_overlap,
         )
     )
     part = Participant(mav_port, endpoint)
@@ -205,6 +214,16 @@ def test_lockstep_two_runs_same_seed_are_bit_identical(tmp_path):
     # another seed gives other frames (the test can tell runs apart)
     c = _run(tmp_path, "c", 14642, 17503, seed=4, duration_s=0.5)
     assert c["frames"][:10] != a["frames"][:10]
+
+
+def test_render_overlap_serves_the_same_bytes(tmp_path):
+    """--render-overlap draws the ground on a second thread: every frame, ground truth and MAVLink
+    byte as the serial path's."""
+    a = _run(tmp_path, "serial", 14643, 17504, seed=3, duration_s=1.0)
+    b = _run(tmp_path, "overlap", 14644, 17505, seed=3, duration_s=1.0, render_overlap=True)
+    assert len(a["frames"]) == 31
+    for key in ("frames", "mav", "gt", "tlog", "final"):
+        assert a[key] == b[key], key
 
 
 def test_lockstep_stalled_participant_fails_loudly():
