@@ -5,7 +5,9 @@ Measured side by side in one run (medians over ``--repeats``):
 * JSBSim ``fdm.run()`` alone vs the full physics step (rotor lag + wind/gusts + JSBSim + state
   read-back) vs physics step + autopilot control cascade;
 * ``SimServer`` in free lockstep (no participant attached) for ``--seconds`` of simulated time, with
-  MAVLink telemetry only and with camera frames rendered and published over zenoh.
+  MAVLink telemetry only, with camera frames rendered and published over zenoh, and the same with
+  ``render_overlap``; "x per CPU s" is simulated time over the process's CPU time in the run;
+* the lockstep's start wait: from a mission's two participants being there to tick 0.
 
     python benchmarks/bench_flight_sim.py [--seconds 10] [--repeats 3] [--scenario follow-car-v0]
 """
@@ -14,10 +16,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import threading
 import time
 
+from companion.lockstep import LockstepParticipant, TickHandler, TickReply
 from flight_sim.autopilot import Autopilot, FlightMode, Setpoint
 from flight_sim.dynamics import MultirotorDynamics, RotorCommand
+from flight_sim.lockstep import Lockstep
+from flight_sim.lockstep import Participant as LsParticipant
 from flight_sim.scene.scenarios import WindSpec
 from flight_sim.serve import ServeConfig, SimServer
 
@@ -55,8 +61,10 @@ def _physics(n: int, repeats: int) -> dict[str, float]:
     return {k: statistics.median(v) for k, v in out.items()}
 
 
-def _lockstep(seconds: float, repeats: int, scenario: str, camera: bool, port: int) -> dict[str, float]:
-    rtf, frames = [], []
+def _lockstep(
+    seconds: float, repeats: int, scenario: str, camera: bool, port: int, overlap: bool = False
+) -> dict[str, float]:
+    rtf, frames, cpu_rtf = [], [], []
     for r in range(repeats):
         srv = SimServer(
             ServeConfig(
@@ -65,16 +73,64 @@ def _lockstep(seconds: float, repeats: int, scenario: str, camera: bool, port: i
                 camera=camera,
                 duration_s=seconds,
                 mavlink=(f"udpout:127.0.0.1:{port + r}",),
-                zenoh_listen=(f"tcp/127.0.0.1:{17540 + r + (5 if camera else 0)}",),
+                zenoh_listen=(f"tcp/127.0.0.1:{17540 + r + (5 if camera else 0) + (10 if overlap else 0)}",),
+                render_overlap=overlap,
             )
         )
         try:
+            c0 = time.process_time()
             stats = srv.run()
+            cpu_s = time.process_time() - c0
         finally:
             srv.close()
         rtf.append(stats.real_time_factor)
         frames.append(stats.frames / stats.wall_s if stats.wall_s > 0 else 0.0)
-    return {"rtf": statistics.median(rtf), "frames_per_wall_s": statistics.median(frames)}
+        cpu_rtf.append(stats.sim_s / cpu_s if cpu_s > 0 else 0.0)
+    return {
+        "rtf": statistics.median(rtf),
+        "frames_per_wall_s": statistics.median(frames),
+        "cpu_rtf": statistics.median(cpu_rtf),
+    }
+
+
+class _Once(TickHandler):
+    def on_tick(self, tick, stats):
+        return TickReply(finished=True)
+
+
+def _start_wait(repeats: int, port: int) -> list[float]:
+    """Wall seconds of the simulator's start wait (:meth:`Lockstep.wait_for_participants`) with a
+    mission's two participants on their own zenoh sessions (127.0.0.1): the ground station (done
+    publisher only, ready once the sim's lockstep listens) and the companion (tick subscriber, run
+    loop), started as a mission starts them."""
+    import zenoh
+
+    from companion.wire import zenoh_config
+
+    out = []
+    for r in range(repeats):
+        endpoint = f"tcp/127.0.0.1:{port + r}"
+        sim = zenoh.open(zenoh_config(listen=[endpoint]))
+        comp, gs = (zenoh.open(zenoh_config(connect=[endpoint])) for _ in range(2))
+        lockstep = Lockstep(
+            sim, [LsParticipant("companion"), LsParticipant("mission", 255, 190)], timeout_s=30
+        )
+        mission = LockstepParticipant(gs, participant="mission", participant_id=2, wait_s=5.0, listen=False)
+        while not mission.sim_listening:  # what missions.drive.wait_sim_lockstep waits for
+            time.sleep(0.001)
+        mission.say_ready()
+        companion = LockstepParticipant(
+            comp, participant="companion", participant_id=1, wait_s=5.0, ready=True
+        )
+        th = threading.Thread(target=companion.run, args=(_Once(),), daemon=True)
+        t0 = time.perf_counter()
+        th.start()
+        lockstep.wait_for_participants()
+        out.append(time.perf_counter() - t0)
+        th.join(10.0)
+        for closable in (lockstep, companion, mission, sim, comp, gs):
+            closable.close()
+    return out
 
 
 def main() -> None:
@@ -92,13 +148,20 @@ def main() -> None:
         print(f"{k:<28}{v:>12,.0f}{v / 300:>14.1f}")
     print()
     print(f"serve --lockstep, no companion, {args.seconds:g} s simulated, median of {args.repeats}")
-    print(f"{'what':<28}{'x real time':>12}{'frames/s':>14}")
-    for label, camera, port in (
-        ("MAVLink only (--no-camera)", False, 14690),
-        ("MAVLink + camera 30 fps", True, 14695),
+    print(f"{'what':<36}{'x real time':>12}{'frames/s':>10}{'x per CPU s':>13}")
+    for label, camera, port, overlap in (
+        ("MAVLink only (--no-camera)", False, 14690, False),
+        ("MAVLink + camera 30 fps", True, 14695, False),
+        ("MAVLink + camera, --render-overlap", True, 14700, True),
     ):
-        r = _lockstep(args.seconds, args.repeats, args.scenario, camera, port)
-        print(f"{label:<28}{r['rtf']:>12.1f}{r['frames_per_wall_s']:>14.1f}")
+        r = _lockstep(args.seconds, args.repeats, args.scenario, camera, port, overlap)
+        print(f"{label:<36}{r['rtf']:>12.1f}{r['frames_per_wall_s']:>10.1f}{r['cpu_rtf']:>13.1f}")
+    waits = _start_wait(args.repeats, 17560)
+    print()
+    print(
+        f"lockstep start wait (two participants that say ready), median of {args.repeats}: "
+        f"{statistics.median(waits) * 1e3:.1f} ms ({min(waits) * 1e3:.1f}-{max(waits) * 1e3:.1f})"
+    )
 
 
 if __name__ == "__main__":
