@@ -17,7 +17,8 @@ frame's fastest of P renders' CPU time (what a loaded machine lets through least
 calls (``World.render``'s ``lap`` hook: scene = the bodies placed, then the renderer's passes, then
 the ground truth); ``build_s`` is the ground-texture build, which serve does before its first tick.
 
-``--overlap`` renders as ``serve`` does: the ground pass of each frame on a second thread while the
+``--half-res-ground`` measures the renderer's optional faster ground (other pixels).
+``--overlap`` renders as ``serve --render-overlap`` does: the ground pass of each frame on a second thread while the
 bodies and the ground truth are computed (:meth:`World.capture`'s ``pool``, the same pixels).
 
     python -m benchmarks.bench_render [--frames 150] [--scenario follow-car-v0 ...] [--all] [--overlap]   (from the repository root)
@@ -47,9 +48,15 @@ def _median_ms(samples: list[float]) -> float:
     return statistics.median(samples) * 1e3
 
 
-def bench(scenario_id: str, frames: int, passes: int = 1, pool: Executor | None = None) -> dict[str, float]:
+def bench(
+    scenario_id: str,
+    frames: int,
+    passes: int = 1,
+    pool: Executor | None = None,
+    half_res_ground: bool = False,
+) -> dict[str, float]:
     sc = get_scenario(scenario_id)
-    world = World(sc)
+    world = World(sc, half_res_ground=half_res_ground)
     t0 = time.perf_counter()
     _ = world.renderer  # serve builds the ground texture before its first tick
     build_s = time.perf_counter() - t0
@@ -111,18 +118,24 @@ def main() -> None:
         help="render as serve does: each frame's ground pass on a second thread while the bodies and "
         "the ground truth are computed (the same pixels; the stage columns are then empty)",
     )
+    parser.add_argument(
+        "--half-res-ground",
+        action="store_true",
+        help="the renderer's faster ground (detail, clouds and modulation at half resolution: other pixels)",
+    )
     args = parser.parse_args()
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
     pool = ThreadPoolExecutor(max_workers=1) if args.overlap else None
     ids = SCENARIOS.ids() if args.all else (args.scenario or [DEFAULT_SCENARIO])
     how = ", the ground pass overlapped (serve's way)" if pool is not None else ""
+    how += ", half-resolution ground (not the reference pixels)" if args.half_res_ground else ""
     print(f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads{how}; medians over {args.frames} frames")
     cols = ("full", "cpu", "cpu_best", *STAGES)
     head = f"{'scenario':28s} {'size':>8s} {'FPS':>6s} {'FPS_p10':>8s} {'FPS_cpu':>8s} "
     print(head + " ".join(f"{c + '_ms':>10s}" for c in cols) + f" {'build_s':>8s}")
     for sid in ids:
-        r = bench(sid, args.frames, args.passes, pool)
+        r = bench(sid, args.frames, args.passes, pool, args.half_res_ground)
         size = f"{r['width_px']:.0f}x{r['height_px']:.0f}"
         line = f"{sid:28s} {size:>8s} {r['fps']:6.0f} {r['fps_p10']:8.0f} {r['fps_cpu']:8.0f} "
         print(line + " ".join(f"{r[c]:10.2f}" for c in cols) + f" {r['build_s']:8.2f}")

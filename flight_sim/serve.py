@@ -88,6 +88,13 @@ def add_parser(subparsers) -> None:
         help="draw each frame's ground on a second thread while the bodies and the ground truth are "
         "computed (the same pixels; faster only with a free core)",
     )
+    p.add_argument(
+        "--render-half-res-ground",
+        action="store_true",
+        default=None,
+        help="draw the ground's detail and clouds at half resolution: faster, but other pixels than the "
+        "reference renderer (flights differ)",
+    )
     p.add_argument("--frame-encoding", choices=["bgr8", "jpeg"], default=None)
     p.add_argument("--physics-hz", type=int, default=None)
     p.add_argument("--control-hz", type=int, default=None)
@@ -136,6 +143,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         "tlog": args.tlog,
         "signing_key": args.signing_key,
         "render_overlap": args.render_overlap,
+        "render_half_res_ground": args.render_half_res_ground,
     }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in given.items() if v is not None})
     if args.print_config:

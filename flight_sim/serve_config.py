@@ -39,6 +39,9 @@ class ServeConfig:
     # draw each frame's ground pass on a second thread while the main one places the bodies and
     # computes the ground truth (the same bytes; sooner only where a second core is free)
     render_overlap: bool = False
+    # draw a magnified ground's detail, clouds and colour modulation at half resolution (about 1 ms
+    # less a frame, but other pixels: flights are no longer the reference ones)
+    render_half_res_ground: bool = False
 
     def __post_init__(self) -> None:
         for url in self.mavlink:  # a bad serial baud is said when the config loads

@@ -75,7 +75,7 @@ class SimServer:
                 raise ValueError("the camera needs a scenario (or run with --no-camera)")
             from flight_sim.scene.world import World
 
-            world = World(scenario, seed)
+            world = World(scenario, seed, half_res_ground=config.render_half_res_ground)
         self.world = world if config.camera else None
         fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
         if fps != int(fps):

@@ -108,8 +108,12 @@ class Renderer:
         seed: int,
         camera: CameraSpec,
         n_noise: int = 8,
+        half_res_ground: bool = False,
     ) -> None:
         self.intr = intrinsics
+        #: draw a magnified ground's detail, clouds and colour modulation at half resolution and upsample
+        #: once (about 1 ms less a frame; other pixels, so not the default: see :meth:`_draw_ground`)
+        self.half_res_ground = half_res_ground
         self.ground = ground
         self.lighting = lighting
         self.sky_bgr = sky_bgr
@@ -147,8 +151,11 @@ class Renderer:
         return g * (1.0 + tint), g, g * (1.0 - tint)
 
     # -- layers ---------------------------------------------------------------------------------------
-    def _cloud_shadows(self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]) -> np.ndarray:
-        """Cloud shadows drifting with the wind as a full-size single-channel map (255 = sunlit).
+    def _cloud_shadows(
+        self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float], out_div: int = 1
+    ) -> np.ndarray:
+        """Cloud shadows drifting with the wind as a single-channel map (255 = sunlit) of the image's
+        size divided by ``out_div``.
 
         Warped at quarter resolution (shadows are soft) and upsampled.
         """
@@ -168,7 +175,8 @@ class Renderer:
             self._clouds, sc @ h_img @ np.linalg.inv(c_from_g), q, flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT, borderValue=255,
         )  # fmt: skip
-        return cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
+        out = (intr.width_px // out_div, intr.height_px // out_div)
+        return cv2.resize(small, out, interpolation=cv2.INTER_LINEAR)
 
     def _draw_ground(self, pose: CameraPose, t_s: float = 0.0) -> np.ndarray:
         intr = self.intr
@@ -193,17 +201,23 @@ class Renderer:
         lut = _gain_lut(gains)
         # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
-        if fp * 2.0 <= g.res_m * (2**level):
+        magnified = fp * 2.0 <= g.res_m * (2**level)
+        # half_res_ground: a magnified ground's modulation is drawn at the half resolution of its warp
+        div = 2 if magnified and self.half_res_ground else 1
+        if magnified:
             # the texture is magnified at least 2x: warp at half resolution and upsample (4x fewer samples)
             half = (intr.width_px // 2, intr.height_px // 2)
             sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
             small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
             # the scene's light gains on a quarter of the pixels
-            img = cv2.resize(cv2.LUT(small, lut), size, interpolation=cv2.INTER_LINEAR)
+            img = cv2.LUT(small, lut)
+            if div == 1:
+                img = cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
         else:
             img = cv2.LUT(
                 cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border), lut
             )
+        out = (intr.width_px // div, intr.height_px // div)
         if g.detail is not None and fp < 4 * g.detail_res_m:
             # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
             # point at the image centre lands in its middle (beyond its edges: neutral, i.e. no detail)
@@ -216,10 +230,12 @@ class Renderer:
             )
             t_from_g = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]) @ t_from_g
             h_det = h_img @ np.linalg.inv(t_from_g)
+            if div != 1:
+                h_det = np.diag([out[0] / intr.width_px, out[1] / intr.height_px, 1.0]) @ h_det
             det = cv2.warpPerspective(
                 g.detail,
                 h_det,
-                size,
+                out,
                 flags=cv2.INTER_NEAREST,
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=128,
@@ -227,7 +243,7 @@ class Renderer:
         else:
             det = None
         # one colour multiply for detail and cloud shadows together (single-channel products first, 128 = neutral)
-        clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
+        clouds = self._cloud_shadows(h_img, t_s, (n0, e0), div) if self._clouds is not None else None
         if det is not None and clouds is not None:
             mod = cv2.multiply(det, clouds, scale=1.0 / 255.0)
         elif clouds is not None:
@@ -236,6 +252,8 @@ class Renderer:
             mod = det
         if mod is not None:
             img = cv2.multiply(img, cv2.cvtColor(mod, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+        if div != 1:
+            img = cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
         self._draw_sky(img, pose, gains)
         return img
 

@@ -77,8 +77,11 @@ def _target_body(spec: TargetSpec, state: TargetState, distance_m: float = 0.0) 
 class World:
     """Targets, occluders, ground and a pinhole camera for one scenario and seed."""
 
-    def __init__(self, scenario: Scenario, seed: int | None = None) -> None:
+    def __init__(self, scenario: Scenario, seed: int | None = None, half_res_ground: bool = False) -> None:
+        """``half_res_ground``: the renderer's faster ground with other pixels (see
+        :class:`~flight_sim.scene.render.Renderer`); off, every frame is the reference one."""
         self.scenario = scenario
+        self.half_res_ground = half_res_ground
         self.seed = int(scenario.seed if seed is None else seed)
         cam = scenario.camera
         self.intrinsics = CameraIntrinsics.from_hfov(cam.width_px, cam.height_px, cam.hfov_deg)
@@ -122,7 +125,13 @@ class World:
         if self._renderer is None:
             sc = self.scenario
             self._renderer = Renderer(
-                self.intrinsics, _ground(sc, self.seed), sc.lighting, sc.ground.sky_bgr, self.seed, sc.camera
+                self.intrinsics,
+                _ground(sc, self.seed),
+                sc.lighting,
+                sc.ground.sky_bgr,
+                self.seed,
+                sc.camera,
+                half_res_ground=self.half_res_ground,
             )
         return self._renderer
 

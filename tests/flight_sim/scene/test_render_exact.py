@@ -101,3 +101,22 @@ GOLDEN = {
     "horizon": "cbbb3993b0fb3046b634bc603e6180cfa45244e7a395c41973a741777dc825a6",
     "threads": "54ec3c8f3d401dc32bfdb05007191660b187a919f4f46fe4d2a7c5760ed8cc82",
 }
+
+
+def test_the_half_resolution_ground_is_optional_and_changes_only_the_ground():
+    """``half_res_ground`` (off by default) draws other pixels, the same scene: the ground truth is
+    the reference's byte for byte and the images differ by a few grey levels on average (the detail's fine grain, smoothed)."""
+    sc = get_scenario("follow-car-v1")
+    ref, fast = World(sc), World(sc, half_res_ground=True)
+    chase = ChaseCamera(ref, ChaseSpec(altitude_m=25.0, seed=ref.seed))
+    tb = choose_rates(int(ref.fps))
+    for f in (0, 45, 300):
+        step = tb.frame_step(f)
+        pose = chase.pose(tb.t_ns(step) / 1e9)
+        img_ref, gt_ref = ref.capture(tb.t_ns(step), f, pose)
+        img_fast, gt_fast = fast.capture(tb.t_ns(step), f, pose)
+        assert gt_fast.pack() == gt_ref.pack()
+        diff = np.abs(img_fast.astype(np.int16) - img_ref.astype(np.int16))
+        assert diff.any()  # the option does change pixels (so it is not the default)
+        assert float(diff.mean()) < 6.0, float(diff.mean())  # measured 3.4-4.5 (the fine grain smoothed)
+    assert frames_digest("follow-car-v1", (0, 1, 45, 300), 25.0) == GOLDEN[0]  # the default is untouched
