@@ -18,6 +18,7 @@ import logging
 import math
 import select
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -74,7 +75,7 @@ class SimServer:
                 raise ValueError("the camera needs a scenario (or run with --no-camera)")
             from flight_sim.scene.world import World
 
-            world = World(scenario, seed)
+            world = World(scenario, seed, half_res_ground=config.render_half_res_ground)
         self.world = world if config.camera else None
         fps = float(getattr(getattr(scenario, "camera", None), "fps", 30))
         if fps != int(fps):
@@ -128,6 +129,13 @@ class SimServer:
         self._t0_ns = 0
         self._next_lag_warning_ns = 0
         self._mounts: dict = {}
+        # render_overlap: the ground pass of each frame runs on this thread while the main one places
+        # the bodies and computes the ground truth (the same bytes: World.render's ``pool``)
+        self._render_pool = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
+            if self.world is not None and config.render_overlap
+            else None
+        )
         # motion blur needs the mount pose this many physics steps before the frame's step
         self._blur_steps = scenario.camera.exposure_steps(self.tb.physics_hz) if self.world is not None else 0
         self._mount_history = max(2, self._blur_steps + 2)
@@ -195,6 +203,7 @@ class SimServer:
             frame_index,
             self._as_pose(self._mounts[step]),
             None if start is None else self._as_pose(start),
+            pool=self._render_pool,
         )
         intr = self.world.intrinsics
         s = self.vehicle.state
@@ -330,6 +339,9 @@ class SimServer:
         return self.stats
 
     def close(self) -> None:
+        if getattr(self, "_render_pool", None) is not None:
+            self._render_pool.shutdown()
+            self._render_pool = None
         for link in self.links:
             link.close()
         if self.lockstep is not None:

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -45,6 +47,11 @@ __all__ = ["CLOUD_RES_M", "PASSES", "SHADOW_FACTOR", "Lap", "Renderer"]
 PASSES = ("ground", "shadows", "bodies", "post")
 #: a callback told the name of each pass as it ends
 Lap = Callable[[str], None]
+
+
+_T = TypeVar("_T")
+#: a frame's body faces ready to fill: fixed-point vertices, each polygon's end, each polygon's colour
+_Polygons = tuple[np.ndarray, list[int], list[tuple[int, int, int]]]
 
 
 def _no_lap(name: str) -> None:
@@ -101,8 +108,12 @@ class Renderer:
         seed: int,
         camera: CameraSpec,
         n_noise: int = 8,
+        half_res_ground: bool = False,
     ) -> None:
         self.intr = intrinsics
+        #: draw a magnified ground's detail, clouds and colour modulation at half resolution and upsample
+        #: once (about 1 ms less a frame; other pixels, so not the default: see :meth:`_draw_ground`)
+        self.half_res_ground = half_res_ground
         self.ground = ground
         self.lighting = lighting
         self.sky_bgr = sky_bgr
@@ -140,8 +151,11 @@ class Renderer:
         return g * (1.0 + tint), g, g * (1.0 - tint)
 
     # -- layers ---------------------------------------------------------------------------------------
-    def _cloud_shadows(self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float]) -> np.ndarray:
-        """Cloud shadows drifting with the wind as a full-size single-channel map (255 = sunlit).
+    def _cloud_shadows(
+        self, h_img: np.ndarray, t_s: float, centre_ne_m: tuple[float, float], out_div: int = 1
+    ) -> np.ndarray:
+        """Cloud shadows drifting with the wind as a single-channel map (255 = sunlit) of the image's
+        size divided by ``out_div``.
 
         Warped at quarter resolution (shadows are soft) and upsampled.
         """
@@ -161,7 +175,8 @@ class Renderer:
             self._clouds, sc @ h_img @ np.linalg.inv(c_from_g), q, flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT, borderValue=255,
         )  # fmt: skip
-        return cv2.resize(small, (intr.width_px, intr.height_px), interpolation=cv2.INTER_LINEAR)
+        out = (intr.width_px // out_div, intr.height_px // out_div)
+        return cv2.resize(small, out, interpolation=cv2.INTER_LINEAR)
 
     def _draw_ground(self, pose: CameraPose, t_s: float = 0.0) -> np.ndarray:
         intr = self.intr
@@ -186,17 +201,23 @@ class Renderer:
         lut = _gain_lut(gains)
         # BORDER_CONSTANT is OpenCV's fast path (reflect/wrap borders cost 2-5x per frame)
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=g.border_bgr)
-        if fp * 2.0 <= g.res_m * (2**level):
+        magnified = fp * 2.0 <= g.res_m * (2**level)
+        # half_res_ground: a magnified ground's modulation is drawn at the half resolution of its warp
+        div = 2 if magnified and self.half_res_ground else 1
+        if magnified:
             # the texture is magnified at least 2x: warp at half resolution and upsample (4x fewer samples)
             half = (intr.width_px // 2, intr.height_px // 2)
             sc = np.diag([half[0] / intr.width_px, half[1] / intr.height_px, 1.0])
             small = cv2.warpPerspective(g.levels[level], sc @ h_tex, half, flags=cv2.INTER_LINEAR, **border)
             # the scene's light gains on a quarter of the pixels
-            img = cv2.resize(cv2.LUT(small, lut), size, interpolation=cv2.INTER_LINEAR)
+            img = cv2.LUT(small, lut)
+            if div == 1:
+                img = cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
         else:
             img = cv2.LUT(
                 cv2.warpPerspective(g.levels[level], h_tex, size, flags=cv2.INTER_LINEAR, **border), lut
             )
+        out = (intr.width_px // div, intr.height_px // div)
         if g.detail is not None and fp < 4 * g.detail_res_m:
             # the detail tile repeats every DETAIL_PERIOD_PX texels; shift it by whole periods so that the ground
             # point at the image centre lands in its middle (beyond its edges: neutral, i.e. no detail)
@@ -209,10 +230,12 @@ class Renderer:
             )
             t_from_g = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]) @ t_from_g
             h_det = h_img @ np.linalg.inv(t_from_g)
+            if div != 1:
+                h_det = np.diag([out[0] / intr.width_px, out[1] / intr.height_px, 1.0]) @ h_det
             det = cv2.warpPerspective(
                 g.detail,
                 h_det,
-                size,
+                out,
                 flags=cv2.INTER_NEAREST,
                 borderMode=cv2.BORDER_CONSTANT,
                 borderValue=128,
@@ -220,7 +243,7 @@ class Renderer:
         else:
             det = None
         # one colour multiply for detail and cloud shadows together (single-channel products first, 128 = neutral)
-        clouds = self._cloud_shadows(h_img, t_s, (n0, e0)) if self._clouds is not None else None
+        clouds = self._cloud_shadows(h_img, t_s, (n0, e0), div) if self._clouds is not None else None
         if det is not None and clouds is not None:
             mod = cv2.multiply(det, clouds, scale=1.0 / 255.0)
         elif clouds is not None:
@@ -229,6 +252,8 @@ class Renderer:
             mod = det
         if mod is not None:
             img = cv2.multiply(img, cv2.cvtColor(mod, cv2.COLOR_GRAY2BGR), scale=1.0 / 128.0)
+        if div != 1:
+            img = cv2.resize(img, size, interpolation=cv2.INTER_LINEAR)
         self._draw_sky(img, pose, gains)
         return img
 
@@ -279,9 +304,13 @@ class Renderer:
             return None
         return hull
 
-    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
-        """Darken the ground under every body's shadow (one mask over the shadows' joint bounding box)."""
-        hulls = [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+    def _shadow_hulls(self, pose: CameraPose, bodies: list[Body]) -> list[np.ndarray]:
+        """The image polygons of the bodies' sun shadows (no pixels touched)."""
+        return [hh for hh in (self._shadow_hull(pose, b) for b in bodies) if hh is not None]
+
+    @staticmethod
+    def _darken(img: np.ndarray, hulls: list[np.ndarray]) -> None:
+        """Darken the ground under every shadow polygon (one mask over their joint bounding box)."""
         if not hulls:
             return
         allp = np.vstack(hulls)
@@ -297,10 +326,43 @@ class Renderer:
         dark = cv2.LUT(roi, _SHADOW_LUT)
         cv2.copyTo(dark, mask, roi)
 
+    def _shadows(self, img: np.ndarray, pose: CameraPose, bodies: list[Body]) -> None:
+        """Darken the ground under every body's shadow."""
+        self._darken(img, self._shadow_hulls(pose, bodies))
+
     def body_faces(
         self, pose: CameraPose, body: Body, gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
     ) -> list[tuple[float, np.ndarray, tuple[int, int, int]]]:
         return body_faces(pose, self.intr, body, self.to_sun, self.lighting.ambient, gains)
+
+    def _body_polygons(
+        self, pose: CameraPose, bodies: list[Body], gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ) -> _Polygons | None:
+        """The bodies' visible faces in painter's order (bodies far to near, each body's faces far to
+        near) as fixed-point polygons and colours; None when nothing is to be drawn (no pixels touched)."""
+        cam_pos = pose.position_ned_m
+        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
+        if not bodies:
+            return None
+        dist = [float(np.linalg.norm(b.center_ned_m - cam_pos)) for b in bodies]
+        order = sorted(range(len(bodies)), key=lambda i: -dist[i])
+        drawn = [f for i in order for f in sorted(faces[i], key=lambda f: -f[0])]
+        if not drawn:
+            return None
+        # every polygon to fixed point in one pass, then split back (the same values as one at a time)
+        fixed = _fixed(np.concatenate([poly for _, poly, _ in drawn]))
+        ends = np.cumsum([len(poly) for _, poly, _ in drawn]).tolist()
+        return fixed, ends, [col for _, _, col in drawn]
+
+    @staticmethod
+    def _fill(img: np.ndarray, polygons: _Polygons | None) -> None:
+        if polygons is None:
+            return
+        fixed, ends, colours = polygons
+        start = 0
+        for col, end in zip(colours, ends):
+            cv2.fillConvexPoly(img, fixed[start:end], col, cv2.LINE_AA, _SHIFT)
+            start = end
 
     def _draw_bodies(
         self,
@@ -310,22 +372,7 @@ class Renderer:
         gains: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> None:
         """Painter's algorithm: bodies far to near, each body's faces far to near."""
-        cam_pos = pose.position_ned_m
-        faces = bodies_faces(pose, self.intr, bodies, self.to_sun, self.lighting.ambient, gains)
-        if not bodies:
-            return
-        dist = [float(np.linalg.norm(b.center_ned_m - cam_pos)) for b in bodies]
-        order = sorted(range(len(bodies)), key=lambda i: -dist[i])
-        drawn = [f for i in order for f in sorted(faces[i], key=lambda f: -f[0])]
-        if not drawn:
-            return
-        # every polygon to fixed point in one pass, then split back (the same values as one at a time)
-        fixed = _fixed(np.concatenate([poly for _, poly, _ in drawn]))
-        ends = np.cumsum([len(poly) for _, poly, _ in drawn]).tolist()
-        start = 0
-        for (_, _, col), end in zip(drawn, ends):
-            cv2.fillConvexPoly(img, fixed[start:end], col, cv2.LINE_AA, _SHIFT)
-            start = end
+        self._fill(img, self._body_polygons(pose, bodies, gains))
 
     def _blur(self, img: np.ndarray, pose: CameraPose, pose_start: CameraPose) -> np.ndarray:
         """Blur along the image motion of the scene point at the image centre during the exposure."""
@@ -410,3 +457,27 @@ class Renderer:
         img = self.post(img, pose, t_s, pose_exposure_start)
         lap("post")
         return img
+
+    def render_overlapped(
+        self,
+        pool: Executor,
+        pose: CameraPose,
+        t_s: float,
+        bodies: list[Body],
+        pose_exposure_start: CameraPose | None = None,
+        meanwhile: Callable[[], _T] | None = None,
+    ) -> tuple[np.ndarray, _T | None]:
+        """:meth:`render`'s frame, with the ground pass (mostly OpenCV, which lets go of the GIL) on
+        ``pool``'s thread while this thread places the shadows and the bodies' faces and runs
+        ``meanwhile`` (the world's ground truth); the same calls on the same inputs, so the same
+        pixels. Returns the frame and what ``meanwhile`` returned."""
+        ground = pool.submit(self._draw_ground, pose, t_s)
+        try:
+            hulls = self._shadow_hulls(pose, bodies)
+            polygons = self._body_polygons(pose, bodies, self.light_gains(t_s))
+            extra = meanwhile() if meanwhile is not None else None
+        finally:
+            img = ground.result()  # also when this thread failed: nothing is left drawing
+        self._darken(img, hulls)
+        self._fill(img, polygons)
+        return self.post(img, pose, t_s, pose_exposure_start), extra
