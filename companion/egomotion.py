@@ -28,13 +28,11 @@ import math
 from dataclasses import dataclass
 
 from companion.wire import FrameHeader
+from pvtpp.stable_view import StableView, direction_angles
 from pvtpp.types import Box
 
 __all__ = ["CameraPose", "EgoMotion"]
 
-# azimuth is ill-conditioned straight down: below this cosine of the reference elevation the
-# horizontal scale is held (a gimbal at -84 deg or steeper)
-_MIN_COS_EL = 0.1
 # forward component below which a direction counts as behind the camera
 _MIN_FORWARD = 1e-3
 
@@ -69,10 +67,6 @@ class CameraPose:
         )
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 class EgoMotion:
     def __init__(self, header: FrameHeader) -> None:
         pose = CameraPose.from_header(header)
@@ -83,24 +77,20 @@ class EgoMotion:
             raise ValueError(f"frame {header.frame_index}: focal lengths must be > 0")
         self.ref = pose
         # the reference direction is the optical axis at the start
-        self.az0, self.el0 = self._direction(self.cx, self.cy, pose)
-        self.s_az = self.fx * max(math.cos(self.el0), _MIN_COS_EL)
+        self.view = StableView(self.fx, self.fy, self.cx, self.cy, *self._direction(self.cx, self.cy, pose))
 
     def _direction(self, u: float, v: float, pose: CameraPose) -> tuple[float, float]:
         d = (1.0, (u - self.cx) / self.fx, (v - self.cy) / self.fy)
         r = pose.matrix()
         n, e, dn = (r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] for i in range(3))
-        return math.atan2(e, n), math.atan2(-dn, math.hypot(n, e))
+        return direction_angles(n, e, dn)
 
     def to_stable(self, box: Box, pose: CameraPose) -> Box:
-        az, el = self._direction(box.cx_px, box.cy_px, pose)
-        u = self.cx + self.s_az * _wrap(az - self.az0)
-        v = self.cy - self.fy * (el - self.el0)
+        u, v = self.view.to_px(*self._direction(box.cx_px, box.cy_px, pose))
         return Box.from_center((u, v, box.w_px, box.h_px))
 
     def to_image(self, box: Box, pose: CameraPose) -> Box:
-        az = self.az0 + (box.cx_px - self.cx) / self.s_az
-        el = self.el0 - (box.cy_px - self.cy) / self.fy
+        az, el = self.view.to_angles(box.cx_px, box.cy_px)
         el = max(-math.pi / 2, min(math.pi / 2, el))
         w = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el))
         r = pose.matrix()
