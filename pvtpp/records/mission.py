@@ -30,19 +30,26 @@ from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Box
 
 __all__ = [
+    "CAMERA",
     "FLIGHT_LOG",
     "GROUND_TRUTH",
     "SUMMARY",
+    "CameraPinhole",
     "FrameTruth",
     "TruthWriter",
+    "read_camera",
     "read_flight",
     "read_truth",
+    "read_truth_lines",
 ]
 
 # the files of a mission's run folder
 SUMMARY = "summary.json"
 FLIGHT_LOG = "flight_log.jsonl"
 GROUND_TRUTH = "ground_truth.jsonl"
+#: the camera's pinhole intrinsics (``width_px`` … ``cy_px``), written beside a training flight by
+#: ``benchmarks/flight_training_set.py`` (the ground truth does not record them)
+CAMERA = "camera.json"
 
 
 def _box_or_none(value: Any) -> Box | None:
@@ -138,15 +145,57 @@ def read_flight(
 
 
 def read_truth(path: str | Path, problems: list[str] | None = None) -> list[FrameTruth]:
+    return [t for _, t in read_truth_lines(path, problems)]
+
+
+def read_truth_lines(path: str | Path, problems: list[str] | None = None) -> list[tuple[int, FrameTruth]]:
+    """Each ground-truth record with its line number (for errors that name the line)."""
     f = scan_jsonl(path, require_header=False)
     _note_truncated(f, [] if problems is None else problems)
     out = []
     for i, obj in f.lines:
         try:
-            out.append(FrameTruth.from_json(obj))
+            out.append((i, FrameTruth.from_json(obj)))
         except (KeyError, TypeError, ValueError) as exc:
             raise RawFormatError(f"{f.path}:{i}: bad ground-truth record: {exc!s}") from exc
     return out
+
+
+@dataclass(frozen=True)
+class CameraPinhole:
+    """A run's camera intrinsics (``camera.json``), pixels."""
+
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+
+
+def read_camera(path: str | Path) -> CameraPinhole:
+    """A run folder's ``camera.json``; a missing file, a missing or unknown field, or a focal length
+    that is not positive raise :class:`RawFormatError` naming the file."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RawFormatError(
+            f"{path}: no camera intrinsics (written by benchmarks/flight_training_set.py)"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RawFormatError(f"{path}: not a JSON object: {exc}") from None
+    names = list(CameraPinhole.__dataclass_fields__)
+    if not isinstance(d, dict) or set(d) != set(names):
+        got = sorted(d) if isinstance(d, dict) else type(d).__name__
+        raise RawFormatError(f"{path}: expected the fields {', '.join(names)}, got {got}")
+    try:
+        cam = CameraPinhole(int(d["width_px"]), int(d["height_px"]), *(float(d[k]) for k in names[2:]))
+    except (TypeError, ValueError) as exc:
+        raise RawFormatError(f"{path}: {exc}") from None
+    if not (cam.fx_px > 0 and cam.fy_px > 0 and cam.width_px > 0 and cam.height_px > 0):
+        raise RawFormatError(f"{path}: image size and focal lengths must be > 0")
+    return cam
 
 
 class TruthWriter:

@@ -5,13 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from pvtpp.fieldchecks import require_in_range, require_positive
 from pvtpp.train.trajectories import TrajectoryConfig
 
 __all__ = [
     "KALMAN",
     "KALMAN_JOINT",
     "DataConfig",
+    "FlightLogsSection",
     "LossConfig",
+    "MixSource",
     "NetConfig",
     "OptimConfig",
     "SamplingSection",
@@ -85,6 +88,43 @@ class SyntheticSection:
     n_frames: int = 300
 
 
+#: ``data.source`` (and a ``data.mix`` entry's)
+Source = Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot", "flight-logs"]
+
+
+@dataclass(frozen=True)
+class FlightLogsSection:
+    """How ``flight-logs`` trajectories are read (:mod:`pvtpp.train.flight_logs`).
+
+    ``latency_schedule``: a sample's stride is drawn from the flights' own result strides (else
+    ``sampling.latency_frames`` ± ``jitter_frames``); ``tracker_noise``: a noised sample's input
+    boxes get the logged tracker's errors against the ground truth (else ``sampling.input_noise``);
+    residuals with a centre error over ``max_residual_sizes`` box sizes (a lock on something else)
+    are left out."""
+
+    latency_schedule: bool = True
+    tracker_noise: bool = True
+    max_residual_sizes: float = 1.0
+
+    def __post_init__(self) -> None:
+        require_positive(self, "max_residual_sizes", where="data.flight_logs")
+
+
+@dataclass(frozen=True)
+class MixSource:
+    """Another source mixed into ``data.source``: ``weight`` is its share of the samples (the main
+    source gets what the mix leaves); ``path`` as ``data.path``. The sections of ``data``
+    (``synthetic``, ``smooth``, ``flight_logs``) and its seed apply to it too."""
+
+    source: Source
+    path: str = ""
+    weight: float = 0.5
+
+    def __post_init__(self) -> None:
+        require_positive(self, "weight", where="data.mix")
+        require_in_range(self, "weight", 0.0, 1.0, hi_open=True, where="data.mix")
+
+
 @dataclass(frozen=True)
 class DataConfig:
     """Where the trajectories come from.
@@ -92,13 +132,15 @@ class DataConfig:
     ``synthetic``: the project's seeded synthetic sequences (``pvtpp.data.synthetic``);
     ``smooth``: the smoother seeded trajectories of :mod:`pvtpp.train.trajectories`;
     ``pysot-json``: a PySOT ``train.json``; ``got10k`` / ``lasot``: the raw folder layouts
-    (``path`` is the file or dataset root). ``smooth_extra`` smooth trajectories are added to any
+    (``path`` is the file or dataset root); ``flight-logs``: mission run folders (``path``: one, or a
+    folder searched for them; :mod:`pvtpp.train.flight_logs`, read as ``flight_logs`` says).
+    ``mix``: more sources with their share of the samples (:class:`MixSource`). ``smooth_extra`` smooth trajectories are added to any
     source. ``feature_cache``: a folder for the frozen backbone's features of visual training
     (:mod:`pvtpp.train.feature_cache`; built on first use, one sub-folder per tracker checkpoint
     and data config), stored as ``feature_cache_dtype``.
     """
 
-    source: Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot"] = "synthetic"
+    source: Source = "synthetic"
     path: str = ""
     seed: int = 1
     synthetic: SyntheticSection = field(default_factory=SyntheticSection)
@@ -106,6 +148,15 @@ class DataConfig:
     smooth_extra: int = 0
     feature_cache: str = ""
     feature_cache_dtype: Literal["float16", "float32"] = "float16"
+    flight_logs: FlightLogsSection = field(default_factory=FlightLogsSection)
+    mix: list[MixSource] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        share = sum(m.weight for m in self.mix)
+        if share >= 1.0:
+            raise ValueError(
+                f"data.mix: the weights sum to {share:g}; they must leave data.source a share (< 1)"
+            )
 
 
 @dataclass(frozen=True)

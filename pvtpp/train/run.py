@@ -11,38 +11,78 @@ import numpy as np
 from pvtpp.config import to_dict
 from pvtpp.train.config import KALMAN, KALMAN_JOINT, TrainConfig
 
-__all__ = ["load_trajectories", "train"]
+__all__ = ["load_groups", "load_trajectories", "train"]
 
 log = logging.getLogger(__name__)
 
 
-def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
+def _read_source(cfg: TrainConfig, source: str, path: str) -> list[np.ndarray]:
+    from pvtpp.train.trajectories import make_trajectories
+
+    d = cfg.data
+    if source == "synthetic":
+        from pvtpp.data.synthetic import make_synthetic
+
+        ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
+        return [seq.gt_xywh for seq in ds]
+    if source == "smooth":
+        return make_trajectories(d.smooth, d.seed)
+    from pvtpp.data import training_sets as ts
+
+    if not path:
+        raise ValueError(f"data.path is required for data.source={source!r}")
+    if source == "pysot-json":
+        return ts.read_pysot_json(path)
+    if source == "got10k":
+        return ts.read_got10k(path)
+    return ts.read_lasot(path)
+
+
+def _group(cfg: TrainConfig, source: str, path: str, weight: float) -> Any:
+    from pvtpp.train.sampling import TrajectoryGroup
+
+    if source != "flight-logs":
+        return TrajectoryGroup(_read_source(cfg, source, path), weight)
+    from pvtpp.train.flight_logs import read_flight_data
+
+    if not path:
+        raise ValueError("data.path is required for data.source='flight-logs'")
+    f = cfg.data.flight_logs
+    data = read_flight_data(path, f.max_residual_sizes)
+    log.info(
+        "flight logs %s: %d runs, %d trajectories, %d strides, %d residual blocks",
+        path,
+        len(data.runs),
+        len(data.trajectories),
+        len(data.strides_frames),
+        len(data.residuals),
+    )
+    return TrajectoryGroup(
+        data.trajectories,
+        weight,
+        data.strides_frames if f.latency_schedule else (),
+        data.residuals if f.tracker_noise else (),
+    )
+
+
+def load_groups(cfg: TrainConfig) -> list[Any]:
+    """The sampler's trajectory groups: ``data.source`` (with the ``smooth_extra`` trajectories),
+    then each ``data.mix`` entry, each with its share of the samples."""
     from dataclasses import replace
 
     from pvtpp.train.trajectories import make_trajectories
 
     d = cfg.data
-    if d.source == "synthetic":
-        from pvtpp.data.synthetic import make_synthetic
-
-        ds = make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
-        trajs = [seq.gt_xywh for seq in ds]
-    elif d.source == "smooth":
-        trajs = make_trajectories(d.smooth, d.seed)
-    else:
-        from pvtpp.data import training_sets as ts
-
-        if not d.path:
-            raise ValueError(f"data.path is required for data.source={d.source!r}")
-        if d.source == "pysot-json":
-            trajs = ts.read_pysot_json(d.path)
-        elif d.source == "got10k":
-            trajs = ts.read_got10k(d.path)
-        else:
-            trajs = ts.read_lasot(d.path)
+    main = _group(cfg, d.source, d.path, 1.0 - sum(m.weight for m in d.mix))
     if d.smooth_extra > 0:
-        trajs = trajs + make_trajectories(replace(d.smooth, num_sequences=d.smooth_extra), d.seed + 1)
-    return trajs
+        extra = make_trajectories(replace(d.smooth, num_sequences=d.smooth_extra), d.seed + 1)
+        main = replace(main, trajectories=list(main.trajectories) + extra)
+    return [main, *(_group(cfg, m.source, m.path, m.weight) for m in d.mix)]
+
+
+def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
+    """Every trajectory of :func:`load_groups`, in order."""
+    return [t for g in load_groups(cfg) for t in g.trajectories]
 
 
 def _image_sequences(cfg: TrainConfig) -> list[Any]:
@@ -55,9 +95,9 @@ def _image_sequences(cfg: TrainConfig) -> list[Any]:
     from pvtpp.train.trajectories import make_trajectories
 
     d = cfg.data
-    if d.source != "synthetic":
+    if d.source != "synthetic" or d.mix:
         raise ValueError(
-            "features='tracker' needs images: use data.source=synthetic (the readers of the real "
+            "features='tracker' needs images: use data.source=synthetic without data.mix (the readers of the real "
             "training sets give boxes only)"
         )
     seqs = list(
@@ -105,7 +145,9 @@ def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None) -> Any
 
     s = cfg.sampling
     strides = range(s.latency_frames + 1 - s.jitter_frames, s.latency_frames + 2 + s.jitter_frames)
-    data = {k: v for k, v in to_dict(d).items() if k not in ("feature_cache", "feature_cache_dtype")}
+    # the cache key: the data config without the keys that cannot change the (synthetic) images
+    skip = ("feature_cache", "feature_cache_dtype", "flight_logs", "mix")
+    data = {k: v for k, v in to_dict(d).items() if k not in skip}
     return CachedFeatureSource(
         model.to(device), _image_sequences(cfg), d.feature_cache, data, strides, d.feature_cache_dtype, **kw
     )
@@ -228,8 +270,8 @@ def train(
     torch.manual_seed(cfg.seed)
     out_path = Path(out_path)
     s = cfg.sampling
-    sampler = TemporalSampler(
-        load_trajectories(cfg),
+    sampler = TemporalSampler.mixed(
+        load_groups(cfg),
         SamplingConfig(
             num_input=cfg.net.num_input,
             num_targets=cfg.net.num_output,

@@ -14,18 +14,27 @@ motion itself (the official label). With ``noise_crops = False`` the noise stays
 inputs and the crops are centred on the ground truth (their auxiliary label is then the clean
 motion): the crops are then a function of (frame, stride) alone, which a feature cache can hold
 (:mod:`pvtpp.train.feature_cache`).
+
+Trajectories come in groups (:class:`TrajectoryGroup`, :meth:`TemporalSampler.mixed`): each sample
+first picks a group by its weight (its share of the samples), then a trajectory of it. A group can
+carry its own latency schedule (``strides_frames``: the strides a flight's results were made at; a
+sample draws one of them instead of ``latency + 1 ± jitter``) and its own input noise
+(``residuals``: blocks of consecutive tracker errors of a flight, rows ``[Δcx / w, Δcy / h,
+log(w / w_gt), log(h / h_gt)]``; a noised sample takes ``k + 1`` consecutive rows of one block instead
+of Gaussian noise, so the errors keep the tracker's correlation from frame to frame). One group
+without either samples exactly as a plain list of trajectories does.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from pvtpp.predictors.motion_factor import box_motion, motion_input
 
-__all__ = ["Batch", "Sample", "SamplingConfig", "TemporalSampler", "xywh_to_center"]
+__all__ = ["Batch", "Sample", "SamplingConfig", "TemporalSampler", "TrajectoryGroup", "xywh_to_center"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +73,28 @@ def xywh_to_center(b: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class TrajectoryGroup:
+    """Trajectories (``T × 4`` xywh arrays) sampled together: ``weight`` is the group's share of the
+    samples (normalised over the groups); ``strides_frames`` the latency schedule (empty: the
+    config's ``latency + 1 ± jitter``); ``residuals`` the tracker-error blocks (``B × 4`` each; empty:
+    the config's Gaussian ``input_noise``)."""
+
+    trajectories: Sequence[np.ndarray]
+    weight: float = 1.0
+    strides_frames: tuple[int, ...] = ()
+    residuals: tuple[np.ndarray, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not (self.weight > 0 and np.isfinite(self.weight)):
+            raise ValueError(f"TrajectoryGroup: weight must be > 0, got {self.weight}")
+        if any(int(s) < 1 for s in self.strides_frames):
+            raise ValueError(f"TrajectoryGroup: strides must be >= 1 frame, got {self.strides_frames}")
+        for r in self.residuals:
+            if r.ndim != 2 or r.shape[1] != 4 or not np.all(np.isfinite(r)):
+                raise ValueError(f"TrajectoryGroup: residual blocks must be finite B × 4, got {r.shape}")
+
+
+@dataclass(frozen=True)
 class Sample:
     sequence: int
     stride: int
@@ -97,27 +128,74 @@ class TemporalSampler:
     """Draws :class:`Sample` s from trajectories (``T × 4`` xywh arrays) with a given generator."""
 
     def __init__(self, trajectories: Sequence[np.ndarray], cfg: SamplingConfig) -> None:
+        self._setup([TrajectoryGroup(trajectories)], cfg)
+
+    @classmethod
+    def mixed(cls, groups: Sequence[TrajectoryGroup], cfg: SamplingConfig) -> TemporalSampler:
+        """A sampler over several groups (:class:`TrajectoryGroup`); sequence indices run over the
+        groups' trajectories in order."""
+        sampler = cls.__new__(cls)
+        sampler._setup(list(groups), cfg)
+        return sampler
+
+    def _setup(self, groups: list[TrajectoryGroup], cfg: SamplingConfig) -> None:
+        if not groups:
+            raise ValueError("TemporalSampler: no trajectory group")
         self.cfg = cfg
-        self.trajectories = [np.asarray(t, dtype=np.float64) for t in trajectories]
+        self.groups = groups
+        self.trajectories = [np.asarray(t, dtype=np.float64) for g in groups for t in g.trajectories]
         for i, t in enumerate(self.trajectories):
             if t.ndim != 2 or t.shape[1] != 4:
                 raise ValueError(f"trajectory {i}: expected T × 4 boxes, got shape {t.shape}")
             if not np.all(np.isfinite(t)) or np.any(t[:, 2:] <= 0):
                 raise ValueError(f"trajectory {i}: boxes must be finite with positive size")
-        self.usable = [
-            i for i, t in enumerate(self.trajectories) if len(t) >= cfg.span_frames(cfg.max_stride)
-        ]
-        if not self.usable:
-            raise ValueError(
-                f"no trajectory is long enough: need {cfg.span_frames(cfg.max_stride)} frames "
-                f"(k={cfg.num_input}, N={cfg.num_targets}, max stride {cfg.max_stride})"
-            )
+        # per group: the usable trajectories (long enough for its largest stride), its residual
+        # blocks long enough for k + 1 input frames
+        self._usable: list[list[int]] = []
+        self._blocks: list[list[np.ndarray]] = []
+        first = 0
+        for n, g in enumerate(groups):
+            longest = max(g.strides_frames) if g.strides_frames else cfg.max_stride
+            need = cfg.span_frames(longest)
+            idx = range(first, first + len(g.trajectories))
+            usable = [i for i in idx if len(self.trajectories[i]) >= need]
+            if not usable:
+                raise ValueError(
+                    f"group {n}: no trajectory is long enough: need {need} frames "
+                    f"(k={cfg.num_input}, N={cfg.num_targets}, max stride {longest})"
+                )
+            self._usable.append(usable)
+            blocks = [np.asarray(r, np.float64) for r in g.residuals if len(r) >= cfg.num_input + 1]
+            if g.residuals and not blocks:
+                raise ValueError(f"group {n}: no residual block has {cfg.num_input + 1} rows")
+            self._blocks.append(blocks)
+            first += len(g.trajectories)
+        self.usable = [i for u in self._usable for i in u]
+        w = np.array([g.weight for g in groups], dtype=np.float64)
+        self._weights = w / w.sum()
+
+    def _stride(self, group: int, rng: np.random.Generator) -> int:
+        strides = self.groups[group].strides_frames
+        if strides:
+            return int(strides[int(rng.integers(len(strides)))])
+        cfg = self.cfg
+        return cfg.latency_frames + 1 + int(rng.integers(-cfg.jitter_frames, cfg.jitter_frames + 1))
+
+    def _noise(self, group: int, rng: np.random.Generator, n: int) -> np.ndarray:
+        blocks = self._blocks[group]
+        if not blocks:
+            return rng.normal(0.0, self.cfg.input_noise, (n, 4))
+        block = blocks[int(rng.integers(len(blocks)))]
+        j = int(rng.integers(0, len(block) - n + 1))
+        return block[j : j + n]
 
     def sample(self, rng: np.random.Generator) -> Sample:
         cfg = self.cfg
-        seq = self.usable[int(rng.integers(len(self.usable)))]
+        group = 0 if len(self.groups) == 1 else int(rng.choice(len(self.groups), p=self._weights))
+        usable = self._usable[group]
+        seq = usable[int(rng.integers(len(usable)))]
         traj = self.trajectories[seq]
-        stride = cfg.latency_frames + 1 + int(rng.integers(-cfg.jitter_frames, cfg.jitter_frames + 1))
+        stride = self._stride(group, rng)
         span = cfg.span_frames(stride)
         start = int(rng.integers(0, len(traj) - span + 1))
         inputs = tuple(start + i * stride for i in range(cfg.num_input + 1))
@@ -129,10 +207,11 @@ class TemporalSampler:
         boxes = traj[list(inputs)].copy()
         truth = xywh_to_center(boxes)
         centers = truth
-        noised = cfg.input_noise > 0 and rng.random() < cfg.input_noise_prob
+        has_noise = cfg.input_noise > 0 or bool(self._blocks[group])
+        noised = has_noise and rng.random() < cfg.input_noise_prob
         if noised:
             # tracker-like errors on the input boxes (they are tracker outputs at run time)
-            noise = rng.normal(0.0, cfg.input_noise, (len(boxes), 4))
+            noise = self._noise(group, rng, len(boxes))
             centers = truth.copy()
             centers[:, :2] += noise[:, :2] * centers[:, 2:]
             centers[:, 2:] *= np.exp(noise[:, 2:])
