@@ -18,6 +18,7 @@ silently; anything else bad raises :class:`~pvtpp.records.raw.RawFormatError` na
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,10 +164,8 @@ def read_truth_lines(path: str | Path, problems: list[str] | None = None) -> lis
 
 @dataclass(frozen=True)
 class CameraPinhole:
-    """A run's camera intrinsics (``camera.json``), pixels."""
+    """A run's camera intrinsics (``camera.json``): focal lengths and principal point, pixels."""
 
-    width_px: int
-    height_px: int
     fx_px: float
     fy_px: float
     cx_px: float
@@ -174,8 +173,8 @@ class CameraPinhole:
 
 
 def read_camera(path: str | Path) -> CameraPinhole:
-    """A run folder's ``camera.json``; a missing file, a missing or unknown field, or a focal length
-    that is not positive raise :class:`RawFormatError` naming the file."""
+    """A run folder's ``camera.json``; a missing file, a missing or unknown field, a focal length
+    that is not positive or a value that is not finite raise :class:`RawFormatError` naming the file."""
     path = Path(path)
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
@@ -190,11 +189,13 @@ def read_camera(path: str | Path) -> CameraPinhole:
         got = sorted(d) if isinstance(d, dict) else type(d).__name__
         raise RawFormatError(f"{path}: expected the fields {', '.join(names)}, got {got}")
     try:
-        cam = CameraPinhole(int(d["width_px"]), int(d["height_px"]), *(float(d[k]) for k in names[2:]))
+        cam = CameraPinhole(*(float(d[k]) for k in names))
     except (TypeError, ValueError) as exc:
         raise RawFormatError(f"{path}: {exc}") from None
-    if not (cam.fx_px > 0 and cam.fy_px > 0 and cam.width_px > 0 and cam.height_px > 0):
-        raise RawFormatError(f"{path}: image size and focal lengths must be > 0")
+    if not all(math.isfinite(v) for v in (cam.cx_px, cam.cy_px)) or not (
+        0 < cam.fx_px < math.inf and 0 < cam.fy_px < math.inf
+    ):
+        raise RawFormatError(f"{path}: focal lengths must be finite and > 0, the principal point finite")
     return cam
 
 

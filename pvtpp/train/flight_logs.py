@@ -24,6 +24,7 @@ Bad input raises :class:`~pvtpp.records.raw.RawFormatError` naming the file (and
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,7 +73,8 @@ def find_runs(path: str | Path) -> list[Path]:
         return [root]
     if not root.is_dir():
         raise RawFormatError(f"{root}: no such run folder or folder of run folders")
-    runs = sorted(p.parent for p in root.rglob(FLIGHT_LOG))
+    # os.walk follows linked folders (a training set assembled from links to run folders)
+    runs = sorted(Path(d) for d, _, files in os.walk(root, followlinks=True) if FLIGHT_LOG in files)
     if not runs:
         raise RawFormatError(f"{root}: no run folder (a folder with {FLIGHT_LOG}) in it")
     return runs

@@ -19,7 +19,7 @@ from pvtpp.train.flight_logs import read_flight_data, stabilised_trajectories
 from pvtpp.train.run import load_groups
 from pvtpp.train.sampling import SamplingConfig, TemporalSampler, TrajectoryGroup
 
-CAM = {"width_px": 640, "height_px": 480, "fx_px": 100.0, "fy_px": 100.0, "cx_px": 320.0, "cy_px": 240.0}
+CAM = {"fx_px": 100.0, "fy_px": 100.0, "cx_px": 320.0, "cy_px": 240.0}
 VEHICLE = (0.0, 0.0, -10.0)
 # (frame, target NED, box w, h, visibility): rays from the vehicle 10 m up
 FRAMES = [
@@ -101,7 +101,10 @@ def test_bad_input_names_the_file(tmp_path: Path) -> None:
     with pytest.raises(RawFormatError, match=r"nocam/camera\.json: no camera intrinsics"):
         read_flight_data(run)
     run = make_run(tmp_path / "badcam", camera={**CAM, "fx_px": 0.0})
-    with pytest.raises(RawFormatError, match=r"badcam/camera\.json: .*must be > 0"):
+    with pytest.raises(RawFormatError, match=r"badcam/camera\.json: focal lengths must be finite and > 0"):
+        read_flight_data(run)
+    run = make_run(tmp_path / "extra", camera={**CAM, "k1": 0.1})
+    with pytest.raises(RawFormatError, match=r"extra/camera\.json: expected the fields fx_px"):
         read_flight_data(run)
     run = make_run(tmp_path / "badgt")
     lines = (run / GROUND_TRUTH).read_text().splitlines()
