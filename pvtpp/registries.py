@@ -174,6 +174,11 @@ _register_all(
             "pvtpp.predictors.kalman:JointKalmanPredictor",
             "KF with noise matrices learned jointly with the tracker (KF‡)",
         ),
+        (
+            "pvtpp-m-v2",
+            "pvtpp.predictors.learned:MotionPredictorV2",
+            "P_M fine-tuned on closed-loop flights too (stabilised view, flight latencies, tracker errors)",
+        ),
     ],
 )
 

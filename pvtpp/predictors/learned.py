@@ -45,6 +45,7 @@ __all__ = [
     "JointPredictor",
     "LearnedPredictor",
     "MotionPredictor",
+    "MotionPredictorV2",
     "ScheduleConfig",
     "VisualPredictor",
     "official_motion",
@@ -56,6 +57,8 @@ log = logging.getLogger(__name__)
 _FRAME_EPS = 1e-6
 
 DEFAULT_MOTION_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m.pt"
+#: ``pvtpp-m-v2``: the shipped P_M fine-tuned on closed-loop flights too (``weights/pvtpp_m_v2.yaml``)
+DEFAULT_MOTION_V2_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_m_v2.pt"
 #: trained on the default tracker's (siamrpn-tiny-v1) features: use them with that tracker
 DEFAULT_VISUAL_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_v.pt"
 DEFAULT_JOINT_CHECKPOINT = Path(__file__).parent / "weights" / "pvtpp_mv.pt"
@@ -399,6 +402,17 @@ class MotionPredictor(LearnedPredictor):
         if fused is None:
             return super().raw_numpy(x)
         return fused(x).astype(np.float64)
+
+
+class MotionPredictorV2(MotionPredictor):
+    """``pvtpp-m-v2``: ``pvtpp-m`` fine-tuned on closed-loop flights as well (the target in the
+    stabilised view, the flights' strides and tracker errors: ``weights/pvtpp_m_v2.yaml``).
+    Defaults to the shipped ``weights/pvtpp_m_v2.pt``."""
+
+    name = "pvtpp-m-v2"
+
+    def _default_checkpoint(self) -> Path | None:
+        return DEFAULT_MOTION_V2_CHECKPOINT
 
 
 class VisualPredictor(LearnedPredictor):

@@ -137,6 +137,26 @@ def test_registry_ids_build_predictors():
     assert p.checkpoint_path is not None and p.checkpoint_path.name == "pvtpp_m.pt"
 
 
+def test_pvtpp_m_v2_ships_its_weights_and_training_config():
+    """``pvtpp-m-v2`` loads its own weights (the bare ``pvtpp-m`` stays the first P_M), trained as
+    its shipped YAML says: warm-started from pvtpp_m.pt on the synthetic data mixed with flight logs."""
+    from pvtpp.config import load_config
+    from pvtpp.predictors.loading import _torch_load
+    from pvtpp.registries import PREDICTORS
+    from pvtpp.train.config import TrainConfig
+
+    p = pvtpp.load_predictor("pvtpp-m-v2")
+    assert p.name == "pvtpp-m-v2" and p.checkpoint_path is not None
+    assert p.checkpoint_path.name == "pvtpp_m_v2.pt"
+    assert PREDICTORS.resolve("pvtpp-m").target == "pvtpp.predictors.learned:MotionPredictor"
+    shipped = load_config(TrainConfig, p.checkpoint_path.with_suffix(".yaml"))
+    assert shipped.init_checkpoint.endswith("pvtpp_m.pt")
+    assert [m.source for m in shipped.data.mix] == ["flight-logs"]
+    from pvtpp.config import to_dict
+
+    assert _torch_load(p.checkpoint_path)["config"] == to_dict(shipped)
+
+
 def test_release_without_batchnorm_counters_loads(tmp_path):
     _, sd = _official_checkpoint("visual", True)
     path = tmp_path / "old.pth"

@@ -18,7 +18,9 @@ from pvtpp.types import Box, TrackResult
 from tests.blocked_imports import stdout_without
 
 WEIGHTS = DEFAULT_MOTION_CHECKPOINT.parent
-SHIPPED_MOTION = [WEIGHTS / "pvtpp_m.pt", WEIGHTS / "pvtpp_m_raw.pt"]
+SHIPPED_MOTION = [WEIGHTS / "pvtpp_m.pt", WEIGHTS / "pvtpp_m_raw.pt", WEIGHTS / "pvtpp_m_v2.pt"]
+#: the motion convention each records (``pvtpp train`` writes ``official``; the first two predate it)
+CONVENTION = {"pvtpp_m.pt": "project", "pvtpp_m_raw.pt": "project", "pvtpp_m_v2.pt": "official"}
 
 
 def _forecasts(pred):
@@ -43,7 +45,7 @@ def test_the_shipped_npz_is_current_and_forecasts_exactly_as_the_torch_checkpoin
     assert isinstance(numpy_path.network, NumpyMotionNet)
     assert numpy_path.schedule == torch_path.schedule
     assert numpy_path.motion_factor == torch_path.motion_factor
-    assert numpy_path.motion_convention == torch_path.motion_convention == "project"
+    assert numpy_path.motion_convention == torch_path.motion_convention == CONVENTION[pt.name]
     a, b = _forecasts(torch_path), _forecasts(numpy_path)
     assert np.abs(np.diff(a[:, :, 0], axis=0)).max() > 1  # the forecasts move
     np.testing.assert_array_equal(a, b)
