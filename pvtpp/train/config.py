@@ -48,10 +48,19 @@ class NetConfig:
     #: the inference schedule's targets written into the checkpoint (``ScheduleConfig.targets``):
     #: ``heads`` (every offset up to N) or ``official`` (the official offsets gap … min(2·gap + 2, N))
     schedule_targets: str = "heads"
+    #: how the predictor takes motions from tracker outputs at run time, written into the checkpoint
+    #: (``pvtpp.predictors.learned``: ``official`` or ``project``, the convention of the first shipped
+    #: P_M; training itself reads ground-truth boxes, which no convention changes)
+    motion_convention: str = "official"
 
     def __post_init__(self) -> None:
+        from pvtpp.predictors.learned import MOTION_CONVENTIONS
         from pvtpp.registries import LEARNED_KINDS
 
+        if self.motion_convention not in MOTION_CONVENTIONS:
+            raise ValueError(
+                f"net.motion_convention must be one of {MOTION_CONVENTIONS}, got {self.motion_convention!r}"
+            )
         if self.schedule_targets not in ("heads", "official"):
             raise ValueError(
                 f"net.schedule_targets must be 'heads' or 'official', got {self.schedule_targets!r}"

@@ -324,8 +324,8 @@ def train(
             "kind": cfg.net.kind,
             "net": cfg.net.network_kwargs(),
             "motion_factor": cfg.net.motion_factor,
-            # the inference inputs of the official tracker (pvtpp.predictors.learned)
-            "motion_convention": "official",
+            # how the run-time predictor takes its motions (pvtpp.predictors.learned)
+            "motion_convention": cfg.net.motion_convention,
             "schedule": {"pad": learned_kind(cfg.net.kind).pad, "targets": cfg.net.schedule_targets},
             "state_dict": sd,
             **common,

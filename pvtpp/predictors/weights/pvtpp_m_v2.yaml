@@ -12,6 +12,7 @@
 net:
   kind: motion
   num_output: 12
+  motion_convention: project   # as pvtpp_m.pt, its starting point, takes its motions in flight
 sampling:
   latency_frames: 3
   jitter_frames: 2

@@ -19,8 +19,8 @@ from tests.blocked_imports import stdout_without
 
 WEIGHTS = DEFAULT_MOTION_CHECKPOINT.parent
 SHIPPED_MOTION = [WEIGHTS / "pvtpp_m.pt", WEIGHTS / "pvtpp_m_raw.pt", WEIGHTS / "pvtpp_m_v2.pt"]
-#: the motion convention each records (``pvtpp train`` writes ``official``; the first two predate it)
-CONVENTION = {"pvtpp_m.pt": "project", "pvtpp_m_raw.pt": "project", "pvtpp_m_v2.pt": "official"}
+#: the motion convention each records (``net.motion_convention``; the first two predate the field)
+CONVENTION = {"pvtpp_m.pt": "project", "pvtpp_m_raw.pt": "project", "pvtpp_m_v2.pt": "project"}
 
 
 def _forecasts(pred):

@@ -153,6 +153,18 @@ def test_official_targets_schedule_option_reaches_the_checkpoint(tmp_path):
         from_dict(TrainConfig, {"net": {"schedule_targets": "every"}})
 
 
+def test_motion_convention_option_reaches_the_checkpoint(tmp_path):
+    # net.motion_convention: the run-time rule of the trained predictor (default official)
+    tiny = {**TINY, "optim": {"epochs": 1, "batch_size": 32}}
+    for convention in ("project", "official"):
+        net = {"motion_convention": convention} if convention == "project" else {}
+        out = tmp_path / f"{convention}.pt"
+        train(from_dict(TrainConfig, {**tiny, "net": net}), out, progress=False)
+        assert pvtpp.load_predictor(out).motion_convention == convention
+    with pytest.raises(ValueError, match="motion_convention"):
+        from_dict(TrainConfig, {"net": {"motion_convention": "pysot"}})
+
+
 def test_training_data_sources():
     from pvtpp.train.run import load_trajectories
 
