@@ -9,7 +9,8 @@ and ``camera.json`` (the camera's pinhole intrinsics). From them:
   (:mod:`pvtpp.stable_view`, the frame of ``companion.egomotion``): the ray from the vehicle to the
   target (``target_ned_m - vehicle_ned_m``) as azimuth and elevation, written as pixels through the
   camera's focal lengths, the reference direction the first frame's ray; the box size is the
-  ground-truth box's. One trajectory per run of consecutive frames with the target fully in view;
+  ground-truth box's. One trajectory per run of consecutive frames with the target fully in view
+  (and a new one where the azimuth wraps: the target passing behind the reference direction);
 * **the latency schedule**: the strides (frame-index gaps) between the flight's consecutive tracker
   results: under the latest-frame rule (:mod:`pvtpp.schedule`) a result made in ``t_done_s -
   t_start_s`` is followed by the frame that arrived meanwhile, so the gaps are the latency in frames
@@ -106,6 +107,13 @@ def stabilised_trajectories(path: str | Path, camera: CameraPinhole) -> list[np.
             view = StableView(camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, az, el)
         assert view is not None
         u, v = view.to_px(az, el)
+        if rows and abs(u - rows[-1][0] - rows[-1][2] / 2) > math.pi * view.s_az_px:
+            # the azimuth wrapped (the target passed behind the reference direction): a jump of a
+            # full turn in pixels, not a motion; a new trajectory starts here
+            out.append(np.asarray(rows))
+            rows = []
+            view = StableView(camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, az, el)
+            u, v = view.to_px(az, el)
         rows.append(list(Box.from_center((u, v, t.box.w_px, t.box.h_px)).to_xywh()))
     if rows:
         out.append(np.asarray(rows))

@@ -81,6 +81,25 @@ def test_stabilised_trajectory_by_hand(tmp_path: Path) -> None:
     np.testing.assert_allclose(trajs[0][:, 2:], [[20, 40], [21, 41], [22, 42]])
 
 
+def test_a_wrapping_azimuth_starts_a_new_trajectory(tmp_path: Path) -> None:
+    # the target's ray at azimuth 0, 170, 190 (= -170) and 200 degrees, level with the vehicle
+    run = tmp_path / "wrap"
+    run.mkdir()
+    with TruthWriter(run / GROUND_TRUTH) as w:
+        for i, deg in enumerate((0.0, 170.0, 190.0, 200.0)):
+            a = math.radians(deg)
+            w.write(_truth(i, (10 * math.cos(a), 10 * math.sin(a), -10.0), 20.0, 40.0, "IN_VIEW"))
+    from pvtpp.records.mission import read_camera
+
+    (run / CAMERA).write_text(json.dumps(CAM))
+    trajs = stabilised_trajectories(run / GROUND_TRUTH, read_camera(run / CAMERA))
+    assert [len(t) for t in trajs] == [2, 2]
+    u = [t[:, 0] + t[:, 2] / 2 for t in trajs]
+    np.testing.assert_allclose(u[0], [320.0, 320.0 + 100.0 * math.radians(170)], atol=1e-9)
+    # the second starts at 190 degrees as its own reference: 10 degrees on
+    np.testing.assert_allclose(u[1], [320.0, 320.0 + 100.0 * math.radians(10)], atol=1e-9)
+
+
 def test_schedule_and_residuals(tmp_path: Path) -> None:
     data = read_flight_data(make_run(tmp_path / "runs" / "a"))
     assert sorted(data.strides_frames) == [1, 1, 2, 3]
