@@ -189,6 +189,11 @@ _register_all(
             "pvtpp.predictors.onnx_runtime:OnnxJointPredictor",
             "pvtpp-mv's ONNX export run by ONNX Runtime (no torch; the ONNX tracker's features)",
         ),
+        (
+            "pvtpp-m-v2",
+            "pvtpp.predictors.learned:MotionPredictorV2",
+            "P_M fine-tuned on closed-loop flights too (stabilised view, flight latencies, tracker errors)",
+        ),
     ],
 )
 

@@ -18,6 +18,7 @@ silently; anything else bad raises :class:`~pvtpp.records.raw.RawFormatError` na
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,19 +31,26 @@ from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Box
 
 __all__ = [
+    "CAMERA",
     "FLIGHT_LOG",
     "GROUND_TRUTH",
     "SUMMARY",
+    "CameraPinhole",
     "FrameTruth",
     "TruthWriter",
+    "read_camera",
     "read_flight",
     "read_truth",
+    "read_truth_lines",
 ]
 
 # the files of a mission's run folder
 SUMMARY = "summary.json"
 FLIGHT_LOG = "flight_log.jsonl"
 GROUND_TRUTH = "ground_truth.jsonl"
+#: the camera's pinhole intrinsics (``width_px`` … ``cy_px``), written beside a training flight by
+#: ``benchmarks/flight_training_set.py`` (the ground truth does not record them)
+CAMERA = "camera.json"
 
 
 def _box_or_none(value: Any) -> Box | None:
@@ -138,15 +146,57 @@ def read_flight(
 
 
 def read_truth(path: str | Path, problems: list[str] | None = None) -> list[FrameTruth]:
+    return [t for _, t in read_truth_lines(path, problems)]
+
+
+def read_truth_lines(path: str | Path, problems: list[str] | None = None) -> list[tuple[int, FrameTruth]]:
+    """Each ground-truth record with its line number (for errors that name the line)."""
     f = scan_jsonl(path, require_header=False)
     _note_truncated(f, [] if problems is None else problems)
     out = []
     for i, obj in f.lines:
         try:
-            out.append(FrameTruth.from_json(obj))
+            out.append((i, FrameTruth.from_json(obj)))
         except (KeyError, TypeError, ValueError) as exc:
             raise RawFormatError(f"{f.path}:{i}: bad ground-truth record: {exc!s}") from exc
     return out
+
+
+@dataclass(frozen=True)
+class CameraPinhole:
+    """A run's camera intrinsics (``camera.json``): focal lengths and principal point, pixels."""
+
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+
+
+def read_camera(path: str | Path) -> CameraPinhole:
+    """A run folder's ``camera.json``; a missing file, a missing or unknown field, a focal length
+    that is not positive or a value that is not finite raise :class:`RawFormatError` naming the file."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RawFormatError(
+            f"{path}: no camera intrinsics (written by benchmarks/flight_training_set.py)"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RawFormatError(f"{path}: not a JSON object: {exc}") from None
+    names = list(CameraPinhole.__dataclass_fields__)
+    if not isinstance(d, dict) or set(d) != set(names):
+        got = sorted(d) if isinstance(d, dict) else type(d).__name__
+        raise RawFormatError(f"{path}: expected the fields {', '.join(names)}, got {got}")
+    try:
+        cam = CameraPinhole(*(float(d[k]) for k in names))
+    except (TypeError, ValueError) as exc:
+        raise RawFormatError(f"{path}: {exc}") from None
+    if not all(math.isfinite(v) for v in (cam.cx_px, cam.cy_px)) or not (
+        0 < cam.fx_px < math.inf and 0 < cam.fy_px < math.inf
+    ):
+        raise RawFormatError(f"{path}: focal lengths must be finite and > 0, the principal point finite")
+    return cam
 
 
 class TruthWriter:

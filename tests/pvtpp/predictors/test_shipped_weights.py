@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[3]
 LEARNED = sorted(
     {k.predictor_id for k in LEARNED_KINDS.values()}
     | {f"{k.predictor_id}-onnx" for k in LEARNED_KINDS.values()}  # their ONNX exports' graphs
-    | {"kf-learned", "kf-joint"}
+    | {"kf-learned", "kf-joint", "pvtpp-m-v2"}
 )
 
 
