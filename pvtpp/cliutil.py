@@ -7,7 +7,9 @@ import contextlib
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -216,6 +218,18 @@ def _split_global_flags(argv: Sequence[str]) -> tuple[list[str], dict[str, int]]
     return rest, found
 
 
+def interruptible() -> None:
+    """Make SIGINT raise KeyboardInterrupt also in a process started with SIGINT ignored (every
+    background job of a non-interactive shell: CI, nohup, scripts), where Python installs no handler
+    of its own: a tool stops on SIGINT as the mission runner and its users send it. Its children
+    then start with SIGINT at its default (an exec resets a handled signal)."""
+    if (
+        threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    ):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     """Parse, set up logging, run the sub-command.
 
@@ -232,6 +246,7 @@ def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     if func is None:
         parser.print_help()
         return 2
+    interruptible()
     try:
         return int(func(args) or 0)
     except KeyboardInterrupt:

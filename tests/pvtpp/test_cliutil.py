@@ -87,3 +87,37 @@ def test_exit_process_skips_the_teardown_only_when_a_sub_command_asked_for_it(mo
     )
     assert out.returncode == 3
     assert out.stdout == ("written" if mode == "skip" else "writtenteardown ran\n")
+
+
+_SLEEPER = """
+import sys, time
+from pvtpp.cliutil import make_parser, run
+parser, sub = make_parser("sleeper", "a tool that waits", "0")
+def wait(args):
+    print("ready", flush=True)
+    time.sleep(60)
+sub.add_parser("wait").set_defaults(func=wait)
+sys.exit(run(parser, ["wait"]))
+"""
+
+
+def test_a_tool_started_with_sigint_ignored_still_stops_on_sigint():
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SLEEPER],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),  # a background job's start
+    )
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "sleeper: interrupted" in err
