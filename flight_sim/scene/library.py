@@ -295,3 +295,45 @@ FOLLOW_CAR_TREES = dataclasses.replace(
         ),
     ),
 )
+
+
+# The car stops under one wide tree for ~5 s (longer than the companion's coast limit) and drives
+# on: the track is lost while the car is hidden and the target comes back into the held camera's
+# view where it went under (the re-acquisition case of issue 18; no look-alike, so a re-acquired
+# track is the target).
+FOLLOW_CAR_CANOPY = dataclasses.replace(
+    FOLLOW_CAR_OCCLUSION,
+    id="follow-car-canopy-v0",
+    description=(
+        "the green car of follow-car-occlusion stops for 5 s under a wide tree 27 m in and drives on "
+        "(gusty, shaky gimbal)"
+    ),
+    seed=12,
+    target=_car(
+        (60, 140, 60),
+        dataclasses.replace(
+            ROAD,
+            length_m=400.0,
+            speed_m_s=6.0,
+            heading_deg=90.0,
+            accel_m_s2=2.0,
+            decel_m_s2=3.0,
+            stop_every_s=5.0,
+            stop_duration_s=5.0,
+        ),
+    ),
+    wind=FOLLOW_CAR_V1.wind,
+    gimbal_shake=FOLLOW_CAR_V1.gimbal_shake,
+    occluders=(
+        OccluderSpec(
+            kind="tree",
+            north_m=0.0,
+            east_m=27.0,
+            length_m=12.0,
+            width_m=11.0,
+            height_m=10.0,
+            canopy_base_m=3.5,
+        ),
+    ),
+    distractors=(),
+)

@@ -287,6 +287,11 @@ SCENARIOS.register(
     f"{_LIB}:FOLLOW_CAR_TREES",
     "an avenue of trees over the road, a parked and an oncoming look-alike",
 )
+SCENARIOS.register(
+    "follow-car-canopy-v0",
+    f"{_LIB}:FOLLOW_CAR_CANOPY",
+    "the car stops 5 s under a wide tree and drives on (the track is lost and comes back)",
+)
 
 
 def get_scenario(id: str) -> Scenario:

@@ -134,6 +134,30 @@ def test_the_look_alikes_overtake_cross_and_meet_the_target_under_the_trees(tmp_
         assert np.min(np.hypot(*(dpos - pos).T)) < 6.0  # a look-alike right beside it
 
 
+def test_the_car_stops_under_the_canopy_longer_than_the_coast_limit_and_drives_on(tmp_path):
+    """manoeuvre-canopy-stop: hidden under one tree for more than the companion's coast limit
+    (``safety.coast_s``, 2 s: the track is lost) inside the flown follow, then out again."""
+    from companion.safety import SafetyConfig
+
+    spec, sc, traj = _load("manoeuvre-canopy-stop", tmp_path)
+    assert not sc.distractors  # no look-alike: a re-acquired track can only be the target
+    (tree,) = sc.occluders
+    ts, _, v, pos = _window(traj, ACQUIRE_S, ACQUIRE_S + spec.duration_s)
+    under = np.array(
+        [
+            abs(e - tree.east_m) < tree.length_m / 2 and abs(n - tree.north_m) < tree.width_m / 2
+            for n, e in pos
+        ]
+    )
+    first = int(np.argmax(under))
+    hidden_s = float(np.sum(under)) * 0.05
+    assert ts[first] < ACQUIRE_S + FLOWN_S and hidden_s > SafetyConfig().coast_s + 2.0
+    stopped = under & (v == 0.0)
+    assert stopped.sum() * 0.05 >= 4.5  # it stands under the canopy, not only drives through
+    last = len(under) - 1 - int(np.argmax(under[::-1]))
+    assert last < len(under) - 20 and v[last + 1 :].max() > 3.0  # out again, driving, > 1 s before the end
+
+
 def test_a_turn_flown_with_the_oracle_keeps_the_target(tmp_path):
     """90 degrees at 10 m/s, 4 s of follow (the turn from ~3.5 s), lockstep, 45 ms, pvtpp-m."""
     path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
