@@ -72,7 +72,8 @@ class ReacquireConfig:
     enabled: bool = True
     max_s: float = 10.0  # give up (stay LOST) after this long without re-acquiring
     # a candidate's tracker score must be at least this (pysot's long-term confidence_high: the
-    # tiny network scores a car it sees 0.95-1.0, background it settled on 0.86-0.89 in a flight)
+    # tiny network scores follow-car's car 0.95-1.0 and background it settled on 0.86-0.89 in a
+    # flight, but the occlusion scenes' green car only 0.46-0.94: docs/missions.md, canopy stop)
     min_score: float = 0.95
     frames: int = 3  # consecutive processed frames with a consistent candidate
     max_size_factor: float = 2.0  # sqrt(w h) within this factor of the last accepted box's
