@@ -35,6 +35,11 @@ __all__ = ["CameraPose", "EgoMotion"]
 
 # forward component below which a direction counts as behind the camera
 _MIN_FORWARD = 1e-3
+#: a direction far off the optical axis, or behind the camera, is drawn at most this many image
+#: half-diagonals from the principal point, on its side: far outside the image all the same (the
+#: controller saturates long before), but bounded, where ``f · right / 1e-3`` put a forecast that
+#: went behind the camera some 10^5 px away and made a flight's mean CLE meaningless
+MAX_OFFSET_HALF_DIAGONALS = 4.0
 
 
 @dataclass(frozen=True)
@@ -96,10 +101,16 @@ class EgoMotion:
         r = pose.matrix()
         # body = R^T w
         fwd, right, down = (r[0][j] * w[0] + r[1][j] * w[1] + r[2][j] * w[2] for j in range(3))
-        if fwd < _MIN_FORWARD:
+        behind = fwd < _MIN_FORWARD
+        if behind:
             # behind the camera: put it far outside the image on the side it lies, never at a
             # mirrored position inside it
             fwd = _MIN_FORWARD
-        u = self.cx + self.fx * right / fwd
-        v = self.cy + self.fy * down / fwd
-        return Box.from_center((u, v, box.w_px, box.h_px))
+        du, dv = self.fx * right / fwd, self.fy * down / fwd
+        r = math.hypot(du, dv)
+        r_max = MAX_OFFSET_HALF_DIAGONALS * math.hypot(self.cx, self.cy)
+        if behind and r == 0.0:  # straight behind: no side to take, any one is as far
+            du, r = r_max, r_max
+        if r > r_max:
+            du, dv = du * r_max / r, dv * r_max / r
+        return Box.from_center((self.cx + du, self.cy + dv, box.w_px, box.h_px))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.egomotion import CameraPose, EgoMotion
+from companion.egomotion import MAX_OFFSET_HALF_DIAGONALS, CameraPose, EgoMotion
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.sources.base import Frame
 from companion.wire import FrameEncoding, FrameHeader
@@ -111,6 +111,22 @@ def test_a_direction_behind_the_camera_lands_outside_the_image():
     turned = CameraPose.from_header(hdr(1, 170.0))  # the target is now behind
     out = ego.to_image(st, turned)
     assert not (0 <= out.cx_px <= 640 and 0 <= out.cy_px <= 480)
+    # far outside, but bounded (it was ~10^5 px away): at most 4 half-diagonals from the centre
+    r_max = MAX_OFFSET_HALF_DIAGONALS * math.hypot(320, 240)
+    assert math.hypot(out.cx_px - 320, out.cy_px - 240) == pytest.approx(r_max)
+
+
+def test_directions_far_off_the_axis_keep_their_side_and_stay_bounded():
+    ego = EgoMotion(hdr(0, 0.0))
+    st = ego.to_stable(Box.from_center((320, 240, 10, 10)), ego.ref)
+    r_max = MAX_OFFSET_HALF_DIAGONALS * math.hypot(320, 240)
+    for yaw_deg, side in ((88.0, -1.0), (-88.0, 1.0), (120.0, -1.0), (-150.0, 1.0)):
+        out = ego.to_image(st, CameraPose.from_header(hdr(1, yaw_deg)))
+        du = out.cx_px - 320
+        assert math.copysign(1.0, du) == side, (yaw_deg, du)  # the side it lies on, never mirrored
+        assert math.hypot(du, out.cy_px - 240) <= r_max + 1e-6
+    near = ego.to_image(st, CameraPose.from_header(hdr(1, 10.0)))  # in view: unchanged by the bound
+    assert 0 <= near.cx_px <= 640 and math.hypot(near.cx_px - 320, near.cy_px - 240) < r_max / 4
 
 
 def fly_pan(pipe, frames, clock):
