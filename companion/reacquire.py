@@ -39,7 +39,7 @@ from typing import Any, Literal
 from companion.box_gate import BoxGateConfig, jump_refusal
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
-from pvtpp.fieldchecks import require_positive
+from pvtpp.fieldchecks import require_in_range, require_integer, require_positive
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, TrackerOutput
 
@@ -80,11 +80,10 @@ class ReacquireConfig:
     widen_s: float = 1.0  # the search grows from the normal region to the widest over this
 
     def __post_init__(self) -> None:
-        require_positive(self, "max_s", "widen_s", where="tracking.reacquire")
-        if not 0.0 <= self.min_score <= 1.0:
-            raise ValueError(f"tracking.reacquire.min_score must be in [0, 1], got {self.min_score:g}")
-        if isinstance(self.frames, bool) or not isinstance(self.frames, int) or self.frames < 1:
-            raise ValueError(f"tracking.reacquire.frames must be an integer >= 1, got {self.frames!r}")
+        where = "tracking.reacquire"
+        require_positive(self, "max_s", "widen_s", where=where)
+        require_in_range(self, "min_score", 0.0, 1.0, where=where)
+        require_integer(self, "frames", minimum=1, where=where)
         if not self.max_size_factor > 1.0:
             raise ValueError(
                 f"tracking.reacquire.max_size_factor must be above 1, got {self.max_size_factor:g}"
