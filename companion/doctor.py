@@ -124,9 +124,8 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
 
 def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
     from companion.factory import (
-        load_predictor,
+        configured_predictor,
         load_tracker,
-        predictor_settings,
         tracker_needs_ground_truth,
         tracker_settings,
     )
@@ -144,9 +143,7 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")
     try:
-        p_settings = predictor_settings(config)
-        p_kw = {} if p_settings is None else {"config": p_settings}
-        predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **p_kw)
+        predictor = configured_predictor(config)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
     path = predictor.checkpoint_path

@@ -50,6 +50,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "GROUND_TRUTH_WAIT_S",
     "build_companion",
+    "configured_predictor",
     "ground_truth_problem",
     "load_predictor",
     "load_tracker",
@@ -132,6 +133,15 @@ def predictor_settings(config: CompanionConfig) -> Any | None:
 
     t = config.tracking
     return _component_settings(PREDICTORS, "predictor", t.predictor, t.predictor_config, "predictor_config")
+
+
+def configured_predictor(config: CompanionConfig) -> Any:
+    """``tracking.predictor`` built as the config says: its checkpoint, the frame rate and
+    ``tracking.predictor_config`` (no forecast guard: :func:`with_guard` adds it)."""
+    t = config.tracking
+    settings = predictor_settings(config)
+    kw = {} if settings is None else {"config": settings}
+    return load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **kw)
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, **kw: Any):
@@ -228,10 +238,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
-    p_settings = predictor_settings(config)
-    predictor_kw = {} if p_settings is None else {"config": p_settings}
-    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **predictor_kw)
-    predictor = with_guard(predictor, t.predictor, t.forecast_guard)
+    predictor = with_guard(configured_predictor(config), t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:
         session = None
