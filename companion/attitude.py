@@ -323,24 +323,12 @@ class TelemetryAttitude:
         pos = self.position.at(t_capture_s)
         ned = pos[0] if pos is not None else (math.nan, math.nan, math.nan)
         self._count(how, count)
-        return FrameHeader(
-            frame_index=frame_index,
-            t_capture_ns=round(t_capture_s * 1e9),
-            encoding=FrameEncoding.BGR8,
-            width_px=intrinsics.width_px,
-            height_px=intrinsics.height_px,
-            fx_px=intrinsics.fx_px,
-            fy_px=intrinsics.fy_px,
-            cx_px=intrinsics.cx_px,
-            cy_px=intrinsics.cy_px,
-            gimbal_roll_deg=groll,
-            gimbal_pitch_deg=gpitch,
-            gimbal_yaw_deg=gyaw,
-            vehicle_roll_deg=vr,
-            vehicle_pitch_deg=vp,
-            vehicle_yaw_deg=vy,
-            vehicle_north_m=ned[0],
-            vehicle_east_m=ned[1],
-            vehicle_down_m=ned[2],
-            payload_len=0,
+        return FrameHeader.at_pose(
+            frame_index,
+            round(t_capture_s * 1e9),
+            FrameEncoding.BGR8,
+            intrinsics,
+            gimbal_rpy_deg=(groll, gpitch, gyaw),
+            vehicle_rpy_deg=(vr, vp, vy),
+            vehicle_ned_m=(ned[0], ned[1], ned[2]),
         )

@@ -208,6 +208,32 @@ class FrameHeader(_Packed, _Pinhole, _FrameStamp):
     _BODY: ClassVar[struct.Struct] = struct.Struct("<qqBII" + "d" * 13 + "I")
     _ENUMS: ClassVar[dict[str, tuple[type[IntEnum], str]]] = {"encoding": (FrameEncoding, "frame encoding")}
 
+    @classmethod
+    def at_pose(
+        cls,
+        frame_index: int,
+        t_capture_ns: int,
+        encoding: FrameEncoding,
+        intrinsics: _Pinhole,
+        gimbal_rpy_deg: tuple[float, float, float],
+        vehicle_rpy_deg: tuple[float, float, float],
+        vehicle_ned_m: tuple[float, float, float],
+    ) -> FrameHeader:
+        """The header of a frame taken with ``intrinsics`` at a pose: the gimbal's roll, pitch and
+        yaw relative to the body, the vehicle's attitude and its local NED position (the one way
+        the simulator and the companion build one; ``payload_len`` 0, :func:`encode_frame` sets it)."""
+        sizes = (int(intrinsics.width_px), int(intrinsics.height_px))
+        focal = (
+            float(intrinsics.fx_px),
+            float(intrinsics.fy_px),
+            float(intrinsics.cx_px),
+            float(intrinsics.cy_px),
+        )
+        pose = (*gimbal_rpy_deg, *vehicle_rpy_deg, *vehicle_ned_m)
+        if len(pose) != 9:
+            raise WireError(f"frame {frame_index}: a pose is 3 gimbal angles, 3 vehicle angles, 3 NED metres")
+        return cls(frame_index, t_capture_ns, encoding, *sizes, *focal, *pose, 0)
+
     @property
     def t_capture_s(self) -> float:
         return self.t_capture_ns / 1e9

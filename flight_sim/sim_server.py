@@ -217,27 +217,19 @@ class SimServer:
             if not ok:
                 raise RuntimeError(f"frame {frame_index}: JPEG encoding failed")
             enc, payload = FrameEncoding.JPEG, buf.tobytes()
-        header = FrameHeader(
-            frame_index=frame_index,
-            t_capture_ns=t_ns,
-            encoding=enc,
-            width_px=int(intr.width_px),
-            height_px=int(intr.height_px),
-            fx_px=float(intr.fx_px),
-            fy_px=float(intr.fy_px),
-            cx_px=float(intr.cx_px),
-            cy_px=float(intr.cy_px),
+        header = FrameHeader.at_pose(
+            frame_index,
+            t_ns,
+            enc,
+            intr,
             # body-relative gimbal angles (the device itself is horizon-stabilised in roll/pitch)
-            gimbal_roll_deg=-math.degrees(s.roll_rad),
-            gimbal_pitch_deg=g.actual_pitch_deg - math.degrees(s.pitch_rad),
-            gimbal_yaw_deg=g.actual_yaw_deg,
-            vehicle_roll_deg=math.degrees(s.roll_rad),
-            vehicle_pitch_deg=math.degrees(s.pitch_rad),
-            vehicle_yaw_deg=math.degrees(s.yaw_rad),
-            vehicle_north_m=s.north_m,
-            vehicle_east_m=s.east_m,
-            vehicle_down_m=s.down_m,
-            payload_len=0,
+            gimbal_rpy_deg=(
+                -math.degrees(s.roll_rad),
+                g.actual_pitch_deg - math.degrees(s.pitch_rad),
+                g.actual_yaw_deg,
+            ),
+            vehicle_rpy_deg=(math.degrees(s.roll_rad), math.degrees(s.pitch_rad), math.degrees(s.yaw_rad)),
+            vehicle_ned_m=(s.north_m, s.east_m, s.down_m),
         )
         self._gt_pub.put(gt.pack())
         self._frames_pub.put(encode_frame(header, payload))

@@ -137,6 +137,20 @@ def test_golden_bytes_both_ways(cls, msg, golden):
     assert [type(v) for v in vars(got).values()] == [type(v) for v in vars(msg).values()]
 
 
+def test_a_header_at_a_pose_is_the_golden_header():
+    """The simulator and the companion build a header with ``FrameHeader.at_pose``: the stamp, the
+    intrinsics (sizes as integers, the rest as floats) and the pose, in wire order."""
+    intr = CameraIntrinsics(2, 2, 100, 100, 1, 1)
+    hdr = FrameHeader.at_pose(
+        7, 1_000_000_000, FrameEncoding.GRAY8, intr, (0.5, -30.0, 5.0), (1.0, -2.0, 90.0), (1.5, -2.5, -25.0)
+    )
+    assert hdr == dataclasses.replace(GOLDEN_FRAME_HEADER, payload_len=0)
+    assert type(hdr.fx_px) is float and type(hdr.width_px) is int
+    assert encode_frame(hdr, np.zeros((2, 2), np.uint8))[:-4] == GOLDEN_FRAME_HEADER_BYTES  # payload_len 4
+    with pytest.raises(WireError, match="frame 7: a pose is 3 gimbal angles"):
+        FrameHeader.at_pose(7, 0, FrameEncoding.GRAY8, intr, (0.0, 0.0), (1.0, -2.0, 90.0), (0.0, 0.0, 0.0))
+
+
 def test_golden_sizes_and_enum_values():
     assert [len(g) for _, _, g in GOLDEN] == [138, 94, 29, 21]
     assert FrameHeader.packed_size() == len(GOLDEN_FRAME_HEADER_BYTES)
