@@ -2,12 +2,12 @@
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
 
 from missions.demo import library_spec_path
+from tests.processes import interrupt, reaped
 
 
 def _alive(pid):
@@ -30,19 +30,14 @@ def test_ctrl_c_stops_everything_and_still_writes_the_summary(tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     lines = []
     t_end = time.monotonic() + 120
-    try:
+    with reaped(proc):
         for line in proc.stdout:
             lines.append(line)
             if "phase follow" in line or time.monotonic() > t_end:
                 break
         assert any("phase follow" in ln for ln in lines), "".join(lines[-30:])
         time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        rest, _ = interrupt(proc, 60)
     assert proc.returncode == 130, rest[-3000:]
     s = json.loads((out / "summary.json").read_text())
     assert s["failure"]["kind"] == "interrupted" and s["failure"]["phase"] == "follow"

@@ -7,6 +7,7 @@ import pytest
 
 from pvtpp.cliutil import make_parser, run
 from pvtpp.config import ConfigError
+from tests.processes import interrupt, reaped
 
 
 def _tool(raise_exc):
@@ -111,13 +112,8 @@ def test_a_tool_started_with_sigint_ignored_still_stops_on_sigint():
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),  # a background job's start
     )
-    try:
+    with reaped(proc):
         assert proc.stdout.readline().strip() == "ready"
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        _, err = interrupt(proc, 30)
     assert proc.returncode == 130, err
     assert "sleeper: interrupted" in err

@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+from tests.processes import interrupt, reaped
+
 
 def _cli(*args, timeout=60):
     return subprocess.run(
@@ -152,18 +154,13 @@ def test_sigint_stops_a_server_started_with_sigint_ignored():
         env={**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"},
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )  # fmt: skip
-    try:
+    with reaped(proc):
         first = ""  # up to our banner (JSBSim's comes first): printed once the server is built
         for line in proc.stdout:
             first += line
             if line.startswith("flight-sim serve: lockstep"):
                 break
         assert "flight-sim serve: lockstep" in first, first
-        proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=30)  # a bound: ignored, it would wait 60 s for the participant
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        rest, _ = interrupt(proc, 30)  # a bound: ignored, it would wait 60 s for the participant
     assert proc.returncode == 0, first + rest
     assert "s simulated in" in rest
