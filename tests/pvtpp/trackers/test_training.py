@@ -5,10 +5,10 @@ import pytest
 import torch
 
 from pvtpp.clock import VirtualClock
-from pvtpp.data.aerial import AerialConfig
 from pvtpp.models.siamrpn import PRESETS, CheckpointError, SiamRPN
 from pvtpp.trackers.siamrpn import SiamRPNTracker
 from pvtpp.trackers.training import SiamRPNActor, TrackerTrainConfig, save_checkpoint, train
+from tests.pvtpp.trackers.short_training import short_training
 
 
 @pytest.fixture(scope="module")
@@ -41,16 +41,7 @@ def test_anchor_targets_mark_overlapping_anchors_and_decode_to_the_box(actor):
 
 
 def test_short_training_stops_where_told_and_writes_a_loadable_checkpoint(tmp_path):
-    cfg = TrackerTrainConfig(
-        steps=8,
-        stop_at_step=6,
-        batch_size=3,
-        pool_size=2,
-        refresh_every=100,
-        lr=3e-3,
-        warmup_steps=1,
-        sequences=AerialConfig(width_px=320, height_px=240, n_frames=6, n_distractors=1),
-    )
+    cfg = short_training(8, n_frames=6, n_distractors=1, stop_at_step=6, batch_size=3, pool_size=2, lr=3e-3)
     out = tmp_path / "w" / "tiny.pt"
     res = train(cfg, out, VirtualClock(), progress=False)
     assert res.steps_done == 6 and np.isfinite(res.final_loss) and out.is_file()

@@ -22,6 +22,7 @@ from pvtpp.trackers.training import (
     save_checkpoint,
     train,
 )
+from tests.pvtpp.trackers.short_training import short_training
 
 N = 6
 
@@ -112,14 +113,13 @@ def test_source_options_are_checked():
 def test_fine_tuning_on_renders_starts_from_the_checkpoint_and_records_it(export, tmp_path):
     torch.manual_seed(7)
     init = save_checkpoint(tmp_path / "init.pt", SiamRPN(PRESETS["siamrpn_tiny"]))
-    cfg = TrackerTrainConfig(
-        steps=2,
+    cfg = short_training(
+        2,
+        n_frames=4,
+        n_distractors=0,
         batch_size=4,
         pool_size=1,
-        refresh_every=100,
         lr=1e-9,
-        warmup_steps=1,
-        sequences=AerialConfig(width_px=320, height_px=240, n_frames=4, n_distractors=0),
         source="renders",
         renders_dir=str(export),
         renders_fraction=0.75,
