@@ -56,7 +56,7 @@ def _weights_readable(path: Path) -> str | None:
 def _tracker_usable(name: str) -> str | None:
     """None if the tracker builds here; otherwise why not (e.g. its weights are not shipped).
 
-    A tracker with shipped weights is checked without building it (no torch import in this
+    A tracker with a shipped weights file is checked without building it (no torch import in this
     process, which flies nothing itself): torch is installed and the weights file's header reads.
     Any other tracker is built once."""
     import importlib.util
@@ -67,7 +67,7 @@ def _tracker_usable(name: str) -> str | None:
         weights = shipped_weights(name)
     except Exception as exc:  # an id the registry cannot resolve: not usable
         return f"{type(exc).__name__}: {exc}"
-    if weights is None:
+    if weights is None or weights.is_dir():  # none, or an export that runs without torch: build it
         import pvtpp
 
         try:

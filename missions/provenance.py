@@ -12,13 +12,14 @@ from typing import Any
 
 from missions.spec import MissionSpec, spec_to_dict
 
-__all__ = ["checkpoint_entry", "git_commit", "run_provenance", "shipped_checkpoint"]
+__all__ = ["checkpoint_entry", "git_commit", "run_provenance", "shipped_checkpoint", "weights_sha256"]
 
 _REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def shipped_checkpoint(kind: str, name: str) -> Path | None:
-    """The weights file a registry id loads when no checkpoint is given (None: it has none)."""
+    """The weights a registry id loads when no checkpoint is given: a file, or an export's folder
+    (None: it has none)."""
     if kind == "tracker":
         from pvtpp.trackers import shipped_weights as tracker_weights
 
@@ -28,13 +29,23 @@ def shipped_checkpoint(kind: str, name: str) -> Path | None:
     return predictor_weights(name)
 
 
+def weights_sha256(path: Path) -> str | None:
+    """A weights file's sha256; a folder's (an export): the sha256 of one ``<file's sha256>
+    <relative path>`` line per file below it, in path order; None: neither exists."""
+    if path.is_file():
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    if not path.is_dir():
+        return None
+    files = sorted(p for p in path.rglob("*") if p.is_file())
+    lines = "".join(f"{weights_sha256(p)}  {p.relative_to(path).as_posix()}\n" for p in files)
+    return hashlib.sha256(lines.encode()).hexdigest()
+
+
 def checkpoint_entry(kind: str, name: str, checkpoint: str | None) -> dict[str, Any]:
     """``{"name", "checkpoint", "shipped", "sha256"}`` for the tracker or the predictor (a shipped
-    file's path is given relative to the repository; sha256 None: no weights file)."""
+    file's or folder's path is given relative to the repository; sha256 None: no weights)."""
     path = Path(checkpoint) if checkpoint else shipped_checkpoint(kind, name)
-    digest = None
-    if path is not None and path.is_file():
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    digest = None if path is None else weights_sha256(path)
     shown = None if path is None else str(path)
     if not checkpoint and path is not None and path.is_relative_to(_REPO_ROOT):
         shown = str(path.relative_to(_REPO_ROOT))  # the same in every checkout

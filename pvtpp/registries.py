@@ -26,9 +26,11 @@ ALL = {
 }
 
 
-def _register_all(registry: Registry, rows: list[tuple[str, str, str]]) -> None:
-    for id, target, description in rows:
-        registry.register(id, target, description)
+def _register_all(registry: Registry, rows: list[tuple[str, ...]]) -> None:
+    """Rows of ``(id, target, description)``, or ``(id, target, description, weights)`` for an
+    entry with shipped weights (``"module:attr"`` of their path)."""
+    for row in rows:
+        registry.register(*row)
 
 
 def register_learned_kind(spec: LearnedKind) -> LearnedKind:
@@ -73,22 +75,31 @@ _register_all(
             "siamrpn-tiny-v1",
             "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
             "project-trained slim SiamRPN++ (shipped weights; the default tracker)",
+            "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",
         ),
         (
             "siamrpn-tiny-lt-v1",
             "pvtpp.trackers.siamrpn_lt:SiamRPNLongTermTracker",
             "siamrpn-tiny-v1 with long-term re-detection (wide search when unsure) and distractor awareness",
+            "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",  # v1's network
         ),
         (
             "siamrpn-tiny-v2",
             "pvtpp.trackers.siamrpn_tiny_v2:tiny_v2",
             "siamrpn-tiny-v1 fine-tuned on the simulator's rendered flights (turning cars, look-alikes, persons)",
+            "pvtpp.trackers.siamrpn_tiny_v2:TINY_V2_WEIGHTS",
         ),
-        ("default", "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny", "the default tracker (siamrpn-tiny-v1)"),
+        (
+            "default",
+            "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
+            "the default tracker (siamrpn-tiny-v1)",
+            "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",
+        ),
         (
             "siamrpn-tiny-onnx-v1",
             "pvtpp.trackers.onnx_runtime:OnnxSiamRPNTracker",
             "siamrpn-tiny-v1 exported to ONNX, run by ONNX Runtime (no torch; checkpoint=an export folder)",
+            "pvtpp.trackers.onnx_runtime:DEFAULT_TINY_EXPORT",  # a folder: template, search, manifest
         ),
         ("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)"),
         ("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)"),

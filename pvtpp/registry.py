@@ -13,6 +13,7 @@ import importlib
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 __all__ = ["Registry", "RegistryEntry", "UnknownEntryError"]
@@ -28,11 +29,23 @@ class UnknownEntryError(KeyError):
         return str(self.args[0])
 
 
+def _import_attr(ref: str) -> Any:
+    """The object ``"package.module:attr.sub"`` names (imported now)."""
+    module_name, _, attr = ref.partition(":")
+    obj: Any = importlib.import_module(module_name)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
 @dataclass(frozen=True)
 class RegistryEntry:
     id: str
     target: str  # "package.module:attribute"
     description: str = ""
+    #: "package.module:attribute" of the path (a file or a folder) of the weights the entry loads
+    #: when given none: declared with its registration, read by :meth:`shipped_weights`; "" none
+    weights: str = ""
 
     @property
     def name(self) -> str:
@@ -45,12 +58,11 @@ class RegistryEntry:
         return int(m.group("version")) if m else None
 
     def load(self) -> Any:
-        module_name, _, attr = self.target.partition(":")
-        module = importlib.import_module(module_name)
-        obj: Any = module
-        for part in attr.split("."):
-            obj = getattr(obj, part)
-        return obj
+        return _import_attr(self.target)
+
+    def shipped_weights(self) -> Path | None:
+        """The weights the entry loads when given none (None: it ships none)."""
+        return Path(_import_attr(self.weights)) if self.weights else None
 
 
 class Registry:
@@ -60,14 +72,16 @@ class Registry:
         self.kind = kind
         self._entries: dict[str, RegistryEntry] = {}
 
-    def register(self, id: str, target: str, description: str = "") -> RegistryEntry:
+    def register(self, id: str, target: str, description: str = "", weights: str = "") -> RegistryEntry:
         if not _ID.match(id):
             raise ValueError(f"{self.kind} id {id!r} must be lower-case letters, digits and '_.+-'")
         if ":" not in target:
             raise ValueError(f"{self.kind} {id!r}: target {target!r} must look like 'module:attr'")
+        if weights and ":" not in weights:
+            raise ValueError(f"{self.kind} {id!r}: weights {weights!r} must look like 'module:attr'")
         if id in self._entries and self._entries[id].target != target:
             raise ValueError(f"{self.kind} {id!r} is already registered as {self._entries[id].target}")
-        entry = RegistryEntry(id, target, description)
+        entry = RegistryEntry(id, target, description, weights)
         self._entries[id] = entry
         return entry
 

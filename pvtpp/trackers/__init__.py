@@ -37,15 +37,12 @@ def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> 
 
 
 def shipped_weights(name: str) -> Path | None:
-    """The weights file the registered tracker ``name`` (an id, alias or bare name) loads when no
-    checkpoint is given; None for trackers without shipped weights."""
+    """The weights the registered tracker ``name`` (an id, alias or bare name) loads when no
+    checkpoint is given: a file, or a folder for an export (``siamrpn-tiny-onnx-v1``); None for
+    trackers without shipped weights and unknown names. Declared with each registration in
+    :mod:`pvtpp.registries`."""
     from pvtpp.registries import TRACKERS
-    from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS
-    from pvtpp.trackers.siamrpn_tiny_v2 import TINY_V2_WEIGHTS
 
     if name not in TRACKERS:
         return None
-    weights = {"siamrpn-tiny-v1": DEFAULT_TINY_WEIGHTS, "default": DEFAULT_TINY_WEIGHTS}
-    weights["siamrpn-tiny-lt-v1"] = DEFAULT_TINY_WEIGHTS  # v1's network with the long-term search
-    weights["siamrpn-tiny-v2"] = TINY_V2_WEIGHTS
-    return weights.get(TRACKERS.resolve(name).id)
+    return TRACKERS.resolve(name).shipped_weights()
