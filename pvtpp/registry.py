@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Registry", "RegistryEntry", "UnknownEntryError"]
+__all__ = ["Registry", "RegistryEntry", "UnknownEntryError", "import_target"]
 
 _VERSIONED = re.compile(r"^(?P<name>[a-z0-9][a-z0-9_.+-]*?)-v(?P<version>\d+)$")
 _ID = re.compile(r"^[a-z0-9][a-z0-9_.+-]*$")
@@ -29,7 +29,7 @@ class UnknownEntryError(KeyError):
         return str(self.args[0])
 
 
-def _import_attr(ref: str) -> Any:
+def import_target(ref: str) -> Any:
     """The object ``"package.module:attr.sub"`` names (imported now)."""
     module_name, _, attr = ref.partition(":")
     obj: Any = importlib.import_module(module_name)
@@ -58,11 +58,11 @@ class RegistryEntry:
         return int(m.group("version")) if m else None
 
     def load(self) -> Any:
-        return _import_attr(self.target)
+        return import_target(self.target)
 
     def shipped_weights(self) -> Path | None:
         """The weights the entry loads when given none (None: it ships none)."""
-        return Path(_import_attr(self.weights)) if self.weights else None
+        return Path(import_target(self.weights)) if self.weights else None
 
 
 class Registry:

@@ -14,19 +14,12 @@ Targets are ``"module:attr"`` strings (imported when used): this module imports 
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from pvtpp.registry import import_target
+
 __all__ = ["LearnedKind"]
-
-
-def _load(target: str) -> Any:
-    module_name, _, attr = target.partition(":")
-    obj: Any = importlib.import_module(module_name)
-    for part in attr.split("."):
-        obj = getattr(obj, part)
-    return obj
 
 
 @dataclass(frozen=True)
@@ -52,10 +45,10 @@ class LearnedKind:
     description: str = ""
 
     def network_class(self) -> Any:
-        return _load(self.network)
+        return import_target(self.network)
 
     def predictor_class(self) -> Any:
-        return _load(self.predictor)
+        return import_target(self.predictor)
 
     def actor_class(self) -> Any:
-        return _load(self.actor)
+        return import_target(self.actor)
