@@ -123,22 +123,16 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
 
 
 def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
-    from companion.factory import (
-        configured_predictor,
-        load_tracker,
-        tracker_needs_ground_truth,
-        tracker_settings,
-    )
+    from companion.factory import configured_predictor, configured_tracker, tracker_needs_ground_truth
 
     t = config.tracking
     said = []
     if tracker_needs_ground_truth(t.tracker):
         said.append(f"tracker {t.tracker} is built from the simulator's ground truth (not checked)")
     else:
-        settings = tracker_settings(config)
-        kw = {} if settings is None else {"config": settings}
+        build_tracker = configured_tracker(config)
         try:
-            load_tracker(t.tracker, t.tracker_checkpoint, **kw)
+            build_tracker()
         except Exception as exc:  # any failure to build is the verdict
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")

@@ -16,7 +16,9 @@ fields of its ``config_class``; a ``seed`` field defaults to ``tracking.seed``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from companion.attitude import TelemetryAttitude
@@ -51,6 +53,7 @@ __all__ = [
     "GROUND_TRUTH_WAIT_S",
     "build_companion",
     "configured_predictor",
+    "configured_tracker",
     "ground_truth_problem",
     "load_predictor",
     "load_tracker",
@@ -133,6 +136,16 @@ def predictor_settings(config: CompanionConfig) -> Any | None:
 
     t = config.tracking
     return _component_settings(PREDICTORS, "predictor", t.predictor, t.predictor_config, "predictor_config")
+
+
+def configured_tracker(config: CompanionConfig) -> Callable[..., Tracker]:
+    """``tracking.tracker`` as the config says, resolved now (its id, checkpoint and
+    ``tracking.tracker_config``: a bad setting fails here, before anything is opened or loaded);
+    call the result to build it (``ground_truth=`` for a tracker that needs it)."""
+    t = config.tracking
+    settings = tracker_settings(config)
+    kw = {} if settings is None else {"config": settings}
+    return functools.partial(load_tracker, t.tracker, t.tracker_checkpoint, **kw)
 
 
 def configured_predictor(config: CompanionConfig) -> Any:
@@ -228,8 +241,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
-    settings = tracker_settings(config)
-    tracker_kw = {} if settings is None else {"config": settings}
+    build_tracker = configured_tracker(config)
     needs_gt = tracker_needs_ground_truth(t.tracker)
     if needs_gt:  # built once the ground-truth stream is open
         problem = ground_truth_problem(config)
@@ -237,7 +249,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             raise ConfigError(_CONFIG_SOURCE, "tracking.tracker", f"tracker {t.tracker!r} {problem}")
         tracker: Tracker | None = None
     else:
-        tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
+        tracker = build_tracker()
     predictor = with_guard(configured_predictor(config), t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:
@@ -270,12 +282,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         if needs_gt:
             assert gt is not None  # ground_truth_problem said the stream is there
             wait_s = 0.0 if lockstep else GROUND_TRUTH_WAIT_S
-            tracker = load_tracker(
-                t.tracker,
-                t.tracker_checkpoint,
-                ground_truth=lambda f, feed=gt: feed.box(f, wait_s),
-                **tracker_kw,
-            )
+            tracker = build_tracker(ground_truth=lambda f, feed=gt: feed.box(f, wait_s))
         assert tracker is not None
         tracker = with_box_gate(tracker, t.box_gate, t.fps)
         source = open_source(config.camera.url, clock, **src_kwargs)

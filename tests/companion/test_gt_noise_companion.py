@@ -9,7 +9,7 @@ import pytest
 
 from companion.cli import main
 from companion.config import CameraConfig, CompanionConfig, LogConfig, TrackingConfig
-from companion.factory import build_companion, ground_truth_problem, tracker_settings
+from companion.factory import build_companion, configured_tracker, ground_truth_problem, tracker_settings
 from companion.groundtruth import GroundTruthFeed
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.wire import GroundTruth, Visibility
@@ -130,6 +130,19 @@ def test_tracker_config_is_type_checked_before_anything_opens(tmp_path):
     )
     with pytest.raises(ConfigError, match="takes no config"):
         build_companion(mil, VirtualClock())
+
+
+def test_the_configured_tracker_is_resolved_first_and_built_when_called(tmp_path):
+    """``configured_tracker`` (the companion's and the doctor's one builder) checks the tracker's
+    settings when it is made, and builds with them (and ``ground_truth=``) when called."""
+    cfg = _no_gt_config(tmp_path, camera="zenoh:")
+    bad = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, tracker_config={"noise": 1}))
+    with pytest.raises(ConfigError, match=r"tracking.tracker_config.noise': unknown key"):
+        configured_tracker(bad)
+    seeded = dataclasses.replace(cfg, tracking=dataclasses.replace(cfg.tracking, seed=7))
+    build = configured_tracker(seeded)
+    tracker = build(ground_truth=lambda frame_index: None)
+    assert isinstance(tracker, GtNoiseTracker) and tracker.config == GtNoiseConfig(seed=7)
 
 
 def test_gt_noise_settings_take_the_run_seed_unless_they_name_one(tmp_path):
