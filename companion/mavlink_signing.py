@@ -27,6 +27,7 @@ import string
 from pathlib import Path
 
 from pvtpp.clock import Clock
+from pvtpp.fieldchecks import at_least
 
 __all__ = [
     "KEY_BYTES",
@@ -83,8 +84,7 @@ class LinkSigning:
             raise ValueError(f"a MAVLink signing key is {KEY_BYTES} bytes, got {len(key)}")
         if not 0 <= link_id <= 255:
             raise ValueError(f"signing link_id must be 0..255, got {link_id}")
-        if clock_zero_10us < 0:
-            raise ValueError(f"clock_zero_10us must be >= 0, got {clock_zero_10us}")
+        at_least("clock_zero_10us", clock_zero_10us, 0)
         self.key = key
         self.clock = clock
         self.link_id = link_id

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flight_sim.numeric import clamp, wrap_180_deg
+from pvtpp.fieldchecks import non_negative
 from pvtpp.geo import euler_to_quaternion
 
 __all__ = ["Gimbal", "GimbalAttitude", "GimbalLimits", "GimbalShake"]
@@ -69,8 +70,7 @@ class GimbalShake:
     """
 
     def __init__(self, rms_deg: float, freq_hz: float = 3.0, damping: float = 0.3, seed: int = 0) -> None:
-        if not (math.isfinite(rms_deg) and rms_deg >= 0):
-            raise ValueError(f"gimbal shake rms_deg must be finite and >= 0, got {rms_deg!r}")
+        non_negative("gimbal shake rms_deg", rms_deg)
         if not (math.isfinite(freq_hz) and freq_hz > 0 and math.isfinite(damping) and damping > 0):
             raise ValueError(f"gimbal shake needs freq_hz > 0 and damping > 0, got {freq_hz!r}, {damping!r}")
         self.rms_deg = float(rms_deg)

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pvtpp.config import ConfigError, load_config, to_dict
-from pvtpp.fieldchecks import require_in_range
+from pvtpp.fieldchecks import at_least, require_in_range
 from pvtpp.registry import Registry
 
 __all__ = [
@@ -173,8 +173,7 @@ class MissionSpec:
             raise ValueError("name must not be empty")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0.0):
             raise ValueError(f"duration_s must be a positive number of seconds, got {self.duration_s}")
-        if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        at_least("seed", self.seed, 0)
         lat = self.latency
         assert isinstance(lat, LatencyChoice)
         if self.clock == "lockstep" and lat.measured:

@@ -11,6 +11,8 @@ import threading
 import time
 from typing import Protocol, runtime_checkable
 
+from pvtpp.fieldchecks import at_least
+
 __all__ = ["Clock", "MonotonicClock", "VirtualClock"]
 
 NS_PER_S = 1_000_000_000
@@ -65,8 +67,7 @@ class VirtualClock:
     """
 
     def __init__(self, start_ns: int = 0) -> None:
-        if start_ns < 0:
-            raise ValueError("start_ns must be >= 0")
+        at_least("start_ns", start_ns, 0)
         self._ns = int(start_ns)
         self._cond = threading.Condition()
 

@@ -16,6 +16,12 @@ the message where a better label exists (a config section such as ``tracking``).
 ``require_in_range(self, "hfov_deg", 1, 170)`` checks one field against closed (or, with ``hi_open``,
 half-open) bounds; ``require_integer(self, "max_peaks", minimum=1)`` that a count is a whole number
 (an ``int``, never a ``bool``), at least ``minimum``.
+
+The same rules for a value that is not a dataclass field (a function's argument, a number read from
+a file) take its label and the value: ``finite("t_s", t_s)``, ``positive("fps", fps)``,
+``non_negative("rms_deg", rms_deg)``, ``at_least("gap_frames", gap_frames, 1)`` (a count, NaN never
+is); ``error`` picks the exception class (a file format's own error), the message is the same:
+``fps must be > 0, got 0.0``.
 """
 
 from __future__ import annotations
@@ -24,6 +30,10 @@ import math
 from collections.abc import Iterator
 
 __all__ = [
+    "at_least",
+    "finite",
+    "non_negative",
+    "positive",
     "require_finite",
     "require_in_range",
     "require_integer",
@@ -40,14 +50,41 @@ def _values(label: str, value: object) -> Iterator[tuple[str, float]]:
         yield label, value  # type: ignore[misc]
 
 
+def _check(label: str, v: float, bound: str | None, error: type[Exception]) -> None:
+    if not math.isfinite(v):
+        raise error(f"{label} must be finite, got {v!r}")
+    if (bound == "> 0" and not v > 0) or (bound == ">= 0" and not v >= 0):
+        raise error(f"{label} must be {bound}, got {v!r}")
+
+
 def _require(obj: object, names: tuple[str, ...], where: str | None, bound: str | None) -> None:
     owner = where or type(obj).__name__
     for name in names:
         for label, v in _values(name, getattr(obj, name)):
-            if not math.isfinite(v):
-                raise ValueError(f"{owner}.{label} must be finite, got {v!r}")
-            if (bound == "> 0" and not v > 0) or (bound == ">= 0" and not v >= 0):
-                raise ValueError(f"{owner}.{label} must be {bound}, got {v!r}")
+            _check(f"{owner}.{label}", v, bound, ValueError)
+
+
+def finite(label: str, value: float, *, error: type[Exception] = ValueError) -> float:
+    """``value`` as a float, if it is a finite number (``{label} must be finite, got nan``)."""
+    v = float(value)
+    _check(label, v, None, error)
+    return v
+
+
+def positive(label: str, value: float, *, error: type[Exception] = ValueError) -> None:
+    """``value`` is finite and > 0."""
+    _check(label, value, "> 0", error)
+
+
+def non_negative(label: str, value: float, *, error: type[Exception] = ValueError) -> None:
+    """``value`` is finite and >= 0."""
+    _check(label, value, ">= 0", error)
+
+
+def at_least(label: str, value: float, minimum: int, *, error: type[Exception] = ValueError) -> None:
+    """A count or an index is at least ``minimum`` (``{label} must be >= 1, got 0``; NaN never is)."""
+    if not value >= minimum:
+        raise error(f"{label} must be >= {minimum}, got {value!r}")
 
 
 def require_in_range(
@@ -85,5 +122,5 @@ def require_integer(obj: object, *names: str, minimum: int | None = None, where:
         v = getattr(obj, name)
         if isinstance(v, bool) or not isinstance(v, int):
             raise ValueError(f"{owner}.{name} must be an integer, got {v!r}")
-        if minimum is not None and v < minimum:
-            raise ValueError(f"{owner}.{name} must be >= {minimum}, got {v!r}")
+        if minimum is not None:
+            at_least(f"{owner}.{name}", v, minimum)

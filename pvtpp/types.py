@@ -22,15 +22,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pvtpp.compat import SLOTS, StrEnum
+from pvtpp.fieldchecks import at_least, finite
 
 __all__ = ["Box", "Prediction", "PredictionSource", "TrackResult", "TrackerOutput"]
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True, **SLOTS)
@@ -157,10 +151,9 @@ class TrackResult:
     unclipped_box: Box | None = None
 
     def __post_init__(self) -> None:
-        if self.frame_index < 0:
-            raise ValueError(f"frame_index must be >= 0, got {self.frame_index}")
-        _finite("t_start_s", self.t_start_s)
-        _finite("t_done_s", self.t_done_s)
+        at_least("frame_index", self.frame_index, 0)
+        finite("t_start_s", self.t_start_s)
+        finite("t_done_s", self.t_done_s)
         if self.t_done_s < self.t_start_s:
             raise ValueError(f"t_done_s ({self.t_done_s}) is before t_start_s ({self.t_start_s})")
 

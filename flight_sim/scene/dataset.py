@@ -67,6 +67,7 @@ from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.world import IN_VIEW_FRACTION, World
 from pvtpp.config import to_dict
 from pvtpp.data.uav import UAV123_ATTRIBUTES
+from pvtpp.fieldchecks import at_least
 
 __all__ = [
     "ATTRIBUTES",
@@ -330,8 +331,7 @@ def export_dataset(
         raise ValueError(f"export_dataset: unknown routes {routes!r} (known: {', '.join(ROUTE_MODES)})")
     if layout not in LAYOUTS:
         raise ValueError(f"export_dataset: unknown layout {layout!r} (known: {', '.join(LAYOUTS)})")
-    if n_sequences < 1:
-        raise ValueError(f"export_dataset: n_sequences must be >= 1, got {n_sequences}")
+    at_least("export_dataset: n_sequences", n_sequences, 1)
     if not 1 <= jpeg_quality <= 100:
         raise ValueError(f"export_dataset: jpeg_quality must be in 1..100, got {jpeg_quality}")
     n = scenario.n_frames if n_frames is None else int(n_frames)

@@ -21,7 +21,13 @@ from typing import Any, Literal
 
 from flight_sim.scene.targets import TargetSpec
 from pvtpp.config import from_dict, to_dict
-from pvtpp.fieldchecks import require_finite, require_in_range, require_non_negative, require_positive
+from pvtpp.fieldchecks import (
+    positive,
+    require_finite,
+    require_in_range,
+    require_non_negative,
+    require_positive,
+)
 from pvtpp.registry import Registry, UnknownEntryError
 
 __all__ = [
@@ -190,8 +196,7 @@ class Scenario:
         require_finite(
             self, "duration_s", "vehicle_start_yaw_deg", "gimbal_start_pitch_deg", "vehicle_start_ned_m"
         )
-        if self.duration_s <= 0:
-            raise ValueError(f"Scenario {self.id!r}: duration_s must be > 0, got {self.duration_s}")
+        positive(f"Scenario {self.id!r}: duration_s", self.duration_s)
         if self.vehicle_start_ned_m[2] > 0:
             raise ValueError(f"Scenario {self.id!r}: the vehicle starts below the ground (down > 0)")
         if not -90.0 <= self.gimbal_start_pitch_deg <= 30.0:

@@ -29,7 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pvtpp.config import from_dict
-from pvtpp.fieldchecks import require_finite, require_non_negative, require_positive
+from pvtpp.fieldchecks import finite, require_finite, require_non_negative, require_positive
 
 __all__ = ["TargetPath", "TargetSpec", "TargetState", "Trajectory", "body_parts"]
 
@@ -300,8 +300,7 @@ class Trajectory:
         return float(np.interp(t_s, self._t, self._sv))
 
     def state(self, t_s: float) -> TargetState:
-        if not math.isfinite(t_s):
-            raise ValueError(f"Trajectory.state: t_s must be finite, got {t_s!r}")
+        finite("Trajectory.state: t_s", t_s)
         s = float(np.interp(t_s, self._t, self._sv))
         v = float(np.interp(t_s, self._t, self._v)) if t_s <= self._t[-1] else 0.0
         n = float(np.interp(s, self._s, self._n))

@@ -27,6 +27,7 @@ from flight_sim.scene.ground import GroundTexture, build_ground_texture
 from flight_sim.scene.render import Lap, Renderer
 from flight_sim.scene.scenarios import Scenario
 from flight_sim.scene.targets import TargetSpec, TargetState, Trajectory, body_parts
+from pvtpp.fieldchecks import finite
 
 __all__ = ["IN_VIEW_FRACTION", "World"]
 
@@ -95,9 +96,7 @@ class World:
     # -- time and states ------------------------------------------------------------------------------
     def step_to(self, t_s: float) -> TargetState:
         """Advance (or rewind) the world to ``t_s``; returns the target's state there."""
-        if not math.isfinite(t_s):
-            raise ValueError(f"World.step_to: t_s must be finite, got {t_s!r}")
-        self.t_s = float(t_s)
+        self.t_s = finite("World.step_to: t_s", t_s)
         return self.target.state(self.t_s)
 
     def target_state(self, t_s: float | None = None) -> TargetState:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pvtpp.fieldchecks import positive
 from pvtpp.records.flightlog import FlightRecord, Forecast
 from pvtpp.records.raw import RawFormatError, RawSequence
 from pvtpp.types import Box
@@ -45,8 +46,7 @@ __all__ = [
 
 
 def _grid(start: float, stop: float, step: float) -> np.ndarray:
-    if not step > 0:
-        raise ValueError(f"σ step must be > 0, got {step}")
+    positive("σ step", step)
     if stop < start:
         raise ValueError(f"σ stop {stop} is below start {start}")
     n = int(np.floor((stop - start) / step + 1e-9)) + 1

@@ -40,7 +40,7 @@ from pvtpp.bench.latency import LatencyProfile, LatencySampler
 from pvtpp.bench.rawio import write_raw_jsonl
 from pvtpp.clock import Clock, VirtualClock
 from pvtpp.data.base import Dataset, Sequence
-from pvtpp.fieldchecks import require_positive
+from pvtpp.fieldchecks import at_least, require_positive
 from pvtpp.predictors.base import Predictor
 from pvtpp.records.official import write_official_pickle
 from pvtpp.records.raw import RawSequence
@@ -146,8 +146,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         require_positive(self, "fps", where="run")
-        if self.max_forecast_frames < 1:
-            raise ValueError("max_forecast_frames must be >= 1")
+        at_least("max_forecast_frames", self.max_forecast_frames, 1)
 
 
 def sequence_seed(seed: int, name: str) -> list[int]:

@@ -27,6 +27,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from pvtpp.fieldchecks import positive
+
 __all__ = [
     "Dataset",
     "DatasetError",
@@ -105,8 +107,7 @@ class Sequence:
                 )
             vis.setflags(write=False)
             object.__setattr__(self, "visible", vis)
-        if not self.fps > 0:
-            raise DatasetError(f"{where}: fps must be > 0, got {self.fps}")
+        positive(f"{where}: fps", self.fps, error=DatasetError)
         if self.frames is not None and len(self.frames) < gt.shape[0]:
             raise DatasetError(f"{where}: {gt.shape[0]} annotated frames but only {len(self.frames)} images")
         object.__setattr__(self, "attributes", frozenset(self.attributes))

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
+from pvtpp.fieldchecks import at_least, positive
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, TrackResult
 
@@ -29,8 +30,7 @@ class Predictor(ABC):
     checkpoint_path: Path | None = None
 
     def __init__(self, fps: float = 30.0) -> None:
-        if not fps > 0:
-            raise ValueError(f"fps must be > 0, got {fps}")
+        positive("fps", fps)
         self.fps = float(fps)
 
     @abstractmethod
@@ -74,8 +74,7 @@ def official_target_offsets(gap_frames: int, num_heads: int, eta_frames: int = 2
     predictors forecast offsets ``gap … min(2·gap + eta, N)`` from the latest processed frame
     (empty when ``gap >= N``: that gap is not bridged).
     """
-    if gap_frames < 1:
-        raise ValueError(f"gap_frames must be >= 1, got {gap_frames}")
+    at_least("gap_frames", gap_frames, 1)
     if gap_frames >= num_heads:
         return []
     return list(range(gap_frames, min(2 * gap_frames + eta_frames, num_heads) + 1))

@@ -34,6 +34,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from pvtpp.fieldchecks import at_least, positive
 from pvtpp.predictors.base import Predictor, official_target_offsets
 from pvtpp.predictors.motion_factor import apply_motion, box_motion, motion_input
 from pvtpp.registries import learned_kind
@@ -108,12 +109,11 @@ class ScheduleConfig:
     targets: Literal["heads", "official"] = "heads"
 
     def __post_init__(self) -> None:
-        if self.min_motions < 1:
-            raise ValueError(f"min_motions must be >= 1, got {self.min_motions}")
-        if self.max_gap_frames is not None and self.max_gap_frames < 1:
-            raise ValueError(f"max_gap_frames must be >= 1, got {self.max_gap_frames}")
-        if self.max_offset_frames is not None and not self.max_offset_frames > 0:
-            raise ValueError(f"max_offset_frames must be > 0, got {self.max_offset_frames}")
+        at_least("min_motions", self.min_motions, 1)
+        if self.max_gap_frames is not None:
+            at_least("max_gap_frames", self.max_gap_frames, 1)
+        if self.max_offset_frames is not None:
+            positive("max_offset_frames", self.max_offset_frames)
         if self.pad not in ("replicate", "zeros"):
             raise ValueError(f"pad must be 'replicate' or 'zeros', got {self.pad!r}")
         if self.targets not in ("heads", "official"):

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Protocol
 
+from pvtpp.fieldchecks import positive
 from pvtpp.records.raw import RawFormatError
 from pvtpp.types import Prediction, TrackResult
 
@@ -95,8 +96,7 @@ def _check_header(rec: Mapping[str, Any], where: str) -> None:
     field_of(rec, "video", str, where)
     field_of(rec, "tracker", str, where)
     fps = field_of(rec, "fps", (int, float), where)
-    if not fps > 0:
-        raise RawFormatError(f"{where}: fps must be > 0")
+    positive(f"{where}: fps", fps, error=RawFormatError)
 
 
 def scan_jsonl(path: str | Path, require_header: bool = True, allow_truncated: bool = True) -> JsonlFile:

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from pvtpp.fieldchecks import positive
 from pvtpp.types import Prediction, TrackResult
 
 __all__ = ["RawFormatError", "RawSequence"]
@@ -129,8 +130,7 @@ class RawSequence:
             arr = np.ascontiguousarray(arr)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        if not self.fps > 0:
-            raise RawFormatError(f"{where}: fps must be > 0, got {self.fps}")
+        positive(f"{where}: fps", self.fps, error=RawFormatError)
 
     @property
     def n_results(self) -> int:

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pvtpp.fieldchecks import at_least, require_in_range, require_positive
 from pvtpp.predictors.motion_factor import box_motion, motion_input
 
 __all__ = ["Batch", "Sample", "SamplingConfig", "TemporalSampler", "TrajectoryGroup", "xywh_to_center"]
@@ -50,14 +51,12 @@ class SamplingConfig:
     noise_crops: bool = True  # the noised input boxes centre the search crops (False: the ground truth)
 
     def __post_init__(self) -> None:
-        if self.num_input < 1 or self.num_targets < 1:
-            raise ValueError("SamplingConfig: num_input and num_targets must be >= 1")
+        at_least("SamplingConfig: num_input", self.num_input, 1)
+        at_least("SamplingConfig: num_targets", self.num_targets, 1)
         if self.latency_frames + 1 - self.jitter_frames < 1:
             raise ValueError("SamplingConfig: latency_frames + 1 - jitter_frames must be >= 1")
-        if not 0.0 <= self.input_noise_prob <= 1.0:
-            raise ValueError("SamplingConfig: input_noise_prob must be in [0, 1]")
-        if self.samples_per_epoch < 1:
-            raise ValueError("SamplingConfig: samples_per_epoch must be >= 1")
+        require_in_range(self, "input_noise_prob", 0, 1)
+        at_least("SamplingConfig: samples_per_epoch", self.samples_per_epoch, 1)
 
     @property
     def max_stride(self) -> int:
@@ -85,8 +84,7 @@ class TrajectoryGroup:
     residuals: tuple[np.ndarray, ...] = field(default=())
 
     def __post_init__(self) -> None:
-        if not (self.weight > 0 and np.isfinite(self.weight)):
-            raise ValueError(f"TrajectoryGroup: weight must be > 0, got {self.weight}")
+        require_positive(self, "weight")
         if any(int(s) < 1 for s in self.strides_frames):
             raise ValueError(f"TrajectoryGroup: strides must be >= 1 frame, got {self.strides_frames}")
         for r in self.residuals:

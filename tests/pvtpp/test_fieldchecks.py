@@ -8,6 +8,10 @@ from dataclasses import dataclass
 import pytest
 
 from pvtpp.fieldchecks import (
+    at_least,
+    finite,
+    non_negative,
+    positive,
     require_finite,
     require_in_range,
     require_integer,
@@ -92,3 +96,34 @@ def test_integer_fields_are_whole_numbers_not_bools_and_at_least_the_minimum():
         with pytest.raises(ValueError) as err:
             require_integer(bad, "n", minimum=1, where=where)
         assert str(err.value) == message
+
+
+class _FormatError(Exception):
+    pass
+
+
+def test_values_that_are_not_fields_get_the_same_rules_and_messages():
+    assert finite("t_s", 2) == 2.0 and type(finite("t_s", 2)) is float
+    positive("fps", 30.0)
+    non_negative("rms_deg", 0.0)
+    at_least("gap_frames", 1, 1)
+    for check, args, error, message in (
+        (finite, ("World.step_to: t_s", math.nan), ValueError, "World.step_to: t_s must be finite, got nan"),
+        (positive, ("fps", 0.0), ValueError, "fps must be > 0, got 0.0"),
+        (positive, ("fps", math.inf), ValueError, "fps must be finite, got inf"),
+        (
+            non_negative,
+            ("gimbal shake rms_deg", -1.0),
+            ValueError,
+            "gimbal shake rms_deg must be >= 0, got -1.0",
+        ),
+        (at_least, ("gap_frames", 0, 1), ValueError, "gap_frames must be >= 1, got 0"),
+        (at_least, ("seed", math.nan, 0), ValueError, "seed must be >= 0, got nan"),
+    ):
+        with pytest.raises(error) as err:
+            check(*args)
+        assert str(err.value) == message
+    with pytest.raises(_FormatError, match=r"^run\.jsonl:1: fps must be > 0, got -30$"):
+        positive("run.jsonl:1: fps", -30, error=_FormatError)  # a file format's own error class
+    with pytest.raises(_FormatError, match=r"^n must be >= 1, got 0$"):
+        at_least("n", 0, 1, error=_FormatError)
