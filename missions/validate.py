@@ -32,7 +32,6 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "validate",
         help="check mission files (types, ids, overrides) without flying; exit 2 if one is bad",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("specs", nargs="+", help="mission YAML files")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")

@@ -14,7 +14,6 @@ log = logging.getLogger(__name__)
 
 
 #: every ``pvtpp bench`` sub-command shows its defaults in ``--help``
-_HELP = argparse.ArgumentDefaultsHelpFormatter
 
 
 def _add_pairing_inputs(p: argparse.ArgumentParser, gt_help: str) -> None:
@@ -33,7 +32,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     e = sub.add_parser(
         "eval",
         help="score raw results (<raw>/<tracker>/<video>.pkl|.jsonl) with e-LAE",
-        formatter_class=_HELP,
     )
     _add_pairing_inputs(
         e, "dataset root (format detected) or a folder of <video>.txt (bench run writes one: OUT/<name>/gt)"
@@ -63,7 +61,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     x = sub.add_parser(
         "pair",
         help="write the σ pairing in the official layout <out>/<tracker>/<σ>/<video>.txt",
-        formatter_class=_HELP,
     )
     _add_pairing_inputs(x, "dataset root or a folder of <video>.txt")
     x.add_argument("--out", required=True, help="output folder")
@@ -77,7 +74,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "and the ground truth it ran on, OUT/<name>/gt/<video>.txt; score with "
         "`pvtpp bench eval --gt OUT/<name>/gt --raw OUT --out report.json`. The plain folder layout "
         "(<video>.txt) holds no images: only the oracle tracker gt-noise runs on it.",
-        formatter_class=_HELP,
     )
     r.add_argument("--dataset", required=True, help="a dataset root, or 'synthetic'")
     r.add_argument("--format", help="dataset format (default: detected)")
@@ -115,7 +111,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     d = sub.add_parser(
         "demo",
         help="synthetic dataset + gt-noise tracker + latency profiles -> report and plot",
-        formatter_class=_HELP,
     )
     d.add_argument("--out", required=True, help="output folder")
     d.add_argument("--sequences", type=int, default=8, help="synthetic sequences")

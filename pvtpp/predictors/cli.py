@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-_HELP = argparse.ArgumentDefaultsHelpFormatter
-
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("predictor", help="learned predictor tools (ONNX export)")
@@ -18,7 +16,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Writes predictor.onnx and manifest.json into --out; the predictor ids "
         "pvtpp-m-onnx, pvtpp-v-onnx and pvtpp-mv-onnx run such a folder with ONNX Runtime "
         "(tracking.predictor_checkpoint: the folder).",
-        formatter_class=_HELP,
     )
     x.add_argument(
         "predictor", nargs="?", default="pvtpp-m", help="a learned predictor id or checkpoint file"

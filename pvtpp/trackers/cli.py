@@ -11,9 +11,6 @@ from pvtpp.cliutil import add_config_arguments, resolved_config
 
 DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
 
-#: every sub-command here shows its defaults in ``--help``
-_HELP = argparse.ArgumentDefaultsHelpFormatter
-
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     add_profile_parser(subparsers)
@@ -24,7 +21,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     t = sub.add_parser(
         "train",
         help="train the default SiamRPN++-style tracker on synthetic aerial sequences",
-        formatter_class=_HELP,
     )
     add_config_arguments(
         t,
@@ -43,7 +39,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "sequences (--sequences, --frames, --seed-offset). With --dataset DIR: every sequence of a "
         "dataset with images (uav123, uav20l, dtb70 -- the simulator's `flight-sim dataset` export "
         "--, uavdt); the plain <video>.txt folder layout holds no images.",
-        formatter_class=_HELP,
     )
     e.add_argument(
         "trackers",
@@ -71,7 +66,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Writes template.onnx, search.onnx (search size dynamic) and manifest.json into "
         "--out; the tracker id siamrpn-tiny-onnx-v1 runs such a folder with ONNX Runtime "
         "(tracking.tracker_checkpoint: the folder).",
-        formatter_class=_HELP,
     )
     x.add_argument("tracker", nargs="?", default="siamrpn-tiny-v1", help="a SiamRPN tracker id")
     x.add_argument("--checkpoint", type=Path, help="its weights (default: the tracker's shipped weights)")
@@ -84,7 +78,6 @@ def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "profile",
         help="measure a tracker (+ predictor) here and write a latency profile (YAML)",
-        formatter_class=_HELP,
     )
     p.add_argument("tracker", help="tracker id, e.g. siamrpn-tiny")
     p.add_argument("--checkpoint", type=Path, help="weights for the tracker")

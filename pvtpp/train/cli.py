@@ -14,7 +14,6 @@ def add_parser(subparsers) -> None:
         description="Train a predictor from a YAML config (see docs/predictors.md). The checkpoint "
         "(with its config) is rewritten atomically after every epoch; --resume continues it. "
         "--print-config shows every key with its resolved value.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_config_arguments(
         p, "YAML training config (default: the official P_M settings)", "TrainConfig", "optim.epoch=5"
