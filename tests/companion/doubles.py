@@ -19,7 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.mavlink_ids import COMPONENT_AUTOPILOT, MAV_RESULT_ACCEPTED
 from companion.sources.base import FrameSource, RawFrame
-from companion.wire import FrameEncoding, FrameHeader
+from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
 from pvtpp.clock import Clock
 from pvtpp.geo import geodetic_from_ne
 from pvtpp.predictors.base import Predictor
@@ -268,6 +268,5 @@ def zenoh_camera(port: int, clock: Clock, **source_kwargs):
 
 def frame_header(i: int, w: int = 64, h: int = 48, enc: FrameEncoding = FrameEncoding.BGR8) -> FrameHeader:
     """Frame ``i`` of a 30 fps camera: 50 px focal length, gimbal 30 deg down, 20 m up."""
-    return FrameHeader(
-        i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
-    )
+    intr = CameraIntrinsics(w, h, 50.0, 50.0, w / 2, h / 2)
+    return FrameHeader.at_pose(i, i * 33_333_333, enc, intr, (0, -30.0, 5.0), (0, 0, 0), (1, 2, -20))

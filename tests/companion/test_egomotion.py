@@ -10,7 +10,7 @@ import pytest
 from companion.egomotion import MAX_OFFSET_HALF_DIAGONALS, CameraPose, EgoMotion
 from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.sources.base import Frame
-from companion.wire import FrameEncoding, FrameHeader
+from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
 from pvtpp.clock import VirtualClock
 from pvtpp.trackers.base import Tracker
 from pvtpp.types import Box, TrackerOutput
@@ -22,26 +22,15 @@ FX = 320.0
 def hdr(
     i: int, gimbal_yaw_deg: float, vehicle_yaw_deg: float = 0.0, gimbal_pitch_deg: float = -30.0
 ) -> FrameHeader:
-    return FrameHeader(
+    intr = CameraIntrinsics(640, 480, FX, FX, 320, 240)
+    return FrameHeader.at_pose(
         i,
         0,
         FrameEncoding.BGR8,
-        640,
-        480,
-        FX,
-        FX,
-        320,
-        240,
-        0,
-        gimbal_pitch_deg,
-        gimbal_yaw_deg,
-        0,
-        0,
-        vehicle_yaw_deg,
-        0,
-        0,
-        -20,
-        0,
+        intr,
+        (0, gimbal_pitch_deg, gimbal_yaw_deg),
+        (0, 0, vehicle_yaw_deg),
+        (0, 0, -20),
     )
 
 

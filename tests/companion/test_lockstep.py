@@ -22,6 +22,7 @@ from companion.vehicle.base import LinkError, VehicleLink
 from companion.vehicle.mavlink import MavlinkVehicleLink
 from companion.wire import (
     LOCKSTEP_READY_TICK,
+    CameraIntrinsics,
     FrameEncoding,
     FrameHeader,
     GroundTruth,
@@ -108,26 +109,14 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
             n_frames = 0
             while next_frame * FRAME_NS <= t_ns:
                 t_cap = next_frame * FRAME_NS
-                hdr = FrameHeader(
+                hdr = FrameHeader.at_pose(
                     next_frame,
                     t_cap,
                     FrameEncoding.BGR8,
-                    W,
-                    H,
-                    160.0,
-                    160.0,
-                    W / 2,
-                    H / 2,
-                    0,
-                    -30.0,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                    -20.0,
-                    0,
+                    CameraIntrinsics(W, H, 160.0, 160.0, W / 2, H / 2),
+                    gimbal_rpy_deg=(0, -30.0, 0),
+                    vehicle_rpy_deg=(0, 0, 0),
+                    vehicle_ned_m=(0, 0, -20.0),
                 )
                 frames_pub.put(encode_frame(hdr, cam.image_at(t_cap / 1e9)))
                 b = cam.true_box(t_cap / 1e9)

@@ -28,26 +28,8 @@ FPS = 30.0
 def header(
     i: int, vehicle: tuple[float, float, float], yaw_deg: float, g_pitch: float, g_yaw: float
 ) -> FrameHeader:
-    return FrameHeader(
-        i,
-        round(i / FPS * 1e9),
-        FrameEncoding.BGR8,
-        INTR.width_px,
-        INTR.height_px,
-        INTR.fx_px,
-        INTR.fy_px,
-        INTR.cx_px,
-        INTR.cy_px,
-        0.0,
-        g_pitch,
-        g_yaw,
-        0.0,
-        0.0,
-        yaw_deg,
-        vehicle[0],
-        vehicle[1],
-        vehicle[2],
-        0,
+    return FrameHeader.at_pose(
+        i, round(i / FPS * 1e9), FrameEncoding.BGR8, INTR, (0.0, g_pitch, g_yaw), (0.0, 0.0, yaw_deg), vehicle
     )
 
 

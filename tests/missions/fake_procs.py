@@ -70,26 +70,14 @@ def sim(argv: list[str]) -> int:
             if i % 30 == 0:
                 gcs.mav.heartbeat_send(2, 12, 128 if armed else 0, 0, 4)
             x, y, w, h = _box(i)
-            hdr = wire.FrameHeader(
+            hdr = wire.FrameHeader.at_pose(
                 i,
                 int(t * 1e9),
                 wire.FrameEncoding.GRAY8,
-                W,
-                H,
-                40.0,
-                40.0,
-                W / 2,
-                H / 2,
-                0.0,
-                -45.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                float(i) * 0.1 - 20.5,
-                0.0,
-                -alt,
-                0,
+                wire.CameraIntrinsics(W, H, 40.0, 40.0, W / 2, H / 2),
+                gimbal_rpy_deg=(0.0, -45.0, 0.0),
+                vehicle_rpy_deg=(0.0, 0.0, 0.0),
+                vehicle_ned_m=(float(i) * 0.1 - 20.5, 0.0, -alt),
             )
             pub_gt.put(
                 wire.GroundTruth(
