@@ -150,9 +150,11 @@ def test_wait_sleeps_until_the_done_and_its_messages_arrive():
         th.join(BOUND_S)
         assert not th.is_alive()
         assert result == [[Msg(5)]]
-        # woken by the datagram and by the done, never a timed poll of the link
+        # woken by the datagram and by the done, never a timed poll of the link: one look per wake
+        # (two events; a wake whose event the previous look already took is the scheduler's, so
+        # one more is allowed; a loop that polls on a timer looks far more often)
         assert link.poll_timeouts and all(t == 0.0 for t in link.poll_timeouts)
-        assert len(link.poll_timeouts) <= 2
+        assert len(link.poll_timeouts) <= 3
     finally:
         lockstep.close()
         link.close()
