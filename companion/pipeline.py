@@ -24,20 +24,18 @@ pipeline converts both ways (:meth:`predict_at` takes clock seconds).
 from __future__ import annotations
 
 import collections
-import concurrent.futures
 import dataclasses
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from companion.egomotion import CameraPose, EgoMotion
 from companion.latency import FixedLatency, LatencyModel, ProfileLatency, resolve_latency
 from companion.observation import Observation, PipelineStats, unusable
 from companion.reacquire import Reacquirer, redetect_into, resume_tracker
 from companion.sources.base import Frame
+from companion.tracker_jobs import TrackerJob, TrackerWorker
 from pvtpp.clock import Clock
-from pvtpp.compat import shutdown_cancelling
 from pvtpp.predictors.base import Predictor
 from pvtpp.schedule import pick_newest
 from pvtpp.trackers.base import Tracker, TrackerFeatures
@@ -60,21 +58,6 @@ __all__ = [
     "TrackingPipeline",
     "resolve_latency",
 ]
-
-
-@dataclass
-class _Job:
-    frame: Frame
-    t_start_s: float
-    t_done_s: float | None  # known at once when emulated
-    output: TrackerOutput | None
-    features: TrackerFeatures | None
-    error: str
-    future: concurrent.futures.Future | None = None
-    predictor_latency_s: float = 0.0
-    #: a re-detection job: the box searched around and how wide (None: a normal track)
-    search: tuple[Box, float] | None = None
-    candidates: list[TrackerOutput] = field(default_factory=list)
 
 
 class TrackingPipeline:
@@ -113,7 +96,7 @@ class TrackingPipeline:
         self._buffer: collections.deque[Frame] = collections.deque(maxlen=max_buffer)
         self._last_seen: int | None = None
         self._last_started: int | None = None
-        self._job: _Job | None = None
+        self._job: TrackerJob | None = None
         self._free_at_s: float | None = None
         self._offset_s = 0.0  # clock seconds minus world seconds
         self._image_hw: tuple[int, int] | None = None
@@ -122,7 +105,7 @@ class TrackingPipeline:
         self._anchor_stable: Box | None = None  # last_valid's box in the predictor's coordinates
         #: the re-acquisition rule after LOST (companion.reacquire; None: the owner stops at LOST)
         self.reacquire: Reacquirer | None = None
-        self._executor: concurrent.futures.ThreadPoolExecutor | None = None
+        self._worker = TrackerWorker()
 
     # ----- frames ----------------------------------------------------------------------------------
     def feed(self, frames: list[Frame]) -> None:
@@ -236,7 +219,7 @@ class TrackingPipeline:
             box = drawn if drawn.is_finite() and drawn.is_valid() else box
         return box, self.reacquire.widen(frame.t_capture_s)
 
-    def _judge_search(self, job: _Job) -> Observation:
+    def _judge_search(self, job: TrackerJob) -> Observation:
         f, reacq = job.frame, self.reacquire
         assert job.search is not None and reacq is not None and job.t_done_s is not None
         d = reacq.judge(f.frame_index, f.t_capture_s, job.candidates, *job.search)
@@ -272,15 +255,13 @@ class TrackingPipeline:
         return obs
 
     def _abandon_job(self) -> None:
-        if self._job is not None and self._job.future is not None:
-            self._job.future.cancel()
+        if self._job is not None:
+            self._worker.abandon(self._job)
         self._job = None
 
     def close(self) -> None:
         self.stop()
-        if self._executor is not None:
-            shutdown_cancelling(self._executor, wait=True)
-            self._executor = None
+        self._worker.close()
 
     # ----- time mapping ------------------------------------------------------------------------------
     def world_s(self, t_clock_s: float) -> float:
@@ -332,21 +313,19 @@ class TrackingPipeline:
         else:
             hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
             run = lambda: self._run_tracker(frame, hint)  # noqa: E731
+        future = self._worker.submit(run)
         if self.latency is None:
-            if self._executor is None:
-                self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
-            job = _Job(frame, self.clock.now_s(), None, None, None, "")
-            job.future = self._executor.submit(run)
-        else:
-            output, features, error = run()[:3]
+            job = TrackerJob(frame, self.clock.now_s(), None, future)
+        else:  # the result is due at t_start + latency: computed meanwhile, waited for then
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
+                self._worker.abandon(TrackerJob(frame, t_start, None, future))
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
             pred_lat = self.predictor_latency_s
             sample_pred = getattr(self.latency, "predictor_sample_s", None)
             if self.emulate_predictor_cost and sample_pred is not None:
                 pred_lat += float(sample_pred())
-            job = _Job(frame, t_start, t_start + lat + pred_lat, output, features, error)
+            job = TrackerJob(frame, t_start, t_start + lat + pred_lat, future)
             job.predictor_latency_s = pred_lat
         job.search, job.candidates = search, cands
         self._job = job
@@ -391,13 +370,14 @@ class TrackingPipeline:
     def _collect(self, now_s: float) -> Observation | None:
         job = self._job
         assert job is not None
-        if job.future is not None:
+        if job.t_done_s is None:  # measured: done when the worker is
             if not job.future.done():
                 return None
-            job.output, job.features, job.error, t_done = job.future.result()
-            job.t_done_s = max(t_done, job.t_start_s)
-        elif job.t_done_s is None or job.t_done_s > now_s:
+            job.t_done_s = max(job.take(), job.t_start_s)
+        elif job.t_done_s > now_s:  # emulated: not due yet (the worker may still compute)
             return None
+        else:
+            job.take()
         self._job = None
         self._free_at_s = job.t_done_s
         self.stats.processed += 1
@@ -426,7 +406,7 @@ class TrackingPipeline:
             self.stats.invalid[obs.reason] = self.stats.invalid.get(obs.reason, 0) + 1
         return obs
 
-    def _judge(self, job: _Job) -> Observation:
+    def _judge(self, job: TrackerJob) -> Observation:
         f = job.frame
         assert job.t_done_s is not None
 
