@@ -136,11 +136,16 @@ class Autopilot:
         return self._airborne
 
     @property
+    def landing(self) -> bool:
+        """In a landing descent: LAND, or the final descent of RTL."""
+        return self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self._rtl_phase == 2)
+
+    @property
     def landed_state(self) -> int:
         """MAV_LANDED_STATE: ON_GROUND 1, IN_AIR 2, TAKEOFF 3, LANDING 4."""
         if not self._airborne:
             return 3 if self.armed and self.mode is FlightMode.TAKEOFF else 1
-        if self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self._rtl_phase == 2):
+        if self.landing:
             return 4
         if self.mode is FlightMode.TAKEOFF:
             return 3

@@ -82,6 +82,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S simulated seconds")
     p.add_argument("--no-camera", action="store_true", help="MAVLink only: render and publish no frames")
     p.add_argument(
+        "--no-camera-while-landing",
+        action="store_true",
+        help="pause the camera during a landing descent (LAND, RTL's last leg): no frames, no ground "
+        "truth; it resumes if the descent is left",
+    )
+    p.add_argument(
         "--render-overlap",
         action="store_true",
         default=None,
@@ -137,6 +143,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         "lockstep_timeout_s": args.lockstep_timeout,
         "duration_s": args.duration,
         "camera": False if args.no_camera else None,
+        "camera_while_landing": False if args.no_camera_while_landing else None,
         "frame_encoding": args.frame_encoding,
         "physics_hz": args.physics_hz,
         "control_hz": args.control_hz,

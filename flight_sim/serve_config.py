@@ -28,6 +28,10 @@ class ServeConfig:
     lockstep_timeout_s: float = 60.0
     duration_s: float | None = None
     camera: bool = True
+    # render and publish frames also during a landing descent (LAND, RTL's last leg); false: the
+    # camera pauses there (a mission's landing, which nothing scores, then runs at the speed of
+    # the simulator without its camera) and resumes if the descent is left
+    camera_while_landing: bool = True
     frame_encoding: Literal["bgr8", "jpeg"] = "bgr8"
     jpeg_quality: int = 90
     physics_hz: int | None = None

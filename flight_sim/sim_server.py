@@ -252,7 +252,9 @@ class SimServer:
         self.mav.emit_due(step)
         if self.world is not None:
             self._record_mount(step)
-            if self.tb.is_frame_step(step):
+            if self.tb.is_frame_step(step) and (
+                self.config.camera_while_landing or not self.vehicle.autopilot.landing
+            ):
                 self._publish_frame(step)
 
     def _apply(self, msgs: list, link) -> None:

@@ -374,7 +374,11 @@ class Flight:
             self._landing = LandingWatch(
                 start_t_s=st.phase_entered_t_s, budget_s=self.opts.land_timeout_sim_s
             )
-        verdict = self._landing.update(t_s, _altitude(truth), self.gcs.state.landed_state)
+        # the autopilot's own position first: the simulator's camera (and so the ground truth) may
+        # pause in the descent (RunnerOptions.camera_while_landing)
+        ned = self.gcs.state.local_position_ned_m
+        alt = -ned[2] if ned is not None else _altitude(truth)
+        verdict = self._landing.update(t_s, alt, self.gcs.state.landed_state)
         if verdict.landed:
             st.landed = True
             st.enter(Phase.LANDED, t_s)

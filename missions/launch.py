@@ -93,6 +93,10 @@ class RunnerOptions:
     lost_min_frames: int = 5
     #: record the camera stream and write DIR/annotated.mp4 (ground truth, estimate, CLE)
     video: bool = False
+    #: the simulator renders during the landing too (else, in lockstep, its camera pauses in the
+    #: descent: nothing there is scored, and without frames the landing flies ~3x faster; kept on
+    #: with ``video``)
+    camera_while_landing: bool = False
     #: draw the run's plots (cle.png, trajectory.png) in a thread, so that the caller can fly its
     #: next run meanwhile; :func:`missions.summary.wait_for_plots` waits for them (compare, demo)
     background_plots: bool = False
@@ -139,6 +143,8 @@ def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerO
         override = out_dir / SCENARIO_OVERRIDE
         override.write_text(json.dumps({"target": {"path": spec.target.path}}, indent=2))
         argv += ["--scenario-override", str(override)]
+    if spec.clock == "lockstep" and not (opts.camera_while_landing or opts.video):
+        argv.append("--no-camera-while-landing")
     return argv + list(opts.extra_sim_args)
 
 

@@ -216,6 +216,12 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--video", action="store_true", help="also write DIR/annotated.mp4 (GT, estimate, CLE)")
     p.add_argument(
+        "--camera-while-landing",
+        action="store_true",
+        help="the simulator renders during the landing too (default: its camera pauses in the descent, "
+        "which nothing scores; on with --video)",
+    )
+    p.add_argument(
         "--land-wait-s",
         type=float,
         default=60.0,
@@ -229,6 +235,7 @@ def options_from_args(args: argparse.Namespace) -> RunnerOptions:
         autopilot=args.autopilot,
         extra_companion_args=tuple(a for kv in args.companion_set for a in ("--set", kv)),
         video=args.video,
+        camera_while_landing=args.camera_while_landing,
         wait_landed=args.land_wait_s > 0,
         land_timeout_sim_s=max(args.land_wait_s, 0.0),
     )
