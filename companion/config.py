@@ -178,6 +178,10 @@ class TrackingConfig:
     # the predictor's own settings, the fields of its config_class (the ONNX predictors: the ONNX
     # Runtime providers and threads)
     predictor_config: dict[str, Any] | None = None
+    # where the torch tracker and predictor run (pvtpp.devices): cuda is refused at start-up where
+    # torch finds no CUDA device; auto is cuda where it does, else cpu. The ONNX exports pick the
+    # GPU with their providers (tracker_config / predictor_config), not with this key
+    device: Literal["cpu", "cuda", "auto"] = "cpu"
     fps: float = 30.0
     min_score: float = 0.2
     latency: str = "measured"  # or "45ms" / a LATENCY_PROFILES id (emulated)

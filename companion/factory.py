@@ -55,8 +55,10 @@ __all__ = [
     "load_predictor",
     "load_tracker",
     "open_vehicle",
+    "place_on_device",
     "predictor_settings",
     "telemetry_attitude",
+    "torch_device",
     "tracker_needs_ground_truth",
     "tracker_settings",
 ]
@@ -208,6 +210,37 @@ def reacquirer(t: TrackingConfig, tracker: Tracker) -> Reacquirer | None:
     return Reacquirer(t.reacquire, t.box_gate)
 
 
+def torch_device(t: TrackingConfig) -> str:
+    """``tracking.device`` resolved (``cpu`` or ``cuda``); ``cuda`` where torch finds no CUDA
+    device is a :class:`~pvtpp.config.ConfigError` naming the key."""
+    from pvtpp.devices import DeviceUnavailable, resolve_device
+
+    try:
+        return resolve_device(t.device, "tracking.device")
+    except DeviceUnavailable as exc:
+        raise ConfigError(_CONFIG_SOURCE, exc.key, exc.problem) from exc
+
+
+def place_on_device(part: Any, what: str, t: TrackingConfig, device: str) -> None:
+    """Move the tracker or predictor ``part`` (``what``) to ``device``. On the CPU nothing moves
+    (torch's modules are there already); ``cuda`` for a part that does not run on torch is refused
+    where ``tracking.device`` says ``cuda``, and leaves it on the CPU for ``auto``."""
+    if device == "cpu":
+        return
+    if not part.runs_on_torch_device:
+        if t.device == "cuda":
+            raise ConfigError(
+                _CONFIG_SOURCE,
+                "tracking.device",
+                f"cuda, but {what} {getattr(t, what)!r} does not run on torch (an ONNX export picks "
+                f"the GPU with tracking.{what}_config providers; set tracking.device: cpu or auto)",
+            )
+        log.info("tracking.device auto: %s %s stays on the CPU", what, getattr(t, what))
+        return
+    part.use_device(device)
+    log.info("%s %s runs on %s", what, getattr(t, what), device)
+
+
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
 
@@ -228,6 +261,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         raise ValueError(
             "lockstep needs an emulated latency: set tracking.latency (e.g. 45ms or a profile id)"
         )
+    device = torch_device(t)
     settings = tracker_settings(config)
     tracker_kw = {} if settings is None else {"config": settings}
     needs_gt = tracker_needs_ground_truth(t.tracker)
@@ -238,7 +272,10 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = load_tracker(t.tracker, t.tracker_checkpoint, **tracker_kw)
-    predictor = with_guard(configured_predictor(config), t.predictor, t.forecast_guard)
+        place_on_device(tracker, "tracker", t, device)
+    predictor = configured_predictor(config)
+    place_on_device(predictor, "predictor", t, device)
+    predictor = with_guard(predictor, t.predictor, t.forecast_guard)
     opened: list[Any] = []
     try:
         session = None
@@ -276,6 +313,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
                 ground_truth=lambda f, feed=gt: feed.box(f, wait_s),
                 **tracker_kw,
             )
+            place_on_device(tracker, "tracker", t, device)
         assert tracker is not None
         tracker = with_box_gate(tracker, t.box_gate, t.fps)
         source = open_source(config.camera.url, clock, **src_kwargs)

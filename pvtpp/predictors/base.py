@@ -25,6 +25,8 @@ class Predictor(ABC):
     #: the shipped weights file loaded when no checkpoint is given (None: no weights, or none
     #: shipped); read by :func:`pvtpp.predictors.shipped_weights` for every registered id
     default_checkpoint: ClassVar[Path | None] = None
+    #: True when the network runs on torch and :meth:`use_device` moves it (``tracking.device``)
+    runs_on_torch_device: ClassVar[bool] = False
     #: the weights file this instance loaded (None: none)
     checkpoint_path: Path | None = None
 
@@ -57,6 +59,12 @@ class Predictor(ABC):
     def predict_at_time(self, t_s: float) -> Prediction:
         """Forecast the box at world time ``t_s`` (fractional frame ``t_s * fps``)."""
         return self.predict([t_s * self.fps])[0]
+
+    def use_device(self, device: str) -> None:
+        """Run the network on torch device ``device`` (``cpu`` or ``cuda``, from
+        :func:`pvtpp.devices.resolve_device`), before the first :meth:`reset`. Only for
+        predictors with ``runs_on_torch_device``."""
+        raise NotImplementedError(f"predictor {self.name!r} does not run on a torch device")
 
     def pre_forecast(self, frame_index: int) -> Box | None:
         """Where the target should be in ``frame_index`` (the frame the tracker is about to process),

@@ -32,6 +32,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar=("C", "H", "W"),
         help="the tracker's template feature (fixed in the graph; P_V / P_MV only)",
     )
+    x.add_argument(
+        "--fp16",
+        action="store_true",
+        help="weights and arithmetic in float16, inputs and outputs float32 (for the CUDA / TensorRT providers)",
+    )
     x.add_argument("--out", type=Path, required=True, help="folder to write")
     x.set_defaults(func=_cmd_export)
 
@@ -52,6 +57,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         )
         return 2
     name = Path(args.predictor).stem if Path(args.predictor).suffix else args.predictor
-    manifest = export_predictor(predictor, args.out, name, template_chw=tuple(args.template_size))
+    manifest = export_predictor(
+        predictor, args.out, name, template_chw=tuple(args.template_size), fp16=args.fp16
+    )
     print(f"wrote {args.out}: predictor.onnx, {manifest.name}")
     return 0

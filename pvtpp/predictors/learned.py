@@ -140,6 +140,7 @@ class LearnedPredictor(Predictor):
     #: True: without the shipped ``default_checkpoint`` file, a randomly initialised network (with
     #: a warning) instead of an error
     weights_optional: ClassVar[bool] = False
+    runs_on_torch_device: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """A subclass's registry id (``name``) and whether it reads the tracker's features come
@@ -343,6 +344,13 @@ class LearnedPredictor(Predictor):
 
     def _raw_output(self, motion: Any) -> Any:
         raise NotImplementedError
+
+    def use_device(self, device: str) -> None:
+        import torch
+
+        self.device = torch.device(device)
+        self.network = self.network.to(self.device)
+        self._fused = None  # the NumPy fast path runs for a network on the CPU only
 
     def raw_numpy(self, x: np.ndarray) -> np.ndarray:
         """The network's raw output (N×4, float64) for one k×8 motion input, through the module."""

@@ -31,6 +31,7 @@ import numpy as np
 
 from pvtpp import onnxrt
 from pvtpp.onnxrt import MANIFEST_NAME, OnnxExportError, OnnxRuntimeConfig
+from pvtpp.predictors.base import Predictor
 from pvtpp.predictors.learned import LearnedPredictor, ScheduleConfig
 
 __all__ = [
@@ -71,10 +72,13 @@ def export_predictor(
     predictor_id: str,
     template_chw: tuple[int, int, int] = (256, 7, 7),
     search_hw: tuple[int, int] = (31, 31),
+    fp16: bool = False,
 ) -> Path:
     """Write ``predictor``'s network as ``predictor.onnx`` and a manifest into ``out_dir``; returns
     the manifest's path. ``template_chw`` / ``search_hw``: the tracker's feature sizes (those of the
-    default tracker by default; the template's is fixed in the graph). The predictor is not changed."""
+    default tracker by default; the template's is fixed in the graph). ``fp16``: the graph in
+    float16 with float32 inputs and outputs (:func:`pvtpp.onnx_fp16.to_float16`). The predictor
+    is not changed."""
     import torch
 
     from pvtpp.models.rpn import use_export_xcorr
@@ -114,6 +118,10 @@ def export_predictor(
             output_names=["raw"],
             dynamic_axes=dynamic,
         )
+    if fp16:
+        from pvtpp.onnx_fp16 import to_float16
+
+        to_float16(out / GRAPH)
     ckpt = predictor.checkpoint_path
     manifest = {
         "format": MANIFEST_FORMAT,
@@ -123,6 +131,7 @@ def export_predictor(
         "checkpoint": None if ckpt is None else ckpt.name,
         "checkpoint_sha256": None if ckpt is None else onnxrt.sha256_file(ckpt),
         "opset": onnxrt.OPSET,
+        "precision": onnxrt.PRECISIONS[1] if fp16 else onnxrt.PRECISIONS[0],
         "graph": GRAPH,
         "inputs": list(names),
         "num_input": k,
@@ -212,6 +221,8 @@ class _OnnxLearned(LearnedPredictor):
 
     #: ``tracking.predictor_config``: the ONNX Runtime providers (CUDA / TensorRT on a Jetson) and threads
     config_class: ClassVar[type] = OnnxRuntimeConfig
+    #: the GPU is chosen by ``providers`` (CUDA / TensorRT), not by ``tracking.device``
+    runs_on_torch_device: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -244,6 +255,9 @@ class _OnnxLearned(LearnedPredictor):
             fast_path=False,
         )
         self.checkpoint_path = export_dir
+
+    def use_device(self, device: str) -> None:
+        Predictor.use_device(self, device)  # refused: the providers place the graph
 
     def _feature(self, x: Any, where: str) -> np.ndarray:
         return _feature_array(x, where)

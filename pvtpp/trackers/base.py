@@ -66,6 +66,8 @@ class Tracker(ABC):
     #: argument (the ``gt-noise`` oracle: the bench's sequences, a simulated flight's ground-truth
     #: stream; such a tracker registers its class)
     needs_ground_truth: ClassVar[bool] = False
+    #: True when the network runs on torch and :meth:`use_device` moves it (``tracking.device``)
+    runs_on_torch_device: ClassVar[bool] = False
 
     @abstractmethod
     def init(self, frame: np.ndarray, box: Box) -> None:
@@ -91,6 +93,12 @@ class Tracker(ABC):
         search) to 1 (the tracker's widest); the track itself is not moved and the template is
         kept. Only for trackers with ``can_redetect``."""
         raise NotImplementedError(f"tracker {self.name!r} cannot re-detect a lost target")
+
+    def use_device(self, device: str) -> None:
+        """Run the network on torch device ``device`` (``cpu`` or ``cuda``, from
+        :func:`pvtpp.devices.resolve_device`), before the first :meth:`init`. Only for trackers
+        with ``runs_on_torch_device``."""
+        raise NotImplementedError(f"tracker {self.name!r} does not run on a torch device")
 
     def set_frame_index(self, frame_index: int) -> None:
         """The index of the frame passed to the next ``init`` / ``track``. Only for trackers with

@@ -76,6 +76,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     x.add_argument("tracker", nargs="?", default="siamrpn-tiny-v1", help="a SiamRPN tracker id")
     x.add_argument("--checkpoint", type=Path, help="its weights (default: the tracker's shipped weights)")
     x.add_argument("--format", choices=["onnx"], default="onnx", help="graph format")
+    x.add_argument(
+        "--fp16",
+        action="store_true",
+        help="weights and arithmetic in float16, inputs and outputs float32 (for the CUDA / TensorRT providers)",
+    )
     x.add_argument("--out", type=Path, required=True, help="folder to write")
     x.set_defaults(func=_cmd_export)
 
@@ -199,6 +204,6 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from pvtpp.trackers.onnx_runtime import export_siamrpn
 
     checkpoint = args.checkpoint if args.checkpoint is not None else shipped
-    manifest = export_siamrpn(tracker.model, args.out, args.tracker, checkpoint)
+    manifest = export_siamrpn(tracker.model, args.out, args.tracker, checkpoint, fp16=args.fp16)
     print(f"wrote {args.out}: template.onnx, search.onnx, {manifest.name}")
     return 0

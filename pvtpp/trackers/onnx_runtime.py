@@ -27,6 +27,7 @@ import numpy as np
 from pvtpp.onnxrt import (
     MANIFEST_NAME,
     OPSET,
+    PRECISIONS,
     OnnxExportError,
     OnnxRuntimeConfig,
     read_manifest_of,
@@ -55,6 +56,11 @@ MANIFEST_FORMAT = "pvtpp-siamrpn-onnx"
 MANIFEST_VERSION = 1
 #: the shipped export of the default tracker (``pvtpp tracker export siamrpn-tiny-v1 --out ...``)
 DEFAULT_TINY_EXPORT = Path(__file__).resolve().parent / "weights" / "siamrpn_tiny_onnx"
+#: the nodes a ``--fp16`` export keeps in float32: the RPN head (the depth-wise correlation's long
+#: shifted sum and the head's convolutions). All in float16 the default tracker lost 0.013 AUC on
+#: the 8 evaluation sequences, more than the 0.01 allowed; with the head in float32, 0.0004
+#: (docs/field.md). The backbone and neck, most of the arithmetic, are in float16.
+FP16_KEEP_FLOAT32 = ("/rpn_head/",)
 
 
 # ----- export (needs torch) ------------------------------------------------------------------------
@@ -82,9 +88,12 @@ def _graph_modules(model: Any) -> tuple[Any, Any]:
     return Template(model).eval(), Search(model).eval()
 
 
-def export_siamrpn(model: Any, out_dir: str | Path, tracker_id: str, checkpoint: str | Path | None) -> Path:
+def export_siamrpn(
+    model: Any, out_dir: str | Path, tracker_id: str, checkpoint: str | Path | None, fp16: bool = False
+) -> Path:
     """Write ``model`` (a :class:`pvtpp.models.siamrpn.SiamRPN`) as ONNX graphs and a manifest
-    into ``out_dir``; returns the manifest's path. ``model`` itself is not changed."""
+    into ``out_dir``; returns the manifest's path. ``fp16``: the graphs in float16 with float32
+    inputs and outputs (:func:`pvtpp.onnx_fp16.to_float16`). ``model`` itself is not changed."""
     import copy
     import warnings
 
@@ -129,6 +138,11 @@ def export_siamrpn(model: Any, out_dir: str | Path, tracker_id: str, checkpoint:
                 "xf": {2: "feature_h", 3: "feature_w"},
             },
         )
+    if fp16:
+        from pvtpp.onnx_fp16 import to_float16
+
+        for name in ("template.onnx", "search.onnx"):
+            to_float16(out / name, keep_float32=FP16_KEEP_FLOAT32)
     manifest = {
         "format": MANIFEST_FORMAT,
         "version": MANIFEST_VERSION,
@@ -136,6 +150,8 @@ def export_siamrpn(model: Any, out_dir: str | Path, tracker_id: str, checkpoint:
         "checkpoint": None if checkpoint is None else Path(checkpoint).name,
         "checkpoint_sha256": None if checkpoint is None else sha256_file(checkpoint),
         "opset": OPSET,
+        "precision": PRECISIONS[1] if fp16 else PRECISIONS[0],
+        "float32_nodes": list(FP16_KEEP_FLOAT32) if fp16 else [],
         "template": "template.onnx",
         "search": "search.onnx",
         "template_levels": zf_names,
@@ -204,6 +220,8 @@ class OnnxSiamRPNTracker(SiamRPNTracker):
 
     name: ClassVar[str] = "siamrpn-onnx"
     config_class: ClassVar[type] = OnnxRuntimeConfig
+    #: the GPU is chosen by ``providers`` (CUDA / TensorRT), not by ``tracking.device``
+    runs_on_torch_device: ClassVar[bool] = False
 
     def __init__(self, checkpoint: str | Path | None = None, config: OnnxRuntimeConfig | None = None) -> None:
         net = OnnxSiamRPNNet(DEFAULT_TINY_EXPORT if checkpoint is None else checkpoint, config)

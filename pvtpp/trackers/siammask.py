@@ -132,6 +132,8 @@ class SiamMaskTracker(SiamRPNTracker):
     """pysot's ``SiamMaskTracker`` (see the module doc); ``box_from``: ``"rpn"`` or ``"mask"``."""
 
     name: ClassVar[str] = "siammask"
+    #: its mask branch reads the network's features on the CPU
+    runs_on_torch_device: ClassVar[bool] = False
 
     def __init__(
         self,

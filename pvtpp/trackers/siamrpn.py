@@ -137,6 +137,7 @@ class SiamRPNTracker(Tracker):
     accepts_search_centre: ClassVar[bool] = True
     accepts_search_box: ClassVar[bool] = True
     can_redetect: ClassVar[bool] = True
+    runs_on_torch_device: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -178,6 +179,11 @@ class SiamRPNTracker(Tracker):
             window = np.tile(np.outer(hanning, hanning).flatten(), self.anchor_num)
             self._geometry_cache[instance_size] = (size, window, tracking_anchors(a, size))
         return self._geometry_cache[instance_size]
+
+    def use_device(self, device: str) -> None:
+        if not isinstance(self.net, TorchSiamRPNNet):
+            raise NotImplementedError(f"tracker {self.name!r} does not run on a torch device")
+        self.net.use_device(device)
 
     # ----- construction ---------------------------------------------------------------------------
     @classmethod

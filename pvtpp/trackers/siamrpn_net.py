@@ -66,6 +66,8 @@ class TorchSiamRPNNet(SiamRPNNetwork):
         self.model = model.eval()
         self.config = model.config
         self.num_threads = num_threads
+        #: where the network runs (:meth:`use_device`); crops go there, scores and deltas come back
+        self.device = "cpu"
         self._torch = torch
         self._searched = False
 
@@ -81,19 +83,29 @@ class TorchSiamRPNNet(SiamRPNNetwork):
             if self.num_threads:
                 torch.set_num_threads(prev)
 
+    def use_device(self, device: str) -> None:
+        """Move the network to torch device ``device`` (``cpu``, ``cuda``)."""
+        self.model.to(device)
+        self.device = device
+
+    def _tensor(self, crop: np.ndarray) -> Any:
+        x = self._torch.from_numpy(crop)
+        return x if self.device == "cpu" else x.to(self.device)
+
     def template(self, z_crop: np.ndarray) -> None:
-        self._run(self.model.template, self._torch.from_numpy(z_crop))
+        self._run(self.model.template, self._tensor(z_crop))
         self._searched = False
 
     def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        outputs = self._run(self.model.track, self._torch.from_numpy(x_crop))
+        outputs = self._run(self.model.track, self._tensor(x_crop))
         self._searched = True
         cls, loc = outputs["cls"], outputs["loc"]
         score = cls.permute(1, 2, 3, 0).contiguous().view(2, -1).permute(1, 0)
-        score = self._torch.softmax(score, dim=1)[:, 1].numpy()
-        delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).numpy().copy()
+        score = self._torch.softmax(score, dim=1)[:, 1].cpu().numpy()
+        delta = loc.permute(1, 2, 3, 0).contiguous().view(4, -1).cpu().numpy().copy()
         return score, delta
 
     def features(self) -> TrackerFeatures:
+        """The last level's features, torch tensors on :attr:`device` (a predictor moves them to its own)."""
         search = self.model.xf[-1] if self._searched else None
         return TrackerFeatures(template=self.model.zf[-1], search=search)
