@@ -17,9 +17,11 @@ capture time:
   ``max_extrapolation_s``, then the newest sample held up to ``max_age_s``; older: nothing.
 
 Time stamps: ``time_boot_ms`` is the sender's clock. ``stamp="sender"`` takes it as the
-companion's time (lockstep, where the simulator's clock is the companion's); ``"synced"`` maps it
-with :class:`~companion.sources.stamps.CaptureSync` (its smallest arrival - sent offset; one per
-sender, since the gimbal device keeps its own boot clock). A sample older than the newest one of
+companion's time (lockstep, where the simulator's clock is the companion's); ``"synced"`` maps the autopilot's
+with its TIMESYNC offset once the link has one (:mod:`companion.vehicle.timesync`: round trip / 2,
+so the link's one-way delay is not left in), and otherwise, and the gimbal device's (it keeps its
+own boot clock), with :class:`~companion.sources.stamps.CaptureSync` (the smallest arrival - sent
+offset; one per sender). A sample older than the newest one of
 its stream means the sender restarted: the stream starts again.
 
 :meth:`TelemetryAttitude.header_for` writes the result as a :class:`~companion.wire.FrameHeader`
@@ -55,6 +57,7 @@ __all__ = [
     "euler_to_quat",
     "gimbal_yaw_in_earth_frame",
     "quat_to_euler",
+    "quat_to_euler_deg",
     "slerp",
 ]
 
@@ -64,6 +67,8 @@ __all__ = [
 ATTITUDE_SOURCE_RECORD = "attitude_source"
 
 if TYPE_CHECKING:  # annotations only: not evaluated at import (the onboard part runs on Python 3.8)
+    from companion.vehicle.timesync import Timesync
+
     Quat = tuple[float, float, float, float]  # (w, x, y, z)
     Vec3 = tuple[float, float, float]
     How = Literal["interpolated", "extrapolated", "held"]
@@ -77,6 +82,12 @@ def quat_to_euler(q: Quat) -> Vec3:
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+def quat_to_euler_deg(q: Quat) -> Vec3:
+    """:func:`quat_to_euler` in degrees."""
+    roll, pitch, yaw = quat_to_euler(tuple(float(v) for v in q))  # type: ignore[arg-type]
+    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
 
 
 def slerp(q0: Quat, q1: Quat, f: float) -> Quat:
@@ -153,6 +164,11 @@ class _Series:
 
     def __len__(self) -> int:
         return len(self._s)
+
+    @property
+    def newest_t_s(self) -> float | None:
+        """The newest sample's time stamp on the companion's clock (None: no sample)."""
+        return self._t[-1] if self._t else None
 
     def add(self, sample) -> None:
         if self._t and sample.t_s < self._t[-1]:
@@ -256,6 +272,9 @@ class TelemetryAttitude:
         self.position = PositionSeries()
         self._sync = {name: CaptureSync(sync_window) for name in ("vehicle", "gimbal", "position")}
         self._last_sent = {name: -math.inf for name in self._sync}
+        #: the autopilot's clock from TIMESYNC (:class:`companion.vehicle.timesync.Timesync`, set by
+        #: the link that has one): maps the autopilot's stamps once it has a reply
+        self.timesync: Timesync | None = None
         #: how the attitude of each frame was found ("interpolated", "extrapolated", "held", "missing")
         self.counts: Counter[str] = Counter()
 
@@ -266,7 +285,12 @@ class TelemetryAttitude:
         if t_sent_s < self._last_sent[name]:
             sync.reset()  # the sender rebooted: its clock starts again
         self._last_sent[name] = t_sent_s
-        return sync.stamp(t_arrival_s, t_sent_s)
+        mapped = sync.stamp(t_arrival_s, t_sent_s)
+        if self.timesync is not None and name != "gimbal":  # the gimbal device keeps its own clock
+            synced = self.timesync.to_local(t_sent_s)
+            if synced is not None:
+                return min(synced, t_arrival_s)  # never later than its arrival
+        return mapped
 
     def add_vehicle(self, t_sent_s: float, t_arrival_s: float, rpy_rad: Vec3, body_rates_rad_s: Vec3) -> None:
         """One ATTITUDE: (roll, pitch, yaw) and body rates (p, q, r)."""

@@ -100,9 +100,14 @@ class VehicleLinkConfig:
     # first autopilot heartbeat; pymavlink backend only: MAVSDK reads its first autopilot's system)
     autopilot_system_id: int = 0
     signing: SigningConfig = field(default_factory=SigningConfig)
+    # a TIMESYNC request this often maps the autopilot's clock onto ours for telemetry stamps
+    # (round trip / 2; 0: off, stamps by the smallest arrival - sent offset; pymavlink backend
+    # only; never in lockstep, where the stamps are the simulator's clock)
+    timesync_interval_s: float = 1.0
 
     def __post_init__(self) -> None:
         require_in_range(self, "autopilot_system_id", 0, 255, where="vehicle")
+        require_non_negative(self, "timesync_interval_s", where="vehicle")
         self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
         if self.signing.enabled and self.link_backend() == "mavsdk":
             raise ValueError("vehicle.signing: MAVLink signing is supported on the pymavlink backend only")

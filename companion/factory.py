@@ -156,8 +156,9 @@ def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, 
     return pvtpp.load_predictor(name, fps=fps, **kw)
 
 
-def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
-    """The vehicle link of the ``vehicle`` config, on the backend its URL (or ``backend``) names."""
+def open_vehicle(vc: VehicleLinkConfig, clock: Clock, timesync: bool = True) -> VehicleLink:
+    """The vehicle link of the ``vehicle`` config, on the backend its URL (or ``backend``) names
+    (``timesync``: False in lockstep, whose telemetry stamps are the simulator's clock)."""
     return open_link(
         vc.url,
         clock,
@@ -169,6 +170,7 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
         autopilot_system_id=vc.autopilot_system_id or None,
         signing=link_signing(vc.signing, clock, "vehicle link"),
+        timesync_interval_s=vc.timesync_interval_s if timesync else 0.0,
     )
 
 
@@ -331,9 +333,11 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),
         )
         pipeline.reacquire = reacquirer(t, tracker)
-        vehicle = open_vehicle(config.vehicle, clock)
+        vehicle = open_vehicle(config.vehicle, clock, timesync=not lockstep)
         opened.append(vehicle)
         vehicle.attitude = telemetry_attitude(config)
+        if vehicle.attitude is not None:
+            vehicle.attitude.timesync = vehicle.timesync
         camera = None
         if config.gcs.enabled:
             camera = CameraComponent(

@@ -73,10 +73,11 @@ def open_link(
     follow_system_id: int | None = None,
     autopilot_system_id: int | None = None,
     signing: LinkSigning | None = None,
+    timesync_interval_s: float = 0.0,
 ) -> VehicleLink:
     """Open the vehicle link ``url`` names (see the module docstring); ``autopilot``,
     ``stream_before_mode`` and ``autopilot_system_id`` (None: learned from the first autopilot
-    heartbeat) and ``signing`` are the pymavlink link's: MAVSDK finds the autopilot itself and reads telemetry
+    heartbeat), ``signing`` and ``timesync_interval_s`` (0: no TIMESYNC) are the pymavlink link's: MAVSDK finds the autopilot itself and reads telemetry
     from that system alone."""
     if link_backend(url, backend) == "mavsdk":
         if signing is not None:
@@ -97,4 +98,5 @@ def open_link(
         follow_system_id=follow_system_id,
         autopilot_system_id=autopilot_system_id,
         signing=signing,
+        timesync_interval_s=timesync_interval_s,
     )

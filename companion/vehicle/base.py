@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from companion.attitude import TelemetryAttitude
 from companion.control import GimbalSetpoint, VelocitySetpoint
+from companion.vehicle.timesync import Timesync
 
 __all__ = ["FollowTargetFix", "LinkError", "VehicleLink", "VehicleState"]
 
@@ -103,6 +104,9 @@ class VehicleLink(ABC):
         #: None: nothing is buffered (set by :func:`companion.factory.telemetry_attitude` only
         #: where the configured camera attitude can read it)
         self.attitude: TelemetryAttitude | None = None
+        #: the autopilot's clock from MAVLink TIMESYNC (:mod:`companion.vehicle.timesync`), on a
+        #: backend that runs the exchange (pymavlink); None: none
+        self.timesync: Timesync | None = None
         self.n_sent = 0
         self.n_received = 0
 

@@ -11,6 +11,7 @@
   GIMBAL_MANAGER_SET_PITCHYAW (rates with NaN angles, or angles with NaN rates; yaw in the vehicle
   frame); GIMBAL_DEVICE_ATTITUDE_STATUS requested at 50 Hz.
 * FOLLOW_TARGET under its own system id (ArduPilot drops messages carrying its own sysid).
+* TIMESYNC (``timesync_interval_s``): the autopilot's clock for telemetry stamps (:mod:`.timesync`).
 * HOME_POSITION requested once (MAV_CMD_REQUEST_MESSAGE) at the first autopilot heartbeat and read
   whenever it arrives (the geofence is measured from home).
 
@@ -35,7 +36,7 @@ import logging
 import math
 import os
 
-from companion.attitude import gimbal_yaw_in_earth_frame
+from companion.attitude import gimbal_yaw_in_earth_frame, quat_to_euler_deg
 from companion.control import GimbalSetpoint, VelocitySetpoint
 from companion.mavlink_endpoint import open_mavlink
 from companion.mavlink_ids import (
@@ -47,6 +48,7 @@ from companion.mavlink_ids import (
 from companion.mavlink_signing import LinkSigning
 from companion.safety import all_finite
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
+from companion.vehicle.timesync import Timesync
 
 log = logging.getLogger(__name__)
 
@@ -67,15 +69,6 @@ def _mavutil():
     return mavutil
 
 
-def quat_to_euler_deg(q: list[float]) -> tuple[float, float, float]:
-    w, x, y, z = (float(v) for v in q)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    s = max(-1.0, min(1.0, 2 * (w * y - z * x)))
-    pitch = math.asin(s)
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
-
-
 class MavlinkVehicleLink(VehicleLink):
     def __init__(
         self,
@@ -89,6 +82,7 @@ class MavlinkVehicleLink(VehicleLink):
         gimbal_status_hz: float = 50.0,
         autopilot_system_id: int | None = None,
         signing: LinkSigning | None = None,
+        timesync_interval_s: float = 0.0,
     ) -> None:
         super().__init__()
         mavutil = _mavutil()
@@ -128,6 +122,8 @@ class MavlinkVehicleLink(VehicleLink):
             )
             if signing is not None:
                 signing.share_with(self._follow_mav)
+        #: the autopilot's clock from TIMESYNC requests every ``timesync_interval_s`` (None: off)
+        self.timesync = Timesync(timesync_interval_s) if timesync_interval_s > 0 else None
         self.received_types: dict[str, int] = {}
         self.camera_inbox = None  # set by a CameraComponent sharing this link
         self.camera_component_id = COMPONENT_CAMERA
@@ -150,6 +146,7 @@ class MavlinkVehicleLink(VehicleLink):
             "HOME_POSITION": self._on_home_position,
             "GIMBAL_DEVICE_ATTITUDE_STATUS": self._on_gimbal_status,
             "COMMAND_ACK": self._on_command_ack,
+            "TIMESYNC": self._on_timesync,
         }
         log.info("vehicle link %s as %d/%d", url, system_id, component_id)
 
@@ -159,6 +156,9 @@ class MavlinkVehicleLink(VehicleLink):
         return self.state.system_id or self.system_id
 
     def poll(self, now_s: float) -> None:
+        if self.timesync is not None and self.timesync.due(now_s):
+            self.conn.mav.timesync_send(*self.timesync.request(now_s))
+            self.n_sent += 1
         while True:
             msg = self.conn.recv_match(blocking=False)
             if msg is None:
@@ -342,6 +342,10 @@ class MavlinkVehicleLink(VehicleLink):
         self.acks[int(msg.command)] = int(msg.result)
         if msg.result != MAV_RESULT_ACCEPTED:
             log.warning("autopilot refused command %d: result %d", msg.command, msg.result)
+
+    def _on_timesync(self, msg, now_s: float) -> None:
+        if self.timesync is not None:
+            self.timesync.on_message(int(msg.tc1), int(msg.ts1), now_s)
 
     # ----- send ------------------------------------------------------------------------------------
     def _command_long(self, command: int, *params: float) -> None:

@@ -64,6 +64,7 @@ ONBOARD_FILES = (
     "tests/companion/test_signing.py",
     "tests/companion/test_sources.py",
     "tests/companion/test_target_state.py",
+    "tests/companion/test_timesync.py",
     "tests/companion/test_vehicle_link.py",
     "tests/companion/test_vehicle_sources.py",
     "tests/companion/test_wire.py",
@@ -94,6 +95,7 @@ LEFT_OUT = {
     "tests/companion/test_serial_link.py::test_the_mavsdk_backend_flies_over_the_same_cable": "mavsdk",
     "tests/companion/test_signing.py::test_a_signed_companion_and_a_signed_sim_*": "flight_sim",
     "tests/companion/test_sources.py::test_zenoh_*": "zenoh",
+    "tests/companion/test_timesync.py::test_the_companion_syncs_with_flight_sim_over_loopback": "the simulator",
     "tests/companion/test_wire.py::test_a_connecting_side_retries_quickly": "zenoh",
 }
 
