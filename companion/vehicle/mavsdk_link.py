@@ -4,7 +4,11 @@ MAVSDK owns the MAVLink details here: it sends the companion's heartbeat itself 
 :meth:`heartbeat` only counts), streams the last offboard setpoint at ~20 Hz (frame 8,
 type_mask 1479 for body velocities) and maps OFFBOARD / GUIDED to the autopilot it found.
 Telemetry arrives on MAVSDK's threads through subscriptions and is stamped with the injected
-clock.
+clock. For frames without attitude headers (:attr:`attitude`, set where ``camera.attitude`` reads
+it) the vehicle's attitude (MAVSDK's ``timestamp_us``: the ATTITUDE's ``time_boot_ms``, with the
+body rates of the last angular-velocity update), the gimbal's attitude (its quaternion relative to
+the vehicle's heading and its ``timestamp_us``) and the NED position (stamped on arrival: MAVSDK
+gives it no time) are queued on those threads and buffered by :meth:`poll` on the caller's.
 
 FOLLOW_TARGET goes out through the MavlinkDirect plugin (any message by name, fields as JSON).
 MAVSDK stamps every message it sends with its own system and component id (the ids in a
@@ -22,6 +26,7 @@ what it receives without a count, so neither side of a tick's message count is k
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import math
@@ -111,6 +116,9 @@ class MavsdkVehicleLink(VehicleLink):
         self._streamed = 0
         self.n_follow_target = 0
         self._handles: list[tuple[object, str, object]] = []
+        #: telemetry for :attr:`attitude` from MAVSDK's threads, buffered by :meth:`poll`
+        self._telemetry_queue: collections.deque[tuple] = collections.deque(maxlen=1024)
+        self._rates = (math.nan, math.nan, math.nan)  # the last body rates (rad/s)
         # async MAVSDK calls whose result callback has not come yet: MAVSDK 4.1 calls a pending
         # command's callback into the plugin even after the plugin was destroyed (a segfault in
         # OffboardImpl::receive_command_result), so close() waits for them first
@@ -139,6 +147,12 @@ class MavsdkVehicleLink(VehicleLink):
             (tel, "unsubscribe_position", tel.subscribe_position(self._on_pos)),
             (tel, "unsubscribe_armed", tel.subscribe_armed(self._on_armed)),
             (tel, "unsubscribe_home", tel.subscribe_home(self._on_home)),
+            (
+                tel,
+                "unsubscribe_attitude_angular_velocity_body",
+                tel.subscribe_attitude_angular_velocity_body(self._on_rates),
+            ),
+            (self._gimbal, "unsubscribe_attitude", self._gimbal.subscribe_attitude(self._on_gimbal_attitude)),
         ]
         if self.follow_system_id is not None:
             from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirect
@@ -174,11 +188,51 @@ class MavsdkVehicleLink(VehicleLink):
                 pv.velocity.down_m_s,
             )
             self.n_received += 1
+        if self.attitude is not None:
+            p, v = pv.position, pv.velocity
+            now = self.clock.now_s()
+            ned, vel = (p.north_m, p.east_m, p.down_m), (v.north_m_s, v.east_m_s, v.down_m_s)
+            self._telemetry_queue.append(("position", now, now, ned, vel))
 
     def _on_att(self, e, *_):
         with self._lock:
             self.state.roll_deg, self.state.pitch_deg, self.state.yaw_deg = e.roll_deg, e.pitch_deg, e.yaw_deg
             self.n_received += 1
+        if self.attitude is not None:
+            rpy = tuple(math.radians(a) for a in (e.roll_deg, e.pitch_deg, e.yaw_deg))
+            self._telemetry_queue.append(
+                ("vehicle", e.timestamp_us / 1e6, self.clock.now_s(), rpy, self._rates)
+            )
+
+    def _on_rates(self, w, *_):
+        self._rates = (w.roll_rad_s, w.pitch_rad_s, w.yaw_rad_s)
+
+    def _on_gimbal_attitude(self, a, *_):
+        if self.attitude is not None:
+            q, w = a.quaternion_forward, a.angular_velocity
+            self._telemetry_queue.append(
+                (
+                    "gimbal",
+                    a.timestamp_us / 1e6,
+                    self.clock.now_s(),
+                    (q.w, q.x, q.y, q.z),
+                    (w.roll_rad_s, w.pitch_rad_s, w.yaw_rad_s),
+                    False,  # quaternion_forward: yaw from the vehicle's heading
+                )
+            )
+
+    def _buffer_telemetry(self) -> None:
+        """Move the queued telemetry into :attr:`attitude` (on the caller's thread)."""
+        att = self.attitude
+        add = (
+            None
+            if att is None
+            else {"vehicle": att.add_vehicle, "gimbal": att.add_gimbal, "position": att.add_position}
+        )
+        while self._telemetry_queue:
+            kind, *args = self._telemetry_queue.popleft()
+            if add is not None:
+                add[kind](*args)
 
     def _on_pos(self, p, *_):
         with self._lock:
@@ -197,6 +251,7 @@ class MavsdkVehicleLink(VehicleLink):
 
     # ----- the contract ----------------------------------------------------------------------------
     def poll(self, now_s: float) -> None:
+        self._buffer_telemetry()
         if self._system is None and not self._discover(0.001):
             return
         if self._system.is_connected():

@@ -269,3 +269,64 @@ def test_close_waits_for_async_results_before_destroying(caplog):
     link._call_async("test command", lambda cb: None)
     link.close(pending_timeout_s=0.2)
     assert "1 async command(s) still unanswered" in caplog.text
+
+
+def test_mavsdk_link_buffers_attitude_for_headerless_frames():
+    """ATTITUDE (with its time_boot_ms), the gimbal device's attitude and the position reach the
+    headerless-frame buffer, on the caller's thread, as the pymavlink link's do."""
+    import math
+
+    from companion.attitude import TelemetryAttitude
+    from companion.wire import CameraIntrinsics
+
+    port = 14767
+    ap = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    gimbal = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=154)
+    q_down = [math.cos(-0.2), 0.0, math.sin(-0.2), 0.0]  # pitched 0.4 rad down against the horizon
+    clock = MonotonicClock()
+    link = MavsdkVehicleLink(f"udpin:127.0.0.1:{port}", clock)
+    link.attitude = TelemetryAttitude("synced")
+    t0 = time.monotonic()
+    try:
+        deadline = t0 + 15
+        while time.monotonic() < deadline and (
+            min(len(link.attitude.vehicle), len(link.attitude.position), len(link.attitude.gimbal)) < 5
+        ):
+            boot_ms = int((time.monotonic() - t0) * 1000) + 5000
+            ap.mav.heartbeat_send(
+                m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, 4
+            )
+            ap.mav.attitude_send(boot_ms, 0.1, -0.05, 0.5, 0.0, 0.0, 0.2)
+            ap.mav.local_position_ned_send(boot_ms, 1.0, 2.0, -15.0, 0.5, 0.0, 0.0)
+            gimbal.mav.heartbeat_send(m.MAV_TYPE_GIMBAL, m.MAV_AUTOPILOT_INVALID, 0, 0, m.MAV_STATE_ACTIVE)
+            gimbal.mav.gimbal_device_attitude_status_send(0, 0, boot_ms, 0, q_down, 0.0, 0.0, 0.0, 0)
+            ap.mav.gimbal_manager_status_send(boot_ms, 0, 154, 0, 0, 0, 0)
+            for msg in [*drain(ap), *drain(gimbal)]:
+                if msg.get_type() == "COMMAND_LONG":
+                    if (
+                        msg.command == m.MAV_CMD_REQUEST_MESSAGE
+                        and int(msg.param1) == m.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION
+                    ):  # MAVSDK finds the gimbal through its manager
+                        ap.mav.gimbal_manager_information_send(
+                            boot_ms, 0, 154, -3.1, 3.1, -1.5, 0.5, -3.1, 3.1
+                        )
+                    ap.mav.command_ack_send(msg.command, m.MAV_RESULT_ACCEPTED)
+            link.poll(clock.now_s())
+            time.sleep(0.05)
+        assert min(len(link.attitude.vehicle), len(link.attitude.position), len(link.attitude.gimbal)) >= 5
+        header = link.attitude.header_for(7, clock.now_s(), CameraIntrinsics.from_hfov(640, 480, 60.0))
+        assert header is not None
+        roll, pitch, yaw = (
+            math.radians(v)
+            for v in (header.vehicle_roll_deg, header.vehicle_pitch_deg, header.vehicle_yaw_deg)
+        )
+        assert (roll, pitch) == (pytest.approx(0.1, abs=0.02), pytest.approx(-0.05, abs=0.02))
+        assert yaw == pytest.approx(0.5, abs=0.05)  # the yaw rate extrapolates it a little
+        # the gimbal's 0.4 rad down against the horizon is about 0.35 rad down from the body
+        assert math.radians(header.gimbal_pitch_deg) == pytest.approx(-0.35, abs=0.05)
+        # stamped from time_boot_ms: never later than arrival, and the samples are 50 ms apart
+        assert link.attitude.vehicle.newest_t_s <= clock.now_s()
+    finally:
+        link.close()
+        ap.close()
+        gimbal.close()
