@@ -326,7 +326,11 @@ class Companion:
         self._stamp_logged = True
         a = self.source.arrival_stamp
         if a is not None:
-            payload = {"frame_index": frame.frame_index, "stamp": "arrival", **dataclasses.asdict(a)}
+            payload = {
+                "frame_index": frame.frame_index,
+                "stamp": self.source.stamp_kind,
+                **dataclasses.asdict(a),
+            }
             self._write_other(CAMERA_STAMP_RECORD, payload, frame.frame_index)
 
     def _on_source_event(self, ev: SourceEvent) -> None:

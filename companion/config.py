@@ -132,12 +132,15 @@ class CameraConfig:
     """
 
     url: str = "zenoh:"
-    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    # capture stamps of zenoh frames (their header's time) and of OpenCV captures (device:, csi:,
+    # gst:, rtsp://: the buffer time OpenCV gives, where it gives one): synced onto our clock,
+    # taken as ours (sender; lockstep always), or arrival
     stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
     attitude: Literal["auto", "header", "telemetry"] = "auto"
     # cameras without exposure times (device:, csi:, gst:, rtsp://, http:// MJPEG): a frame is
-    # stamped at its arrival minus this exposure-to-arrival delay, known to within the uncertainty
+    # stamped at its arrival (or its synced buffer time) minus this exposure-to-arrival delay
+    # (from a sender buffer time: buffer-to-exposure), known to within the uncertainty
     exposure_delay_ms: float = 0.0
     exposure_delay_uncertainty_ms: float = 10.0
 

@@ -287,7 +287,8 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         src_kwargs: dict[str, Any] = {
             "exposure": ArrivalStamp(
                 cam.exposure_delay_ms / 1000.0, cam.exposure_delay_uncertainty_ms / 1000.0
-            )
+            ),
+            "stamp": cam.stamp,  # an OpenCV capture's buffer times (synced / sender) or arrival
         }
         if config.camera.url.startswith("zenoh:"):
             import zenoh

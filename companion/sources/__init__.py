@@ -19,12 +19,12 @@ def open_source(url: str, clock: Clock, **kwargs: Any) -> FrameSource:
     ``gst:PIPELINE`` (GStreamer, ending in appsink), ``csi:N[?width=&height=&fps=&flip=]`` (a
     Jetson CSI camera through nvarguscamerasrc), ``replay:FLIGHT.jsonl?video=FILE`` (a recorded flight).
     Keyword arguments go to the backend (``expected_hw``; ``stamp``, ``session`` and ``namespace``
-    for zenoh; ``fps`` for files; ``exposure``, an :class:`~companion.sources.stamps.ArrivalStamp`,
-    for live cameras) and are dropped where they do not apply.
+    for zenoh, ``stamp`` also for OpenCV live captures (their buffer times); ``fps`` for files;
+    ``exposure``, an :class:`~companion.sources.stamps.ArrivalStamp`, for live cameras) and are dropped where they do not apply.
     """
     from companion.sources.capture import VIDEO_EXTENSIONS
 
-    zenoh_only = ("stamp", "session", "namespace")
+    zenoh_only = ("session", "namespace")
     if url.startswith("zenoh:"):
         from companion.sources.zenoh_stream import ZenohFrameSource
 
@@ -36,11 +36,13 @@ def open_source(url: str, clock: Clock, **kwargs: Any) -> FrameSource:
         from companion.sources.replay import ReplaySource
 
         kwargs.pop("exposure", None)
+        kwargs.pop("stamp", None)
         return ReplaySource(url, clock, **kwargs)
     if url.startswith("file:") or url.lower().endswith(VIDEO_EXTENSIONS):
         from companion.sources.capture import VideoFileSource
 
         kwargs.pop("exposure", None)
+        kwargs.pop("stamp", None)
         path = url[len("file:") :] if url.startswith("file:") else url
         return VideoFileSource(path, clock, **kwargs)
     kwargs.pop("fps", None)
@@ -49,6 +51,7 @@ def open_source(url: str, clock: Clock, **kwargs: Any) -> FrameSource:
     if url.startswith(MJPEG_SCHEMES):
         from companion.sources.mjpeg import MjpegSource
 
+        kwargs.pop("stamp", None)  # an MJPEG part carries no time: stamped at arrival
         return MjpegSource(url, clock, **kwargs)
     from companion.sources.capture import LiveCaptureSource, csi_pipeline
 

@@ -163,6 +163,12 @@ class FrameSource(ABC):
         stamp's uncertainty); None when the frames carry their own times or follow a file's schedule."""
         return None
 
+    @property
+    def stamp_kind(self) -> str:
+        """How a camera with an :attr:`arrival_stamp` stamps its frames now: ``arrival``, or
+        ``buffer-synced`` / ``buffer-sender`` (a capture's buffer times, ``sources.capture``)."""
+        return "arrival"
+
     def exhausted(self) -> bool:
         """True when a finite source (a file, a replay) has no more frames."""
         return False

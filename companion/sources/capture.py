@@ -6,9 +6,11 @@ camera: :func:`csi_pipeline` builds the ``nvarguscamerasrc`` pipeline; ``csi:0?w
 
 A video file is read on the clock's schedule: frame ``i`` becomes available at
 ``t0 + i / fps`` (``t0`` is the clock at the first poll), so a file replays like a camera and, on a
-virtual clock, deterministically. Live devices are read by a grab thread and stamped with the clock
-when each frame is grabbed, less the configured exposure-to-arrival delay
-(:class:`~companion.sources.stamps.ArrivalStamp`). GStreamer pipelines need an OpenCV built with
+virtual clock, deterministically. Live devices are read by a grab thread. ``stamp`` ``synced`` (the companion's
+default) or ``sender`` stamps each frame with its buffer time where OpenCV gives one
+(``CAP_PROP_POS_MSEC``: V4L2, GStreamer, RTSP; :class:`~companion.sources.stamps.BufferStamp`),
+``arrival`` (and a frame without one) with the clock when it is grabbed; both less the configured
+exposure delay (:class:`~companion.sources.stamps.ArrivalStamp`). GStreamer pipelines need an OpenCV built with
 GStreamer (JetPack's ``python3-opencv``; the pip wheels have none): said in one line when it is not.
 """
 
@@ -20,7 +22,7 @@ from pathlib import Path
 from urllib.parse import parse_qs
 
 from companion.sources.base import FrameSource, RawFrame, SourceError
-from companion.sources.stamps import ArrivalStamp
+from companion.sources.stamps import ArrivalStamp, BufferStamp
 from pvtpp.clock import Clock
 
 log = logging.getLogger(__name__)
@@ -137,14 +139,20 @@ class LiveCaptureSource(FrameSource):
         gstreamer: bool = False,
         expected_hw=None,
         exposure: ArrivalStamp | None = None,
+        stamp: str = "arrival",
     ) -> None:
         super().__init__(expected_hw)
+        if stamp not in ("arrival", "synced", "sender"):
+            raise SourceError(f"camera stamp must be arrival, synced or sender, got {stamp!r}")
         if gstreamer:
             check_gstreamer_pipeline(str(target))
         self.target = target
         self.gstreamer = gstreamer
         self.clock = clock
         self.exposure = exposure or ArrivalStamp()
+        #: buffer-time stamps (None: ``stamp: arrival``)
+        self.buffer_stamp = None if stamp == "arrival" else BufferStamp(self.exposure, stamp)
+        self._jitter_logged = False
         self._lock = threading.Lock()
         self._pending: list[RawFrame] = []
         self._stop = threading.Event()
@@ -152,7 +160,8 @@ class LiveCaptureSource(FrameSource):
         self._failed: str | None = None
         self._cap = self._open()
         self._thread = self._start_grab()
-        log.info("camera %r: %s", target, self.exposure.describe())
+        described = self.exposure if self.buffer_stamp is None else self.buffer_stamp
+        log.info("camera %r: %s", target, described.describe())
 
     @property
     def arrival_stamp(self) -> ArrivalStamp:
@@ -184,23 +193,50 @@ class LiveCaptureSource(FrameSource):
         self._cap = self._open()  # SourceError when the device is not back yet
         self._stop = threading.Event()
         self._failed = None
+        if self.buffer_stamp is not None:
+            self.buffer_stamp.reset()
         self._thread = self._start_grab()
         log.info("camera %r reopened", self.target)
 
     def _grab_loop(self) -> None:
         while not self._stop.is_set():
             ok, img = self._cap.read()
-            t = self.exposure.stamp(self.clock.now_s())
+            t_arrival = self.clock.now_s()
             if not ok:
                 log.warning("camera %r: read failed; stopping the grab thread", self.target)
                 self._failed = "read failed"
                 return
+            t = self._stamp(t_arrival)
             with self._lock:
                 self._pending.append(RawFrame(self._index, t, img))
                 if len(self._pending) > 64:  # the pipeline only wants the newest anyway
                     self._pending.pop(0)
                     self.stats.skip("queue_overflow")
             self._index += 1
+
+    def _stamp(self, t_arrival_s: float) -> float:
+        """The frame just read: its buffer time mapped (:attr:`buffer_stamp`) or its arrival."""
+        b = self.buffer_stamp
+        if b is None:
+            return self.exposure.stamp(t_arrival_s)
+        import cv2
+
+        t = b.stamp(t_arrival_s, float(self._cap.get(cv2.CAP_PROP_POS_MSEC)) / 1000.0)
+        if not self._jitter_logged and b.n_buffer >= 30:
+            self._jitter_logged = True
+            log.info(
+                "camera %r: %d frames on buffer times, %d at arrival; arrival jitter %.1f ms kept out of the stamps",
+                self.target,
+                b.n_buffer,
+                b.n_arrival,
+                (b.arrival_jitter_s() or 0.0) * 1e3,
+            )
+        return t
+
+    @property
+    def stamp_kind(self) -> str:
+        b = self.buffer_stamp
+        return "arrival" if b is None or b.n_buffer == 0 else f"buffer-{b.mode}"
 
     def _poll_raw(self) -> list[RawFrame]:
         with self._lock:

@@ -43,6 +43,7 @@ ONBOARD_FILES = (
     "tests/companion/test_box_gate.py",
     "tests/companion/test_camera_commands_hostile.py",
     "tests/companion/test_camera_protocol.py",
+    "tests/companion/test_capture_stamps.py",
     "tests/companion/test_cli.py",
     "tests/companion/test_conformance.py",
     "tests/companion/test_control.py",
