@@ -271,3 +271,20 @@ def frame_header(i: int, w: int = 64, h: int = 48, enc: FrameEncoding = FrameEnc
     return FrameHeader(
         i, i * 33_333_333, enc, w, h, 50.0, 50.0, w / 2, h / 2, 0, -30.0, 5.0, 0, 0, 0, 1, 2, -20, 0
     )
+
+
+def udp_sim_server(port: int, **serve: object):
+    """flight-sim's server in real time, its MAVLink sent to ``udpin:127.0.0.1:PORT`` and its
+    zenoh on ``PORT + 1``, no camera (``serve``: more ServeConfig fields); not yet running."""
+    from flight_sim.serve import ServeConfig, SimServer
+
+    return SimServer(
+        ServeConfig(
+            scenario="follow-car-v0",
+            mavlink=(f"udpout:127.0.0.1:{port}",),
+            camera=False,
+            zenoh_listen=(f"tcp/127.0.0.1:{port + 1}",),
+            duration_s=60,
+            **serve,
+        )
+    )

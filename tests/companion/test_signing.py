@@ -17,6 +17,7 @@ from companion.mavlink_signing import LinkSigning, load_signing_key, signing_tim
 from companion.vehicle import open_link
 from pvtpp.clock import VirtualClock
 from pvtpp.config import ConfigError, from_dict
+from tests.companion.doubles import udp_sim_server
 
 m = mavutil.mavlink
 KEY = bytes(range(32))
@@ -99,19 +100,8 @@ def _sender(key: bytes | None, system_id: int = 255):
 def test_a_signed_companion_and_a_signed_sim_talk_and_refuse_the_rest(tmp_path):
     """HEARTBEATs both ways and a command ACKed, all signed; a command unsigned or signed with the
     wrong key is refused by the simulator and counted, and so are such messages at the companion."""
-    from flight_sim.serve import ServeConfig, SimServer
-
     key_file = _key_file(tmp_path, KEY.hex())
-    srv = SimServer(
-        ServeConfig(
-            scenario="follow-car-v0",
-            mavlink=(f"udpout:127.0.0.1:{PORT}",),
-            camera=False,
-            zenoh_listen=(f"tcp/127.0.0.1:{PORT + 1}",),
-            duration_s=60,
-            signing_key=str(key_file),
-        )
-    )
+    srv = udp_sim_server(PORT, signing_key=str(key_file))
     clock = VirtualClock()
     signing = LinkSigning(load_signing_key(key_file), clock, link_id=1, name="vehicle link")
     link = open_link(f"udpin:127.0.0.1:{PORT}", clock, system_id=1, component_id=191, signing=signing)

@@ -15,6 +15,7 @@ from companion.sources.stamps import CaptureSync
 from companion.vehicle import open_link
 from companion.vehicle.timesync import NS_PER_S, Timesync
 from pvtpp.clock import MonotonicClock, VirtualClock
+from tests.companion.doubles import udp_sim_server
 
 PORT = 47610
 #: the autopilot booted this long before our clock's zero (its clock = ours + BOOT_S)
@@ -96,17 +97,7 @@ def test_timesync_is_configured_on_the_link_and_off_in_lockstep():
 
 
 def test_the_companion_syncs_with_flight_sim_over_loopback():
-    from flight_sim.serve import ServeConfig, SimServer
-
-    srv = SimServer(
-        ServeConfig(
-            scenario="follow-car-v0",
-            mavlink=(f"udpout:127.0.0.1:{PORT}",),
-            camera=False,
-            zenoh_listen=(f"tcp/127.0.0.1:{PORT + 1}",),
-            duration_s=60,
-        )
-    )
+    srv = udp_sim_server(PORT)
     clock = MonotonicClock()
     link = open_link(f"udpin:127.0.0.1:{PORT}", clock, system_id=1, component_id=191, timesync_interval_s=0.1)
     link.attitude = TelemetryAttitude("synced")
