@@ -2,7 +2,10 @@
 
 Two UDP listeners (``udpin``): one where the simulator's autopilot sends its GCS stream, one where
 the companion's MAVLink camera component (component 100) sends its own. Each link replies to the
-address its peer sends from, so commands for the autopilot and for the camera never cross.
+address its peer sends from, so commands for the autopilot and for the camera never cross. With a
+signing key both links sign what they send (signing link ids 3 and 4, the timestamps from the
+runner's clock at each heartbeat) and drop unsigned or wrongly signed messages, counted in
+:attr:`GcsLink.n_rejected_unsigned`.
 """
 
 from __future__ import annotations
@@ -72,7 +75,9 @@ class LinkState:
 class GcsLink:
     """Both GCS links; :meth:`poll` drains them without blocking."""
 
-    def __init__(self, autopilot_url: str, camera_url: str, clock: Clock) -> None:
+    def __init__(
+        self, autopilot_url: str, camera_url: str, clock: Clock, signing_key: str | None = None
+    ) -> None:
         os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 
@@ -84,6 +89,18 @@ class GcsLink:
         self.camera = mavutil.mavlink_connection(
             camera_url, source_system=GCS_SYSID, source_component=GCS_COMPID, dialect="common"
         )
+        self.signing: list[Any] = []
+        if signing_key is not None:
+            from companion.mavlink_signing import LinkSigning, load_signing_key
+
+            key = load_signing_key(signing_key)
+            for link_id, conn, name in (
+                (3, self.autopilot, "GCS autopilot link"),
+                (4, self.camera, "GCS camera link"),
+            ):
+                s = LinkSigning(key, clock, link_id=link_id, name=name)
+                s.install(conn)
+                self.signing.append(s)
         self.ap_peer = _Peer()
         self.cam_peer = _Peer()
         self.state = LinkState()
@@ -117,7 +134,14 @@ class GcsLink:
         """The links' sockets, readable when a datagram came in (what a wait may sleep on)."""
         return [c.fd for c in (self.autopilot, self.camera) if getattr(c, "fd", None) is not None]
 
+    @property
+    def n_rejected_unsigned(self) -> int:
+        """Messages dropped for a missing or wrong signature (0 without a key)."""
+        return sum(s.n_rejected for s in self.signing)
+
     def heartbeat(self) -> None:
+        for s in self.signing:
+            s.tick()
         for conn in (self.autopilot, self.camera):
             if self._peer_known(conn):
                 conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, active

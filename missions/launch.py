@@ -88,6 +88,9 @@ class RunnerOptions:
     stop_timeout_s: float = 10.0
     wait_landed: bool = True
     autopilot: str = "px4"
+    #: a MAVLink 2 signing key file (64 hex characters): the simulator, the companion's vehicle and
+    #: GCS links and the runner's GCS links all sign and refuse unsigned messages (None: unsigned)
+    signing_key: str | None = None
     extra_sim_args: tuple[str, ...] = ()
     extra_companion_args: tuple[str, ...] = ()
     lost_min_frames: int = 5
@@ -139,6 +142,8 @@ def sim_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: RunnerO
         override = out_dir / SCENARIO_OVERRIDE
         override.write_text(json.dumps({"target": {"path": spec.target.path}}, indent=2))
         argv += ["--scenario-override", str(override)]
+    if opts.signing_key is not None:
+        argv += ["--signing-key", opts.signing_key]
     return argv + list(opts.extra_sim_args)
 
 
@@ -191,6 +196,9 @@ def companion_argv(spec: MissionSpec, ports: RunnerPorts, out_dir: Path, opts: R
     """``companion run`` for this mission; writes (after checking it) its ``companion.yaml``."""
     cfg_path = out_dir / "companion.yaml"
     cfg = companion_config(spec, ports, out_dir)
+    if opts.signing_key is not None:  # each link its own signing link id (the GCS's are 3 and 4)
+        cfg["vehicle"]["signing"] = {"key_file": opts.signing_key, "link_id": 1}
+        cfg["gcs"]["signing"] = {"key_file": opts.signing_key, "link_id": 2}
     check_companion_config(cfg, str(cfg_path))
     cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     argv = [opts.python, "-m", opts.companion_module, "run", "--config", str(cfg_path)]

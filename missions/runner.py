@@ -129,7 +129,9 @@ def run_mission(
     flight: Flight | None = None
     session = recorder = gcs = None
     try:
-        gcs = GcsLink(udp_url(ports.gcs_port, "udpin"), udp_url(ports.camera_port, "udpin"), clock)
+        gcs = GcsLink(
+            udp_url(ports.gcs_port, "udpin"), udp_url(ports.camera_port, "udpin"), clock, opts.signing_key
+        )
         session = zenoh.open(wire.zenoh_config(connect=[ports.zenoh_endpoint]))
         recorder = SimRecorder(
             session, out / GROUND_TRUTH, video_path=out / RAW_VIDEO if opts.video else None
@@ -216,6 +218,12 @@ def add_runner_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--video", action="store_true", help="also write DIR/annotated.mp4 (GT, estimate, CLE)")
     p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key file (64 hex characters): the simulator, the companion and the "
+        "runner's GCS sign every message and refuse unsigned ones",
+    )
+    p.add_argument(
         "--land-wait-s",
         type=float,
         default=60.0,
@@ -227,6 +235,7 @@ def options_from_args(args: argparse.Namespace) -> RunnerOptions:
     return RunnerOptions(
         ports=RunnerPorts(args.vehicle_port, args.gcs_port, args.camera_port, args.zenoh),
         autopilot=args.autopilot,
+        signing_key=args.signing_key,
         extra_companion_args=tuple(a for kv in args.companion_set for a in ("--set", kv)),
         video=args.video,
         wait_landed=args.land_wait_s > 0,
