@@ -28,6 +28,7 @@ from typing import Any
 
 from missions.launch import RunnerOptions
 from missions.spec import LatencyChoice, MissionSpec, with_latency, with_predictor
+from pvtpp.cliutil import parse_list
 
 __all__ = [
     "TABLE_COLUMNS",
@@ -330,13 +331,6 @@ def compare(
     # with several workers the table and chart are made while the last runs' plots are drawn
     run_requests(requests, run_fn or default_run_fn(), jobs, then=report)
     return rows
-
-
-def parse_list(text: str) -> list[str]:
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError("expected a comma-separated list")
-    return items
 
 
 def parse_latencies(text: str | None) -> list[LatencyChoice]:

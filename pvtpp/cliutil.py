@@ -72,6 +72,14 @@ class DeprecatedAlias(argparse.Action):
             setattr(namespace, self.dest, values)
 
 
+def parse_list(text: str) -> list[str]:
+    """One comma-separated list option's value (``a,b``); empty items dropped, none at all an error."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list")
+    return items
+
+
 def add_list_option(
     p: argparse.ArgumentParser,
     flag: str,

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from pvtpp.cliutil import add_config_arguments, resolved_config
+from pvtpp.cliutil import add_config_arguments, add_list_option, flat, parse_list, resolved_config
 
 DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
 
@@ -107,21 +107,68 @@ def add_profile_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=640, help="frame width (px)")
     p.add_argument("--height", type=int, default=480, help="frame height (px)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: leave as is)")
+    add_list_option(
+        p,
+        "--providers",
+        parse_list,
+        "ONNX Runtime execution providers of an ONNX tracker and predictor, in order "
+        "(e.g. TensorrtExecutionProvider,CUDAExecutionProvider; a missing one is an error here)",
+    )
+    p.add_argument(
+        "--device",
+        choices=["cpu", "cuda", "auto"],
+        default="cpu",
+        help="where a torch tracker and predictor run (tracking.device)",
+    )
     p.set_defaults(func=_cmd_profile)
+
+
+def _profiled_parts(args: argparse.Namespace) -> tuple:
+    """The tracker and predictor ``pvtpp profile`` measures, on ``--providers`` / ``--device``."""
+    from pvtpp.devices import resolve_device
+    from pvtpp.onnxrt import OnnxRuntimeConfig
+    from pvtpp.registries import PREDICTORS, TRACKERS
+    from pvtpp.trackers import load_tracker
+    from pvtpp.trackers.profiling import build_predictor
+
+    providers = flat(args.providers)
+    device = resolve_device(args.device, "--device")
+    parts = []
+    for what, name, registry in (
+        ("tracker", args.tracker, TRACKERS),
+        ("predictor", args.predictor, PREDICTORS),
+    ):
+        if name is None:
+            parts.append(None)
+            continue
+        kw = {}
+        if providers:
+            if getattr(registry.load(name), "config_class", None) is not OnnxRuntimeConfig:
+                raise ValueError(f"--providers: {what} {name} is not an ONNX {what}")
+            kw["config"] = OnnxRuntimeConfig(providers=providers, skip_missing_providers=False)
+        if what == "tracker":
+            part = load_tracker(name, checkpoint=args.checkpoint, **kw)
+        else:
+            part = build_predictor(name, 30.0, **kw)
+        if device != "cpu" and not part.runs_on_torch_device:
+            if args.device == "cuda":
+                raise ValueError(f"--device cuda: {what} {name} does not run on torch (ONNX: --providers)")
+        elif device != "cpu":
+            part.use_device(device)
+        parts.append(part)
+    return parts[0], parts[1]
 
 
 def _cmd_profile(args: argparse.Namespace) -> int:
     from pvtpp.bench.latency import save_profile
     from pvtpp.clock import MonotonicClock
-    from pvtpp.trackers import load_tracker
-    from pvtpp.trackers.profiling import build_predictor, machine_name, measure, to_profile
+    from pvtpp.trackers.profiling import machine_name, measure, to_profile
 
     if args.threads:
         import torch
 
         torch.set_num_threads(args.threads)
-    tracker = load_tracker(args.tracker, checkpoint=args.checkpoint)
-    predictor = build_predictor(args.predictor, 30.0) if args.predictor else None
+    tracker, predictor = _profiled_parts(args)
     m = measure(tracker, MonotonicClock(), args.frames, args.width, args.height, predictor=predictor)
     plat = args.platform or machine_name()
     model = args.tracker + (f"+{args.predictor}" if args.predictor else "")

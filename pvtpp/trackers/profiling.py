@@ -109,8 +109,9 @@ def to_profile(
     )
 
 
-def build_predictor(name: str, fps: float) -> Any:
+def build_predictor(name: str, fps: float, **kw: Any) -> Any:
+    """The registered predictor ``name`` at ``fps`` (other keywords to its factory: ``config=``)."""
     from pvtpp.registries import PREDICTORS
 
     factory: Callable[..., Any] = PREDICTORS.load(name)
-    return factory(fps=fps)
+    return factory(fps=fps, **kw)

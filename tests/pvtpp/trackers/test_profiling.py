@@ -64,3 +64,20 @@ def test_measured_latencies_become_a_replayable_profile():
     assert fit.track.min_ms == pytest.approx(20.0) and fit.track.max_ms == pytest.approx(40.0)
     with pytest.raises(ValueError, match="trace' or 'normal"):
         to_profile(m, "x", "timed", "box", kind="gamma")
+
+
+def test_pvtpp_profile_runs_an_onnx_tracker_on_the_providers_given(tmp_path, capsys):
+    from pvtpp.bench.latency import load_profile
+    from pvtpp.cli import main
+
+    out = tmp_path / "p.yaml"
+    argv = ["profile", "siamrpn-tiny-onnx", "--predictor", "pvtpp-m-onnx", "--frames", "3", "--out", str(out)]
+    assert main([*argv, "--providers", "CPUExecutionProvider", "--device", "auto"]) == 0
+    assert load_profile(out).model == "siamrpn-tiny-onnx+pvtpp-m-onnx"
+    capsys.readouterr()
+    # a provider this onnxruntime lacks is an error here, not a silent fall-back to the CPU
+    assert main([*argv, "--providers", "TensorrtExecutionProvider,CPUExecutionProvider"]) == 2
+    assert "TensorrtExecutionProvider not available" in capsys.readouterr().err
+    torch_argv = ["profile", "siamrpn-tiny-v1", "--frames", "2", "--out", str(out)]
+    assert main([*torch_argv, "--providers", "CPUExecutionProvider"]) == 2
+    assert "--providers: tracker siamrpn-tiny-v1 is not an ONNX tracker" in capsys.readouterr().err
