@@ -126,29 +126,37 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
     from companion.factory import (
         configured_predictor,
         load_tracker,
+        place_on_device,
+        torch_device,
         tracker_needs_ground_truth,
         tracker_settings,
     )
 
     t = config.tracking
     said = []
+    try:
+        device = torch_device(t)  # tracking.device: cuda where torch finds no CUDA device fails here
+    except ValueError as exc:
+        return CheckResult("weights", False, _one_line(exc))
     if tracker_needs_ground_truth(t.tracker):
         said.append(f"tracker {t.tracker} is built from the simulator's ground truth (not checked)")
     else:
         settings = tracker_settings(config)
         kw = {} if settings is None else {"config": settings}
         try:
-            load_tracker(t.tracker, t.tracker_checkpoint, **kw)
+            place_on_device(load_tracker(t.tracker, t.tracker_checkpoint, **kw), "tracker", t, device)
         except Exception as exc:  # any failure to build is the verdict
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")
     try:
         predictor = configured_predictor(config)
+        place_on_device(predictor, "predictor", t, device)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
     path = predictor.checkpoint_path
     said.append(f"predictor {t.predictor}" + (f" ({Path(path).name})" if path else ""))
-    return CheckResult("weights", True, ", ".join(said) + " loaded")
+    on = "" if device == "cpu" else f" on {device}"
+    return CheckResult("weights", True, ", ".join(said) + " loaded" + on)
 
 
 def check_clock(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:

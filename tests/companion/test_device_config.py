@@ -54,3 +54,21 @@ def test_parts_go_on_the_device_or_are_refused_naming_the_key():
     place_on_device(onnx_part, "tracker", auto, "cuda")  # auto: the ONNX tracker stays on its providers
     place_on_device(torch_part, "tracker", TrackingConfig(), "cpu")  # the CPU: nothing moves
     assert onnx_part.moved_to == [] and torch_part.moved_to == ["cuda"]
+
+
+def test_the_doctor_fails_cuda_where_there_is_none_naming_the_key(monkeypatch):
+    from companion.doctor import check_weights
+
+    monkeypatch.setattr(
+        devices, "_cuda_problem", lambda: "torch 2.13.0+cpu (built without CUDA) finds no CUDA device"
+    )
+    config = CompanionConfig(
+        tracking=TrackingConfig(tracker="siamrpn-tiny-onnx", predictor="pvtpp-m", device="cuda")
+    )
+    result = check_weights(config, VirtualClock(), 1.0)
+    assert not result.ok and "key 'tracking.device': cuda, but torch 2.13.0+cpu" in result.verdict
+    auto = CompanionConfig(
+        tracking=TrackingConfig(tracker="siamrpn-tiny-onnx", predictor="pvtpp-m", device="auto")
+    )
+    result = check_weights(auto, VirtualClock(), 1.0)
+    assert result.ok and result.verdict.endswith("loaded")  # auto: the CPU here
