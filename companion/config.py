@@ -100,9 +100,14 @@ class VehicleLinkConfig:
     # first autopilot heartbeat; pymavlink backend only: MAVSDK reads its first autopilot's system)
     autopilot_system_id: int = 0
     signing: SigningConfig = field(default_factory=SigningConfig)
+    # a TIMESYNC request this often maps the autopilot's clock onto ours for telemetry stamps
+    # (round trip / 2; 0: off, stamps by the smallest arrival - sent offset; pymavlink backend
+    # only; never in lockstep, where the stamps are the simulator's clock)
+    timesync_interval_s: float = 1.0
 
     def __post_init__(self) -> None:
         require_in_range(self, "autopilot_system_id", 0, 255, where="vehicle")
+        require_non_negative(self, "timesync_interval_s", where="vehicle")
         self.link_backend()  # a MAVSDK URL with backend pymavlink is a config error, said at load
         if self.signing.enabled and self.link_backend() == "mavsdk":
             raise ValueError("vehicle.signing: MAVLink signing is supported on the pymavlink backend only")
@@ -127,12 +132,15 @@ class CameraConfig:
     """
 
     url: str = "zenoh:"
-    # zenoh capture stamps: sender's times synced onto our clock; lockstep always uses "sender"
+    # capture stamps of zenoh frames (their header's time) and of OpenCV captures (device:, csi:,
+    # gst:, rtsp://: the buffer time OpenCV gives, where it gives one): synced onto our clock,
+    # taken as ours (sender; lockstep always), or arrival
     stamp: Literal["sender", "synced", "arrival"] = "synced"
     hfov_deg: float = 90.0  # intrinsics for sources whose frames carry none
     attitude: Literal["auto", "header", "telemetry"] = "auto"
     # cameras without exposure times (device:, csi:, gst:, rtsp://, http:// MJPEG): a frame is
-    # stamped at its arrival minus this exposure-to-arrival delay, known to within the uncertainty
+    # stamped at its arrival (or its synced buffer time) minus this exposure-to-arrival delay
+    # (from a sender buffer time: buffer-to-exposure), known to within the uncertainty
     exposure_delay_ms: float = 0.0
     exposure_delay_uncertainty_ms: float = 10.0
 
@@ -178,6 +186,10 @@ class TrackingConfig:
     # the predictor's own settings, the fields of its config_class (the ONNX predictors: the ONNX
     # Runtime providers and threads)
     predictor_config: dict[str, Any] | None = None
+    # where the torch tracker and predictor run (pvtpp.devices): cuda is refused at start-up where
+    # torch finds no CUDA device; auto is cuda where it does, else cpu. The ONNX exports pick the
+    # GPU with their providers (tracker_config / predictor_config), not with this key
+    device: Literal["cpu", "cuda", "auto"] = "cpu"
     fps: float = 30.0
     min_score: float = 0.2
     latency: str = "measured"  # or "45ms" / a LATENCY_PROFILES id (emulated)

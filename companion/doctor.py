@@ -123,10 +123,19 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
 
 
 def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:
-    from companion.factory import configured_predictor, configured_tracker, tracker_needs_ground_truth
+    from companion.factory import (
+        configured_predictor,
+        configured_tracker,
+        torch_device,
+        tracker_needs_ground_truth,
+    )
 
     t = config.tracking
     said = []
+    try:
+        device = torch_device(t)  # tracking.device: cuda where torch finds no CUDA device fails here
+    except ValueError as exc:
+        return CheckResult("weights", False, _one_line(exc))
     if tracker_needs_ground_truth(t.tracker):
         said.append(f"tracker {t.tracker} is built from the simulator's ground truth (not checked)")
     else:
@@ -142,7 +151,8 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
     path = predictor.checkpoint_path
     said.append(f"predictor {t.predictor}" + (f" ({Path(path).name})" if path else ""))
-    return CheckResult("weights", True, ", ".join(said) + " loaded")
+    on = "" if device == "cpu" else f" on {device}"
+    return CheckResult("weights", True, ", ".join(said) + " loaded" + on)
 
 
 def check_clock(config: CompanionConfig, clock: Clock, timeout_s: float) -> CheckResult:

@@ -16,7 +16,6 @@ fields of its ``config_class``; a ``seed`` field defaults to ``tracking.seed``).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -58,8 +57,10 @@ __all__ = [
     "load_predictor",
     "load_tracker",
     "open_vehicle",
+    "place_on_device",
     "predictor_settings",
     "telemetry_attitude",
+    "torch_device",
     "tracker_needs_ground_truth",
     "tracker_settings",
 ]
@@ -139,22 +140,33 @@ def predictor_settings(config: CompanionConfig) -> Any | None:
 
 
 def configured_tracker(config: CompanionConfig) -> Callable[..., Tracker]:
-    """``tracking.tracker`` as the config says, resolved now (its id, checkpoint and
-    ``tracking.tracker_config``: a bad setting fails here, before anything is opened or loaded);
-    call the result to build it (``ground_truth=`` for a tracker that needs it)."""
+    """``tracking.tracker`` as the config says, resolved now (its id, checkpoint,
+    ``tracking.tracker_config`` and ``tracking.device``: a bad setting fails here, before anything
+    is opened or loaded); call the result to build it on that device (``ground_truth=`` for a
+    tracker that needs it)."""
     t = config.tracking
     settings = tracker_settings(config)
     kw = {} if settings is None else {"config": settings}
-    return functools.partial(load_tracker, t.tracker, t.tracker_checkpoint, **kw)
+    device = torch_device(t)
+
+    def build(**extra: Any) -> Tracker:
+        tracker = load_tracker(t.tracker, t.tracker_checkpoint, **kw, **extra)
+        place_on_device(tracker, "tracker", t, device)
+        return tracker
+
+    return build
 
 
 def configured_predictor(config: CompanionConfig) -> Any:
     """``tracking.predictor`` built as the config says: its checkpoint, the frame rate and
-    ``tracking.predictor_config`` (no forecast guard: :func:`with_guard` adds it)."""
+    ``tracking.predictor_config``, on ``tracking.device`` (no forecast guard: :func:`with_guard`
+    adds it)."""
     t = config.tracking
     settings = predictor_settings(config)
     kw = {} if settings is None else {"config": settings}
-    return load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **kw)
+    predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **kw)
+    place_on_device(predictor, "predictor", t, torch_device(t))
+    return predictor
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, **kw: Any):
@@ -167,8 +179,9 @@ def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, 
     return pvtpp.load_predictor(name, fps=fps, **kw)
 
 
-def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
-    """The vehicle link of the ``vehicle`` config, on the backend its URL (or ``backend``) names."""
+def open_vehicle(vc: VehicleLinkConfig, clock: Clock, timesync: bool = True) -> VehicleLink:
+    """The vehicle link of the ``vehicle`` config, on the backend its URL (or ``backend``) names
+    (``timesync``: False in lockstep, whose telemetry stamps are the simulator's clock)."""
     return open_link(
         vc.url,
         clock,
@@ -180,6 +193,7 @@ def open_vehicle(vc: VehicleLinkConfig, clock: Clock) -> VehicleLink:
         follow_system_id=vc.follow_target.system_id if vc.follow_target.enabled else None,
         autopilot_system_id=vc.autopilot_system_id or None,
         signing=link_signing(vc.signing, clock, "vehicle link"),
+        timesync_interval_s=vc.timesync_interval_s if timesync else 0.0,
     )
 
 
@@ -221,6 +235,37 @@ def reacquirer(t: TrackingConfig, tracker: Tracker) -> Reacquirer | None:
     return Reacquirer(t.reacquire, t.box_gate)
 
 
+def torch_device(t: TrackingConfig) -> str:
+    """``tracking.device`` resolved (``cpu`` or ``cuda``); ``cuda`` where torch finds no CUDA
+    device is a :class:`~pvtpp.config.ConfigError` naming the key."""
+    from pvtpp.devices import DeviceUnavailable, resolve_device
+
+    try:
+        return resolve_device(t.device, "tracking.device")
+    except DeviceUnavailable as exc:
+        raise ConfigError(_CONFIG_SOURCE, exc.key, exc.problem) from exc
+
+
+def place_on_device(part: Any, what: str, t: TrackingConfig, device: str) -> None:
+    """Move the tracker or predictor ``part`` (``what``) to ``device``. On the CPU nothing moves
+    (torch's modules are there already); ``cuda`` for a part that does not run on torch is refused
+    where ``tracking.device`` says ``cuda``, and leaves it on the CPU for ``auto``."""
+    if device == "cpu":
+        return
+    if not part.runs_on_torch_device:
+        if t.device == "cuda":
+            raise ConfigError(
+                _CONFIG_SOURCE,
+                "tracking.device",
+                f"cuda, but {what} {getattr(t, what)!r} does not run on torch (an ONNX export picks "
+                f"the GPU with tracking.{what}_config providers; set tracking.device: cpu or auto)",
+            )
+        log.info("tracking.device auto: %s %s stays on the CPU", what, getattr(t, what))
+        return
+    part.use_device(device)
+    log.info("%s %s runs on %s", what, getattr(t, what), device)
+
+
 def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     """Open everything the configuration names (camera, vehicle, GCS, log) and wire it up.
 
@@ -260,7 +305,8 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         src_kwargs: dict[str, Any] = {
             "exposure": ArrivalStamp(
                 cam.exposure_delay_ms / 1000.0, cam.exposure_delay_uncertainty_ms / 1000.0
-            )
+            ),
+            "stamp": cam.stamp,  # an OpenCV capture's buffer times (synced / sender) or arrival
         }
         if config.camera.url.startswith("zenoh:"):
             import zenoh
@@ -300,9 +346,11 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),
         )
         pipeline.reacquire = reacquirer(t, tracker)
-        vehicle = open_vehicle(config.vehicle, clock)
+        vehicle = open_vehicle(config.vehicle, clock, timesync=not lockstep)
         opened.append(vehicle)
         vehicle.attitude = telemetry_attitude(config)
+        if vehicle.attitude is not None:
+            vehicle.attitude.timesync = vehicle.timesync
         camera = None
         if config.gcs.enabled:
             camera = CameraComponent(
