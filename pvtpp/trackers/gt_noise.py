@@ -30,6 +30,13 @@ frame depends only on the seed, the frame and the frames processed before it:
 
 Frames whose ground truth is missing or invalid (NaN, non-positive size) also repeat the last box
 with score 0.
+
+Re-detection (``can_redetect``, the companion's re-acquisition after LOST): :meth:`redetect`
+offers the frame's ground-truth box with the same noise model (centre and size jitter, scale error;
+no drift: a re-detection is a fresh look) as its one candidate wherever it is in the frame (the
+oracle's search is the whole image), and no candidate while the target is hidden, out of view or
+in a dropout. The candidate's score is 1.0: the oracle's identity is certain, its box is not (the
+rule that takes the target back judges the box's size and consistency as for any tracker).
 """
 
 from __future__ import annotations
@@ -76,6 +83,8 @@ class GtNoiseTracker(Tracker):
     needs_frame_index = True
     #: runners construct it with the sequence's ground truth (the side channel)
     needs_ground_truth = True
+    #: redetect() offers the ground-truth box (noisy) when the target is visible, nothing otherwise
+    can_redetect = True
     #: the dataclass its YAML config loads into
     config_class: ClassVar[type] = GtNoiseConfig
 
@@ -151,9 +160,31 @@ class GtNoiseTracker(Tracker):
         size = np.array([gt.w_px, gt.h_px])
         keep = math.exp(-gap / cfg.drift_frames)
         self._drift = keep * self._drift + cfg.drift * math.sqrt(gap) * draws[0:2] * size
-        centre = np.array([gt.cx_px, gt.cy_px]) + self._drift + cfg.center_noise * draws[2:4] * size
-        wh = size * cfg.scale_error * np.exp(cfg.size_noise * draws[4:6])
-        box = Box.from_center((centre[0], centre[1], wh[0], wh[1]))
-        err = float(np.hypot(*(centre - [gt.cx_px, gt.cy_px])) / max(float(np.hypot(*size)), 1e-9))
+        box, err = self._noisy(gt, self._drift, draws)
         self._last_box = box
         return TrackerOutput(box, float(math.exp(-4.0 * err)))
+
+    def _noisy(self, gt: Box, drift: np.ndarray, draws: np.ndarray) -> tuple[Box, float]:
+        """``gt`` with ``drift`` and this frame's centre and size jitter and the scale error; and the
+        centre error in box diagonals."""
+        cfg = self.config
+        size = np.array([gt.w_px, gt.h_px])
+        centre = np.array([gt.cx_px, gt.cy_px]) + drift + cfg.center_noise * draws[2:4] * size
+        wh = size * cfg.scale_error * np.exp(cfg.size_noise * draws[4:6])
+        err = float(np.hypot(*(centre - [gt.cx_px, gt.cy_px])) / max(float(np.hypot(*size)), 1e-9))
+        return Box.from_center((centre[0], centre[1], wh[0], wh[1])), err
+
+    def redetect(self, frame: np.ndarray, around: Box, widen: float) -> list[TrackerOutput]:
+        """The frame's ground-truth box with the noise model, score 1.0 (the module docstring), or
+        no candidate while the target is hidden or in a dropout; the track is not moved."""
+        f = self._take_frame("track")
+        if self._last_box is None:
+            raise RuntimeError("gt-noise: redetect() before init()")
+        cfg = self.config
+        self._last_frame = max(self._last_frame, f)
+        rng = np.random.default_rng([cfg.seed, f])
+        draws = rng.standard_normal(6)
+        gt = self._gt_fn(f)
+        if f < self._lost_until or gt is None or not gt.is_valid():
+            return []
+        return [TrackerOutput(self._noisy(gt, np.zeros(2), draws)[0], 1.0)]

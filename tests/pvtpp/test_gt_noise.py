@@ -87,3 +87,38 @@ def test_without_side_channel_frames_are_consecutive_and_without_gt_it_holds(tmp
     blind.init(None, Box(5, 5, 10, 10))
     out = blind.track(None)
     assert out.box == Box(5, 5, 10, 10) and out.score == 0.0
+
+
+def test_redetect_offers_the_visible_target_anywhere_and_nothing_while_it_is_hidden():
+    hidden = {4, 5}
+
+    def truth(i):
+        return None if i in hidden else Box.from_xywh(GT[i])
+
+    t = GtNoiseTracker(truth, GtNoiseConfig(center_noise=0, size_noise=0, drift=0))
+    assert t.can_redetect
+    _run(t, [1, 2, 3])
+    far = Box.from_xywh([500.0, 400.0, 10.0, 10.0])  # the oracle searches the whole frame
+    t.set_frame_index(4)
+    assert t.redetect(None, far, 0.0) == []
+    t.set_frame_index(6)
+    (c,) = t.redetect(None, far, 0.0)
+    assert c.box.to_xywh() == tuple(GT[6]) and c.score == 1.0
+    # the track is not moved by a re-detection, and a later frame can still be tracked
+    t.set_frame_index(7)
+    assert t.track(None).box.to_xywh() == tuple(GT[7])
+
+
+def test_redetect_keeps_the_noise_model_and_sees_nothing_in_a_dropout():
+    cfg = GtNoiseConfig(center_noise=0.05, size_noise=0.05, drift=0.0, seed=2)
+    a, b = GtNoiseTracker(GT, cfg), GtNoiseTracker(GT, cfg)
+    _run(a, [1])
+    _run(b, [1])
+    a.set_frame_index(3)
+    b.set_frame_index(3)
+    # without drift a re-detection's box is the track's box of the same frame
+    assert a.redetect(None, Box.from_xywh(GT[0]), 1.0)[0].box == b.track(None).box
+    lost = GtNoiseTracker(GT, GtNoiseConfig(dropout_prob=1.0, dropout_frames=5))
+    _run(lost, [1])
+    lost.set_frame_index(2)
+    assert lost.redetect(None, Box.from_xywh(GT[0]), 1.0) == []
