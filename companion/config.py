@@ -220,6 +220,10 @@ class ControlConfig:
     # the target's ground position and velocity (companion.target_state), for the follower's
     # world feed-forward and the gimbal's slew while coasting
     target_state: TargetStateConfig = field(default_factory=TargetStateConfig)
+    # while the target is searched for after LOST (tracking.reacquire): "hold" (zero velocity,
+    # gimbal held) or "predicted" (gimbal and vehicle steered onto the world-frame target's
+    # predicted position, companion.target_state.predict_through_gap; a hold where there is none)
+    while_searching: Literal["hold", "predicted"] = "hold"
 
     def __post_init__(self) -> None:
         require_positive(self, "rate_hz", "loop_hz", where="control")

@@ -228,13 +228,14 @@ class TrackingPipeline:
 
     def _search_around(self, frame: Frame) -> tuple[Box, float]:
         """Where to re-detect in ``frame``: the last accepted box, redrawn for the frame's camera
-        attitude when the track is stabilised, and how wide (:meth:`Reacquirer.widen`)."""
+        attitude when the track is stabilised (or the predicted box, :meth:`Reacquirer.around`),
+        and how wide (:meth:`Reacquirer.widen`)."""
         assert self.reacquire is not None and self.last_valid is not None and self.last_valid.box is not None
         box = self.last_valid.box
         if self._ego is not None and self._anchor_stable is not None:
             drawn = self._ego.to_image(self._anchor_stable, self._pose_of(frame))
             box = drawn if drawn.is_finite() and drawn.is_valid() else box
-        return box, self.reacquire.widen(frame.t_capture_s)
+        return self.reacquire.around(frame, box), self.reacquire.widen(frame.t_capture_s)
 
     def _judge_search(self, job: _Job) -> Observation:
         f, reacq = job.frame, self.reacquire

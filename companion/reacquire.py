@@ -22,6 +22,13 @@ camera attitude. Each processed frame's candidates are judged by :class:`Reacqui
 A frame without an eligible candidate ends the run. After ``max_s`` without re-acquiring, the
 companion gives up (stays LOST, says so) as it did before this existed.
 
+With ``around: predicted`` the search is centred, for each frame, on the world-frame target's
+predicted position drawn in that frame's camera at the size the target has there
+(:attr:`Reacquirer.around_source`, given by the owner from :mod:`companion.target_state`: the size
+of the boxes trusted before the loss, not of one that grew over the hidden target), and that box is
+also the reference of the nearest-first choice and of the size check; where it has none (no world
+estimate) the last accepted box is, as with ``around: last``.
+
 What the rule cannot tell apart: a look-alike (the same colour and size: the overtake and trees
 missions' second car) that sits nearer the last box than the target when the search starts, or
 that the target's run hands over to within one jump allowance, is taken as the target; the rule
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -78,6 +86,9 @@ class ReacquireConfig:
     frames: int = 3  # consecutive processed frames with a consistent candidate
     max_size_factor: float = 2.0  # sqrt(w h) within this factor of the last accepted box's
     widen_s: float = 1.0  # the search grows from the normal region to the widest over this
+    # where the search is centred and what candidates are measured against: "last" (the last
+    # accepted box) or "predicted" (the world-frame target's predicted position, the module docstring)
+    around: Literal["last", "predicted"] = "last"
 
     def __post_init__(self) -> None:
         where = "tracking.reacquire"
@@ -150,6 +161,10 @@ class Reacquirer:
         self._run: tuple[Box, float] | None = None  # the run's last candidate and its time
         self._streak = 0
         self._decisions: list[ReacquireDecision] = []
+        #: ``around: predicted``: the predicted target box in a frame (None: none), set by the owner
+        self.around_source: Callable[[Frame], Box | None] | None = None
+        #: the box the current frame's candidates are sized against (None: ``anchor``)
+        self.size_ref: Box | None = None
 
     def take_decisions(self) -> list[ReacquireDecision]:
         """The decisions made since the last call, oldest first (for the flight log)."""
@@ -161,8 +176,21 @@ class Reacquirer:
         self.searching = True
         self.t_begin_s = float(t_s)
         self.anchor = anchor
+        self.size_ref = None
         self._run = None
         self._streak = 0
+
+    def around(self, frame: Frame, last: Box) -> Box:
+        """Where to search ``frame`` (``last``: the last accepted box drawn for its camera): the
+        predicted box with ``around: predicted`` where there is one, else ``last``; the size
+        reference of the frame's candidates follows."""
+        moved = None
+        if self.config.around == "predicted" and self.around_source is not None:
+            moved = self.around_source(frame)
+            if moved is not None and not (moved.is_finite() and moved.is_valid()):
+                moved = None
+        self.size_ref = moved
+        return last if moved is None else moved
 
     def end(self) -> None:
         self.searching = False
@@ -183,8 +211,9 @@ class Reacquirer:
             return "not a finite box"
         if c.score < cfg.min_score:
             return f"score {c.score:.2f} < {cfg.min_score:.2f}"
-        assert self.anchor is not None
-        ratio = _side(c_box) / max(_side(self.anchor), 1e-9)
+        ref = self.size_ref if self.size_ref is not None else self.anchor
+        assert ref is not None
+        ratio = _side(c_box) / max(_side(ref), 1e-9)
         if max(ratio, 1.0 / max(ratio, 1e-9)) > cfg.max_size_factor:
             return f"size x{ratio:.2f} of the last box (allowed x{cfg.max_size_factor:g})"
         return ""

@@ -8,6 +8,13 @@ autopilot, or idle). Limits come last (:class:`~companion.safety.Limiter`); a se
 non-finite value is dropped (counted) instead of sent. It engages the control mode only while a
 tracking session is active, and sends FOLLOW_TARGET when configured.
 
+While the target is searched for after LOST (``tracking.reacquire``) the vehicle holds, or, with
+``control.while_searching: predicted``, the gimbal and the follower are steered onto the world-frame
+target's predicted position (:meth:`~companion.target_state.TargetTracker.predict_through_gap`,
+drawn in the newest frame's camera) as they are onto a forecast while following; without such an
+estimate it holds. The same prediction, through the gap, is what the gimbal's ``coast_slew``
+servos on while COASTING.
+
 When the autopilot's heartbeat is lost (``heartbeat_ok`` turns False) one hold goes out at once
 (zero velocity, gimbal held: a link that only lost its downlink still stops the vehicle), then
 nothing; when it is back, following resumes from rest (:meth:`SetpointPolicy.resume`: the
@@ -49,6 +56,7 @@ from companion.sources.base import Frame
 from companion.stats import CompanionStats
 from companion.target_state import TargetTracker, project_to_image
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
+from companion.wire import CameraIntrinsics
 from pvtpp.geo import geodetic_from_ne
 from pvtpp.types import Box
 
@@ -85,8 +93,14 @@ class SetpointPolicy:
         self.target = TargetTracker(config.control.target_state)
         # the world-frame estimate's only readers: with both off it is not kept (no cost per frame)
         self.uses_world_target = (
-            config.control.follow.feed_forward == "world" or config.control.gimbal.coast_slew
+            config.control.follow.feed_forward == "world"
+            or config.control.gimbal.coast_slew
+            or config.control.while_searching == "predicted"
+            or config.tracking.reacquire.around == "predicted"
         )
+        if self.uses_world_target and pipeline.reacquire is not None:
+            pipeline.reacquire.around_source = self.predicted_box_in
+        self.searching_steered = False  # the last control period steered a search (not a hold)
         self.limiter = Limiter(config.safety.limits)
         self.geofence = Geofence(config.safety.limits)
         self.period_s = 1.0 / config.control.rate_hz
@@ -118,10 +132,13 @@ class SetpointPolicy:
 
     def resume(self) -> None:
         """Following resumes after a hold (frames or heartbeat back): the control laws start from
-        rest and the limiter from the zero setpoint; a geofence hold stays until a new track."""
+        rest and the limiter from the zero setpoint (from the last setpoint after a steered search:
+        the vehicle was not held); a geofence hold stays until a new track."""
         self.gimbal_ctrl.reset()
         self.follower.reset()
-        self.limiter.reset(VelocitySetpoint.zero())
+        if not self.searching_steered:
+            self.limiter.reset(VelocitySetpoint.zero())
+        self.searching_steered = False
 
     def hold(self, now_s: float, newest: Frame | None) -> None:
         """Zero velocity and the gimbal held, at once (not at the next control period)."""
@@ -160,20 +177,21 @@ class SetpointPolicy:
         if not was_ok and self.commanding:
             self.resume()
         state = self.supervisor.state
+        t_eff = now_s + self.config.tracking.actuation_delay_s
+        if state == TrackState.LOST and self._steer_search(now_s, t_eff, newest):
+            return
+        self.searching_steered = False
         if state in (TrackState.LOST,) or (state == TrackState.IDLE and self.commanding):
             self.hold(now_s, newest)
             return
         if not self.supervisor.following:
             return
-        t_eff = now_s + self.config.tracking.actuation_delay_s
         p = self.pipeline.predict_at(t_eff)
         p2 = self.pipeline.predict_at(t_eff + self.config.control.gimbal.ff_dt_s)
         intr = camera_intrinsics(newest, self.config.camera.hfov_deg)
         if p is None or intr is None:
             self.stats.suppressed_non_finite += 1
             return
-        st = self.vehicle.state
-        g = gimbal_state(newest, st)
         box, box2 = p.box, p2.box if p2 is not None else None
         world = self.target.predict(t_eff) if self.uses_world_target else None
         fc = self.config.control.follow
@@ -183,12 +201,57 @@ class SetpointPolicy:
             else None
         )
         stabilised = self.pipeline.stabilised
-        if state == TrackState.COASTING and self.config.control.gimbal.coast_slew and target_v is not None:
+        through = self.target.predict_through_gap(t_eff) if self.config.control.gimbal.coast_slew else None
+        if state == TrackState.COASTING and through is not None and through.fixes >= fc.world_min_fixes:
             wb = self._world_box(t_eff, box, newest)
             if wb is not None:
+                target_v = (through.v_north_m_s, through.v_east_m_s)
                 box, box2 = wb, self._world_box(t_eff + self.config.control.gimbal.ff_dt_s, box, newest)
                 stabilised = True  # both drawn for the newest frame's camera, as a stabilised forecast
                 self.stats.coast_slews += 1
+        self._steer(now_s, box, box2, stabilised, target_v, intr, newest)
+
+    def _steer_search(self, now_s: float, t_eff: float, newest: Frame | None) -> bool:
+        """While searching after LOST with ``while_searching: predicted``: steer onto the predicted
+        target (True), or not (False: the caller holds)."""
+        if self.config.control.while_searching != "predicted" or not self.pipeline.searching:
+            return False
+        h = newest.header if newest is not None else None
+        world = self.target.predict_through_gap(t_eff)
+        intr = camera_intrinsics(newest, self.config.camera.hfov_deg)
+        if world is None or h is None or intr is None:
+            return False
+        box = self.target.drawn(world, h)
+        w2 = self.target.predict_through_gap(t_eff + self.config.control.gimbal.ff_dt_s)
+        box2 = self.target.drawn(w2, h) if w2 is not None else None
+        if box is None:
+            return False
+        self.searching_steered = True
+        self.stats.search_steers += 1
+        self._steer(now_s, box, box2, True, (world.v_north_m_s, world.v_east_m_s), intr, newest)
+        return True
+
+    def predicted_box_in(self, frame: Frame) -> Box | None:
+        """The world-frame target predicted for ``frame``'s exposure, drawn in its camera (the
+        re-detection's search box with ``tracking.reacquire.around: predicted``)."""
+        world = self.target.predict_through_gap(frame.t_capture_s)
+        if world is None or frame.header is None:
+            return None
+        return self.target.drawn(world, frame.header)
+
+    def _steer(
+        self,
+        now_s: float,
+        box: Box,
+        box2: Box | None,
+        stabilised: bool,
+        target_v: tuple[float, float] | None,
+        intr: CameraIntrinsics,
+        newest: Frame | None,
+    ) -> None:
+        """Gimbal and follower onto ``box`` (``box2``: ``ff_dt_s`` later), fence and limits, sent."""
+        st = self.vehicle.state
+        g = gimbal_state(newest, st)
         # a stabilised forecast moves with the target's world angular rate; the gimbal's angles are
         # body-relative, so the body's own commanded turn is taken off it (a raw-image forecast's
         # motion is already relative to the camera)
@@ -225,8 +288,9 @@ class SetpointPolicy:
             self._maybe_follow_target(est, kin, now_s)
 
     def _world_box(self, t_s: float, like: Box, newest: Frame | None) -> Box | None:
-        """The world-frame target at ``t_s`` drawn in the newest frame's camera (``like``'s size)."""
-        world = self.target.predict(t_s)
+        """The world-frame target at ``t_s`` (through the gap) drawn in the newest frame's camera
+        (``like``'s size)."""
+        world = self.target.predict_through_gap(t_s)
         h = newest.header if newest is not None else None
         pose = CameraPose.from_header(h) if h is not None else None
         if world is None or h is None or pose is None:

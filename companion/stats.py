@@ -27,3 +27,4 @@ class CompanionStats:
     target_reacquisitions: int = 0  # lost targets re-acquired by re-detection (companion.reacquire)
     source_failures: int = 0  # times the camera failed (each then reopened or fatal)
     coast_slews: int = 0  # control periods the gimbal slewed on the world-frame target while coasting
+    search_steers: int = 0  # control periods steered onto the predicted target while searching after LOST

@@ -15,6 +15,13 @@ white-acceleration process noise ``accel_noise_m_s2``; a position noise that gro
 ray moves the ground point by that much) smooths the points; a gap longer than ``max_gap_s``
 starts it afresh. :meth:`TargetTracker.predict` extrapolates the state to any later time, in
 clock seconds (the times of the frames' exposures). Nothing here reads a clock.
+
+Through a gap (the target hidden, a search after LOST), :meth:`TargetTracker.predict_through_gap`
+extrapolates the last state for at most ``coast_horizon_s`` after the last fix and holds that
+position afterwards (velocity 0: a car that went under a tree is looked for where it would be after
+that long, not driven on forever). :meth:`TargetTracker.expected_side_px` is the target's size in
+pixels as seen from a camera at a given distance, from the median of ``side x distance`` over the
+last ``size_fixes`` fixes (a box that grew over a hidden target at the end of a track moves it little).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from dataclasses import dataclass
 
 from companion.egomotion import CameraPose
 from companion.wire import FrameHeader
-from pvtpp.fieldchecks import require_non_negative, require_positive
+from pvtpp.fieldchecks import require_integer, require_non_negative, require_positive
 from pvtpp.types import Box
 
 __all__ = ["GroundFix", "TargetStateConfig", "TargetTracker", "WorldTarget", "ground_fix", "project_to_image"]
@@ -44,10 +51,14 @@ class TargetStateConfig:
     max_range_m: float = 150.0  # a ground fix further away than this is ignored
     max_gap_s: float = 1.5  # a longer gap between fixes restarts the filter
     init_speed_std_m_s: float = 10.0  # std of the velocity of a freshly started filter
+    coast_horizon_s: float = 2.0  # through a gap, extrapolate this long after the last fix, then hold
+    size_fixes: int = 150  # the target's size from the median of side x distance over these fixes
 
     def __post_init__(self) -> None:
+        require_integer(self, "size_fixes", minimum=1, where="control.target_state")
         require_positive(
             self,
+            "coast_horizon_s",
             "accel_noise_m_s2",
             "position_noise_m",
             "max_range_m",
@@ -146,6 +157,8 @@ class TargetTracker:
         self._t_s: float | None = None
         self.fixes = 0
         self.last_fix: GroundFix | None = None
+        self.last_box: Box | None = None
+        self._side_m: collections.deque[float] = collections.deque(maxlen=self.config.size_fixes)
 
     def note_frame(self, header: FrameHeader | None) -> None:
         if header is None:
@@ -166,6 +179,11 @@ class TargetTracker:
         if fix is None:
             return False
         self.add_fix(fix, h.t_capture_s)
+        # side x distance: the size a box of the target has at 1 m (metres per focal length)
+        self._side_m.append(
+            math.sqrt(max(box.area_px2, 0.0)) * math.hypot(fix.range_m, fix.height_m) / h.fx_px
+        )
+        self.last_box = box
         return True
 
     def add_fix(self, fix: GroundFix, t_s: float) -> None:
@@ -204,3 +222,44 @@ class TargetTracker:
         return WorldTarget(
             t_s, self._n + self._vn * dt, self._e + self._ve * dt, self._vn, self._ve, self.fixes
         )
+
+    def predict_through_gap(self, t_s: float) -> WorldTarget | None:
+        """The last state extrapolated to ``t_s`` for at most ``coast_horizon_s`` after the last fix,
+        its position held after that (velocity 0); None before the first fix. No ``max_gap_s``
+        limit: the owner bounds the gap (the coast limit, the search's ``max_s``)."""
+        if self._t_s is None:
+            return None
+        dt = max(t_s - self._t_s, 0.0)
+        moving = dt <= self.config.coast_horizon_s
+        k = min(dt, self.config.coast_horizon_s)
+        vn, ve = (self._vn, self._ve) if moving else (0.0, 0.0)
+        return WorldTarget(t_s, self._n + self._vn * k, self._e + self._ve * k, vn, ve, self.fixes)
+
+    def expected_side_px(self, distance_m: float, fx_px: float) -> float | None:
+        """The target's ``sqrt(w h)`` in pixels at ``distance_m`` from a camera of focal length
+        ``fx_px`` (None: no fix yet)."""
+        if not self._side_m or not distance_m > 0:
+            return None
+        s = sorted(self._side_m)
+        n = len(s)
+        median = s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
+        return median * fx_px / distance_m
+
+    def drawn(self, world: WorldTarget, header: FrameHeader) -> Box | None:
+        """``world``'s ground point drawn in the camera of ``header``, at the size the target has
+        there (:meth:`expected_side_px`) with the last box's aspect (None: behind the camera or
+        unknown)."""
+        pose = CameraPose.from_header(header)
+        last = self.last_box
+        if pose is None or last is None or not last.area_px2 > 0:
+            return None
+        veh = (header.vehicle_north_m, header.vehicle_east_m, header.vehicle_down_m)
+        uv = project_to_image(
+            world.north_m, world.east_m, veh, pose, header.fx_px, header.fy_px, header.cx_px, header.cy_px
+        )
+        d = math.sqrt((world.north_m - veh[0]) ** 2 + (world.east_m - veh[1]) ** 2 + veh[2] ** 2)
+        side = self.expected_side_px(d, header.fx_px)
+        if uv is None or side is None or not all(math.isfinite(v) for v in (*uv, side)):
+            return None
+        aspect = math.sqrt(last.w_px / last.h_px)
+        return Box.from_center((uv[0], uv[1], side * aspect, side / aspect))

@@ -167,6 +167,8 @@ class _Pipeline:
     """Coasting with a held box at the image centre (``none`` after the tracker lost the target)."""
 
     stabilised = False
+    reacquire = None
+    searching = False
 
     def predict_at(self, t_s):
         return Prediction(0.0, Box.from_center((320.0, 240.0, 30.0, 20.0)), PredictionSource.TRACKER, 0)
