@@ -45,6 +45,7 @@ COLUMNS = (
     "auc",
     "target_in_view_ratio",
     "lost_events",
+    "reacquired_events",
     "wrong_object_s",
     "recovery",
     "failure",

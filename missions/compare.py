@@ -56,6 +56,7 @@ TABLE_COLUMNS = (
     "auc",
     "target_in_view_ratio",
     "lost_events",
+    "reacquired_events",
     "wrong_object.time_s",
     "follow_distance_rmse_m",
     "latency_ms.median",

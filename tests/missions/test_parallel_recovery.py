@@ -138,3 +138,20 @@ def test_recovery_rows_read_the_wrong_object_time_from_the_run_files(tmp_path):
     rows = recovery_rows([(_spec(), run, s), (zero, tmp_path / "none@0ms", {"cle_mean_px": 3.0})], "none@0ms")
     assert rows[0]["wrong_object_frames"] == 2 and rows[0]["recovery"] == 0.0
     assert rows[1]["wrong_object_frames"] is None  # no files: unknown, not zero
+
+
+def test_the_re_acquisitions_are_a_column_of_the_comparison_recovery_and_grid_tables(tmp_path):
+    from benchmarks.manoeuvre_grid import cell_rows
+
+    def run(req: RunRequest):
+        s = toy_run(req)
+        s["reacquired_events"] = 2 if req.spec.predictor.name == "kf" else 0
+        return s
+
+    compare(_spec(), ["none", "kf"], tmp_path, run_fn=run, zero_latency=True)
+    with open(tmp_path / "comparison.csv") as f:
+        table = {r["predictor"]: r for r in csv.DictReader(f)}
+    assert table["kf"]["reacquired_events"] == "2" and table["none"]["reacquired_events"] == "0"
+    assert {r["run"]: r["reacquired_events"] for r in read_recovery(tmp_path)}["kf@45ms"] == "2"
+    grid = {r["predictor"]: r for r in cell_rows("m", "default", tmp_path)}
+    assert grid["kf"]["reacquired_events"] == 2
