@@ -44,6 +44,7 @@ COLUMNS = (
     "dp20",
     "auc",
     "target_in_view_ratio",
+    "target_in_frame_ratio",
     "lost_events",
     "reacquired_events",
     "wrong_object_s",

@@ -125,10 +125,11 @@ def project_to_image(
     fy_px: float,
     cx_px: float,
     cy_px: float,
+    down_m: float = 0.0,
 ) -> tuple[float, float] | None:
-    """The pixel where the ground point ``(north, east, 0)`` appears for a camera at ``vehicle_ned_m``
-    with attitude ``pose`` (None: behind the camera)."""
-    w = (north_m - vehicle_ned_m[0], east_m - vehicle_ned_m[1], -vehicle_ned_m[2])
+    """The pixel where the point ``(north, east, down)`` (by default on the ground) appears for a
+    camera at ``vehicle_ned_m`` with attitude ``pose`` (None: behind the camera)."""
+    w = (north_m - vehicle_ned_m[0], east_m - vehicle_ned_m[1], down_m - vehicle_ned_m[2])
     r = pose.matrix()
     fwd, right, down = (r[0][j] * w[0] + r[1][j] * w[1] + r[2][j] * w[2] for j in range(3))
     if fwd <= 1e-6:

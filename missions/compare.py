@@ -55,6 +55,7 @@ TABLE_COLUMNS = (
     "dp20",
     "auc",
     "target_in_view_ratio",
+    "target_in_frame_ratio",
     "lost_events",
     "reacquired_events",
     "wrong_object.time_s",

@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from companion import wire
+from companion.egomotion import CameraPose
+from companion.target_state import project_to_image
 from missions.records import FrameTruth, TruthWriter
 from missions.wake import Doorbell
 from pvtpp.types import Box
@@ -22,6 +24,22 @@ from pvtpp.types import Box
 __all__ = ["SimRecorder"]
 
 log = logging.getLogger(__name__)
+
+
+def in_frame(gt: wire.GroundTruth, header: wire.FrameHeader) -> bool:
+    """The target is seen (not OUT_OF_VIEW) or its centre is inside the image, in front of the
+    camera of ``header`` (hidden behind something, not out of frame)."""
+    if gt.visibility != wire.Visibility.OUT_OF_VIEW:
+        return True
+    pose = CameraPose.from_header(header)
+    if pose is None:
+        return False
+    veh = (header.vehicle_north_m, header.vehicle_east_m, header.vehicle_down_m)
+    h = header
+    uv = project_to_image(
+        gt.target_north_m, gt.target_east_m, veh, pose, h.fx_px, h.fy_px, h.cx_px, h.cy_px, gt.target_down_m
+    )
+    return uv is not None and 0.0 <= uv[0] <= h.width_px and 0.0 <= uv[1] <= h.height_px
 
 
 def truth_from_wire(gt: wire.GroundTruth, header: wire.FrameHeader | None) -> FrameTruth:
@@ -39,6 +57,7 @@ def truth_from_wire(gt: wire.GroundTruth, header: wire.FrameHeader | None) -> Fr
         target_ned_m=(gt.target_north_m, gt.target_east_m, gt.target_down_m),
         vehicle_ned_m=vehicle,
         image_wh_px=None if header is None else (header.width_px, header.height_px),
+        in_frame=None if header is None else in_frame(gt, header),
     )
 
 

@@ -16,6 +16,10 @@ How each number is computed (also in docs/missions.md):
   0, 0.05, ..., 1 of the fraction of in-view frames with IoU strictly above it. A frame without an
   estimate counts as a failure in both (CLE infinite, IoU 0).
 * ``target_in_view_ratio``: fraction of evaluated frames whose ground truth is not OUT_OF_VIEW.
+* ``target_in_frame_ratio``: fraction of evaluated frames with the target in the camera's frame:
+  in view, or hidden behind something (a tree, a roof) with its centre inside the image
+  (``FrameTruth.in_frame``; null for a run recorded without it). The difference to the in-view
+  ratio is the occlusion's share, which no tracker or controller can see through.
 * ``lost_events``: runs of at least ``lost_min_frames`` consecutive evaluated frames in which the
   target is out of view or the estimate does not overlap it (IoU 0), each counted once.
 * ``reacquired_events``: the times the companion re-acquired a lost target by re-detection in the
@@ -89,6 +93,11 @@ def _reacquired_events(records: Sequence[FlightRecord], lo: int | None, hi: int 
     )
 
 
+def _in_frame_ratio(pairs: Sequence[FramePairing]) -> float | None:
+    known = [p.truth.in_frame for p in pairs if p.truth.in_frame is not None]
+    return sum(known) / len(known) if known and len(known) == len(pairs) else None
+
+
 @dataclass(frozen=True)
 class WrongObject:
     """The frames in which the system followed something else: the target is in view and the
@@ -155,6 +164,7 @@ def compute_summary(
         "dp20": cle.dp20,
         "auc": cle.auc,
         "target_in_view_ratio": (n_in_view / len(pairs)) if pairs else None,
+        "target_in_frame_ratio": _in_frame_ratio(pairs),
         "lost_events": _lost_events(pairs, lost_min_frames) if pairs else None,
         "reacquired_events": _reacquired_events(records, lo, hi) if pairs else None,
         "follow_distance_rmse_m": rmse,

@@ -92,6 +92,9 @@ class FrameTruth:
     target_ned_m: tuple[float, float, float]
     vehicle_ned_m: tuple[float, float, float] | None = None
     image_wh_px: tuple[int, int] | None = None
+    #: in the camera's frame: seen, or hidden behind something with its centre inside the image
+    #: (None: not known, a run recorded before it was)
+    in_frame: bool | None = None
 
     @property
     def in_view(self) -> bool:
@@ -107,6 +110,7 @@ class FrameTruth:
             "target_ned_m": _nums(self.target_ned_m),
             "vehicle_ned_m": _nums(self.vehicle_ned_m),
             "image_wh_px": None if self.image_wh_px is None else list(self.image_wh_px),
+            **({} if self.in_frame is None else {"in_frame": self.in_frame}),
         }
 
     @classmethod
@@ -123,6 +127,7 @@ class FrameTruth:
             target_ned_m=_floats(d["target_ned_m"], 3),  # type: ignore[arg-type]
             vehicle_ned_m=_floats(d.get("vehicle_ned_m"), 3),  # type: ignore[arg-type]
             image_wh_px=None if wh is None else (int(wh[0]), int(wh[1])),
+            in_frame=None if d.get("in_frame") is None else bool(d["in_frame"]),
         )
 
 

@@ -140,12 +140,13 @@ def test_recovery_rows_read_the_wrong_object_time_from_the_run_files(tmp_path):
     assert rows[1]["wrong_object_frames"] is None  # no files: unknown, not zero
 
 
-def test_the_re_acquisitions_are_a_column_of_the_comparison_recovery_and_grid_tables(tmp_path):
+def test_re_acquisitions_and_in_frame_are_columns_of_the_comparison_recovery_and_grid_tables(tmp_path):
     from benchmarks.manoeuvre_grid import cell_rows
 
     def run(req: RunRequest):
         s = toy_run(req)
         s["reacquired_events"] = 2 if req.spec.predictor.name == "kf" else 0
+        s["target_in_frame_ratio"] = 0.75
         return s
 
     compare(_spec(), ["none", "kf"], tmp_path, run_fn=run, zero_latency=True)
@@ -154,4 +155,5 @@ def test_the_re_acquisitions_are_a_column_of_the_comparison_recovery_and_grid_ta
     assert table["kf"]["reacquired_events"] == "2" and table["none"]["reacquired_events"] == "0"
     assert {r["run"]: r["reacquired_events"] for r in read_recovery(tmp_path)}["kf@45ms"] == "2"
     grid = {r["predictor"]: r for r in cell_rows("m", "default", tmp_path)}
-    assert grid["kf"]["reacquired_events"] == 2
+    assert grid["kf"]["reacquired_events"] == 2 and grid["kf"]["target_in_frame_ratio"] == 0.75
+    assert table["none"]["target_in_frame_ratio"] == "0.75"
