@@ -116,6 +116,7 @@ class ReacquireDecision:
     state: Literal["accepted", "pending", "refused"]
     why: str
     widen: float
+    around: Box | None = None  # the box searched around (the reference of the choice)
 
     @property
     def accepted(self) -> bool:
@@ -140,6 +141,7 @@ def decision_record(d: ReacquireDecision, needed: int) -> dict[str, Any]:
         "streak": d.streak,
         "needed": needed,
         "widen": round(d.widen, 4),
+        "around_xywh": None if d.around is None else [round(v, 3) for v in d.around.to_xywh()],
         "state": d.state,
         "why": d.why,
     }
@@ -222,7 +224,8 @@ class Reacquirer:
         self, frame_index: int, t_s: float, candidates: list[TrackerOutput], reference: Box, widen: float
     ) -> ReacquireDecision:
         """The decision on one processed frame's ``candidates`` (best first); ``reference`` is
-        the last accepted box drawn for this frame's camera attitude."""
+        the box searched around (:meth:`around`: the last accepted box drawn for this frame's
+        camera attitude, or the predicted one)."""
         assert self.searching and self.anchor is not None
 
         def decide(box: Box | None, score: float | None, state: str, why: str) -> ReacquireDecision:
@@ -236,6 +239,7 @@ class Reacquirer:
                 state,  # type: ignore[arg-type]
                 why,
                 widen,
+                reference,
             )
             self._decisions.append(d)
             return d

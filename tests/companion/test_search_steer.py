@@ -10,7 +10,7 @@ import pytest
 from companion.box_gate import BoxGateConfig
 from companion.config import CompanionConfig
 from companion.pipeline import Observation
-from companion.reacquire import ReacquireConfig, Reacquirer
+from companion.reacquire import ReacquireConfig, Reacquirer, decision_record
 from companion.safety import TrackState
 from companion.setpoint_policy import SetpointPolicy
 from companion.sources.base import Frame
@@ -130,6 +130,7 @@ def test_around_predicted_centres_and_sizes_the_search_on_the_predicted_box():
     assert around == predicted
     d = r.judge(5, 5 / FPS, [near_last, back], around, 1.0)
     assert d.accepted and d.candidate == back.box
+    assert decision_record(d, 1)["around_xywh"] == list(predicted.to_xywh())  # logged
     # around the last box (the default) the grown box's size refuses the car (x0.42)...
     r = _rule("last", predicted)
     assert r.around(None, LAST) == LAST
