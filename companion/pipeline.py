@@ -168,6 +168,7 @@ class TrackingPipeline:
         self._image_hw = (frame.height_px, frame.width_px)
         if self.reacquire is not None:
             self.reacquire.end()
+            self.reacquire.note_template(frame.image, box)
         self._reset_prediction(frame, box)
         self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
         self._last_started = frame.frame_index
@@ -329,7 +330,8 @@ class TrackingPipeline:
         search = self._search_around(frame) if self.searching else None
         cands: list[TrackerOutput] = []
         if search is not None:
-            run: Callable[[], tuple] = lambda: redetect_into(self.tracker, frame, *search, cands, self.clock)  # noqa: E731
+            job_args = (self.tracker, frame, *search, cands, self.clock, self.reacquire)
+            run: Callable[[], tuple] = lambda: redetect_into(*job_args)  # noqa: E731
         else:
             hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
             run = lambda: self._run_tracker(frame, hint)  # noqa: E731

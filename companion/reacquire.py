@@ -29,6 +29,11 @@ of the boxes trusted before the loss, not of one that grew over the hidden targe
 also the reference of the nearest-first choice and of the size check; where it has none (no world
 estimate) the last accepted box is, as with ``around: last``.
 
+With ``min_appearance`` above 0 a candidate must also look like the target did when the track
+began (:mod:`companion.appearance`: its colour histogram's similarity with the first box's at
+least ``min_appearance``): background of another colour that scores high (a building corner) is
+refused, a look-alike of the same colour is not.
+
 What the rule cannot tell apart: a look-alike (the same colour and size: the overtake and trees
 missions' second car) that sits nearer the last box than the target when the search starts, or
 that the target's run hands over to within one jump allowance, is taken as the target; the rule
@@ -44,6 +49,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
+
+from companion.appearance import colour_histogram, similarity
 from companion.box_gate import BoxGateConfig, jump_refusal
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
@@ -89,11 +97,14 @@ class ReacquireConfig:
     # where the search is centred and what candidates are measured against: "last" (the last
     # accepted box) or "predicted" (the world-frame target's predicted position, the module docstring)
     around: Literal["last", "predicted"] = "last"
+    # a candidate's colour similarity with the track's first box must be at least this (0: off)
+    min_appearance: float = 0.0
 
     def __post_init__(self) -> None:
         where = "tracking.reacquire"
         require_positive(self, "max_s", "widen_s", where=where)
         require_in_range(self, "min_score", 0.0, 1.0, where=where)
+        require_in_range(self, "min_appearance", 0.0, 1.0, where=where)
         require_integer(self, "frames", minimum=1, where=where)
         if not self.max_size_factor > 1.0:
             raise ValueError(
@@ -167,6 +178,8 @@ class Reacquirer:
         self.around_source: Callable[[Frame], Box | None] | None = None
         #: the box the current frame's candidates are sized against (None: ``anchor``)
         self.size_ref: Box | None = None
+        self._template: np.ndarray | None = None  # the first box's colour histogram
+        self._appearance: dict[int, list[float | None]] = {}  # frame -> each candidate's similarity
 
     def take_decisions(self) -> list[ReacquireDecision]:
         """The decisions made since the last call, oldest first (for the flight log)."""
@@ -181,6 +194,18 @@ class Reacquirer:
         self.size_ref = None
         self._run = None
         self._streak = 0
+
+    def note_template(self, image: np.ndarray, box: Box) -> None:
+        """A track starts on ``box`` in ``image``: its colour model (with ``min_appearance``)."""
+        self._template = colour_histogram(image, box) if self.config.min_appearance > 0 else None
+
+    def note_appearance(self, frame: Frame, candidates: list[TrackerOutput]) -> None:
+        """Each candidate's colour similarity with the model, kept for :meth:`judge` of ``frame``."""
+        if self._template is None:
+            return
+        hists = [colour_histogram(frame.image, c.box) if c.box.is_finite() else None for c in candidates]
+        t = self._template
+        self._appearance[frame.frame_index] = [None if h is None else similarity(t, h) for h in hists]
 
     def around(self, frame: Frame, last: Box) -> Box:
         """Where to search ``frame`` (``last``: the last accepted box drawn for its camera): the
@@ -206,8 +231,8 @@ class Reacquirer:
     def expired(self, t_s: float) -> bool:
         return self.searching and t_s - self.t_begin_s > self.config.max_s
 
-    def _ineligible(self, c: TrackerOutput) -> str:
-        """Why candidate ``c`` cannot be the target ("" when it can)."""
+    def _ineligible(self, c: TrackerOutput, looks: float | None = None) -> str:
+        """Why candidate ``c`` (colour similarity ``looks``) cannot be the target ("" when it can)."""
         c_box, cfg = c.box, self.config
         if not (c_box.is_finite() and c_box.is_valid() and math.isfinite(c.score)):
             return "not a finite box"
@@ -218,6 +243,12 @@ class Reacquirer:
         ratio = _side(c_box) / max(_side(ref), 1e-9)
         if max(ratio, 1.0 / max(ratio, 1e-9)) > cfg.max_size_factor:
             return f"size x{ratio:.2f} of the last box (allowed x{cfg.max_size_factor:g})"
+        if self._template is not None and (looks is None or looks < cfg.min_appearance):
+            return (
+                "appearance unknown"
+                if looks is None
+                else f"appearance {looks:.2f} < {cfg.min_appearance:.2f}"
+            )
         return ""
 
     def judge(
@@ -244,13 +275,15 @@ class Reacquirer:
             self._decisions.append(d)
             return d
 
-        eligible = [c for c in candidates if not self._ineligible(c)]
+        looks = self._appearance.pop(frame_index, None) or [None] * len(candidates)
+        why_not = [self._ineligible(c, a) for c, a in zip(candidates, looks)]
+        eligible = [c for c, w in zip(candidates, why_not) if not w]
         if not eligible:
             self._run, self._streak = None, 0
             if not candidates:
                 return decide(None, None, "refused", "no candidate")
             best = candidates[0]
-            return decide(best.box, best.score, "refused", self._ineligible(best))
+            return decide(best.box, best.score, "refused", why_not[0])
         ref = self._run[0] if self._run is not None else reference
         pick = min(eligible, key=lambda c: math.hypot(c.box.cx_px - ref.cx_px, c.box.cy_px - ref.cy_px))
         why = ""
@@ -267,14 +300,24 @@ class Reacquirer:
 
 
 def redetect_into(
-    tracker: Tracker, frame: Frame, around: Box, widen: float, into: list[TrackerOutput], clock: Clock
+    tracker: Tracker,
+    frame: Frame,
+    around: Box,
+    widen: float,
+    into: list[TrackerOutput],
+    clock: Clock,
+    reacquirer: Reacquirer | None = None,
 ) -> tuple[None, None, str, float]:
     """One re-detection job (the pipeline's worker or its emulated run): ``tracker``'s candidates
-    for ``frame`` appended to ``into``; returns ``(None, None, error, t_done)`` like a track job."""
+    for ``frame`` appended to ``into`` (their colour checked by ``reacquirer``); returns ``(None,
+    None, error, t_done)`` like a track job."""
     try:
         if tracker.needs_frame_index:
             tracker.set_frame_index(frame.frame_index)
-        into.extend(tracker.redetect(frame.image, around, widen))
+        found = tracker.redetect(frame.image, around, widen)
+        if reacquirer is not None:
+            reacquirer.note_appearance(frame, found)
+        into.extend(found)
         return None, None, "", clock.now_s()
     except Exception as exc:  # as a tracker failure: reported, the search goes on
         log.warning("re-detection failed on frame %d: %s: %s", frame.frame_index, type(exc).__name__, exc)

@@ -142,3 +142,41 @@ def test_around_predicted_centres_and_sizes_the_search_on_the_predicted_box():
     assert ReacquireConfig().around == "last"
     with pytest.raises(ConfigError):
         from_dict(ReacquireConfig, {"around": "somewhere"})
+
+
+def _scene() -> np.ndarray:
+    """Grey road, a green car at (100, 100) and a grey-brown corner at (200, 100)."""
+    img = np.full((240, 320, 3), 110, np.uint8)
+    img[90:110, 90:110] = (40, 160, 50)  # BGR: green
+    img[90:110, 190:210] = (90, 110, 130)  # a building corner: brownish grey
+    return img
+
+
+def test_a_candidate_of_another_colour_is_refused_with_min_appearance():
+    from companion.appearance import colour_histogram, similarity
+
+    img = _scene()
+    car = Box.from_center((100.0, 100.0, 20.0, 20.0))
+    corner = Box.from_center((200.0, 100.0, 20.0, 20.0))
+    model = colour_histogram(img, car)
+    assert similarity(model, colour_histogram(img, car)) == pytest.approx(1.0)
+    assert similarity(model, colour_histogram(img, corner)) < 0.3
+    assert colour_histogram(img, Box.from_center((500.0, 100.0, 20.0, 20.0))) is None  # outside
+    frame = Frame(7, 7 / FPS, img, None)
+    on_corner, on_car = TrackerOutput(corner, 0.97), TrackerOutput(car, 0.96)
+    for min_appearance, expected in ((0.6, car), (0.0, corner)):
+        r = Reacquirer(ReacquireConfig(frames=1, min_appearance=min_appearance), BoxGateConfig())
+        r.note_template(img, car)
+        r.begin(car, 0.0)
+        r.note_appearance(frame, [on_corner, on_car])
+        ref = Box.from_center((200.0, 100.0, 20.0, 20.0))  # the corner is nearest the reference
+        d = r.judge(7, 7 / FPS, [on_corner, on_car], ref, 1.0)
+        assert d.accepted and d.candidate == expected
+    r = Reacquirer(ReacquireConfig(frames=1, min_appearance=0.6), BoxGateConfig())
+    r.note_template(img, car)
+    r.begin(car, 0.0)
+    r.note_appearance(frame, [on_corner])
+    d = r.judge(7, 7 / FPS, [on_corner], car, 1.0)
+    assert d.state == "refused" and d.why.startswith("appearance 0.")
+    with pytest.raises(ConfigError):
+        from_dict(ReacquireConfig, {"min_appearance": 1.5})
