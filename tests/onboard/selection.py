@@ -57,6 +57,7 @@ ONBOARD_FILES = (
     "tests/companion/test_gt_noise_companion.py",
     "tests/companion/test_pipeline.py",
     "tests/companion/test_reacquire.py",
+    "tests/companion/test_search_steer.py",
     "tests/companion/test_reliability.py",
     "tests/companion/test_serial_link.py",
     "tests/companion/test_signing.py",
