@@ -35,7 +35,7 @@ Re-detection (``can_redetect``, the companion's re-acquisition after LOST): :met
 offers the frame's ground-truth box with the same noise model (centre and size jitter, scale error;
 no drift: a re-detection is a fresh look) as its one candidate wherever it is in the frame (the
 oracle's search is the whole image), and no candidate while the target is hidden, out of view or
-in a dropout. The candidate's score is 1.0: the oracle's identity is certain, its box is not (the
+in a dropout (a searched frame draws a dropout as a tracked one does). The candidate's score is 1.0: the oracle's identity is certain, its box is not (the
 rule that takes the target back judges the box's size and consistency as for any tracker).
 """
 
@@ -184,7 +184,13 @@ class GtNoiseTracker(Tracker):
         self._last_frame = max(self._last_frame, f)
         rng = np.random.default_rng([cfg.seed, f])
         draws = rng.standard_normal(6)
+        u = rng.random()
+        if f < self._lost_until:
+            return []
+        if cfg.dropout_prob > 0 and u < cfg.dropout_prob:  # a searched frame can start a dropout too
+            self._lost_until = f + cfg.dropout_frames
+            return []
         gt = self._gt_fn(f)
-        if f < self._lost_until or gt is None or not gt.is_valid():
+        if gt is None or not gt.is_valid():
             return []
         return [TrackerOutput(self._noisy(gt, np.zeros(2), draws)[0], 1.0)]

@@ -118,7 +118,8 @@ def test_redetect_keeps_the_noise_model_and_sees_nothing_in_a_dropout():
     b.set_frame_index(3)
     # without drift a re-detection's box is the track's box of the same frame
     assert a.redetect(None, Box.from_xywh(GT[0]), 1.0)[0].box == b.track(None).box
-    lost = GtNoiseTracker(GT, GtNoiseConfig(dropout_prob=1.0, dropout_frames=5))
+    lost = GtNoiseTracker(GT, GtNoiseConfig(dropout_prob=1.0, dropout_frames=1))
     _run(lost, [1])
-    lost.set_frame_index(2)
-    assert lost.redetect(None, Box.from_xywh(GT[0]), 1.0) == []
+    for f in (2, 3, 4):  # every searched frame starts a dropout of its own: never found
+        lost.set_frame_index(f)
+        assert lost.redetect(None, Box.from_xywh(GT[0]), 1.0) == []
