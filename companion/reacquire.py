@@ -223,6 +223,7 @@ class Reacquirer:
         self.searching = False
         self._run = None
         self._streak = 0
+        self._appearance.clear()  # the similarities of frames an abandoned search never judged
 
     def widen(self, t_s: float) -> float:
         """How far the search region has grown at ``t_s`` (0: the normal search, 1: the widest)."""

@@ -178,5 +178,9 @@ def test_a_candidate_of_another_colour_is_refused_with_min_appearance():
     r.note_appearance(frame, [on_corner])
     d = r.judge(7, 7 / FPS, [on_corner], car, 1.0)
     assert d.state == "refused" and d.why.startswith("appearance 0.")
+    r.note_appearance(Frame(8, 8 / FPS, img, None), [on_car])
+    r.end()  # a search that ends forgets what it never judged
+    r.begin(car, 1.0)
+    assert r.judge(8, 8 / FPS, [on_car], car, 1.0).why == "appearance unknown"
     with pytest.raises(ConfigError):
         from_dict(ReacquireConfig, {"min_appearance": 1.5})
