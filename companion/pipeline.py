@@ -151,6 +151,7 @@ class TrackingPipeline:
         self._image_hw = (frame.height_px, frame.width_px)
         if self.reacquire is not None:
             self.reacquire.end()
+            self.reacquire.note_template(frame.image, box)
         self._reset_prediction(frame, box)
         self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
         self._last_started = frame.frame_index
@@ -211,13 +212,14 @@ class TrackingPipeline:
 
     def _search_around(self, frame: Frame) -> tuple[Box, float]:
         """Where to re-detect in ``frame``: the last accepted box, redrawn for the frame's camera
-        attitude when the track is stabilised, and how wide (:meth:`Reacquirer.widen`)."""
+        attitude when the track is stabilised (or the predicted box, :meth:`Reacquirer.around`),
+        and how wide (:meth:`Reacquirer.widen`)."""
         assert self.reacquire is not None and self.last_valid is not None and self.last_valid.box is not None
         box = self.last_valid.box
         if self._ego is not None and self._anchor_stable is not None:
             drawn = self._ego.to_image(self._anchor_stable, self._pose_of(frame))
             box = drawn if drawn.is_finite() and drawn.is_valid() else box
-        return box, self.reacquire.widen(frame.t_capture_s)
+        return self.reacquire.around(frame, box), self.reacquire.widen(frame.t_capture_s)
 
     def _judge_search(self, job: TrackerJob) -> Observation:
         f, reacq = job.frame, self.reacquire
@@ -309,7 +311,8 @@ class TrackingPipeline:
         search = self._search_around(frame) if self.searching else None
         cands: list[TrackerOutput] = []
         if search is not None:
-            run: Callable[[], tuple] = lambda: redetect_into(self.tracker, frame, *search, cands, self.clock)  # noqa: E731
+            job_args = (self.tracker, frame, *search, cands, self.clock, self.reacquire)
+            run: Callable[[], tuple] = lambda: redetect_into(*job_args)  # noqa: E731
         else:
             hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
             run = lambda: self._run_tracker(frame, hint)  # noqa: E731

@@ -22,6 +22,18 @@ camera attitude. Each processed frame's candidates are judged by :class:`Reacqui
 A frame without an eligible candidate ends the run. After ``max_s`` without re-acquiring, the
 companion gives up (stays LOST, says so) as it did before this existed.
 
+With ``around: predicted`` the search is centred, for each frame, on the world-frame target's
+predicted position drawn in that frame's camera at the size the target has there
+(:attr:`Reacquirer.around_source`, given by the owner from :mod:`companion.target_state`: the size
+of the boxes trusted before the loss, not of one that grew over the hidden target), and that box is
+also the reference of the nearest-first choice and of the size check; where it has none (no world
+estimate) the last accepted box is, as with ``around: last``.
+
+With ``min_appearance`` above 0 a candidate must also look like the target did when the track
+began (:mod:`companion.appearance`: its colour histogram's similarity with the first box's at
+least ``min_appearance``): background of another colour that scores high (a building corner) is
+refused, a look-alike of the same colour is not.
+
 What the rule cannot tell apart: a look-alike (the same colour and size: the overtake and trees
 missions' second car) that sits nearer the last box than the target when the search starts, or
 that the target's run hands over to within one jump allowance, is taken as the target; the rule
@@ -33,9 +45,13 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import numpy as np
+
+from companion.appearance import colour_histogram, similarity
 from companion.box_gate import BoxGateConfig, jump_refusal
 from companion.sources.base import Frame
 from pvtpp.clock import Clock
@@ -78,11 +94,17 @@ class ReacquireConfig:
     frames: int = 3  # consecutive processed frames with a consistent candidate
     max_size_factor: float = 2.0  # sqrt(w h) within this factor of the last accepted box's
     widen_s: float = 1.0  # the search grows from the normal region to the widest over this
+    # where the search is centred and what candidates are measured against: "last" (the last
+    # accepted box) or "predicted" (the world-frame target's predicted position, the module docstring)
+    around: Literal["last", "predicted"] = "last"
+    # a candidate's colour similarity with the track's first box must be at least this (0: off)
+    min_appearance: float = 0.0
 
     def __post_init__(self) -> None:
         where = "tracking.reacquire"
         require_positive(self, "max_s", "widen_s", where=where)
         require_in_range(self, "min_score", 0.0, 1.0, where=where)
+        require_in_range(self, "min_appearance", 0.0, 1.0, where=where)
         require_integer(self, "frames", minimum=1, where=where)
         if not self.max_size_factor > 1.0:
             raise ValueError(
@@ -105,6 +127,7 @@ class ReacquireDecision:
     state: Literal["accepted", "pending", "refused"]
     why: str
     widen: float
+    around: Box | None = None  # the box searched around (the reference of the choice)
 
     @property
     def accepted(self) -> bool:
@@ -129,6 +152,7 @@ def decision_record(d: ReacquireDecision, needed: int) -> dict[str, Any]:
         "streak": d.streak,
         "needed": needed,
         "widen": round(d.widen, 4),
+        "around_xywh": None if d.around is None else [round(v, 3) for v in d.around.to_xywh()],
         "state": d.state,
         "why": d.why,
     }
@@ -150,6 +174,12 @@ class Reacquirer:
         self._run: tuple[Box, float] | None = None  # the run's last candidate and its time
         self._streak = 0
         self._decisions: list[ReacquireDecision] = []
+        #: ``around: predicted``: the predicted target box in a frame (None: none), set by the owner
+        self.around_source: Callable[[Frame], Box | None] | None = None
+        #: the box the current frame's candidates are sized against (None: ``anchor``)
+        self.size_ref: Box | None = None
+        self._template: np.ndarray | None = None  # the first box's colour histogram
+        self._appearance: dict[int, list[float | None]] = {}  # frame -> each candidate's similarity
 
     def take_decisions(self) -> list[ReacquireDecision]:
         """The decisions made since the last call, oldest first (for the flight log)."""
@@ -161,13 +191,39 @@ class Reacquirer:
         self.searching = True
         self.t_begin_s = float(t_s)
         self.anchor = anchor
+        self.size_ref = None
         self._run = None
         self._streak = 0
+
+    def note_template(self, image: np.ndarray, box: Box) -> None:
+        """A track starts on ``box`` in ``image``: its colour model (with ``min_appearance``)."""
+        self._template = colour_histogram(image, box) if self.config.min_appearance > 0 else None
+
+    def note_appearance(self, frame: Frame, candidates: list[TrackerOutput]) -> None:
+        """Each candidate's colour similarity with the model, kept for :meth:`judge` of ``frame``."""
+        if self._template is None:
+            return
+        hists = [colour_histogram(frame.image, c.box) if c.box.is_finite() else None for c in candidates]
+        t = self._template
+        self._appearance[frame.frame_index] = [None if h is None else similarity(t, h) for h in hists]
+
+    def around(self, frame: Frame, last: Box) -> Box:
+        """Where to search ``frame`` (``last``: the last accepted box drawn for its camera): the
+        predicted box with ``around: predicted`` where there is one, else ``last``; the size
+        reference of the frame's candidates follows."""
+        moved = None
+        if self.config.around == "predicted" and self.around_source is not None:
+            moved = self.around_source(frame)
+            if moved is not None and not (moved.is_finite() and moved.is_valid()):
+                moved = None
+        self.size_ref = moved
+        return last if moved is None else moved
 
     def end(self) -> None:
         self.searching = False
         self._run = None
         self._streak = 0
+        self._appearance.clear()  # the similarities of frames an abandoned search never judged
 
     def widen(self, t_s: float) -> float:
         """How far the search region has grown at ``t_s`` (0: the normal search, 1: the widest)."""
@@ -176,24 +232,32 @@ class Reacquirer:
     def expired(self, t_s: float) -> bool:
         return self.searching and t_s - self.t_begin_s > self.config.max_s
 
-    def _ineligible(self, c: TrackerOutput) -> str:
-        """Why candidate ``c`` cannot be the target ("" when it can)."""
+    def _ineligible(self, c: TrackerOutput, looks: float | None = None) -> str:
+        """Why candidate ``c`` (colour similarity ``looks``) cannot be the target ("" when it can)."""
         c_box, cfg = c.box, self.config
         if not (c_box.is_finite() and c_box.is_valid() and math.isfinite(c.score)):
             return "not a finite box"
         if c.score < cfg.min_score:
             return f"score {c.score:.2f} < {cfg.min_score:.2f}"
-        assert self.anchor is not None
-        ratio = _side(c_box) / max(_side(self.anchor), 1e-9)
+        ref = self.size_ref if self.size_ref is not None else self.anchor
+        assert ref is not None
+        ratio = _side(c_box) / max(_side(ref), 1e-9)
         if max(ratio, 1.0 / max(ratio, 1e-9)) > cfg.max_size_factor:
             return f"size x{ratio:.2f} of the last box (allowed x{cfg.max_size_factor:g})"
+        if self._template is not None and (looks is None or looks < cfg.min_appearance):
+            return (
+                "appearance unknown"
+                if looks is None
+                else f"appearance {looks:.2f} < {cfg.min_appearance:.2f}"
+            )
         return ""
 
     def judge(
         self, frame_index: int, t_s: float, candidates: list[TrackerOutput], reference: Box, widen: float
     ) -> ReacquireDecision:
         """The decision on one processed frame's ``candidates`` (best first); ``reference`` is
-        the last accepted box drawn for this frame's camera attitude."""
+        the box searched around (:meth:`around`: the last accepted box drawn for this frame's
+        camera attitude, or the predicted one)."""
         assert self.searching and self.anchor is not None
 
         def decide(box: Box | None, score: float | None, state: str, why: str) -> ReacquireDecision:
@@ -207,17 +271,20 @@ class Reacquirer:
                 state,  # type: ignore[arg-type]
                 why,
                 widen,
+                reference,
             )
             self._decisions.append(d)
             return d
 
-        eligible = [c for c in candidates if not self._ineligible(c)]
+        looks = self._appearance.pop(frame_index, None) or [None] * len(candidates)
+        why_not = [self._ineligible(c, a) for c, a in zip(candidates, looks)]
+        eligible = [c for c, w in zip(candidates, why_not) if not w]
         if not eligible:
             self._run, self._streak = None, 0
             if not candidates:
                 return decide(None, None, "refused", "no candidate")
             best = candidates[0]
-            return decide(best.box, best.score, "refused", self._ineligible(best))
+            return decide(best.box, best.score, "refused", why_not[0])
         ref = self._run[0] if self._run is not None else reference
         pick = min(eligible, key=lambda c: math.hypot(c.box.cx_px - ref.cx_px, c.box.cy_px - ref.cy_px))
         why = ""
@@ -234,14 +301,24 @@ class Reacquirer:
 
 
 def redetect_into(
-    tracker: Tracker, frame: Frame, around: Box, widen: float, into: list[TrackerOutput], clock: Clock
+    tracker: Tracker,
+    frame: Frame,
+    around: Box,
+    widen: float,
+    into: list[TrackerOutput],
+    clock: Clock,
+    reacquirer: Reacquirer | None = None,
 ) -> tuple[None, None, str, float]:
     """One re-detection job (the pipeline's worker or its emulated run): ``tracker``'s candidates
-    for ``frame`` appended to ``into``; returns ``(None, None, error, t_done)`` like a track job."""
+    for ``frame`` appended to ``into`` (their colour checked by ``reacquirer``); returns ``(None,
+    None, error, t_done)`` like a track job."""
     try:
         if tracker.needs_frame_index:
             tracker.set_frame_index(frame.frame_index)
-        into.extend(tracker.redetect(frame.image, around, widen))
+        found = tracker.redetect(frame.image, around, widen)
+        if reacquirer is not None:
+            reacquirer.note_appearance(frame, found)
+        into.extend(found)
         return None, None, "", clock.now_s()
     except Exception as exc:  # as a tracker failure: reported, the search goes on
         log.warning("re-detection failed on frame %d: %s: %s", frame.frame_index, type(exc).__name__, exc)
