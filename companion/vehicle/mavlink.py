@@ -344,8 +344,9 @@ class MavlinkVehicleLink(VehicleLink):
             log.warning("autopilot refused command %d: result %d", msg.command, msg.result)
 
     def _on_timesync(self, msg, now_s: float) -> None:
-        if self.timesync is not None:
-            self.timesync.on_message(int(msg.tc1), int(msg.ts1), now_s)
+        reply = self.timesync and self.timesync.on_message(int(msg.tc1), int(msg.ts1), now_s)
+        if reply:  # the autopilot's request: our clock for it
+            self.conn.mav.timesync_send(*reply)
 
     # ----- send ------------------------------------------------------------------------------------
     def _command_long(self, command: int, *params: float) -> None:

@@ -8,7 +8,8 @@ gives the round trip ``rtt = t_recv - ts1`` and, taking the two legs as equal, t
 :class:`Timesync` keeps the replies of the last ``window`` requests and uses the one of the
 shortest round trip (the least queueing on the way); a reply whose ``ts1`` is none of our pending
 requests (a GCS's exchange on the same link) or whose round trip is over ``max_rtt_s`` is dropped.
-The autopilot's own requests (``tc1 = 0``) are counted, not answered.
+The autopilot's own requests (``tc1 = 0``: PX4 and ArduPilot sync an onboard computer's clock
+the same way) are answered as they answer ours: ``tc1`` our time, ``ts1`` mirrored.
 
 This removes what the smallest arrival - sent offset of :class:`~companion.sources.stamps.
 CaptureSync` leaves in the stamps: the link's minimum one-way delay (about 1 ms of a MAVLink
@@ -65,7 +66,7 @@ class Timesync:
         self.n_requests = 0
         self.n_replies = 0
         self.n_dropped = 0  #: replies not to a pending request, or too slow
-        self.n_requests_seen = 0  #: the autopilot's own requests (not answered)
+        self.n_requests_seen = 0  #: the autopilot's own requests (each answered)
         self._last_remote_ns = -1
 
     def due(self, now_s: float) -> bool:
@@ -81,16 +82,17 @@ class Timesync:
         self.n_requests += 1
         return 0, ts1
 
-    def on_message(self, tc1: int, ts1: int, now_s: float) -> None:
+    def on_message(self, tc1: int, ts1: int, now_s: float) -> tuple[int, int] | None:
         """Take one TIMESYNC received now: a reply to a pending request is kept; a request
-        (``tc1 = 0``: the autopilot syncing itself) or anything else is counted and dropped."""
+        (``tc1 = 0``: the autopilot syncing its clock on ours) gets the ``(tc1, ts1)`` of our
+        answer (our time now, its ``ts1``); anything else is counted and dropped."""
         if tc1 == 0:
             self.n_requests_seen += 1
-            return
+            return round(now_s * NS_PER_S), int(ts1)
         t_sent = self._pending.pop(int(ts1), None)
         if t_sent is None or not 0.0 <= now_s - t_sent <= self.max_rtt_s:
             self.n_dropped += 1
-            return
+            return None
         if tc1 < self._last_remote_ns:  # the autopilot's clock went back: it rebooted
             log.info("timesync: the autopilot's clock restarted; offsets from before are dropped")
             self._samples.clear()
@@ -105,6 +107,7 @@ class Timesync:
             )
         self._samples.append(sample)
         self.n_replies += 1
+        return None
 
     def reset(self) -> None:
         """Forget the replies (the autopilot rebooted: its clock starts again)."""

@@ -49,7 +49,8 @@ def test_the_offset_is_the_shortest_round_trips_midpoint():
 
 def test_foreign_slow_and_request_messages_are_dropped_and_a_reboot_restarts():
     ts = Timesync(window=3, max_rtt_s=0.1)
-    ts.on_message(0, 5, 1.0)  # the autopilot's own request
+    # the autopilot's own request: answered with our time (ns), its ts1 mirrored, as it answers ours
+    assert ts.on_message(0, 5, 1.0) == (NS_PER_S, 5)
     ts.on_message(7 * NS_PER_S, 99, 1.0)  # a reply to somebody else's request
     _exchange(ts, 2.0, 0.2, 0.2)  # too slow
     assert (ts.n_requests_seen, ts.n_dropped, ts.offset_s) == (1, 2, None)
@@ -133,4 +134,30 @@ def test_the_companion_syncs_with_flight_sim_over_loopback():
         srv.stop()
         sim.join(timeout=10)
         srv.close()
+        link.close()
+
+
+def test_the_autopilots_own_request_is_answered_over_the_link():
+    from pymavlink import mavutil
+
+    clock = VirtualClock()
+    link = open_link(
+        f"udpin:127.0.0.1:{PORT + 5}", clock, system_id=1, component_id=191, timesync_interval_s=1.0
+    )
+    ap = mavutil.mavlink_connection(f"udpout:127.0.0.1:{PORT + 5}", source_system=1, source_component=1)
+    try:
+        clock.set_ns(2_500_000_000)
+        replies = []
+        stall = time.monotonic() + 10.0  # guards a stall only
+        while not replies:
+            assert time.monotonic() < stall, "no TIMESYNC answer"
+            ap.mav.heartbeat_send(2, 12, 0, 0, 4)  # a PX4 quadrotor: the link takes it as its autopilot
+            ap.mav.timesync_send(0, 777)  # PX4 syncing the onboard computer's clock on its own
+            link.poll(clock.now_s())
+            m = ap.recv_match(type="TIMESYNC", blocking=True, timeout=0.05)
+            if m is not None and m.ts1 == 777:
+                replies.append(m)
+        assert replies[0].tc1 == 2_500_000_000 and link.timesync.n_requests_seen >= 1
+    finally:
+        ap.close()
         link.close()
