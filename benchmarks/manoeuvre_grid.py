@@ -27,6 +27,7 @@ from typing import Any
 
 from missions.compare import default_jobs, parse_list, write_table
 from missions.recovery import read_recovery
+from missions.report import QUALITY_COLUMNS
 from pvtpp.cliutil import add_list_option, flat
 
 LIBRARY_DIR = Path(__file__).resolve().parent.parent / "missions" / "library"
@@ -41,12 +42,7 @@ COLUMNS = (
     "predictor",
     "latency",
     "cle_mean_px",
-    "dp20",
-    "auc",
-    "target_in_view_ratio",
-    "target_in_frame_ratio",
-    "lost_events",
-    "reacquired_events",
+    *QUALITY_COLUMNS,
     "wrong_object_s",
     "recovery",
     "failure",

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from missions.launch import RunnerOptions
+from missions.report import QUALITY_COLUMNS
 from missions.spec import LatencyChoice, MissionSpec, with_latency, with_predictor
 from pvtpp.cliutil import parse_list
 
@@ -53,12 +54,7 @@ HATCHES = ("", "//", "..", "xx", "\\\\", "--", "++", "oo", "||", "**")
 TABLE_COLUMNS = (
     "cle_mean_px",
     "cle_median_px",
-    "dp20",
-    "auc",
-    "target_in_view_ratio",
-    "target_in_frame_ratio",
-    "lost_events",
-    "reacquired_events",
+    *QUALITY_COLUMNS,
     "wrong_object.time_s",
     "follow_distance_rmse_m",
     "latency_ms.median",

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from missions.records import FrameTruth
-from missions.report import WrongObject
+from missions.report import QUALITY_COLUMNS, WrongObject
 from missions.spec import MissionSpec
 from pvtpp.records.flightlog import FlightRecord
 
@@ -48,12 +48,7 @@ RECOVERY_COLUMNS = (
     "latency",
     "cle_mean_px",
     "recovery",
-    "dp20",
-    "auc",
-    "target_in_view_ratio",
-    "target_in_frame_ratio",
-    "lost_events",
-    "reacquired_events",
+    *QUALITY_COLUMNS,
     "wrong_object_s",
     "wrong_object_frames",
     "failure",

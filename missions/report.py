@@ -58,6 +58,7 @@ from pvtpp.types import Box
 
 __all__ = [
     "DP_THRESHOLD_PX",
+    "QUALITY_COLUMNS",
     "FramePairing",
     "WrongObject",
     "annotate_video",
@@ -70,6 +71,17 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: a flight's tracking-quality keys of summary.json in the order every table shows them after the
+#: mean CLE (mission compare, the recovery table, the manoeuvre grid): a new metric goes here once
+QUALITY_COLUMNS = (
+    "dp20",
+    "auc",
+    "target_in_view_ratio",
+    "target_in_frame_ratio",
+    "lost_events",
+    "reacquired_events",
+)
 
 _EPS_S = 1e-9
 

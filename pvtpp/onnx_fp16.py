@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Fp16Conversion", "to_float16"]
+__all__ = ["Fp16Conversion", "add_export_options", "to_float16"]
 
 _FP16_MAX = float(np.finfo(np.float16).max)
 
@@ -141,3 +141,14 @@ def to_float16(
     onnx.checker.check_model(model)
     onnx.save(model, str(out if out is not None else path))
     return Fp16Conversion(weights=weights, casts=len(casts) + len(tail), clipped=clipped)
+
+
+def add_export_options(parser: Any) -> None:
+    """The options every ``export`` sub-command shares (the tracker's and the predictors'):
+    ``--fp16`` and ``--out``."""
+    parser.add_argument(
+        "--fp16",
+        action="store_true",
+        help="weights and arithmetic in float16, inputs and outputs float32 (for the CUDA / TensorRT providers)",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="folder to write")

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from pvtpp.onnx_fp16 import add_export_options
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("predictor", help="learned predictor tools (ONNX export)")
@@ -29,12 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar=("C", "H", "W"),
         help="the tracker's template feature (fixed in the graph; P_V / P_MV only)",
     )
-    x.add_argument(
-        "--fp16",
-        action="store_true",
-        help="weights and arithmetic in float16, inputs and outputs float32 (for the CUDA / TensorRT providers)",
-    )
-    x.add_argument("--out", type=Path, required=True, help="folder to write")
+    add_export_options(x)
     x.set_defaults(func=_cmd_export)
 
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from pvtpp.cliutil import add_config_arguments, add_list_option, flat, parse_list, resolved_config
+from pvtpp.onnx_fp16 import add_export_options
 
 DEFAULT_OUT = "pvtpp/trackers/weights/siamrpn_tiny.pt"
 
@@ -70,12 +71,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     x.add_argument("tracker", nargs="?", default="siamrpn-tiny-v1", help="a SiamRPN tracker id")
     x.add_argument("--checkpoint", type=Path, help="its weights (default: the tracker's shipped weights)")
     x.add_argument("--format", choices=["onnx"], default="onnx", help="graph format")
-    x.add_argument(
-        "--fp16",
-        action="store_true",
-        help="weights and arithmetic in float16, inputs and outputs float32 (for the CUDA / TensorRT providers)",
-    )
-    x.add_argument("--out", type=Path, required=True, help="folder to write")
+    add_export_options(x)
     x.set_defaults(func=_cmd_export)
 
 
