@@ -199,26 +199,40 @@ class _VisualEncoder(nn.Module):
             "num_output": _heads(state, heads),
         }
 
-    def similarity(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
-        """template B×C×7×7, search B×k×C×31×31 -> B×c×k×25×25 (channels, time, H, W)."""
+    def encode(self, template: torch.Tensor, search: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The first layers alone (``conv_kernel`` on the template, ``conv_search`` on each search
+        feature): template B×C×7×7, search B×k×C×31×31 -> (B×c×5×5, B×k×c×29×29). Training with
+        these layers frozen caches their outputs (``features: tracker-encoded``) and runs
+        the rest, :meth:`similarity_encoded`."""
         _check("template", template, 4)
         _check("search", search, 5)
         b, k = search.shape[:2]
-        kern = self.conv_kernel(template)
-        kern = kern.unsqueeze(1).expand(-1, k, -1, -1, -1).reshape(b * k, *kern.shape[1:])
         srch = self.conv_search(search.reshape(b * k, *search.shape[2:]))
+        return self.conv_kernel(template), srch.reshape(b, k, *srch.shape[1:])
+
+    def similarity_encoded(self, kern: torch.Tensor, srch: torch.Tensor) -> torch.Tensor:
+        """The correlation of :meth:`encode`'s outputs (B×c×5×5, B×k×c×29×29) -> B×c×k×25×25."""
+        b, k = srch.shape[:2]
+        kern = kern.unsqueeze(1).expand(-1, k, -1, -1, -1).reshape(b * k, *kern.shape[1:])
         xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
-        sim = self.hidden_conv(xcorr(srch, kern))
+        sim = self.hidden_conv(xcorr(srch.reshape(b * k, *srch.shape[2:]), kern))
         return sim.reshape(b, k, *sim.shape[1:]).transpose(1, 2)
+
+    def similarity(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
+        """template B×C×7×7, search B×k×C×31×31 -> B×c×k×25×25 (channels, time, H, W)."""
+        return self.similarity_encoded(*self.encode(template, search))
+
+    def auxiliary_encoded(self, kern: torch.Tensor, srch: torch.Tensor) -> torch.Tensor:
+        """:meth:`auxiliary` from :meth:`encode`'s outputs (B×c×5×5, one search B×c×29×29)."""
+        xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
+        return self.pred_loc_head(xcorr(srch, kern)).mean(dim=(2, 3))
 
     def auxiliary(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
         """Auxiliary localisation branch (training only): template B×C×7×7, one search B×C×31×31
         -> B×4 estimate of the current frame's motion."""
         _check("template", template, 4)
         _check("search", search, 4)
-        xcorr = xcorr_depthwise_shifted if self.export_form else xcorr_depthwise
-        sim = xcorr(self.conv_search(search), self.conv_kernel(template))
-        return self.pred_loc_head(sim).mean(dim=(2, 3))
+        return self.auxiliary_encoded(self.conv_kernel(template), self.conv_search(search))
 
 
 class VisualPredictorNet(_VisualEncoder):
@@ -249,7 +263,11 @@ class VisualPredictorNet(_VisualEncoder):
         return cls._visual_sizes(state, "pred_head_v")
 
     def forward(self, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
-        cue = self.interact(self.similarity(template, search)).mean(dim=(2, 3, 4))
+        return self.forward_encoded(*self.encode(template, search))
+
+    def forward_encoded(self, kern: torch.Tensor, srch: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` from :meth:`encode`'s outputs."""
+        cue = self.interact(self.similarity_encoded(kern, srch)).mean(dim=(2, 3, 4))
         return _decode(self.mid_hidden_v(cue), self.pred_head_v, self.out_decode_v)
 
 
@@ -297,15 +315,15 @@ class JointPredictorNet(_VisualEncoder):
         }
 
     def _cues(
-        self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor
+        self, motion: torch.Tensor, kern: torch.Tensor, srch: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         _check("motion", motion, 3)
-        visual = self.interact_v(self.similarity(template, search)).mean(dim=(2, 3, 4))
+        visual = self.interact_v(self.similarity_encoded(kern, srch)).mean(dim=(2, 3, 4))
         moving = self.interact_m(self.input_encode(motion).transpose(1, 2)).mean(dim=2)
         return visual, moving
 
     def forward(self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor) -> torch.Tensor:
-        visual, moving = self._cues(motion, template, search)
+        visual, moving = self._cues(motion, *self.encode(template, search))
         return _decode(
             self.mid_hidden_mv(torch.cat([visual, moving], dim=1)), self.pred_head_mv, self.out_decode_mv
         )
@@ -314,7 +332,13 @@ class JointPredictorNet(_VisualEncoder):
         self, motion: torch.Tensor, template: torch.Tensor, search: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(motion decoder, visual decoder, joint decoder) outputs, each B×N×4."""
-        visual, moving = self._cues(motion, template, search)
+        return self.forward_all_encoded(motion, *self.encode(template, search))
+
+    def forward_all_encoded(
+        self, motion: torch.Tensor, kern: torch.Tensor, srch: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward_all` from :meth:`encode`'s outputs."""
+        visual, moving = self._cues(motion, kern, srch)
         out_m = _decode(self.mid_hidden_m(moving), self.pred_head_m, self.out_decode_m)
         out_v = _decode(self.mid_hidden_v(visual), self.pred_head_v, self.out_decode_v)
         joint = self.mid_hidden_mv(torch.cat([visual, moving], dim=1))

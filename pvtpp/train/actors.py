@@ -72,6 +72,9 @@ class FeatureSource(Protocol):
     def modules(self) -> list[nn.Module]:
         """The tracker modules that train (switched to train mode with the predictor); [] if frozen."""
 
+    #: True: :meth:`features` gives the predictor's encoded features (``net.encode``'s outputs)
+    encoded: bool
+
 
 class RandomFeatureSource:
     """Features drawn from a seeded generator (tests; shapes of SiamRPN++'s last neck level)."""
@@ -83,6 +86,8 @@ class RandomFeatureSource:
         self.template_size = template_size
         self.search_size = search_size
         self._gen = torch.Generator().manual_seed(seed)
+
+    encoded = False
 
     def features(self, batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         b, k = batch.motion.shape[:2]
@@ -183,12 +188,14 @@ class VisualActor(_NetActor):
         official loss and the paper's L_V)."""
         label = torch.from_numpy(batch.aux_target).to(self.device)
         k = search.shape[1]
-        return sum(l1_sum_mean(self.net.auxiliary(template, search[:, j]), label[:, j]) for j in range(k)) / k
+        aux = self.net.auxiliary_encoded if self.features.encoded else self.net.auxiliary
+        return sum(l1_sum_mean(aux(template, search[:, j]), label[:, j]) for j in range(k)) / k
 
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         _, scale, target = _tensors(batch, self.device)
         template, search = self.features.features(batch, self.device)
-        l_v = l1_sum_mean(self._scaled(self.net(template, search), scale), target)
+        forward = self.net.forward_encoded if self.features.encoded else self.net
+        l_v = l1_sum_mean(self._scaled(forward(template, search), scale), target)
         l_aux = self._aux(template, search, batch)
         loss = self.weights.visual * l_v + self.weights.auxiliary * l_aux
         stats = {"l1_v": _f(l_v), "aux": _f(l_aux)}
@@ -216,7 +223,8 @@ class JointActor(VisualActor):
     def __call__(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         motion, scale, target = _tensors(batch, self.device)
         template, search = self.features.features(batch, self.device)
-        out_m, out_v, out_mv = self.net.forward_all(motion, template, search)
+        forward = self.net.forward_all_encoded if self.features.encoded else self.net.forward_all
+        out_m, out_v, out_mv = forward(motion, template, search)
         l_m = l1_sum_mean(self._scaled(out_m, scale), target)
         l_v = l1_sum_mean(self._scaled(out_v, scale), target)
         l_mv = l1_sum_mean(self._scaled(out_mv, scale), target)

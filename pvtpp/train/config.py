@@ -98,7 +98,7 @@ class SyntheticSection:
 
 
 #: ``data.source`` (and a ``data.mix`` entry's)
-Source = Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot", "flight-logs"]
+Source = Literal["synthetic", "smooth", "pysot-json", "got10k", "lasot", "vid", "flight-logs"]
 
 
 @dataclass(frozen=True)
@@ -140,13 +140,14 @@ class DataConfig:
 
     ``synthetic``: the project's seeded synthetic sequences (``pvtpp.data.synthetic``);
     ``smooth``: the smoother seeded trajectories of :mod:`pvtpp.train.trajectories`;
-    ``pysot-json``: a PySOT ``train.json``; ``got10k`` / ``lasot``: the raw folder layouts
-    (``path`` is the file or dataset root); ``flight-logs``: mission run folders (``path``: one, or a
+    ``pysot-json``: a PySOT ``train.json``; ``got10k`` / ``lasot`` / ``vid``: the raw folder layouts
+    (``path`` is the file or dataset root; with their images for ``features: tracker``); ``flight-logs``: mission run folders (``path``: one, or a
     folder searched for them; :mod:`pvtpp.train.flight_logs`, read as ``flight_logs`` says).
     ``mix``: more sources with their share of the samples (:class:`MixSource`). ``smooth_extra`` smooth trajectories are added to any
     source. ``feature_cache``: a folder for the frozen backbone's features of visual training
     (:mod:`pvtpp.train.feature_cache`; built on first use, one sub-folder per tracker checkpoint
-    and data config), stored as ``feature_cache_dtype``.
+    and data config), stored as ``feature_cache_dtype`` (``features: tracker-encoded`` caches the
+    frozen neck's and the predictor's first layers' outputs instead).
     """
 
     source: Source = "synthetic"
@@ -206,8 +207,11 @@ class TrainConfig:
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
-    #: P_V / P_MV feature source: seeded random tensors, or crops through a tracker's backbone + neck
-    features: Literal["random", "tracker"] = "random"
+    #: P_V / P_MV feature source: seeded random tensors, or crops through a tracker's backbone + neck;
+    #: ``tracker-encoded``: those with the neck frozen, through the predictor's first layers
+    #: (``conv_kernel``, ``conv_search``) as initialised, which then stay frozen, cached in
+    #: ``data.feature_cache`` (:class:`~pvtpp.train.feature_cache.EncodedFeatureSource`)
+    features: Literal["random", "tracker", "tracker-encoded"] = "random"
     tracker: str = "siamrpn-mobilev2-v1"  # registry id (features: tracker)
     tracker_checkpoint: str = ""
     #: warm start: a predictor checkpoint (project or official) whose network initialises this one;

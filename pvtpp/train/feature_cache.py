@@ -15,6 +15,12 @@ Layout: ``DIR/<key>/manifest.json`` and per sequence ``seqNNNN.z.L<level>.npy`` 
 storage dtype and :data:`CACHE_VERSION`): another tracker checkpoint or data config gets another
 folder. A sequence's files are written before the manifest lists it, so an interrupted build
 resumes where it stopped.
+
+``features: tracker-encoded`` (:class:`EncodedFeatureSource`) goes one step further for
+P_V: with the neck frozen too and the predictor's first layers (``conv_kernel``, ``conv_search``,
+as initialised) frozen, the cache holds their outputs (one level, c×5×5 and c×29×29) instead of the
+backbone's, so a training step runs only the correlation and the layers after it. The key then
+also holds :attr:`CacheSpec.encoder_sha256` (the neck's and those layers' weights).
 """
 
 from __future__ import annotations
@@ -34,7 +40,15 @@ import torch
 from pvtpp.train.features import TrackerFeatureSource
 from pvtpp.train.sampling import Batch
 
-__all__ = ["CACHE_VERSION", "CacheSpec", "CachedFeatureSource", "FeatureCache", "backbone_digest"]
+__all__ = [
+    "CACHE_VERSION",
+    "CacheSpec",
+    "CachedFeatureSource",
+    "EncodedFeatureSource",
+    "FeatureCache",
+    "backbone_digest",
+    "module_digest",
+]
 
 log = logging.getLogger(__name__)
 
@@ -42,14 +56,20 @@ log = logging.getLogger(__name__)
 CACHE_VERSION = 1
 
 
+def module_digest(*modules: torch.nn.Module) -> str:
+    """sha256 of the modules' states (names, shapes, dtypes and bytes, in order)."""
+    h = hashlib.sha256()
+    for module in modules:
+        for name, t in module.state_dict().items():
+            a = t.detach().cpu().contiguous().numpy()
+            h.update(f"{name}:{a.dtype}:{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
 def backbone_digest(model: torch.nn.Module) -> str:
     """sha256 of the backbone's state (names, shapes, dtypes and bytes, in order)."""
-    h = hashlib.sha256()
-    for name, t in model.backbone.state_dict().items():
-        a = t.detach().cpu().contiguous().numpy()
-        h.update(f"{name}:{a.dtype}:{a.shape}".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+    return module_digest(model.backbone)
 
 
 @dataclass(frozen=True)
@@ -64,6 +84,8 @@ class CacheSpec:
     context_amount: float
     dtype: str
     version: int = CACHE_VERSION
+    #: the frozen neck's and predictor encoders' weights (stage ``encoder``); empty: backbone levels
+    encoder_sha256: str = ""
 
     def __post_init__(self) -> None:
         if self.dtype not in ("float16", "float32"):
@@ -73,7 +95,10 @@ class CacheSpec:
 
     @property
     def key(self) -> str:
-        text = json.dumps(asdict(self), sort_keys=True, default=list)
+        body = asdict(self)
+        if not self.encoder_sha256:  # the backbone stage keeps the keys it had before the field
+            del body["encoder_sha256"]
+        text = json.dumps(body, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -121,14 +146,16 @@ class FeatureCache:
             zs: list[list[np.ndarray]] = []
             xs: list[list[np.ndarray] | None] = []
             for f in range(len(gt)):
-                z = source.backbone(torch.from_numpy(source.template_crop(i, f)).to(device))
+                z = source.cached_template(
+                    source.backbone(torch.from_numpy(source.template_crop(i, f)).to(device))
+                )
                 zs.append([lv[0].cpu().numpy() for lv in z])
                 valid = [s for s in self.spec.strides if f - s >= 0]
                 if not valid:  # before the smallest stride: no crop (zeros, never read)
                     xs.append(None)
                     continue
                 crops = np.concatenate([source.search_crop(i, f, gt[f - s]) for s in valid])
-                x = source.backbone(torch.from_numpy(crops).to(device))
+                x = source.cached_search(source.backbone(torch.from_numpy(crops).to(device)))
                 row = [np.zeros((len(self.spec.strides), *lv.shape[1:]), np.float32) for lv in x]
                 for level, lv in enumerate(x):
                     for j, s in enumerate(valid):
@@ -180,6 +207,7 @@ class CachedFeatureSource(TrackerFeatureSource):
         data: dict[str, Any],
         strides: Sequence[int],
         dtype: str = "float16",
+        encoder_sha256: str = "",
         **kw: Any,
     ) -> None:
         super().__init__(model, sequences, **kw)
@@ -193,6 +221,7 @@ class CachedFeatureSource(TrackerFeatureSource):
                 self.instance_size,
                 self.context,
                 dtype,
+                encoder_sha256=encoder_sha256,
             ),
         )
         if self.cache.done() < len(self.sequences):
@@ -221,3 +250,48 @@ class CachedFeatureSource(TrackerFeatureSource):
             return torch.from_numpy(np.stack(rows).astype(np.float32)).to(device)
 
         return [tensor(r) for r in zs], [tensor(r) for r in xs]
+
+
+class EncodedFeatureSource(CachedFeatureSource):
+    """P_V training with the neck and the predictor's first layers frozen: the cache holds
+    ``net.encode``'s outputs and :meth:`features` returns them (``encoded``: the actor then calls
+    ``net.forward_encoded``). The encoders are used in eval mode (their BatchNorm statistics as at
+    run time) and get no gradient; ``net`` is the network being trained, as initialised."""
+
+    encoded = True
+
+    def __init__(
+        self, model: torch.nn.Module, sequences: Sequence[Any], net: torch.nn.Module, **kw: Any
+    ) -> None:
+        if kw.get("train_neck", True) or kw.get("rpn_weights") is not None:
+            raise ValueError(
+                "features=tracker-encoded needs the tracker frozen: optim.neck_lr 0, no RPN losses"
+            )
+        self.net = net
+        for module in (net.conv_kernel, net.conv_search):
+            for p in module.parameters():
+                p.requires_grad_(False)
+        super().__init__(
+            model, sequences, encoder_sha256=module_digest(model.neck, net.conv_kernel, net.conv_search), **kw
+        )
+
+    def _encode(self, levels: list[torch.Tensor], layer: torch.nn.Module) -> list[torch.Tensor]:
+        modes = [m.training for m in (self.model.neck, layer)]
+        self.model.neck.eval()
+        layer.eval()
+        with torch.no_grad():
+            out = [layer(self._neck(levels)[-1])]
+        self.model.neck.train(modes[0])
+        layer.train(modes[1])
+        return out
+
+    def cached_template(self, levels: list[torch.Tensor]) -> list[torch.Tensor]:
+        return self._encode(levels, self.net.conv_kernel)
+
+    def cached_search(self, levels: list[torch.Tensor]) -> list[torch.Tensor]:
+        return self._encode(levels, self.net.conv_search)
+
+    def features(self, batch: Batch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        zs, xs = self.backbone_features(batch, device)
+        b = len(batch.samples)
+        return zs[0], xs[0].reshape(b, xs[0].shape[0] // b, *xs[0].shape[1:])

@@ -140,6 +140,17 @@ class TrackerFeatureSource:
                 out[i, j, 2:] = size_cur / k
         return out
 
+    #: :meth:`features` returns the predictor's encoded features (``EncodedFeatureSource``)
+    encoded = False
+
+    def cached_template(self, levels: list[torch.Tensor]) -> list[torch.Tensor]:
+        """What a feature cache stores of a template crop's backbone levels (here: all of them)."""
+        return levels
+
+    def cached_search(self, levels: list[torch.Tensor]) -> list[torch.Tensor]:
+        """What a feature cache stores of a search crop's backbone levels (here: all of them)."""
+        return levels
+
     def backbone(self, x: torch.Tensor) -> list[torch.Tensor]:
         """The frozen backbone's output levels (eval mode, no gradient)."""
         self.model.backbone.eval()

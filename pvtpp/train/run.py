@@ -35,6 +35,8 @@ def _read_source(cfg: TrainConfig, source: str, path: str) -> list[np.ndarray]:
         return ts.read_pysot_json(path)
     if source == "got10k":
         return ts.read_got10k(path)
+    if source == "vid":
+        return ts.read_vid(path)
     return ts.read_lasot(path)
 
 
@@ -86,30 +88,45 @@ def load_trajectories(cfg: TrainConfig) -> list[np.ndarray]:
 
 
 def _image_sequences(cfg: TrainConfig) -> list[Any]:
-    """Sequences with images, in the order of :func:`load_trajectories`: the synthetic sequences,
-    then the ``smooth_extra`` trajectories rendered the same way (``SyntheticFrames``)."""
+    """Sequences with images, in the order of :func:`load_trajectories`: the synthetic sequences (or
+    the ``smooth`` trajectories, rendered as ``SyntheticFrames``, or a GOT-10k / LaSOT / VID layout's
+    runs with their image files), then the ``smooth_extra`` trajectories rendered as ``SyntheticFrames``."""
     from dataclasses import replace
 
+    from pvtpp.data import training_sets as ts
     from pvtpp.data.base import Sequence
     from pvtpp.data.synthetic import SyntheticFrames, make_synthetic
     from pvtpp.train.trajectories import make_trajectories
 
     d = cfg.data
-    if d.source != "synthetic" or d.mix:
+    readers = {"got10k": ts.got10k_sequences, "lasot": ts.lasot_sequences, "vid": ts.vid_sequences}
+    if d.source not in ("synthetic", "smooth", *readers) or d.mix:
         raise ValueError(
-            "features='tracker' needs images: use data.source=synthetic without data.mix (the readers of the real "
-            "training sets give boxes only)"
+            "features='tracker' needs images: use data.source synthetic, smooth, got10k, lasot or vid without "
+            "data.mix (pysot-json and flight-logs give boxes only)"
         )
-    seqs = list(
-        make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
-    )
-    if d.smooth_extra > 0:
-        sm = replace(d.smooth, num_sequences=d.smooth_extra)
-        for i, gt in enumerate(make_trajectories(sm, d.seed + 1)):
-            frames = SyntheticFrames(gt, sm.width_px, sm.height_px, seed=(d.seed + 1) * 1000 + 500 + i)
-            seqs.append(
-                Sequence(f"smooth{i:03d}", gt, image_size_px=(sm.width_px, sm.height_px), frames=frames)
+
+    def rendered(sm: Any, seed: int, name: str) -> list[Any]:
+        out = []
+        for i, gt in enumerate(make_trajectories(sm, seed)):
+            frames = SyntheticFrames(gt, sm.width_px, sm.height_px, seed=seed * 1000 + 500 + i)
+            out.append(
+                Sequence(f"{name}{i:03d}", gt, image_size_px=(sm.width_px, sm.height_px), frames=frames)
             )
+        return out
+
+    if d.source in readers:
+        if not d.path:
+            raise ValueError(f"data.path is required for data.source={d.source!r}")
+        seqs = readers[d.source](d.path)
+    elif d.source == "smooth":
+        seqs = rendered(d.smooth, d.seed, "smooth-main")
+    else:
+        seqs = list(
+            make_synthetic(n_sequences=d.synthetic.n_sequences, n_frames=d.synthetic.n_frames, seed=d.seed)
+        )
+    if d.smooth_extra > 0:
+        seqs += rendered(replace(d.smooth, num_sequences=d.smooth_extra), d.seed + 1, "smooth")
     return seqs
 
 
@@ -120,9 +137,10 @@ def _tracker(cfg: TrainConfig) -> Any:
     return factory(checkpoint=cfg.tracker_checkpoint) if cfg.tracker_checkpoint else factory()
 
 
-def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None) -> Any:
+def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None, net: Any = None) -> Any:
     """Features from the configured tracker's frozen backbone and trainable neck on the project's
-    synthetic frames (and the rendered smooth trajectories)."""
+    synthetic frames (and the rendered smooth trajectories); with ``features: tracker-encoded``,
+    ``net``'s (the predictor's) frozen first layers' outputs."""
     from pvtpp.train.features import TrackerFeatureSource
 
     tracker = tracker if tracker is not None else _tracker(cfg)
@@ -139,6 +157,11 @@ def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None) -> Any
         "seed": cfg.seed,
     }
     d = cfg.data
+    encoded = cfg.features == "tracker-encoded"
+    if encoded and not d.feature_cache:
+        raise ValueError(
+            "features=tracker-encoded needs data.feature_cache (the folder of the cached encodings)"
+        )
     if not d.feature_cache:
         return TrackerFeatureSource(model.to(device), _image_sequences(cfg), **kw)
     from pvtpp.train.feature_cache import CachedFeatureSource
@@ -148,6 +171,23 @@ def _tracker_features(cfg: TrainConfig, device: str, tracker: Any = None) -> Any
     # the cache key: the data config without the keys that cannot change the (synthetic) images
     skip = ("feature_cache", "feature_cache_dtype", "flight_logs", "mix")
     data = {k: v for k, v in to_dict(d).items() if k not in skip}
+    if encoded:
+        from pvtpp.train.feature_cache import EncodedFeatureSource
+
+        if net is None or not hasattr(net, "encode"):
+            raise ValueError(
+                "features=tracker-encoded is for the visual predictors (net.kind visual or joint)"
+            )
+        return EncodedFeatureSource(
+            model.to(device),
+            _image_sequences(cfg),
+            net,
+            cache_root=d.feature_cache,
+            data=data,
+            strides=strides,
+            dtype=d.feature_cache_dtype,
+            **kw,
+        )
     return CachedFeatureSource(
         model.to(device), _image_sequences(cfg), d.feature_cache, data, strides, d.feature_cache_dtype, **kw
     )
@@ -213,8 +253,8 @@ def _build(cfg: TrainConfig, device: str) -> tuple[Any, Any, list[dict[str, Any]
     groups: list[dict[str, Any]] = [{"params": list(model.parameters()), "lr": cfg.optim.lr}]
     feats = None
     if spec.uses_visual_features:
-        if cfg.features == "tracker":
-            feats = _tracker_features(cfg, device)
+        if cfg.features in ("tracker", "tracker-encoded"):
+            feats = _tracker_features(cfg, device, net=model)
         else:
             feats = actors.RandomFeatureSource(n.dwconv_id, seed=cfg.seed)
         groups += feats.param_groups()

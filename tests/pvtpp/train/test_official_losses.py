@@ -20,6 +20,8 @@ from tests.pvtpp.train.trainers import quiet_trainer
 class _FixedFeatures:
     """The same template / search tensors for every call (so a test can recompute the loss)."""
 
+    encoded = False
+
     def __init__(self, b: int, k: int, c: int = 256, seed: int = 0) -> None:
         g = torch.Generator().manual_seed(seed)
         self.template = torch.randn(b, c, 7, 7, generator=g)
