@@ -6,27 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from pvtpp.data.synthetic import make_synthetic
 from pvtpp.models.predictors import JointPredictorNet, VisualPredictorNet
-from pvtpp.models.siamrpn import PRESETS, SiamRPN
 from pvtpp.train.actors import JointActor, VisualActor
 from pvtpp.train.feature_cache import CachedFeatureSource, CacheSpec, EncodedFeatureSource
 from pvtpp.train.features import TrackerFeatureSource
-from pvtpp.train.sampling import SamplingConfig, TemporalSampler
+from tests.pvtpp.train.test_feature_cache import DATA, STRIDES, _setup  # the same tiny model and data
 from tests.pvtpp.train.trainers import quiet_trainer
-
-DATA = {"source": "synthetic", "n_sequences": 2, "n_frames": 16, "seed": 3}
-STRIDES = (2, 3, 4)
-
-
-def _setup():
-    torch.manual_seed(0)
-    model = SiamRPN(PRESETS["siamrpn_tiny"]).eval()
-    seqs = list(make_synthetic(n_sequences=2, n_frames=16, seed=3))
-    cfg = SamplingConfig(
-        num_targets=2, latency_frames=2, jitter_frames=1, input_noise=0.05, noise_crops=False
-    )
-    return model, seqs, TemporalSampler([s.gt_xywh for s in seqs], cfg)
 
 
 def _net(kind):
