@@ -316,13 +316,12 @@ class TrackingPipeline:
         else:
             hint = self._search_hint(frame)  # here, not in the worker: the predictor is not thread-safe
             run = lambda: self._run_tracker(frame, hint)  # noqa: E731
-        future = self._worker.submit(run)
         if self.latency is None:
-            job = TrackerJob(frame, self.clock.now_s(), None, future)
-        else:  # the result is due at t_start + latency: computed meanwhile, waited for then
+            job = TrackerJob(frame, self.clock.now_s(), None, self._worker.submit(run))
+        else:  # computed now, available at t_start + latency
+            future = self._worker.run_now(run)
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
-                self._worker.abandon(TrackerJob(frame, t_start, None, future))
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")
             pred_lat = self.predictor_latency_s
             sample_pred = getattr(self.latency, "predictor_sample_s", None)
@@ -377,7 +376,7 @@ class TrackingPipeline:
             if not job.future.done():
                 return None
             job.t_done_s = max(job.take(), job.t_start_s)
-        elif job.t_done_s > now_s:  # emulated: not due yet (the worker may still compute)
+        elif job.t_done_s > now_s:  # emulated: not due yet
             return None
         else:
             job.take()

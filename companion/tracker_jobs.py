@@ -1,15 +1,19 @@
-"""The tracker's jobs and the one thread that runs them (:class:`TrackerWorker`).
+"""The tracker's jobs (:class:`TrackerJob`) and the thread that runs them in measured timing
+(:class:`TrackerWorker`).
 
 :class:`~companion.pipeline.TrackingPipeline` starts one job at a time: a track (or, while
-re-acquiring, a re-detection) of one frame. Both timing modes run it on the worker thread:
+re-acquiring, a re-detection) of one frame.
 
-* measured: the job's done time is read from the clock when the worker finishes;
-* emulated: the done time is known at the start (``t_start + latency``); the result is waited for
-  only when it is due, so in lockstep the tracker computes while the simulator renders and steps
-  to that time (the two processes overlap on two cores). The result is the same as computing it
-  at once: the job reads nothing that changes before it is due (the frame, the tracker, the search
-  hint taken at the start), and nothing touches the tracker while a job runs (:meth:`abandon`
-  waits for a running one).
+* measured: the job runs on the worker thread; its done time is read from the clock when the
+  worker finishes;
+* emulated: the job is computed at once, on the caller's thread (:meth:`TrackerWorker.run_now`),
+  and its result becomes available at ``t_start + latency``. Running it on the worker instead, to
+  overlap the tracker with the simulator in lockstep, was measured and dropped: the tracker's
+  calls took ~50 % more CPU there (34 against 22 ms a frame in a zero-latency flight, the same
+  numbers) and a 45 ms flight gained nothing.
+
+Nothing touches the tracker while a job runs: :meth:`TrackerWorker.abandon` waits for a running
+one.
 """
 
 from __future__ import annotations
@@ -60,6 +64,13 @@ class TrackerWorker:
         if self._executor is None:
             self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
         return self._executor.submit(run)
+
+    @staticmethod
+    def run_now(run: Callable[[], tuple[Any, ...]]) -> concurrent.futures.Future:
+        """``run`` computed on this thread, as a finished future."""
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        future.set_result(run())
+        return future
 
     @staticmethod
     def abandon(job: TrackerJob) -> None:
