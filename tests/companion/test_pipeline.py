@@ -195,3 +195,51 @@ def test_bench_profiles_are_seeded_and_add_the_predictor_cost():
     obs = pipe.step(0.5)
     assert obs and all(o.predictor_latency_s > 0 for o in obs)
     assert all(o.t_done_s - o.t_start_s >= o.predictor_latency_s for o in obs)
+
+
+class OverlapGuardTracker(GatedTracker):
+    """A GatedTracker that records an ``init`` made while a ``track`` is still running (two
+    threads inside one tracker object)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.in_track = threading.Event()
+        self.init_during_track = 0
+
+    def init(self, frame, box):
+        if self.in_track.is_set():
+            self.init_during_track += 1
+        super().init(frame, box)
+
+    def track(self, frame):
+        self.in_track.set()
+        try:
+            return super().track(frame)
+        finally:
+            self.in_track.clear()
+
+
+def test_measured_mode_restart_waits_for_the_running_job_before_touching_the_tracker():
+    clock = VirtualClock()
+    tracker = OverlapGuardTracker()
+    pipe = TrackingPipeline(tracker, ConstantVelocityPredictor(), clock, latency=None)
+
+    def frame(i):
+        return Frame(i, clock.now_s(), np.full((48, 64, 3), i, np.uint8))
+
+    pipe.feed([frame(0)])
+    pipe.start(pipe.newest_frame, Box(10, 10, 8, 8))
+    pipe.feed([frame(1)])
+    pipe.step(clock.now_s())
+    try:
+        assert tracker.started.wait(10.0)  # the worker is inside track() on frame 1
+        # the release comes from another thread: a restart that waits lets the job finish first,
+        # one that does not calls init while track() still runs
+        threading.Timer(0.05, tracker.release.set).start()
+        pipe.feed([frame(2)])
+        pipe.start(pipe.newest_frame, Box(12, 12, 8, 8))  # a new track command
+        assert tracker.init_during_track == 0 and not tracker.in_track.is_set()
+        assert pipe.in_flight == 0 and pipe.stats.processed == 0  # the abandoned job gave nothing
+    finally:
+        tracker.release.set()
+        pipe.close()
