@@ -65,6 +65,23 @@ class _Claims(_Still):
     provides_features = True
 
 
+class _Wandering(_Still):
+    """Declared non-deterministic, and its runs share nothing: each run walks its own way."""
+
+    deterministic = False
+    runs = 0
+
+    def init(self, frame, box):
+        super().init(frame, box)
+        _Wandering.runs += 1
+        self.step = 0
+
+    def track(self, frame):
+        self.step += 1
+        shift = 25.0 * self.step * _Wandering.runs  # a later run moves away faster
+        return TrackerOutput(dataclasses.replace(self.box, x_px=self.box.x_px + shift), 1.0)
+
+
 def test_check_tracker_catches_breaches(seq):
     check_tracker(_Still, *seq)
     check_tracker(_Still(), *seq)  # an instance: no determinism check
@@ -73,6 +90,7 @@ def test_check_tracker_catches_breaches(seq):
         (_Drifting, "deterministic, but boxes differ"),
         (_Escaping, "outside the image"),
         (_Claims, "provides_features but features"),
+        (_Wandering, "three re-runs agree with a mean IoU of at most"),
     ]:
         with pytest.raises(ConformanceError, match=what):
             check_tracker(cls, *[list(x) for x in ([f.copy() for f in seq[0]], seq[1])])
