@@ -57,12 +57,14 @@ class MjpegServer:
         except OSError:
             return  # stopped before anyone connected
         client.recv(65536)  # the GET request (one small packet from http.client)
-        client.sendall(
-            f"HTTP/1.0 200 OK\r\nContent-Type: {self.content_type}\r\nCache-Control: no-cache\r\n\r\n".encode()
-        )
+        # counted before the response: a client that has read it sees the count (a test may assert
+        # it as soon as its open returns)
         self._client = client
         self.connections += 1
         self.connected.set()
+        client.sendall(
+            f"HTTP/1.0 200 OK\r\nContent-Type: {self.content_type}\r\nCache-Control: no-cache\r\n\r\n".encode()
+        )
         while True:
             item = parts.get()
             if item is None:
