@@ -84,6 +84,12 @@ _register_all(
             "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",  # v1's network
         ),
         (
+            "siamrpn-tiny-adaptive-v1",
+            "pvtpp.trackers.siamrpn_adaptive:SiamRPNAdaptiveTracker",
+            "siamrpn-tiny-v1 with its exemplar updated on confident frames (keeps a turning car)",
+            "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",  # v1's network
+        ),
+        (
             "siamrpn-tiny-v2",
             "pvtpp.trackers.siamrpn_tiny_v2:tiny_v2",
             "siamrpn-tiny-v1 fine-tuned on the simulator's rendered flights (turning cars, look-alikes, persons)",

@@ -198,6 +198,12 @@ class OnnxSiamRPNNet(SiamRPNNetwork):
         self._zf = self._template.run(self._levels, {"z": z_crop})
         self._xf = None
 
+    def blend_template(self, z_crop: np.ndarray, rate: float) -> None:
+        if self._zf is None:
+            raise RuntimeError("OnnxSiamRPNNet.blend_template called before template")
+        new = self._template.run(self._levels, {"z": z_crop})
+        self._zf = [((1.0 - rate) * a + rate * b).astype(a.dtype) for a, b in zip(self._zf, new)]
+
     def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._zf is None:
             raise RuntimeError("OnnxSiamRPNNet.search called before template")

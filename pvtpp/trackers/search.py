@@ -14,6 +14,10 @@
   pixels); in later frames a peak that lies where a remembered distractor is predicted to be, and
   further from the search centre (the motion prior: the last box or the caller's forecast) than
   that distractor's prediction, is down-weighted by ``distractor_penalty``.
+* **Template update** (``template_update_rate``): after ``template_update_frames`` consecutive
+  confident frames the exemplar's features are blended with those of a crop at the tracked box, so
+  that a car that turns (seen from behind, then from the side) keeps scoring; pysot keeps the init
+  frame's exemplar (rate 0, the default).
 * **Relative score** (``relative_score``): scores are reported as a fraction of the target's own
   score on its init frame (capped at 1). The tiny network scores a car 0.95-1.0 but a person
   0.02-0.06 while it localises both (IoU 0.7-0.97 offline). Flown on follow-person-v1 it starts
@@ -57,6 +61,12 @@ class SearchConfig:
     max_peaks: int = 5
     #: report scores relative to the target's score on its init frame
     relative_score: bool = False
+    #: template update: the exemplar becomes ``(1 - rate) * exemplar + rate * new`` (neck features),
+    #: the new one cropped at the tracked box; 0: the init frame's exemplar for the whole track (pysot)
+    template_update_rate: float = 0.0
+    #: ... after this many consecutive frames scoring at least ``template_update_score``
+    template_update_frames: int = 10
+    template_update_score: float = 0.95
 
     def __post_init__(self) -> None:
         where = "siamrpn search"
@@ -72,7 +82,11 @@ class SearchConfig:
         require_in_range(self, "distractor_ratio", 0.0, 1.0, where=where)
         require_in_range(self, "distractor_penalty", 0.0, 1.0, where=where)
         require_positive(self, "distractor_gate", where=where)
-        require_integer(self, "distractor_frames", "max_peaks", minimum=1, where=where)
+        require_integer(
+            self, "distractor_frames", "max_peaks", "template_update_frames", minimum=1, where=where
+        )
+        require_in_range(self, "template_update_rate", 0.0, 1.0, where=where)
+        require_in_range(self, "template_update_score", 0.0, 1.0, where=where)
 
 
 @dataclass(frozen=True)

@@ -167,6 +167,10 @@ class SiamRPNTracker(Tracker):
         self.score_reference = 1.0  # scores are reported divided by this (SearchConfig.relative_score)
         #: the last :meth:`track`'s search and choice (None before the first)
         self.last_search: SearchRecord | None = None
+        #: consecutive confident frames since the exemplar was last set (``search.template_update_*``)
+        self._confident_run = 0
+        #: exemplar updates since :meth:`init`
+        self.template_updates = 0
 
     def _geometry(self, instance_size: int) -> tuple[int, np.ndarray, np.ndarray]:
         """Score-map side, cosine window and anchors of a search region of ``instance_size`` pixels."""
@@ -257,6 +261,8 @@ class SiamRPNTracker(Tracker):
         z_crop = get_subwindow(frame, self.center_pos, t.exemplar_size, s_z, self.channel_average)
         self._features = TrackerFeatures(template=self._network_template(z_crop), search=None)
         self.lost = False
+        self._confident_run = 0
+        self.template_updates = 0
         self.distractors.clear()
         self.score_reference = 1.0
         if self.search.relative_score:  # the target's own score on its init frame: 1.0 from now on
@@ -365,8 +371,27 @@ class SiamRPNTracker(Tracker):
         else:
             self._search_side = int(search_feature.shape[-1])
         assert self._features is not None
-        self._features = TrackerFeatures(template=self._features.template, search=search_feature)
+        template = self._features.template
+        if lt.template_update_rate > 0 and not wide:
+            template = self._update_template(frame, best_score, template)
+        self._features = TrackerFeatures(template=template, search=search_feature)
         return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score, unclipped)
+
+    def _update_template(self, frame: np.ndarray, best_score: float, template: Any) -> Any:
+        """Blend the exemplar with one cropped at the tracked box after a run of confident frames
+        (``search.template_update_*``); returns the last level's template features."""
+        lt = self.search
+        self._confident_run = self._confident_run + 1 if best_score >= lt.template_update_score else 0
+        if self._confident_run < lt.template_update_frames:
+            return template
+        self._confident_run = 0
+        t = self.config.track
+        z_crop = get_subwindow(
+            frame, self.center_pos, t.exemplar_size, round(self._z_size()), self.channel_average
+        )
+        self.net.blend_template(z_crop, lt.template_update_rate)
+        self.template_updates += 1
+        return self.net.features().template
 
     # ----- re-detection (Tracker.redetect) -------------------------------------------------------------
     def redetect(self, frame: np.ndarray, around: Box, widen: float) -> list[TrackerOutput]:

@@ -43,7 +43,7 @@ class SiamRPNLongTermTracker(SiamRPNTracker):
         super().__init__(
             load_project_model(checkpoint or DEFAULT_TINY_WEIGHTS),
             num_threads=num_threads,
-            search=config or LongTermConfig(),
+            search=config or self.config_class(),
         )
 
     @classmethod

@@ -49,6 +49,10 @@ class SiamRPNNetwork(ABC):
         """Set the exemplar."""
 
     @abstractmethod
+    def blend_template(self, z_crop: np.ndarray, rate: float) -> None:
+        """Blend the exemplar with a new crop's: every level ``(1 - rate) * old + rate * new``."""
+
+    @abstractmethod
     def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(scores, deltas) of a search crop against the exemplar."""
 
@@ -95,6 +99,14 @@ class TorchSiamRPNNet(SiamRPNNetwork):
     def template(self, z_crop: np.ndarray) -> None:
         self._run(self.model.template, self._tensor(z_crop))
         self._searched = False
+
+    def blend_template(self, z_crop: np.ndarray, rate: float) -> None:
+        model = self.model
+        if model.zf is None:
+            raise RuntimeError("TorchSiamRPNNet.blend_template called before template")
+        old = model.zf
+        self._run(model.template, self._tensor(z_crop))
+        model.zf = [(1.0 - rate) * a + rate * b for a, b in zip(old, model.zf)]
 
     def search(self, x_crop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         outputs = self._run(self.model.track, self._tensor(x_crop))

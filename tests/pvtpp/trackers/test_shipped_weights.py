@@ -20,6 +20,9 @@ def test_ids_aliases_and_bare_names_resolve_to_their_own_weights():
     assert shipped_weights("siamrpn-tiny-v2") == TINY_V2_WEIGHTS
     assert shipped_weights("siamrpn-tiny") == TINY_V2_WEIGHTS  # a bare name is its newest version
     assert shipped_weights("siamrpn-tiny-lt-v1") == DEFAULT_TINY_WEIGHTS  # v1's network, long-term search
+    assert (
+        shipped_weights("siamrpn-tiny-adaptive-v1") == DEFAULT_TINY_WEIGHTS
+    )  # v1's network, updated exemplar
     assert DEFAULT_TINY_WEIGHTS.is_file() and TINY_V2_WEIGHTS.is_file()
     assert DEFAULT_TINY_WEIGHTS != TINY_V2_WEIGHTS
 
@@ -32,7 +35,8 @@ def test_the_onnx_tracker_ships_its_export_folder():
 def test_every_declared_weights_path_exists():
     declared = {e.id: e.shipped_weights() for e in TRACKERS.entries() if e.weights}
     assert set(declared) == {
-        "siamrpn-tiny-v1", "default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-v2", "siamrpn-tiny-onnx-v1"
+        "siamrpn-tiny-v1", "default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-adaptive-v1", "siamrpn-tiny-v2",
+        "siamrpn-tiny-onnx-v1",
     }  # fmt: skip
     assert all(p.exists() for p in declared.values()), declared
 
