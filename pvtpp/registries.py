@@ -97,8 +97,8 @@ _register_all(
         ),
         (
             "default",
-            "pvtpp.trackers.siamrpn:SiamRPNTracker.tiny",
-            "the default tracker (siamrpn-tiny-v1)",
+            "pvtpp.trackers.siamrpn_adaptive:SiamRPNAdaptiveTracker",
+            "the default tracker (siamrpn-tiny-adaptive-v1)",
             "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",
         ),
         (

@@ -22,7 +22,7 @@ def _fly_follow_car(tmp_path_factory, predictor: str, i: int) -> Path:
         str(path),
     )
     assert spec.latency_spec.profile == "xavier-siamrpn-mobile-v1" and spec.clock == "lockstep"
-    assert spec.tracker.name == "siamrpn-tiny-v1"  # the project's trained default tracker
+    assert spec.tracker.name == "siamrpn-tiny-adaptive-v1"  # the project's trained default tracker
     out = tmp_path_factory.mktemp(f"{predictor}-{i}")
     opts = RunnerOptions(ports=RunnerPorts.block(14870 + 5 * i, 17671 + i), land_timeout_sim_s=1.0)
     res = run_mission(spec, out, opts)

@@ -4,7 +4,7 @@ name: manoeuvre-overtake
 seed: 17
 duration_s: 20
 scenario: follow-car-overtake-v0
-tracker: {name: siamrpn-tiny-v1}
+tracker: {name: siamrpn-tiny-adaptive-v1}
 latency: {profile: xavier-siamrpn-mobile-v1}   # Jetson AGX Xavier, SiamRPN++ Mobile (~45 ms), emulated
 predictor: {name: pvtpp-m}
 control: {standoff_m: 20, altitude_m: 25, geofence_radius_m: 400}

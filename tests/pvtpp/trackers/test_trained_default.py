@@ -19,11 +19,15 @@ def test_default_tracker_follows_a_moving_target_on_a_held_out_sequence():
     assert tuple(tracker.features().search.shape) == (1, 256, 31, 31)
 
 
-def test_default_resolves_to_the_tiny_tracker():
+def test_default_resolves_to_the_adaptive_tiny_tracker():
     from pvtpp.registries import TRACKERS
 
-    assert TRACKERS.resolve("default").target == TRACKERS.resolve("siamrpn-tiny-v1").target
-    # the bare name is the newest version (the renders-trained v2); the default stays v1
+    # v1's network with its exemplar updated on confident frames (siamrpn-tiny-adaptive-v1)
+    assert TRACKERS.resolve("default").target == TRACKERS.resolve("siamrpn-tiny-adaptive-v1").target
+    assert (
+        TRACKERS.resolve("default").shipped_weights() == TRACKERS.resolve("siamrpn-tiny-v1").shipped_weights()
+    )
+    # the bare name is the newest version (the renders-trained v2); the default is not it
     assert TRACKERS.resolve("siamrpn-tiny").id == "siamrpn-tiny-v2"
     assert TRACKERS.resolve("default").target != TRACKERS.resolve("siamrpn-tiny-v2").target
 
