@@ -177,3 +177,20 @@ def test_a_turn_flown_with_the_oracle_keeps_the_target(tmp_path):
     ne = np.array([t.target_ned_m[:2] for t in truth])
     heading = np.degrees(np.unwrap(np.arctan2(*np.diff(ne[::10], axis=0).T[::-1])))
     assert np.ptp(heading) > 45.0  # the flight did take the corner
+
+
+def test_the_default_tracker_keeps_the_car_through_the_u_turn_with_pvtpp_m(tmp_path):
+    """The library's U-turn as it ships (the default tracker, ~45 ms, pvtpp-m), 8 s of follow. With
+    the init frame's exemplar (``siamrpn-tiny-v1``) the car turning its side to the camera scores
+    0.3-0.7, the box jumps to the background at ~8 s and the flight ends off the car (mean CLE
+    31.98 px, one lost event, 0.93 s on a wrong object); the updated exemplar keeps it (5.21 px)."""
+    path = LIBRARY_DIR / "manoeuvre-uturn.yaml"
+    spec = validate_spec(load_spec(path, [f"duration_s={FLOWN_S}"]), str(path))
+    assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.predictor.name == "pvtpp-m"
+    opts = RunnerOptions(ports=RunnerPorts.block(14965, 17698), land_timeout_sim_s=1.0)
+    res = run_mission(spec, tmp_path, opts)
+    s = res.summary
+    assert res.exit_code == 0 and s["failure"] is None, (res.failure, s.get("failure"))
+    assert s["lost_events"] == 0 and s["target_in_view_ratio"] == 1.0
+    assert run_wrong_object(tmp_path, s).frames == 0
+    assert s["cle_mean_px"] < 8.0
