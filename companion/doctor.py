@@ -96,13 +96,15 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
 
     t = config.tracking
     factory = _tracker_factory(config)
+    # a registered class (siamrpn-tiny-adaptive, -lt, the ONNX tracker) or one's classmethod (.tiny)
+    owner = factory if isinstance(factory, type) else getattr(factory, "__self__", None)
     parts = []
-    if factory is OnnxSiamRPNTracker:
+    if isinstance(owner, type) and issubclass(owner, OnnxSiamRPNTracker):
         ok, said = _onnx_providers(f"tracker {t.tracker}", t.tracker_config)
         if not ok:
             return CheckResult("runtime", False, said)
         parts.append(said)
-    elif getattr(factory, "__self__", None) is SiamRPNTracker or factory is SiamRPNTracker:
+    elif isinstance(owner, type) and issubclass(owner, SiamRPNTracker):
         if not torch_available():
             return CheckResult(
                 "runtime", False, f"tracker {t.tracker} needs torch (or use siamrpn-tiny-onnx)"

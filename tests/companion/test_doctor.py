@@ -78,6 +78,16 @@ def test_a_missing_device_silence_and_a_bad_camera_fail_in_one_line_each(tmp_pat
     assert not r.ok and r.verdict == "udpin:127.0.0.1:47394: no autopilot HEARTBEAT within 0.3 s"
 
 
+@pytest.mark.parametrize(
+    "tracker", ["default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-v1", "siamrpn-tiny-onnx-v1"]
+)
+def test_the_runtime_check_names_what_each_siamrpn_tracker_runs_on(tracker):
+    """Registered as a class (the default, -lt), a classmethod (v1) or the ONNX tracker's class."""
+    r = CHECKS["runtime"](_config(tracking={"tracker": tracker}), MonotonicClock(), 1.0)
+    runtime = "tracker siamrpn-tiny-onnx-v1 on onnxruntime" if "onnx" in tracker else "torch "
+    assert r.ok and r.verdict.startswith(runtime), r.verdict
+
+
 def test_the_cli_exits_1_naming_the_failures_and_runs_without_the_extras():
     code = "from companion.cli import main\nsys.exit(main())\n"
     args = ["doctor", "--skip", "vehicle,camera", "--set", "tracking.tracker=siamrpn-r50"]
