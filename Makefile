@@ -12,7 +12,12 @@ PY38   ?= $(shell pyenv root 2>/dev/null || echo $(HOME)/.pyenv)/versions/3.8.18
 VENV38 ?= .venv38
 STAMP38 := $(VENV38)/.installed
 
-.PHONY: demo bench-demo test test-onboard test-slow lint bench clean
+.PHONY: demo bench-demo test test-onboard test-slow lint bench clean bytecode
+
+# The project's own modules compiled once per change, as pip does for installed packages: every
+# simulator, companion and test process would otherwise compile them again at start-up (the
+# machine may set PYTHONDONTWRITEBYTECODE, and an editable install writes no bytecode).
+SOURCES := companion flight_sim missions pvtpp benchmarks tests
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -26,20 +31,24 @@ $(STAMP38): pyproject.toml constraints.txt
 	$(VENV38)/bin/python -m pip install --quiet -c constraints.txt -e '.[onboard]' 'pytest>=8'
 	touch $(STAMP38)
 
-demo: $(STAMP)
+bytecode: $(STAMP)
+	$(PY) -m compileall -q -j 0 $(SOURCES) > /dev/null
+
+demo: $(STAMP) bytecode
 	MAVLINK20=1 $(VENV)/bin/mission demo --out $(OUT)
 
-bench-demo: $(STAMP)
+bench-demo: $(STAMP) bytecode
 	MAVLINK20=1 $(VENV)/bin/pvtpp bench demo --out out/bench-demo
 
-test: $(STAMP) $(STAMP38)
+test: $(STAMP) $(STAMP38) bytecode
 	MAVLINK20=1 $(PY) -m pytest -q
 	$(MAKE) --no-print-directory test-onboard
 
 test-onboard: $(STAMP38)
+	$(VENV38)/bin/python -m compileall -q $(SOURCES) > /dev/null
 	MAVLINK20=1 $(VENV38)/bin/python -m pytest -q -p tests.onboard.selection
 
-test-slow: $(STAMP)
+test-slow: $(STAMP) bytecode
 	MAVLINK20=1 $(PY) -m pytest -q -m slow
 
 lint: $(STAMP)
