@@ -67,16 +67,18 @@ def _tracker_factory(config: CompanionConfig) -> Any:
     return TRACKERS.load(config.tracking.tracker)
 
 
-def _onnx_providers(what: str, settings: dict[str, Any] | None) -> tuple[bool, str]:
-    """Whether this onnxruntime has one of the providers ``settings`` (an OnnxRuntimeConfig
-    mapping) asks for, and what to say of it."""
+def _onnx_providers(what: str, settings: dict[str, Any] | None, config_class: Any = None) -> tuple[bool, str]:
+    """Whether this onnxruntime has one of the providers ``settings`` (a mapping of
+    ``config_class``, an OnnxRuntimeConfig or a subclass) asks for, and what to say of it."""
     from pvtpp.onnxrt import OnnxRuntimeConfig
+
+    config_class = config_class or OnnxRuntimeConfig
 
     try:
         import onnxruntime
     except ImportError:
         return False, f"{what}: onnxruntime is not installed (pip install .[onboard])"
-    wanted = OnnxRuntimeConfig(**(settings or {})).providers
+    wanted = config_class(**(settings or {})).providers
     have = onnxruntime.get_available_providers()
     usable = [p for p in wanted if p in have]
     if not usable:
@@ -100,7 +102,7 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
     owner = factory if isinstance(factory, type) else getattr(factory, "__self__", None)
     parts = []
     if isinstance(owner, type) and issubclass(owner, OnnxSiamRPNTracker):
-        ok, said = _onnx_providers(f"tracker {t.tracker}", t.tracker_config)
+        ok, said = _onnx_providers(f"tracker {t.tracker}", t.tracker_config, owner.config_class)
         if not ok:
             return CheckResult("runtime", False, said)
         parts.append(said)

@@ -107,6 +107,12 @@ _register_all(
             "siamrpn-tiny-v1 exported to ONNX, run by ONNX Runtime (no torch; checkpoint=an export folder)",
             "pvtpp.trackers.onnx_runtime:DEFAULT_TINY_EXPORT",  # a folder: template, search, manifest
         ),
+        (
+            "siamrpn-tiny-onnx-adaptive-v1",
+            "pvtpp.trackers.onnx_runtime:OnnxAdaptiveTracker",
+            "the default tracker (siamrpn-tiny-adaptive-v1) on ONNX Runtime (no torch; checkpoint=an export folder)",
+            "pvtpp.trackers.onnx_runtime:DEFAULT_TINY_EXPORT",
+        ),
         ("opencv-mil-v1", "pvtpp.trackers.opencv:mil", "OpenCV TrackerMIL (base wheel)"),
         ("opencv-kcf-v1", "pvtpp.trackers.opencv:kcf", "OpenCV TrackerKCF (needs opencv-contrib)"),
         ("opencv-csrt-v1", "pvtpp.trackers.opencv:csrt", "OpenCV TrackerCSRT (needs opencv-contrib)"),

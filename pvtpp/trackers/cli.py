@@ -132,9 +132,10 @@ def _profiled_parts(args: argparse.Namespace) -> tuple:
             continue
         kw = {}
         if providers:
-            if getattr(registry.load(name), "config_class", None) is not OnnxRuntimeConfig:
+            config_class = getattr(registry.load(name), "config_class", None)
+            if not (isinstance(config_class, type) and issubclass(config_class, OnnxRuntimeConfig)):
                 raise ValueError(f"--providers: {what} {name} is not an ONNX {what}")
-            kw["config"] = OnnxRuntimeConfig(providers=providers, skip_missing_providers=False)
+            kw["config"] = config_class(providers=providers, skip_missing_providers=False)
         if what == "tracker":
             part = load_tracker(name, checkpoint=args.checkpoint, **kw)
         else:

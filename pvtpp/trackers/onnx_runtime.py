@@ -35,11 +35,14 @@ from pvtpp.onnxrt import (
     sha256_file,
 )
 from pvtpp.trackers.base import TrackerFeatures
+from pvtpp.trackers.search import SearchConfig
 from pvtpp.trackers.siamrpn import SiamRPNNetwork, SiamRPNTracker
 
 __all__ = [
     "DEFAULT_TINY_EXPORT",
     "MANIFEST_NAME",
+    "OnnxAdaptiveConfig",
+    "OnnxAdaptiveTracker",
     "OnnxExportError",
     "OnnxRuntimeConfig",
     "OnnxSiamRPNNet",
@@ -229,6 +232,47 @@ class OnnxSiamRPNTracker(SiamRPNTracker):
     #: the GPU is chosen by ``providers`` (CUDA / TensorRT), not by ``tracking.device``
     runs_on_torch_device: ClassVar[bool] = False
 
-    def __init__(self, checkpoint: str | Path | None = None, config: OnnxRuntimeConfig | None = None) -> None:
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        config: OnnxRuntimeConfig | None = None,
+        search: SearchConfig | None = None,
+    ) -> None:
         net = OnnxSiamRPNNet(DEFAULT_TINY_EXPORT if checkpoint is None else checkpoint, config)
-        super().__init__(None, (config or OnnxRuntimeConfig()).threads, net=net)
+        super().__init__(None, (config or OnnxRuntimeConfig()).threads, search, net=net)
+
+
+@dataclasses.dataclass(frozen=True)
+class OnnxAdaptiveConfig(OnnxRuntimeConfig):
+    """ONNX Runtime's settings and the template update of the default tracker
+    (:class:`~pvtpp.trackers.search.SearchConfig`'s ``template_update_*``, the same defaults as
+    :class:`~pvtpp.trackers.siamrpn_adaptive.AdaptiveConfig`)."""
+
+    template_update_rate: float = 0.1
+    template_update_frames: int = 10
+    template_update_score: float = 0.95
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.search_config()  # the update's settings checked as the tracker's own
+
+    def search_config(self) -> SearchConfig:
+        return SearchConfig(
+            template_update_rate=self.template_update_rate,
+            template_update_frames=self.template_update_frames,
+            template_update_score=self.template_update_score,
+        )
+
+
+class OnnxAdaptiveTracker(OnnxSiamRPNTracker):
+    """``siamrpn-tiny-onnx-adaptive-v1``: the default tracker (``siamrpn-tiny-adaptive-v1``) on ONNX
+    Runtime: the shipped export of v1's network with the exemplar updated on confident frames."""
+
+    name: ClassVar[str] = "siamrpn-onnx-adaptive"
+    config_class: ClassVar[type] = OnnxAdaptiveConfig
+
+    def __init__(
+        self, checkpoint: str | Path | None = None, config: OnnxAdaptiveConfig | None = None
+    ) -> None:
+        config = config or OnnxAdaptiveConfig()
+        super().__init__(checkpoint, config, config.search_config())

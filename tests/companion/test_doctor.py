@@ -78,14 +78,26 @@ def test_a_missing_device_silence_and_a_bad_camera_fail_in_one_line_each(tmp_pat
     assert not r.ok and r.verdict == "udpin:127.0.0.1:47394: no autopilot HEARTBEAT within 0.3 s"
 
 
-@pytest.mark.parametrize(
-    "tracker", ["default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-v1", "siamrpn-tiny-onnx-v1"]
-)
-def test_the_runtime_check_names_what_each_siamrpn_tracker_runs_on(tracker):
-    """Registered as a class (the default, -lt), a classmethod (v1) or the ONNX tracker's class."""
+@pytest.mark.parametrize("tracker", ["default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-v1"])
+def test_the_runtime_check_knows_a_torch_siamrpn_tracker_registered_as_a_class_or_a_classmethod(tracker):
     r = CHECKS["runtime"](_config(tracking={"tracker": tracker}), MonotonicClock(), 1.0)
-    runtime = "tracker siamrpn-tiny-onnx-v1 on onnxruntime" if "onnx" in tracker else "torch "
-    assert r.ok and r.verdict.startswith(runtime), r.verdict
+    assert r.ok and r.verdict.startswith("torch "), r.verdict
+
+
+@pytest.mark.parametrize(
+    ("tracker", "settings"),
+    [
+        ("siamrpn-tiny-onnx-v1", {"threads": 1}),
+        (
+            "siamrpn-tiny-onnx-adaptive-v1",
+            {"template_update_rate": 0.2, "providers": ["CPUExecutionProvider"]},
+        ),
+    ],
+)
+def test_the_runtime_check_reads_an_onnx_trackers_settings_as_its_own_config(tracker, settings):
+    config = _config(tracking={"tracker": tracker, "tracker_config": settings})
+    r = CHECKS["runtime"](config, MonotonicClock(), 1.0)
+    assert r.ok and r.verdict.startswith(f"tracker {tracker} on onnxruntime"), r.verdict
 
 
 def test_the_cli_exits_1_naming_the_failures_and_runs_without_the_extras():

@@ -16,6 +16,7 @@ from companion.wire import GroundTruth, Visibility
 from pvtpp.clock import VirtualClock
 from pvtpp.config import ConfigError
 from pvtpp.trackers.gt_noise import GtNoiseConfig, GtNoiseTracker
+from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig
 from tests.companion.doubles import ConstantVelocityPredictor, SyntheticCamera
 
 EXACT = GtNoiseConfig(center_noise=0.0, size_noise=0.0, drift=0.0)
@@ -155,4 +156,6 @@ def test_gt_noise_settings_take_the_run_seed_unless_they_name_one(tmp_path):
     )
     from_file = dataclasses.replace(t, tracker_checkpoint="noise.yaml")  # its config file decides
     assert tracker_settings(dataclasses.replace(cfg, tracking=from_file)) is None
-    assert tracker_settings(CompanionConfig()) is None  # the default (visual) tracker has none
+    # the default (visual) tracker's own settings: its template update, no seed
+    assert tracker_settings(CompanionConfig()) == AdaptiveConfig()
+    assert tracker_settings(CompanionConfig(tracking=TrackingConfig(tracker="siamrpn-tiny-v1"))) is None

@@ -89,6 +89,7 @@ LEFT_OUT = {
     "tests/companion/test_conformance.py::test_pymavlink_link_conforms_against_the_simulator": "flight_sim",
     "tests/companion/test_conformance.py::test_mavsdk_link_conforms_against_a_fake_autopilot": "mavsdk",
     "tests/companion/test_doctor.py::test_every_check_passes_against_flight_sim_*": "flight_sim, zenoh",
+    "tests/companion/test_doctor.py::test_the_runtime_check_knows_a_torch_siamrpn_tracker_*": "torch",
     "tests/companion/test_flightlog.py::test_cle_cli_summary_and_plot": "matplotlib",
     "tests/companion/test_flightlog.py::test_cle_cli_old_output_flags_still_work_and_warn": "matplotlib",
     "tests/companion/test_flightlog.py::test_pvtpp_bench_eval_scores_a_flight": "tqdm (pvtpp bench)",

@@ -7,7 +7,12 @@ import torch
 
 import pvtpp
 from pvtpp.data.aerial import AerialConfig, generate_sequence
-from pvtpp.trackers.onnx_runtime import DEFAULT_TINY_EXPORT, OnnxSiamRPNNet
+from pvtpp.trackers.onnx_runtime import (
+    DEFAULT_TINY_EXPORT,
+    OnnxAdaptiveConfig,
+    OnnxAdaptiveTracker,
+    OnnxSiamRPNNet,
+)
 from pvtpp.trackers.search import SearchConfig
 from pvtpp.trackers.siamrpn import SiamRPNTracker, get_subwindow
 from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig, SiamRPNAdaptiveTracker
@@ -95,3 +100,22 @@ def test_the_adaptive_tracker_is_registered_with_the_update_on_and_takes_setting
 def test_bad_template_update_settings_are_named(field, value):
     with pytest.raises(ValueError, match=field):
         SearchConfig(**{field: value})
+
+
+def test_the_onnx_adaptive_tracker_updates_and_tracks_as_the_torch_default_does():
+    seq = generate_sequence(3, AerialConfig(n_frames=40))
+    torch_tracker = pvtpp.load_tracker("default")
+    onnx_tracker = pvtpp.load_tracker("siamrpn-tiny-onnx-adaptive-v1")
+    assert isinstance(onnx_tracker, OnnxAdaptiveTracker) and onnx_tracker.model is None
+    assert (
+        onnx_tracker.search == OnnxAdaptiveConfig().search_config() == SearchConfig(template_update_rate=0.1)
+    )
+    torch_tracker.init(seq.frames[0], seq.boxes[0])
+    onnx_tracker.init(seq.frames[0], seq.boxes[0])
+    for frame in seq.frames[1:]:
+        a, b = torch_tracker.track(frame), onnx_tracker.track(frame)
+        assert abs(a.box.cx_px - b.box.cx_px) <= 0.5 and abs(a.box.cy_px - b.box.cy_px) <= 0.5
+        assert abs(a.box.w_px - b.box.w_px) <= 0.5 and abs(a.box.h_px - b.box.h_px) <= 0.5
+    assert onnx_tracker.template_updates == torch_tracker.template_updates > 0
+    with pytest.raises(ValueError, match="template_update_frames"):
+        OnnxAdaptiveConfig(template_update_frames=0)
