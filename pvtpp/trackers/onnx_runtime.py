@@ -35,7 +35,7 @@ from pvtpp.onnxrt import (
     sha256_file,
 )
 from pvtpp.trackers.base import TrackerFeatures
-from pvtpp.trackers.search import SearchConfig
+from pvtpp.trackers.search import ADAPTIVE_UPDATE, SearchConfig, TemplateUpdate
 from pvtpp.trackers.siamrpn import SiamRPNNetwork, SiamRPNTracker
 
 __all__ = [
@@ -245,23 +245,13 @@ class OnnxSiamRPNTracker(SiamRPNTracker):
 @dataclasses.dataclass(frozen=True)
 class OnnxAdaptiveConfig(OnnxRuntimeConfig):
     """ONNX Runtime's settings and the template update of the default tracker
-    (:class:`~pvtpp.trackers.search.SearchConfig`'s ``template_update_*``, the same defaults as
-    :class:`~pvtpp.trackers.siamrpn_adaptive.AdaptiveConfig`)."""
+    (:class:`~pvtpp.trackers.search.TemplateUpdate`, the default as
+    :class:`~pvtpp.trackers.siamrpn_adaptive.AdaptiveConfig`'s)."""
 
-    template_update_rate: float = 0.1
-    template_update_frames: int = 10
-    template_update_score: float = 0.95
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.search_config()  # the update's settings checked as the tracker's own
+    template_update: TemplateUpdate = ADAPTIVE_UPDATE
 
     def search_config(self) -> SearchConfig:
-        return SearchConfig(
-            template_update_rate=self.template_update_rate,
-            template_update_frames=self.template_update_frames,
-            template_update_score=self.template_update_score,
-        )
+        return SearchConfig(template_update=self.template_update)
 
 
 class OnnxAdaptiveTracker(OnnxSiamRPNTracker):

@@ -14,7 +14,7 @@
   pixels); in later frames a peak that lies where a remembered distractor is predicted to be, and
   further from the search centre (the motion prior: the last box or the caller's forecast) than
   that distractor's prediction, is down-weighted by ``distractor_penalty``.
-* **Template update** (``template_update_rate``): after ``template_update_frames`` consecutive
+* **Template update** (``template_update``, a :class:`TemplateUpdate`): after ``frames`` consecutive
   confident frames the exemplar's features are blended with those of a crop at the tracked box, so
   that a car that turns (seen from behind, then from the side) keeps scoring; pysot keeps the init
   frame's exemplar (rate 0, the default).
@@ -36,7 +36,37 @@ import numpy as np
 
 from pvtpp.fieldchecks import require_in_range, require_integer, require_positive
 
-__all__ = ["DistractorMemory", "Peak", "SearchConfig", "distractor_weights", "find_peaks"]
+__all__ = [
+    "ADAPTIVE_UPDATE",
+    "DistractorMemory",
+    "Peak",
+    "SearchConfig",
+    "TemplateUpdate",
+    "distractor_weights",
+    "find_peaks",
+]
+
+
+@dataclass(frozen=True)
+class TemplateUpdate:
+    """The exemplar becomes ``(1 - rate) * exemplar + rate * new`` (every level of its neck features,
+    the new one cropped at the tracked box) after ``frames`` consecutive frames scoring at least
+    ``min_score``; rate 0: never."""
+
+    rate: float = 0.0
+    frames: int = 10
+    min_score: float = 0.95
+
+    def __post_init__(self) -> None:
+        where = "siamrpn template_update"
+        require_in_range(self, "rate", 0.0, 1.0, where=where)
+        require_integer(self, "frames", minimum=1, where=where)
+        require_in_range(self, "min_score", 0.0, 1.0, where=where)
+
+
+#: the default tracker's update (siamrpn-tiny-adaptive-v1): a tenth of a new exemplar after ten
+#: frames scoring 0.95 or more (the tiny network scores a tracked car 0.95-1.0)
+ADAPTIVE_UPDATE = TemplateUpdate(rate=0.1)
 
 
 @dataclass(frozen=True)
@@ -61,12 +91,8 @@ class SearchConfig:
     max_peaks: int = 5
     #: report scores relative to the target's score on its init frame
     relative_score: bool = False
-    #: template update: the exemplar becomes ``(1 - rate) * exemplar + rate * new`` (neck features),
-    #: the new one cropped at the tracked box; 0: the init frame's exemplar for the whole track (pysot)
-    template_update_rate: float = 0.0
-    #: ... after this many consecutive frames scoring at least ``template_update_score``
-    template_update_frames: int = 10
-    template_update_score: float = 0.95
+    #: the exemplar's update (off: the init frame's exemplar for the whole track, as pysot)
+    template_update: TemplateUpdate = TemplateUpdate()
 
     def __post_init__(self) -> None:
         where = "siamrpn search"
@@ -82,11 +108,7 @@ class SearchConfig:
         require_in_range(self, "distractor_ratio", 0.0, 1.0, where=where)
         require_in_range(self, "distractor_penalty", 0.0, 1.0, where=where)
         require_positive(self, "distractor_gate", where=where)
-        require_integer(
-            self, "distractor_frames", "max_peaks", "template_update_frames", minimum=1, where=where
-        )
-        require_in_range(self, "template_update_rate", 0.0, 1.0, where=where)
-        require_in_range(self, "template_update_score", 0.0, 1.0, where=where)
+        require_integer(self, "distractor_frames", "max_peaks", minimum=1, where=where)
 
 
 @dataclass(frozen=True)

@@ -167,7 +167,7 @@ class SiamRPNTracker(Tracker):
         self.score_reference = 1.0  # scores are reported divided by this (SearchConfig.relative_score)
         #: the last :meth:`track`'s search and choice (None before the first)
         self.last_search: SearchRecord | None = None
-        #: consecutive confident frames since the exemplar was last set (``search.template_update_*``)
+        #: consecutive confident frames since the exemplar was last set (``search.template_update``)
         self._confident_run = 0
         #: exemplar updates since :meth:`init`
         self.template_updates = 0
@@ -372,24 +372,24 @@ class SiamRPNTracker(Tracker):
             self._search_side = int(search_feature.shape[-1])
         assert self._features is not None
         template = self._features.template
-        if lt.template_update_rate > 0 and not wide:
+        if lt.template_update.rate > 0 and not wide:
             template = self._update_template(frame, best_score, template)
         self._features = TrackerFeatures(template=template, search=search_feature)
         return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score, unclipped)
 
     def _update_template(self, frame: np.ndarray, best_score: float, template: Any) -> Any:
         """Blend the exemplar with one cropped at the tracked box after a run of confident frames
-        (``search.template_update_*``); returns the last level's template features."""
-        lt = self.search
-        self._confident_run = self._confident_run + 1 if best_score >= lt.template_update_score else 0
-        if self._confident_run < lt.template_update_frames:
+        (``search.template_update``); returns the last level's template features."""
+        update = self.search.template_update
+        self._confident_run = self._confident_run + 1 if best_score >= update.min_score else 0
+        if self._confident_run < update.frames:
             return template
         self._confident_run = 0
         t = self.config.track
         z_crop = get_subwindow(
             frame, self.center_pos, t.exemplar_size, round(self._z_size()), self.channel_average
         )
-        self.net.blend_template(z_crop, lt.template_update_rate)
+        self.net.blend_template(z_crop, update.rate)
         self.template_updates += 1
         return self.net.features().template
 

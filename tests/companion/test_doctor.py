@@ -90,7 +90,7 @@ def test_the_runtime_check_knows_a_torch_siamrpn_tracker_registered_as_a_class_o
         ("siamrpn-tiny-onnx-v1", {"threads": 1}),
         (
             "siamrpn-tiny-onnx-adaptive-v1",
-            {"template_update_rate": 0.2, "providers": ["CPUExecutionProvider"]},
+            {"template_update": {"rate": 0.2}, "providers": ["CPUExecutionProvider"]},
         ),
     ],
 )

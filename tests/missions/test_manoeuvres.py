@@ -158,6 +158,18 @@ def test_the_car_stops_under_the_canopy_longer_than_the_coast_limit_and_drives_o
     assert last < len(under) - 20 and v[last + 1 :].max() > 3.0  # out again, driving, > 1 s before the end
 
 
+def _fly_and_keep(spec: MissionSpec, out: Path, port_base: int, zenoh_port: int) -> dict:
+    """Fly ``spec`` in lockstep; it must end without failure, the target in view the whole follow,
+    no lost event and no wrong-object frame. Returns the summary."""
+    opts = RunnerOptions(ports=RunnerPorts.block(port_base, zenoh_port), land_timeout_sim_s=1.0)
+    res = run_mission(spec, out, opts)
+    s = res.summary
+    assert res.exit_code == 0 and s["failure"] is None, (res.failure, s.get("failure"))
+    assert s["target_in_view_ratio"] == 1.0 and s["lost_events"] == 0
+    assert run_wrong_object(out, s).frames == 0
+    return s
+
+
 def test_a_turn_flown_with_the_oracle_keeps_the_target(tmp_path):
     """90 degrees at 10 m/s, 4 s of follow (the turn from ~3.5 s), lockstep, 45 ms, pvtpp-m."""
     path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
@@ -166,13 +178,7 @@ def test_a_turn_flown_with_the_oracle_keeps_the_target(tmp_path):
         "tracker.name=gt-noise",
         "tracker.config={center_noise: 0, size_noise: 0, drift: 0}",
     ]
-    spec = validate_spec(load_spec(path, sets), str(path))
-    opts = RunnerOptions(ports=RunnerPorts.block(14960, 17699), land_timeout_sim_s=1.0)
-    res = run_mission(spec, tmp_path, opts)
-    s = res.summary
-    assert res.exit_code == 0 and s["failure"] is None, (res.failure, s.get("failure"))
-    assert s["target_in_view_ratio"] == 1.0 and s["lost_events"] == 0
-    assert run_wrong_object(tmp_path, s).frames == 0
+    s = _fly_and_keep(validate_spec(load_spec(path, sets), str(path)), tmp_path, 14960, 17699)
     truth = [t for t in read_truth(tmp_path / GROUND_TRUTH) if t.frame_index >= s["frames"]["eval_first"]]
     ne = np.array([t.target_ned_m[:2] for t in truth])
     heading = np.degrees(np.unwrap(np.arctan2(*np.diff(ne[::10], axis=0).T[::-1])))
@@ -187,10 +193,4 @@ def test_the_default_tracker_keeps_the_car_through_the_u_turn_with_pvtpp_m(tmp_p
     path = LIBRARY_DIR / "manoeuvre-uturn.yaml"
     spec = validate_spec(load_spec(path, [f"duration_s={FLOWN_S}"]), str(path))
     assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.predictor.name == "pvtpp-m"
-    opts = RunnerOptions(ports=RunnerPorts.block(14965, 17698), land_timeout_sim_s=1.0)
-    res = run_mission(spec, tmp_path, opts)
-    s = res.summary
-    assert res.exit_code == 0 and s["failure"] is None, (res.failure, s.get("failure"))
-    assert s["lost_events"] == 0 and s["target_in_view_ratio"] == 1.0
-    assert run_wrong_object(tmp_path, s).frames == 0
-    assert s["cle_mean_px"] < 8.0
+    assert _fly_and_keep(spec, tmp_path, 14965, 17698)["cle_mean_px"] < 8.0

@@ -1,4 +1,4 @@
-"""The exemplar update of the SiamRPN tracker (SearchConfig.template_update_*) and
+"""The exemplar update of the SiamRPN tracker (SearchConfig.template_update) and
 ``siamrpn-tiny-adaptive-v1``."""
 
 import numpy as np
@@ -13,7 +13,7 @@ from pvtpp.trackers.onnx_runtime import (
     OnnxAdaptiveTracker,
     OnnxSiamRPNNet,
 )
-from pvtpp.trackers.search import SearchConfig
+from pvtpp.trackers.search import ADAPTIVE_UPDATE, SearchConfig, TemplateUpdate
 from pvtpp.trackers.siamrpn import SiamRPNTracker, get_subwindow
 from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig, SiamRPNAdaptiveTracker
 
@@ -66,10 +66,10 @@ def _track(search: SearchConfig, n_frames: int = 25):
 def test_the_exemplar_is_updated_after_each_run_of_confident_frames_and_never_at_rate_zero():
     plain, first, plain_outs = _track(SearchConfig())
     assert plain.template_updates == 0 and torch.equal(plain.features().template, first)
-    off, _, off_outs = _track(SearchConfig(template_update_rate=0.0, template_update_frames=1))
+    off, _, off_outs = _track(SearchConfig(template_update=TemplateUpdate(rate=0.0, frames=1)))
     assert off.template_updates == 0 and off_outs == plain_outs  # rate 0 is pysot's tracker, bit for bit
     on, first_on, on_outs = _track(
-        SearchConfig(template_update_rate=0.5, template_update_frames=4, template_update_score=0.0)
+        SearchConfig(template_update=TemplateUpdate(rate=0.5, frames=4, min_score=0.0))
     )
     assert on.template_updates == 24 // 4  # every fourth of the 24 tracked frames
     assert not torch.equal(on.features().template, first_on)
@@ -79,7 +79,7 @@ def test_the_exemplar_is_updated_after_each_run_of_confident_frames_and_never_at
 
 def test_an_unsure_frame_restarts_the_run_so_a_tracker_never_sure_enough_never_updates():
     never, first, outs = _track(
-        SearchConfig(template_update_rate=0.5, template_update_frames=2, template_update_score=1.0)
+        SearchConfig(template_update=TemplateUpdate(rate=0.5, frames=2, min_score=1.0))
     )
     assert max(o.score for o in outs) < 1.0
     assert never.template_updates == 0 and torch.equal(never.features().template, first)
@@ -88,18 +88,23 @@ def test_an_unsure_frame_restarts_the_run_so_a_tracker_never_sure_enough_never_u
 def test_the_adaptive_tracker_is_registered_with_the_update_on_and_takes_settings():
     tracker = pvtpp.load_tracker("siamrpn-tiny-adaptive-v1")
     assert isinstance(tracker, SiamRPNAdaptiveTracker) and tracker.search == AdaptiveConfig()
-    assert tracker.search.template_update_rate == 0.1 and not tracker.search.long_term
-    tuned = pvtpp.load_tracker("siamrpn-tiny-adaptive-v1", config=AdaptiveConfig(template_update_frames=5))
-    assert tuned.search.template_update_frames == 5
+    assert (
+        tracker.search.template_update == ADAPTIVE_UPDATE == TemplateUpdate(rate=0.1)
+        and not tracker.search.long_term
+    )
+    tuned = pvtpp.load_tracker(
+        "siamrpn-tiny-adaptive-v1", config=AdaptiveConfig(template_update=TemplateUpdate(rate=0.1, frames=5))
+    )
+    assert tuned.search.template_update.frames == 5
 
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("template_update_rate", 1.5), ("template_update_frames", 0), ("template_update_score", -0.1)],
+    [("rate", 1.5), ("frames", 0), ("min_score", -0.1)],
 )
 def test_bad_template_update_settings_are_named(field, value):
     with pytest.raises(ValueError, match=field):
-        SearchConfig(**{field: value})
+        TemplateUpdate(**{field: value})
 
 
 def test_the_onnx_adaptive_tracker_updates_and_tracks_as_the_torch_default_does():
@@ -108,7 +113,9 @@ def test_the_onnx_adaptive_tracker_updates_and_tracks_as_the_torch_default_does(
     onnx_tracker = pvtpp.load_tracker("siamrpn-tiny-onnx-adaptive-v1")
     assert isinstance(onnx_tracker, OnnxAdaptiveTracker) and onnx_tracker.model is None
     assert (
-        onnx_tracker.search == OnnxAdaptiveConfig().search_config() == SearchConfig(template_update_rate=0.1)
+        onnx_tracker.search
+        == OnnxAdaptiveConfig().search_config()
+        == SearchConfig(template_update=ADAPTIVE_UPDATE)
     )
     torch_tracker.init(seq.frames[0], seq.boxes[0])
     onnx_tracker.init(seq.frames[0], seq.boxes[0])
@@ -117,5 +124,22 @@ def test_the_onnx_adaptive_tracker_updates_and_tracks_as_the_torch_default_does(
         assert abs(a.box.cx_px - b.box.cx_px) <= 0.5 and abs(a.box.cy_px - b.box.cy_px) <= 0.5
         assert abs(a.box.w_px - b.box.w_px) <= 0.5 and abs(a.box.h_px - b.box.h_px) <= 0.5
     assert onnx_tracker.template_updates == torch_tracker.template_updates > 0
-    with pytest.raises(ValueError, match="template_update_frames"):
-        OnnxAdaptiveConfig(template_update_frames=0)
+    with pytest.raises(ValueError, match="frames"):
+        OnnxAdaptiveConfig(template_update=TemplateUpdate(frames=0))
+
+
+def test_the_companion_sets_the_update_as_a_nested_section_and_names_a_bad_key():
+    from companion.config import CompanionConfig
+    from companion.factory import configured_tracker
+    from pvtpp.config import ConfigError, from_dict
+
+    def build(name, update):
+        tracking = {"tracker": name, "tracker_config": {"template_update": update}}
+        return configured_tracker(from_dict(CompanionConfig, {"tracking": tracking}))
+
+    for name in ("default", "siamrpn-tiny-onnx-adaptive-v1"):
+        assert build(name, {"rate": 0.2})().search.template_update == TemplateUpdate(rate=0.2)
+    with pytest.raises(ConfigError, match=r"tracker_config.template_update.rat': unknown key"):
+        build("default", {"rat": 0.2})
+    with pytest.raises(ConfigError, match=r"template_update.rate must be in \[0.0, 1.0\], got 2"):
+        build("default", {"rate": 2})
