@@ -109,7 +109,7 @@ def check_runtime(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
     elif isinstance(owner, type) and issubclass(owner, SiamRPNTracker):
         if not torch_available():
             return CheckResult(
-                "runtime", False, f"tracker {t.tracker} needs torch (or use siamrpn-tiny-onnx)"
+                "runtime", False, f"tracker {t.tracker} needs torch (or use siamrpn-tiny-onnx-adaptive-v1)"
             )
         import torch
 
