@@ -74,10 +74,21 @@ class LockstepStats:
 @dataclass(frozen=True)
 class TickReply:
     """A handler's answer to a tick: the MAVLink messages it sent at the tick (announced in the
-    done) and whether it has finished (the participant stops after answering)."""
+    done) and whether it has finished (the participant stops after answering).
+
+    ``ends_here``: finished, and this tick is not answered, so the simulator, which steps past a
+    tick only once every participant answered it, never publishes another: the run ends at this
+    tick for every participant, whatever the timing of the teardown (a participant that answered
+    its last tick let the simulator publish one more, which the others took or not depending on
+    how fast the simulator was stopped)."""
 
     n_mavlink_sent: int = 0
     finished: bool = False
+    ends_here: bool = False
+
+    def __post_init__(self) -> None:
+        if self.ends_here and (not self.finished or self.n_mavlink_sent):
+            raise ValueError("TickReply(ends_here=True) is a finished reply that sent nothing")
 
 
 class TickHandler(ABC):
@@ -261,6 +272,8 @@ class LockstepParticipant:
             reply = handler.on_tick(tick, self.stats)
             if reply is None:
                 continue
+            if reply.ends_here:
+                break
             self.answer(tick.tick_index, reply.n_mavlink_sent)
             self.stats.ticks += 1
             self.stats.mavlink_sent += reply.n_mavlink_sent

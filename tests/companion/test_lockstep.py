@@ -372,6 +372,30 @@ def test_participant_stops_when_the_handler_finishes():
     assert [d.tick_index for d in session.put_on[keys().done("companion")]] == [0, 1]
 
 
+def test_a_handler_that_ends_at_a_tick_leaves_it_unanswered():
+    """The mission's ground station ends the run this way: the simulator never steps past a tick
+    that a participant has not answered, so no one sees a tick after it."""
+    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
+
+    class EndsAtOne(TickHandler):
+        def on_tick(self, tick, stats):
+            return TickReply(finished=True, ends_here=True) if tick.tick_index == 1 else TickReply()
+
+        def on_quiet(self):
+            raise AssertionError("no wait after the handler ended")
+
+    session = _FakeSession()
+    p = LockstepParticipant(session, participant="mission", participant_id=1, wait_s=0.01)
+    for i in range(3):
+        session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
+    assert p.run(EndsAtOne()).ticks == 1
+    assert [d.tick_index for d in session.put_on[keys().done("mission")]] == [0]
+    with pytest.raises(ValueError, match="ends_here"):
+        TickReply(n_mavlink_sent=2, finished=True, ends_here=True)
+    with pytest.raises(ValueError, match="ends_here"):
+        TickReply(ends_here=True)
+
+
 def test_a_stop_request_ends_the_tick_wait_at_once():
     """A SIGINT used to wait out the whole tick wait (lockstep.timeout_s) before the companion saw it."""
     from companion.lockstep import LockstepParticipant, TickHandler
