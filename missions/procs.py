@@ -187,8 +187,10 @@ class ManagedProcess:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(self.pid, sig)
 
-    def stop(self, timeout_s: float = 10.0) -> StopResult:
-        """SIGINT, then SIGTERM, then SIGKILL to the child's group, ``timeout_s`` for each step."""
+    def stop(self, timeout_s: float = 10.0, grace_s: float = 0.0) -> StopResult:
+        """SIGINT, then SIGTERM, then SIGKILL to the child's group, ``timeout_s`` for each step;
+        first up to ``grace_s`` for the child to end on its own (a lockstep companion ends when the
+        simulator closes its lockstep: interrupting it could cut its last tick short)."""
         if self.result is not None:
             return self.result
         if self._popen is None:
@@ -196,6 +198,8 @@ class ManagedProcess:
         unexpected = self.exited_unexpectedly() if self._unexpected is None else self._unexpected
         self._stopping = True
         how = "exited"
+        if grace_s > 0 and self._popen.poll() is None:
+            self.wait_exit(grace_s)
         if self._popen.poll() is None:
             for sig, name in (
                 (signal.SIGINT, "sigint"),
@@ -243,15 +247,16 @@ class Supervisor:
         """The pidfds of the running children: a ``select`` on them wakes when one exits."""
         return [fd for fd in (c.exit_fd for c in self.children) if fd is not None]
 
-    def stop_all(self, reverse: bool = True) -> list[StopResult]:
-        """Stop every child (last started first, unless ``reverse`` is False); results in start order."""
+    def stop_all(self, reverse: bool = True, grace_s: float = 0.0) -> list[StopResult]:
+        """Stop every child (last started first, unless ``reverse`` is False); results in start
+        order. Every child after the first stopped gets ``grace_s`` to end on its own first."""
         results: dict[int, StopResult] = {}
         order = list(enumerate(self.children))
         for child in self.children:
             child.begin_stop()
-        for i, child in reversed(order) if reverse else order:
+        for n, (i, child) in enumerate(reversed(order) if reverse else order):
             try:
-                results[i] = child.stop(self.stop_timeout_s)
+                results[i] = child.stop(self.stop_timeout_s, grace_s if n else 0.0)
             except RuntimeError as exc:  # never started
                 log.debug("%s", exc)
         return [results[i] for i in sorted(results)]

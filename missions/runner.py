@@ -74,6 +74,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: wall seconds a lockstep companion gets to end by itself once the simulator stopped (it ends as
+#: soon as it sees the simulator's lockstep close, its last tick done), before it is interrupted
+LOCKSTEP_END_GRACE_S = 5.0
+
 
 class _Terminated(Exception):
     """SIGTERM to the runner (handled like Ctrl-C)."""
@@ -172,7 +176,10 @@ def run_mission(
         exit_code = 130
     finally:
         warm = _warm_report()
-        stops = sup.stop_all(reverse=False)  # the simulator first: the companion then sees its clock stop
+        # the simulator first: a lockstep companion then sees its clock stop and ends by itself,
+        # its last tick done (LOCKSTEP_END_GRACE_S before it is interrupted)
+        grace = LOCKSTEP_END_GRACE_S if spec.clock == "lockstep" and failure is None else 0.0
+        stops = sup.stop_all(reverse=False, grace_s=grace)
         if recorder is not None:
             recorder.close()
         if session is not None:
