@@ -354,42 +354,36 @@ def test_participant_answers_in_order_skips_pre_answered_ticks_and_refuses_a_los
     assert keys().tick in session.undeclared and keys().done("mission") in session.undeclared
 
 
-def test_participant_stops_when_the_handler_finishes():
+@pytest.mark.parametrize(
+    ("reply_at_one", "answered", "ticks"),
+    [
+        ({"finished": True}, [0, 1], 2),
+        # the mission's ground station ends a run this way: the simulator never steps past a tick
+        # a participant has not answered, so no one sees a tick after it
+        ({"finished": True, "ends_here": True}, [0], 1),
+    ],
+)
+def test_participant_stops_at_the_tick_its_handler_finishes(reply_at_one, answered, ticks):
     from companion.lockstep import LockstepParticipant, TickHandler, TickReply
 
     class Finishes(TickHandler):
         def on_tick(self, tick, stats):
-            return TickReply(finished=tick.tick_index == 1)
+            return TickReply(**reply_at_one) if tick.tick_index == 1 else TickReply()
 
         def on_quiet(self):
             raise AssertionError("no wait after the handler finished")
 
     session = _FakeSession()
-    p = LockstepParticipant(session, participant="companion", participant_id=1, wait_s=0.01)
-    for i in range(3):
-        session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
-    assert p.run(Finishes()).ticks == 2
-    assert [d.tick_index for d in session.put_on[keys().done("companion")]] == [0, 1]
-
-
-def test_a_handler_that_ends_at_a_tick_leaves_it_unanswered():
-    """The mission's ground station ends the run this way: the simulator never steps past a tick
-    that a participant has not answered, so no one sees a tick after it."""
-    from companion.lockstep import LockstepParticipant, TickHandler, TickReply
-
-    class EndsAtOne(TickHandler):
-        def on_tick(self, tick, stats):
-            return TickReply(finished=True, ends_here=True) if tick.tick_index == 1 else TickReply()
-
-        def on_quiet(self):
-            raise AssertionError("no wait after the handler ended")
-
-    session = _FakeSession()
     p = LockstepParticipant(session, participant="mission", participant_id=1, wait_s=0.01)
     for i in range(3):
         session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
-    assert p.run(EndsAtOne()).ticks == 1
-    assert [d.tick_index for d in session.put_on[keys().done("mission")]] == [0]
+    assert p.run(Finishes()).ticks == ticks
+    assert [d.tick_index for d in session.put_on[keys().done("mission")]] == answered
+
+
+def test_a_reply_that_ends_here_is_a_finished_one_that_sent_nothing():
+    from companion.lockstep import TickReply
+
     with pytest.raises(ValueError, match="ends_here"):
         TickReply(n_mavlink_sent=2, finished=True, ends_here=True)
     with pytest.raises(ValueError, match="ends_here"):

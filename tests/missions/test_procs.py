@@ -1,5 +1,6 @@
 import os
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -150,9 +151,10 @@ def test_fatal_marker_is_found_however_much_output_follows(tmp_path):
         p.stop(timeout_s=0.3)
 
 
-def test_a_child_that_ends_because_another_was_stopped_first_is_not_unexpected(tmp_path):
-    """The companion leaves when the simulator closes its lockstep, i.e. while the supervisor is
-    still stopping the simulator: that exit answers the stop, it is not a crash."""
+def _second_leaves_when_the_first_is_stopped(tmp_path, wait_for_it: bool) -> tuple[Supervisor, Path]:
+    """Two children; stopping the first lets the second end on its own (as the companion does once
+    the simulator closes its lockstep), at once (``wait_for_it``: before the supervisor comes to
+    it) or in its own time. The first is stopped without a grace."""
     flag = tmp_path / "go"
     sup = Supervisor(stop_timeout_s=5.0)
     first = sup.start(ManagedProcess("first", [sys.executable, "-c", CLEAN], tmp_path / "first.log"))
@@ -163,12 +165,21 @@ def test_a_child_that_ends_because_another_was_stopped_first_is_not_unexpected(t
     stop_first = first.stop
 
     def stop_and_let_the_second_leave(timeout_s, grace_s=0.0):
+        assert grace_s == 0.0
         result = stop_first(timeout_s, grace_s)
-        flag.write_text("")  # the second one ends on its own now ...
-        assert second.wait_exit(10.0)  # ... before the supervisor comes to it
+        flag.write_text("")
+        if wait_for_it:
+            assert second.wait_exit(10.0)
         return result
 
     first.stop = stop_and_let_the_second_leave
+    return sup, flag
+
+
+def test_a_child_that_ends_because_another_was_stopped_first_is_not_unexpected(tmp_path):
+    """The companion leaves when the simulator closes its lockstep, i.e. while the supervisor is
+    still stopping the simulator: that exit answers the stop, it is not a crash."""
+    sup, _ = _second_leaves_when_the_first_is_stopped(tmp_path, wait_for_it=True)
     a, b = sup.stop_all(reverse=False)
     assert a.how == "sigint" and not a.unexpected
     assert b.how == "exited" and b.returncode == 0 and not b.unexpected
@@ -177,22 +188,7 @@ def test_a_child_that_ends_because_another_was_stopped_first_is_not_unexpected(t
 def test_a_grace_lets_a_child_end_on_its_own_after_the_first_was_stopped(tmp_path):
     """The lockstep companion's end: it leaves by itself once the simulator is gone (its last tick
     done), so the runner gives it a grace before interrupting it; the first child gets none."""
-    flag = tmp_path / "go"
-    sup = Supervisor(stop_timeout_s=5.0)
-    first = sup.start(ManagedProcess("first", [sys.executable, "-c", CLEAN], tmp_path / "first.log"))
-    second = sup.start(
-        ManagedProcess("second", [sys.executable, "-c", EXIT_ON_FILE, str(flag)], tmp_path / "second.log")
-    )
-    assert wait_until(lambda: "ready" in first.log_tail() and "ready" in second.log_tail(), 10.0)
-    stop_first = first.stop
-
-    def stop_and_tell_the_second(timeout_s, grace_s=0.0):
-        assert grace_s == 0.0
-        result = stop_first(timeout_s, grace_s)
-        flag.write_text("")  # the second one may now leave, in its own time
-        return result
-
-    first.stop = stop_and_tell_the_second
+    sup, _ = _second_leaves_when_the_first_is_stopped(tmp_path, wait_for_it=False)
     a, b = sup.stop_all(reverse=False, grace_s=30.0)  # a bound, not a timing window: it ends at once
     assert a.how == "sigint"
     assert b.how == "exited" and b.returncode == 0 and not b.unexpected
