@@ -253,13 +253,12 @@ class SiamRPNTracker(Tracker):
     def init(self, frame: np.ndarray, box: Box) -> None:
         _check_frame(frame, f"{type(self).__name__}.init")
         box = box.validated(f"{type(self).__name__}.init box")
-        t = self.config.track
         self.center_pos = np.array([box.x_px + (box.w_px - 1) / 2, box.y_px + (box.h_px - 1) / 2])
         self.size = np.array([box.w_px, box.h_px])
-        s_z = round(self._z_size())
         self.channel_average = np.mean(frame, axis=(0, 1))
-        z_crop = get_subwindow(frame, self.center_pos, t.exemplar_size, s_z, self.channel_average)
-        self._features = TrackerFeatures(template=self._network_template(z_crop), search=None)
+        self._features = TrackerFeatures(
+            template=self._network_template(self._exemplar_crop(frame)), search=None
+        )
         self.lost = False
         self._confident_run = 0
         self.template_updates = 0
@@ -377,6 +376,13 @@ class SiamRPNTracker(Tracker):
         self._features = TrackerFeatures(template=template, search=search_feature)
         return TrackerOutput(Box(cx - width / 2, cy - height / 2, width, height), best_score, unclipped)
 
+    def _exemplar_crop(self, frame: np.ndarray) -> np.ndarray:
+        """pysot's template crop at the current box: ``exemplar_size`` square of side ``round(s_z)``."""
+        t = self.config.track
+        return get_subwindow(
+            frame, self.center_pos, t.exemplar_size, round(self._z_size()), self.channel_average
+        )
+
     def _update_template(self, frame: np.ndarray, best_score: float, template: Any) -> Any:
         """Blend the exemplar with one cropped at the tracked box after a run of confident frames
         (``search.template_update``); returns the last level's template features."""
@@ -385,11 +391,7 @@ class SiamRPNTracker(Tracker):
         if self._confident_run < update.frames:
             return template
         self._confident_run = 0
-        t = self.config.track
-        z_crop = get_subwindow(
-            frame, self.center_pos, t.exemplar_size, round(self._z_size()), self.channel_average
-        )
-        self.net.blend_template(z_crop, update.rate)
+        self.net.blend_template(self._exemplar_crop(frame), update.rate)
         self.template_updates += 1
         return self.net.features().template
 
