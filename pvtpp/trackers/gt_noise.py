@@ -145,9 +145,7 @@ class GtNoiseTracker(Tracker):
         cfg = self.config
         gap = f - self._last_frame
         self._last_frame = f
-        rng = np.random.default_rng([cfg.seed, f])
-        draws = rng.standard_normal(6)
-        u = rng.random()
+        draws, u = self._frame_draws(f)
         if f < self._lost_until:
             return TrackerOutput(self._last_box, 0.0)
         gt = self._gt_fn(f)
@@ -163,6 +161,13 @@ class GtNoiseTracker(Tracker):
         box, err = self._noisy(gt, self._drift, draws)
         self._last_box = box
         return TrackerOutput(box, float(math.exp(-4.0 * err)))
+
+    def _frame_draws(self, f: int) -> tuple[np.ndarray, float]:
+        """Frame ``f``'s random numbers, from the seed and the frame alone (a tracked and a searched
+        frame draw the same): six normals (drift, centre and size jitter) and the dropout's uniform."""
+        rng = np.random.default_rng([self.config.seed, f])
+        draws = rng.standard_normal(6)
+        return draws, float(rng.random())
 
     def _noisy(self, gt: Box, drift: np.ndarray, draws: np.ndarray) -> tuple[Box, float]:
         """``gt`` with ``drift`` and this frame's centre and size jitter and the scale error; and the
@@ -182,9 +187,7 @@ class GtNoiseTracker(Tracker):
             raise RuntimeError("gt-noise: redetect() before init()")
         cfg = self.config
         self._last_frame = max(self._last_frame, f)
-        rng = np.random.default_rng([cfg.seed, f])
-        draws = rng.standard_normal(6)
-        u = rng.random()
+        draws, u = self._frame_draws(f)
         if f < self._lost_until:
             return []
         if cfg.dropout_prob > 0 and u < cfg.dropout_prob:  # a searched frame can start a dropout too
