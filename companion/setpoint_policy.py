@@ -54,9 +54,9 @@ from companion.safety import (
 )
 from companion.sources.base import Frame
 from companion.stats import CompanionStats
-from companion.target_state import TargetTracker, project_to_image
+from companion.target_state import TargetTracker, WorldTarget, project_to_image
 from companion.vehicle.base import FollowTargetFix, LinkError, VehicleLink
-from companion.wire import CameraIntrinsics
+from companion.wire import CameraIntrinsics, FrameHeader
 from pvtpp.geo import geodetic_from_ne
 from pvtpp.types import Box
 
@@ -217,27 +217,32 @@ class SetpointPolicy:
         if self.config.control.while_searching != "predicted" or not self.pipeline.searching:
             return False
         h = newest.header if newest is not None else None
-        world = self.target.predict_through_gap(t_eff)
+        near = self._through_gap(t_eff, h)
         intr = camera_intrinsics(newest, self.config.camera.hfov_deg)
-        if world is None or h is None or intr is None:
+        if near is None or intr is None:
             return False
-        box = self.target.drawn(world, h)
-        w2 = self.target.predict_through_gap(t_eff + self.config.control.gimbal.ff_dt_s)
-        box2 = self.target.drawn(w2, h) if w2 is not None else None
-        if box is None:
-            return False
+        world, box = near
+        later = self._through_gap(t_eff + self.config.control.gimbal.ff_dt_s, h)
         self.searching_steered = True
         self.stats.search_steers += 1
+        box2 = later[1] if later is not None else None
         self._steer(now_s, box, box2, True, (world.v_north_m_s, world.v_east_m_s), intr, newest)
         return True
+
+    def _through_gap(self, t_s: float, header: FrameHeader | None) -> tuple[WorldTarget, Box] | None:
+        """The world-frame target predicted through the gap to ``t_s`` and its box drawn in the
+        camera of ``header`` (None: no estimate, no header, or not drawable)."""
+        world = self.target.predict_through_gap(t_s)
+        if world is None or header is None:
+            return None
+        box = self.target.drawn(world, header)
+        return None if box is None else (world, box)
 
     def predicted_box_in(self, frame: Frame) -> Box | None:
         """The world-frame target predicted for ``frame``'s exposure, drawn in its camera (the
         re-detection's search box with ``tracking.reacquire.around: predicted``)."""
-        world = self.target.predict_through_gap(frame.t_capture_s)
-        if world is None or frame.header is None:
-            return None
-        return self.target.drawn(world, frame.header)
+        near = self._through_gap(frame.t_capture_s, frame.header)
+        return None if near is None else near[1]
 
     def _steer(
         self,
