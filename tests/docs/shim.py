@@ -41,6 +41,7 @@ SHRINK: dict[tuple[str, ...], tuple[str, ...]] = {
     ("python", "benchmarks/bench_trackers.py"): ("--frames", "5"),
     ("python", "benchmarks/bench_mission.py"): ("--sim-seconds", "1", "--follow-s", "2", "--skip-demo"),
     ("python", "benchmarks/manoeuvre_grid.py"): ("--duration", "2"),
+    ("python", "benchmarks/bench_startup.py"): ("--repeats", "1"),
 }  # fmt: skip
 
 #: commands that take --print-config
