@@ -90,6 +90,12 @@ _register_all(
             "pvtpp.trackers.siamrpn:DEFAULT_TINY_WEIGHTS",  # v1's network
         ),
         (
+            "siamrpn-tiny-adaptive-v2",
+            "pvtpp.trackers.siamrpn_adaptive:SiamRPNAdaptiveV2Tracker",
+            "siamrpn-tiny-adaptive-v1 on siamrpn-tiny-v2's weights (tracks persons; the person missions' tracker)",
+            "pvtpp.trackers.siamrpn_tiny_v2:TINY_V2_WEIGHTS",
+        ),
+        (
             "siamrpn-tiny-v2",
             "pvtpp.trackers.siamrpn_tiny_v2:tiny_v2",
             "siamrpn-tiny-v1 fine-tuned on the simulator's rendered flights (turning cars, look-alikes, persons)",

@@ -8,17 +8,24 @@ behind at the start of a flight shows its side in a turn; with the init frame's 
 network's score falls through the turn and a look-alike or the background can take the track
 (docs/missions.md, "Template update"). Its settings are a :class:`AdaptiveConfig` (a mission's
 ``tracker: {config: ...}``, the companion's ``tracking.tracker_config``, ``--tracker-config``).
+
+``siamrpn-tiny-adaptive-v2`` is the same tracker on ``siamrpn-tiny-v2``'s weights (fine-tuned on the
+simulator's renders of turning cars and of walking and running persons): v1's network scores a
+person 0.02-0.06, below the companion's ``tracking.min_score``, so the person missions fly v2
+(docs/missions.md, "Small targets").
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ClassVar
 
 from pvtpp.trackers.search import ADAPTIVE_UPDATE, SearchConfig, TemplateUpdate
 from pvtpp.trackers.siamrpn_lt import SiamRPNLongTermTracker
+from pvtpp.trackers.siamrpn_tiny_v2 import TINY_V2_WEIGHTS
 
-__all__ = ["AdaptiveConfig", "SiamRPNAdaptiveTracker"]
+__all__ = ["AdaptiveConfig", "SiamRPNAdaptiveTracker", "SiamRPNAdaptiveV2Tracker"]
 
 
 @dataclass(frozen=True)
@@ -34,3 +41,9 @@ class SiamRPNAdaptiveTracker(SiamRPNLongTermTracker):
 
     name: ClassVar[str] = "siamrpn-tiny-adaptive"
     config_class: ClassVar[type] = AdaptiveConfig
+
+
+class SiamRPNAdaptiveV2Tracker(SiamRPNAdaptiveTracker):
+    """:class:`SiamRPNAdaptiveTracker` on ``siamrpn-tiny-v2``'s weights (cars and persons)."""
+
+    default_weights: ClassVar[Path] = TINY_V2_WEIGHTS

@@ -33,6 +33,8 @@ class SiamRPNLongTermTracker(SiamRPNTracker):
 
     name: ClassVar[str] = "siamrpn-tiny-lt"
     config_class: ClassVar[type] = LongTermConfig
+    #: the weights loaded when no checkpoint is given (v1's network; a subclass may ship others)
+    default_weights: ClassVar[Path] = DEFAULT_TINY_WEIGHTS
 
     def __init__(
         self,
@@ -41,7 +43,7 @@ class SiamRPNLongTermTracker(SiamRPNTracker):
         num_threads: int | None = 1,
     ) -> None:
         super().__init__(
-            load_project_model(checkpoint or DEFAULT_TINY_WEIGHTS),
+            load_project_model(checkpoint or self.default_weights),
             num_threads=num_threads,
             search=config or self.config_class(),
         )

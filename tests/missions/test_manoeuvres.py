@@ -194,3 +194,15 @@ def test_the_default_tracker_keeps_the_car_through_the_u_turn_with_pvtpp_m(tmp_p
     spec = validate_spec(load_spec(path, [f"duration_s={FLOWN_S}"]), str(path))
     assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.predictor.name == "pvtpp-m"
     assert _fly_and_keep(spec, tmp_path, 14965, 17698)["cle_mean_px"] < 8.0
+
+
+def test_the_person_mission_tracks_the_runner_with_v2s_weights(tmp_path):
+    """The library's person-run as it ships, 6 s of follow (standing, the left turn and the run).
+    v1's weights score a person 0.02-0.06, below ``tracking.min_score``, and the mission fails with
+    ``tracking-never-started``; the person missions name ``siamrpn-tiny-adaptive-v2``."""
+    path = LIBRARY_DIR / "manoeuvre-person-run.yaml"
+    spec = validate_spec(load_spec(path, ["duration_s=6"]), str(path))
+    assert spec.tracker.name == "siamrpn-tiny-adaptive-v2" and spec.predictor.name == "pvtpp-m"
+    person = LIBRARY_DIR / "follow-person.yaml"
+    assert validate_spec(load_spec(person), str(person)).tracker == spec.tracker
+    assert _fly_and_keep(spec, tmp_path, 14975, 17697)["cle_mean_px"] < 8.0

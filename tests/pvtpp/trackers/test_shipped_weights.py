@@ -36,6 +36,7 @@ def test_every_declared_weights_path_exists():
     declared = {e.id: e.shipped_weights() for e in TRACKERS.entries() if e.weights}
     assert set(declared) == {
         "siamrpn-tiny-v1", "default", "siamrpn-tiny-lt-v1", "siamrpn-tiny-adaptive-v1", "siamrpn-tiny-v2",
+        "siamrpn-tiny-adaptive-v2",
         "siamrpn-tiny-onnx-v1", "siamrpn-tiny-onnx-adaptive-v1",
     }  # fmt: skip
     assert all(p.exists() for p in declared.values()), declared

@@ -1,5 +1,5 @@
 """The exemplar update of the SiamRPN tracker (SearchConfig.template_update) and
-``siamrpn-tiny-adaptive-v1``."""
+``siamrpn-tiny-adaptive-v1`` / ``-v2``."""
 
 import numpy as np
 import pytest
@@ -14,8 +14,8 @@ from pvtpp.trackers.onnx_runtime import (
     OnnxSiamRPNNet,
 )
 from pvtpp.trackers.search import ADAPTIVE_UPDATE, SearchConfig, TemplateUpdate
-from pvtpp.trackers.siamrpn import SiamRPNTracker, get_subwindow
-from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig, SiamRPNAdaptiveTracker
+from pvtpp.trackers.siamrpn import DEFAULT_TINY_WEIGHTS, SiamRPNTracker, get_subwindow
+from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig, SiamRPNAdaptiveTracker, SiamRPNAdaptiveV2Tracker
 
 
 def _crop(seq, frame, size=127, side=60):
@@ -96,6 +96,17 @@ def test_the_adaptive_tracker_is_registered_with_the_update_on_and_takes_setting
         "siamrpn-tiny-adaptive-v1", config=AdaptiveConfig(template_update=TemplateUpdate(rate=0.1, frames=5))
     )
     assert tuned.search.template_update.frames == 5
+
+
+def test_the_v2_adaptive_tracker_is_the_same_tracker_on_v2s_weights():
+    v2, v1 = pvtpp.load_tracker("siamrpn-tiny-adaptive-v2"), pvtpp.load_tracker("siamrpn-tiny-adaptive-v1")
+    plain_v2 = pvtpp.load_tracker("siamrpn-tiny-v2")
+    assert isinstance(v2, SiamRPNAdaptiveV2Tracker) and v2.search == v1.search == AdaptiveConfig()
+    mine, theirs, v1s = (t.model.state_dict() for t in (v2, plain_v2, v1))
+    assert mine.keys() == theirs.keys() and all(torch.equal(mine[k], theirs[k]) for k in mine)
+    assert not all(torch.equal(mine[k], v1s[k]) for k in mine)  # not v1's network
+    explicit = pvtpp.load_tracker("siamrpn-tiny-adaptive-v2", checkpoint=DEFAULT_TINY_WEIGHTS)
+    assert all(torch.equal(explicit.model.state_dict()[k], v1s[k]) for k in v1s)  # a checkpoint wins
 
 
 @pytest.mark.parametrize(
