@@ -54,7 +54,7 @@ class TemplateUpdate:
     ``min_score``; rate 0: never."""
 
     rate: float = 0.0
-    frames: int = 10
+    frames: int = 5
     min_score: float = 0.95
 
     def __post_init__(self) -> None:
@@ -64,8 +64,9 @@ class TemplateUpdate:
         require_in_range(self, "min_score", 0.0, 1.0, where=where)
 
 
-#: the default tracker's update (siamrpn-tiny-adaptive-v1): a tenth of a new exemplar after ten
-#: frames scoring 0.95 or more (the tiny network scores a tracked car 0.95-1.0)
+#: the default tracker's update (siamrpn-tiny-adaptive-v1): a tenth of a new exemplar after five
+#: frames scoring 0.95 or more (the tiny network scores a tracked car 0.95-1.0; ten frames, the
+#: first setting flown, lost more flights at 71 / 166 ms: docs/missions.md, "Template update")
 ADAPTIVE_UPDATE = TemplateUpdate(rate=0.1)
 
 

@@ -30,7 +30,7 @@ __all__ = ["AdaptiveConfig", "SiamRPNAdaptiveTracker", "SiamRPNAdaptiveV2Tracker
 
 @dataclass(frozen=True)
 class AdaptiveConfig(SearchConfig):
-    """:class:`SearchConfig` with the template update on (a tenth of a new exemplar after ten
+    """:class:`SearchConfig` with the template update on (a tenth of a new exemplar after five
     frames scoring 0.95 or more: the tiny network scores a tracked car 0.95-1.0)."""
 
     template_update: TemplateUpdate = ADAPTIVE_UPDATE

@@ -89,13 +89,15 @@ def test_the_adaptive_tracker_is_registered_with_the_update_on_and_takes_setting
     tracker = pvtpp.load_tracker("siamrpn-tiny-adaptive-v1")
     assert isinstance(tracker, SiamRPNAdaptiveTracker) and tracker.search == AdaptiveConfig()
     assert (
-        tracker.search.template_update == ADAPTIVE_UPDATE == TemplateUpdate(rate=0.1)
+        tracker.search.template_update
+        == ADAPTIVE_UPDATE
+        == TemplateUpdate(rate=0.1, frames=5, min_score=0.95)
         and not tracker.search.long_term
     )
     tuned = pvtpp.load_tracker(
-        "siamrpn-tiny-adaptive-v1", config=AdaptiveConfig(template_update=TemplateUpdate(rate=0.1, frames=5))
+        "siamrpn-tiny-adaptive-v1", config=AdaptiveConfig(template_update=TemplateUpdate(rate=0.1, frames=10))
     )
-    assert tuned.search.template_update.frames == 5
+    assert tuned.search.template_update.frames == 10
 
 
 def test_the_v2_adaptive_tracker_is_the_same_tracker_on_v2s_weights():
