@@ -206,3 +206,15 @@ def test_the_person_mission_tracks_the_runner_with_v2s_weights(tmp_path):
     person = LIBRARY_DIR / "follow-person.yaml"
     assert validate_spec(load_spec(person), str(person)).tracker == spec.tracker
     assert _fly_and_keep(spec, tmp_path, 14975, 17697)["cle_mean_px"] < 8.0
+
+
+def test_five_confident_frames_keep_the_overtaken_car_without_a_predictor_at_71_ms(tmp_path):
+    """The library's overtake at ~71 ms with no predictor, 6 s of follow (the red look-alike passes
+    and cuts in ~4.5 s in). With the first setting flown (an update after ten confident frames) the
+    track goes to the look-alike at ~5.3 s (45.97 px, one lost event, 1.57 s on a wrong object);
+    the shipped five frames keep the car (9.42 px)."""
+    path = LIBRARY_DIR / "manoeuvre-overtake.yaml"
+    sets = ["duration_s=6", "predictor.name=none", "latency.profile=xavier-siammask-v1"]
+    spec = validate_spec(load_spec(path, sets), str(path))
+    assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.tracker.config is None
+    assert _fly_and_keep(spec, tmp_path, 14980, 17696)["cle_mean_px"] < 15.0
