@@ -34,6 +34,8 @@ __all__ = [
     "check_companion_config",
     "companion_argv",
     "companion_config",
+    "ephemeral_port_range",
+    "ports_at_risk",
     "sim_argv",
     "start_companion",
     "start_simulator",
@@ -47,6 +49,9 @@ COMPANION_SYSID = 1
 # the files of a run folder
 RAW_VIDEO = "camera_raw.mp4"
 SCENARIO_OVERRIDE = "scenario_override.json"
+
+#: where Linux says which local ports it hands to outgoing connections
+EPHEMERAL_RANGE_FILE = Path("/proc/sys/net/ipv4/ip_local_port_range")
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,29 @@ class RunnerPorts:
         step = 10 * ((max(mav) - min(mav)) // 10 + 1)
         host, _, port = self.zenoh_endpoint.rpartition(":")
         return RunnerPorts(*(p + step * index for p in mav), zenoh_endpoint=f"{host}:{int(port) + index}")
+
+
+def ephemeral_port_range(path: Path = EPHEMERAL_RANGE_FILE) -> tuple[int, int] | None:
+    """The local port range the OS picks outgoing connections' ports from (Linux; None where it is
+    not said or cannot be read)."""
+    try:
+        lo, hi = (int(v) for v in path.read_text().split())
+    except (OSError, ValueError):
+        return None
+    return (lo, hi) if 0 < lo <= hi else None
+
+
+def ports_at_risk(ports: RunnerPorts, ephemeral: tuple[int, int] | None) -> list[int]:
+    """The ports of ``ports`` inside ``ephemeral``: any outgoing connection on the machine (another
+    flight's, a browser's) may hold one when a child comes to bind it, and that child then fails
+    at start ("Address already in use")."""
+    if ephemeral is None:
+        return []
+    mine = [ports.vehicle_port, ports.gcs_port, ports.camera_port]
+    zport = ports.zenoh_endpoint.rpartition(":")[2]
+    if zport.isdigit():
+        mine.append(int(zport))
+    return sorted(p for p in mine if ephemeral[0] <= p <= ephemeral[1])
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,8 @@ from missions.launch import (
     RunnerOptions,
     RunnerPorts,
     companion_argv,
+    ephemeral_port_range,
+    ports_at_risk,
     sim_argv,
     start_companion,
     start_simulator,
@@ -81,6 +83,12 @@ LOCKSTEP_END_GRACE_S = 5.0
 
 class _Terminated(Exception):
     """SIGTERM to the runner (handled like Ctrl-C)."""
+
+
+def _last_line(text: str) -> str:
+    """The last non-blank line of a child's output, at most 300 characters."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return lines[-1][:300] if lines else ""
 
 
 def _phase(flight: Flight | None) -> str:
@@ -127,6 +135,17 @@ def run_mission(
         (out / stale).unlink(missing_ok=True)
     (out / "mission.yaml").write_text(yaml.safe_dump(spec_to_dict(spec), sort_keys=False))
     ports = opts.ports
+    ephemeral = ephemeral_port_range()
+    risky = ports_at_risk(ports, ephemeral)
+    if risky:
+        log.warning(
+            "ports %s lie in this machine's ephemeral range %d-%d: an outgoing connection may hold "
+            "one when the simulator or the companion binds it (the child then fails at start with "
+            "'Address already in use'); ports below %d cannot collide so",
+            ", ".join(map(str, risky)),
+            *ephemeral,
+            ephemeral[0],
+        )
     sup = Supervisor(stop_timeout_s=opts.stop_timeout_s)
     failure: dict[str, Any] | None = None
     exit_code = 0
@@ -162,6 +181,9 @@ def run_mission(
             "returncode": exc.returncode,
             "phase": _phase(flight),
         }
+        last = _last_line(exc.log_tail)
+        if last:  # the child's own last word: why it could not go on (a port in use, a bad file)
+            failure["message"] = last
         log.error(
             "%s crashed during %s: code %s\n%s", exc.name, failure["phase"], exc.returncode, exc.log_tail
         )

@@ -105,6 +105,21 @@ def test_missing_processes_fail_with_a_clear_message(tmp_path):
     assert res.exit_code == 1 and res.failure["kind"] == "process-exited"
     assert res.failure["process"] in ("flight-sim", "companion")
     assert "No module named" in (tmp_path / "flight_sim.log").read_text()
+    # the child's last word is in the failure: why it could not start
+    assert "No module named tests.missions.no_such_module" in res.failure["message"]
+
+
+def test_ports_in_the_ephemeral_range_are_named(tmp_path):
+    from missions.launch import ephemeral_port_range, ports_at_risk
+
+    f = tmp_path / "ip_local_port_range"
+    f.write_text("32768\t60999\n")
+    assert ephemeral_port_range(f) == (32768, 60999)
+    assert ports_at_risk(RunnerPorts.block(48000, 48005), (32768, 60999)) == [48000, 48001, 48002, 48005]
+    assert ports_at_risk(RunnerPorts.block(14540, 17661), (32768, 60999)) == []
+    assert ports_at_risk(RunnerPorts.block(48000, 7447), None) == []
+    f.write_text("garbage")
+    assert ephemeral_port_range(f) is None and ephemeral_port_range(tmp_path / "absent") is None
 
 
 def test_a_temporarily_rejected_track_is_sent_again(tmp_path, monkeypatch):
