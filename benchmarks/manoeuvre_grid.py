@@ -120,7 +120,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument(
         "--jobs", type=int, default=default_jobs(), help="flights at once (mission compare --jobs)"
     )
-    ap.add_argument("--port-base", type=int, default=None, help="first MAVLink port (zenoh: +5 and up)")
+    ap.add_argument(
+        "--port-base",
+        type=int,
+        default=None,
+        help="first MAVLink port (zenoh: +5 and up); below the ephemeral range (Linux: 32768)",
+    )
     args = ap.parse_args(argv)
     args.predictor = flat(args.predictor, PREDICTORS)
     args.tracker = flat(args.tracker, trackers)
