@@ -189,7 +189,8 @@ def test_the_default_tracker_keeps_the_car_through_the_u_turn_with_pvtpp_m(tmp_p
     """The library's U-turn as it ships (the default tracker, ~45 ms, pvtpp-m), 8 s of follow. With
     the init frame's exemplar (``siamrpn-tiny-v1``) the car turning its side to the camera scores
     0.3-0.7, the box jumps to the background at ~8 s and the flight ends off the car (mean CLE
-    31.98 px, one lost event, 0.93 s on a wrong object); the updated exemplar keeps it (5.21 px)."""
+    31.98 px, one lost event, 0.93 s on a wrong object); the updated exemplar keeps it (5.21 px
+    with ten confident frames a blend, 5.14 with the shipped five)."""
     path = LIBRARY_DIR / "manoeuvre-uturn.yaml"
     spec = validate_spec(load_spec(path, [f"duration_s={FLOWN_S}"]), str(path))
     assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.predictor.name == "pvtpp-m"
