@@ -29,12 +29,12 @@ class LongTermConfig(SearchConfig):
 
 
 class SiamRPNLongTermTracker(SiamRPNTracker):
-    """The tiny tracker with a :class:`LongTermConfig`."""
+    """The tiny tracker with a :class:`LongTermConfig`; without a checkpoint it loads
+    ``default_weights`` (v1's network; a subclass may ship others)."""
 
+    default_weights: ClassVar[Path] = DEFAULT_TINY_WEIGHTS
     name: ClassVar[str] = "siamrpn-tiny-lt"
     config_class: ClassVar[type] = LongTermConfig
-    #: the weights loaded when no checkpoint is given (v1's network; a subclass may ship others)
-    default_weights: ClassVar[Path] = DEFAULT_TINY_WEIGHTS
 
     def __init__(
         self,
