@@ -191,7 +191,9 @@ class TrackingConfig:
     # GPU with their providers (tracker_config / predictor_config), not with this key
     device: Literal["cpu", "cuda", "auto"] = "cpu"
     fps: float = 30.0
-    min_score: float = 0.2
+    # a box scoring below this is no observation (the pipeline's low_score: the predictor coasts);
+    # 0.15: the tiny network scores a car turning its side 0.19-0.28 at ~166 ms (0.2 lost turn90 there)
+    min_score: float = 0.15
     latency: str = "measured"  # or "45ms" / a LATENCY_PROFILES id (emulated)
     seed: int = 0
     predictor_latency_ms: float = 0.0  # emulated predictor cost added to each result

@@ -9,7 +9,7 @@ the first frame with a valid ground truth; that frame, and frames whose ground t
 (NaN: out of view, fully occluded) or empty, are excluded from both. FPS is measured per ``track``
 call with an injected clock. The mean score is the tracker's own confidence over the scored frames
 (a network that localises a person but scores it 0.05 cannot start a track in the companion, whose
-``tracking.min_score`` is 0.2).
+``tracking.min_score`` is 0.15).
 """
 
 from __future__ import annotations

@@ -219,3 +219,15 @@ def test_five_confident_frames_keep_the_overtaken_car_without_a_predictor_at_71_
     spec = validate_spec(load_spec(path, sets), str(path))
     assert spec.tracker.name == "siamrpn-tiny-adaptive-v1" and spec.tracker.config is None
     assert _fly_and_keep(spec, tmp_path, 14980, 17696)["cle_mean_px"] < 15.0
+
+
+def test_pvtpp_m_keeps_the_turning_car_at_166_ms(tmp_path):
+    """The library's 90-degree turn at ~166 ms with ``pvtpp-m``, 8 s of follow. In the turn the tiny
+    network scores the car's side 0.19-0.28 with its box on the car; under the companion's former
+    ``tracking.min_score`` 0.2 those boxes were no observations, the forecast coasted off the car
+    and the flight had a lost event (13.17 px); the shipped 0.15 keeps it (6.76 px)."""
+    path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
+    sets = [f"duration_s={FLOWN_S}", "latency.profile=xavier-siamrpn-r50-v1"]
+    spec = validate_spec(load_spec(path, sets), str(path))
+    assert spec.predictor.name == "pvtpp-m"
+    assert _fly_and_keep(spec, tmp_path, 14985, 17695)["cle_mean_px"] < 10.0
