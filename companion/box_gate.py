@@ -62,7 +62,9 @@ class BoxGateConfig:
 
     enabled: bool = True
     max_jump_sizes: float = 1.0  # centre jump allowed at once, in sizes of the last accepted box
-    max_jump_sizes_per_s: float = 10.0  # more allowed per second since the last accepted box
+    # more allowed per second since the last accepted box (10 until the canopy stop showed a peak on
+    # the canopy's edge let in 0.1 s after its refusal; docs/missions.md, "The box gate")
+    max_jump_sizes_per_s: float = 5.0
     max_area_rate_per_s: float = 1.5  # the area may change by at most this factor a second
 
     def __post_init__(self) -> None:

@@ -11,6 +11,7 @@ from companion.box_gate import (
     BoxGateConfig,
     GateDecision,
     GatedTracker,
+    jump_refusal,
     with_box_gate,
 )
 from pvtpp.data.aerial import AerialConfig, generate_sequence
@@ -191,3 +192,14 @@ def test_a_tracker_that_cannot_be_put_back_on_a_box_says_so_and_the_gate_moves_o
     gated.set_frame_index(1)
     assert gated.track(frame).score == REFUSED_SCORE
     assert inner.centres == [(start.cx_px, start.cy_px)]
+
+
+def test_the_canopy_stops_distractor_stays_out_a_tenth_of_a_second_after_its_refusal():
+    """canopy-stop at ~45 ms: from a 24 x 30 px box the peak jumps ~1.9 sizes (36, -36 px); refused
+    two frames later (allowed 1 + 10 x 0.067 = 1.67), it came in one frame after that at the
+    allowance of 10 sizes a second (2.0); the default 5 a second (1.5) keeps it out."""
+    last, jumped = Box(317.0, 215.0, 24.0, 30.0), Box(353.0, 177.0, 23.0, 34.0)
+    assert BoxGateConfig().max_jump_sizes_per_s == 5.0
+    assert jump_refusal(BoxGateConfig(), last, jumped, 0.1)
+    assert not jump_refusal(BoxGateConfig(max_jump_sizes_per_s=10.0), last, jumped, 0.1)
+    assert jump_refusal(BoxGateConfig(max_jump_sizes_per_s=10.0), last, jumped, 2 / 30)
