@@ -128,10 +128,10 @@ def test_companion_killed_mid_mission_is_reported(tmp_path):
     opts = RunnerOptions(ports=RunnerPorts.block(14885, 17689), land_timeout_sim_s=1.0)
     res = run_mission(spec, tmp_path, opts, on_started=killer)
     assert res.exit_code == 1
-    f = dict(res.summary["failure"])
-    assert isinstance(f.pop("message", ""), str)  # the companion's last log line, if it wrote one
-    assert f == {"kind": "process-exited", "process": "companion", "returncode": -9, "phase": "follow"}
     f = res.summary["failure"]
+    assert isinstance(f.get("message", ""), str)  # the companion's last log line, if it wrote one
+    rest = {k: v for k, v in f.items() if k != "message"}
+    assert rest == {"kind": "process-exited", "process": "companion", "returncode": -9, "phase": "follow"}
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["failure"] == f and s["frames"]["processed"] >= 25 and s["cle_mean_px"] is not None
     assert s["frames"]["evaluated"] < 20 * 30  # scored up to where it was flown
