@@ -37,7 +37,7 @@ from typing import Any
 
 from companion.app import Companion
 from companion.vehicle.base import LinkError
-from companion.wire import LOCKSTEP_READY_TICK, LockstepDone, LockstepTick, WireError, keys
+from companion.wire import LOCKSTEP_ENDS_HERE, LOCKSTEP_READY_TICK, LockstepDone, LockstepTick, WireError, keys
 from pvtpp.clock import Clock, MonotonicClock, VirtualClock
 
 __all__ = [
@@ -76,11 +76,13 @@ class TickReply:
     """A handler's answer to a tick: the MAVLink messages it sent at the tick (announced in the
     done) and whether it has finished (the participant stops after answering).
 
-    ``ends_here``: finished, and this tick is not answered, so the simulator, which steps past a
-    tick only once every participant answered it, never publishes another: the run ends at this
-    tick for every participant, whatever the timing of the teardown (a participant that answered
-    its last tick let the simulator publish one more, which the others took or not depending on
-    how fast the simulator was stopped)."""
+    ``ends_here``: finished, and this tick is answered "the run ends here"
+    (:data:`~companion.wire.LOCKSTEP_ENDS_HERE`), not done: the simulator publishes no later tick
+    and, once every other participant answered this one, ends its run and closes its lockstep, so
+    the run ends at this tick for every participant, its work for it done, whatever the timing of
+    the teardown (a participant that answered its last tick let the simulator publish one more,
+    which the others took or not depending on how fast the simulator was stopped; one that left
+    it unanswered let the simulator be stopped before the others had taken it)."""
 
     n_mavlink_sent: int = 0
     finished: bool = False
@@ -272,7 +274,8 @@ class LockstepParticipant:
             reply = handler.on_tick(tick, self.stats)
             if reply is None:
                 continue
-            if reply.ends_here:
+            if reply.ends_here:  # the simulator closes once the others answered this tick
+                self._pub.put(LockstepDone(tick.tick_index, LOCKSTEP_ENDS_HERE, self.participant_id).pack())
                 break
             self.answer(tick.tick_index, reply.n_mavlink_sent)
             self.stats.ticks += 1

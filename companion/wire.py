@@ -22,6 +22,7 @@ import numpy as np
 __all__ = [
     "DEFAULT_NAMESPACE",
     "DEFAULT_ZENOH_ENDPOINT",
+    "LOCKSTEP_ENDS_HERE",
     "LOCKSTEP_READY_TICK",
     "CameraIntrinsics",
     "FrameEncoding",
@@ -325,6 +326,8 @@ class GroundTruth(_Packed):
 
 #: the ``tick_index`` of a participant's ready (a :class:`LockstepDone` before tick 0)
 LOCKSTEP_READY_TICK = -1
+#: the ``n_mavlink`` of a participant's last done: "the run ends at this tick" (nothing sent at it)
+LOCKSTEP_ENDS_HERE = 0xFFFFFFFF
 
 
 @dataclass(frozen=True)
@@ -351,11 +354,18 @@ class LockstepDone(_Packed):
 
     ``tick_index`` :data:`LOCKSTEP_READY_TICK` (the tick before tick 0) says "ready": every zenoh
     subscription the participant needs from tick 0 on is declared (on the session it answers on).
+    ``n_mavlink`` :data:`LOCKSTEP_ENDS_HERE` says "the run ends at this tick" (:attr:`ends_here`):
+    the participant sent nothing at it and stops; the simulator publishes no later tick and closes
+    once every other participant answered this one.
     """
 
     tick_index: int
     n_mavlink: int
     participant_id: int
+
+    @property
+    def ends_here(self) -> bool:
+        return self.n_mavlink == LOCKSTEP_ENDS_HERE
 
     _MAGIC: ClassVar[bytes] = b"PVTD"
     _BODY: ClassVar[struct.Struct] = struct.Struct("<qIi")

@@ -7,7 +7,10 @@ it sent on the companion link (link 0) since the previous tick. Each participant
 those frames and messages, handles the tick, sends its MAVLink messages "at" ``t`` and answers
 ``LockstepDone(k, n_mavlink, participant_id)`` on ``keys().done(name)``. :meth:`Lockstep.wait`
 returns, in MAVLink sequence order, exactly the messages each participant announced, once it holds
-all of them; the sim applies them at ``t`` and steps on. A participant that does not answer within
+all of them; the sim applies them at ``t`` and steps on. A participant may answer its last tick
+"the run ends here" (``n_mavlink`` :data:`~companion.wire.LOCKSTEP_ENDS_HERE`): once every other
+participant answered that tick too, :attr:`Lockstep.ended_at` is set and the sim ends its run there
+(no later tick is published), so every participant's last tick is the same and done. A participant that does not answer within
 the wall-clock timeout fails the run with a message naming it, the tick and what is missing.
 """
 
@@ -127,6 +130,9 @@ class Lockstep:
         self._closed = False
         self._done: dict[tuple[str, int], LockstepDone] = {}
         self._ready: set[str] = set()  # the participants that said ready (a done for tick -1)
+        #: the tick a participant ended the run at (its done said LOCKSTEP_ENDS_HERE), once
+        #: :meth:`wait` returned that tick: the simulator publishes no later one
+        self.ended_at: int | None = None
         self._errors: list[str] = []
         self._inbox = {p.name: _Inbox() for p in participants}
         self.others: list = []
@@ -283,7 +289,7 @@ class Lockstep:
                         missing.append(
                             f"{p.name}: no done for tick {tick_index} ({have} MAVLink messages so far)"
                         )
-                    elif have < d.n_mavlink:
+                    elif not d.ends_here and have < d.n_mavlink:
                         missing.append(
                             f"{p.name}: {have} of {d.n_mavlink} MAVLink messages for tick {tick_index}"
                         )
@@ -305,6 +311,10 @@ class Lockstep:
         for p in self.participants:
             with self._cond:
                 d = self._done.pop((p.name, tick_index))
+            if d.ends_here:  # nothing sent at it; the run ends at this tick
+                log.info("lockstep: %s ends the run at tick %d", p.name, tick_index)
+                self.ended_at = tick_index
+                continue
             inbox = self._inbox[p.name]
             # messages from one source arrive in order over loopback UDP: the first n are this tick's
             take, rest = inbox.msgs[: d.n_mavlink], inbox.msgs[d.n_mavlink :]

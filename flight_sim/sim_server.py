@@ -316,6 +316,8 @@ class SimServer:
                 self.stats.ticks += 1
                 if max_step is not None and step >= max_step:
                     break
+                if lockstep and self.lockstep.ended_at is not None:  # a participant ended the run here
+                    break
                 for _ in range(tb.steps_per_tick):
                     self.vehicle.step()
                     step += 1

@@ -247,16 +247,19 @@ class Supervisor:
         """The pidfds of the running children: a ``select`` on them wakes when one exits."""
         return [fd for fd in (c.exit_fd for c in self.children) if fd is not None]
 
-    def stop_all(self, reverse: bool = True, grace_s: float = 0.0) -> list[StopResult]:
+    def stop_all(
+        self, reverse: bool = True, grace_s: float = 0.0, grace_first: bool = False
+    ) -> list[StopResult]:
         """Stop every child (last started first, unless ``reverse`` is False); results in start
-        order. Every child after the first stopped gets ``grace_s`` to end on its own first."""
+        order. Every child after the first stopped gets ``grace_s`` to end on its own first, the
+        first too with ``grace_first``."""
         results: dict[int, StopResult] = {}
         order = list(enumerate(self.children))
         for child in self.children:
             child.begin_stop()
         for n, (i, child) in enumerate(reversed(order) if reverse else order):
             try:
-                results[i] = child.stop(self.stop_timeout_s, grace_s if n else 0.0)
+                results[i] = child.stop(self.stop_timeout_s, grace_s if n or grace_first else 0.0)
             except RuntimeError as exc:  # never started
                 log.debug("%s", exc)
         return [results[i] for i in sorted(results)]

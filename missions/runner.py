@@ -76,8 +76,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: wall seconds a lockstep companion gets to end by itself once the simulator stopped (it ends as
-#: soon as it sees the simulator's lockstep close, its last tick done), before it is interrupted
+#: wall seconds each child of a lockstep run that ended well gets to end by itself before it is
+#: interrupted: the simulator ends once every participant answered the last tick, the companion as
+#: soon as it sees the simulator's lockstep close (its last tick done)
 LOCKSTEP_END_GRACE_S = 5.0
 
 
@@ -198,10 +199,13 @@ def run_mission(
         exit_code = 130
     finally:
         warm = _warm_report()
-        # the simulator first: a lockstep companion then sees its clock stop and ends by itself,
-        # its last tick done (LOCKSTEP_END_GRACE_S before it is interrupted)
-        grace = LOCKSTEP_END_GRACE_S if spec.clock == "lockstep" and failure is None else 0.0
-        stops = sup.stop_all(reverse=False, grace_s=grace)
+        # the simulator first. In a lockstep run that ended well each ends by itself, its last
+        # tick done (LOCKSTEP_END_GRACE_S each before it is interrupted): the simulator once the
+        # companion answered the tick our ground station ended the run at, the companion once it
+        # sees the simulator's lockstep close
+        ended = spec.clock == "lockstep" and failure is None
+        grace = LOCKSTEP_END_GRACE_S if ended else 0.0
+        stops = sup.stop_all(reverse=False, grace_s=grace, grace_first=ended)
         if recorder is not None:
             recorder.close()
         if session is not None:

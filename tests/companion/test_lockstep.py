@@ -357,10 +357,10 @@ def test_participant_answers_in_order_skips_pre_answered_ticks_and_refuses_a_los
 @pytest.mark.parametrize(
     ("reply_at_one", "answered", "ticks"),
     [
-        ({"finished": True}, [0, 1], 2),
-        # the mission's ground station ends a run this way: the simulator never steps past a tick
-        # a participant has not answered, so no one sees a tick after it
-        ({"finished": True, "ends_here": True}, [0], 1),
+        ({"finished": True}, [(0, 0), (1, 0)], 2),
+        # the mission's ground station ends a run this way: tick 1 is answered "the run ends
+        # here", so the simulator publishes no tick after it and closes once the others answered it
+        ({"finished": True, "ends_here": True}, [(0, 0), (1, 0xFFFFFFFF)], 1),
     ],
 )
 def test_participant_stops_at_the_tick_its_handler_finishes(reply_at_one, answered, ticks):
@@ -378,7 +378,9 @@ def test_participant_stops_at_the_tick_its_handler_finishes(reply_at_one, answer
     for i in range(3):
         session.tick(LockstepTick(i, i * TICK_NS, frames_in_tick=0, n_mavlink=0))
     assert p.run(Finishes()).ticks == ticks
-    assert [d.tick_index for d in session.put_on[keys().done("mission")]] == answered
+    dones = session.put_on[keys().done("mission")]
+    assert [(d.tick_index, d.n_mavlink) for d in dones] == answered
+    assert [d.ends_here for d in dones] == [n == 0xFFFFFFFF for _, n in answered]
 
 
 def test_a_reply_that_ends_here_is_a_finished_one_that_sent_nothing():

@@ -177,6 +177,31 @@ def test_a_done_ahead_of_its_messages_waits_for_them():
         link.close()
 
 
+def test_a_participant_ends_the_run_at_a_tick_once_the_others_answered_it():
+    """The mission's ground station answers its last tick "the run ends here": the wait still
+    holds that tick until the companion's done and messages are in (its last tick is done before
+    the simulator closes), then says the run ended there."""
+    from companion.wire import LOCKSTEP_ENDS_HERE
+
+    session, link = FakeSession(), FakeLink()
+    lockstep = Lockstep(
+        session, [Participant("companion", 1, 191), Participant("mission", 245, 190)], timeout_s=BOUND_S
+    )
+    try:
+        _done(session, "mission", 7, LOCKSTEP_ENDS_HERE)  # not a count of messages to wait for
+        th, result = _wait_in_thread(lockstep, 7, link)
+        th.join(0.2)
+        assert th.is_alive() and lockstep.ended_at is None  # the companion has not answered yet
+        link.send(Msg(4))
+        _done(session, "companion", 7, 1)
+        th.join(BOUND_S)
+        assert not th.is_alive()
+        assert result == [[Msg(4)]] and lockstep.ended_at == 7
+    finally:
+        lockstep.close()
+        link.close()
+
+
 def test_a_done_after_close_is_ignored():
     session = FakeSession()
     lockstep = Lockstep(session, [Participant("companion", 1, 191)], timeout_s=BOUND_S)
