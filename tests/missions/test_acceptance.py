@@ -88,6 +88,15 @@ def test_same_spec_and_seed_give_identical_summaries(flights):
     la = (a / "flight_log.jsonl").read_text().splitlines()[1:]
     lb = (b / "flight_log.jsonl").read_text().splitlines()[1:]
     assert la == lb and len(la) > 50
+    # both runs ended at the ground station's last tick with every process ending by itself (the
+    # simulator once the companion answered that tick, the companion once the simulator closed):
+    # none was interrupted mid-tick
+    for d in (a, b):
+        run = json.loads((d / "run.json").read_text())
+        assert [(p["name"], p["how"], p["returncode"]) for p in run["processes"]] == [
+            ("flight-sim", "exited", 0),
+            ("companion", "exited", 0),
+        ]
 
 
 def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
