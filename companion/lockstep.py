@@ -37,7 +37,14 @@ from typing import Any
 
 from companion.app import Companion
 from companion.vehicle.base import LinkError
-from companion.wire import LOCKSTEP_ENDS_HERE, LOCKSTEP_READY_TICK, LockstepDone, LockstepTick, WireError, keys
+from companion.wire import (
+    LOCKSTEP_ENDS_HERE,
+    LOCKSTEP_READY_TICK,
+    LockstepDone,
+    LockstepTick,
+    WireError,
+    keys,
+)
 from pvtpp.clock import Clock, MonotonicClock, VirtualClock
 
 __all__ = [
