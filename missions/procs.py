@@ -56,6 +56,13 @@ class ChildExited(RuntimeError):
         self.log_tail = log_tail
         super().__init__(f"{name} exited unexpectedly with code {returncode}; last output:\n{log_tail}")
 
+    @property
+    def last_line(self) -> str:
+        """The child's own last word: the last non-blank line of its output, at most 300
+        characters ("" when it printed nothing): why it could not go on (a port in use, a bad file)."""
+        lines = [ln.strip() for ln in self.log_tail.splitlines() if ln.strip()]
+        return lines[-1][:300] if lines else ""
+
 
 class ManagedProcess:
     """One child process with its output in ``log_path``."""

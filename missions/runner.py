@@ -86,12 +86,6 @@ class _Terminated(Exception):
     """SIGTERM to the runner (handled like Ctrl-C)."""
 
 
-def _last_line(text: str) -> str:
-    """The last non-blank line of a child's output, at most 300 characters."""
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    return lines[-1][:300] if lines else ""
-
-
 def _phase(flight: Flight | None) -> str:
     return flight.state.phase.value if flight else "start"
 
@@ -182,9 +176,8 @@ def run_mission(
             "returncode": exc.returncode,
             "phase": _phase(flight),
         }
-        last = _last_line(exc.log_tail)
-        if last:  # the child's own last word: why it could not go on (a port in use, a bad file)
-            failure["message"] = last
+        if exc.last_line:
+            failure["message"] = exc.last_line
         log.error(
             "%s crashed during %s: code %s\n%s", exc.name, failure["phase"], exc.returncode, exc.log_tail
         )

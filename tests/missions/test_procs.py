@@ -90,6 +90,9 @@ def test_crash_is_detected_and_reported(tmp_path):
             sup.check()
     assert exc.value.name == "companion" and exc.value.returncode == 3
     assert "about to fail" in exc.value.log_tail
+    assert exc.value.last_line == "about to fail"  # the mission's failure message
+    assert ChildExited("x", 1, "\n  first\n  last words  \n\n").last_line == "last words"
+    assert ChildExited("x", 1, "").last_line == ""
     res = sup.children[0].result
     assert res is not None and res.unexpected and res.how == "exited"
 
