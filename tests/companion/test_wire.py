@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 from companion.wire import (
+    LOCKSTEP_ENDS_HERE,
+    LOCKSTEP_READY_TICK,
     CameraIntrinsics,
     FrameEncoding,
     FrameHeader,
@@ -121,12 +123,22 @@ GOLDEN_DONE = LockstepDone(42, 3, 1)
 # magic "PVTD", version 1, tick_index 42 (q), n_mavlink 3 (I), participant_id 1 (i)
 GOLDEN_DONE_BYTES = bytes.fromhex("50565444 01 2a00000000000000 03000000 01000000")
 
+GOLDEN_LAST_DONE = LockstepDone(900, LOCKSTEP_ENDS_HERE, 2)
+# the ground station's last: tick_index 900 (q), n_mavlink 0xFFFFFFFF "the run ends here" (I), id 2 (i)
+GOLDEN_LAST_DONE_BYTES = bytes.fromhex("50565444 01 8403000000000000 ffffffff 02000000")
+
 GOLDEN = [
     (FrameHeader, GOLDEN_FRAME_HEADER, GOLDEN_FRAME_HEADER_BYTES),
     (GroundTruth, GOLDEN_GROUND_TRUTH, GOLDEN_GROUND_TRUTH_BYTES),
     (LockstepTick, GOLDEN_TICK, GOLDEN_TICK_BYTES),
     (LockstepDone, GOLDEN_DONE, GOLDEN_DONE_BYTES),
+    (LockstepDone, GOLDEN_LAST_DONE, GOLDEN_LAST_DONE_BYTES),
 ]
+
+
+def test_only_the_last_done_ends_the_run():
+    assert GOLDEN_LAST_DONE.ends_here and not GOLDEN_DONE.ends_here
+    assert not LockstepDone(LOCKSTEP_READY_TICK, 0, 1).ends_here
 
 
 @pytest.mark.parametrize("cls,msg,golden", GOLDEN, ids=[c.__name__ for c, _, _ in GOLDEN])
@@ -152,7 +164,7 @@ def test_a_header_at_a_pose_is_the_golden_header():
 
 
 def test_golden_sizes_and_enum_values():
-    assert [len(g) for _, _, g in GOLDEN] == [138, 94, 29, 21]
+    assert [len(g) for _, _, g in GOLDEN] == [138, 94, 29, 21, 21]
     assert FrameHeader.packed_size() == len(GOLDEN_FRAME_HEADER_BYTES)
     assert {e.name: int(e) for e in FrameEncoding} == {"BGR8": 0, "JPEG": 1, "GRAY8": 2}
     assert {e.name: int(e) for e in Visibility} == {"IN_VIEW": 0, "PARTIAL": 1, "OUT_OF_VIEW": 2}
