@@ -41,7 +41,7 @@ bench-demo: $(STAMP) bytecode
 	MAVLINK20=1 $(VENV)/bin/pvtpp bench demo --out out/bench-demo
 
 test: $(STAMP) $(STAMP38) bytecode
-	MAVLINK20=1 $(PY) -m pytest -q
+	MAVLINK20=1 $(PY) -m pytest -q --durations=25
 	$(MAKE) --no-print-directory test-onboard
 
 test-onboard: $(STAMP38)
