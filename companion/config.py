@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
+from companion.appearance import AppearanceWatchConfig
 from companion.box_gate import BoxGateConfig
 from companion.control import FollowConfig, GimbalConfig
 from companion.forecast_guard import ForecastGuardConfig
@@ -218,6 +219,9 @@ class TrackingConfig:
     # after LOST (the target, not the video) the tracker re-detects around the last box and the
     # track resumes on consistent evidence (companion.reacquire)
     reacquire: ReacquireConfig = field(default_factory=ReacquireConfig)
+    # a box whose colours are no longer the target's (the median over the last boxes) is no
+    # observation: the tracker has left the car for a tree's canopy (companion.appearance)
+    appearance_watch: AppearanceWatchConfig = field(default_factory=AppearanceWatchConfig)
 
     def __post_init__(self) -> None:
         require_positive(self, "max_frame_age_s", "fps", where="tracking")

@@ -20,6 +20,7 @@ import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from companion.appearance import AppearanceWatch
 from companion.attitude import TelemetryAttitude
 from companion.box_gate import with_box_gate
 from companion.camera_component import CameraComponent
@@ -220,6 +221,11 @@ def telemetry_attitude(config: CompanionConfig) -> TelemetryAttitude | None:
     return TelemetryAttitude("sender" if config.lockstep.enabled else "synced")
 
 
+def appearance_watch(t: TrackingConfig) -> AppearanceWatch | None:
+    """The colour check of the tracked boxes (``tracking.appearance_watch``), None when it is off."""
+    return AppearanceWatch(t.appearance_watch) if t.appearance_watch.enabled else None
+
+
 def reacquirer(t: TrackingConfig, tracker: Tracker) -> Reacquirer | None:
     """The re-acquisition rule after LOST (``tracking.reacquire``), None when it is off or the
     tracker cannot re-detect (said at start-up: a lost target is then held until a new track)."""
@@ -346,6 +352,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
             ego_motion=t.ego_motion and (t.ego_motion_for_none or not t.predictor.startswith("none")),
         )
         pipeline.reacquire = reacquirer(t, tracker)
+        pipeline.appearance = appearance_watch(t)
         vehicle = open_vehicle(config.vehicle, clock, timesync=not lockstep)
         opened.append(vehicle)
         vehicle.attitude = telemetry_attitude(config)

@@ -29,6 +29,7 @@ import logging
 import math
 from collections.abc import Callable
 
+from companion.appearance import APPEARANCE_REASON, AppearanceWatch
 from companion.egomotion import CameraPose, EgoMotion
 from companion.latency import FixedLatency, LatencyModel, ProfileLatency, resolve_latency
 from companion.observation import Observation, PipelineStats, unusable
@@ -105,6 +106,8 @@ class TrackingPipeline:
         self._anchor_stable: Box | None = None  # last_valid's box in the predictor's coordinates
         #: the re-acquisition rule after LOST (companion.reacquire; None: the owner stops at LOST)
         self.reacquire: Reacquirer | None = None
+        #: the colour check of the tracked boxes (companion.appearance; None: off)
+        self.appearance: AppearanceWatch | None = None
         self._worker = TrackerWorker()
 
     # ----- frames ----------------------------------------------------------------------------------
@@ -152,6 +155,8 @@ class TrackingPipeline:
         if self.reacquire is not None:
             self.reacquire.end()
             self.reacquire.note_template(frame.image, box)
+        if self.appearance is not None:
+            self.appearance.start(frame.image, box)
         self._reset_prediction(frame, box)
         self._offset_s = frame.t_capture_s - frame.frame_index / self.predictor.fps
         self._last_started = frame.frame_index
@@ -245,6 +250,8 @@ class TrackingPipeline:
             self.stats.invalid[reason] = self.stats.invalid.get(reason, 0) + 1
             return obs
         reacq.end()
+        if self.appearance is not None:
+            self.appearance.resume()
         try:  # the track goes on from the candidate, with its template; the predictor starts afresh
             resume_tracker(self.tracker, f, d.candidate)
             self._reset_prediction(f, d.candidate)
@@ -413,6 +420,14 @@ class TrackingPipeline:
         assert job.t_done_s is not None
 
         reason = unusable(job.output, job.error, self.min_score, self._image_hw)
+        watch = self.appearance
+        if (
+            not reason
+            and watch is not None
+            and job.output is not None
+            and watch.check(f.image, job.output.box)
+        ):
+            reason = APPEARANCE_REASON
         return Observation(
             f.frame_index,
             f.t_capture_s,
