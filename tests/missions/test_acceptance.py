@@ -97,6 +97,7 @@ def test_same_spec_and_seed_give_identical_summaries(flights):
             ("flight-sim", "exited", 0),
             ("companion", "exited", 0),
         ]
+        assert not any(p["unexpected"] for p in run["processes"])
 
 
 def test_pvtpp_m_beats_no_compensation_at_45ms(flights):
