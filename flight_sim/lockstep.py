@@ -7,11 +7,13 @@ it sent on the companion link (link 0) since the previous tick. Each participant
 those frames and messages, handles the tick, sends its MAVLink messages "at" ``t`` and answers
 ``LockstepDone(k, n_mavlink, participant_id)`` on ``keys().done(name)``. :meth:`Lockstep.wait`
 returns, in MAVLink sequence order, exactly the messages each participant announced, once it holds
-all of them; the sim applies them at ``t`` and steps on. A participant may answer its last tick
-"the run ends here" (``n_mavlink`` :data:`~companion.wire.LOCKSTEP_ENDS_HERE`): once every other
-participant answered that tick too, :attr:`Lockstep.ended_at` is set and the sim ends its run there
-(no later tick is published), so every participant's last tick is the same and done. A participant that does not answer within
+all of them; the sim applies them at ``t`` and steps on. A participant that does not answer within
 the wall-clock timeout fails the run with a message naming it, the tick and what is missing.
+
+A participant may answer its last tick "the run ends here" (``n_mavlink``
+:data:`~companion.wire.LOCKSTEP_ENDS_HERE`): once every other participant answered that tick too,
+:attr:`Lockstep.ended_at` is set and the sim ends its run there (no later tick is published), so
+every participant's last tick is the same, and done.
 """
 
 from __future__ import annotations
