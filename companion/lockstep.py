@@ -282,7 +282,7 @@ class LockstepParticipant:
             if reply is None:
                 continue
             if reply.ends_here:  # the simulator closes once the others answered this tick
-                self._pub.put(LockstepDone(tick.tick_index, LOCKSTEP_ENDS_HERE, self.participant_id).pack())
+                self.answer(tick.tick_index, LOCKSTEP_ENDS_HERE)
                 break
             self.answer(tick.tick_index, reply.n_mavlink_sent)
             self.stats.ticks += 1
