@@ -14,9 +14,10 @@ from companion.appearance import (
     colour_histogram,
 )
 from companion.config import CompanionConfig
+from pvtpp.clock import VirtualClock
 from pvtpp.config import ConfigError, from_dict
 from pvtpp.types import Box
-from tests.companion.doubles import H, W, target_center
+from tests.companion.doubles import SyntheticCamera
 from tests.companion.harness import make_rig
 
 GREEN, GREY = (60, 140, 60), (128, 128, 128)  # BGR
@@ -84,12 +85,11 @@ def test_the_config_rejects_bad_values_and_unknown_keys():
 def _blue_target_frames(first: int, last: int) -> dict[int, np.ndarray]:
     """From ``first`` on the square is blue, not white: the blob tracker still finds it (its blue
     channel is bright) and scores it 1.0."""
+    camera = SyntheticCamera(VirtualClock())
     out = {}
     for k in range(first, last):
-        img = np.full((H, W, 3), 20, np.uint8)
-        cx, cy = target_center(k / 30.0)
-        x0, y0 = round(cx) - 12, round(cy) - 12
-        img[max(y0, 0) : y0 + 24, max(x0, 0) : x0 + 24] = (230, 20, 20)
+        img = camera.image_at(k / camera.fps)
+        img[np.all(img == 230, axis=2)] = (230, 20, 20)
         out[k] = img
     return out
 
