@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pvtpp.fieldchecks import require_non_negative, require_positive
-from pvtpp.predictors.base import Predictor
+from pvtpp.predictors.base import Predictor, WrappedPredictor
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, Prediction, PredictionSource, TrackResult
 
@@ -67,15 +67,12 @@ class GuardDecision:
     weight: float  # the tracker box's share of the centre: 0 used, 1 fallback
 
 
-class GuardedPredictor(Predictor):
+class GuardedPredictor(WrappedPredictor):
     """``inner`` with the forecast guard in front (module docstring)."""
 
     def __init__(self, inner: Predictor, config: ForecastGuardConfig) -> None:
-        super().__init__(inner.fps)
-        self.inner = inner
+        super().__init__(inner)
         self.config = config
-        self.requires_features = inner.requires_features  # type: ignore[misc]
-        self.name = inner.name  # type: ignore[misc]
         self._decisions: list[GuardDecision] = []
         self._reset_state(None)
 
@@ -155,9 +152,6 @@ class GuardedPredictor(Predictor):
             based = self._last_frame if self._last_frame is not None else p.based_on_frame
             out.append(Prediction(p.target_frame, box, src, based, p.t_made_s))
         return out
-
-    def pre_forecast(self, frame_index: int) -> Box | None:
-        return self.inner.pre_forecast(frame_index)
 
 
 def with_guard(predictor: Predictor, predictor_id: str, config: ForecastGuardConfig) -> Predictor:

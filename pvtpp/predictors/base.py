@@ -74,6 +74,41 @@ class Predictor(ABC):
         """
         return None
 
+    def horizon_frames(self) -> float | None:
+        """The farthest offset, in frames after the latest processed frame, that :meth:`predict`
+        forecasts now (targets beyond it get the latest tracker box); 0 when it forecasts nothing
+        now. None (the default) means no limit: a model that extrapolates to any offset (the KFs)."""
+        return None
+
+
+class WrappedPredictor(Predictor):
+    """A predictor in front of another (``inner``): the contract passed through, for wrappers that
+    change only some of it (the companion's forecast guard and horizon extension)."""
+
+    def __init__(self, inner: Predictor) -> None:
+        super().__init__(inner.fps)
+        self.inner = inner
+        self.requires_features = inner.requires_features  # type: ignore[misc]
+        self.name = inner.name  # type: ignore[misc]
+        self.checkpoint_path = inner.checkpoint_path
+
+    def reset(
+        self, init_box: Box, frame_index: int = 0, image_size_px: tuple[int, int] | None = None
+    ) -> None:
+        self.inner.reset(init_box, frame_index, image_size_px)
+
+    def update(self, result: TrackResult, features: TrackerFeatures | None = None) -> None:
+        self.inner.update(result, features)
+
+    def predict(self, target_frames: Sequence[float]) -> list[Prediction]:
+        return self.inner.predict(target_frames)
+
+    def pre_forecast(self, frame_index: int) -> Box | None:
+        return self.inner.pre_forecast(frame_index)
+
+    def horizon_frames(self) -> float | None:
+        return self.inner.horizon_frames()
+
 
 def official_target_offsets(gap_frames: int, num_heads: int, eta_frames: int = 2) -> list[int]:
     """The official "dynamic" schedule's forecast offsets after a tracker step of ``gap_frames``.

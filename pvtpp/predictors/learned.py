@@ -305,6 +305,14 @@ class LearnedPredictor(Predictor):
             return (float(offsets[0]), min(float(offsets[-1]), max_offset))
         return (0.0, max_offset)
 
+    def horizon_frames(self) -> float | None:
+        """The largest offset forecast now (``ScheduleConfig``'s rules); 0 before the first
+        forecast can be made or while a gap is not bridged."""
+        if self._box is None or not self._bridgeable():
+            return 0.0
+        lo, hi = self._offset_range()
+        return hi if hi >= lo else 0.0
+
     def motion_array(self) -> tuple[np.ndarray, np.ndarray]:
         """The current network input (k×8, float32) and motion factor (4,), with padding applied."""
         frames = np.asarray(self._frames, dtype=np.float64)
