@@ -15,6 +15,7 @@ from companion.appearance import AppearanceWatchConfig
 from companion.box_gate import BoxGateConfig
 from companion.control import FollowConfig, GimbalConfig
 from companion.forecast_guard import ForecastGuardConfig
+from companion.horizon import HorizonConfig
 from companion.mavlink_endpoint import parse_serial
 from companion.mavlink_ids import COMPONENT_CAMERA, COMPONENT_ONBOARD_COMPUTER
 from companion.mavlink_signing import load_signing_key
@@ -213,6 +214,9 @@ class TrackingConfig:
     # predictor safety: a forecast that disagreed with the next tracker box is blended with it or
     # replaced by it (companion.forecast_guard; not for "none")
     forecast_guard: ForecastGuardConfig = field(default_factory=ForecastGuardConfig)
+    # a target past the predictor's horizon (frames after its latest result: 12 for P_M) is
+    # continued from the farthest forecast (extend), held there (hold) or the tracker box (companion.horizon)
+    past_horizon: HorizonConfig = field(default_factory=HorizonConfig)
     # a tracker box that grows over the scene or jumps is refused and the tracker put back on the
     # last trusted box (companion.box_gate)
     box_gate: BoxGateConfig = field(default_factory=BoxGateConfig)

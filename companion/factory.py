@@ -32,6 +32,7 @@ from companion.config import (
     lockstep_problem,
 )
 from companion.forecast_guard import with_guard
+from companion.horizon import with_horizon
 from companion.mavlink_endpoint import check_endpoint
 from companion.mavlink_signing import LinkSigning, load_signing_key
 from companion.pipeline import TrackingPipeline, resolve_latency
@@ -301,7 +302,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = build_tracker()
-    predictor = with_guard(configured_predictor(config), t.predictor, t.forecast_guard)
+    predictor = with_guard(
+        with_horizon(configured_predictor(config), t.past_horizon), t.predictor, t.forecast_guard
+    )
     opened: list[Any] = []
     try:
         session = None
