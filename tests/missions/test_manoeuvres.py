@@ -23,6 +23,7 @@ from missions.records import read_truth
 from missions.recovery import run_wrong_object
 from missions.runner import run_mission
 from missions.spec import MissionSpec, load_spec, validate_spec
+from pvtpp.records.flightlog import read_flight_log
 
 LIBRARY_DIR = Path(missions.__file__).parent / "library"
 MANOEUVRES = sorted(LIBRARY_DIR.glob("manoeuvre-*.yaml"))
@@ -225,9 +226,19 @@ def test_pvtpp_m_keeps_the_turning_car_at_166_ms(tmp_path):
     """The library's 90-degree turn at ~166 ms with ``pvtpp-m``, 8 s of follow. In the turn the tiny
     network scores the car's side 0.19-0.28 with its box on the car; under the companion's former
     ``tracking.min_score`` 0.2 those boxes were no observations, the forecast coasted off the car
-    and the flight had a lost event (13.17 px); the shipped 0.15 keeps it (6.76 px)."""
+    and the flight had a lost event (13.17 px); the shipped 0.15 keeps it (6.76 px). The controller's
+    targets past P_M's 12-frame horizon are continued from its farthest forecast
+    (``tracking.past_horizon``): answered with the stale tracker box instead, the camera trailed the
+    car, its median distance from the image centre 34.7 px (14.1 now; ``kf`` 12.9)."""
     path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
     sets = [f"duration_s={FLOWN_S}", "latency.profile=xavier-siamrpn-r50-v1"]
     spec = validate_spec(load_spec(path, sets), str(path))
     assert spec.predictor.name == "pvtpp-m"
     assert _fly_and_keep(spec, tmp_path, 14985, 17695)["cle_mean_px"] < 10.0
+    w, h = read_truth(tmp_path / GROUND_TRUTH)[0].image_wh_px
+    off = [
+        math.hypot(g[0] + g[2] / 2 - w / 2, g[1] + g[3] / 2 - h / 2)
+        for g in (r.gt_pred_xywh for r in read_flight_log(tmp_path / "flight_log.jsonl").records)
+        if g is not None
+    ]
+    assert len(off) > 30 and float(np.median(off)) < 22.0
