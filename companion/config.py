@@ -210,7 +210,7 @@ class TrackingConfig:
     ego_motion: bool = True
     ego_motion_for_none: bool = False
     # where a Siamese tracker searches each frame: pre-forecast | forecast | off (companion.pipeline.SEARCH_HINTS)
-    search_hint: Literal["pre-forecast", "forecast", "off"] = "pre-forecast"
+    search_hint: Literal["pre-forecast", "forecast", "off"] = "forecast"
     # predictor safety: a forecast that disagreed with the next tracker box is blended with it or
     # replaced by it (companion.forecast_guard; not for "none")
     forecast_guard: ForecastGuardConfig = field(default_factory=ForecastGuardConfig)

@@ -349,7 +349,9 @@ class TrackingPipeline:
             pre = self.predictor.pre_forecast(frame.frame_index)
             if pre is None and self.search_hint == "forecast":
                 p = self.predictor.predict([float(frame.frame_index)])[0]
-                pre = p.box if p.source != PredictionSource.TRACKER else None
+                # a forecast only: not the tracker's own box, nor the init box before the first
+                # result (the tracker's init centre is pysot's x + (w - 1) / 2, the box's x + w / 2)
+                pre = p.box if p.source == PredictionSource.PREDICTOR else None
         except Exception as exc:  # a hint is optional: the tracker searches around its last box
             log.warning("pre-forecast failed for frame %d: %s", frame.frame_index, exc)
             return None

@@ -246,3 +246,17 @@ def test_search_hint_modes_for_a_post_forecasting_predictor(mode, hinted):
     assert (n_hints >= 4) if hinted else (n_hints == 0)
     with pytest.raises(ValueError, match="search_hint"):
         TrackingPipeline(tracker, ConstantVelocityPredictor(), clock, search_hint="sometimes")
+
+
+def test_forecast_hint_is_a_forecast_not_the_tracker_or_init_box():
+    """`none` answers with the init box, then the tracker's: neither is a forecast, so the tracker
+    keeps its own search centre (pysot's init centre is x + (w - 1) / 2, not the box's x + w / 2)."""
+    from pvtpp.predictors.none import NoPredictor
+
+    tracker = HintedWorldFixedTracker(lambda i: 2.0 * i)
+    clock = VirtualClock()
+    pipe = TrackingPipeline(
+        tracker, NoPredictor(), clock, latency=FixedLatency(0.0), ego_motion=True, search_hint="forecast"
+    )
+    fly_pan(pipe, pan_frames(6, lambda i: 2.0 * i), clock)
+    assert sum(1 for h in tracker.hints if h[0] != "frame") == 0
