@@ -6,6 +6,7 @@ events, wrong-object time and the latency recovery.
     python benchmarks/manoeuvre_grid.py --out out/grid                      # the whole grid (hours)
     python benchmarks/manoeuvre_grid.py --out out/grid --missions turn90 --latency 45 \\
         --predictor none,pvtpp-m --tracker gt-noise --duration 4            # a tiny subset
+    python benchmarks/manoeuvre_grid.py --out out/grid-pre --companion-set tracking.search_hint=pre-forecast
 
 Missions are ``missions/library/manoeuvre-<name>.yaml`` (``--missions`` takes the names with or
 without the prefix); ``--latency`` takes 45 / 71 / 166 (bare numbers: the emulated Jetson AGX Xavier profiles of
@@ -76,6 +77,8 @@ def compare_argv(
         argv += ["--set", f"tracker.name={tracker}"]
     if args.duration is not None:
         argv += ["--set", f"duration_s={args.duration:g}"]
+    for item in args.companion_set:
+        argv += ["--companion-set", item]
     if port_base is not None:
         argv += ["--vehicle-port", str(port_base), "--gcs-port", str(port_base + 1)]
         argv += ["--camera-port", str(port_base + 2), "--zenoh", f"tcp/127.0.0.1:{port_base + 5}"]
@@ -117,6 +120,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     trackers = (DEFAULT_TRACKER, "gt-noise")
     add_list_option(ap, "--tracker", parse_list, "tracker ids", deprecated=["--trackers"], default=trackers)
     ap.add_argument("--duration", type=float, default=None, help="follow seconds (default: the mission's)")
+    ap.add_argument(
+        "--companion-set",
+        action="append",
+        default=[],
+        metavar="A.B=C",
+        help="a companion config key of every flight, as in mission compare (repeatable)",
+    )
     ap.add_argument(
         "--jobs", type=int, default=default_jobs(), help="flights at once (mission compare --jobs)"
     )
