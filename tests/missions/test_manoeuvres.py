@@ -229,7 +229,8 @@ def test_pvtpp_m_keeps_the_turning_car_at_166_ms(tmp_path):
     and the flight had a lost event (13.17 px); the shipped 0.15 keeps it (6.76 px). The controller's
     targets past P_M's 12-frame horizon are continued from its farthest forecast
     (``tracking.past_horizon``): answered with the stale tracker box instead, the camera trailed the
-    car, its median distance from the image centre 34.7 px (14.1 now; ``kf`` 12.9)."""
+    car, its median distance from the image centre 34.7 px (14.1 with it; ``kf`` 12.9; 15.3 with the
+    search centred on the forecast, ``tracking.search_hint: forecast``)."""
     path = LIBRARY_DIR / "manoeuvre-turn90.yaml"
     sets = [f"duration_s={FLOWN_S}", "latency.profile=xavier-siamrpn-r50-v1"]
     spec = validate_spec(load_spec(path, sets), str(path))
@@ -242,3 +243,16 @@ def test_pvtpp_m_keeps_the_turning_car_at_166_ms(tmp_path):
         if g is not None
     ]
     assert len(off) > 30 and float(np.median(off)) < 22.0
+
+
+def test_the_search_centred_on_the_forecast_keeps_the_loop_at_166_ms(tmp_path):
+    """The library's loop at ~166 ms with ``pvtpp-m``, 8 s of follow. With the search centred on the
+    tracker's last box (``tracking.search_hint: pre-forecast``, the former default) the tracker left
+    the turning car at the loop's last corner, ~5.4 s in, for the ground beside it (52.98 px, in
+    view 0.76, one lost event, 1.70 s on a wrong object); centred where P_M forecasts the car in
+    the frame (the default ``forecast``) it keeps it (8.30 px)."""
+    path = LIBRARY_DIR / "manoeuvre-loop.yaml"
+    sets = [f"duration_s={FLOWN_S}", "latency.profile=xavier-siamrpn-r50-v1"]
+    spec = validate_spec(load_spec(path, sets), str(path))
+    assert spec.predictor.name == "pvtpp-m"
+    assert _fly_and_keep(spec, tmp_path, 14995, 17694)["cle_mean_px"] < 12.0
