@@ -45,6 +45,9 @@ class PipelineStats:
     dropped_stale: int = 0
     invalid: dict[str, int] = field(default_factory=dict)
     prediction_failures: int = 0
+    #: search centres given to the tracker, and hints refused because they lay outside the frame
+    hints_used: int = 0
+    hints_off_frame: int = 0
 
 
 def unusable(

@@ -341,8 +341,11 @@ class TrackingPipeline:
         return True
 
     def _search_hint(self, frame: Frame) -> tuple[float, float] | None:
-        """The predictor's pre-forecast for ``frame`` (2021 PVT: where to centre the search region), in
-        that frame's pixels; None when the tracker or the predictor has no use for one."""
+        """Where to centre the tracker's search on ``frame``, in that frame's pixels: the predictor's
+        pre-forecast (2021 PVT) or, with ``search_hint="forecast"``, its forecast; None when the
+        tracker or the predictor has no use for one, or when the centre lies outside the frame (a
+        forecast gone wild, e.g. drawn behind the camera: the tracker keeps its own centre;
+        counted in ``stats.hints_off_frame``)."""
         if self.search_hint == "off" or not self.tracker.accepts_search_centre:
             return None
         try:
@@ -359,9 +362,15 @@ class TrackingPipeline:
             return None
         if self._ego is not None:
             pre = self._ego.to_image(pre, self._pose_of(frame))
-        if not (math.isfinite(pre.cx_px) and math.isfinite(pre.cy_px)):
+        cx, cy = pre.cx_px, pre.cy_px
+        if not (math.isfinite(cx) and math.isfinite(cy)):
             return None
-        return pre.cx_px, pre.cy_px
+        h, w = frame.image.shape[:2]
+        if not (0.0 <= cx <= w and 0.0 <= cy <= h):
+            self.stats.hints_off_frame += 1
+            return None
+        self.stats.hints_used += 1
+        return cx, cy
 
     def _run_tracker(
         self, frame: Frame, hint: tuple[float, float] | None = None

@@ -128,6 +128,7 @@ def main(args: argparse.Namespace) -> int:
         companion.close()
         print(
             f"frames {p.frames_in}, processed {p.processed}, stale dropped {p.dropped_stale}, "
+            f"search hints {p.hints_used} (off the frame {p.hints_off_frame}), "
             f"skipped {companion.source.stats.skipped}, setpoints {s.velocity_sent}, records {s.records} "
             f"-> {config.log.path}"
         )

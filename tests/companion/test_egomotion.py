@@ -13,7 +13,7 @@ from companion.sources.base import Frame
 from companion.wire import CameraIntrinsics, FrameEncoding, FrameHeader
 from pvtpp.clock import VirtualClock
 from pvtpp.trackers.base import Tracker
-from pvtpp.types import Box, TrackerOutput
+from pvtpp.types import Box, Prediction, PredictionSource, TrackerOutput
 from tests.companion.doubles import ConstantVelocityPredictor
 
 FX = 320.0
@@ -260,3 +260,35 @@ def test_forecast_hint_is_a_forecast_not_the_tracker_or_init_box():
     )
     fly_pan(pipe, pan_frames(6, lambda i: 2.0 * i), clock)
     assert sum(1 for h in tracker.hints if h[0] != "frame") == 0
+
+
+@pytest.mark.parametrize(("shift_px", "used"), [(0.0, True), (1000.0, False)])
+def test_a_forecast_outside_the_frame_is_no_search_centre(shift_px, used):
+    """A forecast gone wild (far outside the image, as one drawn behind the camera is) does not move
+    the search: the tracker keeps its own centre and the pipeline counts it."""
+
+    def moved(b):
+        return Box(b.x_px + shift_px, b.y_px, b.w_px, b.h_px)
+
+    class Shifted(ConstantVelocityPredictor):
+        def predict(self, target_frames):
+            out = super().predict(target_frames)
+            return [
+                Prediction(
+                    p.target_frame, moved(p.box), PredictionSource.PREDICTOR, p.based_on_frame, p.t_made_s
+                )
+                for p in out
+            ]
+
+    tracker = HintedWorldFixedTracker(lambda i: 2.0 * i)
+    clock = VirtualClock()
+    pipe = TrackingPipeline(
+        tracker, Shifted(), clock, latency=FixedLatency(0.0), ego_motion=True, search_hint="forecast"
+    )
+    fly_pan(pipe, pan_frames(6, lambda i: 2.0 * i), clock)
+    n_hints = sum(1 for h in tracker.hints if h[0] != "frame")
+    assert n_hints == pipe.stats.hints_used
+    if used:
+        assert n_hints >= 4 and pipe.stats.hints_off_frame == 0
+    else:
+        assert n_hints == 0 and pipe.stats.hints_off_frame >= 4
