@@ -356,7 +356,7 @@ class TrackingPipeline:
                 # result (the tracker's init centre is pysot's x + (w - 1) / 2, the box's x + w / 2)
                 pre = p.box if p.source == PredictionSource.PREDICTOR else None
         except Exception as exc:  # a hint is optional: the tracker searches around its last box
-            log.warning("pre-forecast failed for frame %d: %s", frame.frame_index, exc)
+            log.warning("search hint failed for frame %d: %s", frame.frame_index, exc)
             return None
         if pre is None or not pre.is_finite():
             return None
