@@ -217,6 +217,9 @@ class TrackingConfig:
     # a target past the predictor's horizon (frames after its latest result: 12 for P_M) is
     # continued from the farthest forecast (extend), held there (hold) or the tracker box (companion.horizon)
     past_horizon: HorizonConfig = field(default_factory=HorizonConfig)
+    # a learned predictor is given the kf filter's box at each result instead of the tracker's
+    # (kf) or the tracker's boxes as the paper's code (off) (companion.input_filter)
+    input_filter: Literal["off", "kf"] = "off"
     # a tracker box that grows over the scene or jumps is refused and the tracker put back on the
     # last trusted box (companion.box_gate)
     box_gate: BoxGateConfig = field(default_factory=BoxGateConfig)

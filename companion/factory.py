@@ -33,6 +33,7 @@ from companion.config import (
 )
 from companion.forecast_guard import with_guard
 from companion.horizon import with_horizon
+from companion.input_filter import with_input_filter
 from companion.mavlink_endpoint import check_endpoint
 from companion.mavlink_signing import LinkSigning, load_signing_key
 from companion.pipeline import TrackingPipeline, resolve_latency
@@ -303,7 +304,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     else:
         tracker = build_tracker()
     predictor = with_guard(
-        with_horizon(configured_predictor(config), t.past_horizon), t.predictor, t.forecast_guard
+        with_horizon(with_input_filter(configured_predictor(config), t.input_filter), t.past_horizon),
+        t.predictor,
+        t.forecast_guard,
     )
     opened: list[Any] = []
     try:
