@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from pvtpp.fieldchecks import require_positive
-from pvtpp.predictors.base import Predictor, WrappedPredictor
+from pvtpp.predictors.base import Predictor, WrappedPredictor, declares_horizon
 from pvtpp.types import Box, Prediction, PredictionSource
 
 __all__ = ["HORIZON_MODES", "HorizonConfig", "HorizonExtension", "with_horizon"]
@@ -105,6 +105,6 @@ class HorizonExtension(WrappedPredictor):
 def with_horizon(predictor: Predictor, config: HorizonConfig) -> Predictor:
     """The predictor with :class:`HorizonExtension` in front, unless ``mode`` is ``tracker`` or the
     predictor has no horizon (its class keeps the contract's ``horizon_frames``: no limit)."""
-    if config.mode == "tracker" or type(predictor).horizon_frames is Predictor.horizon_frames:
+    if config.mode == "tracker" or not declares_horizon(predictor):
         return predictor
     return HorizonExtension(predictor, config)

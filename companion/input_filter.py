@@ -12,9 +12,8 @@ the tracker's boxes, as the paper's code does.
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
 
-from pvtpp.predictors.base import Predictor, WrappedPredictor
+from pvtpp.predictors.base import Predictor, WrappedPredictor, declares_horizon
 from pvtpp.predictors.kalman import KalmanPredictor
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, PredictionSource, TrackResult
@@ -22,7 +21,6 @@ from pvtpp.types import Box, PredictionSource, TrackResult
 __all__ = ["INPUT_FILTERS", "FilteredInput", "with_input_filter"]
 
 INPUT_FILTERS = ("off", "kf")
-InputFilter = Literal["off", "kf"]
 
 
 class FilteredInput(WrappedPredictor):
@@ -50,6 +48,6 @@ def with_input_filter(predictor: Predictor, mode: str) -> Predictor:
     a horizon (the learned ones); the KFs and ``none`` are left as they are."""
     if mode not in INPUT_FILTERS:
         raise ValueError(f"tracking.input_filter must be one of {INPUT_FILTERS}, got {mode!r}")
-    if mode == "off" or type(predictor).horizon_frames is Predictor.horizon_frames:
+    if mode == "off" or not declares_horizon(predictor):
         return predictor
     return FilteredInput(predictor)

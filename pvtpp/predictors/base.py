@@ -81,6 +81,13 @@ class Predictor(ABC):
         return None
 
 
+def declares_horizon(predictor: Predictor) -> bool:
+    """Whether ``predictor``'s class declares a horizon (overrides :meth:`Predictor.horizon_frames`,
+    as the learned predictors and the wrappers in front of them do); the KFs and ``none`` keep the
+    contract's "no limit"."""
+    return type(predictor).horizon_frames is not Predictor.horizon_frames
+
+
 class WrappedPredictor(Predictor):
     """A predictor in front of another (``inner``): the contract passed through, for wrappers that
     change only some of it (the companion's forecast guard and horizon extension)."""
