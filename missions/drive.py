@@ -194,9 +194,13 @@ class _GroundStationTicks(TickHandler):
                 self._camera_sync(tick)
                 fl.flush_camera()
             gcs.heartbeat()
+        if going:
+            return TickReply(0)
         # the last tick is left unanswered: the simulator stops at it for the companion too, so
-        # both runs of one mission end at the same tick however fast the teardown goes
-        return TickReply(0) if going else TickReply(finished=True, ends_here=True)
+        # both runs of one mission end at the same tick however fast the teardown goes. Each child
+        # may leave as soon as the answer is out, before the teardown starts: that is no crash
+        fl.sup.expect_exits()
+        return TickReply(finished=True, ends_here=True)
 
     def _camera_sync(self, tick: LockstepTick) -> None:
         """The companion's camera heartbeat for this whole second ends its step: after it, anything

@@ -254,6 +254,14 @@ class Supervisor:
         """The pidfds of the running children: a ``select`` on them wakes when one exits."""
         return [fd for fd in (c.exit_fd for c in self.children) if fd is not None]
 
+    def expect_exits(self) -> None:
+        """From now on a child may end by itself: a lockstep run's last tick went out, and the
+        simulator leaves once it is answered, maybe before :meth:`stop_all` runs. Which children
+        had already ended is noted now (those are reported unexpected); a later call changes
+        nothing."""
+        for child in self.children:
+            child.begin_stop()
+
     def stop_all(
         self, reverse: bool = True, grace_s: float = 0.0, grace_first: bool = False
     ) -> list[StopResult]:
@@ -262,8 +270,7 @@ class Supervisor:
         first too with ``grace_first``."""
         results: dict[int, StopResult] = {}
         order = list(enumerate(self.children))
-        for child in self.children:
-            child.begin_stop()
+        self.expect_exits()
         for n, (i, child) in enumerate(reversed(order) if reverse else order):
             try:
                 results[i] = child.stop(self.stop_timeout_s, grace_s if n or grace_first else 0.0)

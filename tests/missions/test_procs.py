@@ -195,3 +195,26 @@ def test_a_grace_lets_a_child_end_on_its_own_after_the_first_was_stopped(tmp_pat
     a, b = sup.stop_all(reverse=False, grace_s=30.0)  # a bound, not a timing window: it ends at once
     assert a.how == "sigint"
     assert b.how == "exited" and b.returncode == 0 and not b.unexpected
+
+
+def test_a_child_that_leaves_after_the_runs_end_was_announced_is_not_unexpected(tmp_path):
+    """A lockstep run's last tick: the ground station calls ``expect_exits`` before its answer goes
+    out, and the simulator may leave at once, before the teardown's ``stop_all`` (a loaded machine
+    gave the teardown that much time: the simulator was reported unexpected). A child that had
+    already ended before the announcement still is."""
+    flag = tmp_path / "go"
+    sup = Supervisor(stop_timeout_s=5.0)
+    crashed = sup.start(ManagedProcess("crashed", [sys.executable, "-c", CRASH], tmp_path / "c.log"))
+    sim = sup.start(
+        ManagedProcess("sim", [sys.executable, "-c", EXIT_ON_FILE, str(flag)], tmp_path / "sim.log")
+    )
+    assert wait_until(lambda: "ready" in sim.log_tail(), 10.0) and crashed.wait_exit(10.0)
+    sup.expect_exits()
+    flag.write_text("")
+    assert sim.wait_exit(10.0)
+    sup.check()  # what ended after the announcement is no crash for the supervision either
+    a, b = sup.stop_all(reverse=False)
+    assert a.how == "exited" and a.returncode == 3 and a.unexpected
+    assert b.how == "exited" and b.returncode == 0 and not b.unexpected
+    sup.expect_exits()  # again: nothing changes
+    assert sup.stop_all(reverse=False) == [a, b]
