@@ -40,8 +40,12 @@ demo: $(STAMP) bytecode
 bench-demo: $(STAMP) bytecode
 	MAVLINK20=1 $(VENV)/bin/pvtpp bench demo --out out/bench-demo
 
+# pytest-xdist workers for the Python 3.11 suite: the tests that open sockets run on one of them,
+# one after another (tests/conftest.py), the rest beside them; TEST_WORKERS=0 runs it serially
+TEST_WORKERS ?= 2
+
 test: $(STAMP) $(STAMP38) bytecode
-	MAVLINK20=1 $(PY) -m pytest -q --durations=25
+	MAVLINK20=1 $(PY) -m pytest -q --durations=25 -n $(TEST_WORKERS)
 	$(MAKE) --no-print-directory test-onboard
 
 test-onboard: $(STAMP38)

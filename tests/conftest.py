@@ -9,6 +9,43 @@ import pytest
 #: simulated seconds of the follow phase of the shared follow-car flights
 FOLLOW_CAR_FOLLOW_S = 8.0
 
+#: Test folders whose tests bind loopback ports, many of them fixed ones, or start the simulator
+#: and the companion. Under pytest-xdist (``make test`` runs ``-n 2``) they are one work unit,
+#: which one worker runs test after test as a serial run does, so no two of them hold a port at
+#: once; the other folders (networks, training, rendering, the benchmark: no sockets) are shared
+#: out, a module at a time, to the workers beside it. A new test that opens a socket goes into one
+#: of these folders.
+SOCKET_TEST_DIRS = (
+    "tests/companion",
+    "tests/docs",
+    "tests/flight_sim/vehicle",
+    "tests/missions",
+    "tests/onboard",
+)
+
+
+def work_unit(nodeid: str) -> str:
+    """The work unit of a test (its id relative to the repository): ``sockets`` for the folders of
+    :data:`SOCKET_TEST_DIRS`, else its module."""
+    module = nodeid.split("::", 1)[0]
+    if any(module.startswith(d + "/") for d in SOCKET_TEST_DIRS):
+        return "sockets"
+    return module
+
+
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist, which the onboard run has not
+def pytest_xdist_make_scheduler(config, log):
+    """Schedule by :func:`work_unit`: xdist's own ``--dist loadgroup`` cannot be used, its
+    group marks are lost with pytest 9 (it renames ``item._nodeid``, which pytest 9 no longer
+    reads), and the socket tests would run side by side."""
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SocketTestsTogether(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return work_unit(nodeid)
+
+    return SocketTestsTogether(config, log)
+
 
 def _fly_follow_car(tmp_path_factory, predictor: str, i: int) -> Path:
     from missions.demo import library_spec_path

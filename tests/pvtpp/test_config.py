@@ -96,14 +96,18 @@ def test_a_plain_anchor_is_refused_too(tmp_path):
 
 def test_error_messages_quote_bad_values_briefly(tmp_path):
     big = "[" + ", ".join(["1"] * 5000) + "]"
+    path = _write(tmp_path, f"name: n\nseed: {big}\n")
     with pytest.raises(ConfigError) as exc:
-        load_config(Spec, _write(tmp_path, f"name: n\nseed: {big}\n"))
+        load_config(Spec, path)
     msg = str(exc.value)
+    assert msg.startswith(f"{path}: ")  # the file named in full, however long its path
     assert "key 'seed'" in msg and "expected an integer" in msg and "<list of 5000 items>" in msg
-    assert len(msg) < 200
+    assert len(msg) - len(str(path)) < 150
+    path = _write(tmp_path, f"name: n\nseed: '{'x' * 10000}'\n")
     with pytest.raises(ConfigError) as exc:
-        load_config(Spec, _write(tmp_path, f"name: n\nseed: '{'x' * 10000}'\n"))
-    assert len(str(exc.value)) < 200 and "..." in str(exc.value)
+        load_config(Spec, path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: ") and len(msg) - len(str(path)) < 150 and "..." in msg
 
 
 def test_override_values_are_parsed_without_aliases():
