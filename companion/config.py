@@ -218,8 +218,9 @@ class TrackingConfig:
     # continued from the farthest forecast (extend), held there (hold) or the tracker box (companion.horizon)
     past_horizon: HorizonConfig = field(default_factory=HorizonConfig)
     # a learned predictor is given the kf filter's box at each result instead of the tracker's
-    # (kf) or the tracker's boxes as the paper's code (off) (companion.input_filter)
-    input_filter: Literal["off", "kf"] = "off"
+    # (kf, measured in docs/missions.md) or the tracker's boxes as the paper's code (off)
+    # (companion.input_filter; pvtpp bench keeps the paper's protocol)
+    input_filter: Literal["off", "kf"] = "kf"
     # a tracker box that grows over the scene or jumps is refused and the tracker put back on the
     # last trusted box (companion.box_gate)
     box_gate: BoxGateConfig = field(default_factory=BoxGateConfig)

@@ -56,6 +56,7 @@ __all__ = [
     "build_companion",
     "configured_predictor",
     "configured_tracker",
+    "flight_predictor",
     "ground_truth_problem",
     "load_predictor",
     "load_tracker",
@@ -170,6 +171,15 @@ def configured_predictor(config: CompanionConfig) -> Any:
     predictor = load_predictor(t.predictor, t.predictor_checkpoint, t.fps, **kw)
     place_on_device(predictor, "predictor", t, torch_device(t))
     return predictor
+
+
+def flight_predictor(config: CompanionConfig) -> Any:
+    """The predictor a flight runs: :func:`configured_predictor` behind the input filter
+    (``tracking.input_filter``), the horizon extension (``tracking.past_horizon``) and the
+    forecast guard (``tracking.forecast_guard``), innermost first."""
+    t = config.tracking
+    inner = with_horizon(with_input_filter(configured_predictor(config), t.input_filter), t.past_horizon)
+    return with_guard(inner, t.predictor, t.forecast_guard)
 
 
 def load_predictor(name: str, checkpoint: str | None = None, fps: float = 30.0, **kw: Any):
@@ -303,11 +313,7 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
         tracker: Tracker | None = None
     else:
         tracker = build_tracker()
-    predictor = with_guard(
-        with_horizon(with_input_filter(configured_predictor(config), t.input_filter), t.past_horizon),
-        t.predictor,
-        t.forecast_guard,
-    )
+    predictor = flight_predictor(config)
     opened: list[Any] = []
     try:
         session = None

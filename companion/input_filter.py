@@ -5,8 +5,10 @@ carries that box's noise: with the noise-free oracle P_M and the KF are within 0
 manoeuvres at ~45 ms, with the network's boxes the KF leads by 0.1-2.3 px (docs/missions.md). With
 ``input_filter: kf`` each tracker result goes through the ``kf`` baseline's constant-velocity
 filter first and the learned predictor is given the filter's box at that frame (its posterior)
-instead of the raw one; its forecasts start from the smoothed box. ``off`` (the default) gives it
-the tracker's boxes, as the paper's code does.
+instead of the raw one; its forecasts start from the smoothed box. ``kf`` is the companion's
+default (on the manoeuvre grid and follow-car the learned predictors' mean CLE falls at every
+latency, docs/missions.md); ``off`` gives it the tracker's boxes, as the paper's code does, and
+``pvtpp bench`` keeps that protocol.
 """
 
 from __future__ import annotations

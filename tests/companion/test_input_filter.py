@@ -7,6 +7,7 @@ import pytest
 
 import pvtpp
 from companion.config import CompanionConfig
+from companion.factory import flight_predictor
 from companion.input_filter import FilteredInput, with_input_filter
 from pvtpp.config import from_dict
 from pvtpp.types import Box, PredictionSource, TrackResult
@@ -66,7 +67,27 @@ def test_only_forecasters_with_a_horizon_are_wrapped_and_the_config_is_checked()
         assert with_input_filter(p, "kf") is p
     with pytest.raises(ValueError, match="input_filter"):
         with_input_filter(m, "median")
-    assert CompanionConfig().tracking.input_filter == "off"
-    assert from_dict(CompanionConfig, {"tracking": {"input_filter": "kf"}}).tracking.input_filter == "kf"
+    assert CompanionConfig().tracking.input_filter == "kf"  # the companion's default
+    assert from_dict(CompanionConfig, {"tracking": {"input_filter": "off"}}).tracking.input_filter == "off"
     with pytest.raises(Exception, match="input_filter"):
         from_dict(CompanionConfig, {"tracking": {"input_filter": "median"}})
+
+
+def _chain(predictor) -> list[str]:
+    names = []
+    while predictor is not None:
+        names.append(type(predictor).__name__)
+        predictor = getattr(predictor, "inner", None)
+    return names
+
+
+def test_a_flight_gives_p_m_the_filtered_boxes_by_default_and_off_restores_the_papers_input():
+    default = from_dict(CompanionConfig, {"tracking": {"predictor": "pvtpp-m"}})
+    chain = _chain(flight_predictor(default))
+    assert "FilteredInput" in chain and chain.index("FilteredInput") == len(chain) - 2  # next to P_M
+    off = from_dict(CompanionConfig, {"tracking": {"predictor": "pvtpp-m", "input_filter": "off"}})
+    assert "FilteredInput" not in _chain(flight_predictor(off))
+    # the KF and none are never filtered
+    for name in ("kf", "none"):
+        cfg = from_dict(CompanionConfig, {"tracking": {"predictor": name}})
+        assert "FilteredInput" not in _chain(flight_predictor(cfg))
