@@ -404,14 +404,17 @@ def add_grid_arguments(p: argparse.ArgumentParser, latency_default: str) -> None
     p.add_argument("--out", default=None, help="output directory (required unless --print-config)")
 
 
-def add_flight_arguments(p: argparse.ArgumentParser) -> None:
-    """``--jobs`` and ``--no-zero-latency`` (compare and demo)."""
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="flights at once, each in its own port block (default: the core count, here %(default)s)",
-    )
+def add_flight_arguments(p: argparse.ArgumentParser, all_at_once: bool = False) -> None:
+    """``--jobs`` and ``--no-zero-latency`` (compare and demo). ``all_at_once``: ``--jobs``
+    defaults to None, every flight at once (the demo's few)."""
+    if all_at_once:
+        jobs_help = (
+            "flights at once, each in its own port block (default: all of them; a lockstep flight's "
+            "simulator and companion mostly take turns, so a flight keeps about one core busy)"
+        )
+    else:
+        jobs_help = "flights at once, each in its own port block (default: the core count, here %(default)s)"
+    p.add_argument("--jobs", type=int, default=None if all_at_once else default_jobs(), help=jobs_help)
     p.add_argument(
         "--print-config",
         action="store_true",

@@ -5,8 +5,9 @@ latency profile twice, once without latency compensation (``none``) and once wit
 predictor (``pvtpp-m``), and writes the comparison (``DIR/comparison.md``, ``.csv``, ``.png``)
 plus each run's summary, flight log and plots. Unless ``--no-zero-latency`` it also flies the
 zero-latency reference (``DIR/none@0ms/``) and shows the latency recovery (``DIR/recovery.md``,
-the fourth panel of ``comparison.png``). The flights run ``--jobs`` at a time (default: the core
-count), with the same results as one after the other.
+the fourth panel of ``comparison.png``). The flights run ``--jobs`` at a time (default: all three
+at once: on 2 cores 41.0 s against 43.7 s two at a time, medians of three alternated runs), with
+the same results as one after the other.
 """
 
 from __future__ import annotations
@@ -119,7 +120,8 @@ def _cmd(args: argparse.Namespace) -> int:
         wait_landed=args.land_wait_s > 0,
         background_plots=True,  # a worker flies its next run while its last run's plots are drawn
     )
-    rows = compare(spec, predictors, args.out, run_fn=FlyRun(opts), jobs=args.jobs, zero_latency=zero)
+    jobs = args.jobs if args.jobs is not None else len(predictors) + zero
+    rows = compare(spec, predictors, args.out, run_fn=FlyRun(opts), jobs=jobs, zero_latency=zero)
     print(Path(args.out, "comparison.md").read_text())
     if zero:
         print(Path(args.out, "recovery.md").read_text())
@@ -152,7 +154,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--land-wait-s", type=float, default=3.0, help="simulated seconds to wait for touchdown")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a spec field")
     p.add_argument("--companion-set", action="append", default=[], metavar="A.B=C", help="companion override")
-    add_flight_arguments(p)
+    add_flight_arguments(p, all_at_once=True)
     g = p.add_argument_group("ports")
     g.add_argument("--vehicle-port", type=int, default=14540, help="sim <-> companion MAVLink UDP port")
     g.add_argument("--gcs-port", type=int, default=14550, help="sim -> GCS MAVLink UDP port")

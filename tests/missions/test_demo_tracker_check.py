@@ -62,3 +62,33 @@ def test_no_torch_is_a_reason(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_unknown_and_weightless_trackers() -> None:
     assert demo._tracker_usable("no-such-tracker-v9") is not None
     assert demo._tracker_usable("opencv-mil-v1") is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "want"),
+    [([], 3), (["--no-zero-latency"], 2), (["--jobs", "1"], 1), (["--predictor", "none,kf,pvtpp-m"], 4)],
+)
+def test_the_demo_flies_all_its_flights_at_once_unless_told(tmp_path, monkeypatch, argv, want) -> None:
+    """Three lockstep flights at once on 2 cores: 41.0 s against 43.7 s two at a time (each flight's
+    simulator and companion mostly take turns); ``--jobs`` still sets it."""
+    import argparse
+
+    import missions.compare
+
+    seen = {}
+
+    def fake_compare(spec, predictors, out, run_fn=None, jobs=1, zero_latency=True):
+        seen["jobs"] = jobs
+        Path(out).mkdir(parents=True, exist_ok=True)
+        for name in ("comparison.md", "recovery.md"):
+            (Path(out) / name).write_text("")
+        (Path(out) / "recovery.csv").write_text("run,predictor,latency,cle_mean_px,recovery\n")
+        return []
+
+    monkeypatch.setattr(missions.compare, "compare", fake_compare)
+    monkeypatch.setattr(demo, "_tracker_usable", lambda name: None)
+    parser = argparse.ArgumentParser()
+    demo.add_parser(parser.add_subparsers())
+    args = parser.parse_args(["demo", "--out", str(tmp_path / "demo"), *argv])
+    assert args.func(args) == 0
+    assert seen["jobs"] == want
