@@ -96,6 +96,11 @@ class ConfigError(ValueError):
         super().__init__(f"{source}: {where}: {problem}")
 
 
+#: the words YAML 1.1 (PyYAML's loader) turns into booleans: a Literal choice spelt so (``off``,
+#: ``on``, ``yes``, ``no``) arrives as a bool and is taken back as that word
+_YAML_BOOL_WORDS = {False: ("off", "no", "false"), True: ("on", "yes", "true")}
+
+
 def _join(prefix: str, key: str) -> str:
     return f"{prefix}.{key}" if prefix else key
 
@@ -125,6 +130,10 @@ def _convert(tp: Any, value: Any, source: str, key: str) -> Any:
         )
     if origin is Literal:
         allowed = get_args(tp)
+        if isinstance(value, bool):  # a choice YAML 1.1 reads as a boolean (input_filter: off)
+            words = [w for w in _YAML_BOOL_WORDS[value] if w in allowed]
+            if len(words) == 1:
+                value = words[0]
         if value not in allowed:
             raise ConfigError(
                 source, key, f"must be one of {', '.join(map(repr, allowed))}, got {short_repr(value)}"

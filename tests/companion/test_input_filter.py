@@ -9,7 +9,7 @@ import pvtpp
 from companion.config import CompanionConfig
 from companion.factory import flight_predictor
 from companion.input_filter import FilteredInput, with_input_filter
-from pvtpp.config import from_dict
+from pvtpp.config import from_dict, load_config
 from pvtpp.types import Box, PredictionSource, TrackResult
 
 V = (4.0, -1.5)  # px per frame
@@ -69,6 +69,9 @@ def test_only_forecasters_with_a_horizon_are_wrapped_and_the_config_is_checked()
         with_input_filter(m, "median")
     assert CompanionConfig().tracking.input_filter == "kf"  # the companion's default
     assert from_dict(CompanionConfig, {"tracking": {"input_filter": "off"}}).tracking.input_filter == "off"
+    # `--set tracking.input_filter=off` as a user writes it (YAML reads the word as False)
+    t = load_config(CompanionConfig, None, ["tracking.input_filter=off", "tracking.search_hint=off"]).tracking
+    assert (t.input_filter, t.search_hint) == ("off", "off")
     with pytest.raises(Exception, match="input_filter"):
         from_dict(CompanionConfig, {"tracking": {"input_filter": "median"}})
 

@@ -113,3 +113,22 @@ def test_error_messages_quote_bad_values_briefly(tmp_path):
 def test_override_values_are_parsed_without_aliases():
     with pytest.raises(ConfigError, match="aliases"):
         load_config(Spec, None, ["name=*x"])
+
+
+@dataclass(frozen=True)
+class Modes:
+    mode: Literal["off", "kf"] = "kf"
+    switch: Literal["on", "off", "auto"] = "auto"
+    answer: Literal["yes", "no"] = "yes"
+    clock: Literal["lockstep", "realtime"] = "lockstep"
+
+
+def test_a_choice_yaml_reads_as_a_boolean_is_taken_back_as_its_word(tmp_path):
+    """YAML 1.1 reads ``off`` / ``on`` / ``yes`` / ``no`` as booleans: ``input_filter: off`` (or
+    ``--set tracking.input_filter=off``) arrives as False and is the choice ``off``."""
+    p = _write(tmp_path, "mode: off\nswitch: on\nanswer: no\n")
+    assert load_config(Modes, p) == Modes("off", "on", "no")
+    assert load_config(Modes, None, ["mode=off", "switch=off", "answer=yes"]) == Modes("off", "off", "yes")
+    # a boolean where no choice is spelt so is still refused, naming the choices
+    with pytest.raises(ConfigError, match="key 'clock': must be one of 'lockstep', 'realtime', got False"):
+        load_config(Modes, None, ["clock=off"])
