@@ -96,13 +96,6 @@ class EgoMotion:
 
     def to_image(self, box: Box, pose: CameraPose) -> Box:
         az, el = self.view.to_angles(box.cx_px, box.cy_px)
-        # the stabilised frame is linear in azimuth: a box more than half a turn from the reference
-        # (pi * s_az px, ~870 px for f = 320 px at 30 deg down) would wrap round and come back in
-        # front of the camera on the other side; it goes as far out as anything, on its own side
-        d_az = az - self.view.az0_rad
-        if abs(d_az) > math.pi:
-            r_max = MAX_OFFSET_HALF_DIAGONALS * math.hypot(self.cx, self.cy)
-            return Box.from_center((self.cx + math.copysign(r_max, d_az), self.cy, box.w_px, box.h_px))
         el = max(-math.pi / 2, min(math.pi / 2, el))
         w = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el))
         r = pose.matrix()

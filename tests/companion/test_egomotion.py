@@ -118,21 +118,6 @@ def test_directions_far_off_the_axis_keep_their_side_and_stay_bounded():
     assert 0 <= near.cx_px <= 640 and math.hypot(near.cx_px - 320, near.cy_px - 240) < r_max / 4
 
 
-@pytest.mark.parametrize("shift_px", [900.0, 1500.0, 2400.0, 5000.0])
-def test_a_stabilised_box_past_half_a_turn_stays_outside_on_its_own_side(shift_px):
-    """The stabilised frame is linear in azimuth (277 px a radian here): 1500 px to the right is
-    5.4 rad, which unbounded wraps round to 50 deg left of the axis, inside the image."""
-    ego = EgoMotion(hdr(0, 0.0))
-    st = ego.to_stable(Box.from_center((320, 240, 10, 10)), ego.ref)
-    r_max = MAX_OFFSET_HALF_DIAGONALS * math.hypot(320, 240)
-    for sign in (1.0, -1.0):
-        far = Box.from_center((st.cx_px + sign * shift_px, st.cy_px, 10, 10))
-        out = ego.to_image(far, ego.ref)
-        du = out.cx_px - 320
-        assert not (0 <= out.cx_px <= 640), (shift_px, sign, out.cx_px)
-        assert math.copysign(1.0, du) == sign and math.hypot(du, out.cy_px - 240) <= r_max + 1e-6
-
-
 def fly_pan(pipe, frames, clock):
     """Start ``pipe`` on frame 0's world-fixed target and feed the other frames at their times."""
     pipe.feed(frames[:1])
