@@ -66,6 +66,7 @@ __all__ = [
     "telemetry_attitude",
     "torch_device",
     "tracker_needs_ground_truth",
+    "tracker_provides_features",
     "tracker_settings",
 ]
 
@@ -90,6 +91,16 @@ def tracker_needs_ground_truth(name: str) -> bool:
 
     target = TRACKERS.load(name)
     return isinstance(target, type) and issubclass(target, Tracker) and target.needs_ground_truth
+
+
+def tracker_provides_features(name: str) -> bool:
+    """True when the registered tracker ``name`` declares the template and search features a
+    visual predictor (P_V, P_MV) reads (:attr:`~pvtpp.trackers.base.Tracker.provides_features`);
+    a tracker registered as a factory is asked once built."""
+    from pvtpp.registries import TRACKERS
+
+    target = TRACKERS.load(name)
+    return isinstance(target, type) and issubclass(target, Tracker) and target.provides_features
 
 
 def ground_truth_problem(config: CompanionConfig) -> str | None:
@@ -314,6 +325,15 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     else:
         tracker = build_tracker()
     predictor = flight_predictor(config)
+    provides = tracker.provides_features if tracker is not None else tracker_provides_features(t.tracker)
+    if predictor.requires_features and not provides:  # it would fail on every frame of the flight
+        raise ConfigError(
+            _CONFIG_SOURCE,
+            "tracking.predictor",
+            f"predictor {t.predictor!r} needs the tracker's template and search features, and tracker "
+            f"{t.tracker!r} gives none (a Siamese tracker does; a motion predictor such as pvtpp-m or "
+            "kf needs none)",
+        )
     opened: list[Any] = []
     try:
         session = None

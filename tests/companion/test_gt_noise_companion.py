@@ -159,3 +159,21 @@ def test_gt_noise_settings_take_the_run_seed_unless_they_name_one(tmp_path):
     # the default (visual) tracker's own settings: its template update, no seed
     assert tracker_settings(CompanionConfig()) == AdaptiveConfig()
     assert tracker_settings(CompanionConfig(tracking=TrackingConfig(tracker="siamrpn-tiny-v1"))) is None
+
+
+@pytest.mark.parametrize("tracker", ["gt-noise", "opencv-mil-v1"])
+def test_a_visual_predictor_with_a_tracker_that_gives_no_features_is_refused_at_start(tmp_path, tracker):
+    """pvtpp-mv reads the tracker's template and search features: with gt-noise (or an OpenCV
+    tracker) every update failed, one warning a frame, and the mission flew on a failed predictor
+    (85.8 px on brake at ~45 ms against pvtpp-m's 4.3). Refused before anything opens."""
+    cfg = _no_gt_config(tmp_path, camera="zenoh:")
+    cfg = dataclasses.replace(
+        cfg, tracking=dataclasses.replace(cfg.tracking, tracker=tracker, predictor="pvtpp-mv")
+    )
+    with pytest.raises(
+        ConfigError,
+        match=rf"key 'tracking.predictor': predictor 'pvtpp-mv' needs the tracker's template and search "
+        rf"features, and tracker '{tracker}' gives none",
+    ):
+        build_companion(cfg, VirtualClock())
+    assert not (tmp_path / "f.jsonl").exists()
