@@ -130,6 +130,7 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
     from companion.factory import (
         configured_predictor,
         configured_tracker,
+        features_problem,
         torch_device,
         tracker_needs_ground_truth,
     )
@@ -140,12 +141,13 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
         device = torch_device(t)  # tracking.device: cuda where torch finds no CUDA device fails here
     except ValueError as exc:
         return CheckResult("weights", False, _one_line(exc))
+    tracker = None
     if tracker_needs_ground_truth(t.tracker):
         said.append(f"tracker {t.tracker} is built from the simulator's ground truth (not checked)")
     else:
         build_tracker = configured_tracker(config)
         try:
-            build_tracker()
+            tracker = build_tracker()
         except Exception as exc:  # any failure to build is the verdict
             return CheckResult("weights", False, f"tracker {t.tracker}: {_one_line(exc)}")
         said.append(f"tracker {t.tracker}")
@@ -153,6 +155,9 @@ def check_weights(config: CompanionConfig, clock: Clock, timeout_s: float) -> Ch
         predictor = configured_predictor(config)
     except Exception as exc:  # any failure to build is the verdict
         return CheckResult("weights", False, f"predictor {t.predictor}: {_one_line(exc)}")
+    problem = features_problem(config, predictor, tracker)
+    if problem is not None:
+        return CheckResult("weights", False, problem)
     path = predictor.checkpoint_path
     said.append(f"predictor {t.predictor}" + (f" ({Path(path).name})" if path else ""))
     on = "" if device == "cpu" else f" on {device}"

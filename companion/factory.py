@@ -56,6 +56,7 @@ __all__ = [
     "build_companion",
     "configured_predictor",
     "configured_tracker",
+    "features_problem",
     "flight_predictor",
     "ground_truth_problem",
     "load_predictor",
@@ -101,6 +102,21 @@ def tracker_provides_features(name: str) -> bool:
 
     target = TRACKERS.load(name)
     return isinstance(target, type) and issubclass(target, Tracker) and target.provides_features
+
+
+def features_problem(config: CompanionConfig, predictor: Any, tracker: Tracker | None) -> str | None:
+    """Why ``predictor`` cannot run on the configured tracker's output (None: it can): a visual
+    predictor needs the tracker's features. ``tracker``: the built one (None for a ground-truth
+    tracker, which is built later; its class is asked)."""
+    t = config.tracking
+    provides = tracker.provides_features if tracker is not None else tracker_provides_features(t.tracker)
+    if not predictor.requires_features or provides:
+        return None
+    return (
+        f"predictor {t.predictor!r} needs the tracker's template and search features, and tracker "
+        f"{t.tracker!r} gives none (a Siamese tracker does; a motion predictor such as pvtpp-m or kf "
+        "needs none)"
+    )
 
 
 def ground_truth_problem(config: CompanionConfig) -> str | None:
@@ -325,15 +341,9 @@ def build_companion(config: CompanionConfig, clock: Clock) -> Companion:
     else:
         tracker = build_tracker()
     predictor = flight_predictor(config)
-    provides = tracker.provides_features if tracker is not None else tracker_provides_features(t.tracker)
-    if predictor.requires_features and not provides:  # it would fail on every frame of the flight
-        raise ConfigError(
-            _CONFIG_SOURCE,
-            "tracking.predictor",
-            f"predictor {t.predictor!r} needs the tracker's template and search features, and tracker "
-            f"{t.tracker!r} gives none (a Siamese tracker does; a motion predictor such as pvtpp-m or "
-            "kf needs none)",
-        )
+    problem = features_problem(config, predictor, tracker)
+    if problem is not None:  # it would fail on every frame of the flight
+        raise ConfigError(_CONFIG_SOURCE, "tracking.predictor", problem)
     opened: list[Any] = []
     try:
         session = None

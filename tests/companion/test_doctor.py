@@ -202,3 +202,20 @@ def test_the_board_check_passes_off_a_jetson(tmp_path):
         and r.verdict.startswith("not a Jetson (")
         and r.verdict.endswith("no L4T release, no power mode")
     )
+
+
+def test_a_visual_predictor_on_a_tracker_without_features_fails_the_weights_check():
+    config = _config(tracking={"tracker": "opencv-mil-v1", "predictor": "pvtpp-mv"})
+    got = {
+        r.name: r
+        for r in run_checks(config, MonotonicClock(), timeout_s=0.3, skip=frozenset({"vehicle", "camera"}))
+    }
+    assert not got["weights"].ok
+    assert "predictor 'pvtpp-mv' needs the tracker's template and search features" in got["weights"].verdict
+    assert "tracker 'opencv-mil-v1' gives none" in got["weights"].verdict
+    fine = _config(tracking={"tracker": "opencv-mil-v1", "predictor": "pvtpp-m"})
+    got = {
+        r.name: r
+        for r in run_checks(fine, MonotonicClock(), timeout_s=0.3, skip=frozenset({"vehicle", "camera"}))
+    }
+    assert got["weights"].ok, got["weights"].verdict
