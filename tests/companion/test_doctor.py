@@ -13,6 +13,7 @@ from companion.doctor import CHECKS, board_verdict, run_checks
 from companion.factory import predictor_settings
 from pvtpp.clock import MonotonicClock
 from pvtpp.config import ConfigError, from_dict
+from pvtpp.predictors.loading import torch_available
 from tests.blocked_imports import run_without
 from tests.companion.test_serial_link import Cable
 
@@ -204,14 +205,19 @@ def test_the_board_check_passes_off_a_jetson(tmp_path):
     )
 
 
-def test_a_visual_predictor_on_a_tracker_without_features_fails_the_weights_check():
-    config = _config(tracking={"tracker": "opencv-mil-v1", "predictor": "pvtpp-mv"})
+@pytest.mark.parametrize(
+    "predictor", ["pvtpp-mv-onnx"] + (["pvtpp-mv"] if torch_available() else [])
+)  # the onboard install has no torch: only the ONNX one loads there
+def test_a_visual_predictor_on_a_tracker_without_features_fails_the_weights_check(predictor):
+    config = _config(tracking={"tracker": "opencv-mil-v1", "predictor": predictor})
     got = {
         r.name: r
         for r in run_checks(config, MonotonicClock(), timeout_s=0.3, skip=frozenset({"vehicle", "camera"}))
     }
     assert not got["weights"].ok
-    assert "predictor 'pvtpp-mv' needs the tracker's template and search features" in got["weights"].verdict
+    assert (
+        f"predictor '{predictor}' needs the tracker's template and search features" in got["weights"].verdict
+    )
     assert "tracker 'opencv-mil-v1' gives none" in got["weights"].verdict
     fine = _config(tracking={"tracker": "opencv-mil-v1", "predictor": "pvtpp-m"})
     got = {

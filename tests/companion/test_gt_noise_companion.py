@@ -15,6 +15,7 @@ from companion.pipeline import FixedLatency, TrackingPipeline
 from companion.wire import GroundTruth, Visibility
 from pvtpp.clock import VirtualClock
 from pvtpp.config import ConfigError
+from pvtpp.predictors.loading import torch_available
 from pvtpp.trackers.gt_noise import GtNoiseConfig, GtNoiseTracker
 from pvtpp.trackers.siamrpn_adaptive import AdaptiveConfig
 from tests.companion.doubles import ConstantVelocityPredictor, SyntheticCamera
@@ -161,18 +162,25 @@ def test_gt_noise_settings_take_the_run_seed_unless_they_name_one(tmp_path):
     assert tracker_settings(CompanionConfig(tracking=TrackingConfig(tracker="siamrpn-tiny-v1"))) is None
 
 
+#: the visual predictors that load here (the onboard install has no torch: only the ONNX one)
+VISUAL = ["pvtpp-mv-onnx"] + (["pvtpp-mv"] if torch_available() else [])
+
+
+@pytest.mark.parametrize("predictor", VISUAL)
 @pytest.mark.parametrize("tracker", ["gt-noise", "opencv-mil-v1"])
-def test_a_visual_predictor_with_a_tracker_that_gives_no_features_is_refused_at_start(tmp_path, tracker):
+def test_a_visual_predictor_with_a_tracker_that_gives_no_features_is_refused_at_start(
+    tmp_path, tracker, predictor
+):
     """pvtpp-mv reads the tracker's template and search features: with gt-noise (or an OpenCV
     tracker) every update failed, one warning a frame, and the mission flew on a failed predictor
     (85.8 px on brake at ~45 ms against pvtpp-m's 4.3). Refused before anything opens."""
     cfg = _no_gt_config(tmp_path, camera="zenoh:")
     cfg = dataclasses.replace(
-        cfg, tracking=dataclasses.replace(cfg.tracking, tracker=tracker, predictor="pvtpp-mv")
+        cfg, tracking=dataclasses.replace(cfg.tracking, tracker=tracker, predictor=predictor)
     )
     with pytest.raises(
         ConfigError,
-        match=rf"key 'tracking.predictor': predictor 'pvtpp-mv' needs the tracker's template and search "
+        match=rf"key 'tracking.predictor': predictor '{predictor}' needs the tracker's template and search "
         rf"features, and tracker '{tracker}' gives none",
     ):
         build_companion(cfg, VirtualClock())
