@@ -91,7 +91,8 @@ class EgoMotion:
         return direction_angles(n, e, dn)
 
     def to_stable(self, box: Box, pose: CameraPose) -> Box:
-        u, v = self.view.to_px(*self._direction(box.cx_px, box.cy_px, pose))
+        # continuous along the track: a loop takes the target past half a turn from the reference
+        u, v = self.view.to_px_continuous(*self._direction(box.cx_px, box.cy_px, pose))
         return Box.from_center((u, v, box.w_px, box.h_px))
 
     def to_image(self, box: Box, pose: CameraPose) -> Box:

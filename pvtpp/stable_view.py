@@ -10,7 +10,8 @@ target the same way, so P_M is trained on what it sees in flight::
     v = cy - fy * (el - el_0)
 
 ``(az_0, el_0)`` is the reference direction (the optical axis when tracking started). Near it one
-stabilised pixel is one image pixel; azimuth wraps, so the frame stays defined all around.
+stabilised pixel is one image pixel; azimuth wraps, so the frame stays defined all around
+(:meth:`StableView.to_px_continuous`, the companion's, unwraps it instead along a track).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class StableView:
     """The pixel frame of the reference direction ``(az0_rad, el0_rad)`` through a pinhole of
     focal lengths ``fx_px`` / ``fy_px`` and principal point ``cx_px`` / ``cy_px``."""
 
-    __slots__ = ("az0_rad", "cx_px", "cy_px", "el0_rad", "fx_px", "fy_px", "s_az_px")
+    __slots__ = ("_last_daz_rad", "az0_rad", "cx_px", "cy_px", "el0_rad", "fx_px", "fy_px", "s_az_px")
 
     def __init__(
         self, fx_px: float, fy_px: float, cx_px: float, cy_px: float, az0_rad: float, el0_rad: float
@@ -49,12 +50,24 @@ class StableView:
         self.az0_rad, self.el0_rad = az0_rad, el0_rad
         #: pixels per radian of azimuth
         self.s_az_px = fx_px * max(math.cos(el0_rad), MIN_COS_EL)
+        self._last_daz_rad: float | None = None  # to_px_continuous's last azimuth offset
 
     def to_px(self, az_rad: float, el_rad: float) -> tuple[float, float]:
         """The stabilised pixel ``(u, v)`` of a direction."""
         u = self.cx_px + self.s_az_px * wrap_angle(az_rad - self.az0_rad)
         v = self.cy_px - self.fy_px * (el_rad - self.el0_rad)
         return u, v
+
+    def to_px_continuous(self, az_rad: float, el_rad: float) -> tuple[float, float]:
+        """:meth:`to_px` with the azimuth offset taken on the turn nearest the last call's, so that
+        a target followed round a loop (past half a turn from the reference) moves on in ``u``
+        instead of jumping a full turn (2 pi s_az px); :meth:`to_angles` maps it back, azimuth
+        being periodic. The same as :meth:`to_px` while the offset stays within half a turn."""
+        d = wrap_angle(az_rad - self.az0_rad)
+        if self._last_daz_rad is not None:
+            d += 2 * math.pi * round((self._last_daz_rad - d) / (2 * math.pi))
+        self._last_daz_rad = d
+        return self.cx_px + self.s_az_px * d, self.cy_px - self.fy_px * (el_rad - self.el0_rad)
 
     def to_angles(self, u_px: float, v_px: float) -> tuple[float, float]:
         """The direction ``(az, el)`` of a stabilised pixel (elevation not clamped)."""

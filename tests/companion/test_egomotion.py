@@ -118,6 +118,30 @@ def test_directions_far_off_the_axis_keep_their_side_and_stay_bounded():
     assert 0 <= near.cx_px <= 640 and math.hypot(near.cx_px - 320, near.cy_px - 240) < r_max / 4
 
 
+def test_a_target_followed_round_a_full_turn_moves_on_in_the_stabilised_frame():
+    """The camera pans round 1.5 turns keeping the target at the image centre: its stabilised
+    centre moves on by the same step every frame (wrapped it would jump back a full turn, ~1,740 px
+    of P_M's input, when the target passes half a turn from the reference), and maps back to the
+    image centre; one step extrapolated lands where the target then is."""
+    ego = EgoMotion(hdr(0, 0.0))
+    step_deg = 15.0
+    step_px = ego.view.s_az_px * math.radians(step_deg)
+    us = []
+    for i in range(37):  # 0 .. 540 deg
+        pose = CameraPose.from_header(hdr(i, step_deg * i))
+        st = ego.to_stable(Box.from_center((320, 240, 10, 10)), pose)
+        us.append(st.cx_px)
+        back = ego.to_image(st, pose)
+        assert back.cx_px == pytest.approx(320, abs=1e-6) and back.cy_px == pytest.approx(240, abs=1e-6)
+        if i:
+            ahead = Box.from_center((st.cx_px + step_px, st.cy_px, 10, 10))  # a CV forecast
+            nxt = CameraPose.from_header(hdr(i + 1, step_deg * (i + 1)))
+            assert ego.to_image(ahead, nxt).cx_px == pytest.approx(320, abs=1e-6)
+    steps = np.diff(us)
+    assert np.allclose(steps, step_px, atol=1e-6), steps.min()
+    assert us[-1] - us[0] == pytest.approx(3 * math.pi * ego.view.s_az_px)
+
+
 def fly_pan(pipe, frames, clock):
     """Start ``pipe`` on frame 0's world-fixed target and feed the other frames at their times."""
     pipe.feed(frames[:1])

@@ -29,6 +29,7 @@ ONBOARD_FILES = (
     "tests/pvtpp/test_records.py",
     "tests/pvtpp/test_registry.py",
     "tests/pvtpp/test_schedule.py",
+    "tests/pvtpp/test_stable_view.py",
     "tests/pvtpp/test_types.py",
     "tests/pvtpp/bench/test_flight_scoring.py",
     "tests/pvtpp/bench/test_latency.py",
