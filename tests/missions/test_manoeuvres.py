@@ -250,9 +250,27 @@ def test_the_search_centred_on_the_forecast_keeps_the_loop_at_166_ms(tmp_path):
     tracker's last box (``tracking.search_hint: pre-forecast``, the former default) the tracker left
     the turning car at the loop's last corner, ~5.4 s in, for the ground beside it (52.98 px, in
     view 0.76, one lost event, 1.70 s on a wrong object); centred where P_M forecasts the car in
-    the frame (the default ``forecast``) it keeps it (8.30 px)."""
+    the frame (the default ``forecast``) it keeps it (8.30 px; 7.71 with P_M given the kf filter's
+    boxes, the default since)."""
     path = LIBRARY_DIR / "manoeuvre-loop.yaml"
     sets = [f"duration_s={FLOWN_S}", "latency.profile=xavier-siamrpn-r50-v1"]
     spec = validate_spec(load_spec(path, sets), str(path))
     assert spec.predictor.name == "pvtpp-m"
     assert _fly_and_keep(spec, tmp_path, 14995, 17694)["cle_mean_px"] < 12.0
+
+
+def test_the_loop_as_it_ships_is_kept_past_half_a_turn_with_pvtpp_m(tmp_path):
+    """The library's loop as it ships (20 s of follow, ~45 ms, pvtpp-m): the car goes 344 degrees
+    round the track's first optical axis, past half a turn at ~10.3 s. Written wrapped to
+    [-pi, pi), the stabilised boxes P_M is fed jumped back a full turn there (~1,740 px) and the
+    flight lost the car once (11.97 px); continuous along the track it is kept (5.07 px)."""
+    path = LIBRARY_DIR / "manoeuvre-loop.yaml"
+    spec = validate_spec(load_spec(path, []), str(path))
+    assert spec.predictor.name == "pvtpp-m" and spec.duration_s == 20
+    assert spec.latency_spec.profile == "xavier-siamrpn-mobile-v1"
+    s = _fly_and_keep(spec, tmp_path, 15005, 17692)
+    assert s["cle_mean_px"] < 8.0
+    truth = [t for t in read_truth(tmp_path / GROUND_TRUTH) if t.frame_index >= s["frames"]["eval_first"]]
+    ray = np.array([np.subtract(t.target_ned_m, t.vehicle_ned_m)[:2] for t in truth])
+    bearing = np.degrees(np.unwrap(np.arctan2(ray[:, 1], ray[:, 0])))
+    assert np.ptp(bearing) > 270.0  # the flight did go past half a turn
