@@ -409,8 +409,8 @@ def add_flight_arguments(p: argparse.ArgumentParser, all_at_once: bool = False) 
     defaults to None, every flight at once (the demo's few)."""
     if all_at_once:
         jobs_help = (
-            "flights at once, each in its own port block (default: all of them; a lockstep flight's "
-            "simulator and companion mostly take turns, so a flight keeps about one core busy)"
+            "flights at once, each in its own port block (default: all of them, so that no flight "
+            "is left to fly alone at the end)"
         )
     else:
         jobs_help = "flights at once, each in its own port block (default: the core count, here %(default)s)"

@@ -6,8 +6,8 @@ predictor (``pvtpp-m``), and writes the comparison (``DIR/comparison.md``, ``.cs
 plus each run's summary, flight log and plots. Unless ``--no-zero-latency`` it also flies the
 zero-latency reference (``DIR/none@0ms/``) and shows the latency recovery (``DIR/recovery.md``,
 the fourth panel of ``comparison.png``). The flights run ``--jobs`` at a time (default: all three
-at once: on 2 cores 41.0 s against 43.7 s two at a time, medians of three alternated runs), with
-the same results as one after the other.
+at once: two at a time the third flew alone; on 2 cores 41.0 s against 43.7 s, medians of three
+alternated runs), with the same results as one after the other.
 """
 
 from __future__ import annotations

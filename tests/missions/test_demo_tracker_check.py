@@ -69,8 +69,8 @@ def test_unknown_and_weightless_trackers() -> None:
     [([], 3), (["--no-zero-latency"], 2), (["--jobs", "1"], 1), (["--predictor", "none,kf,pvtpp-m"], 4)],
 )
 def test_the_demo_flies_all_its_flights_at_once_unless_told(tmp_path, monkeypatch, argv, want) -> None:
-    """Three lockstep flights at once on 2 cores: 41.0 s against 43.7 s two at a time (each flight's
-    simulator and companion mostly take turns); ``--jobs`` still sets it."""
+    """Three lockstep flights at once on 2 cores: 41.0 s against 43.7 s two at a time (the third
+    flew alone); ``--jobs`` still sets it."""
     import argparse
 
     import missions.compare
