@@ -86,22 +86,27 @@ def load_tracker(name: str, checkpoint: str | None = None, **kw: Any) -> Tracker
     return pvtpp.load_tracker(name, checkpoint=checkpoint, **kw)
 
 
-def tracker_needs_ground_truth(name: str) -> bool:
-    """True when the registered tracker ``name`` is built with ground truth (``gt-noise``)."""
+def _registered_tracker_class(name: str) -> type[Tracker] | None:
+    """The class the registered tracker ``name`` resolves to, None for one registered as a factory
+    (its capabilities are known once built)."""
     from pvtpp.registries import TRACKERS
 
     target = TRACKERS.load(name)
-    return isinstance(target, type) and issubclass(target, Tracker) and target.needs_ground_truth
+    return target if isinstance(target, type) and issubclass(target, Tracker) else None
+
+
+def tracker_needs_ground_truth(name: str) -> bool:
+    """True when the registered tracker ``name`` is built with ground truth (``gt-noise``)."""
+    cls = _registered_tracker_class(name)
+    return cls is not None and cls.needs_ground_truth
 
 
 def tracker_provides_features(name: str) -> bool:
     """True when the registered tracker ``name`` declares the template and search features a
     visual predictor (P_V, P_MV) reads (:attr:`~pvtpp.trackers.base.Tracker.provides_features`);
     a tracker registered as a factory is asked once built."""
-    from pvtpp.registries import TRACKERS
-
-    target = TRACKERS.load(name)
-    return isinstance(target, type) and issubclass(target, Tracker) and target.provides_features
+    cls = _registered_tracker_class(name)
+    return cls is not None and cls.provides_features
 
 
 def features_problem(config: CompanionConfig, predictor: Any, tracker: Tracker | None) -> str | None:

@@ -52,11 +52,13 @@ class StableView:
         self.s_az_px = fx_px * max(math.cos(el0_rad), MIN_COS_EL)
         self._last_daz_rad: float | None = None  # to_px_continuous's last azimuth offset
 
+    def _px(self, daz_rad: float, el_rad: float) -> tuple[float, float]:
+        """The stabilised pixel of azimuth offset ``daz_rad`` from the reference and elevation ``el_rad``."""
+        return self.cx_px + self.s_az_px * daz_rad, self.cy_px - self.fy_px * (el_rad - self.el0_rad)
+
     def to_px(self, az_rad: float, el_rad: float) -> tuple[float, float]:
         """The stabilised pixel ``(u, v)`` of a direction."""
-        u = self.cx_px + self.s_az_px * wrap_angle(az_rad - self.az0_rad)
-        v = self.cy_px - self.fy_px * (el_rad - self.el0_rad)
-        return u, v
+        return self._px(wrap_angle(az_rad - self.az0_rad), el_rad)
 
     def to_px_continuous(self, az_rad: float, el_rad: float) -> tuple[float, float]:
         """:meth:`to_px` with the azimuth offset taken on the turn nearest the last call's, so that
@@ -67,7 +69,7 @@ class StableView:
         if self._last_daz_rad is not None:
             d += 2 * math.pi * round((self._last_daz_rad - d) / (2 * math.pi))
         self._last_daz_rad = d
-        return self.cx_px + self.s_az_px * d, self.cy_px - self.fy_px * (el_rad - self.el0_rad)
+        return self._px(d, el_rad)
 
     def to_angles(self, u_px: float, v_px: float) -> tuple[float, float]:
         """The direction ``(az, el)`` of a stabilised pixel (elevation not clamped)."""
