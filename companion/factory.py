@@ -44,6 +44,7 @@ from companion.vehicle.base import VehicleLink
 from pvtpp.clock import Clock
 from pvtpp.config import ConfigError, from_dict
 from pvtpp.records.flightlog import FlightLogWriter
+from pvtpp.trackers import tracker_class
 from pvtpp.trackers.base import Tracker
 
 if TYPE_CHECKING:
@@ -86,18 +87,9 @@ def load_tracker(name: str, checkpoint: str | None = None, **kw: Any) -> Tracker
     return pvtpp.load_tracker(name, checkpoint=checkpoint, **kw)
 
 
-def _registered_tracker_class(name: str) -> type[Tracker] | None:
-    """The class the registered tracker ``name`` resolves to, None for one registered as a factory
-    (its capabilities are known once built)."""
-    from pvtpp.registries import TRACKERS
-
-    target = TRACKERS.load(name)
-    return target if isinstance(target, type) and issubclass(target, Tracker) else None
-
-
 def tracker_needs_ground_truth(name: str) -> bool:
     """True when the registered tracker ``name`` is built with ground truth (``gt-noise``)."""
-    cls = _registered_tracker_class(name)
+    cls = tracker_class(name)
     return cls is not None and cls.needs_ground_truth
 
 
@@ -105,7 +97,7 @@ def tracker_provides_features(name: str) -> bool:
     """True when the registered tracker ``name`` declares the template and search features a
     visual predictor (P_V, P_MV) reads (:attr:`~pvtpp.trackers.base.Tracker.provides_features`);
     a tracker registered as a factory is asked once built."""
-    cls = _registered_tracker_class(name)
+    cls = tracker_class(name)
     return cls is not None and cls.provides_features
 
 

@@ -329,14 +329,16 @@ def tracker_factory_for(
     built once (``checkpoint=`` passed when given) and re-``init``-ed for every sequence.
     """
     from pvtpp.registries import TRACKERS
+    from pvtpp.trackers import tracker_class
 
-    cls = TRACKERS.load(tracker_id)
+    factory = TRACKERS.load(tracker_id)
+    # registry entries are classes or factory functions; a tracker that needs the ground truth
+    # registers its class (see Tracker.needs_ground_truth)
+    gt_class = tracker_class(tracker_id)
     shared: list[Tracker] = []
 
     def make(seq: Sequence, seed: list[int]) -> Tracker:
-        # registry entries are classes or factory functions; a tracker that needs the ground truth
-        # registers its class (see Tracker.needs_ground_truth)
-        if isinstance(cls, type) and issubclass(cls, Tracker) and cls.needs_ground_truth:
+        if gt_class is not None and gt_class.needs_ground_truth:
             cfg = tracker_config
             if cfg is not None and hasattr(cfg, "seed"):
                 cfg = dataclasses.replace(cfg, seed=(int(cfg.seed) * 1_000_003 + seed[1]) % (2**31))
@@ -344,10 +346,12 @@ def tracker_factory_for(
                 from pvtpp.trackers.gt_noise import GtNoiseConfig
 
                 cfg = GtNoiseConfig(seed=seed[1] % (2**31))
-            return cls(seq.gt_xywh, cfg)
+            return gt_class(seq.gt_xywh, cfg)
         if not shared:
             kwargs: dict[str, Any] = {} if checkpoint is None else {"checkpoint": checkpoint}
-            shared.append(cls(tracker_config, **kwargs) if tracker_config is not None else cls(**kwargs))
+            shared.append(
+                factory(tracker_config, **kwargs) if tracker_config is not None else factory(**kwargs)
+            )
         return shared[0]
 
     return make

@@ -15,7 +15,7 @@ from typing import Any
 
 from pvtpp.trackers.base import Tracker, TrackerFeatures
 
-__all__ = ["Tracker", "TrackerFeatures", "load_tracker", "shipped_weights"]
+__all__ = ["Tracker", "TrackerFeatures", "load_tracker", "shipped_weights", "tracker_class"]
 
 
 def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> Tracker:
@@ -34,6 +34,16 @@ def load_tracker(name: str, checkpoint: str | Path | None = None, **kw: Any) -> 
     if not isinstance(tracker, Tracker):
         raise TypeError(f"tracker {name!r} built a {type(tracker).__name__}, not a Tracker")
     return tracker
+
+
+def tracker_class(name: str) -> type[Tracker] | None:
+    """The class the registered tracker ``name`` resolves to, None for one registered as a factory
+    function (its capabilities, ``needs_ground_truth`` and ``provides_features``, are known once
+    built). The one place that tells a registered class from a factory."""
+    from pvtpp.registries import TRACKERS
+
+    target = TRACKERS.load(name)
+    return target if isinstance(target, type) and issubclass(target, Tracker) else None
 
 
 def shipped_weights(name: str) -> Path | None:

@@ -45,12 +45,11 @@ def default_sequence(seed: int = 21, n_frames: int = 8) -> tuple[list[np.ndarray
 def _factory(tracker: str | Callable[[], Tracker], boxes: Sequence[Box]) -> Callable[[], Tracker]:
     if not isinstance(tracker, str):
         return tracker
-    from pvtpp.registries import TRACKERS
-    from pvtpp.trackers import load_tracker
+    from pvtpp.trackers import load_tracker, tracker_class
 
-    target = TRACKERS.load(tracker)
+    cls = tracker_class(tracker)
     kw: dict[str, Any] = {}
-    if isinstance(target, type) and issubclass(target, Tracker) and target.needs_ground_truth:
+    if cls is not None and cls.needs_ground_truth:
         kw["ground_truth"] = np.array([b.to_xywh() for b in boxes])
 
     def build() -> Tracker:

@@ -35,3 +35,18 @@ def test_bad_registration():
     r.register("ok", "math:sqrt")
     with pytest.raises(ValueError, match="already"):
         r.register("ok", "math:floor")
+
+
+def test_tracker_class_tells_classes_from_factories():
+    from pvtpp.trackers import tracker_class
+    from pvtpp.trackers.gt_noise import GtNoiseTracker
+
+    assert tracker_class("gt-noise") is GtNoiseTracker
+    assert tracker_class("gt-noise").needs_ground_truth
+    # registered as factory functions: their capabilities are known once built
+    assert tracker_class("opencv-kcf") is None
+    assert tracker_class("siamrpn-tiny-v1") is None
+    cls = tracker_class("default")
+    assert cls is not None and cls.provides_features and not cls.needs_ground_truth
+    with pytest.raises(UnknownEntryError):
+        tracker_class("no-such-tracker")
