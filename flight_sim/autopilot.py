@@ -52,7 +52,12 @@ class AutopilotLimits:
     max_yaw_rate_deg_s: float = 90.0
     takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT
     takeoff_speed_m_s: float = 1.5
-    land_speed_m_s: float = 0.7
+    land_speed_m_s: float = 0.7  # MPC_LAND_SPEED / LAND_SPEED
+    #: a landing descends at max_speed_down_m_s above this height over home and slows to the land
+    #: speed under it (MPC_LAND_ALT1 / ArduPilot LAND_ALT_LOW)
+    land_alt1_m: float = 10.0
+    #: PX4 only: the land speed from this height down, linear between it and land_alt1_m (MPC_LAND_ALT2)
+    land_alt2_m: float = 5.0
     rtl_alt_m: float = 15.0
     follow_distance_m: float = 8.0  # PX4 FLW_TGT_DST: behind the target
     follow_height_m: float = 8.0  # PX4 FLW_TGT_HT: above the target
@@ -139,6 +144,17 @@ class Autopilot:
     def landing(self) -> bool:
         """In a landing descent: LAND, or the final descent of RTL."""
         return self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self._rtl_phase == 2)
+
+    def _land_descent_m_s(self, state: VehicleState) -> float:
+        """How fast a landing descends at the vehicle's height over home (the profile's rule)."""
+        lim = self.limits
+        return self.profile.land_descent_m_s(
+            self.home_ned_m[2] - state.down_m,
+            lim.land_speed_m_s,
+            lim.max_speed_down_m_s,
+            lim.land_alt1_m,
+            lim.land_alt2_m,
+        )
 
     @property
     def landed_state(self) -> int:
@@ -357,7 +373,7 @@ class Autopilot:
         elif mode is FlightMode.LAND:
             h = self._hold_ned or (state.north_m, state.east_m, state.down_m)
             pos_sp = (h[0], h[1], state.down_m)
-            vel_ff = (0.0, 0.0, lim.land_speed_m_s)
+            vel_ff = (0.0, 0.0, self._land_descent_m_s(state))
         elif mode is FlightMode.RTL:
             hn, he, hd = self.home_ned_m
             rtl_down = min(state.down_m, hd - lim.rtl_alt_m)
@@ -371,7 +387,7 @@ class Autopilot:
                     self._rtl_phase = 2
             if self._rtl_phase == 2:
                 pos_sp = (hn, he, state.down_m)
-                vel_ff = (0.0, 0.0, lim.land_speed_m_s)
+                vel_ff = (0.0, 0.0, self._land_descent_m_s(state))
         elif mode is FlightMode.FOLLOW:
             follow = self._follow_setpoint(state)
             if follow is None:
@@ -403,7 +419,7 @@ class Autopilot:
         if mode is FlightMode.TAKEOFF:
             vel_sp[2] = max(vel_sp[2], -lim.takeoff_speed_m_s)
         if mode in (FlightMode.LAND,) or (mode is FlightMode.RTL and self._rtl_phase == 2):
-            vel_sp[2] = lim.land_speed_m_s
+            vel_sp[2] = self._land_descent_m_s(state)
         thrusts = self.cascade.thrusts(state, vel_sp, yaw_sp, yaw_rate_sp, lim, dt)
 
         # landing detection

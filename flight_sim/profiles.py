@@ -150,6 +150,14 @@ class AutopilotProfile(ABC):
     ) -> tuple[float, float, float]:
         """Where FOLLOW puts the vehicle for a target at ``target_ned_m``."""
 
+    @abstractmethod
+    def land_descent_m_s(
+        self, height_m: float, land_speed_m_s: float, fast_m_s: float, alt1_m: float, alt2_m: float
+    ) -> float:
+        """The descent speed of a landing (LAND, RTL's last leg) at ``height_m`` above home: the
+        land speed near the ground, the autopilot's maximum descent speed ``fast_m_s`` higher up,
+        between the heights ``alt1_m`` (above it: fast) and ``alt2_m`` (below it: the land speed)."""
+
 
 class _Px4Profile(AutopilotProfile):
     def custom_mode_from_command(self, p: Sequence[float]) -> int:
@@ -174,6 +182,18 @@ class _Px4Profile(AutopilotProfile):
             bn, be = dn / d, de / d
         return (tn + bn * distance_m, te + be * distance_m, td - height_m)
 
+    def land_descent_m_s(
+        self, height_m: float, land_speed_m_s: float, fast_m_s: float, alt1_m: float, alt2_m: float
+    ) -> float:
+        # FlightTaskAuto's land setpoints: MPC_LAND_SPEED below MPC_LAND_ALT2, MPC_Z_VEL_MAX_DN
+        # above MPC_LAND_ALT1 (raised to ALT2 when set under it), linear between
+        alt1_m = max(alt1_m, alt2_m)
+        if height_m <= alt2_m:
+            return land_speed_m_s
+        if height_m >= alt1_m:
+            return fast_m_s
+        return land_speed_m_s + (fast_m_s - land_speed_m_s) * (height_m - alt2_m) / (alt1_m - alt2_m)
+
 
 class _ArduPilotProfile(AutopilotProfile):
     def custom_mode_from_command(self, p: Sequence[float]) -> int:
@@ -196,6 +216,11 @@ class _ArduPilotProfile(AutopilotProfile):
         tn, te, td = target_ned_m
         off = offset_ned_m
         return (tn + off[0], te + off[1], td + off[2])
+
+    def land_descent_m_s(self, height_m, land_speed_m_s, fast_m_s, alt1_m, alt2_m):
+        # Copter's land_run_vertical_control: LAND_SPEED below LAND_ALT_LOW, above it
+        # LAND_SPEED_HIGH (0 by default: WPNAV_SPEED_DN); there is no second height
+        return land_speed_m_s if height_m <= alt1_m else fast_m_s
 
 
 def _px4(main: int, sub: int = 0) -> int:
@@ -231,6 +256,8 @@ PX4: AutopilotProfile = _Px4Profile(
         LimitParam("MPC_Z_VEL_MAX_DN", "max_speed_down_m_s", 0.5, 4),
         LimitParam("MPC_TILTMAX_AIR", "max_tilt_deg", 10, 60),
         LimitParam("MPC_LAND_SPEED", "land_speed_m_s", 0.2, 3),
+        LimitParam("MPC_LAND_ALT1", "land_alt1_m", 0, 122),
+        LimitParam("MPC_LAND_ALT2", "land_alt2_m", 0, 122),
         LimitParam("RTL_RETURN_ALT", "rtl_alt_m", 0, 150),
         LimitParam("FLW_TGT_DST", "follow_distance_m", 1, 100),
         LimitParam("FLW_TGT_HT", "follow_height_m", 1, 100),
@@ -272,6 +299,7 @@ ARDUPILOT: AutopilotProfile = _ArduPilotProfile(
         LimitParam("WPNAV_SPEED_DN", "max_speed_down_m_s", 50, 400, scale=100),
         LimitParam("ANGLE_MAX", "max_tilt_deg", 1000, 6000, scale=100),
         LimitParam("LAND_SPEED", "land_speed_m_s", 20, 300, scale=100),
+        LimitParam("LAND_ALT_LOW", "land_alt1_m", 100, 10000, scale=100),
         LimitParam("RTL_ALT", "rtl_alt_m", 0, 15000, scale=100),
         StateParam("GUID_TIMEOUT", "setpoint_timeout_s", integer=False),
         StateParam("SYSID_THISMAV", "sysid", integer=True),

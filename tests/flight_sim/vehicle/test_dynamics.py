@@ -150,3 +150,34 @@ def test_reposition_and_takeoff_land_cycle():
     ap.land(s)
     s = _run(d, ap, 15.0)
     assert not ap.armed and s.on_ground and math.hypot(s.north_m - 15.0, s.east_m - 5.0) < 0.5
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_a_landing_descends_fast_up_high_and_at_the_land_speed_near_the_ground(profile):
+    """PX4: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1 (10 m), MPC_LAND_SPEED under MPC_LAND_ALT2 (5 m),
+    linear between; ArduPilot: WPNAV_SPEED_DN above LAND_ALT_LOW (10 m), LAND_SPEED under it."""
+    d = MultirotorDynamics(300, start_ned_m=(0.0, 0.0, -25.0))
+    ap = Autopilot(profile)
+    ap.start_airborne(d.state)
+    ap.land(d.state)
+    lim = ap.limits
+    s = d.state
+    rate_at: dict[float, float] = {}
+    for _ in range(300 * 60):
+        s = d.step(ap.update(s))
+        for h in (18.0, 7.5, 3.0):
+            if h not in rate_at and -s.down_m < h:
+                rate_at[h] = s.v_down_m_s
+        if not ap.armed:
+            break
+    assert not ap.armed and s.on_ground
+    landed_s = s.t_ns / 1e9
+    assert rate_at[18.0] == pytest.approx(lim.max_speed_down_m_s, abs=0.1)
+    assert rate_at[3.0] == pytest.approx(lim.land_speed_m_s, abs=0.05)
+    if profile == "px4":  # halfway between the two heights: halfway between the two speeds
+        assert rate_at[7.5] == pytest.approx((lim.land_speed_m_s + lim.max_speed_down_m_s) / 2, abs=0.1)
+    else:
+        assert rate_at[7.5] == pytest.approx(lim.land_speed_m_s, abs=0.1)
+    # 15 m fast, the rest at the land speed or faster: well under the 25 m at the land speed (35.7 s)
+    assert landed_s < 15.0 / lim.max_speed_down_m_s + 10.0 / lim.land_speed_m_s + 2.0
+    assert landed_s < 25.0 / lim.land_speed_m_s - 8.0
