@@ -108,6 +108,10 @@ class TickHandler(ABC):
         """Do the tick's work (``stats`` already counts this tick's frames and messages); None: the
         tick was answered before it arrived (see :meth:`LockstepParticipant.answer`), skip it."""
 
+    def after_answer(self) -> None:  # noqa: B027 (a hook: most handlers have nothing to add)
+        """Work that follows the tick's answer (done published), before the next tick is read: what
+        is due only at a later tick, done while the simulator steps on (default: nothing)."""
+
     def on_quiet(self) -> bool:
         """No tick arrived within the participant's wait: True to wait on, False to stop (default:
         the sim stopped). May raise to fail the run."""
@@ -289,6 +293,7 @@ class LockstepParticipant:
             self.stats.mavlink_sent += reply.n_mavlink_sent
             if reply.finished:
                 break
+            handler.after_answer()
         return self.stats
 
     def close(self) -> None:
@@ -344,6 +349,7 @@ class LockstepDriver(TickHandler):
         )
         self._mav_base = vehicle.n_received
         self._frames_base = companion.source.n_arrived
+        companion.pipeline.defer_emulated = True
 
     @property
     def stats(self) -> LockstepStats:
@@ -373,6 +379,11 @@ class LockstepDriver(TickHandler):
         self.clock.set_ns(tick.t_ns)
         comp.step()
         return TickReply(comp.vehicle.n_sent - n0)
+
+    def after_answer(self) -> None:
+        # a tracker job started at this tick whose result is due at a later one runs now, while
+        # the simulator steps on (companion.tracker_jobs: the same flight, bit for bit)
+        self.companion.pipeline.run_deferred()
 
     def on_quiet(self) -> bool:
         log.info("no lockstep tick for %.0f s: the sim stopped", self.timeout_s)

@@ -35,7 +35,7 @@ from companion.latency import FixedLatency, LatencyModel, ProfileLatency, resolv
 from companion.observation import Observation, PipelineStats, unusable
 from companion.reacquire import Reacquirer, redetect_into, resume_tracker
 from companion.sources.base import Frame
-from companion.tracker_jobs import TrackerJob, TrackerWorker
+from companion.tracker_jobs import DeferredRun, TrackerJob, TrackerWorker
 from pvtpp.clock import Clock
 from pvtpp.predictors.base import Predictor
 from pvtpp.schedule import pick_newest
@@ -109,6 +109,9 @@ class TrackingPipeline:
         #: the colour check of the tracked boxes (companion.appearance; None: off)
         self.appearance: AppearanceWatch | None = None
         self._worker = TrackerWorker()
+        #: emulated timing: compute a job when :meth:`run_deferred` is called or its result is
+        #: needed, not when it starts (companion.tracker_jobs; lockstep sets it)
+        self.defer_emulated = False
 
     # ----- frames ----------------------------------------------------------------------------------
     def feed(self, frames: list[Frame]) -> None:
@@ -263,6 +266,11 @@ class TrackingPipeline:
         log.info("target re-acquired on frame %d at %s (%s)", f.frame_index, d.candidate.to_xywh(), d.why)
         return obs
 
+    def run_deferred(self) -> None:
+        """Compute the started job if it was deferred (:attr:`defer_emulated`) and has not run."""
+        if self._job is not None and isinstance(self._job.future, DeferredRun):
+            self._job.future.run()
+
     def _abandon_job(self) -> None:
         if self._job is not None:
             self._worker.abandon(self._job)
@@ -326,7 +334,7 @@ class TrackingPipeline:
         if self.latency is None:
             job = TrackerJob(frame, self.clock.now_s(), None, self._worker.submit(run))
         else:  # computed now, available at t_start + latency
-            future = self._worker.run_now(run)
+            future = self._worker.defer(run) if self.defer_emulated else self._worker.run_now(run)
             lat = float(self.latency.sample_s(frame.frame_index))
             if not (math.isfinite(lat) and lat >= 0):
                 raise ValueError(f"latency model gave {lat!r} s for frame {frame.frame_index}")

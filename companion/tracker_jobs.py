@@ -11,6 +11,14 @@ re-acquiring, a re-detection) of one frame.
   overlap the tracker with the simulator in lockstep, was measured and dropped: the tracker's
   calls took ~50 % more CPU there (34 against 22 ms a frame in a zero-latency flight, the same
   numbers) and a 45 ms flight gained nothing.
+* emulated and deferred (lockstep, :meth:`TrackerWorker.defer`): the same computation on the
+  caller's thread, put off until the lockstep tick is answered
+  (:meth:`~companion.pipeline.TrackingPipeline.run_deferred`) or its result is asked for, whichever
+  comes first: a result due at a later tick is computed while the simulator steps to that tick, in
+  its own process. Nothing that answers the tick reads the tracker after the job starts (the
+  result is not due yet), and every pipeline call that touches the tracker first runs a deferred
+  job (:meth:`TrackerWorker.abandon` runs it, as the undeferred job ran), so the flight is the same
+  bit for bit.
 
 Nothing touches the tracker while a job runs: :meth:`TrackerWorker.abandon` waits for a running
 one.
@@ -28,7 +36,41 @@ from pvtpp.compat import shutdown_cancelling
 from pvtpp.trackers.base import TrackerFeatures
 from pvtpp.types import Box, TrackerOutput
 
-__all__ = ["TrackerJob", "TrackerWorker"]
+__all__ = ["DeferredRun", "TrackerJob", "TrackerWorker"]
+
+
+class DeferredRun:
+    """A job's computation put off on the caller's thread: :meth:`run` computes it once (later
+    calls do nothing), :meth:`result` runs it if it has not run and returns what it gave (or
+    raises what it raised), as a finished future's ``result`` would."""
+
+    def __init__(self, run: Callable[[], tuple[Any, ...]]) -> None:
+        self._run: Callable[[], tuple[Any, ...]] | None = run
+        self._result: tuple[Any, ...] | None = None
+        self._error: BaseException | None = None
+
+    @property
+    def pending(self) -> bool:
+        return self._run is not None
+
+    def run(self) -> None:
+        run, self._run = self._run, None
+        if run is None:
+            return
+        try:
+            self._result = run()
+        except BaseException as exc:  # kept for result(), as a future keeps it
+            self._error = exc
+
+    def done(self) -> bool:
+        return not self.pending
+
+    def result(self) -> tuple[Any, ...]:
+        self.run()
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
 
 
 @dataclass
@@ -39,7 +81,7 @@ class TrackerJob:
     frame: Frame
     t_start_s: float
     t_done_s: float | None  # known at the start when emulated
-    future: concurrent.futures.Future
+    future: concurrent.futures.Future | DeferredRun
     output: TrackerOutput | None = None
     features: TrackerFeatures | None = None
     error: str = ""
@@ -73,10 +115,18 @@ class TrackerWorker:
         return future
 
     @staticmethod
+    def defer(run: Callable[[], tuple[Any, ...]]) -> DeferredRun:
+        """``run`` to be computed on this thread later (see :class:`DeferredRun`)."""
+        return DeferredRun(run)
+
+    @staticmethod
     def abandon(job: TrackerJob) -> None:
         """Drop ``job``'s result; a job already running is waited for, so the caller may touch the
-        tracker (init, search box) once this returns."""
-        if not job.future.cancel():
+        tracker (init, search box) once this returns. A deferred one is computed first: the
+        tracker's state is then what it would have been had the job run when it started."""
+        if isinstance(job.future, DeferredRun):
+            job.future.run()
+        elif not job.future.cancel():
             concurrent.futures.wait([job.future])
 
     def close(self) -> None:

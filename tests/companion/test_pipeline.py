@@ -243,3 +243,54 @@ def test_measured_mode_restart_waits_for_the_running_job_before_touching_the_tra
     finally:
         tracker.release.set()
         pipe.close()
+
+
+def test_a_deferred_emulated_job_runs_after_the_tick_and_gives_the_same_flight():
+    """Lockstep defers the tracker to after the tick's answer (companion.tracker_jobs): the job is
+    not computed when it starts, it is when run_deferred is called or its result is due, and the
+    observations are those of the undeferred pipeline, result for result."""
+
+    def fly(defer: bool, restart_at: int | None = None):
+        tracker = BlobTracker()
+        clock, cam, pipe = started_pipeline(tracker, FixedLatency(0.045))
+        pipe.defer_emulated = defer
+        obs, pending_after_step, newest = [], 0, None
+        for i in range(60):
+            clock.advance_s(0.01)
+            frames = cam.poll()
+            newest = frames[-1] if frames else newest
+            pipe.feed(frames)
+            n_before = tracker.n_track
+            obs += pipe.step(clock.now_s())
+            if defer and pipe.in_flight and tracker.n_track == n_before:
+                pending_after_step += 1  # started at this step, not yet computed
+            if i == restart_at:  # a restart abandons the job in flight: it is computed first
+                pipe.start(newest, pipe.last_valid.box)
+            if i % 3 == 0:  # not every step: some jobs are computed when their result is due
+                pipe.run_deferred()
+        return (
+            [(o.frame_index, o.t_done_s, o.box.to_xywh(), o.valid) for o in obs],
+            tracker.n_track,
+            pending_after_step,
+        )
+
+    plain, n_plain, _ = fly(False)
+    deferred, n_deferred, pending = fly(True)
+    assert deferred == plain and n_deferred == n_plain and len(plain) > 10
+    assert pending > 5  # the deferral happened
+    assert fly(True, restart_at=31)[:2] == fly(False, restart_at=31)[:2]
+
+
+def test_deferred_run_computes_once_and_keeps_its_error():
+    from companion.tracker_jobs import DeferredRun
+
+    calls = []
+    d = DeferredRun(lambda: calls.append(1) or (None, None, "", 0.0))
+    assert d.pending and not d.done() and calls == []
+    assert d.result() == (None, None, "", 0.0) and calls == [1]
+    d.run()
+    assert calls == [1] and d.done()
+    bad = DeferredRun(lambda: 1 / 0)
+    bad.run()
+    with pytest.raises(ZeroDivisionError):
+        bad.result()
