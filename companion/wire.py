@@ -81,12 +81,20 @@ def keys(namespace: str = DEFAULT_NAMESPACE) -> Keys:
 _CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 200, "period_increase_factor": 1.5}
 
 
-def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = None) -> Any:
+def zenoh_config(
+    listen: list[str] | None = None, connect: list[str] | None = None, *, wait_for_peers: bool = True
+) -> Any:
     """A zenoh peer config bound to explicit endpoints with multicast and gossip scouting off.
 
     By default nothing listens on a public interface: pass ``listen=["tcp/127.0.0.1:7447"]`` on one
     side and ``connect=[...]`` on the other. For hardware-in-the-loop, listen on the chosen
     interface's address instead.
+
+    ``wait_for_peers=False``: ``zenoh.open`` returns at once instead of waiting zenoh's scouting
+    delay (500 ms) for a connect endpoint that is not listening yet, for a side that opens before
+    its peer and waits for what it needs itself (a subscriber, or a lockstep participant, which
+    waits for its match): with the peer up, a message put right after the open may reach no
+    subscriber yet (the peer's declarations are still on their way).
     """
     import zenoh  # lazy: zenoh is only needed by processes that talk over it
 
@@ -100,6 +108,8 @@ def zenoh_config(listen: list[str] | None = None, connect: list[str] | None = No
         # retry an endpoint that is not listening yet every 50-200 ms (zenoh's default backs off to
         # 1-4 s: a side started before its peer connected up to 4 s after the peer was up)
         cfg.insert_json5("connect/retry", json.dumps(_CONNECT_RETRY))
+    if not wait_for_peers:
+        cfg.insert_json5("scouting/delay", "0")
     return cfg
 
 

@@ -150,7 +150,9 @@ def run_mission(
         gcs = GcsLink(
             udp_url(ports.gcs_port, "udpin"), udp_url(ports.camera_port, "udpin"), clock, opts.signing_key
         )
-        session = zenoh.open(wire.zenoh_config(connect=[ports.zenoh_endpoint]))
+        # opened before the simulator is up: no 0.5 s wait for it (the recorder subscribes, the
+        # lockstep participant waits for its match)
+        session = zenoh.open(wire.zenoh_config(connect=[ports.zenoh_endpoint], wait_for_peers=False))
         recorder = SimRecorder(
             session, out / GROUND_TRUTH, video_path=out / RAW_VIDEO if opts.video else None
         )

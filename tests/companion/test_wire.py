@@ -215,3 +215,42 @@ def test_a_connecting_side_retries_quickly():
     retry = json.loads(zenoh_config(connect=["tcp/127.0.0.1:7447"]).get_json("connect/retry"))
     assert retry["period_init_ms"] <= 50 and retry["period_max_ms"] <= 200
     assert json.loads(zenoh_config(listen=["tcp/127.0.0.1:7447"]).get_json("connect/retry")) is None
+
+
+def test_a_side_that_opens_before_its_peer_need_not_wait_for_it():
+    """``wait_for_peers=False`` (the mission's ground station, opened before the simulator is up):
+    no scouting delay (zenoh.open returns at once instead of after 500 ms, docs/flight_sim.md), and
+    the subscription it declares still reaches the peer that comes up later."""
+    import threading
+    import time
+
+    import zenoh
+
+    from companion.wire import zenoh_config
+
+    endpoint = "tcp/127.0.0.1:17493"
+    assert _scouting_delay(zenoh_config(connect=[endpoint], wait_for_peers=False)) == 0
+    assert _scouting_delay(zenoh_config(connect=[endpoint])) is None  # zenoh's own (500 ms)
+    early = zenoh.open(zenoh_config(connect=[endpoint], wait_for_peers=False))
+    try:
+        got = threading.Event()
+        sub = early.declare_subscriber("pvtpp-test/early", lambda s: got.set())
+        peer = zenoh.open(zenoh_config(listen=[endpoint]))
+        try:
+            pub = peer.declare_publisher("pvtpp-test/early")
+            deadline = time.monotonic() + 5.0
+            while not got.is_set() and time.monotonic() < deadline:
+                pub.put(b"x")
+                got.wait(0.05)
+            assert got.is_set(), "the early side's subscription never reached the peer"
+        finally:
+            peer.close()
+        sub.undeclare()
+    finally:
+        early.close()
+
+
+def _scouting_delay(cfg):
+    import json
+
+    return json.loads(cfg.get_json("scouting/delay"))
