@@ -42,12 +42,14 @@ __all__ = ["DeferredRun", "TrackerJob", "TrackerWorker"]
 class DeferredRun:
     """A job's computation put off on the caller's thread: :meth:`run` computes it once (later
     calls do nothing), :meth:`result` runs it if it has not run and returns what it gave (or
-    raises what it raised), as a finished future's ``result`` would."""
+    raises the exception it raised, as a finished future's ``result`` would). A
+    ``KeyboardInterrupt`` or ``SystemExit`` is not kept: it leaves :meth:`run` at once, as it left
+    the undeferred job's start."""
 
     def __init__(self, run: Callable[[], tuple[Any, ...]]) -> None:
         self._run: Callable[[], tuple[Any, ...]] | None = run
         self._result: tuple[Any, ...] | None = None
-        self._error: BaseException | None = None
+        self._error: Exception | None = None
 
     @property
     def pending(self) -> bool:
@@ -59,7 +61,7 @@ class DeferredRun:
             return
         try:
             self._result = run()
-        except BaseException as exc:  # kept for result(), as a future keeps it
+        except Exception as exc:  # kept for result(), as a future keeps it
             self._error = exc
 
     def done(self) -> bool:

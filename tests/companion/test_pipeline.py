@@ -294,3 +294,9 @@ def test_deferred_run_computes_once_and_keeps_its_error():
     bad.run()
     with pytest.raises(ZeroDivisionError):
         bad.result()
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # not kept for later: it stops the companion now
+        DeferredRun(interrupted).run()
