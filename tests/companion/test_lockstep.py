@@ -102,6 +102,8 @@ def fly(log_path, zport: int, mport: int, n_ticks: int = 100) -> tuple[list[Lock
     th = threading.Thread(target=run)
     th.start()
     try:
+        with done_cv:  # as the simulator does: tick 0 only once the participant said it is ready
+            assert done_cv.wait_for(lambda: bool(readies), timeout=120), "the companion never said ready"
         next_frame = 0
         received_from_companion = 0
         for i in range(n_ticks):
