@@ -101,6 +101,7 @@ LEFT_OUT = {
     "tests/companion/test_sources.py::test_zenoh_*": "zenoh",
     "tests/companion/test_timesync.py::test_the_companion_syncs_with_flight_sim_over_loopback": "the simulator",
     "tests/companion/test_wire.py::test_a_connecting_side_retries_quickly": "zenoh",
+    "tests/companion/test_wire.py::test_a_side_that_opens_before_its_peer_need_not_wait_for_it": "zenoh",
 }
 
 _SELECTED = frozenset(ROOT / f for f in ONBOARD_FILES)
